@@ -1,0 +1,90 @@
+//! Controllers: the [`Controller`] trait the simulator closes the loop with, thrust
+//! saturation, and the open-loop controllers of the foundation (zero, constant, hover
+//! feedforward).
+
+use crate::equilibrium::Equilibrium;
+use crate::model::Team;
+
+/// A feedback law `u = k(t, x)` giving the 4n rotor thrusts (N, MODEL.md input layout).
+///
+/// The simulator evaluates it at every right-hand-side evaluation (a continuous-time
+/// controller) and saturates the result to `[0, u_max]` itself (see [`saturate`]).
+pub trait Controller {
+    /// Writes the rotor thrusts for time `t` (s) and state `x` into `u`.
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]);
+    /// A short description for summaries and reports.
+    fn name(&self) -> String;
+}
+
+/// Clamps every rotor thrust to `[0, u_max]` of its quadrotor; returns how many
+/// rotors were clamped. A NaN thrust stays NaN (the simulator reports it).
+pub fn saturate(team: &Team, u: &mut [f64]) -> usize {
+    let mut clamped = 0;
+    for (quad, ui) in team.quads.iter().zip(u.chunks_exact_mut(4)) {
+        for v in ui {
+            if *v < 0.0 {
+                *v = 0.0;
+                clamped += 1;
+            } else if *v > quad.max_rotor_thrust {
+                *v = quad.max_rotor_thrust;
+                clamped += 1;
+            }
+        }
+    }
+    clamped
+}
+
+/// All rotors off.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ZeroController;
+
+impl Controller for ZeroController {
+    fn control(&self, _t: f64, _x: &[f64], u: &mut [f64]) {
+        u.fill(0.0);
+    }
+    fn name(&self) -> String {
+        "zero".into()
+    }
+}
+
+/// Fixed rotor thrusts.
+#[derive(Clone, Debug)]
+pub struct ConstantController {
+    /// The thrusts (4n, N).
+    pub thrusts: Vec<f64>,
+}
+
+impl Controller for ConstantController {
+    fn control(&self, _t: f64, _x: &[f64], u: &mut [f64]) {
+        u.copy_from_slice(&self.thrusts);
+    }
+    fn name(&self) -> String {
+        "constant".into()
+    }
+}
+
+/// Hover feedforward: the rotor thrusts that hold an equilibrium, applied open loop.
+/// At that equilibrium the team stays put; anywhere else nothing corrects it.
+#[derive(Clone, Debug)]
+pub struct HoverController {
+    /// The equilibrium thrusts (4n, N).
+    pub thrusts: Vec<f64>,
+}
+
+impl HoverController {
+    /// Feedforward of an equilibrium's input.
+    pub fn new(eq: &Equilibrium) -> Self {
+        Self {
+            thrusts: eq.input.clone(),
+        }
+    }
+}
+
+impl Controller for HoverController {
+    fn control(&self, _t: f64, _x: &[f64], u: &mut [f64]) {
+        u.copy_from_slice(&self.thrusts);
+    }
+    fn name(&self) -> String {
+        "hover feedforward".into()
+    }
+}

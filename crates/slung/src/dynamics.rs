@@ -1,0 +1,443 @@
+//! The hybrid dynamics `dx/dt = f(x, u)` of MODEL.md: the state and input layouts,
+//! the cable law, the equations of motion, and the quantities physics tests check
+//! (tensions, energy, momentum).
+//!
+//! ```
+//! use slung::{Team, Layout};
+//! let team = Team::load("paper3").unwrap();
+//! let layout = Layout::new(team.n());
+//! let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+//! let mut dx = vec![0.0; layout.state_len()];
+//! team.f(&eq.state, &eq.input, &mut dx);
+//! assert!(dx.iter().all(|v| v.abs() < 1e-12)); // an equilibrium
+//! ```
+
+use crate::math::{Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_z_axis, scale, sub};
+use crate::model::Team;
+use std::ops::Range;
+
+/// Entries per quadrotor in the state: position 3, quaternion 4, velocity 3, body rate 3.
+pub const QUAD_STATE: usize = 13;
+/// Entries per quadrotor in the error state (the quaternion becomes a rotation vector).
+pub const QUAD_ERROR: usize = 12;
+
+/// Index arithmetic for MODEL.md's state (`13 n + 6`), error state (`12 n + 6`) and
+/// input (`4 n`) vectors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Layout {
+    n: usize,
+}
+
+impl Layout {
+    /// The layout of a team of `n` quadrotors.
+    pub fn new(n: usize) -> Self {
+        Self { n }
+    }
+    /// Number of quadrotors.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// `13 n + 6`.
+    pub fn state_len(&self) -> usize {
+        QUAD_STATE * self.n + 6
+    }
+    /// `12 n + 6`.
+    pub fn error_len(&self) -> usize {
+        QUAD_ERROR * self.n + 6
+    }
+    /// `4 n`.
+    pub fn input_len(&self) -> usize {
+        4 * self.n
+    }
+    /// Position `x_i` of quadrotor `i` (world, m).
+    pub fn quad_position(&self, i: usize) -> Range<usize> {
+        QUAD_STATE * i..QUAD_STATE * i + 3
+    }
+    /// Orientation quaternion `w, x, y, z` of quadrotor `i` (body to world).
+    pub fn quad_quaternion(&self, i: usize) -> Range<usize> {
+        QUAD_STATE * i + 3..QUAD_STATE * i + 7
+    }
+    /// Velocity `v_i` of quadrotor `i` (world, m/s).
+    pub fn quad_velocity(&self, i: usize) -> Range<usize> {
+        QUAD_STATE * i + 7..QUAD_STATE * i + 10
+    }
+    /// Body angular velocity `w_i` of quadrotor `i` (body, rad/s).
+    pub fn quad_rate(&self, i: usize) -> Range<usize> {
+        QUAD_STATE * i + 10..QUAD_STATE * i + 13
+    }
+    /// Load position `x_L` (world, m).
+    pub fn load_position(&self) -> Range<usize> {
+        QUAD_STATE * self.n..QUAD_STATE * self.n + 3
+    }
+    /// Load velocity `v_L` (world, m/s).
+    pub fn load_velocity(&self) -> Range<usize> {
+        QUAD_STATE * self.n + 3..QUAD_STATE * self.n + 6
+    }
+    /// Rotor thrusts `u_0..u_3` of quadrotor `i` in the input vector.
+    pub fn quad_input(&self, i: usize) -> Range<usize> {
+        4 * i..4 * i + 4
+    }
+    /// Error-state block of quadrotor `i`: `dx (3), dtheta (3), dv (3), dw (3)`.
+    pub fn quad_error(&self, i: usize) -> Range<usize> {
+        QUAD_ERROR * i..QUAD_ERROR * (i + 1)
+    }
+    /// Error-state block of the load: `dx (3), dv (3)`.
+    pub fn load_error(&self) -> Range<usize> {
+        QUAD_ERROR * self.n..QUAD_ERROR * self.n + 6
+    }
+
+    /// The name of the state block holding entry `index`, e.g. `quad1.quaternion`.
+    pub fn block_name(&self, index: usize) -> String {
+        const QUAD: [&str; 4] = ["position", "quaternion", "velocity", "angular_velocity"];
+        if index < QUAD_STATE * self.n {
+            let k = index % QUAD_STATE;
+            let block = match k {
+                0..3 => 0,
+                3..7 => 1,
+                7..10 => 2,
+                _ => 3,
+            };
+            format!("quad{}.{}", index / QUAD_STATE, QUAD[block])
+        } else if index < self.state_len() {
+            let k = index - QUAD_STATE * self.n;
+            format!("load.{}", if k < 3 { "position" } else { "velocity" })
+        } else {
+            format!("index {index} (beyond the state)")
+        }
+    }
+
+    /// MODEL.md's CSV column names of the state, in layout order.
+    pub fn state_names(&self) -> Vec<String> {
+        const Q: [&str; 13] = [
+            "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
+        ];
+        let mut names = Vec::with_capacity(self.state_len());
+        for i in 0..self.n {
+            names.extend(Q.iter().map(|s| format!("quad{i}.{s}")));
+        }
+        names.extend(
+            ["x", "y", "z", "vx", "vy", "vz"]
+                .iter()
+                .map(|s| format!("load.{s}")),
+        );
+        names
+    }
+
+    /// MODEL.md's CSV column names of the input.
+    pub fn input_names(&self) -> Vec<String> {
+        (0..self.n)
+            .flat_map(|i| (0..4).map(move |j| format!("quad{i}.u{j}")))
+            .collect()
+    }
+
+    /// The retraction `x ⊕ δ`: positions and velocities add, each quaternion becomes
+    /// `q exp(δθ)` (the body-frame perturbation `R = R_x exp(hat(δθ))`).
+    ///
+    /// Generic in the perturbation's scalar, so `f(x ⊕ δ, u)` can be differentiated
+    /// at `δ = 0` by dual numbers. Lengths: `x` and `out` state, `delta` error state.
+    pub fn retract<T: Scalar>(&self, x: &[f64], delta: &[T], out: &mut [T]) {
+        assert_eq!(x.len(), self.state_len(), "state length");
+        assert_eq!(delta.len(), self.error_len(), "error-state length");
+        assert_eq!(out.len(), self.state_len(), "output length");
+        for i in 0..self.n {
+            let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
+            for k in 0..3 {
+                out[s + k] = delta[e + k] + x[s + k];
+                out[s + 7 + k] = delta[e + 6 + k] + x[s + 7 + k];
+                out[s + 10 + k] = delta[e + 9 + k] + x[s + 10 + k];
+            }
+            let q: [T; 4] = std::array::from_fn(|k| c(x[s + 3 + k]));
+            let dq = quat_exp([delta[e + 3], delta[e + 4], delta[e + 5]]);
+            out[s + 3..s + 7].copy_from_slice(&quat_mul(q, dq));
+        }
+        let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
+        for k in 0..6 {
+            out[s + k] = delta[e + k] + x[s + k];
+        }
+    }
+
+    /// The difference `x ⊖ y`: the error state `δ` with `y ⊕ δ = x` (quaternion
+    /// part `log(q_y^-1 q_x)`, the shorter of the two rotations).
+    pub fn difference(&self, x: &[f64], y: &[f64], out: &mut [f64]) {
+        assert_eq!(x.len(), self.state_len(), "state length");
+        assert_eq!(y.len(), self.state_len(), "state length");
+        assert_eq!(out.len(), self.error_len(), "error-state length");
+        for i in 0..self.n {
+            let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
+            for k in 0..3 {
+                out[e + k] = x[s + k] - y[s + k];
+                out[e + 6 + k] = x[s + 7 + k] - y[s + 7 + k];
+                out[e + 9 + k] = x[s + 10 + k] - y[s + 10 + k];
+            }
+            let qx: [f64; 4] = std::array::from_fn(|k| x[s + 3 + k]);
+            let qy: [f64; 4] = std::array::from_fn(|k| y[s + 3 + k]);
+            out[e + 3..e + 6].copy_from_slice(&quat_log(quat_mul(quat_conj(qy), qx)));
+        }
+        let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
+        for k in 0..6 {
+            out[e + k] = x[s + k] - y[s + k];
+        }
+    }
+
+    /// Renormalises every quaternion of `x` to unit length.
+    ///
+    /// Policy: the integrators call this after every accepted step. The dynamics
+    /// assume unit quaternions (`R(q)` is only a rotation then), and the quaternion
+    /// kinematics `dq/dt = q (0, w) / 2` preserve `|q|` exactly, so the correction is
+    /// of the order of the step's truncation error and never changes the physics.
+    pub fn normalize_quaternions(&self, x: &mut [f64]) {
+        for i in 0..self.n {
+            let r = self.quad_quaternion(i);
+            let q = &mut x[r];
+            let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+            q.iter_mut().for_each(|v| *v *= inv);
+        }
+    }
+}
+
+/// Which law each cable follows in an evaluation of `f`.
+#[derive(Clone, Copy, Debug)]
+pub enum CableModes<'a> {
+    /// MODEL.md's law: taut exactly when `len_i > L_i`.
+    Geometric,
+    /// Cable `i` is taut when `modes[i]`, whatever its length. A taut cable shorter
+    /// than its rest length then pushes (`T = K (len - L) < 0`): the smooth extension
+    /// of the taut law that an event-locating integrator uses inside one step, so the
+    /// right-hand side stays smooth up to the switch it is looking for.
+    Fixed(&'a [bool]),
+}
+
+impl Team {
+    /// MODEL.md's layout for this team.
+    pub fn layout(&self) -> Layout {
+        Layout::new(self.n())
+    }
+
+    /// `dx/dt = f(x, u)`, MODEL.md's equations of motion with the geometric cable law.
+    ///
+    /// Plus-layout mixer `f = Σ u_j`, `M = (l (u_1 - u_3), l (u_2 - u_0),
+    /// k_m (u_0 - u_1 + u_2 - u_3))`; tension `T_i = max(K_i (len_i - L_i) + c_i
+    /// d(len_i)/dt, 0)` when `len_i > L_i`, else 0; force `+T_i q_i` on the load and
+    /// `-T_i q_i` on quadrotor `i`, with `q_i` the unit vector from the load to the
+    /// quadrotor. `x`: `13 n + 6`, `u`: `4 n`, `dx`: `13 n + 6`; panics on other lengths
+    /// (a bug, not bad input). The quaternion derivative is `q (0, w) / 2`.
+    ///
+    /// Generic over the scalar (f64 or num-dual numbers); allocates nothing.
+    #[inline]
+    pub fn f<T: Scalar>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        self.f_modes(x, u, CableModes::Geometric, dx);
+    }
+
+    /// [`Team::f`] with the cable laws chosen by `modes`.
+    pub fn f_modes<T: Scalar>(&self, x: &[T], u: &[T], modes: CableModes<'_>, dx: &mut [T]) {
+        let n = self.n();
+        let ls = QUAD_STATE * n;
+        assert!(
+            x.len() == ls + 6 && dx.len() == ls + 6 && u.len() == 4 * n,
+            "f: state, derivative and input lengths must be 13n+6, 13n+6, 4n"
+        );
+        let g = self.gravity;
+        let xl = [x[ls], x[ls + 1], x[ls + 2]];
+        let vl = [x[ls + 3], x[ls + 4], x[ls + 5]];
+        let mut load_force = [c::<T>(0.0); 3];
+        for (i, ((quad, cable), (s, d))) in self
+            .quads
+            .iter()
+            .zip(&self.cables)
+            .zip(x.chunks_exact(QUAD_STATE).zip(dx.chunks_exact_mut(QUAD_STATE)))
+            .enumerate()
+        {
+            let s: &[T; QUAD_STATE] = s.try_into().expect("chunk");
+            let d: &mut [T; QUAD_STATE] = d.try_into().expect("chunk");
+            let ui: &[T; 4] = u[4 * i..4 * i + 4].try_into().expect("chunk");
+            let p = [s[0], s[1], s[2]];
+            let q = [s[3], s[4], s[5], s[6]];
+            let v = [s[7], s[8], s[9]];
+            let w = [s[10], s[11], s[12]];
+
+            // Cable: force on the load, T q (zero when slack).
+            let dl = sub(p, xl);
+            let len = dot(dl, dl).sqrt();
+            let taut = match modes {
+                CableModes::Geometric => len.re() > cable.length,
+                CableModes::Fixed(m) => m[i],
+            };
+            let cable_force = if taut {
+                let inv_len = len.recip();
+                let mut tension = (len - cable.length) * cable.stiffness;
+                if cable.damping > 0.0 {
+                    let len_dot = dot(dl, sub(v, vl)) * inv_len;
+                    tension += len_dot * cable.damping;
+                    if len.re() > cable.length && tension.re() < 0.0 {
+                        tension = c(0.0); // a damped cable never pushes
+                    }
+                }
+                scale(dl, tension * inv_len)
+            } else {
+                [c::<T>(0.0); 3]
+            };
+            load_force = add(load_force, cable_force);
+
+            // Rotors: collective thrust and moments (plus layout).
+            let thrust = ui[0] + ui[1] + ui[2] + ui[3];
+            let moment = [
+                (ui[1] - ui[3]) * quad.arm_length,
+                (ui[2] - ui[0]) * quad.arm_length,
+                (ui[0] - ui[1] + ui[2] - ui[3]) * quad.torque_constant,
+            ];
+            let inv_m = 1.0 / quad.mass;
+            let b3 = quat_z_axis(q);
+            let j = quad.inertia;
+            let jw = [w[0] * j[0], w[1] * j[1], w[2] * j[2]];
+            let gyro = cross(w, jw);
+            d[0] = v[0];
+            d[1] = v[1];
+            d[2] = v[2];
+            // dq/dt = q (0, w) / 2
+            let h = c::<T>(0.5);
+            d[3] = (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h;
+            d[4] = (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h;
+            d[5] = (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h;
+            d[6] = (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h;
+            d[7] = (b3[0] * thrust - cable_force[0]) * inv_m;
+            d[8] = (b3[1] * thrust - cable_force[1]) * inv_m;
+            d[9] = (b3[2] * thrust - cable_force[2]) * inv_m - g;
+            d[10] = (moment[0] - gyro[0]) * (1.0 / j[0]);
+            d[11] = (moment[1] - gyro[1]) * (1.0 / j[1]);
+            d[12] = (moment[2] - gyro[2]) * (1.0 / j[2]);
+        }
+        let inv_ml = 1.0 / self.load.mass;
+        dx[ls] = vl[0];
+        dx[ls + 1] = vl[1];
+        dx[ls + 2] = vl[2];
+        dx[ls + 3] = load_force[0] * inv_ml;
+        dx[ls + 4] = load_force[1] * inv_ml;
+        dx[ls + 5] = load_force[2] * inv_ml - g;
+    }
+
+    /// Cable stretch `len_i - L_i` (m; negative while slack), into `out` (length n).
+    pub fn stretches_into(&self, x: &[f64], out: &mut [f64]) {
+        let lay = self.layout();
+        let xl = &x[lay.load_position()];
+        for (i, (cable, o)) in self.cables.iter().zip(out.iter_mut()).enumerate() {
+            let p = &x[lay.quad_position(i)];
+            let d = [p[0] - xl[0], p[1] - xl[1], p[2] - xl[2]];
+            *o = dot(d, d).sqrt() - cable.length;
+        }
+    }
+
+    /// Cable stretches `len_i - L_i` (m).
+    pub fn stretches(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.n()];
+        self.stretches_into(x, &mut out);
+        out
+    }
+
+    /// Cable tensions `T_i` (N) by MODEL.md's law, into `out` (length n).
+    pub fn tensions_into(&self, x: &[f64], out: &mut [f64]) {
+        let lay = self.layout();
+        let xl = &x[lay.load_position()];
+        let vl = &x[lay.load_velocity()];
+        for (i, (cable, o)) in self.cables.iter().zip(out.iter_mut()).enumerate() {
+            let p = &x[lay.quad_position(i)];
+            let v = &x[lay.quad_velocity(i)];
+            let d = [p[0] - xl[0], p[1] - xl[1], p[2] - xl[2]];
+            let len = dot(d, d).sqrt();
+            *o = if len > cable.length {
+                let dv = [v[0] - vl[0], v[1] - vl[1], v[2] - vl[2]];
+                let t = cable.stiffness * (len - cable.length) + cable.damping * dot(d, dv) / len;
+                t.max(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// Cable tensions `T_i` (N).
+    pub fn tensions(&self, x: &[f64]) -> Vec<f64> {
+        let mut out = vec![0.0; self.n()];
+        self.tensions_into(x, &mut out);
+        out
+    }
+
+    /// Cable modes: `true` where taut (`len_i > L_i`).
+    pub fn modes(&self, x: &[f64]) -> Vec<bool> {
+        self.stretches(x).iter().map(|s| *s > 0.0).collect()
+    }
+
+    /// Total mechanical energy (J): kinetic (translational and rotational) plus
+    /// gravitational (zero at `z = 0`) plus the elastic energy of taut cables,
+    /// `K_i (len_i - L_i)^2 / 2`.
+    pub fn energy(&self, x: &[f64]) -> f64 {
+        let lay = self.layout();
+        let g = self.gravity;
+        let mut e = 0.0;
+        for (i, quad) in self.quads.iter().enumerate() {
+            let v = &x[lay.quad_velocity(i)];
+            let w = &x[lay.quad_rate(i)];
+            let j = quad.inertia;
+            e += 0.5 * quad.mass * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            e += 0.5 * (j[0] * w[0] * w[0] + j[1] * w[1] * w[1] + j[2] * w[2] * w[2]);
+            e += quad.mass * g * x[lay.quad_position(i).start + 2];
+        }
+        let vl = &x[lay.load_velocity()];
+        e += 0.5 * self.load.mass * (vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2]);
+        e += self.load.mass * g * x[lay.load_position().start + 2];
+        for (s, cable) in self.stretches(x).iter().zip(&self.cables) {
+            if *s > 0.0 {
+                e += 0.5 * cable.stiffness * s * s;
+            }
+        }
+        e
+    }
+
+    /// Total linear momentum `Σ m_i v_i + m_L v_L` (kg m/s).
+    pub fn momentum(&self, x: &[f64]) -> [f64; 3] {
+        let lay = self.layout();
+        let vl = &x[lay.load_velocity()];
+        let mut p = [0.0; 3];
+        for k in 0..3 {
+            p[k] = self.load.mass * vl[k];
+        }
+        for (i, quad) in self.quads.iter().enumerate() {
+            let v = &x[lay.quad_velocity(i)];
+            for k in 0..3 {
+                p[k] += quad.mass * v[k];
+            }
+        }
+        p
+    }
+
+    /// Collective thrust `f` and body moments `M` of quadrotor `i` from its four rotor
+    /// thrusts (the plus-layout mixer).
+    pub fn mix(&self, i: usize, u: [f64; 4]) -> (f64, [f64; 3]) {
+        let q = &self.quads[i];
+        (
+            u[0] + u[1] + u[2] + u[3],
+            [
+                q.arm_length * (u[1] - u[3]),
+                q.arm_length * (u[2] - u[0]),
+                q.torque_constant * (u[0] - u[1] + u[2] - u[3]),
+            ],
+        )
+    }
+
+    /// Rotor thrusts from a collective thrust and body moments: the inverse mixer.
+    pub fn unmix(&self, i: usize, thrust: f64, moment: [f64; 3]) -> [f64; 4] {
+        let q = &self.quads[i];
+        let (a, b, y) = (
+            moment[0] / q.arm_length,
+            moment[1] / q.arm_length,
+            moment[2] / q.torque_constant,
+        );
+        // u0 + u2 = (f + y)/2, u1 + u3 = (f - y)/2, u2 - u0 = b, u1 - u3 = a.
+        let s02 = 0.5 * (thrust + y);
+        let s13 = 0.5 * (thrust - y);
+        [
+            0.5 * (s02 - b),
+            0.5 * (s13 + a),
+            0.5 * (s02 + b),
+            0.5 * (s13 - a),
+        ]
+    }
+}

@@ -1,0 +1,113 @@
+//! Equilibria of the team: the closed-form symmetric formation (section IV-A's
+//! fixed points, built exactly rather than searched for).
+
+use crate::dynamics::Layout;
+use crate::math::{matrix_to_quat, norm, rotation_from_z_yaw};
+use crate::model::Team;
+use serde::{Deserialize, Serialize};
+
+/// A static configuration: state (velocities zero) and the rotor thrusts that hold it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Equilibrium {
+    /// State, `13 n + 6` (MODEL.md layout).
+    pub state: Vec<f64>,
+    /// Rotor thrusts, `4 n`.
+    pub input: Vec<f64>,
+    /// Cable tensions (N), `n`.
+    pub tensions: Vec<f64>,
+}
+
+/// Why a formation cannot be built.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FormationError {
+    /// The cable angle is outside `[0, 90)` degrees.
+    #[error("cable angle {degrees} degrees is outside [0, 90): the cables must hold the load from above")]
+    Angle {
+        /// The angle given, in degrees.
+        degrees: f64,
+    },
+    /// A value that must be finite is not.
+    #[error("formation {field} must be finite")]
+    NotFinite {
+        /// Which input.
+        field: &'static str,
+    },
+    /// A rotor would need more than its maximum thrust.
+    #[error("quadrotor {quad} needs {needed:.4} N per rotor at this cable angle, above its max_rotor_thrust {max} N; use a smaller angle")]
+    ThrustLimit {
+        /// The quadrotor.
+        quad: usize,
+        /// Thrust per rotor it needs (N).
+        needed: f64,
+        /// Its limit (N).
+        max: f64,
+    },
+}
+
+/// The symmetric formation: quadrotor `i` at azimuth `2 pi i / n` around the load,
+/// every cable at `cable_angle` (rad) from vertical, the load at `load_position`, every
+/// quadrotor at yaw `yaw`, all at rest.
+///
+/// Equations (MODEL.md with `dv/dt = 0`): equal tensions `T = m_L g / (n cos α)` so
+/// `Σ T q_i = m_L g e3` (the horizontal parts cancel on the circle); cable `i` has
+/// length `L_i + T / K_i` along `q_i = (sin α cos φ_i, sin α sin φ_i, cos α)`; the
+/// quadrotor's thrust vector is `f_i R_i e3 = m_i g e3 + T q_i`, its attitude follows
+/// from that direction and the yaw, and zero moments make all four rotors equal,
+/// `u = f_i / 4`. Per-quadrotor masses and cables may differ: the tensions stay equal.
+pub fn symmetric_formation(
+    team: &Team,
+    cable_angle: f64,
+    load_position: [f64; 3],
+    yaw: f64,
+) -> Result<Equilibrium, FormationError> {
+    let degrees = cable_angle.to_degrees();
+    if !(0.0..90.0).contains(&degrees) {
+        return Err(FormationError::Angle { degrees });
+    }
+    if !load_position.iter().all(|v| v.is_finite()) {
+        return Err(FormationError::NotFinite {
+            field: "load position",
+        });
+    }
+    if !yaw.is_finite() {
+        return Err(FormationError::NotFinite { field: "yaw" });
+    }
+    let n = team.n();
+    let lay = Layout::new(n);
+    let g = team.gravity;
+    let (sa, ca) = cable_angle.sin_cos();
+    let tension = team.load.mass * g / (n as f64 * ca);
+    let mut state = vec![0.0; lay.state_len()];
+    let mut input = vec![0.0; lay.input_len()];
+    for i in 0..n {
+        let phi = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+        let (sp, cp) = phi.sin_cos();
+        let q = [sa * cp, sa * sp, ca];
+        let len = team.cables[i].length + tension / team.cables[i].stiffness;
+        for k in 0..3 {
+            state[lay.quad_position(i).start + k] = load_position[k] + len * q[k];
+        }
+        let m = team.quads[i].mass;
+        let thrust_vec = [tension * q[0], tension * q[1], m * g + tension * q[2]];
+        let thrust = norm(thrust_vec);
+        let b3 = thrust_vec.map(|v| v / thrust);
+        let quat = matrix_to_quat(rotation_from_z_yaw(b3, yaw));
+        state[lay.quad_quaternion(i)].copy_from_slice(&quat);
+        let per_rotor = thrust / 4.0;
+        let max = team.quads[i].max_rotor_thrust;
+        if per_rotor > max {
+            return Err(FormationError::ThrustLimit {
+                quad: i,
+                needed: per_rotor,
+                max,
+            });
+        }
+        input[lay.quad_input(i)].fill(per_rotor);
+    }
+    state[lay.load_position()].copy_from_slice(&load_position);
+    Ok(Equilibrium {
+        state,
+        input,
+        tensions: vec![tension; n],
+    })
+}

@@ -1,0 +1,143 @@
+//! MODEL.md's interchange files: the state/equilibrium JSON and the trajectory CSV
+//! (writing lives on [`crate::sim::Trace::write_csv`]; reading, by column name, here).
+
+use crate::dynamics::Layout;
+use serde::{Deserialize, Serialize};
+
+/// `{"state": [...], "input": [...]}`; either may be absent, unknown fields are ignored.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StateFile {
+    /// State, `13 n + 6`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<Vec<f64>>,
+    /// Rotor thrusts, `4 n`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input: Option<Vec<f64>>,
+}
+
+/// Why an interchange file was refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum FormatError {
+    /// Not JSON, or not of the expected shape.
+    #[error("JSON error at line {line}, column {column}: {message}")]
+    Json {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A required field is missing.
+    #[error("field `{field}` is missing; MODEL.md's format is {{\"state\": [13n+6 numbers], \"input\": [4n numbers]}}")]
+    Missing {
+        /// The field.
+        field: &'static str,
+    },
+    /// A vector of the wrong length.
+    #[error("field `{field}` has {got} numbers, but a team of {n} needs {expected}")]
+    Length {
+        /// The field.
+        field: &'static str,
+        /// Team size.
+        n: usize,
+        /// Length expected.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// A CSV line that does not parse.
+    #[error("CSV line {line}: {message}")]
+    Csv {
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl StateFile {
+    /// Parses the JSON text.
+    pub fn parse(text: &str) -> Result<Self, FormatError> {
+        serde_json::from_str(text).map_err(|e| FormatError::Json {
+            line: e.line(),
+            column: e.column(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The state, checked against the layout.
+    pub fn state_for(&self, layout: Layout) -> Result<&[f64], FormatError> {
+        let s = self.state.as_deref().ok_or(FormatError::Missing { field: "state" })?;
+        check_len("state", s, layout.n(), layout.state_len())?;
+        Ok(s)
+    }
+
+    /// The input, checked against the layout.
+    pub fn input_for(&self, layout: Layout) -> Result<&[f64], FormatError> {
+        let u = self.input.as_deref().ok_or(FormatError::Missing { field: "input" })?;
+        check_len("input", u, layout.n(), layout.input_len())?;
+        Ok(u)
+    }
+}
+
+fn check_len(field: &'static str, v: &[f64], n: usize, expected: usize) -> Result<(), FormatError> {
+    if v.len() == expected {
+        Ok(())
+    } else {
+        Err(FormatError::Length {
+            field,
+            n,
+            expected,
+            got: v.len(),
+        })
+    }
+}
+
+/// A numeric CSV table with a header row, read by column name.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    /// Column names.
+    pub names: Vec<String>,
+    /// Rows of numbers.
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    /// Parses comma-separated text with a header row.
+    pub fn parse_csv(text: &str) -> Result<Self, FormatError> {
+        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+        let (_, header) = lines.next().ok_or(FormatError::Csv {
+            line: 1,
+            message: "empty file: expected a header row".into(),
+        })?;
+        let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
+        let mut rows = Vec::new();
+        for (i, line) in lines {
+            let row: Result<Vec<f64>, _> = line.split(',').map(|s| s.trim().parse::<f64>()).collect();
+            let row = row.map_err(|e| FormatError::Csv {
+                line: i + 1,
+                message: format!("not a number ({e})"),
+            })?;
+            if row.len() != names.len() {
+                return Err(FormatError::Csv {
+                    line: i + 1,
+                    message: format!("{} fields, but the header has {}", row.len(), names.len()),
+                });
+            }
+            rows.push(row);
+        }
+        Ok(Self { names, rows })
+    }
+
+    /// Index of a column.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.names.iter().position(|n| n == name)
+    }
+
+    /// The values of a column.
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let j = self.index(name)?;
+        Some(self.rows.iter().map(|r| r[j]).collect())
+    }
+}

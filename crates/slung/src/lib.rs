@@ -1,0 +1,34 @@
+//! # slung
+//!
+//! Plan, simulate and control a team of `n >= 2` quadrotors carrying one point-mass
+//! load on one-sided spring cables (Cohn and Shaw, after Sreenath and Kumar 2013).
+//! The physics, signs, units and layouts are those of the project's MODEL.md.
+//!
+//! ```
+//! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
+//! let team = Team::load("paper3").unwrap();
+//! // Closed-form formation, cables at 30 degrees from vertical, load at the origin.
+//! let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+//! // Raise the load 0.3 m: every cable slack. Hold the hover thrusts and let it drop.
+//! let mut x0 = eq.state.clone();
+//! x0[team.layout().load_position().start + 2] += 0.3;
+//! let settings = SimSettings { t_final: 2.0, ..SimSettings::default() };
+//! let trace = simulate(&team, &HoverController::new(&eq), &x0, &settings, None).unwrap();
+//! assert!(!trace.switches.is_empty()); // the cables went taut (and slack again)
+//! ```
+#![warn(missing_docs)]
+
+pub mod math;
+pub mod model;
+pub mod dynamics;
+pub mod ode;
+pub mod control;
+pub mod equilibrium;
+pub mod sim;
+pub mod io;
+
+pub use control::{ConstantController, Controller, HoverController, ZeroController};
+pub use dynamics::{CableModes, Layout};
+pub use equilibrium::{Equilibrium, symmetric_formation};
+pub use model::{Scenario, ScenarioError, Team};
+pub use sim::{SimSettings, Trace, simulate};

@@ -1,0 +1,280 @@
+//! Small math shared by every model: a scalar trait that both `f64` and num-dual
+//! numbers satisfy, 3-vectors and unit quaternions on plain arrays, the SO(3)
+//! exponential and logarithm, and a finite-difference Jacobian checker.
+//!
+//! Quaternions are `[w, x, y, z]` (MODEL.md's order) and rotate body vectors into the
+//! world frame: `v_W = q * v_B * conj(q)`.
+
+use num_dual::DualNum;
+
+/// A real scalar the models are generic over: `f64` itself, or any num-dual number
+/// built on `f64` (`Dual64`, `DualSVec64<N>`, hyper-duals, ...), so Jacobians and
+/// Hessian blocks come from the same code the simulator runs.
+pub trait Scalar: DualNum<Primitive = f64> + Copy {}
+impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {}
+
+/// A scalar from an `f64` constant.
+#[inline(always)]
+pub fn c<T: Scalar>(v: f64) -> T {
+    T::from(v)
+}
+
+/// `a + b`.
+#[inline(always)]
+pub fn add<T: Scalar>(a: [T; 3], b: [T; 3]) -> [T; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+/// `a - b`.
+#[inline(always)]
+pub fn sub<T: Scalar>(a: [T; 3], b: [T; 3]) -> [T; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `s a` for a scalar `s`.
+#[inline(always)]
+pub fn scale<T: Scalar>(a: [T; 3], s: T) -> [T; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+/// Dot product.
+#[inline(always)]
+pub fn dot<T: Scalar>(a: [T; 3], b: [T; 3]) -> T {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Cross product `a x b`.
+#[inline(always)]
+pub fn cross<T: Scalar>(a: [T; 3], b: [T; 3]) -> [T; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Euclidean norm.
+#[inline(always)]
+pub fn norm<T: Scalar>(a: [T; 3]) -> T {
+    dot(a, a).sqrt()
+}
+
+/// Hamilton product `p * q` of quaternions `[w, x, y, z]`.
+#[inline(always)]
+pub fn quat_mul<T: Scalar>(p: [T; 4], q: [T; 4]) -> [T; 4] {
+    [
+        p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3],
+        p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2],
+        p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1],
+        p[0] * q[3] + p[1] * q[2] - p[2] * q[1] + p[3] * q[0],
+    ]
+}
+
+/// Conjugate (the inverse of a unit quaternion).
+#[inline(always)]
+pub fn quat_conj<T: Scalar>(q: [T; 4]) -> [T; 4] {
+    [q[0], -q[1], -q[2], -q[3]]
+}
+
+/// The body z axis in the world frame, `R(q) e3`, for a unit quaternion.
+#[inline(always)]
+pub fn quat_z_axis<T: Scalar>(q: [T; 4]) -> [T; 3] {
+    let [w, x, y, z] = q;
+    let two = c::<T>(2.0);
+    [
+        (x * z + w * y) * two,
+        (y * z - w * x) * two,
+        c::<T>(1.0) - (x * x + y * y) * two,
+    ]
+}
+
+/// Rotation matrix `R(q)` (body to world, row-major) of a unit quaternion.
+pub fn quat_to_matrix<T: Scalar>(q: [T; 4]) -> [[T; 3]; 3] {
+    let [w, x, y, z] = q;
+    let one = c::<T>(1.0);
+    let two = c::<T>(2.0);
+    [
+        [
+            one - (y * y + z * z) * two,
+            (x * y - w * z) * two,
+            (x * z + w * y) * two,
+        ],
+        [
+            (x * y + w * z) * two,
+            one - (x * x + z * z) * two,
+            (y * z - w * x) * two,
+        ],
+        [
+            (x * z - w * y) * two,
+            (y * z + w * x) * two,
+            one - (x * x + y * y) * two,
+        ],
+    ]
+}
+
+/// The rotation `R = [b1 b2 b3]` with body z axis `b3` (unit) and roll-pitch-yaw
+/// (Z-Y-X) yaw `psi`: `y_c = (-sin psi, cos psi, 0)`, `b1 = normalize(y_c x b3)`,
+/// `b2 = b3 x b1` (MODEL.md "Flat outputs"; defined while `b3` is above the horizon).
+pub fn rotation_from_z_yaw(b3: [f64; 3], psi: f64) -> [[f64; 3]; 3] {
+    let yc = [-psi.sin(), psi.cos(), 0.0];
+    let b1 = cross(yc, b3);
+    let b1 = scale(b1, 1.0 / norm(b1));
+    let b2 = cross(b3, b1);
+    [
+        [b1[0], b2[0], b3[0]],
+        [b1[1], b2[1], b3[1]],
+        [b1[2], b2[2], b3[2]],
+    ]
+}
+
+/// Unit quaternion of a rotation matrix (body to world), with `w >= 0`.
+///
+/// Shepperd's method: it picks the largest of the four candidate pivots, so it is
+/// accurate for every rotation.
+pub fn matrix_to_quat(r: [[f64; 3]; 3]) -> [f64; 4] {
+    let tr = r[0][0] + r[1][1] + r[2][2];
+    let q = if tr >= r[0][0].max(r[1][1]).max(r[2][2]) {
+        let s = (1.0 + tr).sqrt() * 2.0;
+        [
+            0.25 * s,
+            (r[2][1] - r[1][2]) / s,
+            (r[0][2] - r[2][0]) / s,
+            (r[1][0] - r[0][1]) / s,
+        ]
+    } else if r[0][0] >= r[1][1] && r[0][0] >= r[2][2] {
+        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+        [
+            (r[2][1] - r[1][2]) / s,
+            0.25 * s,
+            (r[0][1] + r[1][0]) / s,
+            (r[0][2] + r[2][0]) / s,
+        ]
+    } else if r[1][1] >= r[2][2] {
+        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+        [
+            (r[0][2] - r[2][0]) / s,
+            (r[0][1] + r[1][0]) / s,
+            0.25 * s,
+            (r[1][2] + r[2][1]) / s,
+        ]
+    } else {
+        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+        [
+            (r[1][0] - r[0][1]) / s,
+            (r[0][2] + r[2][0]) / s,
+            (r[1][2] + r[2][1]) / s,
+            0.25 * s,
+        ]
+    };
+    let q = quat_normalize(q);
+    if q[0] < 0.0 { q.map(|v| -v) } else { q }
+}
+
+/// `q / |q|`.
+#[inline]
+pub fn quat_normalize(q: [f64; 4]) -> [f64; 4] {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    q.map(|v| v / n)
+}
+
+/// The SO(3) exponential as a unit quaternion: the rotation by angle `|v|` about `v`.
+///
+/// Uses Taylor series below `|v|^2 = 1e-6`, so it is smooth (and exactly
+/// differentiable by dual numbers) at `v = 0`.
+pub fn quat_exp<T: Scalar>(v: [T; 3]) -> [T; 4] {
+    let th2 = dot(v, v);
+    let (cw, s) = if th2.re() < 1e-6 {
+        // cos(t/2) and sin(t/2)/t as series in t^2, error below 1e-20.
+        let t4 = th2 * th2;
+        (
+            c::<T>(1.0) - th2 * (1.0 / 8.0) + t4 * (1.0 / 384.0),
+            c::<T>(0.5) - th2 * (1.0 / 48.0) + t4 * (1.0 / 3840.0),
+        )
+    } else {
+        let th = th2.sqrt();
+        let half = th * 0.5;
+        (half.cos(), half.sin() / th)
+    };
+    [cw, v[0] * s, v[1] * s, v[2] * s]
+}
+
+/// The SO(3) logarithm of a unit quaternion: the rotation vector `v` with
+/// `quat_exp(v) = ±q` and `|v| <= pi`.
+pub fn quat_log<T: Scalar>(q: [T; 4]) -> [T; 3] {
+    // Use the representative with w >= 0 (the shorter rotation).
+    let q = if q[0].re() < 0.0 { q.map(|v| -v) } else { q };
+    let s2 = q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    let k = if s2.re() < 1e-12 {
+        // 2 atan(s / w) / s for small s, as a series in s^2 / w^2.
+        let w = q[0];
+        let r = s2 / (w * w);
+        (c::<T>(2.0) - r * (2.0 / 3.0) + r * r * (2.0 / 5.0)) / w
+    } else {
+        let s = s2.sqrt();
+        s.atan2(q[0]) * 2.0 / s
+    };
+    [q[1] * k, q[2] * k, q[3] * k]
+}
+
+/// Checks a Jacobian against central finite differences.
+///
+/// `f` maps `x` (length `n`) to an output of length `m`; `jac` is row-major `m x n`.
+/// Returns the largest entry-wise error `|J - J_fd|` divided by `max(1, |J|_max)`,
+/// with step `h_j = step * max(1, |x_j|)`.
+pub fn finite_difference_error(
+    mut f: impl FnMut(&[f64], &mut [f64]),
+    x: &[f64],
+    m: usize,
+    jac: &[f64],
+    step: f64,
+) -> f64 {
+    let n = x.len();
+    assert_eq!(jac.len(), m * n, "jacobian must be m x n");
+    let mut xp = x.to_vec();
+    let (mut fp, mut fm) = (vec![0.0; m], vec![0.0; m]);
+    let jmax = jac.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+    let mut worst = 0.0f64;
+    for j in 0..n {
+        let h = step * x[j].abs().max(1.0);
+        xp[j] = x[j] + h;
+        f(&xp, &mut fp);
+        xp[j] = x[j] - h;
+        f(&xp, &mut fm);
+        xp[j] = x[j];
+        for i in 0..m {
+            let fd = (fp[i] - fm[i]) / (2.0 * h);
+            worst = worst.max((jac[i * n + j] - fd).abs() / jmax);
+        }
+    }
+    worst
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_log_round_trip() {
+        for v in [[0.3f64, -0.2, 0.9], [1e-5, 2e-5, -1e-6], [0.0, 0.0, 3.0]] {
+            let w = quat_log(quat_exp(v));
+            for k in 0..3 {
+                assert!((w[k] - v[k]).abs() < 1e-12, "{v:?} -> {w:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn matrix_round_trip() {
+        let q = quat_exp([0.4, -1.1, 2.0]);
+        let back = matrix_to_quat(quat_to_matrix(q));
+        let q = if q[0] < 0.0 { q.map(|v| -v) } else { q };
+        for k in 0..4 {
+            assert!((back[k] - q[k]).abs() < 1e-14);
+        }
+        let r = quat_to_matrix(q);
+        let z = quat_z_axis(q);
+        for k in 0..3 {
+            assert!((r[k][2] - z[k]).abs() < 1e-15);
+        }
+    }
+}

@@ -1,0 +1,570 @@
+//! Validated physical parameters of a team, and the scenario file (TOML) they come from.
+//!
+//! The scenario format is MODEL.md's: unknown keys are errors, every field but
+//! `team.count` has a default, and `[[team.override]]` tables change single
+//! quadrotors or cables. [`Scenario::parse`] reads the text, [`Scenario::team`] checks
+//! every rule and returns a [`Team`] whose values are known to be physical.
+//!
+//! ```
+//! let team = slung::Scenario::parse("[team]\ncount = 3\n").unwrap().team().unwrap();
+//! assert_eq!(team.n(), 3);
+//! assert_eq!(team.quads[0].mass, 0.775);
+//! ```
+
+use serde::Deserialize;
+use std::path::Path;
+
+/// Parameters of one quadrotor (MODEL.md "Bodies").
+#[derive(Clone, Debug, PartialEq)]
+pub struct Quadrotor {
+    /// Mass `m_i` (kg).
+    pub mass: f64,
+    /// Diagonal body inertia `J_i` (kg m^2).
+    pub inertia: [f64; 3],
+    /// Arm length `l_i`, rotor to centre (m).
+    pub arm_length: f64,
+    /// Yaw torque per newton of rotor thrust `k_m` (m).
+    pub torque_constant: f64,
+    /// Upper rotor thrust limit `u_max` (N); the lower limit is 0.
+    pub max_rotor_thrust: f64,
+}
+
+/// Parameters of one cable (MODEL.md "Cable tension").
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cable {
+    /// Rest length `L_i` (m).
+    pub length: f64,
+    /// Stiffness `K_i` (N/m).
+    pub stiffness: f64,
+    /// Damping `c_i` (N s/m), acting only while taut and never pushing.
+    pub damping: f64,
+}
+
+/// The point-mass load.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Load {
+    /// Mass `m_L` (kg).
+    pub mass: f64,
+}
+
+/// A validated team: `n >= 2` quadrotors, one cable each, one load.
+///
+/// Built by [`Scenario::team`] (or [`Team::new`]), so every value is finite and
+/// physical. The dynamics live on this type (see [`crate::dynamics`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Team {
+    /// Scenario name.
+    pub name: String,
+    /// Gravitational acceleration `g` (m/s^2), along `-e3`.
+    pub gravity: f64,
+    /// The load.
+    pub load: Load,
+    /// Quadrotor `i` is `quads[i]`.
+    pub quads: Vec<Quadrotor>,
+    /// Cable `i` joins quadrotor `i` to the load.
+    pub cables: Vec<Cable>,
+}
+
+/// Why a scenario was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The TOML text does not parse, or has a key the format does not know.
+    #[error("scenario syntax error at line {line}, column {column}: {message}")]
+    Syntax {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// A field breaks a rule.
+    #[error("invalid scenario field `{field}`: {reason}")]
+    Invalid {
+        /// The field, as a TOML path (`team.override[0].cable.length`).
+        field: String,
+        /// The rule it breaks and how to fix it.
+        reason: String,
+    },
+    /// The file could not be read.
+    #[error("cannot read scenario file {path}: {source}")]
+    Io {
+        /// The path given.
+        path: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// A name that is neither a built-in scenario nor a file.
+    #[error("unknown scenario `{name}`: not a file, and not one of the built-in scenarios {}", builtin_names().join(", "))]
+    Unknown {
+        /// The name given.
+        name: String,
+    },
+}
+
+fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+    ScenarioError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+/// The scenario file, as written (all defaults applied, not yet validated).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Scenario name.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// `g` (m/s^2).
+    #[serde(default = "default_gravity")]
+    pub gravity: f64,
+    /// `[load]`.
+    #[serde(default)]
+    pub load: LoadSpec,
+    /// `[quadrotor]`: every quadrotor unless overridden.
+    #[serde(default)]
+    pub quadrotor: QuadrotorSpec,
+    /// `[cable]`: every cable unless overridden.
+    #[serde(default)]
+    pub cable: CableSpec,
+    /// `[team]`.
+    pub team: TeamSpec,
+}
+
+/// `[load]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSpec {
+    /// kg, default 0.5.
+    #[serde(default = "default_load_mass")]
+    pub mass: f64,
+}
+
+/// `[quadrotor]` table (defaults: Drake's `QuadrotorPlant`).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuadrotorSpec {
+    /// kg, default 0.775.
+    #[serde(default = "default_quad_mass")]
+    pub mass: f64,
+    /// kg m^2, default `[0.0015, 0.0025, 0.0035]`.
+    #[serde(default = "default_inertia")]
+    pub inertia: [f64; 3],
+    /// m, default 0.15.
+    #[serde(default = "default_arm")]
+    pub arm_length: f64,
+    /// m, default 0.0245.
+    #[serde(default = "default_km")]
+    pub torque_constant: f64,
+    /// N, default 4.0.
+    #[serde(default = "default_umax")]
+    pub max_rotor_thrust: f64,
+}
+
+/// `[cable]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CableSpec {
+    /// m, default 1.0.
+    #[serde(default = "default_length")]
+    pub length: f64,
+    /// N/m, default 200.
+    #[serde(default = "default_stiffness")]
+    pub stiffness: f64,
+    /// N s/m, default 0.
+    #[serde(default)]
+    pub damping: f64,
+}
+
+/// `[team]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamSpec {
+    /// Number of quadrotors, at least 2.
+    pub count: i64,
+    /// `[[team.override]]` entries.
+    #[serde(default, rename = "override")]
+    pub overrides: Vec<OverrideSpec>,
+}
+
+/// One `[[team.override]]`: changes quadrotor `index` and/or its cable.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OverrideSpec {
+    /// 0-based quadrotor index.
+    pub index: i64,
+    /// Fields that replace the `[quadrotor]` values.
+    #[serde(default)]
+    pub quadrotor: QuadrotorOverride,
+    /// Fields that replace the `[cable]` values.
+    #[serde(default)]
+    pub cable: CableOverride,
+}
+
+/// Optional quadrotor fields of an override.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuadrotorOverride {
+    /// kg.
+    pub mass: Option<f64>,
+    /// kg m^2.
+    pub inertia: Option<[f64; 3]>,
+    /// m.
+    pub arm_length: Option<f64>,
+    /// m.
+    pub torque_constant: Option<f64>,
+    /// N.
+    pub max_rotor_thrust: Option<f64>,
+}
+
+/// Optional cable fields of an override.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CableOverride {
+    /// m.
+    pub length: Option<f64>,
+    /// N/m.
+    pub stiffness: Option<f64>,
+    /// N s/m.
+    pub damping: Option<f64>,
+}
+
+fn default_name() -> String {
+    "scenario".into()
+}
+fn default_gravity() -> f64 {
+    9.81
+}
+fn default_load_mass() -> f64 {
+    0.5
+}
+fn default_quad_mass() -> f64 {
+    0.775
+}
+fn default_inertia() -> [f64; 3] {
+    [0.0015, 0.0025, 0.0035]
+}
+fn default_arm() -> f64 {
+    0.15
+}
+fn default_km() -> f64 {
+    0.0245
+}
+fn default_umax() -> f64 {
+    4.0
+}
+fn default_length() -> f64 {
+    1.0
+}
+fn default_stiffness() -> f64 {
+    200.0
+}
+
+impl Default for LoadSpec {
+    fn default() -> Self {
+        Self {
+            mass: default_load_mass(),
+        }
+    }
+}
+impl Default for QuadrotorSpec {
+    fn default() -> Self {
+        Self {
+            mass: default_quad_mass(),
+            inertia: default_inertia(),
+            arm_length: default_arm(),
+            torque_constant: default_km(),
+            max_rotor_thrust: default_umax(),
+        }
+    }
+}
+impl Default for CableSpec {
+    fn default() -> Self {
+        Self {
+            length: default_length(),
+            stiffness: default_stiffness(),
+            damping: 0.0,
+        }
+    }
+}
+
+/// The built-in scenarios, usable by name: `(name, TOML text)`.
+const BUILTIN: &[(&str, &str)] = &[
+    ("paper3", include_str!("../../../scenarios/paper3.toml")),
+    ("paper2", include_str!("../../../scenarios/paper2.toml")),
+    ("paper4", include_str!("../../../scenarios/paper4.toml")),
+    ("paper6", include_str!("../../../scenarios/paper6.toml")),
+    ("mixed4", include_str!("../../../scenarios/mixed4.toml")),
+];
+
+/// Names of the built-in scenarios.
+pub fn builtin_names() -> Vec<&'static str> {
+    BUILTIN.iter().map(|(n, _)| *n).collect()
+}
+
+/// The TOML text of a built-in scenario.
+pub fn builtin_text(name: &str) -> Option<&'static str> {
+    BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+impl Scenario {
+    /// Parses scenario TOML. Syntax errors and unknown keys give
+    /// [`ScenarioError::Syntax`] with line and column.
+    pub fn parse(text: &str) -> Result<Self, ScenarioError> {
+        toml::from_str(text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map(|s| line_column(text, s.start))
+                .unwrap_or((1, 1));
+            ScenarioError::Syntax {
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })
+    }
+
+    /// Loads a built-in scenario by name, or else reads the file at that path.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        if let Some(text) = builtin_text(name_or_path) {
+            return Self::parse(text);
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(ScenarioError::Unknown {
+                name: name_or_path.into(),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: name_or_path.into(),
+            source,
+        })?;
+        Self::parse(&text)
+    }
+
+    /// Applies the overrides and checks every rule, giving a [`Team`].
+    pub fn team(&self) -> Result<Team, ScenarioError> {
+        if self.team.count < 2 {
+            return Err(invalid(
+                "team.count",
+                format!(
+                    "is {}, but a team needs at least 2 quadrotors",
+                    self.team.count
+                ),
+            ));
+        }
+        let n = usize::try_from(self.team.count).unwrap_or(usize::MAX);
+        if n > 1000 {
+            return Err(invalid(
+                "team.count",
+                format!("is {n}; at most 1000 quadrotors are supported"),
+            ));
+        }
+        let q = &self.quadrotor;
+        let base_quad = Quadrotor {
+            mass: q.mass,
+            inertia: q.inertia,
+            arm_length: q.arm_length,
+            torque_constant: q.torque_constant,
+            max_rotor_thrust: q.max_rotor_thrust,
+        };
+        let base_cable = Cable {
+            length: self.cable.length,
+            stiffness: self.cable.stiffness,
+            damping: self.cable.damping,
+        };
+        let mut quads = vec![base_quad; n];
+        let mut cables = vec![base_cable; n];
+        // Field names: where a value came from, for error messages.
+        let mut quad_src = vec!["quadrotor".to_string(); n];
+        let mut cable_src = vec!["cable".to_string(); n];
+        for (k, o) in self.team.overrides.iter().enumerate() {
+            let at = format!("team.override[{k}]");
+            if o.index < 0 || o.index >= self.team.count {
+                return Err(invalid(
+                    format!("{at}.index"),
+                    format!(
+                        "is {}, but quadrotor indices run from 0 to {} (team.count = {})",
+                        o.index,
+                        n - 1,
+                        n
+                    ),
+                ));
+            }
+            let i = o.index as usize;
+            let (qo, co) = (&o.quadrotor, &o.cable);
+            let quad = &mut quads[i];
+            let cable = &mut cables[i];
+            let any_quad = qo.mass.is_some()
+                || qo.inertia.is_some()
+                || qo.arm_length.is_some()
+                || qo.torque_constant.is_some()
+                || qo.max_rotor_thrust.is_some();
+            if any_quad {
+                quad_src[i] = format!("{at}.quadrotor");
+            }
+            if co.length.is_some() || co.stiffness.is_some() || co.damping.is_some() {
+                cable_src[i] = format!("{at}.cable");
+            }
+            quad.mass = qo.mass.unwrap_or(quad.mass);
+            quad.inertia = qo.inertia.unwrap_or(quad.inertia);
+            quad.arm_length = qo.arm_length.unwrap_or(quad.arm_length);
+            quad.torque_constant = qo.torque_constant.unwrap_or(quad.torque_constant);
+            quad.max_rotor_thrust = qo.max_rotor_thrust.unwrap_or(quad.max_rotor_thrust);
+            cable.length = co.length.unwrap_or(cable.length);
+            cable.stiffness = co.stiffness.unwrap_or(cable.stiffness);
+            cable.damping = co.damping.unwrap_or(cable.damping);
+        }
+        Team::check(
+            self.name.clone(),
+            self.gravity,
+            Load {
+                mass: self.load.mass,
+            },
+            quads,
+            cables,
+            &quad_src,
+            &cable_src,
+        )
+    }
+}
+
+fn positive(field: String, v: f64, unit: &str) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("is {v}, but must be a positive, finite number ({unit})"),
+        ))
+    }
+}
+
+impl Team {
+    /// Builds a team from parameters, checking the same rules as a scenario file.
+    pub fn new(
+        name: impl Into<String>,
+        gravity: f64,
+        load: Load,
+        quads: Vec<Quadrotor>,
+        cables: Vec<Cable>,
+    ) -> Result<Self, ScenarioError> {
+        let n = quads.len();
+        if cables.len() != n {
+            return Err(invalid(
+                "cable",
+                format!("{} cables given for {n} quadrotors", cables.len()),
+            ));
+        }
+        if n < 2 {
+            return Err(invalid(
+                "team.count",
+                format!("is {n}, but a team needs at least 2 quadrotors"),
+            ));
+        }
+        let qs: Vec<String> = (0..n).map(|i| format!("quadrotor[{i}]")).collect();
+        let cs: Vec<String> = (0..n).map(|i| format!("cable[{i}]")).collect();
+        Self::check(name.into(), gravity, load, quads, cables, &qs, &cs)
+    }
+
+    fn check(
+        name: String,
+        gravity: f64,
+        load: Load,
+        quads: Vec<Quadrotor>,
+        cables: Vec<Cable>,
+        quad_src: &[String],
+        cable_src: &[String],
+    ) -> Result<Self, ScenarioError> {
+        if !(gravity.is_finite() && gravity >= 0.0) {
+            return Err(invalid(
+                "gravity",
+                format!("is {gravity}, but must be finite and non-negative (m/s^2)"),
+            ));
+        }
+        positive("load.mass".into(), load.mass, "kg")?;
+        for (q, src) in quads.iter().zip(quad_src) {
+            positive(format!("{src}.mass"), q.mass, "kg")?;
+            for (k, j) in q.inertia.iter().enumerate() {
+                positive(format!("{src}.inertia[{k}]"), *j, "kg m^2")?;
+            }
+            positive(format!("{src}.arm_length"), q.arm_length, "m")?;
+            positive(format!("{src}.torque_constant"), q.torque_constant, "m")?;
+            positive(format!("{src}.max_rotor_thrust"), q.max_rotor_thrust, "N")?;
+        }
+        for (c, src) in cables.iter().zip(cable_src) {
+            positive(format!("{src}.length"), c.length, "m")?;
+            positive(format!("{src}.stiffness"), c.stiffness, "N/m")?;
+            if !(c.damping.is_finite() && c.damping >= 0.0) {
+                return Err(invalid(
+                    format!("{src}.damping"),
+                    format!(
+                        "is {}, but must be finite and non-negative (N s/m; 0 for none)",
+                        c.damping
+                    ),
+                ));
+            }
+        }
+        let weight = (quads.iter().map(|q| q.mass).sum::<f64>() + load.mass) * gravity;
+        let lift: f64 = quads.iter().map(|q| 4.0 * q.max_rotor_thrust).sum();
+        if lift < weight {
+            return Err(invalid(
+                "quadrotor.max_rotor_thrust",
+                format!(
+                    "all rotors at full thrust give {lift:.3} N, less than the {weight:.3} N \
+                     weight of the team and load; raise max_rotor_thrust or lower the masses"
+                ),
+            ));
+        }
+        Ok(Self {
+            name,
+            gravity,
+            load,
+            quads,
+            cables,
+        })
+    }
+
+    /// Number of quadrotors `n`.
+    pub fn n(&self) -> usize {
+        self.quads.len()
+    }
+
+    /// A built-in scenario's team by name (`paper3`, ...), or a scenario file's.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        Scenario::load(name_or_path)?.team()
+    }
+
+    /// Total mass of quadrotors and load (kg).
+    pub fn total_mass(&self) -> f64 {
+        self.quads.iter().map(|q| q.mass).sum::<f64>() + self.load.mass
+    }
+}
+
+/// 1-based (line, column) of a byte offset.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builtin_is_valid() {
+        for name in builtin_names() {
+            let team = Team::load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(team.n() >= 2);
+        }
+    }
+
+    #[test]
+    fn line_column_counts_from_one() {
+        assert_eq!(line_column("ab\ncd", 0), (1, 1));
+        assert_eq!(line_column("ab\ncd", 4), (2, 2));
+    }
+}

@@ -1,0 +1,342 @@
+//! Closed-loop simulation: a [`Controller`] drives the team through the hybrid
+//! dynamics; the run is sampled at a fixed rate into a [`Trace`] with every cable
+//! switch logged.
+//!
+//! ```
+//! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
+//! let team = Team::load("paper3").unwrap();
+//! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+//! let settings = SimSettings { t_final: 1.0, ..SimSettings::default() };
+//! let trace = simulate(&team, &HoverController::new(&eq), &eq.state, &settings, None).unwrap();
+//! assert_eq!(trace.len(), 101); // samples at 0, 0.01, ..., 1.0
+//! assert!(trace.switches.is_empty());
+//! ```
+
+use crate::control::{Controller, saturate};
+use crate::dynamics::{CableModes, Layout};
+use crate::model::Team;
+use crate::ode::{HybridOde, Integrator, OdeError, OdeStats, Solver, Switch};
+use std::io::Write;
+use std::time::Instant;
+
+/// Settings of a simulation run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimSettings {
+    /// Final time (s), from t = 0 (default 10).
+    pub t_final: f64,
+    /// Integrator (default adaptive, rtol = atol = 1e-8).
+    pub integrator: Integrator,
+    /// Output sample interval (s, default 0.01). Samples fall at `k * sample_dt` and
+    /// at `t_final`; the integrators step exactly onto them.
+    pub sample_dt: f64,
+}
+
+impl Default for SimSettings {
+    fn default() -> Self {
+        Self {
+            t_final: 10.0,
+            integrator: Integrator::default(),
+            sample_dt: 0.01,
+        }
+    }
+}
+
+/// A cable's new state at a switch.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CableState {
+    /// `len <= L`: no tension.
+    Slack,
+    /// `len > L`.
+    Taut,
+}
+
+/// One logged cable switch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CableSwitch {
+    /// Time (s).
+    pub t: f64,
+    /// Cable (= quadrotor) index.
+    pub cable: usize,
+    /// The state it switched to.
+    pub to: CableState,
+}
+
+/// Counters and timing of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SimStats {
+    /// Integrator counters.
+    pub ode: OdeStats,
+    /// Fraction of (rotor, sample) pairs whose commanded thrust was clamped to
+    /// `[0, u_max]`.
+    pub saturated_fraction: f64,
+    /// Wall-clock time of the integration (s).
+    pub wall_time: f64,
+}
+
+/// A sampled run: MODEL.md's trajectory rows plus the switch log.
+#[derive(Clone, Debug)]
+pub struct Trace {
+    /// Layout of the team that produced it.
+    pub layout: Layout,
+    /// Sample times (s).
+    pub times: Vec<f64>,
+    /// States, row-major: sample `k` is `states[k * (13n+6)..]`.
+    pub states: Vec<f64>,
+    /// Saturated rotor thrusts applied at each sample, row-major (4n per sample).
+    pub inputs: Vec<f64>,
+    /// Cable tensions at each sample, row-major (n per sample).
+    pub tensions: Vec<f64>,
+    /// Every cable switch, in time order.
+    pub switches: Vec<CableSwitch>,
+    /// Counters.
+    pub stats: SimStats,
+}
+
+/// Why a simulation stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A setting or argument breaks a rule.
+    #[error("invalid simulation setting `{field}`: {reason}")]
+    Settings {
+        /// The setting.
+        field: &'static str,
+        /// The rule and a fix.
+        reason: String,
+    },
+    /// The state went NaN or infinite.
+    #[error("the state became non-finite at t = {t} s in {block}")]
+    NonFinite {
+        /// Time (s).
+        t: f64,
+        /// The state block, e.g. `quad1.angular_velocity`.
+        block: String,
+    },
+    /// The controller returned NaN or an infinite thrust.
+    #[error("the controller returned a non-finite thrust at t = {t} s for quad{quad}.u{rotor}")]
+    ControllerNonFinite {
+        /// Time (s).
+        t: f64,
+        /// Quadrotor.
+        quad: usize,
+        /// Rotor.
+        rotor: usize,
+    },
+    /// The integrator failed.
+    #[error(transparent)]
+    Integrator(OdeError),
+}
+
+struct ClosedLoop<'a, C: ?Sized> {
+    team: &'a Team,
+    controller: &'a C,
+    u: Vec<f64>,
+    bad_input: Option<(f64, usize)>,
+}
+
+impl<C: Controller + ?Sized> HybridOde for ClosedLoop<'_, C> {
+    fn dim(&self) -> usize {
+        self.team.layout().state_len()
+    }
+    fn num_guards(&self) -> usize {
+        self.team.n()
+    }
+    #[inline]
+    fn rhs(&mut self, t: f64, y: &[f64], modes: Option<&[bool]>, dy: &mut [f64]) {
+        self.controller.control(t, y, &mut self.u);
+        if self.bad_input.is_none()
+            && let Some(k) = self.u.iter().position(|v| !v.is_finite())
+        {
+            self.bad_input = Some((t, k));
+        }
+        saturate(self.team, &mut self.u);
+        let modes = modes.map_or(CableModes::Geometric, CableModes::Fixed);
+        self.team.f_modes(y, &self.u, modes, dy);
+    }
+    #[inline]
+    fn guard(&self, i: usize, y: &[f64]) -> f64 {
+        let lay = self.team.layout();
+        let p = &y[lay.quad_position(i)];
+        let l = &y[lay.load_position()];
+        let d = [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - self.team.cables[i].length
+    }
+    fn project(&self, y: &mut [f64]) {
+        self.team.layout().normalize_quaternions(y);
+    }
+}
+
+/// Simulates the closed loop `dx/dt = f(x, sat(k(t, x)))` from `x0` at t = 0.
+///
+/// The controller is evaluated at every right-hand-side evaluation and its output
+/// clamped to `[0, u_max]`. `progress`, when given, is called with the simulated time
+/// at every sample. Fails with [`SimError`] on bad settings, a wrong state length, a
+/// non-finite state or thrust (naming the time and block), or an integrator failure.
+pub fn simulate<C: Controller + ?Sized>(
+    team: &Team,
+    controller: &C,
+    x0: &[f64],
+    settings: &SimSettings,
+    mut progress: Option<&mut dyn FnMut(f64)>,
+) -> Result<Trace, SimError> {
+    let lay = team.layout();
+    let bad = |field, reason: String| Err(SimError::Settings { field, reason });
+    if x0.len() != lay.state_len() {
+        return bad(
+            "x0",
+            format!(
+                "has {} entries, but a team of {} needs 13n+6 = {}",
+                x0.len(),
+                lay.n(),
+                lay.state_len()
+            ),
+        );
+    }
+    if !(settings.t_final.is_finite() && settings.t_final >= 0.0) {
+        return bad(
+            "t_final",
+            format!("is {}; give a finite, non-negative time (s)", settings.t_final),
+        );
+    }
+    if !(settings.sample_dt.is_finite() && settings.sample_dt > 0.0) {
+        return bad(
+            "sample_dt",
+            format!("is {}; give a positive interval such as 0.01 s", settings.sample_dt),
+        );
+    }
+    let samples = (settings.t_final / settings.sample_dt - 1e-9).ceil().max(0.0) as usize + 1;
+    if samples > 50_000_000 {
+        return bad(
+            "sample_dt",
+            format!("gives {samples} samples; use a longer interval"),
+        );
+    }
+    let mut x0 = x0.to_vec();
+    lay.normalize_quaternions(&mut x0);
+    let mut sys = ClosedLoop {
+        team,
+        controller,
+        u: vec![0.0; lay.input_len()],
+        bad_input: None,
+    };
+    let mut solver = Solver::new(settings.integrator.clone(), &sys, 0.0, &x0).map_err(|e| match e {
+        OdeError::NonFinite { t, index } => SimError::NonFinite {
+            t,
+            block: lay.block_name(index),
+        },
+        e => SimError::Integrator(e),
+    })?;
+    let mut trace = Trace {
+        layout: lay,
+        times: Vec::with_capacity(samples),
+        states: Vec::with_capacity(samples * lay.state_len()),
+        inputs: Vec::with_capacity(samples * lay.input_len()),
+        tensions: Vec::with_capacity(samples * lay.n()),
+        switches: Vec::new(),
+        stats: SimStats::default(),
+    };
+    let mut switches: Vec<Switch> = Vec::new();
+    let mut saturated = 0usize;
+    let mut tension = vec![0.0; lay.n()];
+    let start = Instant::now();
+    for k in 0..samples {
+        let t = if k + 1 == samples {
+            settings.t_final
+        } else {
+            k as f64 * settings.sample_dt
+        };
+        let result = solver.advance(&mut sys, t, &mut switches);
+        if let Some((t, index)) = sys.bad_input {
+            return Err(SimError::ControllerNonFinite {
+                t,
+                quad: index / 4,
+                rotor: index % 4,
+            });
+        }
+        result.map_err(|e| match e {
+            OdeError::NonFinite { t, index } => SimError::NonFinite {
+                t,
+                block: lay.block_name(index),
+            },
+            e => SimError::Integrator(e),
+        })?;
+        let x = solver.y();
+        controller.control(t, x, &mut sys.u);
+        saturated += saturate(team, &mut sys.u);
+        team.tensions_into(x, &mut tension);
+        trace.times.push(t);
+        trace.states.extend_from_slice(x);
+        trace.inputs.extend_from_slice(&sys.u);
+        trace.tensions.extend_from_slice(&tension);
+        if let Some(p) = progress.as_mut() {
+            p(t);
+        }
+    }
+    trace.stats = SimStats {
+        ode: solver.stats(),
+        saturated_fraction: saturated as f64 / (samples * lay.input_len()) as f64,
+        wall_time: start.elapsed().as_secs_f64(),
+    };
+    trace.switches = switches
+        .iter()
+        .map(|s| CableSwitch {
+            t: s.t,
+            cable: s.guard,
+            to: if s.on { CableState::Taut } else { CableState::Slack },
+        })
+        .collect();
+    Ok(trace)
+}
+
+impl Trace {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+    /// State at sample `k`.
+    pub fn state(&self, k: usize) -> &[f64] {
+        let d = self.layout.state_len();
+        &self.states[k * d..(k + 1) * d]
+    }
+    /// Rotor thrusts at sample `k`.
+    pub fn input(&self, k: usize) -> &[f64] {
+        let d = self.layout.input_len();
+        &self.inputs[k * d..(k + 1) * d]
+    }
+    /// Tensions at sample `k`.
+    pub fn tension(&self, k: usize) -> &[f64] {
+        let n = self.layout.n();
+        &self.tensions[k * n..(k + 1) * n]
+    }
+    /// The final state.
+    pub fn final_state(&self) -> &[f64] {
+        self.state(self.len() - 1)
+    }
+
+    /// MODEL.md's CSV header: `t`, the state, the inputs, then `cable{i}.tension`.
+    pub fn csv_header(&self) -> Vec<String> {
+        let mut h = vec!["t".to_string()];
+        h.extend(self.layout.state_names());
+        h.extend(self.layout.input_names());
+        h.extend((0..self.layout.n()).map(|i| format!("cable{i}.tension")));
+        h
+    }
+
+    /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in Rust's
+    /// shortest round-trip form, so reading them back gives the same `f64`s.
+    pub fn write_csv(&self, w: impl Write) -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(w);
+        writeln!(w, "{}", self.csv_header().join(","))?;
+        for k in 0..self.len() {
+            write!(w, "{}", self.times[k])?;
+            for v in self.state(k).iter().chain(self.input(k)).chain(self.tension(k)) {
+                write!(w, ",{v}")?;
+            }
+            writeln!(w)?;
+        }
+        w.flush()
+    }
+}
