@@ -499,7 +499,19 @@ impl Solver {
             if hit.is_none() && self.inconsistent(sys, &self.ynew).is_some() {
                 hit = Some(h);
             }
-            match hit {
+            // A switch located by the step map itself, or `None` (no switch, or the
+            // dense output raised a false alarm and the full step is recomputed).
+            let event = match hit {
+                None => None,
+                Some(hi) => {
+                    let b = self.locate(sys, s, lo, hi, h);
+                    if b.is_none() {
+                        self.dp_step(sys, h, true);
+                    }
+                    b
+                }
+            };
+            match event {
                 None => {
                     std::mem::swap(&mut self.y, &mut self.ynew);
                     self.t = if clipped { t_end } else { self.t + h };
@@ -507,8 +519,7 @@ impl Solver {
                     let [k1, .., k7] = &mut self.k;
                     std::mem::swap(k1, k7); // first same as last
                 }
-                Some(hi) => {
-                    let b = self.locate(sys, s, lo, hi);
+                Some(b) => {
                     self.dp_step(sys, b, false);
                     std::mem::swap(&mut self.y, &mut self.ynew);
                     self.t = if clipped && b == h { t_end } else { self.t + b };
@@ -538,12 +549,13 @@ impl Solver {
         }
     }
 
-    /// The earliest switch in `(lo, hi]` of the step from the current state: returns
-    /// the far end `b` of a bracket `[a, b]`, `b - a <= event_time_tol`, with every
-    /// mode consistent at `a` and some mode inconsistent at `b`.
-    fn locate(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings, lo: f64, hi: f64) -> f64 {
+    /// The earliest switch in the step of length `h` from the current state, given a
+    /// hint from the dense output that it lies in `(lo, hi]`. Returns the far end `b`
+    /// of a bracket `[a, b]`, `b - a <= event_time_tol`, with every mode consistent at
+    /// `a` and some mode inconsistent at `b`; `None` when the step map itself shows no
+    /// switch (the interpolant raised a false alarm).
+    fn locate(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings, lo: f64, hi: f64, h: f64) -> Option<f64> {
         let (mut a, mut b) = (0.0, hi);
-        // The dense output said `lo` was consistent; check it with the true step map.
         if lo > 0.0 {
             self.dp_step(sys, lo, false);
             if self.inconsistent(sys, &self.ynew).is_none() {
@@ -553,15 +565,24 @@ impl Solver {
             }
         }
         self.dp_step(sys, b, false);
-        let mut guard = self.inconsistent(sys, &self.ynew).expect("bracket end is inconsistent");
+        let mut guard = match self.inconsistent(sys, &self.ynew) {
+            Some(g) => g,
+            None if b < h => {
+                a = b;
+                b = h;
+                self.dp_step(sys, b, false);
+                self.inconsistent(sys, &self.ynew)?
+            }
+            None => return None,
+        };
         loop {
             let ga = self.guard_at(sys, guard, a);
             let gb = self.guard_at(sys, guard, b);
             let (na, nb) = self.illinois(sys, s, guard, a, b, ga, gb);
             // Every guard consistent at the near end: the switch (and any other within
             // the bracket) happens at `nb`. Otherwise another guard switched earlier.
-            if na == 0.0 {
-                return nb;
+            if na == a {
+                return Some(nb);
             }
             self.dp_step(sys, na, false);
             match self.inconsistent(sys, &self.ynew) {
@@ -569,7 +590,7 @@ impl Solver {
                     guard = g;
                     b = na;
                 }
-                None => return nb,
+                None => return Some(nb),
             }
         }
     }

@@ -1,0 +1,68 @@
+//! Agreement with an independent implementation of MODEL.md
+//! (`shared/testdata/oracle/drop_n3`): 3 s from an all-slack start, 27 switches.
+
+use slung::io::{StateFile, Table};
+use slung::ode::{AdaptiveSettings, Integrator};
+use slung::sim::{SimSettings, simulate};
+use slung::{ConstantController, Scenario};
+use std::path::PathBuf;
+
+fn oracle_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata/oracle/drop_n3")
+}
+
+fn read(name: &str) -> String {
+    let p = oracle_dir().join(name);
+    std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn adaptive_run_matches_the_oracle_drop() {
+    let team = Scenario::parse(&read("scenario.toml")).unwrap().team().unwrap();
+    let lay = team.layout();
+    let start = StateFile::parse(&read("start.json")).unwrap();
+    let thrusts = StateFile::parse(&read("thrusts.json")).unwrap();
+    let x0 = start.state_for(lay).unwrap().to_vec();
+    let ctrl = ConstantController { thrusts: thrusts.input_for(lay).unwrap().to_vec() };
+    let reference = Table::parse_csv(&read("reference.csv")).unwrap();
+    let settings = SimSettings {
+        t_final: 3.0,
+        sample_dt: 0.01,
+        integrator: Integrator::Adaptive(AdaptiveSettings { rtol: 1e-11, atol: 1e-11, ..Default::default() }),
+    };
+    let trace = simulate(&team, &ctrl, &x0, &settings, None).unwrap();
+    assert_eq!(trace.len(), reference.rows.len());
+    let names = trace.csv_header();
+    let cols: Vec<usize> = names.iter().map(|n| reference.index(n).unwrap_or_else(|| panic!("{n}"))).collect();
+    let mut worst = (0.0f64, 0usize, String::new());
+    for (k, row) in reference.rows.iter().enumerate() {
+        assert!((row[cols[0]] - trace.times[k]).abs() < 1e-12);
+        for (j, v) in trace.state(k).iter().enumerate() {
+            let e = (v - row[cols[1 + j]]).abs();
+            if e > worst.0 {
+                worst = (e, k, names[1 + j].clone());
+            }
+        }
+    }
+    println!("worst state error {:.3e} at sample {} ({}); {} switches", worst.0, worst.1, worst.2, trace.switches.len());
+    // The reference's README counts 27 integrator stops; near-simultaneous switches of
+    // the symmetric cables share a stop there. Here every cable's switch is its own
+    // event: 12 drops and catches, each of all 3 cables, alternating taut and slack.
+    assert_eq!(trace.switches.len(), 36, "switch count");
+    for cable in 0..3 {
+        let mine: Vec<_> = trace.switches.iter().filter(|s| s.cable == cable).collect();
+        assert_eq!(mine.len(), 12);
+        for (k, s) in mine.iter().enumerate() {
+            let want = if k % 2 == 0 { slung::sim::CableState::Taut } else { slung::sim::CableState::Slack };
+            assert_eq!(s.to, want, "cable {cable} switch {k}");
+        }
+    }
+    // Slack or taut at every sample as in the reference.
+    for (k, row) in reference.rows.iter().enumerate() {
+        for cable in 0..3 {
+            let theirs = row[reference.index(&format!("cable{cable}.tension")).unwrap()] > 0.0;
+            assert_eq!(trace.tension(k)[cable] > 0.0, theirs, "sample {k} cable {cable}");
+        }
+    }
+    assert!(worst.0 < 1e-6, "worst state error {:e} at sample {} ({})", worst.0, worst.1, worst.2);
+}
