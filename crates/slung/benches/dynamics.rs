@@ -1,1 +1,74 @@
-fn main() {}
+//! Foundation benchmarks (issue 2, point 10): one derivative evaluation, and 10 s runs
+//! of `paper3` under hover feedforward. Run with `cargo bench -p slung --bench dynamics`.
+
+use divan::{Bencher, black_box};
+use slung::ode::{AdaptiveSettings, Integrator};
+use slung::pipeline::SlackDrop;
+use slung::sim::{SimSettings, simulate};
+use slung::{HoverController, Scenario, Team, symmetric_formation};
+
+fn main() {
+    divan::main();
+}
+
+fn team(n: usize) -> Team {
+    Scenario::parse(&format!("name = \"bench{n}\"\n[team]\ncount = {n}\n"))
+        .unwrap()
+        .team()
+        .unwrap()
+}
+
+/// One evaluation of `f(x, u)` at a taut, moving state.
+#[divan::bench(args = [3, 10])]
+fn derivative(bencher: Bencher, n: usize) {
+    let team = team(n);
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let mut x = eq.state.clone();
+    let lay = team.layout();
+    for i in 0..n {
+        x[lay.quad_velocity(i)].copy_from_slice(&[0.1, -0.2, 0.05]);
+        x[lay.quad_rate(i)].copy_from_slice(&[0.3, 0.1, -0.2]);
+    }
+    let mut dx = vec![0.0; lay.state_len()];
+    bencher.bench_local(|| {
+        team.f(black_box(&x), black_box(&eq.input), &mut dx);
+        black_box(&dx);
+    });
+}
+
+fn ten_seconds(integrator: Integrator, slack_start: bool) -> impl FnMut() {
+    let team = Team::open("paper3").unwrap();
+    let drop = SlackDrop {
+        rise: if slack_start { 0.3 } else { 0.0 },
+        ..SlackDrop::default()
+    };
+    let (x0, hover): (Vec<f64>, HoverController) = drop.start(&team).unwrap();
+    let settings = SimSettings {
+        t_final: 10.0,
+        integrator,
+        sample_dt: 0.01,
+    };
+    move || {
+        let trace = simulate(&team, &hover, black_box(&x0), &settings, None).unwrap();
+        black_box(trace.final_state()[0]);
+    }
+}
+
+/// 10 s of `paper3` under hover feedforward, RK4 at 1 kHz, samples at 100 Hz.
+#[divan::bench(args = ["formation", "slack_drop"], sample_count = 30)]
+fn run_10s_rk4_1khz(bencher: Bencher, start: &str) {
+    let mut run = ten_seconds(Integrator::Rk4 { dt: 1e-3 }, start == "slack_drop");
+    bencher.bench_local(&mut run);
+}
+
+/// 10 s of `paper3` under hover feedforward, adaptive at rtol = atol = 1e-8.
+#[divan::bench(args = ["formation", "slack_drop"], sample_count = 30)]
+fn run_10s_adaptive_1e8(bencher: Bencher, start: &str) {
+    let adaptive = Integrator::Adaptive(AdaptiveSettings {
+        rtol: 1e-8,
+        atol: 1e-8,
+        ..Default::default()
+    });
+    let mut run = ten_seconds(adaptive, start == "slack_drop");
+    bencher.bench_local(&mut run);
+}

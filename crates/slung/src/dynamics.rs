@@ -4,7 +4,7 @@
 //!
 //! ```
 //! use slung::{Team, Layout};
-//! let team = Team::load("paper3").unwrap();
+//! let team = Team::open("paper3").unwrap();
 //! let layout = Layout::new(team.n());
 //! let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
 //! let mut dx = vec![0.0; layout.state_len()];
@@ -12,7 +12,9 @@
 //! assert!(dx.iter().all(|v| v.abs() < 1e-12)); // an equilibrium
 //! ```
 
-use crate::math::{Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_z_axis, scale, sub};
+use crate::math::{
+    Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_z_axis, scale, sub,
+};
 use crate::model::Team;
 use std::ops::Range;
 
@@ -185,13 +187,39 @@ impl Layout {
     /// assume unit quaternions (`R(q)` is only a rotation then), and the quaternion
     /// kinematics `dq/dt = q (0, w) / 2` preserve `|q|` exactly, so the correction is
     /// of the order of the step's truncation error and never changes the physics.
+    ///
+    /// When `|q|^2` is within 1e-6 of 1 (always, between steps), one Newton step for
+    /// `1/sqrt(|q|^2)`, `(3 - |q|^2) / 2`, is exact to rounding (its error is of the
+    /// order of `(|q|^2 - 1)^2`); otherwise the exact square root is used.
     pub fn normalize_quaternions(&self, x: &mut [f64]) {
-        for i in 0..self.n {
-            let r = self.quad_quaternion(i);
-            let q = &mut x[r];
-            let inv = 1.0 / (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+        for q in x[..QUAD_STATE * self.n].chunks_exact_mut(QUAD_STATE) {
+            let q = &mut q[3..7];
+            let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+            let inv = if (n2 - 1.0).abs() < 1e-6 {
+                0.5 * (3.0 - n2)
+            } else {
+                1.0 / n2.sqrt()
+            };
             q.iter_mut().for_each(|v| *v *= inv);
         }
+    }
+}
+
+/// Mechanical energy split by kind (J).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EnergyParts {
+    /// Translational and rotational kinetic energy.
+    pub kinetic: f64,
+    /// Gravitational potential energy, zero at `z = 0`.
+    pub gravitational: f64,
+    /// Elastic energy of the taut cables.
+    pub elastic: f64,
+}
+
+impl EnergyParts {
+    /// Their sum.
+    pub fn total(&self) -> f64 {
+        self.kinetic + self.gravitational + self.elastic
     }
 }
 
@@ -240,10 +268,11 @@ impl Team {
         let xl = [x[ls], x[ls + 1], x[ls + 2]];
         let vl = [x[ls + 3], x[ls + 4], x[ls + 5]];
         let mut load_force = [c::<T>(0.0); 3];
-        for (i, ((quad, cable), (s, d))) in self
+        for (i, (((quad, cable), inv), (s, d))) in self
             .quads
             .iter()
             .zip(&self.cables)
+            .zip(&self.inverse)
             .zip(x.chunks_exact(QUAD_STATE).zip(dx.chunks_exact_mut(QUAD_STATE)))
             .enumerate()
         {
@@ -285,7 +314,7 @@ impl Team {
                 (ui[2] - ui[0]) * quad.arm_length,
                 (ui[0] - ui[1] + ui[2] - ui[3]) * quad.torque_constant,
             ];
-            let inv_m = 1.0 / quad.mass;
+            let inv_m = inv[0];
             let b3 = quat_z_axis(q);
             let j = quad.inertia;
             let jw = [w[0] * j[0], w[1] * j[1], w[2] * j[2]];
@@ -302,9 +331,9 @@ impl Team {
             d[7] = (b3[0] * thrust - cable_force[0]) * inv_m;
             d[8] = (b3[1] * thrust - cable_force[1]) * inv_m;
             d[9] = (b3[2] * thrust - cable_force[2]) * inv_m - g;
-            d[10] = (moment[0] - gyro[0]) * (1.0 / j[0]);
-            d[11] = (moment[1] - gyro[1]) * (1.0 / j[1]);
-            d[12] = (moment[2] - gyro[2]) * (1.0 / j[2]);
+            d[10] = (moment[0] - gyro[0]) * inv[1];
+            d[11] = (moment[1] - gyro[1]) * inv[2];
+            d[12] = (moment[2] - gyro[2]) * inv[3];
         }
         let inv_ml = 1.0 / self.load.mass;
         dx[ls] = vl[0];
@@ -365,30 +394,36 @@ impl Team {
         self.stretches(x).iter().map(|s| *s > 0.0).collect()
     }
 
-    /// Total mechanical energy (J): kinetic (translational and rotational) plus
-    /// gravitational (zero at `z = 0`) plus the elastic energy of taut cables,
-    /// `K_i (len_i - L_i)^2 / 2`.
-    pub fn energy(&self, x: &[f64]) -> f64 {
+    /// The parts of the mechanical energy (J): kinetic (translational and rotational),
+    /// gravitational (zero at `z = 0`), and elastic, `K_i (len_i - L_i)^2 / 2` for every
+    /// taut cable.
+    pub fn energy_parts(&self, x: &[f64]) -> EnergyParts {
         let lay = self.layout();
         let g = self.gravity;
-        let mut e = 0.0;
+        let mut e = EnergyParts::default();
         for (i, quad) in self.quads.iter().enumerate() {
             let v = &x[lay.quad_velocity(i)];
             let w = &x[lay.quad_rate(i)];
             let j = quad.inertia;
-            e += 0.5 * quad.mass * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-            e += 0.5 * (j[0] * w[0] * w[0] + j[1] * w[1] * w[1] + j[2] * w[2] * w[2]);
-            e += quad.mass * g * x[lay.quad_position(i).start + 2];
+            e.kinetic += 0.5 * quad.mass * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            e.kinetic += 0.5 * (j[0] * w[0] * w[0] + j[1] * w[1] * w[1] + j[2] * w[2] * w[2]);
+            e.gravitational += quad.mass * g * x[lay.quad_position(i).start + 2];
         }
         let vl = &x[lay.load_velocity()];
-        e += 0.5 * self.load.mass * (vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2]);
-        e += self.load.mass * g * x[lay.load_position().start + 2];
+        e.kinetic += 0.5 * self.load.mass * (vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2]);
+        e.gravitational += self.load.mass * g * x[lay.load_position().start + 2];
         for (s, cable) in self.stretches(x).iter().zip(&self.cables) {
             if *s > 0.0 {
-                e += 0.5 * cable.stiffness * s * s;
+                e.elastic += 0.5 * cable.stiffness * s * s;
             }
         }
         e
+    }
+
+    /// Total mechanical energy (J): the sum of [`Team::energy_parts`]. Conserved with
+    /// undamped cables and no thrust.
+    pub fn energy(&self, x: &[f64]) -> f64 {
+        self.energy_parts(x).total()
     }
 
     /// Total linear momentum `Σ m_i v_i + m_L v_L` (kg m/s).
@@ -433,11 +468,6 @@ impl Team {
         // u0 + u2 = (f + y)/2, u1 + u3 = (f - y)/2, u2 - u0 = b, u1 - u3 = a.
         let s02 = 0.5 * (thrust + y);
         let s13 = 0.5 * (thrust - y);
-        [
-            0.5 * (s02 - b),
-            0.5 * (s13 + a),
-            0.5 * (s02 + b),
-            0.5 * (s13 - a),
-        ]
+        [0.5 * (s02 - b), 0.5 * (s13 + a), 0.5 * (s02 + b), 0.5 * (s13 - a)]
     }
 }

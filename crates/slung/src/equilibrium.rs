@@ -33,7 +33,9 @@ pub enum FormationError {
         field: &'static str,
     },
     /// A rotor would need more than its maximum thrust.
-    #[error("quadrotor {quad} needs {needed:.4} N per rotor at this cable angle, above its max_rotor_thrust {max} N; use a smaller angle")]
+    #[error(
+        "quadrotor {quad} needs {needed:.4} N per rotor at this cable angle, above its max_rotor_thrust {max} N; use a smaller angle"
+    )]
     ThrustLimit {
         /// The quadrotor.
         quad: usize,

@@ -29,7 +29,9 @@ pub enum FormatError {
         message: String,
     },
     /// A required field is missing.
-    #[error("field `{field}` is missing; MODEL.md's format is {{\"state\": [13n+6 numbers], \"input\": [4n numbers]}}")]
+    #[error(
+        "field `{field}` is missing; MODEL.md's format is {{\"state\": [13n+6 numbers], \"input\": [4n numbers]}}"
+    )]
     Missing {
         /// The field.
         field: &'static str,
@@ -68,14 +70,20 @@ impl StateFile {
 
     /// The state, checked against the layout.
     pub fn state_for(&self, layout: Layout) -> Result<&[f64], FormatError> {
-        let s = self.state.as_deref().ok_or(FormatError::Missing { field: "state" })?;
+        let s = self
+            .state
+            .as_deref()
+            .ok_or(FormatError::Missing { field: "state" })?;
         check_len("state", s, layout.n(), layout.state_len())?;
         Ok(s)
     }
 
     /// The input, checked against the layout.
     pub fn input_for(&self, layout: Layout) -> Result<&[f64], FormatError> {
-        let u = self.input.as_deref().ok_or(FormatError::Missing { field: "input" })?;
+        let u = self
+            .input
+            .as_deref()
+            .ok_or(FormatError::Missing { field: "input" })?;
         check_len("input", u, layout.n(), layout.input_len())?;
         Ok(u)
     }

@@ -6,7 +6,7 @@
 //!
 //! ```
 //! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
-//! let team = Team::load("paper3").unwrap();
+//! let team = Team::open("paper3").unwrap();
 //! // Closed-form formation, cables at 30 degrees from vertical, load at the origin.
 //! let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
 //! // Raise the load 0.3 m: every cable slack. Hold the hover thrusts and let it drop.
@@ -18,17 +18,18 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod control;
+pub mod dynamics;
+pub mod equilibrium;
+pub mod io;
 pub mod math;
 pub mod model;
-pub mod dynamics;
 pub mod ode;
-pub mod control;
-pub mod equilibrium;
+pub mod pipeline;
 pub mod sim;
-pub mod io;
 
 pub use control::{ConstantController, Controller, HoverController, ZeroController};
-pub use dynamics::{CableModes, Layout};
+pub use dynamics::{CableModes, EnergyParts, Layout};
 pub use equilibrium::{Equilibrium, symmetric_formation};
 pub use model::{Scenario, ScenarioError, Team};
 pub use sim::{SimSettings, Trace, simulate};

@@ -50,19 +50,17 @@ pub struct Load {
 /// A validated team: `n >= 2` quadrotors, one cable each, one load.
 ///
 /// Built by [`Scenario::team`] (or [`Team::new`]), so every value is finite and
-/// physical. The dynamics live on this type (see [`crate::dynamics`]).
+/// physical; the fields are read through accessors so that they stay so. The dynamics
+/// live on this type (see [`crate::dynamics`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Team {
-    /// Scenario name.
-    pub name: String,
-    /// Gravitational acceleration `g` (m/s^2), along `-e3`.
-    pub gravity: f64,
-    /// The load.
-    pub load: Load,
-    /// Quadrotor `i` is `quads[i]`.
-    pub quads: Vec<Quadrotor>,
-    /// Cable `i` joins quadrotor `i` to the load.
-    pub cables: Vec<Cable>,
+    pub(crate) name: String,
+    pub(crate) gravity: f64,
+    pub(crate) load: Load,
+    pub(crate) quads: Vec<Quadrotor>,
+    pub(crate) cables: Vec<Cable>,
+    /// Reciprocals the dynamics multiply by, per quadrotor: `1/m`, `1/J` (3).
+    pub(crate) inverse: Vec<[f64; 4]>,
 }
 
 /// Why a scenario was refused.
@@ -313,10 +311,7 @@ impl Scenario {
     /// [`ScenarioError::Syntax`] with line and column.
     pub fn parse(text: &str) -> Result<Self, ScenarioError> {
         toml::from_str(text).map_err(|e| {
-            let (line, column) = e
-                .span()
-                .map(|s| line_column(text, s.start))
-                .unwrap_or((1, 1));
+            let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
             ScenarioError::Syntax {
                 line,
                 column,
@@ -348,10 +343,7 @@ impl Scenario {
         if self.team.count < 2 {
             return Err(invalid(
                 "team.count",
-                format!(
-                    "is {}, but a team needs at least 2 quadrotors",
-                    self.team.count
-                ),
+                format!("is {}, but a team needs at least 2 quadrotors", self.team.count),
             ));
         }
         let n = usize::try_from(self.team.count).unwrap_or(usize::MAX);
@@ -419,9 +411,7 @@ impl Scenario {
         Team::check(
             self.name.clone(),
             self.gravity,
-            Load {
-                mass: self.load.mass,
-            },
+            Load { mass: self.load.mass },
             quads,
             cables,
             &quad_src,
@@ -517,13 +507,46 @@ impl Team {
                 ),
             ));
         }
+        let inverse = quads
+            .iter()
+            .map(|q| {
+                [
+                    1.0 / q.mass,
+                    1.0 / q.inertia[0],
+                    1.0 / q.inertia[1],
+                    1.0 / q.inertia[2],
+                ]
+            })
+            .collect();
         Ok(Self {
             name,
             gravity,
             load,
             quads,
             cables,
+            inverse,
         })
+    }
+
+    /// Scenario name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Gravitational acceleration `g` (m/s^2), along `-e3`.
+    pub fn gravity(&self) -> f64 {
+        self.gravity
+    }
+    /// The load.
+    pub fn load(&self) -> &Load {
+        &self.load
+    }
+    /// Quadrotor `i` is `quads()[i]`.
+    pub fn quads(&self) -> &[Quadrotor] {
+        &self.quads
+    }
+    /// Cable `i` joins quadrotor `i` to the load.
+    pub fn cables(&self) -> &[Cable] {
+        &self.cables
     }
 
     /// Number of quadrotors `n`.
@@ -532,7 +555,7 @@ impl Team {
     }
 
     /// A built-in scenario's team by name (`paper3`, ...), or a scenario file's.
-    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+    pub fn open(name_or_path: &str) -> Result<Self, ScenarioError> {
         Scenario::load(name_or_path)?.team()
     }
 
@@ -557,7 +580,7 @@ mod tests {
     #[test]
     fn every_builtin_is_valid() {
         for name in builtin_names() {
-            let team = Team::load(name).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let team = Team::open(name).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(team.n() >= 2);
         }
     }

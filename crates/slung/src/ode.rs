@@ -89,23 +89,37 @@ impl Integrator {
         let bad = |field: &'static str, reason: String| Err(OdeError::Settings { field, reason });
         let pos = |v: f64| v.is_finite() && v > 0.0;
         match self {
-            Integrator::Rk4 { dt } if !pos(*dt) => bad("dt", format!("is {dt}; use a positive step such as 1e-3 s")),
+            Integrator::Rk4 { dt } if !pos(*dt) => {
+                bad("dt", format!("is {dt}; use a positive step such as 1e-3 s"))
+            }
             Integrator::Rk4 { .. } => Ok(()),
             Integrator::Adaptive(s) => {
                 if !(s.rtol.is_finite() && s.rtol >= 1e-15 && s.rtol < 1.0) {
-                    return bad("rtol", format!("is {}; use a value in [1e-15, 1), such as 1e-8", s.rtol));
+                    return bad(
+                        "rtol",
+                        format!("is {}; use a value in [1e-15, 1), such as 1e-8", s.rtol),
+                    );
                 }
                 if !(s.atol.is_finite() && s.atol >= 1e-15) {
-                    return bad("atol", format!("is {}; use a value of at least 1e-15, such as 1e-8", s.atol));
+                    return bad(
+                        "atol",
+                        format!("is {}; use a value of at least 1e-15, such as 1e-8", s.atol),
+                    );
                 }
                 if !pos(s.h_max) {
                     return bad("h_max", format!("is {}; it must be positive", s.h_max));
                 }
                 if !(pos(s.h_min) && s.h_min < s.h_max) {
-                    return bad("h_min", format!("is {}; it must be positive and below h_max", s.h_min));
+                    return bad(
+                        "h_min",
+                        format!("is {}; it must be positive and below h_max", s.h_min),
+                    );
                 }
                 if !pos(s.event_time_tol) {
-                    return bad("event_time_tol", format!("is {}; it must be positive", s.event_time_tol));
+                    return bad(
+                        "event_time_tol",
+                        format!("is {}; it must be positive", s.event_time_tol),
+                    );
                 }
                 Ok(())
             }
@@ -294,7 +308,12 @@ impl Solver {
     }
 
     /// Integrates to exactly `t_end`, appending every switch to `switches`.
-    pub fn advance(&mut self, sys: &mut impl HybridOde, t_end: f64, switches: &mut Vec<Switch>) -> Result<(), OdeError> {
+    pub fn advance(
+        &mut self,
+        sys: &mut impl HybridOde,
+        t_end: f64,
+        switches: &mut Vec<Switch>,
+    ) -> Result<(), OdeError> {
         match self.method.clone() {
             Integrator::Rk4 { dt } => self.advance_rk4(sys, dt, t_end, switches),
             Integrator::Adaptive(s) => self.advance_adaptive(sys, &s, t_end, switches),
@@ -302,13 +321,30 @@ impl Solver {
     }
 
     fn check_finite(&self) -> Result<(), OdeError> {
-        match self.y.iter().position(|v| !v.is_finite()) {
-            Some(index) => Err(OdeError::NonFinite { t: self.t, index }),
-            None => Ok(()),
+        // Any NaN or infinity makes `v * 0` NaN, and the sum with it; four independent
+        // sums keep this off the critical path.
+        let mut acc = [0.0f64; 4];
+        let chunks = self.y.chunks_exact(4);
+        let rest: f64 = chunks.remainder().iter().map(|v| v * 0.0).sum();
+        for c in chunks {
+            for k in 0..4 {
+                acc[k] += c[k] * 0.0;
+            }
         }
+        if (acc[0] + acc[1] + acc[2] + acc[3] + rest) == 0.0 {
+            return Ok(());
+        }
+        let index = self.y.iter().position(|v| !v.is_finite()).unwrap_or(0);
+        Err(OdeError::NonFinite { t: self.t, index })
     }
 
-    fn advance_rk4(&mut self, sys: &mut impl HybridOde, dt: f64, t_end: f64, switches: &mut Vec<Switch>) -> Result<(), OdeError> {
+    fn advance_rk4(
+        &mut self,
+        sys: &mut impl HybridOde,
+        dt: f64,
+        t_end: f64,
+        switches: &mut Vec<Switch>,
+    ) -> Result<(), OdeError> {
         let d = self.y.len();
         while self.t < t_end {
             let mut h = dt.min(t_end - self.t);
@@ -316,8 +352,10 @@ impl Solver {
                 h = t_end - self.t;
             }
             let t = self.t;
+            // Slices of one length: no bounds checks in the loops below.
             let [k1, k2, k3, k4, ..] = &mut self.k;
-            let (y, yt) = (&mut self.y, &mut self.ytmp);
+            let (k1, k2, k3, k4) = (&mut k1[..d], &mut k2[..d], &mut k3[..d], &mut k4[..d]);
+            let (y, yt) = (&mut self.y[..d], &mut self.ytmp[..d]);
             sys.rhs(t, y, None, k1);
             for j in 0..d {
                 yt[j] = y[j] + 0.5 * h * k1[j];
@@ -347,7 +385,11 @@ impl Solver {
                     let frac = if g != *gp { *gp / (*gp - g) } else { 1.0 };
                     let on = g > 0.0;
                     self.modes[i] = on;
-                    switches.push(Switch { t: t + frac.clamp(0.0, 1.0) * h, guard: i, on });
+                    switches.push(Switch {
+                        t: t + frac.clamp(0.0, 1.0) * h,
+                        guard: i,
+                        on,
+                    });
                     self.stats.switches += 1;
                 }
                 *gp = g;
@@ -362,8 +404,23 @@ impl Solver {
         let d = self.y.len();
         let t = self.t;
         let modes = &self.modes[..];
+        // Slices of one length: no bounds checks in the loops below.
         let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
-        let (y, yt, yn) = (&self.y, &mut self.ytmp, &mut self.ynew);
+        let (k1, k2, k3, k4, k5, k6, k7) = (
+            &mut k1[..d],
+            &mut k2[..d],
+            &mut k3[..d],
+            &mut k4[..d],
+            &mut k5[..d],
+            &mut k6[..d],
+            &mut k7[..d],
+        );
+        let (y, yt, yn, ye) = (
+            &self.y[..d],
+            &mut self.ytmp[..d],
+            &mut self.ynew[..d],
+            &mut self.yerr[..d],
+        );
         for j in 0..d {
             yt[j] = y[j] + h * A21 * k1[j];
         }
@@ -392,22 +449,24 @@ impl Solver {
             sys.rhs(t + h, yn, Some(modes), k7);
             self.stats.evals += 1;
             for j in 0..d {
-                self.yerr[j] = h * (E1 * k1[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * k7[j]);
+                ye[j] = h * (E1 * k1[j] + E3 * k3[j] + E4 * k4[j] + E5 * k5[j] + E6 * k6[j] + E7 * k7[j]);
             }
         }
     }
 
     /// Dense output at `theta` in [0, 1] of the step `h` just computed, into `ytmp`.
     fn dense(&mut self, h: f64, theta: f64) {
+        let d = self.y.len();
         let [k1, _, k3, k4, k5, k6, k7] = &self.k;
-        let (y, yn) = (&self.y, &self.ynew);
+        let (k1, k3, k4, k5, k6, k7) = (&k1[..d], &k3[..d], &k4[..d], &k5[..d], &k6[..d], &k7[..d]);
+        let (y, yn, out) = (&self.y[..d], &self.ynew[..d], &mut self.ytmp[..d]);
         let t1 = 1.0 - theta;
-        for j in 0..y.len() {
+        for j in 0..d {
             let ydiff = yn[j] - y[j];
             let bspl = h * k1[j] - ydiff;
             let r4 = ydiff - h * k7[j] - bspl;
             let r5 = h * (D1 * k1[j] + D3 * k3[j] + D4 * k4[j] + D5 * k5[j] + D6 * k6[j] + D7 * k7[j]);
-            self.ytmp[j] = y[j] + theta * (ydiff + t1 * (bspl + theta * (r4 + t1 * r5)));
+            out[j] = y[j] + theta * (ydiff + t1 * (bspl + theta * (r4 + t1 * r5)));
         }
     }
 
@@ -419,10 +478,16 @@ impl Solver {
     fn initial_step(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings) -> f64 {
         let d = self.y.len();
         let sc = |y: f64| s.atol + s.rtol * y.abs();
-        let rms = |v: &[f64], y: &[f64]| (v.iter().zip(y).map(|(a, b)| (a / sc(*b)).powi(2)).sum::<f64>() / d as f64).sqrt();
+        let rms = |v: &[f64], y: &[f64]| {
+            (v.iter().zip(y).map(|(a, b)| (a / sc(*b)).powi(2)).sum::<f64>() / d as f64).sqrt()
+        };
         let d0 = rms(&self.y, &self.y);
         let d1 = rms(&self.k[0], &self.y);
-        let h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+            1e-6
+        } else {
+            0.01 * d0 / d1
+        };
         let h0 = h0.min(s.h_max);
         for j in 0..d {
             self.ytmp[j] = self.y[j] + h0 * self.k[0][j];
@@ -432,11 +497,21 @@ impl Solver {
         self.stats.evals += 1;
         let diff: Vec<f64> = k2.iter().zip(k1.iter()).map(|(a, b)| a - b).collect();
         let d2 = rms(&diff, &self.y) / h0;
-        let h1 = if d1.max(d2) <= 1e-15 { (h0 * 1e-3).max(1e-6) } else { (0.01 / d1.max(d2)).powf(0.2) };
+        let h1 = if d1.max(d2) <= 1e-15 {
+            (h0 * 1e-3).max(1e-6)
+        } else {
+            (0.01 / d1.max(d2)).powf(0.2)
+        };
         (100.0 * h0).min(h1).min(s.h_max)
     }
 
-    fn advance_adaptive(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings, t_end: f64, switches: &mut Vec<Switch>) -> Result<(), OdeError> {
+    fn advance_adaptive(
+        &mut self,
+        sys: &mut impl HybridOde,
+        s: &AdaptiveSettings,
+        t_end: f64,
+        switches: &mut Vec<Switch>,
+    ) -> Result<(), OdeError> {
         let d = self.y.len();
         let mut steps = 0u64;
         while self.t < t_end {
@@ -468,7 +543,11 @@ impl Solver {
             let err = (err / d as f64).sqrt();
             if !err.is_finite() || err > 1.0 {
                 self.stats.rejected += 1;
-                let factor = if err.is_finite() { (0.9 * err.powf(-0.2)).max(0.2) } else { 0.2 };
+                let factor = if err.is_finite() {
+                    (0.9 * err.powf(-0.2)).max(0.2)
+                } else {
+                    0.2
+                };
                 self.h = h * factor;
                 if self.h < s.h_min {
                     if let Some(index) = self.ynew.iter().position(|v| !v.is_finite()) {
@@ -480,9 +559,16 @@ impl Solver {
             }
             steps += 1;
             if steps > s.max_steps {
-                return Err(OdeError::MaxSteps { t: self.t, max_steps: s.max_steps });
+                return Err(OdeError::MaxSteps {
+                    t: self.t,
+                    max_steps: s.max_steps,
+                });
             }
-            let grow = if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) };
+            let grow = if err == 0.0 {
+                5.0
+            } else {
+                (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+            };
             let h_next = if clipped { self.h.max(h) } else { h * grow };
 
             // Events: guards at the step's end and at interior points of the dense output.
@@ -543,7 +629,11 @@ impl Solver {
             let on = sys.guard(i, &self.y) > 0.0;
             if on != self.modes[i] {
                 self.modes[i] = on;
-                switches.push(Switch { t: self.t, guard: i, on });
+                switches.push(Switch {
+                    t: self.t,
+                    guard: i,
+                    on,
+                });
                 self.stats.switches += 1;
             }
         }
@@ -554,7 +644,14 @@ impl Solver {
     /// of a bracket `[a, b]`, `b - a <= event_time_tol`, with every mode consistent at
     /// `a` and some mode inconsistent at `b`; `None` when the step map itself shows no
     /// switch (the interpolant raised a false alarm).
-    fn locate(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings, lo: f64, hi: f64, h: f64) -> Option<f64> {
+    fn locate(
+        &mut self,
+        sys: &mut impl HybridOde,
+        s: &AdaptiveSettings,
+        lo: f64,
+        hi: f64,
+        h: f64,
+    ) -> Option<f64> {
         let (mut a, mut b) = (0.0, hi);
         if lo > 0.0 {
             self.dp_step(sys, lo, false);
@@ -607,7 +704,16 @@ impl Solver {
 
     /// Illinois iteration on `s -> g_guard(Φ(y, s))` over `[a, b]` with `g(a)` on the
     /// mode's side and `g(b)` across it.
-    fn illinois(&mut self, sys: &mut impl HybridOde, s: &AdaptiveSettings, guard: usize, mut a: f64, mut b: f64, mut ga: f64, mut gb: f64) -> (f64, f64) {
+    fn illinois(
+        &mut self,
+        sys: &mut impl HybridOde,
+        s: &AdaptiveSettings,
+        guard: usize,
+        mut a: f64,
+        mut b: f64,
+        mut ga: f64,
+        mut gb: f64,
+    ) -> (f64, f64) {
         let mode = self.modes[guard];
         let crossed = |g: f64| (g > 0.0) != mode;
         let mut side = 0i8;
@@ -615,7 +721,11 @@ impl Solver {
             if b - a <= s.event_time_tol {
                 break;
             }
-            let mut m = if gb != ga { b - gb * (b - a) / (gb - ga) } else { 0.5 * (a + b) };
+            let mut m = if gb != ga {
+                b - gb * (b - a) / (gb - ga)
+            } else {
+                0.5 * (a + b)
+            };
             if !(m > a && m < b) {
                 m = 0.5 * (a + b);
             }

@@ -4,7 +4,7 @@
 //!
 //! ```
 //! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
-//! let team = Team::load("paper3").unwrap();
+//! let team = Team::open("paper3").unwrap();
 //! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
 //! let settings = SimSettings { t_final: 1.0, ..SimSettings::default() };
 //! let trace = simulate(&team, &HoverController::new(&eq), &eq.state, &settings, None).unwrap();
@@ -130,6 +130,8 @@ struct ClosedLoop<'a, C: ?Sized> {
     team: &'a Team,
     controller: &'a C,
     u: Vec<f64>,
+    /// `u_max` of every rotor, in the input layout.
+    u_max: Vec<f64>,
     bad_input: Option<(f64, usize)>,
 }
 
@@ -143,22 +145,30 @@ impl<C: Controller + ?Sized> HybridOde for ClosedLoop<'_, C> {
     #[inline]
     fn rhs(&mut self, t: f64, y: &[f64], modes: Option<&[bool]>, dy: &mut [f64]) {
         self.controller.control(t, y, &mut self.u);
-        if self.bad_input.is_none()
-            && let Some(k) = self.u.iter().position(|v| !v.is_finite())
-        {
-            self.bad_input = Some((t, k));
+        // Saturate to [0, u_max] (as `saturate`, without counting), noting the first
+        // non-finite thrust: the run stops with it after this step.
+        let mut finite = true;
+        for (v, m) in self.u.iter_mut().zip(&self.u_max) {
+            finite &= v.is_finite();
+            *v = v.max(0.0).min(*m);
         }
-        saturate(self.team, &mut self.u);
+        if !finite && self.bad_input.is_none() {
+            self.controller.control(t, y, &mut self.u);
+            self.bad_input = self.u.iter().position(|v| !v.is_finite()).map(|k| (t, k));
+        }
         let modes = modes.map_or(CableModes::Geometric, CableModes::Fixed);
         self.team.f_modes(y, &self.u, modes, dy);
     }
+    /// `|x_i - x_L|^2 - L_i^2`: the sign and the root of `len_i - L_i`, without a
+    /// square root.
     #[inline]
     fn guard(&self, i: usize, y: &[f64]) -> f64 {
         let lay = self.team.layout();
         let p = &y[lay.quad_position(i)];
         let l = &y[lay.load_position()];
         let d = [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
-        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - self.team.cables[i].length
+        let len = self.team.cables[i].length;
+        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - len * len
     }
     fn project(&self, y: &mut [f64]) {
         self.team.layout().normalize_quaternions(y);
@@ -200,7 +210,10 @@ pub fn simulate<C: Controller + ?Sized>(
     if !(settings.sample_dt.is_finite() && settings.sample_dt > 0.0) {
         return bad(
             "sample_dt",
-            format!("is {}; give a positive interval such as 0.01 s", settings.sample_dt),
+            format!(
+                "is {}; give a positive interval such as 0.01 s",
+                settings.sample_dt
+            ),
         );
     }
     let samples = (settings.t_final / settings.sample_dt - 1e-9).ceil().max(0.0) as usize + 1;
@@ -216,6 +229,7 @@ pub fn simulate<C: Controller + ?Sized>(
         team,
         controller,
         u: vec![0.0; lay.input_len()],
+        u_max: team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect(),
         bad_input: None,
     };
     let mut solver = Solver::new(settings.integrator.clone(), &sys, 0.0, &x0).map_err(|e| match e {
@@ -314,6 +328,21 @@ impl Trace {
     /// The final state.
     pub fn final_state(&self) -> &[f64] {
         self.state(self.len() - 1)
+    }
+
+    /// Energy drift of the run: `max_k |E_k - E_0|` over the samples, divided by the
+    /// largest kinetic plus elastic energy seen (the energy that moves around; the
+    /// gravitational part depends on where `z = 0` is). Meaningful when the energy is
+    /// conserved: undamped cables and zero thrust.
+    pub fn relative_energy_drift(&self, team: &Team) -> f64 {
+        let e0 = team.energy(self.state(0));
+        let (mut drift, mut scale) = (0.0f64, 0.0f64);
+        for k in 0..self.len() {
+            let p = team.energy_parts(self.state(k));
+            drift = drift.max((p.total() - e0).abs());
+            scale = scale.max(p.kinetic + p.elastic);
+        }
+        if scale > 0.0 { drift / scale } else { drift }
     }
 
     /// MODEL.md's CSV header: `t`, the state, the inputs, then `cable{i}.tension`.

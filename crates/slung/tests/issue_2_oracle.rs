@@ -23,17 +23,26 @@ fn adaptive_run_matches_the_oracle_drop() {
     let start = StateFile::parse(&read("start.json")).unwrap();
     let thrusts = StateFile::parse(&read("thrusts.json")).unwrap();
     let x0 = start.state_for(lay).unwrap().to_vec();
-    let ctrl = ConstantController { thrusts: thrusts.input_for(lay).unwrap().to_vec() };
+    let ctrl = ConstantController {
+        thrusts: thrusts.input_for(lay).unwrap().to_vec(),
+    };
     let reference = Table::parse_csv(&read("reference.csv")).unwrap();
     let settings = SimSettings {
         t_final: 3.0,
         sample_dt: 0.01,
-        integrator: Integrator::Adaptive(AdaptiveSettings { rtol: 1e-11, atol: 1e-11, ..Default::default() }),
+        integrator: Integrator::Adaptive(AdaptiveSettings {
+            rtol: 1e-11,
+            atol: 1e-11,
+            ..Default::default()
+        }),
     };
     let trace = simulate(&team, &ctrl, &x0, &settings, None).unwrap();
     assert_eq!(trace.len(), reference.rows.len());
     let names = trace.csv_header();
-    let cols: Vec<usize> = names.iter().map(|n| reference.index(n).unwrap_or_else(|| panic!("{n}"))).collect();
+    let cols: Vec<usize> = names
+        .iter()
+        .map(|n| reference.index(n).unwrap_or_else(|| panic!("{n}")))
+        .collect();
     let mut worst = (0.0f64, 0usize, String::new());
     for (k, row) in reference.rows.iter().enumerate() {
         assert!((row[cols[0]] - trace.times[k]).abs() < 1e-12);
@@ -44,7 +53,13 @@ fn adaptive_run_matches_the_oracle_drop() {
             }
         }
     }
-    println!("worst state error {:.3e} at sample {} ({}); {} switches", worst.0, worst.1, worst.2, trace.switches.len());
+    println!(
+        "worst state error {:.3e} at sample {} ({}); {} switches",
+        worst.0,
+        worst.1,
+        worst.2,
+        trace.switches.len()
+    );
     // The reference's README counts 27 integrator stops; near-simultaneous switches of
     // the symmetric cables share a stop there. Here every cable's switch is its own
     // event: 12 drops and catches, each of all 3 cables, alternating taut and slack.
@@ -53,7 +68,11 @@ fn adaptive_run_matches_the_oracle_drop() {
         let mine: Vec<_> = trace.switches.iter().filter(|s| s.cable == cable).collect();
         assert_eq!(mine.len(), 12);
         for (k, s) in mine.iter().enumerate() {
-            let want = if k % 2 == 0 { slung::sim::CableState::Taut } else { slung::sim::CableState::Slack };
+            let want = if k % 2 == 0 {
+                slung::sim::CableState::Taut
+            } else {
+                slung::sim::CableState::Slack
+            };
             assert_eq!(s.to, want, "cable {cable} switch {k}");
         }
     }
@@ -64,5 +83,11 @@ fn adaptive_run_matches_the_oracle_drop() {
             assert_eq!(trace.tension(k)[cable] > 0.0, theirs, "sample {k} cable {cable}");
         }
     }
-    assert!(worst.0 < 1e-6, "worst state error {:e} at sample {} ({})", worst.0, worst.1, worst.2);
+    assert!(
+        worst.0 < 1e-6,
+        "worst state error {:e} at sample {} ({})",
+        worst.0,
+        worst.1,
+        worst.2
+    );
 }

@@ -11,7 +11,11 @@ use slung::sim::{CableState, SimSettings, simulate};
 use slung::{HoverController, Scenario, Team, ZeroController, symmetric_formation};
 
 fn adaptive(tol: f64) -> Integrator {
-    Integrator::Adaptive(AdaptiveSettings { rtol: tol, atol: tol, ..Default::default() })
+    Integrator::Adaptive(AdaptiveSettings {
+        rtol: tol,
+        atol: tol,
+        ..Default::default()
+    })
 }
 
 fn inf_norm(v: &[f64]) -> f64 {
@@ -31,7 +35,11 @@ fn closed_form_formations_are_equilibria() {
             team.f(&eq.state, &eq.input, &mut dx);
             // Floor: positions carry rounding of ε|x| ≈ 7e-16 m, which the cable turns
             // into K ε |x| / m_L ≈ 3e-13 m/s^2 of load acceleration; allow a few ulps.
-            assert!(inf_norm(&dx) < 1e-12, "n={n} angle={deg}: |f| = {:e}", inf_norm(&dx));
+            assert!(
+                inf_norm(&dx) < 1e-12,
+                "n={n} angle={deg}: |f| = {:e}",
+                inf_norm(&dx)
+            );
             let t = team.tensions(&eq.state);
             for ti in &t {
                 assert!((ti - eq.tensions[0]).abs() < 1e-12 * ti);
@@ -39,7 +47,7 @@ fn closed_form_formations_are_equilibria() {
         }
     }
     // A heterogeneous, damped team.
-    let team = Team::load("mixed4").unwrap();
+    let team = Team::open("mixed4").unwrap();
     let eq = symmetric_formation(&team, 0.4, [0.0; 3], 0.2).unwrap();
     let mut dx = vec![0.0; team.layout().state_len()];
     team.f(&eq.state, &eq.input, &mut dx);
@@ -48,24 +56,34 @@ fn closed_form_formations_are_equilibria() {
 
 #[test]
 fn formation_beyond_the_thrust_limit_is_refused() {
-    let team = Team::load("paper3").unwrap();
+    let team = Team::open("paper3").unwrap();
     let err = symmetric_formation(&team, 89f64.to_radians(), [0.0; 3], 0.0).unwrap_err();
-    assert!(matches!(err, slung::equilibrium::FormationError::ThrustLimit { .. }), "{err}");
+    assert!(
+        matches!(err, slung::equilibrium::FormationError::ThrustLimit { .. }),
+        "{err}"
+    );
     assert!(symmetric_formation(&team, 1.6, [0.0; 3], 0.0).is_err());
 }
 
 #[test]
 fn hover_feedforward_holds_a_formation_for_ten_seconds() {
-    let team = Team::load("paper3").unwrap();
+    let team = Team::open("paper3").unwrap();
     let eq = symmetric_formation(&team, 30f64.to_radians(), [0.5, 0.0, 1.0], 0.3).unwrap();
     for integrator in [Integrator::Rk4 { dt: 1e-3 }, adaptive(1e-10)] {
-        let settings = SimSettings { t_final: 10.0, sample_dt: 0.1, integrator: integrator.clone() };
+        let settings = SimSettings {
+            t_final: 10.0,
+            sample_dt: 0.1,
+            integrator: integrator.clone(),
+        };
         let trace = simulate(&team, &HoverController::new(&eq), &eq.state, &settings, None).unwrap();
         let lay = team.layout();
         let mut drift = 0.0f64;
         for k in 0..trace.len() {
             let x = trace.state(k);
-            for r in (0..team.n()).map(|i| lay.quad_position(i)).chain([lay.load_position()]) {
+            for r in (0..team.n())
+                .map(|i| lay.quad_position(i))
+                .chain([lay.load_position()])
+            {
                 for j in r {
                     drift = drift.max((x[j] - eq.state[j]).abs());
                 }
@@ -78,14 +96,8 @@ fn hover_feedforward_holds_a_formation_for_ten_seconds() {
 
 /// Kinetic energy plus cable energy: the part of the energy that moves around.
 fn exchanged_scale(team: &Team, x: &[f64]) -> f64 {
-    let e = team.energy(x);
-    let lay = team.layout();
-    let g = team.gravity;
-    let pe: f64 = (0..team.n())
-        .map(|i| team.quads[i].mass * g * x[lay.quad_position(i).start + 2])
-        .sum::<f64>()
-        + team.load.mass * g * x[lay.load_position().start + 2];
-    e - pe
+    let p = team.energy_parts(x);
+    p.kinetic + p.elastic
 }
 
 fn swinging_start(team: &Team) -> Vec<f64> {
@@ -109,17 +121,35 @@ fn swinging_start(team: &Team) -> Vec<f64> {
 
 #[test]
 fn energy_is_conserved_with_undamped_cables_and_no_thrust() {
-    let team = Team::load("paper3").unwrap();
+    let team = Team::open("paper3").unwrap();
     let x0 = swinging_start(&team);
     assert!(team.modes(&x0).iter().all(|m| *m), "starts taut");
-    let settings = SimSettings { t_final: 5.0, sample_dt: 0.01, integrator: adaptive(1e-11) };
+    let settings = SimSettings {
+        t_final: 5.0,
+        sample_dt: 0.01,
+        integrator: adaptive(1e-11),
+    };
     let trace = simulate(&team, &ZeroController, &x0, &settings, None).unwrap();
-    assert!(trace.switches.len() >= 6, "the cables go slack and taut: {}", trace.switches.len());
+    assert!(
+        trace.switches.len() >= 6,
+        "the cables go slack and taut: {}",
+        trace.switches.len()
+    );
     let e0 = team.energy(&x0);
-    let scale = (0..trace.len()).map(|k| exchanged_scale(&team, trace.state(k))).fold(0.0, f64::max);
-    let drift = (0..trace.len()).map(|k| (team.energy(trace.state(k)) - e0).abs()).fold(0.0, f64::max);
-    println!("energy drift {:.3e} J of {:.3e} J exchanged: {:.3e}", drift, scale, drift / scale);
+    let scale = (0..trace.len())
+        .map(|k| exchanged_scale(&team, trace.state(k)))
+        .fold(0.0, f64::max);
+    let drift = (0..trace.len())
+        .map(|k| (team.energy(trace.state(k)) - e0).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "energy drift {:.3e} J of {:.3e} J exchanged: {:.3e}",
+        drift,
+        scale,
+        drift / scale
+    );
     assert!(drift / scale < 1e-8, "relative energy drift {:e}", drift / scale);
+    assert_eq!(trace.relative_energy_drift(&team), drift / scale);
 }
 
 #[test]
@@ -127,14 +157,22 @@ fn damped_cables_never_add_energy() {
     let text = "[cable]\ndamping = 2.0\n[team]\ncount = 3\n";
     let team = Scenario::parse(text).unwrap().team().unwrap();
     let x0 = swinging_start(&team);
-    let settings = SimSettings { t_final: 5.0, sample_dt: 0.01, integrator: adaptive(1e-11) };
+    let settings = SimSettings {
+        t_final: 5.0,
+        sample_dt: 0.01,
+        integrator: adaptive(1e-11),
+    };
     let trace = simulate(&team, &ZeroController, &x0, &settings, None).unwrap();
     let scale = exchanged_scale(&team, &x0);
     let mut lost = 0.0;
     for k in 1..trace.len() {
         let (a, b) = (team.energy(trace.state(k - 1)), team.energy(trace.state(k)));
         // Integration error at rtol 1e-11 is far below 1e-9 of the energy scale.
-        assert!(b <= a + 1e-9 * scale, "energy rose from {a} to {b} at t = {}", trace.times[k]);
+        assert!(
+            b <= a + 1e-9 * scale,
+            "energy rose from {a} to {b} at t = {}",
+            trace.times[k]
+        );
         lost += a - b;
     }
     assert!(lost > 1e-3 * scale, "damping dissipates: lost {lost} J");
@@ -144,26 +182,29 @@ fn damped_cables_never_add_energy() {
 fn total_force_is_thrust_minus_weight() {
     // Cable forces are internal: d/dt(Σ m v) = Σ f_i R_i e3 - M g e3.
     for name in ["paper3", "mixed4", "paper6"] {
-        let team = Team::load(name).unwrap();
+        let team = Team::open(name).unwrap();
         let lay = team.layout();
         for seed in 0..10 {
             let (x, u) = perturbed_formation(&team, seed, 0.05);
             let mut dx = vec![0.0; lay.state_len()];
             team.f(&x, &u, &mut dx);
             let mut lhs = [0.0; 3];
-            let mut rhs = [0.0, 0.0, -team.total_mass() * team.gravity];
+            let mut rhs = [0.0, 0.0, -team.total_mass() * team.gravity()];
             for i in 0..team.n() {
                 let q: [f64; 4] = x[lay.quad_quaternion(i)].try_into().unwrap();
                 let z = slung::math::quat_z_axis(q);
                 let f: f64 = u[lay.quad_input(i)].iter().sum();
                 for k in 0..3 {
-                    lhs[k] += team.quads[i].mass * dx[lay.quad_velocity(i).start + k];
+                    lhs[k] += team.quads()[i].mass * dx[lay.quad_velocity(i).start + k];
                     rhs[k] += f * z[k];
                 }
             }
             for k in 0..3 {
-                lhs[k] += team.load.mass * dx[lay.load_velocity().start + k];
-                assert!((lhs[k] - rhs[k]).abs() < 1e-12, "{name} seed {seed}: {lhs:?} vs {rhs:?}");
+                lhs[k] += team.load().mass * dx[lay.load_velocity().start + k];
+                assert!(
+                    (lhs[k] - rhs[k]).abs() < 1e-12,
+                    "{name} seed {seed}: {lhs:?} vs {rhs:?}"
+                );
             }
         }
     }
@@ -178,7 +219,12 @@ fn two_body_spring_matches_the_closed_form() {
     let text = "[team]\ncount = 2\n[[team.override]]\nindex = 1\ncable = { length = 10.0 }\n";
     let team = Scenario::parse(text).unwrap().team().unwrap();
     let lay = team.layout();
-    let (m1, ml, k, l) = (team.quads[0].mass, team.load.mass, team.cables[0].stiffness, team.cables[0].length);
+    let (m1, ml, k, l) = (
+        team.quads()[0].mass,
+        team.load().mass,
+        team.cables()[0].stiffness,
+        team.cables()[0].length,
+    );
     let s0 = 0.05;
     let w = (k * (1.0 / m1 + 1.0 / ml)).sqrt();
     let mut x0 = vec![0.0; lay.state_len()];
@@ -187,10 +233,18 @@ fn two_body_spring_matches_the_closed_form() {
     }
     x0[lay.quad_position(0).start + 2] = l + s0;
     x0[lay.quad_position(1).start] = 0.5;
-    let settings = SimSettings { t_final: 3.5, sample_dt: 1e-3, integrator: adaptive(1e-12) };
+    let settings = SimSettings {
+        t_final: 3.5,
+        sample_dt: 1e-3,
+        integrator: adaptive(1e-12),
+    };
     let trace = simulate(&team, &ZeroController, &x0, &settings, None).unwrap();
 
-    let (quarter, half, drift) = (std::f64::consts::FRAC_PI_2 / w, std::f64::consts::PI / w, 2.0 * l / (s0 * w));
+    let (quarter, half, drift) = (
+        std::f64::consts::FRAC_PI_2 / w,
+        std::f64::consts::PI / w,
+        2.0 * l / (s0 * w),
+    );
     let t1 = quarter;
     let t2 = t1 + drift;
     let t3 = t2 + half;
@@ -206,7 +260,13 @@ fn two_body_spring_matches_the_closed_form() {
     assert_eq!(trace.switches.len(), 5, "{:?}", trace.switches);
     for (s, (t, to)) in trace.switches.iter().zip(expected) {
         assert_eq!((s.cable, s.to), (0, to));
-        assert!((s.t - t).abs() < 1e-9, "switch at {} s, closed form {} s: error {:e}", s.t, t, s.t - t);
+        assert!(
+            (s.t - t).abs() < 1e-9,
+            "switch at {} s, closed form {} s: error {:e}",
+            s.t,
+            t,
+            s.t - t
+        );
     }
     // Cable length against the closed form at every sample.
     let mut worst = 0.0f64;
@@ -234,15 +294,26 @@ fn two_body_spring_matches_the_closed_form() {
 
 #[test]
 fn quaternions_stay_unit() {
-    let team = Team::load("paper4").unwrap();
+    let team = Team::open("paper4").unwrap();
     let lay = team.layout();
     let (mut x0, u) = perturbed_formation(&team, 3, 0.05);
     for i in 0..team.n() {
         x0[lay.quad_rate(i)].copy_from_slice(&[4.0, -7.0, 9.0]); // tumbling fast
     }
     for integrator in [Integrator::Rk4 { dt: 1e-3 }, adaptive(1e-9)] {
-        let settings = SimSettings { t_final: 2.0, sample_dt: 0.01, integrator };
-        let trace = simulate(&team, &slung::ConstantController { thrusts: u.clone() }, &x0, &settings, None).unwrap();
+        let settings = SimSettings {
+            t_final: 2.0,
+            sample_dt: 0.01,
+            integrator,
+        };
+        let trace = simulate(
+            &team,
+            &slung::ConstantController { thrusts: u.clone() },
+            &x0,
+            &settings,
+            None,
+        )
+        .unwrap();
         for k in 0..trace.len() {
             for i in 0..team.n() {
                 let q = &trace.state(k)[lay.quad_quaternion(i)];
@@ -260,7 +331,13 @@ fn dual_jacobian(team: &Team, x: &[f64], u: &[f64]) -> Vec<f64> {
     let mut f = vec![0.0; nx];
     team.f(x, u, &mut f);
     for j in 0..nx + nu {
-        let seed = |i: usize, v: f64| if i == j { Dual64::new(v, 1.0) } else { Dual64::from(v) };
+        let seed = |i: usize, v: f64| {
+            if i == j {
+                Dual64::new(v, 1.0)
+            } else {
+                Dual64::from(v)
+            }
+        };
         let xd: Vec<Dual64> = x.iter().enumerate().map(|(i, v)| seed(i, *v)).collect();
         let ud: Vec<Dual64> = u.iter().enumerate().map(|(i, v)| seed(nx + i, *v)).collect();
         team.f(&xd, &ud, &mut dx);
@@ -275,7 +352,7 @@ fn dual_jacobian(team: &Team, x: &[f64], u: &[f64]) -> Vec<f64> {
 #[test]
 fn dual_jacobian_matches_finite_differences() {
     for name in ["paper3", "mixed4"] {
-        let team = Team::load(name).unwrap();
+        let team = Team::open(name).unwrap();
         let lay = team.layout();
         let (taut, u) = perturbed_formation(&team, 11, 0.002);
         assert!(team.modes(&taut).iter().all(|m| *m));
@@ -286,13 +363,7 @@ fn dual_jacobian_matches_finite_differences() {
             let jac = dual_jacobian(&team, &x, &u);
             let nx = x.len();
             let xu: Vec<f64> = x.iter().chain(&u).copied().collect();
-            let err = finite_difference_error(
-                |z, out| team.f(&z[..nx], &z[nx..], out),
-                &xu,
-                nx,
-                &jac,
-                1e-6,
-            );
+            let err = finite_difference_error(|z, out| team.f(&z[..nx], &z[nx..], out), &xu, nx, &jac, 1e-6);
             assert!(err < 1e-6, "{name}: relative Jacobian error {err:e}");
         }
     }

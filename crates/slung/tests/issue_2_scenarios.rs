@@ -16,31 +16,40 @@ fn invalid_field(text: &str) -> (String, String) {
 fn defaults_and_overrides_apply() {
     let text = "[team]\ncount = 3\n[[team.override]]\nindex = 1\nquadrotor = { mass = 0.9 }\ncable = { length = 1.2 }\n";
     let team = Scenario::parse(text).unwrap().team().unwrap();
-    assert_eq!(team.gravity, 9.81);
-    assert_eq!(team.load.mass, 0.5);
-    assert_eq!(team.quads[0].mass, 0.775);
-    assert_eq!(team.quads[1].mass, 0.9);
-    assert_eq!(team.quads[1].inertia, [0.0015, 0.0025, 0.0035]);
-    assert_eq!(team.cables[1].length, 1.2);
-    assert_eq!(team.cables[2].length, 1.0);
-    assert_eq!(team.cables[0].stiffness, 200.0);
-    assert_eq!(team.cables[0].damping, 0.0);
-    assert_eq!(team.quads[2].torque_constant, 0.0245);
-    assert_eq!(team.quads[2].max_rotor_thrust, 4.0);
-    assert_eq!(team.quads[2].arm_length, 0.15);
+    assert_eq!(team.gravity(), 9.81);
+    assert_eq!(team.load().mass, 0.5);
+    assert_eq!(team.quads()[0].mass, 0.775);
+    assert_eq!(team.quads()[1].mass, 0.9);
+    assert_eq!(team.quads()[1].inertia, [0.0015, 0.0025, 0.0035]);
+    assert_eq!(team.cables()[1].length, 1.2);
+    assert_eq!(team.cables()[2].length, 1.0);
+    assert_eq!(team.cables()[0].stiffness, 200.0);
+    assert_eq!(team.cables()[0].damping, 0.0);
+    assert_eq!(team.quads()[2].torque_constant, 0.0245);
+    assert_eq!(team.quads()[2].max_rotor_thrust, 4.0);
+    assert_eq!(team.quads()[2].arm_length, 0.15);
 }
 
 #[test]
 fn builtin_scenarios_load_by_name() {
-    for (name, n) in [("paper3", 3), ("paper2", 2), ("paper4", 4), ("paper6", 6), ("mixed4", 4)] {
-        let team = Team::load(name).unwrap();
+    for (name, n) in [
+        ("paper3", 3),
+        ("paper2", 2),
+        ("paper4", 4),
+        ("paper6", 6),
+        ("mixed4", 4),
+    ] {
+        let team = Team::open(name).unwrap();
         assert_eq!(team.n(), n, "{name}");
-        assert_eq!(team.name, name);
+        assert_eq!(team.name(), name);
     }
-    let paper3 = Team::load("paper3").unwrap();
-    let defaults = Scenario::parse("name = \"paper3\"\n[team]\ncount = 3\n").unwrap().team().unwrap();
+    let paper3 = Team::open("paper3").unwrap();
+    let defaults = Scenario::parse("name = \"paper3\"\n[team]\ncount = 3\n")
+        .unwrap()
+        .team()
+        .unwrap();
     assert_eq!(paper3, defaults, "paper3 is MODEL.md's defaults");
-    match Team::load("no-such-scenario") {
+    match Team::open("no-such-scenario") {
         Err(e @ ScenarioError::Unknown { .. }) => assert!(e.to_string().contains("paper3")),
         other => panic!("{other:?}"),
     }
@@ -51,26 +60,69 @@ fn every_rule_names_its_field() {
     let cases = [
         ("[team]\ncount = 1\n", "team.count", "at least 2"),
         ("[load]\nmass = 0.0\n[team]\ncount = 3\n", "load.mass", "positive"),
-        ("[quadrotor]\nmass = -1.0\n[team]\ncount = 3\n", "quadrotor.mass", "positive"),
-        ("[quadrotor]\ninertia = [0.1, 0.0, 0.1]\n[team]\ncount = 3\n", "quadrotor.inertia[1]", "positive"),
-        ("[quadrotor]\narm_length = 0.0\n[team]\ncount = 3\n", "quadrotor.arm_length", "positive"),
-        ("[cable]\nlength = -2.0\n[team]\ncount = 3\n", "cable.length", "positive"),
-        ("[cable]\nstiffness = 0.0\n[team]\ncount = 3\n", "cable.stiffness", "positive"),
-        ("[cable]\ndamping = -0.1\n[team]\ncount = 3\n", "cable.damping", "non-negative"),
-        ("[quadrotor]\nmax_rotor_thrust = 1.0\n[team]\ncount = 3\n", "quadrotor.max_rotor_thrust", "weight"),
-        ("[team]\ncount = 3\n[[team.override]]\nindex = 3\n", "team.override[0].index", "0 to 2"),
-        ("[team]\ncount = 3\n[[team.override]]\nindex = -1\n", "team.override[0].index", "0 to 2"),
+        (
+            "[quadrotor]\nmass = -1.0\n[team]\ncount = 3\n",
+            "quadrotor.mass",
+            "positive",
+        ),
+        (
+            "[quadrotor]\ninertia = [0.1, 0.0, 0.1]\n[team]\ncount = 3\n",
+            "quadrotor.inertia[1]",
+            "positive",
+        ),
+        (
+            "[quadrotor]\narm_length = 0.0\n[team]\ncount = 3\n",
+            "quadrotor.arm_length",
+            "positive",
+        ),
+        (
+            "[cable]\nlength = -2.0\n[team]\ncount = 3\n",
+            "cable.length",
+            "positive",
+        ),
+        (
+            "[cable]\nstiffness = 0.0\n[team]\ncount = 3\n",
+            "cable.stiffness",
+            "positive",
+        ),
+        (
+            "[cable]\ndamping = -0.1\n[team]\ncount = 3\n",
+            "cable.damping",
+            "non-negative",
+        ),
+        (
+            "[quadrotor]\nmax_rotor_thrust = 1.0\n[team]\ncount = 3\n",
+            "quadrotor.max_rotor_thrust",
+            "weight",
+        ),
+        (
+            "[team]\ncount = 3\n[[team.override]]\nindex = 3\n",
+            "team.override[0].index",
+            "0 to 2",
+        ),
+        (
+            "[team]\ncount = 3\n[[team.override]]\nindex = -1\n",
+            "team.override[0].index",
+            "0 to 2",
+        ),
         (
             "[team]\ncount = 3\n[[team.override]]\nindex = 0\n[[team.override]]\nindex = 2\ncable = { stiffness = -5.0 }\n",
             "team.override[1].cable.stiffness",
             "positive",
         ),
-        ("[quadrotor]\nmass = nan\n[team]\ncount = 3\n", "quadrotor.mass", "finite"),
+        (
+            "[quadrotor]\nmass = nan\n[team]\ncount = 3\n",
+            "quadrotor.mass",
+            "finite",
+        ),
     ];
     for (text, field, rule) in cases {
         let (f, reason) = invalid_field(text);
         assert_eq!(f, field, "for\n{text}");
-        assert!(reason.contains(rule), "{field}: reason `{reason}` should mention `{rule}`");
+        assert!(
+            reason.contains(rule),
+            "{field}: reason `{reason}` should mention `{rule}`"
+        );
     }
 }
 
@@ -86,7 +138,9 @@ fn syntax_errors_and_unknown_keys_give_line_and_column() {
     for (text, line, mention) in cases {
         match Scenario::parse(text) {
             Err(e @ ScenarioError::Syntax { .. }) => {
-                let ScenarioError::Syntax { line: l, column, .. } = &e else { unreachable!() };
+                let ScenarioError::Syntax { line: l, column, .. } = &e else {
+                    unreachable!()
+                };
                 assert_eq!(*l, line, "{e}");
                 assert!(*column >= 1);
                 assert!(e.to_string().contains(mention), "{e}");
@@ -98,7 +152,7 @@ fn syntax_errors_and_unknown_keys_give_line_and_column() {
 
 #[test]
 fn retraction_and_difference_invert_each_other() {
-    let team = Team::load("paper4").unwrap();
+    let team = Team::open("paper4").unwrap();
     let lay = Layout::new(team.n());
     let (x, _) = common::perturbed_formation(&team, 5, 0.1);
     let mut rng = common::Rng(9);
@@ -120,19 +174,29 @@ fn retraction_and_difference_invert_each_other() {
     // Named blocks tile the state and the error state.
     let mut seen = vec![0; lay.state_len()];
     for i in 0..team.n() {
-        for r in [lay.quad_position(i), lay.quad_quaternion(i), lay.quad_velocity(i), lay.quad_rate(i)] {
+        for r in [
+            lay.quad_position(i),
+            lay.quad_quaternion(i),
+            lay.quad_velocity(i),
+            lay.quad_rate(i),
+        ] {
             r.for_each(|j| seen[j] += 1);
         }
     }
-    lay.load_position().chain(lay.load_velocity()).for_each(|j| seen[j] += 1);
+    lay.load_position()
+        .chain(lay.load_velocity())
+        .for_each(|j| seen[j] += 1);
     assert!(seen.iter().all(|c| *c == 1));
-    assert_eq!(lay.block_name(lay.quad_quaternion(2).start + 1), "quad2.quaternion");
+    assert_eq!(
+        lay.block_name(lay.quad_quaternion(2).start + 1),
+        "quad2.quaternion"
+    );
     assert_eq!(lay.block_name(lay.load_velocity().start), "load.velocity");
 }
 
 #[test]
 fn mixer_round_trips() {
-    let team = Team::load("mixed4").unwrap();
+    let team = Team::open("mixed4").unwrap();
     for i in 0..team.n() {
         let u = [1.1, 2.3, 0.4, 3.9];
         let (f, m) = team.mix(i, u);

@@ -1,0 +1,299 @@
+//! The `slung` binary: `simulate` output formats, `demo`, and clear errors for bad
+//! input (issue 2, point 8).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn slung(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_slung"))
+        .args(args)
+        .output()
+        .expect("run slung")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("slung-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn model_header(n: usize) -> String {
+    let mut h = vec!["t".to_string()];
+    for i in 0..n {
+        for s in [
+            "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
+        ] {
+            h.push(format!("quad{i}.{s}"));
+        }
+    }
+    for s in ["x", "y", "z", "vx", "vy", "vz"] {
+        h.push(format!("load.{s}"));
+    }
+    for i in 0..n {
+        for j in 0..4 {
+            h.push(format!("quad{i}.u{j}"));
+        }
+    }
+    for i in 0..n {
+        h.push(format!("cable{i}.tension"));
+    }
+    h.join(",")
+}
+
+#[test]
+fn simulate_writes_model_csv_and_a_json_summary() {
+    let out = tmp("drop.csv");
+    let o = slung(&[
+        "simulate",
+        "--scenario",
+        "paper3",
+        "--t-final",
+        "1",
+        "--start",
+        "slack-drop",
+        "0.3",
+        "--controller",
+        "hover",
+        "--sample",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    for key in [
+        "steps",
+        "derivative_evaluations",
+        "cable_switches",
+        "wall_time_s",
+        "sim_seconds_per_wall_second",
+        "saturated_fraction",
+    ] {
+        assert!(summary[key].is_number(), "{key} in {summary}");
+    }
+    assert!(summary["cable_switches"].as_u64().unwrap() >= 3);
+    assert!(
+        summary["energy_drift"].is_null(),
+        "thrust does work: no drift reported"
+    );
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next().unwrap(), model_header(3));
+    assert_eq!(lines.count(), 101);
+}
+
+#[test]
+fn zero_thrust_reports_energy_drift_and_rk4_runs() {
+    let out = tmp("zero.csv");
+    let o = slung(&[
+        "simulate",
+        "--scenario",
+        "paper2",
+        "--t-final",
+        "0.5",
+        "--controller",
+        "zero",
+        "--rtol",
+        "1e-10",
+        "--atol",
+        "1e-10",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(summary["energy_drift"].as_f64().unwrap() < 1e-8, "{summary}");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "0.2",
+        "--integrator",
+        "rk4",
+        "--dt",
+        "0.001",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("rk4"));
+}
+
+#[test]
+fn start_and_thrust_files_are_read() {
+    let start = tmp("start.json");
+    let thrusts = tmp("thrusts.json");
+    let out = tmp("file.csv");
+    let oracle = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata/oracle/drop_n3");
+    std::fs::copy(oracle.join("start.json"), &start).unwrap();
+    std::fs::copy(oracle.join("thrusts.json"), &thrusts).unwrap();
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "0.5",
+        "--start",
+        start.to_str().unwrap(),
+        "--controller",
+        "constant",
+        "--thrusts",
+        thrusts.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn demo_writes_its_results() {
+    let dir = tmp("demo");
+    let o = slung(&["demo", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.join("slack_drop.csv").exists());
+    assert!(String::from_utf8_lossy(&o.stdout).contains(dir.to_str().unwrap()));
+}
+
+#[test]
+fn bad_input_gets_a_clear_error_not_a_panic() {
+    let bad_toml = tmp("bad.toml");
+    std::fs::write(&bad_toml, "[team]\ncount = 3\n[cable]\nlenght = 2.0\n").unwrap();
+    let short = tmp("short.json");
+    std::fs::write(&short, "{\"state\": [1.0, 2.0]}").unwrap();
+    let broken = tmp("broken.json");
+    std::fs::write(&broken, "{\"state\": [1.0, ").unwrap();
+    let out = tmp("never.csv");
+    let o = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["simulate", "--scenario", "nope", "--t-final", "1", "--out", o],
+            "unknown scenario",
+        ),
+        (
+            vec![
+                "simulate",
+                "--scenario",
+                bad_toml.to_str().unwrap(),
+                "--t-final",
+                "1",
+                "--out",
+                o,
+            ],
+            "line 4",
+        ),
+        (vec!["simulate", "--t-final", "-1", "--out", o], "--t-final"),
+        (
+            vec!["simulate", "--t-final", "1", "--sample", "0", "--out", o],
+            "--sample",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--integrator",
+                "rk4",
+                "--dt",
+                "-0.1",
+                "--out",
+                o,
+            ],
+            "--dt",
+        ),
+        (
+            vec!["simulate", "--t-final", "1", "--rtol", "0", "--out", o],
+            "rtol",
+        ),
+        (
+            vec!["simulate", "--t-final", "1", "--start", "slack-drop", "--out", o],
+            "needs the rise",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--start",
+                "slack-drop",
+                "up",
+                "--out",
+                o,
+            ],
+            "not a number",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--start",
+                "/no/such/start.json",
+                "--out",
+                o,
+            ],
+            "cannot read",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--start",
+                short.to_str().unwrap(),
+                "--out",
+                o,
+            ],
+            "needs 45",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--start",
+                broken.to_str().unwrap(),
+                "--out",
+                o,
+            ],
+            "line 1",
+        ),
+        (
+            vec![
+                "simulate",
+                "--t-final",
+                "1",
+                "--controller",
+                "constant",
+                "--out",
+                o,
+            ],
+            "--thrusts",
+        ),
+        (
+            vec!["simulate", "--t-final", "1", "--cable-angle", "95", "--out", o],
+            "cable angle",
+        ),
+        (
+            vec!["simulate", "--t-final", "1", "--out", "/proc/no/such/dir/x.csv"],
+            "cannot",
+        ),
+        (vec!["simulate", "--t-final", "abc", "--out", o], "invalid value"),
+        (
+            vec!["simulate", "--controller", "pid", "--t-final", "1", "--out", o],
+            "invalid value",
+        ),
+    ];
+    for (args, needle) in cases {
+        let r = slung(&args);
+        let err = stderr(&r);
+        assert!(!r.status.success(), "{args:?} should fail");
+        assert_ne!(r.status.code(), Some(101), "{args:?} panicked: {err}");
+        assert!(
+            err.contains(needle),
+            "{args:?}: `{err}` should mention `{needle}`"
+        );
+    }
+}
