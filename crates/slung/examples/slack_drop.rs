@@ -35,7 +35,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ..Default::default()
         }),
     };
-    let trace = simulate(&team, &HoverController::new(&eq), &x0, &settings, None)?;
+    let trace = simulate(&team, &eq.hover(), &x0, &settings, None)?;
 
     for s in &trace.switches {
         let to = if s.to == CableState::Taut { "taut" } else { "slack" };

@@ -2,7 +2,6 @@
 //! saturation, and the open-loop controllers of the foundation (zero, constant, hover
 //! feedforward).
 
-use crate::equilibrium::Equilibrium;
 use crate::model::Team;
 
 /// A feedback law `u = k(t, x)` giving the 4n rotor thrusts (N, MODEL.md input layout).
@@ -63,21 +62,13 @@ impl Controller for ConstantController {
     }
 }
 
-/// Hover feedforward: the rotor thrusts that hold an equilibrium, applied open loop.
-/// At that equilibrium the team stays put; anywhere else nothing corrects it.
+/// Hover feedforward: the rotor thrusts that hold an equilibrium, applied open loop
+/// (build it with `Equilibrium::hover`). At that equilibrium the team stays put;
+/// anywhere else nothing corrects it.
 #[derive(Clone, Debug)]
 pub struct HoverController {
     /// The equilibrium thrusts (4n, N).
     pub thrusts: Vec<f64>,
-}
-
-impl HoverController {
-    /// Feedforward of an equilibrium's input.
-    pub fn new(eq: &Equilibrium) -> Self {
-        Self {
-            thrusts: eq.input.clone(),
-        }
-    }
 }
 
 impl Controller for HoverController {

@@ -1,6 +1,7 @@
 //! Equilibria of the team: the closed-form symmetric formation (section IV-A's
 //! fixed points, built exactly rather than searched for).
 
+use crate::control::HoverController;
 use crate::dynamics::Layout;
 use crate::math::{matrix_to_quat, norm, rotation_from_z_yaw};
 use crate::model::Team;
@@ -15,6 +16,15 @@ pub struct Equilibrium {
     pub input: Vec<f64>,
     /// Cable tensions (N), `n`.
     pub tensions: Vec<f64>,
+}
+
+impl Equilibrium {
+    /// Hover feedforward: this equilibrium's thrusts, held open loop.
+    pub fn hover(&self) -> HoverController {
+        HoverController {
+            thrusts: self.input.clone(),
+        }
+    }
 }
 
 /// Why a formation cannot be built.

@@ -13,7 +13,7 @@
 //! let mut x0 = eq.state.clone();
 //! x0[team.layout().load_position().start + 2] += 0.3;
 //! let settings = SimSettings { t_final: 2.0, ..SimSettings::default() };
-//! let trace = simulate(&team, &HoverController::new(&eq), &x0, &settings, None).unwrap();
+//! let trace = simulate(&team, &eq.hover(), &x0, &settings, None).unwrap();
 //! assert!(!trace.switches.is_empty()); // the cables went taut (and slack again)
 //! ```
 #![warn(missing_docs)]

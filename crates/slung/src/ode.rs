@@ -346,11 +346,15 @@ impl Solver {
         switches: &mut Vec<Switch>,
     ) -> Result<(), OdeError> {
         let d = self.y.len();
-        while self.t < t_end {
-            let mut h = dt.min(t_end - self.t);
-            if t_end - self.t - h <= 1e-12 * dt {
-                h = t_end - self.t;
-            }
+        // Equal steps of at most `dt` (to within 1e-9 dt) that land exactly on `t_end`.
+        let span = t_end - self.t;
+        let count = if span > 0.0 {
+            (span / dt - 1e-9).ceil().max(1.0) as u64
+        } else {
+            0
+        };
+        let h = span / count.max(1) as f64;
+        for step in 0..count {
             let t = self.t;
             // Slices of one length: no bounds checks in the loops below.
             let [k1, k2, k3, k4, ..] = &mut self.k;
@@ -374,7 +378,7 @@ impl Solver {
                 y[j] += h6 * (k1[j] + 2.0 * (k2[j] + k3[j]) + k4[j]);
             }
             sys.project(y);
-            self.t = if h == t_end - t { t_end } else { t + h };
+            self.t = if step + 1 == count { t_end } else { t + h };
             self.stats.steps += 1;
             self.stats.evals += 4;
             self.check_finite()?;
@@ -517,10 +521,8 @@ impl Solver {
         while self.t < t_end {
             if !self.k1_valid {
                 self.flip_inconsistent(sys, switches);
-                let [k1, ..] = &mut self.k;
-                sys.rhs(self.t, &self.y, Some(&self.modes), k1);
-                self.stats.evals += 1;
-                if let Some(index) = k1.iter().position(|v| !v.is_finite()) {
+                self.rhs_at_start(sys);
+                if let Some(index) = self.k[0].iter().position(|v| !v.is_finite()) {
                     return Err(OdeError::NonFinite { t: self.t, index });
                 }
                 self.k1_valid = true;
@@ -621,6 +623,13 @@ impl Solver {
             }
         }
         Ok(())
+    }
+
+    /// Evaluates `k1` at the current state with the current modes.
+    fn rhs_at_start(&mut self, sys: &mut impl HybridOde) {
+        let [k1, ..] = &mut self.k;
+        sys.rhs(self.t, &self.y, Some(&self.modes), k1);
+        self.stats.evals += 1;
     }
 
     /// Flips every mode that disagrees with its guard at the current state.
@@ -748,5 +757,54 @@ impl Solver {
             }
         }
         (a, b)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y'' = -y as a first-order system.
+    struct Oscillator;
+    impl HybridOde for Oscillator {
+        fn dim(&self) -> usize {
+            2
+        }
+        fn num_guards(&self) -> usize {
+            0
+        }
+        fn rhs(&mut self, _t: f64, y: &[f64], _m: Option<&[bool]>, dy: &mut [f64]) {
+            dy[0] = y[1];
+            dy[1] = -y[0];
+        }
+        fn guard(&self, _i: usize, _y: &[f64]) -> f64 {
+            0.0
+        }
+    }
+
+    /// Error of the dense output at the middle of one step of length `h`.
+    fn dense_error(h: f64) -> f64 {
+        let mut s = Solver::new(Integrator::default(), &Oscillator, 0.0, &[1.0, 0.0]).unwrap();
+        s.rhs_at_start(&mut Oscillator);
+        s.dp_step(&mut Oscillator, h, true);
+        s.dense(h, 0.5);
+        let t = 0.5 * h;
+        (s.ytmp[0] - t.cos()).abs().max((s.ytmp[1] + t.sin()).abs())
+    }
+
+    #[test]
+    fn dense_output_is_accurate_to_fifth_order_locally() {
+        let (e1, e2) = (dense_error(0.2), dense_error(0.1));
+        assert!(e1 < 1e-6, "{e1:e}");
+        // A 4th-order interpolant: local error O(h^5), so halving h divides it by ~32.
+        assert!(e1 / e2 > 24.0 && e1 / e2 < 40.0, "ratio {}", e1 / e2);
+    }
+
+    #[test]
+    fn rk4_lands_on_the_target_with_equal_steps() {
+        let mut s = Solver::new(Integrator::Rk4 { dt: 0.03 }, &Oscillator, 0.0, &[1.0, 0.0]).unwrap();
+        s.advance(&mut Oscillator, 0.1, &mut Vec::new()).unwrap();
+        assert_eq!(s.t(), 0.1);
+        assert_eq!(s.stats().steps, 4);
     }
 }

@@ -67,7 +67,7 @@ impl SlackDrop {
         let eq = symmetric_formation(team, self.cable_angle, [0.0; 3], 0.0)?;
         let mut x0 = eq.state.clone();
         x0[team.layout().load_position().start + 2] += self.rise;
-        Ok((x0, HoverController::new(&eq)))
+        Ok((x0, eq.hover()))
     }
 
     /// Runs the drop.

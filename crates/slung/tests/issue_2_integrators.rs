@@ -18,7 +18,7 @@ fn taut_oscillation() -> (Team, Vec<f64>, HoverController) {
     x0[l + 2] -= 0.003;
     x0[lay.load_velocity().start + 1] = 0.05;
     x0[lay.quad_rate(0).start] = 0.2;
-    (team, x0, HoverController::new(&eq))
+    (team, x0, eq.hover())
 }
 
 fn final_state(team: &Team, x0: &[f64], c: &HoverController, integrator: Integrator) -> Vec<f64> {

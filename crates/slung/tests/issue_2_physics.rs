@@ -75,7 +75,7 @@ fn hover_feedforward_holds_a_formation_for_ten_seconds() {
             sample_dt: 0.1,
             integrator: integrator.clone(),
         };
-        let trace = simulate(&team, &HoverController::new(&eq), &eq.state, &settings, None).unwrap();
+        let trace = simulate(&team, &eq.hover(), &eq.state, &settings, None).unwrap();
         let lay = team.layout();
         let mut drift = 0.0f64;
         for k in 0..trace.len() {

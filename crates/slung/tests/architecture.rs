@@ -1,0 +1,78 @@
+//! Holds the library to ARCHITECTURE.md: each module uses only modules above it, and
+//! the library depends on no CLI or plotting crate.
+
+use std::path::Path;
+
+/// Modules in dependency order (ARCHITECTURE.md); a module may use only those before it.
+const ORDER: &[&str] = &[
+    "math",
+    "model",
+    "dynamics",
+    "io",
+    "linearize",
+    "ode",
+    "control",
+    "opt",
+    "equilibrium",
+    "poly",
+    "flatness",
+    "trajopt",
+    "trajectory",
+    "sim",
+    "pipeline",
+];
+
+#[test]
+fn modules_use_only_those_above_them() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        let Some(name) = path.file_stem().and_then(|s| s.to_str()) else {
+            continue;
+        };
+        if name == "lib" || path.extension().is_none_or(|e| e != "rs") {
+            continue;
+        }
+        let rank = ORDER
+            .iter()
+            .position(|m| *m == name)
+            .unwrap_or_else(|| panic!("module `{name}` is not in ORDER"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text
+            .lines()
+            .map(str::trim)
+            .filter(|l| l.starts_with("use crate::"))
+        {
+            let used = line["use crate::".len()..].split([':', ';', ' ']).next().unwrap();
+            let used_rank = ORDER
+                .iter()
+                .position(|m| *m == used)
+                .unwrap_or_else(|| panic!("`{line}` in {name}: unknown module"));
+            assert!(
+                used_rank < rank,
+                "`{name}` uses `{used}`, which comes after it: `{line}`"
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 8, "found only {checked} modules");
+}
+
+#[test]
+fn library_has_no_cli_or_plotting_dependencies() {
+    let manifest = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("Cargo.toml")).unwrap();
+    let deps = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .unwrap()
+        .split("\n[")
+        .next()
+        .unwrap();
+    for banned in ["clap", "anyhow", "indicatif", "plotters", "rerun"] {
+        assert!(
+            !deps.lines().any(|l| l.trim_start().starts_with(banned)),
+            "the library depends on {banned}"
+        );
+    }
+}
