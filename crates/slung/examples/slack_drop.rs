@@ -8,7 +8,7 @@
 
 use slung::ode::{AdaptiveSettings, Integrator};
 use slung::sim::{CableState, SimSettings, simulate};
-use slung::{HoverController, Team, symmetric_formation};
+use slung::{Team, symmetric_formation};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let team = Team::open("paper3")?;

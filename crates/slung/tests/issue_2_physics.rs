@@ -8,7 +8,7 @@ use num_dual::Dual64;
 use slung::math::finite_difference_error;
 use slung::ode::{AdaptiveSettings, Integrator};
 use slung::sim::{CableState, SimSettings, simulate};
-use slung::{HoverController, Scenario, Team, ZeroController, symmetric_formation};
+use slung::{Scenario, Team, ZeroController, symmetric_formation};
 
 fn adaptive(tol: f64) -> Integrator {
     Integrator::Adaptive(AdaptiveSettings {
