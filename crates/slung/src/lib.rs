@@ -5,7 +5,7 @@
 //! The physics, signs, units and layouts are those of the project's MODEL.md.
 //!
 //! ```
-//! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
+//! use slung::{sim::{simulate, SimSettings}, Team};
 //! let team = Team::open("paper3").unwrap();
 //! // Closed-form formation, cables at 30 degrees from vertical, load at the origin.
 //! let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();

@@ -8,7 +8,7 @@
 //! ```
 //! let team = slung::Scenario::parse("[team]\ncount = 3\n").unwrap().team().unwrap();
 //! assert_eq!(team.n(), 3);
-//! assert_eq!(team.quads[0].mass, 0.775);
+//! assert_eq!(team.quads()[0].mass, 0.775);
 //! ```
 
 use serde::Deserialize;

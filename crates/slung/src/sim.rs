@@ -3,11 +3,11 @@
 //! switch logged.
 //!
 //! ```
-//! use slung::{sim::{simulate, SimSettings}, HoverController, Team};
+//! use slung::{sim::{simulate, SimSettings}, Team};
 //! let team = Team::open("paper3").unwrap();
 //! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
 //! let settings = SimSettings { t_final: 1.0, ..SimSettings::default() };
-//! let trace = simulate(&team, &HoverController::new(&eq), &eq.state, &settings, None).unwrap();
+//! let trace = simulate(&team, &eq.hover(), &eq.state, &settings, None).unwrap();
 //! assert_eq!(trace.len(), 101); // samples at 0, 0.01, ..., 1.0
 //! assert!(trace.switches.is_empty());
 //! ```
