@@ -89,6 +89,7 @@ fn hover_feedforward_holds_a_formation_for_ten_seconds() {
                 }
             }
         }
+        println!("{integrator:?}: drift {drift:e} m");
         assert!(drift < 1e-9, "{integrator:?}: drift {drift:e} m");
         assert!(trace.switches.is_empty());
     }
@@ -260,6 +261,7 @@ fn two_body_spring_matches_the_closed_form() {
     assert_eq!(trace.switches.len(), 5, "{:?}", trace.switches);
     for (s, (t, to)) in trace.switches.iter().zip(expected) {
         assert_eq!((s.cable, s.to), (0, to));
+        println!("switch to {to:?} at {t:.12} s: error {:.2e} s", s.t - t);
         assert!(
             (s.t - t).abs() < 1e-9,
             "switch at {} s, closed form {} s: error {:e}",
