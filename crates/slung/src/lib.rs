@@ -20,6 +20,7 @@
 
 pub mod control;
 pub mod dynamics;
+pub mod linearize;
 pub mod equilibrium;
 pub mod io;
 pub mod math;

@@ -4,6 +4,10 @@
 
 use crate::model::Team;
 
+pub mod riccati;
+
+pub use riccati::{CareSolution, LqrError, solve_care, solve_lyapunov};
+
 /// A feedback law `u = k(t, x)` giving the 4n rotor thrusts (N, MODEL.md input layout).
 ///
 /// The simulator evaluates it at every right-hand-side evaluation (a continuous-time
