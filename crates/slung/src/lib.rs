@@ -20,14 +20,15 @@
 
 pub mod control;
 pub mod dynamics;
-pub mod linearize;
 pub mod equilibrium;
 pub mod io;
+pub mod linearize;
 pub mod math;
 pub mod model;
 pub mod ode;
 pub mod pipeline;
 pub mod sim;
+pub mod trajectory;
 
 pub use control::{ConstantController, Controller, HoverController, ZeroController};
 pub use dynamics::{CableModes, EnergyParts, Layout};

@@ -576,7 +576,12 @@ impl Solver {
             // Events: guards at the step's end and at interior points of the dense output.
             let mut hit = None;
             let mut lo = 0.0;
-            for theta in [1.0 / 3.0, 2.0 / 3.0] {
+            let interior: &[f64] = if self.modes.is_empty() {
+                &[]
+            } else {
+                &[1.0 / 3.0, 2.0 / 3.0]
+            };
+            for &theta in interior {
                 self.dense(h, theta);
                 if self.inconsistent(sys, &self.ytmp).is_some() {
                     hit = Some(theta * h);

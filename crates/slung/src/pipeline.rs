@@ -1,8 +1,8 @@
 //! The paper's experiments as reusable runs, shared by the CLI's `demo`, the examples
 //! and the tests.
 
-use crate::control::HoverController;
-use crate::equilibrium::{FormationError, symmetric_formation};
+use crate::control::{HoverController, Lqr, LqrController, LqrError, LqrWeights, lqr};
+use crate::equilibrium::{Equilibrium, FormationError, symmetric_formation};
 use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
 
@@ -59,6 +59,9 @@ pub enum PipelineError {
     /// The simulation failed.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// The controller could not be designed.
+    #[error(transparent)]
+    Lqr(#[from] LqrError),
 }
 
 impl SlackDrop {
@@ -79,14 +82,7 @@ impl SlackDrop {
         let (x0, hover) = self.start(team)?;
         let trace = simulate(team, &hover, &x0, &self.settings, progress)?;
         let n = team.n();
-        let mut taut = team.modes(&x0);
-        let mut first_all_taut = taut.iter().all(|m| *m).then_some(0.0);
-        for s in &trace.switches {
-            taut[s.cable] = s.to == CableState::Taut;
-            if first_all_taut.is_none() && taut.iter().all(|m| *m) {
-                first_all_taut = Some(s.t);
-            }
-        }
+        let (first_all_taut, _) = taut_times(team, &x0, &trace);
         let max_tension = trace.tensions.iter().fold(0.0f64, |a, t| a.max(*t));
         let equilibrium_tension = team.load.mass * team.gravity / (n as f64 * self.cable_angle.cos());
         Ok(SlackDropRun {
@@ -95,5 +91,145 @@ impl SlackDrop {
             max_tension,
             equilibrium_tension,
         })
+    }
+}
+
+/// The paper's Fig. 4 experiment: LQR about an equilibrium catches a load dropped onto
+/// slack cables (or recovers from another perturbed start) and settles.
+#[derive(Clone, Debug)]
+pub struct LqrCatch {
+    /// Simulation settings (default 10 s, adaptive at 1e-9, samples every 0.01 s).
+    pub settings: SimSettings,
+    /// LQR weights (default: the paper's).
+    pub weights: Option<LqrWeights>,
+}
+
+impl Default for LqrCatch {
+    fn default() -> Self {
+        Self {
+            settings: SimSettings {
+                t_final: 10.0,
+                integrator: crate::ode::Integrator::Adaptive(crate::ode::AdaptiveSettings {
+                    rtol: 1e-9,
+                    atol: 1e-9,
+                    ..Default::default()
+                }),
+                sample_dt: 0.01,
+            },
+            weights: None,
+        }
+    }
+}
+
+/// What an LQR catch did.
+#[derive(Clone, Debug)]
+pub struct LqrCatchRun {
+    /// The sampled run.
+    pub trace: Trace,
+    /// The design (gain, Riccati residual, closed-loop eigenvalue bound).
+    pub lqr: Lqr,
+    /// When every cable was first taut at once (s).
+    pub first_all_taut: Option<f64>,
+    /// From when every cable stayed taut to the end (s).
+    pub stays_taut_from: Option<f64>,
+    /// `|x_L - x_L*|` at the end (m).
+    pub final_load_error: f64,
+    /// Largest `|x_i - x_i*|` of any quadrotor at the end (m).
+    pub final_quad_error: f64,
+}
+
+impl LqrCatch {
+    /// Designs the LQR about `eq` and simulates from `x0`.
+    pub fn run(&self, team: &Team, eq: &Equilibrium, x0: &[f64]) -> Result<LqrCatchRun, PipelineError> {
+        let lay = team.layout();
+        let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
+        let design = lqr(team, &eq.state, &eq.input, &weights)?;
+        let controller = LqrController::new(&design, lay);
+        let trace = simulate(team, &controller, x0, &self.settings, None)?;
+        let (first_all_taut, stays_taut_from) = taut_times(team, x0, &trace);
+        let xf = trace.final_state();
+        let dist = |r: std::ops::Range<usize>| r.map(|j| (xf[j] - eq.state[j]).powi(2)).sum::<f64>().sqrt();
+        let final_load_error = dist(lay.load_position());
+        let final_quad_error = (0..team.n())
+            .map(|i| dist(lay.quad_position(i)))
+            .fold(0.0, f64::max);
+        Ok(LqrCatchRun {
+            trace,
+            lqr: design,
+            first_all_taut,
+            stays_taut_from,
+            final_load_error,
+            final_quad_error,
+        })
+    }
+}
+
+/// When all cables are first taut together, and from when they stay so, from the
+/// switch log of a run that started at `x0`.
+pub fn taut_times(team: &Team, x0: &[f64], trace: &Trace) -> (Option<f64>, Option<f64>) {
+    let mut taut = team.modes(x0);
+    let all = |t: &[bool]| t.iter().all(|m| *m);
+    let mut first = all(&taut).then_some(0.0);
+    let mut stays = first;
+    for s in &trace.switches {
+        taut[s.cable] = s.to == CableState::Taut;
+        if all(&taut) {
+            first.get_or_insert(s.t);
+            stays = Some(s.t);
+        } else {
+            stays = None;
+        }
+    }
+    (first, stays)
+}
+
+/// A seeded random perturbation of an equilibrium: every position (quadrotors and load)
+/// moved by up to `position` (m) per axis, every attitude turned by a random rotation of
+/// up to `attitude` (rad).
+pub fn perturb(team: &Team, eq: &Equilibrium, seed: u64, position: f64, attitude: f64) -> Vec<f64> {
+    let lay = team.layout();
+    let mut rng = SplitMix64(seed);
+    let mut x = eq.state.clone();
+    let mut delta = vec![0.0; lay.error_len()];
+    for i in 0..team.n() {
+        let e = lay.quad_error(i).start;
+        for k in 0..3 {
+            delta[e + k] = position * rng.symmetric();
+        }
+        // A direction uniform on the sphere and an angle up to `attitude`.
+        let (z, phi) = (rng.symmetric(), std::f64::consts::PI * rng.symmetric());
+        let r = (1.0 - z * z).sqrt();
+        let angle = attitude * rng.unit();
+        for (k, c) in [r * phi.cos(), r * phi.sin(), z].iter().enumerate() {
+            delta[e + 3 + k] = angle * c;
+        }
+    }
+    for k in 0..3 {
+        delta[lay.load_error().start + k] = position * rng.symmetric();
+    }
+    lay.retract(&eq.state, &delta, &mut x);
+    x
+}
+
+/// SplitMix64: a small, seeded generator (deterministic on every platform).
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in `[-1, 1)`.
+    pub fn symmetric(&mut self) -> f64 {
+        2.0 * self.unit() - 1.0
     }
 }

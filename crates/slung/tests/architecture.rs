@@ -10,6 +10,7 @@ const ORDER: &[&str] = &[
     "dynamics",
     "io",
     "linearize",
+    "trajectory",
     "ode",
     "control",
     "opt",
@@ -17,7 +18,6 @@ const ORDER: &[&str] = &[
     "poly",
     "flatness",
     "trajopt",
-    "trajectory",
     "sim",
     "pipeline",
 ];
@@ -26,14 +26,20 @@ const ORDER: &[&str] = &[
 fn modules_use_only_those_above_them() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let mut checked = 0;
+    let mut files = Vec::new();
     for entry in std::fs::read_dir(&src).unwrap() {
         let path = entry.unwrap().path();
-        let Some(name) = path.file_stem().and_then(|s| s.to_str()) else {
-            continue;
-        };
-        if name == "lib" || path.extension().is_none_or(|e| e != "rs") {
-            continue;
+        let name = path.file_stem().and_then(|s| s.to_str()).unwrap().to_string();
+        if path.is_dir() {
+            // A module folder: every file in it belongs to the module.
+            for inner in std::fs::read_dir(&path).unwrap() {
+                files.push((name.clone(), inner.unwrap().path()));
+            }
+        } else if path.extension().is_some_and(|e| e == "rs") && name != "lib" {
+            files.push((name, path));
         }
+    }
+    for (name, path) in files {
         let rank = ORDER
             .iter()
             .position(|m| *m == name)
@@ -50,7 +56,7 @@ fn modules_use_only_those_above_them() {
                 .position(|m| *m == used)
                 .unwrap_or_else(|| panic!("`{line}` in {name}: unknown module"));
             assert!(
-                used_rank < rank,
+                used_rank <= rank,
                 "`{name}` uses `{used}`, which comes after it: `{line}`"
             );
         }

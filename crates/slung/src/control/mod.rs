@@ -4,9 +4,14 @@
 
 use crate::model::Team;
 
+pub mod lqr;
 pub mod riccati;
 
-pub use riccati::{CareSolution, LqrError, solve_care, solve_lyapunov};
+pub use lqr::{
+    Lqr, LqrController, LqrWeights, RiccatiSettings, RiccatiStats, TimeVaryingLqr, TvlqrController,
+    finite_horizon_lqr, lqr, tvlqr,
+};
+pub use riccati::{CareSolution, LqrError, care_residual, solve_care, solve_lyapunov};
 
 /// A feedback law `u = k(t, x)` giving the 4n rotor thrusts (N, MODEL.md input layout).
 ///

@@ -30,7 +30,9 @@ pub enum LqrError {
         what: &'static str,
     },
     /// `R` must be positive definite.
-    #[error("R is not positive definite (smallest eigenvalue {min_eigenvalue:e}); every input needs a positive weight")]
+    #[error(
+        "R is not positive definite (smallest eigenvalue {min_eigenvalue:e}); every input needs a positive weight"
+    )]
     RNotPositiveDefinite {
         /// Its smallest eigenvalue.
         min_eigenvalue: f64,
@@ -45,7 +47,9 @@ pub enum LqrError {
     },
     /// No stabilising solution: `(A, B)` is not stabilisable or `(A, Q)` has an
     /// unobservable mode on the imaginary axis.
-    #[error("no stabilising Riccati solution: {detail} ((A, B) must be stabilisable and Q must see every marginal mode)")]
+    #[error(
+        "no stabilising Riccati solution: {detail} ((A, B) must be stabilisable and Q must see every marginal mode)"
+    )]
     NotStabilizable {
         /// What the solver found.
         detail: String,
@@ -86,7 +90,13 @@ fn check_shape(what: &'static str, m: MatRef<'_, f64>, rows: usize, cols: usize)
     if m.nrows() == rows && m.ncols() == cols {
         Ok(())
     } else {
-        Err(LqrError::Shape { what, rows, cols, got_rows: m.nrows(), got_cols: m.ncols() })
+        Err(LqrError::Shape {
+            what,
+            rows,
+            cols,
+            got_rows: m.nrows(),
+            got_cols: m.ncols(),
+        })
     }
 }
 
@@ -107,7 +117,12 @@ fn min_eigenvalue(m: MatRef<'_, f64>) -> f64 {
 }
 
 /// Checks `Q` (PSD) and `R` (PD) for an `n`-state, `m`-input problem.
-pub(crate) fn check_weights(q: MatRef<'_, f64>, r: MatRef<'_, f64>, n: usize, m: usize) -> Result<(), LqrError> {
+pub(crate) fn check_weights(
+    q: MatRef<'_, f64>,
+    r: MatRef<'_, f64>,
+    n: usize,
+    m: usize,
+) -> Result<(), LqrError> {
     check_shape("Q", q, n, n)?;
     check_shape("R", r, m, m)?;
     check_symmetric("Q", q)?;
@@ -124,7 +139,10 @@ pub(crate) fn check_psd(what: &'static str, q: MatRef<'_, f64>) -> Result<(), Lq
     check_symmetric(what, q)?;
     let qmin = min_eigenvalue(q);
     if !(qmin >= -1e-12 * q.norm_max().max(1.0)) {
-        return Err(LqrError::NotPositiveSemidefinite { what, min_eigenvalue: qmin });
+        return Err(LqrError::NotPositiveSemidefinite {
+            what,
+            min_eigenvalue: qmin,
+        });
     }
     Ok(())
 }
@@ -241,7 +259,11 @@ pub fn solve_care(
         let Some((zinv, logdet)) = inverse_logdet(z.as_ref()) else {
             return Err(not_stab("the Hamiltonian has an eigenvalue at zero".into()));
         };
-        let s = if scaling { (-logdet / (2 * n) as f64).exp() } else { 1.0 };
+        let s = if scaling {
+            (-logdet / (2 * n) as f64).exp()
+        } else {
+            1.0
+        };
         let next = Scale(0.5 * s) * &z + Scale(0.5 / s) * &zinv;
         let change = (&next - &z).norm_l2() / next.norm_l2();
         z = next;
@@ -260,29 +282,42 @@ pub fn solve_care(
     }
     let id = Mat::<f64>::identity(n, n);
     let mut lhs = Mat::<f64>::zeros(2 * n, n);
-    lhs.as_mut().submatrix_mut(0, 0, n, n).copy_from(z.as_ref().submatrix(0, n, n, n));
-    lhs.as_mut().submatrix_mut(n, 0, n, n).copy_from(z.as_ref().submatrix(n, n, n, n) + &id);
+    lhs.as_mut()
+        .submatrix_mut(0, 0, n, n)
+        .copy_from(z.as_ref().submatrix(0, n, n, n));
+    lhs.as_mut()
+        .submatrix_mut(n, 0, n, n)
+        .copy_from(z.as_ref().submatrix(n, n, n, n) + &id);
     let mut rhs = Mat::<f64>::zeros(2 * n, n);
-    rhs.as_mut().submatrix_mut(0, 0, n, n).copy_from(-(z.as_ref().submatrix(0, 0, n, n) + &id));
-    rhs.as_mut().submatrix_mut(n, 0, n, n).copy_from(-z.as_ref().submatrix(n, 0, n, n));
+    rhs.as_mut()
+        .submatrix_mut(0, 0, n, n)
+        .copy_from(-(z.as_ref().submatrix(0, 0, n, n) + &id));
+    rhs.as_mut()
+        .submatrix_mut(n, 0, n, n)
+        .copy_from(-z.as_ref().submatrix(n, 0, n, n));
     let qr = lhs.qr();
     let rr = qr.R();
     let diag: Vec<f64> = (0..n).map(|i| rr[(i, i)].abs()).collect();
-    let (lo, hi) = diag.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), d| (lo.min(*d), hi.max(*d)));
+    let (lo, hi) = diag
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), d| (lo.min(*d), hi.max(*d)));
     if !(lo > 1e-13 * hi) {
-        return Err(not_stab("the stable invariant subspace is not a graph (rank-deficient)".into()));
+        return Err(not_stab(
+            "the stable invariant subspace is not a graph (rank-deficient)".into(),
+        ));
     }
     let mut s = symmetrize(&qr.solve_lstsq(&rhs));
-    if std::env::var("SLUNG_DEBUG").is_ok() { eprintln!("sign residual {:e}", care_residual(a, g.as_ref(), q, s.as_ref())); }
 
-    // Newton–Kleinman refinement while it helps.
+    // Newton–Kleinman refinement while the residual is above 1e-12 and it helps.
     let mut residual = care_residual(a, g.as_ref(), q, s.as_ref());
     let mut newton_steps = 0;
-    while residual > 1e-14 && newton_steps < 4 {
+    while residual > 1e-12 && newton_steps < 4 {
         let k = &rinv_bt * &s;
         let acl = a - b * &k;
         let c = q + k.transpose() * r * &k;
-        let Some(next) = solve_lyapunov(acl.as_ref(), c.as_ref()) else { break };
+        let Some(next) = solve_lyapunov(acl.as_ref(), c.as_ref()) else {
+            break;
+        };
         let next_res = care_residual(a, g.as_ref(), q, next.as_ref());
         if !(next_res < residual) {
             break;
@@ -295,7 +330,16 @@ pub fn solve_care(
     let acl = a - b * &k;
     let max_real = max_real_eigenvalue(acl.as_ref());
     if !(max_real < 0.0) {
-        return Err(not_stab(format!("the closed loop has an eigenvalue with real part {max_real:e}")));
+        return Err(not_stab(format!(
+            "the closed loop has an eigenvalue with real part {max_real:e}"
+        )));
     }
-    Ok(CareSolution { s, k, residual, sign_iterations: iterations, newton_steps, max_closed_loop_real: max_real })
+    Ok(CareSolution {
+        s,
+        k,
+        residual,
+        sign_iterations: iterations,
+        newton_steps,
+        max_closed_loop_real: max_real,
+    })
 }

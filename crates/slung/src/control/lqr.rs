@@ -1,0 +1,730 @@
+//! LQR about an equilibrium (infinite and finite horizon) and time-varying LQR about a
+//! nominal trajectory, all in MODEL.md's error state (section V of the paper).
+//!
+//! ```
+//! use slung::{Team, symmetric_formation, control::{lqr, LqrWeights}};
+//! let team = Team::open("paper3").unwrap();
+//! let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+//! let lqr = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
+//! assert!(lqr.care.residual < 1e-9 && lqr.care.stable());
+//! ```
+
+use super::Controller;
+use super::riccati::{CareSolution, LqrError, check_psd, check_weights, solve_care};
+use crate::dynamics::Layout;
+use crate::linearize::{Linearization, linearize};
+use crate::model::Team;
+use crate::ode::{AdaptiveSettings, HybridOde, Integrator, Solver};
+use crate::trajectory::{SampledTrajectory, Trajectory};
+use faer::prelude::*;
+use faer::{Mat, MatRef};
+use std::cell::RefCell;
+
+/// Weights of the quadratic cost `∫ δ^T Q δ + δu^T R δu dt` in the error-state and
+/// input layouts.
+#[derive(Clone, Debug)]
+pub struct LqrWeights {
+    /// `(12n+6) x (12n+6)`, symmetric positive semidefinite.
+    pub q: Mat<f64>,
+    /// `4n x 4n`, symmetric positive definite.
+    pub r: Mat<f64>,
+}
+
+impl LqrWeights {
+    /// The paper's weights: `R = I`; `Q` = 10 on the position entries of every
+    /// quadrotor and of the load, 1 on every other entry.
+    pub fn paper(layout: Layout) -> Self {
+        let ne = layout.error_len();
+        let mut q = Mat::<f64>::identity(ne, ne);
+        let positions = (0..layout.n())
+            .map(|i| layout.quad_error(i).start)
+            .chain([layout.load_error().start]);
+        for start in positions {
+            for j in start..start + 3 {
+                q[(j, j)] = 10.0;
+            }
+        }
+        Self {
+            q,
+            r: Mat::identity(layout.input_len(), layout.input_len()),
+        }
+    }
+}
+
+/// An infinite-horizon LQR design about an equilibrium.
+#[derive(Clone, Debug)]
+pub struct Lqr {
+    /// Nominal state.
+    pub x_nom: Vec<f64>,
+    /// Nominal input.
+    pub u_nom: Vec<f64>,
+    /// The linearisation it was built on.
+    pub linearization: Linearization,
+    /// The Riccati solution, gain and diagnostics.
+    pub care: CareSolution,
+}
+
+/// Infinite-horizon LQR about `(x, u)`: linearise in the error state, solve the CARE.
+pub fn lqr(team: &Team, x: &[f64], u: &[f64], weights: &LqrWeights) -> Result<Lqr, LqrError> {
+    let linearization = linearize(team, x, u);
+    let care = solve_care(
+        linearization.a.as_ref(),
+        linearization.b.as_ref(),
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+    )?;
+    Ok(Lqr {
+        x_nom: x.to_vec(),
+        u_nom: u.to_vec(),
+        linearization,
+        care,
+    })
+}
+
+/// `u = u_nom - K (x ⊖ x_nom)` with a constant gain. The simulator saturates the
+/// result to `[0, u_max]`.
+#[derive(Clone, Debug)]
+pub struct LqrController {
+    layout: Layout,
+    x_nom: Vec<f64>,
+    u_nom: Vec<f64>,
+    /// K, row-major (4n rows).
+    k: Vec<f64>,
+    scratch: RefCell<Vec<f64>>,
+}
+
+/// Row-major copy of a matrix.
+fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    (0..m.nrows())
+        .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
+        .collect()
+}
+
+/// `u = u_nom - K δ` for a row-major `K`.
+fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64]) {
+    let ne = delta.len();
+    for (i, ui) in u.iter_mut().enumerate() {
+        let row = &k[i * ne..(i + 1) * ne];
+        *ui = u_nom[i] - row.iter().zip(delta).map(|(a, b)| a * b).sum::<f64>();
+    }
+}
+
+impl LqrController {
+    /// The controller of an infinite-horizon design.
+    pub fn new(lqr: &Lqr, layout: Layout) -> Self {
+        Self::from_gain(layout, &lqr.x_nom, &lqr.u_nom, lqr.care.k.as_ref())
+    }
+
+    /// A constant-gain controller about `(x_nom, u_nom)`.
+    pub fn from_gain(layout: Layout, x_nom: &[f64], u_nom: &[f64], k: MatRef<'_, f64>) -> Self {
+        assert_eq!(
+            (k.nrows(), k.ncols()),
+            (layout.input_len(), layout.error_len()),
+            "gain shape"
+        );
+        Self {
+            layout,
+            x_nom: x_nom.to_vec(),
+            u_nom: u_nom.to_vec(),
+            k: row_major(k),
+            scratch: RefCell::new(vec![0.0; layout.error_len()]),
+        }
+    }
+}
+
+impl Controller for LqrController {
+    fn control(&self, _t: f64, x: &[f64], u: &mut [f64]) {
+        let mut delta = self.scratch.borrow_mut();
+        self.layout.difference(x, &self.x_nom, &mut delta);
+        feedback(u, &self.u_nom, &self.k, &delta);
+    }
+    fn name(&self) -> String {
+        "LQR".into()
+    }
+}
+
+/// Settings of the backward Riccati integration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RiccatiSettings {
+    /// Relative tolerance of the Dormand–Prince integrator (default 1e-8).
+    pub rtol: f64,
+    /// Absolute tolerance (default 1e-8).
+    pub atol: f64,
+    /// Spacing of the stored knots of `S(t)` and `K(t)` (s, default 0.01); the
+    /// integrator's own steps are error-controlled and land on every knot. Between
+    /// knots the gain is interpolated linearly.
+    pub knot_dt: f64,
+}
+
+impl Default for RiccatiSettings {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-8,
+            atol: 1e-8,
+            knot_dt: 0.01,
+        }
+    }
+}
+
+/// Counters of a Riccati integration.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RiccatiStats {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected steps.
+    pub rejected: u64,
+    /// Right-hand-side evaluations.
+    pub evals: u64,
+    /// Linearisations (time-varying problems only).
+    pub linearizations: u64,
+    /// Wall time (s).
+    pub wall_time: f64,
+}
+
+/// A finite-horizon or time-varying LQR design: the gain `K(t)`, the cost-to-go
+/// `S(t)` at knots, and the nominal it was built about (as Drake's
+/// `FiniteHorizonLinearQuadraticRegulator` returns them).
+#[derive(Clone, Debug)]
+pub struct TimeVaryingLqr {
+    /// The nominal trajectory.
+    pub nominal: SampledTrajectory,
+    /// Knot times (increasing, uniform but for the last interval).
+    pub times: Vec<f64>,
+    /// Cost-to-go `S` at each knot.
+    pub s: Vec<Mat<f64>>,
+    /// Gain `K = R^-1 B^T S` at each knot.
+    pub k: Vec<Mat<f64>>,
+    /// Integration counters.
+    pub stats: RiccatiStats,
+}
+
+/// A sparse matrix as `(row, col, value)` triplets of its nonzero entries.
+#[derive(Clone, Debug, Default)]
+struct Triplets {
+    rows: usize,
+    cols: usize,
+    entries: Vec<(usize, usize, f64)>,
+}
+
+impl Triplets {
+    fn of(m: MatRef<'_, f64>) -> Self {
+        let mut entries = Vec::new();
+        for j in 0..m.ncols() {
+            for i in 0..m.nrows() {
+                if m[(i, j)] != 0.0 {
+                    entries.push((i, j, m[(i, j)]));
+                }
+            }
+        }
+        Self {
+            rows: m.nrows(),
+            cols: m.ncols(),
+            entries,
+        }
+    }
+
+    /// `A + s (B - A)` for two matrices of the same sparsity or not (union of patterns).
+    fn lerp(a: &Self, b: &Self, s: f64) -> Self {
+        let mut dense = vec![0.0; a.rows * a.cols];
+        for &(i, j, v) in &a.entries {
+            dense[i + j * a.rows] += (1.0 - s) * v;
+        }
+        for &(i, j, v) in &b.entries {
+            dense[i + j * a.rows] += s * v;
+        }
+        let entries = (0..a.cols)
+            .flat_map(|j| (0..a.rows).map(move |i| (i, j)))
+            .filter_map(|(i, j)| {
+                let v = dense[i + j * a.rows];
+                (v != 0.0).then_some((i, j, v))
+            })
+            .collect();
+        Self {
+            rows: a.rows,
+            cols: a.cols,
+            entries,
+        }
+    }
+}
+
+/// `A` and `B` of the linear system the Riccati equation is built on: constant, or
+/// linearised along a nominal at grid times and interpolated linearly between them.
+struct Coefficients {
+    /// Grid times (one entry when constant).
+    times: Vec<f64>,
+    a: Vec<Triplets>,
+    b: Vec<Triplets>,
+}
+
+impl Coefficients {
+    fn at(&self, t: f64) -> (Triplets, Triplets) {
+        let k = self.times.len();
+        if k == 1 || t <= self.times[0] {
+            return (self.a[0].clone(), self.b[0].clone());
+        }
+        if t >= self.times[k - 1] {
+            return (self.a[k - 1].clone(), self.b[k - 1].clone());
+        }
+        let i = self.times.partition_point(|v| *v <= t) - 1;
+        let s = (t - self.times[i]) / (self.times[i + 1] - self.times[i]);
+        (
+            Triplets::lerp(&self.a[i], &self.a[i + 1], s),
+            Triplets::lerp(&self.b[i], &self.b[i + 1], s),
+        )
+    }
+}
+
+/// The Riccati differential equation in backward time `τ = t_f - t`,
+/// `dS/dτ = A^T S + S A - (S B) R^-1 (S B)^T + Q`, on the packed upper triangle of
+/// `S`; sparse `A` and `B`, and the rank-`4n` term through the Cholesky factor of `R`.
+struct Rde<'a> {
+    n: usize,
+    t_final: f64,
+    coefficients: &'a Coefficients,
+    /// `L^-1` with `R = L L^T` (lower triangular), row-major `m x m`.
+    l_inv: Vec<f64>,
+    m: usize,
+    /// `Q` packed like `S`.
+    q_packed: Vec<f64>,
+    /// Whether `R = I` (then `C = S B`).
+    identity_r: bool,
+    /// Scratch: `S` unpacked, `S A`, `S B L^-T`.
+    s: Vec<f64>,
+    sa: Vec<f64>,
+    c: Vec<f64>,
+    sb: Vec<f64>,
+}
+
+/// Index of `(i, j)`, `i <= j`, in the packed upper triangle (column-major).
+fn packed(i: usize, j: usize) -> usize {
+    j * (j + 1) / 2 + i
+}
+
+impl<'a> Rde<'a> {
+    fn new(
+        n: usize,
+        t_final: f64,
+        coefficients: &'a Coefficients,
+        q: MatRef<'a, f64>,
+        r: MatRef<'a, f64>,
+    ) -> Self {
+        let m = r.nrows();
+        let chol = r.llt(faer::Side::Lower).expect("R checked positive definite");
+        let l = chol.L();
+        // L^-1 by forward substitution, row-major.
+        let mut l_inv = vec![0.0; m * m];
+        for c in 0..m {
+            for r in c..m {
+                let mut acc = if r == c { 1.0 } else { 0.0 };
+                for k in c..r {
+                    acc -= l[(r, k)] * l_inv[k * m + c];
+                }
+                l_inv[r * m + c] = acc / l[(r, r)];
+            }
+        }
+        let q_packed = (0..n).flat_map(|j| (0..=j).map(move |i| q[(i, j)])).collect();
+        let identity_r = (0..m).all(|i| (0..m).all(|j| r[(i, j)] == if i == j { 1.0 } else { 0.0 }));
+        Self {
+            n,
+            t_final,
+            coefficients,
+            l_inv,
+            m,
+            q_packed,
+            identity_r,
+            s: vec![0.0; n * n],
+            sa: vec![0.0; n * n],
+            c: vec![0.0; n * m],
+            sb: vec![0.0; n * m],
+        }
+    }
+}
+
+impl HybridOde for Rde<'_> {
+    fn dim(&self) -> usize {
+        self.n * (self.n + 1) / 2
+    }
+    fn num_guards(&self) -> usize {
+        0
+    }
+    fn rhs(&mut self, tau: f64, y: &[f64], _modes: Option<&[bool]>, dy: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let interpolated;
+        let (a, b) = if self.coefficients.times.len() == 1 {
+            (&self.coefficients.a[0], &self.coefficients.b[0])
+        } else {
+            interpolated = self.coefficients.at(self.t_final - tau);
+            (&interpolated.0, &interpolated.1)
+        };
+        // Unpack S (column-major, symmetric).
+        for j in 0..n {
+            let col = &y[packed(0, j)..packed(0, j) + j + 1];
+            self.s[j * n..j * n + j + 1].copy_from_slice(col);
+            for (i, v) in col.iter().enumerate() {
+                self.s[i * n + j] = *v;
+            }
+        }
+        // S A: column j of the product gathers S[:, i] A[i, j].
+        self.sa.fill(0.0);
+        for &(i, j, v) in &a.entries {
+            let (src, dst) = (&self.s[i * n..(i + 1) * n], &mut self.sa[j * n..(j + 1) * n]);
+            dst.iter_mut().zip(src).for_each(|(d, s)| *d += s * v);
+        }
+        // S B (row-major by row of S: sb[r * m + col]), using S's symmetry: row r of S
+        // is column r.
+        self.sb.fill(0.0);
+        for &(i, j, v) in &b.entries {
+            // (S B)[r, j] += S[r, i] v for every r: S[r, i] = S[i, r] = s[r * n + i].
+            for r in 0..n {
+                self.sb[r * m + j] += self.s[i * n + r] * v;
+            }
+        }
+        // C = S B L^-T, row-major, so that C C^T = S B R^-1 B^T S.
+        if self.identity_r {
+            self.c.copy_from_slice(&self.sb);
+        } else {
+            for r in 0..n {
+                let row = &self.sb[r * m..(r + 1) * m];
+                for k in 0..m {
+                    let li = &self.l_inv[k * m..k * m + k + 1];
+                    self.c[r * m + k] = row[..=k].iter().zip(li).map(|(a, b)| a * b).sum();
+                }
+            }
+        }
+        for j in 0..n {
+            let cj = &self.c[j * m..(j + 1) * m];
+            for i in 0..=j {
+                let ci = &self.c[i * m..(i + 1) * m];
+                let cc: f64 = ci.iter().zip(cj).map(|(a, b)| a * b).sum();
+                let p = packed(i, j);
+                dy[p] = self.sa[j + i * n] + self.sa[i + j * n] - cc + self.q_packed[p];
+            }
+        }
+    }
+    fn guard(&self, _i: usize, _y: &[f64]) -> f64 {
+        0.0
+    }
+}
+
+fn check_settings(s: &RiccatiSettings) -> Result<(), LqrError> {
+    let bad = |detail: String| Err(LqrError::Integration { detail });
+    if !(s.knot_dt.is_finite() && s.knot_dt > 0.0) {
+        return bad(format!(
+            "knot_dt is {}; use a positive spacing such as 0.01 s",
+            s.knot_dt
+        ));
+    }
+    Integrator::Adaptive(AdaptiveSettings {
+        rtol: s.rtol,
+        atol: s.atol,
+        ..Default::default()
+    })
+    .validate()
+    .map_err(|e| LqrError::Integration {
+        detail: e.to_string(),
+    })
+}
+
+/// Knot times, `S` and `K` at them, and the counters.
+type Knots = (Vec<f64>, Vec<Mat<f64>>, Vec<Mat<f64>>, RiccatiStats);
+
+/// Integrates the Riccati equation backward from `t_final` to `t_start`, storing `S`
+/// and `K` at knots.
+fn integrate(
+    coefficients: &Coefficients,
+    weights: &LqrWeights,
+    qf: MatRef<'_, f64>,
+    t_start: f64,
+    t_final: f64,
+    settings: &RiccatiSettings,
+) -> Result<Knots, LqrError> {
+    let clock = std::time::Instant::now();
+    let n = qf.nrows();
+    let mut rde = Rde::new(n, t_final, coefficients, weights.q.as_ref(), weights.r.as_ref());
+    let horizon = t_final - t_start;
+    let knots = ((horizon / settings.knot_dt) - 1e-9).ceil().max(1.0) as usize;
+    let pack =
+        |s: MatRef<'_, f64>| -> Vec<f64> { (0..n).flat_map(|j| (0..=j).map(move |i| s[(i, j)])).collect() };
+    let y0 = pack(qf);
+    let method = Integrator::Adaptive(AdaptiveSettings {
+        rtol: settings.rtol,
+        atol: settings.atol,
+        ..Default::default()
+    });
+    let to_err = |e: crate::ode::OdeError| LqrError::Integration {
+        detail: e.to_string(),
+    };
+    let mut solver = Solver::new(method, &rde, 0.0, &y0).map_err(to_err)?;
+    let mut taus = vec![0.0];
+    let mut packed_s = vec![y0];
+    for k in 1..=knots {
+        let tau = if k == knots {
+            horizon
+        } else {
+            k as f64 * settings.knot_dt
+        };
+        solver.advance(&mut rde, tau, &mut Vec::new()).map_err(to_err)?;
+        taus.push(tau);
+        packed_s.push(solver.y().to_vec());
+    }
+    // Forward time order; K = R^-1 B^T S.
+    let chol = weights
+        .r
+        .llt(faer::Side::Lower)
+        .expect("R checked positive definite");
+    let mut times = Vec::with_capacity(taus.len());
+    let mut s_out = Vec::with_capacity(taus.len());
+    let mut k_out = Vec::with_capacity(taus.len());
+    for (tau, y) in taus.iter().zip(&packed_s).rev() {
+        let t = t_final - tau;
+        let s = Mat::from_fn(n, n, |i, j| y[packed(i.min(j), i.max(j))]);
+        let (_, b) = coefficients.at(t);
+        let mut bt = Mat::<f64>::zeros(b.cols, b.rows);
+        for &(i, j, v) in &b.entries {
+            bt[(j, i)] = v;
+        }
+        k_out.push(chol.solve(&bt * &s));
+        s_out.push(s);
+        times.push(t);
+    }
+    let st = solver.stats();
+    let stats = RiccatiStats {
+        steps: st.steps,
+        rejected: st.rejected,
+        evals: st.evals,
+        linearizations: coefficients.times.len() as u64,
+        wall_time: clock.elapsed().as_secs_f64(),
+    };
+    Ok((times, s_out, k_out, stats))
+}
+
+/// Finite-horizon LQR about a fixed point `(x, u)` over `[0, horizon]`: the Riccati
+/// differential equation `-dS/dt = A^T S + S A - S B R^-1 B^T S + Q`, `S(T) = Qf`,
+/// integrated backward by the error-controlled Dormand–Prince method.
+///
+/// `qf = None` uses the infinite-horizon solution `S∞` where the CARE has one (then
+/// `S(t) = S∞` throughout), else `Q`. The equation is integrated for `Δ = S - S∞`
+/// when `S∞` exists, so its error control acts on the part that changes.
+pub fn finite_horizon_lqr(
+    team: &Team,
+    x: &[f64],
+    u: &[f64],
+    weights: &LqrWeights,
+    qf: Option<MatRef<'_, f64>>,
+    horizon: f64,
+    settings: &RiccatiSettings,
+) -> Result<TimeVaryingLqr, LqrError> {
+    if !(horizon.is_finite() && horizon > 0.0) {
+        return Err(LqrError::Integration {
+            detail: format!("horizon is {horizon}; give a positive time (s)"),
+        });
+    }
+    check_settings(settings)?;
+    let clock = std::time::Instant::now();
+    let lay = team.layout();
+    let lin = linearize(team, x, u);
+    let qf_given = qf;
+    check_weights(
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+        lay.error_len(),
+        lay.input_len(),
+    )?;
+    let s_inf = solve_care(
+        lin.a.as_ref(),
+        lin.b.as_ref(),
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+    )
+    .ok()
+    .map(|c| c.s);
+    let qf = match (qf, &s_inf) {
+        (Some(qf), _) => qf.to_owned(),
+        (None, Some(s)) => s.clone(),
+        (None, None) => weights.q.clone(),
+    };
+    check_shape_qf(qf.as_ref(), lay.error_len())?;
+    check_psd("Qf", qf.as_ref())?;
+    let nominal =
+        SampledTrajectory::constant(lay, x, u, 0.0, horizon).map_err(|e| LqrError::Integration {
+            detail: e.to_string(),
+        })?;
+    if let (None, Some(s_inf)) = (qf_given, &s_inf) {
+        // S(T) = S∞ solves the Riccati equation exactly: S(t) = S∞ for every t.
+        let k = lqr_gain(&lin, weights, s_inf);
+        let stats = RiccatiStats {
+            wall_time: clock.elapsed().as_secs_f64(),
+            ..Default::default()
+        };
+        return Ok(TimeVaryingLqr {
+            nominal,
+            times: vec![0.0, horizon],
+            s: vec![s_inf.clone(); 2],
+            k: vec![k; 2],
+            stats,
+        });
+    }
+    let coefficients = Coefficients {
+        times: vec![0.0],
+        a: vec![Triplets::of(lin.a.as_ref())],
+        b: vec![Triplets::of(lin.b.as_ref())],
+    };
+    let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), 0.0, horizon, settings)?;
+    stats.wall_time = clock.elapsed().as_secs_f64();
+    Ok(TimeVaryingLqr {
+        nominal,
+        times,
+        s,
+        k,
+        stats,
+    })
+}
+
+fn lqr_gain(lin: &Linearization, weights: &LqrWeights, s: &Mat<f64>) -> Mat<f64> {
+    let chol = weights
+        .r
+        .llt(faer::Side::Lower)
+        .expect("R checked positive definite");
+    chol.solve(lin.b.transpose() * s)
+}
+
+fn check_shape_qf(qf: MatRef<'_, f64>, n: usize) -> Result<(), LqrError> {
+    if qf.nrows() == n && qf.ncols() == n {
+        Ok(())
+    } else {
+        Err(LqrError::Shape {
+            what: "Qf",
+            rows: n,
+            cols: n,
+            got_rows: qf.nrows(),
+            got_cols: qf.ncols(),
+        })
+    }
+}
+
+/// Time-varying LQR about a nominal trajectory: linearise along it (at every stage of
+/// the integrator, exactly), integrate the Riccati equation backward from its end with
+/// `S(t_end) = Qf` (default `Q`), and store `K(t)` and `S(t)` at knots.
+pub fn tvlqr(
+    team: &Team,
+    nominal: &SampledTrajectory,
+    weights: &LqrWeights,
+    qf: Option<MatRef<'_, f64>>,
+    settings: &RiccatiSettings,
+) -> Result<TimeVaryingLqr, LqrError> {
+    check_settings(settings)?;
+    let lay = team.layout();
+    assert_eq!(nominal.layout(), lay, "nominal trajectory of another team");
+    check_weights(
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+        lay.error_len(),
+        lay.input_len(),
+    )?;
+    let qf = qf.map_or_else(|| weights.q.clone(), |m| m.to_owned());
+    check_shape_qf(qf.as_ref(), lay.error_len())?;
+    check_psd("Qf", qf.as_ref())?;
+    let (t0, t1) = (nominal.start(), nominal.end());
+    if !(t1 > t0) {
+        return Err(LqrError::Integration {
+            detail: "the nominal trajectory has zero duration".into(),
+        });
+    }
+    // Linearise on the knot grid; the Riccati equation interpolates between.
+    let clock = std::time::Instant::now();
+    let count = (((t1 - t0) / settings.knot_dt) - 1e-9).ceil().max(1.0) as usize;
+    let mut coefficients = Coefficients {
+        times: Vec::new(),
+        a: Vec::new(),
+        b: Vec::new(),
+    };
+    let mut x = vec![0.0; lay.state_len()];
+    let mut u = vec![0.0; lay.input_len()];
+    for k in 0..=count {
+        let t = if k == count {
+            t1
+        } else {
+            t0 + k as f64 * settings.knot_dt
+        };
+        nominal.state(t, &mut x);
+        nominal.input(t, &mut u);
+        let lin = linearize(team, &x, &u);
+        coefficients.times.push(t);
+        coefficients.a.push(Triplets::of(lin.a.as_ref()));
+        coefficients.b.push(Triplets::of(lin.b.as_ref()));
+    }
+    let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), t0, t1, settings)?;
+    stats.wall_time = clock.elapsed().as_secs_f64();
+    Ok(TimeVaryingLqr {
+        nominal: nominal.clone(),
+        times,
+        s,
+        k,
+        stats,
+    })
+}
+
+/// `u = u_nom(t) - K(t) (x ⊖ x_nom(t))` with `K(t)` interpolated linearly between
+/// knots; before the first knot and after the last the end values hold.
+#[derive(Clone, Debug)]
+pub struct TvlqrController {
+    nominal: SampledTrajectory,
+    times: Vec<f64>,
+    /// Row-major gains, one per knot.
+    k: Vec<Vec<f64>>,
+    scratch: RefCell<TvScratch>,
+}
+
+/// Work space of [`TvlqrController::control`]: nominal state and input, error, gain.
+#[derive(Clone, Debug)]
+struct TvScratch {
+    x_nom: Vec<f64>,
+    u_nom: Vec<f64>,
+    delta: Vec<f64>,
+    k: Vec<f64>,
+}
+
+impl TvlqrController {
+    /// The controller of a finite-horizon or time-varying design.
+    pub fn new(design: &TimeVaryingLqr) -> Self {
+        let lay = design.nominal.layout();
+        Self {
+            nominal: design.nominal.clone(),
+            times: design.times.clone(),
+            k: design.k.iter().map(|k| row_major(k.as_ref())).collect(),
+            scratch: RefCell::new(TvScratch {
+                x_nom: vec![0.0; lay.state_len()],
+                u_nom: vec![0.0; lay.input_len()],
+                delta: vec![0.0; lay.error_len()],
+                k: vec![0.0; lay.input_len() * lay.error_len()],
+            }),
+        }
+    }
+}
+
+impl Controller for TvlqrController {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let mut guard = self.scratch.borrow_mut();
+        let TvScratch { x_nom, u_nom, delta, k } = &mut *guard;
+        self.nominal.state(t, x_nom);
+        self.nominal.input(t, u_nom);
+        self.nominal.layout().difference(x, x_nom, delta);
+        let last = self.times.len() - 1;
+        let (i, s) = if t <= self.times[0] {
+            (0, 0.0)
+        } else if t >= self.times[last] {
+            (last.saturating_sub(1), 1.0)
+        } else {
+            let i = self.times.partition_point(|v| *v <= t) - 1;
+            (i, (t - self.times[i]) / (self.times[i + 1] - self.times[i]))
+        };
+        let j = (i + 1).min(last);
+        for ((kk, a), b) in k.iter_mut().zip(&self.k[i]).zip(&self.k[j]) {
+            *kk = a + s * (b - a);
+        }
+        feedback(u, u_nom, k, delta);
+    }
+    fn name(&self) -> String {
+        "time-varying LQR".into()
+    }
+}

@@ -1,0 +1,160 @@
+//! Nominal trajectories: states and inputs as functions of time, which planners produce
+//! and time-varying LQR tracks.
+
+use crate::dynamics::Layout;
+use crate::math::{quat_conj, quat_exp, quat_log, quat_mul, quat_normalize};
+
+/// A nominal trajectory `t -> (x(t), u(t))` on `[start, end]` in MODEL.md's layouts.
+pub trait Trajectory {
+    /// The layout of its states and inputs.
+    fn layout(&self) -> Layout;
+    /// First time (s).
+    fn start(&self) -> f64;
+    /// Last time (s).
+    fn end(&self) -> f64;
+    /// State at `t` (clamped to `[start, end]`), into `out` (`13 n + 6`).
+    fn state(&self, t: f64, out: &mut [f64]);
+    /// Input at `t` (clamped to `[start, end]`), into `out` (`4 n`).
+    fn input(&self, t: f64, out: &mut [f64]);
+}
+
+/// A trajectory given at knots and interpolated between them: linearly for positions,
+/// velocities, rates and inputs, along the geodesic (slerp) for each quaternion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampledTrajectory {
+    layout: Layout,
+    times: Vec<f64>,
+    states: Vec<f64>,
+    inputs: Vec<f64>,
+}
+
+/// Why knots were refused.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TrajectoryError {
+    /// Fewer than one knot, or lengths that do not match the layout.
+    #[error("trajectory: {0}")]
+    Shape(String),
+    /// Times must increase strictly and be finite.
+    #[error("trajectory times must be finite and strictly increasing (knot {index})")]
+    Times {
+        /// The first offending knot.
+        index: usize,
+    },
+}
+
+impl SampledTrajectory {
+    /// Knots at `times` with states (row-major, `13 n + 6` each) and inputs (`4 n` each).
+    pub fn new(
+        layout: Layout,
+        times: Vec<f64>,
+        states: Vec<f64>,
+        inputs: Vec<f64>,
+    ) -> Result<Self, TrajectoryError> {
+        let k = times.len();
+        if k == 0 {
+            return Err(TrajectoryError::Shape("at least one knot is needed".into()));
+        }
+        if states.len() != k * layout.state_len() || inputs.len() != k * layout.input_len() {
+            return Err(TrajectoryError::Shape(format!(
+                "{k} knots need {} state and {} input numbers, got {} and {}",
+                k * layout.state_len(),
+                k * layout.input_len(),
+                states.len(),
+                inputs.len()
+            )));
+        }
+        if let Some(index) = (0..k).find(|&i| !times[i].is_finite() || (i > 0 && times[i] <= times[i - 1])) {
+            return Err(TrajectoryError::Times { index });
+        }
+        Ok(Self {
+            layout,
+            times,
+            states,
+            inputs,
+        })
+    }
+
+    /// A constant trajectory: the state and input held from `start` to `end`.
+    pub fn constant(
+        layout: Layout,
+        x: &[f64],
+        u: &[f64],
+        start: f64,
+        end: f64,
+    ) -> Result<Self, TrajectoryError> {
+        let mut states = x.to_vec();
+        states.extend_from_slice(x);
+        let mut inputs = u.to_vec();
+        inputs.extend_from_slice(u);
+        Self::new(layout, vec![start, end], states, inputs)
+    }
+
+    /// Knot times.
+    pub fn times(&self) -> &[f64] {
+        &self.times
+    }
+
+    /// Segment index and fraction for time `t`.
+    fn locate(&self, t: f64) -> (usize, f64) {
+        let k = self.times.len();
+        if k == 1 || t <= self.times[0] {
+            return (0, 0.0);
+        }
+        if t >= self.times[k - 1] {
+            return (k - 2, 1.0);
+        }
+        let i = self.times.partition_point(|s| *s <= t) - 1;
+        let frac = (t - self.times[i]) / (self.times[i + 1] - self.times[i]);
+        (i, frac)
+    }
+}
+
+impl Trajectory for SampledTrajectory {
+    fn layout(&self) -> Layout {
+        self.layout
+    }
+    fn start(&self) -> f64 {
+        self.times[0]
+    }
+    fn end(&self) -> f64 {
+        self.times[self.times.len() - 1]
+    }
+    fn state(&self, t: f64, out: &mut [f64]) {
+        let d = self.layout.state_len();
+        if self.times.len() == 1 {
+            out.copy_from_slice(&self.states[..d]);
+            return;
+        }
+        let (i, s) = self.locate(t);
+        let (a, b) = (
+            &self.states[i * d..(i + 1) * d],
+            &self.states[(i + 1) * d..(i + 2) * d],
+        );
+        for j in 0..d {
+            out[j] = a[j] + s * (b[j] - a[j]);
+        }
+        for q in 0..self.layout.n() {
+            let r = self.layout.quad_quaternion(q);
+            let qa: [f64; 4] = a[r.clone()].try_into().expect("quaternion");
+            let qb: [f64; 4] = b[r.clone()].try_into().expect("quaternion");
+            let rel = quat_log(quat_mul(quat_conj(qa), qb));
+            let qs = quat_normalize(quat_mul(qa, quat_exp(rel.map(|v| v * s))));
+            out[r].copy_from_slice(&qs);
+        }
+    }
+    fn input(&self, t: f64, out: &mut [f64]) {
+        let m = self.layout.input_len();
+        if self.times.len() == 1 {
+            out.copy_from_slice(&self.inputs[..m]);
+            return;
+        }
+        let (i, s) = self.locate(t);
+        let (a, b) = (
+            &self.inputs[i * m..(i + 1) * m],
+            &self.inputs[(i + 1) * m..(i + 2) * m],
+        );
+        for j in 0..m {
+            out[j] = a[j] + s * (b[j] - a[j]);
+        }
+    }
+}
