@@ -4,11 +4,15 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
+use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
 use slung::io::StateFile;
 use slung::ode::{AdaptiveSettings, Integrator};
 use slung::pipeline::SlackDrop;
+use slung::pipeline::{LqrCatch, perturb};
 use slung::sim::{CableState, SimSettings, Trace, simulate};
-use slung::{ConstantController, Controller, HoverController, Team, ZeroController, symmetric_formation};
+use slung::{
+    ConstantController, Controller, Equilibrium, HoverController, Team, ZeroController, symmetric_formation,
+};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -34,8 +38,33 @@ enum Command {
     /// Simulate a team from a start state under an open-loop controller.
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
+    /// Design an LQR controller about an equilibrium and write A, B, K, S as JSON.
+    Lqr(LqrArgs),
     /// List the built-in scenarios.
     Scenarios,
+}
+
+#[derive(clap::Args)]
+struct LqrArgs {
+    /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: String,
+    /// The equilibrium: `formation` (closed form, see --cable-angle) or a JSON file
+    /// with `state` and `input`.
+    #[arg(long, default_value = "formation")]
+    equilibrium: String,
+    /// Cable angle from vertical of the closed-form formation (degrees).
+    #[arg(long, default_value_t = 30.0)]
+    cable_angle: f64,
+    /// Finite horizon (s): integrate the Riccati equation backward from S(T) = Q.
+    #[arg(long, conflicts_with = "infinite")]
+    horizon: Option<f64>,
+    /// Infinite horizon (the default): solve the algebraic Riccati equation.
+    #[arg(long)]
+    infinite: bool,
+    /// Where to write the JSON (A, B, K, S, residual); stdout if absent.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -54,6 +83,10 @@ enum ControllerArg {
     Hover,
     /// The thrusts in --thrusts FILE.json.
     Constant,
+    /// Infinite-horizon LQR about --equilibrium (the paper's weights).
+    Lqr,
+    /// Finite-horizon LQR about --equilibrium over --horizon (S(T) = S_inf).
+    Fhlqr,
 }
 
 #[derive(clap::Args)]
@@ -83,6 +116,13 @@ struct SimulateArgs {
     /// Cable angle from vertical of the closed-form formation (degrees).
     #[arg(long, default_value_t = 30.0)]
     cable_angle: f64,
+    /// The equilibrium the starts, hover thrusts and LQR designs refer to: `formation`
+    /// or a JSON file with `state` and `input` (as `slung equilibrium` writes).
+    #[arg(long, default_value = "formation")]
+    equilibrium: String,
+    /// Horizon of `fhlqr` (s).
+    #[arg(long, default_value_t = 10.0)]
+    horizon: f64,
     /// Controller.
     #[arg(long, value_enum, default_value_t = ControllerArg::Hover)]
     controller: ControllerArg,
@@ -105,6 +145,7 @@ fn main() {
     let result = match cli.command {
         Command::Demo { out } => demo(&out),
         Command::Simulate(args) => simulate_cmd(&args),
+        Command::Lqr(args) => lqr_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match Team::open(name) {
@@ -189,20 +230,13 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     integrator
         .validate()
         .map_err(|e| anyhow::anyhow!("{e}").context("integrator flags (--rtol, --atol, --dt)"))?;
-    let formation = || {
-        symmetric_formation(&team, a.cable_angle.to_radians(), [0.0; 3], 0.0)
-            .with_context(|| format!("--cable-angle {}", a.cable_angle))
-    };
-    let (x0, eq_input) = match parse_start(&a.start)? {
-        Start::Formation => {
-            let eq = formation()?;
-            (eq.state, Some(eq.input))
-        }
+    let eq = equilibrium(&team, &a.equilibrium, a.cable_angle)?;
+    let (x0, start_input) = match parse_start(&a.start)? {
+        Start::Formation => (eq.state.clone(), None),
         Start::SlackDrop(dz) => {
-            let eq = formation()?;
-            let mut x = eq.state;
+            let mut x = eq.state.clone();
             x[lay.load_position().start + 2] += dz;
-            (x, Some(eq.input))
+            (x, None)
         }
         Start::File(path) => {
             let f = read_state_file(&path)?;
@@ -231,11 +265,29 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             Box::new(ConstantController { thrusts: u })
         }
         ControllerArg::Hover => {
-            let u = match (thrusts, eq_input) {
-                (Some(u), _) | (None, Some(u)) => u,
-                (None, None) => formation()?.input,
-            };
-            Box::new(HoverController { thrusts: u })
+            // --thrusts, else the start file's input, else the equilibrium's.
+            Box::new(HoverController {
+                thrusts: thrusts.or(start_input).unwrap_or_else(|| eq.input.clone()),
+            })
+        }
+        ControllerArg::Lqr => {
+            let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
+            Box::new(LqrController::new(&design, lay))
+        }
+        ControllerArg::Fhlqr => {
+            positive("--horizon", a.horizon)?;
+            let w = LqrWeights::paper(lay);
+            let design = finite_horizon_lqr(
+                &team,
+                &eq.state,
+                &eq.input,
+                &w,
+                None,
+                a.horizon,
+                &RiccatiSettings::default(),
+            )
+            .context("finite-horizon LQR design")?;
+            Box::new(TvlqrController::new(&design))
         }
     };
     let settings = SimSettings {
@@ -251,6 +303,106 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary);
+    }
+    Ok(())
+}
+
+/// The equilibrium named by `--equilibrium`: the closed-form formation or a JSON file,
+/// checked to be one.
+fn equilibrium(team: &Team, spec: &str, cable_angle: f64) -> Result<Equilibrium> {
+    let lay = team.layout();
+    if spec == "formation" {
+        return symmetric_formation(team, cable_angle.to_radians(), [0.0; 3], 0.0)
+            .with_context(|| format!("--cable-angle {cable_angle}"));
+    }
+    let f = read_state_file(Path::new(spec))?;
+    let ctx = || format!("--equilibrium {spec}");
+    let state = f.state_for(lay).with_context(ctx)?.to_vec();
+    let input = f.input_for(lay).with_context(ctx)?.to_vec();
+    let mut dx = vec![0.0; lay.state_len()];
+    team.f(&state, &input, &mut dx);
+    let residual = dx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(residual <= 1e-6) {
+        bail!(
+            "--equilibrium {spec}: not an equilibrium of this scenario (|f(x, u)| = {residual:e}; at most 1e-6 allowed)"
+        );
+    }
+    let tensions = team.tensions(&state);
+    Ok(Equilibrium {
+        state,
+        input,
+        tensions,
+    })
+}
+
+fn rows(m: faer::MatRef<'_, f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows())
+        .map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+fn lqr_cmd(a: &LqrArgs) -> Result<()> {
+    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
+    let lay = team.layout();
+    let eq = equilibrium(&team, &a.equilibrium, a.cable_angle)?;
+    let w = LqrWeights::paper(lay);
+    let clock = Instant::now();
+    let design = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
+    let mut out = json!({
+        "scenario": team.name(),
+        "n": team.n(),
+        "equilibrium": a.equilibrium,
+        "weights": "paper: R = I; Q = 10 on positions of quadrotors and load, 1 elsewhere",
+        "a": rows(design.linearization.a.as_ref()),
+        "b": rows(design.linearization.b.as_ref()),
+        "residual": design.care.residual,
+        "stable": design.care.stable(),
+        "max_closed_loop_real": design.care.max_closed_loop_real,
+        "sign_iterations": design.care.sign_iterations,
+        "newton_steps": design.care.newton_steps,
+    });
+    let label = match a.horizon {
+        None => {
+            out["horizon"] = serde_json::Value::Null;
+            out["k"] = json!(rows(design.care.k.as_ref()));
+            out["s"] = json!(rows(design.care.s.as_ref()));
+            "infinite-horizon".to_string()
+        }
+        Some(h) => {
+            positive("--horizon", h)?;
+            let settings = RiccatiSettings::default();
+            let fh = finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), h, &settings)
+                .context("finite-horizon LQR design")?;
+            out["horizon"] = json!(h);
+            out["final_cost"] = json!("Q");
+            out["k"] = json!(rows(fh.k[0].as_ref()));
+            out["s"] = json!(rows(fh.s[0].as_ref()));
+            out["riccati_steps"] = json!(fh.stats.steps);
+            format!("{h} s finite-horizon (K and S at t = 0)")
+        }
+    };
+    let wall = clock.elapsed().as_secs_f64();
+    out["wall_time_s"] = json!(wall);
+    let text = serde_json::to_string_pretty(&out)?;
+    match &a.out {
+        Some(path) => {
+            std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+            println!(
+                "{} (n = {}): {label} LQR, CARE residual {:.2e}, closed loop {} (max Re = {:.4} /s), {:.1} ms; written to {}",
+                team.name(),
+                team.n(),
+                design.care.residual,
+                if design.care.stable() {
+                    "stable"
+                } else {
+                    "UNSTABLE"
+                },
+                design.care.max_closed_loop_real,
+                wall * 1e3,
+                path.display()
+            );
+        }
+        None => println!("{text}"),
     }
     Ok(())
 }
@@ -406,8 +558,42 @@ fn demo(out: &Path) -> Result<()> {
         drop.settings.t_final / st.wall_time.max(1e-12)
     );
     println!("    trajectory: {}", path.display());
+
+    // Experiment 2: the paper's Fig. 4, LQR catching the dropped load.
+    let eq = symmetric_formation(&team, drop.cable_angle, [0.0; 3], 0.0)?;
+    let (x0, _) = drop.start(&team)?;
     println!(
-        "\nNot yet in slung (open issues): equilibrium search, LQR stabilisation, flatness planning, direct collocation, reports."
+        "\n[2] Fig. 4: infinite-horizon LQR (paper weights) about the formation, same slack start, 10 s"
+    );
+    let run = LqrCatch::default().run(&team, &eq, &x0)?;
+    let c = &run.lqr.care;
+    println!(
+        "    CARE residual {:.1e}, closed loop stable (max Re = {:.3} /s), {} sign iterations",
+        c.residual, c.max_closed_loop_real, c.sign_iterations
+    );
+    let fmt = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("t = {t:.4} s"));
+    println!(
+        "    all cables first taut {}, taut for good from {}; final load error {:.2e} m, saturated fraction {:.4}",
+        fmt(run.first_all_taut),
+        fmt(run.stays_taut_from),
+        run.final_load_error,
+        run.trace.stats.saturated_fraction
+    );
+    let path = out.join("lqr_catch.csv");
+    write_trace(&run.trace, &path)?;
+    println!("    trajectory: {}", path.display());
+    print!(
+        "    5 seeded random starts (positions up to 0.2 m, attitudes up to 15 degrees), final load errors:"
+    );
+    for seed in 0..5 {
+        let x0 = perturb(&team, &eq, seed, 0.2, 15f64.to_radians());
+        let r = LqrCatch::default().run(&team, &eq, &x0)?;
+        print!(" {:.1e}", r.final_load_error);
+    }
+    println!(" m");
+
+    println!(
+        "\nNot yet in slung (open issues): equilibrium search, flatness planning, direct collocation, reports."
     );
     println!("Results in {}", out.display());
     Ok(())

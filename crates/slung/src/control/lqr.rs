@@ -705,7 +705,12 @@ impl TvlqrController {
 impl Controller for TvlqrController {
     fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
         let mut guard = self.scratch.borrow_mut();
-        let TvScratch { x_nom, u_nom, delta, k } = &mut *guard;
+        let TvScratch {
+            x_nom,
+            u_nom,
+            delta,
+            k,
+        } = &mut *guard;
         self.nominal.state(t, x_nom);
         self.nominal.input(t, u_nom);
         self.nominal.layout().difference(x, x_nom, delta);

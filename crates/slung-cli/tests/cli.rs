@@ -1,4 +1,4 @@
-//! The `slung` binary: `simulate` output formats, `demo`, and clear errors for bad
+//! The `slung` binary (issues 2 and 4): `simulate` output formats, `lqr`, `demo`, and clear errors for bad
 //! input (issue 2, point 8).
 
 use std::path::{Path, PathBuf};
@@ -296,4 +296,118 @@ fn bad_input_gets_a_clear_error_not_a_panic() {
             "{args:?}: `{err}` should mention `{needle}`"
         );
     }
+}
+
+#[test]
+fn lqr_writes_matrices_and_simulate_closes_the_loop() {
+    let gains = tmp("gains.json");
+    let o = slung(&[
+        "lqr",
+        "--scenario",
+        "paper3",
+        "--equilibrium",
+        "formation",
+        "--out",
+        gains.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let g: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&gains).unwrap()).unwrap();
+    let shape = |k: &str| (g[k].as_array().unwrap().len(), g[k][0].as_array().unwrap().len());
+    assert_eq!(shape("a"), (42, 42));
+    assert_eq!(shape("b"), (42, 12));
+    assert_eq!(shape("k"), (12, 42));
+    assert_eq!(shape("s"), (42, 42));
+    assert!(g["residual"].as_f64().unwrap() < 1e-9);
+    assert_eq!(g["stable"], true);
+    let o = slung(&["lqr", "--scenario", "paper2", "--horizon", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let g: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(g["horizon"], 2.0);
+
+    for controller in ["lqr", "fhlqr"] {
+        let out = tmp(&format!("{controller}.csv"));
+        let o = slung(&[
+            "simulate",
+            "--t-final",
+            "10",
+            "--controller",
+            controller,
+            "--equilibrium",
+            "formation",
+            "--start",
+            "slack-drop",
+            "0.3",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let table = slung::io::Table::parse_csv(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        let z = table.column("load.z").unwrap();
+        let eq = slung::symmetric_formation(
+            &slung::Team::open("paper3").unwrap(),
+            30f64.to_radians(),
+            [0.0; 3],
+            0.0,
+        )
+        .unwrap();
+        let z_eq = eq.state[slung::Layout::new(3).load_position().start + 2];
+        assert!(
+            (z[z.len() - 1] - z_eq).abs() < 1e-4,
+            "{controller}: load z {} vs {z_eq}",
+            z[z.len() - 1]
+        );
+    }
+}
+
+#[test]
+fn an_equilibrium_file_must_be_an_equilibrium() {
+    let not_eq = tmp("not_eq.json");
+    let eq = slung::symmetric_formation(&slung::Team::open("paper3").unwrap(), 0.5, [0.0; 3], 0.0).unwrap();
+    let mut x = eq.state.clone();
+    x[slung::Layout::new(3).load_position().start + 2] += 0.3;
+    std::fs::write(
+        &not_eq,
+        serde_json::json!({"state": x, "input": eq.input}).to_string(),
+    )
+    .unwrap();
+    let good = tmp("eq.json");
+    std::fs::write(
+        &good,
+        serde_json::json!({"state": eq.state, "input": eq.input, "cost": 1.0}).to_string(),
+    )
+    .unwrap();
+    let o = slung(&["lqr", "--equilibrium", not_eq.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("not an equilibrium"),
+        "{}",
+        stderr(&o)
+    );
+    let no_input = tmp("no_input.json");
+    std::fs::write(&no_input, serde_json::json!({"state": eq.state}).to_string()).unwrap();
+    let o = slung(&["lqr", "--equilibrium", no_input.to_str().unwrap()]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("`input` is missing"),
+        "{}",
+        stderr(&o)
+    );
+    // A good file holds still under hover feedforward.
+    let out = tmp("hold.csv");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "10",
+        "--start",
+        good.to_str().unwrap(),
+        "--controller",
+        "hover",
+        "--thrusts",
+        good.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = slung::io::Table::parse_csv(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let z = table.column("load.z").unwrap();
+    assert!((z[z.len() - 1] - eq.state[slung::Layout::new(3).load_position().start + 2]).abs() < 1e-8);
 }
