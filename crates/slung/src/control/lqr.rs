@@ -288,6 +288,8 @@ struct Rde<'a> {
     q_packed: Vec<f64>,
     /// Whether `R = I` (then `C = S B`).
     identity_r: bool,
+    /// Scratch: `A^T S`.
+    ats: Vec<f64>,
     /// Scratch: `S` unpacked, `S A`, `S B L^-T`.
     s: Vec<f64>,
     sa: Vec<f64>,
@@ -332,6 +334,7 @@ impl<'a> Rde<'a> {
             m,
             q_packed,
             identity_r,
+            ats: vec![0.0; n * n],
             s: vec![0.0; n * n],
             sa: vec![0.0; n * n],
             c: vec![0.0; n * m],
@@ -370,34 +373,50 @@ impl HybridOde for Rde<'_> {
             let (src, dst) = (&self.s[i * n..(i + 1) * n], &mut self.sa[j * n..(j + 1) * n]);
             dst.iter_mut().zip(src).for_each(|(d, s)| *d += s * v);
         }
-        // S B (row-major by row of S: sb[r * m + col]), using S's symmetry: row r of S
-        // is column r.
+        // S B (column-major n x m): column j gathers S[:, i] B[i, j].
         self.sb.fill(0.0);
         for &(i, j, v) in &b.entries {
-            // (S B)[r, j] += S[r, i] v for every r: S[r, i] = S[i, r] = s[r * n + i].
-            for r in 0..n {
-                self.sb[r * m + j] += self.s[i * n + r] * v;
-            }
+            let (src, dst) = (&self.s[i * n..(i + 1) * n], &mut self.sb[j * n..(j + 1) * n]);
+            dst.iter_mut().zip(src).for_each(|(d, s)| *d += s * v);
         }
-        // C = S B L^-T, row-major, so that C C^T = S B R^-1 B^T S.
+        // C = S B L^-T (column-major n x m), so that C C^T = S B R^-1 B^T S.
         if self.identity_r {
             self.c.copy_from_slice(&self.sb);
         } else {
-            for r in 0..n {
-                let row = &self.sb[r * m..(r + 1) * m];
-                for k in 0..m {
-                    let li = &self.l_inv[k * m..k * m + k + 1];
-                    self.c[r * m + k] = row[..=k].iter().zip(li).map(|(a, b)| a * b).sum();
+            self.c.fill(0.0);
+            for k in 0..m {
+                for l in 0..=k {
+                    let w = self.l_inv[k * m + l];
+                    let (src, dst) = (&self.sb[l * n..(l + 1) * n], &mut self.c[k * n..(k + 1) * n]);
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s * w);
                 }
             }
         }
+        // A^T S, column by column: (A^T S)[k, j] = Σ_i A[i, k] S[i, j].
+        self.ats.fill(0.0);
         for j in 0..n {
-            let cj = &self.c[j * m..(j + 1) * m];
-            for i in 0..=j {
-                let ci = &self.c[i * m..(i + 1) * m];
-                let cc: f64 = ci.iter().zip(cj).map(|(a, b)| a * b).sum();
-                let p = packed(i, j);
-                dy[p] = self.sa[j + i * n] + self.sa[i + j * n] - cc + self.q_packed[p];
+            let (scol, dst) = (&self.s[j * n..(j + 1) * n], &mut self.ats[j * n..(j + 1) * n]);
+            for &(i, k, v) in &a.entries {
+                dst[k] += v * scol[i];
+            }
+        }
+        // Upper triangle of S A + A^T S - C C^T + Q, column by column.
+        for j in 0..n {
+            let (lo, hi) = (packed(0, j), packed(0, j) + j + 1);
+            let out = &mut dy[lo..hi];
+            out.copy_from_slice(&self.q_packed[lo..hi]);
+            for (o, (p, pt)) in out
+                .iter_mut()
+                .zip(self.sa[j * n..].iter().zip(&self.ats[j * n..]))
+            {
+                *o += p + pt;
+            }
+            for k in 0..m {
+                let ck = &self.c[k * n..(k + 1) * n];
+                let w = ck[j];
+                for (o, c) in out.iter_mut().zip(ck) {
+                    *o -= c * w;
+                }
             }
         }
     }
