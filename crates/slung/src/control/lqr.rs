@@ -288,8 +288,8 @@ struct Rde<'a> {
     q_packed: Vec<f64>,
     /// Whether `R = I` (then `C = S B`).
     identity_r: bool,
-    /// Scratch: `A^T S`.
-    ats: Vec<f64>,
+    /// Scratch: `C C^T`.
+    cct: Mat<f64>,
     /// Scratch: `S` unpacked, `S A`, `S B L^-T`.
     s: Vec<f64>,
     sa: Vec<f64>,
@@ -334,7 +334,7 @@ impl<'a> Rde<'a> {
             m,
             q_packed,
             identity_r,
-            ats: vec![0.0; n * n],
+            cct: Mat::zeros(n, n),
             s: vec![0.0; n * n],
             sa: vec![0.0; n * n],
             c: vec![0.0; n * m],
@@ -392,31 +392,23 @@ impl HybridOde for Rde<'_> {
                 }
             }
         }
-        // A^T S, column by column: (A^T S)[k, j] = Σ_i A[i, k] S[i, j].
-        self.ats.fill(0.0);
-        for j in 0..n {
-            let (scol, dst) = (&self.s[j * n..(j + 1) * n], &mut self.ats[j * n..(j + 1) * n]);
-            for &(i, k, v) in &a.entries {
-                dst[k] += v * scol[i];
-            }
-        }
-        // Upper triangle of S A + A^T S - C C^T + Q, column by column.
+        let cm = MatRef::from_column_major_slice(&self.c, n, m);
+        faer::linalg::matmul::matmul(
+            self.cct.as_mut(),
+            faer::Accum::Replace,
+            cm,
+            cm.transpose(),
+            1.0,
+            faer::Par::Seq,
+        );
+        // Upper triangle of S A + (S A)^T - C C^T + Q.
+        let p = MatRef::from_column_major_slice(&self.sa, n, n);
+        let total = p + p.transpose() - &self.cct;
         for j in 0..n {
             let (lo, hi) = (packed(0, j), packed(0, j) + j + 1);
-            let out = &mut dy[lo..hi];
-            out.copy_from_slice(&self.q_packed[lo..hi]);
-            for (o, (p, pt)) in out
-                .iter_mut()
-                .zip(self.sa[j * n..].iter().zip(&self.ats[j * n..]))
-            {
-                *o += p + pt;
-            }
-            for k in 0..m {
-                let ck = &self.c[k * n..(k + 1) * n];
-                let w = ck[j];
-                for (o, c) in out.iter_mut().zip(ck) {
-                    *o -= c * w;
-                }
+            let col = &total.col_as_slice(j)[..=j];
+            for ((o, t), q) in dy[lo..hi].iter_mut().zip(col).zip(&self.q_packed[lo..hi]) {
+                *o = t + q;
             }
         }
     }
