@@ -2,7 +2,7 @@
 //! finite-horizon synthesis, n = 3 and 10. Run with `cargo bench -p slung --bench lqr`.
 
 use divan::{Bencher, black_box};
-use slung::control::{LqrWeights, RiccatiSettings, finite_horizon_lqr, lqr};
+use slung::control::{LqrWeights, RiccatiMethod, RiccatiSettings, finite_horizon_lqr, lqr};
 use slung::linearize::linearize;
 use slung::{Equilibrium, Scenario, Team, symmetric_formation};
 
@@ -44,11 +44,25 @@ fn finite_horizon_10s_default(bencher: Bencher, n: usize) {
     });
 }
 
-/// 10 s finite horizon from S(T) = Q: the Riccati ODE integrated backward (1,000 knots).
-#[divan::bench(args = [3, 10], sample_count = 3)]
+/// 10 s finite horizon from S(T) = Q, exact knot-to-knot propagation (1,000 knots).
+#[divan::bench(args = [3, 10], sample_count = 10)]
 fn finite_horizon_10s_from_q(bencher: Bencher, n: usize) {
     let (team, eq, w) = setup(n);
     let s = RiccatiSettings::default();
+    bencher.bench_local(|| {
+        black_box(finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 10.0, &s).unwrap())
+    });
+}
+
+/// 10 s finite horizon from S(T) = Q, the Riccati ODE integrated backward by
+/// Dormand–Prince at 1e-8 (1,000 knots).
+#[divan::bench(args = [3, 10], sample_count = 3)]
+fn finite_horizon_10s_from_q_integrated(bencher: Bencher, n: usize) {
+    let (team, eq, w) = setup(n);
+    let s = RiccatiSettings {
+        method: RiccatiMethod::Integrate,
+        ..RiccatiSettings::default()
+    };
     bencher.bench_local(|| {
         black_box(finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 10.0, &s).unwrap())
     });

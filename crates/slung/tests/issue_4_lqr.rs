@@ -7,8 +7,8 @@ mod common;
 use faer::Mat;
 use slung::control::riccati::max_real_eigenvalue;
 use slung::control::{
-    LqrError, LqrWeights, RiccatiSettings, TvlqrController, care_residual, finite_horizon_lqr, lqr,
-    solve_care, tvlqr,
+    LqrError, LqrWeights, RiccatiMethod, RiccatiSettings, TvlqrController, care_residual, finite_horizon_lqr,
+    lqr, solve_care, tvlqr,
 };
 use slung::linearize::{error_rhs, linearize};
 use slung::math::finite_difference_error;
@@ -150,42 +150,80 @@ fn riccati_ode_run_long_converges_to_the_sign_function_solution() {
     let inf = lqr(&team, &eq.state, &eq.input, &w).unwrap();
     // From S(T) = Q: the slowest closed-loop mode decays as exp(2 Re(λ) τ); after 25 s it
     // is below 1e-11 of S, far below the integration tolerance.
-    let settings = RiccatiSettings {
-        rtol: 1e-10,
-        atol: 1e-10,
-        knot_dt: 0.05,
-    };
+    let decay = (2.0 * inf.care.max_closed_loop_real * 25.0).exp();
+    assert!(decay < 1e-11, "slow mode {decay:e}");
+    let (g, _) = (&inf.linearization.b * inf.linearization.b.transpose(), ());
+    for method in [RiccatiMethod::Integrate, RiccatiMethod::Exact] {
+        let settings = RiccatiSettings {
+            rtol: 1e-10,
+            atol: 1e-10,
+            knot_dt: 0.05,
+            method,
+        };
+        let fh = finite_horizon_lqr(
+            &team,
+            &eq.state,
+            &eq.input,
+            &w,
+            Some(w.q.as_ref()),
+            25.0,
+            &settings,
+        )
+        .unwrap();
+        let rel = (&fh.s[0] - &inf.care.s).norm_max() / inf.care.s.norm_max();
+        println!(
+            "{method:?}: |S(0) - S_inf| / |S_inf| = {rel:e} after {} steps",
+            fh.stats.steps
+        );
+        assert!(rel < 1e-7, "{method:?}: {rel:e}");
+        // The end condition holds, and the Riccati residual of S(0) is small.
+        assert!((&fh.s[fh.s.len() - 1] - &w.q).norm_max() < 1e-12);
+        let res = care_residual(
+            inf.linearization.a.as_ref(),
+            g.as_ref(),
+            w.q.as_ref(),
+            fh.s[0].as_ref(),
+        );
+        assert!(res < 1e-6, "{method:?}: {res:e}");
+    }
+    // Default Qf = S_inf: the solution is S_inf throughout.
     let fh = finite_horizon_lqr(
         &team,
         &eq.state,
         &eq.input,
         &w,
-        Some(w.q.as_ref()),
-        25.0,
-        &settings,
+        None,
+        10.0,
+        &RiccatiSettings::default(),
     )
     .unwrap();
-    let decay = (2.0 * inf.care.max_closed_loop_real * 25.0).exp();
-    assert!(decay < 1e-11, "slow mode {decay:e}");
-    let rel = (&fh.s[0] - &inf.care.s).norm_max() / inf.care.s.norm_max();
-    println!(
-        "|S(0) - S_inf| / |S_inf| = {rel:e} after {} steps",
-        fh.stats.steps
-    );
-    assert!(rel < 1e-7, "{rel:e}");
-    // The end condition holds, and the Riccati residual of S(0) is small.
-    assert!((&fh.s[fh.s.len() - 1] - &w.q).norm_max() < 1e-12);
-    let (g, _) = (&inf.linearization.b * inf.linearization.b.transpose(), ());
-    let res = care_residual(
-        inf.linearization.a.as_ref(),
-        g.as_ref(),
-        w.q.as_ref(),
-        fh.s[0].as_ref(),
-    );
-    assert!(res < 1e-6, "{res:e}");
-    // Default Qf = S_inf: the solution is S_inf throughout.
-    let fh = finite_horizon_lqr(&team, &eq.state, &eq.input, &w, None, 10.0, &settings).unwrap();
     assert!(fh.s.iter().all(|s| (s - &inf.care.s).norm_max() == 0.0));
+}
+
+#[test]
+fn exact_propagation_agrees_with_the_integrated_riccati_equation() {
+    let team = team(3);
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let w = LqrWeights::paper(team.layout());
+    let run = |method| {
+        let s = RiccatiSettings {
+            rtol: 1e-11,
+            atol: 1e-11,
+            knot_dt: 0.05,
+            method,
+        };
+        finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 3.0, &s).unwrap()
+    };
+    let (exact, integrated) = (run(RiccatiMethod::Exact), run(RiccatiMethod::Integrate));
+    assert_eq!(exact.times.len(), integrated.times.len());
+    let mut worst = 0.0f64;
+    for (k, (a, b)) in exact.s.iter().zip(&integrated.s).enumerate() {
+        assert!((exact.times[k] - integrated.times[k]).abs() < 1e-12);
+        worst = worst.max((a - b).norm_max() / b.norm_max());
+    }
+    println!("exact vs integrated: worst relative difference {worst:e}");
+    // The integrator's global error at tolerance 1e-11 over 3 s.
+    assert!(worst < 1e-8, "{worst:e}");
 }
 
 #[test]
@@ -196,6 +234,7 @@ fn tvlqr_about_a_constant_nominal_is_finite_horizon_lqr() {
     let w = LqrWeights::paper(lay);
     let settings = RiccatiSettings {
         knot_dt: 0.05,
+        method: RiccatiMethod::Integrate,
         ..Default::default()
     };
     let nominal = SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 2.0).unwrap();

@@ -17,7 +17,7 @@ use crate::model::Team;
 use crate::ode::{AdaptiveSettings, HybridOde, Integrator, Solver};
 use crate::trajectory::{SampledTrajectory, Trajectory};
 use faer::prelude::*;
-use faer::{Mat, MatRef};
+use faer::{Mat, MatRef, Scale};
 use std::cell::RefCell;
 
 /// Weights of the quadratic cost `∫ δ^T Q δ + δu^T R δu dt` in the error-state and
@@ -143,7 +143,20 @@ impl Controller for LqrController {
     }
 }
 
-/// Settings of the backward Riccati integration.
+/// How a time-invariant Riccati differential equation is solved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RiccatiMethod {
+    /// Exact propagation between knots (the default for constant `A`, `B`): with
+    /// `Φ = exp(M h)`, `M = [-A, G; Q, A^T]`, every knot step is
+    /// `S <- (Φ21 + Φ22 S)(Φ11 + Φ12 S)^-1` (the Davison–Maki form of the Hamiltonian
+    /// flow, renormalised at each knot). No truncation error and no stiffness limit.
+    Exact,
+    /// The error-controlled Dormand–Prince integrator (always used for time-varying
+    /// problems). Explicit, so its steps are bounded by the fastest closed-loop mode.
+    Integrate,
+}
+
+/// Settings of the backward Riccati solution.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RiccatiSettings {
     /// Relative tolerance of the Dormand–Prince integrator (default 1e-8).
@@ -154,6 +167,8 @@ pub struct RiccatiSettings {
     /// integrator's own steps are error-controlled and land on every knot. Between
     /// knots the gain is interpolated linearly.
     pub knot_dt: f64,
+    /// Method for time-invariant problems (default [`RiccatiMethod::Exact`]).
+    pub method: RiccatiMethod,
 }
 
 impl Default for RiccatiSettings {
@@ -162,8 +177,110 @@ impl Default for RiccatiSettings {
             rtol: 1e-8,
             atol: 1e-8,
             knot_dt: 0.01,
+            method: RiccatiMethod::Exact,
         }
     }
+}
+
+/// `exp(M)` by scaling and squaring with a degree-16 Taylor polynomial: `M / 2^s` has
+/// 1-norm at most 1/2, where the truncation error is below `0.5^17 / 17! ≈ 2e-20`.
+pub fn expm(m: MatRef<'_, f64>) -> Mat<f64> {
+    let n = m.nrows();
+    let norm1 = (0..n)
+        .map(|j| (0..n).map(|i| m[(i, j)].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let squarings = if norm1 > 0.5 {
+        (norm1 / 0.5).log2().ceil() as i32
+    } else {
+        0
+    };
+    let x = faer::Scale(0.5f64.powi(squarings)) * m;
+    // Horner: I + X (I + X/2 (I + X/3 (...))).
+    let id = Mat::<f64>::identity(n, n);
+    let mut e = id.clone();
+    for k in (1..=16).rev() {
+        e = &id + faer::Scale(1.0 / k as f64) * (&x * &e);
+    }
+    for _ in 0..squarings {
+        e = &e * &e;
+    }
+    e
+}
+
+/// The exact knot-to-knot propagation of [`RiccatiMethod::Exact`], backward from
+/// `S(t_final) = Qf` over `count` equal knot intervals.
+fn propagate(
+    lin: &Linearization,
+    weights: &LqrWeights,
+    qf: MatRef<'_, f64>,
+    t_final: f64,
+    count: usize,
+) -> Knots {
+    let clock = std::time::Instant::now();
+    let n = qf.nrows();
+    let h = t_final / count as f64;
+    let chol = weights
+        .r
+        .llt(faer::Side::Lower)
+        .expect("R checked positive definite");
+    let rinv_bt = chol.solve(lin.b.transpose());
+    let g = &lin.b * &rinv_bt;
+    let mut m = Mat::<f64>::zeros(2 * n, 2 * n);
+    m.as_mut()
+        .submatrix_mut(0, 0, n, n)
+        .copy_from(faer::Scale(-h) * &lin.a);
+    m.as_mut()
+        .submatrix_mut(0, n, n, n)
+        .copy_from(faer::Scale(h) * &g);
+    m.as_mut()
+        .submatrix_mut(n, 0, n, n)
+        .copy_from(faer::Scale(h) * &weights.q);
+    m.as_mut()
+        .submatrix_mut(n, n, n, n)
+        .copy_from(faer::Scale(h) * lin.a.transpose());
+    let phi = expm(m.as_ref());
+    // [X; Y] = [Φ11; Φ21] + [Φ12; Φ22] S in one product.
+    let left = phi.as_ref().submatrix(0, 0, 2 * n, n);
+    let right = phi.as_ref().submatrix(0, n, 2 * n, n);
+    let mut s = qf.to_owned();
+    let mut s_back = vec![s.clone()];
+    let mut xy = Mat::<f64>::zeros(2 * n, n);
+    for _ in 0..count {
+        xy.copy_from(left);
+        faer::linalg::matmul::matmul(
+            xy.as_mut(),
+            faer::Accum::Add,
+            right,
+            s.as_ref(),
+            1.0,
+            faer::Par::Seq,
+        );
+        let (x, y) = (
+            xy.as_ref().submatrix(0, 0, n, n),
+            xy.as_ref().submatrix(n, 0, n, n),
+        );
+        // S = Y X^-1, i.e. X^T S^T = Y^T.
+        let st = x.transpose().partial_piv_lu().solve(y.transpose());
+        s = Scale(0.5) * (&st + st.transpose());
+        s_back.push(s.clone());
+    }
+    let mut times = Vec::with_capacity(count + 1);
+    let mut k_out = Vec::with_capacity(count + 1);
+    let mut s_out = Vec::with_capacity(count + 1);
+    for (i, s) in s_back.into_iter().enumerate().rev() {
+        times.push(if i == 0 { t_final } else { t_final - i as f64 * h });
+        k_out.push(&rinv_bt * &s);
+        s_out.push(s);
+    }
+    if let Some(t) = times.first_mut() {
+        *t = 0.0;
+    }
+    let stats = RiccatiStats {
+        steps: count as u64,
+        wall_time: clock.elapsed().as_secs_f64(),
+        ..Default::default()
+    };
+    (times, s_out, k_out, stats)
 }
 
 /// Counters of a Riccati integration.
@@ -541,14 +658,19 @@ pub fn finite_horizon_lqr(
         lay.error_len(),
         lay.input_len(),
     )?;
-    let s_inf = solve_care(
-        lin.a.as_ref(),
-        lin.b.as_ref(),
-        weights.q.as_ref(),
-        weights.r.as_ref(),
-    )
-    .ok()
-    .map(|c| c.s);
+    // S∞ is the default final cost (where it exists); not needed when Qf is given.
+    let s_inf = if qf.is_none() {
+        solve_care(
+            lin.a.as_ref(),
+            lin.b.as_ref(),
+            weights.q.as_ref(),
+            weights.r.as_ref(),
+        )
+        .ok()
+        .map(|c| c.s)
+    } else {
+        None
+    };
     let qf = match (qf, &s_inf) {
         (Some(qf), _) => qf.to_owned(),
         (None, Some(s)) => s.clone(),
@@ -572,6 +694,18 @@ pub fn finite_horizon_lqr(
             times: vec![0.0, horizon],
             s: vec![s_inf.clone(); 2],
             k: vec![k; 2],
+            stats,
+        });
+    }
+    if settings.method == RiccatiMethod::Exact {
+        let count = ((horizon / settings.knot_dt) - 1e-9).ceil().max(1.0) as usize;
+        let (times, s, k, mut stats) = propagate(&lin, weights, qf.as_ref(), horizon, count);
+        stats.wall_time = clock.elapsed().as_secs_f64();
+        return Ok(TimeVaryingLqr {
+            nominal,
+            times,
+            s,
+            k,
             stats,
         });
     }
