@@ -25,15 +25,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut x0 = eq.state.clone();
     x0[lay.load_position().start + 2] += 0.3;
     let controller = LqrController::new(&design, lay);
-    let settings = SimSettings { t_final: 10.0, ..SimSettings::default() };
+    let settings = SimSettings {
+        t_final: 10.0,
+        ..SimSettings::default()
+    };
     let trace = simulate(&team, &controller, &x0, &settings, None)?;
 
     let (first, stays) = taut_times(&team, &x0, &trace);
     println!("all cables first taut at {first:?} s, taut for good from {stays:?} s");
     for k in (0..trace.len()).step_by(100) {
         let x = trace.state(k);
-        let err: f64 = lay.load_position().map(|j| (x[j] - eq.state[j]).powi(2)).sum::<f64>().sqrt();
-        println!("t = {:4.1} s  load error {err:.2e} m  tensions {:.3?} N", trace.times[k], trace.tension(k));
+        let err: f64 = lay
+            .load_position()
+            .map(|j| (x[j] - eq.state[j]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        println!(
+            "t = {:4.1} s  load error {err:.2e} m  tensions {:.3?} N",
+            trace.times[k],
+            trace.tension(k)
+        );
     }
     println!("saturated fraction {:.4}", trace.stats.saturated_fraction);
     Ok(())

@@ -345,6 +345,8 @@ fn fig4_lqr_catches_a_dropped_load_and_settles() {
         "final load error {:e}",
         run.final_load_error
     );
+    // The catch stays within the rotor limits (the simulator reports any clamping).
+    assert_eq!(run.trace.stats.saturated_fraction, 0.0);
     // Seeded random starts: positions up to 0.2 m, attitudes up to 15 degrees. The
     // slowest closed-loop mode (real part about -0.67 /s with the paper's weights) bounds
     // how fast a 0.2 m load offset can shrink: by about exp(-6.7) = 1.2e-3 in 10 s. So the
