@@ -19,6 +19,7 @@
 #![warn(missing_docs)]
 
 pub mod control;
+pub mod opt;
 pub mod dynamics;
 pub mod equilibrium;
 pub mod io;

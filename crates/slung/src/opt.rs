@@ -1,0 +1,303 @@
+//! The only place that talks to numerical optimisation solvers: the project's own NLP
+//! trait and a backend on `pounce-rs` (a pure-Rust port of Ipopt: interior point, exact
+//! Hessians, sparse).
+//!
+//! Problems implement [`Nlp`] (bounds, objective, gradient, constraints, sparse Jacobian
+//! and Lagrangian-Hessian triplets); [`solve`] runs the interior-point method and returns
+//! a [`SolveInfo`] with a [`SolveStatus`] and diagnostics, never a bare answer.
+
+use pounce_rs::prelude::*;
+use std::cell::RefCell;
+use std::rc::Rc;
+
+/// "Infinity" for bounds.
+pub const INF: f64 = 2.0e19;
+
+/// A smooth nonlinear program `min f(x)` s.t. `c_l <= c(x) <= c_u`, `x_l <= x <= x_u`.
+pub trait Nlp {
+    /// Number of variables.
+    fn num_variables(&self) -> usize;
+    /// Number of constraints.
+    fn num_constraints(&self) -> usize;
+    /// Variable bounds (use `±INF` for none).
+    fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]);
+    /// Constraint bounds (equal for an equality).
+    fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]);
+    /// Objective.
+    fn objective(&self, x: &[f64]) -> f64;
+    /// Objective gradient.
+    fn gradient(&self, x: &[f64], grad: &mut [f64]);
+    /// Constraint values.
+    fn constraints(&self, x: &[f64], c: &mut [f64]);
+    /// `(row, col)` of every structurally nonzero Jacobian entry.
+    fn jacobian_structure(&self) -> Vec<(usize, usize)>;
+    /// Jacobian values in the order of [`Nlp::jacobian_structure`].
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]);
+    /// `(row, col)`, `row >= col`, of the lower triangle of the Lagrangian Hessian.
+    fn hessian_structure(&self) -> Vec<(usize, usize)>;
+    /// Values of `σ ∇²f + Σ λ_k ∇²c_k` in the order of [`Nlp::hessian_structure`].
+    fn hessian_values(&self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]);
+}
+
+/// Interior-point settings (every default written out).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolverSettings {
+    /// Convergence tolerance on the scaled KKT error (default 1e-10).
+    pub tol: f64,
+    /// Largest acceptable constraint violation at convergence (default 1e-11).
+    pub constraint_tol: f64,
+    /// Iteration limit (default 300).
+    pub max_iterations: usize,
+    /// Wall-time limit per solve (s, default 10).
+    pub max_wall_time: f64,
+    /// Solver output: 0 silent (default) to 12 verbose.
+    pub print_level: i32,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self { tol: 1e-10, constraint_tol: 1e-11, max_iterations: 300, max_wall_time: 10.0, print_level: 0 }
+    }
+}
+
+/// How a solve ended.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SolveStatus {
+    /// Converged to the requested tolerances.
+    Solved,
+    /// Converged only to the solver's "acceptable" tolerances.
+    Acceptable,
+    /// The solver decided the constraints cannot be met.
+    Infeasible,
+    /// The iteration limit was reached.
+    MaxIterations,
+    /// The wall-time limit was reached.
+    MaxTime,
+    /// Anything else, with the solver's own status.
+    Failed(String),
+}
+
+impl SolveStatus {
+    /// Solved or acceptable.
+    pub fn converged(&self) -> bool {
+        matches!(self, SolveStatus::Solved | SolveStatus::Acceptable)
+    }
+}
+
+/// Outcome and diagnostics of one solve.
+#[derive(Clone, Debug)]
+pub struct SolveInfo {
+    /// How it ended.
+    pub status: SolveStatus,
+    /// Final iterate (the starting point if the solver returned none).
+    pub x: Vec<f64>,
+    /// Final objective.
+    pub objective: f64,
+    /// Largest violation of a constraint or bound at `x`, measured here.
+    pub constraint_violation: f64,
+    /// Interior-point iterations.
+    pub iterations: usize,
+    /// Wall time (s).
+    pub wall_time: f64,
+}
+
+/// Largest violation of the bounds and constraints of `nlp` at `x`.
+pub fn violation(nlp: &dyn Nlp, x: &[f64]) -> f64 {
+    let (n, m) = (nlp.num_variables(), nlp.num_constraints());
+    let (mut xl, mut xu) = (vec![0.0; n], vec![0.0; n]);
+    nlp.variable_bounds(&mut xl, &mut xu);
+    let (mut cl, mut cu) = (vec![0.0; m], vec![0.0; m]);
+    nlp.constraint_bounds(&mut cl, &mut cu);
+    let mut c = vec![0.0; m];
+    nlp.constraints(x, &mut c);
+    let over = |v: f64, l: f64, u: f64| (l - v).max(v - u).max(0.0);
+    let vx = x.iter().zip(xl.iter().zip(&xu)).map(|(v, (l, u))| over(*v, *l, *u));
+    let vc = c.iter().zip(cl.iter().zip(&cu)).map(|(v, (l, u))| over(*v, *l, *u));
+    vx.chain(vc).fold(0.0, |a, v| if v.is_nan() { f64::INFINITY } else { a.max(v) })
+}
+
+struct Adapter<N> {
+    nlp: N,
+    x0: Vec<f64>,
+    jac: Vec<(usize, usize)>,
+    hess: Vec<(usize, usize)>,
+    result: Option<(Vec<f64>, f64)>,
+}
+
+impl<N: Nlp> TNLP for Adapter<N> {
+    fn get_nlp_info(&mut self) -> Option<NlpInfo> {
+        Some(NlpInfo {
+            n: self.nlp.num_variables() as Index,
+            m: self.nlp.num_constraints() as Index,
+            nnz_jac_g: self.jac.len() as Index,
+            nnz_h_lag: self.hess.len() as Index,
+            index_style: IndexStyle::C,
+        })
+    }
+    fn get_bounds_info(&mut self, b: BoundsInfo<'_>) -> bool {
+        self.nlp.variable_bounds(b.x_l, b.x_u);
+        self.nlp.constraint_bounds(b.g_l, b.g_u);
+        true
+    }
+    fn get_starting_point(&mut self, sp: StartingPoint<'_>) -> bool {
+        sp.x.copy_from_slice(&self.x0);
+        true
+    }
+    fn eval_f(&mut self, x: &[f64], _new_x: bool) -> Option<f64> {
+        let f = self.nlp.objective(x);
+        f.is_finite().then_some(f)
+    }
+    fn eval_grad_f(&mut self, x: &[f64], _new_x: bool, g: &mut [f64]) -> bool {
+        self.nlp.gradient(x, g);
+        g.iter().all(|v| v.is_finite())
+    }
+    fn eval_g(&mut self, x: &[f64], _new_x: bool, g: &mut [f64]) -> bool {
+        self.nlp.constraints(x, g);
+        g.iter().all(|v| v.is_finite())
+    }
+    fn eval_jac_g(&mut self, x: Option<&[f64]>, _new_x: bool, mode: SparsityRequest<'_>) -> bool {
+        match mode {
+            SparsityRequest::Structure { irow, jcol } => {
+                for (k, (r, c)) in self.jac.iter().enumerate() {
+                    irow[k] = *r as Index;
+                    jcol[k] = *c as Index;
+                }
+                true
+            }
+            SparsityRequest::Values { values } => match x {
+                Some(x) => {
+                    self.nlp.jacobian_values(x, values);
+                    values.iter().all(|v| v.is_finite())
+                }
+                None => false,
+            },
+        }
+    }
+    fn eval_h(
+        &mut self,
+        x: Option<&[f64]>,
+        _new_x: bool,
+        obj_factor: f64,
+        lambda: Option<&[f64]>,
+        _new_lambda: bool,
+        mode: SparsityRequest<'_>,
+    ) -> bool {
+        match mode {
+            SparsityRequest::Structure { irow, jcol } => {
+                for (k, (r, c)) in self.hess.iter().enumerate() {
+                    irow[k] = *r as Index;
+                    jcol[k] = *c as Index;
+                }
+                true
+            }
+            SparsityRequest::Values { values } => match (x, lambda) {
+                (Some(x), Some(l)) => {
+                    self.nlp.hessian_values(x, obj_factor, l, values);
+                    values.iter().all(|v| v.is_finite())
+                }
+                _ => false,
+            },
+        }
+    }
+    fn finalize_solution(&mut self, sol: Solution<'_>, _d: &IpoptData, _q: &IpoptCq) {
+        self.result = Some((sol.x.to_vec(), sol.obj_value));
+    }
+}
+
+/// Solves `nlp` from `x0` by the interior-point method.
+///
+/// The returned [`SolveInfo::constraint_violation`] is measured here, on the final
+/// iterate, so a caller can check the answer independently of the solver's report.
+pub fn solve<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
+    let clock = std::time::Instant::now();
+    assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
+    let jac = nlp.jacobian_structure();
+    let hess = nlp.hessian_structure();
+    let adapter = Rc::new(RefCell::new(Adapter { nlp, x0: x0.to_vec(), jac, hess, result: None }));
+    let mut app = IpoptApplication::new();
+    let opts = app.options_mut();
+    // Options the solver registers: an error here is a bug in the names, not bad input.
+    let ok = opts.set_numeric_value("tol", settings.tol, true, false).is_ok()
+        && opts.set_numeric_value("constr_viol_tol", settings.constraint_tol, true, false).is_ok()
+        && opts.set_integer_value("max_iter", settings.max_iterations as Index, true, false).is_ok()
+        && opts.set_numeric_value("max_wall_time", settings.max_wall_time, true, false).is_ok()
+        && opts.set_integer_value("print_level", settings.print_level as Index, true, false).is_ok()
+        && opts.set_string_value("sb", "yes", true, false).is_ok();
+    assert!(ok, "pounce rejected a solver option");
+    let status = app.optimize_tnlp(Rc::clone(&adapter) as Rc<RefCell<dyn TNLP>>);
+    let iterations = app.statistics().iteration_count.max(0) as usize;
+    drop(app);
+    let adapter = Rc::try_unwrap(adapter).ok().expect("the solver released the problem").into_inner();
+    let (x, objective) = adapter.result.unwrap_or_else(|| (x0.to_vec(), adapter.nlp.objective(x0)));
+    let status = match status {
+        ApplicationReturnStatus::SolveSucceeded => SolveStatus::Solved,
+        ApplicationReturnStatus::SolvedToAcceptableLevel => SolveStatus::Acceptable,
+        ApplicationReturnStatus::InfeasibleProblemDetected => SolveStatus::Infeasible,
+        ApplicationReturnStatus::MaximumIterationsExceeded => SolveStatus::MaxIterations,
+        ApplicationReturnStatus::MaximumWallTimeExceeded | ApplicationReturnStatus::MaximumCpuTimeExceeded => {
+            SolveStatus::MaxTime
+        }
+        other => SolveStatus::Failed(format!("{other:?}")),
+    };
+    let constraint_violation = violation(&adapter.nlp, &x);
+    let info = SolveInfo { status, x, objective, constraint_violation, iterations, wall_time: clock.elapsed().as_secs_f64() };
+    (info, adapter.nlp)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// min (x0 - 1)^2 + (x1 - 2)^2 s.t. x0^2 + x1^2 <= 1.
+    struct Disk;
+    impl Nlp for Disk {
+        fn num_variables(&self) -> usize {
+            2
+        }
+        fn num_constraints(&self) -> usize {
+            1
+        }
+        fn variable_bounds(&self, l: &mut [f64], u: &mut [f64]) {
+            l.fill(-INF);
+            u.fill(INF);
+        }
+        fn constraint_bounds(&self, l: &mut [f64], u: &mut [f64]) {
+            l[0] = -INF;
+            u[0] = 1.0;
+        }
+        fn objective(&self, x: &[f64]) -> f64 {
+            (x[0] - 1.0).powi(2) + (x[1] - 2.0).powi(2)
+        }
+        fn gradient(&self, x: &[f64], g: &mut [f64]) {
+            g[0] = 2.0 * (x[0] - 1.0);
+            g[1] = 2.0 * (x[1] - 2.0);
+        }
+        fn constraints(&self, x: &[f64], c: &mut [f64]) {
+            c[0] = x[0] * x[0] + x[1] * x[1];
+        }
+        fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0), (0, 1)]
+        }
+        fn jacobian_values(&self, x: &[f64], v: &mut [f64]) {
+            v[0] = 2.0 * x[0];
+            v[1] = 2.0 * x[1];
+        }
+        fn hessian_structure(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0), (1, 1)]
+        }
+        fn hessian_values(&self, _x: &[f64], sigma: f64, l: &[f64], v: &mut [f64]) {
+            v[0] = 2.0 * sigma + 2.0 * l[0];
+            v[1] = 2.0 * sigma + 2.0 * l[0];
+        }
+    }
+
+    #[test]
+    fn solves_a_small_program_to_its_known_answer() {
+        let (info, _) = solve(Disk, &[0.0, 0.0], &SolverSettings::default());
+        assert_eq!(info.status, SolveStatus::Solved);
+        let s5 = 5f64.sqrt();
+        assert!((info.x[0] - 1.0 / s5).abs() < 1e-8 && (info.x[1] - 2.0 / s5).abs() < 1e-8, "{:?}", info.x);
+        assert!((info.objective - (s5 - 1.0).powi(2)).abs() < 1e-8);
+        assert!(info.constraint_violation < 1e-10 && info.iterations > 0);
+    }
+}
