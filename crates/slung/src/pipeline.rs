@@ -3,6 +3,7 @@
 
 use crate::control::{HoverController, Lqr, LqrController, LqrError, LqrWeights, lqr};
 use crate::equilibrium::{Equilibrium, FormationError, symmetric_formation};
+use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
 
@@ -209,27 +210,4 @@ pub fn perturb(team: &Team, eq: &Equilibrium, seed: u64, position: f64, attitude
     }
     lay.retract(&eq.state, &delta, &mut x);
     x
-}
-
-/// SplitMix64: a small, seeded generator (deterministic on every platform).
-#[derive(Clone, Debug)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in `[0, 1)`.
-    pub fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    /// Uniform in `[-1, 1)`.
-    pub fn symmetric(&mut self) -> f64 {
-        2.0 * self.unit() - 1.0
-    }
 }

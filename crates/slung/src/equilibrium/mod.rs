@@ -1,5 +1,12 @@
-//! Equilibria of the team: the closed-form symmetric formation (section IV-A's
-//! fixed points, built exactly rather than searched for).
+//! Equilibria of the team: the closed-form symmetric formation, and the paper's
+//! equilibrium program (section IV-A) solved by interior point.
+
+mod nlp;
+
+pub use nlp::{
+    EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL, find_equilibrium,
+    solve_from,
+};
 
 use crate::control::HoverController;
 use crate::dynamics::Layout;

@@ -1,0 +1,647 @@
+//! Section IV-A of the paper: the equilibrium as a nonlinear program, solved by
+//! interior point from the closed-form formation and from seeded random starts.
+//!
+//! Variables `z`: per quadrotor `x_i (3), q_i (4), u_i (4)`, then `x_L (3)` (velocities
+//! and rates are zero). Constraints per quadrotor: force balance
+//! `f_i R_i e3 - T_i q_i - m_i g e3 = 0` (3), zero moments (3), `|q_i|^2 = 1`, the yaw
+//! (optional: `sin ψ R00 - cos ψ R10 = 0` and `cos ψ R00 + sin ψ R10 >= 0`), taut with
+//! margin `|x_i - x_L|^2 >= (L_i + δ)^2`; the load's balance `Σ T_i q_i - m_L g e3 = 0`
+//! (3); every pair `|x_i - x_j|^2 >= d_min^2`; `0 <= u <= u_max`. Objective
+//! `w_x Σ |x_i|^2 + w_L |x_L|^2 + w_u |u|^2`.
+//!
+//! First and second derivatives come from dual and hyper-dual numbers through one
+//! generic per-quadrotor function; the Lagrangian separates into per-quadrotor groups
+//! (own variables plus the load position) and pairwise distance terms.
+
+use super::{Equilibrium, symmetric_formation};
+use crate::dynamics::Layout;
+use crate::math::{Scalar, SplitMix64, c, dot, quat_exp, quat_normalize, quat_z_axis, sub};
+use crate::model::Team;
+use crate::opt::{INF, Nlp, SolveInfo, SolveStatus, SolverSettings, solve};
+use num_dual::{Dual64, HyperDual64};
+use std::collections::BTreeMap;
+
+/// Variables per quadrotor.
+const QV: usize = 11;
+/// Variables in one quadrotor's group: its own and the load position.
+const GV: usize = QV + 3;
+
+/// The equilibrium program's settings (every default written out).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EquilibriumSettings {
+    /// Tautness margin `δ` (m, default 0.002).
+    pub delta: f64,
+    /// Minimum quadrotor spacing `d_min` (m, default 0.8).
+    pub d_min: f64,
+    /// Yaw of every quadrotor (rad, default `Some(0.0)`); `None` leaves yaw free.
+    pub yaw: Option<f64>,
+    /// Weight on `Σ |x_i|^2` (default 1).
+    pub weight_quad_position: f64,
+    /// Weight on `|x_L|^2` (default 1).
+    pub weight_load_position: f64,
+    /// Weight on `|u|^2` (default 1).
+    pub weight_input: f64,
+    /// Seed of the random starts (default 0).
+    pub seed: u64,
+    /// Random starts tried after the formation start (default 20).
+    pub restarts: usize,
+    /// Keep going after the first success and return the best of all starts
+    /// (default false: stop at the first verified solution).
+    pub best_of_all: bool,
+    /// Interior-point settings.
+    pub solver: SolverSettings,
+}
+
+impl Default for EquilibriumSettings {
+    fn default() -> Self {
+        Self {
+            delta: 0.002,
+            d_min: 0.8,
+            yaw: Some(0.0),
+            weight_quad_position: 1.0,
+            weight_load_position: 1.0,
+            weight_input: 1.0,
+            seed: 0,
+            restarts: 20,
+            best_of_all: false,
+            solver: SolverSettings::default(),
+        }
+    }
+}
+
+/// Where a solve started.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// The closed-form symmetric formation.
+    Formation,
+    /// Random start number `k` (0-based) of the seeded generator.
+    Random(usize),
+}
+
+/// A verified equilibrium and how it was found.
+#[derive(Clone, Debug)]
+pub struct EquilibriumSolution {
+    /// The equilibrium (state, thrusts, tensions).
+    pub equilibrium: Equilibrium,
+    /// Objective value.
+    pub cost: f64,
+    /// `|f(x, u)|_inf` at the answer.
+    pub residual: f64,
+    /// Largest violation of any bound or constraint at the answer.
+    pub violation: f64,
+    /// The start that produced it.
+    pub start: Start,
+    /// Starts tried in all.
+    pub starts_tried: usize,
+    /// Diagnostics of the winning solve.
+    pub info: SolveInfo,
+    /// Wall time of the whole search (s).
+    pub wall_time: f64,
+}
+
+/// Why no equilibrium was returned.
+#[derive(Debug, thiserror::Error)]
+pub enum EquilibriumError {
+    /// A setting breaks a rule.
+    #[error("invalid equilibrium setting `{field}`: {reason}")]
+    Settings {
+        /// The setting.
+        field: &'static str,
+        /// The rule and a fix.
+        reason: String,
+    },
+    /// Every start failed; the last solver status and the best violation reached.
+    #[error(
+        "no equilibrium found in {tried} starts (last status {last:?}, smallest constraint violation {violation:e}); \
+         the constraints may be infeasible: check d_min against the cable lengths and max_rotor_thrust against the weight"
+    )]
+    NotFound {
+        /// Starts tried.
+        tried: usize,
+        /// Status of the last solve.
+        last: SolveStatus,
+        /// Smallest violation reached by any start.
+        violation: f64,
+    },
+}
+
+/// The program (see the module documentation).
+#[derive(Clone, Debug)]
+pub struct EquilibriumNlp {
+    team: Team,
+    settings: EquilibriumSettings,
+    /// Constraint rows per quadrotor.
+    rows: usize,
+    jac: Vec<(usize, usize)>,
+    hess: Vec<(usize, usize)>,
+    hess_index: BTreeMap<(usize, usize), usize>,
+}
+
+/// One quadrotor's constraint rows and its cable force on the load, from its group
+/// variables `[x_i (3), q_i (4), u_i (4), x_L (3)]`.
+fn quad_rows<T: Scalar>(team: &Team, i: usize, yaw: Option<f64>, z: &[T; GV], rows: &mut [T]) -> [T; 3] {
+    let (quad, cable) = (&team.quads[i], &team.cables[i]);
+    let p = [z[0], z[1], z[2]];
+    let q = [z[3], z[4], z[5], z[6]];
+    let u = [z[7], z[8], z[9], z[10]];
+    let pl = [z[11], z[12], z[13]];
+    let d = sub(p, pl);
+    let len2 = dot(d, d);
+    let len = len2.sqrt();
+    // Taut law (the program keeps the cable taut), T q = K (len - L) d / len.
+    let force = (len - cable.length) * cable.stiffness / len;
+    let cable_force = [d[0] * force, d[1] * force, d[2] * force];
+    let thrust = u[0] + u[1] + u[2] + u[3];
+    let b3 = quat_z_axis(q);
+    let mg = quad.mass * team.gravity;
+    rows[0] = b3[0] * thrust - cable_force[0];
+    rows[1] = b3[1] * thrust - cable_force[1];
+    rows[2] = b3[2] * thrust - cable_force[2] - mg;
+    rows[3] = (u[1] - u[3]) * quad.arm_length;
+    rows[4] = (u[2] - u[0]) * quad.arm_length;
+    rows[5] = (u[0] - u[1] + u[2] - u[3]) * quad.torque_constant;
+    rows[6] = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    let mut k = 7;
+    if let Some(psi) = yaw {
+        let (s, co) = psi.sin_cos();
+        let r00 = c::<T>(1.0) - (q[2] * q[2] + q[3] * q[3]) * 2.0;
+        let r10 = (q[1] * q[2] + q[0] * q[3]) * 2.0;
+        rows[7] = r00 * s - r10 * co;
+        rows[8] = r00 * co + r10 * s;
+        k = 9;
+    }
+    rows[k] = len2;
+    cable_force
+}
+
+impl EquilibriumNlp {
+    /// The program for `team`.
+    pub fn new(team: &Team, settings: &EquilibriumSettings) -> Self {
+        let n = team.n();
+        let rows = if settings.yaw.is_some() { 10 } else { 8 };
+        let load_row = rows * n;
+        let load_col = QV * n;
+        let mut jac = Vec::new();
+        for i in 0..n {
+            let group: Vec<usize> = (QV * i..QV * i + QV).chain(load_col..load_col + 3).collect();
+            for r in 0..rows {
+                for &col in &group {
+                    jac.push((rows * i + r, col));
+                }
+            }
+        }
+        for r in 0..3 {
+            for i in 0..n {
+                for k in 0..3 {
+                    jac.push((load_row + r, QV * i + k));
+                }
+            }
+            for k in 0..3 {
+                jac.push((load_row + r, load_col + k));
+            }
+        }
+        let mut pair_row = load_row + 3;
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in 0..3 {
+                    jac.push((pair_row, QV * i + k));
+                    jac.push((pair_row, QV * j + k));
+                }
+                pair_row += 1;
+            }
+        }
+        let mut hess_index = BTreeMap::new();
+        let mut add = |r: usize, c: usize| {
+            let key = (r.max(c), r.min(c));
+            let len = hess_index.len();
+            hess_index.entry(key).or_insert(len);
+        };
+        for i in 0..n {
+            let group: Vec<usize> = (QV * i..QV * i + QV).chain(load_col..load_col + 3).collect();
+            for (a, &ra) in group.iter().enumerate() {
+                for &rb in &group[..=a] {
+                    add(ra, rb);
+                }
+            }
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in 0..3 {
+                    add(QV * j + k, QV * i + k);
+                }
+            }
+        }
+        let mut hess = vec![(0, 0); hess_index.len()];
+        for (&key, &idx) in &hess_index {
+            hess[idx] = key;
+        }
+        Self { team: team.clone(), settings: settings.clone(), rows, jac, hess, hess_index }
+    }
+
+    fn n(&self) -> usize {
+        self.team.n()
+    }
+
+    fn group(&self, z: &[f64], i: usize) -> [f64; GV] {
+        let lc = QV * self.n();
+        std::array::from_fn(|k| if k < QV { z[QV * i + k] } else { z[lc + k - QV] })
+    }
+
+    /// The state and input of a solution vector.
+    pub fn unpack(&self, z: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let n = self.n();
+        let lay = Layout::new(n);
+        let mut x = vec![0.0; lay.state_len()];
+        let mut u = vec![0.0; lay.input_len()];
+        for i in 0..n {
+            x[lay.quad_position(i)].copy_from_slice(&z[QV * i..QV * i + 3]);
+            let q: [f64; 4] = z[QV * i + 3..QV * i + 7].try_into().expect("quaternion");
+            x[lay.quad_quaternion(i)].copy_from_slice(&quat_normalize(q));
+            u[lay.quad_input(i)].copy_from_slice(&z[QV * i + 7..QV * i + 11]);
+        }
+        x[lay.load_position()].copy_from_slice(&z[QV * n..QV * n + 3]);
+        (x, u)
+    }
+
+    /// The solution vector of a state and input.
+    pub fn pack(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
+        let n = self.n();
+        let lay = Layout::new(n);
+        let mut z = vec![0.0; QV * n + 3];
+        for i in 0..n {
+            z[QV * i..QV * i + 3].copy_from_slice(&x[lay.quad_position(i)]);
+            z[QV * i + 3..QV * i + 7].copy_from_slice(&x[lay.quad_quaternion(i)]);
+            z[QV * i + 7..QV * i + 11].copy_from_slice(&u[lay.quad_input(i)]);
+        }
+        z[QV * n..QV * n + 3].copy_from_slice(&x[lay.load_position()]);
+        z
+    }
+}
+
+impl Nlp for EquilibriumNlp {
+    fn num_variables(&self) -> usize {
+        QV * self.n() + 3
+    }
+    fn num_constraints(&self) -> usize {
+        let n = self.n();
+        self.rows * n + 3 + n * (n - 1) / 2
+    }
+    fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(-INF);
+        upper.fill(INF);
+        for (i, quad) in self.team.quads.iter().enumerate() {
+            for k in 3..7 {
+                lower[QV * i + k] = -1.5;
+                upper[QV * i + k] = 1.5;
+            }
+            for k in 7..11 {
+                lower[QV * i + k] = 0.0;
+                upper[QV * i + k] = quad.max_rotor_thrust;
+            }
+        }
+    }
+    fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        let n = self.n();
+        lower.fill(0.0);
+        upper.fill(0.0);
+        for i in 0..n {
+            let r = self.rows * i;
+            lower[r + 6] = 1.0;
+            upper[r + 6] = 1.0;
+            if self.settings.yaw.is_some() {
+                upper[r + 8] = INF;
+            }
+            let taut = self.team.cables[i].length + self.settings.delta;
+            lower[r + self.rows - 1] = taut * taut;
+            upper[r + self.rows - 1] = INF;
+        }
+        for k in self.rows * n + 3..self.num_constraints() {
+            lower[k] = self.settings.d_min * self.settings.d_min;
+            upper[k] = INF;
+        }
+    }
+    fn objective(&self, z: &[f64]) -> f64 {
+        let s = &self.settings;
+        let n = self.n();
+        let mut f = 0.0;
+        for i in 0..n {
+            f += s.weight_quad_position * z[QV * i..QV * i + 3].iter().map(|v| v * v).sum::<f64>();
+            f += s.weight_input * z[QV * i + 7..QV * i + 11].iter().map(|v| v * v).sum::<f64>();
+        }
+        f + s.weight_load_position * z[QV * n..].iter().map(|v| v * v).sum::<f64>()
+    }
+    fn gradient(&self, z: &[f64], g: &mut [f64]) {
+        let s = &self.settings;
+        let n = self.n();
+        g.fill(0.0);
+        for i in 0..n {
+            for k in 0..3 {
+                g[QV * i + k] = 2.0 * s.weight_quad_position * z[QV * i + k];
+            }
+            for k in 7..11 {
+                g[QV * i + k] = 2.0 * s.weight_input * z[QV * i + k];
+            }
+        }
+        for k in 0..3 {
+            g[QV * n + k] = 2.0 * s.weight_load_position * z[QV * n + k];
+        }
+    }
+    fn constraints(&self, z: &[f64], out: &mut [f64]) {
+        let n = self.n();
+        let load_row = self.rows * n;
+        let mut load = [0.0; 3];
+        for i in 0..n {
+            let g = self.group(z, i);
+            let f = quad_rows(&self.team, i, self.settings.yaw, &g, &mut out[self.rows * i..self.rows * (i + 1)]);
+            for k in 0..3 {
+                load[k] += f[k];
+            }
+        }
+        load[2] -= self.team.load.mass * self.team.gravity;
+        out[load_row..load_row + 3].copy_from_slice(&load);
+        let mut r = load_row + 3;
+        for i in 0..n {
+            for j in i + 1..n {
+                let d: f64 = (0..3).map(|k| (z[QV * i + k] - z[QV * j + k]).powi(2)).sum();
+                out[r] = d;
+                r += 1;
+            }
+        }
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.jac.clone()
+    }
+    fn jacobian_values(&self, z: &[f64], values: &mut [f64]) {
+        let n = self.n();
+        let rows = self.rows;
+        // Per-quadrotor rows (dense over the group), and the cable forces' derivatives
+        // for the load rows: dF_i/d(x_i) and dF_i/d(x_L).
+        let mut df_dp = vec![[[0.0; 3]; 3]; n];
+        let mut df_dl = [[0.0; 3]; 3];
+        let mut pos = 0;
+        let mut out = vec![Dual64::from(0.0); rows];
+        let mut cols = vec![[0.0; GV]; rows];
+        for i in 0..n {
+            let g = self.group(z, i);
+            for v in 0..GV {
+                let zd: [Dual64; GV] = std::array::from_fn(|k| if k == v { Dual64::new(g[k], 1.0) } else { Dual64::from(g[k]) });
+                let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
+                for r in 0..rows {
+                    cols[r][v] = out[r].eps;
+                }
+                for k in 0..3 {
+                    if v < 3 {
+                        df_dp[i][k][v] = f[k].eps;
+                    } else if v >= QV {
+                        df_dl[k][v - QV] += f[k].eps;
+                    }
+                }
+            }
+            for col in cols.iter() {
+                values[pos..pos + GV].copy_from_slice(col);
+                pos += GV;
+            }
+        }
+        for k in 0..3 {
+            for d in df_dp.iter() {
+                values[pos..pos + 3].copy_from_slice(&d[k]);
+                pos += 3;
+            }
+            values[pos..pos + 3].copy_from_slice(&df_dl[k]);
+            pos += 3;
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in 0..3 {
+                    let d = z[QV * i + k] - z[QV * j + k];
+                    values[pos] = 2.0 * d;
+                    values[pos + 1] = -2.0 * d;
+                    pos += 2;
+                }
+            }
+        }
+    }
+    fn hessian_structure(&self) -> Vec<(usize, usize)> {
+        self.hess.clone()
+    }
+    fn hessian_values(&self, z: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
+        let n = self.n();
+        let rows = self.rows;
+        let lc = QV * n;
+        let load_l = &lambda[rows * n..rows * n + 3];
+        values.fill(0.0);
+        let mut out = vec![HyperDual64::from(0.0); rows];
+        for i in 0..n {
+            let g = self.group(z, i);
+            let li = &lambda[rows * i..rows * (i + 1)];
+            let idx = |k: usize| if k < QV { QV * i + k } else { lc + k - QV };
+            for a in 0..GV {
+                for b in 0..=a {
+                    let zd: [HyperDual64; GV] = std::array::from_fn(|k| {
+                        let mut h = HyperDual64::from(g[k]);
+                        if k == a {
+                            h.eps1 = 1.0;
+                        }
+                        if k == b {
+                            h.eps2 = 1.0;
+                        }
+                        h
+                    });
+                    let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
+                    let mut h = 0.0;
+                    for r in 0..rows {
+                        h += li[r] * out[r].eps1eps2;
+                    }
+                    for k in 0..3 {
+                        h += load_l[k] * f[k].eps1eps2;
+                    }
+                    values[self.hess_index[&(idx(a).max(idx(b)), idx(a).min(idx(b)))]] += h;
+                }
+            }
+        }
+        // Objective (diagonal) and pair terms.
+        let s = &self.settings;
+        for i in 0..n {
+            for k in 0..3 {
+                values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * sigma * s.weight_quad_position;
+            }
+            for k in 7..11 {
+                values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * sigma * s.weight_input;
+            }
+        }
+        for k in 0..3 {
+            values[self.hess_index[&(lc + k, lc + k)]] += 2.0 * sigma * s.weight_load_position;
+        }
+        let mut r = rows * n + 3;
+        for i in 0..n {
+            for j in i + 1..n {
+                let l = lambda[r];
+                for k in 0..3 {
+                    values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * l;
+                    values[self.hess_index[&(QV * j + k, QV * j + k)]] += 2.0 * l;
+                    values[self.hess_index[&(QV * j + k, QV * i + k)]] -= 2.0 * l;
+                }
+                r += 1;
+            }
+        }
+    }
+}
+
+/// Checks the settings, naming the field.
+fn check(s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
+    let bad = |field, reason: String| Err(EquilibriumError::Settings { field, reason });
+    if !(s.delta.is_finite() && s.delta >= 0.0) {
+        return bad("delta", format!("is {}; use a non-negative margin such as 0.002 m", s.delta));
+    }
+    if !(s.d_min.is_finite() && s.d_min >= 0.0) {
+        return bad("d_min", format!("is {}; use a non-negative spacing such as 0.8 m", s.d_min));
+    }
+    for (field, w) in [
+        ("weight_quad_position", s.weight_quad_position),
+        ("weight_load_position", s.weight_load_position),
+        ("weight_input", s.weight_input),
+    ] {
+        if !(w.is_finite() && w >= 0.0) {
+            return bad(field, format!("is {w}; weights must be finite and non-negative"));
+        }
+    }
+    if let Some(y) = s.yaw
+        && !y.is_finite()
+    {
+        return bad("yaw", format!("is {y}; give a finite angle in radians or leave yaw free"));
+    }
+    Ok(())
+}
+
+/// A seeded random start: quadrotors scattered above the load, tilted a little, with
+/// thrusts near hover.
+fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
+    let team = &nlp.team;
+    let n = team.n();
+    let mut z = vec![0.0; QV * n + 3];
+    for (i, quad) in team.quads.iter().enumerate() {
+        let reach = team.cables[i].length * 1.2;
+        for k in 0..3 {
+            z[QV * i + k] = reach * rng.symmetric();
+        }
+        z[QV * i + 2] = reach * (0.3 + 0.7 * rng.unit());
+        let tilt = [0.3 * rng.symmetric(), 0.3 * rng.symmetric(), std::f64::consts::PI * rng.symmetric()];
+        let q = quat_exp(tilt);
+        z[QV * i + 3..QV * i + 7].copy_from_slice(&q);
+        let hover = (quad.mass + team.load.mass / n as f64) * team.gravity / 4.0;
+        for k in 7..11 {
+            z[QV * i + k] = (hover * (0.7 + 0.6 * rng.unit())).min(quad.max_rotor_thrust);
+        }
+    }
+    for k in 0..3 {
+        z[QV * n + k] = 0.3 * rng.symmetric();
+    }
+    z[QV * n + 2] -= team.cables.iter().map(|c| c.length).sum::<f64>() / n as f64;
+    z
+}
+
+/// Verifies a solve: unit quaternions, `|f(x, u)|_inf`, the constraint violation.
+fn verify(nlp: &EquilibriumNlp, info: &SolveInfo) -> (Equilibrium, f64, f64) {
+    let (x, u) = nlp.unpack(&info.x);
+    let lay = nlp.team.layout();
+    let mut dx = vec![0.0; lay.state_len()];
+    nlp.team.f(&x, &u, &mut dx);
+    let residual = dx.iter().fold(0.0f64, |m, v| if v.is_nan() { f64::INFINITY } else { m.max(v.abs()) });
+    let violation = crate::opt::violation(nlp, &nlp.pack(&x, &u));
+    let tensions = nlp.team.tensions(&x);
+    (Equilibrium { state: x, input: u, tensions }, residual, violation)
+}
+
+/// Tolerance of the post-solve check on `|f|_inf` and on every constraint.
+pub const VERIFY_TOL: f64 = 1e-9;
+
+/// The starting point of `start`: the closed-form formation (at 30 degrees, or the
+/// steepest angle the rotors allow), or the `k`-th draw of the seeded generator.
+fn start_point(nlp: &EquilibriumNlp, settings: &EquilibriumSettings, start: Start) -> Vec<f64> {
+    let team = &nlp.team;
+    match start {
+        Start::Formation => {
+            let yaw = settings.yaw.unwrap_or(0.0);
+            let eq = [30.0, 20.0, 10.0, 0.0]
+                .iter()
+                .find_map(|deg| symmetric_formation(team, f64::to_radians(*deg), [0.0; 3], yaw).ok());
+            match eq {
+                Some(eq) => nlp.pack(&eq.state, &eq.input),
+                None => random_start(nlp, &mut SplitMix64(settings.seed)),
+            }
+        }
+        Start::Random(k) => {
+            // Each draw has its own stream, so start k is the same whatever ran before.
+            let mut rng = SplitMix64(settings.seed ^ (k as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
+            random_start(nlp, &mut rng)
+        }
+    }
+}
+
+/// Solves the program once from `start` and checks the answer: `Ok` only when the
+/// solver converged and `|f(x, u)|_inf <= 1e-9` and every bound and constraint holds to
+/// 1e-9.
+pub fn solve_from(team: &Team, settings: &EquilibriumSettings, start: Start) -> Result<EquilibriumSolution, EquilibriumError> {
+    check(settings)?;
+    let clock = std::time::Instant::now();
+    let nlp = EquilibriumNlp::new(team, settings);
+    let z0 = start_point(&nlp, settings, start);
+    let (info, nlp) = solve(nlp, &z0, &settings.solver);
+    let (equilibrium, residual, violation) = verify(&nlp, &info);
+    if info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL {
+        Ok(EquilibriumSolution {
+            equilibrium,
+            cost: info.objective,
+            residual,
+            violation,
+            start,
+            starts_tried: 1,
+            info,
+            wall_time: clock.elapsed().as_secs_f64(),
+        })
+    } else {
+        Err(EquilibriumError::NotFound { tried: 1, last: info.status, violation: violation.max(residual) })
+    }
+}
+
+/// Finds an equilibrium by the paper's program: first from the closed-form formation,
+/// then from up to `restarts` seeded random starts, until a solve converges and passes
+/// the check of [`solve_from`]; with `best_of_all`, every start runs and the cheapest
+/// verified answer wins.
+pub fn find_equilibrium(team: &Team, settings: &EquilibriumSettings) -> Result<EquilibriumSolution, EquilibriumError> {
+    check(settings)?;
+    let clock = std::time::Instant::now();
+    let mut best: Option<EquilibriumSolution> = None;
+    let mut last = SolveStatus::Failed("no start tried".into());
+    let mut smallest_violation = f64::INFINITY;
+    let total = settings.restarts + 1;
+    for k in 0..total {
+        let start = if k == 0 { Start::Formation } else { Start::Random(k - 1) };
+        match solve_from(team, settings, start) {
+            Ok(mut sol) => {
+                sol.starts_tried = k + 1;
+                if best.as_ref().is_none_or(|b| sol.cost < b.cost - 1e-12 * sol.cost.abs()) {
+                    best = Some(sol);
+                }
+                if !settings.best_of_all {
+                    break;
+                }
+            }
+            Err(EquilibriumError::NotFound { last: status, violation, .. }) => {
+                last = status;
+                smallest_violation = smallest_violation.min(violation);
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    match best {
+        Some(mut b) => {
+            if settings.best_of_all {
+                b.starts_tried = total;
+            }
+            b.wall_time = clock.elapsed().as_secs_f64();
+            Ok(b)
+        }
+        None => Err(EquilibriumError::NotFound { tried: total, last, violation: smallest_violation }),
+    }
+}
