@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde_json::json;
 use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
+use slung::equilibrium::{EquilibriumSettings, Start as EqStart, find_equilibrium};
 use slung::io::StateFile;
 use slung::ode::{AdaptiveSettings, Integrator};
 use slung::pipeline::SlackDrop;
@@ -38,10 +39,43 @@ enum Command {
     /// Simulate a team from a start state under an open-loop controller.
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
+    /// Find an equilibrium by the paper's nonlinear program and write it as JSON.
+    Equilibrium(EquilibriumArgs),
     /// Design an LQR controller about an equilibrium and write A, B, K, S as JSON.
     Lqr(LqrArgs),
     /// List the built-in scenarios.
     Scenarios,
+}
+
+#[derive(clap::Args)]
+struct EquilibriumArgs {
+    /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: String,
+    /// Tautness margin: every cable at least L + delta long (m).
+    #[arg(long, default_value_t = 0.002)]
+    delta: f64,
+    /// Minimum distance between any two quadrotors (m).
+    #[arg(long, default_value_t = 0.8)]
+    d_min: f64,
+    /// Leave every quadrotor's yaw free (default: yaw 0).
+    #[arg(long)]
+    free_yaw: bool,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Random starts after the formation start.
+    #[arg(long, default_value_t = 20)]
+    restarts: usize,
+    /// Run every start and keep the cheapest equilibrium (default: the first verified one).
+    #[arg(long)]
+    best_of_all: bool,
+    /// Where to write the equilibrium JSON ({"state", "input", "cost", "tensions", ...}).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -146,6 +180,7 @@ fn main() {
         Command::Demo { out } => demo(&out),
         Command::Simulate(args) => simulate_cmd(&args),
         Command::Lqr(args) => lqr_cmd(&args),
+        Command::Equilibrium(args) => equilibrium_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match Team::open(name) {
@@ -315,6 +350,10 @@ fn equilibrium(team: &Team, spec: &str, cable_angle: f64) -> Result<Equilibrium>
         return symmetric_formation(team, cable_angle.to_radians(), [0.0; 3], 0.0)
             .with_context(|| format!("--cable-angle {cable_angle}"));
     }
+    if spec == "solve" {
+        let sol = find_equilibrium(team, &EquilibriumSettings::default()).context("--equilibrium solve")?;
+        return Ok(sol.equilibrium);
+    }
     let f = read_state_file(Path::new(spec))?;
     let ctx = || format!("--equilibrium {spec}");
     let state = f.state_for(lay).with_context(ctx)?.to_vec();
@@ -333,6 +372,65 @@ fn equilibrium(team: &Team, spec: &str, cable_angle: f64) -> Result<Equilibrium>
         input,
         tensions,
     })
+}
+
+fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
+    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
+    let settings = EquilibriumSettings {
+        delta: a.delta,
+        d_min: a.d_min,
+        yaw: if a.free_yaw { None } else { Some(0.0) },
+        seed: a.seed,
+        restarts: a.restarts,
+        best_of_all: a.best_of_all,
+        ..EquilibriumSettings::default()
+    };
+    let sol = find_equilibrium(&team, &settings)?;
+    let start = match sol.start {
+        EqStart::Formation => "formation".to_string(),
+        EqStart::Random(k) => format!("random {k}"),
+    };
+    let out = json!({
+        "state": sol.equilibrium.state,
+        "input": sol.equilibrium.input,
+        "cost": sol.cost,
+        "tensions": sol.equilibrium.tensions,
+        "status": format!("{:?}", sol.info.status),
+        "residual": sol.residual,
+        "violation": sol.violation,
+        "start": start,
+        "starts_tried": sol.starts_tried,
+        "iterations": sol.info.iterations,
+        "solve_time_s": sol.info.wall_time,
+        "wall_time_s": sol.wall_time,
+        "scenario": team.name(),
+        "n": team.n(),
+    });
+    if let Some(path) = &a.out {
+        std::fs::write(path, serde_json::to_string_pretty(&out)?)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "{} (n = {}): cost {:.6}, |f(x, u)| = {:.1e}, constraints met to {:.1e}, from the {start} start \
+             ({} tried), {} iterations, {:.1} ms",
+            team.name(),
+            team.n(),
+            sol.cost,
+            sol.residual,
+            sol.violation,
+            sol.starts_tried,
+            sol.info.iterations,
+            sol.wall_time * 1e3
+        );
+        println!("  tensions {:.4?} N", sol.equilibrium.tensions);
+        if let Some(path) = &a.out {
+            println!("  written to {}", path.display());
+        }
+    }
+    Ok(())
 }
 
 fn rows(m: faer::MatRef<'_, f64>) -> Vec<Vec<f64>> {
@@ -559,11 +657,34 @@ fn demo(out: &Path) -> Result<()> {
     );
     println!("    trajectory: {}", path.display());
 
-    // Experiment 2: the paper's Fig. 4, LQR catching the dropped load.
-    let eq = symmetric_formation(&team, drop.cable_angle, [0.0; 3], 0.0)?;
-    let (x0, _) = drop.start(&team)?;
+    // Experiment 2: the equilibrium program (section IV-A).
     println!(
-        "\n[2] Fig. 4: infinite-horizon LQR (paper weights) about the formation, same slack start, 10 s"
+        "\n[2] equilibrium program (paper, IV-A): f(x, u) = 0, 0 <= u <= u_max, cables taut by 2 mm, quadrotors 0.8 m apart"
+    );
+    let sol = find_equilibrium(&team, &EquilibriumSettings::default())?;
+    println!(
+        "    cost {:.6} (sum |x_i|^2 + |x_L|^2 + |u|^2), |f(x, u)| = {:.1e}, from the {:?} start, {} iterations, {:.1} ms",
+        sol.cost,
+        sol.residual,
+        sol.start,
+        sol.info.iterations,
+        sol.wall_time * 1e3
+    );
+    let eq = sol.equilibrium;
+    let path = out.join("equilibrium.json");
+    let json_eq = json!({"state": eq.state, "input": eq.input, "cost": sol.cost, "tensions": eq.tensions});
+    std::fs::write(&path, serde_json::to_string_pretty(&json_eq)?)?;
+    println!(
+        "    tensions {:.4?} N; written to {}",
+        eq.tensions,
+        path.display()
+    );
+
+    // Experiment 3: the paper's Fig. 4, LQR catching the dropped load.
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start + 2] += drop.rise;
+    println!(
+        "\n[3] Fig. 4: infinite-horizon LQR (paper weights) about that equilibrium, load raised 0.3 m (all cables slack), 10 s"
     );
     let run = LqrCatch::default().run(&team, &eq, &x0)?;
     let c = &run.lqr.care;
@@ -592,9 +713,7 @@ fn demo(out: &Path) -> Result<()> {
     }
     println!(" m");
 
-    println!(
-        "\nNot yet in slung (open issues): equilibrium search, flatness planning, direct collocation, reports."
-    );
+    println!("\nNot yet in slung (open issues): flatness planning, direct collocation, reports.");
     println!("Results in {}", out.display());
     Ok(())
 }

@@ -411,3 +411,65 @@ fn an_equilibrium_file_must_be_an_equilibrium() {
     let z = table.column("load.z").unwrap();
     assert!((z[z.len() - 1] - eq.state[slung::Layout::new(3).load_position().start + 2]).abs() < 1e-8);
 }
+
+#[test]
+fn equilibrium_json_round_trips_through_simulate() {
+    let eq = tmp("solved.json");
+    let o = slung(&[
+        "equilibrium",
+        "--scenario",
+        "paper3",
+        "--out",
+        eq.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!((summary["cost"].as_f64().unwrap() - 65.777106).abs() < 1e-5);
+    assert!(summary["residual"].as_f64().unwrap() <= 1e-9);
+    let out = tmp("still.csv");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "10",
+        "--start",
+        eq.to_str().unwrap(),
+        "--controller",
+        "hover",
+        "--thrusts",
+        eq.to_str().unwrap(),
+        "--rtol",
+        "1e-10",
+        "--atol",
+        "1e-10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = slung::io::Table::parse_csv(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let mut drift = 0.0f64;
+    for name in table
+        .names
+        .iter()
+        .filter(|n| n.ends_with(".x") || n.ends_with(".y") || n.ends_with(".z"))
+    {
+        let c = table.column(name).unwrap();
+        drift = c.iter().fold(drift, |m, v| m.max((v - c[0]).abs()));
+    }
+    assert!(drift < 1e-8, "drift {drift:e} m");
+    // LQR about the solved equilibrium, and an infeasible request.
+    let o = slung(&[
+        "lqr",
+        "--equilibrium",
+        eq.to_str().unwrap(),
+        "--out",
+        tmp("g.json").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = slung(&["equilibrium", "--d-min", "2.1", "--restarts", "1"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("no equilibrium found"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -19,7 +19,6 @@
 #![warn(missing_docs)]
 
 pub mod control;
-pub mod opt;
 pub mod dynamics;
 pub mod equilibrium;
 pub mod io;
@@ -27,6 +26,7 @@ pub mod linearize;
 pub mod math;
 pub mod model;
 pub mod ode;
+pub mod opt;
 pub mod pipeline;
 pub mod sim;
 pub mod trajectory;

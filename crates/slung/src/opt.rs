@@ -56,7 +56,13 @@ pub struct SolverSettings {
 
 impl Default for SolverSettings {
     fn default() -> Self {
-        Self { tol: 1e-10, constraint_tol: 1e-11, max_iterations: 300, max_wall_time: 10.0, print_level: 0 }
+        Self {
+            tol: 1e-10,
+            constraint_tol: 1e-11,
+            max_iterations: 300,
+            max_wall_time: 10.0,
+            print_level: 0,
+        }
     }
 }
 
@@ -111,9 +117,16 @@ pub fn violation(nlp: &dyn Nlp, x: &[f64]) -> f64 {
     let mut c = vec![0.0; m];
     nlp.constraints(x, &mut c);
     let over = |v: f64, l: f64, u: f64| (l - v).max(v - u).max(0.0);
-    let vx = x.iter().zip(xl.iter().zip(&xu)).map(|(v, (l, u))| over(*v, *l, *u));
-    let vc = c.iter().zip(cl.iter().zip(&cu)).map(|(v, (l, u))| over(*v, *l, *u));
-    vx.chain(vc).fold(0.0, |a, v| if v.is_nan() { f64::INFINITY } else { a.max(v) })
+    let vx = x
+        .iter()
+        .zip(xl.iter().zip(&xu))
+        .map(|(v, (l, u))| over(*v, *l, *u));
+    let vc = c
+        .iter()
+        .zip(cl.iter().zip(&cu))
+        .map(|(v, (l, u))| over(*v, *l, *u));
+    vx.chain(vc)
+        .fold(0.0, |a, v| if v.is_nan() { f64::INFINITY } else { a.max(v) })
 }
 
 struct Adapter<N> {
@@ -213,34 +226,59 @@ pub fn solve<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) ->
     assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
     let jac = nlp.jacobian_structure();
     let hess = nlp.hessian_structure();
-    let adapter = Rc::new(RefCell::new(Adapter { nlp, x0: x0.to_vec(), jac, hess, result: None }));
+    let adapter = Rc::new(RefCell::new(Adapter {
+        nlp,
+        x0: x0.to_vec(),
+        jac,
+        hess,
+        result: None,
+    }));
     let mut app = IpoptApplication::new();
     let opts = app.options_mut();
     // Options the solver registers: an error here is a bug in the names, not bad input.
     let ok = opts.set_numeric_value("tol", settings.tol, true, false).is_ok()
-        && opts.set_numeric_value("constr_viol_tol", settings.constraint_tol, true, false).is_ok()
-        && opts.set_integer_value("max_iter", settings.max_iterations as Index, true, false).is_ok()
-        && opts.set_numeric_value("max_wall_time", settings.max_wall_time, true, false).is_ok()
-        && opts.set_integer_value("print_level", settings.print_level as Index, true, false).is_ok()
+        && opts
+            .set_numeric_value("constr_viol_tol", settings.constraint_tol, true, false)
+            .is_ok()
+        && opts
+            .set_integer_value("max_iter", settings.max_iterations as Index, true, false)
+            .is_ok()
+        && opts
+            .set_numeric_value("max_wall_time", settings.max_wall_time, true, false)
+            .is_ok()
+        && opts
+            .set_integer_value("print_level", settings.print_level as Index, true, false)
+            .is_ok()
         && opts.set_string_value("sb", "yes", true, false).is_ok();
     assert!(ok, "pounce rejected a solver option");
     let status = app.optimize_tnlp(Rc::clone(&adapter) as Rc<RefCell<dyn TNLP>>);
     let iterations = app.statistics().iteration_count.max(0) as usize;
     drop(app);
-    let adapter = Rc::try_unwrap(adapter).ok().expect("the solver released the problem").into_inner();
-    let (x, objective) = adapter.result.unwrap_or_else(|| (x0.to_vec(), adapter.nlp.objective(x0)));
+    let adapter = Rc::try_unwrap(adapter)
+        .ok()
+        .expect("the solver released the problem")
+        .into_inner();
+    let (x, objective) = adapter
+        .result
+        .unwrap_or_else(|| (x0.to_vec(), adapter.nlp.objective(x0)));
     let status = match status {
         ApplicationReturnStatus::SolveSucceeded => SolveStatus::Solved,
         ApplicationReturnStatus::SolvedToAcceptableLevel => SolveStatus::Acceptable,
         ApplicationReturnStatus::InfeasibleProblemDetected => SolveStatus::Infeasible,
         ApplicationReturnStatus::MaximumIterationsExceeded => SolveStatus::MaxIterations,
-        ApplicationReturnStatus::MaximumWallTimeExceeded | ApplicationReturnStatus::MaximumCpuTimeExceeded => {
-            SolveStatus::MaxTime
-        }
+        ApplicationReturnStatus::MaximumWallTimeExceeded
+        | ApplicationReturnStatus::MaximumCpuTimeExceeded => SolveStatus::MaxTime,
         other => SolveStatus::Failed(format!("{other:?}")),
     };
     let constraint_violation = violation(&adapter.nlp, &x);
-    let info = SolveInfo { status, x, objective, constraint_violation, iterations, wall_time: clock.elapsed().as_secs_f64() };
+    let info = SolveInfo {
+        status,
+        x,
+        objective,
+        constraint_violation,
+        iterations,
+        wall_time: clock.elapsed().as_secs_f64(),
+    };
     (info, adapter.nlp)
 }
 
@@ -296,7 +334,11 @@ mod tests {
         let (info, _) = solve(Disk, &[0.0, 0.0], &SolverSettings::default());
         assert_eq!(info.status, SolveStatus::Solved);
         let s5 = 5f64.sqrt();
-        assert!((info.x[0] - 1.0 / s5).abs() < 1e-8 && (info.x[1] - 2.0 / s5).abs() < 1e-8, "{:?}", info.x);
+        assert!(
+            (info.x[0] - 1.0 / s5).abs() < 1e-8 && (info.x[1] - 2.0 / s5).abs() < 1e-8,
+            "{:?}",
+            info.x
+        );
         assert!((info.objective - (s5 - 1.0).powi(2)).abs() < 1e-8);
         assert!(info.constraint_violation < 1e-10 && info.iterations > 0);
     }

@@ -4,8 +4,8 @@
 mod nlp;
 
 pub use nlp::{
-    EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL, find_equilibrium,
-    solve_from,
+    EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL,
+    find_equilibrium, solve_from,
 };
 
 use crate::control::HoverController;

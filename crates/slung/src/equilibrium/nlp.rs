@@ -15,7 +15,7 @@
 
 use super::{Equilibrium, symmetric_formation};
 use crate::dynamics::Layout;
-use crate::math::{Scalar, SplitMix64, c, dot, quat_exp, quat_normalize, quat_z_axis, sub};
+use crate::math::{Scalar, SplitMix64, c, dot, quat_normalize, quat_z_axis, sub};
 use crate::model::Team;
 use crate::opt::{INF, Nlp, SolveInfo, SolveStatus, SolverSettings, solve};
 use num_dual::{Dual64, HyperDual64};
@@ -235,7 +235,14 @@ impl EquilibriumNlp {
         for (&key, &idx) in &hess_index {
             hess[idx] = key;
         }
-        Self { team: team.clone(), settings: settings.clone(), rows, jac, hess, hess_index }
+        Self {
+            team: team.clone(),
+            settings: settings.clone(),
+            rows,
+            jac,
+            hess,
+            hess_index,
+        }
     }
 
     fn n(&self) -> usize {
@@ -352,7 +359,13 @@ impl Nlp for EquilibriumNlp {
         let mut load = [0.0; 3];
         for i in 0..n {
             let g = self.group(z, i);
-            let f = quad_rows(&self.team, i, self.settings.yaw, &g, &mut out[self.rows * i..self.rows * (i + 1)]);
+            let f = quad_rows(
+                &self.team,
+                i,
+                self.settings.yaw,
+                &g,
+                &mut out[self.rows * i..self.rows * (i + 1)],
+            );
             for k in 0..3 {
                 load[k] += f[k];
             }
@@ -381,17 +394,23 @@ impl Nlp for EquilibriumNlp {
         let mut pos = 0;
         let mut out = vec![Dual64::from(0.0); rows];
         let mut cols = vec![[0.0; GV]; rows];
-        for i in 0..n {
+        for (i, dp) in df_dp.iter_mut().enumerate() {
             let g = self.group(z, i);
             for v in 0..GV {
-                let zd: [Dual64; GV] = std::array::from_fn(|k| if k == v { Dual64::new(g[k], 1.0) } else { Dual64::from(g[k]) });
+                let zd: [Dual64; GV] = std::array::from_fn(|k| {
+                    if k == v {
+                        Dual64::new(g[k], 1.0)
+                    } else {
+                        Dual64::from(g[k])
+                    }
+                });
                 let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
                 for r in 0..rows {
                     cols[r][v] = out[r].eps;
                 }
                 for k in 0..3 {
                     if v < 3 {
-                        df_dp[i][k][v] = f[k].eps;
+                        dp[k][v] = f[k].eps;
                     } else if v >= QV {
                         df_dl[k][v - QV] += f[k].eps;
                     }
@@ -487,14 +506,51 @@ impl Nlp for EquilibriumNlp {
     }
 }
 
-/// Checks the settings, naming the field.
-fn check(s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
+/// Checks the settings, naming the field, and the requests that cannot be met whatever
+/// the solver does.
+fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     let bad = |field, reason: String| Err(EquilibriumError::Settings { field, reason });
+    for (i, q) in team.quads.iter().enumerate() {
+        let weight = q.mass * team.gravity;
+        if 4.0 * q.max_rotor_thrust <= weight {
+            return bad(
+                "max_rotor_thrust",
+                format!(
+                    "quadrotor {i} cannot lift even itself: 4 x {} N <= its weight {weight:.3} N",
+                    q.max_rotor_thrust
+                ),
+            );
+        }
+    }
+    // Every quadrotor is within one cable's reach of the load, so no two are further
+    // apart than twice the longest stretched cable (tension at most the rotors' lift).
+    let reach = team
+        .quads
+        .iter()
+        .zip(&team.cables)
+        .map(|(q, c)| c.length + 4.0 * q.max_rotor_thrust / c.stiffness)
+        .fold(0.0, f64::max);
+    if s.d_min > 2.0 * reach {
+        return bad(
+            "d_min",
+            format!(
+                "is {} m, but no two quadrotors can be more than {:.3} m apart on these cables",
+                s.d_min,
+                2.0 * reach
+            ),
+        );
+    }
     if !(s.delta.is_finite() && s.delta >= 0.0) {
-        return bad("delta", format!("is {}; use a non-negative margin such as 0.002 m", s.delta));
+        return bad(
+            "delta",
+            format!("is {}; use a non-negative margin such as 0.002 m", s.delta),
+        );
     }
     if !(s.d_min.is_finite() && s.d_min >= 0.0) {
-        return bad("d_min", format!("is {}; use a non-negative spacing such as 0.8 m", s.d_min));
+        return bad(
+            "d_min",
+            format!("is {}; use a non-negative spacing such as 0.8 m", s.d_min),
+        );
     }
     for (field, w) in [
         ("weight_quad_position", s.weight_quad_position),
@@ -508,35 +564,58 @@ fn check(s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     if let Some(y) = s.yaw
         && !y.is_finite()
     {
-        return bad("yaw", format!("is {y}; give a finite angle in radians or leave yaw free"));
+        return bad(
+            "yaw",
+            format!("is {y}; give a finite angle in radians or leave yaw free"),
+        );
     }
     Ok(())
 }
 
-/// A seeded random start: quadrotors scattered above the load, tilted a little, with
-/// thrusts near hover.
+/// A seeded random start: the load at a random point; each cable at a random direction
+/// (azimuth jittered about an even spread, angle from vertical between 10 and 70
+/// degrees) and a random tension near its share of the load; each quadrotor where that
+/// cable puts it, attitude and thrusts balancing its weight and cable exactly (with a
+/// random yaw when yaw is free). Only the load's balance and the spacing are left for
+/// the solver to fix.
 fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     let team = &nlp.team;
     let n = team.n();
     let mut z = vec![0.0; QV * n + 3];
+    let pl = [
+        0.3 * rng.symmetric(),
+        0.3 * rng.symmetric(),
+        -0.4 - 0.8 * rng.unit(),
+    ];
+    z[QV * n..].copy_from_slice(&pl);
+    let tau = std::f64::consts::TAU;
+    let offset = tau * rng.unit();
     for (i, quad) in team.quads.iter().enumerate() {
-        let reach = team.cables[i].length * 1.2;
+        let cable = &team.cables[i];
+        let phi = offset + tau * (i as f64 + 0.4 * rng.symmetric()) / n as f64;
+        let alpha = (10.0 + 60.0 * rng.unit()).to_radians();
+        let q = [alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()];
+        let tension = team.load.mass * team.gravity / (n as f64 * alpha.cos()) * (0.8 + 0.4 * rng.unit());
+        let len = cable.length + tension / cable.stiffness;
         for k in 0..3 {
-            z[QV * i + k] = reach * rng.symmetric();
+            z[QV * i + k] = pl[k] + len * q[k];
         }
-        z[QV * i + 2] = reach * (0.3 + 0.7 * rng.unit());
-        let tilt = [0.3 * rng.symmetric(), 0.3 * rng.symmetric(), std::f64::consts::PI * rng.symmetric()];
-        let q = quat_exp(tilt);
-        z[QV * i + 3..QV * i + 7].copy_from_slice(&q);
-        let hover = (quad.mass + team.load.mass / n as f64) * team.gravity / 4.0;
+        let f = [
+            tension * q[0],
+            tension * q[1],
+            quad.mass * team.gravity + tension * q[2],
+        ];
+        let thrust = crate::math::norm(f);
+        let yaw = nlp
+            .settings
+            .yaw
+            .unwrap_or_else(|| std::f64::consts::PI * rng.symmetric());
+        let r = crate::math::rotation_from_z_yaw(f.map(|v| v / thrust), yaw);
+        z[QV * i + 3..QV * i + 7].copy_from_slice(&crate::math::matrix_to_quat(r));
         for k in 7..11 {
-            z[QV * i + k] = (hover * (0.7 + 0.6 * rng.unit())).min(quad.max_rotor_thrust);
+            z[QV * i + k] = (thrust / 4.0).min(quad.max_rotor_thrust);
         }
     }
-    for k in 0..3 {
-        z[QV * n + k] = 0.3 * rng.symmetric();
-    }
-    z[QV * n + 2] -= team.cables.iter().map(|c| c.length).sum::<f64>() / n as f64;
     z
 }
 
@@ -546,10 +625,21 @@ fn verify(nlp: &EquilibriumNlp, info: &SolveInfo) -> (Equilibrium, f64, f64) {
     let lay = nlp.team.layout();
     let mut dx = vec![0.0; lay.state_len()];
     nlp.team.f(&x, &u, &mut dx);
-    let residual = dx.iter().fold(0.0f64, |m, v| if v.is_nan() { f64::INFINITY } else { m.max(v.abs()) });
+    let residual = dx.iter().fold(
+        0.0f64,
+        |m, v| if v.is_nan() { f64::INFINITY } else { m.max(v.abs()) },
+    );
     let violation = crate::opt::violation(nlp, &nlp.pack(&x, &u));
     let tensions = nlp.team.tensions(&x);
-    (Equilibrium { state: x, input: u, tensions }, residual, violation)
+    (
+        Equilibrium {
+            state: x,
+            input: u,
+            tensions,
+        },
+        residual,
+        violation,
+    )
 }
 
 /// Tolerance of the post-solve check on `|f|_inf` and on every constraint.
@@ -581,13 +671,33 @@ fn start_point(nlp: &EquilibriumNlp, settings: &EquilibriumSettings, start: Star
 /// Solves the program once from `start` and checks the answer: `Ok` only when the
 /// solver converged and `|f(x, u)|_inf <= 1e-9` and every bound and constraint holds to
 /// 1e-9.
-pub fn solve_from(team: &Team, settings: &EquilibriumSettings, start: Start) -> Result<EquilibriumSolution, EquilibriumError> {
-    check(settings)?;
+pub fn solve_from(
+    team: &Team,
+    settings: &EquilibriumSettings,
+    start: Start,
+) -> Result<EquilibriumSolution, EquilibriumError> {
+    check(team, settings)?;
     let clock = std::time::Instant::now();
     let nlp = EquilibriumNlp::new(team, settings);
     let z0 = start_point(&nlp, settings, start);
-    let (info, nlp) = solve(nlp, &z0, &settings.solver);
-    let (equilibrium, residual, violation) = verify(&nlp, &info);
+    let (mut info, mut nlp) = solve(nlp, &z0, &settings.solver);
+    let (mut equilibrium, mut residual, mut violation) = verify(&nlp, &info);
+    // A solve that stopped near a solution (acceptable level, or a restoration failure
+    // at a feasible point) is resumed from where it stopped, at most twice.
+    let mut iterations = info.iterations;
+    for _ in 0..2 {
+        let done = info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL;
+        if done || !(violation.max(residual) < 1e-4) {
+            break;
+        }
+        let z = info.x.clone();
+        let (next, back) = solve(nlp, &z, &settings.solver);
+        nlp = back;
+        info = next;
+        iterations += info.iterations;
+        (equilibrium, residual, violation) = verify(&nlp, &info);
+    }
+    info.iterations = iterations;
     if info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL {
         Ok(EquilibriumSolution {
             equilibrium,
@@ -600,7 +710,11 @@ pub fn solve_from(team: &Team, settings: &EquilibriumSettings, start: Start) -> 
             wall_time: clock.elapsed().as_secs_f64(),
         })
     } else {
-        Err(EquilibriumError::NotFound { tried: 1, last: info.status, violation: violation.max(residual) })
+        Err(EquilibriumError::NotFound {
+            tried: 1,
+            last: info.status,
+            violation: violation.max(residual),
+        })
     }
 }
 
@@ -608,26 +722,40 @@ pub fn solve_from(team: &Team, settings: &EquilibriumSettings, start: Start) -> 
 /// then from up to `restarts` seeded random starts, until a solve converges and passes
 /// the check of [`solve_from`]; with `best_of_all`, every start runs and the cheapest
 /// verified answer wins.
-pub fn find_equilibrium(team: &Team, settings: &EquilibriumSettings) -> Result<EquilibriumSolution, EquilibriumError> {
-    check(settings)?;
+pub fn find_equilibrium(
+    team: &Team,
+    settings: &EquilibriumSettings,
+) -> Result<EquilibriumSolution, EquilibriumError> {
+    check(team, settings)?;
     let clock = std::time::Instant::now();
     let mut best: Option<EquilibriumSolution> = None;
     let mut last = SolveStatus::Failed("no start tried".into());
     let mut smallest_violation = f64::INFINITY;
     let total = settings.restarts + 1;
     for k in 0..total {
-        let start = if k == 0 { Start::Formation } else { Start::Random(k - 1) };
+        let start = if k == 0 {
+            Start::Formation
+        } else {
+            Start::Random(k - 1)
+        };
         match solve_from(team, settings, start) {
             Ok(mut sol) => {
                 sol.starts_tried = k + 1;
-                if best.as_ref().is_none_or(|b| sol.cost < b.cost - 1e-12 * sol.cost.abs()) {
+                if best
+                    .as_ref()
+                    .is_none_or(|b| sol.cost < b.cost - 1e-12 * sol.cost.abs())
+                {
                     best = Some(sol);
                 }
                 if !settings.best_of_all {
                     break;
                 }
             }
-            Err(EquilibriumError::NotFound { last: status, violation, .. }) => {
+            Err(EquilibriumError::NotFound {
+                last: status,
+                violation,
+                ..
+            }) => {
                 last = status;
                 smallest_violation = smallest_violation.min(violation);
             }
@@ -642,6 +770,10 @@ pub fn find_equilibrium(team: &Team, settings: &EquilibriumSettings) -> Result<E
             b.wall_time = clock.elapsed().as_secs_f64();
             Ok(b)
         }
-        None => Err(EquilibriumError::NotFound { tried: total, last, violation: smallest_violation }),
+        None => Err(EquilibriumError::NotFound {
+            tried: total,
+            last,
+            violation: smallest_violation,
+        }),
     }
 }

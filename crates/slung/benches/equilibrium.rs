@@ -1,0 +1,40 @@
+//! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
+//! formation and from a seeded random start, n = 3, 6, 10.
+//! Run with `cargo bench -p slung --bench equilibrium`.
+
+use divan::{Bencher, black_box};
+use slung::Scenario;
+use slung::equilibrium::{EquilibriumSettings, Start, solve_from};
+
+fn main() {
+    divan::main();
+}
+
+fn team(n: usize) -> slung::Team {
+    Scenario::parse(&format!("[team]\ncount = {n}\n"))
+        .unwrap()
+        .team()
+        .unwrap()
+}
+
+/// From the closed-form formation (the default first start).
+#[divan::bench(args = [3, 6, 10], sample_count = 20)]
+fn from_formation(bencher: Bencher, n: usize) {
+    let team = team(n);
+    let s = EquilibriumSettings::default();
+    bencher.bench_local(|| black_box(solve_from(&team, &s, Start::Formation).unwrap().cost));
+}
+
+/// From random start 1 of seed 0 (one that solves for every n here).
+#[divan::bench(args = [3, 6, 10], sample_count = 20)]
+fn from_random(bencher: Bencher, n: usize) {
+    let team = team(n);
+    let s = EquilibriumSettings::default();
+    bencher.bench_local(|| {
+        black_box(
+            solve_from(&team, &s, Start::Random(1))
+                .map(|s| s.cost)
+                .unwrap_or(f64::NAN),
+        )
+    });
+}

@@ -1,0 +1,167 @@
+//! The equilibrium program (issue 3): the reference costs, verified answers, restarts,
+//! larger teams, and infeasible requests that end with a clear error.
+
+use slung::equilibrium::{EquilibriumError, EquilibriumSettings, Start, find_equilibrium, solve_from};
+use slung::{Scenario, Team};
+
+fn team(n: usize) -> Team {
+    Scenario::parse(&format!("[team]\ncount = {n}\n"))
+        .unwrap()
+        .team()
+        .unwrap()
+}
+
+/// Checks an answer against the program's rules independently of the solver.
+fn check_answer(team: &Team, s: &EquilibriumSettings, sol: &slung::equilibrium::EquilibriumSolution) {
+    let lay = team.layout();
+    let (x, u) = (&sol.equilibrium.state, &sol.equilibrium.input);
+    let mut dx = vec![0.0; lay.state_len()];
+    team.f(x, u, &mut dx);
+    let res = dx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(res <= 1e-9 && sol.residual <= 1e-9, "|f| = {res:e}");
+    for (i, q) in team.quads().iter().enumerate() {
+        for v in &u[lay.quad_input(i)] {
+            assert!(*v >= -1e-9 && *v <= q.max_rotor_thrust + 1e-9, "thrust {v}");
+        }
+        let quat = &x[lay.quad_quaternion(i)];
+        // Yaw 0: R10 = 2 (qx qy + qw qz) = 0 and R00 > 0.
+        let r10 = 2.0 * (quat[1] * quat[2] + quat[0] * quat[3]);
+        assert!(r10.abs() <= 1e-9, "yaw of quad {i}: R10 = {r10:e}");
+    }
+    for (i, stretch) in team.stretches(x).iter().enumerate() {
+        assert!(*stretch >= s.delta - 1e-9, "cable {i} stretch {stretch}");
+        assert!(sol.equilibrium.tensions[i] >= team.cables()[i].stiffness * s.delta * (1.0 - 1e-6));
+    }
+    for i in 0..team.n() {
+        for j in i + 1..team.n() {
+            let (a, b) = (&x[lay.quad_position(i)], &x[lay.quad_position(j)]);
+            let d: f64 = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+            assert!(d >= s.d_min - 1e-9, "quads {i} and {j} {d} m apart");
+        }
+    }
+}
+
+#[test]
+fn the_best_costs_match_the_independent_values() {
+    let s = EquilibriumSettings {
+        best_of_all: true,
+        restarts: 8,
+        ..Default::default()
+    };
+    for (n, expected) in [(2, 52.007018), (3, 65.777106), (4, 80.408796)] {
+        let team = team(n);
+        let sol = find_equilibrium(&team, &s).unwrap();
+        println!(
+            "n = {n}: cost {:.7} from {:?}, {} starts, {:.1} ms",
+            sol.cost,
+            sol.start,
+            sol.starts_tried,
+            sol.wall_time * 1e3
+        );
+        assert!(
+            ((sol.cost - expected) / expected).abs() < 1e-6,
+            "n = {n}: cost {} vs {expected}",
+            sol.cost
+        );
+        check_answer(&team, &s, &sol);
+        // The first verified answer (formation start) is already the best one.
+        let first = find_equilibrium(&team, &EquilibriumSettings::default()).unwrap();
+        assert_eq!(first.start, Start::Formation);
+        assert!(((first.cost - expected) / expected).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn restarts_find_an_equilibrium_every_time_for_two_to_eight() {
+    for n in 2..=8 {
+        let team = team(n);
+        for seed in 0..3 {
+            let s = EquilibriumSettings {
+                seed,
+                ..Default::default()
+            };
+            let sol = find_equilibrium(&team, &s).unwrap_or_else(|e| panic!("n = {n}, seed {seed}: {e}"));
+            check_answer(&team, &s, &sol);
+            // And a purely random start (no formation), resumed by restarts.
+            let random_only = (0..10).find_map(|k| solve_from(&team, &s, Start::Random(k)).ok());
+            let sol =
+                random_only.unwrap_or_else(|| panic!("n = {n}, seed {seed}: no random start succeeded"));
+            check_answer(&team, &s, &sol);
+        }
+    }
+}
+
+#[test]
+fn larger_teams_and_free_yaw_solve_with_the_same_code() {
+    for n in [10, 16] {
+        let team = team(n);
+        let s = EquilibriumSettings::default();
+        let sol = find_equilibrium(&team, &s).unwrap_or_else(|e| panic!("n = {n}: {e}"));
+        println!(
+            "n = {n}: cost {:.4}, {} starts, {:.0} ms",
+            sol.cost,
+            sol.starts_tried,
+            sol.wall_time * 1e3
+        );
+        check_answer(&team, &s, &sol);
+    }
+    let team = Team::open("mixed4").unwrap();
+    let s = EquilibriumSettings {
+        yaw: None,
+        ..Default::default()
+    };
+    let sol = find_equilibrium(&team, &s).unwrap();
+    let lay = team.layout();
+    let mut dx = vec![0.0; lay.state_len()];
+    team.f(&sol.equilibrium.state, &sol.equilibrium.input, &mut dx);
+    assert!(dx.iter().all(|v| v.abs() <= 1e-9));
+}
+
+#[test]
+fn infeasible_requests_end_with_a_clear_error() {
+    let three = team(3);
+    // More spacing than any cable allows: refused before solving.
+    let s = EquilibriumSettings {
+        d_min: 5.0,
+        ..Default::default()
+    };
+    match find_equilibrium(&three, &s) {
+        Err(e @ EquilibriumError::Settings { field: "d_min", .. }) => {
+            assert!(e.to_string().contains("apart"))
+        }
+        other => panic!("{other:?}"),
+    }
+    // Three quadrotors 2.1 m apart within 1.08 m of one load cannot be (at most
+    // sqrt(3) x 1.08 = 1.87 m): every start fails, and the error says so.
+    let s = EquilibriumSettings {
+        d_min: 2.1,
+        restarts: 2,
+        ..Default::default()
+    };
+    match find_equilibrium(&three, &s) {
+        Err(e @ EquilibriumError::NotFound { tried: 3, .. }) => assert!(e.to_string().contains("infeasible")),
+        other => panic!("{other:?}"),
+    }
+    // A quadrotor that cannot lift itself.
+    let weak = Scenario::parse(
+        "[team]\ncount = 3\n[[team.override]]\nindex = 1\nquadrotor = { max_rotor_thrust = 1.5 }\n",
+    )
+    .unwrap()
+    .team()
+    .unwrap();
+    match find_equilibrium(&weak, &EquilibriumSettings::default()) {
+        Err(EquilibriumError::Settings {
+            field: "max_rotor_thrust",
+            ..
+        }) => {}
+        other => panic!("{other:?}"),
+    }
+    let s = EquilibriumSettings {
+        delta: -1.0,
+        ..Default::default()
+    };
+    assert!(matches!(
+        find_equilibrium(&three, &s),
+        Err(EquilibriumError::Settings { field: "delta", .. })
+    ));
+}
