@@ -282,6 +282,98 @@ pub fn solve<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) ->
     (info, adapter.nlp)
 }
 
+/// A cone of a conic program (Clarabel's form `A x + s = b`, `s ∈ K`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cone {
+    /// `s = 0` (equalities), of this dimension.
+    Zero(usize),
+    /// `s >= 0`, of this dimension.
+    Nonnegative(usize),
+    /// `s_0 >= |s_1..|`, of this dimension.
+    SecondOrder(usize),
+}
+
+/// A convex quadratic program with conic constraints:
+/// `min x^T P x / 2 + q^T x` s.t. `A x + s = b`, `s ∈ K`. Matrices as `(row, col, value)`
+/// triplets; `P` upper triangle.
+#[derive(Clone, Debug, Default)]
+pub struct ConicProgram {
+    /// Variables.
+    pub n: usize,
+    /// `P` (upper triangle).
+    pub p: Vec<(usize, usize, f64)>,
+    /// `q`.
+    pub q: Vec<f64>,
+    /// `A` (rows = total cone dimension).
+    pub a: Vec<(usize, usize, f64)>,
+    /// `b`.
+    pub b: Vec<f64>,
+    /// Cones, in row order.
+    pub cones: Vec<Cone>,
+}
+
+/// Solves a conic program with Clarabel (interior point). The status is `Solved` only
+/// for a full-accuracy solution; infeasibility certificates give `Infeasible`.
+pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+    let clock = std::time::Instant::now();
+    let m = prog.b.len();
+    let triplets = |t: &[(usize, usize, f64)], rows: usize| {
+        let (i, j, v) = (
+            t.iter().map(|e| e.0).collect(),
+            t.iter().map(|e| e.1).collect(),
+            t.iter().map(|e| e.2).collect(),
+        );
+        CscMatrix::new_from_triplets(rows, prog.n, i, j, v)
+    };
+    let p = triplets(&prog.p, prog.n);
+    let a = triplets(&prog.a, m);
+    let cones: Vec<SupportedConeT<f64>> = prog
+        .cones
+        .iter()
+        .map(|c| match *c {
+            Cone::Zero(d) => SupportedConeT::ZeroConeT(d),
+            Cone::Nonnegative(d) => SupportedConeT::NonnegativeConeT(d),
+            Cone::SecondOrder(d) => SupportedConeT::SecondOrderConeT(d),
+        })
+        .collect();
+    let settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let failed = |detail: String| SolveInfo {
+        status: SolveStatus::Failed(detail),
+        x: vec![0.0; prog.n],
+        objective: f64::NAN,
+        constraint_violation: f64::INFINITY,
+        iterations: 0,
+        wall_time: clock.elapsed().as_secs_f64(),
+    };
+    let mut solver = match DefaultSolver::new(&p, &prog.q, &a, &prog.b, &cones, settings) {
+        Ok(s) => s,
+        Err(e) => return failed(e.to_string()),
+    };
+    solver.solve();
+    let sol = &solver.solution;
+    let status = match sol.status {
+        SolverStatus::Solved => SolveStatus::Solved,
+        SolverStatus::AlmostSolved => SolveStatus::Acceptable,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => SolveStatus::Infeasible,
+        SolverStatus::MaxIterations => SolveStatus::MaxIterations,
+        SolverStatus::MaxTime => SolveStatus::MaxTime,
+        other => SolveStatus::Failed(format!("{other:?}")),
+    };
+    SolveInfo {
+        status,
+        x: sol.x.clone(),
+        objective: sol.obj_val,
+        constraint_violation: sol.r_prim,
+        iterations: sol.iterations as usize,
+        wall_time: clock.elapsed().as_secs_f64(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

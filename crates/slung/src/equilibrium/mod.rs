@@ -1,7 +1,10 @@
 //! Equilibria of the team: the closed-form symmetric formation, and the paper's
 //! equilibrium program (section IV-A) solved by interior point.
 
+mod allocate;
 mod nlp;
+
+pub use allocate::{Allocation, AllocationError, allocate};
 
 pub use nlp::{
     EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL,

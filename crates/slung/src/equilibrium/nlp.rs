@@ -48,6 +48,9 @@ pub struct EquilibriumSettings {
     /// Keep going after the first success and return the best of all starts
     /// (default false: stop at the first verified solution).
     pub best_of_all: bool,
+    /// Seed random starts with the convex allocation ([`super::allocate`]) of their
+    /// cable directions, so the load's balance holds from the start (default true).
+    pub allocate_starts: bool,
     /// Interior-point settings.
     pub solver: SolverSettings,
 }
@@ -64,6 +67,7 @@ impl Default for EquilibriumSettings {
             seed: 0,
             restarts: 20,
             best_of_all: false,
+            allocate_starts: true,
             solver: SolverSettings::default(),
         }
     }
@@ -590,12 +594,30 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     z[QV * n..].copy_from_slice(&pl);
     let tau = std::f64::consts::TAU;
     let offset = tau * rng.unit();
-    for (i, quad) in team.quads.iter().enumerate() {
-        let cable = &team.cables[i];
+    let mut dirs = Vec::with_capacity(n);
+    let mut shares = Vec::with_capacity(n);
+    for _ in 0..n {
+        let i = dirs.len();
         let phi = offset + tau * (i as f64 + 0.4 * rng.symmetric()) / n as f64;
         let alpha = (10.0 + 60.0 * rng.unit()).to_radians();
-        let q = [alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()];
-        let tension = team.load.mass * team.gravity / (n as f64 * alpha.cos()) * (0.8 + 0.4 * rng.unit());
+        dirs.push([alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()]);
+        shares.push(team.load.mass * team.gravity / (n as f64 * alpha.cos()) * (0.8 + 0.4 * rng.unit()));
+    }
+    let yaws: Vec<f64> = (0..n)
+        .map(|_| {
+            nlp.settings
+                .yaw
+                .unwrap_or_else(|| std::f64::consts::PI * rng.symmetric())
+        })
+        .collect();
+    // Tensions that hold the load exactly along these directions, where they exist.
+    let tensions = if nlp.settings.allocate_starts {
+        super::allocate(team, &dirs, nlp.settings.delta).map_or(shares, |a| a.tensions)
+    } else {
+        shares
+    };
+    for (i, quad) in team.quads.iter().enumerate() {
+        let (cable, q, tension) = (&team.cables[i], dirs[i], tensions[i]);
         let len = cable.length + tension / cable.stiffness;
         for k in 0..3 {
             z[QV * i + k] = pl[k] + len * q[k];
@@ -606,11 +628,7 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
             quad.mass * team.gravity + tension * q[2],
         ];
         let thrust = crate::math::norm(f);
-        let yaw = nlp
-            .settings
-            .yaw
-            .unwrap_or_else(|| std::f64::consts::PI * rng.symmetric());
-        let r = crate::math::rotation_from_z_yaw(f.map(|v| v / thrust), yaw);
+        let r = crate::math::rotation_from_z_yaw(f.map(|v| v / thrust), yaws[i]);
         z[QV * i + 3..QV * i + 7].copy_from_slice(&crate::math::matrix_to_quat(r));
         for k in 7..11 {
             z[QV * i + k] = (thrust / 4.0).min(quad.max_rotor_thrust);

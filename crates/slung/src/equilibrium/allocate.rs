@@ -1,0 +1,141 @@
+//! The convex part of an equilibrium: given the load position and the cable directions,
+//! the tensions and thrust vectors that hold everything still (beyond the paper).
+
+use crate::model::Team;
+use crate::opt::{Cone, ConicProgram, SolveInfo, SolveStatus, solve_conic};
+
+/// Tensions and thrust vectors of an allocation.
+#[derive(Clone, Debug)]
+pub struct Allocation {
+    /// Cable tensions `T_i` (N).
+    pub tensions: Vec<f64>,
+    /// Thrust vectors `f_i R_i e3 = m_i g e3 + T_i q_i` (N, world frame).
+    pub thrusts: Vec<[f64; 3]>,
+    /// Solver diagnostics.
+    pub info: SolveInfo,
+}
+
+/// Why an allocation failed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AllocationError {
+    /// The directions are not unit vectors, or their number is not the team's.
+    #[error("allocation: {0}")]
+    Input(String),
+    /// No tensions hold the load with these directions within the rotor limits.
+    #[error(
+        "no tensions of at least K delta hold the load along these cable directions within the thrust limits ({0:?})"
+    )]
+    Infeasible(SolveStatus),
+}
+
+/// Solves the allocation SOCP for unit cable directions `q_i` (load to quadrotor):
+///
+/// `min Σ |m_i g e3 + T_i q_i|^2` over tensions `T` s.t. `Σ T_i q_i = m_L g e3` (the load
+/// is held), `T_i >= K_i δ` (taut with margin), `|m_i g e3 + T_i q_i| <= 4 u_max_i` (the
+/// thrust vector within the rotors' reach). The objective is the sum of squared
+/// collective thrusts, `16 x` the paper's `|u|^2` at equal rotors. Solved by Clarabel.
+pub fn allocate(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<Allocation, AllocationError> {
+    let n = team.n();
+    if directions.len() != n {
+        return Err(AllocationError::Input(format!(
+            "{} directions for {n} cables",
+            directions.len()
+        )));
+    }
+    if let Some(i) = directions
+        .iter()
+        .position(|q| ((q[0] * q[0] + q[1] * q[1] + q[2] * q[2]).sqrt() - 1.0).abs() > 1e-9)
+    {
+        return Err(AllocationError::Input(format!(
+            "direction {i} is not a unit vector"
+        )));
+    }
+    if !(delta.is_finite() && delta >= 0.0) {
+        return Err(AllocationError::Input(format!(
+            "delta is {delta}; it must be non-negative"
+        )));
+    }
+    let g = team.gravity;
+    let mut prog = ConicProgram {
+        n,
+        q: vec![0.0; n],
+        ..Default::default()
+    };
+    for (i, q) in directions.iter().enumerate() {
+        prog.p.push((i, i, 2.0));
+        prog.q[i] = 2.0 * team.quads[i].mass * g * q[2];
+    }
+    // Load balance (3 equalities).
+    for k in 0..3 {
+        for (i, q) in directions.iter().enumerate() {
+            prog.a.push((k, i, q[k]));
+        }
+    }
+    prog.b.extend([0.0, 0.0, team.load.mass * g]);
+    prog.cones.push(Cone::Zero(3));
+    // Taut with margin.
+    for i in 0..n {
+        prog.a.push((3 + i, i, -1.0));
+        prog.b.push(-team.cables[i].stiffness * delta);
+    }
+    prog.cones.push(Cone::Nonnegative(n));
+    // Thrust within reach: (4 u_max, m g e3 + T q) in the second-order cone.
+    for (i, q) in directions.iter().enumerate() {
+        let row = 3 + n + 4 * i;
+        for k in 0..3 {
+            prog.a.push((row + 1 + k, i, -q[k]));
+        }
+        let quad = &team.quads[i];
+        prog.b
+            .extend([4.0 * quad.max_rotor_thrust, 0.0, 0.0, quad.mass * g]);
+        prog.cones.push(Cone::SecondOrder(4));
+    }
+    let info = solve_conic(&prog);
+    if !info.status.converged() {
+        return Err(AllocationError::Infeasible(info.status));
+    }
+    let tensions = info.x.clone();
+    let thrusts = directions
+        .iter()
+        .zip(&tensions)
+        .zip(&team.quads)
+        .map(|((q, t), quad)| [t * q[0], t * q[1], quad.mass * g + t * q[2]])
+        .collect();
+    Ok(Allocation {
+        tensions,
+        thrusts,
+        info,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symmetric_directions_share_the_load_equally() {
+        let team = Team::open("paper3").unwrap();
+        let a = 0.5f64;
+        let dirs: Vec<[f64; 3]> = (0..3)
+            .map(|i| {
+                let phi = std::f64::consts::TAU * i as f64 / 3.0;
+                [a.sin() * phi.cos(), a.sin() * phi.sin(), a.cos()]
+            })
+            .collect();
+        let alloc = allocate(&team, &dirs, 0.002).unwrap();
+        let expected = 0.5 * 9.81 / (3.0 * a.cos());
+        for t in &alloc.tensions {
+            assert!((t - expected).abs() < 1e-6, "{t} vs {expected}");
+        }
+        // All on one side cannot hold the load.
+        let one_side = vec![[0.6, 0.0, 0.8]; 3];
+        assert!(matches!(
+            allocate(&team, &one_side, 0.002),
+            Err(AllocationError::Infeasible(_))
+        ));
+        assert!(matches!(
+            allocate(&team, &dirs[..2], 0.002),
+            Err(AllocationError::Input(_))
+        ));
+    }
+}
