@@ -82,8 +82,8 @@ pub fn allocate(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<Allo
     // Thrust within reach: (4 u_max, m g e3 + T q) in the second-order cone.
     for (i, q) in directions.iter().enumerate() {
         let row = 3 + n + 4 * i;
-        for k in 0..3 {
-            prog.a.push((row + 1 + k, i, -q[k]));
+        for (k, qk) in q.iter().enumerate() {
+            prog.a.push((row + 1 + k, i, -qk));
         }
         let quad = &team.quads[i];
         prog.b
