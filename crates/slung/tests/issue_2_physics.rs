@@ -110,9 +110,9 @@ fn swinging_start(team: &Team) -> Vec<f64> {
     for i in 0..team.n() {
         let p = lay.quad_position(i).start;
         for k in 0..3 {
-            x[p + k] *= 1.05 + 0.03 * rng.sym().abs();
-            x[lay.quad_velocity(i).start + k] = 0.8 * rng.sym();
-            x[lay.quad_rate(i).start + k] = 3.0 * rng.sym();
+            x[p + k] *= 1.05 + 0.03 * rng.symmetric().abs();
+            x[lay.quad_velocity(i).start + k] = 0.8 * rng.symmetric();
+            x[lay.quad_rate(i).start + k] = 3.0 * rng.symmetric();
         }
     }
     let vl = lay.load_velocity().start;

@@ -156,7 +156,7 @@ fn retraction_and_difference_invert_each_other() {
     let lay = Layout::new(team.n());
     let (x, _) = common::perturbed_formation(&team, 5, 0.1);
     let mut rng = common::Rng(9);
-    let delta: Vec<f64> = (0..lay.error_len()).map(|_| 0.3 * rng.sym()).collect();
+    let delta: Vec<f64> = (0..lay.error_len()).map(|_| 0.3 * rng.symmetric()).collect();
     let mut y = vec![0.0; lay.state_len()];
     lay.retract(&x, &delta, &mut y);
     let mut back = vec![0.0; lay.error_len()];
