@@ -17,6 +17,10 @@ pub fn perturbed_formation(team: &Team, seed: u64, scale: f64) -> (Vec<f64>, Vec
         *v += scale * rng.symmetric();
     }
     lay.normalize_quaternions(&mut x);
-    let u = eq.input.iter().map(|u| u * (1.0 + 0.2 * rng.symmetric())).collect();
+    let u = eq
+        .input
+        .iter()
+        .map(|u| u * (1.0 + 0.2 * rng.symmetric()))
+        .collect();
     (x, u)
 }
