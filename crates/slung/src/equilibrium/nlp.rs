@@ -577,8 +577,8 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
 }
 
 /// A seeded random start: the load at a random point; each cable at a random direction
-/// (azimuth jittered about an even spread, angle from vertical between 10 and 70
-/// degrees) and a random tension near its share of the load; each quadrotor where that
+/// (azimuth jittered about an even spread, opposite for two cables; angle from vertical
+/// between 10 and 70 degrees) and a random tension near its share of the load; each quadrotor where that
 /// cable puts it, attitude and thrusts balancing its weight and cable exactly (with a
 /// random yaw when yaw is free). Only the load's balance and the spacing are left for
 /// the solver to fix.
@@ -598,7 +598,9 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     let mut shares = Vec::with_capacity(n);
     for _ in 0..n {
         let i = dirs.len();
-        let phi = offset + tau * (i as f64 + 0.4 * rng.symmetric()) / n as f64;
+        // Two cables can only hold the load in a vertical plane: opposite azimuths.
+        let jitter = if n == 2 { 0.0 } else { 0.4 * rng.symmetric() };
+        let phi = offset + tau * (i as f64 + jitter) / n as f64;
         let alpha = (10.0 + 60.0 * rng.unit()).to_radians();
         dirs.push([alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()]);
         shares.push(team.load.mass * team.gravity / (n as f64 * alpha.cos()) * (0.8 + 0.4 * rng.unit()));
