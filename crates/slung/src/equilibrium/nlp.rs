@@ -705,17 +705,44 @@ pub fn solve_from(
     // A solve that stopped near a solution (acceptable level, or a restoration failure
     // at a feasible point) is resumed from where it stopped, at most twice.
     let mut iterations = info.iterations;
-    for _ in 0..2 {
-        let done = info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL;
-        if done || !(violation.max(residual) < 1e-4) {
-            break;
+    let done =
+        |info: &SolveInfo, r: f64, v: f64| info.status.converged() && r <= VERIFY_TOL && v <= VERIFY_TOL;
+    // Recovery, in order, until one passes the check: resume a solve that stopped near a
+    // solution (acceptable level, or a restoration failure at a feasible point) from
+    // where it stopped, at most twice; then a feasibility phase from the start (the same
+    // constraints with a nearly flat objective, only a small weight on the thrusts to
+    // keep it well posed) followed by the real objective from its answer, resumed the
+    // same way.
+    let flat = EquilibriumSettings {
+        weight_quad_position: 0.0,
+        weight_load_position: 0.0,
+        weight_input: 1e-3,
+        ..settings.clone()
+    };
+    for phase in 0..2 {
+        if phase == 1 && !done(&info, residual, violation) {
+            let (phase1, _) = solve(EquilibriumNlp::new(team, &flat), &z0, &settings.solver);
+            iterations += phase1.iterations;
+            if !(phase1.constraint_violation < 1e-4) {
+                break;
+            }
+            let (next, back) = solve(nlp, &phase1.x, &settings.solver);
+            nlp = back;
+            info = next;
+            iterations += info.iterations;
+            (equilibrium, residual, violation) = verify(&nlp, &info);
         }
-        let z = info.x.clone();
-        let (next, back) = solve(nlp, &z, &settings.solver);
-        nlp = back;
-        info = next;
-        iterations += info.iterations;
-        (equilibrium, residual, violation) = verify(&nlp, &info);
+        for _ in 0..2 {
+            if done(&info, residual, violation) || !(violation.max(residual) < 1e-4) {
+                break;
+            }
+            let z = info.x.clone();
+            let (next, back) = solve(nlp, &z, &settings.solver);
+            nlp = back;
+            info = next;
+            iterations += info.iterations;
+            (equilibrium, residual, violation) = verify(&nlp, &info);
+        }
     }
     info.iterations = iterations;
     if info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL {
