@@ -217,11 +217,28 @@ impl<N: Nlp> TNLP for Adapter<N> {
     }
 }
 
+/// The thread pool the interior-point solver runs in. Its sparse factorisation asks
+/// rayon for parallel work; for problems of this size the hand-offs between threads cost
+/// more than they save, so every solve runs inside a one-thread pool, where rayon's joins
+/// execute inline. (Independent solves can still run in parallel on other pools.)
+fn solver_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok())
+        .as_ref()
+}
+
 /// Solves `nlp` from `x0` by the interior-point method.
 ///
 /// The returned [`SolveInfo::constraint_violation`] is measured here, on the final
 /// iterate, so a caller can check the answer independently of the solver's report.
-pub fn solve<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
+pub fn solve<N: Nlp + Send + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
+    match solver_pool() {
+        Some(pool) => pool.install(|| solve_here(nlp, x0, settings)),
+        None => solve_here(nlp, x0, settings),
+    }
+}
+
+fn solve_here<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
     let clock = std::time::Instant::now();
     assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
     let jac = nlp.jacobian_structure();
