@@ -307,7 +307,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         }
         ControllerArg::Lqr => {
             let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
-            Box::new(LqrController::new(&design, lay))
+            Box::new(LqrController::new(&design, &team))
         }
         ControllerArg::Fhlqr => {
             positive("--horizon", a.horizon)?;
@@ -322,7 +322,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 &RiccatiSettings::default(),
             )
             .context("finite-horizon LQR design")?;
-            Box::new(TvlqrController::new(&design))
+            Box::new(TvlqrController::new(&design, &team))
         }
     };
     let settings = SimSettings {

@@ -24,7 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let mut x0 = eq.state.clone();
     x0[lay.load_position().start + 2] += 0.3;
-    let controller = LqrController::new(&design, lay);
+    let controller = LqrController::new(&design, &team);
     let settings = SimSettings {
         t_final: 10.0,
         ..SimSettings::default()

@@ -145,7 +145,7 @@ impl LqrCatch {
         let lay = team.layout();
         let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
         let design = lqr(team, &eq.state, &eq.input, &weights)?;
-        let controller = LqrController::new(&design, lay);
+        let controller = LqrController::new(&design, team);
         let trace = simulate(team, &controller, x0, &self.settings, None)?;
         let (first_all_taut, stays_taut_from) = taut_times(team, x0, &trace);
         let xf = trace.final_state();

@@ -292,7 +292,7 @@ fn tvlqr_tracks_a_moving_formation() {
         &RiccatiSettings::default(),
     )
     .unwrap();
-    let controller = TvlqrController::new(&design);
+    let controller = TvlqrController::new(&design, &team);
     let x0 = perturb(&team, &eq, 4, 0.05, 5f64.to_radians());
     let trace = simulate(
         &team,
@@ -374,5 +374,45 @@ fn fig4_lqr_catches_a_dropped_load_and_settles() {
             run.stays_taut_from.is_some(),
             "seed {seed}: cables not taut at the end"
         );
+    }
+}
+
+#[test]
+fn lqr_controllers_saturate_to_the_rotor_limits() {
+    use slung::Controller;
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let w = LqrWeights::paper(lay);
+    let design = lqr(&team, &eq.state, &eq.input, &w).unwrap();
+    let fh = finite_horizon_lqr(
+        &team,
+        &eq.state,
+        &eq.input,
+        &w,
+        None,
+        2.0,
+        &RiccatiSettings::default(),
+    )
+    .unwrap();
+    let controllers: [Box<dyn Controller>; 2] = [
+        Box::new(slung::control::LqrController::new(&design, &team)),
+        Box::new(TvlqrController::new(&fh, &team)),
+    ];
+    // Far from the nominal the unsaturated law asks for far more than 4 N (and less than 0).
+    let x = perturb(&team, &eq, 9, 1.5, 1.0);
+    for c in &controllers {
+        let mut u = vec![0.0; lay.input_len()];
+        c.control(0.5, &x, &mut u);
+        assert!(u.iter().all(|v| (0.0..=4.0).contains(v)), "{u:?}");
+        assert!(
+            u.iter().any(|v| *v == 0.0 || *v == 4.0),
+            "some rotor saturates: {u:?}"
+        );
+        // At the nominal, the nominal thrusts.
+        c.control(0.5, &eq.state, &mut u);
+        for (a, b) in u.iter().zip(&eq.input) {
+            assert!((a - b).abs() < 1e-12);
+        }
     }
 }

@@ -81,13 +81,14 @@ pub fn lqr(team: &Team, x: &[f64], u: &[f64], weights: &LqrWeights) -> Result<Lq
     })
 }
 
-/// `u = u_nom - K (x ⊖ x_nom)` with a constant gain. The simulator saturates the
-/// result to `[0, u_max]`.
+/// `u = u_nom - K (x ⊖ x_nom)` with a constant gain, saturated to `[0, u_max]`.
 #[derive(Clone, Debug)]
 pub struct LqrController {
     layout: Layout,
     x_nom: Vec<f64>,
     u_nom: Vec<f64>,
+    /// `u_max` of every rotor.
+    u_max: Vec<f64>,
     /// K, row-major (4n rows).
     k: Vec<f64>,
     scratch: RefCell<Vec<f64>>,
@@ -100,23 +101,37 @@ fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
         .collect()
 }
 
-/// `u = u_nom - K δ` for a row-major `K`.
-fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64]) {
+/// `u = clamp(u_nom - K δ, 0, u_max)` for a row-major `K`.
+fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64], u_max: &[f64]) {
     let ne = delta.len();
     for (i, ui) in u.iter_mut().enumerate() {
         let row = &k[i * ne..(i + 1) * ne];
-        *ui = u_nom[i] - row.iter().zip(delta).map(|(a, b)| a * b).sum::<f64>();
+        let v = u_nom[i] - row.iter().zip(delta).map(|(a, b)| a * b).sum::<f64>();
+        // NaN stays NaN (the simulator reports it).
+        *ui = if v < 0.0 {
+            0.0
+        } else if v > u_max[i] {
+            u_max[i]
+        } else {
+            v
+        };
     }
 }
 
+/// `u_max` of every rotor of `team`, in the input layout.
+fn rotor_limits(team: &Team) -> Vec<f64> {
+    team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect()
+}
+
 impl LqrController {
-    /// The controller of an infinite-horizon design.
-    pub fn new(lqr: &Lqr, layout: Layout) -> Self {
-        Self::from_gain(layout, &lqr.x_nom, &lqr.u_nom, lqr.care.k.as_ref())
+    /// The controller of an infinite-horizon design for `team`.
+    pub fn new(lqr: &Lqr, team: &Team) -> Self {
+        Self::from_gain(team, &lqr.x_nom, &lqr.u_nom, lqr.care.k.as_ref())
     }
 
     /// A constant-gain controller about `(x_nom, u_nom)`.
-    pub fn from_gain(layout: Layout, x_nom: &[f64], u_nom: &[f64], k: MatRef<'_, f64>) -> Self {
+    pub fn from_gain(team: &Team, x_nom: &[f64], u_nom: &[f64], k: MatRef<'_, f64>) -> Self {
+        let layout = team.layout();
         assert_eq!(
             (k.nrows(), k.ncols()),
             (layout.input_len(), layout.error_len()),
@@ -126,6 +141,7 @@ impl LqrController {
             layout,
             x_nom: x_nom.to_vec(),
             u_nom: u_nom.to_vec(),
+            u_max: rotor_limits(team),
             k: row_major(k),
             scratch: RefCell::new(vec![0.0; layout.error_len()]),
         }
@@ -136,7 +152,7 @@ impl Controller for LqrController {
     fn control(&self, _t: f64, x: &[f64], u: &mut [f64]) {
         let mut delta = self.scratch.borrow_mut();
         self.layout.difference(x, &self.x_nom, &mut delta);
-        feedback(u, &self.u_nom, &self.k, &delta);
+        feedback(u, &self.u_nom, &self.k, &delta, &self.u_max);
     }
     fn name(&self) -> String {
         "LQR".into()
@@ -809,12 +825,15 @@ pub fn tvlqr(
     })
 }
 
-/// `u = u_nom(t) - K(t) (x ⊖ x_nom(t))` with `K(t)` interpolated linearly between
-/// knots; before the first knot and after the last the end values hold.
+/// `u = u_nom(t) - K(t) (x ⊖ x_nom(t))`, saturated to `[0, u_max]`, with `K(t)`
+/// interpolated linearly between knots; before the first knot and after the last the end
+/// values hold.
 #[derive(Clone, Debug)]
 pub struct TvlqrController {
     nominal: SampledTrajectory,
     times: Vec<f64>,
+    /// `u_max` of every rotor.
+    u_max: Vec<f64>,
     /// Row-major gains, one per knot.
     k: Vec<Vec<f64>>,
     scratch: RefCell<TvScratch>,
@@ -830,12 +849,14 @@ struct TvScratch {
 }
 
 impl TvlqrController {
-    /// The controller of a finite-horizon or time-varying design.
-    pub fn new(design: &TimeVaryingLqr) -> Self {
+    /// The controller of a finite-horizon or time-varying design for `team`.
+    pub fn new(design: &TimeVaryingLqr, team: &Team) -> Self {
         let lay = design.nominal.layout();
+        assert_eq!(lay, team.layout(), "design for another team");
         Self {
             nominal: design.nominal.clone(),
             times: design.times.clone(),
+            u_max: rotor_limits(team),
             k: design.k.iter().map(|k| row_major(k.as_ref())).collect(),
             scratch: RefCell::new(TvScratch {
                 x_nom: vec![0.0; lay.state_len()],
@@ -872,7 +893,7 @@ impl Controller for TvlqrController {
         for ((kk, a), b) in k.iter_mut().zip(&self.k[i]).zip(&self.k[j]) {
             *kk = a + s * (b - a);
         }
-        feedback(u, u_nom, k, delta);
+        feedback(u, u_nom, k, delta, &self.u_max);
     }
     fn name(&self) -> String {
         "time-varying LQR".into()
