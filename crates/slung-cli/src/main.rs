@@ -7,7 +7,7 @@ use serde_json::json;
 use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
 use slung::equilibrium::{EquilibriumSettings, Start as EqStart, find_equilibrium};
 use slung::io::StateFile;
-use slung::ode::{AdaptiveSettings, Integrator};
+use slung::ode::Integrator;
 use slung::pipeline::SlackDrop;
 use slung::pipeline::{LqrCatch, perturb};
 use slung::sim::{CableState, SimSettings, Trace, simulate};
@@ -256,11 +256,7 @@ fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             positive("--dt", a.dt)?;
             Integrator::Rk4 { dt: a.dt }
         }
-        IntegratorArg::Adaptive => Integrator::Adaptive(AdaptiveSettings {
-            rtol: a.rtol,
-            atol: a.atol,
-            ..Default::default()
-        }),
+        IntegratorArg::Adaptive => Integrator::adaptive(a.rtol, a.atol),
     };
     integrator
         .validate()

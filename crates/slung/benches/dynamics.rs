@@ -2,7 +2,7 @@
 //! of `paper3` under hover feedforward. Run with `cargo bench -p slung --bench dynamics`.
 
 use divan::{Bencher, black_box};
-use slung::ode::{AdaptiveSettings, Integrator};
+use slung::ode::Integrator;
 use slung::pipeline::SlackDrop;
 use slung::sim::{SimSettings, simulate};
 use slung::{HoverController, Scenario, Team, symmetric_formation};
@@ -64,11 +64,7 @@ fn run_10s_rk4_1khz(bencher: Bencher, start: &str) {
 /// 10 s of `paper3` under hover feedforward, adaptive at rtol = atol = 1e-8.
 #[divan::bench(args = ["formation", "slack_drop"], sample_count = 30)]
 fn run_10s_adaptive_1e8(bencher: Bencher, start: &str) {
-    let adaptive = Integrator::Adaptive(AdaptiveSettings {
-        rtol: 1e-8,
-        atol: 1e-8,
-        ..Default::default()
-    });
+    let adaptive = Integrator::adaptive(1e-8, 1e-8);
     let mut run = ten_seconds(adaptive, start == "slack_drop");
     bencher.bench_local(&mut run);
 }

@@ -6,7 +6,7 @@
 //! gravitational, elastic) is conserved while the cables snap taut and slack. The
 //! adaptive integrator locates each switch, so the drift is at the tolerance's level.
 
-use slung::ode::{AdaptiveSettings, Integrator};
+use slung::ode::Integrator;
 use slung::sim::{SimSettings, simulate};
 use slung::{Team, ZeroController, symmetric_formation};
 
@@ -28,11 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let settings = SimSettings {
             t_final: 5.0,
             sample_dt: 0.01,
-            integrator: Integrator::Adaptive(AdaptiveSettings {
-                rtol: tol,
-                atol: tol,
-                ..Default::default()
-            }),
+            integrator: Integrator::adaptive(tol, tol),
         };
         let trace = simulate(&team, &ZeroController, &x0, &settings, None)?;
         println!(

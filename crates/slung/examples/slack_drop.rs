@@ -6,7 +6,7 @@
 //! load 0.3 m so every cable is slack, holds the hover thrusts open loop, and prints
 //! every cable switch and the energy along the way.
 
-use slung::ode::{AdaptiveSettings, Integrator};
+use slung::ode::Integrator;
 use slung::sim::{CableState, SimSettings, simulate};
 use slung::{Team, symmetric_formation};
 
@@ -29,11 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let settings = SimSettings {
         t_final: 1.0,
         sample_dt: 0.05,
-        integrator: Integrator::Adaptive(AdaptiveSettings {
-            rtol: 1e-10,
-            atol: 1e-10,
-            ..Default::default()
-        }),
+        integrator: Integrator::adaptive(1e-10, 1e-10),
     };
     let trace = simulate(&team, &eq.hover(), &x0, &settings, None)?;
 

@@ -84,6 +84,15 @@ impl Default for Integrator {
 }
 
 impl Integrator {
+    /// The adaptive integrator at the given tolerances, other settings at their defaults.
+    pub fn adaptive(rtol: f64, atol: f64) -> Self {
+        Integrator::Adaptive(AdaptiveSettings {
+            rtol,
+            atol,
+            ..AdaptiveSettings::default()
+        })
+    }
+
     /// Checks the settings, naming the field and the rule broken.
     pub fn validate(&self) -> Result<(), OdeError> {
         let bad = |field: &'static str, reason: String| Err(OdeError::Settings { field, reason });

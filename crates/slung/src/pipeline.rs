@@ -27,11 +27,7 @@ impl Default for SlackDrop {
             rise: 0.3,
             settings: SimSettings {
                 t_final: 5.0,
-                integrator: crate::ode::Integrator::Adaptive(crate::ode::AdaptiveSettings {
-                    rtol: 1e-10,
-                    atol: 1e-10,
-                    ..Default::default()
-                }),
+                integrator: crate::ode::Integrator::adaptive(1e-10, 1e-10),
                 sample_dt: 0.01,
             },
         }
@@ -110,11 +106,7 @@ impl Default for LqrCatch {
         Self {
             settings: SimSettings {
                 t_final: 10.0,
-                integrator: crate::ode::Integrator::Adaptive(crate::ode::AdaptiveSettings {
-                    rtol: 1e-9,
-                    atol: 1e-9,
-                    ..Default::default()
-                }),
+                integrator: crate::ode::Integrator::adaptive(1e-9, 1e-9),
                 sample_dt: 0.01,
             },
             weights: None,

@@ -14,7 +14,7 @@ use super::riccati::{CareSolution, LqrError, check_psd, check_weights, solve_car
 use crate::dynamics::Layout;
 use crate::linearize::{Linearization, linearize};
 use crate::model::Team;
-use crate::ode::{AdaptiveSettings, HybridOde, Integrator, Solver};
+use crate::ode::{HybridOde, Integrator, Solver};
 use crate::trajectory::{SampledTrajectory, Trajectory};
 use faer::prelude::*;
 use faer::{Mat, MatRef, Scale};
@@ -558,15 +558,11 @@ fn check_settings(s: &RiccatiSettings) -> Result<(), LqrError> {
             s.knot_dt
         ));
     }
-    Integrator::Adaptive(AdaptiveSettings {
-        rtol: s.rtol,
-        atol: s.atol,
-        ..Default::default()
-    })
-    .validate()
-    .map_err(|e| LqrError::Integration {
-        detail: e.to_string(),
-    })
+    Integrator::adaptive(s.rtol, s.atol)
+        .validate()
+        .map_err(|e| LqrError::Integration {
+            detail: e.to_string(),
+        })
 }
 
 /// Knot times, `S` and `K` at them, and the counters.
@@ -590,11 +586,7 @@ fn integrate(
     let pack =
         |s: MatRef<'_, f64>| -> Vec<f64> { (0..n).flat_map(|j| (0..=j).map(move |i| s[(i, j)])).collect() };
     let y0 = pack(qf);
-    let method = Integrator::Adaptive(AdaptiveSettings {
-        rtol: settings.rtol,
-        atol: settings.atol,
-        ..Default::default()
-    });
+    let method = Integrator::adaptive(settings.rtol, settings.atol);
     let to_err = |e: crate::ode::OdeError| LqrError::Integration {
         detail: e.to_string(),
     };
@@ -663,17 +655,11 @@ pub fn finite_horizon_lqr(
             detail: format!("horizon is {horizon}; give a positive time (s)"),
         });
     }
-    check_settings(settings)?;
+    check_problem(team, weights, settings)?;
     let clock = std::time::Instant::now();
     let lay = team.layout();
     let lin = linearize(team, x, u);
     let qf_given = qf;
-    check_weights(
-        weights.q.as_ref(),
-        weights.r.as_ref(),
-        lay.error_len(),
-        lay.input_len(),
-    )?;
     // S∞ is the default final cost (where it exists); not needed when Qf is given.
     let s_inf = if qf.is_none() {
         solve_care(
@@ -692,8 +678,7 @@ pub fn finite_horizon_lqr(
         (None, Some(s)) => s.clone(),
         (None, None) => weights.q.clone(),
     };
-    check_shape_qf(qf.as_ref(), lay.error_len())?;
-    check_psd("Qf", qf.as_ref())?;
+    check_final_cost(qf.as_ref(), lay.error_len())?;
     let nominal =
         SampledTrajectory::constant(lay, x, u, 0.0, horizon).map_err(|e| LqrError::Integration {
             detail: e.to_string(),
@@ -749,18 +734,30 @@ fn lqr_gain(lin: &Linearization, weights: &LqrWeights, s: &Mat<f64>) -> Mat<f64>
     chol.solve(lin.b.transpose() * s)
 }
 
-fn check_shape_qf(qf: MatRef<'_, f64>, n: usize) -> Result<(), LqrError> {
-    if qf.nrows() == n && qf.ncols() == n {
-        Ok(())
-    } else {
-        Err(LqrError::Shape {
+/// Checks the final cost `Qf`: shape `n x n`, symmetric, positive semidefinite.
+fn check_final_cost(qf: MatRef<'_, f64>, n: usize) -> Result<(), LqrError> {
+    if qf.nrows() != n || qf.ncols() != n {
+        return Err(LqrError::Shape {
             what: "Qf",
             rows: n,
             cols: n,
             got_rows: qf.nrows(),
             got_cols: qf.ncols(),
-        })
+        });
     }
+    check_psd("Qf", qf)
+}
+
+/// Checks the Riccati settings and the weights against the team's layouts.
+fn check_problem(team: &Team, weights: &LqrWeights, settings: &RiccatiSettings) -> Result<(), LqrError> {
+    check_settings(settings)?;
+    let lay = team.layout();
+    check_weights(
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+        lay.error_len(),
+        lay.input_len(),
+    )
 }
 
 /// Time-varying LQR about a nominal trajectory: linearise along it (at every stage of
@@ -773,18 +770,11 @@ pub fn tvlqr(
     qf: Option<MatRef<'_, f64>>,
     settings: &RiccatiSettings,
 ) -> Result<TimeVaryingLqr, LqrError> {
-    check_settings(settings)?;
+    check_problem(team, weights, settings)?;
     let lay = team.layout();
     assert_eq!(nominal.layout(), lay, "nominal trajectory of another team");
-    check_weights(
-        weights.q.as_ref(),
-        weights.r.as_ref(),
-        lay.error_len(),
-        lay.input_len(),
-    )?;
     let qf = qf.map_or_else(|| weights.q.clone(), |m| m.to_owned());
-    check_shape_qf(qf.as_ref(), lay.error_len())?;
-    check_psd("Qf", qf.as_ref())?;
+    check_final_cost(qf.as_ref(), lay.error_len())?;
     let (t0, t1) = (nominal.start(), nominal.end());
     if !(t1 > t0) {
         return Err(LqrError::Integration {
