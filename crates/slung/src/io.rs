@@ -48,6 +48,16 @@ pub enum FormatError {
         /// Length given.
         got: usize,
     },
+    /// TOML that does not parse, or a key this format does not have.
+    #[error("TOML error at line {line}, column {column}: {message}")]
+    Toml {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
     /// A CSV line that does not parse.
     #[error("CSV line {line}: {message}")]
     Csv {
@@ -100,6 +110,62 @@ fn check_len(field: &'static str, v: &[f64], n: usize, expected: usize) -> Resul
             got: v.len(),
         })
     }
+}
+
+/// MODEL.md's waypoint file: `[[waypoint]]` tables with `t`, `load`, and optionally `yaw`
+/// (one per quadrotor) and `tensions` (`F_1 .. F_{n-1}`, N, world frame).
+///
+/// ```
+/// let w = slung::io::WaypointFile::parse("[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n").unwrap();
+/// assert_eq!(w.waypoint[0].load, [0.0; 3]);
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointFile {
+    /// The waypoints, in time order.
+    pub waypoint: Vec<WaypointSpec>,
+}
+
+/// One waypoint.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointSpec {
+    /// Time (s).
+    pub t: f64,
+    /// Load position (m).
+    pub load: [f64; 3],
+    /// Yaw of every quadrotor (rad).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<Vec<f64>>,
+    /// Tension vectors `F_1 .. F_{n-1}` (N).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tensions: Option<Vec<[f64; 3]>>,
+}
+
+impl WaypointFile {
+    /// Parses waypoint TOML; syntax errors and unknown keys name the line and column.
+    pub fn parse(text: &str) -> Result<Self, FormatError> {
+        toml::from_str(text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map(|s| crate::model::line_column(text, s.start))
+                .unwrap_or((1, 1));
+            FormatError::Toml {
+                line,
+                column,
+                message: e.message().to_string(),
+            }
+        })
+    }
+}
+
+/// MODEL.md's trajectory CSV header: `t`, the state, the inputs, then `cable{i}.tension`.
+pub fn trajectory_header(layout: Layout) -> Vec<String> {
+    let mut h = vec!["t".to_string()];
+    h.extend(layout.state_names());
+    h.extend(layout.input_names());
+    h.extend((0..layout.n()).map(|i| format!("cable{i}.tension")));
+    h
 }
 
 /// A numeric CSV table with a header row, read by column name.

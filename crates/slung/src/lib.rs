@@ -21,6 +21,7 @@
 pub mod control;
 pub mod dynamics;
 pub mod equilibrium;
+pub mod flatness;
 pub mod io;
 pub mod linearize;
 pub mod math;
@@ -28,6 +29,7 @@ pub mod model;
 pub mod ode;
 pub mod opt;
 pub mod pipeline;
+pub mod poly;
 pub mod sim;
 pub mod trajectory;
 

@@ -1,11 +1,15 @@
 //! The paper's experiments as reusable runs, shared by the CLI's `demo`, the examples
 //! and the tests.
 
-use crate::control::{HoverController, Lqr, LqrController, LqrError, LqrWeights, lqr};
+use crate::control::{
+    HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController,
+    lqr, tvlqr,
+};
 use crate::equilibrium::{Equilibrium, FormationError, symmetric_formation};
 use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
+use crate::trajectory::Trajectory;
 
 /// The slack-start drop: the closed-form formation with the load raised by `rise` (m),
 /// every cable slack, the hover thrusts held open loop. The load falls, the cables
@@ -155,6 +159,167 @@ impl LqrCatch {
             final_quad_error,
         })
     }
+}
+
+/// Tracking a plan (flatness, collocation or any [`Trajectory`]) with time-varying LQR in
+/// the hybrid simulator, as in the paper's Fig. 6 experiment.
+#[derive(Clone, Debug)]
+pub struct PlanTrack {
+    /// Simulation settings; `t_final` is ignored (the run lasts the plan plus `settle`).
+    pub settings: SimSettings,
+    /// LQR weights (default: the paper's).
+    pub weights: Option<LqrWeights>,
+    /// Riccati settings (default: rtol = atol = 1e-8, knots every 0.01 s).
+    pub riccati: RiccatiSettings,
+    /// Time simulated after the plan ends, holding its final state (s). Default 1.
+    pub settle: f64,
+}
+
+impl Default for PlanTrack {
+    fn default() -> Self {
+        Self {
+            settings: SimSettings {
+                t_final: 0.0,
+                integrator: crate::ode::Integrator::adaptive(1e-9, 1e-9),
+                sample_dt: 0.01,
+            },
+            weights: None,
+            riccati: RiccatiSettings::default(),
+            settle: 1.0,
+        }
+    }
+}
+
+/// A slack interval of one cable (s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlackInterval {
+    /// The cable.
+    pub cable: usize,
+    /// When it went slack (or the start).
+    pub from: f64,
+    /// When it went taut again (or the end).
+    pub to: f64,
+}
+
+/// What a tracking run did.
+#[derive(Clone, Debug)]
+pub struct PlanTrackRun {
+    /// The sampled run.
+    pub trace: Trace,
+    /// The design.
+    pub design: TimeVaryingLqr,
+    /// The load's reference at every sample of the trace (m), `3` per sample.
+    pub reference: Vec<f64>,
+    /// RMS of `|x_L - x_L,ref|` over the samples (m).
+    pub rms_load_error: f64,
+    /// Largest `|x_L - x_L,ref|` (m).
+    pub max_load_error: f64,
+    /// `|x_L - x_L,ref|` at the end (m).
+    pub final_load_error: f64,
+    /// Every interval in which a cable was slack.
+    pub slack: Vec<SlackInterval>,
+}
+
+impl PlanTrack {
+    /// Designs TVLQR about `plan` and simulates from `x0` (the plan's start state when
+    /// `None`) to the plan's end plus `settle`.
+    pub fn run<T: Trajectory + Clone + Send + Sync + 'static>(
+        &self,
+        team: &Team,
+        plan: &T,
+        x0: Option<&[f64]>,
+    ) -> Result<PlanTrackRun, PipelineError> {
+        let lay = team.layout();
+        let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
+        let design = tvlqr(team, plan, &weights, None, &self.riccati)?;
+        let controller = TvlqrController::new(&design, team);
+        let mut start = vec![0.0; lay.state_len()];
+        match x0 {
+            Some(x) => start.copy_from_slice(x),
+            None => plan.state(plan.start(), &mut start),
+        }
+        // The simulator starts at t = 0; the plan's clock is shifted onto it.
+        let shifted = Shifted {
+            inner: controller,
+            offset: plan.start(),
+        };
+        let settings = SimSettings {
+            t_final: plan.end() - plan.start() + self.settle,
+            ..self.settings.clone()
+        };
+        let trace = simulate(team, &shifted, &start, &settings, None)?;
+        let mut reference = Vec::with_capacity(3 * trace.len());
+        let (mut sum, mut max_load_error, mut final_load_error) = (0.0, 0.0f64, 0.0);
+        let mut x_ref = vec![0.0; lay.state_len()];
+        for k in 0..trace.len() {
+            plan.state(trace.times[k] + plan.start(), &mut x_ref);
+            let r = &x_ref[lay.load_position()];
+            let x = &trace.state(k)[lay.load_position()];
+            let e = ((x[0] - r[0]).powi(2) + (x[1] - r[1]).powi(2) + (x[2] - r[2]).powi(2)).sqrt();
+            reference.extend_from_slice(r);
+            sum += e * e;
+            max_load_error = max_load_error.max(e);
+            final_load_error = e;
+        }
+        let rms_load_error = (sum / trace.len().max(1) as f64).sqrt();
+        let slack = slack_intervals(team, &start, &trace, settings.t_final);
+        Ok(PlanTrackRun {
+            trace,
+            design,
+            reference,
+            rms_load_error,
+            max_load_error,
+            final_load_error,
+            slack,
+        })
+    }
+}
+
+/// A controller on a clock shifted by `offset`.
+#[derive(Debug)]
+struct Shifted<C> {
+    inner: C,
+    offset: f64,
+}
+
+impl<C: crate::control::Controller> crate::control::Controller for Shifted<C> {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        self.inner.control(t + self.offset, x, u);
+    }
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+}
+
+/// The slack intervals of every cable in a run that started at `x0` and lasted `t_end`.
+pub fn slack_intervals(team: &Team, x0: &[f64], trace: &Trace, t_end: f64) -> Vec<SlackInterval> {
+    let mut since: Vec<Option<f64>> = team.modes(x0).iter().map(|taut| (!taut).then_some(0.0)).collect();
+    let mut out = Vec::new();
+    for s in &trace.switches {
+        match (s.to, since[s.cable]) {
+            (CableState::Taut, Some(from)) => {
+                out.push(SlackInterval {
+                    cable: s.cable,
+                    from,
+                    to: s.t,
+                });
+                since[s.cable] = None;
+            }
+            (CableState::Slack, None) => since[s.cable] = Some(s.t),
+            _ => {}
+        }
+    }
+    for (cable, from) in since.iter().enumerate() {
+        if let Some(from) = from {
+            out.push(SlackInterval {
+                cable,
+                from: *from,
+                to: t_end,
+            });
+        }
+    }
+    out.sort_by(|a, b| a.from.total_cmp(&b.from));
+    out
 }
 
 /// When all cables are first taut together, and from when they stay so, from the

@@ -347,11 +347,7 @@ impl Trace {
 
     /// MODEL.md's CSV header: `t`, the state, the inputs, then `cable{i}.tension`.
     pub fn csv_header(&self) -> Vec<String> {
-        let mut h = vec!["t".to_string()];
-        h.extend(self.layout.state_names());
-        h.extend(self.layout.input_names());
-        h.extend((0..self.layout.n()).map(|i| format!("cable{i}.tension")));
-        h
+        crate::io::trajectory_header(self.layout)
     }
 
     /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in Rust's

@@ -5,7 +5,7 @@ use crate::dynamics::Layout;
 use crate::math::{quat_conj, quat_exp, quat_log, quat_mul, quat_normalize};
 
 /// A nominal trajectory `t -> (x(t), u(t))` on `[start, end]` in MODEL.md's layouts.
-pub trait Trajectory {
+pub trait Trajectory: std::fmt::Debug {
     /// The layout of its states and inputs.
     fn layout(&self) -> Layout;
     /// First time (s).
@@ -16,6 +16,11 @@ pub trait Trajectory {
     fn state(&self, t: f64, out: &mut [f64]);
     /// Input at `t` (clamped to `[start, end]`), into `out` (`4 n`).
     fn input(&self, t: f64, out: &mut [f64]);
+    /// State and input at `t` together (override when they share work).
+    fn state_input(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
+        self.state(t, x);
+        self.input(t, u);
+    }
 }
 
 /// A trajectory given at knots and interpolated between them: linearly for positions,

@@ -16,6 +16,7 @@ use crate::linearize::{Linearization, linearize};
 use crate::model::Team;
 use crate::ode::{HybridOde, Integrator, Solver};
 use crate::trajectory::{SampledTrajectory, Trajectory};
+use std::sync::Arc;
 use faer::prelude::*;
 use faer::{Mat, MatRef, Scale};
 use std::cell::RefCell;
@@ -320,7 +321,7 @@ pub struct RiccatiStats {
 #[derive(Clone, Debug)]
 pub struct TimeVaryingLqr {
     /// The nominal trajectory.
-    pub nominal: SampledTrajectory,
+    pub nominal: Arc<dyn Trajectory + Send + Sync>,
     /// Knot times (increasing, uniform but for the last interval).
     pub times: Vec<f64>,
     /// Cost-to-go `S` at each knot.
@@ -691,7 +692,7 @@ pub fn finite_horizon_lqr(
             ..Default::default()
         };
         return Ok(TimeVaryingLqr {
-            nominal,
+            nominal: Arc::new(nominal.clone()),
             times: vec![0.0, horizon],
             s: vec![s_inf.clone(); 2],
             k: vec![k; 2],
@@ -703,7 +704,7 @@ pub fn finite_horizon_lqr(
         let (times, s, k, mut stats) = propagate(&lin, weights, qf.as_ref(), horizon, count);
         stats.wall_time = clock.elapsed().as_secs_f64();
         return Ok(TimeVaryingLqr {
-            nominal,
+            nominal: Arc::new(nominal.clone()),
             times,
             s,
             k,
@@ -718,7 +719,7 @@ pub fn finite_horizon_lqr(
     let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), 0.0, horizon, settings)?;
     stats.wall_time = clock.elapsed().as_secs_f64();
     Ok(TimeVaryingLqr {
-        nominal,
+        nominal: Arc::new(nominal),
         times,
         s,
         k,
@@ -763,9 +764,9 @@ fn check_problem(team: &Team, weights: &LqrWeights, settings: &RiccatiSettings) 
 /// Time-varying LQR about a nominal trajectory: linearise along it (at every stage of
 /// the integrator, exactly), integrate the Riccati equation backward from its end with
 /// `S(t_end) = Qf` (default `Q`), and store `K(t)` and `S(t)` at knots.
-pub fn tvlqr(
+pub fn tvlqr<T: Trajectory + Clone + Send + Sync + 'static>(
     team: &Team,
-    nominal: &SampledTrajectory,
+    nominal: &T,
     weights: &LqrWeights,
     qf: Option<MatRef<'_, f64>>,
     settings: &RiccatiSettings,
@@ -797,8 +798,7 @@ pub fn tvlqr(
         } else {
             t0 + k as f64 * settings.knot_dt
         };
-        nominal.state(t, &mut x);
-        nominal.input(t, &mut u);
+        nominal.state_input(t, &mut x, &mut u);
         let lin = linearize(team, &x, &u);
         coefficients.times.push(t);
         coefficients.a.push(Triplets::of(lin.a.as_ref()));
@@ -807,7 +807,7 @@ pub fn tvlqr(
     let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), t0, t1, settings)?;
     stats.wall_time = clock.elapsed().as_secs_f64();
     Ok(TimeVaryingLqr {
-        nominal: nominal.clone(),
+        nominal: Arc::new(nominal.clone()),
         times,
         s,
         k,
@@ -820,7 +820,7 @@ pub fn tvlqr(
 /// values hold.
 #[derive(Clone, Debug)]
 pub struct TvlqrController {
-    nominal: SampledTrajectory,
+    nominal: Arc<dyn Trajectory + Send + Sync>,
     times: Vec<f64>,
     /// `u_max` of every rotor.
     u_max: Vec<f64>,
@@ -867,8 +867,7 @@ impl Controller for TvlqrController {
             delta,
             k,
         } = &mut *guard;
-        self.nominal.state(t, x_nom);
-        self.nominal.input(t, u_nom);
+        self.nominal.state_input(t, x_nom, u_nom);
         self.nominal.layout().difference(x, x_nom, delta);
         let last = self.times.len() - 1;
         let (i, s) = if t <= self.times[0] {

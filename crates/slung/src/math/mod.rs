@@ -7,6 +7,9 @@
 
 use num_dual::DualNum;
 
+mod jet;
+pub use jet::{Jet, vec3 as jet3};
+
 /// A real scalar the models are generic over: `f64` itself, or any num-dual number
 /// built on `f64` (`Dual64`, `DualSVec64<N>`, hyper-duals, ...), so Jacobians and
 /// Hessian blocks come from the same code the simulator runs.
@@ -127,47 +130,92 @@ pub fn rotation_from_z_yaw(b3: [f64; 3], psi: f64) -> [[f64; 3]; 3] {
     ]
 }
 
+/// The arithmetic [`matrix_to_quat`] needs: `f64`, and [`Jet`]s (so the quaternion's
+/// derivatives follow from the rotation's).
+pub trait RotationScalar:
+    Copy + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Div<Output = Self>
+{
+    /// The plain value (picks Shepperd's branch).
+    fn value(&self) -> f64;
+    /// Square root.
+    fn sqrt(&self) -> Self;
+    /// `self * k`.
+    fn times(&self, k: f64) -> Self;
+    /// `self + k`.
+    fn plus(&self, k: f64) -> Self;
+}
+
+impl RotationScalar for f64 {
+    fn value(&self) -> f64 {
+        *self
+    }
+    fn sqrt(&self) -> Self {
+        f64::sqrt(*self)
+    }
+    fn times(&self, k: f64) -> Self {
+        self * k
+    }
+    fn plus(&self, k: f64) -> Self {
+        self + k
+    }
+}
+
+impl<const N: usize> RotationScalar for Jet<N> {
+    fn value(&self) -> f64 {
+        Jet::value(self)
+    }
+    fn sqrt(&self) -> Self {
+        Jet::sqrt(self)
+    }
+    fn times(&self, k: f64) -> Self {
+        *self * k
+    }
+    fn plus(&self, k: f64) -> Self {
+        *self + k
+    }
+}
+
 /// Unit quaternion of a rotation matrix (body to world), with `w >= 0`.
 ///
 /// Shepperd's method: it picks the largest of the four candidate pivots, so it is
-/// accurate for every rotation.
-pub fn matrix_to_quat(r: [[f64; 3]; 3]) -> [f64; 4] {
+/// accurate for every rotation. Generic so that jets carry derivatives through it.
+pub fn matrix_to_quat<T: RotationScalar>(r: [[T; 3]; 3]) -> [T; 4] {
+    let v = |i: usize, j: usize| r[i][j].value();
     let tr = r[0][0] + r[1][1] + r[2][2];
-    let q = if tr >= r[0][0].max(r[1][1]).max(r[2][2]) {
-        let s = (1.0 + tr).sqrt() * 2.0;
+    let q = if tr.value() >= v(0, 0).max(v(1, 1)).max(v(2, 2)) {
+        let s = tr.plus(1.0).sqrt().times(2.0);
         [
-            0.25 * s,
+            s.times(0.25),
             (r[2][1] - r[1][2]) / s,
             (r[0][2] - r[2][0]) / s,
             (r[1][0] - r[0][1]) / s,
         ]
-    } else if r[0][0] >= r[1][1] && r[0][0] >= r[2][2] {
-        let s = (1.0 + r[0][0] - r[1][1] - r[2][2]).sqrt() * 2.0;
+    } else if v(0, 0) >= v(1, 1) && v(0, 0) >= v(2, 2) {
+        let s = (r[0][0] - r[1][1] - r[2][2]).plus(1.0).sqrt().times(2.0);
         [
             (r[2][1] - r[1][2]) / s,
-            0.25 * s,
+            s.times(0.25),
             (r[0][1] + r[1][0]) / s,
             (r[0][2] + r[2][0]) / s,
         ]
-    } else if r[1][1] >= r[2][2] {
-        let s = (1.0 + r[1][1] - r[0][0] - r[2][2]).sqrt() * 2.0;
+    } else if v(1, 1) >= v(2, 2) {
+        let s = (r[1][1] - r[0][0] - r[2][2]).plus(1.0).sqrt().times(2.0);
         [
             (r[0][2] - r[2][0]) / s,
             (r[0][1] + r[1][0]) / s,
-            0.25 * s,
+            s.times(0.25),
             (r[1][2] + r[2][1]) / s,
         ]
     } else {
-        let s = (1.0 + r[2][2] - r[0][0] - r[1][1]).sqrt() * 2.0;
+        let s = (r[2][2] - r[0][0] - r[1][1]).plus(1.0).sqrt().times(2.0);
         [
             (r[1][0] - r[0][1]) / s,
             (r[0][2] + r[2][0]) / s,
             (r[1][2] + r[2][1]) / s,
-            0.25 * s,
+            s.times(0.25),
         ]
     };
-    let q = quat_normalize(q);
-    if q[0] < 0.0 { q.map(|v| -v) } else { q }
+    if q[0].value() < 0.0 { q.map(|c| c.times(-1.0)) } else { q }
 }
 
 /// `q / |q|`.

@@ -1,0 +1,570 @@
+//! Flat plans through waypoints: the load path by minimum snap, the tension paths by one
+//! of three modes, the yaws held or planned; the full state and inputs by the flat map,
+//! with feasibility margins sampled densely along the whole plan.
+
+use super::{FlatError, FlatJet, FlatOutputs, FlatPoint, JET_LEN, dynamics_residual, flat_map};
+use crate::dynamics::Layout;
+use crate::equilibrium::Equilibrium;
+use crate::io::WaypointFile;
+use crate::math::{Jet, jet3, quat_to_matrix};
+use crate::model::Team;
+use crate::poly::{PiecewisePolynomial, PlanSettings, plan};
+use crate::trajectory::{SampledTrajectory, Trajectory};
+
+/// Load waypoints, with optional yaws and tension vectors (MODEL.md's waypoint file).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waypoints {
+    /// Times (s), strictly increasing; the first is the plan's start.
+    pub times: Vec<f64>,
+    /// Load positions (m).
+    pub load: Vec<[f64; 3]>,
+    /// Yaw of every quadrotor at every waypoint (rad), or none (the equilibrium's yaws).
+    pub yaws: Option<Vec<Vec<f64>>>,
+    /// `F_1 .. F_{n-1}` at every waypoint (N), for [`TensionMode::Waypoints`].
+    pub tensions: Option<Vec<Vec<[f64; 3]>>>,
+}
+
+impl Waypoints {
+    /// Load positions at times; no yaws or tensions.
+    pub fn new(times: Vec<f64>, load: Vec<[f64; 3]>) -> Self {
+        Self {
+            times,
+            load,
+            yaws: None,
+            tensions: None,
+        }
+    }
+
+    /// From a parsed file, checked for a team of `n`: yaws and tensions are given at every
+    /// waypoint or at none, with `n` yaws and `n - 1` tension vectors each.
+    pub fn from_file(file: &WaypointFile, n: usize) -> Result<Self, FlatError> {
+        let w = &file.waypoint;
+        let all_or_none = |what: &str, given: usize| {
+            if given != 0 && given != w.len() {
+                Err(FlatError::Input(format!(
+                    "waypoints: `{what}` is given at {given} of {} waypoints; give it at every waypoint or at none",
+                    w.len()
+                )))
+            } else {
+                Ok(given != 0)
+            }
+        };
+        let has_yaw = all_or_none("yaw", w.iter().filter(|p| p.yaw.is_some()).count())?;
+        let has_tensions = all_or_none("tensions", w.iter().filter(|p| p.tensions.is_some()).count())?;
+        for (k, p) in w.iter().enumerate() {
+            if let Some(y) = &p.yaw
+                && y.len() != n
+            {
+                return Err(FlatError::Input(format!(
+                    "waypoint {k}: `yaw` has {} values, the team has {n} quadrotors",
+                    y.len()
+                )));
+            }
+            if let Some(f) = &p.tensions
+                && f.len() + 1 != n
+            {
+                return Err(FlatError::Input(format!(
+                    "waypoint {k}: `tensions` has {} vectors; a team of {n} needs F_1..F_{} ({} vectors)",
+                    f.len(),
+                    n - 1,
+                    n - 1
+                )));
+            }
+        }
+        Ok(Self {
+            times: w.iter().map(|p| p.t).collect(),
+            load: w.iter().map(|p| p.load).collect(),
+            yaws: has_yaw.then(|| w.iter().map(|p| p.yaw.clone().unwrap_or_default()).collect()),
+            tensions: has_tensions.then(|| w.iter().map(|p| p.tensions.clone().unwrap_or_default()).collect()),
+        })
+    }
+
+    /// Parses MODEL.md's waypoint TOML for a team of `n`.
+    pub fn parse(text: &str, n: usize) -> Result<Self, FlatError> {
+        let file = WaypointFile::parse(text).map_err(|e| FlatError::Input(format!("waypoints: {e}")))?;
+        Self::from_file(&file, n)
+    }
+}
+
+/// How the tension paths `F_1 .. F_{n-1}` are chosen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TensionMode {
+    /// The paper's: `F_1 .. F_{n-1}` held at the equilibrium's values, so cable 0 alone
+    /// takes every change of load force, `F_0 = F_0* + m_L a_L`. Guarantees constant
+    /// tensions in cables `1 .. n-1`; cable 0 may go slack under modest accelerations.
+    Hold,
+    /// Every cable keeps its equilibrium tension vector and takes its equilibrium share of
+    /// the load's acceleration force: `F_i = F_i* + (T_i* / sum_j T_j*) m_L a_L`. The
+    /// forces balance the load exactly for any `n`; directions tilt with the acceleration
+    /// as a pendulum's would, and every tension stays positive while
+    /// `|m_L a_L| < min_i T_i* (sum_j T_j*) / T_i*` (margins report it along the plan).
+    #[default]
+    Share,
+    /// `F_1 .. F_{n-1}` planned by the same minimum-derivative planner through tension
+    /// vectors given at every waypoint. Guarantees only what those vectors imply; check
+    /// the margins.
+    Waypoints,
+}
+
+/// Hard limits a plan is checked against (the rotor limits come from the team).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Smallest allowed cable tension (N). Default 0 (tensions must stay positive).
+    pub min_tension: f64,
+    /// Largest tilt of any body z axis from vertical (rad). Default 60 degrees.
+    pub max_tilt: f64,
+    /// Smallest distance between quadrotor centres (m). Default 0.5.
+    pub min_separation: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            min_tension: 0.0,
+            max_tilt: 60f64.to_radians(),
+            min_separation: 0.5,
+        }
+    }
+}
+
+/// Settings of [`plan_flat`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlatSettings {
+    /// The polynomial planner (load path; yaw and tension paths too). Default: minimum
+    /// snap, degree 13, 6 continuous derivatives, rest at both ends.
+    pub poly: PlanSettings,
+    /// Tension mode. Default [`TensionMode::Share`].
+    pub tensions: TensionMode,
+    /// Limits the margins are judged by.
+    pub limits: Limits,
+    /// Spacing of the margin samples (s). Default 0.001.
+    pub sample_dt: f64,
+}
+
+impl Default for FlatSettings {
+    fn default() -> Self {
+        Self {
+            poly: PlanSettings::default(),
+            tensions: TensionMode::default(),
+            limits: Limits::default(),
+            sample_dt: 1e-3,
+        }
+    }
+}
+
+/// An extreme value along a plan: the value, when, and which cable, quadrotor or rotor
+/// (`index`; a pair of quadrotors is `index` and `other`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Extreme {
+    /// The value.
+    pub value: f64,
+    /// When (s).
+    pub t: f64,
+    /// Which cable or quadrotor (or the first of a pair).
+    pub index: usize,
+    /// The rotor (for thrusts) or second quadrotor of a pair; otherwise 0.
+    pub other: usize,
+}
+
+impl Extreme {
+    fn new(value: f64) -> Self {
+        Self {
+            value,
+            t: f64::NAN,
+            index: 0,
+            other: 0,
+        }
+    }
+    fn take(&mut self, value: f64, t: f64, index: usize, other: usize, smaller: bool) {
+        if (smaller && value < self.value) || (!smaller && value > self.value) {
+            *self = Self { value, t, index, other };
+        }
+    }
+}
+
+/// Feasibility margins of a plan, sampled every `sample_dt` along it, ends included.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Margins {
+    /// Sample times checked.
+    pub samples: usize,
+    /// Smallest cable tension (N; `index` = cable).
+    pub min_tension: Extreme,
+    /// Largest rotor thrust (N; `index` = quadrotor, `other` = rotor).
+    pub max_rotor: Extreme,
+    /// Smallest rotor thrust (N).
+    pub min_rotor: Extreme,
+    /// Largest tilt from vertical (rad; `index` = quadrotor).
+    pub max_tilt: Extreme,
+    /// Smallest distance between two quadrotors (m).
+    pub min_separation: Extreme,
+    /// Least headroom `u_max - u` of any rotor (N), for teams with mixed limits.
+    pub min_headroom: Extreme,
+    /// Largest dynamics residual `|x' - f(x, u)| / max(1, |f|)` at the samples.
+    pub max_residual: f64,
+}
+
+impl Margins {
+    /// Every hard limit the plan breaks, as sentences that say what and when.
+    pub fn violations(&self, limits: &Limits) -> Vec<String> {
+        let mut out = Vec::new();
+        let m = &self.min_tension;
+        if !(m.value > limits.min_tension) {
+            out.push(format!(
+                "cable {} tension falls to {:.4} N at t = {:.3} s (limit: above {} N)",
+                m.index, m.value, m.t, limits.min_tension
+            ));
+        }
+        let h = &self.min_headroom;
+        if h.value < 0.0 {
+            out.push(format!(
+                "quadrotor {} rotor {} needs {:.4} N more than its max_rotor_thrust at t = {:.3} s",
+                h.index, h.other, -h.value, h.t
+            ));
+        }
+        let r = &self.min_rotor;
+        if r.value < 0.0 {
+            out.push(format!(
+                "quadrotor {} rotor {} would need a negative thrust {:.4} N at t = {:.3} s",
+                r.index, r.other, r.value, r.t
+            ));
+        }
+        let a = &self.max_tilt;
+        if a.value > limits.max_tilt {
+            out.push(format!(
+                "quadrotor {} tilts {:.1} degrees at t = {:.3} s (limit {:.1})",
+                a.index,
+                a.value.to_degrees(),
+                a.t,
+                limits.max_tilt.to_degrees()
+            ));
+        }
+        let d = &self.min_separation;
+        if d.value < limits.min_separation {
+            out.push(format!(
+                "quadrotors {} and {} come within {:.3} m at t = {:.3} s (limit {} m)",
+                d.index, d.other, d.value, d.t, limits.min_separation
+            ));
+        }
+        out
+    }
+}
+
+/// The tension paths `F_1 .. F_{n-1}` of a plan.
+#[derive(Clone, Debug, PartialEq)]
+enum TensionPaths {
+    /// Constant `F_1 .. F_{n-1}`.
+    Hold(Vec<[f64; 3]>),
+    /// `F_i* + w_i m_L a_L` for `i >= 1`.
+    Share { base: Vec<[f64; 3]>, weights: Vec<f64> },
+    /// Planned polynomials, dimension `3 (n - 1)`.
+    Planned(PiecewisePolynomial),
+}
+
+/// The yaw paths of a plan.
+#[derive(Clone, Debug, PartialEq)]
+enum YawPaths {
+    Hold(Vec<f64>),
+    Planned(PiecewisePolynomial),
+}
+
+/// A plan in flat outputs, and through the flat map a [`Trajectory`] of full states and
+/// inputs that satisfies the dynamics exactly (to rounding) while every cable is taut.
+#[derive(Clone, Debug)]
+pub struct FlatPlan {
+    team: Team,
+    load: PiecewisePolynomial,
+    tensions: TensionPaths,
+    yaws: YawPaths,
+    margins: Margins,
+}
+
+/// Jets of a piecewise polynomial's value at `t`, one per dimension.
+fn jets(p: &PiecewisePolynomial, t: f64, scratch: &mut Vec<f64>) -> Vec<FlatJet> {
+    let dim = p.dim();
+    scratch.resize(JET_LEN * dim, 0.0);
+    p.derivatives_into(t, JET_LEN - 1, scratch);
+    (0..dim)
+        .map(|d| {
+            let derivs: Vec<f64> = (0..JET_LEN).map(|r| scratch[r * dim + d]).collect();
+            Jet::from_derivatives(&derivs)
+        })
+        .collect()
+}
+
+impl FlatPlan {
+    /// The team it was planned for.
+    pub fn team(&self) -> &Team {
+        &self.team
+    }
+
+    /// The load path.
+    pub fn load_path(&self) -> &PiecewisePolynomial {
+        &self.load
+    }
+
+    /// Margins sampled along the plan when it was built.
+    pub fn margins(&self) -> &Margins {
+        &self.margins
+    }
+
+    /// The flat outputs at `t` (clamped to the plan's span).
+    pub fn outputs(&self, t: f64) -> FlatOutputs {
+        let mut scratch = Vec::new();
+        let l = jets(&self.load, t, &mut scratch);
+        let load = [l[0], l[1], l[2]];
+        let n = self.team.n();
+        let tensions = match &self.tensions {
+            TensionPaths::Hold(f) => f.iter().map(|v| v.map(FlatJet::constant)).collect(),
+            TensionPaths::Share { base, weights } => {
+                let ma = jet3::scale(
+                    jet3::diff(jet3::diff(load)),
+                    FlatJet::constant(self.team.load().mass),
+                );
+                (1..n)
+                    .map(|i| jet3::add(base[i].map(FlatJet::constant), jet3::scale(ma, FlatJet::constant(weights[i]))))
+                    .collect()
+            }
+            TensionPaths::Planned(p) => {
+                let f = jets(p, t, &mut scratch);
+                (0..n - 1).map(|i| [f[3 * i], f[3 * i + 1], f[3 * i + 2]]).collect()
+            }
+        };
+        let yaws = match &self.yaws {
+            YawPaths::Hold(y) => y.iter().map(|v| FlatJet::constant(*v)).collect(),
+            YawPaths::Planned(p) => jets(p, t, &mut scratch),
+        };
+        FlatOutputs { load, tensions, yaws }
+    }
+
+    /// State, input and more at `t` (clamped to the plan's span).
+    pub fn point(&self, t: f64) -> Result<FlatPoint, FlatError> {
+        let t = t.clamp(self.load.start(), self.load.end());
+        flat_map(&self.team, &self.outputs(t), t)
+    }
+
+    /// Sample times every `dt` from start to end, the end included.
+    pub fn sample_times(&self, dt: f64) -> Vec<f64> {
+        sample_times(self.load.start(), self.load.end(), dt)
+    }
+
+    /// The plan sampled every `dt` as knots of a [`SampledTrajectory`].
+    pub fn sample(&self, dt: f64) -> Result<SampledTrajectory, FlatError> {
+        let times = self.sample_times(dt);
+        let (mut states, mut inputs) = (Vec::new(), Vec::new());
+        for &t in &times {
+            let p = self.point(t)?;
+            states.extend_from_slice(&p.state);
+            inputs.extend_from_slice(&p.input);
+        }
+        SampledTrajectory::new(self.team.layout(), times, states, inputs).map_err(|e| FlatError::Input(e.to_string()))
+    }
+
+    /// Writes the plan sampled every `dt` as MODEL.md's trajectory CSV (state, inputs,
+    /// tensions), numbers in shortest round-trip form.
+    pub fn write_csv(&self, w: impl std::io::Write, dt: f64) -> Result<(), FlatError> {
+        use std::io::Write;
+        let io = |e: std::io::Error| FlatError::Input(format!("writing the plan: {e}"));
+        let mut w = std::io::BufWriter::new(w);
+        writeln!(w, "{}", crate::io::trajectory_header(self.team.layout()).join(",")).map_err(io)?;
+        for t in self.sample_times(dt) {
+            let p = self.point(t)?;
+            write!(w, "{t}").map_err(io)?;
+            for v in p.state.iter().chain(&p.input).chain(&p.tensions) {
+                write!(w, ",{v}").map_err(io)?;
+            }
+            writeln!(w).map_err(io)?;
+        }
+        w.flush().map_err(io)
+    }
+}
+
+/// `start, start + dt, ...` and `end`.
+fn sample_times(start: f64, end: f64, dt: f64) -> Vec<f64> {
+    let count = (((end - start) / dt) - 1e-9).ceil().max(1.0) as usize;
+    (0..=count)
+        .map(|k| if k == count { end } else { start + k as f64 * dt })
+        .collect()
+}
+
+impl Trajectory for FlatPlan {
+    fn layout(&self) -> Layout {
+        self.team.layout()
+    }
+    fn start(&self) -> f64 {
+        self.load.start()
+    }
+    fn end(&self) -> f64 {
+        self.load.end()
+    }
+    /// The flat map's state; NaN where the map does not exist (never at the margin samples).
+    fn state(&self, t: f64, out: &mut [f64]) {
+        match self.point(t) {
+            Ok(p) => out.copy_from_slice(&p.state),
+            Err(_) => out.fill(f64::NAN),
+        }
+    }
+    fn input(&self, t: f64, out: &mut [f64]) {
+        match self.point(t) {
+            Ok(p) => out.copy_from_slice(&p.input),
+            Err(_) => out.fill(f64::NAN),
+        }
+    }
+    fn state_input(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
+        match self.point(t) {
+            Ok(p) => {
+                x.copy_from_slice(&p.state);
+                u.copy_from_slice(&p.input);
+            }
+            Err(_) => {
+                x.fill(f64::NAN);
+                u.fill(f64::NAN);
+            }
+        }
+    }
+}
+
+/// The tension vectors `F_i = T_i q_i` of an equilibrium, and its yaws.
+fn equilibrium_outputs(team: &Team, eq: &Equilibrium) -> Result<(Vec<[f64; 3]>, Vec<f64>), FlatError> {
+    let lay = team.layout();
+    if eq.state.len() != lay.state_len() || eq.tensions.len() != team.n() {
+        return Err(FlatError::Shape(format!(
+            "the equilibrium has {} state entries and {} tensions; a team of {} needs {} and {}",
+            eq.state.len(),
+            eq.tensions.len(),
+            team.n(),
+            lay.state_len(),
+            team.n()
+        )));
+    }
+    let xl = &eq.state[lay.load_position()];
+    let forces = (0..team.n())
+        .map(|i| {
+            let xi = &eq.state[lay.quad_position(i)];
+            let d = [xi[0] - xl[0], xi[1] - xl[1], xi[2] - xl[2]];
+            let len = crate::math::norm(d);
+            d.map(|v| eq.tensions[i] * v / len)
+        })
+        .collect();
+    let yaws = (0..team.n())
+        .map(|i| {
+            let q: [f64; 4] = eq.state[lay.quad_quaternion(i)].try_into().expect("quaternion");
+            let r = quat_to_matrix(q);
+            r[1][0].atan2(r[0][0])
+        })
+        .collect();
+    Ok((forces, yaws))
+}
+
+/// Plans through `waypoints`: the load path by [`plan`], the tension paths by
+/// `settings.tensions` about the equilibrium `eq` (only its tension vectors and yaws are
+/// used; the formation moves with the load), and the yaws held at `eq`'s or planned
+/// through the waypoints' yaws. Then samples the flat map every `settings.sample_dt` and
+/// records the margins.
+///
+/// Errors: damped cables, bad waypoints or settings, a polynomial plan that fails, and
+/// any sample where the map does not exist (a tension or thrust that is not positive).
+/// Limits are not errors here: read [`FlatPlan::margins`] and [`Margins::violations`].
+pub fn plan_flat(
+    team: &Team,
+    eq: &Equilibrium,
+    waypoints: &Waypoints,
+    settings: &FlatSettings,
+) -> Result<FlatPlan, FlatError> {
+    if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
+        return Err(FlatError::Damped {
+            cable,
+            damping: c.damping,
+        });
+    }
+    if !(settings.sample_dt > 0.0) || !settings.sample_dt.is_finite() {
+        return Err(FlatError::Input(format!(
+            "sample_dt must be positive and finite, got {}",
+            settings.sample_dt
+        )));
+    }
+    let n = team.n();
+    if waypoints.load.len() != waypoints.times.len() {
+        return Err(FlatError::Input(format!(
+            "{} waypoint times but {} load positions",
+            waypoints.times.len(),
+            waypoints.load.len()
+        )));
+    }
+    let (forces, eq_yaws) = equilibrium_outputs(team, eq)?;
+    let load_values: Vec<Vec<f64>> = waypoints.load.iter().map(|p| p.to_vec()).collect();
+    let load = plan(&waypoints.times, &load_values, &settings.poly)?;
+    let tensions = match (settings.tensions, &waypoints.tensions) {
+        (TensionMode::Waypoints, None) => {
+            return Err(FlatError::Input(
+                "tension mode `waypoints` needs `tensions` (F_1..F_{n-1}) at every waypoint".into(),
+            ));
+        }
+        (TensionMode::Hold | TensionMode::Share, Some(_)) => {
+            return Err(FlatError::Input(
+                "the waypoints give `tensions`; use tension mode `waypoints` to plan through them".into(),
+            ));
+        }
+        (TensionMode::Hold, None) => TensionPaths::Hold(forces[1..].to_vec()),
+        (TensionMode::Share, None) => {
+            let total: f64 = eq.tensions.iter().sum();
+            TensionPaths::Share {
+                base: forces,
+                weights: eq.tensions.iter().map(|t| t / total).collect(),
+            }
+        }
+        (TensionMode::Waypoints, Some(f)) => {
+            let values: Vec<Vec<f64>> = f.iter().map(|w| w.iter().flatten().copied().collect()).collect();
+            TensionPaths::Planned(plan(&waypoints.times, &values, &settings.poly)?)
+        }
+    };
+    let yaws = match &waypoints.yaws {
+        None => YawPaths::Hold(eq_yaws),
+        Some(y) => YawPaths::Planned(plan(&waypoints.times, y, &settings.poly)?),
+    };
+    let mut plan = FlatPlan {
+        team: team.clone(),
+        load,
+        tensions,
+        yaws,
+        margins: Margins {
+            samples: 0,
+            min_tension: Extreme::new(f64::INFINITY),
+            max_rotor: Extreme::new(f64::NEG_INFINITY),
+            min_rotor: Extreme::new(f64::INFINITY),
+            max_tilt: Extreme::new(f64::NEG_INFINITY),
+            min_separation: Extreme::new(f64::INFINITY),
+            min_headroom: Extreme::new(f64::INFINITY),
+            max_residual: 0.0,
+        },
+    };
+    plan.margins = measure(&plan, settings.sample_dt, n)?;
+    Ok(plan)
+}
+
+/// Samples the plan and records its margins.
+fn measure(plan: &FlatPlan, dt: f64, n: usize) -> Result<Margins, FlatError> {
+    let mut m = plan.margins.clone();
+    let lay = plan.team.layout();
+    for t in plan.sample_times(dt) {
+        let p = plan.point(t)?;
+        m.samples += 1;
+        for i in 0..n {
+            m.min_tension.take(p.tensions[i], t, i, 0, true);
+            m.max_tilt.take(p.tilts[i], t, i, 0, false);
+            let u_max = plan.team.quads()[i].max_rotor_thrust;
+            for (r, u) in p.input[lay.quad_input(i)].iter().enumerate() {
+                m.max_rotor.take(*u, t, i, r, false);
+                m.min_rotor.take(*u, t, i, r, true);
+                m.min_headroom.take(u_max - u, t, i, r, true);
+            }
+            let xi = &p.state[lay.quad_position(i)];
+            for j in i + 1..n {
+                let xj = &p.state[lay.quad_position(j)];
+                let d = ((xi[0] - xj[0]).powi(2) + (xi[1] - xj[1]).powi(2) + (xi[2] - xj[2]).powi(2)).sqrt();
+                m.min_separation.take(d, t, i, j, true);
+            }
+        }
+        m.max_residual = m.max_residual.max(dynamics_residual(&plan.team, &p));
+    }
+    Ok(m)
+}

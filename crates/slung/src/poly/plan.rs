@@ -1,0 +1,610 @@
+//! Minimum-derivative paths through waypoints.
+//!
+//! Minimise `sum_k integral |p_k^(r)(t)|^2 dt` (snap, `r = 4`, by default) over
+//! piecewise polynomials of a chosen degree that pass through every waypoint, have
+//! `continuity` continuous derivatives at interior waypoints, and meet any fixed
+//! derivatives (rest at both ends by default). With equalities only this is the KKT
+//! system `[H A^T; A 0] [c; lambda] = [0; b]`, solved directly (full-pivoting LU and
+//! iterative refinement), the same matrix for every dimension; sampled bounds on any
+//! derivative make it a QP for Clarabel.
+
+use faer::Mat;
+use faer::prelude::*;
+
+use super::{PiecewisePolynomial, falling};
+use crate::opt::{Cone, ConicProgram, solve_conic};
+
+/// What the planner minimises.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Objective {
+    /// The integral of the squared derivative of this order (4 = snap).
+    Derivative(usize),
+    /// The paper's objective: the sum of squared coefficients of each segment's
+    /// polynomial in global time `t`. Depends on where time zero is, and its constraint
+    /// rows hold `t^p`, so high degrees far from `t = 0` are ill-conditioned (the planner
+    /// then reports [`PlanError::IllPosed`] with the residual). For comparison only.
+    GlobalCoefficients,
+}
+
+/// A derivative fixed at a waypoint (order 1 or more; order 0 is the waypoint itself).
+/// At an interior waypoint it applies to the segment that starts there (and, through
+/// continuity, to the one that ends there when `order <= continuity`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FixedDerivative {
+    /// Waypoint index.
+    pub waypoint: usize,
+    /// Derivative order (`>= 1`).
+    pub order: usize,
+    /// The value, one per dimension.
+    pub value: Vec<f64>,
+}
+
+/// Bounds `lower <= p^(order)(t) <= upper` (per dimension; infinite entries are absent)
+/// at `samples` evenly spaced times in every segment, ends included.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampledBound {
+    /// Derivative order (0 = position corridor, 1 = velocity, ...).
+    pub order: usize,
+    /// Lower bound per dimension.
+    pub lower: Vec<f64>,
+    /// Upper bound per dimension.
+    pub upper: Vec<f64>,
+    /// Sample times per segment (at least 2).
+    pub samples: usize,
+}
+
+/// Settings of [`plan`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanSettings {
+    /// Polynomial degree of every segment. Default 13: rest-to-rest with 6 continuous
+    /// derivatives needs 14 coefficients on a single segment (degree 7 cannot).
+    pub degree: usize,
+    /// Derivatives continuous at interior waypoints. Default 6 (the flat map needs the
+    /// load path's 6th derivative).
+    pub continuity: usize,
+    /// The objective. Default `Derivative(4)` (minimum snap).
+    pub objective: Objective,
+    /// Fix derivatives `1 ..= continuity` to zero at the first and last waypoint (rest to
+    /// rest) unless `fixed` sets them. Default true.
+    pub rest_ends: bool,
+    /// Further fixed derivatives.
+    pub fixed: Vec<FixedDerivative>,
+    /// Sampled inequality bounds (solved as a QP with Clarabel when present).
+    pub bounds: Vec<SampledBound>,
+}
+
+impl Default for PlanSettings {
+    fn default() -> Self {
+        Self {
+            degree: 13,
+            continuity: 6,
+            objective: Objective::Derivative(4),
+            rest_ends: true,
+            fixed: Vec::new(),
+            bounds: Vec::new(),
+        }
+    }
+}
+
+/// Why a plan was refused or failed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlanError {
+    /// Waypoints, times or settings that cannot describe a plan.
+    #[error("plan: {0}")]
+    Input(String),
+    /// More constraints than coefficients.
+    #[error(
+        "plan: degree {degree} gives {unknowns} coefficients for {constraints} constraints; use degree {needed} or more"
+    )]
+    DegreeTooLow {
+        /// The degree asked for.
+        degree: usize,
+        /// Coefficients per dimension.
+        unknowns: usize,
+        /// Equality constraints per dimension.
+        constraints: usize,
+        /// The smallest degree with enough coefficients.
+        needed: usize,
+    },
+    /// The constraints contradict each other or leave the objective without a unique
+    /// minimum.
+    #[error("plan: the constraints are contradictory or leave the path undetermined ({0})")]
+    IllPosed(String),
+    /// The QP with bounds has no solution (or Clarabel failed).
+    #[error("plan: the bounds cannot be met ({0})")]
+    Infeasible(String),
+}
+
+/// Checks knot times: at least two, finite, strictly increasing.
+pub(crate) fn check_times(times: &[f64]) -> Result<(), PlanError> {
+    if times.len() < 2 {
+        return Err(PlanError::Input(format!(
+            "at least two waypoints are needed, got {}",
+            times.len()
+        )));
+    }
+    if let Some(i) = (0..times.len()).find(|&i| !times[i].is_finite() || (i > 0 && times[i] <= times[i - 1])) {
+        return Err(PlanError::Input(format!(
+            "waypoint times must be finite and strictly increasing; waypoint {i} has t = {} after {}",
+            times[i],
+            if i > 0 { times[i - 1] } else { f64::NAN }
+        )));
+    }
+    Ok(())
+}
+
+/// One equality row: coefficients on the unknowns, and the right-hand side per dimension.
+struct Row {
+    entries: Vec<(usize, f64)>,
+    rhs: Vec<f64>,
+}
+
+/// The row of `p_k^(r)(s) * h_k^r / r!` (derivative scaled to be of order one).
+fn derivative_row(k: usize, s: f64, r: usize, degree: usize) -> Vec<(usize, f64)> {
+    let m = degree + 1;
+    let rf = falling(r, r);
+    (r..=degree)
+        .map(|j| (k * m + j, falling(j, r) * s.powi((j - r) as i32) / rf))
+        .collect()
+}
+
+/// Plans a path through `values[k]` at `times[k]` (every waypoint has the same dimension).
+///
+/// ```
+/// use slung::poly::{plan, PlanSettings};
+/// // Rest to rest from 0 to 1 in 2 s: minimum snap, 6 continuous derivatives.
+/// let p = plan(&[0.0, 2.0], &[vec![0.0], vec![1.0]], &PlanSettings::default()).unwrap();
+/// assert!((p.value(1.0)[0] - 0.5).abs() < 1e-12); // symmetric
+/// assert!(p.derivative(2.0, 3)[0].abs() < 1e-9); // at rest at the end
+/// ```
+///
+/// Errors: fewer than two waypoints, times not increasing, values of mixed dimension or
+/// not finite, fixed derivatives that repeat with different values or exceed the degree,
+/// too low a degree, a singular KKT system, infeasible bounds.
+pub fn plan(times: &[f64], values: &[Vec<f64>], settings: &PlanSettings) -> Result<PiecewisePolynomial, PlanError> {
+    check_times(times)?;
+    if values.len() != times.len() {
+        return Err(PlanError::Input(format!(
+            "{} waypoint times but {} waypoint values",
+            times.len(),
+            values.len()
+        )));
+    }
+    let dim = values[0].len();
+    if dim == 0 {
+        return Err(PlanError::Input("waypoint values are empty".into()));
+    }
+    if let Some(k) = values
+        .iter()
+        .position(|v| v.len() != dim || v.iter().any(|x| !x.is_finite()))
+    {
+        return Err(PlanError::Input(format!(
+            "waypoint {k}: expected {dim} finite values, got {:?}",
+            values[k]
+        )));
+    }
+    let degree = settings.degree;
+    if let Objective::Derivative(r) = settings.objective
+        && (r == 0 || r > degree)
+    {
+        return Err(PlanError::Input(format!(
+            "objective: derivative order {r} must be between 1 and the degree {degree}"
+        )));
+    }
+    let segs = times.len() - 1;
+    let m = degree + 1;
+    let unknowns = segs * m;
+    let fixed = fixed_derivatives(times.len(), dim, settings)?;
+
+    // Equality rows: values at both ends of every segment, continuity, fixed derivatives.
+    let mut rows = Vec::new();
+    for k in 0..segs {
+        rows.push(Row {
+            entries: vec![(k * m, 1.0)],
+            rhs: values[k].clone(),
+        });
+        rows.push(Row {
+            entries: (0..m).map(|j| (k * m + j, 1.0)).collect(),
+            rhs: values[k + 1].clone(),
+        });
+    }
+    for k in 1..segs {
+        let (ha, hb) = (times[k] - times[k - 1], times[k + 1] - times[k]);
+        let h = ha.min(hb);
+        for r in 1..=settings.continuity.min(degree) {
+            // p_{k-1}^(r)(t_k) - p_k^(r)(t_k) = 0, scaled by h^r / r!.
+            let mut entries: Vec<(usize, f64)> = derivative_row(k - 1, 1.0, r, degree)
+                .into_iter()
+                .map(|(i, v)| (i, v * (h / ha).powi(r as i32)))
+                .collect();
+            entries.extend(
+                derivative_row(k, 0.0, r, degree)
+                    .into_iter()
+                    .map(|(i, v)| (i, -v * (h / hb).powi(r as i32))),
+            );
+            rows.push(Row {
+                entries,
+                rhs: vec![0.0; dim],
+            });
+        }
+    }
+    for f in &fixed {
+        let (k, s) = if f.waypoint < segs {
+            (f.waypoint, 0.0)
+        } else {
+            (segs - 1, 1.0)
+        };
+        let h = times[k + 1] - times[k];
+        let scale = h.powi(f.order as i32) / falling(f.order, f.order);
+        rows.push(Row {
+            entries: derivative_row(k, s, f.order, degree),
+            rhs: f.value.iter().map(|v| v * scale).collect(),
+        });
+    }
+    if rows.len() > unknowns {
+        return Err(PlanError::DegreeTooLow {
+            degree,
+            unknowns,
+            constraints: rows.len(),
+            needed: rows.len().div_ceil(segs) - 1,
+        });
+    }
+
+    // Solve in a well-conditioned basis (see `Basis`), then map back to monomials.
+    let basis = Basis::new(times, degree, settings.objective);
+    let hessian = objective_hessian(times, &basis);
+    let rows: Vec<Row> = rows
+        .into_iter()
+        .map(|r| Row {
+            entries: basis.transform(&r.entries),
+            rhs: r.rhs,
+        })
+        .collect();
+    let z = if settings.bounds.is_empty() {
+        solve_kkt(&hessian, &rows, unknowns, dim)?
+    } else {
+        solve_bounded(times, &hessian, &rows, &basis, unknowns, dim, settings)?
+    };
+    let coeffs: Vec<Vec<f64>> = z.iter().map(|z| basis.monomials(z)).collect();
+    // Re-order from per-dimension columns to the polynomial's layout.
+    let mut out = vec![0.0; segs * dim * m];
+    for k in 0..segs {
+        for d in 0..dim {
+            for j in 0..m {
+                out[(k * dim + d) * m + j] = coeffs[d][k * m + j];
+            }
+        }
+    }
+    PiecewisePolynomial::new(times.to_vec(), degree, dim, out)
+}
+
+/// The fixed derivatives: the user's, then rest at the ends where the user set nothing.
+fn fixed_derivatives(count: usize, dim: usize, settings: &PlanSettings) -> Result<Vec<FixedDerivative>, PlanError> {
+    let mut fixed: Vec<FixedDerivative> = Vec::new();
+    for f in &settings.fixed {
+        if f.waypoint >= count {
+            return Err(PlanError::Input(format!(
+                "fixed derivative: waypoint {} does not exist ({count} waypoints)",
+                f.waypoint
+            )));
+        }
+        if f.order == 0 || f.order > settings.degree {
+            return Err(PlanError::Input(format!(
+                "fixed derivative at waypoint {}: order {} must be between 1 and the degree {}",
+                f.waypoint, f.order, settings.degree
+            )));
+        }
+        if f.value.len() != dim || f.value.iter().any(|v| !v.is_finite()) {
+            return Err(PlanError::Input(format!(
+                "fixed derivative at waypoint {}: expected {dim} finite values, got {:?}",
+                f.waypoint, f.value
+            )));
+        }
+        match fixed.iter().find(|g| g.waypoint == f.waypoint && g.order == f.order) {
+            Some(g) if g.value != f.value => {
+                return Err(PlanError::IllPosed(format!(
+                    "derivative {} at waypoint {} is fixed twice, to {:?} and {:?}",
+                    f.order, f.waypoint, g.value, f.value
+                )));
+            }
+            Some(_) => {}
+            None => fixed.push(f.clone()),
+        }
+    }
+    if settings.rest_ends {
+        for waypoint in [0, count - 1] {
+            for order in 1..=settings.continuity.min(settings.degree) {
+                if !fixed.iter().any(|g| g.waypoint == waypoint && g.order == order) {
+                    fixed.push(FixedDerivative {
+                        waypoint,
+                        order,
+                        value: vec![0.0; dim],
+                    });
+                }
+            }
+        }
+    }
+    Ok(fixed)
+}
+
+/// The basis the planner solves in, one matrix per segment.
+///
+/// For the objective `integral |p^(r)|^2` each segment is
+/// `p(s) = sum_{j<r} b_j s^j + I^r(sum_k a_k L_k)(s)`, with `L_k` the orthonormal shifted
+/// Legendre polynomials on `[0, 1]` and `I^r` the `r`-fold integral from 0: then
+/// `p^(r) = sum_k a_k L_k` and the cost is `h^(1-2r) sum_k a_k^2`, a diagonal Hessian
+/// (monomials give a Hilbert-like one, condition about 1e13 at degree 13). For the
+/// paper's objective the variables are the global-time coefficients themselves, so its
+/// Hessian is the identity (the ill-conditioning it has moves into the constraints).
+struct Basis {
+    /// Per segment: local monomial coefficients (rows, by power) of each basis
+    /// function (columns).
+    t: Vec<Mat<f64>>,
+    /// The derivative order `r` the cost is on (0 for the paper's objective).
+    r: usize,
+}
+
+impl Basis {
+    fn new(times: &[f64], degree: usize, objective: Objective) -> Self {
+        let m = degree + 1;
+        let segs = times.len() - 1;
+        match objective {
+            Objective::Derivative(r) => {
+                let mut t = Mat::<f64>::zeros(m, m);
+                for j in 0..r {
+                    t[(j, j)] = 1.0;
+                }
+                for k in 0..m - r {
+                    // L_k = sqrt(2k+1) sum_i (-1)^(k+i) C(k,i) C(k+i,i) s^i; I^r s^i = s^(i+r) i!/(i+r)!.
+                    let norm = ((2 * k + 1) as f64).sqrt();
+                    for i in 0..=k {
+                        let sign = if (k + i) % 2 == 0 { 1.0 } else { -1.0 };
+                        let coef = sign * binomial(k, i) * binomial(k + i, i) * norm;
+                        t[(i + r, r + k)] = coef / falling(i + r, r);
+                    }
+                }
+                Self {
+                    t: vec![t; segs],
+                    r,
+                }
+            }
+            Objective::GlobalCoefficients => {
+                // p(t0 + h s) = sum_p a_p (t0 + h s)^p: c_j = sum_p C(p, j) t0^(p-j) h^j a_p.
+                let t = (0..segs)
+                    .map(|k| {
+                        let (t0, h) = (times[k], times[k + 1] - times[k]);
+                        Mat::from_fn(m, m, |j, p| {
+                            if p < j {
+                                0.0
+                            } else {
+                                binomial(p, j) * t0.powi((p - j) as i32) * h.powi(j as i32)
+                            }
+                        })
+                    })
+                    .collect();
+                Self { t, r: 0 }
+            }
+        }
+    }
+
+    /// A sparse row on monomial coefficients, rewritten on this basis.
+    fn transform(&self, entries: &[(usize, f64)]) -> Vec<(usize, f64)> {
+        let m = self.t[0].nrows();
+        let mut segs: Vec<usize> = entries.iter().map(|(i, _)| i / m).collect();
+        segs.dedup();
+        let mut out = Vec::new();
+        for k in segs {
+            for col in 0..m {
+                let v: f64 = entries
+                    .iter()
+                    .filter(|(i, _)| i / m == k)
+                    .map(|&(i, v)| v * self.t[k][(i % m, col)])
+                    .sum();
+                if v != 0.0 {
+                    out.push((k * m + col, v));
+                }
+            }
+        }
+        out
+    }
+
+    /// Monomial coefficients of every segment from basis coefficients.
+    fn monomials(&self, z: &[f64]) -> Vec<f64> {
+        let m = self.t[0].nrows();
+        let mut c = vec![0.0; z.len()];
+        for (k, t) in self.t.iter().enumerate() {
+            for i in 0..m {
+                c[k * m + i] = (0..m).map(|j| t[(i, j)] * z[k * m + j]).sum();
+            }
+        }
+        c
+    }
+}
+
+/// `C(n, k)`.
+fn binomial(n: usize, k: usize) -> f64 {
+    falling(n, k) / falling(k, k)
+}
+
+/// The objective's Hessian on the basis: diagonal, `h^(1-2r)` on the `a_k` (zero on the
+/// low-order part) for `Derivative(r)`, the identity for the paper's objective; scaled
+/// so its largest entry is one (the minimiser does not change).
+fn objective_hessian(times: &[f64], basis: &Basis) -> Vec<Mat<f64>> {
+    let m = basis.t[0].nrows();
+    let r = basis.r;
+    let weight = |h: f64| h.powi(1 - 2 * r as i32);
+    let top = times.windows(2).map(|w| weight(w[1] - w[0])).fold(0.0f64, f64::max);
+    times
+        .windows(2)
+        .map(|w| Mat::from_fn(m, m, |i, j| if i == j && i >= r { weight(w[1] - w[0]) / top } else { 0.0 }))
+        .collect()
+}
+
+/// Solves the equality-constrained problem for every dimension at once.
+fn solve_kkt(hessian: &[Mat<f64>], rows: &[Row], unknowns: usize, dim: usize) -> Result<Vec<Vec<f64>>, PlanError> {
+    let m = hessian[0].nrows();
+    let size = unknowns + rows.len();
+    let mut kkt = Mat::<f64>::zeros(size, size);
+    for (k, b) in hessian.iter().enumerate() {
+        kkt.as_mut()
+            .submatrix_mut(k * m, k * m, m, m)
+            .copy_from(b.as_ref());
+    }
+    let mut rhs = Mat::<f64>::zeros(size, dim);
+    for (i, row) in rows.iter().enumerate() {
+        for &(j, v) in &row.entries {
+            kkt[(unknowns + i, j)] += v;
+            kkt[(j, unknowns + i)] += v;
+        }
+        for d in 0..dim {
+            rhs[(unknowns + i, d)] = row.rhs[d];
+        }
+    }
+    // Symmetric equilibration D K D (rows and columns of unit largest entry): the
+    // monomial blocks span many orders of magnitude.
+    let d: Vec<f64> = (0..size)
+        .map(|i| {
+            let big = (0..size).fold(0.0f64, |a, j| a.max(kkt[(i, j)].abs()));
+            if big > 0.0 { 1.0 / big.sqrt() } else { 1.0 }
+        })
+        .collect();
+    let kkt = Mat::from_fn(size, size, |i, j| d[i] * kkt[(i, j)] * d[j]);
+    let rhs = Mat::from_fn(size, dim, |i, c| d[i] * rhs[(i, c)]);
+    let lu = kkt.full_piv_lu();
+    let u = lu.U();
+    let (big, small) = (0..size).fold((0.0f64, f64::INFINITY), |(a, b), i| {
+        let v = u[(i, i)].abs();
+        (a.max(v), b.min(v))
+    });
+    // Numerically singular below eps; the residual check below catches the rest.
+    if !(small > f64::EPSILON * big) {
+        return Err(PlanError::IllPosed(format!(
+            "the KKT matrix is singular (pivot ratio {:.1e}); remove repeated or conflicting constraints or add fixed derivatives",
+            small / big
+        )));
+    }
+    let mut sol = lu.solve(&rhs);
+    // Two steps of iterative refinement.
+    for _ in 0..2 {
+        let resid = &rhs - &kkt * &sol;
+        sol += lu.solve(&resid);
+    }
+    let resid = &rhs - &kkt * &sol;
+    let scale = (0..dim)
+        .flat_map(|d| (0..size).map(move |i| (i, d)))
+        .fold(1.0f64, |a, (i, d)| a.max(rhs[(i, d)].abs()));
+    let worst = (0..dim)
+        .flat_map(|d| (0..size).map(move |i| (i, d)))
+        .fold(0.0f64, |a, (i, d)| a.max(resid[(i, d)].abs()));
+    // Contradictory constraints leave O(1) residuals; ill-conditioning (the paper's
+    // objective) leaves about 1e-9.
+    if !(worst <= 1e-8 * scale) {
+        return Err(PlanError::IllPosed(format!("KKT residual {worst:.1e} after refinement")));
+    }
+    Ok((0..dim)
+        .map(|c| (0..unknowns).map(|i| d[i] * sol[(i, c)]).collect())
+        .collect())
+}
+
+/// Solves the problem with sampled bounds, one QP per dimension (Clarabel).
+fn solve_bounded(
+    times: &[f64],
+    hessian: &[Mat<f64>],
+    rows: &[Row],
+    basis: &Basis,
+    unknowns: usize,
+    dim: usize,
+    settings: &PlanSettings,
+) -> Result<Vec<Vec<f64>>, PlanError> {
+    let degree = settings.degree;
+    let m = degree + 1;
+    for (i, b) in settings.bounds.iter().enumerate() {
+        if b.samples < 2 || b.lower.len() != dim || b.upper.len() != dim || b.order > degree {
+            return Err(PlanError::Input(format!(
+                "bound {i}: needs at least 2 samples, {dim} lower and {dim} upper values and order <= degree {degree}"
+            )));
+        }
+        if let Some(d) = (0..dim).find(|&d| b.lower[d].is_nan() || b.upper[d].is_nan() || b.lower[d] > b.upper[d]) {
+            return Err(PlanError::Input(format!(
+                "bound {i}, dimension {d}: lower {} above upper {}",
+                b.lower[d], b.upper[d]
+            )));
+        }
+    }
+    let mut out = Vec::with_capacity(dim);
+    for d in 0..dim {
+        let mut prog = ConicProgram {
+            n: unknowns,
+            q: vec![0.0; unknowns],
+            ..ConicProgram::default()
+        };
+        for (k, b) in hessian.iter().enumerate() {
+            for i in 0..m {
+                for j in i..m {
+                    if b[(i, j)] != 0.0 {
+                        prog.p.push((k * m + i, k * m + j, b[(i, j)]));
+                    }
+                }
+            }
+        }
+        for (i, row) in rows.iter().enumerate() {
+            prog.a.extend(row.entries.iter().map(|&(j, v)| (i, j, v)));
+            prog.b.push(row.rhs[d]);
+        }
+        prog.cones.push(Cone::Zero(rows.len()));
+        let mut count = 0;
+        for bound in &settings.bounds {
+            for k in 0..times.len() - 1 {
+                let h = times[k + 1] - times[k];
+                // Rows in units of the derivative (t-scaled).
+                let scale = h.powi(-(bound.order as i32)) * falling(bound.order, bound.order);
+                for s in 0..bound.samples {
+                    let s = s as f64 / (bound.samples - 1) as f64;
+                    let entries = basis.transform(&derivative_row(k, s, bound.order, degree));
+                    for (sign, limit) in [(1.0, bound.upper[d]), (-1.0, -bound.lower[d])] {
+                        if limit.is_finite() {
+                            let row = rows.len() + count;
+                            prog.a.extend(entries.iter().map(|&(j, v)| (row, j, sign * v * scale)));
+                            prog.b.push(limit);
+                            count += 1;
+                        }
+                    }
+                }
+            }
+        }
+        prog.cones.push(Cone::Nonnegative(count));
+        let info = solve_conic(&prog);
+        if !info.status.converged() {
+            return Err(PlanError::Infeasible(format!(
+                "dimension {d}: Clarabel status {:?}",
+                info.status
+            )));
+        }
+        out.push(info.x);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rest_to_rest_single_segment_is_the_degree_13_smoothstep() {
+        // With all 14 conditions fixed the path is unique: the C6 "smoothstep".
+        let p = plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &PlanSettings::default()).unwrap();
+        // Symmetric about the midpoint: p(t) + p(1 - t) = 1. The monomial coefficients
+        // reach 2.4e4 and cancel, so rounding is about 1e4 eps.
+        for t in [0.1, 0.3, 0.45] {
+            assert!((p.value(t)[0] + p.value(1.0 - t)[0] - 1.0).abs() < 1e-10);
+        }
+        let low = PlanSettings {
+            degree: 7,
+            ..PlanSettings::default()
+        };
+        assert!(matches!(
+            plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &low),
+            Err(PlanError::DegreeTooLow { needed: 13, .. })
+        ));
+    }
+}
