@@ -17,6 +17,8 @@ use slung::{
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+mod plan;
+
 #[derive(Parser)]
 #[command(
     name = "slung",
@@ -43,6 +45,9 @@ enum Command {
     Equilibrium(EquilibriumArgs),
     /// Design an LQR controller about an equilibrium and write A, B, K, S as JSON.
     Lqr(LqrArgs),
+    /// Plan through waypoints by differential flatness, check its margins, and
+    /// optionally track it with time-varying LQR.
+    Plan(plan::PlanArgs),
     /// List the built-in scenarios.
     Scenarios,
 }
@@ -181,6 +186,7 @@ fn main() {
         Command::Simulate(args) => simulate_cmd(&args),
         Command::Lqr(args) => lqr_cmd(&args),
         Command::Equilibrium(args) => equilibrium_cmd(&args),
+        Command::Plan(args) => plan::plan_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match Team::open(name) {
@@ -709,7 +715,50 @@ fn demo(out: &Path) -> Result<()> {
     }
     println!(" m");
 
-    println!("\nNot yet in slung (open issues): flatness planning, direct collocation, reports.");
+    // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
+    println!(
+        "\n[4] Fig. 6: flatness plan (paper, IV-C) through the built-in waypoints, minimum snap, tensions shared, tracked by TVLQR"
+    );
+    let waypoints = slung::flatness::Waypoints::parse(plan::EXAMPLE_WAYPOINTS, team.n())?;
+    let settings = slung::flatness::FlatSettings::default();
+    let clock = Instant::now();
+    let flat = slung::flatness::plan_flat(&team, &eq, &waypoints, &settings)?;
+    let m = flat.margins();
+    println!(
+        "    planned in {:.1} ms; margins every 1 ms: tension >= {:.3} N, rotors {:.3} .. {:.3} N, tilt <= {:.1} deg, separation >= {:.3} m",
+        clock.elapsed().as_secs_f64() * 1e3,
+        m.min_tension.value,
+        m.min_rotor.value,
+        m.max_rotor.value,
+        m.max_tilt.value.to_degrees(),
+        m.min_separation.value
+    );
+    println!(
+        "    dynamics residual of the recovered states and inputs: {:.1e} (relative)",
+        m.max_residual
+    );
+    let path = out.join("flat_plan.csv");
+    flat.write_csv(std::fs::File::create(&path)?, 0.01)?;
+    for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
+        let run = plan::track(&team, &flat, Some(&offset))?;
+        println!(
+            "    TVLQR from the {label}: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
+            run.rms_load_error,
+            run.max_load_error,
+            run.final_load_error,
+            run.slack.len()
+        );
+        if offset[0] == 0.0 {
+            write_trace(&run.trace, &out.join("flat_track.csv"))?;
+        }
+    }
+    println!(
+        "    plan: {}, tracking run: {}",
+        path.display(),
+        out.join("flat_track.csv").display()
+    );
+
+    println!("\nNot yet in slung (open issues): direct collocation, reports.");
     println!("Results in {}", out.display());
     Ok(())
 }

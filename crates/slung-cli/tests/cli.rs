@@ -473,3 +473,67 @@ fn equilibrium_json_round_trips_through_simulate() {
         stderr(&o)
     );
 }
+
+/// Issue 5 point 5: `slung plan` prints margins, writes the plan CSV, tracks it, and
+/// fails with a clear message and nothing written when a hard limit is broken, unless
+/// told to warn only.
+#[test]
+fn plan_reports_margins_and_refuses_broken_limits() {
+    let out = tmp("plan.csv");
+    let o = slung(&["plan", "--track", "--json", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(s["max_dynamics_residual"].as_f64().unwrap() < 1e-9);
+    assert!(s["violations"].as_array().unwrap().is_empty());
+    assert!(s["tracking"]["max_load_error"].as_f64().unwrap() < 1e-4);
+    let text = std::fs::read_to_string(&out).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with(&model_header(3)), "{header}");
+    assert_eq!(text.lines().count(), 402); // header + 0.00 .. 4.00 every 0.01 s
+
+    // Holding F_1, F_2 brings quadrotors 0 and 1 within 0.5 m: refused, nothing written.
+    let held = tmp("held.csv");
+    let o = slung(&["plan", "--tensions", "hold", "--out", held.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("nothing written"), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("LIMIT: quadrotors 0 and 1"));
+    assert!(!held.exists());
+    let o = slung(&[
+        "plan",
+        "--tensions",
+        "hold",
+        "--warn-only",
+        "--out",
+        held.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(held.exists());
+
+    // Bad waypoints name the problem.
+    let wp = tmp("bad_waypoints.toml");
+    std::fs::write(
+        &wp,
+        "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n[[waypoint]]\nt = 0.0\nload = [1.0, 0.0, 0.0]\n",
+    )
+    .unwrap();
+    let o = slung(&["plan", "--waypoints", wp.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("strictly increasing"), "{}", stderr(&o));
+    std::fs::write(&wp, "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n").unwrap();
+    let o = slung(&["plan", "--waypoints", wp.to_str().unwrap()]);
+    assert!(stderr(&o).contains("at least two waypoints"), "{}", stderr(&o));
+    // Too fast: the map does not exist.
+    std::fs::write(
+        &wp,
+        "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n[[waypoint]]\nt = 0.4\nload = [0.0, 0.0, -1.0]\n",
+    )
+    .unwrap();
+    let o = slung(&["plan", "--waypoints", wp.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("horizon") || stderr(&o).contains("tension"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains("panicked"));
+}

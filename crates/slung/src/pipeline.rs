@@ -2,8 +2,8 @@
 //! and the tests.
 
 use crate::control::{
-    HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController,
-    lqr, tvlqr,
+    HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr,
+    TvlqrController, lqr, tvlqr,
 };
 use crate::equilibrium::{Equilibrium, FormationError, symmetric_formation};
 use crate::math::SplitMix64;

@@ -24,11 +24,29 @@ fn minimum_snap_is_the_degree_7_spline() {
     // End derivatives 1..3 fixed (the natural count for snap), not 1..6.
     let fixed = [0, 4]
         .iter()
-        .flat_map(|&w| (1..=3).map(move |order| FixedDerivative { waypoint: w, order, value: vec![0.0] }))
+        .flat_map(|&w| {
+            (1..=3).map(move |order| FixedDerivative {
+                waypoint: w,
+                order,
+                value: vec![0.0],
+            })
+        })
         .collect();
-    let base = PlanSettings { rest_ends: false, fixed, ..PlanSettings::default() };
+    let base = PlanSettings {
+        rest_ends: false,
+        fixed,
+        ..PlanSettings::default()
+    };
     let p13 = plan(&times, &values, &base).unwrap();
-    let p7 = plan(&times, &values, &PlanSettings { degree: 7, ..base.clone() }).unwrap();
+    let p7 = plan(
+        &times,
+        &values,
+        &PlanSettings {
+            degree: 7,
+            ..base.clone()
+        },
+    )
+    .unwrap();
     let mut worst_diff = 0.0f64;
     for j in 0..=450 {
         let t = j as f64 * 0.01;
@@ -55,10 +73,15 @@ fn rest_to_rest_and_time_shift() {
     let p = plan(&times, &values, &PlanSettings::default()).unwrap();
     for r in 1..=6 {
         // Relative to the derivative's size along the path (the 6th reaches 1e3 or so).
-        let scale = (0..=400).map(|j| p.derivative(j as f64 * 0.01, r)[0].abs()).fold(1.0, f64::max);
+        let scale = (0..=400)
+            .map(|j| p.derivative(j as f64 * 0.01, r)[0].abs())
+            .fold(1.0, f64::max);
         for t in [0.0, 4.0] {
             let v = p.derivative(t, r);
-            assert!(v.iter().all(|v| v.abs() < 1e-10 * scale), "order {r} at {t}: {v:?} of {scale}");
+            assert!(
+                v.iter().all(|v| v.abs() < 1e-10 * scale),
+                "order {r} at {t}: {v:?} of {scale}"
+            );
         }
     }
     assert!(p.continuity_error(6) < 1e-9, "{}", p.continuity_error(6));
@@ -70,16 +93,28 @@ fn rest_to_rest_and_time_shift() {
             snap_shift = snap_shift.max((a - b).abs());
         }
     }
-    assert!(snap_shift < 1e-9, "minimum snap moved with the time origin: {snap_shift}");
+    assert!(
+        snap_shift < 1e-9,
+        "minimum snap moved with the time origin: {snap_shift}"
+    );
     // The paper's objective (global-time coefficients) at a modest degree: its rows hold
     // t^p, so at degree 13 out to t = 5 the KKT system loses about 8 digits.
-    let paper = PlanSettings { objective: Objective::GlobalCoefficients, degree: 9, continuity: 4, ..PlanSettings::default() };
+    let paper = PlanSettings {
+        objective: Objective::GlobalCoefficients,
+        degree: 9,
+        continuity: 4,
+        ..PlanSettings::default()
+    };
     let a = plan(&times, &values, &paper).unwrap();
     let b = plan(&[1.0, 2.0, 4.0, 5.0], &values, &paper).unwrap();
     for (k, t) in times.iter().enumerate() {
-        assert!((a.value(*t)[0] - values[k][0]).abs() < 1e-9 && (b.value(t + 1.0)[0] - values[k][0]).abs() < 1e-9);
+        assert!(
+            (a.value(*t)[0] - values[k][0]).abs() < 1e-9 && (b.value(t + 1.0)[0] - values[k][0]).abs() < 1e-9
+        );
     }
-    let moved = (0..=40).map(|j| (a.value(j as f64 * 0.1)[0] - b.value(j as f64 * 0.1 + 1.0)[0]).abs()).fold(0.0, f64::max);
+    let moved = (0..=40)
+        .map(|j| (a.value(j as f64 * 0.1)[0] - b.value(j as f64 * 0.1 + 1.0)[0]).abs())
+        .fold(0.0, f64::max);
     println!("paper objective: the path moves by {moved:.3e} m when time zero moves by 1 s");
     assert!(moved > 1e-6);
 }
@@ -88,20 +123,40 @@ fn rest_to_rest_and_time_shift() {
 fn bad_requests_are_refused() {
     let s = PlanSettings::default();
     assert!(matches!(plan(&[0.0], &[vec![0.0]], &s), Err(PlanError::Input(_))));
-    assert!(matches!(plan(&[0.0, 0.0], &[vec![0.0], vec![1.0]], &s), Err(PlanError::Input(_))));
-    assert!(matches!(plan(&[0.0, 1.0, 0.5], &[vec![0.0], vec![1.0], vec![2.0]], &s), Err(PlanError::Input(_))));
-    assert!(matches!(plan(&[0.0, 1.0], &[vec![0.0], vec![f64::NAN]], &s), Err(PlanError::Input(_))));
+    assert!(matches!(
+        plan(&[0.0, 0.0], &[vec![0.0], vec![1.0]], &s),
+        Err(PlanError::Input(_))
+    ));
+    assert!(matches!(
+        plan(&[0.0, 1.0, 0.5], &[vec![0.0], vec![1.0], vec![2.0]], &s),
+        Err(PlanError::Input(_))
+    ));
+    assert!(matches!(
+        plan(&[0.0, 1.0], &[vec![0.0], vec![f64::NAN]], &s),
+        Err(PlanError::Input(_))
+    ));
     let twice = PlanSettings {
         fixed: vec![
-            FixedDerivative { waypoint: 1, order: 1, value: vec![1.0] },
-            FixedDerivative { waypoint: 1, order: 1, value: vec![2.0] },
+            FixedDerivative {
+                waypoint: 1,
+                order: 1,
+                value: vec![1.0],
+            },
+            FixedDerivative {
+                waypoint: 1,
+                order: 1,
+                value: vec![2.0],
+            },
         ],
         ..PlanSettings::default()
     };
     let err = plan(&[0.0, 1.0, 2.0], &[vec![0.0], vec![1.0], vec![2.0]], &twice).unwrap_err();
     assert!(matches!(err, PlanError::IllPosed(_)), "{err}");
     assert!(err.to_string().contains("fixed twice"));
-    let low = PlanSettings { degree: 7, ..PlanSettings::default() };
+    let low = PlanSettings {
+        degree: 7,
+        ..PlanSettings::default()
+    };
     let err = plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &low).unwrap_err();
     assert!(err.to_string().contains("use degree 13"), "{err}");
 }
@@ -113,29 +168,50 @@ fn sampled_velocity_bounds() {
     let times = [0.0, 1.0, 2.0];
     let values = vec![vec![0.0], vec![1.0], vec![2.0]];
     let free = plan(&times, &values, &PlanSettings::default()).unwrap();
-    let peak = |p: &slung::poly::PiecewisePolynomial| (0..=2000).map(|j| p.derivative(j as f64 * 1e-3, 1)[0].abs()).fold(0.0, f64::max);
+    let peak = |p: &slung::poly::PiecewisePolynomial| {
+        (0..=2000)
+            .map(|j| p.derivative(j as f64 * 1e-3, 1)[0].abs())
+            .fold(0.0, f64::max)
+    };
     let v_free = peak(&free);
     let limit = 1.6;
     assert!(v_free > limit, "{v_free}");
     let bounded = PlanSettings {
-        bounds: vec![SampledBound { order: 1, lower: vec![-limit], upper: vec![limit], samples: 41 }],
+        bounds: vec![SampledBound {
+            order: 1,
+            lower: vec![-limit],
+            upper: vec![limit],
+            samples: 41,
+        }],
         ..PlanSettings::default()
     };
     let p = plan(&times, &values, &bounded).unwrap();
     for k in 0..2 {
         for j in 0..41 {
             let t = k as f64 + j as f64 / 40.0;
-            assert!(p.derivative(t, 1)[0] <= limit + 1e-6, "t = {t}: {}", p.derivative(t, 1)[0]);
+            assert!(
+                p.derivative(t, 1)[0] <= limit + 1e-6,
+                "t = {t}: {}",
+                p.derivative(t, 1)[0]
+            );
         }
     }
     let v = peak(&p);
     println!("peak speed {v_free:.4} free, {v:.4} with the bound {limit} at 41 samples per segment");
     assert!(v < limit + 0.02);
     let slow = PlanSettings {
-        bounds: vec![SampledBound { order: 1, lower: vec![-0.5], upper: vec![0.5], samples: 11 }],
+        bounds: vec![SampledBound {
+            order: 1,
+            lower: vec![-0.5],
+            upper: vec![0.5],
+            samples: 11,
+        }],
         ..PlanSettings::default()
     };
-    assert!(matches!(plan(&times, &values, &slow), Err(PlanError::Infeasible(_))));
+    assert!(matches!(
+        plan(&times, &values, &slow),
+        Err(PlanError::Infeasible(_))
+    ));
 }
 
 /// Issue 5 point 6: along plans for n = 2, 3, 4, 6 the recovered (x(t), u(t)) satisfy
@@ -152,29 +228,55 @@ fn flat_map_satisfies_the_dynamics() {
         // Planned tensions (each F_i tilted and growing a little) and planned yaws.
         let f_eq = |i: usize| {
             let lay = team.layout();
-            let d: Vec<f64> = (0..3).map(|k| eq.state[lay.quad_position(i)][k] - eq.state[lay.load_position()][k]).collect();
+            let d: Vec<f64> = (0..3)
+                .map(|k| eq.state[lay.quad_position(i)][k] - eq.state[lay.load_position()][k])
+                .collect();
             let len = d.iter().map(|v| v * v).sum::<f64>().sqrt();
             [0, 1, 2].map(|k| eq.tensions[i] * d[k] / len)
         };
-        w.tensions = Some((0..3).map(|k| (1..n).map(|i| { let f = f_eq(i); [f[0] + 0.05 * k as f64, f[1], f[2] * (1.0 + 0.02 * k as f64)] }).collect()).collect());
-        w.yaws = Some((0..3).map(|k| (0..n).map(|i| 0.1 * (k * (i + 1)) as f64).collect()).collect());
+        w.tensions = Some(
+            (0..3)
+                .map(|k| {
+                    (1..n)
+                        .map(|i| {
+                            let f = f_eq(i);
+                            [f[0] + 0.05 * k as f64, f[1], f[2] * (1.0 + 0.02 * k as f64)]
+                        })
+                        .collect()
+                })
+                .collect(),
+        );
+        w.yaws = Some(
+            (0..3)
+                .map(|k| (0..n).map(|i| 0.1 * (k * (i + 1)) as f64).collect())
+                .collect(),
+        );
         modes.push((TensionMode::Waypoints, w));
         for (mode, w) in modes {
-            let s = FlatSettings { tensions: mode, ..FlatSettings::default() };
+            let s = FlatSettings {
+                tensions: mode,
+                ..FlatSettings::default()
+            };
             let plan = plan_flat(&team, &eq, &w, &s).unwrap();
             let mut worst = 0.0f64;
             for j in 0..1000 {
                 let t = 4.0 * (j as f64 + 0.5) / 1000.0;
                 worst = worst.max(dynamics_residual(&team, &plan.point(t).unwrap()));
             }
-            println!("{name} {mode:?}: max residual {worst:.2e} (margin samples: {:.2e})", plan.margins().max_residual);
+            println!(
+                "{name} {mode:?}: max residual {worst:.2e} (margin samples: {:.2e})",
+                plan.margins().max_residual
+            );
             assert!(worst < 1e-9, "{name} {mode:?}: {worst}");
         }
         // The start is the equilibrium formation moved with the load, at rest.
         let plan = plan_flat(&team, &eq, &waypoints(), &FlatSettings::default()).unwrap();
         let mut x = vec![0.0; team.layout().state_len()];
         plan.state(0.0, &mut x);
-        let err = x.iter().zip(&eq.state).fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
+        let err = x
+            .iter()
+            .zip(&eq.state)
+            .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
         assert!(err < 1e-12, "{name}: start {err}");
     }
 }
@@ -189,16 +291,30 @@ fn infeasible_plans_are_reported() {
     let drop = Waypoints::new(vec![0.0, 0.4], vec![[0.0; 3], [0.0, 0.0, -1.0]]);
     let err = plan_flat(&team, &eq, &drop, &FlatSettings::default()).unwrap_err();
     println!("{err}");
-    assert!(matches!(err, FlatError::Tension { .. } | FlatError::Attitude { .. }), "{err}");
+    assert!(
+        matches!(err, FlatError::Tension { .. } | FlatError::Attitude { .. }),
+        "{err}"
+    );
     assert!(err.to_string().contains(" s"), "{err}");
     // A legal map judged by tight limits: every limit broken is named.
     let plan = plan_flat(&team, &eq, &waypoints(), &FlatSettings::default()).unwrap();
-    let tight = slung::flatness::Limits { min_tension: 2.0, max_tilt: 5f64.to_radians(), min_separation: 2.0 };
+    let tight = slung::flatness::Limits {
+        min_tension: 2.0,
+        max_tilt: 5f64.to_radians(),
+        min_separation: 2.0,
+    };
     let v = plan.margins().violations(&tight);
     println!("{v:#?}");
     assert_eq!(v.len(), 3, "{v:?}");
-    assert!(plan.margins().violations(&FlatSettings::default().limits).is_empty());
-    let damped = slung::Scenario::parse("[team]\ncount = 3\n[cable]\ndamping = 0.5\n").unwrap().team().unwrap();
+    assert!(
+        plan.margins()
+            .violations(&FlatSettings::default().limits)
+            .is_empty()
+    );
+    let damped = slung::Scenario::parse("[team]\ncount = 3\n[cable]\ndamping = 0.5\n")
+        .unwrap()
+        .team()
+        .unwrap();
     let err = plan_flat(&damped, &eq, &waypoints(), &FlatSettings::default()).unwrap_err();
     assert!(matches!(err, FlatError::Damped { .. }));
     let text = "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\nyaw = [0.0, 0.0, 0.0]\n[[waypoint]]\nt = 1.0\nload = [1.0, 0.0, 0.0]\n";

@@ -16,10 +16,10 @@ use crate::linearize::{Linearization, linearize};
 use crate::model::Team;
 use crate::ode::{HybridOde, Integrator, Solver};
 use crate::trajectory::{SampledTrajectory, Trajectory};
-use std::sync::Arc;
 use faer::prelude::*;
 use faer::{Mat, MatRef, Scale};
 use std::cell::RefCell;
+use std::sync::Arc;
 
 /// Weights of the quadratic cost `∫ δ^T Q δ + δu^T R δu dt` in the error-state and
 /// input layouts.

@@ -18,9 +18,7 @@
 
 mod plan;
 
-pub use plan::{
-    Extreme, FlatPlan, FlatSettings, Limits, Margins, TensionMode, Waypoints, plan_flat,
-};
+pub use plan::{Extreme, FlatPlan, FlatSettings, Limits, Margins, TensionMode, Waypoints, plan_flat};
 
 use crate::math::{Jet, jet3, matrix_to_quat};
 use crate::model::Team;

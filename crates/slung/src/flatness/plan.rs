@@ -75,7 +75,8 @@ impl Waypoints {
             times: w.iter().map(|p| p.t).collect(),
             load: w.iter().map(|p| p.load).collect(),
             yaws: has_yaw.then(|| w.iter().map(|p| p.yaw.clone().unwrap_or_default()).collect()),
-            tensions: has_tensions.then(|| w.iter().map(|p| p.tensions.clone().unwrap_or_default()).collect()),
+            tensions: has_tensions
+                .then(|| w.iter().map(|p| p.tensions.clone().unwrap_or_default()).collect()),
         })
     }
 
@@ -177,7 +178,12 @@ impl Extreme {
     }
     fn take(&mut self, value: f64, t: f64, index: usize, other: usize, smaller: bool) {
         if (smaller && value < self.value) || (!smaller && value > self.value) {
-            *self = Self { value, t, index, other };
+            *self = Self {
+                value,
+                t,
+                index,
+                other,
+            };
         }
     }
 }
@@ -321,12 +327,19 @@ impl FlatPlan {
                     FlatJet::constant(self.team.load().mass),
                 );
                 (1..n)
-                    .map(|i| jet3::add(base[i].map(FlatJet::constant), jet3::scale(ma, FlatJet::constant(weights[i]))))
+                    .map(|i| {
+                        jet3::add(
+                            base[i].map(FlatJet::constant),
+                            jet3::scale(ma, FlatJet::constant(weights[i])),
+                        )
+                    })
                     .collect()
             }
             TensionPaths::Planned(p) => {
                 let f = jets(p, t, &mut scratch);
-                (0..n - 1).map(|i| [f[3 * i], f[3 * i + 1], f[3 * i + 2]]).collect()
+                (0..n - 1)
+                    .map(|i| [f[3 * i], f[3 * i + 1], f[3 * i + 2]])
+                    .collect()
             }
         };
         let yaws = match &self.yaws {
@@ -356,7 +369,8 @@ impl FlatPlan {
             states.extend_from_slice(&p.state);
             inputs.extend_from_slice(&p.input);
         }
-        SampledTrajectory::new(self.team.layout(), times, states, inputs).map_err(|e| FlatError::Input(e.to_string()))
+        SampledTrajectory::new(self.team.layout(), times, states, inputs)
+            .map_err(|e| FlatError::Input(e.to_string()))
     }
 
     /// Writes the plan sampled every `dt` as MODEL.md's trajectory CSV (state, inputs,
@@ -365,7 +379,12 @@ impl FlatPlan {
         use std::io::Write;
         let io = |e: std::io::Error| FlatError::Input(format!("writing the plan: {e}"));
         let mut w = std::io::BufWriter::new(w);
-        writeln!(w, "{}", crate::io::trajectory_header(self.team.layout()).join(",")).map_err(io)?;
+        writeln!(
+            w,
+            "{}",
+            crate::io::trajectory_header(self.team.layout()).join(",")
+        )
+        .map_err(io)?;
         for t in self.sample_times(dt) {
             let p = self.point(t)?;
             write!(w, "{t}").map_err(io)?;

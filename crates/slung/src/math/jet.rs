@@ -66,11 +66,13 @@ impl<const N: usize> Jet<N> {
 
     /// The jet of `f'`: one order fewer is exact (the last coefficient becomes zero).
     pub fn diff(&self) -> Self {
-        let mut c = [0.0; N];
-        for k in 0..N.saturating_sub(1) {
-            c[k] = (k + 1) as f64 * self.0[k + 1];
-        }
-        Self(c)
+        Self(std::array::from_fn(|k| {
+            if k + 1 < N {
+                (k + 1) as f64 * self.0[k + 1]
+            } else {
+                0.0
+            }
+        }))
     }
 
     /// `1 / f`, for `f(t) != 0`.
@@ -133,7 +135,9 @@ impl<const N: usize> Neg for Jet<N> {
 impl<const N: usize> Mul for Jet<N> {
     type Output = Self;
     fn mul(self, b: Self) -> Self {
-        Self(std::array::from_fn(|k| (0..=k).map(|j| self.0[j] * b.0[k - j]).sum()))
+        Self(std::array::from_fn(|k| {
+            (0..=k).map(|j| self.0[j] * b.0[k - j]).sum()
+        }))
     }
 }
 
@@ -224,7 +228,11 @@ mod tests {
         let one = s * s + c * c;
         assert!((one.value() - 1.0).abs() < 1e-15);
         for k in 1..7 {
-            assert!(one.derivative(k).abs() < 1e-12, "order {k}: {}", one.derivative(k));
+            assert!(
+                one.derivative(k).abs() < 1e-12,
+                "order {k}: {}",
+                one.derivative(k)
+            );
         }
         // sin's derivatives cycle.
         let cycle = [t0.sin(), t0.cos(), -t0.sin(), -t0.cos()];

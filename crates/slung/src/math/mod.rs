@@ -215,7 +215,11 @@ pub fn matrix_to_quat<T: RotationScalar>(r: [[T; 3]; 3]) -> [T; 4] {
             s.times(0.25),
         ]
     };
-    if q[0].value() < 0.0 { q.map(|c| c.times(-1.0)) } else { q }
+    if q[0].value() < 0.0 {
+        q.map(|c| c.times(-1.0))
+    } else {
+        q
+    }
 }
 
 /// `q / |q|`.

@@ -17,7 +17,7 @@ pub use plan::{FixedDerivative, Objective, PlanError, PlanSettings, SampledBound
 /// // One segment on [1, 3] of p(s) = s^2 in local time s = (t - 1) / 2, one dimension.
 /// let p = PiecewisePolynomial::new(vec![1.0, 3.0], 2, 1, vec![0.0, 0.0, 1.0]).unwrap();
 /// assert_eq!(p.value(2.0), vec![0.25]);
-/// assert_eq!(p.derivative(2.0, 1), vec![0.25]); // 2 s / h
+/// assert_eq!(p.derivative(2.0, 1), vec![0.5]); // 2 s / h
 /// assert_eq!(p.derivative(2.0, 2), vec![0.5]); // 2 / h^2
 /// ```
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +43,9 @@ impl PiecewisePolynomial {
     pub fn new(times: Vec<f64>, degree: usize, dim: usize, coeffs: Vec<f64>) -> Result<Self, PlanError> {
         plan::check_times(&times)?;
         if dim == 0 {
-            return Err(PlanError::Input("a polynomial needs at least one dimension".into()));
+            return Err(PlanError::Input(
+                "a polynomial needs at least one dimension".into(),
+            ));
         }
         let want = (times.len() - 1) * dim * (degree + 1);
         if coeffs.len() != want || coeffs.iter().any(|c| !c.is_finite()) {

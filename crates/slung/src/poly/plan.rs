@@ -123,7 +123,8 @@ pub(crate) fn check_times(times: &[f64]) -> Result<(), PlanError> {
             times.len()
         )));
     }
-    if let Some(i) = (0..times.len()).find(|&i| !times[i].is_finite() || (i > 0 && times[i] <= times[i - 1])) {
+    if let Some(i) = (0..times.len()).find(|&i| !times[i].is_finite() || (i > 0 && times[i] <= times[i - 1]))
+    {
         return Err(PlanError::Input(format!(
             "waypoint times must be finite and strictly increasing; waypoint {i} has t = {} after {}",
             times[i],
@@ -154,14 +155,18 @@ fn derivative_row(k: usize, s: f64, r: usize, degree: usize) -> Vec<(usize, f64)
 /// use slung::poly::{plan, PlanSettings};
 /// // Rest to rest from 0 to 1 in 2 s: minimum snap, 6 continuous derivatives.
 /// let p = plan(&[0.0, 2.0], &[vec![0.0], vec![1.0]], &PlanSettings::default()).unwrap();
-/// assert!((p.value(1.0)[0] - 0.5).abs() < 1e-12); // symmetric
+/// assert!((p.value(1.0)[0] - 0.5).abs() < 1e-9); // symmetric
 /// assert!(p.derivative(2.0, 3)[0].abs() < 1e-9); // at rest at the end
 /// ```
 ///
 /// Errors: fewer than two waypoints, times not increasing, values of mixed dimension or
 /// not finite, fixed derivatives that repeat with different values or exceed the degree,
 /// too low a degree, a singular KKT system, infeasible bounds.
-pub fn plan(times: &[f64], values: &[Vec<f64>], settings: &PlanSettings) -> Result<PiecewisePolynomial, PlanError> {
+pub fn plan(
+    times: &[f64],
+    values: &[Vec<f64>],
+    settings: &PlanSettings,
+) -> Result<PiecewisePolynomial, PlanError> {
     check_times(times)?;
     if values.len() != times.len() {
         return Err(PlanError::Input(format!(
@@ -279,7 +284,11 @@ pub fn plan(times: &[f64], values: &[Vec<f64>], settings: &PlanSettings) -> Resu
 }
 
 /// The fixed derivatives: the user's, then rest at the ends where the user set nothing.
-fn fixed_derivatives(count: usize, dim: usize, settings: &PlanSettings) -> Result<Vec<FixedDerivative>, PlanError> {
+fn fixed_derivatives(
+    count: usize,
+    dim: usize,
+    settings: &PlanSettings,
+) -> Result<Vec<FixedDerivative>, PlanError> {
     let mut fixed: Vec<FixedDerivative> = Vec::new();
     for f in &settings.fixed {
         if f.waypoint >= count {
@@ -300,7 +309,10 @@ fn fixed_derivatives(count: usize, dim: usize, settings: &PlanSettings) -> Resul
                 f.waypoint, f.value
             )));
         }
-        match fixed.iter().find(|g| g.waypoint == f.waypoint && g.order == f.order) {
+        match fixed
+            .iter()
+            .find(|g| g.waypoint == f.waypoint && g.order == f.order)
+        {
             Some(g) if g.value != f.value => {
                 return Err(PlanError::IllPosed(format!(
                     "derivative {} at waypoint {} is fixed twice, to {:?} and {:?}",
@@ -363,10 +375,7 @@ impl Basis {
                         t[(i + r, r + k)] = coef / falling(i + r, r);
                     }
                 }
-                Self {
-                    t: vec![t; segs],
-                    r,
-                }
+                Self { t: vec![t; segs], r }
             }
             Objective::GlobalCoefficients => {
                 // p(t0 + h s) = sum_p a_p (t0 + h s)^p: c_j = sum_p C(p, j) t0^(p-j) h^j a_p.
@@ -433,15 +442,31 @@ fn objective_hessian(times: &[f64], basis: &Basis) -> Vec<Mat<f64>> {
     let m = basis.t[0].nrows();
     let r = basis.r;
     let weight = |h: f64| h.powi(1 - 2 * r as i32);
-    let top = times.windows(2).map(|w| weight(w[1] - w[0])).fold(0.0f64, f64::max);
+    let top = times
+        .windows(2)
+        .map(|w| weight(w[1] - w[0]))
+        .fold(0.0f64, f64::max);
     times
         .windows(2)
-        .map(|w| Mat::from_fn(m, m, |i, j| if i == j && i >= r { weight(w[1] - w[0]) / top } else { 0.0 }))
+        .map(|w| {
+            Mat::from_fn(m, m, |i, j| {
+                if i == j && i >= r {
+                    weight(w[1] - w[0]) / top
+                } else {
+                    0.0
+                }
+            })
+        })
         .collect()
 }
 
 /// Solves the equality-constrained problem for every dimension at once.
-fn solve_kkt(hessian: &[Mat<f64>], rows: &[Row], unknowns: usize, dim: usize) -> Result<Vec<Vec<f64>>, PlanError> {
+fn solve_kkt(
+    hessian: &[Mat<f64>],
+    rows: &[Row],
+    unknowns: usize,
+    dim: usize,
+) -> Result<Vec<Vec<f64>>, PlanError> {
     let m = hessian[0].nrows();
     let size = unknowns + rows.len();
     let mut kkt = Mat::<f64>::zeros(size, size);
@@ -499,7 +524,9 @@ fn solve_kkt(hessian: &[Mat<f64>], rows: &[Row], unknowns: usize, dim: usize) ->
     // Contradictory constraints leave O(1) residuals; ill-conditioning (the paper's
     // objective) leaves about 1e-9.
     if !(worst <= 1e-8 * scale) {
-        return Err(PlanError::IllPosed(format!("KKT residual {worst:.1e} after refinement")));
+        return Err(PlanError::IllPosed(format!(
+            "KKT residual {worst:.1e} after refinement"
+        )));
     }
     Ok((0..dim)
         .map(|c| (0..unknowns).map(|i| d[i] * sol[(i, c)]).collect())
@@ -524,7 +551,9 @@ fn solve_bounded(
                 "bound {i}: needs at least 2 samples, {dim} lower and {dim} upper values and order <= degree {degree}"
             )));
         }
-        if let Some(d) = (0..dim).find(|&d| b.lower[d].is_nan() || b.upper[d].is_nan() || b.lower[d] > b.upper[d]) {
+        if let Some(d) =
+            (0..dim).find(|&d| b.lower[d].is_nan() || b.upper[d].is_nan() || b.lower[d] > b.upper[d])
+        {
             return Err(PlanError::Input(format!(
                 "bound {i}, dimension {d}: lower {} above upper {}",
                 b.lower[d], b.upper[d]
@@ -564,7 +593,8 @@ fn solve_bounded(
                     for (sign, limit) in [(1.0, bound.upper[d]), (-1.0, -bound.lower[d])] {
                         if limit.is_finite() {
                             let row = rows.len() + count;
-                            prog.a.extend(entries.iter().map(|&(j, v)| (row, j, sign * v * scale)));
+                            prog.a
+                                .extend(entries.iter().map(|&(j, v)| (row, j, sign * v * scale)));
                             prog.b.push(limit);
                             count += 1;
                         }

@@ -1,0 +1,305 @@
+//! `slung plan`: a flatness plan through waypoints, its margins, and optionally its
+//! TVLQR tracking in the hybrid simulator.
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use serde_json::json;
+use slung::Team;
+use slung::flatness::{FlatPlan, FlatSettings, Limits, TensionMode, Waypoints, plan_flat};
+use slung::pipeline::{PlanTrack, PlanTrackRun};
+use slung::poly::{Objective, PlanSettings};
+use std::path::PathBuf;
+
+/// The built-in waypoints: the load moves 2 m in 4 s through a raised midpoint.
+pub const EXAMPLE_WAYPOINTS: &str = "\
+[[waypoint]]
+t = 0.0
+load = [0.0, 0.0, 0.0]
+
+[[waypoint]]
+t = 2.0
+load = [1.0, 0.5, 0.25]
+
+[[waypoint]]
+t = 4.0
+load = [2.0, 0.0, 0.0]
+";
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum TensionArg {
+    /// Each cable keeps its equilibrium tension and takes its share of the load's
+    /// acceleration force.
+    Share,
+    /// The paper's: F_1..F_{n-1} held at the equilibrium, cable 0 takes the rest.
+    Hold,
+    /// Planned through the `tensions` given at every waypoint.
+    Waypoints,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum ObjectiveArg {
+    /// Integral of the squared snap (4th derivative).
+    Snap,
+    /// Integral of the squared jerk (3rd derivative).
+    Jerk,
+    /// The paper's sum of squared global-time coefficients (for comparison).
+    Paper,
+}
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: String,
+    /// Waypoint TOML (MODEL.md format); absent: a built-in 4 s example.
+    #[arg(long)]
+    waypoints: Option<PathBuf>,
+    /// The equilibrium whose tensions and yaws the plan starts from: `solve` (the
+    /// equilibrium program), `formation` (closed form, see --cable-angle) or a JSON file.
+    #[arg(long, default_value = "solve")]
+    equilibrium: String,
+    /// Cable angle from vertical of the closed-form formation (degrees).
+    #[arg(long, default_value_t = 30.0)]
+    cable_angle: f64,
+    /// How the tension paths are chosen.
+    #[arg(long, value_enum, default_value_t = TensionArg::Share)]
+    tensions: TensionArg,
+    /// What the load path minimises.
+    #[arg(long, value_enum, default_value_t = ObjectiveArg::Snap)]
+    objective: ObjectiveArg,
+    /// Polynomial degree of every segment.
+    #[arg(long, default_value_t = 13)]
+    degree: usize,
+    /// Continuous derivatives at interior waypoints (the flat map needs 6).
+    #[arg(long, default_value_t = 6)]
+    continuity: usize,
+    /// Smallest allowed cable tension (N).
+    #[arg(long, default_value_t = 0.0)]
+    min_tension: f64,
+    /// Largest allowed tilt from vertical (degrees).
+    #[arg(long, default_value_t = 60.0)]
+    max_tilt: f64,
+    /// Smallest allowed distance between quadrotors (m).
+    #[arg(long, default_value_t = 0.5)]
+    min_separation: f64,
+    /// Report broken limits but still write the plan and exit 0.
+    #[arg(long)]
+    warn_only: bool,
+    /// Sample interval of the plan CSV (s); the margins are checked every 1 ms.
+    #[arg(long, default_value_t = 0.01)]
+    sample: f64,
+    /// Where to write the plan (MODEL.md trajectory CSV).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Track the plan with TVLQR in the hybrid simulator and report the load error.
+    #[arg(long)]
+    track: bool,
+    /// With --track: a load offset at the start (m, x y z).
+    #[arg(long, num_args = 3, allow_negative_numbers = true, value_names = ["DX", "DY", "DZ"])]
+    offset: Option<Vec<f64>>,
+    /// With --track: where to write the simulated run (CSV).
+    #[arg(long)]
+    trace_out: Option<PathBuf>,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `slung plan` reports.
+pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
+    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
+    crate::positive("--sample", a.sample)?;
+    if !(a.max_tilt > 0.0 && a.max_tilt < 90.0) {
+        bail!("--max-tilt must be between 0 and 90 degrees, got {}", a.max_tilt);
+    }
+    let ok = |v: f64| v >= 0.0 && v.is_finite();
+    if !(ok(a.min_tension) && ok(a.min_separation)) {
+        bail!("--min-tension and --min-separation must be finite and non-negative");
+    }
+    if !a.track && (a.offset.is_some() || a.trace_out.is_some()) {
+        bail!("--offset and --trace-out need --track");
+    }
+    let (text, source) = match &a.waypoints {
+        Some(p) => (
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
+            p.display().to_string(),
+        ),
+        None => (EXAMPLE_WAYPOINTS.to_string(), "built-in example".to_string()),
+    };
+    let waypoints = Waypoints::parse(&text, team.n()).with_context(|| format!("--waypoints {source}"))?;
+    let eq = crate::equilibrium(&team, &a.equilibrium, a.cable_angle)?;
+    let settings = FlatSettings {
+        poly: PlanSettings {
+            degree: a.degree,
+            continuity: a.continuity,
+            objective: match a.objective {
+                ObjectiveArg::Snap => Objective::Derivative(4),
+                ObjectiveArg::Jerk => Objective::Derivative(3),
+                ObjectiveArg::Paper => Objective::GlobalCoefficients,
+            },
+            ..PlanSettings::default()
+        },
+        tensions: match a.tensions {
+            TensionArg::Share => TensionMode::Share,
+            TensionArg::Hold => TensionMode::Hold,
+            TensionArg::Waypoints => TensionMode::Waypoints,
+        },
+        limits: Limits {
+            min_tension: a.min_tension,
+            max_tilt: a.max_tilt.to_radians(),
+            min_separation: a.min_separation,
+        },
+        sample_dt: 1e-3,
+    };
+    let clock = std::time::Instant::now();
+    let plan = plan_flat(&team, &eq, &waypoints, &settings).context("planning")?;
+    let plan_time = clock.elapsed().as_secs_f64();
+    let violations = plan.margins().violations(&settings.limits);
+    let tracked = if a.track {
+        Some(track(&team, &plan, a.offset.as_deref())?)
+    } else {
+        None
+    };
+    let summary = summary(&team, &plan, &violations, plan_time, &source, a, tracked.as_ref());
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary);
+    }
+    if !violations.is_empty() && !a.warn_only {
+        bail!(
+            "the plan breaks {} limit(s); nothing written. Slow the plan down, change --tensions, or pass --warn-only",
+            violations.len()
+        );
+    }
+    if let Some(path) = &a.out {
+        let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+        plan.write_csv(file, a.sample)?;
+        if !a.json {
+            println!("  plan written to {}", path.display());
+        }
+    }
+    if let (Some(run), Some(path)) = (&tracked, &a.trace_out) {
+        crate::write_trace(&run.trace, path)?;
+        if !a.json {
+            println!("  tracking run written to {}", path.display());
+        }
+    }
+    Ok(())
+}
+
+/// TVLQR tracking from the plan's start, optionally with the load moved.
+pub fn track(team: &Team, plan: &FlatPlan, offset: Option<&[f64]>) -> Result<PlanTrackRun> {
+    use slung::trajectory::Trajectory;
+    let lay = team.layout();
+    let mut x0 = vec![0.0; lay.state_len()];
+    plan.state(plan.start(), &mut x0);
+    if let Some(d) = offset {
+        for (k, v) in d.iter().enumerate() {
+            x0[lay.load_position().start + k] += v;
+        }
+    }
+    PlanTrack::default()
+        .run(team, plan, Some(&x0))
+        .context("tracking the plan")
+}
+
+fn summary(
+    team: &Team,
+    plan: &FlatPlan,
+    violations: &[String],
+    plan_time: f64,
+    source: &str,
+    a: &PlanArgs,
+    tracked: Option<&PlanTrackRun>,
+) -> serde_json::Value {
+    let m = plan.margins();
+    let ext = |e: &slung::flatness::Extreme| json!({"value": e.value, "t": e.t, "index": e.index, "other": e.other});
+    let mut s = json!({
+        "scenario": team.name(),
+        "n": team.n(),
+        "waypoints": source,
+        "equilibrium": a.equilibrium,
+        "tensions": format!("{:?}", a.tensions).to_lowercase(),
+        "duration": plan.load_path().end() - plan.load_path().start(),
+        "segments": plan.load_path().segments(),
+        "degree": plan.load_path().degree(),
+        "margin_samples": m.samples,
+        "min_tension": ext(&m.min_tension),
+        "max_rotor": ext(&m.max_rotor),
+        "min_rotor": ext(&m.min_rotor),
+        "max_tilt_deg": ext(&slung::flatness::Extreme { value: m.max_tilt.value.to_degrees(), ..m.max_tilt }),
+        "min_separation": ext(&m.min_separation),
+        "max_dynamics_residual": m.max_residual,
+        "violations": violations,
+        "plan_time_s": plan_time,
+    });
+    if let Some(r) = tracked {
+        s["tracking"] = json!({
+            "rms_load_error": r.rms_load_error,
+            "max_load_error": r.max_load_error,
+            "final_load_error": r.final_load_error,
+            "slack_intervals": r.slack.iter().map(|i| json!({"cable": i.cable, "from": i.from, "to": i.to})).collect::<Vec<_>>(),
+            "riccati_steps": r.design.stats.steps,
+            "design_time_s": r.design.stats.wall_time,
+            "sim_time_s": r.trace.stats.wall_time,
+        });
+    }
+    s
+}
+
+fn print_summary(s: &serde_json::Value) {
+    let v = |k: &str| s[k]["value"].as_f64().unwrap_or(f64::NAN);
+    let t = |k: &str| s[k]["t"].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "{} (n = {}): {} s plan through {} ({} segments, degree {}, tensions: {}), {:.1} ms",
+        s["scenario"].as_str().unwrap_or("?"),
+        s["n"],
+        s["duration"],
+        s["waypoints"].as_str().unwrap_or("?"),
+        s["segments"],
+        s["degree"],
+        s["tensions"].as_str().unwrap_or("?"),
+        s["plan_time_s"].as_f64().unwrap_or(0.0) * 1e3
+    );
+    println!("  margins at {} samples (every 1 ms):", s["margin_samples"]);
+    println!(
+        "    min tension     {:9.4} N   at t = {:.3} s",
+        v("min_tension"),
+        t("min_tension")
+    );
+    println!(
+        "    rotor thrust    {:9.4} .. {:.4} N",
+        v("min_rotor"),
+        v("max_rotor")
+    );
+    println!(
+        "    max tilt        {:9.2} deg at t = {:.3} s",
+        v("max_tilt_deg"),
+        t("max_tilt_deg")
+    );
+    println!(
+        "    min separation  {:9.4} m   at t = {:.3} s",
+        v("min_separation"),
+        t("min_separation")
+    );
+    println!(
+        "    dynamics residual {:.1e} (|dx/dt - f(x, u)|, relative)",
+        s["max_dynamics_residual"].as_f64().unwrap_or(f64::NAN)
+    );
+    if let Some(list) = s["violations"].as_array() {
+        for item in list {
+            println!("  LIMIT: {}", item.as_str().unwrap_or("?"));
+        }
+    }
+    let tr = &s["tracking"];
+    if !tr.is_null() {
+        println!(
+            "  TVLQR tracking: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
+            tr["rms_load_error"].as_f64().unwrap_or(f64::NAN),
+            tr["max_load_error"].as_f64().unwrap_or(f64::NAN),
+            tr["final_load_error"].as_f64().unwrap_or(f64::NAN),
+            tr["slack_intervals"].as_array().map_or(0, |a| a.len())
+        );
+    }
+}
