@@ -8,8 +8,6 @@ use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController
 use slung::equilibrium::{EquilibriumSettings, Start as EqStart, find_equilibrium};
 use slung::io::StateFile;
 use slung::ode::Integrator;
-use slung::pipeline::SlackDrop;
-use slung::pipeline::{LqrCatch, perturb};
 use slung::sim::{CableState, SimSettings, Trace, simulate};
 use slung::{
     ConstantController, Controller, Equilibrium, HoverController, Team, ZeroController, symmetric_formation,
@@ -17,6 +15,7 @@ use slung::{
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+mod demo;
 mod plan;
 
 #[derive(Parser)]
@@ -48,8 +47,29 @@ enum Command {
     /// Plan through waypoints by differential flatness, check its margins, and
     /// optionally track it with time-varying LQR.
     Plan(plan::PlanArgs),
+    /// Turn a trajectory CSV into plots, a 3D replay and an index page.
+    Report(ReportArgs),
     /// List the built-in scenarios.
     Scenarios,
+}
+
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// A trajectory CSV in MODEL.md's columns (as `simulate --out` or `plan --out` write).
+    #[arg(long)]
+    trace: PathBuf,
+    /// A plan CSV whose load path is the reference (interpolated at the trace's times).
+    #[arg(long)]
+    reference: Option<PathBuf>,
+    /// The scenario the trace was made with (for limits, arm lengths; n must match).
+    #[arg(long, default_value = "paper3")]
+    scenario: String,
+    /// Title of the report (default: the trace's file name).
+    #[arg(long)]
+    title: Option<String>,
+    /// Directory for index.html, replay.html and the plots.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -182,11 +202,12 @@ struct SimulateArgs {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Demo { out } => demo(&out),
+        Command::Demo { out } => demo::demo(&out),
         Command::Simulate(args) => simulate_cmd(&args),
         Command::Lqr(args) => lqr_cmd(&args),
         Command::Equilibrium(args) => equilibrium_cmd(&args),
         Command::Plan(args) => plan::plan_cmd(&args),
+        Command::Report(args) => report_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match Team::open(name) {
@@ -534,7 +555,7 @@ fn run_with_progress(
     Ok(trace)
 }
 
-fn write_trace(trace: &Trace, path: &Path) -> Result<()> {
+pub(crate) fn write_trace(trace: &Trace, path: &Path) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
@@ -616,149 +637,105 @@ fn print_summary(s: &serde_json::Value) {
     println!("  trajectory written to {}", s["out"].as_str().unwrap_or("?"));
 }
 
-fn demo(out: &Path) -> Result<()> {
-    let team = Team::open("paper3")?;
-    println!(
-        "slung demo: scenario paper3 ({} quadrotors, load {} kg, cables {} m at {} N/m)",
-        team.n(),
-        team.load().mass,
-        team.cables()[0].length,
-        team.cables()[0].stiffness
-    );
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+fn read_run(team: &Team, path: &Path, title: &str) -> Result<slung_report::Run> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let table = slung::io::Table::parse_csv(&text).with_context(|| format!("in {}", path.display()))?;
+    slung_report::Run::from_table(team, &table, title).with_context(|| format!("in {}", path.display()))
+}
 
-    // Experiment 1: the slack-start drop under hover feedforward.
-    let drop = SlackDrop::default();
-    println!(
-        "\n[1] slack start: closed-form formation at {:.0} degrees, load raised {} m (every cable slack), hover thrusts held open loop, {} s",
-        drop.cable_angle.to_degrees(),
-        drop.rise,
-        drop.settings.t_final
-    );
-    let run = drop.run(&team, None)?;
-    let path = out.join("slack_drop.csv");
-    write_trace(&run.trace, &path)?;
-    let st = run.trace.stats;
-    match run.first_all_taut {
-        Some(t) => println!("    all cables first taut at t = {t:.6} s"),
-        None => println!("    the cables never were all taut at once"),
+fn report_cmd(a: &ReportArgs) -> Result<()> {
+    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
+    let name = a
+        .trace
+        .file_name()
+        .map_or("run".into(), |s| s.to_string_lossy().into_owned());
+    let title = a.title.clone().unwrap_or(name);
+    let mut run = read_run(&team, &a.trace, &title)?;
+    if let Some(path) = &a.reference {
+        let plan = read_run(&team, path, "reference")?;
+        run.set_reference_run(&plan);
     }
+    run.summary = vec![
+        (
+            "scenario".to_string(),
+            format!("{} (n = {})", team.name(), team.n()),
+        ),
+        ("file".to_string(), a.trace.display().to_string()),
+    ];
+    run.summary.extend(run_summary(&run));
+    let report = slung_report::Report {
+        title: title.clone(),
+        intro: vec![format!(
+            "{} (scenario {}, n = {}), {} samples from t = {} s to {} s.",
+            a.trace.display(),
+            team.name(),
+            team.n(),
+            run.len(),
+            run.times[0],
+            run.times[run.len() - 1]
+        )],
+        sections: vec![slung_report::Section {
+            title,
+            text: Vec::new(),
+            run: Some(run),
+        }],
+    };
+    let files = report.write(&a.out)?;
     println!(
-        "    {} cable switches; peak tension {:.3} N ({:.2}x the formation's {:.3} N)",
-        run.trace.switches.len(),
-        run.max_tension,
-        run.max_tension / run.equilibrium_tension,
-        run.equilibrium_tension
+        "report: {} ({} plots, replay {})",
+        files.index.display(),
+        files.plots.len(),
+        files.replays[0].display()
     );
-    println!(
-        "    {} steps, {} derivative evaluations, {:.1} ms wall ({:.0} simulated s per wall s)",
-        st.ode.steps,
-        st.ode.evals,
-        st.wall_time * 1e3,
-        drop.settings.t_final / st.wall_time.max(1e-12)
-    );
-    println!("    trajectory: {}", path.display());
+    Ok(())
+}
 
-    // Experiment 2: the equilibrium program (section IV-A).
-    println!(
-        "\n[2] equilibrium program (paper, IV-A): f(x, u) = 0, 0 <= u <= u_max, cables taut by 2 mm, quadrotors 0.8 m apart"
-    );
-    let sol = find_equilibrium(&team, &EquilibriumSettings::default())?;
-    println!(
-        "    cost {:.6} (sum |x_i|^2 + |x_L|^2 + |u|^2), |f(x, u)| = {:.1e}, from the {:?} start, {} iterations, {:.1} ms",
-        sol.cost,
-        sol.residual,
-        sol.start,
-        sol.info.iterations,
-        sol.wall_time * 1e3
-    );
-    let eq = sol.equilibrium;
-    let path = out.join("equilibrium.json");
-    let json_eq = json!({"state": eq.state, "input": eq.input, "cost": sol.cost, "tensions": eq.tensions});
-    std::fs::write(&path, serde_json::to_string_pretty(&json_eq)?)?;
-    println!(
-        "    tensions {:.4?} N; written to {}",
-        eq.tensions,
-        path.display()
-    );
-
-    // Experiment 3: the paper's Fig. 4, LQR catching the dropped load.
-    let mut x0 = eq.state.clone();
-    x0[team.layout().load_position().start + 2] += drop.rise;
-    println!(
-        "\n[3] Fig. 4: infinite-horizon LQR (paper weights) about that equilibrium, load raised 0.3 m (all cables slack), 10 s"
-    );
-    let run = LqrCatch::default().run(&team, &eq, &x0)?;
-    let c = &run.lqr.care;
-    println!(
-        "    CARE residual {:.1e}, closed loop stable (max Re = {:.3} /s), {} sign iterations",
-        c.residual, c.max_closed_loop_real, c.sign_iterations
-    );
-    let fmt = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("t = {t:.4} s"));
-    println!(
-        "    all cables first taut {}, taut for good from {}; final load error {:.2e} m, saturated fraction {:.4}",
-        fmt(run.first_all_taut),
-        fmt(run.stays_taut_from),
-        run.final_load_error,
-        run.trace.stats.saturated_fraction
-    );
-    let path = out.join("lqr_catch.csv");
-    write_trace(&run.trace, &path)?;
-    println!("    trajectory: {}", path.display());
-    print!(
-        "    5 seeded random starts (positions up to 0.2 m, attitudes up to 15 degrees), final load errors:"
-    );
-    for seed in 0..5 {
-        let x0 = perturb(&team, &eq, seed, 0.2, 15f64.to_radians());
-        let r = LqrCatch::default().run(&team, &eq, &x0)?;
-        print!(" {:.1e}", r.final_load_error);
-    }
-    println!(" m");
-
-    // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
-    println!(
-        "\n[4] Fig. 6: flatness plan (paper, IV-C) through the built-in waypoints, minimum snap, tensions shared, tracked by TVLQR"
-    );
-    let waypoints = slung::flatness::Waypoints::parse(plan::EXAMPLE_WAYPOINTS, team.n())?;
-    let settings = slung::flatness::FlatSettings::default();
-    let clock = Instant::now();
-    let flat = slung::flatness::plan_flat(&team, &eq, &waypoints, &settings)?;
-    let m = flat.margins();
-    println!(
-        "    planned in {:.1} ms; margins every 1 ms: tension >= {:.3} N, rotors {:.3} .. {:.3} N, tilt <= {:.1} deg, separation >= {:.3} m",
-        clock.elapsed().as_secs_f64() * 1e3,
-        m.min_tension.value,
-        m.min_rotor.value,
-        m.max_rotor.value,
-        m.max_tilt.value.to_degrees(),
-        m.min_separation.value
-    );
-    println!(
-        "    dynamics residual of the recovered states and inputs: {:.1e} (relative)",
-        m.max_residual
-    );
-    let path = out.join("flat_plan.csv");
-    flat.write_csv(std::fs::File::create(&path)?, 0.01)?;
-    for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
-        let run = plan::track(&team, &flat, Some(&offset))?;
-        println!(
-            "    TVLQR from the {label}: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
-            run.rms_load_error,
-            run.max_load_error,
-            run.final_load_error,
-            run.slack.len()
-        );
-        if offset[0] == 0.0 {
-            write_trace(&run.trace, &out.join("flat_track.csv"))?;
+/// Summary lines every run gets: duration, tensions, slack, thrusts, tracking error.
+pub(crate) fn run_summary(run: &slung_report::Run) -> Vec<(String, String)> {
+    let n = run.team.n();
+    let mut s = vec![(
+        "samples".to_string(),
+        format!(
+            "{} over {:.3} s",
+            run.len(),
+            run.times[run.len() - 1] - run.times[0]
+        ),
+    )];
+    let t_max = run.tensions.iter().copied().fold(0.0f64, f64::max);
+    s.push(("max tension".into(), format!("{t_max:.3} N")));
+    let slack: usize = (0..n).map(|i| run.slack_intervals(i).len()).sum();
+    s.push(("slack intervals (at the samples)".into(), slack.to_string()));
+    let t_min = run.tensions.iter().copied().fold(f64::INFINITY, f64::min);
+    s.push(("min tension".into(), format!("{t_min:.3} N")));
+    let tilt = (0..run.len())
+        .flat_map(|k| (0..n).map(move |i| (k, i)))
+        .map(|(k, i)| run.tilt(k, i))
+        .fold(0.0f64, f64::max);
+    s.push(("max tilt".into(), format!("{:.2} degrees", tilt.to_degrees())));
+    let mut sep = f64::INFINITY;
+    for k in 0..run.len() {
+        for i in 0..n {
+            for j in i + 1..n {
+                let (a, b) = (run.quad(k, i), run.quad(k, j));
+                sep = sep.min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+            }
         }
     }
-    println!(
-        "    plan: {}, tracking run: {}",
-        path.display(),
-        out.join("flat_track.csv").display()
-    );
-
-    println!("\nNot yet in slung (open issues): direct collocation, reports.");
-    println!("Results in {}", out.display());
-    Ok(())
+    s.push(("min quadrotor separation".into(), format!("{sep:.3} m")));
+    let (u_lo, u_hi) = run
+        .inputs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| {
+            (a.min(*u), b.max(*u))
+        });
+    s.push(("rotor thrusts".into(), format!("{u_lo:.3} .. {u_hi:.3} N")));
+    if let Some(e) = run.load_errors() {
+        let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+        let max = e.iter().copied().fold(0.0f64, f64::max);
+        s.push((
+            "load error".into(),
+            format!("RMS {rms:.2e} m, max {max:.2e} m, final {:.2e} m", e[e.len() - 1]),
+        ));
+    }
+    s
 }

@@ -154,7 +154,90 @@ fn demo_writes_its_results() {
     let o = slung(&["demo", "--out", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.join("slack_drop.csv").exists());
-    assert!(String::from_utf8_lossy(&o.stdout).contains(dir.to_str().unwrap()));
+    assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
+    // One report, a section per experiment, each with a replay and plots.
+    let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
+    assert_eq!(index.matches("<section").count(), 4);
+    assert_eq!(index.matches("replay.html\" title=").count(), 4);
+    assert!(index.contains("tracking_error.png"));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("Report: {}", dir.join("index.html").display())),
+        "{stdout}"
+    );
+}
+
+/// Issue 7 point 2: `slung report` turns a trace (and a reference plan) into plots, a
+/// replay and an index page; bad input gets a clear error.
+#[test]
+fn report_turns_csv_into_plots_and_replay() {
+    let plan = tmp("report_plan.csv");
+    let track = tmp("report_track.csv");
+    let o = slung(&[
+        "plan",
+        "--track",
+        "--offset",
+        "0.05",
+        "0",
+        "0",
+        "--out",
+        plan.to_str().unwrap(),
+        "--trace-out",
+        track.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = tmp("report_out");
+    let o = slung(&[
+        "report",
+        "--trace",
+        track.to_str().unwrap(),
+        "--reference",
+        plan.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
+    assert!(index.contains("load error"), "the summary has the tracking error");
+    let section = std::fs::read_dir(&dir)
+        .unwrap()
+        .flatten()
+        .find(|e| e.path().is_dir())
+        .unwrap()
+        .path();
+    for f in [
+        "replay.html",
+        "tracking_error.svg",
+        "tracking_error.png",
+        "tensions.png",
+        "paths_top.svg",
+    ] {
+        assert!(section.join(f).exists(), "{f}");
+    }
+    // A trace of another team size is refused with the fix named.
+    let o = slung(&[
+        "report",
+        "--trace",
+        track.to_str().unwrap(),
+        "--scenario",
+        "paper4",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("pass the scenario it was made with"),
+        "{}",
+        stderr(&o)
+    );
+    let o = slung(&[
+        "report",
+        "--trace",
+        "/nonexistent.csv",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(stderr(&o).contains("cannot read"), "{}", stderr(&o));
 }
 
 #[test]

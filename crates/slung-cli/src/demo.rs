@@ -1,0 +1,227 @@
+//! `slung demo`: the paper's experiments on `paper3`, end to end, written as one report.
+
+use crate::{plan, run_summary, write_trace};
+use anyhow::{Context, Result};
+use serde_json::json;
+use slung::Team;
+use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
+use slung::flatness::{FlatSettings, Waypoints, plan_flat};
+use slung::pipeline::{LqrCatch, SlackDrop, perturb};
+use slung::sim::{SimSettings, simulate};
+use slung_report::{Report, Run, Section};
+use std::path::Path;
+use std::time::Instant;
+
+pub fn demo(out: &Path) -> Result<()> {
+    let clock = Instant::now();
+    let team = Team::open("paper3")?;
+    let intro = format!(
+        "Scenario paper3: {} quadrotors ({} kg each), load {} kg, cables {} m at {} N/m, u_max {} N per rotor.",
+        team.n(),
+        team.quads()[0].mass,
+        team.load().mass,
+        team.cables()[0].length,
+        team.cables()[0].stiffness,
+        team.quads()[0].max_rotor_thrust
+    );
+    println!("slung demo: {intro}");
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut sections = Vec::new();
+    let fmt = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("t = {t:.4} s"));
+
+    // Experiment 1: the slack-start drop under hover feedforward.
+    let drop = SlackDrop::default();
+    let head = format!(
+        "Slack start: formation at {:.0} degrees, load raised {} m (every cable slack), hover thrusts held open loop, {} s",
+        drop.cable_angle.to_degrees(),
+        drop.rise,
+        drop.settings.t_final
+    );
+    println!("\n[1] {head}");
+    let run = drop.run(&team, None)?;
+    write_trace(&run.trace, &out.join("slack_drop.csv"))?;
+    let st = run.trace.stats;
+    let lines = vec![
+        format!("all cables first taut {}", fmt(run.first_all_taut)),
+        format!(
+            "{} cable switches, each located to 1e-12 s; peak tension {:.3} N ({:.2}x the formation's {:.3} N)",
+            run.trace.switches.len(),
+            run.max_tension,
+            run.max_tension / run.equilibrium_tension,
+            run.equilibrium_tension
+        ),
+        format!(
+            "{} steps, {} derivative evaluations, {:.1} ms wall",
+            st.ode.steps,
+            st.ode.evals,
+            st.wall_time * 1e3
+        ),
+    ];
+    lines.iter().for_each(|l| println!("    {l}"));
+    let mut r = Run::from_trace(&team, &run.trace, "slack drop, hover feedforward");
+    r.summary = run_summary(&r);
+    sections.push(Section {
+        title: head,
+        text: lines,
+        run: Some(r),
+    });
+
+    // Experiment 2: the equilibrium program (section IV-A).
+    let head = "Equilibrium program (paper IV-A): f(x, u) = 0, 0 <= u <= u_max, cables taut by 2 mm, quadrotors 0.8 m apart";
+    println!("\n[2] {head}");
+    let sol = find_equilibrium(&team, &EquilibriumSettings::default())?;
+    let eq = sol.equilibrium.clone();
+    std::fs::write(
+        out.join("equilibrium.json"),
+        serde_json::to_string_pretty(
+            &json!({"state": eq.state, "input": eq.input, "cost": sol.cost, "tensions": eq.tensions}),
+        )?,
+    )?;
+    let lines = vec![
+        format!(
+            "cost {:.6} (sum |x_i|^2 + |x_L|^2 + |u|^2), |f(x, u)| = {:.1e}, from the {:?} start, {} iterations, {:.1} ms",
+            sol.cost,
+            sol.residual,
+            sol.start,
+            sol.info.iterations,
+            sol.wall_time * 1e3
+        ),
+        format!("tensions {:.4?} N", eq.tensions),
+        "held by its own thrusts for 2 s below (drift stays at rounding level)".to_string(),
+    ];
+    lines.iter().for_each(|l| println!("    {l}"));
+    let hold = simulate(
+        &team,
+        &eq.hover(),
+        &eq.state,
+        &SimSettings {
+            t_final: 2.0,
+            ..SimSettings::default()
+        },
+        None,
+    )?;
+    let mut r = Run::from_trace(&team, &hold, "equilibrium, hover feedforward");
+    r.summary = run_summary(&r);
+    sections.push(Section {
+        title: head.to_string(),
+        text: lines,
+        run: Some(r),
+    });
+
+    // Experiment 3: the paper's Fig. 4, LQR catching the dropped load.
+    let head = "Fig. 4: infinite-horizon LQR (paper weights) about that equilibrium catches the load dropped from 0.3 m, 10 s";
+    println!("\n[3] {head}");
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start + 2] += drop.rise;
+    let run = LqrCatch::default().run(&team, &eq, &x0)?;
+    write_trace(&run.trace, &out.join("lqr_catch.csv"))?;
+    let c = &run.lqr.care;
+    let mut finals = Vec::new();
+    for seed in 0..5 {
+        let x0 = perturb(&team, &eq, seed, 0.2, 15f64.to_radians());
+        finals.push(format!(
+            "{:.1e}",
+            LqrCatch::default().run(&team, &eq, &x0)?.final_load_error
+        ));
+    }
+    let lines = vec![
+        format!(
+            "CARE residual {:.1e}, closed loop stable (max Re = {:.3} /s), {} sign iterations",
+            c.residual, c.max_closed_loop_real, c.sign_iterations
+        ),
+        format!(
+            "all cables first taut {}, taut for good from {}; final load error {:.2e} m, saturated fraction {:.4}",
+            fmt(run.first_all_taut),
+            fmt(run.stays_taut_from),
+            run.final_load_error,
+            run.trace.stats.saturated_fraction
+        ),
+        format!(
+            "5 seeded random starts (positions up to 0.2 m, attitudes up to 15 degrees), final load errors: {} m",
+            finals.join(" ")
+        ),
+    ];
+    lines.iter().for_each(|l| println!("    {l}"));
+    let mut r = Run::from_trace(&team, &run.trace, "LQR catch");
+    let mut reference = eq.state[team.layout().load_position()].to_vec().repeat(r.len());
+    reference.truncate(3 * r.len());
+    r.reference = Some(reference);
+    r.summary = run_summary(&r);
+    sections.push(Section {
+        title: head.to_string(),
+        text: lines,
+        run: Some(r),
+    });
+
+    // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
+    let head = "Fig. 6: flatness plan (paper IV-C) through three waypoints, minimum snap, tensions shared, tracked by TVLQR";
+    println!("\n[4] {head}");
+    let waypoints = Waypoints::parse(plan::EXAMPLE_WAYPOINTS, team.n())?;
+    let started = Instant::now();
+    let flat = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())?;
+    let plan_ms = started.elapsed().as_secs_f64() * 1e3;
+    let m = flat.margins();
+    flat.write_csv(std::fs::File::create(out.join("flat_plan.csv"))?, 0.01)?;
+    let mut lines = vec![
+        format!(
+            "planned in {plan_ms:.1} ms; margins every 1 ms: tension >= {:.3} N, rotors {:.3} .. {:.3} N, tilt <= {:.1} deg, separation >= {:.3} m",
+            m.min_tension.value,
+            m.min_rotor.value,
+            m.max_rotor.value,
+            m.max_tilt.value.to_degrees(),
+            m.min_separation.value
+        ),
+        format!(
+            "dynamics residual of the recovered states and inputs: {:.1e} (relative)",
+            m.max_residual
+        ),
+    ];
+    let mut tracked = None;
+    for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
+        let run = plan::track(&team, &flat, Some(&offset))?;
+        lines.push(format!(
+            "TVLQR from the {label}: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
+            run.rms_load_error,
+            run.max_load_error,
+            run.final_load_error,
+            run.slack.len()
+        ));
+        if offset[0] != 0.0 {
+            tracked = Some(run);
+        }
+    }
+    lines.iter().for_each(|l| println!("    {l}"));
+    let run = tracked.expect("the perturbed run");
+    write_trace(&run.trace, &out.join("flat_track.csv"))?;
+    let mut r = Run::from_trace(
+        &team,
+        &run.trace,
+        "flatness plan tracked by TVLQR (load 5 cm off)",
+    );
+    r.reference = Some(run.reference.clone());
+    r.summary = run_summary(&r);
+    sections.push(Section {
+        title: head.to_string(),
+        text: lines,
+        run: Some(r),
+    });
+
+    let report = Report {
+        title: "slung demo: the paper's experiments on paper3".into(),
+        intro: vec![
+            intro,
+            "Each section has its numbers, a 3D replay (cables coloured by tension, dashed magenta when slack) and plots. The CSV files beside this page hold every run in MODEL.md's columns.".into(),
+            "Not yet in slung (open issues): direct collocation.".into(),
+        ],
+        sections,
+    };
+    let files = report.write(out)?;
+    println!(
+        "\nReport: {} ({} replays, {} plots); CSV and JSON beside it. {:.1} s in all.",
+        files.index.display(),
+        files.replays.len(),
+        files.plots.len(),
+        clock.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,258 @@
+//! The data a report draws: a sampled run or plan of one team, with an optional load
+//! reference, from library types or from MODEL.md's trajectory CSV.
+
+use crate::ReportError;
+use slung::Team;
+use slung::flatness::FlatPlan;
+use slung::io::Table;
+use slung::sim::Trace;
+use slung::trajectory::Trajectory;
+
+/// A sampled run (or plan) of a team: states, inputs and tensions at increasing times.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// What it is, for titles.
+    pub title: String,
+    /// The team.
+    pub team: Team,
+    /// Sample times (s).
+    pub times: Vec<f64>,
+    /// States, row-major (`13 n + 6` per sample).
+    pub states: Vec<f64>,
+    /// Rotor thrusts, row-major (`4 n` per sample).
+    pub inputs: Vec<f64>,
+    /// Cable tensions, row-major (`n` per sample).
+    pub tensions: Vec<f64>,
+    /// The load's reference position at every sample (`3` per sample), if any.
+    pub reference: Option<Vec<f64>>,
+    /// Lines of the run's summary, as (label, value).
+    pub summary: Vec<(String, String)>,
+}
+
+impl Run {
+    /// From a simulation trace.
+    pub fn from_trace(team: &Team, trace: &Trace, title: &str) -> Self {
+        Self {
+            title: title.to_string(),
+            team: team.clone(),
+            times: trace.times.clone(),
+            states: trace.states.clone(),
+            inputs: trace.inputs.clone(),
+            tensions: trace.tensions.clone(),
+            reference: None,
+            summary: Vec::new(),
+        }
+    }
+
+    /// A flatness plan sampled every `dt`.
+    pub fn from_plan(plan: &FlatPlan, dt: f64, title: &str) -> Result<Self, ReportError> {
+        let team = plan.team().clone();
+        let times = plan.sample_times(dt);
+        let mut run = Self {
+            title: title.to_string(),
+            team,
+            times: Vec::new(),
+            states: Vec::new(),
+            inputs: Vec::new(),
+            tensions: Vec::new(),
+            reference: None,
+            summary: Vec::new(),
+        };
+        for t in times {
+            let p = plan.point(t).map_err(|e| ReportError::Input(e.to_string()))?;
+            run.times.push(t);
+            run.states.extend_from_slice(&p.state);
+            run.inputs.extend_from_slice(&p.input);
+            run.tensions.extend_from_slice(&p.tensions);
+        }
+        Ok(run)
+    }
+
+    /// From MODEL.md's trajectory CSV (columns found by name; tensions recomputed from
+    /// the states when the `cable{i}.tension` columns are absent).
+    pub fn from_table(team: &Team, table: &Table, title: &str) -> Result<Self, ReportError> {
+        let lay = team.layout();
+        let n = team.n();
+        let found = (0..)
+            .take_while(|i| table.index(&format!("quad{i}.x")).is_some())
+            .count();
+        if found != n {
+            return Err(ReportError::Input(format!(
+                "the CSV has {found} quadrotors (quad0.x .. columns) but the scenario `{}` has {n}; pass the scenario it was made with",
+                team.name()
+            )));
+        }
+        let col = |name: &str| {
+            table.index(name).ok_or_else(|| {
+                ReportError::Input(format!(
+                    "the CSV has no column `{name}` (MODEL.md's trajectory format)"
+                ))
+            })
+        };
+        let t_col = col("t")?;
+        let state_cols: Vec<usize> = lay
+            .state_names()
+            .iter()
+            .map(|c| col(c))
+            .collect::<Result<_, _>>()?;
+        let input_cols: Vec<usize> = lay
+            .input_names()
+            .iter()
+            .map(|c| col(c))
+            .collect::<Result<_, _>>()?;
+        let tension_cols: Option<Vec<usize>> = (0..n)
+            .map(|i| table.index(&format!("cable{i}.tension")))
+            .collect();
+        let mut run = Self {
+            title: title.to_string(),
+            team: team.clone(),
+            times: Vec::with_capacity(table.rows.len()),
+            states: Vec::new(),
+            inputs: Vec::new(),
+            tensions: Vec::new(),
+            reference: None,
+            summary: Vec::new(),
+        };
+        for (k, row) in table.rows.iter().enumerate() {
+            let t = row[t_col];
+            if !t.is_finite() || run.times.last().is_some_and(|p| t <= *p) {
+                return Err(ReportError::Input(format!(
+                    "CSV row {}: time {t} is not finite and increasing",
+                    k + 2
+                )));
+            }
+            run.times.push(t);
+            let x: Vec<f64> = state_cols.iter().map(|&c| row[c]).collect();
+            run.inputs.extend(input_cols.iter().map(|&c| row[c]));
+            match &tension_cols {
+                Some(cols) => run.tensions.extend(cols.iter().map(|&c| row[c])),
+                None => run.tensions.extend(team.tensions(&x)),
+            }
+            run.states.extend(x);
+        }
+        if run.times.is_empty() {
+            return Err(ReportError::Input("the CSV has no rows".into()));
+        }
+        Ok(run)
+    }
+
+    /// Sets the load reference from a trajectory (a plan), at this run's times shifted by
+    /// `offset` (the plan's time at the run's `t = 0`).
+    pub fn set_reference(&mut self, reference: &dyn Trajectory, offset: f64) {
+        let lay = self.team.layout();
+        let mut x = vec![0.0; lay.state_len()];
+        let mut out = Vec::with_capacity(3 * self.times.len());
+        for &t in &self.times {
+            reference.state(t + offset, &mut x);
+            out.extend_from_slice(&x[lay.load_position()]);
+        }
+        self.reference = Some(out);
+    }
+
+    /// Sets the load reference from another run (a plan CSV), interpolated linearly at this
+    /// run's times (held at its ends).
+    pub fn set_reference_run(&mut self, plan: &Run) {
+        let lay = plan.team.layout();
+        let load = |k: usize| &plan.state(k)[lay.load_position()];
+        let mut out = Vec::with_capacity(3 * self.times.len());
+        for &t in &self.times {
+            let i = plan.times.partition_point(|s| *s <= t);
+            let p: Vec<f64> = if i == 0 {
+                load(0).to_vec()
+            } else if i >= plan.times.len() {
+                load(plan.times.len() - 1).to_vec()
+            } else {
+                let s = (t - plan.times[i - 1]) / (plan.times[i] - plan.times[i - 1]);
+                (0..3)
+                    .map(|j| load(i - 1)[j] + s * (load(i)[j] - load(i - 1)[j]))
+                    .collect()
+            };
+            out.extend(p);
+        }
+        self.reference = Some(out);
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// State at sample `k`.
+    pub fn state(&self, k: usize) -> &[f64] {
+        let d = self.team.layout().state_len();
+        &self.states[k * d..(k + 1) * d]
+    }
+
+    /// Rotor thrusts at sample `k`.
+    pub fn input(&self, k: usize) -> &[f64] {
+        let m = self.team.layout().input_len();
+        &self.inputs[k * m..(k + 1) * m]
+    }
+
+    /// Tensions at sample `k`.
+    pub fn tension(&self, k: usize) -> &[f64] {
+        let n = self.team.n();
+        &self.tensions[k * n..(k + 1) * n]
+    }
+
+    /// Load position at sample `k`.
+    pub fn load(&self, k: usize) -> [f64; 3] {
+        let r = self.team.layout().load_position();
+        self.state(k)[r].try_into().expect("3 entries")
+    }
+
+    /// Position of quadrotor `i` at sample `k`.
+    pub fn quad(&self, k: usize, i: usize) -> [f64; 3] {
+        let r = self.team.layout().quad_position(i);
+        self.state(k)[r].try_into().expect("3 entries")
+    }
+
+    /// Tilt of quadrotor `i`'s body z axis from vertical at sample `k` (rad).
+    pub fn tilt(&self, k: usize, i: usize) -> f64 {
+        let r = self.team.layout().quad_quaternion(i);
+        let q: [f64; 4] = self.state(k)[r].try_into().expect("4 entries");
+        slung::math::quat_z_axis(q)[2].clamp(-1.0, 1.0).acos()
+    }
+
+    /// `|x_L - x_L,ref|` at every sample, when there is a reference.
+    pub fn load_errors(&self) -> Option<Vec<f64>> {
+        let r = self.reference.as_ref()?;
+        Some(
+            (0..self.len())
+                .map(|k| {
+                    let x = self.load(k);
+                    ((x[0] - r[3 * k]).powi(2)
+                        + (x[1] - r[3 * k + 1]).powi(2)
+                        + (x[2] - r[3 * k + 2]).powi(2))
+                    .sqrt()
+                })
+                .collect(),
+        )
+    }
+
+    /// The intervals `[from, to]` in which cable `i` was slack (zero tension) at the samples.
+    pub fn slack_intervals(&self, i: usize) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        let mut from = None;
+        for k in 0..self.len() {
+            let slack = self.tension(k)[i] <= 0.0;
+            match (slack, from) {
+                (true, None) => from = Some(self.times[k]),
+                (false, Some(f)) => {
+                    out.push((f, self.times[k]));
+                    from = None;
+                }
+                _ => {}
+            }
+        }
+        if let Some(f) = from {
+            out.push((f, self.times[self.len() - 1]));
+        }
+        out
+    }
+}
