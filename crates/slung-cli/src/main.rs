@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 
 mod demo;
 mod plan;
+mod sweep;
 
 #[derive(Parser)]
 #[command(
@@ -49,6 +50,13 @@ enum Command {
     Plan(plan::PlanArgs),
     /// Turn a trajectory CSV into plots, a 3D replay and an index page.
     Report(ReportArgs),
+    /// Many closed-loop runs from seeded random perturbations, in parallel; `sweep merge`
+    /// combines shards.
+    Sweep(sweep::SweepArgs),
+    /// Success rate against perturbation size (or plan speed): table and plot.
+    Roa(sweep::RoaArgs),
+    /// Cost of the main computations against team size: table, log-log plot, exponents.
+    Scaling(sweep::ScalingArgs),
     /// List the built-in scenarios.
     Scenarios,
 }
@@ -208,6 +216,9 @@ fn main() {
         Command::Equilibrium(args) => equilibrium_cmd(&args),
         Command::Plan(args) => plan::plan_cmd(&args),
         Command::Report(args) => report_cmd(&args),
+        Command::Sweep(args) => sweep::sweep_cmd(&args),
+        Command::Roa(args) => sweep::roa_cmd(&args),
+        Command::Scaling(args) => sweep::scaling_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match Team::open(name) {

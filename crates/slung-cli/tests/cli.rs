@@ -620,3 +620,124 @@ fn plan_reports_margins_and_refuses_broken_limits() {
     );
     assert!(!stderr(&o).contains("panicked"));
 }
+
+/// Issue 8 points 1 and 4: `slung sweep` writes one row per run, the same file whatever
+/// the thread count; shards merge into that file byte for byte; bad flags are refused.
+#[test]
+fn sweep_shards_merge_into_the_single_run() {
+    let common = [
+        "sweep",
+        "--equilibrium",
+        "formation",
+        "--runs",
+        "7",
+        "--seed",
+        "3",
+        "--position",
+        "0.1",
+        "--attitude",
+        "10",
+        "--load-offset",
+        "0.1",
+        "--t-final",
+        "5",
+    ];
+    let run = |extra: &[&str]| {
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend_from_slice(extra);
+        let o = slung(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        o
+    };
+    let single = tmp("sweep_single.csv");
+    run(&["--threads", "2", "--out", single.to_str().unwrap()]);
+    let one = tmp("sweep_one_thread.csv");
+    let o = run(&["--threads", "1", "--json", "--out", one.to_str().unwrap()]);
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["runs"], 7);
+    assert!(s["success_rate"].as_f64().unwrap() > 0.99, "{s}");
+    let text = std::fs::read_to_string(&single).unwrap();
+    assert_eq!(
+        text,
+        std::fs::read_to_string(&one).unwrap(),
+        "thread count changed the file"
+    );
+    assert_eq!(text.lines().filter(|l| !l.starts_with('#')).count(), 8);
+    let parts: Vec<PathBuf> = (1..=3).map(|k| tmp(&format!("sweep_shard{k}.csv"))).collect();
+    for (k, p) in parts.iter().enumerate() {
+        run(&["--shard", &format!("{}/3", k + 1), "--out", p.to_str().unwrap()]);
+    }
+    let merged = tmp("sweep_merged.csv");
+    let o = slung(&[
+        "sweep",
+        "merge",
+        parts[2].to_str().unwrap(),
+        parts[0].to_str().unwrap(),
+        parts[1].to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&merged).unwrap(), std::fs::read(&single).unwrap());
+    let o = slung(&[
+        "sweep",
+        "merge",
+        parts[0].to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("missing"),
+        "{}",
+        stderr(&o)
+    );
+    for bad in [
+        &["--shard", "4/3"][..],
+        &["--shard", "x"],
+        &["--tolerance", "-1"],
+        &["--threads", "0"],
+    ] {
+        let mut args: Vec<&str> = common.to_vec();
+        args.extend_from_slice(bad);
+        let o = slung(&args);
+        assert!(!o.status.success(), "{bad:?} accepted");
+        assert!(stderr(&o).starts_with("error:"), "{bad:?}: {}", stderr(&o));
+    }
+}
+
+/// Issue 8 points 2 and 3 on a small scale: `slung roa` and `slung scaling` write their
+/// tables and plots.
+#[test]
+fn roa_and_scaling_write_tables_and_plots() {
+    let dir = tmp("roa");
+    let o = slung(&[
+        "roa",
+        "--kind",
+        "load-offset",
+        "--levels",
+        "0,0.2",
+        "--runs",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(dir.join("roa_load-offset.csv")).unwrap();
+    assert_eq!(table.lines().count(), 3, "{table}");
+    assert!(table.lines().nth(1).unwrap().starts_with("0,4,4,1,"), "{table}");
+    assert!(dir.join("roa_load-offset.png").exists() && dir.join("roa_load-offset.svg").exists());
+    let dir = tmp("scaling");
+    let o = slung(&[
+        "scaling",
+        "--sizes",
+        "2,3",
+        "--repeats",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(dir.join("scaling.md")).unwrap();
+    assert!(md.contains("growth exponent"), "{md}");
+    assert!(dir.join("scaling.png").exists());
+}

@@ -81,7 +81,7 @@ fn color(i: usize) -> RGBColor {
 }
 
 /// Registers the bundled font for the bitmap backend (once).
-fn register_font() {
+pub(crate) fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
         let bytes: &'static [u8] = include_bytes!("../fonts/DejaVuSans.ttf");

@@ -11,6 +11,12 @@ use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
 use crate::trajectory::Trajectory;
 
+mod sweep;
+pub use sweep::{
+    Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
+    perturbed_start, run_seed, shard_runs, sweep, sweep_csv, sweep_rows,
+};
+
 /// The slack-start drop: the closed-form formation with the load raised by `rise` (m),
 /// every cable slack, the hover thrusts held open loop. The load falls, the cables
 /// catch it, and it bounces on them (nothing damps it unless the cables are damped).
@@ -63,6 +69,9 @@ pub enum PipelineError {
     /// The controller could not be designed.
     #[error(transparent)]
     Lqr(#[from] LqrError),
+    /// A setting that breaks a rule (named in the message).
+    #[error("{0}")]
+    Settings(String),
 }
 
 impl SlackDrop {
@@ -231,7 +240,7 @@ impl PlanTrack {
     ) -> Result<PlanTrackRun, PipelineError> {
         let lay = team.layout();
         let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
-        let design = tvlqr(team, plan, &weights, None, &self.riccati)?;
+        let design = tvlqr_to_rest(team, plan, &weights, &self.riccati)?;
         let controller = TvlqrController::new(&design, team);
         let mut start = vec![0.0; lay.state_len()];
         match x0 {
@@ -275,11 +284,36 @@ impl PlanTrack {
     }
 }
 
+/// TVLQR about a plan that ends at rest, with the final cost `S(T) = S_inf`, the
+/// infinite-horizon solution at the plan's last state: the gains then end on the LQR
+/// gain of that equilibrium, so holding them after the plan ends stabilises it. (With
+/// `S(T) = Q` the held end gain `R^-1 B^T Q` need not stabilise; runs held past the end
+/// drifted by millimetres.) Falls back to `S(T) = Q` when the last state is not an
+/// equilibrium the CARE can be solved about.
+pub fn tvlqr_to_rest<T: Trajectory + Clone + Send + Sync + 'static>(
+    team: &Team,
+    plan: &T,
+    weights: &LqrWeights,
+    riccati: &RiccatiSettings,
+) -> Result<TimeVaryingLqr, LqrError> {
+    let lay = team.layout();
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    plan.state_input(plan.end(), &mut x, &mut u);
+    let at_rest = lqr(team, &x, &u, weights).ok().filter(|d| d.care.stable());
+    tvlqr(
+        team,
+        plan,
+        weights,
+        at_rest.as_ref().map(|d| d.care.s.as_ref()),
+        riccati,
+    )
+}
+
 /// A controller on a clock shifted by `offset`.
 #[derive(Debug)]
-struct Shifted<C> {
-    inner: C,
-    offset: f64,
+pub(crate) struct Shifted<C> {
+    pub(crate) inner: C,
+    pub(crate) offset: f64,
 }
 
 impl<C: crate::control::Controller> crate::control::Controller for Shifted<C> {
