@@ -206,12 +206,70 @@ pub fn demo(out: &Path) -> Result<()> {
         run: Some(r),
     });
 
+    // Experiment 5: direct collocation (paper IV-B), the costed move the paper could not solve.
+    let head = "Direct collocation (paper IV-B): load moved 2 m in 3 s between equilibria, input-effort cost, cables taut, tracked by TVLQR";
+    println!("\n[5] {head}");
+    let goal = slung::trajopt::translated(&team, &eq, [2.0, 0.0, 0.0]);
+    let settings = slung::trajopt::DircolSettings::default();
+    let sol = slung::trajopt::dircol(
+        &team,
+        &eq,
+        &goal,
+        &settings,
+        &slung::trajopt::Guess::Paper { seed: None },
+        None,
+    )?;
+    let q = sol.quality;
+    let mut lines = vec![
+        format!(
+            "{} knots, Hermite-Simpson: {:?} in {} iterations, {:.2} s; effort {:.4}",
+            settings.knots, sol.info.status, sol.info.iterations, sol.info.wall_time, sol.cost
+        ),
+        format!(
+            "on the spline (not only at collocation points): dynamics mismatch max {:.2e}, RMS {:.2e} (relative); min tension {:.3} N; {}",
+            q.max_defect,
+            q.rms_defect,
+            q.min_tension,
+            if q.slack {
+                "a cable goes slack"
+            } else {
+                "no cable slack"
+            }
+        ),
+    ];
+    if sol.info.status.converged() {
+        let run = slung::pipeline::PlanTrack::default().run(&team, &sol.trajectory, None)?;
+        lines.push(format!(
+            "TVLQR tracking in the hybrid simulator: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
+            run.rms_load_error,
+            run.max_load_error,
+            run.final_load_error,
+            run.slack.len()
+        ));
+        write_trace(&run.trace, &out.join("dircol_track.csv"))?;
+        let mut r = Run::from_trace(&team, &run.trace, "direct collocation tracked by TVLQR");
+        r.reference = Some(run.reference.clone());
+        r.summary = run_summary(&r);
+        lines.iter().for_each(|l| println!("    {l}"));
+        sections.push(Section {
+            title: head.to_string(),
+            text: lines,
+            run: Some(r),
+        });
+    } else {
+        lines.iter().for_each(|l| println!("    {l}"));
+        sections.push(Section {
+            title: head.to_string(),
+            text: lines,
+            run: None,
+        });
+    }
+
     let report = Report {
         title: "slung demo: the paper's experiments on paper3".into(),
         intro: vec![
             intro,
             "Each section has its numbers, a 3D replay (cables coloured by tension, dashed magenta when slack) and plots. The CSV files beside this page hold every run in MODEL.md's columns.".into(),
-            "Not yet in slung (open issues): direct collocation.".into(),
         ],
         sections,
     };

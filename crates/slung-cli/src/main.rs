@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 mod demo;
+mod dircol;
 mod plan;
 mod sweep;
 
@@ -48,6 +49,9 @@ enum Command {
     /// Plan through waypoints by differential flatness, check its margins, and
     /// optionally track it with time-varying LQR.
     Plan(plan::PlanArgs),
+    /// A move between equilibria by direct collocation (Hermite-Simpson), judged on its
+    /// spline, optionally tracked by TVLQR.
+    Dircol(dircol::DircolArgs),
     /// Turn a trajectory CSV into plots, a 3D replay and an index page.
     Report(ReportArgs),
     /// Many closed-loop runs from seeded random perturbations, in parallel; `sweep merge`
@@ -216,6 +220,7 @@ fn main() {
         Command::Equilibrium(args) => equilibrium_cmd(&args),
         Command::Plan(args) => plan::plan_cmd(&args),
         Command::Report(args) => report_cmd(&args),
+        Command::Dircol(args) => dircol::dircol_cmd(&args),
         Command::Sweep(args) => sweep::sweep_cmd(&args),
         Command::Roa(args) => sweep::roa_cmd(&args),
         Command::Scaling(args) => sweep::scaling_cmd(&args),

@@ -157,8 +157,8 @@ fn demo_writes_its_results() {
     assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
     // One report, a section per experiment, each with a replay and plots.
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
-    assert_eq!(index.matches("<section").count(), 4);
-    assert_eq!(index.matches("replay.html\" title=").count(), 4);
+    assert_eq!(index.matches("<section").count(), 5);
+    assert_eq!(index.matches("replay.html\" title=").count(), 5);
     assert!(index.contains("tracking_error.png"));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -740,4 +740,43 @@ fn roa_and_scaling_write_tables_and_plots() {
     let md = std::fs::read_to_string(dir.join("scaling.md")).unwrap();
     assert!(md.contains("growth exponent"), "{md}");
     assert!(dir.join("scaling.png").exists());
+}
+
+/// Issue 6 point 7: `slung dircol` solves a move, reports its quality, tracks it, writes
+/// MODEL.md's CSV; without a goal it says how to give one.
+#[test]
+fn dircol_solves_tracks_and_writes() {
+    let out = tmp("dircol.csv");
+    let o = slung(&[
+        "dircol",
+        "--scenario",
+        "paper2",
+        "--from",
+        "formation",
+        "--move",
+        "1",
+        "0",
+        "0",
+        "--duration",
+        "2",
+        "--knots",
+        "11",
+        "--taut",
+        "--track",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["status"], "Solved", "{s}");
+    assert_eq!(s["slack"], false);
+    assert!(s["max_dynamics_mismatch"].as_f64().unwrap() > 0.0);
+    assert!(s["tracking"]["final_load_error"].as_f64().unwrap() < 1e-3, "{s}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.lines().next().unwrap().starts_with(&model_header(2)));
+    assert_eq!(text.lines().count(), 202);
+    let o = slung(&["dircol", "--scenario", "paper2", "--from", "formation"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--move"), "{}", stderr(&o));
 }

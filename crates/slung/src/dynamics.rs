@@ -268,72 +268,20 @@ impl Team {
         let xl = [x[ls], x[ls + 1], x[ls + 2]];
         let vl = [x[ls + 3], x[ls + 4], x[ls + 5]];
         let mut load_force = [c::<T>(0.0); 3];
-        for (i, (((quad, cable), inv), (s, d))) in self
-            .quads
-            .iter()
-            .zip(&self.cables)
-            .zip(&self.inverse)
-            .zip(x.chunks_exact(QUAD_STATE).zip(dx.chunks_exact_mut(QUAD_STATE)))
+        for (i, (s, d)) in x
+            .chunks_exact(QUAD_STATE)
+            .zip(dx.chunks_exact_mut(QUAD_STATE))
             .enumerate()
         {
             let s: &[T; QUAD_STATE] = s.try_into().expect("chunk");
             let d: &mut [T; QUAD_STATE] = d.try_into().expect("chunk");
             let ui: &[T; 4] = u[4 * i..4 * i + 4].try_into().expect("chunk");
-            let p = [s[0], s[1], s[2]];
-            let q = [s[3], s[4], s[5], s[6]];
-            let v = [s[7], s[8], s[9]];
-            let w = [s[10], s[11], s[12]];
-
-            // Cable: force on the load, T q (zero when slack).
-            let dl = sub(p, xl);
-            let len = dot(dl, dl).sqrt();
             let taut = match modes {
-                CableModes::Geometric => len.re() > cable.length,
-                CableModes::Fixed(m) => m[i],
+                CableModes::Geometric => None,
+                CableModes::Fixed(m) => Some(m[i]),
             };
-            let cable_force = if taut {
-                let inv_len = len.recip();
-                let mut tension = (len - cable.length) * cable.stiffness;
-                if cable.damping > 0.0 {
-                    let len_dot = dot(dl, sub(v, vl)) * inv_len;
-                    tension += len_dot * cable.damping;
-                    if len.re() > cable.length && tension.re() < 0.0 {
-                        tension = c(0.0); // a damped cable never pushes
-                    }
-                }
-                scale(dl, tension * inv_len)
-            } else {
-                [c::<T>(0.0); 3]
-            };
+            let cable_force = self.quad_rhs(i, s, ui, xl, vl, taut, d);
             load_force = add(load_force, cable_force);
-
-            // Rotors: collective thrust and moments (plus layout).
-            let thrust = ui[0] + ui[1] + ui[2] + ui[3];
-            let moment = [
-                (ui[1] - ui[3]) * quad.arm_length,
-                (ui[2] - ui[0]) * quad.arm_length,
-                (ui[0] - ui[1] + ui[2] - ui[3]) * quad.torque_constant,
-            ];
-            let inv_m = inv[0];
-            let b3 = quat_z_axis(q);
-            let j = quad.inertia;
-            let jw = [w[0] * j[0], w[1] * j[1], w[2] * j[2]];
-            let gyro = cross(w, jw);
-            d[0] = v[0];
-            d[1] = v[1];
-            d[2] = v[2];
-            // dq/dt = q (0, w) / 2
-            let h = c::<T>(0.5);
-            d[3] = (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h;
-            d[4] = (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h;
-            d[5] = (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h;
-            d[6] = (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h;
-            d[7] = (b3[0] * thrust - cable_force[0]) * inv_m;
-            d[8] = (b3[1] * thrust - cable_force[1]) * inv_m;
-            d[9] = (b3[2] * thrust - cable_force[2]) * inv_m - g;
-            d[10] = (moment[0] - gyro[0]) * inv[1];
-            d[11] = (moment[1] - gyro[1]) * inv[2];
-            d[12] = (moment[2] - gyro[2]) * inv[3];
         }
         let inv_ml = 1.0 / self.load.mass;
         dx[ls] = vl[0];
@@ -342,6 +290,77 @@ impl Team {
         dx[ls + 3] = load_force[0] * inv_ml;
         dx[ls + 4] = load_force[1] * inv_ml;
         dx[ls + 5] = load_force[2] * inv_ml - g;
+    }
+
+    /// One quadrotor's part of `f`: its 13 state derivatives into `d`, and the force its
+    /// cable puts on the load (`T_i q_i`, returned). `s` is the quadrotor's state, `u`
+    /// its rotor thrusts, `xl`, `vl` the load's position and velocity; `taut` fixes the
+    /// cable's law (`None`: MODEL.md's geometric law). [`Team::f_modes`] is the sum of
+    /// these over the team plus the load's own terms, so planners that need per-body
+    /// derivative blocks (collocation) evaluate exactly the simulator's equations.
+    #[inline]
+    pub fn quad_rhs<T: Scalar>(
+        &self,
+        i: usize,
+        s: &[T; QUAD_STATE],
+        u: &[T; 4],
+        xl: [T; 3],
+        vl: [T; 3],
+        taut: Option<bool>,
+        d: &mut [T; QUAD_STATE],
+    ) -> [T; 3] {
+        let (quad, cable, inv) = (&self.quads[i], &self.cables[i], &self.inverse[i]);
+        let p = [s[0], s[1], s[2]];
+        let q = [s[3], s[4], s[5], s[6]];
+        let v = [s[7], s[8], s[9]];
+        let w = [s[10], s[11], s[12]];
+
+        // Cable: force on the load, T q (zero when slack).
+        let dl = sub(p, xl);
+        let len = dot(dl, dl).sqrt();
+        let cable_force = if taut.unwrap_or(len.re() > cable.length) {
+            let inv_len = len.recip();
+            let mut tension = (len - cable.length) * cable.stiffness;
+            if cable.damping > 0.0 {
+                let len_dot = dot(dl, sub(v, vl)) * inv_len;
+                tension += len_dot * cable.damping;
+                if len.re() > cable.length && tension.re() < 0.0 {
+                    tension = c(0.0); // a damped cable never pushes
+                }
+            }
+            scale(dl, tension * inv_len)
+        } else {
+            [c::<T>(0.0); 3]
+        };
+
+        // Rotors: collective thrust and moments (plus layout).
+        let thrust = u[0] + u[1] + u[2] + u[3];
+        let moment = [
+            (u[1] - u[3]) * quad.arm_length,
+            (u[2] - u[0]) * quad.arm_length,
+            (u[0] - u[1] + u[2] - u[3]) * quad.torque_constant,
+        ];
+        let inv_m = inv[0];
+        let b3 = quat_z_axis(q);
+        let j = quad.inertia;
+        let jw = [w[0] * j[0], w[1] * j[1], w[2] * j[2]];
+        let gyro = cross(w, jw);
+        d[0] = v[0];
+        d[1] = v[1];
+        d[2] = v[2];
+        // dq/dt = q (0, w) / 2
+        let h = c::<T>(0.5);
+        d[3] = (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h;
+        d[4] = (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h;
+        d[5] = (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h;
+        d[6] = (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h;
+        d[7] = (b3[0] * thrust - cable_force[0]) * inv_m;
+        d[8] = (b3[1] * thrust - cable_force[1]) * inv_m;
+        d[9] = (b3[2] * thrust - cable_force[2]) * inv_m - self.gravity;
+        d[10] = (moment[0] - gyro[0]) * inv[1];
+        d[11] = (moment[1] - gyro[1]) * inv[2];
+        d[12] = (moment[2] - gyro[2]) * inv[3];
+        cable_force
     }
 
     /// Cable stretch `len_i - L_i` (m; negative while slack), into `out` (length n).

@@ -32,6 +32,7 @@ pub mod pipeline;
 pub mod poly;
 pub mod sim;
 pub mod trajectory;
+pub mod trajopt;
 
 pub use control::{ConstantController, Controller, HoverController, ZeroController};
 pub use dynamics::{CableModes, EnergyParts, Layout};

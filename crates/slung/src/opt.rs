@@ -52,6 +52,14 @@ pub struct SolverSettings {
     pub max_wall_time: f64,
     /// Solver output: 0 silent (default) to 12 verbose.
     pub print_level: i32,
+    /// The adaptive barrier-parameter strategy instead of the monotone one (default
+    /// false). Collocation needs it: with the monotone rule, early steps that the filter
+    /// accepts on the barrier term alone wreck feasibility.
+    pub adaptive_mu: bool,
+    /// Iterative refinement inside the sparse factorisation's back-solves (default
+    /// true). The interior-point method refines the full Newton system itself; on large
+    /// KKT systems turning the inner refinement off saves about a third of each iteration.
+    pub refine_linear_solves: bool,
 }
 
 impl Default for SolverSettings {
@@ -62,6 +70,8 @@ impl Default for SolverSettings {
             max_iterations: 300,
             max_wall_time: 10.0,
             print_level: 0,
+            adaptive_mu: false,
+            refine_linear_solves: true,
         }
     }
 }
@@ -129,12 +139,31 @@ pub fn violation(nlp: &dyn Nlp, x: &[f64]) -> f64 {
         .fold(0.0, |a, v| if v.is_nan() { f64::INFINITY } else { a.max(v) })
 }
 
+/// One interior-point iteration, for progress reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Iteration {
+    /// Iteration number.
+    pub iter: usize,
+    /// Objective.
+    pub objective: f64,
+    /// Primal infeasibility (largest constraint violation, as the solver scales it).
+    pub primal_infeasibility: f64,
+    /// Dual infeasibility.
+    pub dual_infeasibility: f64,
+    /// Barrier parameter.
+    pub mu: f64,
+}
+
+/// A per-iteration callback.
+pub type Progress = Box<dyn FnMut(&Iteration) + Send>;
+
 struct Adapter<N> {
     nlp: N,
     x0: Vec<f64>,
     jac: Vec<(usize, usize)>,
     hess: Vec<(usize, usize)>,
     result: Option<(Vec<f64>, f64)>,
+    progress: Option<Progress>,
 }
 
 impl<N: Nlp> TNLP for Adapter<N> {
@@ -212,6 +241,18 @@ impl<N: Nlp> TNLP for Adapter<N> {
             },
         }
     }
+    fn intermediate_callback(&mut self, stats: pounce_rs::IterStats, _d: &IpoptData, _q: &IpoptCq) -> bool {
+        if let Some(p) = self.progress.as_mut() {
+            p(&Iteration {
+                iter: stats.iter.max(0) as usize,
+                objective: stats.obj_value,
+                primal_infeasibility: stats.inf_pr,
+                dual_infeasibility: stats.inf_du,
+                mu: stats.mu,
+            });
+        }
+        true
+    }
     fn finalize_solution(&mut self, sol: Solution<'_>, _d: &IpoptData, _q: &IpoptCq) {
         self.result = Some((sol.x.to_vec(), sol.obj_value));
     }
@@ -232,13 +273,28 @@ fn solver_pool() -> Option<&'static rayon::ThreadPool> {
 /// The returned [`SolveInfo::constraint_violation`] is measured here, on the final
 /// iterate, so a caller can check the answer independently of the solver's report.
 pub fn solve<N: Nlp + Send + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
+    solve_with_progress(nlp, x0, settings, None)
+}
+
+/// [`solve`], calling `progress` after every iteration.
+pub fn solve_with_progress<N: Nlp + Send + 'static>(
+    nlp: N,
+    x0: &[f64],
+    settings: &SolverSettings,
+    progress: Option<Progress>,
+) -> (SolveInfo, N) {
     match solver_pool() {
-        Some(pool) => pool.install(|| solve_here(nlp, x0, settings)),
-        None => solve_here(nlp, x0, settings),
+        Some(pool) => pool.install(|| solve_here(nlp, x0, settings, progress)),
+        None => solve_here(nlp, x0, settings, progress),
     }
 }
 
-fn solve_here<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -> (SolveInfo, N) {
+fn solve_here<N: Nlp + 'static>(
+    nlp: N,
+    x0: &[f64],
+    settings: &SolverSettings,
+    progress: Option<Progress>,
+) -> (SolveInfo, N) {
     let clock = std::time::Instant::now();
     assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
     let jac = nlp.jacobian_structure();
@@ -249,6 +305,7 @@ fn solve_here<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -
         jac,
         hess,
         result: None,
+        progress,
     }));
     let mut app = IpoptApplication::new();
     let opts = app.options_mut();
@@ -268,6 +325,16 @@ fn solve_here<N: Nlp + 'static>(nlp: N, x0: &[f64], settings: &SolverSettings) -
             .is_ok()
         && opts.set_string_value("sb", "yes", true, false).is_ok();
     assert!(ok, "pounce rejected a solver option");
+    if settings.adaptive_mu {
+        let ok = opts
+            .set_string_value("mu_strategy", "adaptive", true, false)
+            .is_ok();
+        assert!(ok, "pounce rejected mu_strategy");
+    }
+    if !settings.refine_linear_solves {
+        let ok = opts.set_string_value("feral_refine", "no", true, false).is_ok();
+        assert!(ok, "pounce rejected feral_refine");
+    }
     let status = app.optimize_tnlp(Rc::clone(&adapter) as Rc<RefCell<dyn TNLP>>);
     let iterations = app.statistics().iteration_count.max(0) as usize;
     drop(app);

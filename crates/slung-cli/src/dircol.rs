@@ -1,0 +1,315 @@
+//! `slung dircol`: a move between equilibria by direct collocation, judged on its
+//! spline, optionally tracked by TVLQR; `--study K` reruns the paper's comparison.
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use serde_json::json;
+use slung::Team;
+use slung::equilibrium::Equilibrium;
+use slung::opt::Progress;
+use slung::pipeline::PlanTrack;
+use slung::trajectory::Trajectory;
+use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess, dircol, translated};
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum CostArg {
+    /// No cost (feasibility only; the paper's solvable case).
+    None,
+    /// Input effort, integral of |u|^2.
+    Effort,
+    /// Deviation from the goal's hover thrusts, integral of |u - u_goal|^2.
+    Hover,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum GuessArg {
+    /// The paper's: states interpolated, inputs held at the start's.
+    Paper,
+    /// A flatness plan between the load positions.
+    Flatness,
+}
+
+#[derive(clap::Args)]
+#[command(allow_negative_numbers = true)]
+pub struct DircolArgs {
+    /// Built-in scenario name or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: String,
+    /// The start: `solve` (the equilibrium program), `formation` or an equilibrium JSON.
+    #[arg(long, default_value = "solve")]
+    from: String,
+    /// The goal equilibrium (JSON), or use --move.
+    #[arg(long, conflicts_with = "move_by")]
+    to: Option<PathBuf>,
+    /// The goal as the start moved by DX DY DZ (m).
+    #[arg(long = "move", num_args = 3, value_names = ["DX", "DY", "DZ"])]
+    move_by: Option<Vec<f64>>,
+    /// Duration of the move (s).
+    #[arg(long, default_value_t = 3.0)]
+    duration: f64,
+    /// Knots.
+    #[arg(long, default_value_t = 21)]
+    knots: usize,
+    /// Running cost.
+    #[arg(long, value_enum, default_value_t = CostArg::Effort)]
+    cost: CostArg,
+    /// Keep every cable taut with margin (--taut-margin) at every knot and midpoint.
+    #[arg(long)]
+    taut: bool,
+    /// Tautness margin (m).
+    #[arg(long, default_value_t = 0.002)]
+    taut_margin: f64,
+    /// Minimum quadrotor spacing at every knot and midpoint (m).
+    #[arg(long)]
+    min_spacing: Option<f64>,
+    /// Initial guess.
+    #[arg(long, value_enum, default_value_t = GuessArg::Paper)]
+    guess: GuessArg,
+    /// Perturb the guess (positions up to 5 cm, inputs up to 10 %) with this seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Where to write the trajectory (MODEL.md CSV, sampled every --sample s).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Sample interval of --out (s).
+    #[arg(long, default_value_t = 0.01)]
+    sample: f64,
+    /// Track the solution with TVLQR in the hybrid simulator and report the load error.
+    #[arg(long)]
+    track: bool,
+    /// Rerun the paper's comparison: no cost and --cost, each from seeds 0..K.
+    #[arg(long, value_name = "K")]
+    study: Option<u64>,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium> {
+    match (&a.to, &a.move_by) {
+        (Some(path), _) => crate::equilibrium(team, &path.display().to_string(), 30.0),
+        (None, Some(d)) => Ok(translated(team, start, [d[0], d[1], d[2]])),
+        (None, None) => bail!("give the goal: --to eq.json or --move DX DY DZ"),
+    }
+}
+
+fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
+    DircolSettings {
+        knots: a.knots,
+        duration: Duration::Fixed(a.duration),
+        cost: match cost {
+            CostArg::None => Cost::none(),
+            CostArg::Effort => Cost::effort(),
+            CostArg::Hover => Cost::hover(),
+        },
+        taut_margin: a.taut.then_some(a.taut_margin),
+        min_spacing: a.min_spacing,
+        ..DircolSettings::default()
+    }
+}
+
+fn guess(a: &DircolArgs, seed: Option<u64>) -> Guess {
+    match a.guess {
+        GuessArg::Paper => Guess::Paper { seed },
+        GuessArg::Flatness => Guess::Flatness { seed },
+    }
+}
+
+/// A progress line per iteration on a terminal.
+fn progress() -> Option<Progress> {
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    Some(Box::new(|it: &slung::opt::Iteration| {
+        eprint!(
+            "\r  iteration {:4}: objective {:12.6e}, constraint violation {:8.2e}, dual {:8.2e}   ",
+            it.iter, it.objective, it.primal_infeasibility, it.dual_infeasibility
+        );
+        let _ = std::io::stderr().flush();
+    }))
+}
+
+fn summary(sol: &DircolSolution) -> serde_json::Value {
+    let q = &sol.quality;
+    json!({
+        "status": format!("{:?}", sol.info.status),
+        "iterations": sol.info.iterations,
+        "solve_time_s": sol.info.wall_time,
+        "cost": sol.cost,
+        "constraint_violation": sol.info.constraint_violation,
+        "max_dynamics_mismatch": q.max_defect,
+        "rms_dynamics_mismatch": q.rms_defect,
+        "min_tension": q.min_tension,
+        "slack": q.slack,
+        "quaternion_norm_error": q.quaternion_error,
+        "duration": sol.trajectory.end() - sol.trajectory.start(),
+    })
+}
+
+pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
+    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
+    crate::positive("--duration", a.duration)?;
+    crate::positive("--sample", a.sample)?;
+    let start = crate::equilibrium(&team, &a.from, 30.0)?;
+    let goal = goal(&team, &start, a)?;
+    if let Some(k) = a.study {
+        return study(&team, &start, &goal, a, k);
+    }
+    let s = settings(a, a.cost);
+    let sol = dircol(&team, &start, &goal, &s, &guess(a, a.seed), progress())?;
+    if std::io::stderr().is_terminal() {
+        eprintln!();
+    }
+    let mut out = summary(&sol);
+    out["scenario"] = json!(team.name());
+    out["knots"] = json!(a.knots);
+    out["cost_kind"] = json!(format!("{:?}", a.cost).to_lowercase());
+    out["taut"] = json!(a.taut);
+    let converged = sol.info.status.converged();
+    if a.track && converged {
+        let run = PlanTrack::default()
+            .run(&team, &sol.trajectory, None)
+            .context("tracking the solution")?;
+        out["tracking"] = json!({
+            "rms_load_error": run.rms_load_error,
+            "max_load_error": run.max_load_error,
+            "final_load_error": run.final_load_error,
+            "slack_intervals": run.slack.len(),
+        });
+    }
+    if let (Some(path), true) = (&a.out, converged) {
+        write_trajectory(&team, &sol, path, a.sample)?;
+        out["out"] = json!(path.display().to_string());
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let q = &sol.quality;
+        println!(
+            "{} (n = {}), {} knots, cost {:?}{}: {:?} in {} iterations, {:.2} s; objective {:.6}",
+            team.name(),
+            team.n(),
+            a.knots,
+            a.cost,
+            if a.taut { ", cables taut" } else { "" },
+            sol.info.status,
+            sol.info.iterations,
+            sol.info.wall_time,
+            sol.cost
+        );
+        println!(
+            "  on the spline: dynamics mismatch max {:.2e}, RMS {:.2e} (relative); min tension {:.3} N; {}",
+            q.max_defect,
+            q.rms_defect,
+            q.min_tension,
+            if q.slack {
+                "SOME CABLE GOES SLACK"
+            } else {
+                "no cable slack"
+            }
+        );
+        if let Some(t) = out.get("tracking") {
+            println!(
+                "  TVLQR tracking: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m",
+                t["rms_load_error"].as_f64().unwrap_or(f64::NAN),
+                t["max_load_error"].as_f64().unwrap_or(f64::NAN),
+                t["final_load_error"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        if let Some(p) = &a.out
+            && converged
+        {
+            println!("  trajectory written to {}", p.display());
+        }
+    }
+    if !converged {
+        bail!(
+            "the solver did not converge ({:?} after {} iterations, constraint violation {:.1e}); nothing written. Try --guess flatness, another --seed, more --knots or a longer --duration",
+            sol.info.status,
+            sol.info.iterations,
+            sol.info.constraint_violation
+        );
+    }
+    Ok(())
+}
+
+/// MODEL.md's CSV of the solution sampled every `dt`.
+fn write_trajectory(team: &Team, sol: &DircolSolution, path: &PathBuf, dt: f64) -> Result<()> {
+    let lay = team.layout();
+    let t = &sol.trajectory;
+    let mut text = slung::io::trajectory_header(lay).join(",");
+    text.push('\n');
+    let count = ((t.end() - t.start()) / dt).round().max(1.0) as usize;
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    for k in 0..=count {
+        let time = (t.start() + k as f64 * dt).min(t.end());
+        t.state_input(time, &mut x, &mut u);
+        let tensions = team.tensions(&x);
+        let row: Vec<String> = std::iter::once(time)
+            .chain(x.iter().copied())
+            .chain(u.iter().copied())
+            .chain(tensions)
+            .map(|v| v.to_string())
+            .collect();
+        text.push_str(&row.join(","));
+        text.push('\n');
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The paper's comparison: no cost and `--cost`, from seeds `0..k`.
+fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k: u64) -> Result<()> {
+    println!(
+        "{} (n = {}): {} knots, {} s, cables {}; guesses `{:?}` seeds 0..{k}",
+        team.name(),
+        team.n(),
+        a.knots,
+        a.duration,
+        if a.taut { "taut" } else { "free" },
+        a.guess
+    );
+    let mut rows = Vec::new();
+    for cost in [CostArg::None, a.cost] {
+        let s = settings(a, cost);
+        let mut times = Vec::new();
+        let (mut solved, mut clean) = (0, 0);
+        let mut worst_defect = 0.0f64;
+        for seed in 0..k {
+            let sol = dircol(team, start, goal, &s, &guess(a, Some(seed)), None)?;
+            let ok = sol.info.status.converged();
+            if ok {
+                solved += 1;
+                times.push(sol.info.wall_time);
+                worst_defect = worst_defect.max(sol.quality.max_defect);
+                clean += usize::from(!sol.quality.slack);
+            }
+            println!(
+                "  {:?} seed {seed}: {:?}, {} iterations, {:.2} s, objective {:.4}, mismatch {:.1e}, {}",
+                cost,
+                sol.info.status,
+                sol.info.iterations,
+                sol.info.wall_time,
+                sol.cost,
+                sol.quality.max_defect,
+                if sol.quality.slack { "slack" } else { "taut" }
+            );
+        }
+        times.sort_by(f64::total_cmp);
+        let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
+        let max = times.last().copied().unwrap_or(f64::NAN);
+        rows.push(
+            json!({"cost": format!("{cost:?}").to_lowercase(), "solved": solved, "of": k, "no_slack": clean,
+            "median_time_s": median, "max_time_s": max, "max_mismatch": worst_defect}),
+        );
+        println!(
+            "  => {:?}: solved {solved} / {k}, without slack {clean}, median {median:.2} s, slowest {max:.2} s",
+            cost
+        );
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    }
+    Ok(())
+}

@@ -1,0 +1,58 @@
+//! Direct collocation benchmarks (issue 6): the costed rest-to-rest move of the paper
+//! (2 m in 3 s, input effort, cables taut) for n = 3, and its scaling with knots and
+//! with n. One solve takes seconds, so few samples; the success-rate study is
+//! `slung dircol --move 2 0 0 --duration 3 --taut --study 10` (BENCHMARKS.md).
+//! Run with `cargo bench -p slung --bench dircol`.
+
+use divan::{Bencher, black_box};
+use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
+use slung::trajopt::{DircolSettings, Duration, Guess, dircol, translated};
+use slung::{Equilibrium, Scenario, Team};
+
+fn main() {
+    divan::main();
+}
+
+fn setup(n: usize) -> (Team, Equilibrium, Equilibrium) {
+    let team = Scenario::parse(&format!("[team]\ncount = {n}\n"))
+        .unwrap()
+        .team()
+        .unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let goal = translated(&team, &eq, [2.0, 0.0, 0.0]);
+    (team, eq, goal)
+}
+
+fn solve(team: &Team, start: &Equilibrium, goal: &Equilibrium, knots: usize) -> f64 {
+    let s = DircolSettings {
+        knots,
+        duration: Duration::Fixed(3.0),
+        ..DircolSettings::default()
+    };
+    let sol = dircol(team, start, goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+    assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+    sol.cost
+}
+
+/// The paper's costed case for n = 3, 21 knots.
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn costed_n3(bencher: Bencher) {
+    let (team, start, goal) = setup(3);
+    bencher.bench_local(|| black_box(solve(&team, &start, &goal, 21)));
+}
+
+/// Scaling with knots (n = 3).
+#[divan::bench(args = [20, 40, 80], sample_count = 1, sample_size = 1)]
+fn knots(bencher: Bencher, knots: usize) {
+    let (team, start, goal) = setup(3);
+    bencher.bench_local(|| black_box(solve(&team, &start, &goal, knots)));
+}
+
+/// Scaling with team size (21 knots).
+#[divan::bench(args = [2, 3, 4, 6], sample_count = 1, sample_size = 1)]
+fn team_size(bencher: Bencher, n: usize) {
+    let (team, start, goal) = setup(n);
+    bencher.bench_local(|| black_box(solve(&team, &start, &goal, 21)));
+}

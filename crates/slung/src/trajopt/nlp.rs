@@ -1,0 +1,927 @@
+//! The Hermite–Simpson transcription as an [`Nlp`]: variables, constraints, and exact
+//! sparse derivatives assembled from per-quadrotor dual-number blocks of the simulator's
+//! own equations ([`Team::quad_rhs`]).
+//!
+//! Variables: every knot `k` holds `z_k = (x_k, u_k)`; every interval `j` holds its
+//! midpoint `(x_c, u_c)` and its length `h_j`. Constraints per interval (separated form):
+//!
+//! ```text
+//! x_c - (x_k + x_k1)/2 - h/8 (f_k - f_k1) = 0          (Hermite midpoint)
+//! x_k1 - x_k - h/6 (f_k + 4 f_c + f_k1) = 0            (Simpson defect)
+//! u_c - (u_k + u_k1)/2 = 0                             (first-order hold)
+//! ```
+//!
+//! plus `|q_i|^2 = 1` at interior knots, the end states (and inputs), the total time,
+//! and optionally `|x_i - x_L|^2 >= (L_i + delta)^2` and `|x_i - x_j|^2 >= d^2` at every
+//! knot and midpoint. Each point's `f` enters the Lagrangian as `h nu^T f(z)`, so the
+//! Hessian is `h grad^2(nu^T f)` on each point's block plus `J^T nu` in the `h` row.
+
+use super::DircolSettings;
+use crate::dynamics::QUAD_STATE;
+use crate::math::Scalar;
+use crate::model::Team;
+use crate::opt::{INF, Nlp};
+use num_dual::{Dual64, HyperDual64};
+use std::collections::HashMap;
+
+/// Variables of one quadrotor's block of `f`: its state (13), inputs (4), the load's
+/// position and velocity (6).
+const GV: usize = 23;
+
+/// The collocation program.
+pub(crate) struct Transcription {
+    pub(crate) team: Team,
+    /// Knots.
+    pub(crate) knots: usize,
+    /// State and input lengths.
+    pub(crate) d: usize,
+    pub(crate) m: usize,
+    /// Cables forced taut in `f` (smooth law) when the tautness constraint is on.
+    taut_model: Option<Vec<bool>>,
+    start: Vec<f64>,
+    goal: Vec<f64>,
+    start_input: Vec<f64>,
+    goal_input: Vec<f64>,
+    hover: Vec<f64>,
+    settings: DircolSettings,
+    /// Per group: the pairs `(a, b)`, `a <= b`, of group variables whose second
+    /// derivative is not identically zero.
+    pairs: Vec<Vec<(usize, usize)>>,
+    /// Columns of each row of `f`'s Jacobian (point-local).
+    pattern: Vec<Vec<usize>>,
+    jac: Vec<(usize, usize)>,
+    hess: Vec<(usize, usize)>,
+    hess_index: HashMap<(usize, usize), usize>,
+    rows: Rows,
+}
+
+/// Where each family of constraints starts.
+#[derive(Clone, Copy, Debug, Default)]
+struct Rows {
+    boundary: usize,
+    duration: usize,
+    taut: usize,
+    spacing: usize,
+    total: usize,
+}
+
+impl Transcription {
+    pub(crate) fn new(
+        team: &Team,
+        start: (&[f64], &[f64]),
+        goal: (&[f64], &[f64]),
+        settings: &DircolSettings,
+    ) -> Self {
+        let lay = team.layout();
+        let (d, m, n, knots) = (lay.state_len(), lay.input_len(), team.n(), settings.knots);
+        let mut t = Self {
+            team: team.clone(),
+            knots,
+            d,
+            m,
+            taut_model: settings.taut_margin.map(|_| vec![true; n]),
+            start: start.0.to_vec(),
+            goal: goal.0.to_vec(),
+            start_input: start.1.to_vec(),
+            goal_input: goal.1.to_vec(),
+            hover: goal.1.to_vec(),
+            settings: settings.clone(),
+            pairs: Vec::new(),
+            pattern: Vec::new(),
+            jac: Vec::new(),
+            hess: Vec::new(),
+            hess_index: HashMap::new(),
+            rows: Rows::default(),
+        };
+        let intervals = knots - 1;
+        let mut r = intervals * (2 * d + m);
+        t.rows.boundary = r;
+        r += 2 * d - n + if settings.fix_end_inputs { 2 * m } else { 0 };
+        t.rows.duration = r;
+        if matches!(settings.duration, super::Duration::Fixed(_)) {
+            r += 1;
+        }
+        t.rows.taut = r;
+        if settings.taut_margin.is_some() {
+            r += t.points() * n;
+        }
+        t.rows.spacing = r;
+        if settings.min_spacing.is_some() {
+            r += t.points() * n * (n - 1) / 2;
+        }
+        t.rows.total = r;
+        t.pairs = (0..n).map(|i| t.active_pairs(i)).collect();
+        t.pattern = t.f_pattern();
+        t.build_structures();
+        t
+    }
+
+    /// Knots plus midpoints.
+    fn points(&self) -> usize {
+        2 * self.knots - 1
+    }
+    /// Variables per point.
+    fn p(&self) -> usize {
+        self.d + self.m
+    }
+    /// First variable of knot `k`.
+    pub(crate) fn knot(&self, k: usize) -> usize {
+        k * self.p()
+    }
+    /// First variable of interval `j`'s midpoint.
+    pub(crate) fn mid(&self, j: usize) -> usize {
+        self.knots * self.p() + j * (self.p() + 1)
+    }
+    /// Interval `j`'s length variable.
+    pub(crate) fn h(&self, j: usize) -> usize {
+        self.mid(j) + self.p()
+    }
+    /// First variable of point `p` (knots `0..N`, then midpoints).
+    fn point_base(&self, p: usize) -> usize {
+        if p < self.knots {
+            self.knot(p)
+        } else {
+            self.mid(p - self.knots)
+        }
+    }
+    /// Point-local index of group `i`'s variable `k`.
+    fn gidx(&self, i: usize, k: usize) -> usize {
+        let n = self.team.n();
+        match k {
+            0..13 => QUAD_STATE * i + k,
+            13..17 => self.d + 4 * i + (k - 13),
+            _ => QUAD_STATE * n + (k - 17),
+        }
+    }
+
+    /// Quadrotor `i`'s block of `f` at group variables `w`: its 13 derivatives and its
+    /// cable force on the load (divided by the load's mass), 16 outputs.
+    fn group<T: Scalar>(&self, i: usize, w: &[T; GV], out: &mut [T; 16]) {
+        let s: &[T; 13] = w[..13].try_into().expect("13");
+        let u: &[T; 4] = w[13..17].try_into().expect("4");
+        let xl = [w[17], w[18], w[19]];
+        let vl = [w[20], w[21], w[22]];
+        let taut = self.taut_model.as_ref().map(|m| m[i]);
+        let mut dq = [T::from(0.0); 13];
+        let force = self.team.quad_rhs(i, s, u, xl, vl, taut, &mut dq);
+        let inv_ml = 1.0 / self.team.load().mass;
+        out[..13].copy_from_slice(&dq);
+        for k in 0..3 {
+            out[13 + k] = force[k] * inv_ml;
+        }
+    }
+
+    /// Group `i`'s variables at point `z`.
+    fn group_vars(&self, i: usize, z: &[f64]) -> [f64; GV] {
+        std::array::from_fn(|k| z[self.gidx(i, k)])
+    }
+
+    /// `phi_i(w) = nu_quad . d_i + nu_vl . F_i / m_L`, the group's share of `nu^T f`.
+    fn phi<T: Scalar>(&self, i: usize, w: &[T; GV], nu: &[f64]) -> T {
+        let mut out = [T::from(0.0); 16];
+        self.group(i, w, &mut out);
+        let n = self.team.n();
+        let mut acc = T::from(0.0);
+        for (k, o) in out[..13].iter().enumerate() {
+            acc += *o * nu[QUAD_STATE * i + k];
+        }
+        for k in 0..3 {
+            acc += out[13 + k] * nu[QUAD_STATE * n + 3 + k];
+        }
+        acc
+    }
+
+    /// The pairs of group `i`'s variables with a second derivative somewhere: found by
+    /// evaluating every pair at two seeded taut states with random weights (a superset
+    /// of what any state needs: slack cables only remove terms).
+    fn active_pairs(&self, i: usize) -> Vec<(usize, usize)> {
+        let mut rng = crate::math::SplitMix64(0x5EED + i as u64);
+        let mut found = vec![false; GV * GV];
+        for x_ref in [&self.start, &self.goal] {
+            let mut z = x_ref.clone();
+            z.extend_from_slice(&self.start_input);
+            for v in z.iter_mut() {
+                *v += 0.01 * rng.symmetric();
+            }
+            // Every rate, velocity and input nonzero, so no product term hides.
+            let nu: Vec<f64> = (0..self.d).map(|_| 1.0 + rng.unit()).collect();
+            let w = self.group_vars(i, &z);
+            for a in 0..GV {
+                for b in a..GV {
+                    if self.hessian_entry(i, &w, &nu, a, b) != 0.0 {
+                        found[a * GV + b] = true;
+                    }
+                }
+            }
+        }
+        (0..GV)
+            .flat_map(|a| (a..GV).map(move |b| (a, b)))
+            .filter(|(a, b)| found[a * GV + b])
+            .collect()
+    }
+
+    /// `d^2 phi_i / dw_a dw_b` by one hyper-dual evaluation.
+    fn hessian_entry(&self, i: usize, w: &[f64; GV], nu: &[f64], a: usize, b: usize) -> f64 {
+        let wd: [HyperDual64; GV] = std::array::from_fn(|k| {
+            let mut h = HyperDual64::from(w[k]);
+            if k == a {
+                h.eps1 = 1.0;
+            }
+            if k == b {
+                h.eps2 = 1.0;
+            }
+            h
+        });
+        self.phi(i, &wd, nu).eps1eps2
+    }
+
+    /// `f` at point `z` (state and input) into `out`.
+    fn f_at(&self, z: &[f64], out: &mut [f64]) {
+        let (x, u) = z.split_at(self.d);
+        match &self.taut_model {
+            Some(m) => self
+                .team
+                .f_modes(x, &u[..self.m], crate::dynamics::CableModes::Fixed(m), out),
+            None => self.team.f(x, &u[..self.m], out),
+        }
+    }
+
+    /// The Jacobian of `f` at point `z`, dense `d x (d + m)`, row-major.
+    fn jac_at(&self, z: &[f64], out: &mut [f64]) {
+        let (n, p) = (self.team.n(), self.p());
+        out.fill(0.0);
+        for i in 0..n {
+            let w = self.group_vars(i, z);
+            for k in 0..GV {
+                let wd: [Dual64; GV] = std::array::from_fn(|j| {
+                    if j == k {
+                        Dual64::new(w[j], 1.0)
+                    } else {
+                        Dual64::from(w[j])
+                    }
+                });
+                let mut o = [Dual64::from(0.0); 16];
+                self.group(i, &wd, &mut o);
+                let col = self.gidx(i, k);
+                for r in 0..13 {
+                    out[(QUAD_STATE * i + r) * p + col] += o[r].eps;
+                }
+                for r in 0..3 {
+                    out[(QUAD_STATE * n + 3 + r) * p + col] += o[13 + r].eps;
+                }
+            }
+        }
+        for r in 0..3 {
+            out[(QUAD_STATE * n + r) * p + QUAD_STATE * n + 3 + r] = 1.0;
+        }
+    }
+
+    /// Structural pattern of `f`'s Jacobian rows (point-local columns), with the
+    /// diagonal of the state part added (the collocation rows need it). Found like the
+    /// Hessian pairs: each group's Jacobian evaluated at two seeded taut states, keeping
+    /// the entries that are not zero (positions depend only on velocities, rates only on
+    /// rates and inputs, ...; about a third of the dense block).
+    fn f_pattern(&self) -> Vec<Vec<usize>> {
+        let (d, p) = (self.d, self.p());
+        let mut found = vec![false; d * p];
+        let mut rng = crate::math::SplitMix64(0xFACE);
+        let mut jac = vec![0.0; d * p];
+        for x_ref in [&self.start, &self.goal] {
+            let mut z = x_ref.clone();
+            z.extend_from_slice(&self.start_input);
+            for v in z.iter_mut() {
+                *v += 0.01 * rng.symmetric();
+            }
+            self.jac_at(&z, &mut jac);
+            for (f, v) in found.iter_mut().zip(&jac) {
+                *f |= *v != 0.0;
+            }
+        }
+        (0..d)
+            .map(|a| (0..p).filter(|&b| found[a * p + b] || a == b).collect())
+            .collect()
+    }
+
+    fn build_structures(&mut self) {
+        let (n, d, m, p) = (self.team.n(), self.d, self.m, self.p());
+        let pattern = self.pattern.clone();
+        let mut jac = Vec::new();
+        for j in 0..self.knots - 1 {
+            let (k, k1, c, h) = (self.knot(j), self.knot(j + 1), self.mid(j), self.h(j));
+            let r1 = j * (2 * d + m);
+            let r2 = r1 + d;
+            let r3 = r2 + d;
+            for (a, cols) in pattern.iter().enumerate() {
+                jac.push((r1 + a, c + a));
+                for &b in cols {
+                    jac.push((r1 + a, k + b));
+                    jac.push((r1 + a, k1 + b));
+                }
+                jac.push((r1 + a, h));
+                for &b in cols {
+                    jac.push((r2 + a, k + b));
+                    jac.push((r2 + a, k1 + b));
+                    jac.push((r2 + a, c + b));
+                }
+                jac.push((r2 + a, h));
+            }
+            for e in 0..m {
+                jac.push((r3 + e, c + d + e));
+                jac.push((r3 + e, k + d + e));
+                jac.push((r3 + e, k1 + d + e));
+            }
+        }
+        let last = self.knot(self.knots - 1);
+        for a in 0..d {
+            jac.push((self.rows.boundary + a, a));
+        }
+        let goal_rows = self.goal_rows();
+        for (r, cols) in goal_rows.iter().enumerate() {
+            for &(c, _) in cols {
+                jac.push((self.rows.boundary + d + r, last + c));
+            }
+        }
+        if self.settings.fix_end_inputs {
+            let base = self.rows.boundary + 2 * d - n;
+            for e in 0..m {
+                jac.push((base + e, d + e));
+                jac.push((base + m + e, last + d + e));
+            }
+        }
+        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+            for j in 0..self.knots - 1 {
+                jac.push((self.rows.duration, self.h(j)));
+            }
+        }
+        let points = self.points();
+        if self.settings.taut_margin.is_some() {
+            for pt in 0..points {
+                let base = self.point_base(pt);
+                for i in 0..n {
+                    let row = self.rows.taut + pt * n + i;
+                    for c in 0..3 {
+                        jac.push((row, base + QUAD_STATE * i + c));
+                        jac.push((row, base + QUAD_STATE * n + c));
+                    }
+                }
+            }
+        }
+        if self.settings.min_spacing.is_some() {
+            let pairs = n * (n - 1) / 2;
+            for pt in 0..points {
+                let base = self.point_base(pt);
+                let mut q = 0;
+                for i in 0..n {
+                    for l in i + 1..n {
+                        let row = self.rows.spacing + pt * pairs + q;
+                        for c in 0..3 {
+                            jac.push((row, base + QUAD_STATE * i + c));
+                            jac.push((row, base + QUAD_STATE * l + c));
+                        }
+                        q += 1;
+                    }
+                }
+            }
+        }
+        self.jac = jac;
+
+        // Hessian: lower triangle, deduplicated.
+        let mut index: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut hess = Vec::new();
+        let mut add = |r: usize, c: usize| {
+            let key = if r >= c { (r, c) } else { (c, r) };
+            index.entry(key).or_insert_with(|| {
+                hess.push(key);
+                hess.len() - 1
+            });
+        };
+        for pt in 0..points {
+            let base = self.point_base(pt);
+            for (i, pairs) in self.pairs.iter().enumerate() {
+                for &(a, b) in pairs {
+                    add(base + self.gidx(i, a), base + self.gidx(i, b));
+                }
+                // Quaternion norm and tautness terms.
+                for c in 0..4 {
+                    let q = base + QUAD_STATE * i + 3 + c;
+                    add(q, q);
+                }
+                for c in 0..3 {
+                    let (xi, xl) = (base + QUAD_STATE * i + c, base + QUAD_STATE * n + c);
+                    add(xi, xi);
+                    add(xl, xl);
+                    add(xi, xl);
+                    if self.settings.min_spacing.is_some() {
+                        for l in i + 1..n {
+                            add(xi, base + QUAD_STATE * l + c);
+                        }
+                    }
+                }
+            }
+            // Running cost on the inputs.
+            for e in 0..m {
+                add(base + d + e, base + d + e);
+            }
+        }
+        for j in 0..self.knots - 1 {
+            let h = self.h(j);
+            for base in [self.knot(j), self.knot(j + 1), self.mid(j)] {
+                for b in 0..p {
+                    add(h, base + b);
+                }
+            }
+        }
+        self.hess = hess;
+        self.hess_index = index;
+    }
+
+    /// The goal rows: every state entry but the quaternions as `x = goal`, and for each
+    /// quaternion the vector part of `conj(q_goal) q = 0` (3 rows, linear in `q`). The
+    /// norm is left to the dynamics, which preserve it: constraining it too (or all four
+    /// components at the end) makes the constraints nearly dependent, since the inputs
+    /// cannot change a quaternion's norm. Each row: `(column, weight)` pairs in the last
+    /// knot's point-local indices; a single-column row means `x[col] = goal[col]`.
+    fn goal_rows(&self) -> Vec<Vec<(usize, f64)>> {
+        let n = self.team.n();
+        let mut rows = Vec::with_capacity(self.d - n);
+        for i in 0..n {
+            let b = QUAD_STATE * i;
+            for a in (b..b + 3).chain(b + 7..b + 13) {
+                rows.push(vec![(a, 1.0)]);
+            }
+            let g = &self.goal[b + 3..b + 7];
+            // Vector part of conj(g) q: g_w q_v - q_w g_v - g_v x q_v.
+            let (gw, gx, gy, gz) = (g[0], g[1], g[2], g[3]);
+            let q = b + 3;
+            rows.push(vec![(q, -gx), (q + 1, gw), (q + 2, gz), (q + 3, -gy)]);
+            rows.push(vec![(q, -gy), (q + 1, -gz), (q + 2, gw), (q + 3, gx)]);
+            rows.push(vec![(q, -gz), (q + 1, gy), (q + 2, -gx), (q + 3, gw)]);
+        }
+        for a in QUAD_STATE * n..self.d {
+            rows.push(vec![(a, 1.0)]);
+        }
+        rows
+    }
+
+    /// The running-cost integrand `rho(u) = w_e |u|^2 + w_h |u - u_hover|^2`, its
+    /// gradient, and its (constant, diagonal) second derivative.
+    fn rho(&self, u: &[f64]) -> f64 {
+        let c = &self.settings.cost;
+        u.iter()
+            .zip(&self.hover)
+            .map(|(v, h)| c.effort * v * v + c.hover * (v - h) * (v - h))
+            .sum()
+    }
+    fn rho_grad(&self, u: &[f64], e: usize) -> f64 {
+        let c = &self.settings.cost;
+        2.0 * c.effort * u[e] + 2.0 * c.hover * (u[e] - self.hover[e])
+    }
+
+    /// All points' `f` values, `points x d`.
+    fn all_f(&self, x: &[f64]) -> Vec<f64> {
+        let (d, p) = (self.d, self.p());
+        let mut out = vec![0.0; self.points() * d];
+        for pt in 0..self.points() {
+            let base = self.point_base(pt);
+            self.f_at(&x[base..base + p], &mut out[pt * d..(pt + 1) * d]);
+        }
+        out
+    }
+}
+
+impl Nlp for Transcription {
+    fn num_variables(&self) -> usize {
+        self.knots * self.p() + (self.knots - 1) * (self.p() + 1)
+    }
+    fn num_constraints(&self) -> usize {
+        self.rows.total
+    }
+    fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(-INF);
+        upper.fill(INF);
+        let (d, m) = (self.d, self.m);
+        let u_max: Vec<f64> = self
+            .team
+            .quads()
+            .iter()
+            .flat_map(|q| [q.max_rotor_thrust; 4])
+            .collect();
+        let mut bound_inputs = |base: usize| {
+            for e in 0..m {
+                lower[base + d + e] = 0.0;
+                upper[base + d + e] = u_max[e];
+            }
+        };
+        for k in 0..self.knots {
+            bound_inputs(self.knot(k));
+        }
+        for j in 0..self.knots - 1 {
+            bound_inputs(self.mid(j));
+        }
+        let (h_min, h_max) = self.settings.step_bounds();
+        for j in 0..self.knots - 1 {
+            lower[self.h(j)] = h_min;
+            upper[self.h(j)] = h_max;
+        }
+    }
+    fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.fill(0.0);
+        upper.fill(0.0);
+        let n = self.team.n();
+        if let super::Duration::Fixed(t) = self.settings.duration {
+            lower[self.rows.duration] = t;
+            upper[self.rows.duration] = t;
+        }
+        if let Some(delta) = self.settings.taut_margin {
+            for pt in 0..self.points() {
+                for i in 0..n {
+                    let l = self.team.cables()[i].length + delta;
+                    lower[self.rows.taut + pt * n + i] = l * l;
+                    upper[self.rows.taut + pt * n + i] = INF;
+                }
+            }
+        }
+        if let Some(dm) = self.settings.min_spacing {
+            for r in self.rows.spacing..self.rows.total {
+                lower[r] = dm * dm;
+                upper[r] = INF;
+            }
+        }
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        let (d, m) = (self.d, self.m);
+        let mut total = 0.0;
+        for j in 0..self.knots - 1 {
+            let h = x[self.h(j)];
+            let u = |b: usize| &x[b + d..b + d + m];
+            let (uk, uc, uk1) = (u(self.knot(j)), u(self.mid(j)), u(self.knot(j + 1)));
+            total +=
+                h / 6.0 * (self.rho(uk) + 4.0 * self.rho(uc) + self.rho(uk1)) + self.settings.cost.time * h;
+        }
+        total
+    }
+    fn gradient(&self, x: &[f64], grad: &mut [f64]) {
+        let (d, m) = (self.d, self.m);
+        grad.fill(0.0);
+        for j in 0..self.knots - 1 {
+            let h = x[self.h(j)];
+            let bases = [(self.knot(j), 1.0), (self.mid(j), 4.0), (self.knot(j + 1), 1.0)];
+            let mut r = 0.0;
+            for (b, wgt) in bases {
+                let u = &x[b + d..b + d + m];
+                r += wgt * self.rho(u);
+                for e in 0..m {
+                    grad[b + d + e] += h / 6.0 * wgt * self.rho_grad(u, e);
+                }
+            }
+            grad[self.h(j)] += r / 6.0 + self.settings.cost.time;
+        }
+    }
+    fn constraints(&self, x: &[f64], c: &mut [f64]) {
+        let (n, d, m) = (self.team.n(), self.d, self.m);
+        let f = self.all_f(x);
+        let fp = |pt: usize| &f[pt * d..(pt + 1) * d];
+        for j in 0..self.knots - 1 {
+            let (k, k1, cm) = (self.knot(j), self.knot(j + 1), self.mid(j));
+            let h = x[self.h(j)];
+            let (fk, fk1, fc) = (fp(j), fp(j + 1), fp(self.knots + j));
+            let r1 = j * (2 * d + m);
+            for a in 0..d {
+                c[r1 + a] = x[cm + a] - 0.5 * (x[k + a] + x[k1 + a]) - h / 8.0 * (fk[a] - fk1[a]);
+                c[r1 + d + a] = x[k1 + a] - x[k + a] - h / 6.0 * (fk[a] + 4.0 * fc[a] + fk1[a]);
+            }
+            for e in 0..m {
+                c[r1 + 2 * d + e] = x[cm + d + e] - 0.5 * (x[k + d + e] + x[k1 + d + e]);
+            }
+        }
+        let last = self.knot(self.knots - 1);
+        for a in 0..d {
+            c[self.rows.boundary + a] = x[a] - self.start[a];
+        }
+        for (r, cols) in self.goal_rows().iter().enumerate() {
+            let offset = if cols.len() == 1 {
+                self.goal[cols[0].0]
+            } else {
+                0.0
+            };
+            c[self.rows.boundary + d + r] =
+                cols.iter().map(|&(col, w)| w * x[last + col]).sum::<f64>() - offset;
+        }
+        if self.settings.fix_end_inputs {
+            let base = self.rows.boundary + 2 * d - n;
+            for e in 0..m {
+                c[base + e] = x[d + e] - self.start_input[e];
+                c[base + m + e] = x[last + d + e] - self.goal_input[e];
+            }
+        }
+        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+            c[self.rows.duration] = (0..self.knots - 1).map(|j| x[self.h(j)]).sum();
+        }
+        let sq = |a: usize, b: usize| (0..3).map(|t| (x[a + t] - x[b + t]).powi(2)).sum::<f64>();
+        if self.settings.taut_margin.is_some() {
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                for i in 0..n {
+                    c[self.rows.taut + pt * n + i] = sq(base + QUAD_STATE * i, base + QUAD_STATE * n);
+                }
+            }
+        }
+        if self.settings.min_spacing.is_some() {
+            let pairs = n * (n - 1) / 2;
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                let mut q = 0;
+                for i in 0..n {
+                    for l in i + 1..n {
+                        c[self.rows.spacing + pt * pairs + q] =
+                            sq(base + QUAD_STATE * i, base + QUAD_STATE * l);
+                        q += 1;
+                    }
+                }
+            }
+        }
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        self.jac.clone()
+    }
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]) {
+        let (n, d, m, p) = (self.team.n(), self.d, self.m, self.p());
+        let f = self.all_f(x);
+        let pattern = &self.pattern;
+        let mut jk = vec![0.0; d * p];
+        let mut jk1 = vec![0.0; d * p];
+        let mut jc = vec![0.0; d * p];
+        let mut v = 0;
+        let mut push = |val: f64| {
+            values[v] = val;
+            v += 1;
+        };
+        for j in 0..self.knots - 1 {
+            let (k, k1, cm) = (self.knot(j), self.knot(j + 1), self.mid(j));
+            let h = x[self.h(j)];
+            self.jac_at(&x[k..k + p], &mut jk);
+            self.jac_at(&x[k1..k1 + p], &mut jk1);
+            self.jac_at(&x[cm..cm + p], &mut jc);
+            let fp = |pt: usize| &f[pt * d..(pt + 1) * d];
+            let (fk, fk1, fc) = (fp(j), fp(j + 1), fp(self.knots + j));
+            for a in 0..d {
+                push(1.0);
+                for &b in &pattern[a] {
+                    let delta = if a == b { 1.0 } else { 0.0 };
+                    push(-0.5 * delta - h / 8.0 * jk[a * p + b]);
+                    push(-0.5 * delta + h / 8.0 * jk1[a * p + b]);
+                }
+                push(-(fk[a] - fk1[a]) / 8.0);
+                for &b in &pattern[a] {
+                    let delta = if a == b { 1.0 } else { 0.0 };
+                    push(-delta - h / 6.0 * jk[a * p + b]);
+                    push(delta - h / 6.0 * jk1[a * p + b]);
+                    push(-4.0 * h / 6.0 * jc[a * p + b]);
+                }
+                push(-(fk[a] + 4.0 * fc[a] + fk1[a]) / 6.0);
+            }
+            for _ in 0..m {
+                push(1.0);
+                push(-0.5);
+                push(-0.5);
+            }
+        }
+        for _ in 0..d {
+            push(1.0);
+        }
+        for cols in self.goal_rows() {
+            for (_, w) in cols {
+                push(w);
+            }
+        }
+        if self.settings.fix_end_inputs {
+            for _ in 0..2 * m {
+                push(1.0);
+            }
+        }
+        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+            for _ in 0..self.knots - 1 {
+                push(1.0);
+            }
+        }
+        if self.settings.taut_margin.is_some() {
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                for i in 0..n {
+                    for c in 0..3 {
+                        let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * n + c];
+                        push(2.0 * dl);
+                        push(-2.0 * dl);
+                    }
+                }
+            }
+        }
+        if self.settings.min_spacing.is_some() {
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                for i in 0..n {
+                    for l in i + 1..n {
+                        for c in 0..3 {
+                            let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * l + c];
+                            push(2.0 * dl);
+                            push(-2.0 * dl);
+                        }
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(v, values.len());
+    }
+    fn hessian_structure(&self) -> Vec<(usize, usize)> {
+        self.hess.clone()
+    }
+    fn hessian_values(&self, x: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
+        let (n, d, m, p) = (self.team.n(), self.d, self.m, self.p());
+        values.fill(0.0);
+        let idx = |r: usize, c: usize| {
+            let key = if r >= c { (r, c) } else { (c, r) };
+            self.hess_index[&key]
+        };
+        // Per point: the h-weighted nu of f, summed over the intervals it belongs to.
+        let mut nu = vec![0.0; self.points() * d];
+        let mut jac = vec![0.0; d * p];
+        for j in 0..self.knots - 1 {
+            let h = x[self.h(j)];
+            let r1 = j * (2 * d + m);
+            let (l1, l2) = (&lambda[r1..r1 + d], &lambda[r1 + d..r1 + 2 * d]);
+            let weights = [
+                (j, 1.0, -1.0 / 8.0, -1.0 / 6.0),
+                (j + 1, 1.0, 1.0 / 8.0, -1.0 / 6.0),
+                (self.knots + j, 1.0, 0.0, -4.0 / 6.0),
+            ];
+            for (pt, _, a1, a2) in weights {
+                let base = self.point_base(pt);
+                // nu_p = a1 l1 + a2 l2; the h row gets J_p^T nu_p.
+                let nu_p: Vec<f64> = (0..d).map(|a| a1 * l1[a] + a2 * l2[a]).collect();
+                self.jac_at(&x[base..base + p], &mut jac);
+                for b in 0..p {
+                    let g: f64 = (0..d).map(|a| jac[a * p + b] * nu_p[a]).sum();
+                    if g != 0.0 {
+                        values[idx(self.h(j), base + b)] += g;
+                    }
+                }
+                for a in 0..d {
+                    nu[pt * d + a] += h * nu_p[a];
+                }
+            }
+        }
+        for pt in 0..self.points() {
+            let base = self.point_base(pt);
+            let nu_p = &nu[pt * d..(pt + 1) * d];
+            if nu_p.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let z = &x[base..base + p];
+            for i in 0..n {
+                let w = self.group_vars(i, z);
+                for &(a, b) in &self.pairs[i] {
+                    let v = self.hessian_entry(i, &w, nu_p, a, b);
+                    values[idx(base + self.gidx(i, a), base + self.gidx(i, b))] += v;
+                }
+            }
+        }
+        // Objective.
+        if sigma != 0.0 {
+            let c = &self.settings.cost;
+            let second = 2.0 * (c.effort + c.hover);
+            for j in 0..self.knots - 1 {
+                let h = x[self.h(j)];
+                for (b, wgt) in [(self.knot(j), 1.0), (self.mid(j), 4.0), (self.knot(j + 1), 1.0)] {
+                    let u = &x[b + d..b + d + m];
+                    for e in 0..m {
+                        values[idx(b + d + e, b + d + e)] += sigma * h / 6.0 * wgt * second;
+                        values[idx(self.h(j), b + d + e)] += sigma * wgt / 6.0 * self.rho_grad(u, e);
+                    }
+                }
+            }
+        }
+        if self.settings.taut_margin.is_some() {
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                for i in 0..n {
+                    let l = lambda[self.rows.taut + pt * n + i];
+                    for c in 0..3 {
+                        let (xi, xl) = (base + QUAD_STATE * i + c, base + QUAD_STATE * n + c);
+                        values[idx(xi, xi)] += 2.0 * l;
+                        values[idx(xl, xl)] += 2.0 * l;
+                        values[idx(xi, xl)] -= 2.0 * l;
+                    }
+                }
+            }
+        }
+        if self.settings.min_spacing.is_some() {
+            let pairs = n * (n - 1) / 2;
+            for pt in 0..self.points() {
+                let base = self.point_base(pt);
+                let mut q = 0;
+                for i in 0..n {
+                    for l in i + 1..n {
+                        let lam = lambda[self.rows.spacing + pt * pairs + q];
+                        for c in 0..3 {
+                            let (xi, xj) = (base + QUAD_STATE * i + c, base + QUAD_STATE * l + c);
+                            values[idx(xi, xi)] += 2.0 * lam;
+                            values[idx(xj, xj)] += 2.0 * lam;
+                            values[idx(xi, xj)] -= 2.0 * lam;
+                        }
+                        q += 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajopt::{Cost, DircolSettings};
+
+    /// Jacobian and Lagrangian Hessian against central differences at a seeded point.
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let team = Team::open("paper2").unwrap();
+        let eq = crate::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+        let settings = DircolSettings {
+            knots: 4,
+            cost: Cost {
+                effort: 0.7,
+                hover: 0.3,
+                time: 0.1,
+            },
+            min_spacing: Some(0.5),
+            ..DircolSettings::default()
+        };
+        let goal = crate::trajopt::translated(&team, &eq, [0.3, 0.0, 0.1]);
+        let tr = Transcription::new(
+            &team,
+            (&eq.state, &eq.input),
+            (&goal.state, &goal.input),
+            &settings,
+        );
+        let nv = tr.num_variables();
+        let nc = tr.num_constraints();
+        let mut rng = crate::math::SplitMix64(9);
+        let mut x = vec![0.0; nv];
+        for k in 0..tr.knots {
+            let b = tr.knot(k);
+            x[b..b + tr.d].copy_from_slice(&eq.state);
+            x[b + tr.d..b + tr.d + tr.m].copy_from_slice(&eq.input);
+        }
+        for j in 0..tr.knots - 1 {
+            let b = tr.mid(j);
+            x[b..b + tr.d].copy_from_slice(&eq.state);
+            x[b + tr.d..b + tr.d + tr.m].copy_from_slice(&eq.input);
+            x[tr.h(j)] = 0.15;
+        }
+        for v in x.iter_mut() {
+            *v += 0.05 * rng.symmetric();
+        }
+        // Jacobian.
+        let js = tr.jacobian_structure();
+        let mut jv = vec![0.0; js.len()];
+        tr.jacobian_values(&x, &mut jv);
+        let mut dense = vec![0.0; nc * nv];
+        for (&(r, c), v) in js.iter().zip(&jv) {
+            dense[r * nv + c] += v;
+        }
+        let err = crate::math::finite_difference_error(|z, out| tr.constraints(z, out), &x, nc, &dense, 1e-6);
+        assert!(err < 1e-6, "Jacobian error {err}");
+        // Hessian of sigma f + lambda^T c, from differences of its gradient.
+        let lambda: Vec<f64> = (0..nc).map(|_| rng.symmetric()).collect();
+        let sigma = 0.8;
+        let grad_l = |z: &[f64], out: &mut [f64]| {
+            let mut g = vec![0.0; nv];
+            tr.gradient(z, &mut g);
+            let mut jv = vec![0.0; js.len()];
+            tr.jacobian_values(z, &mut jv);
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = sigma * g[k];
+            }
+            for (&(r, c), v) in js.iter().zip(&jv) {
+                out[c] += lambda[r] * v;
+            }
+        };
+        let hs = tr.hessian_structure();
+        let mut hv = vec![0.0; hs.len()];
+        tr.hessian_values(&x, sigma, &lambda, &mut hv);
+        let mut hd = vec![0.0; nv * nv];
+        for (&(r, c), v) in hs.iter().zip(&hv) {
+            hd[r * nv + c] += v;
+            if r != c {
+                hd[c * nv + r] += v;
+            }
+        }
+        let err = crate::math::finite_difference_error(grad_l, &x, nv, &hd, 1e-6);
+        assert!(err < 1e-6, "Hessian error {err}");
+        // Objective gradient.
+        let mut g = vec![0.0; nv];
+        tr.gradient(&x, &mut g);
+        let err = crate::math::finite_difference_error(|z, out| out[0] = tr.objective(z), &x, 1, &g, 1e-6);
+        assert!(err < 1e-6, "gradient error {err}");
+    }
+}

@@ -1,0 +1,121 @@
+//! Issue 6: direct collocation solves a costed rest-to-rest move with the cables taut,
+//! meets its end states, says how good it is on the spline, and can be tracked by TVLQR;
+//! bad settings are refused and an impossible move ends with a failed status.
+
+use slung::Team;
+use slung::pipeline::PlanTrack;
+use slung::trajectory::Trajectory;
+use slung::trajopt::{Cost, DircolError, DircolSettings, Duration, Guess, dircol, translated};
+
+fn setup() -> (Team, slung::Equilibrium, slung::Equilibrium) {
+    let team = Team::open("paper2").unwrap();
+    let start = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let goal = translated(&team, &start, [1.0, 0.0, 0.0]);
+    (team, start, goal)
+}
+
+fn small() -> DircolSettings {
+    DircolSettings {
+        knots: 11,
+        duration: Duration::Fixed(2.0),
+        ..DircolSettings::default()
+    }
+}
+
+#[test]
+fn costed_move_solves_taut_and_is_tracked() {
+    let (team, start, goal) = setup();
+    for guess in [Guess::Paper { seed: Some(3) }, Guess::Flatness { seed: None }] {
+        let sol = dircol(&team, &start, &goal, &small(), &guess, None).unwrap();
+        let q = sol.quality;
+        println!(
+            "{guess:?}: {:?}, {} iterations, {:.2} s, cost {:.4}, mismatch max {:.2e} RMS {:.2e}, min tension {:.3} N, |q| drift {:.1e}",
+            sol.info.status,
+            sol.info.iterations,
+            sol.info.wall_time,
+            sol.cost,
+            q.max_defect,
+            q.rms_defect,
+            q.min_tension,
+            q.quaternion_error
+        );
+        assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+        assert!(
+            sol.info.constraint_violation < 1e-7,
+            "{}",
+            sol.info.constraint_violation
+        );
+        assert!(!q.slack && q.min_tension > 0.0);
+        // The ends are the equilibria (the goal quaternion up to its norm, free to drift).
+        let lay = team.layout();
+        let (mut x0, mut x1) = (vec![0.0; lay.state_len()], vec![0.0; lay.state_len()]);
+        sol.trajectory.state(0.0, &mut x0);
+        sol.trajectory.state(sol.trajectory.end(), &mut x1);
+        let gap = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        assert!(gap(&x0, &start.state) < 1e-9, "start {}", gap(&x0, &start.state));
+        assert!(gap(&x1, &goal.state) < 1e-6, "goal {}", gap(&x1, &goal.state));
+        assert!((sol.trajectory.end() - 2.0).abs() < 1e-9);
+        assert!(q.quaternion_error < 1e-3, "{}", q.quaternion_error);
+        // The mismatch is sampled between collocation points, so it is not zero; it is
+        // reported, and a solution this coarse is still trackable.
+        assert!(q.max_defect > 0.0 && q.max_defect.is_finite());
+    }
+    let sol = dircol(&team, &start, &goal, &small(), &Guess::Paper { seed: None }, None).unwrap();
+    let run = PlanTrack::default().run(&team, &sol.trajectory, None).unwrap();
+    println!(
+        "TVLQR: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, slack {:?}",
+        run.rms_load_error, run.max_load_error, run.final_load_error, run.slack
+    );
+    assert!(run.rms_load_error < 5e-3 && run.final_load_error < 1e-3);
+}
+
+#[test]
+fn no_cost_solves_and_more_knots_match_the_dynamics_better() {
+    let (team, start, goal) = setup();
+    let mut s = DircolSettings {
+        cost: Cost::none(),
+        ..small()
+    };
+    let coarse = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+    assert!(coarse.info.status.converged());
+    s.cost = Cost::effort();
+    s.knots = 21;
+    let fine = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+    let s11 = small();
+    let base = dircol(&team, &start, &goal, &s11, &Guess::Paper { seed: None }, None).unwrap();
+    println!(
+        "mismatch RMS: 11 knots {:.2e}, 21 knots {:.2e}",
+        base.quality.rms_defect, fine.quality.rms_defect
+    );
+    assert!(fine.quality.rms_defect < base.quality.rms_defect);
+}
+
+#[test]
+fn bad_settings_and_impossible_moves() {
+    let (team, start, goal) = setup();
+    let bad = DircolSettings { knots: 2, ..small() };
+    assert!(matches!(
+        dircol(&team, &start, &goal, &bad, &Guess::Paper { seed: None }, None),
+        Err(DircolError::Settings(_))
+    ));
+    let bad = DircolSettings {
+        duration: Duration::Fixed(-1.0),
+        ..small()
+    };
+    let err = dircol(&team, &start, &goal, &bad, &Guess::Paper { seed: None }, None).unwrap_err();
+    assert!(err.to_string().contains("duration"), "{err}");
+    // 30 m in 1 s is beyond the rotors: the solver gives up with a status, not an answer.
+    let far = translated(&team, &start, [30.0, 0.0, 0.0]);
+    let mut s = DircolSettings {
+        duration: Duration::Fixed(1.0),
+        ..small()
+    };
+    s.solver.max_iterations = 40;
+    let sol = dircol(&team, &start, &far, &s, &Guess::Paper { seed: None }, None).unwrap();
+    println!(
+        "impossible move: {:?}, violation {:.2e}",
+        sol.info.status, sol.info.constraint_violation
+    );
+    assert!(!sol.info.status.converged());
+    assert!(sol.info.constraint_violation > 1e-3);
+}
