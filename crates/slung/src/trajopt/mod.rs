@@ -171,7 +171,7 @@ impl DircolSettings {
 }
 
 /// The initial guess.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub enum Guess {
     /// The paper's: states interpolated linearly from start to goal (quaternions
     /// normalised), every input held at the start's (zero-order hold). With a seed,
@@ -187,6 +187,9 @@ pub enum Guess {
         /// Seed of the perturbation.
         seed: Option<u64>,
     },
+    /// A previous solution (of this or a related problem), sampled at the new knots with
+    /// its time scaled to the new duration: a warm start.
+    Previous(Box<DircolTrajectory>),
 }
 
 /// Why a transcription could not be set up.
@@ -368,6 +371,14 @@ fn initial_point(
                 .map_err(|e| DircolError::Guess(e.to_string()))?;
             Box::new(move |t: f64, x: &mut [f64], u: &mut [f64]| plan.state_input(t, x, u))
         }
+        Guess::Previous(previous) => {
+            if previous.layout != lay {
+                return Err(DircolError::Guess("the previous solution is of another team".into()));
+            }
+            let scale = (previous.end() - previous.start()) / total;
+            let t0 = previous.start();
+            Box::new(move |t: f64, x: &mut [f64], u: &mut [f64]| previous.state_input(t0 + t * scale, x, u))
+        }
     };
     let (mut x, mut u) = (vec![0.0; d], vec![0.0; m]);
     for k in 0..knots {
@@ -385,6 +396,7 @@ fn initial_point(
     }
     let seed = match guess {
         Guess::Paper { seed } | Guess::Flatness { seed } => *seed,
+        Guess::Previous(_) => None,
     };
     if let Some(seed) = seed {
         let mut rng = SplitMix64(seed);
