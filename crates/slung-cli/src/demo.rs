@@ -222,8 +222,8 @@ pub fn demo(out: &Path) -> Result<()> {
     let q = sol.quality;
     let mut lines = vec![
         format!(
-            "{} knots, Hermite-Simpson: {:?} in {} iterations, {:.2} s; effort {:.4}",
-            settings.knots, sol.info.status, sol.info.iterations, sol.info.wall_time, sol.cost
+            "{} knots, Hermite-Simpson, uniform steps: {:?} in {} iterations, {:.2} s; effort {:.4}",
+            settings.knots, sol.info.status, sol.info.iterations, sol.wall_time, sol.cost
         ),
         format!(
             "on the spline (not only at collocation points): dynamics mismatch max {:.2e}, RMS {:.2e} (relative); min tension {:.3} N; {}",

@@ -52,6 +52,9 @@ pub struct DircolArgs {
     /// Knots.
     #[arg(long, default_value_t = 21)]
     knots: usize,
+    /// Let interval lengths vary within this factor of uniform (1: uniform steps).
+    #[arg(long, default_value_t = 1.0)]
+    step_ratio: f64,
     /// Running cost.
     #[arg(long, value_enum, default_value_t = CostArg::Effort)]
     cost: CostArg,
@@ -106,6 +109,7 @@ fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
         },
         taut_margin: a.taut.then_some(a.taut_margin),
         min_spacing: a.min_spacing,
+        step_ratio: a.step_ratio,
         ..DircolSettings::default()
     }
 }
@@ -136,7 +140,8 @@ fn summary(sol: &DircolSolution) -> serde_json::Value {
     json!({
         "status": format!("{:?}", sol.info.status),
         "iterations": sol.info.iterations,
-        "solve_time_s": sol.info.wall_time,
+        "solve_time_s": sol.wall_time,
+        "attempts": sol.attempts,
         "cost": sol.cost,
         "constraint_violation": sol.info.constraint_violation,
         "max_dynamics_mismatch": q.max_defect,
@@ -188,7 +193,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     } else {
         let q = &sol.quality;
         println!(
-            "{} (n = {}), {} knots, cost {:?}{}: {:?} in {} iterations, {:.2} s; objective {:.6}",
+            "{} (n = {}), {} knots, cost {:?}{}: {:?} in {} iterations ({} attempt(s)), {:.2} s; objective {:.6}",
             team.name(),
             team.n(),
             a.knots,
@@ -196,7 +201,8 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             if a.taut { ", cables taut" } else { "" },
             sol.info.status,
             sol.info.iterations,
-            sol.info.wall_time,
+            sol.attempts,
+            sol.wall_time,
             sol.cost
         );
         println!(
@@ -281,16 +287,17 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
             let ok = sol.info.status.converged();
             if ok {
                 solved += 1;
-                times.push(sol.info.wall_time);
+                times.push(sol.wall_time);
                 worst_defect = worst_defect.max(sol.quality.max_defect);
                 clean += usize::from(!sol.quality.slack);
             }
             println!(
-                "  {:?} seed {seed}: {:?}, {} iterations, {:.2} s, objective {:.4}, mismatch {:.1e}, {}",
+                "  {:?} seed {seed}: {:?}, {} iterations, {} attempt(s), {:.2} s, objective {:.4}, mismatch {:.1e}, {}",
                 cost,
                 sol.info.status,
                 sol.info.iterations,
-                sol.info.wall_time,
+                sol.attempts,
+                sol.wall_time,
                 sol.cost,
                 sol.quality.max_defect,
                 if sol.quality.slack { "slack" } else { "taut" }

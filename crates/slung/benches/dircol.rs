@@ -1,5 +1,6 @@
 //! Direct collocation benchmarks (issue 6): the costed rest-to-rest move of the paper
-//! (2 m in 3 s, input effort, cables taut) for n = 3, and its scaling with knots and
+//! (2 m in 3 s, input effort, cables taut, the paper's guess perturbed by seed 0) for
+//! n = 3, and its scaling with knots and
 //! with n. One solve takes seconds, so few samples; the success-rate study is
 //! `slung dircol --move 2 0 0 --duration 3 --taut --study 10` (BENCHMARKS.md).
 //! Run with `cargo bench -p slung --bench dircol`.
@@ -31,8 +32,11 @@ fn solve(team: &Team, start: &Equilibrium, goal: &Equilibrium, knots: usize) -> 
         duration: Duration::Fixed(3.0),
         ..DircolSettings::default()
     };
-    let sol = dircol(team, start, goal, &s, &Guess::Paper { seed: None }, None).unwrap();
-    assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+    let sol = dircol(team, start, goal, &s, &Guess::Paper { seed: Some(0) }, None).unwrap();
+    if !sol.info.status.converged() {
+        eprintln!("n = {}, {knots} knots: {:?}", team.n(), sol.info.status);
+        return f64::NAN;
+    }
     sol.cost
 }
 

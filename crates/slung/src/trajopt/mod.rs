@@ -74,7 +74,7 @@ impl Cost {
 pub struct DircolSettings {
     /// Knots (intervals + 1). Default 21.
     pub knots: usize,
-    /// Total time. Default fixed 3 s.
+    /// Total time. Default fixed 3 s (with uniform steps, see `step_ratio`).
     pub duration: Duration,
     /// Running cost. Default effort.
     pub cost: Cost,
@@ -88,13 +88,21 @@ pub struct DircolSettings {
     /// team can hold the goal). Default true.
     pub fix_end_inputs: bool,
     /// Interval lengths stay within `[T/(N-1)/r, r T/(N-1)]` of the uniform step for
-    /// `r` this ratio (free duration: of its bounds). Default 2.
+    /// `r` this ratio (free duration: of its bounds), the total fixed by a constraint.
+    /// Default 1: uniform steps, the interval lengths fixed. Free steps make every
+    /// defect bilinear in `h`; measured on the paper3 move, they took the costed solve
+    /// from 12-25 interior-point iterations to 56-150, for an optimum 0.18 % cheaper
+    /// whose spline matches the dynamics three times worse.
     pub step_ratio: f64,
     /// Interior-point settings (default tolerance 1e-6, constraints to 1e-8, 500 iterations, 60 s, adaptive
     /// barrier, no inner refinement).
     pub solver: SolverSettings,
     /// Samples per interval for the quality check on the spline. Default 20.
     pub check_samples: usize,
+    /// Restarts when the solver fails: first from the flatness guess, then from seeded
+    /// perturbations of the paper's. Default 2. A failed result is the attempt with the
+    /// smallest constraint violation.
+    pub restarts: usize,
 }
 
 impl Default for DircolSettings {
@@ -106,7 +114,7 @@ impl Default for DircolSettings {
             taut_margin: Some(0.002),
             min_spacing: None,
             fix_end_inputs: true,
-            step_ratio: 2.0,
+            step_ratio: 1.0,
             solver: SolverSettings {
                 tol: 1e-6,
                 constraint_tol: 1e-8,
@@ -117,6 +125,7 @@ impl Default for DircolSettings {
                 refine_linear_solves: false,
             },
             check_samples: 20,
+            restarts: 2,
         }
     }
 }
@@ -130,6 +139,12 @@ impl DircolSettings {
             Duration::Free { min, max } => (min, max),
         };
         (lo / intervals / self.step_ratio, hi / intervals * self.step_ratio)
+    }
+
+    /// Whether the total time needs its own constraint (a fixed duration with free
+    /// steps; uniform steps, `step_ratio = 1`, fix it already).
+    pub(crate) fn duration_row(&self) -> bool {
+        matches!(self.duration, Duration::Fixed(_)) && self.step_ratio > 1.0
     }
 
     /// Checks every field, naming the one at fault.
@@ -234,6 +249,10 @@ pub struct DircolSolution {
     pub quality: Quality,
     /// Objective value.
     pub cost: f64,
+    /// Solves run (the first guess, then restarts while the solver failed).
+    pub attempts: usize,
+    /// Wall time of all attempts (s).
+    pub wall_time: f64,
 }
 
 impl DircolSolution {
@@ -373,7 +392,9 @@ fn initial_point(
         }
         Guess::Previous(previous) => {
             if previous.layout != lay {
-                return Err(DircolError::Guess("the previous solution is of another team".into()));
+                return Err(DircolError::Guess(
+                    "the previous solution is of another team".into(),
+                ));
             }
             let scale = (previous.end() - previous.start()) / total;
             let t0 = previous.start();
@@ -424,8 +445,9 @@ fn initial_point(
 /// Solves the move from `start` to `goal` (equilibria of `team`) by direct collocation.
 ///
 /// Returns the solution whatever the solver's status (check
-/// [`DircolSolution::acceptable`] and `info.status`); errors only for settings or
-/// endpoints that cannot be transcribed, or a flatness guess that cannot be planned.
+/// [`DircolSolution::acceptable`] and `info.status`); a failed solve is restarted up to
+/// `settings.restarts` times. Errors only for settings or endpoints that cannot be
+/// transcribed, or a first guess that cannot be built.
 /// `progress` is called after every interior-point iteration.
 pub fn dircol(
     team: &Team,
@@ -449,23 +471,67 @@ pub fn dircol(
             )));
         }
     }
-    let tr = Transcription::new(
-        team,
-        (&start.state, &start.input),
-        (&goal.state, &goal.input),
-        settings,
-    );
-    let z0 = initial_point(&tr, team, start, goal, settings, guess)?;
-    let (info, tr) = solve_with_progress(tr, &z0, &settings.solver, progress);
-    let cost = info.objective;
-    let trajectory = extract(&tr, &info.x);
-    let quality = judge(team, &trajectory, settings.check_samples);
-    Ok(DircolSolution {
-        info,
-        trajectory,
-        quality,
-        cost,
-    })
+    // The first guess, then (while the solver fails) the flatness guess and seeded
+    // perturbations of the paper's: restarts, as the equilibrium program does.
+    let mut guesses = vec![guess.clone()];
+    for k in 0..settings.restarts {
+        guesses.push(if k == 0 {
+            Guess::Flatness { seed: None }
+        } else {
+            Guess::Paper {
+                seed: Some(0x5EED_0000 + k as u64),
+            }
+        });
+    }
+    let shared = progress.map(|p| std::sync::Arc::new(std::sync::Mutex::new(p)));
+    let clock = std::time::Instant::now();
+    let mut best: Option<DircolSolution> = None;
+    for (attempt, g) in guesses.iter().enumerate() {
+        let tr = Transcription::new(
+            team,
+            (&start.state, &start.input),
+            (&goal.state, &goal.input),
+            settings,
+        );
+        let z0 = match initial_point(&tr, team, start, goal, settings, g) {
+            Ok(z) => z,
+            Err(e) if attempt == 0 => return Err(e),
+            Err(_) => continue,
+        };
+        let forward: Option<Progress> = shared.clone().map(|p| {
+            Box::new(move |it: &crate::opt::Iteration| {
+                if let Ok(mut f) = p.lock() {
+                    f(it);
+                }
+            }) as Progress
+        });
+        let (info, tr) = solve_with_progress(tr, &z0, &settings.solver, forward);
+        let cost = info.objective;
+        let trajectory = extract(&tr, &info.x);
+        let quality = judge(team, &trajectory, settings.check_samples);
+        let converged = info.status.converged();
+        let sol = DircolSolution {
+            info,
+            trajectory,
+            quality,
+            cost,
+            attempts: attempt + 1,
+            wall_time: clock.elapsed().as_secs_f64(),
+        };
+        if converged {
+            return Ok(sol);
+        }
+        if best
+            .as_ref()
+            .is_none_or(|b| sol.info.constraint_violation < b.info.constraint_violation)
+        {
+            best = Some(sol);
+        }
+    }
+    let mut sol = best.expect("at least one attempt");
+    sol.attempts = guesses.len();
+    sol.wall_time = clock.elapsed().as_secs_f64();
+    Ok(sol)
 }
 
 /// The knots of a solution as a trajectory.

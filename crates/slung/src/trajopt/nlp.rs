@@ -98,7 +98,7 @@ impl Transcription {
         t.rows.boundary = r;
         r += 2 * d - n + if settings.fix_end_inputs { 2 * m } else { 0 };
         t.rows.duration = r;
-        if matches!(settings.duration, super::Duration::Fixed(_)) {
+        if settings.duration_row() {
             r += 1;
         }
         t.rows.taut = r;
@@ -348,7 +348,7 @@ impl Transcription {
                 jac.push((base + m + e, last + d + e));
             }
         }
-        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+        if self.settings.duration_row() {
             for j in 0..self.knots - 1 {
                 jac.push((self.rows.duration, self.h(j)));
             }
@@ -528,7 +528,7 @@ impl Nlp for Transcription {
         lower.fill(0.0);
         upper.fill(0.0);
         let n = self.team.n();
-        if let super::Duration::Fixed(t) = self.settings.duration {
+        if let (super::Duration::Fixed(t), true) = (self.settings.duration, self.settings.duration_row()) {
             lower[self.rows.duration] = t;
             upper[self.rows.duration] = t;
         }
@@ -614,7 +614,7 @@ impl Nlp for Transcription {
                 c[base + m + e] = x[last + d + e] - self.goal_input[e];
             }
         }
-        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+        if self.settings.duration_row() {
             c[self.rows.duration] = (0..self.knots - 1).map(|j| x[self.h(j)]).sum();
         }
         let sq = |a: usize, b: usize| (0..3).map(|t| (x[a + t] - x[b + t]).powi(2)).sum::<f64>();
@@ -699,7 +699,7 @@ impl Nlp for Transcription {
                 push(1.0);
             }
         }
-        if matches!(self.settings.duration, super::Duration::Fixed(_)) {
+        if self.settings.duration_row() {
             for _ in 0..self.knots - 1 {
                 push(1.0);
             }
@@ -854,6 +854,7 @@ mod tests {
                 time: 0.1,
             },
             min_spacing: Some(0.5),
+            step_ratio: 2.0,
             ..DircolSettings::default()
         };
         let goal = crate::trajopt::translated(&team, &eq, [0.3, 0.0, 0.1]);
