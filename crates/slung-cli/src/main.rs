@@ -428,6 +428,7 @@ fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
     let start = match sol.start {
         EqStart::Formation => "formation".to_string(),
         EqStart::Random(k) => format!("random {k}"),
+        EqStart::Warm => "warm".to_string(),
     };
     let out = json!({
         "state": sol.equilibrium.state,

@@ -1,5 +1,6 @@
 //! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
-//! formation and from a seeded random start, n = 3, 6, 10.
+//! formation and from a seeded random start, and warm-started from the answer to a nearby
+//! problem (cold for comparison), n = 3, 6, 10.
 //! Run with `cargo bench -p slung --bench equilibrium`.
 
 use divan::{Bencher, black_box};
@@ -37,4 +38,30 @@ fn from_random(bencher: Bencher, n: usize) {
                 .unwrap_or(f64::NAN),
         )
     });
+}
+
+/// Warm-started: the answer for the default load (0.5 kg) as the start of the problem
+/// with a 10 % heavier load (a scenario edited, or a load picked up).
+#[divan::bench(args = [3, 6, 10], sample_count = 20)]
+fn warm_heavier_load(bencher: Bencher, n: usize) {
+    let light = team(n);
+    let heavy = Scenario::parse(&format!("[team]\ncount = {n}\n[load]\nmass = 0.55\n"))
+        .unwrap()
+        .team()
+        .unwrap();
+    let s = EquilibriumSettings::default();
+    let guess = solve_from(&light, &s, Start::Formation).unwrap().equilibrium;
+    bencher.bench_local(|| black_box(slung::equilibrium::solve_warm(&heavy, &s, &guess).unwrap().cost));
+}
+
+/// Cold, the same heavier-load problem by `find_equilibrium` (formation first, then
+/// random starts until one verifies), for comparison.
+#[divan::bench(args = [3, 6, 10], sample_count = 20)]
+fn cold_heavier_load(bencher: Bencher, n: usize) {
+    let heavy = Scenario::parse(&format!("[team]\ncount = {n}\n[load]\nmass = 0.55\n"))
+        .unwrap()
+        .team()
+        .unwrap();
+    let s = EquilibriumSettings::default();
+    bencher.bench_local(|| black_box(slung::equilibrium::find_equilibrium(&heavy, &s).unwrap().cost));
 }

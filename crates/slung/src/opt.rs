@@ -60,6 +60,9 @@ pub struct SolverSettings {
     /// true). The interior-point method refines the full Newton system itself; on large
     /// KKT systems turning the inner refinement off saves about a third of each iteration.
     pub refine_linear_solves: bool,
+    /// Initial barrier parameter (default: the solver's, 0.1). Small values suit warm
+    /// starts near the answer.
+    pub mu_init: Option<f64>,
 }
 
 impl Default for SolverSettings {
@@ -72,6 +75,7 @@ impl Default for SolverSettings {
             print_level: 0,
             adaptive_mu: false,
             refine_linear_solves: true,
+            mu_init: None,
         }
     }
 }
@@ -325,6 +329,10 @@ fn solve_here<N: Nlp + 'static>(
             .is_ok()
         && opts.set_string_value("sb", "yes", true, false).is_ok();
     assert!(ok, "pounce rejected a solver option");
+    if let Some(mu) = settings.mu_init {
+        let ok = opts.set_numeric_value("mu_init", mu, true, false).is_ok();
+        assert!(ok, "pounce rejected mu_init");
+    }
     if settings.adaptive_mu {
         let ok = opts
             .set_string_value("mu_strategy", "adaptive", true, false)

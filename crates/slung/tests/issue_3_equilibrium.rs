@@ -165,3 +165,41 @@ fn infeasible_requests_end_with_a_clear_error() {
         Err(EquilibriumError::Settings { field: "delta", .. })
     ));
 }
+
+/// A warm start from the answer to a nearby problem (a 10 % heavier load) reaches the
+/// same verified optimum as a cold solve; a guess of the wrong size is refused.
+#[test]
+fn warm_start_reaches_the_cold_optimum() {
+    use slung::equilibrium::{EquilibriumSettings, find_equilibrium, solve_warm};
+    let s = EquilibriumSettings::default();
+    for n in [3, 6] {
+        let light = slung::Scenario::parse(&format!("[team]\ncount = {n}\n"))
+            .unwrap()
+            .team()
+            .unwrap();
+        let heavy = slung::Scenario::parse(&format!("[team]\ncount = {n}\n[load]\nmass = 0.55\n"))
+            .unwrap()
+            .team()
+            .unwrap();
+        let guess = find_equilibrium(&light, &s).unwrap().equilibrium;
+        let warm = solve_warm(&heavy, &s, &guess).unwrap();
+        let cold = find_equilibrium(&heavy, &s).unwrap();
+        println!(
+            "n = {n}: warm {:.6} in {} iterations, cold {:.6} in {} iterations",
+            warm.cost, warm.info.iterations, cold.cost, cold.info.iterations
+        );
+        assert!(warm.residual <= 1e-9 && warm.violation <= 1e-9);
+        assert!(
+            ((warm.cost - cold.cost) / cold.cost).abs() < 1e-6,
+            "{} vs {}",
+            warm.cost,
+            cold.cost
+        );
+        let wrong = slung::Equilibrium {
+            state: vec![0.0; 3],
+            input: vec![],
+            tensions: vec![],
+        };
+        assert!(solve_warm(&heavy, &s, &wrong).is_err());
+    }
+}

@@ -8,7 +8,7 @@ pub use allocate::{Allocation, AllocationError, allocate};
 
 pub use nlp::{
     EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL,
-    find_equilibrium, solve_from,
+    find_equilibrium, solve_from, solve_warm,
 };
 
 use crate::control::HoverController;

@@ -80,6 +80,9 @@ pub enum Start {
     Formation,
     /// Random start number `k` (0-based) of the seeded generator.
     Random(usize),
+    /// A given equilibrium (see [`solve_warm`]; `solve_from` starts it from the
+    /// formation, having no guess).
+    Warm,
 }
 
 /// A verified equilibrium and how it was found.
@@ -680,6 +683,8 @@ fn start_point(nlp: &EquilibriumNlp, settings: &EquilibriumSettings, start: Star
                 None => random_start(nlp, &mut SplitMix64(settings.seed)),
             }
         }
+        // `solve_from` has no guess to start from: the formation stands in.
+        Start::Warm => start_point(nlp, settings, Start::Formation),
         Start::Random(k) => {
             // Each draw has its own stream, so start k is the same whatever ran before.
             let mut rng = SplitMix64(settings.seed ^ (k as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
@@ -697,9 +702,56 @@ pub fn solve_from(
     start: Start,
 ) -> Result<EquilibriumSolution, EquilibriumError> {
     check(team, settings)?;
-    let clock = std::time::Instant::now();
     let nlp = EquilibriumNlp::new(team, settings);
     let z0 = start_point(&nlp, settings, start);
+    solve_point(team, settings, nlp, z0, start)
+}
+
+/// One solve from a given state and thrusts (a warm start: the answer to a nearby
+/// problem, say before the load's mass or `d_min` changed), checked and recovered as
+/// [`solve_from`] does. The barrier parameter starts small (`1e-6`), as a warm start
+/// near the answer allows; the recovery stages use the settings as given.
+pub fn solve_warm(
+    team: &Team,
+    settings: &EquilibriumSettings,
+    guess: &Equilibrium,
+) -> Result<EquilibriumSolution, EquilibriumError> {
+    check(team, settings)?;
+    let lay = team.layout();
+    if guess.state.len() != lay.state_len() || guess.input.len() != lay.input_len() {
+        return Err(EquilibriumError::Settings {
+            field: "warm start",
+            reason: format!(
+                "it has {} state and {} input entries; a team of {} needs {} and {}",
+                guess.state.len(),
+                guess.input.len(),
+                team.n(),
+                lay.state_len(),
+                lay.input_len()
+            ),
+        });
+    }
+    let nlp = EquilibriumNlp::new(team, settings);
+    let z0 = nlp.pack(&guess.state, &guess.input);
+    let warm = EquilibriumSettings {
+        solver: SolverSettings {
+            mu_init: Some(1e-6),
+            ..settings.solver.clone()
+        },
+        ..settings.clone()
+    };
+    solve_point(team, &warm, nlp, z0, Start::Warm)
+}
+
+/// The solve, recovery stages and check shared by [`solve_from`] and [`solve_warm`].
+fn solve_point(
+    team: &Team,
+    settings: &EquilibriumSettings,
+    nlp: EquilibriumNlp,
+    z0: Vec<f64>,
+    start: Start,
+) -> Result<EquilibriumSolution, EquilibriumError> {
+    let clock = std::time::Instant::now();
     let (mut info, mut nlp) = solve(nlp, &z0, &settings.solver);
     let (mut equilibrium, mut residual, mut violation) = verify(&nlp, &info);
     // A solve that stopped near a solution (acceptable level, or a restoration failure
@@ -712,7 +764,7 @@ pub fn solve_from(
     // where it stopped, at most twice; then a feasibility phase from the start (the same
     // constraints with a nearly flat objective, only a small weight on the thrusts to
     // keep it well posed) followed by the real objective from its answer, resumed the
-    // same way.
+    // same way; last, the start again under the adaptive barrier rule.
     let flat = EquilibriumSettings {
         weight_quad_position: 0.0,
         weight_load_position: 0.0,
@@ -744,6 +796,20 @@ pub fn solve_from(
             (equilibrium, residual, violation) = verify(&nlp, &info);
         }
     }
+    // Last: the same start under the adaptive barrier rule (it solved every start the
+    // stages above left: n = 4 start 3, n = 5 start 73, n = 7 start 55 of seed 0).
+    if !done(&info, residual, violation) && !settings.solver.adaptive_mu {
+        let adaptive = SolverSettings {
+            adaptive_mu: true,
+            ..settings.solver.clone()
+        };
+        let (next, back) = solve(nlp, &z0, &adaptive);
+        nlp = back;
+        info = next;
+        iterations += info.iterations;
+        (equilibrium, residual, violation) = verify(&nlp, &info);
+    }
+    let _ = &nlp;
     info.iterations = iterations;
     if info.status.converged() && residual <= VERIFY_TOL && violation <= VERIFY_TOL {
         Ok(EquilibriumSolution {
