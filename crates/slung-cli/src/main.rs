@@ -79,6 +79,9 @@ struct ReportArgs {
     /// Title of the report (default: the trace's file name).
     #[arg(long)]
     title: Option<String>,
+    /// What controlled the run, for the summary (the CSV does not say).
+    #[arg(long)]
+    controller: Option<String>,
     /// Directory for index.html, replay.html and the plots.
     #[arg(long)]
     out: PathBuf,
@@ -722,6 +725,11 @@ pub(crate) fn run_summary(run: &slung_report::Run) -> Vec<(String, String)> {
     s.push(("max tension".into(), format!("{t_max:.3} N")));
     let slack: usize = (0..n).map(|i| run.slack_intervals(i).len()).sum();
     s.push(("slack intervals (at the samples)".into(), slack.to_string()));
+    let switches = (1..run.len())
+        .flat_map(|k| (0..n).map(move |i| (k, i)))
+        .filter(|&(k, i)| (run.tension(k)[i] > 0.0) != (run.tension(k - 1)[i] > 0.0))
+        .count();
+    s.push(("cable switches (at the samples)".into(), switches.to_string()));
     let t_min = run.tensions.iter().copied().fold(f64::INFINITY, f64::min);
     s.push(("min tension".into(), format!("{t_min:.3} N")));
     let tilt = (0..run.len())

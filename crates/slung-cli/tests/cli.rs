@@ -199,6 +199,7 @@ fn report_turns_csv_into_plots_and_replay() {
     assert!(o.status.success(), "{}", stderr(&o));
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
     assert!(index.contains("load error"), "the summary has the tracking error");
+    assert!(index.contains("cable switches"), "the summary counts switches");
     let section = std::fs::read_dir(&dir)
         .unwrap()
         .flatten()
