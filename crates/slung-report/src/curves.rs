@@ -2,7 +2,7 @@
 //! on linear or log-log axes, as SVG and PNG.
 
 use crate::ReportError;
-use crate::plots::{COLORS, PlotFile, register_font};
+use crate::plots::{COLORS, PlotFile, draw_legend, register_font};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -96,15 +96,7 @@ macro_rules! draw_curves {
                 .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
                 .map_err(err)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font(("sans-serif", 17))
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(err)?;
-        Ok::<(), String>(())
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft)
     }};
 }
 

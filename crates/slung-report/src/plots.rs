@@ -158,6 +158,21 @@ fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
+/// The legend box every chart uses.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .label_font(("sans-serif", 17))
+        .position(position)
+        .draw()
+        .map_err(err)
+}
+
 /// A chart of lines against time, with shaded intervals (`(from, to, colour)`).
 fn time_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -223,14 +238,7 @@ fn time_chart<DB: DrawingBackend>(
         }
     }
     if any_legend {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font(("sans-serif", 17))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
@@ -314,15 +322,7 @@ fn path_chart<DB: DrawingBackend>(
             .draw_series(std::iter::once(Circle::new(line.points[0], 5, c.filled())))
             .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(RGBColor(180, 180, 180))
-        .label_font(("sans-serif", 17))
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(err)?;
-    Ok(())
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>) -> Result<(), String> {

@@ -102,16 +102,20 @@ impl SampledTrajectory {
     /// Segment index and fraction for time `t`.
     fn locate(&self, t: f64) -> (usize, f64) {
         let k = self.times.len();
-        if k == 1 || t <= self.times[0] {
+        if k == 1 {
             return (0, 0.0);
         }
-        if t >= self.times[k - 1] {
-            return (k - 2, 1.0);
-        }
-        let i = self.times.partition_point(|s| *s <= t) - 1;
-        let frac = (t - self.times[i]) / (self.times[i + 1] - self.times[i]);
-        (i, frac)
+        segment(&self.times, t)
     }
+}
+
+/// The interval `i` of increasing `times` (at least two) that holds `t`, clamped to the
+/// first and last, and the fraction `s` in `[0, 1]` of the way through it.
+pub fn segment(times: &[f64], t: f64) -> (usize, f64) {
+    let last = times.len() - 1;
+    let t = t.clamp(times[0], times[last]);
+    let i = (times.partition_point(|v| *v <= t).max(1) - 1).min(last - 1);
+    (i, (t - times[i]) / (times[i + 1] - times[i]))
 }
 
 impl Trajectory for SampledTrajectory {

@@ -100,10 +100,7 @@ impl PiecewisePolynomial {
 
     /// The segment holding `t` (clamped to the first and last) and its local time.
     fn locate(&self, t: f64) -> (usize, f64) {
-        let last = self.segments() - 1;
-        let t = t.clamp(self.start(), self.end());
-        let k = (self.times.partition_point(|v| *v <= t).max(1) - 1).min(last);
-        (k, (t - self.times[k]) / (self.times[k + 1] - self.times[k]))
+        crate::trajectory::segment(&self.times, t)
     }
 
     /// Derivatives of orders `0 ..= max_order` at `t` on segment `k` and local time `s`.

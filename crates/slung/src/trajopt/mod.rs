@@ -283,11 +283,8 @@ pub struct DircolTrajectory {
 impl DircolTrajectory {
     /// Interval and local time of `t` (clamped).
     fn locate(&self, t: f64) -> (usize, f64, f64) {
-        let last = self.times.len() - 1;
-        let t = t.clamp(self.times[0], self.times[last]);
-        let j = (self.times.partition_point(|v| *v <= t).max(1) - 1).min(last - 1);
-        let h = self.times[j + 1] - self.times[j];
-        (j, (t - self.times[j]) / h, h)
+        let (j, s) = crate::trajectory::segment(&self.times, t);
+        (j, s, self.times[j + 1] - self.times[j])
     }
 
     /// The spline's state and its time derivative at `t`, unnormalised.
