@@ -12,6 +12,28 @@ use slung_report::{Report, Run, Section};
 use std::path::Path;
 use std::time::Instant;
 
+/// One report section: prints its lines under the experiment's heading, and turns the
+/// run (if any) into plots and a replay with the standard summary.
+fn section(
+    team: &Team,
+    head: &str,
+    lines: Vec<String>,
+    run: Option<(&slung::sim::Trace, &str, Option<Vec<f64>>)>,
+) -> Section {
+    lines.iter().for_each(|l| println!("    {l}"));
+    let run = run.map(|(trace, label, reference)| {
+        let mut r = Run::from_trace(team, trace, label);
+        r.reference = reference;
+        r.summary = run_summary(&r);
+        r
+    });
+    Section {
+        title: head.to_string(),
+        text: lines,
+        run,
+    }
+}
+
 pub fn demo(out: &Path) -> Result<()> {
     let clock = Instant::now();
     let team = Team::open("paper3")?;
@@ -57,14 +79,12 @@ pub fn demo(out: &Path) -> Result<()> {
             st.wall_time * 1e3
         ),
     ];
-    lines.iter().for_each(|l| println!("    {l}"));
-    let mut r = Run::from_trace(&team, &run.trace, "slack drop, hover feedforward");
-    r.summary = run_summary(&r);
-    sections.push(Section {
-        title: head,
-        text: lines,
-        run: Some(r),
-    });
+    sections.push(section(
+        &team,
+        &head,
+        lines,
+        Some((&run.trace, "slack drop, hover feedforward", None)),
+    ));
 
     // Experiment 2: the equilibrium program (section IV-A).
     let head = "Equilibrium program (paper IV-A): f(x, u) = 0, 0 <= u <= u_max, cables taut by 2 mm, quadrotors 0.8 m apart";
@@ -89,7 +109,6 @@ pub fn demo(out: &Path) -> Result<()> {
         format!("tensions {:.4?} N", eq.tensions),
         "held by its own thrusts for 2 s below (drift stays at rounding level)".to_string(),
     ];
-    lines.iter().for_each(|l| println!("    {l}"));
     let hold = simulate(
         &team,
         &eq.hover(),
@@ -100,13 +119,12 @@ pub fn demo(out: &Path) -> Result<()> {
         },
         None,
     )?;
-    let mut r = Run::from_trace(&team, &hold, "equilibrium, hover feedforward");
-    r.summary = run_summary(&r);
-    sections.push(Section {
-        title: head.to_string(),
-        text: lines,
-        run: Some(r),
-    });
+    sections.push(section(
+        &team,
+        head,
+        lines,
+        Some((&hold, "equilibrium, hover feedforward", None)),
+    ));
 
     // Experiment 3: the paper's Fig. 4, LQR catching the dropped load.
     let head = "Fig. 4: infinite-horizon LQR (paper weights) about that equilibrium catches the load dropped from 0.3 m, 10 s";
@@ -141,17 +159,13 @@ pub fn demo(out: &Path) -> Result<()> {
             finals.join(" ")
         ),
     ];
-    lines.iter().for_each(|l| println!("    {l}"));
-    let mut r = Run::from_trace(&team, &run.trace, "LQR catch");
-    let mut reference = eq.state[team.layout().load_position()].to_vec().repeat(r.len());
-    reference.truncate(3 * r.len());
-    r.reference = Some(reference);
-    r.summary = run_summary(&r);
-    sections.push(Section {
-        title: head.to_string(),
-        text: lines,
-        run: Some(r),
-    });
+    let reference = eq.state[team.layout().load_position()].repeat(run.trace.len());
+    sections.push(section(
+        &team,
+        head,
+        lines,
+        Some((&run.trace, "LQR catch", Some(reference))),
+    ));
 
     // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
     let head = "Fig. 6: flatness plan (paper IV-C) through three waypoints, minimum snap, tensions shared, tracked by TVLQR";
@@ -190,21 +204,18 @@ pub fn demo(out: &Path) -> Result<()> {
             tracked = Some(run);
         }
     }
-    lines.iter().for_each(|l| println!("    {l}"));
     let run = tracked.expect("the perturbed run");
     write_trace(&run.trace, &out.join("flat_track.csv"))?;
-    let mut r = Run::from_trace(
+    sections.push(section(
         &team,
-        &run.trace,
-        "flatness plan tracked by TVLQR (load 5 cm off)",
-    );
-    r.reference = Some(run.reference.clone());
-    r.summary = run_summary(&r);
-    sections.push(Section {
-        title: head.to_string(),
-        text: lines,
-        run: Some(r),
-    });
+        head,
+        lines,
+        Some((
+            &run.trace,
+            "flatness plan tracked by TVLQR (load 5 cm off)",
+            Some(run.reference.clone()),
+        )),
+    ));
 
     // Experiment 5: direct collocation (paper IV-B), the costed move the paper could not solve.
     let head = "Direct collocation (paper IV-B): load moved 2 m in 3 s between equilibria, input-effort cost, cables taut, tracked by TVLQR";
@@ -247,22 +258,18 @@ pub fn demo(out: &Path) -> Result<()> {
             run.slack.len()
         ));
         write_trace(&run.trace, &out.join("dircol_track.csv"))?;
-        let mut r = Run::from_trace(&team, &run.trace, "direct collocation tracked by TVLQR");
-        r.reference = Some(run.reference.clone());
-        r.summary = run_summary(&r);
-        lines.iter().for_each(|l| println!("    {l}"));
-        sections.push(Section {
-            title: head.to_string(),
-            text: lines,
-            run: Some(r),
-        });
+        sections.push(section(
+            &team,
+            head,
+            lines,
+            Some((
+                &run.trace,
+                "direct collocation tracked by TVLQR",
+                Some(run.reference.clone()),
+            )),
+        ));
     } else {
-        lines.iter().for_each(|l| println!("    {l}"));
-        sections.push(Section {
-            title: head.to_string(),
-            text: lines,
-            run: None,
-        });
+        sections.push(section(&team, head, lines, None));
     }
 
     let report = Report {

@@ -28,6 +28,11 @@ use std::collections::HashMap;
 /// position and velocity (6).
 const GV: usize = 23;
 
+/// Every pair `(i, l)`, `i < l`, of quadrotors, in the order of the spacing rows.
+fn quad_pairs(n: usize) -> Vec<(usize, usize)> {
+    (0..n).flat_map(|i| (i + 1..n).map(move |l| (i, l))).collect()
+}
+
 /// The collocation program.
 pub(crate) struct Transcription {
     pub(crate) team: Team,
@@ -367,18 +372,14 @@ impl Transcription {
             }
         }
         if self.settings.min_spacing.is_some() {
-            let pairs = n * (n - 1) / 2;
+            let pairs = quad_pairs(n);
             for pt in 0..points {
                 let base = self.point_base(pt);
-                let mut q = 0;
-                for i in 0..n {
-                    for l in i + 1..n {
-                        let row = self.rows.spacing + pt * pairs + q;
-                        for c in 0..3 {
-                            jac.push((row, base + QUAD_STATE * i + c));
-                            jac.push((row, base + QUAD_STATE * l + c));
-                        }
-                        q += 1;
+                for (q, &(i, l)) in pairs.iter().enumerate() {
+                    let row = self.rows.spacing + pt * pairs.len() + q;
+                    for c in 0..3 {
+                        jac.push((row, base + QUAD_STATE * i + c));
+                        jac.push((row, base + QUAD_STATE * l + c));
                     }
                 }
             }
@@ -627,16 +628,12 @@ impl Nlp for Transcription {
             }
         }
         if self.settings.min_spacing.is_some() {
-            let pairs = n * (n - 1) / 2;
+            let pairs = quad_pairs(n);
             for pt in 0..self.points() {
                 let base = self.point_base(pt);
-                let mut q = 0;
-                for i in 0..n {
-                    for l in i + 1..n {
-                        c[self.rows.spacing + pt * pairs + q] =
-                            sq(base + QUAD_STATE * i, base + QUAD_STATE * l);
-                        q += 1;
-                    }
+                for (q, &(i, l)) in pairs.iter().enumerate() {
+                    c[self.rows.spacing + pt * pairs.len() + q] =
+                        sq(base + QUAD_STATE * i, base + QUAD_STATE * l);
                 }
             }
         }
@@ -719,13 +716,11 @@ impl Nlp for Transcription {
         if self.settings.min_spacing.is_some() {
             for pt in 0..self.points() {
                 let base = self.point_base(pt);
-                for i in 0..n {
-                    for l in i + 1..n {
-                        for c in 0..3 {
-                            let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * l + c];
-                            push(2.0 * dl);
-                            push(-2.0 * dl);
-                        }
+                for (i, l) in quad_pairs(n) {
+                    for c in 0..3 {
+                        let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * l + c];
+                        push(2.0 * dl);
+                        push(-2.0 * dl);
                     }
                 }
             }
@@ -815,20 +810,16 @@ impl Nlp for Transcription {
             }
         }
         if self.settings.min_spacing.is_some() {
-            let pairs = n * (n - 1) / 2;
+            let pairs = quad_pairs(n);
             for pt in 0..self.points() {
                 let base = self.point_base(pt);
-                let mut q = 0;
-                for i in 0..n {
-                    for l in i + 1..n {
-                        let lam = lambda[self.rows.spacing + pt * pairs + q];
-                        for c in 0..3 {
-                            let (xi, xj) = (base + QUAD_STATE * i + c, base + QUAD_STATE * l + c);
-                            values[idx(xi, xi)] += 2.0 * lam;
-                            values[idx(xj, xj)] += 2.0 * lam;
-                            values[idx(xi, xj)] -= 2.0 * lam;
-                        }
-                        q += 1;
+                for (q, &(i, l)) in pairs.iter().enumerate() {
+                    let lam = lambda[self.rows.spacing + pt * pairs.len() + q];
+                    for c in 0..3 {
+                        let (xi, xj) = (base + QUAD_STATE * i + c, base + QUAD_STATE * l + c);
+                        values[idx(xi, xi)] += 2.0 * lam;
+                        values[idx(xj, xj)] += 2.0 * lam;
+                        values[idx(xi, xj)] -= 2.0 * lam;
                     }
                 }
             }
