@@ -72,6 +72,68 @@ fn the_best_costs_match_the_independent_values() {
 }
 
 #[test]
+fn every_one_of_a_hundred_random_starts_solves_for_two_to_eight() {
+    let s = EquilibriumSettings::default();
+    for n in 2..=8 {
+        let team = team(n);
+        let mut best = f64::INFINITY;
+        for k in 0..100 {
+            let sol = solve_from(&team, &s, Start::Random(k))
+                .unwrap_or_else(|e| panic!("n = {n}, random start {k}: {e}"));
+            check_answer(&team, &s, &sol);
+            best = best.min(sol.cost);
+        }
+        println!("n = {n}: 100 / 100 random starts, best cost {best:.6}");
+    }
+}
+
+#[test]
+fn dense_and_sparse_interior_point_reach_the_same_optimum() {
+    use slung::opt::{Backend, SolverSettings};
+    for n in [2, 3, 4] {
+        let team = team(n);
+        let on = |backend| EquilibriumSettings {
+            solver: SolverSettings {
+                backend,
+                ..SolverSettings::default()
+            },
+            ..EquilibriumSettings::default()
+        };
+        let dense = solve_from(&team, &on(Backend::Dense), Start::Formation).unwrap();
+        let sparse = solve_from(&team, &on(Backend::Pounce), Start::Formation).unwrap();
+        check_answer(&team, &on(Backend::Dense), &dense);
+        // Both converge to tol 1e-10 at the same strict local minimum.
+        assert!(
+            ((dense.cost - sparse.cost) / sparse.cost).abs() < 1e-9,
+            "n = {n}: {} vs {}",
+            dense.cost,
+            sparse.cost
+        );
+        // The cost does not change when the whole formation turns about the vertical
+        // through the load (yaw stays 0, the tilts turn with it), so the minimisers form
+        // a circle and the two may sit at different angles on it; what does not turn
+        // must agree: tensions, thrusts, the load's position. (With four cables the
+        // optimum is a wider family: tensions can shift between opposite cables at the
+        // same cost, so only the cost is compared.)
+        if n == 4 {
+            continue;
+        }
+        let gap = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        let load = team.layout().load_position();
+        let tensions = gap(&dense.equilibrium.tensions, &sparse.equilibrium.tensions);
+        let thrusts = gap(&dense.equilibrium.input, &sparse.equilibrium.input);
+        let loads = gap(
+            &dense.equilibrium.state[load.clone()],
+            &sparse.equilibrium.state[load],
+        );
+        assert!(
+            tensions < 1e-6 && thrusts < 1e-6 && loads < 1e-6,
+            "n = {n}: tensions {tensions:e}, thrusts {thrusts:e}, load {loads:e} apart"
+        );
+    }
+}
+
+#[test]
 fn restarts_find_an_equilibrium_every_time_for_two_to_eight() {
     for n in 2..=8 {
         let team = team(n);

@@ -123,7 +123,7 @@ impl Default for DircolSettings {
                 print_level: 0,
                 adaptive_mu: true,
                 refine_linear_solves: false,
-                mu_init: None,
+                ..SolverSettings::default()
             },
             check_samples: 20,
             restarts: 2,

@@ -5,6 +5,12 @@
 //! Problems implement [`Nlp`] (bounds, objective, gradient, constraints, sparse Jacobian
 //! and Lagrangian-Hessian triplets); [`solve`] runs the interior-point method and returns
 //! a [`SolveInfo`] with a [`SolveStatus`] and diagnostics, never a bare answer.
+//!
+//! Small programs (see [`Backend`]) go first to the project's own dense interior-point
+//! method ([`dense`]), whose per-iteration work is a dense factorisation of a matrix of
+//! a hundred rows or so; when it does not converge, pounce solves from the same start.
+
+mod dense;
 
 use pounce_rs::prelude::*;
 use std::cell::RefCell;
@@ -63,7 +69,24 @@ pub struct SolverSettings {
     /// Initial barrier parameter (default: the solver's, 0.1). Small values suit warm
     /// starts near the answer.
     pub mu_init: Option<f64>,
+    /// Which interior-point implementation runs (default [`Backend::Auto`]).
+    pub backend: Backend,
 }
+
+/// The interior-point implementation behind [`solve`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// The dense method for programs with at most [`DENSE_LIMIT`] variables plus
+    /// constraints, pounce if it does not converge (or for larger programs).
+    Auto,
+    /// The dense method alone (no fallback; any size).
+    Dense,
+    /// pounce alone.
+    Pounce,
+}
+
+/// Variables plus constraints up to which [`Backend::Auto`] tries the dense method.
+pub const DENSE_LIMIT: usize = 400;
 
 impl Default for SolverSettings {
     fn default() -> Self {
@@ -76,6 +99,7 @@ impl Default for SolverSettings {
             adaptive_mu: false,
             refine_linear_solves: true,
             mu_init: None,
+            backend: Backend::Auto,
         }
     }
 }
@@ -115,7 +139,7 @@ pub struct SolveInfo {
     pub objective: f64,
     /// Largest violation of a constraint or bound at `x`, measured here.
     pub constraint_violation: f64,
-    /// Interior-point iterations.
+    /// Interior-point iterations (of every backend that ran).
     pub iterations: usize,
     /// Wall time (s).
     pub wall_time: f64,
@@ -297,10 +321,35 @@ fn solve_here<N: Nlp + 'static>(
     nlp: N,
     x0: &[f64],
     settings: &SolverSettings,
+    mut progress: Option<Progress>,
+) -> (SolveInfo, N) {
+    assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
+    let size = nlp.num_variables() + nlp.num_constraints();
+    let dense_first = match settings.backend {
+        Backend::Auto => size <= DENSE_LIMIT,
+        Backend::Dense => true,
+        Backend::Pounce => false,
+    };
+    if !dense_first {
+        return solve_pounce(nlp, x0, settings, progress);
+    }
+    let info = dense::solve_dense(&nlp, x0, settings, &mut progress);
+    if info.status.converged() || settings.backend == Backend::Dense {
+        return (info, nlp);
+    }
+    let (mut fallback, nlp) = solve_pounce(nlp, x0, settings, progress);
+    fallback.iterations += info.iterations;
+    fallback.wall_time += info.wall_time;
+    (fallback, nlp)
+}
+
+fn solve_pounce<N: Nlp + 'static>(
+    nlp: N,
+    x0: &[f64],
+    settings: &SolverSettings,
     progress: Option<Progress>,
 ) -> (SolveInfo, N) {
     let clock = std::time::Instant::now();
-    assert_eq!(x0.len(), nlp.num_variables(), "starting point length");
     let jac = nlp.jacobian_structure();
     let hess = nlp.hessian_structure();
     let adapter = Rc::new(RefCell::new(Adapter {
@@ -470,8 +519,10 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
 mod tests {
     use super::*;
 
-    /// min (x0 - 1)^2 + (x1 - 2)^2 s.t. x0^2 + x1^2 <= 1.
-    struct Disk;
+    /// min (x0 - 1)^2 + (x1 - 2)^2 s.t. x0^2 + x1^2 <= 1 and x0 >= `x0_min`.
+    struct Disk {
+        x0_min: f64,
+    }
     impl Nlp for Disk {
         fn num_variables(&self) -> usize {
             2
@@ -481,6 +532,7 @@ mod tests {
         }
         fn variable_bounds(&self, l: &mut [f64], u: &mut [f64]) {
             l.fill(-INF);
+            l[0] = self.x0_min;
             u.fill(INF);
         }
         fn constraint_bounds(&self, l: &mut [f64], u: &mut [f64]) {
@@ -513,17 +565,171 @@ mod tests {
         }
     }
 
+    /// Hock and Schittkowski's problem 71 (Ipopt's own example):
+    /// min x0 x3 (x0 + x1 + x2) + x2 s.t. x0 x1 x2 x3 >= 25, |x|^2 = 40, 1 <= x <= 5.
+    struct Hs071;
+    impl Nlp for Hs071 {
+        fn num_variables(&self) -> usize {
+            4
+        }
+        fn num_constraints(&self) -> usize {
+            2
+        }
+        fn variable_bounds(&self, l: &mut [f64], u: &mut [f64]) {
+            l.fill(1.0);
+            u.fill(5.0);
+        }
+        fn constraint_bounds(&self, l: &mut [f64], u: &mut [f64]) {
+            (l[0], u[0]) = (25.0, INF);
+            (l[1], u[1]) = (40.0, 40.0);
+        }
+        fn objective(&self, x: &[f64]) -> f64 {
+            x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2]
+        }
+        fn gradient(&self, x: &[f64], g: &mut [f64]) {
+            g[0] = x[3] * (2.0 * x[0] + x[1] + x[2]);
+            g[1] = x[0] * x[3];
+            g[2] = x[0] * x[3] + 1.0;
+            g[3] = x[0] * (x[0] + x[1] + x[2]);
+        }
+        fn constraints(&self, x: &[f64], c: &mut [f64]) {
+            c[0] = x[0] * x[1] * x[2] * x[3];
+            c[1] = x.iter().map(|v| v * v).sum();
+        }
+        fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+            (0..2).flat_map(|r| (0..4).map(move |c| (r, c))).collect()
+        }
+        fn jacobian_values(&self, x: &[f64], v: &mut [f64]) {
+            let p: f64 = x.iter().product();
+            for k in 0..4 {
+                v[k] = p / x[k];
+                v[4 + k] = 2.0 * x[k];
+            }
+        }
+        fn hessian_structure(&self) -> Vec<(usize, usize)> {
+            (0..4).flat_map(|r| (0..=r).map(move |c| (r, c))).collect()
+        }
+        fn hessian_values(&self, x: &[f64], sigma: f64, l: &[f64], v: &mut [f64]) {
+            let mut k = 0;
+            for r in 0..4 {
+                for c in 0..=r {
+                    // Objective: d2/dx0^2 = 2 x3, d2/dx0 dxj = x3 (j = 1, 2),
+                    // d2/dx0 dx3 = 2 x0 + x1 + x2, d2/dxj dx3 = x0 (j = 1, 2).
+                    let obj = match (r, c) {
+                        (0, 0) => 2.0 * x[3],
+                        (1, 0) | (2, 0) => x[3],
+                        (3, 0) => 2.0 * x[0] + x[1] + x[2],
+                        (3, 1) | (3, 2) => x[0],
+                        _ => 0.0,
+                    };
+                    let product = if r == c {
+                        0.0
+                    } else {
+                        (0..4).filter(|&j| j != r && j != c).map(|j| x[j]).product()
+                    };
+                    let sphere = if r == c { 2.0 } else { 0.0 };
+                    v[k] = sigma * obj + l[0] * product + l[1] * sphere;
+                    k += 1;
+                }
+            }
+        }
+    }
+
+    /// min -x^2 + 0.1 x on [-1, 1], no constraints: negative curvature everywhere.
+    struct Concave;
+    impl Nlp for Concave {
+        fn num_variables(&self) -> usize {
+            1
+        }
+        fn num_constraints(&self) -> usize {
+            0
+        }
+        fn variable_bounds(&self, l: &mut [f64], u: &mut [f64]) {
+            (l[0], u[0]) = (-1.0, 1.0);
+        }
+        fn constraint_bounds(&self, _l: &mut [f64], _u: &mut [f64]) {}
+        fn objective(&self, x: &[f64]) -> f64 {
+            -x[0] * x[0] + 0.1 * x[0]
+        }
+        fn gradient(&self, x: &[f64], g: &mut [f64]) {
+            g[0] = -2.0 * x[0] + 0.1;
+        }
+        fn constraints(&self, _x: &[f64], _c: &mut [f64]) {}
+        fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+            Vec::new()
+        }
+        fn jacobian_values(&self, _x: &[f64], _v: &mut [f64]) {}
+        fn hessian_structure(&self) -> Vec<(usize, usize)> {
+            vec![(0, 0)]
+        }
+        fn hessian_values(&self, _x: &[f64], sigma: f64, _l: &[f64], v: &mut [f64]) {
+            v[0] = -2.0 * sigma;
+        }
+    }
+
+    fn on(backend: Backend) -> SolverSettings {
+        SolverSettings {
+            backend,
+            ..SolverSettings::default()
+        }
+    }
+
+    const BACKENDS: [Backend; 3] = [Backend::Dense, Backend::Pounce, Backend::Auto];
+
     #[test]
-    fn solves_a_small_program_to_its_known_answer() {
-        let (info, _) = solve(Disk, &[0.0, 0.0], &SolverSettings::default());
-        assert_eq!(info.status, SolveStatus::Solved);
+    fn every_backend_solves_a_small_program_to_its_known_answer() {
         let s5 = 5f64.sqrt();
-        assert!(
-            (info.x[0] - 1.0 / s5).abs() < 1e-8 && (info.x[1] - 2.0 / s5).abs() < 1e-8,
-            "{:?}",
-            info.x
-        );
-        assert!((info.objective - (s5 - 1.0).powi(2)).abs() < 1e-8);
-        assert!(info.constraint_violation < 1e-10 && info.iterations > 0);
+        for backend in BACKENDS {
+            let (info, _) = solve(Disk { x0_min: -INF }, &[0.0, 0.0], &on(backend));
+            assert_eq!(info.status, SolveStatus::Solved, "{backend:?}");
+            // Converged to tol 1e-10: the point is right to about that.
+            assert!(
+                (info.x[0] - 1.0 / s5).abs() < 1e-8 && (info.x[1] - 2.0 / s5).abs() < 1e-8,
+                "{backend:?}: {:?}",
+                info.x
+            );
+            assert!((info.objective - (s5 - 1.0).powi(2)).abs() < 1e-8);
+            assert!(info.constraint_violation < 1e-10 && info.iterations > 0);
+        }
+    }
+
+    #[test]
+    fn every_backend_solves_hs071() {
+        // The published solution (Hock and Schittkowski; Ipopt's documentation).
+        let best = [1.0, 4.742_999_64, 3.821_149_98, 1.379_408_29];
+        for backend in BACKENDS {
+            let (info, _) = solve(Hs071, &[1.0, 5.0, 5.0, 1.0], &on(backend));
+            assert_eq!(info.status, SolveStatus::Solved, "{backend:?}");
+            for (x, b) in info.x.iter().zip(best) {
+                assert!((x - b).abs() < 1e-7, "{backend:?}: {:?}", info.x);
+            }
+            assert!((info.objective - 17.014_017_1).abs() < 1e-6, "{}", info.objective);
+            // pounce, like Ipopt, relaxes the bounds by 1e-8 relative while it iterates, so
+            // its answer may sit just past x0 >= 1; the dense method stays inside.
+            let limit = if backend == Backend::Dense { 1e-12 } else { 1e-9 };
+            assert!(
+                info.constraint_violation < limit,
+                "{backend:?}: {:e}",
+                info.constraint_violation
+            );
+        }
+    }
+
+    #[test]
+    fn dense_method_follows_negative_curvature_to_a_bound() {
+        let (info, _) = solve(Concave, &[0.0], &on(Backend::Dense));
+        assert_eq!(info.status, SolveStatus::Solved);
+        // The gradient at 0 points to -1, the better of the two bound minima.
+        assert!((info.x[0] + 1.0).abs() < 1e-8, "{:?}", info.x);
+    }
+
+    #[test]
+    fn an_infeasible_program_is_never_reported_solved() {
+        // x0 >= 2 leaves no point in the unit disk.
+        for backend in BACKENDS {
+            let (info, _) = solve(Disk { x0_min: 2.0 }, &[2.5, 0.0], &on(backend));
+            assert!(!info.status.converged(), "{backend:?}: {:?}", info.status);
+            assert!(info.constraint_violation > 1.0, "{}", info.constraint_violation);
+        }
     }
 }
