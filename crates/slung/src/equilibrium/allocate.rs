@@ -3,6 +3,7 @@
 
 use crate::model::Team;
 use crate::opt::{Cone, ConicProgram, SolveInfo, SolveStatus, solve_conic};
+use faer::linalg::solvers::Solve;
 
 /// Tensions and thrust vectors of an allocation.
 #[derive(Clone, Debug)]
@@ -34,7 +35,22 @@ pub enum AllocationError {
 /// is held), `T_i >= K_i δ` (taut with margin), `|m_i g e3 + T_i q_i| <= 4 u_max_i` (the
 /// thrust vector within the rotors' reach). The objective is the sum of squared
 /// collective thrusts, `16 x` the paper's `|u|^2` at equal rotors. Solved by Clarabel.
+/// With at most three cables whose directions are independent, the balance alone fixes
+/// the tensions (the feasible set is one point or empty), and that point is returned
+/// without the solver when it meets the limits; [`allocate_conic`] always uses Clarabel.
 pub fn allocate(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<Allocation, AllocationError> {
+    check_input(team, directions, delta)?;
+    let n = team.n();
+    if n <= 3
+        && let Some(alloc) = allocate_unique(team, directions, delta)
+    {
+        return Ok(alloc);
+    }
+    allocate_conic(team, directions, delta)
+}
+
+/// The input rules of [`allocate`] and [`allocate_conic`].
+fn check_input(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<(), AllocationError> {
     let n = team.n();
     if directions.len() != n {
         return Err(AllocationError::Input(format!(
@@ -55,6 +71,80 @@ pub fn allocate(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<Allo
             "delta is {delta}; it must be non-negative"
         )));
     }
+    Ok(())
+}
+
+/// With at most three cables whose directions are independent, the load's balance
+/// `Σ T_i q_i = m_L g e3` fixes the tensions: the feasible set is one point or empty,
+/// and the point, when it meets the other constraints, is the SOCP's answer. Solved by
+/// the normal equations; `None` (leave it to the SOCP) when the directions are
+/// dependent, the balance has no exact solution or a limit is broken.
+fn allocate_unique(team: &Team, directions: &[[f64; 3]], delta: f64) -> Option<Allocation> {
+    let clock = std::time::Instant::now();
+    let n = directions.len();
+    let g = team.gravity;
+    let b = [0.0, 0.0, team.load.mass * g];
+    let gram = faer::Mat::<f64>::from_fn(n, n, |i, j| crate::math::dot(directions[i], directions[j]));
+    let atb = faer::Mat::<f64>::from_fn(n, 1, |i, _| crate::math::dot(directions[i], b));
+    // Independent unit directions: the Gram matrix is positive definite, well so
+    // unless two are nearly parallel.
+    let llt = gram.llt(faer::Side::Lower).ok()?;
+    let rcond = (0..n).map(|i| llt.L()[(i, i)]).fold(f64::INFINITY, f64::min);
+    if rcond < 1e-4 {
+        return None;
+    }
+    let solution = llt.solve(&atb);
+    let tensions: Vec<f64> = (0..n).map(|i| solution[(i, 0)]).collect();
+    let mut residual = 0.0f64;
+    for k in 0..3 {
+        let held: f64 = directions.iter().zip(&tensions).map(|(q, t)| t * q[k]).sum();
+        residual = residual.max((held - b[k]).abs());
+    }
+    if residual > 1e-12 * b[2].max(1.0) {
+        return None;
+    }
+    let mut thrusts = Vec::with_capacity(n);
+    for ((q, t), (quad, cable)) in directions
+        .iter()
+        .zip(&tensions)
+        .zip(team.quads.iter().zip(&team.cables))
+    {
+        let f = [t * q[0], t * q[1], quad.mass * g + t * q[2]];
+        if *t < cable.stiffness * delta || crate::math::norm(f) > 4.0 * quad.max_rotor_thrust {
+            return None;
+        }
+        thrusts.push(f);
+    }
+    // The SOCP's objective (its constant part, Σ (m_i g)^2, left out).
+    let objective = directions
+        .iter()
+        .zip(&tensions)
+        .zip(&team.quads)
+        .map(|((q, t), quad)| t * t + 2.0 * quad.mass * g * q[2] * t)
+        .sum();
+    Some(Allocation {
+        info: SolveInfo {
+            status: SolveStatus::Solved,
+            x: tensions.clone(),
+            objective,
+            constraint_violation: residual,
+            iterations: 0,
+            wall_time: clock.elapsed().as_secs_f64(),
+        },
+        tensions,
+        thrusts,
+    })
+}
+
+/// [`allocate`] by the SOCP on Clarabel whatever the number of cables (no closed-form
+/// shortcut).
+pub fn allocate_conic(
+    team: &Team,
+    directions: &[[f64; 3]],
+    delta: f64,
+) -> Result<Allocation, AllocationError> {
+    check_input(team, directions, delta)?;
+    let n = team.n();
     let g = team.gravity;
     let mut prog = ConicProgram {
         n,
@@ -137,5 +227,44 @@ mod tests {
             allocate(&team, &dirs[..2], 0.002),
             Err(AllocationError::Input(_))
         ));
+    }
+
+    #[test]
+    fn the_unique_tensions_of_three_cables_are_the_socp_answer() {
+        let mut rng = crate::math::SplitMix64(7);
+        let mut direct = 0;
+        for n in [2, 3] {
+            let team = crate::Scenario::parse(&format!("[team]\ncount = {n}\n"))
+                .unwrap()
+                .team()
+                .unwrap();
+            for _ in 0..50 {
+                let offset = std::f64::consts::TAU * rng.unit();
+                let dirs: Vec<[f64; 3]> = (0..n)
+                    .map(|i| {
+                        let jitter = if n == 2 { 0.0 } else { 0.4 * rng.symmetric() };
+                        let phi = offset + std::f64::consts::TAU * (i as f64 + jitter) / n as f64;
+                        let a = (10.0 + 60.0 * rng.unit()).to_radians();
+                        [a.sin() * phi.cos(), a.sin() * phi.sin(), a.cos()]
+                    })
+                    .collect();
+                let conic = allocate_conic(&team, &dirs, 0.002);
+                let fast = allocate(&team, &dirs, 0.002);
+                match (fast, conic) {
+                    (Ok(f), Ok(c)) => {
+                        direct += usize::from(f.info.iterations == 0);
+                        // Clarabel's default accuracy is about 1e-8.
+                        for (a, b) in f.tensions.iter().zip(&c.tensions) {
+                            assert!((a - b).abs() < 1e-6 * b.max(1.0), "n = {n}: {a} vs {b}");
+                        }
+                        assert!((f.info.objective - c.info.objective).abs() < 1e-6 * c.info.objective.abs());
+                    }
+                    (Err(_), Err(_)) => {}
+                    (f, c) => panic!("n = {n}: direct {f:?}, conic {c:?}"),
+                }
+            }
+        }
+        // Most of these draws are settled without the solver.
+        assert!(direct >= 50, "{direct} of 100 direct");
     }
 }

@@ -4,7 +4,7 @@
 mod allocate;
 mod nlp;
 
-pub use allocate::{Allocation, AllocationError, allocate};
+pub use allocate::{Allocation, AllocationError, allocate, allocate_conic};
 
 pub use nlp::{
     EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL,

@@ -141,7 +141,29 @@ pub struct EquilibriumNlp {
     rows: usize,
     jac: Vec<(usize, usize)>,
     hess: Vec<(usize, usize)>,
-    hess_index: BTreeMap<(usize, usize), usize>,
+    /// The group-local pairs `(a, b)`, `b <= a`, with a second derivative (see
+    /// [`couples`]), and for quadrotor `i` at `pair_slots[i * pairs.len() + k]` the slot
+    /// of pair `k` in the Hessian values.
+    pairs: Vec<(usize, usize)>,
+    pair_slots: Vec<usize>,
+    /// Slot of every diagonal entry `(v, v)`.
+    diagonal: Vec<usize>,
+    /// Slots of `(x_i, x_i)`, `(x_j, x_j)`, `(x_j, x_i)` per spacing row and axis.
+    spacing_slots: Vec<[[usize; 3]; 3]>,
+}
+
+/// Whether one quadrotor's rows can have a nonzero second derivative in its group
+/// variables `a` and `b` (`[x_i, q_i, u_i, x_L]`): positions with positions (the cable),
+/// the quaternion with itself and with the thrusts (`R(q) e3` times their sum). The
+/// thrusts enter the rows linearly, and positions and attitude never meet.
+fn couples(a: usize, b: usize) -> bool {
+    let block = |k: usize| match k {
+        0..3 => 0,
+        3..7 => 1,
+        7..QV => 2,
+        _ => 0,
+    };
+    matches!((block(a), block(b)), (0, 0) | (1, 1) | (1, 2) | (2, 1))
 }
 
 /// One quadrotor's constraint rows and its cable force on the load, from its group
@@ -223,19 +245,42 @@ impl EquilibriumNlp {
             let len = hess_index.len();
             hess_index.entry(key).or_insert(len);
         };
+        let pairs: Vec<(usize, usize)> = (0..GV)
+            .flat_map(|a| (0..=a).map(move |b| (a, b)))
+            .filter(|&(a, b)| couples(a, b))
+            .collect();
+        let global = |i: usize, k: usize| if k < QV { QV * i + k } else { load_col + k - QV };
         for i in 0..n {
-            let group: Vec<usize> = (QV * i..QV * i + QV).chain(load_col..load_col + 3).collect();
-            for (a, &ra) in group.iter().enumerate() {
-                for &rb in &group[..=a] {
-                    add(ra, rb);
-                }
+            for &(a, b) in &pairs {
+                add(global(i, a), global(i, b));
             }
+        }
+        for v in 0..load_col + 3 {
+            add(v, v);
         }
         for i in 0..n {
             for j in i + 1..n {
                 for k in 0..3 {
                     add(QV * j + k, QV * i + k);
                 }
+            }
+        }
+        let slot = |r: usize, c: usize| hess_index[&(r.max(c), r.min(c))];
+        let pair_slots = (0..n)
+            .flat_map(|i| pairs.iter().map(move |&(a, b)| (global(i, a), global(i, b))))
+            .map(|(r, c)| slot(r, c))
+            .collect();
+        let diagonal = (0..load_col + 3).map(|v| slot(v, v)).collect();
+        let mut spacing_slots = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                spacing_slots.push(std::array::from_fn(|k| {
+                    [
+                        slot(QV * i + k, QV * i + k),
+                        slot(QV * j + k, QV * j + k),
+                        slot(QV * j + k, QV * i + k),
+                    ]
+                }));
             }
         }
         let mut hess = vec![(0, 0); hess_index.len()];
@@ -248,7 +293,10 @@ impl EquilibriumNlp {
             rows,
             jac,
             hess,
-            hess_index,
+            pairs,
+            pair_slots,
+            diagonal,
+            spacing_slots,
         }
     }
 
@@ -453,61 +501,53 @@ impl Nlp for EquilibriumNlp {
     fn hessian_values(&self, z: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
         let n = self.n();
         let rows = self.rows;
-        let lc = QV * n;
         let load_l = &lambda[rows * n..rows * n + 3];
         values.fill(0.0);
         let mut out = vec![HyperDual64::from(0.0); rows];
+        let np = self.pairs.len();
         for i in 0..n {
             let g = self.group(z, i);
             let li = &lambda[rows * i..rows * (i + 1)];
-            let idx = |k: usize| if k < QV { QV * i + k } else { lc + k - QV };
-            for a in 0..GV {
-                for b in 0..=a {
-                    let zd: [HyperDual64; GV] = std::array::from_fn(|k| {
-                        let mut h = HyperDual64::from(g[k]);
-                        if k == a {
-                            h.eps1 = 1.0;
-                        }
-                        if k == b {
-                            h.eps2 = 1.0;
-                        }
-                        h
-                    });
-                    let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
-                    let mut h = 0.0;
-                    for r in 0..rows {
-                        h += li[r] * out[r].eps1eps2;
+            for (&(a, b), &slot) in self.pairs.iter().zip(&self.pair_slots[i * np..(i + 1) * np]) {
+                let zd: [HyperDual64; GV] = std::array::from_fn(|k| {
+                    let mut h = HyperDual64::from(g[k]);
+                    if k == a {
+                        h.eps1 = 1.0;
                     }
-                    for k in 0..3 {
-                        h += load_l[k] * f[k].eps1eps2;
+                    if k == b {
+                        h.eps2 = 1.0;
                     }
-                    values[self.hess_index[&(idx(a).max(idx(b)), idx(a).min(idx(b)))]] += h;
+                    h
+                });
+                let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
+                let mut h = 0.0;
+                for r in 0..rows {
+                    h += li[r] * out[r].eps1eps2;
                 }
+                for k in 0..3 {
+                    h += load_l[k] * f[k].eps1eps2;
+                }
+                values[slot] += h;
             }
         }
-        // Objective (diagonal) and pair terms.
+        // Objective (diagonal) and spacing terms.
         let s = &self.settings;
         for i in 0..n {
             for k in 0..3 {
-                values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * sigma * s.weight_quad_position;
+                values[self.diagonal[QV * i + k]] += 2.0 * sigma * s.weight_quad_position;
             }
             for k in 7..11 {
-                values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * sigma * s.weight_input;
+                values[self.diagonal[QV * i + k]] += 2.0 * sigma * s.weight_input;
             }
         }
         for k in 0..3 {
-            values[self.hess_index[&(lc + k, lc + k)]] += 2.0 * sigma * s.weight_load_position;
+            values[self.diagonal[QV * n + k]] += 2.0 * sigma * s.weight_load_position;
         }
-        let mut r = rows * n + 3;
-        for i in 0..n {
-            for j in i + 1..n {
-                let l = lambda[r];
-                for k in 0..3 {
-                    values[self.hess_index[&(QV * i + k, QV * i + k)]] += 2.0 * l;
-                    values[self.hess_index[&(QV * j + k, QV * j + k)]] += 2.0 * l;
-                    values[self.hess_index[&(QV * j + k, QV * i + k)]] -= 2.0 * l;
-                }
-                r += 1;
+        for (slots, l) in self.spacing_slots.iter().zip(&lambda[rows * n + 3..]) {
+            for [ii, jj, ji] in slots {
+                values[*ii] += 2.0 * l;
+                values[*jj] += 2.0 * l;
+                values[*ji] -= 2.0 * l;
             }
         }
     }
@@ -888,5 +928,81 @@ pub fn find_equilibrium(
             last,
             violation: smallest_violation,
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dense `(rows, cols)` matrix of triplets.
+    fn dense(entries: &[(usize, usize)], values: &[f64], rows: usize, cols: usize) -> Vec<Vec<f64>> {
+        let mut m = vec![vec![0.0; cols]; rows];
+        for (&(r, c), v) in entries.iter().zip(values) {
+            m[r][c] += v;
+        }
+        m
+    }
+
+    /// The Jacobian and the Lagrangian Hessian (with every structurally left-out entry)
+    /// against central differences of the constraints and of the Lagrangian gradient.
+    #[test]
+    fn derivatives_match_central_differences() {
+        for yaw in [Some(0.3), None] {
+            let team = crate::Scenario::parse("[team]\ncount = 3\n")
+                .unwrap()
+                .team()
+                .unwrap();
+            let settings = EquilibriumSettings {
+                yaw,
+                ..EquilibriumSettings::default()
+            };
+            let nlp = EquilibriumNlp::new(&team, &settings);
+            let mut rng = SplitMix64(11);
+            let z = random_start(&nlp, &mut rng);
+            let (nv, m) = (nlp.num_variables(), nlp.num_constraints());
+            let lambda: Vec<f64> = (0..m).map(|_| rng.symmetric()).collect();
+            let sigma = 0.7;
+            let mut jv = vec![0.0; nlp.jac.len()];
+            nlp.jacobian_values(&z, &mut jv);
+            let jac = dense(&nlp.jac, &jv, m, nv);
+            let mut hv = vec![0.0; nlp.hess.len()];
+            nlp.hessian_values(&z, sigma, &lambda, &mut hv);
+            let hess = dense(&nlp.hess, &hv, nv, nv);
+            let lagrangian_gradient = |z: &[f64]| {
+                let mut g = vec![0.0; nv];
+                nlp.gradient(z, &mut g);
+                let mut jv = vec![0.0; nlp.jac.len()];
+                nlp.jacobian_values(z, &mut jv);
+                let mut out: Vec<f64> = g.iter().map(|v| sigma * v).collect();
+                for (&(r, c), v) in nlp.jac.iter().zip(&jv) {
+                    out[c] += lambda[r] * v;
+                }
+                out
+            };
+            let h = 1e-6;
+            let (mut jac_err, mut hess_err) = (0.0f64, 0.0f64);
+            for v in 0..nv {
+                let (mut zp, mut zm) = (z.clone(), z.clone());
+                zp[v] += h;
+                zm[v] -= h;
+                let (mut cp, mut cm) = (vec![0.0; m], vec![0.0; m]);
+                nlp.constraints(&zp, &mut cp);
+                nlp.constraints(&zm, &mut cm);
+                for r in 0..m {
+                    let fd = (cp[r] - cm[r]) / (2.0 * h);
+                    jac_err = jac_err.max((fd - jac[r][v]).abs() / fd.abs().max(1.0));
+                }
+                let (gp, gm) = (lagrangian_gradient(&zp), lagrangian_gradient(&zm));
+                for w in 0..nv {
+                    let fd = (gp[w] - gm[w]) / (2.0 * h);
+                    let exact = if w >= v { hess[w][v] } else { hess[v][w] };
+                    hess_err = hess_err.max((fd - exact).abs() / fd.abs().max(1.0));
+                }
+            }
+            // Central differences with h = 1e-6: truncation ~h^2, rounding ~1e-16 / h.
+            assert!(jac_err < 1e-6, "yaw {yaw:?}: Jacobian error {jac_err:e}");
+            assert!(hess_err < 1e-6, "yaw {yaw:?}: Hessian error {hess_err:e}");
+        }
     }
 }

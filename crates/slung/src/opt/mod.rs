@@ -311,13 +311,10 @@ pub fn solve_with_progress<N: Nlp + Send + 'static>(
     settings: &SolverSettings,
     progress: Option<Progress>,
 ) -> (SolveInfo, N) {
-    match solver_pool() {
-        Some(pool) => pool.install(|| solve_here(nlp, x0, settings, progress)),
-        None => solve_here(nlp, x0, settings, progress),
-    }
+    solve_here(nlp, x0, settings, progress)
 }
 
-fn solve_here<N: Nlp + 'static>(
+fn solve_here<N: Nlp + Send + 'static>(
     nlp: N,
     x0: &[f64],
     settings: &SolverSettings,
@@ -343,7 +340,20 @@ fn solve_here<N: Nlp + 'static>(
     (fallback, nlp)
 }
 
-fn solve_pounce<N: Nlp + 'static>(
+/// pounce, in [`solver_pool`].
+fn solve_pounce<N: Nlp + Send + 'static>(
+    nlp: N,
+    x0: &[f64],
+    settings: &SolverSettings,
+    progress: Option<Progress>,
+) -> (SolveInfo, N) {
+    match solver_pool() {
+        Some(pool) => pool.install(|| solve_pounce_here(nlp, x0, settings, progress)),
+        None => solve_pounce_here(nlp, x0, settings, progress),
+    }
+}
+
+fn solve_pounce_here<N: Nlp + 'static>(
     nlp: N,
     x0: &[f64],
     settings: &SolverSettings,
