@@ -1,5 +1,5 @@
 //! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
-//! formation and from a seeded random start, and warm-started from the answer to a nearby
+//! formation, from a seeded random start and over 100 random starts, and warm-started from the answer to a nearby
 //! problem (cold for comparison), n = 3, 6, 10.
 //! Run with `cargo bench -p slung --bench equilibrium`.
 
@@ -34,6 +34,23 @@ fn from_random(bencher: Bencher, n: usize) {
     bencher.bench_local(|| {
         black_box(
             solve_from(&team, &s, Start::Random(1))
+                .map(|s| s.cost)
+                .unwrap_or(f64::NAN),
+        )
+    });
+}
+
+/// Over many random starts: each call takes the next of seeded starts 0..100 in turn,
+/// so the median is over starts, not one start's repeats.
+#[divan::bench(args = [3, 6, 10], sample_count = 100)]
+fn over_random_starts(bencher: Bencher, n: usize) {
+    let team = team(n);
+    let s = EquilibriumSettings::default();
+    let next = std::cell::Cell::new(0);
+    bencher.bench_local(|| {
+        let k = next.replace((next.get() + 1) % 100);
+        black_box(
+            solve_from(&team, &s, Start::Random(k))
                 .map(|s| s.cost)
                 .unwrap_or(f64::NAN),
         )
