@@ -110,12 +110,27 @@ struct EquilibriumArgs {
     /// Run every start and keep the cheapest equilibrium (default: the first verified one).
     #[arg(long)]
     best_of_all: bool,
+    /// Interior-point implementation: the dense one with pounce as fallback (auto), or
+    /// either alone.
+    #[arg(long, value_enum, default_value_t = SolverChoice::Auto)]
+    solver: SolverChoice,
     /// Where to write the equilibrium JSON ({"state", "input", "cost", "tensions", ...}).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// `--solver` values.
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum SolverChoice {
+    /// The dense interior-point method, pounce when it does not converge.
+    Auto,
+    /// The dense method alone.
+    Dense,
+    /// pounce (sparse, Ipopt's algorithm) alone.
+    Pounce,
 }
 
 #[derive(clap::Args)]
@@ -425,6 +440,14 @@ fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
         seed: a.seed,
         restarts: a.restarts,
         best_of_all: a.best_of_all,
+        solver: slung::opt::SolverSettings {
+            backend: match a.solver {
+                SolverChoice::Auto => slung::opt::Backend::Auto,
+                SolverChoice::Dense => slung::opt::Backend::Dense,
+                SolverChoice::Pounce => slung::opt::Backend::Pounce,
+            },
+            ..slung::opt::SolverSettings::default()
+        },
         ..EquilibriumSettings::default()
     };
     let sol = find_equilibrium(&team, &settings)?;
@@ -444,6 +467,7 @@ fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
         "start": start,
         "starts_tried": sol.starts_tried,
         "iterations": sol.info.iterations,
+        "solver": sol.info.solver,
         "solve_time_s": sol.info.wall_time,
         "wall_time_s": sol.wall_time,
         "scenario": team.name(),
@@ -458,7 +482,7 @@ fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
     } else {
         println!(
             "{} (n = {}): cost {:.6}, |f(x, u)| = {:.1e}, constraints met to {:.1e}, from the {start} start \
-             ({} tried), {} iterations, {:.1} ms",
+             ({} tried), {} iterations ({} solver), {:.1} ms",
             team.name(),
             team.n(),
             sol.cost,
@@ -466,6 +490,7 @@ fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
             sol.violation,
             sol.starts_tried,
             sol.info.iterations,
+            sol.info.solver,
             sol.wall_time * 1e3
         );
         println!("  tensions {:.4?} N", sol.equilibrium.tensions);

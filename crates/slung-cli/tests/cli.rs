@@ -556,6 +556,18 @@ fn equilibrium_json_round_trips_through_simulate() {
         "{}",
         stderr(&o)
     );
+    // Either interior-point implementation alone finds the same optimum.
+    for solver in ["dense", "pounce"] {
+        let o = slung(&["equilibrium", "--solver", solver, "--json"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(s["solver"], solver);
+        assert!(
+            (s["cost"].as_f64().unwrap() - 65.777106).abs() < 1e-5,
+            "{solver}: {}",
+            s["cost"]
+        );
+    }
 }
 
 /// Issue 5 point 5: `slung plan` prints margins, writes the plan CSV, tracks it, and

@@ -130,6 +130,7 @@ fn allocate_unique(team: &Team, directions: &[[f64; 3]], delta: f64) -> Option<A
             constraint_violation: residual,
             iterations: 0,
             wall_time: clock.elapsed().as_secs_f64(),
+            solver: "closed form",
         },
         tensions,
         thrusts,

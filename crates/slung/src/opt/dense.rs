@@ -190,6 +190,7 @@ pub(super) fn solve_dense(
         objective,
         iterations,
         wall_time: clock.elapsed().as_secs_f64(),
+        solver: "dense",
     }
 }
 

@@ -143,6 +143,9 @@ pub struct SolveInfo {
     pub iterations: usize,
     /// Wall time (s).
     pub wall_time: f64,
+    /// Which solver produced the final iterate: `"dense"` (the dense interior-point
+    /// method), `"pounce"`, `"clarabel"`, or `"closed form"`.
+    pub solver: &'static str,
 }
 
 /// Largest violation of the bounds and constraints of `nlp` at `x`.
@@ -429,6 +432,7 @@ fn solve_pounce_here<N: Nlp + 'static>(
         constraint_violation,
         iterations,
         wall_time: clock.elapsed().as_secs_f64(),
+        solver: "pounce",
     };
     (info, adapter.nlp)
 }
@@ -500,6 +504,7 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
         constraint_violation: f64::INFINITY,
         iterations: 0,
         wall_time: clock.elapsed().as_secs_f64(),
+        solver: "clarabel",
     };
     let mut solver = match DefaultSolver::new(&p, &prog.q, &a, &prog.b, &cones, settings) {
         Ok(s) => s,
@@ -522,6 +527,7 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
         constraint_violation: sol.r_prim,
         iterations: sol.iterations as usize,
         wall_time: clock.elapsed().as_secs_f64(),
+        solver: "clarabel",
     }
 }
 
@@ -700,6 +706,13 @@ mod tests {
             );
             assert!((info.objective - (s5 - 1.0).powi(2)).abs() < 1e-8);
             assert!(info.constraint_violation < 1e-10 && info.iterations > 0);
+            // A program this small is solved by the dense method under Auto.
+            let expected = if backend == Backend::Pounce {
+                "pounce"
+            } else {
+                "dense"
+            };
+            assert_eq!(info.solver, expected);
         }
     }
 
