@@ -1,6 +1,7 @@
 //! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
-//! formation, from a seeded random start and over 100 random starts, and warm-started from the answer to a nearby
-//! problem (cold for comparison), n = 3, 6, 10.
+//! formation (also with pounce alone), from a seeded random start and over 100 random
+//! starts, and warm-started from the answer to a nearby problem (cold for comparison),
+//! n = 3, 6, 10.
 //! Run with `cargo bench -p slung --bench equilibrium`.
 
 use divan::{Bencher, black_box};
@@ -23,6 +24,20 @@ fn team(n: usize) -> slung::Team {
 fn from_formation(bencher: Bencher, n: usize) {
     let team = team(n);
     let s = EquilibriumSettings::default();
+    bencher.bench_local(|| black_box(solve_from(&team, &s, Start::Formation).unwrap().cost));
+}
+
+/// From the formation with pounce alone (the sparse solver), for the ratio.
+#[divan::bench(args = [3, 6, 10], sample_count = 20)]
+fn pounce_from_formation(bencher: Bencher, n: usize) {
+    let team = team(n);
+    let s = EquilibriumSettings {
+        solver: slung::opt::SolverSettings {
+            backend: slung::opt::Backend::Pounce,
+            ..Default::default()
+        },
+        ..EquilibriumSettings::default()
+    };
     bencher.bench_local(|| black_box(solve_from(&team, &s, Start::Formation).unwrap().cost));
 }
 

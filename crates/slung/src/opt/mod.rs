@@ -86,7 +86,7 @@ pub enum Backend {
 }
 
 /// Variables plus constraints up to which [`Backend::Auto`] tries the dense method.
-pub const DENSE_LIMIT: usize = 400;
+pub const DENSE_LIMIT: usize = 300;
 
 impl Default for SolverSettings {
     fn default() -> Self {
