@@ -944,6 +944,51 @@ mod tests {
         m
     }
 
+    /// The balance rows are the simulator's equations at rest: `m_i dv_i/dt` and
+    /// `J dω_i/dt` from [`Team::quad_rhs`] with zero velocities and rates and the cable
+    /// taut, and the same cable force on the load, at random points (not equilibria).
+    #[test]
+    fn balance_rows_are_the_simulators_equations_at_rest() {
+        let team = crate::Scenario::parse("[team]\ncount = 3\n")
+            .unwrap()
+            .team()
+            .unwrap();
+        let mut rng = SplitMix64(5);
+        let mut worst = 0.0f64;
+        for _ in 0..50 {
+            let i = (rng.unit() * 3.0) as usize % 3;
+            let mut z: [f64; GV] = std::array::from_fn(|_| rng.symmetric());
+            z[2] += 1.5; // the quadrotor above the load, the cable stretched
+            for v in &mut z[7..11] {
+                *v = 1.0 + rng.unit();
+            }
+            let mut rows = vec![0.0; 10];
+            let force = quad_rows(&team, i, Some(0.0), &z, &mut rows);
+            let mut state = [0.0; crate::dynamics::QUAD_STATE];
+            state[..7].copy_from_slice(&z[..7]);
+            let mut rate = [0.0; crate::dynamics::QUAD_STATE];
+            let u = [z[7], z[8], z[9], z[10]];
+            let sim = team.quad_rhs(
+                i,
+                &state,
+                &u,
+                [z[11], z[12], z[13]],
+                [0.0; 3],
+                Some(true),
+                &mut rate,
+            );
+            let quad = &team.quads()[i];
+            for k in 0..3 {
+                let scale = rows[k].abs().max(rows[3 + k].abs()).max(1.0);
+                worst = worst.max((rows[k] - quad.mass * rate[7 + k]).abs() / scale);
+                worst = worst.max((rows[3 + k] - quad.inertia[k] * rate[10 + k]).abs() / scale);
+                worst = worst.max((force[k] - sim[k]).abs() / force[k].abs().max(1.0));
+            }
+        }
+        // The same arithmetic up to the mass and inertia divided out and back in.
+        assert!(worst < 1e-13, "rows and simulator differ by {worst:e}");
+    }
+
     /// The Jacobian and the Lagrangian Hessian (with every structurally left-out entry)
     /// against central differences of the constraints and of the Lagrangian gradient.
     #[test]
