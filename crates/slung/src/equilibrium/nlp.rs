@@ -452,13 +452,7 @@ impl Nlp for EquilibriumNlp {
         for (i, dp) in df_dp.iter_mut().enumerate() {
             let g = self.group(z, i);
             for v in 0..GV {
-                let zd: [Dual64; GV] = std::array::from_fn(|k| {
-                    if k == v {
-                        Dual64::new(g[k], 1.0)
-                    } else {
-                        Dual64::from(g[k])
-                    }
-                });
+                let zd = crate::math::dual_seeded(&g, v);
                 let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
                 for r in 0..rows {
                     cols[r][v] = out[r].eps;
@@ -509,16 +503,7 @@ impl Nlp for EquilibriumNlp {
             let g = self.group(z, i);
             let li = &lambda[rows * i..rows * (i + 1)];
             for (&(a, b), &slot) in self.pairs.iter().zip(&self.pair_slots[i * np..(i + 1) * np]) {
-                let zd: [HyperDual64; GV] = std::array::from_fn(|k| {
-                    let mut h = HyperDual64::from(g[k]);
-                    if k == a {
-                        h.eps1 = 1.0;
-                    }
-                    if k == b {
-                        h.eps2 = 1.0;
-                    }
-                    h
-                });
+                let zd = crate::math::hyper_dual_seeded(&g, a, b);
                 let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
                 let mut h = 0.0;
                 for r in 0..rows {

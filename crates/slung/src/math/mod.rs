@@ -16,6 +16,31 @@ pub use jet::{Jet, vec3 as jet3};
 pub trait Scalar: DualNum<Primitive = f64> + Copy {}
 impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {}
 
+/// `values` as dual numbers with the derivative seeded in entry `k`: one pass of a
+/// function through them gives its derivative along `e_k`.
+pub fn dual_seeded<const N: usize>(values: &[f64; N], k: usize) -> [num_dual::Dual64; N] {
+    std::array::from_fn(|j| num_dual::Dual64::new(values[j], if j == k { 1.0 } else { 0.0 }))
+}
+
+/// `values` as hyper-dual numbers with `eps1` seeded in entry `a` and `eps2` in `b`: one
+/// pass gives the second derivative `d^2 / dv_a dv_b` in `eps1eps2`.
+pub fn hyper_dual_seeded<const N: usize>(
+    values: &[f64; N],
+    a: usize,
+    b: usize,
+) -> [num_dual::HyperDual64; N] {
+    std::array::from_fn(|k| {
+        let mut h = num_dual::HyperDual64::from(values[k]);
+        if k == a {
+            h.eps1 = 1.0;
+        }
+        if k == b {
+            h.eps2 = 1.0;
+        }
+        h
+    })
+}
+
 /// A scalar from an `f64` constant.
 #[inline(always)]
 pub fn c<T: Scalar>(v: f64) -> T {

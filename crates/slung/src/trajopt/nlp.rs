@@ -21,7 +21,7 @@ use crate::dynamics::QUAD_STATE;
 use crate::math::Scalar;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};
-use num_dual::{Dual64, HyperDual64};
+use num_dual::Dual64;
 use std::collections::HashMap;
 
 /// Variables of one quadrotor's block of `f`: its state (13), inputs (4), the load's
@@ -227,16 +227,7 @@ impl Transcription {
 
     /// `d^2 phi_i / dw_a dw_b` by one hyper-dual evaluation.
     fn hessian_entry(&self, i: usize, w: &[f64; GV], nu: &[f64], a: usize, b: usize) -> f64 {
-        let wd: [HyperDual64; GV] = std::array::from_fn(|k| {
-            let mut h = HyperDual64::from(w[k]);
-            if k == a {
-                h.eps1 = 1.0;
-            }
-            if k == b {
-                h.eps2 = 1.0;
-            }
-            h
-        });
+        let wd = crate::math::hyper_dual_seeded(w, a, b);
         self.phi(i, &wd, nu).eps1eps2
     }
 
@@ -258,13 +249,7 @@ impl Transcription {
         for i in 0..n {
             let w = self.group_vars(i, z);
             for k in 0..GV {
-                let wd: [Dual64; GV] = std::array::from_fn(|j| {
-                    if j == k {
-                        Dual64::new(w[j], 1.0)
-                    } else {
-                        Dual64::from(w[j])
-                    }
-                });
+                let wd = crate::math::dual_seeded(&w, k);
                 let mut o = [Dual64::from(0.0); 16];
                 self.group(i, &wd, &mut o);
                 let col = self.gidx(i, k);
