@@ -56,15 +56,18 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Wall-time limit per solve (s, default 10).
     pub max_wall_time: f64,
-    /// Solver output: 0 silent (default) to 12 verbose.
+    /// Solver output: 0 silent (default) to 12 verbose (pounce's levels; the dense method
+    /// prints one line per iteration on stderr at any level above 0).
     pub print_level: i32,
     /// The adaptive barrier-parameter strategy instead of the monotone one (default
     /// false). Collocation needs it: with the monotone rule, early steps that the filter
-    /// accepts on the barrier term alone wreck feasibility.
+    /// accepts on the barrier term alone wreck feasibility. pounce only: the dense method
+    /// always uses the monotone rule.
     pub adaptive_mu: bool,
     /// Iterative refinement inside the sparse factorisation's back-solves (default
     /// true). The interior-point method refines the full Newton system itself; on large
     /// KKT systems turning the inner refinement off saves about a third of each iteration.
+    /// pounce only.
     pub refine_linear_solves: bool,
     /// Initial barrier parameter (default: the solver's, 0.1). Small values suit warm
     /// starts near the answer.
