@@ -17,7 +17,7 @@ use super::{Equilibrium, symmetric_formation};
 use crate::dynamics::Layout;
 use crate::math::{Scalar, SplitMix64, c, dot, quat_normalize, quat_z_axis, sub};
 use crate::model::Team;
-use crate::opt::{INF, Nlp, SolveInfo, SolveStatus, SolverSettings, solve};
+use crate::opt::{Backend, INF, Nlp, SolveInfo, SolveStatus, SolverSettings, solve};
 use num_dual::{Dual64, HyperDual64};
 use std::collections::BTreeMap;
 
@@ -823,9 +823,16 @@ fn solve_point(
     }
     // Last: the same start under the adaptive barrier rule (it solved every start the
     // stages above left: n = 4 start 3, n = 5 start 73, n = 7 start 55 of seed 0).
-    if !done(&info, residual, violation) && !settings.solver.adaptive_mu {
+    // The rule is pounce's (the dense method's first try would repeat the failed
+    // monotone solve exactly), so this stage runs on pounce, and not at all when only the
+    // dense method is allowed.
+    if !done(&info, residual, violation)
+        && !settings.solver.adaptive_mu
+        && settings.solver.backend != Backend::Dense
+    {
         let adaptive = SolverSettings {
             adaptive_mu: true,
+            backend: Backend::Pounce,
             ..settings.solver.clone()
         };
         let (next, back) = solve(nlp, &z0, &adaptive);
