@@ -469,33 +469,19 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 waypoints.times.iter_mut().for_each(|t| *t /= level);
                 settings.perturbation.load_offset = 0.05;
                 let planned = plan_flat(&team, &eq, &waypoints, &FlatSettings::default());
-                let plan = match planned {
-                    Ok(p) if p.margins().violations(&FlatSettings::default().limits).is_empty() => p,
-                    Ok(p) => {
-                        let why = p.margins().violations(&FlatSettings::default().limits).join("; ");
-                        record(
-                            &mut csv,
-                            &mut curve,
-                            level,
-                            a.runs,
-                            0,
-                            None,
-                            None,
-                            &format!("plan breaks limits: {why}"),
-                        );
-                        continue;
+                let limits = FlatSettings::default().limits;
+                let checked = planned.map_err(|e| format!("no plan: {e}")).and_then(|p| {
+                    let broken = p.margins().violations(&limits);
+                    if broken.is_empty() {
+                        Ok(p)
+                    } else {
+                        Err(format!("plan breaks limits: {}", broken.join("; ")))
                     }
-                    Err(e) => {
-                        record(
-                            &mut csv,
-                            &mut curve,
-                            level,
-                            a.runs,
-                            0,
-                            None,
-                            None,
-                            &format!("no plan: {e}"),
-                        );
+                });
+                let plan = match checked {
+                    Ok(p) => p,
+                    Err(why) => {
+                        record(&mut csv, &mut curve, level, a.runs, 0, None, None, &why);
                         continue;
                     }
                 };
