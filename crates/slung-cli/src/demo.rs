@@ -1,7 +1,9 @@
 //! `slung demo`: the paper's experiments on `paper3`, end to end, written as one report.
 
-use crate::{plan, run_summary, write_trace};
-use anyhow::{Context, Result};
+use crate::paths::{OutDir, write_in_stage};
+use crate::plan;
+use crate::report::run_summary;
+use anyhow::Result;
 use serde_json::json;
 use slung::Team;
 use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
@@ -12,10 +14,26 @@ use slung_report::{Report, Run, Section};
 use std::path::Path;
 use std::time::Instant;
 
+#[derive(clap::Args)]
+pub struct DemoArgs {
+    /// Directory for the results.
+    #[arg(long, default_value = "slung-demo")]
+    out: OutDir,
+}
+
+/// Writes a trace as MODEL.md's CSV into the staging directory.
+fn write_trace(trace: &slung::sim::Trace, path: &Path) -> Result<()> {
+    let mut bytes = Vec::new();
+    trace.write_csv(&mut bytes)?;
+    write_in_stage(path, &bytes)
+}
+
 /// One report section: prints its lines under the experiment's heading, and turns the
-/// run (if any) into plots and a replay with the standard summary.
+/// run (if any) into plots and a replay with the standard summary. `dir` names the
+/// section's directory in the report.
 fn section(
     team: &Team,
+    dir: &str,
     head: &str,
     lines: Vec<String>,
     run: Option<(&slung::sim::Trace, &str, Option<Vec<f64>>)>,
@@ -29,12 +47,13 @@ fn section(
     });
     Section {
         title: head.to_string(),
+        dir: dir.to_string(),
         text: lines,
         run,
     }
 }
 
-pub fn demo(out: &Path) -> Result<()> {
+pub fn demo(args: &DemoArgs) -> Result<()> {
     let clock = Instant::now();
     let team = Team::open("paper3")?;
     let intro = format!(
@@ -47,7 +66,7 @@ pub fn demo(out: &Path) -> Result<()> {
         team.quads()[0].max_rotor_thrust
     );
     println!("slung demo: {intro}");
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let out = &args.out.stage()?;
     let mut sections = Vec::new();
     let fmt = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("t = {t:.4} s"));
 
@@ -63,10 +82,16 @@ pub fn demo(out: &Path) -> Result<()> {
     let run = drop.run(&team, None)?;
     write_trace(&run.trace, &out.join("slack_drop.csv"))?;
     let st = run.trace.stats;
+    let located = run
+        .trace
+        .switches
+        .iter()
+        .map(|s| s.uncertainty)
+        .fold(0.0f64, f64::max);
     let lines = vec![
         format!("all cables first taut {}", fmt(run.first_all_taut)),
         format!(
-            "{} cable switches, each located to 1e-12 s; peak tension {:.3} N ({:.2}x the formation's {:.3} N)",
+            "{} cable switches, each located within {located:.1e} s; peak tension {:.3} N ({:.2}x the formation's {:.3} N)",
             run.trace.switches.len(),
             run.max_tension,
             run.max_tension / run.equilibrium_tension,
@@ -81,6 +106,7 @@ pub fn demo(out: &Path) -> Result<()> {
     ];
     sections.push(section(
         &team,
+        "01-slack-drop",
         &head,
         lines,
         Some((&run.trace, "slack drop, hover feedforward", None)),
@@ -91,11 +117,12 @@ pub fn demo(out: &Path) -> Result<()> {
     println!("\n[2] {head}");
     let sol = find_equilibrium(&team, &EquilibriumSettings::default())?;
     let eq = sol.equilibrium.clone();
-    std::fs::write(
-        out.join("equilibrium.json"),
+    write_in_stage(
+        &out.join("equilibrium.json"),
         serde_json::to_string_pretty(
             &json!({"state": eq.state, "input": eq.input, "cost": sol.cost, "tensions": eq.tensions}),
-        )?,
+        )?
+        .as_bytes(),
     )?;
     let lines = vec![
         format!(
@@ -121,6 +148,7 @@ pub fn demo(out: &Path) -> Result<()> {
     )?;
     sections.push(section(
         &team,
+        "02-equilibrium",
         head,
         lines,
         Some((&hold, "equilibrium, hover feedforward", None)),
@@ -162,6 +190,7 @@ pub fn demo(out: &Path) -> Result<()> {
     let reference = eq.state[team.layout().load_position()].repeat(run.trace.len());
     sections.push(section(
         &team,
+        "03-lqr-catch",
         head,
         lines,
         Some((&run.trace, "LQR catch", Some(reference))),
@@ -175,7 +204,9 @@ pub fn demo(out: &Path) -> Result<()> {
     let flat = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())?;
     let plan_ms = started.elapsed().as_secs_f64() * 1e3;
     let m = flat.margins();
-    flat.write_csv(std::fs::File::create(out.join("flat_plan.csv"))?, 0.01)?;
+    let mut bytes = Vec::new();
+    flat.write_csv(&mut bytes, 0.01)?;
+    write_in_stage(&out.join("flat_plan.csv"), &bytes)?;
     let mut lines = vec![
         format!(
             "planned in {plan_ms:.1} ms; margins every 1 ms: tension >= {:.3} N, rotors {:.3} .. {:.3} N, tilt <= {:.1} deg, separation >= {:.3} m",
@@ -208,6 +239,7 @@ pub fn demo(out: &Path) -> Result<()> {
     write_trace(&run.trace, &out.join("flat_track.csv"))?;
     sections.push(section(
         &team,
+        "04-flatness-tvlqr",
         head,
         lines,
         Some((
@@ -260,6 +292,7 @@ pub fn demo(out: &Path) -> Result<()> {
         write_trace(&run.trace, &out.join("dircol_track.csv"))?;
         sections.push(section(
             &team,
+            "05-collocation",
             head,
             lines,
             Some((
@@ -269,7 +302,7 @@ pub fn demo(out: &Path) -> Result<()> {
             )),
         ));
     } else {
-        sections.push(section(&team, head, lines, None));
+        sections.push(section(&team, "05-collocation", head, lines, None));
     }
 
     let report = Report {
@@ -283,7 +316,7 @@ pub fn demo(out: &Path) -> Result<()> {
     let files = report.write(out)?;
     println!(
         "\nReport: {} ({} replays, {} plots); CSV and JSON beside it. {:.1} s in all.",
-        files.index.display(),
+        args.out.shown(&files.index).display(),
         files.replays.len(),
         files.plots.len(),
         clock.elapsed().as_secs_f64()

@@ -1,6 +1,8 @@
 //! `slung dircol`: a move between equilibria by direct collocation, judged on its
 //! spline, optionally tracked by TVLQR; `--study K` reruns the paper's comparison.
 
+use crate::inputs::{equilibrium, finite, positive};
+use crate::paths::{OutFile, Spec};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
@@ -11,7 +13,6 @@ use slung::pipeline::PlanTrack;
 use slung::trajectory::Trajectory;
 use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess, dircol, translated};
 use std::io::{IsTerminal, Write};
-use std::path::PathBuf;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 pub enum CostArg {
@@ -32,17 +33,16 @@ pub enum GuessArg {
 }
 
 #[derive(clap::Args)]
-#[command(allow_negative_numbers = true)]
 pub struct DircolArgs {
     /// Built-in scenario name or a scenario TOML file.
     #[arg(long, default_value = "paper3")]
-    scenario: String,
+    scenario: Spec,
     /// The start: `solve` (the equilibrium program), `formation` or an equilibrium JSON.
     #[arg(long, default_value = "solve")]
-    from: String,
+    from: Spec,
     /// The goal equilibrium (JSON), or use --move.
     #[arg(long, conflicts_with = "move_by")]
-    to: Option<PathBuf>,
+    to: Option<Spec>,
     /// The goal as the start moved by DX DY DZ (m).
     #[arg(long = "move", num_args = 3, value_names = ["DX", "DY", "DZ"])]
     move_by: Option<Vec<f64>>,
@@ -75,7 +75,7 @@ pub struct DircolArgs {
     seed: Option<u64>,
     /// Where to write the trajectory (MODEL.md CSV, sampled every --sample s).
     #[arg(long)]
-    out: Option<PathBuf>,
+    out: Option<OutFile>,
     /// Sample interval of --out (s).
     #[arg(long, default_value_t = 0.01)]
     sample: f64,
@@ -92,8 +92,19 @@ pub struct DircolArgs {
 
 fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium> {
     match (&a.to, &a.move_by) {
-        (Some(path), _) => crate::equilibrium(team, &path.display().to_string(), 30.0),
-        (None, Some(d)) => Ok(translated(team, start, [d[0], d[1], d[2]])),
+        (Some(spec), _) => equilibrium(team, "--to", spec, 30.0),
+        (None, Some(d)) => {
+            finite("--move", d)?;
+            let reach = slung::limits::MAX_POSITION;
+            if d.iter().any(|v| v.abs() > reach) {
+                bail!(
+                    "--move must stay within {} m, got {:?}",
+                    slung::numfmt::Num(reach),
+                    d
+                );
+            }
+            Ok(translated(team, start, [d[0], d[1], d[2]]))
+        }
         (None, None) => bail!("give the goal: --to eq.json or --move DX DY DZ"),
     }
 }
@@ -154,10 +165,32 @@ fn summary(sol: &DircolSolution) -> serde_json::Value {
 }
 
 pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
-    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
-    crate::positive("--duration", a.duration)?;
-    crate::positive("--sample", a.sample)?;
-    let start = crate::equilibrium(&team, &a.from, 30.0)?;
+    let team = crate::inputs::team(&a.scenario)?;
+    positive("--duration", a.duration)?;
+    positive("--sample", a.sample)?;
+    if let Some(m) = a.min_spacing {
+        positive("--min-spacing", m)?;
+    }
+    if a.study == Some(0) {
+        bail!("--study needs at least 1 seed, for example --study 10");
+    }
+    settings(a, a.cost)
+        .validate()
+        .context("--knots, --duration, --step-ratio, --taut-margin or --min-spacing")?;
+    if a.out.is_some() {
+        let samples = slung::limits::count(a.duration, a.sample);
+        slung::limits::check(
+            format!(
+                "--sample {} s over --duration {} s",
+                slung::numfmt::Num(a.sample),
+                slung::numfmt::Num(a.duration)
+            ),
+            samples,
+            slung::limits::MAX_SAMPLES,
+            "samples",
+        )?;
+    }
+    let start = equilibrium(&team, "--from", &a.from, 30.0)?;
     let goal = goal(&team, &start, a)?;
     if let Some(k) = a.study {
         return study(&team, &start, &goal, a, k);
@@ -186,7 +219,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     }
     if let (Some(path), true) = (&a.out, converged) {
         write_trajectory(&team, &sol, path, a.sample)?;
-        out["out"] = json!(path.display().to_string());
+        out["out"] = json!(path.to_string());
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
@@ -227,7 +260,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         if let Some(p) = &a.out
             && converged
         {
-            println!("  trajectory written to {}", p.display());
+            println!("  trajectory written to {p}");
         }
     }
     if !converged {
@@ -242,7 +275,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
 }
 
 /// MODEL.md's CSV of the solution sampled every `dt`.
-fn write_trajectory(team: &Team, sol: &DircolSolution, path: &PathBuf, dt: f64) -> Result<()> {
+fn write_trajectory(team: &Team, sol: &DircolSolution, path: &OutFile, dt: f64) -> Result<()> {
     let lay = team.layout();
     let t = &sol.trajectory;
     let mut text = slung::io::trajectory_header(lay).join(",");
@@ -257,12 +290,12 @@ fn write_trajectory(team: &Team, sol: &DircolSolution, path: &PathBuf, dt: f64) 
             .chain(x.iter().copied())
             .chain(u.iter().copied())
             .chain(tensions)
-            .map(|v| v.to_string())
+            .map(|v| slung::numfmt::Num(v).to_string())
             .collect();
         text.push_str(&row.join(","));
         text.push('\n');
     }
-    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+    path.write_str(&text)
 }
 
 /// The paper's comparison: no cost and `--cost`, from seeds `0..k`.
@@ -304,16 +337,19 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
             );
         }
         times.sort_by(f64::total_cmp);
-        let median = times.get(times.len() / 2).copied().unwrap_or(f64::NAN);
-        let max = times.last().copied().unwrap_or(f64::NAN);
+        let median = times.get(times.len() / 2).copied();
+        let max = times.last().copied();
         rows.push(
             json!({"cost": format!("{cost:?}").to_lowercase(), "solved": solved, "of": k, "no_slack": clean,
-            "median_time_s": median, "max_time_s": max, "max_mismatch": worst_defect}),
+            "median_time_s": median, "max_time_s": max, "max_mismatch": (solved > 0).then_some(worst_defect)}),
         );
-        println!(
-            "  => {:?}: solved {solved} / {k}, without slack {clean}, median {median:.2} s, slowest {max:.2} s",
-            cost
-        );
+        match (median, max) {
+            (Some(median), Some(max)) => println!(
+                "  => {:?}: solved {solved} / {k}, without slack {clean}, median {median:.2} s, slowest {max:.2} s",
+                cost
+            ),
+            _ => println!("  => {cost:?}: solved 0 / {k}: no time to report"),
+        }
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&rows)?);

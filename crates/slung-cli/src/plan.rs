@@ -1,14 +1,17 @@
 //! `slung plan`: a flatness plan through waypoints, its margins, and optionally its
 //! TVLQR tracking in the hybrid simulator.
 
+use crate::inputs::{equilibrium, finite, non_negative, positive};
+use crate::paths::{InFile, OutFile, Spec, read_text};
+use crate::simulate::write_trace;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
 use slung::Team;
 use slung::flatness::{FlatPlan, FlatSettings, Limits, TensionMode, Waypoints, plan_flat};
+use slung::limits::MAX_TEXT_BYTES;
 use slung::pipeline::{PlanTrack, PlanTrackRun};
 use slung::poly::{Objective, PlanSettings};
-use std::path::PathBuf;
 
 /// The built-in waypoints: the load moves 2 m in 4 s through a raised midpoint.
 pub const EXAMPLE_WAYPOINTS: &str = "\
@@ -50,14 +53,14 @@ pub enum ObjectiveArg {
 pub struct PlanArgs {
     /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
     #[arg(long, default_value = "paper3")]
-    scenario: String,
+    scenario: Spec,
     /// Waypoint TOML (MODEL.md format); absent: a built-in 4 s example.
     #[arg(long)]
-    waypoints: Option<PathBuf>,
+    waypoints: Option<InFile>,
     /// The equilibrium whose tensions and yaws the plan starts from: `solve` (the
     /// equilibrium program), `formation` (closed form, see --cable-angle) or a JSON file.
     #[arg(long, default_value = "solve")]
-    equilibrium: String,
+    equilibrium: Spec,
     /// Cable angle from vertical of the closed-form formation (degrees).
     #[arg(long, default_value_t = 30.0)]
     cable_angle: f64,
@@ -90,16 +93,16 @@ pub struct PlanArgs {
     sample: f64,
     /// Where to write the plan (MODEL.md trajectory CSV).
     #[arg(long)]
-    out: Option<PathBuf>,
+    out: Option<OutFile>,
     /// Track the plan with TVLQR in the hybrid simulator and report the load error.
     #[arg(long)]
     track: bool,
     /// With --track: a load offset at the start (m, x y z).
-    #[arg(long, num_args = 3, allow_negative_numbers = true, value_names = ["DX", "DY", "DZ"])]
+    #[arg(long, num_args = 3, value_names = ["DX", "DY", "DZ"])]
     offset: Option<Vec<f64>>,
     /// With --track: where to write the simulated run (CSV).
     #[arg(long)]
-    trace_out: Option<PathBuf>,
+    trace_out: Option<OutFile>,
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
@@ -107,27 +110,24 @@ pub struct PlanArgs {
 
 /// What `slung plan` reports.
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
-    let team = Team::open(&a.scenario).with_context(|| format!("scenario `{}`", a.scenario))?;
-    crate::positive("--sample", a.sample)?;
+    let team = crate::inputs::team(&a.scenario)?;
+    positive("--sample", a.sample)?;
     if !(a.max_tilt > 0.0 && a.max_tilt < 90.0) {
-        bail!("--max-tilt must be between 0 and 90 degrees, got {}", a.max_tilt);
+        bail!(
+            "--max-tilt must be between 0 and 90 degrees, got {}",
+            slung::numfmt::Num(a.max_tilt)
+        );
     }
-    let ok = |v: f64| v >= 0.0 && v.is_finite();
-    if !(ok(a.min_tension) && ok(a.min_separation)) {
-        bail!("--min-tension and --min-separation must be finite and non-negative");
-    }
+    non_negative("--min-tension", a.min_tension)?;
+    non_negative("--min-separation", a.min_separation)?;
     if !a.track && (a.offset.is_some() || a.trace_out.is_some()) {
         bail!("--offset and --trace-out need --track");
     }
-    let (text, source) = match &a.waypoints {
-        Some(p) => (
-            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?,
-            p.display().to_string(),
-        ),
-        None => (EXAMPLE_WAYPOINTS.to_string(), "built-in example".to_string()),
-    };
-    let waypoints = Waypoints::parse(&text, team.n()).with_context(|| format!("--waypoints {source}"))?;
-    let eq = crate::equilibrium(&team, &a.equilibrium, a.cable_angle)?;
+    if let Some(d) = &a.offset {
+        finite("--offset", d)?;
+    }
+    let (waypoints, source) = load_waypoints(&team, a.waypoints.as_ref())?;
+    let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
     let settings = FlatSettings {
         poly: PlanSettings {
             degree: a.degree,
@@ -152,10 +152,18 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         sample_dt: 1e-3,
     };
     let clock = std::time::Instant::now();
-    let plan = plan_flat(&team, &eq, &waypoints, &settings).context("planning")?;
+    let plan = {
+        let _busy = crate::progress::busy("planning and checking the margins every 1 ms");
+        plan_flat(&team, &eq, &waypoints, &settings).context("planning")?
+    };
     let plan_time = clock.elapsed().as_secs_f64();
+    // The plan CSV's size, checked before tracking spends any time.
+    if a.out.is_some() {
+        plan.sample_times(a.sample).context("--sample")?;
+    }
     let violations = plan.margins().violations(&settings.limits);
     let tracked = if a.track {
+        let _busy = crate::progress::busy("designing TVLQR and tracking the plan");
         Some(track(&team, &plan, a.offset.as_deref())?)
     } else {
         None
@@ -173,19 +181,28 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         );
     }
     if let Some(path) = &a.out {
-        let file = std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
-        plan.write_csv(file, a.sample)?;
+        path.write(|w| Ok(plan.write_csv(w, a.sample)?))?;
         if !a.json {
-            println!("  plan written to {}", path.display());
+            println!("  plan written to {path}");
         }
     }
     if let (Some(run), Some(path)) = (&tracked, &a.trace_out) {
-        crate::write_trace(&run.trace, path)?;
+        write_trace(&run.trace, path)?;
         if !a.json {
-            println!("  tracking run written to {}", path.display());
+            println!("  tracking run written to {path}");
         }
     }
     Ok(())
+}
+
+/// The waypoints of `--waypoints FILE` (or the built-in example), and where they came from.
+pub fn load_waypoints(team: &Team, file: Option<&InFile>) -> Result<(Waypoints, String)> {
+    let (text, source) = match file {
+        Some(f) => (read_text("--waypoints", f.path(), MAX_TEXT_BYTES)?, f.to_string()),
+        None => (EXAMPLE_WAYPOINTS.to_string(), "built-in example".to_string()),
+    };
+    let waypoints = Waypoints::parse(&text, team.n()).with_context(|| format!("--waypoints {source}"))?;
+    Ok((waypoints, source))
 }
 
 /// TVLQR tracking from the plan's start, optionally with the load moved.
@@ -219,7 +236,7 @@ fn summary(
         "scenario": team.name(),
         "n": team.n(),
         "waypoints": source,
-        "equilibrium": a.equilibrium,
+        "equilibrium": a.equilibrium.0,
         "tensions": format!("{:?}", a.tensions).to_lowercase(),
         "duration": plan.load_path().end() - plan.load_path().start(),
         "segments": plan.load_path().segments(),

@@ -1,5 +1,5 @@
-//! The `slung` binary (issues 2 and 4): `simulate` output formats, `lqr`, `demo`, and clear errors for bad
-//! input (issue 2, point 8).
+//! The `slung` binary: `simulate` output formats, `lqr`, `demo`, and clear errors for bad
+//! input.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -129,7 +129,7 @@ fn start_and_thrust_files_are_read() {
     let start = tmp("start.json");
     let thrusts = tmp("thrusts.json");
     let out = tmp("file.csv");
-    let oracle = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata/oracle/drop_n3");
+    let oracle = Path::new(env!("CARGO_MANIFEST_DIR")).join("../slung/tests/data/oracle_drop_n3");
     std::fs::copy(oracle.join("start.json"), &start).unwrap();
     std::fs::copy(oracle.join("thrusts.json"), &thrusts).unwrap();
     let o = slung(&[
@@ -167,7 +167,7 @@ fn demo_writes_its_results() {
     );
 }
 
-/// Issue 7 point 2: `slung report` turns a trace (and a reference plan) into plots, a
+/// `slung report` turns a trace (and a reference plan) into plots, a
 /// replay and an index page; bad input gets a clear error.
 #[test]
 fn report_turns_csv_into_plots_and_replay() {
@@ -358,7 +358,7 @@ fn bad_input_gets_a_clear_error_not_a_panic() {
         ),
         (
             vec!["simulate", "--t-final", "1", "--cable-angle", "95", "--out", o],
-            "cable angle",
+            "--cable-angle",
         ),
         (
             vec!["simulate", "--t-final", "1", "--out", "/proc/no/such/dir/x.csv"],
@@ -570,7 +570,7 @@ fn equilibrium_json_round_trips_through_simulate() {
     }
 }
 
-/// Issue 5 point 5: `slung plan` prints margins, writes the plan CSV, tracks it, and
+/// `slung plan` prints margins, writes the plan CSV, tracks it, and
 /// fails with a clear message and nothing written when a hard limit is broken, unless
 /// told to warn only.
 #[test]
@@ -634,7 +634,7 @@ fn plan_reports_margins_and_refuses_broken_limits() {
     assert!(!stderr(&o).contains("panicked"));
 }
 
-/// Issue 8 points 1 and 4: `slung sweep` writes one row per run, the same file whatever
+/// `slung sweep` writes one row per run, the same file whatever
 /// the thread count; shards merge into that file byte for byte; bad flags are refused.
 #[test]
 fn sweep_shards_merge_into_the_single_run() {
@@ -718,7 +718,7 @@ fn sweep_shards_merge_into_the_single_run() {
     }
 }
 
-/// Issue 8 points 2 and 3 on a small scale: `slung roa` and `slung scaling` write their
+/// On a small scale: `slung roa` and `slung scaling` write their
 /// tables and plots.
 #[test]
 fn roa_and_scaling_write_tables_and_plots() {
@@ -755,7 +755,7 @@ fn roa_and_scaling_write_tables_and_plots() {
     assert!(dir.join("scaling.png").exists());
 }
 
-/// Issue 6 point 7: `slung dircol` solves a move, reports its quality, tracks it, writes
+/// `slung dircol` solves a move, reports its quality, tracks it, writes
 /// MODEL.md's CSV; without a goal it says how to give one.
 #[test]
 fn dircol_solves_tracks_and_writes() {

@@ -13,6 +13,9 @@ use std::path::{Path, PathBuf};
 pub struct Section {
     /// Heading.
     pub title: String,
+    /// Name of the section's directory (and anchor); empty: its number and the first
+    /// words of its title (`02-lqr-catch-from`).
+    pub dir: String,
     /// Paragraphs of text.
     pub text: Vec<String>,
     /// The run it shows (plots and replay), if any.
@@ -41,20 +44,25 @@ pub struct ReportFiles {
     pub plots: Vec<PlotFile>,
 }
 
-/// A directory name for a section: its number and a slug of its title.
-fn slug(k: usize, title: &str) -> String {
-    let mut s = format!("{:02}-", k + 1);
-    let mut dash = false;
-    for c in title.chars().flat_map(char::to_lowercase) {
-        if c.is_ascii_alphanumeric() {
-            s.push(c);
-            dash = false;
-        } else if !dash {
-            s.push('-');
-            dash = true;
-        }
+/// A directory name for a section: its own, or its number and whole words of its
+/// title (lower case, ASCII letters and digits, joined by `-`, at most 32 characters).
+fn slug(k: usize, section: &Section) -> String {
+    if !section.dir.is_empty() {
+        return section.dir.clone();
     }
-    s.trim_end_matches('-').chars().take(40).collect()
+    let mut s = format!("{:02}", k + 1);
+    let words = section
+        .title
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty());
+    for w in words {
+        if s.len() + 1 + w.len() > 32 {
+            break;
+        }
+        s.push('-');
+        s.push_str(&w.to_ascii_lowercase());
+    }
+    s
 }
 
 impl Report {
@@ -77,7 +85,7 @@ impl Report {
                 let _ = writeln!(
                     html,
                     "<li><a href=\"#{}\">{}</a></li>",
-                    slug(k, &s.title),
+                    slug(k, s),
                     html_escape(&s.title)
                 );
             }
@@ -89,7 +97,7 @@ impl Report {
             plots: Vec::new(),
         };
         for (k, section) in self.sections.iter().enumerate() {
-            let name = slug(k, &section.title);
+            let name = slug(k, section);
             let _ = writeln!(
                 html,
                 "<section id=\"{name}\">\n<h2>{}</h2>",

@@ -15,7 +15,7 @@
 //! let report = Report {
 //!     title: "Slack drop".into(),
 //!     intro: vec![],
-//!     sections: vec![Section { title: "Drop".into(), text: vec![], run: Some(Run::from_trace(&team, &trace, "drop")) }],
+//!     sections: vec![Section { title: "Drop".into(), dir: String::new(), text: vec![], run: Some(Run::from_trace(&team, &trace, "drop")) }],
 //! };
 //! report.write(std::path::Path::new("report")).unwrap();
 //! ```
@@ -31,7 +31,7 @@ pub use curves::{Axes, Curve, write_curves};
 pub use index::{Report, ReportFiles, Section};
 pub use plots::{PlotFile, write_plots};
 pub use replay::{replay_html, write_replay};
-pub use run::Run;
+pub use run::{MAX_FORCE, MAX_TIME, Run};
 
 use std::path::PathBuf;
 

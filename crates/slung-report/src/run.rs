@@ -5,6 +5,7 @@ use crate::ReportError;
 use slung::Team;
 use slung::flatness::FlatPlan;
 use slung::io::Table;
+use slung::numfmt::Num;
 use slung::sim::Trace;
 use slung::trajectory::Trajectory;
 
@@ -29,6 +30,11 @@ pub struct Run {
     pub summary: Vec<(String, String)>,
 }
 
+/// Largest time a CSV row may have (s).
+pub const MAX_TIME: f64 = 1e9;
+/// Largest magnitude of a thrust or tension in a CSV (N).
+pub const MAX_FORCE: f64 = 1e9;
+
 impl Run {
     /// From a simulation trace.
     pub fn from_trace(team: &Team, trace: &Trace, title: &str) -> Self {
@@ -47,7 +53,9 @@ impl Run {
     /// A flatness plan sampled every `dt`.
     pub fn from_plan(plan: &FlatPlan, dt: f64, title: &str) -> Result<Self, ReportError> {
         let team = plan.team().clone();
-        let times = plan.sample_times(dt);
+        let times = plan
+            .sample_times(dt)
+            .map_err(|e| ReportError::Input(e.to_string()))?;
         let mut run = Self {
             title: title.to_string(),
             team,
@@ -69,7 +77,10 @@ impl Run {
     }
 
     /// From MODEL.md's trajectory CSV (columns found by name; tensions recomputed from
-    /// the states when the `cable{i}.tension` columns are absent).
+    /// the states when the `cable{i}.tension` columns are absent). Every row is checked:
+    /// times finite and increasing, each state one a team can be in
+    /// ([`slung::Layout::check_state`]), thrusts and tensions finite and within
+    /// [`MAX_FORCE`]; the first row that is not names itself.
     pub fn from_table(team: &Team, table: &Table, title: &str) -> Result<Self, ReportError> {
         let lay = team.layout();
         let n = team.n();
@@ -115,14 +126,33 @@ impl Run {
         };
         for (k, row) in table.rows.iter().enumerate() {
             let t = row[t_col];
-            if !t.is_finite() || run.times.last().is_some_and(|p| t <= *p) {
+            if !(t.abs() <= MAX_TIME) || run.times.last().is_some_and(|p| t <= *p) {
                 return Err(ReportError::Input(format!(
-                    "CSV row {}: time {t} is not finite and increasing",
-                    k + 2
+                    "CSV row {}: time {} is not finite and increasing (within ±{} s)",
+                    k + 2,
+                    Num(t),
+                    Num(MAX_TIME)
                 )));
             }
             run.times.push(t);
             let x: Vec<f64> = state_cols.iter().map(|&c| row[c]).collect();
+            lay.check_state(&x)
+                .map_err(|e| ReportError::Input(format!("CSV row {}: the state {e}", k + 2)))?;
+            let forces = input_cols
+                .iter()
+                .chain(tension_cols.iter().flatten())
+                .map(|&c| (c, row[c]));
+            for (c, v) in forces {
+                if !(v.abs() <= MAX_FORCE) {
+                    return Err(ReportError::Input(format!(
+                        "CSV row {}: `{}` is {}; thrusts and tensions must be finite and within ±{} N",
+                        k + 2,
+                        table.names[c],
+                        Num(v),
+                        Num(MAX_FORCE)
+                    )));
+                }
+            }
             run.inputs.extend(input_cols.iter().map(|&c| row[c]));
             match &tension_cols {
                 Some(cols) => run.tensions.extend(cols.iter().map(|&c| row[c])),

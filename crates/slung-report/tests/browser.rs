@@ -1,4 +1,4 @@
-//! Issue 7 points 1, 4 and 5: plots exist and are not blank; the replay and index pages
+//! Plots exist and are not blank; the replay and index pages
 //! load in headless Chromium without script errors, draw a non-blank canvas, and the
 //! picture changes when the slider moves; a 10 s, 100 Hz run of n = 6 replays from a
 //! file under 2 MB.
@@ -114,6 +114,7 @@ fn report_plots_replay_and_browser() {
         intro: vec!["A 10 s slack drop of paper6.".into()],
         sections: vec![Section {
             title: "Slack drop".into(),
+            dir: String::new(),
             text: vec!["every cable starts slack".into()],
             run: Some(run),
         }],

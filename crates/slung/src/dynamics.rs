@@ -203,6 +203,113 @@ impl Layout {
             q.iter_mut().for_each(|v| *v *= inv);
         }
     }
+
+    /// Checks that `x` is a state a team could be in: the right length, every entry
+    /// finite, no quaternion (near) zero, and positions, speeds and body rates within
+    /// [`crate::limits`]'s bounds. Starts are refused with this; the simulator uses
+    /// [`Layout::check_magnitudes`] on every sample to stop a run that has diverged.
+    pub fn check_state(&self, x: &[f64]) -> Result<(), StateError> {
+        if x.len() != self.state_len() {
+            return Err(StateError::Length {
+                n: self.n,
+                expected: self.state_len(),
+                got: x.len(),
+            });
+        }
+        if let Some(index) = x.iter().position(|v| !v.is_finite()) {
+            return Err(StateError::NonFinite {
+                block: self.block_name(index),
+                value: x[index],
+            });
+        }
+        for i in 0..self.n {
+            let q = &x[self.quad_quaternion(i)];
+            let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm < 1e-6 {
+                return Err(StateError::ZeroQuaternion {
+                    block: format!("quad{i}.quaternion"),
+                    norm,
+                });
+            }
+        }
+        self.check_magnitudes(x)
+    }
+
+    /// The magnitude part of [`Layout::check_state`]: every position coordinate within
+    /// `MAX_POSITION`, every speed within `MAX_SPEED`, every body rate within `MAX_RATE`.
+    pub fn check_magnitudes(&self, x: &[f64]) -> Result<(), StateError> {
+        use crate::limits::{MAX_POSITION, MAX_RATE, MAX_SPEED};
+        let check = |r: Range<usize>, limit: f64, unit: &'static str| {
+            let value = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
+            if value <= limit {
+                Ok(())
+            } else {
+                Err(StateError::TooLarge {
+                    block: self.block_name(r.start),
+                    value,
+                    limit,
+                    unit,
+                })
+            }
+        };
+        for i in 0..self.n {
+            check(self.quad_position(i), MAX_POSITION, "m")?;
+            check(self.quad_velocity(i), MAX_SPEED, "m/s")?;
+            check(self.quad_rate(i), MAX_RATE, "rad/s")?;
+        }
+        check(self.load_position(), MAX_POSITION, "m")?;
+        check(self.load_velocity(), MAX_SPEED, "m/s")
+    }
+}
+
+/// Why a state vector was refused.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum StateError {
+    /// The wrong number of entries.
+    #[error("has {got} entries, but a team of {n} needs {expected}")]
+    Length {
+        /// Team size.
+        n: usize,
+        /// Entries expected.
+        expected: usize,
+        /// Entries given.
+        got: usize,
+    },
+    /// NaN or infinite.
+    #[error("{block} is not finite ({value})")]
+    NonFinite {
+        /// The block, e.g. `quad1.velocity`.
+        block: String,
+        /// The value.
+        value: f64,
+    },
+    /// A quaternion that is zero (or nearly), so no orientation.
+    #[error(
+        "{block} is zero (norm {}); give a unit quaternion [w, x, y, z], such as [1, 0, 0, 0] for level",
+        crate::numfmt::Num(*norm)
+    )]
+    ZeroQuaternion {
+        /// The block.
+        block: String,
+        /// Its norm.
+        norm: f64,
+    },
+    /// Beyond the magnitude any physical state of a team has.
+    #[error(
+        "{block} has magnitude {} {unit}, beyond the {} {unit} any state of a team may have",
+        crate::numfmt::Num(*value),
+        crate::numfmt::Num(*limit)
+    )]
+    TooLarge {
+        /// The block.
+        block: String,
+        /// Its Euclidean norm.
+        value: f64,
+        /// The limit.
+        limit: f64,
+        /// Unit.
+        unit: &'static str,
+    },
 }
 
 /// Mechanical energy split by kind (J).

@@ -11,6 +11,8 @@
 //! assert_eq!(team.quads()[0].mass, 0.775);
 //! ```
 
+use crate::limits::{MAX_TEAM, MAX_TEXT_BYTES};
+use crate::numfmt::Num;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -61,6 +63,8 @@ pub struct Team {
     pub(crate) cables: Vec<Cable>,
     /// Reciprocals the dynamics multiply by, per quadrotor: `1/m`, `1/J` (3).
     pub(crate) inverse: Vec<[f64; 4]>,
+    /// Values that are legal but odd (see [`Team::warnings`]).
+    pub(crate) warnings: Vec<String>,
 }
 
 /// Why a scenario was refused.
@@ -147,7 +151,7 @@ pub struct QuadrotorSpec {
     #[serde(default = "default_quad_mass")]
     pub mass: f64,
     /// kg m^2, default `[0.0015, 0.0025, 0.0035]`.
-    #[serde(default = "default_inertia")]
+    #[serde(default = "default_inertia", deserialize_with = "three")]
     pub inertia: [f64; 3],
     /// m, default 0.15.
     #[serde(default = "default_arm")]
@@ -207,6 +211,7 @@ pub struct QuadrotorOverride {
     /// kg.
     pub mass: Option<f64>,
     /// kg m^2.
+    #[serde(default, deserialize_with = "three_opt")]
     pub inertia: Option<[f64; 3]>,
     /// m.
     pub arm_length: Option<f64>,
@@ -226,6 +231,19 @@ pub struct CableOverride {
     pub stiffness: Option<f64>,
     /// N s/m.
     pub damping: Option<f64>,
+}
+
+/// Exactly three numbers (serde's fixed arrays from TOML accept longer lists and drop
+/// the rest; a scenario must not lose values silently).
+pub(crate) fn three<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let v = Vec::<f64>::deserialize(d)?;
+    <[f64; 3]>::try_from(v.as_slice()).map_err(|_| {
+        serde::de::Error::custom(format!("expected exactly 3 numbers [x, y, z], got {}", v.len()))
+    })
+}
+
+fn three_opt<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+    three(d).map(Some)
 }
 
 fn default_name() -> String {
@@ -331,7 +349,7 @@ impl Scenario {
                 name: name_or_path.into(),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = crate::limits::read_text(path, MAX_TEXT_BYTES).map_err(|source| ScenarioError::Io {
             path: name_or_path.into(),
             source,
         })?;
@@ -347,10 +365,10 @@ impl Scenario {
             ));
         }
         let n = usize::try_from(self.team.count).unwrap_or(usize::MAX);
-        if n > 1000 {
+        if n > MAX_TEAM {
             return Err(invalid(
                 "team.count",
-                format!("is {n}; at most 1000 quadrotors are supported"),
+                format!("is {n}; at most {MAX_TEAM} quadrotors are supported"),
             ));
         }
         let q = &self.quadrotor;
@@ -385,6 +403,14 @@ impl Scenario {
                 ));
             }
             let i = o.index as usize;
+            if let Some(first) = self.team.overrides[..k].iter().position(|p| p.index == o.index) {
+                return Err(invalid(
+                    format!("{at}.index"),
+                    format!(
+                        "is {i}, which team.override[{first}] already changes; put every change of quadrotor {i} in one [[team.override]]"
+                    ),
+                ));
+            }
             let (qo, co) = (&o.quadrotor, &o.cable);
             let quad = &mut quads[i];
             let cable = &mut cables[i];
@@ -420,13 +446,97 @@ impl Scenario {
     }
 }
 
-fn positive(field: String, v: f64, unit: &str) -> Result<(), ScenarioError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
+/// The range a parameter must lie in: physical, and inside what the integrators and
+/// solvers handle in bounded time. Documented in README.md ("Scenario limits").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Range {
+    /// Smallest value allowed.
+    pub min: f64,
+    /// Largest value allowed.
+    pub max: f64,
+    /// Unit, for messages.
+    pub unit: &'static str,
+}
+
+/// `gravity` (m/s^2): positive (hover, the flat map and every equilibrium need it).
+pub const GRAVITY: Range = Range {
+    min: 1e-3,
+    max: 100.0,
+    unit: "m/s^2",
+};
+/// Masses of quadrotors and load (kg).
+pub const MASS: Range = Range {
+    min: 1e-4,
+    max: 1e4,
+    unit: "kg",
+};
+/// Each principal moment of inertia (kg m^2).
+pub const INERTIA: Range = Range {
+    min: 1e-9,
+    max: 1e4,
+    unit: "kg m^2",
+};
+/// Arm length (m).
+pub const ARM_LENGTH: Range = Range {
+    min: 1e-3,
+    max: 10.0,
+    unit: "m",
+};
+/// Rotor torque constant `k_m` (m).
+pub const TORQUE_CONSTANT: Range = Range {
+    min: 1e-6,
+    max: 1.0,
+    unit: "m",
+};
+/// Rotor thrust limit `u_max` (N).
+pub const MAX_ROTOR_THRUST: Range = Range {
+    min: 1e-4,
+    max: 1e6,
+    unit: "N",
+};
+/// Cable rest length (m).
+pub const CABLE_LENGTH: Range = Range {
+    min: 1e-3,
+    max: 1e3,
+    unit: "m",
+};
+/// Cable stiffness (N/m).
+pub const STIFFNESS: Range = Range {
+    min: 1e-3,
+    max: 1e9,
+    unit: "N/m",
+};
+/// Cable damping (N s/m); 0 for none.
+pub const DAMPING: Range = Range {
+    min: 0.0,
+    max: 1e6,
+    unit: "N s/m",
+};
+/// Fastest cable mode allowed (rad/s): `sqrt(K (1/m_i + 1/m_L))`, and the damping rate
+/// `c (1/m_i + 1/m_L)` (1/s). Beyond it every integrator step shrinks below 0.1 ms and a
+/// run of seconds takes millions of steps.
+pub const MAX_CABLE_RATE: f64 = 1e4;
+
+impl Range {
+    /// Checks `v`, naming `field` and the fix.
+    pub fn check(&self, field: impl Into<String>, v: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= self.min && v <= self.max && (self.min > 0.0 || v >= 0.0) {
+            return Ok(());
+        }
+        let sign = if self.min > 0.0 {
+            "a positive, finite number"
+        } else {
+            "a finite, non-negative number"
+        };
         Err(invalid(
             field,
-            format!("is {v}, but must be a positive, finite number ({unit})"),
+            format!(
+                "is {}, but must be {sign} from {} to {} {}",
+                Num(v),
+                Num(self.min),
+                Num(self.max),
+                self.unit
+            ),
         ))
     }
 }
@@ -447,10 +557,10 @@ impl Team {
                 format!("{} cables given for {n} quadrotors", cables.len()),
             ));
         }
-        if n < 2 {
+        if !(2..=MAX_TEAM).contains(&n) {
             return Err(invalid(
                 "team.count",
-                format!("is {n}, but a team needs at least 2 quadrotors"),
+                format!("is {n}, but a team has 2 to {MAX_TEAM} quadrotors"),
             ));
         }
         let qs: Vec<String> = (0..n).map(|i| format!("quadrotor[{i}]")).collect();
@@ -467,31 +577,54 @@ impl Team {
         quad_src: &[String],
         cable_src: &[String],
     ) -> Result<Self, ScenarioError> {
-        if !(gravity.is_finite() && gravity >= 0.0) {
-            return Err(invalid(
-                "gravity",
-                format!("is {gravity}, but must be finite and non-negative (m/s^2)"),
-            ));
-        }
-        positive("load.mass".into(), load.mass, "kg")?;
+        GRAVITY.check("gravity", gravity)?;
+        MASS.check("load.mass", load.mass)?;
+        let mut warnings = Vec::new();
         for (q, src) in quads.iter().zip(quad_src) {
-            positive(format!("{src}.mass"), q.mass, "kg")?;
+            MASS.check(format!("{src}.mass"), q.mass)?;
             for (k, j) in q.inertia.iter().enumerate() {
-                positive(format!("{src}.inertia[{k}]"), *j, "kg m^2")?;
+                INERTIA.check(format!("{src}.inertia[{k}]"), *j)?;
             }
-            positive(format!("{src}.arm_length"), q.arm_length, "m")?;
-            positive(format!("{src}.torque_constant"), q.torque_constant, "m")?;
-            positive(format!("{src}.max_rotor_thrust"), q.max_rotor_thrust, "N")?;
+            ARM_LENGTH.check(format!("{src}.arm_length"), q.arm_length)?;
+            TORQUE_CONSTANT.check(format!("{src}.torque_constant"), q.torque_constant)?;
+            MAX_ROTOR_THRUST.check(format!("{src}.max_rotor_thrust"), q.max_rotor_thrust)?;
+            let [jx, jy, jz] = q.inertia;
+            // A rigid body's principal moments obey J_a <= J_b + J_c; a set that does
+            // not is legal here (the equations do not need it) but is not a real body.
+            for (a, b, c, name) in [(jx, jy, jz, 'x'), (jy, jx, jz, 'y'), (jz, jx, jy, 'z')] {
+                if a > (b + c) * (1.0 + 1e-12) {
+                    warnings.push(format!(
+                        "{src}.inertia: J{name} = {} exceeds the sum of the other two ({}); no rigid body has such moments (check the order x, y, z)",
+                        Num(a),
+                        Num(b + c)
+                    ));
+                    break;
+                }
+            }
         }
-        for (c, src) in cables.iter().zip(cable_src) {
-            positive(format!("{src}.length"), c.length, "m")?;
-            positive(format!("{src}.stiffness"), c.stiffness, "N/m")?;
-            if !(c.damping.is_finite() && c.damping >= 0.0) {
+        for (k, (c, src)) in cables.iter().zip(cable_src).enumerate() {
+            CABLE_LENGTH.check(format!("{src}.length"), c.length)?;
+            STIFFNESS.check(format!("{src}.stiffness"), c.stiffness)?;
+            DAMPING.check(format!("{src}.damping"), c.damping)?;
+            let reduced = 1.0 / quads[k].mass + 1.0 / load.mass;
+            let omega = (c.stiffness * reduced).sqrt();
+            if omega > MAX_CABLE_RATE {
+                return Err(invalid(
+                    format!("{src}.stiffness"),
+                    format!(
+                        "makes cable {k} ring at {} rad/s with quadrotor {k} and the load (sqrt(K (1/m_i + 1/m_L))); at most {} rad/s is supported: lower the stiffness or raise the masses",
+                        Num(omega),
+                        Num(MAX_CABLE_RATE)
+                    ),
+                ));
+            }
+            if c.damping * reduced > MAX_CABLE_RATE {
                 return Err(invalid(
                     format!("{src}.damping"),
                     format!(
-                        "is {}, but must be finite and non-negative (N s/m; 0 for none)",
-                        c.damping
+                        "damps cable {k} at a rate of {} /s (c (1/m_i + 1/m_L)); at most {} /s is supported: lower the damping or raise the masses",
+                        Num(c.damping * reduced),
+                        Num(MAX_CABLE_RATE)
                     ),
                 ));
             }
@@ -525,6 +658,7 @@ impl Team {
             quads,
             cables,
             inverse,
+            warnings,
         })
     }
 
@@ -547,6 +681,13 @@ impl Team {
     /// Cable `i` joins quadrotor `i` to the load.
     pub fn cables(&self) -> &[Cable] {
         &self.cables
+    }
+
+    /// Values the team accepted that are legal but physically odd (principal moments
+    /// that break the triangle inequality), each a sentence naming the field. Tools
+    /// print them; the dynamics do not depend on them.
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
     }
 
     /// Number of quadrotors `n`.

@@ -17,6 +17,8 @@
 //! After every accepted step the system's [`HybridOde::project`] runs (the team
 //! renormalises its quaternions there).
 
+use crate::numfmt::Num;
+
 /// A hybrid ODE `dy/dt = F(t, y, modes)` with guards `g_i(y)`; mode `i` is "on" where
 /// `g_i > 0`.
 pub trait HybridOde {
@@ -47,7 +49,8 @@ pub struct AdaptiveSettings {
     pub h_min: f64,
     /// Width of the bracket in which a switch time is located (s, default 1e-12).
     pub event_time_tol: f64,
-    /// Most accepted steps in one `advance` call (default 10,000,000).
+    /// Most accepted steps of the whole integration, over every `advance` call
+    /// (default 10,000,000).
     pub max_steps: u64,
 }
 
@@ -141,6 +144,10 @@ impl Integrator {
 pub struct Switch {
     /// Time of the switch (s).
     pub t: f64,
+    /// How well `t` is known (s): the width of the bracket the adaptive integrator
+    /// located the sign change in (at most `event_time_tol`), RK4's step (its linear
+    /// interpolation between steps), or 0 for a start whose mode disagreed with its guard.
+    pub uncertainty: f64,
     /// Which guard (cable).
     pub guard: usize,
     /// The new mode (`true`: taut).
@@ -164,7 +171,7 @@ pub struct OdeStats {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum OdeError {
     /// The state or its derivative stopped being finite.
-    #[error("non-finite value at t = {t} s in state entry {index}")]
+    #[error("non-finite value at t = {} s in state entry {index}", Num(*t))]
     NonFinite {
         /// Time (s).
         t: f64,
@@ -172,20 +179,37 @@ pub enum OdeError {
         index: usize,
     },
     /// The error control asked for a step below `h_min`.
-    #[error("step size {h:e} s fell below h_min at t = {t} s: the problem is too stiff or singular there")]
+    #[error("step size {h:e} s fell below h_min at t = {} s: the problem is too stiff or singular there", Num(*t))]
     StepTooSmall {
         /// Time (s).
         t: f64,
         /// The step asked for.
         h: f64,
     },
-    /// More than `max_steps` accepted steps in one call.
-    #[error("more than {max_steps} steps before t = {t} s")]
+    /// More than `max_steps` accepted steps.
+    #[error("the step limit ({max_steps} steps) was reached at t = {} s: the run is too long for its step, or too stiff", Num(*t))]
     MaxSteps {
         /// Time reached.
         t: f64,
         /// The limit.
         max_steps: u64,
+    },
+    /// The event locator did not narrow a switch to `event_time_tol` (the guard is
+    /// not continuous along the step, or not monotone enough for the iteration).
+    #[error(
+        "a cable switch near t = {} s could not be located: the bracket is still {:e} s wide after {iterations} iterations (tolerance {tolerance:e} s)",
+        Num(*t),
+        width
+    )]
+    EventNotLocated {
+        /// Time of the bracket's near end (s).
+        t: f64,
+        /// Its width (s).
+        width: f64,
+        /// Iterations spent.
+        iterations: usize,
+        /// The tolerance asked for.
+        tolerance: f64,
     },
     /// A setting breaks a rule.
     #[error("invalid integrator setting `{field}`: {reason}")]
@@ -196,6 +220,11 @@ pub enum OdeError {
         reason: String,
     },
 }
+
+/// Iterations the event locator may spend narrowing one switch (the Illinois method
+/// gains a factor of about 1.4 in digits per iteration on a smooth guard; bisection
+/// alone would need about 60 from 0.05 s to 1e-12 s).
+pub const MAX_EVENT_ITERATIONS: usize = 200;
 
 // Dormand–Prince 5(4) tableau.
 const C2: f64 = 1.0 / 5.0;
@@ -265,6 +294,8 @@ pub struct Solver {
     yerr: Vec<f64>,
     h: f64,
     k1_valid: bool,
+    /// Width of the last located switch's bracket (s).
+    bracket: f64,
     stats: OdeStats,
 }
 
@@ -295,6 +326,7 @@ impl Solver {
             yerr: vec![0.0; d],
             h,
             k1_valid: false,
+            bracket: 0.0,
             stats: OdeStats::default(),
         })
     }
@@ -363,6 +395,13 @@ impl Solver {
             0
         };
         let h = span / count.max(1) as f64;
+        let cap = crate::limits::MAX_STEPS as u64;
+        if self.stats.steps.saturating_add(count) > cap {
+            return Err(OdeError::MaxSteps {
+                t: self.t,
+                max_steps: cap,
+            });
+        }
         for step in 0..count {
             let t = self.t;
             // Slices of one length: no bounds checks in the loops below.
@@ -400,6 +439,7 @@ impl Solver {
                     self.modes[i] = on;
                     switches.push(Switch {
                         t: t + frac.clamp(0.0, 1.0) * h,
+                        uncertainty: h,
                         guard: i,
                         on,
                     });
@@ -526,7 +566,6 @@ impl Solver {
         switches: &mut Vec<Switch>,
     ) -> Result<(), OdeError> {
         let d = self.y.len();
-        let mut steps = 0u64;
         while self.t < t_end {
             if !self.k1_valid {
                 self.flip_inconsistent(sys, switches);
@@ -568,8 +607,7 @@ impl Solver {
                 }
                 continue;
             }
-            steps += 1;
-            if steps > s.max_steps {
+            if self.stats.steps >= s.max_steps {
                 return Err(OdeError::MaxSteps {
                     t: self.t,
                     max_steps: s.max_steps,
@@ -606,7 +644,7 @@ impl Solver {
             let event = match hit {
                 None => None,
                 Some(hi) => {
-                    let b = self.locate(sys, s, lo, hi, h);
+                    let b = self.locate(sys, s, lo, hi, h)?;
                     if b.is_none() {
                         self.dp_step(sys, h, true);
                     }
@@ -646,7 +684,8 @@ impl Solver {
         self.stats.evals += 1;
     }
 
-    /// Flips every mode that disagrees with its guard at the current state.
+    /// Flips every mode that disagrees with its guard at the current state, each a
+    /// switch known to the last bracket's width (which is then spent).
     fn flip_inconsistent(&mut self, sys: &impl HybridOde, switches: &mut Vec<Switch>) {
         for i in 0..self.modes.len() {
             let on = sys.guard(i, &self.y) > 0.0;
@@ -654,12 +693,14 @@ impl Solver {
                 self.modes[i] = on;
                 switches.push(Switch {
                     t: self.t,
+                    uncertainty: self.bracket,
                     guard: i,
                     on,
                 });
                 self.stats.switches += 1;
             }
         }
+        self.bracket = 0.0;
     }
 
     /// The earliest switch in the step of length `h` from the current state, given a
@@ -674,7 +715,7 @@ impl Solver {
         lo: f64,
         hi: f64,
         h: f64,
-    ) -> Option<f64> {
+    ) -> Result<Option<f64>, OdeError> {
         let (mut a, mut b) = (0.0, hi);
         if lo > 0.0 {
             self.dp_step(sys, lo, false);
@@ -691,18 +732,22 @@ impl Solver {
                 a = b;
                 b = h;
                 self.dp_step(sys, b, false);
-                self.inconsistent(sys, &self.ynew)?
+                match self.inconsistent(sys, &self.ynew) {
+                    Some(g) => g,
+                    None => return Ok(None),
+                }
             }
-            None => return None,
+            None => return Ok(None),
         };
         loop {
             let ga = self.guard_at(sys, guard, a);
             let gb = self.guard_at(sys, guard, b);
-            let (na, nb) = self.illinois(sys, s, guard, a, b, ga, gb);
+            let (na, nb) = self.illinois(sys, s, guard, a, b, ga, gb)?;
             // Every guard consistent at the near end: the switch (and any other within
             // the bracket) happens at `nb`. Otherwise another guard switched earlier.
             if na == a {
-                return Some(nb);
+                self.bracket = nb - na;
+                return Ok(Some(nb));
             }
             self.dp_step(sys, na, false);
             match self.inconsistent(sys, &self.ynew) {
@@ -710,7 +755,10 @@ impl Solver {
                     guard = g;
                     b = na;
                 }
-                None => return Some(nb),
+                None => {
+                    self.bracket = nb - na;
+                    return Ok(Some(nb));
+                }
             }
         }
     }
@@ -726,7 +774,8 @@ impl Solver {
     }
 
     /// Illinois iteration on `s -> g_guard(Φ(y, s))` over `[a, b]` with `g(a)` on the
-    /// mode's side and `g(b)` across it.
+    /// mode's side and `g(b)` across it, until `b - a <= event_time_tol`; fails with
+    /// [`OdeError::EventNotLocated`] after [`MAX_EVENT_ITERATIONS`].
     fn illinois(
         &mut self,
         sys: &mut impl HybridOde,
@@ -736,13 +785,13 @@ impl Solver {
         mut b: f64,
         mut ga: f64,
         mut gb: f64,
-    ) -> (f64, f64) {
+    ) -> Result<(f64, f64), OdeError> {
         let mode = self.modes[guard];
         let crossed = |g: f64| (g > 0.0) != mode;
         let mut side = 0i8;
-        for _ in 0..200 {
+        for _ in 0..MAX_EVENT_ITERATIONS {
             if b - a <= s.event_time_tol {
-                break;
+                return Ok((a, b));
             }
             let mut m = if gb != ga {
                 b - gb * (b - a) / (gb - ga)
@@ -770,7 +819,15 @@ impl Solver {
                 side = -1;
             }
         }
-        (a, b)
+        if b - a <= s.event_time_tol {
+            return Ok((a, b));
+        }
+        Err(OdeError::EventNotLocated {
+            t: self.t + a,
+            width: b - a,
+            iterations: MAX_EVENT_ITERATIONS,
+            tolerance: s.event_time_tol,
+        })
     }
 }
 

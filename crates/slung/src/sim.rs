@@ -13,8 +13,9 @@
 //! ```
 
 use crate::control::{Controller, saturate};
-use crate::dynamics::{CableModes, Layout};
+use crate::dynamics::{CableModes, Layout, StateError};
 use crate::model::Team;
+use crate::numfmt::Num;
 use crate::ode::{HybridOde, Integrator, OdeError, OdeStats, Solver, Switch};
 use std::io::Write;
 use std::time::Instant;
@@ -55,6 +56,8 @@ pub enum CableState {
 pub struct CableSwitch {
     /// Time (s).
     pub t: f64,
+    /// How well `t` is known (s): see [`Switch::uncertainty`].
+    pub uncertainty: f64,
     /// Cable (= quadrotor) index.
     pub cable: usize,
     /// The state it switched to.
@@ -92,6 +95,83 @@ pub struct Trace {
     pub stats: SimStats,
 }
 
+impl SimSettings {
+    /// Checks the settings for a team and returns the number of samples: a finite,
+    /// non-negative `t_final`, a positive `sample_dt`, at most
+    /// [`limits::MAX_SAMPLES`](crate::limits::MAX_SAMPLES) samples holding at most
+    /// [`limits::MAX_VALUES`](crate::limits::MAX_VALUES) values, valid integrator
+    /// settings, and for RK4 a step no longer than the sample interval (the steps land
+    /// on every sample, so a longer one could not be kept) and at most
+    /// [`limits::MAX_STEPS`](crate::limits::MAX_STEPS) steps in all.
+    pub fn check(&self, team: &Team) -> Result<usize, SimError> {
+        use crate::limits::{MAX_SAMPLES, MAX_STEPS, MAX_VALUES, check, count};
+        let bad = |field, reason: String| Err(SimError::Settings { field, reason });
+        if !(self.t_final.is_finite() && self.t_final >= 0.0) {
+            return bad(
+                "t_final",
+                format!("is {}; give a finite, non-negative time (s)", Num(self.t_final)),
+            );
+        }
+        if !(self.sample_dt.is_finite() && self.sample_dt > 0.0) {
+            return bad(
+                "sample_dt",
+                format!(
+                    "is {}; give a positive interval such as 0.01 s",
+                    Num(self.sample_dt)
+                ),
+            );
+        }
+        self.integrator.validate().map_err(SimError::Integrator)?;
+        let lay = team.layout();
+        let what = || {
+            format!(
+                "sample_dt = {} s over t_final = {} s",
+                Num(self.sample_dt),
+                Num(self.t_final)
+            )
+        };
+        let samples = count(self.t_final, self.sample_dt);
+        let too_large = |e: crate::limits::TooLarge| SimError::Settings {
+            field: "sample_dt",
+            reason: format!("{e}: use a longer interval or a shorter run"),
+        };
+        check(what(), samples, MAX_SAMPLES, "samples").map_err(too_large)?;
+        let row = (1 + lay.state_len() + lay.input_len() + lay.n()) as f64;
+        check(
+            format!("{} ({} values each)", what(), row),
+            samples * row,
+            MAX_VALUES,
+            "values",
+        )
+        .map_err(too_large)?;
+        if let Integrator::Rk4 { dt } = self.integrator {
+            if dt > self.sample_dt * (1.0 + 1e-12) {
+                return bad(
+                    "dt",
+                    format!(
+                        "is {} s, longer than the sample interval {} s; RK4 steps land on every sample, so give a step of at most {} s (or a longer sample interval)",
+                        Num(dt),
+                        Num(self.sample_dt),
+                        Num(self.sample_dt)
+                    ),
+                );
+            }
+            let steps = (self.t_final / dt).ceil() + samples;
+            check(
+                format!("dt = {} s over t_final = {} s", Num(dt), Num(self.t_final)),
+                steps,
+                MAX_STEPS,
+                "steps",
+            )
+            .map_err(|e| SimError::Settings {
+                field: "dt",
+                reason: format!("{e}: use a longer step or a shorter run"),
+            })?;
+        }
+        Ok(samples as usize)
+    }
+}
+
 /// Why a simulation stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -103,8 +183,22 @@ pub enum SimError {
         /// The rule and a fix.
         reason: String,
     },
+    /// The start state is not one a team could be in.
+    #[error("the start state is refused: {reason}")]
+    Start {
+        /// What is wrong with it.
+        reason: StateError,
+    },
+    /// The state grew beyond any physical magnitude: the run has diverged.
+    #[error("the run diverged at t = {} s: {reason}", Num(*t))]
+    Diverged {
+        /// Time of the sample (s).
+        t: f64,
+        /// The block and its magnitude.
+        reason: StateError,
+    },
     /// The state went NaN or infinite.
-    #[error("the state became non-finite at t = {t} s in {block}")]
+    #[error("the state became non-finite at t = {} s in {block}", Num(*t))]
     NonFinite {
         /// Time (s).
         t: f64,
@@ -112,7 +206,7 @@ pub enum SimError {
         block: String,
     },
     /// The controller returned NaN or an infinite thrust.
-    #[error("the controller returned a non-finite thrust at t = {t} s for quad{quad}.u{rotor}")]
+    #[error("the controller returned a non-finite thrust at t = {} s for quad{quad}.u{rotor}", Num(*t))]
     ControllerNonFinite {
         /// Time (s).
         t: f64,
@@ -189,40 +283,8 @@ pub fn simulate<C: Controller + ?Sized>(
     mut progress: Option<&mut dyn FnMut(f64)>,
 ) -> Result<Trace, SimError> {
     let lay = team.layout();
-    let bad = |field, reason: String| Err(SimError::Settings { field, reason });
-    if x0.len() != lay.state_len() {
-        return bad(
-            "x0",
-            format!(
-                "has {} entries, but a team of {} needs 13n+6 = {}",
-                x0.len(),
-                lay.n(),
-                lay.state_len()
-            ),
-        );
-    }
-    if !(settings.t_final.is_finite() && settings.t_final >= 0.0) {
-        return bad(
-            "t_final",
-            format!("is {}; give a finite, non-negative time (s)", settings.t_final),
-        );
-    }
-    if !(settings.sample_dt.is_finite() && settings.sample_dt > 0.0) {
-        return bad(
-            "sample_dt",
-            format!(
-                "is {}; give a positive interval such as 0.01 s",
-                settings.sample_dt
-            ),
-        );
-    }
-    let samples = (settings.t_final / settings.sample_dt - 1e-9).ceil().max(0.0) as usize + 1;
-    if samples > 50_000_000 {
-        return bad(
-            "sample_dt",
-            format!("gives {samples} samples; use a longer interval"),
-        );
-    }
+    let samples = settings.check(team)?;
+    lay.check_state(x0).map_err(|reason| SimError::Start { reason })?;
     let mut x0 = x0.to_vec();
     lay.normalize_quaternions(&mut x0);
     let mut sys = ClosedLoop {
@@ -274,6 +336,9 @@ pub fn simulate<C: Controller + ?Sized>(
             e => SimError::Integrator(e),
         })?;
         let x = solver.y();
+        if let Err(reason) = lay.check_magnitudes(x) {
+            return Err(SimError::Diverged { t, reason });
+        }
         controller.control(t, x, &mut sys.u);
         saturated += saturate(team, &mut sys.u);
         team.tensions_into(x, &mut tension);
@@ -294,6 +359,7 @@ pub fn simulate<C: Controller + ?Sized>(
         .iter()
         .map(|s| CableSwitch {
             t: s.t,
+            uncertainty: s.uncertainty,
             cable: s.guard,
             to: if s.on { CableState::Taut } else { CableState::Slack },
         })
@@ -350,15 +416,16 @@ impl Trace {
         crate::io::trajectory_header(self.layout)
     }
 
-    /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in Rust's
-    /// shortest round-trip form, so reading them back gives the same `f64`s.
+    /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in their
+    /// shortest round-trip form ([`Num`]: scientific when very large or small), so
+    /// reading them back gives the same `f64`s.
     pub fn write_csv(&self, w: impl Write) -> std::io::Result<()> {
         let mut w = std::io::BufWriter::new(w);
         writeln!(w, "{}", self.csv_header().join(","))?;
         for k in 0..self.len() {
-            write!(w, "{}", self.times[k])?;
+            write!(w, "{}", Num(self.times[k]))?;
             for v in self.state(k).iter().chain(self.input(k)).chain(self.tension(k)) {
-                write!(w, ",{v}")?;
+                write!(w, ",{}", Num(*v))?;
             }
             writeln!(w)?;
         }

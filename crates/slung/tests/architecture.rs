@@ -5,6 +5,8 @@ use std::path::Path;
 
 /// Modules in dependency order (ARCHITECTURE.md); a module may use only those before it.
 const ORDER: &[&str] = &[
+    "numfmt",
+    "limits",
     "math",
     "model",
     "dynamics",

@@ -12,8 +12,10 @@
 use super::Controller;
 use super::riccati::{CareSolution, LqrError, check_psd, check_weights, solve_care};
 use crate::dynamics::Layout;
+use crate::limits::{MAX_KNOTS, MAX_VALUES, check};
 use crate::linearize::{Linearization, linearize};
 use crate::model::Team;
+use crate::numfmt::Num;
 use crate::ode::{HybridOde, Integrator, Solver};
 use crate::trajectory::{SampledTrajectory, Trajectory};
 use faer::prelude::*;
@@ -232,6 +234,7 @@ fn propagate(
     qf: MatRef<'_, f64>,
     t_final: f64,
     count: usize,
+    keep_all: bool,
 ) -> Knots {
     let clock = std::time::Instant::now();
     let n = qf.nrows();
@@ -279,12 +282,20 @@ fn propagate(
         // S = Y X^-1, i.e. X^T S^T = Y^T.
         let st = x.transpose().partial_piv_lu().solve(y.transpose());
         s = Scale(0.5) * (&st + st.transpose());
-        s_back.push(s.clone());
+        if keep_all {
+            s_back.push(s.clone());
+        }
     }
-    let mut times = Vec::with_capacity(count + 1);
-    let mut k_out = Vec::with_capacity(count + 1);
-    let mut s_out = Vec::with_capacity(count + 1);
-    for (i, s) in s_back.into_iter().enumerate().rev() {
+    // Knot i (from the end) is at t_final - i h; without keep_all, only both ends.
+    let mut knots: Vec<(usize, Mat<f64>)> = if keep_all {
+        s_back.into_iter().enumerate().collect()
+    } else {
+        vec![(0, s_back.swap_remove(0)), (count, s)]
+    };
+    let mut times = Vec::with_capacity(knots.len());
+    let mut k_out = Vec::with_capacity(knots.len());
+    let mut s_out = Vec::with_capacity(knots.len());
+    while let Some((i, s)) = knots.pop() {
         times.push(if i == 0 { t_final } else { t_final - i as f64 * h });
         k_out.push(&rinv_bt * &s);
         s_out.push(s);
@@ -328,6 +339,9 @@ pub struct TimeVaryingLqr {
     pub s: Vec<Mat<f64>>,
     /// Gain `K = R^-1 B^T S` at each knot.
     pub k: Vec<Mat<f64>>,
+    /// False when nothing was propagated: a finite horizon about a fixed point with the
+    /// default final cost `S(T) = S∞` is solved exactly by `S(t) = S∞` (two knots).
+    pub propagated: bool,
     /// Integration counters.
     pub stats: RiccatiStats,
 }
@@ -578,6 +592,7 @@ fn integrate(
     t_start: f64,
     t_final: f64,
     settings: &RiccatiSettings,
+    keep_all: bool,
 ) -> Result<Knots, LqrError> {
     let clock = std::time::Instant::now();
     let n = qf.nrows();
@@ -601,8 +616,10 @@ fn integrate(
             k as f64 * settings.knot_dt
         };
         solver.advance(&mut rde, tau, &mut Vec::new()).map_err(to_err)?;
-        taus.push(tau);
-        packed_s.push(solver.y().to_vec());
+        if keep_all || k == knots {
+            taus.push(tau);
+            packed_s.push(solver.y().to_vec());
+        }
     }
     // Forward time order; K = R^-1 B^T S.
     let chol = weights
@@ -640,8 +657,13 @@ fn integrate(
 /// integrated backward by the error-controlled Dormand–Prince method.
 ///
 /// `qf = None` uses the infinite-horizon solution `S∞` where the CARE has one (then
-/// `S(t) = S∞` throughout), else `Q`. The equation is integrated for `Δ = S - S∞`
-/// when `S∞` exists, so its error control acts on the part that changes.
+/// `S(t) = S∞` throughout, returned without propagating: see
+/// [`TimeVaryingLqr::propagated`]), else `Q`. The equation is integrated for
+/// `Δ = S - S∞` when `S∞` exists, so its error control acts on the part that changes.
+///
+/// Every knot is kept: the horizon may hold at most [`MAX_KNOTS`] knots of `knot_dt`,
+/// and their `S` and `K` at most [`MAX_VALUES`] values (for n = 3 about 220 s at
+/// 0.01 s). [`finite_horizon_lqr_start`] keeps only `t = 0` and allows longer horizons.
 pub fn finite_horizon_lqr(
     team: &Team,
     x: &[f64],
@@ -651,12 +673,90 @@ pub fn finite_horizon_lqr(
     horizon: f64,
     settings: &RiccatiSettings,
 ) -> Result<TimeVaryingLqr, LqrError> {
+    finite_horizon(team, x, u, weights, qf, horizon, settings, true)
+}
+
+/// `S(0)` and `K(0)` of [`finite_horizon_lqr`], without keeping the knots between
+/// (memory independent of the horizon; at most [`MAX_KNOTS`] knots of work).
+pub fn finite_horizon_lqr_start(
+    team: &Team,
+    x: &[f64],
+    u: &[f64],
+    weights: &LqrWeights,
+    qf: Option<MatRef<'_, f64>>,
+    horizon: f64,
+    settings: &RiccatiSettings,
+) -> Result<FiniteHorizonStart, LqrError> {
+    let mut design = finite_horizon(team, x, u, weights, qf, horizon, settings, false)?;
+    Ok(FiniteHorizonStart {
+        s: design.s.swap_remove(0),
+        k: design.k.swap_remove(0),
+        propagated: design.propagated,
+        stats: design.stats,
+    })
+}
+
+/// What [`finite_horizon_lqr_start`] returns: the design at `t = 0`.
+#[derive(Clone, Debug)]
+pub struct FiniteHorizonStart {
+    /// `S(0)`.
+    pub s: Mat<f64>,
+    /// `K(0) = R^-1 B^T S(0)`.
+    pub k: Mat<f64>,
+    /// As [`TimeVaryingLqr::propagated`].
+    pub propagated: bool,
+    /// Counters.
+    pub stats: RiccatiStats,
+}
+
+/// Checks a horizon against the knot and memory limits.
+fn check_knots(
+    team: &Team,
+    horizon: f64,
+    settings: &RiccatiSettings,
+    keep_all: bool,
+) -> Result<usize, LqrError> {
+    let what = format!(
+        "a horizon of {} s at knot_dt = {} s",
+        Num(horizon),
+        Num(settings.knot_dt)
+    );
+    let knots = (horizon / settings.knot_dt - 1e-9).ceil().max(1.0);
+    let too_large = |e: crate::limits::TooLarge| LqrError::Integration {
+        detail: format!("{e}: shorten the horizon or space the knots further apart"),
+    };
+    check(what.clone(), knots, MAX_KNOTS, "knots").map_err(too_large)?;
+    if keep_all {
+        let lay = team.layout();
+        let per = (lay.error_len() * (lay.error_len() + lay.input_len())) as f64;
+        check(
+            format!("{what} (S and K kept at every knot)"),
+            knots * per,
+            MAX_VALUES,
+            "values",
+        )
+        .map_err(too_large)?;
+    }
+    Ok(knots as usize)
+}
+
+fn finite_horizon(
+    team: &Team,
+    x: &[f64],
+    u: &[f64],
+    weights: &LqrWeights,
+    qf: Option<MatRef<'_, f64>>,
+    horizon: f64,
+    settings: &RiccatiSettings,
+    keep_all: bool,
+) -> Result<TimeVaryingLqr, LqrError> {
     if !(horizon.is_finite() && horizon > 0.0) {
         return Err(LqrError::Integration {
-            detail: format!("horizon is {horizon}; give a positive time (s)"),
+            detail: format!("horizon is {}; give a positive time (s)", Num(horizon)),
         });
     }
     check_problem(team, weights, settings)?;
+    let count = check_knots(team, horizon, settings, keep_all)?;
     let clock = std::time::Instant::now();
     let lay = team.layout();
     let lin = linearize(team, x, u);
@@ -696,33 +796,35 @@ pub fn finite_horizon_lqr(
             times: vec![0.0, horizon],
             s: vec![s_inf.clone(); 2],
             k: vec![k; 2],
+            propagated: false,
             stats,
         });
     }
-    if settings.method == RiccatiMethod::Exact {
-        let count = ((horizon / settings.knot_dt) - 1e-9).ceil().max(1.0) as usize;
-        let (times, s, k, mut stats) = propagate(&lin, weights, qf.as_ref(), horizon, count);
-        stats.wall_time = clock.elapsed().as_secs_f64();
-        return Ok(TimeVaryingLqr {
-            nominal: Arc::new(nominal.clone()),
-            times,
-            s,
-            k,
-            stats,
-        });
-    }
-    let coefficients = Coefficients {
-        times: vec![0.0],
-        a: vec![Triplets::of(lin.a.as_ref())],
-        b: vec![Triplets::of(lin.b.as_ref())],
+    let (times, s, k, mut stats) = if settings.method == RiccatiMethod::Exact {
+        propagate(&lin, weights, qf.as_ref(), horizon, count, keep_all)
+    } else {
+        let coefficients = Coefficients {
+            times: vec![0.0],
+            a: vec![Triplets::of(lin.a.as_ref())],
+            b: vec![Triplets::of(lin.b.as_ref())],
+        };
+        integrate(
+            &coefficients,
+            weights,
+            qf.as_ref(),
+            0.0,
+            horizon,
+            settings,
+            keep_all,
+        )?
     };
-    let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), 0.0, horizon, settings)?;
     stats.wall_time = clock.elapsed().as_secs_f64();
     Ok(TimeVaryingLqr {
         nominal: Arc::new(nominal),
         times,
         s,
         k,
+        propagated: true,
         stats,
     })
 }
@@ -784,7 +886,7 @@ pub fn tvlqr<T: Trajectory + Clone + Send + Sync + 'static>(
     }
     // Linearise on the knot grid; the Riccati equation interpolates between.
     let clock = std::time::Instant::now();
-    let count = (((t1 - t0) / settings.knot_dt) - 1e-9).ceil().max(1.0) as usize;
+    let count = check_knots(team, t1 - t0, settings, true)?;
     let mut coefficients = Coefficients {
         times: Vec::new(),
         a: Vec::new(),
@@ -804,13 +906,14 @@ pub fn tvlqr<T: Trajectory + Clone + Send + Sync + 'static>(
         coefficients.a.push(Triplets::of(lin.a.as_ref()));
         coefficients.b.push(Triplets::of(lin.b.as_ref()));
     }
-    let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), t0, t1, settings)?;
+    let (times, s, k, mut stats) = integrate(&coefficients, weights, qf.as_ref(), t0, t1, settings, true)?;
     stats.wall_time = clock.elapsed().as_secs_f64();
     Ok(TimeVaryingLqr {
         nominal: Arc::new(nominal.clone()),
         times,
         s,
         k,
+        propagated: true,
         stats,
     })
 }

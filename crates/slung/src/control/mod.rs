@@ -8,8 +8,8 @@ pub mod lqr;
 pub mod riccati;
 
 pub use lqr::{
-    Lqr, LqrController, LqrWeights, RiccatiMethod, RiccatiSettings, RiccatiStats, TimeVaryingLqr,
-    TvlqrController, finite_horizon_lqr, lqr, tvlqr,
+    FiniteHorizonStart, Lqr, LqrController, LqrWeights, RiccatiMethod, RiccatiSettings, RiccatiStats,
+    TimeVaryingLqr, TvlqrController, finite_horizon_lqr, finite_horizon_lqr_start, lqr, tvlqr,
 };
 pub use riccati::{CareSolution, LqrError, care_residual, solve_care, solve_lyapunov};
 

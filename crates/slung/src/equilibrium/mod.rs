@@ -7,8 +7,8 @@ mod nlp;
 pub use allocate::{Allocation, AllocationError, allocate, allocate_conic};
 
 pub use nlp::{
-    EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, Start, VERIFY_TOL,
-    find_equilibrium, solve_from, solve_warm,
+    EquilibriumError, EquilibriumNlp, EquilibriumSettings, EquilibriumSolution, MAX_RESTARTS, MAX_TEAM,
+    Start, VERIFY_TOL, find_equilibrium, solve_from, solve_warm,
 };
 
 use crate::control::HoverController;

@@ -542,6 +542,24 @@ impl Nlp for EquilibriumNlp {
 /// the solver does.
 fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     let bad = |field, reason: String| Err(EquilibriumError::Settings { field, reason });
+    if team.n() > MAX_TEAM {
+        return bad(
+            "team",
+            format!(
+                "has {} quadrotors; the equilibrium program supports at most {MAX_TEAM} (a solve for n = 16 takes about 0.3 s, and beyond about 16 the default spacing d_min = 0.8 m no longer fits around 1 m cables)",
+                team.n()
+            ),
+        );
+    }
+    if s.restarts > MAX_RESTARTS {
+        return bad(
+            "restarts",
+            format!(
+                "is {}; at most {MAX_RESTARTS} random starts are allowed",
+                s.restarts
+            ),
+        );
+    }
     for (i, q) in team.quads.iter().enumerate() {
         let weight = q.mass * team.gravity;
         if 4.0 * q.max_rotor_thrust <= weight {
@@ -767,6 +785,12 @@ pub fn solve_warm(
     };
     solve_point(team, &warm, nlp, z0, Start::Warm)
 }
+
+/// Most quadrotors the equilibrium program takes (its dense derivatives and the
+/// solver's work grow as n^3 or faster; see README's team-size table).
+pub const MAX_TEAM: usize = 32;
+/// Most random starts of [`find_equilibrium`].
+pub const MAX_RESTARTS: usize = 10_000;
 
 /// The solve, recovery stages and check shared by [`solve_from`] and [`solve_warm`].
 fn solve_point(

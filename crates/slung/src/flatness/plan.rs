@@ -8,6 +8,7 @@ use crate::equilibrium::Equilibrium;
 use crate::io::WaypointFile;
 use crate::math::{Jet, jet3, quat_to_matrix};
 use crate::model::Team;
+use crate::numfmt::Num;
 use crate::poly::{PiecewisePolynomial, PlanSettings, plan};
 use crate::trajectory::{SampledTrajectory, Trajectory};
 
@@ -355,14 +356,25 @@ impl FlatPlan {
         flat_map(&self.team, &self.outputs(t), t)
     }
 
-    /// Sample times every `dt` from start to end, the end included.
-    pub fn sample_times(&self, dt: f64) -> Vec<f64> {
-        sample_times(self.load.start(), self.load.end(), dt)
+    /// Sample times every `dt` from start to end, the end included. Fails when `dt` is
+    /// not positive or gives more than [`MAX_SAMPLES`](crate::limits::MAX_SAMPLES).
+    pub fn sample_times(&self, dt: f64) -> Result<Vec<f64>, FlatError> {
+        check_samples(self.load.end() - self.load.start(), dt, "sample interval")?;
+        Ok(sample_times(self.load.start(), self.load.end(), dt))
     }
 
-    /// The plan sampled every `dt` as knots of a [`SampledTrajectory`].
+    /// The plan sampled every `dt` as knots of a [`SampledTrajectory`] (at most
+    /// [`MAX_VALUES`](crate::limits::MAX_VALUES) values).
     pub fn sample(&self, dt: f64) -> Result<SampledTrajectory, FlatError> {
-        let times = self.sample_times(dt);
+        let times = self.sample_times(dt)?;
+        let lay = self.team.layout();
+        crate::limits::check(
+            format!("sampling the plan every {} s", Num(dt)),
+            (times.len() * (lay.state_len() + lay.input_len())) as f64,
+            crate::limits::MAX_VALUES,
+            "values",
+        )
+        .map_err(|e| FlatError::Input(e.to_string()))?;
         let (mut states, mut inputs) = (Vec::new(), Vec::new());
         for &t in &times {
             let p = self.point(t)?;
@@ -385,16 +397,33 @@ impl FlatPlan {
             crate::io::trajectory_header(self.team.layout()).join(",")
         )
         .map_err(io)?;
-        for t in self.sample_times(dt) {
+        for t in self.sample_times(dt)? {
             let p = self.point(t)?;
-            write!(w, "{t}").map_err(io)?;
+            write!(w, "{}", Num(t)).map_err(io)?;
             for v in p.state.iter().chain(&p.input).chain(&p.tensions) {
-                write!(w, ",{v}").map_err(io)?;
+                write!(w, ",{}", Num(*v)).map_err(io)?;
             }
             writeln!(w).map_err(io)?;
         }
         w.flush().map_err(io)
     }
+}
+
+/// Checks that sampling a span of `span` s every `dt` s gives a bounded count.
+fn check_samples(span: f64, dt: f64, what: &str) -> Result<usize, FlatError> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(FlatError::Input(format!(
+            "{what} must be positive and finite, got {}",
+            Num(dt)
+        )));
+    }
+    crate::limits::check(
+        format!("{what} {} s over the plan's {} s", Num(dt), Num(span)),
+        crate::limits::count(span, dt),
+        crate::limits::MAX_SAMPLES,
+        "samples",
+    )
+    .map_err(|e| FlatError::Input(format!("{e}: sample less often or shorten the plan")))
 }
 
 /// `start, start + dt, ...` and `end`.
@@ -502,6 +531,9 @@ pub fn plan_flat(
         )));
     }
     let n = team.n();
+    if let (Some(first), Some(last)) = (waypoints.times.first(), waypoints.times.last()) {
+        check_samples(last - first, settings.sample_dt, "the margins' sample_dt")?;
+    }
     if waypoints.load.len() != waypoints.times.len() {
         return Err(FlatError::Input(format!(
             "{} waypoint times but {} load positions",
@@ -564,7 +596,7 @@ pub fn plan_flat(
 fn measure(plan: &FlatPlan, dt: f64, n: usize) -> Result<Margins, FlatError> {
     let mut m = plan.margins.clone();
     let lay = plan.team.layout();
-    for t in plan.sample_times(dt) {
+    for t in plan.sample_times(dt)? {
         let p = plan.point(t)?;
         m.samples += 1;
         for i in 0..n {

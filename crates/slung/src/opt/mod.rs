@@ -334,16 +334,32 @@ fn solve_here<N: Nlp + Send + 'static>(
         Backend::Pounce => false,
     };
     if !dense_first {
-        return solve_pounce(nlp, x0, settings, progress);
+        let (info, nlp) = solve_pounce(nlp, x0, settings, progress);
+        return (checked(info), nlp);
     }
-    let info = dense::solve_dense(&nlp, x0, settings, &mut progress);
+    let info = checked(dense::solve_dense(&nlp, x0, settings, &mut progress));
     if info.status.converged() || settings.backend == Backend::Dense {
         return (info, nlp);
     }
     let (mut fallback, nlp) = solve_pounce(nlp, x0, settings, progress);
     fallback.iterations += info.iterations;
     fallback.wall_time += info.wall_time;
-    (fallback, nlp)
+    (checked(fallback), nlp)
+}
+
+/// Largest constraint violation a converged answer may have, measured here on the
+/// original program (the solvers' own tests are on scaled quantities).
+pub const VIOLATION_LIMIT: f64 = 1e-6;
+
+/// A solver's "solved" that the answer contradicts becomes a failure saying so.
+fn checked(mut info: SolveInfo) -> SolveInfo {
+    if info.status.converged() && !(info.constraint_violation <= VIOLATION_LIMIT) {
+        info.status = SolveStatus::Failed(format!(
+            "{:?} reported by {}, but a constraint is violated by {:e} (more than {VIOLATION_LIMIT:e})",
+            info.status, info.solver, info.constraint_violation
+        ));
+    }
+    info
 }
 
 /// pounce, in [`solver_pool`].

@@ -13,7 +13,7 @@ use crate::trajectory::Trajectory;
 
 mod sweep;
 pub use sweep::{
-    Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
+    MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
     perturbed_start, run_seed, shard_runs, sweep, sweep_csv, sweep_rows,
 };
 

@@ -10,6 +10,7 @@ use super::{PipelineError, Shifted};
 use crate::control::Controller;
 use crate::math::SplitMix64;
 use crate::model::Team;
+use crate::numfmt::Num;
 use crate::sim::{SimSettings, simulate};
 use crate::trajectory::Trajectory;
 use rayon::prelude::*;
@@ -82,31 +83,67 @@ impl Default for SweepSettings {
     }
 }
 
+/// Most runs of one sweep.
+pub const MAX_RUNS: usize = 10_000_000;
+
 impl SweepSettings {
-    /// Checks the settings, naming the field at fault.
+    /// Checks the settings, naming the field at fault: every perturbation finite,
+    /// non-negative and within the magnitudes a state may have ([`crate::limits`];
+    /// attitudes up to 180 degrees), at most [`MAX_RUNS`] runs, and the simulation
+    /// settings for `team` ([`SimSettings::check`]).
+    pub fn check(&self, team: &Team) -> Result<(), PipelineError> {
+        self.validate()?;
+        self.sim.check(team)?;
+        Ok(())
+    }
+
+    /// The checks of [`SweepSettings::check`] that do not need the team.
     pub fn validate(&self) -> Result<(), PipelineError> {
-        let bad = |field: &str, why: &str| Err(PipelineError::Settings(format!("sweep {field}: {why}")));
+        use crate::limits::{MAX_POSITION, MAX_RATE, MAX_SPEED};
+        let bad = |field: &str, why: String| Err(PipelineError::Settings(format!("sweep {field}: {why}")));
         let p = &self.perturbation;
-        for (name, v) in [
-            ("position", p.position),
-            ("velocity", p.velocity),
-            ("attitude", p.attitude),
-            ("rate", p.rate),
-            ("load_offset", p.load_offset),
-            ("slack_rise", p.slack_rise),
+        for (name, v, limit, unit) in [
+            ("position", p.position, MAX_POSITION, "m"),
+            ("velocity", p.velocity, MAX_SPEED, "m/s"),
+            (
+                "attitude",
+                p.attitude,
+                std::f64::consts::PI * (1.0 + 1e-12),
+                "rad",
+            ),
+            ("rate", p.rate, MAX_RATE, "rad/s"),
+            ("load_offset", p.load_offset, MAX_POSITION, "m"),
+            ("slack_rise", p.slack_rise, MAX_POSITION, "m"),
         ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return bad(name, "must be finite and non-negative");
+            if !(v >= 0.0 && v <= limit) {
+                return bad(
+                    name,
+                    format!(
+                        "is {}; it must be finite, non-negative and at most {} {unit}",
+                        Num(v),
+                        Num(limit)
+                    ),
+                );
             }
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
-            return bad("tolerance", "must be positive");
+            return bad(
+                "tolerance",
+                format!("is {}; it must be positive", Num(self.tolerance)),
+            );
         }
         if !(self.hold >= 0.0 && self.hold < self.sim.t_final) {
-            return bad("hold", "must be non-negative and shorter than the run (t_final)");
+            return bad(
+                "hold",
+                format!(
+                    "is {} s; it must be non-negative and shorter than the run (t_final = {} s)",
+                    Num(self.hold),
+                    Num(self.sim.t_final)
+                ),
+            );
         }
-        if self.runs == 0 {
-            return bad("runs", "must be at least 1");
+        if !(1..=MAX_RUNS).contains(&self.runs) {
+            return bad("runs", format!("is {}; give 1 to {MAX_RUNS}", self.runs));
         }
         Ok(())
     }
@@ -211,7 +248,7 @@ pub fn sweep<C: Controller, F: Fn() -> C + Sync>(
     runs: &[usize],
     progress: Option<&(dyn Fn() + Sync)>,
 ) -> Result<Vec<RunOutcome>, PipelineError> {
-    settings.validate()?;
+    settings.check(team)?;
     if let Some(r) = runs.iter().find(|r| **r >= settings.runs) {
         return Err(PipelineError::Settings(format!(
             "sweep run {r} is outside 0..{}",
@@ -315,27 +352,29 @@ pub const SWEEP_HEADER: &str = "run,seed,position,velocity,attitude_deg,rate,loa
 pub fn sweep_rows(outcomes: &[RunOutcome]) -> String {
     let mut s = String::new();
     for o in outcomes {
-        let settle = o.settling_time.map_or(String::new(), |t| t.to_string());
-        let failure = o.failure.as_deref().unwrap_or("").replace([',', '\n'], ";");
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            o.run,
-            o.seed,
+        let settle = o.settling_time.map_or(String::new(), |t| Num(t).to_string());
+        let failure = o.failure.as_deref().unwrap_or("").replace([',', '\n', '\r'], ";");
+        s.push_str(&format!("{},{}", o.run, o.seed));
+        for v in [
             o.sizes[0],
             o.sizes[1],
             o.sizes[2].to_degrees(),
             o.sizes[3],
             o.sizes[4],
             o.sizes[5],
-            u8::from(o.success),
-            settle,
+        ] {
+            s.push_str(&format!(",{}", Num(v)));
+        }
+        s.push_str(&format!(",{},{settle}", u8::from(o.success)));
+        for v in [
             o.final_load_error,
             o.final_quad_error,
             o.max_load_error,
             o.min_tension,
-            o.switches,
-            failure
-        ));
+        ] {
+            s.push_str(&format!(",{}", Num(v)));
+        }
+        s.push_str(&format!(",{},{failure}\n", o.switches));
     }
     s
 }
@@ -375,7 +414,14 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
     }
     let mut comments: Option<Vec<&str>> = None;
     let mut rows: Vec<(usize, &str)> = Vec::new();
+    let fields = SWEEP_HEADER.split(',').count();
     for (p, text) in parts.iter().enumerate() {
+        if !text.ends_with('\n') {
+            return bad(format!(
+                "part {} does not end with a newline: it was cut short (a run still writing it, or a full disk); rerun that shard",
+                p + 1
+            ));
+        }
         let mut own = Vec::new();
         let mut header = None;
         for line in text.lines() {
@@ -386,7 +432,15 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
             } else if header.is_none() {
                 header = Some(line);
             } else if !line.is_empty() {
-                let index = line.split(',').next().and_then(|f| f.parse::<usize>().ok());
+                let cells: Vec<&str> = line.split(',').collect();
+                if cells.len() != fields {
+                    return bad(format!(
+                        "part {}: row `{line:.40}` has {} fields, the header {fields}",
+                        p + 1,
+                        cells.len()
+                    ));
+                }
+                let index = cells[0].parse::<usize>().ok();
                 match index {
                     Some(i) => rows.push((i, line)),
                     None => return bad(format!("part {}: row `{line:.40}` has no run index", p + 1)),
@@ -418,6 +472,22 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
     let Some(runs) = runs else {
         return bad("the settings lines do not say runs=N".into());
     };
+    // Each run's seed follows from the sweep's seed and its index: a row whose seed
+    // does not is damaged (or from another sweep).
+    let seed = comments
+        .iter()
+        .flat_map(|c| c.split_whitespace())
+        .find_map(|w| w.strip_prefix("seed=").and_then(|v| v.parse::<u64>().ok()));
+    if let Some(seed) = seed {
+        for (i, line) in &rows {
+            let theirs = line.split(',').nth(1).and_then(|f| f.parse::<u64>().ok());
+            if theirs != Some(run_seed(seed, *i)) {
+                return bad(format!(
+                    "run {i}'s seed field is not the one the sweep's seed={seed} gives it: the row is damaged"
+                ));
+            }
+        }
+    }
     rows.sort_by_key(|r| r.0);
     for (expected, (i, _)) in rows.iter().enumerate() {
         if *i != expected {

@@ -6,9 +6,12 @@
 //! conditioning does not depend on where time zero is (the paper's global-time monomials
 //! lose digits as `t` grows).
 
+mod band;
 mod plan;
 
-pub use plan::{FixedDerivative, Objective, PlanError, PlanSettings, SampledBound, plan};
+pub use plan::{
+    FixedDerivative, MAX_DEGREE, MAX_WAYPOINTS, Objective, PlanError, PlanSettings, SampledBound, plan,
+};
 
 /// A vector-valued piecewise polynomial of one degree on local time per segment.
 ///

@@ -14,6 +14,13 @@ use faer::prelude::*;
 use super::{PiecewisePolynomial, falling};
 use crate::opt::{Cone, ConicProgram, solve_conic};
 
+/// Most waypoints of one plan (the KKT system is banded, so the planner's own work
+/// grows linearly; 10,000 waypoints factor in about a second).
+pub const MAX_WAYPOINTS: usize = 10_000;
+/// Highest polynomial degree (the shifted Legendre basis's coefficients reach 1e14 at
+/// degree 25, beyond which the monomial form loses the digits the flat map needs).
+pub const MAX_DEGREE: usize = 25;
+
 /// What the planner minimises.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Objective {
@@ -189,6 +196,17 @@ pub fn plan(
         )));
     }
     let degree = settings.degree;
+    if times.len() > MAX_WAYPOINTS {
+        return Err(PlanError::Input(format!(
+            "{} waypoints; at most {MAX_WAYPOINTS} are supported in one plan",
+            times.len()
+        )));
+    }
+    if degree > MAX_DEGREE {
+        return Err(PlanError::Input(format!(
+            "degree {degree}; at most {MAX_DEGREE} is supported (the basis loses precision beyond it; 13 gives 6 continuous derivatives)"
+        )));
+    }
     if let Objective::Derivative(r) = settings.objective
         && (r == 0 || r > degree)
     {
@@ -460,6 +478,73 @@ fn objective_hessian(times: &[f64], basis: &Basis) -> Vec<Mat<f64>> {
         .collect()
 }
 
+/// KKT systems up to this size are factored densely with full pivoting (about 35
+/// segments); larger ones, ordered segment by segment, as a banded matrix.
+const DENSE_KKT_MAX: usize = 1000;
+
+/// A factored KKT matrix: dense with full pivoting, or banded with partial pivoting.
+enum Factor {
+    Dense(faer::linalg::solvers::FullPivLu<f64>),
+    /// The banded factor of the matrix reordered by `perm` (new index -> old index).
+    Band {
+        lu: super::band::BandLu,
+        perm: Vec<usize>,
+    },
+}
+
+impl Factor {
+    /// Largest and smallest pivot magnitude.
+    fn pivot_range(&self, size: usize) -> (f64, f64) {
+        match self {
+            Factor::Dense(lu) => {
+                let u = lu.U();
+                (0..size).fold((0.0f64, f64::INFINITY), |(a, b), i| {
+                    let v = u[(i, i)].abs();
+                    (a.max(v), b.min(v))
+                })
+            }
+            Factor::Band { lu, .. } => lu.pivot_range(),
+        }
+    }
+
+    /// Solves `K x = b` for one right-hand side.
+    fn solve(&self, b: &[f64]) -> Vec<f64> {
+        match self {
+            Factor::Dense(lu) => {
+                let rhs = Mat::from_fn(b.len(), 1, |i, _| b[i]);
+                let x = lu.solve(&rhs);
+                (0..b.len()).map(|i| x[(i, 0)]).collect()
+            }
+            Factor::Band { lu, perm } => {
+                let mut y: Vec<f64> = perm.iter().map(|&old| b[old]).collect();
+                lu.solve(&mut y);
+                let mut x = vec![0.0; b.len()];
+                for (new, &old) in perm.iter().enumerate() {
+                    x[old] = y[new];
+                }
+                x
+            }
+        }
+    }
+}
+
+/// The order that makes the KKT matrix banded: each segment's coefficients, then the
+/// constraint rows whose last unknown lies in that segment.
+fn band_order(rows: &[Row], segs: usize, m: usize) -> Vec<usize> {
+    let unknowns = segs * m;
+    let mut by_segment: Vec<Vec<usize>> = vec![Vec::new(); segs];
+    for (i, row) in rows.iter().enumerate() {
+        let last = row.entries.iter().map(|&(j, _)| j / m).max().unwrap_or(0);
+        by_segment[last].push(unknowns + i);
+    }
+    let mut perm = Vec::with_capacity(unknowns + rows.len());
+    for (k, own) in by_segment.iter().enumerate() {
+        perm.extend(k * m..(k + 1) * m);
+        perm.extend(own);
+    }
+    perm
+}
+
 /// Solves the equality-constrained problem for every dimension at once.
 fn solve_kkt(
     hessian: &[Mat<f64>],
@@ -469,38 +554,75 @@ fn solve_kkt(
 ) -> Result<Vec<Vec<f64>>, PlanError> {
     let m = hessian[0].nrows();
     let size = unknowns + rows.len();
-    let mut kkt = Mat::<f64>::zeros(size, size);
+    // The matrix as sorted, merged entries.
+    let mut entries: Vec<(usize, usize, f64)> = Vec::new();
     for (k, b) in hessian.iter().enumerate() {
-        kkt.as_mut()
-            .submatrix_mut(k * m, k * m, m, m)
-            .copy_from(b.as_ref());
+        for i in 0..m {
+            for j in 0..m {
+                if b[(i, j)] != 0.0 {
+                    entries.push((k * m + i, k * m + j, b[(i, j)]));
+                }
+            }
+        }
     }
-    let mut rhs = Mat::<f64>::zeros(size, dim);
+    let mut rhs = vec![vec![0.0; size]; dim];
     for (i, row) in rows.iter().enumerate() {
         for &(j, v) in &row.entries {
-            kkt[(unknowns + i, j)] += v;
-            kkt[(j, unknowns + i)] += v;
+            entries.push((unknowns + i, j, v));
+            entries.push((j, unknowns + i, v));
         }
-        for d in 0..dim {
-            rhs[(unknowns + i, d)] = row.rhs[d];
+        for (col, v) in rhs.iter_mut().zip(&row.rhs) {
+            col[unknowns + i] = *v;
         }
     }
+    entries.sort_by_key(|&(i, j, _)| (i, j));
+    entries.dedup_by(|b, a| {
+        let same = a.0 == b.0 && a.1 == b.1;
+        if same {
+            a.2 += b.2;
+        }
+        same
+    });
     // Symmetric equilibration D K D (rows and columns of unit largest entry): the
     // monomial blocks span many orders of magnitude.
-    let d: Vec<f64> = (0..size)
-        .map(|i| {
-            let big = (0..size).fold(0.0f64, |a, j| a.max(kkt[(i, j)].abs()));
-            if big > 0.0 { 1.0 / big.sqrt() } else { 1.0 }
-        })
+    let mut big = vec![0.0f64; size];
+    for &(i, _, v) in &entries {
+        big[i] = big[i].max(v.abs());
+    }
+    let d: Vec<f64> = big
+        .iter()
+        .map(|&b| if b > 0.0 { 1.0 / b.sqrt() } else { 1.0 })
         .collect();
-    let kkt = Mat::from_fn(size, size, |i, j| d[i] * kkt[(i, j)] * d[j]);
-    let rhs = Mat::from_fn(size, dim, |i, c| d[i] * rhs[(i, c)]);
-    let lu = kkt.full_piv_lu();
-    let u = lu.U();
-    let (big, small) = (0..size).fold((0.0f64, f64::INFINITY), |(a, b), i| {
-        let v = u[(i, i)].abs();
-        (a.max(v), b.min(v))
-    });
+    for e in &mut entries {
+        e.2 *= d[e.0] * d[e.1];
+    }
+    for col in &mut rhs {
+        for (v, di) in col.iter_mut().zip(&d) {
+            *v *= di;
+        }
+    }
+    let factor = if size <= DENSE_KKT_MAX {
+        let mut kkt = Mat::<f64>::zeros(size, size);
+        for &(i, j, v) in &entries {
+            kkt[(i, j)] = v;
+        }
+        Factor::Dense(kkt.full_piv_lu())
+    } else {
+        let perm = band_order(rows, hessian.len(), m);
+        let mut inverse = vec![0; size];
+        for (new, &old) in perm.iter().enumerate() {
+            inverse[old] = new;
+        }
+        let permuted: Vec<(usize, usize, f64)> = entries
+            .iter()
+            .map(|&(i, j, v)| (inverse[i], inverse[j], v))
+            .collect();
+        Factor::Band {
+            lu: super::band::BandLu::new(size, &permuted),
+            perm,
+        }
+    };
+    let (big, small) = factor.pivot_range(size);
     // Numerically singular below eps; the residual check below catches the rest.
     if !(small > f64::EPSILON * big) {
         return Err(PlanError::IllPosed(format!(
@@ -508,19 +630,27 @@ fn solve_kkt(
             small / big
         )));
     }
-    let mut sol = lu.solve(&rhs);
-    // Two steps of iterative refinement.
-    for _ in 0..2 {
-        let resid = &rhs - &kkt * &sol;
-        sol += lu.solve(&resid);
+    let residual = |b: &[f64], x: &[f64]| {
+        let mut r = b.to_vec();
+        for &(i, j, v) in &entries {
+            r[i] -= v * x[j];
+        }
+        r
+    };
+    let mut out = Vec::with_capacity(dim);
+    let mut worst = 0.0f64;
+    let mut scale = 1.0f64;
+    for b in &rhs {
+        let mut x = factor.solve(b);
+        // Two steps of iterative refinement.
+        for _ in 0..2 {
+            let dx = factor.solve(&residual(b, &x));
+            x.iter_mut().zip(&dx).for_each(|(a, d)| *a += d);
+        }
+        worst = residual(b, &x).iter().fold(worst, |a, v| a.max(v.abs()));
+        scale = b.iter().fold(scale, |a, v| a.max(v.abs()));
+        out.push((0..unknowns).map(|i| d[i] * x[i]).collect());
     }
-    let resid = &rhs - &kkt * &sol;
-    let scale = (0..dim)
-        .flat_map(|d| (0..size).map(move |i| (i, d)))
-        .fold(1.0f64, |a, (i, d)| a.max(rhs[(i, d)].abs()));
-    let worst = (0..dim)
-        .flat_map(|d| (0..size).map(move |i| (i, d)))
-        .fold(0.0f64, |a, (i, d)| a.max(resid[(i, d)].abs()));
     // Contradictory constraints leave O(1) residuals; ill-conditioning (the paper's
     // objective) leaves about 1e-9.
     if !(worst <= 1e-8 * scale) {
@@ -528,9 +658,7 @@ fn solve_kkt(
             "KKT residual {worst:.1e} after refinement"
         )));
     }
-    Ok((0..dim)
-        .map(|c| (0..unknowns).map(|i| d[i] * sol[(i, c)]).collect())
-        .collect())
+    Ok(out)
 }
 
 /// Solves the problem with sampled bounds, one QP per dimension (Clarabel).

@@ -37,6 +37,12 @@ pub enum Duration {
     },
 }
 
+/// Most knots of a transcription (the sparse KKT system of 500 knots for n = 3 has
+/// about 60,000 rows).
+pub const MAX_KNOTS: usize = 500;
+/// Most quadrotors direct collocation takes.
+pub const MAX_TEAM: usize = 8;
+
 /// Running cost `integral (effort |u|^2 + hover |u - u_goal|^2) dt + time * T`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Cost {
@@ -151,8 +157,8 @@ impl DircolSettings {
     /// Checks every field, naming the one at fault.
     pub fn validate(&self) -> Result<(), DircolError> {
         let bad = |m: String| Err(DircolError::Settings(m));
-        if self.knots < 3 {
-            return bad(format!("knots must be at least 3, got {}", self.knots));
+        if !(3..=MAX_KNOTS).contains(&self.knots) {
+            return bad(format!("knots must be from 3 to {MAX_KNOTS}, got {}", self.knots));
         }
         match self.duration {
             Duration::Fixed(t) if !(t > 0.0 && t.is_finite()) => {
@@ -179,8 +185,8 @@ impl DircolSettings {
         if !(self.step_ratio >= 1.0 && self.step_ratio.is_finite()) {
             return bad(format!("step ratio must be at least 1, got {}", self.step_ratio));
         }
-        if self.check_samples < 2 {
-            return bad("check samples must be at least 2".into());
+        if !(2..=1000).contains(&self.check_samples) {
+            return bad("check samples must be from 2 to 1000 per interval".into());
         }
         Ok(())
     }
@@ -457,6 +463,39 @@ pub fn dircol(
 ) -> Result<DircolSolution, DircolError> {
     settings.validate()?;
     let lay = team.layout();
+    if team.n() > MAX_TEAM {
+        return Err(DircolError::Settings(format!(
+            "the team has {} quadrotors; direct collocation supports at most {MAX_TEAM} (n = 6 takes about 7 s at 21 knots, and the work grows faster than n^3)",
+            team.n()
+        )));
+    }
+    if let Some(d) = settings.min_spacing {
+        // Every quadrotor hangs within its stretched cable of the load (a tension of at
+        // most its rotors' lift), so no spacing beyond twice the longest reach can hold.
+        let reach = team
+            .quads()
+            .iter()
+            .zip(team.cables())
+            .map(|(q, c)| c.length + 4.0 * q.max_rotor_thrust / c.stiffness)
+            .fold(0.0, f64::max);
+        if d > 2.0 * reach {
+            return Err(DircolError::Settings(format!(
+                "min spacing {} m cannot be met: no two quadrotors can be more than {:.3} m apart on these cables",
+                crate::numfmt::Num(d),
+                2.0 * reach
+            )));
+        }
+    }
+    for (name, e) in [("start", start), ("goal", goal)] {
+        if let Err(why) = lay.check_state(&e.state) {
+            return Err(DircolError::Endpoints(format!("the {name} state {why}")));
+        }
+        if let Some(k) = e.input.iter().position(|v| !v.is_finite()) {
+            return Err(DircolError::Endpoints(format!(
+                "the {name} input {k} is not finite"
+            )));
+        }
+    }
     for (name, e) in [("start", start), ("goal", goal)] {
         if e.state.len() != lay.state_len() || e.input.len() != lay.input_len() {
             return Err(DircolError::Endpoints(format!(

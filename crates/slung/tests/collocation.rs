@@ -1,4 +1,4 @@
-//! Issue 6: direct collocation solves a costed rest-to-rest move with the cables taut,
+//! Direct collocation solves a costed rest-to-rest move with the cables taut,
 //! meets its end states, says how good it is on the spline, and can be tracked by TVLQR;
 //! bad settings are refused and an impossible move ends with a failed status.
 

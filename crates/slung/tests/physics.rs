@@ -1,5 +1,5 @@
 //! Physics decides: equilibria, energy, momentum, a two-body case with a closed-form
-//! answer, quaternion norms and dual-number Jacobians (issue 2, point 9).
+//! answer, quaternion norms and dual-number Jacobians.
 
 mod common;
 

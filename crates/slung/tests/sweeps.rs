@@ -1,4 +1,4 @@
-//! Issue 8 point 6: a small sweep is deterministic across thread counts; merged shards
+//! A small sweep is deterministic across thread counts; merged shards
 //! equal a single run byte for byte; success is judged by the stated criterion.
 
 use slung::Team;

@@ -1,4 +1,4 @@
-//! The equilibrium program (issue 3): the reference costs, verified answers, restarts,
+//! The equilibrium program: the reference costs, verified answers, restarts,
 //! larger teams, and infeasible requests that end with a clear error.
 
 use slung::equilibrium::{EquilibriumError, EquilibriumSettings, Start, find_equilibrium, solve_from};

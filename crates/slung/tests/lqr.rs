@@ -1,4 +1,4 @@
-//! Linearisation and LQR (issue 4): Jacobians against finite differences, Riccati
+//! Linearisation and LQR: Jacobians against finite differences, Riccati
 //! residuals, a closed-form case, the Riccati ODE against the sign function, stability,
 //! bad input, and the paper's Fig. 4 experiment.
 

@@ -1,5 +1,5 @@
-//! Agreement with an independent implementation of MODEL.md
-//! (`shared/testdata/oracle/drop_n3`): 3 s from an all-slack start, 27 switches.
+//! Agreement with an independent implementation of MODEL.md (`tests/data/oracle_drop_n3`,
+//! see `tests/data/README.md`): 3 s from an all-slack start.
 
 use slung::io::{StateFile, Table};
 use slung::ode::{AdaptiveSettings, Integrator};
@@ -8,7 +8,7 @@ use slung::{ConstantController, Scenario};
 use std::path::PathBuf;
 
 fn oracle_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata/oracle/drop_n3")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/oracle_drop_n3")
 }
 
 fn read(name: &str) -> String {

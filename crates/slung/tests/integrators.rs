@@ -1,8 +1,9 @@
 //! The integrators: RK4's order, the adaptive method's tolerance response, settings
-//! validation (issue 2, points 5 and 9).
+//! validation.
 
 mod common;
 
+use slung::dynamics::StateError;
 use slung::ode::{AdaptiveSettings, Integrator, OdeError};
 use slung::sim::{SimError, SimSettings, simulate};
 use slung::{HoverController, Team, symmetric_formation};
@@ -154,7 +155,9 @@ fn bad_integrator_settings_are_named() {
     ));
     assert!(matches!(
         simulate(&team, &c, &x0[1..], &SimSettings::default(), None),
-        Err(SimError::Settings { field: "x0", .. })
+        Err(SimError::Start {
+            reason: StateError::Length { .. }
+        })
     ));
 }
 
@@ -191,8 +194,9 @@ fn non_finite_states_and_thrusts_are_reported_with_time_and_block() {
     let lay = team.layout();
     x0[lay.quad_rate(2).start + 1] = f64::INFINITY;
     match simulate(&team, &c, &x0, &settings, None) {
-        Err(SimError::NonFinite { t, block }) => {
-            assert_eq!(t, 0.0);
+        Err(SimError::Start {
+            reason: StateError::NonFinite { block, .. },
+        }) => {
             assert_eq!(block, "quad2.angular_velocity");
         }
         other => panic!("{other:?}"),

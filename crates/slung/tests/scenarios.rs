@@ -1,5 +1,5 @@
-//! Scenario parsing and validation: every rule gives an error naming its field
-//! (issue 2, point 2), and the state tools of point 4.
+//! Scenario parsing and validation: every rule gives an error naming its field; and the
+//! state tools (retraction, layouts).
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! Issue 5: piecewise polynomials, minimum-derivative planning, the flat map and its
+//! Piecewise polynomials, minimum-derivative planning, the flat map and its
 //! exactness along plans for n = 2, 3, 4, 6, margins, and TVLQR tracking of a plan.
 
 use slung::Team;
@@ -214,7 +214,7 @@ fn sampled_velocity_bounds() {
     ));
 }
 
-/// Issue 5 point 6: along plans for n = 2, 3, 4, 6 the recovered (x(t), u(t)) satisfy
+/// Along plans for n = 2, 3, 4, 6 the recovered (x(t), u(t)) satisfy
 /// the dynamics, with d/dt x from the polynomials (jets): at most 1e-9 relative at 1000
 /// sample times, in each tension mode.
 #[test]
@@ -324,7 +324,7 @@ fn infeasible_plans_are_reported() {
     assert!(err.to_string().contains("line 3"), "{err}");
 }
 
-/// Issue 5 point 7: TVLQR about the plan in the hybrid simulator. From the plan's exact
+/// TVLQR about the plan in the hybrid simulator. From the plan's exact
 /// start the load stays within 1e-4 m of the plan; from a start 5 cm off it converges.
 #[test]
 fn tvlqr_tracks_the_plan() {

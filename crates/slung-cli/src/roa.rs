@@ -1,0 +1,232 @@
+//! `slung roa`: the success rate of seeded closed-loop runs against the size of a
+//! perturbation or a plan's speed, as a table and a plot.
+
+use crate::paths::{OutDir, Spec};
+use crate::sweep::{Design, Reference, run_sweep};
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use slung::control::{LqrWeights, RiccatiSettings, lqr};
+use slung::flatness::{FlatSettings, plan_flat};
+use slung::pipeline::{Sizes, SweepSettings, SweepSummary, tvlqr_to_rest};
+use slung::trajectory::SampledTrajectory;
+use slung_report::{Axes, Curve, write_curves};
+
+/// Most levels of one table.
+const MAX_LEVELS: usize = 1000;
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum RoaKind {
+    /// LQR about the equilibrium; the load moved by LEVEL m in a random direction.
+    LoadOffset,
+    /// LQR about the equilibrium; every quadrotor turned LEVEL degrees about a random axis.
+    Attitude,
+    /// TVLQR tracking the flatness plan run LEVEL times faster, from a 5 cm load offset.
+    PlanSpeed,
+}
+
+#[derive(clap::Args)]
+pub struct RoaArgs {
+    /// Built-in scenario name or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: Spec,
+    /// What is varied.
+    #[arg(long, value_enum)]
+    kind: RoaKind,
+    /// The levels (m, degrees or speed factors), comma-separated; defaults per kind.
+    #[arg(long, value_delimiter = ',')]
+    levels: Option<Vec<f64>>,
+    /// Runs per level.
+    #[arg(long, default_value_t = 40)]
+    runs: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Directory for roa_<kind>.csv and its plot.
+    #[arg(long)]
+    out: OutDir,
+}
+
+pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
+    let team = crate::inputs::team(&a.scenario)?;
+    let lay = team.layout();
+    let w = LqrWeights::paper(lay);
+    let levels = a.levels.clone().unwrap_or_else(|| match a.kind {
+        RoaKind::LoadOffset => (0..=12).map(|k| k as f64 / 10.0).collect(),
+        RoaKind::Attitude => (0..=12).map(|k| 15.0 * k as f64).collect(),
+        RoaKind::PlanSpeed => (0..=8).map(|k| 1.0 + k as f64 / 10.0).collect(),
+    });
+    if levels.is_empty() || levels.len() > MAX_LEVELS {
+        bail!("--levels: give 1 to {MAX_LEVELS} levels, got {}", levels.len());
+    }
+    let (lo, hi, unit) = match a.kind {
+        RoaKind::LoadOffset => (0.0, slung::limits::MAX_POSITION, "m"),
+        RoaKind::Attitude => (0.0, 180.0, "degrees"),
+        // A factor f runs the 4 s example in 4 / f s; the margins are sampled every 1 ms.
+        RoaKind::PlanSpeed => (1e-3, 1e3, "x the example's speed"),
+    };
+    if let Some(v) = levels.iter().find(|v| !(**v >= lo && **v <= hi)) {
+        bail!(
+            "--levels: {} is outside {} .. {} {unit} for --kind {:?}",
+            slung::numfmt::Num(*v),
+            slung::numfmt::Num(lo),
+            slung::numfmt::Num(hi),
+            a.kind
+        );
+    }
+    if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
+        bail!("--runs: give 1 to {} runs per level", slung::pipeline::MAX_RUNS);
+    }
+    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", 30.0)?;
+    let dir = a.out.stage()?;
+    let name = a
+        .kind
+        .to_possible_value()
+        .map_or("roa".to_string(), |v| v.get_name().to_string());
+    let mut csv =
+        "level,runs,successes,success_rate,median_settling_time,median_final_load_error,note\n".to_string();
+    let mut curve = Vec::new();
+    println!(
+        "{} (n = {}): region of attraction, {name}, {} runs per level",
+        team.name(),
+        team.n(),
+        a.runs
+    );
+    let design_lqr = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
+    for &level in &levels {
+        let mut settings = SweepSettings {
+            runs: a.runs,
+            seed: a.seed,
+            sizes: Sizes::Exact,
+            ..SweepSettings::default()
+        };
+        let (reference, design, note) = match a.kind {
+            RoaKind::LoadOffset | RoaKind::Attitude => {
+                if a.kind == RoaKind::LoadOffset {
+                    settings.perturbation.load_offset = level;
+                } else {
+                    settings.perturbation.attitude = level.to_radians();
+                }
+                (
+                    Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+                    Design::Lqr(design_lqr.clone()),
+                    String::new(),
+                )
+            }
+            RoaKind::PlanSpeed => {
+                if level <= 0.0 {
+                    bail!("plan-speed levels are speed factors above 0");
+                }
+                let (mut waypoints, _) = crate::plan::load_waypoints(&team, None)?;
+                waypoints.times.iter_mut().for_each(|t| *t /= level);
+                settings.perturbation.load_offset = 0.05;
+                let planned = plan_flat(&team, &eq, &waypoints, &FlatSettings::default());
+                let limits = FlatSettings::default().limits;
+                let checked = planned.map_err(|e| format!("no plan: {e}")).and_then(|p| {
+                    let broken = p.margins().violations(&limits);
+                    if broken.is_empty() {
+                        Ok(p)
+                    } else {
+                        Err(format!("plan breaks limits: {}", broken.join("; ")))
+                    }
+                });
+                let plan = match checked {
+                    Ok(p) => p,
+                    Err(why) => {
+                        record(&mut csv, &mut curve, level, a.runs, 0, None, None, &why);
+                        continue;
+                    }
+                };
+                settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
+                let design =
+                    tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
+                (
+                    Reference::Plan(Box::new(plan)),
+                    Design::TimeVarying(design),
+                    String::new(),
+                )
+            }
+        };
+        let runs: Vec<usize> = (0..a.runs).collect();
+        let out = run_sweep(
+            &team,
+            &reference,
+            &design,
+            &settings,
+            &runs,
+            a.threads,
+            &format!("level {level}"),
+        )?;
+        let s = SweepSummary::of(&out);
+        record(
+            &mut csv,
+            &mut curve,
+            level,
+            s.runs,
+            s.successes,
+            Some(s.settling[0]),
+            Some(s.final_error[0]),
+            &note,
+        );
+    }
+    let path = dir.join(format!("roa_{name}.csv"));
+    crate::paths::write_in_stage(&path, csv.as_bytes())?;
+    let x = match a.kind {
+        RoaKind::LoadOffset => "load offset (m)",
+        RoaKind::Attitude => "attitude error of every quadrotor (degrees)",
+        RoaKind::PlanSpeed => "plan speed (x the 4 s example)",
+    };
+    let plot = write_curves(
+        &dir,
+        &format!("roa_{name}"),
+        &Axes {
+            title: format!("{}: success rate against {name}", team.name()),
+            x: x.into(),
+            y: "success rate (%)".into(),
+            log_log: false,
+        },
+        &[Curve {
+            label: format!("{} runs per level", a.runs),
+            points: curve,
+        }],
+    )?;
+    println!(
+        "  table: {}\n  plot: {}",
+        a.out.shown(&path).display(),
+        a.out.shown(&plot.png).display()
+    );
+    Ok(())
+}
+
+/// One level's row: into the CSV, the plot, and the terminal.
+fn record(
+    csv: &mut String,
+    curve: &mut Vec<(f64, f64)>,
+    level: f64,
+    runs: usize,
+    successes: usize,
+    settle: Option<f64>,
+    error: Option<f64>,
+    note: &str,
+) {
+    let rate = successes as f64 / runs.max(1) as f64;
+    let f = |v: Option<f64>| v.map_or(String::new(), |v| slung::numfmt::Num(v).to_string());
+    csv.push_str(&format!(
+        "{level},{runs},{successes},{rate},{},{},{}\n",
+        f(settle),
+        f(error),
+        note.replace(',', ";")
+    ));
+    curve.push((level, 100.0 * rate));
+    println!(
+        "  level {level:>6}: {successes:>4} / {runs} ({:5.1} %){}",
+        100.0 * rate,
+        if note.is_empty() {
+            String::new()
+        } else {
+            format!("  {note}")
+        }
+    );
+}

@@ -1,0 +1,305 @@
+//! `slung simulate`: a team from a start state under an open-loop or LQR controller,
+//! written as MODEL.md's trajectory CSV, with a summary.
+
+use crate::inputs::{equilibrium, non_negative, positive, start_state, state_file};
+use crate::paths::{InFile, OutFile, Spec};
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use serde_json::json;
+use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
+use slung::numfmt::Num;
+use slung::ode::Integrator;
+use slung::sim::{CableState, SimError, SimSettings, Trace};
+use slung::{ConstantController, Controller, HoverController, Team, ZeroController};
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum IntegratorArg {
+    /// Fixed-step RK4 (step --dt).
+    Rk4,
+    /// Dormand-Prince 5(4) with error control and cable-switch location.
+    Adaptive,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+enum ControllerArg {
+    /// All rotors off.
+    Zero,
+    /// The equilibrium thrusts of the formation (or of --thrusts), held open loop.
+    Hover,
+    /// The thrusts in --thrusts FILE.json.
+    Constant,
+    /// Infinite-horizon LQR about --equilibrium (the paper's weights).
+    Lqr,
+    /// Finite-horizon LQR about --equilibrium over --horizon (S(T) = S_inf).
+    Fhlqr,
+}
+
+#[derive(clap::Args)]
+pub struct SimulateArgs {
+    /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: Spec,
+    /// Simulated time (s).
+    #[arg(long)]
+    t_final: f64,
+    /// RK4 step (s); at most --sample.
+    #[arg(long, default_value_t = 1e-3)]
+    dt: f64,
+    /// Integrator.
+    #[arg(long, value_enum, default_value_t = IntegratorArg::Adaptive)]
+    integrator: IntegratorArg,
+    /// Relative tolerance of the adaptive integrator.
+    #[arg(long, default_value_t = 1e-8)]
+    rtol: f64,
+    /// Absolute tolerance of the adaptive integrator.
+    #[arg(long, default_value_t = 1e-8)]
+    atol: f64,
+    /// Start state: `formation`, `slack-drop DZ` (the formation with the load raised DZ m),
+    /// or a state JSON file ({"state": [...]}).
+    #[arg(long, num_args = 1..=2, value_names = ["START", "DZ"], default_values = ["formation"])]
+    start: Vec<Spec>,
+    /// Cable angle from vertical of the closed-form formation (degrees).
+    #[arg(long, default_value_t = 30.0)]
+    cable_angle: f64,
+    /// The equilibrium the starts, hover thrusts and LQR designs refer to: `formation`,
+    /// `solve` or a JSON file with `state` and `input` (as `slung equilibrium` writes).
+    #[arg(long, default_value = "formation")]
+    equilibrium: Spec,
+    /// Horizon of `fhlqr` (s).
+    #[arg(long, default_value_t = 10.0)]
+    horizon: f64,
+    /// Controller.
+    #[arg(long, value_enum, default_value_t = ControllerArg::Hover)]
+    controller: ControllerArg,
+    /// Rotor thrusts as JSON ({"input": [4n numbers]}), for `constant` (and `hover`).
+    #[arg(long)]
+    thrusts: Option<InFile>,
+    /// Output sample interval (s).
+    #[arg(long, default_value_t = 0.01)]
+    sample: f64,
+    /// Trajectory CSV to write (MODEL.md columns).
+    #[arg(long)]
+    out: OutFile,
+    /// Print a JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+enum Start {
+    Formation,
+    SlackDrop(f64),
+    File(InFile),
+}
+
+fn parse_start(words: &[Spec]) -> Result<Start> {
+    let first = words[0].0.as_str();
+    let (kind, inline) = match first.split_once('=') {
+        Some((k, v)) if k == "slack-drop" => (k, Some(v.to_string())),
+        _ => (first, None),
+    };
+    match (kind, words.get(1).map(|w| w.0.clone()).or(inline)) {
+        ("formation", None) => Ok(Start::Formation),
+        ("slack-drop", Some(dz)) => {
+            let dz: f64 = dz
+                .parse()
+                .with_context(|| format!("--start slack-drop: `{dz}` is not a number of metres"))?;
+            if !(dz.is_finite() && (0.0..=slung::limits::MAX_POSITION).contains(&dz)) {
+                bail!(
+                    "--start slack-drop: the rise must be from 0 to {} m, got {}",
+                    Num(slung::limits::MAX_POSITION),
+                    Num(dz)
+                );
+            }
+            Ok(Start::SlackDrop(dz))
+        }
+        ("slack-drop", None) => {
+            bail!("--start slack-drop needs the rise in metres, e.g. `--start slack-drop 0.3`")
+        }
+        (_, None) => Ok(Start::File(crate::paths::InFile::from_spec("--start", first))),
+        (_, Some(extra)) => bail!("--start {first}: unexpected `{extra}` (only slack-drop takes a value)"),
+    }
+}
+
+pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
+    let team = crate::inputs::team(&a.scenario)?;
+    let lay = team.layout();
+    non_negative("--t-final", a.t_final)?;
+    positive("--sample", a.sample)?;
+    let integrator = match a.integrator {
+        IntegratorArg::Rk4 => {
+            positive("--dt", a.dt)?;
+            Integrator::Rk4 { dt: a.dt }
+        }
+        IntegratorArg::Adaptive => Integrator::adaptive(a.rtol, a.atol),
+    };
+    let settings = SimSettings {
+        t_final: a.t_final,
+        integrator,
+        sample_dt: a.sample,
+    };
+    settings.check(&team).map_err(|e| {
+        let flag = match &e {
+            SimError::Settings { field: "dt", .. } => "--dt",
+            SimError::Settings {
+                field: "sample_dt", ..
+            } => "--sample",
+            SimError::Settings { field: "t_final", .. } => "--t-final",
+            _ => "--rtol/--atol",
+        };
+        anyhow::Error::new(e).context(flag)
+    })?;
+    let start = parse_start(&a.start)?;
+    let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
+    let (x0, start_input) = match start {
+        Start::Formation => (eq.state.clone(), None),
+        Start::SlackDrop(dz) => {
+            let mut x = eq.state.clone();
+            x[lay.load_position().start + 2] += dz;
+            (x, None)
+        }
+        Start::File(file) => start_state(&team, "--start", &file)?,
+    };
+    let thrusts = match &a.thrusts {
+        Some(file) => {
+            let u = state_file("--thrusts", file.path())?
+                .input_for(lay)
+                .with_context(|| format!("--thrusts {file}"))?
+                .to_vec();
+            crate::inputs::finite("--thrusts", &u)?;
+            Some(u)
+        }
+        None => None,
+    };
+    let controller: Box<dyn Controller> = match a.controller {
+        ControllerArg::Zero => Box::new(ZeroController),
+        ControllerArg::Constant => {
+            let Some(u) = thrusts else {
+                bail!("--controller constant needs --thrusts FILE.json")
+            };
+            Box::new(ConstantController { thrusts: u })
+        }
+        ControllerArg::Hover => {
+            // --thrusts, else the start file's input, else the equilibrium's.
+            Box::new(HoverController {
+                thrusts: thrusts.or(start_input).unwrap_or_else(|| eq.input.clone()),
+            })
+        }
+        ControllerArg::Lqr => {
+            let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
+            Box::new(LqrController::new(&design, &team))
+        }
+        ControllerArg::Fhlqr => {
+            positive("--horizon", a.horizon)?;
+            let w = LqrWeights::paper(lay);
+            let design = finite_horizon_lqr(
+                &team,
+                &eq.state,
+                &eq.input,
+                &w,
+                None,
+                a.horizon,
+                &RiccatiSettings::default(),
+            )
+            .context("--horizon: finite-horizon LQR design")?;
+            Box::new(TvlqrController::new(&design, &team))
+        }
+    };
+    let trace = crate::progress::simulate_with_progress(&team, controller.as_ref(), &x0, &settings)?;
+    write_trace(&trace, &a.out)?;
+    let conserved = a.controller == ControllerArg::Zero && team.cables().iter().all(|c| c.damping == 0.0);
+    let summary = summary(&team, &trace, &settings, controller.as_ref(), conserved, &a.out);
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_summary(&summary);
+    }
+    Ok(())
+}
+
+/// Writes a trace as MODEL.md's CSV to `out` (staged: see `paths`).
+pub fn write_trace(trace: &Trace, out: &OutFile) -> Result<()> {
+    out.write(|w| Ok(trace.write_csv(w)?))
+}
+
+fn summary(
+    team: &Team,
+    trace: &Trace,
+    settings: &SimSettings,
+    controller: &dyn Controller,
+    conserved: bool,
+    out: &OutFile,
+) -> serde_json::Value {
+    let st = trace.stats;
+    let (integrator, tolerances) = match &settings.integrator {
+        Integrator::Rk4 { dt } => {
+            // The steps land on every sample: equal steps of at most dt per interval.
+            let per = (settings.sample_dt / dt - 1e-9).ceil().max(1.0);
+            ("rk4", json!({ "dt": dt, "step": settings.sample_dt / per }))
+        }
+        Integrator::Adaptive(s) => ("adaptive", json!({ "rtol": s.rtol, "atol": s.atol })),
+    };
+    let switches: Vec<_> = trace
+        .switches
+        .iter()
+        .map(|s| json!({ "t": s.t, "cable": s.cable, "to": if s.to == CableState::Taut { "taut" } else { "slack" } }))
+        .collect();
+    let max_tension = trace.tensions.iter().fold(0.0f64, |m, t| m.max(*t));
+    json!({
+        "scenario": team.name(),
+        "n": team.n(),
+        "controller": controller.name(),
+        "integrator": integrator,
+        "settings": tolerances,
+        "t_final": settings.t_final,
+        "samples": trace.len(),
+        "steps": st.ode.steps,
+        "rejected_steps": st.ode.rejected,
+        "derivative_evaluations": st.ode.evals,
+        "cable_switches": trace.switches.len(),
+        "switches": switches,
+        "max_tension": max_tension,
+        "energy_initial": team.energy(trace.state(0)),
+        "energy_final": team.energy(trace.final_state()),
+        "energy_drift": if conserved { json!(trace.relative_energy_drift(team)) } else { serde_json::Value::Null },
+        "saturated_fraction": st.saturated_fraction,
+        "wall_time_s": st.wall_time,
+        "sim_seconds_per_wall_second": if st.wall_time > 0.0 { json!(settings.t_final / st.wall_time) } else { serde_json::Value::Null },
+        "out": out.to_string(),
+    })
+}
+
+fn print_summary(s: &serde_json::Value) {
+    let f = |k: &str| Num(s[k].as_f64().unwrap_or(f64::NAN));
+    println!(
+        "{} (n = {}), {} controller, {} integrator{}: {} s simulated",
+        s["scenario"].as_str().unwrap_or("?"),
+        s["n"],
+        s["controller"].as_str().unwrap_or("?"),
+        s["integrator"].as_str().unwrap_or("?"),
+        s["settings"]["step"]
+            .as_f64()
+            .map_or(String::new(), |h| format!(" (step {} s)", Num(h))),
+        f("t_final")
+    );
+    println!(
+        "  {} steps ({} rejected), {} derivative evaluations, {} cable switches",
+        s["steps"], s["rejected_steps"], s["derivative_evaluations"], s["cable_switches"]
+    );
+    println!(
+        "  max tension {:.3} N, saturated fraction {:.3}",
+        f("max_tension"),
+        f("saturated_fraction")
+    );
+    if let Some(d) = s["energy_drift"].as_f64() {
+        println!("  relative energy drift {d:.3e}");
+    }
+    match s["sim_seconds_per_wall_second"].as_f64() {
+        Some(r) => println!(
+            "  wall time {:.4} s ({:.0} simulated s per wall s)",
+            f("wall_time_s"),
+            Num(r)
+        ),
+        None => println!("  wall time {:.4} s", f("wall_time_s")),
+    }
+    println!("  trajectory written to {}", s["out"].as_str().unwrap_or("?"));
+}
