@@ -484,6 +484,68 @@ pub fn read_text(flag: &str, path: &Path, max_bytes: u64) -> Result<String> {
 mod tests {
     use super::*;
 
+    /// The register is one per process; the tests that stage files take turns.
+    static SERIAL: Mutex<()> = Mutex::new(());
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("slung-paths-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn out_file(path: &Path) -> OutFile {
+        OutFile {
+            path: path.to_path_buf(),
+            flag: "--out".into(),
+        }
+    }
+
+    #[test]
+    fn a_write_cut_short_leaves_the_old_file_and_no_staging_file() {
+        let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+        let d = scratch("cut");
+        let target = d.join("run.csv");
+        std::fs::write(&target, "old\n").unwrap();
+        let out = out_file(&target);
+        // The writer fails halfway, as a full disk or a killed producer would leave it.
+        let r = out.write(|w| {
+            w.write_all(b"t,x\n0,")?;
+            anyhow::bail!("disk full")
+        });
+        assert!(r.is_err());
+        discard();
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "old\n");
+        let left: Vec<_> = std::fs::read_dir(&d).unwrap().collect();
+        assert_eq!(left.len(), 1, "only the target is left");
+        // A whole write replaces it on commit, and only then.
+        out.write_str("t,x\n0,1\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "old\n");
+        commit().unwrap();
+        assert_eq!(std::fs::read_to_string(&target).unwrap(), "t,x\n0,1\n");
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_staged_directory_lands_in_missing_parents_on_commit() {
+        let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+        let d = scratch("dir");
+        let target = d.join("a").join("report");
+        let out = OutDir {
+            path: target.clone(),
+            flag: "--out".into(),
+        };
+        let stage = out.stage().unwrap();
+        std::fs::create_dir_all(stage.join("01-run")).unwrap();
+        write_in_stage(&stage.join("index.html"), b"<html>").unwrap();
+        write_in_stage(&stage.join("01-run").join("replay.html"), b"<html>").unwrap();
+        assert_eq!(out.shown(&stage.join("index.html")), target.join("index.html"));
+        assert!(!d.join("a").exists(), "nothing is made before the commit");
+        commit().unwrap();
+        assert!(target.join("01-run").join("replay.html").is_file());
+        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "no staging directory left");
+    }
+
     #[test]
     fn two_spellings_of_one_file_resolve_alike() {
         let dir = std::env::temp_dir();

@@ -212,7 +212,11 @@ fn record(
     note: &str,
 ) {
     let rate = successes as f64 / runs.max(1) as f64;
-    let f = |v: Option<f64>| v.map_or(String::new(), |v| slung::numfmt::Num(v).to_string());
+    // An empty cell where there is nothing to report (no run succeeded: no median).
+    let f = |v: Option<f64>| {
+        v.filter(|v| v.is_finite())
+            .map_or(String::new(), |v| slung::numfmt::Num(v).to_string())
+    };
     csv.push_str(&format!(
         "{level},{runs},{successes},{rate},{},{},{}\n",
         f(settle),

@@ -119,6 +119,9 @@ struct SweepRunArgs {
     json: bool,
 }
 
+/// Most worker threads of a sweep.
+const MAX_THREADS: usize = 1024;
+
 /// The reference and the controller factory of a sweep.
 pub(crate) enum Design {
     Lqr(slung::control::Lqr),
@@ -161,8 +164,8 @@ pub(crate) fn run_sweep(
 ) -> Result<Vec<RunOutcome>> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {
-        if t == 0 {
-            bail!("--threads must be at least 1");
+        if !(1..=MAX_THREADS).contains(&t) {
+            bail!("--threads must be from 1 to {MAX_THREADS}, got {t}");
         }
         builder = builder.num_threads(t);
     }

@@ -240,7 +240,13 @@ impl Layout {
     pub fn check_magnitudes(&self, x: &[f64]) -> Result<(), StateError> {
         use crate::limits::{MAX_POSITION, MAX_RATE, MAX_SPEED};
         let check = |r: Range<usize>, limit: f64, unit: &'static str| {
-            let value = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
+            // Scaled, so that 1e300 is reported as 1e300 and not as an overflowed inf.
+            let big = x[r.clone()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let value = if big > 0.0 {
+                big * x[r.clone()].iter().map(|v| (v / big).powi(2)).sum::<f64>().sqrt()
+            } else {
+                0.0
+            };
             if value <= limit {
                 Ok(())
             } else {

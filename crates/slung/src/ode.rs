@@ -102,35 +102,35 @@ impl Integrator {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         match self {
             Integrator::Rk4 { dt } if !pos(*dt) => {
-                bad("dt", format!("is {dt}; use a positive step such as 1e-3 s"))
+                bad("dt", format!("is {}; use a positive step such as 1e-3 s", Num(*dt)))
             }
             Integrator::Rk4 { .. } => Ok(()),
             Integrator::Adaptive(s) => {
                 if !(s.rtol.is_finite() && s.rtol >= 1e-15 && s.rtol < 1.0) {
                     return bad(
                         "rtol",
-                        format!("is {}; use a value in [1e-15, 1), such as 1e-8", s.rtol),
+                        format!("is {}; use a value in [1e-15, 1), such as 1e-8", Num(s.rtol)),
                     );
                 }
                 if !(s.atol.is_finite() && s.atol >= 1e-15) {
                     return bad(
                         "atol",
-                        format!("is {}; use a value of at least 1e-15, such as 1e-8", s.atol),
+                        format!("is {}; use a value of at least 1e-15, such as 1e-8", Num(s.atol)),
                     );
                 }
                 if !pos(s.h_max) {
-                    return bad("h_max", format!("is {}; it must be positive", s.h_max));
+                    return bad("h_max", format!("is {}; it must be positive", Num(s.h_max)));
                 }
                 if !(pos(s.h_min) && s.h_min < s.h_max) {
                     return bad(
                         "h_min",
-                        format!("is {}; it must be positive and below h_max", s.h_min),
+                        format!("is {}; it must be positive and below h_max", Num(s.h_min)),
                     );
                 }
                 if !pos(s.event_time_tol) {
                     return bad(
                         "event_time_tol",
-                        format!("is {}; it must be positive", s.event_time_tol),
+                        format!("is {}; it must be positive", Num(s.event_time_tol)),
                     );
                 }
                 Ok(())

@@ -570,7 +570,7 @@ fn check_settings(s: &RiccatiSettings) -> Result<(), LqrError> {
     if !(s.knot_dt.is_finite() && s.knot_dt > 0.0) {
         return bad(format!(
             "knot_dt is {}; use a positive spacing such as 0.01 s",
-            s.knot_dt
+            Num(s.knot_dt)
         ));
     }
     Integrator::adaptive(s.rtol, s.atol)

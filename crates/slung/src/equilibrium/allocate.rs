@@ -68,7 +68,7 @@ fn check_input(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<(), A
     }
     if !(delta.is_finite() && delta >= 0.0) {
         return Err(AllocationError::Input(format!(
-            "delta is {delta}; it must be non-negative"
+            "delta is {}; it must be non-negative", crate::numfmt::Num(delta)
         )));
     }
     Ok(())

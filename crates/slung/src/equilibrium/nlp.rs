@@ -17,6 +17,7 @@ use super::{Equilibrium, symmetric_formation};
 use crate::dynamics::Layout;
 use crate::math::{Scalar, SplitMix64, c, dot, quat_normalize, quat_z_axis, sub};
 use crate::model::Team;
+use crate::numfmt::Num;
 use crate::opt::{Backend, INF, Nlp, SolveInfo, SolveStatus, SolverSettings, solve};
 use num_dual::{Dual64, HyperDual64};
 use std::collections::BTreeMap;
@@ -585,7 +586,7 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
             "d_min",
             format!(
                 "is {} m, but no two quadrotors can be more than {:.3} m apart on these cables",
-                s.d_min,
+                Num(s.d_min),
                 2.0 * reach
             ),
         );
@@ -593,13 +594,13 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     if !(s.delta.is_finite() && s.delta >= 0.0) {
         return bad(
             "delta",
-            format!("is {}; use a non-negative margin such as 0.002 m", s.delta),
+            format!("is {}; use a non-negative margin such as 0.002 m", Num(s.delta)),
         );
     }
     if !(s.d_min.is_finite() && s.d_min >= 0.0) {
         return bad(
             "d_min",
-            format!("is {}; use a non-negative spacing such as 0.8 m", s.d_min),
+            format!("is {}; use a non-negative spacing such as 0.8 m", Num(s.d_min)),
         );
     }
     for (field, w) in [
@@ -608,7 +609,7 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
         ("weight_input", s.weight_input),
     ] {
         if !(w.is_finite() && w >= 0.0) {
-            return bad(field, format!("is {w}; weights must be finite and non-negative"));
+            return bad(field, format!("is {}; weights must be finite and non-negative", Num(w)));
         }
     }
     if let Some(y) = s.yaw
@@ -616,7 +617,7 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     {
         return bad(
             "yaw",
-            format!("is {y}; give a finite angle in radians or leave yaw free"),
+            format!("is {}; give a finite angle in radians or leave yaw free", Num(y)),
         );
     }
     Ok(())

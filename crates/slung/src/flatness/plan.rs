@@ -527,7 +527,7 @@ pub fn plan_flat(
     if !(settings.sample_dt > 0.0) || !settings.sample_dt.is_finite() {
         return Err(FlatError::Input(format!(
             "sample_dt must be positive and finite, got {}",
-            settings.sample_dt
+            Num(settings.sample_dt)
         )));
     }
     let n = team.n();

@@ -84,7 +84,7 @@ impl Default for SweepSettings {
 }
 
 /// Most runs of one sweep.
-pub const MAX_RUNS: usize = 10_000_000;
+pub const MAX_RUNS: usize = 1_000_000;
 
 impl SweepSettings {
     /// Checks the settings, naming the field at fault: every perturbation finite,

@@ -134,8 +134,8 @@ pub(crate) fn check_times(times: &[f64]) -> Result<(), PlanError> {
     {
         return Err(PlanError::Input(format!(
             "waypoint times must be finite and strictly increasing; waypoint {i} has t = {} after {}",
-            times[i],
-            if i > 0 { times[i - 1] } else { f64::NAN }
+            crate::numfmt::Num(times[i]),
+            crate::numfmt::Num(if i > 0 { times[i - 1] } else { f64::NAN })
         )));
     }
     Ok(())

@@ -162,10 +162,14 @@ impl DircolSettings {
         }
         match self.duration {
             Duration::Fixed(t) if !(t > 0.0 && t.is_finite()) => {
-                return bad(format!("duration must be positive, got {t}"));
+                return bad(format!("duration must be positive, got {}", crate::numfmt::Num(t)));
             }
             Duration::Free { min, max } if !(min > 0.0 && max >= min && max.is_finite()) => {
-                return bad(format!("free duration needs 0 < min <= max, got [{min}, {max}]"));
+                return bad(format!(
+                    "free duration needs 0 < min <= max, got [{}, {}]",
+                    crate::numfmt::Num(min),
+                    crate::numfmt::Num(max)
+                ));
             }
             _ => {}
         }
@@ -183,7 +187,10 @@ impl DircolSettings {
             return bad("min spacing must be positive".into());
         }
         if !(self.step_ratio >= 1.0 && self.step_ratio.is_finite()) {
-            return bad(format!("step ratio must be at least 1, got {}", self.step_ratio));
+            return bad(format!(
+                "step ratio must be at least 1, got {}",
+                crate::numfmt::Num(self.step_ratio)
+            ));
         }
         if !(2..=1000).contains(&self.check_samples) {
             return bad("check samples must be from 2 to 1000 per interval".into());

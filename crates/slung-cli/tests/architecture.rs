@@ -1,0 +1,52 @@
+//! Holds the CLI to the rules that keep its files safe (see `src/paths.rs`): only `paths`
+//! touches the file system, and no argument is a bare path, so a subcommand added later
+//! gets the same checks (no clobbered input, no partial file, nothing left on failure)
+//! without having to remember them.
+
+use std::path::Path;
+
+/// Calls that read or write files; only `paths.rs` may make them.
+const FILE_CALLS: &[&str] = &[
+    "fs::write",
+    "File::create",
+    "File::open",
+    "OpenOptions",
+    "create_dir",
+    "read_to_string",
+    "fs::read(",
+    "fs::rename",
+    "fs::copy",
+    "remove_file",
+    "remove_dir",
+];
+
+#[test]
+fn only_paths_touches_files_and_no_argument_is_a_bare_path() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&src).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name == "paths.rs" || path.extension().is_none_or(|e| e != "rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (k, line) in text.lines().enumerate() {
+            let code = line.split("//").next().unwrap_or("");
+            for call in FILE_CALLS {
+                assert!(
+                    !code.contains(call),
+                    "{name}:{}: `{call}`: read and write files through paths (InFile, OutFile, OutDir)",
+                    k + 1
+                );
+            }
+            assert!(
+                !code.contains("PathBuf"),
+                "{name}:{}: a PathBuf argument skips the path checks; use InFile, Spec, OutFile or OutDir",
+                k + 1
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 12, "checked {checked} files");
+}
