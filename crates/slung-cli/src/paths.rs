@@ -543,7 +543,11 @@ mod tests {
         assert!(!d.join("a").exists(), "nothing is made before the commit");
         commit().unwrap();
         assert!(target.join("01-run").join("replay.html").is_file());
-        assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1, "no staging directory left");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            1,
+            "no staging directory left"
+        );
     }
 
     #[test]

@@ -70,22 +70,47 @@ fn every_size_is_checked_against_a_stated_limit_before_any_work() {
         &["simulate", "--t-final", "1", "--sample", "1e-20", "--out", o],
         &["--sample", "1e20 samples", "limit"],
     );
-    refused(&["plan", "--sample", "1e-9", "--out", o], &["--sample", "samples", "limit"]);
+    refused(
+        &["plan", "--sample", "1e-9", "--out", o],
+        &["--sample", "samples", "limit"],
+    );
     refused(&["lqr", "--horizon", "1e6"], &["--horizon", "knots", "limit"]);
     refused(
         &["dircol", "--duration", "1e6", "--out", o],
         &["--sample", "--duration", "limit"],
     );
     refused(
-        &["roa", "--kind", "plan-speed", "--levels", "1e-9", "--out", d.join("roa").to_str().unwrap()],
+        &[
+            "roa",
+            "--kind",
+            "plan-speed",
+            "--levels",
+            "1e-9",
+            "--out",
+            d.join("roa").to_str().unwrap(),
+        ],
         &["--levels", "1e-9"],
     );
     refused(
-        &["simulate", "--scenario", "/dev/zero", "--t-final", "1", "--out", o],
+        &[
+            "simulate",
+            "--scenario",
+            "/dev/zero",
+            "--t-final",
+            "1",
+            "--out",
+            o,
+        ],
         &["--scenario", "larger than"],
     );
     refused(
-        &["report", "--trace", "/dev/zero", "--out", d.join("r").to_str().unwrap()],
+        &[
+            "report",
+            "--trace",
+            "/dev/zero",
+            "--out",
+            d.join("r").to_str().unwrap(),
+        ],
         &["--trace", "larger than"],
     );
     let far = write(
@@ -94,17 +119,34 @@ fn every_size_is_checked_against_a_stated_limit_before_any_work() {
     );
     refused(&["plan", "--waypoints", &far], &["samples", "limit"]);
     refused(
-        &["sweep", "--controller", "tvlqr", "--waypoints", &far, "--runs", "2"],
+        &[
+            "sweep",
+            "--controller",
+            "tvlqr",
+            "--waypoints",
+            &far,
+            "--runs",
+            "2",
+        ],
         &["samples", "limit"],
     );
     let mut many = String::new();
     for k in 0..10_002 {
-        many.push_str(&format!("[[waypoint]]\nt = {}\nload = [0.0, 0.0, 0.0]\n", k as f64 * 0.01));
+        many.push_str(&format!(
+            "[[waypoint]]\nt = {}\nload = [0.0, 0.0, 0.0]\n",
+            k as f64 * 0.01
+        ));
     }
     let many = write(&d.join("many.toml"), &many);
-    refused(&["plan", "--waypoints", &many], &["10002 waypoints", "at most 10000"]);
+    refused(
+        &["plan", "--waypoints", &many],
+        &["10002 waypoints", "at most 10000"],
+    );
     let big = write(&d.join("big.toml"), "[team]\ncount = 1000\n");
-    refused(&["equilibrium", "--scenario", &big], &["team.count", "at most 64"]);
+    refused(
+        &["equilibrium", "--scenario", &big],
+        &["team.count", "at most 64"],
+    );
     let n40 = write(&d.join("n40.toml"), "[team]\ncount = 40\n");
     refused(&["equilibrium", "--scenario", &n40], &["at most 32"]);
     refused(&["sweep", "--runs", "2000000"], &["runs", "1000000"]);
@@ -112,7 +154,11 @@ fn every_size_is_checked_against_a_stated_limit_before_any_work() {
     refused(&["sweep", "--runs", "2", "--threads", "100000"], &["--threads"]);
     refused(&["equilibrium", "--restarts", "100000000"], &["restarts"]);
     // Nothing was written by any of them.
-    assert!(files_in(&d).iter().all(|f| f.ends_with(".toml")), "{:?}", files_in(&d));
+    assert!(
+        files_in(&d).iter().all(|f| f.ends_with(".toml")),
+        "{:?}",
+        files_in(&d)
+    );
 }
 
 #[test]
@@ -121,16 +167,47 @@ fn every_run_is_bounded() {
     let o = d.join("out.csv");
     let o = o.to_str().unwrap();
     refused(
-        &["simulate", "--integrator", "rk4", "--dt", "1e-12", "--t-final", "1", "--out", o],
+        &[
+            "simulate",
+            "--integrator",
+            "rk4",
+            "--dt",
+            "1e-12",
+            "--t-final",
+            "1",
+            "--out",
+            o,
+        ],
         &["--dt", "steps", "limit"],
     );
-    refused(&["sweep", "--velocity", "1e300", "--runs", "2"], &["velocity", "1e300"]);
-    let damped = write(&d.join("damped.toml"), "[team]\ncount = 3\n[cable]\ndamping = 1e300\n");
-    refused(&["sweep", "--scenario", &damped, "--runs", "2"], &["cable.damping", "1e300"]);
-    let light = write(&d.join("light.toml"), "[team]\ncount = 3\n[load]\nmass = 1e-300\n");
-    refused(&["simulate", "--scenario", &light, "--t-final", "1", "--out", o], &["load.mass"]);
-    let stiff = write(&d.join("stiff.toml"), "[team]\ncount = 3\n[cable]\nstiffness = 1e9\n");
-    refused(&["simulate", "--scenario", &stiff, "--t-final", "1", "--out", o], &["rad/s"]);
+    refused(
+        &["sweep", "--velocity", "1e300", "--runs", "2"],
+        &["velocity", "1e300"],
+    );
+    let damped = write(
+        &d.join("damped.toml"),
+        "[team]\ncount = 3\n[cable]\ndamping = 1e300\n",
+    );
+    refused(
+        &["sweep", "--scenario", &damped, "--runs", "2"],
+        &["cable.damping", "1e300"],
+    );
+    let light = write(
+        &d.join("light.toml"),
+        "[team]\ncount = 3\n[load]\nmass = 1e-300\n",
+    );
+    refused(
+        &["simulate", "--scenario", &light, "--t-final", "1", "--out", o],
+        &["load.mass"],
+    );
+    let stiff = write(
+        &d.join("stiff.toml"),
+        "[team]\ncount = 3\n[cable]\nstiffness = 1e9\n",
+    );
+    refused(
+        &["simulate", "--scenario", &stiff, "--t-final", "1", "--out", o],
+        &["rad/s"],
+    );
     // A start far from anything physical is refused; one that diverges stops, saying so.
     let fast = d.join("fast.json");
     let mut state: Vec<f64> = (0..45).map(|_| 0.0).collect();
@@ -155,7 +232,10 @@ fn no_silent_wrong_answers() {
         &d.join("four.toml"),
         "[team]\ncount = 3\n[quadrotor]\ninertia = [0.001, 0.002, 0.003, 0.004]\n",
     );
-    refused(&["equilibrium", "--scenario", &four], &["exactly 3 numbers", "got 4"]);
+    refused(
+        &["equilibrium", "--scenario", &four],
+        &["exactly 3 numbers", "got 4"],
+    );
     let wp = write(
         &d.join("wp4.toml"),
         "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0, 1.0]\n[[waypoint]]\nt = 2.0\nload = [1.0, 0.0, 0.0]\n",
@@ -165,17 +245,45 @@ fn no_silent_wrong_answers() {
         &d.join("twice.toml"),
         "[team]\ncount = 3\n[[team.override]]\nindex = 1\nquadrotor = { mass = 0.9 }\n[[team.override]]\nindex = 1\ncable = { length = 1.2 }\n",
     );
-    refused(&["equilibrium", "--scenario", &twice], &["team.override[1].index", "already"]);
-    let long = write(&d.join("long.toml"), "[team]\ncount = 3\n[cable]\nlength = 1e300\n");
+    refused(
+        &["equilibrium", "--scenario", &twice],
+        &["team.override[1].index", "already"],
+    );
+    let long = write(
+        &d.join("long.toml"),
+        "[team]\ncount = 3\n[cable]\nlength = 1e300\n",
+    );
     refused(&["equilibrium", "--scenario", &long], &["cable.length", "1e300"]);
     let flat = write(&d.join("flat.toml"), "gravity = 0.0\n[team]\ncount = 3\n");
     refused(&["equilibrium", "--scenario", &flat], &["gravity"]);
     refused(
-        &["simulate", "--integrator", "rk4", "--dt", "0.5", "--t-final", "1", "--out", o],
+        &[
+            "simulate",
+            "--integrator",
+            "rk4",
+            "--dt",
+            "0.5",
+            "--t-final",
+            "1",
+            "--out",
+            o,
+        ],
         &["--dt", "longer than the sample interval"],
     );
-    refused(&["sweep", "--t-final", "1e9", "--runs", "2"], &["sample", "limit"]);
-    refused(&["scaling", "--sizes", "3,3", "--out", d.join("s").to_str().unwrap()], &["two different"]);
+    refused(
+        &["sweep", "--t-final", "1e9", "--runs", "2"],
+        &["sample", "limit"],
+    );
+    refused(
+        &[
+            "scaling",
+            "--sizes",
+            "3,3",
+            "--out",
+            d.join("s").to_str().unwrap(),
+        ],
+        &["two different"],
+    );
     refused(&["dircol", "--study", "0"], &["--study"]);
     // Legal but odd: a warning, and the run goes on.
     let odd = write(
@@ -188,15 +296,38 @@ fn no_silent_wrong_answers() {
     assert!(err.contains("warning") && err.contains("Jz"), "{err}");
     // Sweep shards cut short are refused by merge.
     let part = d.join("part1.csv");
-    let r = slung(&["sweep", "--runs", "4", "--shard", "1/2", "--out", part.to_str().unwrap()]);
+    let r = slung(&[
+        "sweep",
+        "--runs",
+        "4",
+        "--shard",
+        "1/2",
+        "--out",
+        part.to_str().unwrap(),
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let r = slung(&["sweep", "--runs", "4", "--shard", "2/2", "--out", d.join("part2.csv").to_str().unwrap()]);
+    let r = slung(&[
+        "sweep",
+        "--runs",
+        "4",
+        "--shard",
+        "2/2",
+        "--out",
+        d.join("part2.csv").to_str().unwrap(),
+    ]);
     assert!(r.status.success());
     let text = std::fs::read_to_string(&part).unwrap();
     let cut = d.join("cut.csv");
     std::fs::write(&cut, &text[..text.len() - 3]).unwrap();
     refused(
-        &["sweep", "merge", cut.to_str().unwrap(), d.join("part2.csv").to_str().unwrap(), "--out", o],
+        &[
+            "sweep",
+            "merge",
+            cut.to_str().unwrap(),
+            d.join("part2.csv").to_str().unwrap(),
+            "--out",
+            o,
+        ],
         &["cut short"],
     );
     // A report of a CSV with NaN or a 1e300 cell is refused with the row named.
@@ -208,11 +339,23 @@ fn no_silent_wrong_answers() {
     cells[1] = "NaN".into();
     lines[2] = cells.join(",");
     let nan = write(&d.join("nan.csv"), &(lines.join("\n") + "\n"));
-    refused(&["report", "--trace", &nan, "--out", d.join("r1").to_str().unwrap()], &["row 3", "quad0.position"]);
+    refused(
+        &["report", "--trace", &nan, "--out", d.join("r1").to_str().unwrap()],
+        &["row 3", "quad0.position"],
+    );
     cells[1] = "1e300".into();
     lines[2] = cells.join(",");
     let huge = write(&d.join("huge.csv"), &(lines.join("\n") + "\n"));
-    refused(&["report", "--trace", &huge, "--out", d.join("r2").to_str().unwrap()], &["row 3", "1e300"]);
+    refused(
+        &[
+            "report",
+            "--trace",
+            &huge,
+            "--out",
+            d.join("r2").to_str().unwrap(),
+        ],
+        &["row 3", "1e300"],
+    );
     assert!(!d.join("r1").exists() && !d.join("r2").exists());
 }
 
@@ -224,15 +367,32 @@ fn outputs_are_whole_or_untouched_and_never_inputs() {
     let o = old.to_str().unwrap();
     // A run that fails leaves the old file as it was, and no staging file.
     let bad = write(&d.join("bad.json"), "{\"state\": [1.0]}");
-    refused(&["simulate", "--t-final", "1", "--start", &bad, "--out", o], &["--start", "45"]);
+    refused(
+        &["simulate", "--t-final", "1", "--start", &bad, "--out", o],
+        &["--start", "45"],
+    );
     assert_eq!(std::fs::read_to_string(&old).unwrap(), "the old contents\n");
     // A run interrupted by SIGINT (here while it simulates, some 2 s of work) stops with
     // status 130 and leaves the old file as it was. (Staging during the write itself is
     // tested in the binary's `paths` unit tests.)
     let mut child = Command::new(env!("CARGO_BIN_EXE_slung"))
         .args([
-            "simulate", "--t-final", "10000", "--sample", "1", "--controller", "lqr", "--start", "slack-drop",
-            "0.3", "--rtol", "1e-12", "--atol", "1e-12", "--out", o,
+            "simulate",
+            "--t-final",
+            "10000",
+            "--sample",
+            "1",
+            "--controller",
+            "lqr",
+            "--start",
+            "slack-drop",
+            "0.3",
+            "--rtol",
+            "1e-12",
+            "--atol",
+            "1e-12",
+            "--out",
+            o,
         ])
         .stderr(Stdio::null())
         .stdout(Stdio::null())
@@ -255,17 +415,37 @@ fn outputs_are_whole_or_untouched_and_never_inputs() {
     let p = d.join("p.csv");
     let p = p.to_str().unwrap();
     refused(
-        &["plan", "--track", "--out", p, "--trace-out", &format!("{}/./p.csv", d.display())],
+        &[
+            "plan",
+            "--track",
+            "--out",
+            p,
+            "--trace-out",
+            &format!("{}/./p.csv", d.display()),
+        ],
         &["same file"],
     );
     let eq = d.join("eq.json");
     let r = slung(&["equilibrium", "--out", eq.to_str().unwrap()]);
     assert!(r.status.success());
     refused(
-        &["dircol", "--from", eq.to_str().unwrap(), "--move", "1", "0", "0", "--out", eq.to_str().unwrap()],
+        &[
+            "dircol",
+            "--from",
+            eq.to_str().unwrap(),
+            "--move",
+            "1",
+            "0",
+            "0",
+            "--out",
+            eq.to_str().unwrap(),
+        ],
         &["--out", "also an input", "--from"],
     );
-    refused(&["simulate", "--t-final", "1", "--out", d.to_str().unwrap()], &["is a directory"]);
+    refused(
+        &["simulate", "--t-final", "1", "--out", d.to_str().unwrap()],
+        &["is a directory"],
+    );
     // Unwritable locations fail before any work, and a failed command creates nothing.
     refused(
         &["sweep", "--runs", "300", "--out", "/proc/no/such/x.csv"],
@@ -273,13 +453,27 @@ fn outputs_are_whole_or_untouched_and_never_inputs() {
     );
     let nested = d.join("new").join("deeper").join("x.csv");
     let r = slung(&["simulate", "--t-final", "0.1", "--out", nested.to_str().unwrap()]);
-    assert!(r.status.success() && nested.exists(), "missing parents are made on success");
+    assert!(
+        r.status.success() && nested.exists(),
+        "missing parents are made on success"
+    );
     let never = d.join("never").join("x.csv");
     refused(
-        &["simulate", "--t-final", "0.1", "--start", &bad, "--out", never.to_str().unwrap()],
+        &[
+            "simulate",
+            "--t-final",
+            "0.1",
+            "--start",
+            &bad,
+            "--out",
+            never.to_str().unwrap(),
+        ],
         &["--start"],
     );
-    assert!(!d.join("never").exists(), "a failed run leaves no directory behind");
+    assert!(
+        !d.join("never").exists(),
+        "a failed run leaves no directory behind"
+    );
 }
 
 #[test]
@@ -288,12 +482,18 @@ fn messages_a_person_can_act_on() {
     let o = d.join("out.csv");
     let o = o.to_str().unwrap();
     // Negative values reach validation instead of being taken for flags.
-    refused(&["equilibrium", "--delta", "-0.01"], &["delta", "-0.01", "non-negative"]);
+    refused(
+        &["equilibrium", "--delta", "-0.01"],
+        &["delta", "-0.01", "non-negative"],
+    );
     refused(&["lqr", "--horizon", "-1"], &["--horizon", "positive"]);
     refused(&["sweep", "--shard", "-1/2"], &["--shard", "K/N"]);
     refused(&["sweep", "--seed", "-1"], &["--seed"]);
     refused(&["dircol", "--move", "nan", "0", "0"], &["--move", "finite"]);
-    refused(&["dircol", "--move", "1", "0", "0", "--min-spacing", "1e300"], &["min spacing", "1e300"]);
+    refused(
+        &["dircol", "--move", "1", "0", "0", "--min-spacing", "1e300"],
+        &["min spacing", "1e300"],
+    );
     refused(&["dircol", "--to", "/no/such/eq.json"], &["--to"]);
     // An OS error is said once.
     let err = refused(&["simulate", "--t-final", "1", "--out", d.to_str().unwrap()], &[]);
@@ -301,19 +501,34 @@ fn messages_a_person_can_act_on() {
     // A zero quaternion is called what it is.
     let mut state = vec![0.0; 45];
     state[13 * 3 + 2] = -1.0;
-    let zero = write(&d.join("zero.json"), &serde_json::json!({ "state": state }).to_string());
-    refused(&["simulate", "--t-final", "1", "--start", &zero, "--out", o], &["quad0.quaternion is zero"]);
+    let zero = write(
+        &d.join("zero.json"),
+        &serde_json::json!({ "state": state }).to_string(),
+    );
+    refused(
+        &["simulate", "--t-final", "1", "--start", &zero, "--out", o],
+        &["quad0.quaternion is zero"],
+    );
     // A trace with a UTF-8 byte-order mark is read.
     let r = slung(&["simulate", "--t-final", "0.05", "--out", o]);
     assert!(r.status.success());
     let bom = d.join("bom.csv");
     std::fs::write(&bom, format!("\u{feff}{}", std::fs::read_to_string(o).unwrap())).unwrap();
-    let r = slung(&["report", "--trace", bom.to_str().unwrap(), "--out", d.join("rep").to_str().unwrap()]);
+    let r = slung(&[
+        "report",
+        "--trace",
+        bom.to_str().unwrap(),
+        "--out",
+        d.join("rep").to_str().unwrap(),
+    ]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     // Numbers beyond the plain range are written in scientific notation, in CSV cells too.
     let csv = std::fs::read_to_string(o).unwrap();
     assert!(
-        csv.lines().skip(1).flat_map(|l| l.split(',')).all(|c| c.len() < 26),
+        csv.lines()
+            .skip(1)
+            .flat_map(|l| l.split(','))
+            .all(|c| c.len() < 26),
         "a long cell"
     );
 }

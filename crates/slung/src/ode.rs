@@ -101,9 +101,10 @@ impl Integrator {
         let bad = |field: &'static str, reason: String| Err(OdeError::Settings { field, reason });
         let pos = |v: f64| v.is_finite() && v > 0.0;
         match self {
-            Integrator::Rk4 { dt } if !pos(*dt) => {
-                bad("dt", format!("is {}; use a positive step such as 1e-3 s", Num(*dt)))
-            }
+            Integrator::Rk4 { dt } if !pos(*dt) => bad(
+                "dt",
+                format!("is {}; use a positive step such as 1e-3 s", Num(*dt)),
+            ),
             Integrator::Rk4 { .. } => Ok(()),
             Integrator::Adaptive(s) => {
                 if !(s.rtol.is_finite() && s.rtol >= 1e-15 && s.rtol < 1.0) {

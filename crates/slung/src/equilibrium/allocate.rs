@@ -68,7 +68,8 @@ fn check_input(team: &Team, directions: &[[f64; 3]], delta: f64) -> Result<(), A
     }
     if !(delta.is_finite() && delta >= 0.0) {
         return Err(AllocationError::Input(format!(
-            "delta is {}; it must be non-negative", crate::numfmt::Num(delta)
+            "delta is {}; it must be non-negative",
+            crate::numfmt::Num(delta)
         )));
     }
     Ok(())

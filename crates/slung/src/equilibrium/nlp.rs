@@ -609,7 +609,10 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
         ("weight_input", s.weight_input),
     ] {
         if !(w.is_finite() && w >= 0.0) {
-            return bad(field, format!("is {}; weights must be finite and non-negative", Num(w)));
+            return bad(
+                field,
+                format!("is {}; weights must be finite and non-negative", Num(w)),
+            );
         }
     }
     if let Some(y) = s.yaw

@@ -162,7 +162,10 @@ impl DircolSettings {
         }
         match self.duration {
             Duration::Fixed(t) if !(t > 0.0 && t.is_finite()) => {
-                return bad(format!("duration must be positive, got {}", crate::numfmt::Num(t)));
+                return bad(format!(
+                    "duration must be positive, got {}",
+                    crate::numfmt::Num(t)
+                ));
             }
             Duration::Free { min, max } if !(min > 0.0 && max >= min && max.is_finite()) => {
                 return bad(format!(

@@ -1,0 +1,297 @@
+//! Property-based fuzzing of every parser and of short runs: generated scenario TOML,
+//! state JSON, waypoint TOML and simulations from generated starts. Whatever the input,
+//! the answer is a clean error or a finite result, never a panic.
+//!
+//! Seeded (the same cases every run) and bounded for the suite: 256 cases per property.
+//! The longer run is `SLUNG_FUZZ_CASES=20000 cargo test --release -p slung --test fuzz`
+//! (and the same for `-p slung-report --test fuzz`); TESTING.md has its figures.
+
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngSeed};
+use slung::control::{LqrController, LqrWeights, lqr};
+use slung::flatness::{FlatSettings, Waypoints, plan_flat};
+use slung::io::StateFile;
+use slung::ode::Integrator;
+use slung::sim::{SimSettings, simulate};
+use slung::{Controller, HoverController, Scenario, Team, ZeroController, symmetric_formation};
+
+fn config(seed: u64) -> Config {
+    let cases = std::env::var("SLUNG_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(256);
+    Config {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        failure_persistence: None,
+        ..Config::default()
+    }
+}
+
+/// A number as TOML or JSON text: mostly plausible, often hostile.
+fn number(typical: f64) -> impl Strategy<Value = String> {
+    number_weighted(typical, 60)
+}
+
+/// [`number`] with `plain` parts in `plain + 10` plausible (long vectors need more, or
+/// hardly one is free of a hostile entry).
+fn number_weighted(typical: f64, plain: u32) -> impl Strategy<Value = String> {
+    prop_oneof![
+        plain => (0.5f64..2.0).prop_map(move |k| format!("{:?}", k * typical)),
+        1 => Just("0.0".to_string()),
+        1 => Just("-1.0".to_string()),
+        1 => Just("1e-300".to_string()),
+        1 => Just("1e300".to_string()),
+        1 => Just("nan".to_string()),
+        1 => Just("inf".to_string()),
+        1 => Just("-inf".to_string()),
+        1 => Just("3".to_string()),
+        1 => Just("\"x\"".to_string()),
+        1 => any::<f64>().prop_map(|v| format!("{v:?}")),
+    ]
+}
+
+/// A list of numbers of a length that is usually right.
+fn numbers(typical: f64, len: usize) -> impl Strategy<Value = String> {
+    let sizes = prop_oneof![20 => Just(len), 1 => 0..len + 3];
+    let plain = 60 * len.max(1) as u32;
+    sizes.prop_flat_map(move |n| {
+        prop::collection::vec(number_weighted(typical, plain), n).prop_map(|v| format!("[{}]", v.join(", ")))
+    })
+}
+
+/// `key = value` lines, each present or not.
+fn table(keys: Vec<(&'static str, BoxedStrategy<String>)>) -> impl Strategy<Value = String> {
+    let lines: Vec<_> = keys
+        .into_iter()
+        .map(|(k, v)| prop::option::weighted(0.5, v).prop_map(move |v| v.map(|v| format!("{k} = {v}\n"))))
+        .collect();
+    lines.prop_map(|l| l.into_iter().flatten().collect::<String>())
+}
+
+fn quadrotor_keys() -> Vec<(&'static str, BoxedStrategy<String>)> {
+    vec![
+        ("mass", number(0.775).boxed()),
+        ("inertia", numbers(0.0025, 3).boxed()),
+        ("arm_length", number(0.15).boxed()),
+        ("torque_constant", number(0.0245).boxed()),
+        ("max_rotor_thrust", number(4.0).boxed()),
+    ]
+}
+
+fn cable_keys() -> Vec<(&'static str, BoxedStrategy<String>)> {
+    vec![
+        ("length", number(1.0).boxed()),
+        ("stiffness", number(200.0).boxed()),
+        ("damping", number(0.5).boxed()),
+    ]
+}
+
+fn scenario_text() -> impl Strategy<Value = String> {
+    let count = prop_oneof![6 => 2i64..7, 1 => -3i64..2, 1 => 60i64..70, 1 => Just(i64::MAX)];
+    let overrides = prop::collection::vec(
+        (-1i64..6, table(quadrotor_keys()), table(cable_keys())).prop_map(|(i, q, c)| {
+            let inline = |s: &str| s.trim_end().replace('\n', ", ");
+            format!(
+                "[[team.override]]\nindex = {i}\nquadrotor = {{ {} }}\ncable = {{ {} }}\n",
+                inline(&q),
+                inline(&c)
+            )
+        }),
+        0..3,
+    );
+    let structured = (
+        table(vec![("gravity", number(9.81).boxed())]),
+        table(vec![("mass", number(0.5).boxed())]),
+        table(quadrotor_keys()),
+        table(cable_keys()),
+        count,
+        overrides,
+        prop::option::weighted(0.05, Just("unknown_key = 1\n")),
+    )
+        .prop_map(|(g, l, q, c, n, o, u)| {
+            format!(
+                "{g}{}[load]\n{l}[quadrotor]\n{q}[cable]\n{c}[team]\ncount = {n}\n{}",
+                u.unwrap_or(""),
+                o.join("")
+            )
+        });
+    prop_oneof![9 => structured, 1 => ".{0,200}"]
+}
+
+/// A short hover run of `team` from its formation: a clean error or a finite trace.
+fn short_run(team: &Team) -> Result<(), String> {
+    let eq = symmetric_formation(team, 30f64.to_radians(), [0.0; 3], 0.0).map_err(|e| e.to_string())?;
+    let settings = SimSettings {
+        t_final: 0.05,
+        ..SimSettings::default()
+    };
+    let trace = simulate(team, &eq.hover(), &eq.state, &settings, None).map_err(|e| e.to_string())?;
+    assert!(trace.states.iter().chain(&trace.tensions).all(|v| v.is_finite()));
+    Ok(())
+}
+
+#[test]
+fn scenario_text_gives_a_team_or_a_clean_error() {
+    let accepted = std::cell::Cell::new(0);
+    proptest!(config(1), |(text in scenario_text())| {
+        if let Ok(team) = Scenario::parse(&text).and_then(|s| s.team()) {
+            accepted.set(accepted.get() + 1);
+            let _ = short_run(&team);
+            prop_assert!(team.n() >= 2 && team.n() <= slung::limits::MAX_TEAM);
+        }
+    });
+    // The generator makes valid scenarios too, so runs are exercised.
+    println!("{} of {} scenarios accepted", accepted.get(), config(1).cases);
+    assert!(accepted.get() > 5, "{} scenarios accepted", accepted.get());
+}
+
+fn state_text() -> impl Strategy<Value = String> {
+    // JSON has no nan or inf literals: those cases are hostile text as they stand.
+    prop_oneof![
+        6 => (numbers(1.0, 45), prop::option::of(numbers(2.0, 12))).prop_map(|(s, u)| match u {
+            Some(u) => format!("{{\"state\": {s}, \"input\": {u}}}"),
+            None => format!("{{\"state\": {s}}}"),
+        }),
+        1 => numbers(1.0, 45).prop_map(|s| format!("{{\"input\": {s}, \"extra\": true}}")),
+        1 => ".{0,100}",
+    ]
+}
+
+#[test]
+fn state_files_give_a_run_or_a_clean_error() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let ran = std::cell::Cell::new(0);
+    proptest!(config(2), |(text in state_text())| {
+        let Ok(file) = StateFile::parse(&text) else { return Ok(()) };
+        let Ok(x) = file.state_for(lay) else { return Ok(()) };
+        let ok = lay.check_state(x).is_ok();
+        ran.set(ran.get() + usize::from(ok));
+        let settings = SimSettings { t_final: 0.02, ..SimSettings::default() };
+        match simulate(&team, &eq.hover(), x, &settings, None) {
+            Ok(trace) => {
+                prop_assert!(ok, "a refused state was simulated");
+                prop_assert!(trace.states.iter().all(|v| v.is_finite()));
+            }
+            Err(_) => {}
+        }
+    });
+    println!(
+        "{} of {} state files were valid starts",
+        ran.get(),
+        config(2).cases
+    );
+}
+
+fn waypoint_text() -> impl Strategy<Value = String> {
+    // Times as increments, so that most lists increase; now and then a hostile one.
+    let step = prop_oneof![
+        20 => (0.5f64..3.0).prop_map(Some),
+        1 => Just(None),
+    ];
+    let point = (
+        step,
+        numbers(0.5, 3),
+        prop::option::weighted(0.1, numbers(0.5, 3)),
+        prop::option::weighted(0.03, prop::collection::vec(numbers(1.0, 3), 0..4)),
+        prop_oneof![Just("nan"), Just("1e6"), Just("-1.0"), Just("0.0")],
+    );
+    prop::collection::vec(point, 0..6).prop_map(|points| {
+        let mut t = 0.0;
+        let mut text = String::new();
+        for (k, (step, load, yaw, tensions, hostile)) in points.into_iter().enumerate() {
+            let time = match step {
+                Some(h) if k > 0 => {
+                    t += h;
+                    format!("{t:?}")
+                }
+                Some(_) => "0.0".to_string(),
+                None => hostile.to_string(),
+            };
+            let mut s = format!("[[waypoint]]\nt = {time}\nload = {load}\n");
+            if let Some(y) = yaw {
+                s.push_str(&format!("yaw = {y}\n"));
+            }
+            if let Some(f) = tensions {
+                s.push_str(&format!("tensions = [{}]\n", f.join(", ")));
+            }
+            text.push_str(&s);
+        }
+        text
+    })
+}
+
+#[test]
+fn waypoint_files_give_a_plan_or_a_clean_error() {
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    // Margins every 50 ms keep each case short; the limits are the same.
+    let settings = FlatSettings {
+        sample_dt: 0.05,
+        ..FlatSettings::default()
+    };
+    let planned = std::cell::Cell::new(0);
+    proptest!(config(3), |(text in waypoint_text())| {
+        let Ok(w) = Waypoints::parse(&text, team.n()) else { return Ok(()) };
+        if let Ok(plan) = plan_flat(&team, &eq, &w, &settings) {
+            planned.set(planned.get() + 1);
+            prop_assert!(plan.margins().max_residual.is_finite());
+            prop_assert!(plan.margins().min_tension.value.is_finite());
+        }
+    });
+    println!("{} of {} waypoint files planned", planned.get(), config(3).cases);
+    assert!(planned.get() > 5, "{} plans", planned.get());
+}
+
+/// A start near the formation, perturbed by up to `scale` in every entry.
+fn start() -> impl Strategy<Value = (Vec<f64>, f64, u8, bool, f64, f64)> {
+    (
+        prop::collection::vec(-1.0f64..1.0, 45),
+        prop_oneof![4 => 0.0f64..0.5, 1 => Just(10.0), 1 => Just(1e4)],
+        0u8..3,
+        any::<bool>(),
+        1e-4f64..0.02,
+        0.01f64..0.5,
+    )
+}
+
+#[test]
+fn short_runs_from_generated_starts_are_finite_or_refused() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
+    let lqr = LqrController::new(&design, &team);
+    let hover = HoverController {
+        thrusts: eq.input.clone(),
+    };
+    let finished = std::cell::Cell::new(0);
+    proptest!(config(4), |((noise, scale, which, rk4, dt, t_final) in start())| {
+        let x0: Vec<f64> = eq.state.iter().zip(&noise).map(|(x, e)| x + scale * e).collect();
+        let controller: &dyn Controller = match which {
+            0 => &ZeroController,
+            1 => &hover,
+            _ => &lqr,
+        };
+        let settings = SimSettings {
+            t_final,
+            sample_dt: 0.02,
+            integrator: if rk4 { Integrator::Rk4 { dt } } else { Integrator::default() },
+        };
+        if let Ok(trace) = simulate(&team, controller, &x0, &settings, None) {
+            finished.set(finished.get() + 1);
+            prop_assert!(trace.states.iter().chain(&trace.inputs).chain(&trace.tensions).all(|v| v.is_finite()));
+            for k in 0..trace.len() {
+                prop_assert!(lay.check_magnitudes(trace.state(k)).is_ok());
+            }
+        }
+    });
+    println!(
+        "{} of {} runs finished (the rest refused or stopped)",
+        finished.get(),
+        config(4).cases
+    );
+    assert!(finished.get() > 5);
+}
