@@ -1,4 +1,4 @@
-//! Flatness planning benchmarks (issue 5): the minimum-snap solve, one flat-map
+//! Flatness planning benchmarks: the minimum-snap solve, one flat-map
 //! evaluation, a whole plan with its margins sampled every 1 ms, and the TVLQR design
 //! about it. Run with `cargo bench -p slung --bench flatness`.
 
@@ -38,7 +38,9 @@ fn flat_plan(n: usize) -> (Team, FlatPlan) {
 }
 
 /// Minimum snap in 3 dimensions, degree 13, 6 continuous derivatives, rest to rest.
-#[divan::bench(args = [3, 10])]
+/// Up to 35 segments the KKT system is factored densely (full pivoting); beyond, as a
+/// banded matrix (hence 100 and 1000 waypoints: linear growth).
+#[divan::bench(args = [3, 10, 30, 100, 1000])]
 fn min_snap(bencher: Bencher, count: usize) {
     let w = waypoints(count);
     let values: Vec<Vec<f64>> = w.load.iter().map(|p| p.to_vec()).collect();

@@ -174,6 +174,36 @@ pub fn plan(
     values: &[Vec<f64>],
     settings: &PlanSettings,
 ) -> Result<PiecewisePolynomial, PlanError> {
+    // The paper's objective puts powers of global time in the constraint rows, so its
+    // KKT matrix spans too many orders of magnitude for partial pivoting: full pivoting
+    // on the dense matrix (bounded to MAX_GLOBAL_WAYPOINTS).
+    let kkt = match settings.objective {
+        Objective::Derivative(_) => Kkt::Banded,
+        Objective::GlobalCoefficients => {
+            if times.len() > MAX_GLOBAL_WAYPOINTS {
+                return Err(PlanError::Input(format!(
+                    "{} waypoints; the paper's objective is solved densely and takes at most {MAX_GLOBAL_WAYPOINTS} (minimum snap takes {MAX_WAYPOINTS})",
+                    times.len()
+                )));
+            }
+            Kkt::Dense
+        }
+    };
+    plan_with(times, values, settings, kkt)
+}
+
+/// Most waypoints of a plan with the paper's objective (a dense KKT system of about
+/// 2,000 rows, a quarter of a second).
+pub const MAX_GLOBAL_WAYPOINTS: usize = 60;
+
+/// [`plan`] with the KKT system factored as `kkt` says (the dense factorisation is the
+/// reference the banded one is tested against).
+fn plan_with(
+    times: &[f64],
+    values: &[Vec<f64>],
+    settings: &PlanSettings,
+    kkt: Kkt,
+) -> Result<PiecewisePolynomial, PlanError> {
     check_times(times)?;
     if values.len() != times.len() {
         return Err(PlanError::Input(format!(
@@ -284,7 +314,7 @@ pub fn plan(
         })
         .collect();
     let z = if settings.bounds.is_empty() {
-        solve_kkt(&hessian, &rows, unknowns, dim)?
+        solve_kkt(&hessian, &rows, unknowns, dim, kkt)?
     } else {
         solve_bounded(times, &hessian, &rows, &basis, unknowns, dim, settings)?
     };
@@ -478,9 +508,18 @@ fn objective_hessian(times: &[f64], basis: &Basis) -> Vec<Mat<f64>> {
         .collect()
 }
 
-/// KKT systems up to this size are factored densely with full pivoting (about 35
-/// segments); larger ones, ordered segment by segment, as a banded matrix.
-const DENSE_KKT_MAX: usize = 1000;
+/// How the KKT system is factored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kkt {
+    /// Ordered segment by segment and factored as a banded matrix (partial pivoting):
+    /// linear in the number of segments, and faster than the dense factorisation at
+    /// every size measured (66 µs against 118 µs for 3 waypoints, 1.9 against 40 ms for
+    /// 30).
+    Banded,
+    /// Dense with full pivoting: cubic; for the paper's ill-conditioned objective, and
+    /// the reference the banded factorisation is tested against.
+    Dense,
+}
 
 /// A factored KKT matrix: dense with full pivoting, or banded with partial pivoting.
 enum Factor {
@@ -551,6 +590,7 @@ fn solve_kkt(
     rows: &[Row],
     unknowns: usize,
     dim: usize,
+    kkt: Kkt,
 ) -> Result<Vec<Vec<f64>>, PlanError> {
     let m = hessian[0].nrows();
     let size = unknowns + rows.len();
@@ -601,7 +641,7 @@ fn solve_kkt(
             *v *= di;
         }
     }
-    let factor = if size <= DENSE_KKT_MAX {
+    let factor = if kkt == Kkt::Dense {
         let mut kkt = Mat::<f64>::zeros(size, size);
         for &(i, j, v) in &entries {
             kkt[(i, j)] = v;
@@ -746,6 +786,51 @@ fn solve_bounded(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_banded_factorisation_gives_the_dense_one_s_plan() {
+        // 12 segments in 3 dimensions, uneven spacing.
+        let times: Vec<f64> = (0..13).map(|k| k as f64 * 1.5 + 0.3 * (k as f64).sin()).collect();
+        let values: Vec<Vec<f64>> = (0..13)
+            .map(|k| {
+                let s = k as f64;
+                vec![s.cos(), (1.3 * s).sin(), 0.1 * s]
+            })
+            .collect();
+        for objective in [
+            Objective::Derivative(4),
+            Objective::Derivative(3),
+            Objective::Derivative(2),
+        ] {
+            let settings = PlanSettings {
+                objective,
+                ..PlanSettings::default()
+            };
+            let banded = plan_with(&times, &values, &settings, Kkt::Banded).unwrap();
+            let dense = plan_with(&times, &values, &settings, Kkt::Dense).unwrap();
+            let mut worst = [0.0f64; 5];
+            for k in 0..=1200 {
+                let t = times[0] + (times[12] - times[0]) * k as f64 / 1200.0;
+                for (r, w) in worst.iter_mut().enumerate() {
+                    let (a, b) = (banded.derivative(t, r), dense.derivative(t, r));
+                    for d in 0..3 {
+                        *w = w.max((a[d] - b[d]).abs() / (1.0 + b[d].abs()));
+                    }
+                }
+            }
+            println!("{objective:?}: banded vs dense, worst relative difference by order {worst:?}");
+            // Both solve the same equilibrated system to rounding; the paths are read
+            // from monomial coefficients that cancel (about 1e4 eps in the value, 3e-13
+            // to 3e-12 seen), and each derivative order multiplies by about degree / h
+            // (a factor of 4 to 12 seen per order).
+            for (r, w) in worst.iter().enumerate() {
+                assert!(
+                    *w < 1e-11 * 10f64.powi(r as i32),
+                    "{objective:?} order {r}: {w:e}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn rest_to_rest_single_segment_is_the_degree_13_smoothstep() {
