@@ -170,12 +170,9 @@ fn state_files_give_a_run_or_a_clean_error() {
         let ok = lay.check_state(x).is_ok();
         ran.set(ran.get() + usize::from(ok));
         let settings = SimSettings { t_final: 0.02, ..SimSettings::default() };
-        match simulate(&team, &eq.hover(), x, &settings, None) {
-            Ok(trace) => {
-                prop_assert!(ok, "a refused state was simulated");
-                prop_assert!(trace.states.iter().all(|v| v.is_finite()));
-            }
-            Err(_) => {}
+        if let Ok(trace) = simulate(&team, &eq.hover(), x, &settings, None) {
+            prop_assert!(ok, "a refused state was simulated");
+            prop_assert!(trace.states.iter().all(|v| v.is_finite()));
         }
     });
     println!(
