@@ -66,15 +66,19 @@ fn linearization_matches_finite_differences_through_the_retraction() {
 
 #[test]
 fn care_residual_is_tiny_about_every_formation() {
-    for n in 2..=10 {
+    let (mut worst, mut designs) = (0.0f64, 0);
+    for n in 2..=16 {
         let team = team(n);
         for deg in [15.0, 30.0, 45.0] {
-            let Ok(eq) = symmetric_formation(&team, f64::to_radians(deg), [0.0; 3], 0.4) else {
-                continue;
-            };
+            // Every one of these formations exists (none is skipped).
+            let eq = symmetric_formation(&team, f64::to_radians(deg), [0.0; 3], 0.4).unwrap();
             let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
             let c = &design.care;
-            assert!(c.residual <= 1e-9, "n={n} {deg} deg: residual {:e}", c.residual);
+            worst = worst.max(c.residual);
+            designs += 1;
+            // Newton refinement leaves the relative residual at rounding of the
+            // products (2e-13 to 9e-13 seen); 3e-12 is a few times that.
+            assert!(c.residual <= 3e-12, "n={n} {deg} deg: residual {:e}", c.residual);
             // Independent check of closed-loop stability.
             let lin = &design.linearization;
             let acl = &lin.a - &lin.b * &c.k;
@@ -85,10 +89,13 @@ fn care_residual_is_tiny_about_every_formation() {
             );
         }
     }
+    println!("CARE: worst relative residual {worst:.2e} over {designs} formations, n = 2..16");
+    assert_eq!(designs, 45);
     let mixed = Team::open("mixed4").unwrap();
     let eq = symmetric_formation(&mixed, 0.5, [0.0; 3], 0.0).unwrap();
     let design = lqr(&mixed, &eq.state, &eq.input, &LqrWeights::paper(mixed.layout())).unwrap();
-    assert!(design.care.residual <= 1e-9 && design.care.stable());
+    println!("CARE: mixed4 residual {:.2e}", design.care.residual);
+    assert!(design.care.residual <= 3e-12 && design.care.stable());
 }
 
 #[test]
@@ -171,11 +178,6 @@ fn riccati_ode_run_long_converges_to_the_sign_function_solution() {
         )
         .unwrap();
         let rel = (&fh.s[0] - &inf.care.s).norm_max() / inf.care.s.norm_max();
-        println!(
-            "{method:?}: |S(0) - S_inf| / |S_inf| = {rel:e} after {} steps",
-            fh.stats.steps
-        );
-        assert!(rel < 1e-7, "{method:?}: {rel:e}");
         // The end condition holds, and the Riccati residual of S(0) is small.
         assert!((&fh.s[fh.s.len() - 1] - &w.q).norm_max() < 1e-12);
         let res = care_residual(
@@ -184,7 +186,20 @@ fn riccati_ode_run_long_converges_to_the_sign_function_solution() {
             w.q.as_ref(),
             fh.s[0].as_ref(),
         );
-        assert!(res < 1e-6, "{method:?}: {res:e}");
+        println!(
+            "{method:?}: |S(0) - S_inf| / |S_inf| = {rel:.2e}, CARE residual of S(0) {res:.2e}, after {} steps",
+            fh.stats.steps
+        );
+        // Exact propagation is exact up to the rounding of 500 products with exp(M h)
+        // (7.8e-14 seen, residual 6e-14); the integrated equation meets its tolerance of
+        // 1e-10 (4.4e-12 seen; its residual, which weighs the error by |A| and |S G|,
+        // 3e-10). The bounds are about ten times what is seen.
+        let (rel_bound, res_bound) = match method {
+            RiccatiMethod::Exact => (1e-12, 1e-12),
+            RiccatiMethod::Integrate => (5e-11, 3e-9),
+        };
+        assert!(rel < rel_bound, "{method:?}: {rel:e}");
+        assert!(res < res_bound, "{method:?}: {res:e}");
     }
     // Default Qf = S_inf: the solution is S_inf throughout.
     let fh = finite_horizon_lqr(
