@@ -68,6 +68,8 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     println!("slung demo: {intro}");
     let out = &args.out.stage()?;
     let mut sections = Vec::new();
+    // The key figure of every experiment, written as demo.json (tests read it).
+    let mut figures = serde_json::Map::new();
     let fmt = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("t = {t:.4} s"));
 
     // Experiment 1: the slack-start drop under hover feedforward.
@@ -104,6 +106,16 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
             st.wall_time * 1e3
         ),
     ];
+    figures.insert(
+        "slack_drop".into(),
+        json!({
+            "switches": run.trace.switches.len(),
+            "widest_switch_bracket_s": located,
+            "first_all_taut_s": run.first_all_taut,
+            "max_tension_n": run.max_tension,
+            "steps": st.ode.steps,
+        }),
+    );
     sections.push(section(
         &team,
         "01-slack-drop",
@@ -124,18 +136,6 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         )?
         .as_bytes(),
     )?;
-    let lines = vec![
-        format!(
-            "cost {:.6} (sum |x_i|^2 + |x_L|^2 + |u|^2), |f(x, u)| = {:.1e}, from the {:?} start, {} iterations, {:.1} ms",
-            sol.cost,
-            sol.residual,
-            sol.start,
-            sol.info.iterations,
-            sol.wall_time * 1e3
-        ),
-        format!("tensions {:.4?} N", eq.tensions),
-        "held by its own thrusts for 2 s below (drift stays at rounding level)".to_string(),
-    ];
     let hold = simulate(
         &team,
         &eq.hover(),
@@ -146,6 +146,38 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         },
         None,
     )?;
+    let lay = team.layout();
+    let positions: Vec<usize> = (0..team.n())
+        .flat_map(|i| lay.quad_position(i))
+        .chain(lay.load_position())
+        .collect();
+    let mut drift = 0.0f64;
+    for k in 0..hold.len() {
+        for &j in &positions {
+            drift = drift.max((hold.state(k)[j] - eq.state[j]).abs());
+        }
+    }
+    let start = match sol.start {
+        slung::equilibrium::Start::Formation => "closed-form formation".to_string(),
+        slung::equilibrium::Start::Random(k) => format!("random {k}"),
+        slung::equilibrium::Start::Warm => "warm".to_string(),
+    };
+    let lines = vec![
+        format!(
+            "cost {:.6} (sum |x_i|^2 + |x_L|^2 + |u|^2), |f(x, u)| = {:.1e}, from the {start} start, {} iterations ({} solver), {:.1} ms",
+            sol.cost,
+            sol.residual,
+            sol.info.iterations,
+            sol.info.solver,
+            sol.wall_time * 1e3
+        ),
+        format!("tensions {:.4?} N", eq.tensions),
+        format!("held by its own thrusts for 2 s below: positions drift by at most {drift:.1e} m"),
+    ];
+    figures.insert(
+        "equilibrium".into(),
+        json!({"cost": sol.cost, "residual": sol.residual, "violation": sol.violation, "iterations": sol.info.iterations, "hold_drift_m": drift}),
+    );
     sections.push(section(
         &team,
         "02-equilibrium",
@@ -165,11 +197,20 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let mut finals = Vec::new();
     for seed in 0..5 {
         let x0 = perturb(&team, &eq, seed, 0.2, 15f64.to_radians());
-        finals.push(format!(
-            "{:.1e}",
-            LqrCatch::default().run(&team, &eq, &x0)?.final_load_error
-        ));
+        finals.push(LqrCatch::default().run(&team, &eq, &x0)?.final_load_error);
     }
+    figures.insert(
+        "lqr_catch".into(),
+        json!({
+            "care_residual": c.residual,
+            "max_closed_loop_real": c.max_closed_loop_real,
+            "final_load_error_m": run.final_load_error,
+            "stays_taut_from_s": run.stays_taut_from,
+            "saturated_fraction": run.trace.stats.saturated_fraction,
+            "seeded_final_load_errors_m": finals,
+        }),
+    );
+    let finals: Vec<String> = finals.iter().map(|e| format!("{e:.1e}")).collect();
     let lines = vec![
         format!(
             "CARE residual {:.1e}, closed loop stable (max Re = {:.3} /s), {} sign iterations",
@@ -222,8 +263,24 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         ),
     ];
     let mut tracked = None;
+    let mut flat_figures = json!({
+        "dynamics_residual": m.max_residual,
+        "min_tension_n": m.min_tension.value,
+        "max_tilt_deg": m.max_tilt.value.to_degrees(),
+    });
     for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
         let run = plan::track(&team, &flat, Some(&offset))?;
+        let key = if offset[0] == 0.0 {
+            "exact_start"
+        } else {
+            "load_5cm_off"
+        };
+        flat_figures[key] = json!({
+            "rms_load_error_m": run.rms_load_error,
+            "max_load_error_m": run.max_load_error,
+            "final_load_error_m": run.final_load_error,
+            "slack_intervals": run.slack.len(),
+        });
         lines.push(format!(
             "TVLQR from the {label}: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
             run.rms_load_error,
@@ -236,6 +293,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         }
     }
     let run = tracked.expect("the perturbed run");
+    figures.insert("flatness".into(), flat_figures);
     write_trace(&run.trace, &out.join("flat_track.csv"))?;
     sections.push(section(
         &team,
@@ -263,6 +321,15 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         None,
     )?;
     let q = sol.quality;
+    let mut dircol_figures = json!({
+        "status": format!("{:?}", sol.info.status),
+        "iterations": sol.info.iterations,
+        "cost": sol.cost,
+        "max_dynamics_mismatch": q.max_defect,
+        "rms_dynamics_mismatch": q.rms_defect,
+        "min_tension_n": q.min_tension,
+        "slack": q.slack,
+    });
     let mut lines = vec![
         format!(
             "{} knots, Hermite-Simpson, uniform steps: {:?} in {} iterations, {:.2} s; effort {:.4}",
@@ -289,6 +356,12 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
             run.final_load_error,
             run.slack.len()
         ));
+        dircol_figures["tracking"] = json!({
+            "rms_load_error_m": run.rms_load_error,
+            "max_load_error_m": run.max_load_error,
+            "final_load_error_m": run.final_load_error,
+            "slack_intervals": run.slack.len(),
+        });
         write_trace(&run.trace, &out.join("dircol_track.csv"))?;
         sections.push(section(
             &team,
@@ -305,6 +378,11 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         sections.push(section(&team, "05-collocation", head, lines, None));
     }
 
+    figures.insert("collocation".into(), dircol_figures);
+    write_in_stage(
+        &out.join("demo.json"),
+        serde_json::to_string_pretty(&serde_json::Value::Object(figures))?.as_bytes(),
+    )?;
     let report = Report {
         title: "slung demo: the paper's experiments on paper3".into(),
         intro: vec![

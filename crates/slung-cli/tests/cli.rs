@@ -108,7 +108,8 @@ fn zero_thrust_reports_energy_drift_and_rk4_runs() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(summary["energy_drift"].as_f64().unwrap() < 1e-8, "{summary}");
+    // At tolerance 1e-10 the drift is 2.4e-12 of the energy exchanged.
+    assert!(summary["energy_drift"].as_f64().unwrap() < 1e-10, "{summary}");
     let o = slung(&[
         "simulate",
         "--t-final",
@@ -117,11 +118,18 @@ fn zero_thrust_reports_energy_drift_and_rk4_runs() {
         "rk4",
         "--dt",
         "0.001",
+        "--json",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("rk4"));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(summary["integrator"], "rk4");
+    // 0.2 s in steps of 1 ms landing on every 10 ms sample: 200 steps, 800 evaluations.
+    assert_eq!(summary["steps"], 200);
+    assert_eq!(summary["derivative_evaluations"], 800);
+    assert_eq!(summary["settings"]["step"], 0.001);
+    assert_eq!(summary["samples"], 21);
 }
 
 #[test]
@@ -146,6 +154,36 @@ fn start_and_thrust_files_are_read() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // The files were read as given: the run follows the independent reference.
+    let ours = read_table(&out);
+    let theirs = read_table(&oracle.join("reference.csv"));
+    assert_eq!(ours.len(), 51);
+    let mut worst = 0.0f64;
+    for (a, b) in ours.iter().zip(&theirs) {
+        for (name, v) in a {
+            if name.starts_with("quad") && !name.contains(".u") || name.starts_with("load") {
+                worst = worst.max((v - b[name]).abs());
+            }
+        }
+    }
+    // The default tolerance is 1e-8 per step; 1.6e-7 seen after 0.5 s of slack and taut.
+    assert!(worst < 1e-6, "worst state difference {worst:e}");
+}
+
+/// Rows of a CSV as maps from column name to value.
+fn read_table(path: &Path) -> Vec<std::collections::HashMap<String, f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            names
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(|v| v.parse::<f64>().unwrap()))
+                .collect()
+        })
+        .collect()
 }
 
 #[test]
@@ -165,6 +203,37 @@ fn demo_writes_its_results() {
         stdout.contains(&format!("Report: {}", dir.join("index.html").display())),
         "{stdout}"
     );
+    // The key figure of each experiment, as demo.json holds it.
+    let f: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("demo.json")).unwrap()).unwrap();
+    let num = |path: &[&str]| {
+        path.iter()
+            .fold(&f, |v, k| &v[*k])
+            .as_f64()
+            .unwrap_or_else(|| panic!("{path:?} in {f}"))
+    };
+    // 1: 5 s of slack drop; the switch count is the run's own (deterministic).
+    assert_eq!(num(&["slack_drop", "switches"]), 57.0);
+    assert!(num(&["slack_drop", "widest_switch_bracket_s"]) <= 1e-12);
+    // 2: the paper's equilibrium program for paper3, held still by its thrusts.
+    assert!((num(&["equilibrium", "cost"]) - 65.777106).abs() < 1e-6);
+    assert!(num(&["equilibrium", "residual"]) <= 1e-9);
+    assert!(num(&["equilibrium", "hold_drift_m"]) < 1e-12);
+    // 3: Fig. 4, settled within 1e-4 m in 10 s (README), every seeded start too.
+    assert!(num(&["lqr_catch", "care_residual"]) < 3e-12);
+    assert!(num(&["lqr_catch", "final_load_error_m"]) < 1e-4);
+    let seeded = f["lqr_catch"]["seeded_final_load_errors_m"].as_array().unwrap();
+    assert_eq!(seeded.len(), 5);
+    assert!(seeded.iter().all(|e| e.as_f64().unwrap() < 1e-3), "{seeded:?}");
+    // 4: Fig. 6, exact to rounding; from the exact start the load stays on the plan.
+    assert!(num(&["flatness", "dynamics_residual"]) < 2e-12);
+    assert!(num(&["flatness", "exact_start", "max_load_error_m"]) < 1e-10);
+    assert!(num(&["flatness", "load_5cm_off", "final_load_error_m"]) < 1e-3);
+    // 5: the costed, taut collocation move the paper could not solve.
+    assert_eq!(f["collocation"]["status"], "Solved");
+    assert!((num(&["collocation", "cost"]) - 194.5064).abs() < 1e-3);
+    assert_eq!(f["collocation"]["slack"], false);
+    assert!(num(&["collocation", "tracking", "rms_load_error_m"]) < 1e-3);
 }
 
 /// `slung report` turns a trace (and a reference plan) into plots, a
@@ -579,9 +648,11 @@ fn plan_reports_margins_and_refuses_broken_limits() {
     let o = slung(&["plan", "--track", "--json", "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(s["max_dynamics_residual"].as_f64().unwrap() < 1e-9);
+    // The flat map is exact to rounding (3e-13 seen) and TVLQR from the plan's own start
+    // holds the load on it to the integrator's accuracy (8e-12 m seen).
+    assert!(s["max_dynamics_residual"].as_f64().unwrap() < 2e-12);
     assert!(s["violations"].as_array().unwrap().is_empty());
-    assert!(s["tracking"]["max_load_error"].as_f64().unwrap() < 1e-4);
+    assert!(s["tracking"]["max_load_error"].as_f64().unwrap() < 1e-10);
     let text = std::fs::read_to_string(&out).unwrap();
     let header = text.lines().next().unwrap();
     assert!(header.starts_with(&model_header(3)), "{header}");
@@ -784,7 +855,9 @@ fn dircol_solves_tracks_and_writes() {
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(s["status"], "Solved", "{s}");
     assert_eq!(s["slack"], false);
-    assert!(s["max_dynamics_mismatch"].as_f64().unwrap() > 0.0);
+    // Hermite-Simpson at 11 knots over 2 s: 7.9e-2 seen between collocation points.
+    let mismatch = s["max_dynamics_mismatch"].as_f64().unwrap();
+    assert!(mismatch > 1e-3 && mismatch < 0.15, "{mismatch}");
     assert!(s["tracking"]["final_load_error"].as_f64().unwrap() < 1e-3, "{s}");
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.lines().next().unwrap().starts_with(&model_header(2)));
@@ -792,4 +865,71 @@ fn dircol_solves_tracks_and_writes() {
     let o = slung(&["dircol", "--scenario", "paper2", "--from", "formation"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--move"), "{}", stderr(&o));
+}
+
+/// The headline sweep of BENCHMARKS.md on its first 100 runs (run i depends only on the
+/// seed and i, so these are the 1,000-run sweep's first rows): all succeed, with the
+/// settling quantiles those rows give.
+#[test]
+fn the_headline_sweep_succeeds_with_its_settling_times() {
+    let o = slung(&[
+        "sweep",
+        "--runs",
+        "100",
+        "--position",
+        "0.2",
+        "--velocity",
+        "0.2",
+        "--attitude",
+        "15",
+        "--rate",
+        "0.5",
+        "--load-offset",
+        "0.2",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["successes"], 100, "{s}");
+    // Settling times fall on the 0.01 s samples: median, 90 % and slowest.
+    for (key, want) in [("median", 2.34), ("p90", 3.73), ("max", 5.15)] {
+        let got = s["settling_time_s"][key].as_f64().unwrap();
+        assert!(
+            (got - want).abs() < 1e-9,
+            "{key}: {got} s, BENCHMARKS' run gives {want} s"
+        );
+    }
+    assert!(s["final_load_error_m"]["max"].as_f64().unwrap() < 1e-3, "{s}");
+}
+
+/// Two levels of each region-of-attraction table in BENCHMARKS.md, rerun with its
+/// command: the success counts it quotes.
+#[test]
+fn region_of_attraction_tables_hold_at_two_levels_each() {
+    for (kind, levels, want) in [
+        ("load-offset", "0.9,1.0", [81, 54]),
+        ("attitude", "165,180", [60, 28]),
+        ("plan-speed", "1.5,1.6", [100, 0]),
+    ] {
+        let dir = tmp(&format!("roa-{kind}"));
+        let o = slung(&[
+            "roa",
+            "--kind",
+            kind,
+            "--levels",
+            levels,
+            "--runs",
+            "100",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let table = std::fs::read_to_string(dir.join(format!("roa_{kind}.csv"))).unwrap();
+        let got: Vec<u64> = table
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(2).unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(got, want, "{kind}: {table}");
+    }
 }

@@ -25,6 +25,7 @@ fn small() -> DircolSettings {
 #[test]
 fn costed_move_solves_taut_and_is_tracked() {
     let (team, start, goal) = setup();
+    let mut costs = Vec::new();
     for guess in [Guess::Paper { seed: Some(3) }, Guess::Flatness { seed: None }] {
         let sol = dircol(&team, &start, &goal, &small(), &guess, None).unwrap();
         let q = sol.quality;
@@ -56,17 +57,28 @@ fn costed_move_solves_taut_and_is_tracked() {
         assert!(gap(&x1, &goal.state) < 1e-6, "goal {}", gap(&x1, &goal.state));
         assert!((sol.trajectory.end() - 2.0).abs() < 1e-9);
         assert!(q.quaternion_error < 1e-3, "{}", q.quaternion_error);
-        // The mismatch is sampled between collocation points, so it is not zero; it is
-        // reported, and a solution this coarse is still trackable.
-        assert!(q.max_defect > 0.0 && q.max_defect.is_finite());
+        // The mismatch is sampled between collocation points, where Hermite-Simpson at
+        // 11 knots (steps of 0.2 s) leaves 7.9e-2 of |f| (relative); it is reported,
+        // and a solution this coarse is still trackable.
+        assert!(q.max_defect > 1e-3 && q.max_defect < 0.15, "{}", q.max_defect);
+        costs.push(sol.cost);
     }
+    // Both guesses reach the same optimum (the solver's tolerance is 1e-10).
+    assert!((costs[0] - costs[1]).abs() < 1e-6 * costs[0], "{costs:?}");
     let sol = dircol(&team, &start, &goal, &small(), &Guess::Paper { seed: None }, None).unwrap();
     let run = PlanTrack::default().run(&team, &sol.trajectory, None).unwrap();
     println!(
         "TVLQR: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, slack {:?}",
         run.rms_load_error, run.max_load_error, run.final_load_error, run.slack
     );
-    assert!(run.rms_load_error < 5e-3 && run.final_load_error < 1e-3);
+    // 8.4e-4 m RMS and 4.0e-4 m at the end seen: the spline's mismatch, not the
+    // controller, sets them.
+    assert!(
+        run.rms_load_error < 2e-3 && run.final_load_error < 1e-3,
+        "{} {}",
+        run.rms_load_error,
+        run.final_load_error
+    );
 }
 
 #[test]

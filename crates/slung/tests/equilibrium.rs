@@ -251,6 +251,13 @@ fn warm_start_reaches_the_cold_optimum() {
             warm.cost, warm.info.iterations, cold.cost, cold.info.iterations
         );
         assert!(warm.residual <= 1e-9 && warm.violation <= 1e-9);
+        // What a warm start is for (5 against 8 and 7 against 55 seen).
+        assert!(
+            warm.info.iterations < cold.info.iterations,
+            "warm {} vs cold {} iterations",
+            warm.info.iterations,
+            cold.info.iterations
+        );
         assert!(
             ((warm.cost - cold.cost) / cold.cost).abs() < 1e-6,
             "{} vs {}",

@@ -215,8 +215,8 @@ fn sampled_velocity_bounds() {
 }
 
 /// Along plans for n = 2, 3, 4, 6 the recovered (x(t), u(t)) satisfy
-/// the dynamics, with d/dt x from the polynomials (jets): at most 1e-9 relative at 1000
-/// sample times, in each tension mode.
+/// the dynamics, with d/dt x from the polynomials (jets): at most 2e-12 relative at 1000
+/// sample times, in each tension mode (the goal was 1e-9).
 #[test]
 fn flat_map_satisfies_the_dynamics() {
     for name in ["paper2", "paper3", "paper4", "paper6"] {
@@ -267,7 +267,9 @@ fn flat_map_satisfies_the_dynamics() {
                 "{name} {mode:?}: max residual {worst:.2e} (margin samples: {:.2e})",
                 plan.margins().max_residual
             );
-            assert!(worst < 1e-9, "{name} {mode:?}: {worst}");
+            // Two computations of dx/dt in double precision through some thousand
+            // operations: 1.6e-13 to 4.9e-13 seen.
+            assert!(worst < 2e-12, "{name} {mode:?}: {worst}");
         }
         // The start is the equilibrium formation moved with the load, at rest.
         let plan = plan_flat(&team, &eq, &waypoints(), &FlatSettings::default()).unwrap();
@@ -325,7 +327,8 @@ fn infeasible_plans_are_reported() {
 }
 
 /// TVLQR about the plan in the hybrid simulator. From the plan's exact
-/// start the load stays within 1e-4 m of the plan; from a start 5 cm off it converges.
+/// start the load stays on the plan to the integrator's accuracy; from a start 5 cm off
+/// the cables go slack in the first second (every interval reported) and it converges.
 #[test]
 fn tvlqr_tracks_the_plan() {
     let team = Team::open("paper3").unwrap();
@@ -337,7 +340,9 @@ fn tvlqr_tracks_the_plan() {
         "exact start: RMS {:.2e} m, max {:.2e} m, final {:.2e} m, slack {:?}",
         exact.rms_load_error, exact.max_load_error, exact.final_load_error, exact.slack
     );
-    assert!(exact.max_load_error < 1e-4, "{}", exact.max_load_error);
+    // The plan is an exact solution, so only the integrator's error (tolerance 1e-9)
+    // and rounding move the load: 8e-12 m seen.
+    assert!(exact.max_load_error < 1e-10, "{}", exact.max_load_error);
     assert!(exact.slack.is_empty());
     let lay = team.layout();
     let mut x0 = vec![0.0; lay.state_len()];
@@ -354,8 +359,28 @@ fn tvlqr_tracks_the_plan() {
         "perturbed start: RMS {:.2e} m, max {:.2e} m, final {:.2e} m, slack {:?}",
         off.rms_load_error, off.max_load_error, off.final_load_error, off.slack
     );
-    assert!(off.max_load_error >= 0.05 - 1e-12);
-    // Converged: a tenth of the initial 5 cm by the end (the slowest LQR mode decays as
-    // exp(-0.67 t), about 3e-2 over the 5 s run).
-    assert!(off.final_load_error < 5e-3, "{}", off.final_load_error);
+    // The slack intervals: 9, every one within the first 1.1 s (the load catches up
+    // with the plan), none after.
+    assert_eq!(off.slack.len(), 9, "{:?}", off.slack);
+    assert!(off.slack.iter().all(|s| s.to < 1.1), "{:?}", off.slack);
+    // After the transient: the load error over the last 2 s of the 5 s run, and at the end.
+    let errors: Vec<(f64, f64)> = (0..off.trace.len())
+        .map(|k| {
+            let x = &off.trace.state(k)[lay.load_position()];
+            let r = &off.reference[3 * k..3 * k + 3];
+            let e = ((x[0] - r[0]).powi(2) + (x[1] - r[1]).powi(2) + (x[2] - r[2]).powi(2)).sqrt();
+            (off.trace.times[k], e)
+        })
+        .collect();
+    let late = errors
+        .iter()
+        .filter(|(t, _)| *t >= 3.0)
+        .fold(0.0f64, |a, (_, e)| a.max(*e));
+    println!("perturbed start: largest load error from t = 3 s on {late:.2e} m");
+    // The slowest closed-loop mode decays as exp(-0.67 t) (the LQR design's), so a 5 cm
+    // error left to it is 0.05 exp(-0.67 * 3) = 6.7e-3 m at 3 s: the bound. The run does
+    // better (1.3e-3 m seen from 3 s on), as that mode is hardly excited; at the end
+    // 9.6e-5 m is seen, and three times that is allowed.
+    assert!(late < 6.7e-3, "{late:e}");
+    assert!(off.final_load_error < 3e-4, "{}", off.final_load_error);
 }

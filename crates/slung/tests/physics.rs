@@ -28,9 +28,9 @@ fn closed_form_formations_are_equilibria() {
         let text = format!("[team]\ncount = {n}\n");
         let team = Scenario::parse(&text).unwrap().team().unwrap();
         for (deg, yaw) in [(0.0, 0.0), (20.0, 0.7), (45.0, -2.0), (60.0, 3.0)] {
-            let Ok(eq) = symmetric_formation(&team, f64::to_radians(deg), [0.3, -1.0, 2.0], yaw) else {
-                continue; // too steep for the rotors at this n: checked below
-            };
+            // Every one exists: each rotor needs sqrt((m g + m_L g / n)^2 + (m_L g tan θ / n)^2) / 4,
+            // at most 2.7 N of the 4 N here (n = 2 at 60 degrees); the refusal is tested below.
+            let eq = symmetric_formation(&team, f64::to_radians(deg), [0.3, -1.0, 2.0], yaw).unwrap();
             let mut dx = vec![0.0; team.layout().state_len()];
             team.f(&eq.state, &eq.input, &mut dx);
             // Floor: positions carry rounding of ε|x| ≈ 7e-16 m, which the cable turns
@@ -90,7 +90,14 @@ fn hover_feedforward_holds_a_formation_for_ten_seconds() {
             }
         }
         println!("{integrator:?}: drift {drift:e} m");
-        assert!(drift < 1e-9, "{integrator:?}: drift {drift:e} m");
+        // At an exact equilibrium every increment is rounding: RK4 stays at 3e-16 m and
+        // the adaptive method, whose error estimate lets rounding-level steps grow, at
+        // 4e-14 m over 10 s. The bounds are some thirty times that.
+        let bound = match integrator {
+            Integrator::Rk4 { .. } => 1e-14,
+            Integrator::Adaptive(_) => 1e-12,
+        };
+        assert!(drift < bound, "{integrator:?}: drift {drift:e} m");
         assert!(trace.switches.is_empty());
     }
 }
@@ -149,7 +156,8 @@ fn energy_is_conserved_with_undamped_cables_and_no_thrust() {
         scale,
         drift / scale
     );
-    assert!(drift / scale < 1e-8, "relative energy drift {:e}", drift / scale);
+    // The run's tolerance is 1e-11 (relative and absolute); the drift seen is 1.2e-12.
+    assert!(drift / scale < 1e-11, "relative energy drift {:e}", drift / scale);
     assert_eq!(trace.relative_energy_drift(&team), drift / scale);
 }
 
@@ -262,8 +270,10 @@ fn two_body_spring_matches_the_closed_form() {
     for (s, (t, to)) in trace.switches.iter().zip(expected) {
         assert_eq!((s.cable, s.to), (0, to));
         println!("switch to {to:?} at {t:.12} s: error {:.2e} s", s.t - t);
+        // Each switch is located to 1e-12 s on a state accurate to the run's 1e-12
+        // tolerance, which shifts later switches by up to 2.6e-11 s (seen).
         assert!(
-            (s.t - t).abs() < 1e-9,
+            (s.t - t).abs() < 1e-10,
             "switch at {} s, closed form {} s: error {:e}",
             s.t,
             t,
@@ -291,7 +301,8 @@ fn two_body_spring_matches_the_closed_form() {
         worst = worst.max((len - exact).abs());
     }
     println!("worst length error {worst:e} m");
-    assert!(worst < 1e-6, "length error {worst:e}");
+    // 3.5e-11 m seen at tolerance 1e-12 over 4 s with five switches.
+    assert!(worst < 1e-9, "length error {worst:e}");
 }
 
 #[test]

@@ -836,11 +836,18 @@ mod tests {
     fn rest_to_rest_single_segment_is_the_degree_13_smoothstep() {
         // With all 14 conditions fixed the path is unique: the C6 "smoothstep".
         let p = plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &PlanSettings::default()).unwrap();
-        // Symmetric about the midpoint: p(t) + p(1 - t) = 1. The monomial coefficients
-        // reach 2.4e4 and cancel, so rounding is about 1e4 eps.
-        for t in [0.1, 0.3, 0.45] {
-            assert!((p.value(t)[0] + p.value(1.0 - t)[0] - 1.0).abs() < 1e-10);
+        // S_6(t) = t^7 sum_{k=0}^{6} C(6+k, k) C(13, 6-k) (-t)^k.
+        let c = [1716.0, -9009.0, 20020.0, -24024.0, 16380.0, -6006.0, 924.0];
+        let mut worst = 0.0f64;
+        for j in 0..=200 {
+            let t = j as f64 / 200.0;
+            let exact = t.powi(7) * c.iter().rev().fold(0.0, |a, ck| a * t + ck);
+            worst = worst.max((p.value(t)[0] - exact).abs());
         }
+        println!("smoothstep: worst error {worst:.1e}");
+        // Seven coefficients of up to 2.4e4 that cancel, each solved to a few eps of its
+        // size: up to about 7e-11 of rounding in the value (1.5e-11 seen).
+        assert!(worst < 1e-10, "{worst:e}");
         let low = PlanSettings {
             degree: 7,
             ..PlanSettings::default()
