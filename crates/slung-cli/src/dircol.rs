@@ -150,6 +150,7 @@ fn summary(sol: &DircolSolution) -> serde_json::Value {
     let q = &sol.quality;
     json!({
         "status": format!("{:?}", sol.info.status),
+        "kkt_error": sol.info.kkt_error,
         "iterations": sol.info.iterations,
         "solve_time_s": sol.wall_time,
         "attempts": sol.attempts,
@@ -226,13 +227,14 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     } else {
         let q = &sol.quality;
         println!(
-            "{} (n = {}), {} knots, cost {:?}{}: {:?} in {} iterations ({} attempt(s)), {:.2} s; objective {:.6}",
+            "{} (n = {}), {} knots, cost {:?}{}: {:?} (KKT error {:.1e}) in {} iterations ({} attempt(s)), {:.2} s; objective {:.6}",
             team.name(),
             team.n(),
             a.knots,
             a.cost,
             if a.taut { ", cables taut" } else { "" },
             sol.info.status,
+            sol.info.kkt_error,
             sol.info.iterations,
             sol.attempts,
             sol.wall_time,

@@ -86,6 +86,7 @@ pub fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
         "cost": sol.cost,
         "tensions": sol.equilibrium.tensions,
         "status": format!("{:?}", sol.info.status),
+        "kkt_error": sol.info.kkt_error,
         "residual": sol.residual,
         "violation": sol.violation,
         "start": start,
@@ -104,13 +105,15 @@ pub fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         println!(
-            "{} (n = {}): cost {:.6}, |f(x, u)| = {:.1e}, constraints met to {:.1e}, from the {start} start \
+            "{} (n = {}): cost {:.6}, |f(x, u)| = {:.1e}, constraints met to {:.1e}, {:?} (KKT error {:.1e}), from the {start} start \
              ({} tried), {} iterations ({} solver), {:.1} ms",
             team.name(),
             team.n(),
             sol.cost,
             sol.residual,
             sol.violation,
+            sol.info.status,
+            sol.info.kkt_error,
             sol.starts_tried,
             sol.info.iterations,
             sol.info.solver,

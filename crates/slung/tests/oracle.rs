@@ -60,31 +60,59 @@ fn adaptive_run_matches_the_oracle_drop() {
         worst.2,
         trace.switches.len()
     );
-    // The reference's README counts 27 integrator stops; near-simultaneous switches of
-    // the symmetric cables share a stop there. Here every cable's switch is its own
-    // event: 12 drops and catches, each of all 3 cables, alternating taut and slack.
-    assert_eq!(trace.switches.len(), 36, "switch count");
-    for cable in 0..3 {
-        let mine: Vec<_> = trace.switches.iter().filter(|s| s.cable == cable).collect();
-        assert_eq!(mine.len(), 12);
-        for (k, s) in mine.iter().enumerate() {
-            let want = if k % 2 == 0 {
-                slung::sim::CableState::Taut
-            } else {
-                slung::sim::CableState::Slack
-            };
-            assert_eq!(s.to, want, "cable {cable} switch {k}");
-        }
-    }
-    // Slack or taut at every sample as in the reference.
+    // The reference's README counts 27 integrator stops; near-simultaneous switches of the
+    // symmetric cables share a stop there, while here each cable's switch is its own.
+    // Slack or taut at every sample as in the reference; and every cable switch the
+    // reference implies (a mode change between two samples) is one switch of ours in that
+    // interval, with none where the reference's mode holds. The expected count comes from
+    // the reference, not from this run.
+    let mode =
+        |row: &Vec<f64>, cable: usize| row[reference.index(&format!("cable{cable}.tension")).unwrap()] > 0.0;
+    let mut expected = 0;
     for (k, row) in reference.rows.iter().enumerate() {
         for cable in 0..3 {
-            let theirs = row[reference.index(&format!("cable{cable}.tension")).unwrap()] > 0.0;
-            assert_eq!(trace.tension(k)[cable] > 0.0, theirs, "sample {k} cable {cable}");
+            assert_eq!(
+                trace.tension(k)[cable] > 0.0,
+                mode(row, cable),
+                "sample {k} cable {cable}"
+            );
+            if k == 0 {
+                continue;
+            }
+            let changed = mode(row, cable) != mode(&reference.rows[k - 1], cable);
+            let (t0, t1) = (trace.times[k - 1], trace.times[k]);
+            let ours = trace
+                .switches
+                .iter()
+                .filter(|s| s.cable == cable && s.t > t0 && s.t <= t1)
+                .count();
+            assert_eq!(
+                ours,
+                usize::from(changed),
+                "cable {cable} in ({t0}, {t1}]: the reference switches {} times, this run {ours}",
+                usize::from(changed)
+            );
+            expected += usize::from(changed);
         }
     }
+    assert_eq!(trace.switches.len(), expected, "switch count");
+    // Each switch alternates the cable's mode (taut, slack, taut, ...) from its start.
+    for cable in 0..3 {
+        let mut taut = mode(&reference.rows[0], cable);
+        for s in trace.switches.iter().filter(|s| s.cable == cable) {
+            taut = !taut;
+            assert_eq!(
+                s.to == slung::sim::CableState::Taut,
+                taut,
+                "cable {cable} at {} s",
+                s.t
+            );
+        }
+    }
+    // The reference is accurate to 4e-8 in the state (its README), this run at 1e-11 to
+    // about 1e-9: a larger difference than 5e-8 is a disagreement (1.5e-8 seen).
     assert!(
-        worst.0 < 1e-6,
+        worst.0 < 5e-8,
         "worst state error {:e} at sample {} ({})",
         worst.0,
         worst.1,

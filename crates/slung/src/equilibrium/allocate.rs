@@ -132,6 +132,9 @@ fn allocate_unique(team: &Team, directions: &[[f64; 3]], delta: f64) -> Option<A
             iterations: 0,
             wall_time: clock.elapsed().as_secs_f64(),
             solver: "closed form",
+            multipliers: crate::opt::Multipliers::default(),
+            // The feasible set is this one point: nothing to be optimal against.
+            kkt_error: 0.0,
         },
         tensions,
         thrusts,
@@ -234,7 +237,7 @@ mod tests {
     #[test]
     fn the_unique_tensions_of_three_cables_are_the_socp_answer() {
         let mut rng = crate::math::SplitMix64(7);
-        let mut direct = 0;
+        let (mut direct, mut both_refused, mut agreed) = (0, 0, 0);
         for n in [2, 3] {
             let team = crate::Scenario::parse(&format!("[team]\ncount = {n}\n"))
                 .unwrap()
@@ -254,6 +257,7 @@ mod tests {
                 let fast = allocate(&team, &dirs, 0.002);
                 match (fast, conic) {
                     (Ok(f), Ok(c)) => {
+                        agreed += 1;
                         direct += usize::from(f.info.iterations == 0);
                         // Clarabel's default accuracy is about 1e-8.
                         for (a, b) in f.tensions.iter().zip(&c.tensions) {
@@ -261,12 +265,17 @@ mod tests {
                         }
                         assert!((f.info.objective - c.info.objective).abs() < 1e-6 * c.info.objective.abs());
                     }
-                    (Err(_), Err(_)) => {}
+                    // Both find the draw infeasible (a tension limit it cannot meet).
+                    (Err(_), Err(_)) => both_refused += 1,
                     (f, c) => panic!("n = {n}: direct {f:?}, conic {c:?}"),
                 }
             }
         }
-        // Most of these draws are settled without the solver.
+        println!("allocation: {agreed} agreed, {both_refused} refused by both, {direct} without the solver");
+        // Counted, not skipped: the draws are seeded, and every one either agrees or is
+        // refused by both; most are settled without the solver.
+        // (Of these 100 draws, 18 ask a cable for less than the tautness margin allows.)
+        assert_eq!((agreed, both_refused), (82, 18));
         assert!(direct >= 50, "{direct} of 100 direct");
     }
 }

@@ -689,7 +689,10 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     z
 }
 
-/// Verifies a solve: unit quaternions, `|f(x, u)|_inf`, the constraint violation.
+/// Verifies a solve: `|f(x, u)|_inf` of the returned (normalised) state, and the
+/// constraint violation both at the solver's own point (where the unit-quaternion rows
+/// are a real test: `unpack` normalises, so at the returned state they hold exactly)
+/// and at the returned state.
 fn verify(nlp: &EquilibriumNlp, info: &SolveInfo) -> (Equilibrium, f64, f64) {
     let (x, u) = nlp.unpack(&info.x);
     let lay = nlp.team.layout();
@@ -699,7 +702,7 @@ fn verify(nlp: &EquilibriumNlp, info: &SolveInfo) -> (Equilibrium, f64, f64) {
         0.0f64,
         |m, v| if v.is_nan() { f64::INFINITY } else { m.max(v.abs()) },
     );
-    let violation = crate::opt::violation(nlp, &nlp.pack(&x, &u));
+    let violation = crate::opt::violation(nlp, &info.x).max(crate::opt::violation(nlp, &nlp.pack(&x, &u)));
     let tensions = nlp.team.tensions(&x);
     (
         Equilibrium {
@@ -954,6 +957,33 @@ pub fn find_equilibrium(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn verification_sees_a_quaternion_that_is_not_unit() {
+        let team = Team::open("paper3").unwrap();
+        let settings = EquilibriumSettings::default();
+        let sol = find_equilibrium(&team, &settings).unwrap();
+        let nlp = EquilibriumNlp::new(&team, &settings);
+        let mut z = nlp.pack(&sol.equilibrium.state, &sol.equilibrium.input);
+        let info = |z: Vec<f64>| SolveInfo {
+            status: SolveStatus::Solved,
+            objective: 0.0,
+            x: z,
+            constraint_violation: 0.0,
+            iterations: 0,
+            wall_time: 0.0,
+            solver: "test",
+            multipliers: Default::default(),
+            kkt_error: f64::NAN,
+        };
+        let (_, _, clean) = verify(&nlp, &info(z.clone()));
+        assert!(clean <= VERIFY_TOL, "{clean:e}");
+        // The same point with quadrotor 1's quaternion 10 % long: the state the check
+        // returns is normalised, but the solver's point breaks the norm row by 0.21.
+        z[QV + 3..QV + 7].iter_mut().for_each(|v| *v *= 1.1);
+        let (_, _, broken) = verify(&nlp, &info(z));
+        assert!((broken - 0.21).abs() < 1e-12, "{broken}");
+    }
 
     /// Dense `(rows, cols)` matrix of triplets.
     fn dense(entries: &[(usize, usize)], values: &[f64], rows: usize, cols: usize) -> Vec<Vec<f64>> {

@@ -10,7 +10,7 @@
 //! this small its work is a few hundred microseconds, against milliseconds of set-up
 //! and sparse bookkeeping in the general solver.
 
-use super::{Iteration, Nlp, Progress, SolveInfo, SolveStatus, SolverSettings, violation};
+use super::{Iteration, Multipliers, Nlp, Progress, SolveInfo, SolveStatus, SolverSettings, violation};
 use faer::diag::Diag;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::lblt;
@@ -177,7 +177,16 @@ pub(super) fn solve_dense(
 ) -> SolveInfo {
     let clock = std::time::Instant::now();
     let mut iterations = 0;
-    let outcome = run(nlp, x0, settings, progress, &mut iterations, &clock);
+    let mut multipliers = Multipliers::default();
+    let outcome = run(
+        nlp,
+        x0,
+        settings,
+        progress,
+        &mut iterations,
+        &clock,
+        &mut multipliers,
+    );
     let (status, x) = match outcome {
         Ok(x) => (SolveStatus::Solved, x),
         Err((status, x)) => (status, x),
@@ -191,6 +200,8 @@ pub(super) fn solve_dense(
         iterations,
         wall_time: clock.elapsed().as_secs_f64(),
         solver: "dense",
+        multipliers,
+        kkt_error: f64::NAN,
     }
 }
 
@@ -203,6 +214,7 @@ fn run(
     progress: &mut Option<Progress>,
     iterations: &mut usize,
     clock: &std::time::Instant,
+    multipliers: &mut Multipliers,
 ) -> Outcome {
     let fail = |why: String, x: &[f64]| Err((SolveStatus::Failed(why), x.to_vec()));
     let shape = match Shape::new(nlp) {
@@ -277,6 +289,13 @@ fn run(
         for (&(r, col), v) in shape.jac.iter().zip(&jac_values) {
             der.jac[r * n + col] += v;
         }
+        // The multipliers of this iterate, in the original program's terms (those of
+        // the slacks are the constraints').
+        *multipliers = Multipliers {
+            constraints: duals.y.clone(),
+            lower: duals.zl[..n].to_vec(),
+            upper: duals.zu[..n].to_vec(),
+        };
         // Optimality errors, overall and for the current barrier problem.
         let err = |mu: f64| optimality_error(&shape, &pt, &duals, &der, mu);
         let (e0, dual_inf) = err(0.0);
@@ -663,6 +682,16 @@ impl Newton {
                 (lblt, inertia) = self.factor(shape, delta_w, delta_c);
                 if inertia == want {
                     break;
+                }
+                if inertia.negative < m && inertia.positive >= n {
+                    // The dual block is short of negative pivots: its entries are tiny
+                    // against the primal block's (a degenerate active constraint beside
+                    // an active bound). δ_w cannot help there; δ_c can.
+                    delta_c = (10.0 * delta_c).max(1e-8 * mu.powf(0.25));
+                    if delta_c > 1.0 {
+                        return None;
+                    }
+                    continue;
                 }
                 delta_w *= grow;
                 if delta_w > 1e40 {

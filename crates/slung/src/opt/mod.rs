@@ -149,6 +149,96 @@ pub struct SolveInfo {
     /// Which solver produced the final iterate: `"dense"` (the dense interior-point
     /// method), `"pounce"`, `"clarabel"`, or `"closed form"`.
     pub solver: &'static str,
+    /// The solver's multipliers at `x` (empty where it gave none).
+    pub multipliers: Multipliers,
+    /// The KKT error of the original program at `x` and [`SolveInfo::multipliers`],
+    /// measured here by [`kkt_error`] (NaN where there are no multipliers). A converged
+    /// status with this above [`KKT_LIMIT`] is not called [`SolveStatus::Solved`].
+    pub kkt_error: f64,
+}
+
+/// Lagrange multipliers in the convention `L = f + λ^T c - z_L^T (x - x_L) + z_U^T (x - x_U)`
+/// (Ipopt's): stationarity is `∇f + J^T λ - z_L + z_U = 0`, `λ_k >= 0` where the upper
+/// bound of constraint `k` is active and `<= 0` where its lower one is.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Multipliers {
+    /// `λ`, one per constraint.
+    pub constraints: Vec<f64>,
+    /// `z_L`, one per variable (zero where there is no lower bound).
+    pub lower: Vec<f64>,
+    /// `z_U`, one per variable.
+    pub upper: Vec<f64>,
+}
+
+/// Largest KKT error ([`kkt_error`]) of an answer called [`SolveStatus::Solved`].
+pub const KKT_LIMIT: f64 = 1e-6;
+
+/// The KKT error of `nlp` at `x` with multipliers `mult`, as Ipopt scales it: the
+/// largest of the stationarity `|∇f + J^T λ - z_L + z_U|_inf / s_d`, the complementarity
+/// of every bound and inequality (`z (x - x_L)`, `λ (c_U - c)`, ... over `s_c`) and any
+/// multiplier of the wrong sign, with `s_d = max(100, mean |multiplier|) / 100` and
+/// `s_c` the same over the bound multipliers. Feasibility is [`violation`]'s. NaN when
+/// the multipliers do not match the program's sizes.
+pub fn kkt_error(nlp: &dyn Nlp, x: &[f64], mult: &Multipliers) -> f64 {
+    let (n, m) = (nlp.num_variables(), nlp.num_constraints());
+    if x.len() != n || mult.constraints.len() != m || mult.lower.len() != n || mult.upper.len() != n {
+        return f64::NAN;
+    }
+    let (mut xl, mut xu) = (vec![0.0; n], vec![0.0; n]);
+    nlp.variable_bounds(&mut xl, &mut xu);
+    let (mut cl, mut cu) = (vec![0.0; m], vec![0.0; m]);
+    nlp.constraint_bounds(&mut cl, &mut cu);
+    let mut c = vec![0.0; m];
+    nlp.constraints(x, &mut c);
+    let mut grad = vec![0.0; n];
+    nlp.gradient(x, &mut grad);
+    let structure = nlp.jacobian_structure();
+    let mut values = vec![0.0; structure.len()];
+    nlp.jacobian_values(x, &mut values);
+    for (&(r, col), v) in structure.iter().zip(&values) {
+        grad[col] += mult.constraints[r] * v;
+    }
+    let finite = |b: f64| b.abs() < INF;
+    let (mut stationarity, mut complementarity, mut sign) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut znorm, mut nz) = (0.0, 0usize);
+    for j in 0..n {
+        let (zl, zu) = (mult.lower[j], mult.upper[j]);
+        stationarity = stationarity.max((grad[j] - zl + zu).abs());
+        for (z, gap, bounded) in [
+            (zl, x[j] - xl[j], finite(xl[j])),
+            (zu, xu[j] - x[j], finite(xu[j])),
+        ] {
+            if bounded {
+                complementarity = complementarity.max((z * gap).abs());
+                znorm += z.abs();
+                nz += 1;
+            }
+            if z < 0.0 || (!bounded && z != 0.0) {
+                sign = sign.max(z.abs());
+            }
+        }
+    }
+    for k in 0..m {
+        let lam = mult.constraints[k];
+        if cl[k] == cu[k] {
+            continue;
+        }
+        let (gap, bounded) = if lam > 0.0 {
+            (cu[k] - c[k], finite(cu[k]))
+        } else {
+            (c[k] - cl[k], finite(cl[k]))
+        };
+        if bounded {
+            complementarity = complementarity.max((lam * gap).abs());
+        } else {
+            sign = sign.max(lam.abs());
+        }
+    }
+    let lnorm: f64 = mult.constraints.iter().map(|v| v.abs()).sum();
+    let s_d = 100f64.max((lnorm + znorm) / (m + nz).max(1) as f64) / 100.0;
+    let s_c = 100f64.max(znorm / nz.max(1) as f64) / 100.0;
+    let e = (stationarity / s_d).max(complementarity / s_c).max(sign / s_d);
+    if e.is_nan() { f64::INFINITY } else { e }
 }
 
 /// Largest violation of the bounds and constraints of `nlp` at `x`.
@@ -196,7 +286,7 @@ struct Adapter<N> {
     x0: Vec<f64>,
     jac: Vec<(usize, usize)>,
     hess: Vec<(usize, usize)>,
-    result: Option<(Vec<f64>, f64)>,
+    result: Option<(Vec<f64>, f64, Multipliers)>,
     progress: Option<Progress>,
 }
 
@@ -288,7 +378,12 @@ impl<N: Nlp> TNLP for Adapter<N> {
         true
     }
     fn finalize_solution(&mut self, sol: Solution<'_>, _d: &IpoptData, _q: &IpoptCq) {
-        self.result = Some((sol.x.to_vec(), sol.obj_value));
+        let multipliers = Multipliers {
+            constraints: sol.lambda.to_vec(),
+            lower: sol.z_l.to_vec(),
+            upper: sol.z_u.to_vec(),
+        };
+        self.result = Some((sol.x.to_vec(), sol.obj_value, multipliers));
     }
 }
 
@@ -335,29 +430,41 @@ fn solve_here<N: Nlp + Send + 'static>(
     };
     if !dense_first {
         let (info, nlp) = solve_pounce(nlp, x0, settings, progress);
-        return (checked(info), nlp);
+        return (checked(info, &nlp), nlp);
     }
-    let info = checked(dense::solve_dense(&nlp, x0, settings, &mut progress));
+    let info = checked(dense::solve_dense(&nlp, x0, settings, &mut progress), &nlp);
     if info.status.converged() || settings.backend == Backend::Dense {
         return (info, nlp);
     }
     let (mut fallback, nlp) = solve_pounce(nlp, x0, settings, progress);
     fallback.iterations += info.iterations;
     fallback.wall_time += info.wall_time;
-    (checked(fallback), nlp)
+    (checked(fallback, &nlp), nlp)
 }
 
 /// Largest constraint violation a converged answer may have, measured here on the
 /// original program (the solvers' own tests are on scaled quantities).
 pub const VIOLATION_LIMIT: f64 = 1e-6;
 
-/// A solver's "solved" that the answer contradicts becomes a failure saying so.
-fn checked(mut info: SolveInfo) -> SolveInfo {
-    if info.status.converged() && !(info.constraint_violation <= VIOLATION_LIMIT) {
+/// The answer judged on the original program, whatever the solver said: a converged
+/// status whose constraints are violated by more than [`VIOLATION_LIMIT`] becomes a
+/// failure saying so; otherwise it is [`SolveStatus::Solved`] when the KKT error
+/// ([`kkt_error`]) is within [`KKT_LIMIT`] and [`SolveStatus::Acceptable`] when not (a
+/// solver's "solved" that the re-check does not confirm, or its "acceptable" one).
+fn checked(mut info: SolveInfo, nlp: &dyn Nlp) -> SolveInfo {
+    info.kkt_error = kkt_error(nlp, &info.x, &info.multipliers);
+    if !info.status.converged() {
+        return info;
+    }
+    if !(info.constraint_violation <= VIOLATION_LIMIT) {
         info.status = SolveStatus::Failed(format!(
             "{:?} reported by {}, but a constraint is violated by {:e} (more than {VIOLATION_LIMIT:e})",
             info.status, info.solver, info.constraint_violation
         ));
+    } else if info.kkt_error <= KKT_LIMIT {
+        info.status = SolveStatus::Solved;
+    } else {
+        info.status = SolveStatus::Acceptable;
     }
     info
 }
@@ -431,9 +538,9 @@ fn solve_pounce_here<N: Nlp + 'static>(
         .ok()
         .expect("the solver released the problem")
         .into_inner();
-    let (x, objective) = adapter
+    let (x, objective, multipliers) = adapter
         .result
-        .unwrap_or_else(|| (x0.to_vec(), adapter.nlp.objective(x0)));
+        .unwrap_or_else(|| (x0.to_vec(), adapter.nlp.objective(x0), Multipliers::default()));
     let status = match status {
         ApplicationReturnStatus::SolveSucceeded => SolveStatus::Solved,
         ApplicationReturnStatus::SolvedToAcceptableLevel => SolveStatus::Acceptable,
@@ -452,6 +559,8 @@ fn solve_pounce_here<N: Nlp + 'static>(
         iterations,
         wall_time: clock.elapsed().as_secs_f64(),
         solver: "pounce",
+        multipliers,
+        kkt_error: f64::NAN,
     };
     (info, adapter.nlp)
 }
@@ -524,6 +633,8 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
         iterations: 0,
         wall_time: clock.elapsed().as_secs_f64(),
         solver: "clarabel",
+        multipliers: Multipliers::default(),
+        kkt_error: f64::NAN,
     };
     let mut solver = match DefaultSolver::new(&p, &prog.q, &a, &prog.b, &cones, settings) {
         Ok(s) => s,
@@ -547,6 +658,9 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
         iterations: sol.iterations as usize,
         wall_time: clock.elapsed().as_secs_f64(),
         solver: "clarabel",
+        multipliers: Multipliers::default(),
+        // Clarabel's own dual residual (of the conic program, a convex one).
+        kkt_error: sol.r_dual,
     }
 }
 
