@@ -170,6 +170,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         }
         None => None,
     };
+    let mut design_note = None;
     let controller: Box<dyn Controller> = match a.controller {
         ControllerArg::Zero => Box::new(ZeroController),
         ControllerArg::Constant => {
@@ -201,13 +202,24 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 &RiccatiSettings::default(),
             )
             .context("--horizon: finite-horizon LQR design")?;
+            design_note = Some(if design.propagated {
+                format!("finite-horizon LQR over {} s", Num(a.horizon))
+            } else {
+                format!(
+                    "finite-horizon LQR over {} s with the default final cost S(T) = S_inf, which solves the Riccati equation exactly: S(t) = S_inf and K(t) = K_inf throughout (nothing propagated)",
+                    Num(a.horizon)
+                )
+            });
             Box::new(TvlqrController::new(&design, &team))
         }
     };
     let trace = crate::progress::simulate_with_progress(&team, controller.as_ref(), &x0, &settings)?;
     write_trace(&trace, &a.out)?;
     let conserved = a.controller == ControllerArg::Zero && team.cables().iter().all(|c| c.damping == 0.0);
-    let summary = summary(&team, &trace, &settings, controller.as_ref(), conserved, &a.out);
+    let mut summary = summary(&team, &trace, &settings, controller.as_ref(), conserved, &a.out);
+    if let Some(note) = design_note {
+        summary["design"] = json!(note);
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -281,6 +293,9 @@ fn print_summary(s: &serde_json::Value) {
             .map_or(String::new(), |h| format!(" (step {} s)", Num(h))),
         f("t_final")
     );
+    if let Some(d) = s["design"].as_str() {
+        println!("  controller: {d}");
+    }
     println!(
         "  {} steps ({} rejected), {} derivative evaluations, {} cable switches",
         s["steps"], s["rejected_steps"], s["derivative_evaluations"], s["cable_switches"]

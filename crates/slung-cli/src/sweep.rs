@@ -290,6 +290,15 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         }
         None => ((0..a.runs).collect(), None),
     };
+    if let Design::TimeVarying(d) = &design
+        && a.controller == SweepController::Fhlqr
+        && !d.propagated
+        && !a.json
+    {
+        println!(
+            "fhlqr: the default final cost S(T) = S_inf solves the Riccati equation exactly, so the gain is K_inf throughout (nothing propagated)"
+        );
+    }
     let clock = Instant::now();
     let outcomes = run_sweep(&team, &reference, &design, &settings, &runs, a.threads, "sweep")?;
     let wall = clock.elapsed().as_secs_f64();
