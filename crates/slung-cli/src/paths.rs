@@ -72,11 +72,11 @@ fn flag_of(arg: Option<&clap::Arg>) -> String {
     }
 }
 
-fn non_empty(value: &OsStr) -> std::result::Result<PathBuf, clap::Error> {
+fn non_empty(flag: &str, value: &OsStr) -> std::result::Result<PathBuf, clap::Error> {
     if value.is_empty() {
         return Err(clap::Error::raw(
             clap::error::ErrorKind::InvalidValue,
-            "an empty path was given\n",
+            format!("{flag}: an empty path was given; give a file or directory name\n"),
         ));
     }
     Ok(PathBuf::from(value))
@@ -103,8 +103,8 @@ macro_rules! path_type {
                 arg: Option<&clap::Arg>,
                 value: &OsStr,
             ) -> std::result::Result<$name, clap::Error> {
-                let path = non_empty(value)?;
                 let flag = flag_of(arg);
+                let path = non_empty(&flag, value)?;
                 record(flag.clone(), path.clone(), $kind);
                 Ok($name { path, flag })
             }
