@@ -459,65 +459,34 @@ pub struct Range {
 }
 
 /// `gravity` (m/s^2): positive (hover, the flat map and every equilibrium need it).
-pub const GRAVITY: Range = Range {
-    min: 1e-3,
-    max: 100.0,
-    unit: "m/s^2",
-};
+pub const GRAVITY: Range = Range::new(1e-3, 100.0, "m/s^2");
 /// Masses of quadrotors and load (kg).
-pub const MASS: Range = Range {
-    min: 1e-4,
-    max: 1e4,
-    unit: "kg",
-};
+pub const MASS: Range = Range::new(1e-4, 1e4, "kg");
 /// Each principal moment of inertia (kg m^2).
-pub const INERTIA: Range = Range {
-    min: 1e-9,
-    max: 1e4,
-    unit: "kg m^2",
-};
+pub const INERTIA: Range = Range::new(1e-9, 1e4, "kg m^2");
 /// Arm length (m).
-pub const ARM_LENGTH: Range = Range {
-    min: 1e-3,
-    max: 10.0,
-    unit: "m",
-};
+pub const ARM_LENGTH: Range = Range::new(1e-3, 10.0, "m");
 /// Rotor torque constant `k_m` (m).
-pub const TORQUE_CONSTANT: Range = Range {
-    min: 1e-6,
-    max: 1.0,
-    unit: "m",
-};
+pub const TORQUE_CONSTANT: Range = Range::new(1e-6, 1.0, "m");
 /// Rotor thrust limit `u_max` (N).
-pub const MAX_ROTOR_THRUST: Range = Range {
-    min: 1e-4,
-    max: 1e6,
-    unit: "N",
-};
+pub const MAX_ROTOR_THRUST: Range = Range::new(1e-4, 1e6, "N");
 /// Cable rest length (m).
-pub const CABLE_LENGTH: Range = Range {
-    min: 1e-3,
-    max: 1e3,
-    unit: "m",
-};
+pub const CABLE_LENGTH: Range = Range::new(1e-3, 1e3, "m");
 /// Cable stiffness (N/m).
-pub const STIFFNESS: Range = Range {
-    min: 1e-3,
-    max: 1e9,
-    unit: "N/m",
-};
+pub const STIFFNESS: Range = Range::new(1e-3, 1e9, "N/m");
 /// Cable damping (N s/m); 0 for none.
-pub const DAMPING: Range = Range {
-    min: 0.0,
-    max: 1e6,
-    unit: "N s/m",
-};
+pub const DAMPING: Range = Range::new(0.0, 1e6, "N s/m");
 /// Fastest cable mode allowed (rad/s): `sqrt(K (1/m_i + 1/m_L))`, and the damping rate
 /// `c (1/m_i + 1/m_L)` (1/s). Beyond it every integrator step shrinks below 0.1 ms and a
 /// run of seconds takes millions of steps.
 pub const MAX_CABLE_RATE: f64 = 1e4;
 
 impl Range {
+    /// The range `min ..= max` in `unit`.
+    pub const fn new(min: f64, max: f64, unit: &'static str) -> Self {
+        Self { min, max, unit }
+    }
+
     /// Checks `v`, naming `field` and the fix.
     pub fn check(&self, field: impl Into<String>, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() && v >= self.min && v <= self.max && (self.min > 0.0 || v >= 0.0) {
