@@ -218,3 +218,88 @@ fn same_inputs_give_the_same_bits() {
         assert_eq!(a.tensions, b.tensions);
     }
 }
+
+/// `dy/dt = cos(3 t)` with `y(0) = 0`: the exact answer `sin(3 t) / 3` depends on the
+/// stage times, so it checks that each stage is evaluated at its own time.
+struct Forced;
+impl slung::ode::HybridOde for Forced {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn num_guards(&self) -> usize {
+        0
+    }
+    fn rhs(&mut self, t: f64, _y: &[f64], _m: Option<&[bool]>, dy: &mut [f64]) {
+        dy[0] = (3.0 * t).cos();
+    }
+    fn guard(&self, _i: usize, _y: &[f64]) -> f64 {
+        1.0
+    }
+}
+
+#[test]
+fn stages_are_evaluated_at_their_own_times() {
+    use slung::ode::Solver;
+    let run = |integrator: Integrator| {
+        let mut s = Solver::new(integrator, &Forced, 0.0, &[0.0]).unwrap();
+        s.advance(&mut Forced, 2.0, &mut Vec::new()).unwrap();
+        (s.y()[0] - (6f64).sin() / 3.0).abs()
+    };
+    // RK4 on a time-forced equation: error falls 16-fold per halving of the step.
+    let (e1, e2) = (
+        run(Integrator::Rk4 { dt: 0.1 }),
+        run(Integrator::Rk4 { dt: 0.05 }),
+    );
+    println!("RK4 forced: errors {e1:.2e}, {e2:.2e}, ratio {:.2}", e1 / e2);
+    assert!(e1 / e2 > 14.0 && e1 / e2 < 18.0, "ratio {}", e1 / e2);
+    // The adaptive method meets its tolerance on it (8.6e-13 seen at 1e-10).
+    let e = run(Integrator::adaptive(1e-10, 1e-10));
+    println!("adaptive forced: error {e:.2e}");
+    assert!(e < 1e-10, "{e:e}");
+}
+
+/// `dy/dt = 1` from 0 with one guard `y - 0.5`: a switch at exactly t = 0.5.
+struct Ramp;
+impl slung::ode::HybridOde for Ramp {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn num_guards(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, _t: f64, _y: &[f64], _m: Option<&[bool]>, dy: &mut [f64]) {
+        dy[0] = 1.0;
+    }
+    fn guard(&self, _i: usize, y: &[f64]) -> f64 {
+        y[0] - 0.5
+    }
+}
+
+#[test]
+fn a_switch_is_located_to_its_tolerance_or_the_step_fails_saying_so() {
+    use slung::ode::Solver;
+    let mut switches = Vec::new();
+    let mut s = Solver::new(Integrator::default(), &Ramp, 0.0, &[0.0]).unwrap();
+    s.advance(&mut Ramp, 1.0, &mut switches).unwrap();
+    assert_eq!(switches.len(), 1);
+    let sw = switches[0];
+    println!("switch at {:.15} s, known to {:.1e} s", sw.t, sw.uncertainty);
+    assert!(
+        sw.on && sw.uncertainty <= 1e-12 && (sw.t - 0.5).abs() <= 1e-12,
+        "{sw:?}"
+    );
+    // A bracket narrower than the spacing of doubles near 0.5 cannot be reached: the
+    // locator gives up after its iterations and says so (it used to stop silently).
+    let tight = Integrator::Adaptive(AdaptiveSettings {
+        event_time_tol: 1e-30,
+        ..AdaptiveSettings::default()
+    });
+    let mut s = Solver::new(tight, &Ramp, 0.0, &[0.0]).unwrap();
+    match s.advance(&mut Ramp, 1.0, &mut Vec::new()) {
+        Err(e @ OdeError::EventNotLocated { .. }) => {
+            let msg = e.to_string();
+            assert!(msg.contains("t = 0.5") && msg.contains("200 iterations"), "{msg}");
+        }
+        other => panic!("{other:?}"),
+    }
+}
