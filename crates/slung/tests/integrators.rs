@@ -241,8 +241,18 @@ impl slung::ode::HybridOde for Forced {
 fn stages_are_evaluated_at_their_own_times() {
     use slung::ode::Solver;
     let run = |integrator: Integrator| {
+        let rk4 = matches!(integrator, Integrator::Rk4 { .. });
         let mut s = Solver::new(integrator, &Forced, 0.0, &[0.0]).unwrap();
         s.advance(&mut Forced, 2.0, &mut Vec::new()).unwrap();
+        // The counters add up: RK4 makes 4 evaluations a step; Dormand-Prince 6 a step
+        // tried (first same as last), plus the first derivative and the step-size guess.
+        let st = s.stats();
+        let expected = if rk4 {
+            4 * st.steps
+        } else {
+            2 + 6 * (st.steps + st.rejected)
+        };
+        assert_eq!(st.evals, expected, "{st:?}");
         (s.y()[0] - (6f64).sin() / 3.0).abs()
     };
     // RK4 on a time-forced equation: error falls 16-fold per halving of the step.
