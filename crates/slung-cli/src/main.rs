@@ -88,8 +88,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match slung::Team::open(name) {
-                    Ok(team) => println!("{name:8} n = {}", team.n()),
-                    Err(e) => println!("{name:8} invalid: {e}"),
+                    Ok(team) => match team.rigid_body() {
+                        None => println!("{name:10} n = {}, point load {} kg", team.n(), team.load().mass),
+                        Some(b) => println!(
+                            "{name:10} n = {}, rigid load {} kg{}, cables tied at {:.3?} m (body frame)",
+                            team.n(),
+                            team.load().mass,
+                            b.size.map_or(String::new(), |s| format!(
+                                ", box {} x {} x {} m",
+                                s[0], s[1], s[2]
+                            )),
+                            b.attachments
+                        ),
+                    },
+                    Err(e) => println!("{name:10} invalid: {e}"),
                 }
             }
             Ok(())

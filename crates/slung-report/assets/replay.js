@@ -5,7 +5,9 @@ window.addEventListener("error", function () {
 });
 (function () {
   const D = JSON.parse(document.getElementById("data").textContent);
-  const n = D.n, stride = 7 * n + 3 + n;
+  // A frame: per quadrotor position and quaternion (7), the load's position (3), a rigid
+  // load's quaternion (4), then the tensions (n).
+  const n = D.n, body = D.body || null, tens = 7 * n + 3 + (body ? 4 : 0);
   const frames = D.frames, times = D.times, count = times.length;
   const canvas = document.getElementById("view"), ctx = canvas.getContext("2d");
   const slider = document.getElementById("slider"), label = document.getElementById("time");
@@ -88,6 +90,13 @@ window.addEventListener("error", function () {
     if (D.reference) polyline(D.reference, "#888", 1.5, [6, 4]);
     const a = frames[frame];
     const load = [a[7 * n], a[7 * n + 1], a[7 * n + 2]];
+    const lq = body ? [a[7 * n + 3], a[7 * n + 4], a[7 * n + 5], a[7 * n + 6]] : null;
+    // Where cable i is tied: the load itself, or its attachment point on a rigid load.
+    const anchor = i => {
+      if (!body) return load;
+      const r = rotate(lq, body.attachments[i]);
+      return [load[0] + r[0], load[1] + r[1], load[2] + r[2]];
+    };
     const trail = [];
     for (let f = Math.max(0, frame - 300); f <= frame; f++) trail.push([frames[f][7 * n], frames[f][7 * n + 1], frames[f][7 * n + 2]]);
     polyline(trail, "rgba(0,0,0,0.35)", 1.5);
@@ -96,9 +105,9 @@ window.addEventListener("error", function () {
     ctx.fillStyle = "rgba(0,0,0,0.12)"; ctx.beginPath(); ctx.arc(sh[0], sh[1], 6, 0, 2 * Math.PI); ctx.fill();
     for (let i = 0; i < n; i++) {
       const p = [a[7 * i], a[7 * i + 1], a[7 * i + 2]], q = [a[7 * i + 3], a[7 * i + 4], a[7 * i + 5], a[7 * i + 6]];
-      const tension = a[7 * n + 3 + i];
-      if (tension > 0) line(p, load, tensionColor(tension), 3);
-      else line(p, load, "#d020d0", 2, [5, 5]);
+      const tension = a[tens + i];
+      if (tension > 0) line(p, anchor(i), tensionColor(tension), 3);
+      else line(p, anchor(i), "#d020d0", 2, [5, 5]);
       const l = D.arm[i], color = D.colors[i % D.colors.length];
       const arms = [[l, 0, 0], [0, l, 0], [-l, 0, 0], [0, -l, 0]].map(v => rotate(q, v));
       const at = v => [p[0] + v[0], p[1] + v[1], p[2] + v[2]];
@@ -115,9 +124,23 @@ window.addEventListener("error", function () {
       }
       line(p, at(rotate(q, [0, 0, 0.25 * l])), "#333", 1.5);
     }
-    const lp = project(load), r = Math.max(4, 0.06 * focal / lp[2]);
-    ctx.setLineDash([]);
-    ctx.fillStyle = "#222"; ctx.beginPath(); ctx.arc(lp[0], lp[1], r, 0, 2 * Math.PI); ctx.fill();
+    if (body) {
+      // The box: its 8 corners rotated by the load's attitude, 12 edges.
+      const h = body.size.map(s => s / 2), c = [];
+      for (let k = 0; k < 8; k++) {
+        const v = rotate(lq, [(k & 1 ? 1 : -1) * h[0], (k & 2 ? 1 : -1) * h[1], (k & 4 ? 1 : -1) * h[2]]);
+        c.push([load[0] + v[0], load[1] + v[1], load[2] + v[2]]);
+      }
+      for (let k = 0; k < 8; k++) for (const bit of [1, 2, 4]) if (!(k & bit)) line(c[k], c[k | bit], "#222", 2);
+      for (let i = 0; i < n; i++) {
+        const ap = project(anchor(i));
+        ctx.fillStyle = "#222"; ctx.beginPath(); ctx.arc(ap[0], ap[1], 3, 0, 2 * Math.PI); ctx.fill();
+      }
+    } else {
+      const lp = project(load), r = Math.max(4, 0.06 * focal / lp[2]);
+      ctx.setLineDash([]);
+      ctx.fillStyle = "#222"; ctx.beginPath(); ctx.arc(lp[0], lp[1], r, 0, 2 * Math.PI); ctx.fill();
+    }
     // Legend.
     ctx.font = "13px sans-serif"; ctx.fillStyle = "#222";
     ctx.fillText(D.title, 12, 20);

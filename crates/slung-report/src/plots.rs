@@ -28,6 +28,8 @@ enum Plot {
     Tensions,
     Thrusts,
     Tilt,
+    LoadAttitude,
+    LoadRate,
     Top,
     Side,
 }
@@ -40,6 +42,8 @@ impl Plot {
             Plot::Tensions => "tensions",
             Plot::Thrusts => "rotor_thrusts",
             Plot::Tilt => "tilt",
+            Plot::LoadAttitude => "load_attitude",
+            Plot::LoadRate => "load_rate",
             Plot::Top => "paths_top",
             Plot::Side => "paths_side",
         }
@@ -51,6 +55,8 @@ impl Plot {
             Plot::Tensions => "Cable tensions (slack intervals shaded)",
             Plot::Thrusts => "Rotor thrusts against u_max",
             Plot::Tilt => "Quadrotor tilt from vertical",
+            Plot::LoadAttitude => "Load attitude (roll, pitch, yaw; Z-Y-X)",
+            Plot::LoadRate => "Load angular velocity (body frame)",
             Plot::Top => "Paths, top view (x-y)",
             Plot::Side => "Paths, side view (x-z)",
         }
@@ -103,7 +109,11 @@ pub fn write_plots(run: &Run, dir: &Path) -> Result<Vec<PlotFile>, ReportError> 
     if run.reference.is_some() {
         plots.push(Plot::Error);
     }
-    plots.extend([Plot::Tensions, Plot::Thrusts, Plot::Tilt, Plot::Top, Plot::Side]);
+    plots.extend([Plot::Tensions, Plot::Thrusts, Plot::Tilt]);
+    if run.team.rigid_body().is_some() {
+        plots.extend([Plot::LoadAttitude, Plot::LoadRate]);
+    }
+    plots.extend([Plot::Top, Plot::Side]);
     let mut out = Vec::new();
     for plot in plots {
         let svg = dir.join(format!("{}.svg", plot.name()));
@@ -439,6 +449,28 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                 })
                 .collect();
             time_chart(root, plot.title(), "tilt (degrees)", &lines, &[], false)
+        }
+        Plot::LoadAttitude | Plot::LoadRate => {
+            let (names, unit, get): ([&str; 3], &str, &dyn Fn(usize) -> [f64; 3]) =
+                if plot == Plot::LoadAttitude {
+                    (["roll", "pitch", "yaw"], "angle (degrees)", &|k| {
+                        run.load_attitude(k).unwrap_or_default().map(f64::to_degrees)
+                    })
+                } else {
+                    (["wx", "wy", "wz"], "body rate (rad/s)", &|k| {
+                        run.load_rate(k).unwrap_or_default()
+                    })
+                };
+            let lines: Vec<Line> = (0..3)
+                .map(|a| Line {
+                    label: names[a].into(),
+                    points: series(&|k| get(k)[a]),
+                    color: color(a),
+                    dashed: false,
+                    legend: true,
+                })
+                .collect();
+            time_chart(root, plot.title(), unit, &lines, &[], false)
         }
         Plot::Top => path_chart(root, plot.title(), (0, 1), run),
         Plot::Side => path_chart(root, plot.title(), (0, 2), run),

@@ -25,6 +25,18 @@ fn num(out: &mut String, v: f64, digits: usize) {
     out.push_str(if s == "-0" { "0" } else { s });
 }
 
+/// `[a,b,...]` of [`num`]s.
+fn list(out: &mut String, values: &[f64], digits: usize) {
+    out.push('[');
+    for (k, v) in values.iter().enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        num(out, *v, digits);
+    }
+    out.push(']');
+}
+
 /// The replay page of `run` as a string.
 pub fn replay_html(run: &Run) -> String {
     let n = run.team.n();
@@ -57,6 +69,20 @@ pub fn replay_html(run: &Run) -> String {
     num(&mut d, tmax, 3);
     d.push_str(",\"tmin\":");
     num(&mut d, tmin, 3);
+    if let Some(body) = run.team.rigid_body() {
+        // The box to draw (a 10 cm cube when only the inertia was given) and where the
+        // cables are tied, body frame.
+        d.push_str(",\"body\":{\"size\":");
+        list(&mut d, &body.size.unwrap_or([0.1; 3]), 4);
+        d.push_str(",\"attachments\":[");
+        for (i, r) in body.attachments.iter().enumerate() {
+            if i > 0 {
+                d.push(',');
+            }
+            list(&mut d, r, 4);
+        }
+        d.push_str("]}");
+    }
     d.push_str(",\"times\":[");
     for (k, t) in run.times.iter().enumerate() {
         if k > 0 {
@@ -90,6 +116,11 @@ pub fn replay_html(run: &Run) -> String {
         for j in lay.load_position() {
             push(&mut d, x[j], 4);
         }
+        if let Some(qr) = lay.load_quaternion() {
+            for j in qr {
+                push(&mut d, x[j], 4);
+            }
+        }
         for t in run.tension(k) {
             push(&mut d, *t, 3);
         }
@@ -103,14 +134,7 @@ pub fn replay_html(run: &Run) -> String {
                 if k > 0 {
                     d.push(',');
                 }
-                d.push('[');
-                for (j, v) in p.iter().enumerate() {
-                    if j > 0 {
-                        d.push(',');
-                    }
-                    num(&mut d, *v, 4);
-                }
-                d.push(']');
+                list(&mut d, p, 4);
             }
             d.push(']');
         }

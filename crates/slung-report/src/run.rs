@@ -236,6 +236,25 @@ impl Run {
         self.state(k)[r].try_into().expect("3 entries")
     }
 
+    /// A rigid load's attitude at sample `k` as Z-Y-X angles (roll, pitch, yaw; rad),
+    /// `None` for a point load.
+    pub fn load_attitude(&self, k: usize) -> Option<[f64; 3]> {
+        let q = &self.state(k)[self.team.layout().load_quaternion()?];
+        let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
+        Some([
+            (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y)),
+            (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin(),
+            (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)),
+        ])
+    }
+
+    /// A rigid load's body angular velocity at sample `k` (rad/s), `None` for a point
+    /// load.
+    pub fn load_rate(&self, k: usize) -> Option<[f64; 3]> {
+        let r = self.team.layout().load_rate()?;
+        Some(self.state(k)[r].try_into().expect("3 entries"))
+    }
+
     /// Position of quadrotor `i` at sample `k`.
     pub fn quad(&self, k: usize, i: usize) -> [f64; 3] {
         let r = self.team.layout().quad_position(i);

@@ -13,9 +13,10 @@
 //! ```
 
 use crate::math::{
-    Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_z_axis, scale, sub,
+    Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, quat_z_axis, scale,
+    sub,
 };
-use crate::model::Team;
+use crate::model::{LoadKind, Team};
 use std::ops::Range;
 
 /// Entries per quadrotor in the state: position 3, quaternion 4, velocity 3, body rate 3.
@@ -23,29 +24,63 @@ pub const QUAD_STATE: usize = 13;
 /// Entries per quadrotor in the error state (the quaternion becomes a rotation vector).
 pub const QUAD_ERROR: usize = 12;
 
-/// Index arithmetic for MODEL.md's state (`13 n + 6`), error state (`12 n + 6`) and
-/// input (`4 n`) vectors.
+/// Index arithmetic for MODEL.md's state, error state and input vectors: `13 n + 6`,
+/// `12 n + 6` and `4 n` with a point load; `13 n + 13` and `12 n + 12` with a rigid
+/// one, whose block is laid out as a quadrotor's (position, quaternion, velocity, body
+/// rate; error `dx, dtheta, dv, dw`).
+///
+/// The load's kind decides only the load's block (its length and its parts); every
+/// consumer reads sizes and ranges from here, so another kind of load is another
+/// [`LoadKind`] with its block's ranges, not a change to the consumers.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Layout {
     n: usize,
+    load: LoadKind,
 }
 
 impl Layout {
-    /// The layout of a team of `n` quadrotors.
+    /// The layout of a team of `n` quadrotors with a point load.
     pub fn new(n: usize) -> Self {
-        Self { n }
+        Self::with_load(n, LoadKind::Point)
+    }
+    /// The layout of a team of `n` quadrotors with a load of `kind`.
+    pub fn with_load(n: usize, load: LoadKind) -> Self {
+        Self { n, load }
     }
     /// Number of quadrotors.
     pub fn n(&self) -> usize {
         self.n
     }
-    /// `13 n + 6`.
-    pub fn state_len(&self) -> usize {
-        QUAD_STATE * self.n + 6
+    /// The load's kind.
+    pub fn load_kind(&self) -> LoadKind {
+        self.load
     }
-    /// `12 n + 6`.
+    /// Bodies laid out as a quadrotor's 13-entry block (12 in the error state): the
+    /// quadrotors, then a rigid load.
+    pub fn rigid_blocks(&self) -> usize {
+        self.n + usize::from(self.load == LoadKind::Rigid)
+    }
+    /// Entries of the load's block of the state: 6 (point) or 13 (rigid).
+    pub fn load_state_len(&self) -> usize {
+        match self.load {
+            LoadKind::Point => 6,
+            LoadKind::Rigid => QUAD_STATE,
+        }
+    }
+    /// Entries of the load's block of the error state: 6 (point) or 12 (rigid).
+    pub fn load_error_len(&self) -> usize {
+        match self.load {
+            LoadKind::Point => 6,
+            LoadKind::Rigid => QUAD_ERROR,
+        }
+    }
+    /// `13 n + 6` (point load) or `13 n + 13` (rigid).
+    pub fn state_len(&self) -> usize {
+        QUAD_STATE * self.n + self.load_state_len()
+    }
+    /// `12 n + 6` (point load) or `12 n + 12` (rigid).
     pub fn error_len(&self) -> usize {
-        QUAD_ERROR * self.n + 6
+        QUAD_ERROR * self.n + self.load_error_len()
     }
     /// `4 n`.
     pub fn input_len(&self) -> usize {
@@ -73,7 +108,21 @@ impl Layout {
     }
     /// Load velocity `v_L` (world, m/s).
     pub fn load_velocity(&self) -> Range<usize> {
-        QUAD_STATE * self.n + 3..QUAD_STATE * self.n + 6
+        let s = QUAD_STATE * self.n;
+        match self.load {
+            LoadKind::Point => s + 3..s + 6,
+            LoadKind::Rigid => s + 7..s + 10,
+        }
+    }
+    /// A rigid load's orientation quaternion `w, x, y, z` (body to world).
+    pub fn load_quaternion(&self) -> Option<Range<usize>> {
+        let s = QUAD_STATE * self.n;
+        (self.load == LoadKind::Rigid).then_some(s + 3..s + 7)
+    }
+    /// A rigid load's body angular velocity `w_L` (body, rad/s).
+    pub fn load_rate(&self) -> Option<Range<usize>> {
+        let s = QUAD_STATE * self.n;
+        (self.load == LoadKind::Rigid).then_some(s + 10..s + 13)
     }
     /// Rotor thrusts `u_0..u_3` of quadrotor `i` in the input vector.
     pub fn quad_input(&self, i: usize) -> Range<usize> {
@@ -83,9 +132,10 @@ impl Layout {
     pub fn quad_error(&self, i: usize) -> Range<usize> {
         QUAD_ERROR * i..QUAD_ERROR * (i + 1)
     }
-    /// Error-state block of the load: `dx (3), dv (3)`.
+    /// Error-state block of the load: `dx (3), dv (3)` for a point load, `dx (3),
+    /// dtheta (3), dv (3), dw (3)` for a rigid one.
     pub fn load_error(&self) -> Range<usize> {
-        QUAD_ERROR * self.n..QUAD_ERROR * self.n + 6
+        QUAD_ERROR * self.n..QUAD_ERROR * self.n + self.load_error_len()
     }
 
     /// The name of the state block holding entry `index`, e.g. `quad1.quaternion`.
@@ -102,7 +152,14 @@ impl Layout {
             format!("quad{}.{}", index / QUAD_STATE, QUAD[block])
         } else if index < self.state_len() {
             let k = index - QUAD_STATE * self.n;
-            format!("load.{}", if k < 3 { "position" } else { "velocity" })
+            let block = match (self.load, k) {
+                (_, 0..3) => 0,
+                (LoadKind::Point, _) => 2,
+                (LoadKind::Rigid, 3..7) => 1,
+                (LoadKind::Rigid, 7..10) => 2,
+                (LoadKind::Rigid, _) => 3,
+            };
+            format!("load.{}", QUAD[block])
         } else {
             format!("index {index} (beyond the state)")
         }
@@ -117,11 +174,11 @@ impl Layout {
         for i in 0..self.n {
             names.extend(Q.iter().map(|s| format!("quad{i}.{s}")));
         }
-        names.extend(
-            ["x", "y", "z", "vx", "vy", "vz"]
-                .iter()
-                .map(|s| format!("load.{s}")),
-        );
+        let load: &[&str] = match self.load {
+            LoadKind::Point => &["x", "y", "z", "vx", "vy", "vz"],
+            LoadKind::Rigid => &Q,
+        };
+        names.extend(load.iter().map(|s| format!("load.{s}")));
         names
     }
 
@@ -141,7 +198,7 @@ impl Layout {
         assert_eq!(x.len(), self.state_len(), "state length");
         assert_eq!(delta.len(), self.error_len(), "error-state length");
         assert_eq!(out.len(), self.state_len(), "output length");
-        for i in 0..self.n {
+        for i in 0..self.rigid_blocks() {
             let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
             for k in 0..3 {
                 out[s + k] = delta[e + k] + x[s + k];
@@ -152,9 +209,11 @@ impl Layout {
             let dq = quat_exp([delta[e + 3], delta[e + 4], delta[e + 5]]);
             out[s + 3..s + 7].copy_from_slice(&quat_mul(q, dq));
         }
-        let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
-        for k in 0..6 {
-            out[s + k] = delta[e + k] + x[s + k];
+        if self.load == LoadKind::Point {
+            let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
+            for k in 0..6 {
+                out[s + k] = delta[e + k] + x[s + k];
+            }
         }
     }
 
@@ -164,7 +223,7 @@ impl Layout {
         assert_eq!(x.len(), self.state_len(), "state length");
         assert_eq!(y.len(), self.state_len(), "state length");
         assert_eq!(out.len(), self.error_len(), "error-state length");
-        for i in 0..self.n {
+        for i in 0..self.rigid_blocks() {
             let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
             for k in 0..3 {
                 out[e + k] = x[s + k] - y[s + k];
@@ -175,9 +234,11 @@ impl Layout {
             let qy: [f64; 4] = std::array::from_fn(|k| y[s + 3 + k]);
             out[e + 3..e + 6].copy_from_slice(&quat_log(quat_mul(quat_conj(qy), qx)));
         }
-        let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
-        for k in 0..6 {
-            out[e + k] = x[s + k] - y[s + k];
+        if self.load == LoadKind::Point {
+            let (s, e) = (QUAD_STATE * self.n, QUAD_ERROR * self.n);
+            for k in 0..6 {
+                out[e + k] = x[s + k] - y[s + k];
+            }
         }
     }
 
@@ -192,7 +253,7 @@ impl Layout {
     /// `1/sqrt(|q|^2)`, `(3 - |q|^2) / 2`, is exact to rounding (its error is of the
     /// order of `(|q|^2 - 1)^2`); otherwise the exact square root is used.
     pub fn normalize_quaternions(&self, x: &mut [f64]) {
-        for q in x[..QUAD_STATE * self.n].chunks_exact_mut(QUAD_STATE) {
+        for q in x[..QUAD_STATE * self.rigid_blocks()].chunks_exact_mut(QUAD_STATE) {
             let q = &mut q[3..7];
             let n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
             let inv = if (n2 - 1.0).abs() < 1e-6 {
@@ -222,12 +283,12 @@ impl Layout {
                 value: x[index],
             });
         }
-        for i in 0..self.n {
-            let q = &x[self.quad_quaternion(i)];
-            let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        for i in 0..self.rigid_blocks() {
+            let r = QUAD_STATE * i + 3..QUAD_STATE * i + 7;
+            let norm = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
             if norm < 1e-6 {
                 return Err(StateError::ZeroQuaternion {
-                    block: format!("quad{i}.quaternion"),
+                    block: self.block_name(r.start),
                     norm,
                 });
             }
@@ -264,6 +325,9 @@ impl Layout {
             check(self.quad_rate(i), MAX_RATE, "rad/s")?;
         }
         check(self.load_position(), MAX_POSITION, "m")?;
+        if let Some(r) = self.load_rate() {
+            check(r, MAX_RATE, "rad/s")?;
+        }
         check(self.load_velocity(), MAX_SPEED, "m/s")
     }
 }
@@ -336,6 +400,30 @@ impl EnergyParts {
     }
 }
 
+/// `dq/dt = q (0, w) / 2` for a unit quaternion `q` and body rate `w`.
+#[inline]
+fn quat_rate<T: Scalar>(q: [T; 4], w: [T; 3]) -> [T; 4] {
+    let h = c::<T>(0.5);
+    [
+        (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h,
+        (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h,
+        (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h,
+        (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h,
+    ]
+}
+
+/// `R v`.
+#[inline]
+fn mat_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
+    std::array::from_fn(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
+}
+
+/// `R^T v`.
+#[inline]
+fn mat_t_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
+    std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
+}
+
 /// Which law each cable follows in an evaluation of `f`.
 #[derive(Clone, Copy, Debug)]
 pub enum CableModes<'a> {
@@ -349,9 +437,9 @@ pub enum CableModes<'a> {
 }
 
 impl Team {
-    /// MODEL.md's layout for this team.
+    /// MODEL.md's layout for this team (its load's kind included).
     pub fn layout(&self) -> Layout {
-        Layout::new(self.n())
+        Layout::with_load(self.n(), self.load_kind())
     }
 
     /// `dx/dt = f(x, u)`, MODEL.md's equations of motion with the geometric cable law.
@@ -371,19 +459,29 @@ impl Team {
 
     /// [`Team::f`] with the cable laws chosen by `modes`.
     pub fn f_modes<T: Scalar>(&self, x: &[T], u: &[T], modes: CableModes<'_>, dx: &mut [T]) {
+        let lay = self.layout();
         let n = self.n();
         let ls = QUAD_STATE * n;
         assert!(
-            x.len() == ls + 6 && dx.len() == ls + 6 && u.len() == 4 * n,
-            "f: state, derivative and input lengths must be 13n+6, 13n+6, 4n"
+            x.len() == lay.state_len() && dx.len() == lay.state_len() && u.len() == 4 * n,
+            "f: state, derivative and input lengths must be the layout's (13n+6 or 13n+13) and 4n"
         );
         let g = self.gravity;
         let xl = [x[ls], x[ls + 1], x[ls + 2]];
-        let vl = [x[ls + 3], x[ls + 4], x[ls + 5]];
+        let vr = lay.load_velocity().start;
+        let vl = [x[vr], x[vr + 1], x[vr + 2]];
+        // A rigid load: its orientation (as a matrix, once) and body rate.
+        let rigid = self.body.as_ref().map(|body| {
+            let q = [x[ls + 3], x[ls + 4], x[ls + 5], x[ls + 6]];
+            let w = [x[ls + 10], x[ls + 11], x[ls + 12]];
+            (body, quat_to_matrix(q), q, w)
+        });
         let mut load_force = [c::<T>(0.0); 3];
+        let mut load_torque = [c::<T>(0.0); 3];
         for (i, (s, d)) in x
             .chunks_exact(QUAD_STATE)
             .zip(dx.chunks_exact_mut(QUAD_STATE))
+            .take(n)
             .enumerate()
         {
             let s: &[T; QUAD_STATE] = s.try_into().expect("chunk");
@@ -393,32 +491,58 @@ impl Team {
                 CableModes::Geometric => None,
                 CableModes::Fixed(m) => Some(m[i]),
             };
-            let cable_force = self.quad_rhs(i, s, ui, xl, vl, taut, d);
-            load_force = add(load_force, cable_force);
+            match &rigid {
+                None => {
+                    let cable_force = self.quad_rhs(i, s, ui, xl, vl, taut, d);
+                    load_force = add(load_force, cable_force);
+                }
+                Some((body, r, _, w)) => {
+                    // Cable i is tied at p_i = x_L + R r_i, moving at v_L + R (w x r_i).
+                    let ri = body.attachments[i].map(c::<T>);
+                    let anchor = add(xl, mat_vec(r, ri));
+                    let anchor_v = add(vl, mat_vec(r, cross(*w, ri)));
+                    let cable_force = self.quad_rhs(i, s, ui, anchor, anchor_v, taut, d);
+                    load_force = add(load_force, cable_force);
+                    load_torque = add(load_torque, cross(ri, mat_t_vec(r, cable_force)));
+                }
+            }
         }
         let inv_ml = 1.0 / self.load.mass;
         dx[ls] = vl[0];
         dx[ls + 1] = vl[1];
         dx[ls + 2] = vl[2];
-        dx[ls + 3] = load_force[0] * inv_ml;
-        dx[ls + 4] = load_force[1] * inv_ml;
-        dx[ls + 5] = load_force[2] * inv_ml - g;
+        dx[vr] = load_force[0] * inv_ml;
+        dx[vr + 1] = load_force[1] * inv_ml;
+        dx[vr + 2] = load_force[2] * inv_ml - g;
+        if let Some((body, _, q, w)) = rigid {
+            // J_L dw/dt = sum r_i x (R^T T_i q_i) - w x (J_L w); dq/dt = q (0, w) / 2.
+            let dq = quat_rate(q, w);
+            dx[ls + 3..ls + 7].copy_from_slice(&dq);
+            let j = body.inertia;
+            let gyro = cross(w, [w[0] * j[0], w[1] * j[1], w[2] * j[2]]);
+            let inv = self.load_inverse_inertia;
+            for k in 0..3 {
+                dx[ls + 10 + k] = (load_torque[k] - gyro[k]) * inv[k];
+            }
+        }
     }
 
     /// One quadrotor's part of `f`: its 13 state derivatives into `d`, and the force its
     /// cable puts on the load (`T_i q_i`, returned). `s` is the quadrotor's state, `u`
-    /// its rotor thrusts, `xl`, `vl` the load's position and velocity; `taut` fixes the
-    /// cable's law (`None`: MODEL.md's geometric law). [`Team::f_modes`] is the sum of
-    /// these over the team plus the load's own terms, so planners that need per-body
-    /// derivative blocks (collocation) evaluate exactly the simulator's equations.
+    /// its rotor thrusts, `anchor` and `anchor_v` the position and velocity of the point
+    /// where its cable is tied (the load's own for a point load, its attachment point
+    /// `x_L + R_L r_i` for a rigid one); `taut` fixes the cable's law (`None`: MODEL.md's
+    /// geometric law). [`Team::f_modes`] is the sum of these over the team plus the
+    /// load's own terms, so planners that need per-body derivative blocks (collocation)
+    /// evaluate exactly the simulator's equations.
     #[inline]
     pub fn quad_rhs<T: Scalar>(
         &self,
         i: usize,
         s: &[T; QUAD_STATE],
         u: &[T; 4],
-        xl: [T; 3],
-        vl: [T; 3],
+        anchor: [T; 3],
+        anchor_v: [T; 3],
         taut: Option<bool>,
         d: &mut [T; QUAD_STATE],
     ) -> [T; 3] {
@@ -429,13 +553,13 @@ impl Team {
         let w = [s[10], s[11], s[12]];
 
         // Cable: force on the load, T q (zero when slack).
-        let dl = sub(p, xl);
+        let dl = sub(p, anchor);
         let len = dot(dl, dl).sqrt();
         let cable_force = if taut.unwrap_or(len.re() > cable.length) {
             let inv_len = len.recip();
             let mut tension = (len - cable.length) * cable.stiffness;
             if cable.damping > 0.0 {
-                let len_dot = dot(dl, sub(v, vl)) * inv_len;
+                let len_dot = dot(dl, sub(v, anchor_v)) * inv_len;
                 tension += len_dot * cable.damping;
                 if len.re() > cable.length && tension.re() < 0.0 {
                     tension = c(0.0); // a damped cable never pushes
@@ -461,12 +585,11 @@ impl Team {
         d[0] = v[0];
         d[1] = v[1];
         d[2] = v[2];
-        // dq/dt = q (0, w) / 2
-        let h = c::<T>(0.5);
-        d[3] = (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h;
-        d[4] = (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h;
-        d[5] = (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h;
-        d[6] = (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h;
+        let dq = quat_rate(q, w);
+        d[3] = dq[0];
+        d[4] = dq[1];
+        d[5] = dq[2];
+        d[6] = dq[3];
         d[7] = (b3[0] * thrust - cable_force[0]) * inv_m;
         d[8] = (b3[1] * thrust - cable_force[1]) * inv_m;
         d[9] = (b3[2] * thrust - cable_force[2]) * inv_m - self.gravity;
@@ -476,13 +599,31 @@ impl Team {
         cable_force
     }
 
+    /// Where cable `i` is tied to the load, and how fast that point moves (world): the
+    /// load's position and velocity for a point load, `x_L + R_L r_i` and
+    /// `v_L + R_L (w_L x r_i)` for a rigid one.
+    pub fn anchor(&self, x: &[f64], i: usize) -> ([f64; 3], [f64; 3]) {
+        let lay = self.layout();
+        let xl: [f64; 3] = x[lay.load_position()].try_into().expect("3");
+        let vl: [f64; 3] = x[lay.load_velocity()].try_into().expect("3");
+        match (&self.body, lay.load_quaternion(), lay.load_rate()) {
+            (Some(body), Some(qr), Some(wr)) => {
+                let r = quat_to_matrix::<f64>(x[qr].try_into().expect("4"));
+                let w: [f64; 3] = x[wr].try_into().expect("3");
+                let ri = body.attachments[i];
+                (add(xl, mat_vec(&r, ri)), add(vl, mat_vec(&r, cross(w, ri))))
+            }
+            _ => (xl, vl),
+        }
+    }
+
     /// Cable stretch `len_i - L_i` (m; negative while slack), into `out` (length n).
     pub fn stretches_into(&self, x: &[f64], out: &mut [f64]) {
         let lay = self.layout();
-        let xl = &x[lay.load_position()];
         for (i, (cable, o)) in self.cables.iter().zip(out.iter_mut()).enumerate() {
             let p = &x[lay.quad_position(i)];
-            let d = [p[0] - xl[0], p[1] - xl[1], p[2] - xl[2]];
+            let (a, _) = self.anchor(x, i);
+            let d = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
             *o = dot(d, d).sqrt() - cable.length;
         }
     }
@@ -497,11 +638,10 @@ impl Team {
     /// Cable tensions `T_i` (N) by MODEL.md's law, into `out` (length n).
     pub fn tensions_into(&self, x: &[f64], out: &mut [f64]) {
         let lay = self.layout();
-        let xl = &x[lay.load_position()];
-        let vl = &x[lay.load_velocity()];
         for (i, (cable, o)) in self.cables.iter().zip(out.iter_mut()).enumerate() {
             let p = &x[lay.quad_position(i)];
             let v = &x[lay.quad_velocity(i)];
+            let (xl, vl) = self.anchor(x, i);
             let d = [p[0] - xl[0], p[1] - xl[1], p[2] - xl[2]];
             let len = dot(d, d).sqrt();
             *o = if len > cable.length {
@@ -543,6 +683,10 @@ impl Team {
         }
         let vl = &x[lay.load_velocity()];
         e.kinetic += 0.5 * self.load.mass * (vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2]);
+        if let (Some(body), Some(wr)) = (&self.body, lay.load_rate()) {
+            let (w, j) = (&x[wr], body.inertia);
+            e.kinetic += 0.5 * (j[0] * w[0] * w[0] + j[1] * w[1] * w[1] + j[2] * w[2] * w[2]);
+        }
         e.gravitational += self.load.mass * g * x[lay.load_position().start + 2];
         for (s, cable) in self.stretches(x).iter().zip(&self.cables) {
             if *s > 0.0 {

@@ -139,25 +139,12 @@ pub struct WaypointSpec {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw: Option<Vec<f64>>,
     /// Tension vectors `F_1 .. F_{n-1}` (N).
-    #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "threes")]
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::model::threes"
+    )]
     pub tensions: Option<Vec<[f64; 3]>>,
-}
-
-/// A list of 3-vectors, each exactly three numbers.
-fn threes<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 3]>>, D::Error> {
-    let v = Vec::<Vec<f64>>::deserialize(d)?;
-    v.iter()
-        .enumerate()
-        .map(|(k, f)| {
-            <[f64; 3]>::try_from(f.as_slice()).map_err(|_| {
-                serde::de::Error::custom(format!(
-                    "vector {k}: expected exactly 3 numbers [fx, fy, fz], got {}",
-                    f.len()
-                ))
-            })
-        })
-        .collect::<Result<Vec<_>, _>>()
-        .map(Some)
 }
 
 impl WaypointFile {

@@ -72,7 +72,8 @@ pub fn error_rhs<T: Scalar>(
     let u: Vec<T> = u_nom.iter().zip(du).map(|(a, d)| *d + *a).collect();
     let mut dx = vec![c::<T>(0.0); lay.state_len()];
     team.f(&x, &u, &mut dx);
-    for i in 0..lay.n() {
+    // Every body with an attitude (the quadrotors, a rigid load): dx, dtheta, dv, dw.
+    for i in 0..lay.rigid_blocks() {
         let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
         for k in 0..3 {
             out[e + k] = dx[s + k] - f_nom[s + k];
@@ -88,9 +89,12 @@ pub fn error_rhs<T: Scalar>(
         let rel = [w[0] - r[1], w[1] - r[2], w[2] - r[3]];
         out[e + 3..e + 6].copy_from_slice(&right_jacobian_inverse_times(phi, rel));
     }
-    let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
-    for k in 0..6 {
-        out[e + k] = dx[s + k] - f_nom[s + k];
+    if lay.load_quaternion().is_none() {
+        // A point load: dx, dv.
+        let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
+        for k in 0..6 {
+            out[e + k] = dx[s + k] - f_nom[s + k];
+        }
     }
 }
 

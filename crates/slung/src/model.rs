@@ -42,11 +42,61 @@ pub struct Cable {
     pub damping: f64,
 }
 
-/// The point-mass load.
+/// The load's mass (for a rigid load, its body is [`RigidBody`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Load {
     /// Mass `m_L` (kg).
     pub mass: f64,
+}
+
+/// What the load is (MODEL.md "Rigid-body loads"): it decides the load's block of the
+/// state and error state, where each cable is tied, and the load's equations.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LoadKind {
+    /// A point mass (the paper's): position and velocity, every cable tied at it.
+    #[default]
+    Point,
+    /// A rigid body: position, orientation, velocity and body rate; cable `i` tied at
+    /// the attachment point `r_i` of its [`RigidBody`].
+    Rigid,
+}
+
+/// A rigid load's body (MODEL.md): diagonal inertia about its centre of mass (body
+/// frame), the cables' attachment points `r_i` (body frame, from the centre of mass, one
+/// per cable in cable order), and its box size when given (for drawing; with no
+/// inertia given it defines the uniform box's).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RigidBody {
+    /// `J_L` (kg m^2).
+    pub inertia: [f64; 3],
+    /// Side lengths along body x, y, z (m), if given.
+    pub size: Option<[f64; 3]>,
+    /// `r_i` (m), one per cable.
+    pub attachments: Vec<[f64; 3]>,
+}
+
+impl RigidBody {
+    /// The uniform box's inertia, `m / 12 (b^2 + c^2, a^2 + c^2, a^2 + b^2)`.
+    pub fn box_inertia(mass: f64, size: [f64; 3]) -> [f64; 3] {
+        let [a, b, c] = size;
+        [
+            mass / 12.0 * (b * b + c * c),
+            mass / 12.0 * (a * a + c * c),
+            mass / 12.0 * (a * a + b * b),
+        ]
+    }
+
+    /// MODEL.md's default attachments on the top face of a box of `size`:
+    /// `(rho cos(2 pi i / n), rho sin(2 pi i / n), c / 2)`, `rho = min(a, b) / 2`.
+    pub fn default_attachments(size: [f64; 3], n: usize) -> Vec<[f64; 3]> {
+        let rho = size[0].min(size[1]) / 2.0;
+        (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                [rho * a.cos(), rho * a.sin(), size[2] / 2.0]
+            })
+            .collect()
+    }
 }
 
 /// A validated team: `n >= 2` quadrotors, one cable each, one load.
@@ -65,6 +115,10 @@ pub struct Team {
     pub(crate) inverse: Vec<[f64; 4]>,
     /// Values that are legal but odd (see [`Team::warnings`]).
     pub(crate) warnings: Vec<String>,
+    /// The rigid load's body, or `None` for a point load.
+    pub(crate) body: Option<RigidBody>,
+    /// `1/J_L` of a rigid load (ones for a point load).
+    pub(crate) load_inverse_inertia: [f64; 3],
 }
 
 /// Why a scenario was refused.
@@ -141,6 +195,18 @@ pub struct LoadSpec {
     /// kg, default 0.5.
     #[serde(default = "default_load_mass")]
     pub mass: f64,
+    /// `"point"` (the default) or `"rigid"`.
+    #[serde(default)]
+    pub kind: Option<String>,
+    /// Box side lengths along body x, y, z (m); rigid loads only.
+    #[serde(default, deserialize_with = "three_opt")]
+    pub size: Option<[f64; 3]>,
+    /// Diagonal inertia, body frame (kg m^2); rigid loads only (default: the box's).
+    #[serde(default, deserialize_with = "three_opt")]
+    pub inertia: Option<[f64; 3]>,
+    /// Attachment points, body frame (m), one per cable; rigid loads only.
+    #[serde(default, deserialize_with = "threes")]
+    pub attachments: Option<Vec<[f64; 3]>>,
 }
 
 /// `[quadrotor]` table (defaults: Drake's `QuadrotorPlant`).
@@ -246,6 +312,23 @@ fn three_opt<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>,
     three(d).map(Some)
 }
 
+/// A list of 3-vectors, each exactly three numbers.
+pub(crate) fn threes<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Vec<[f64; 3]>>, D::Error> {
+    let v = Vec::<Vec<f64>>::deserialize(d)?;
+    v.iter()
+        .enumerate()
+        .map(|(k, f)| {
+            <[f64; 3]>::try_from(f.as_slice()).map_err(|_| {
+                serde::de::Error::custom(format!(
+                    "vector {k}: expected exactly 3 numbers [fx, fy, fz], got {}",
+                    f.len()
+                ))
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(Some)
+}
+
 fn default_name() -> String {
     "scenario".into()
 }
@@ -281,6 +364,10 @@ impl Default for LoadSpec {
     fn default() -> Self {
         Self {
             mass: default_load_mass(),
+            kind: None,
+            size: None,
+            inertia: None,
+            attachments: None,
         }
     }
 }
@@ -312,6 +399,8 @@ const BUILTIN: &[(&str, &str)] = &[
     ("paper4", include_str!("../../../scenarios/paper4.toml")),
     ("paper6", include_str!("../../../scenarios/paper6.toml")),
     ("mixed4", include_str!("../../../scenarios/mixed4.toml")),
+    ("box4", include_str!("../../../scenarios/box4.toml")),
+    ("triangle3", include_str!("../../../scenarios/triangle3.toml")),
 ];
 
 /// Names of the built-in scenarios.
@@ -434,15 +523,93 @@ impl Scenario {
             cable.stiffness = co.stiffness.unwrap_or(cable.stiffness);
             cable.damping = co.damping.unwrap_or(cable.damping);
         }
+        let body = self.load.body(n)?;
         Team::check(
             self.name.clone(),
             self.gravity,
             Load { mass: self.load.mass },
+            body,
             quads,
             cables,
             &quad_src,
             &cable_src,
         )
+    }
+}
+
+impl LoadSpec {
+    /// The rigid body the table describes (`None` for a point load), with MODEL.md's
+    /// defaults applied and its keys checked for a team of `n`.
+    fn body(&self, n: usize) -> Result<Option<RigidBody>, ScenarioError> {
+        let kind = match self.kind.as_deref() {
+            None | Some("point") => LoadKind::Point,
+            Some("rigid") => LoadKind::Rigid,
+            Some(other) => {
+                return Err(invalid(
+                    "load.kind",
+                    format!("is `{other}`; use \"point\" (the default) or \"rigid\""),
+                ));
+            }
+        };
+        if kind == LoadKind::Point {
+            for (key, given) in [
+                ("size", self.size.is_some()),
+                ("inertia", self.inertia.is_some()),
+                ("attachments", self.attachments.is_some()),
+            ] {
+                if given {
+                    return Err(invalid(
+                        format!("load.{key}"),
+                        "is for a rigid load; add `kind = \"rigid\"` to [load] or remove the key",
+                    ));
+                }
+            }
+            return Ok(None);
+        }
+        if let Some(size) = self.size {
+            for (k, v) in size.iter().enumerate() {
+                LOAD_SIZE.check(format!("load.size[{k}]"), *v)?;
+            }
+        }
+        let inertia = match (self.inertia, self.size) {
+            (Some(j), _) => j,
+            (None, Some(size)) => RigidBody::box_inertia(self.mass, size),
+            (None, None) => {
+                return Err(invalid(
+                    "load.inertia",
+                    "is missing: a rigid load needs `inertia` (kg m^2, body frame) or `size` (the box whose inertia is taken)",
+                ));
+            }
+        };
+        let attachments = match (&self.attachments, self.size) {
+            (Some(a), _) => a.clone(),
+            (None, Some(size)) => RigidBody::default_attachments(size, n),
+            (None, None) => {
+                return Err(invalid(
+                    "load.attachments",
+                    "is missing: a rigid load needs `attachments` (one point per cable, body frame) or `size` (they go on its top face)",
+                ));
+            }
+        };
+        if attachments.len() != n {
+            return Err(invalid(
+                "load.attachments",
+                format!(
+                    "has {} points, but the team has {n} cables (team.count): give one per cable, in cable order",
+                    attachments.len()
+                ),
+            ));
+        }
+        for (i, r) in attachments.iter().enumerate() {
+            for (k, v) in r.iter().enumerate() {
+                ATTACHMENT.check(format!("load.attachments[{i}][{k}]"), *v)?;
+            }
+        }
+        Ok(Some(RigidBody {
+            inertia,
+            size: self.size,
+            attachments,
+        }))
     }
 }
 
@@ -474,6 +641,10 @@ pub const MAX_ROTOR_THRUST: Range = Range::new(1e-4, 1e6, "N");
 pub const CABLE_LENGTH: Range = Range::new(1e-3, 1e3, "m");
 /// Cable stiffness (N/m).
 pub const STIFFNESS: Range = Range::new(1e-3, 1e9, "N/m");
+/// Side lengths of a rigid load's box (m).
+pub const LOAD_SIZE: Range = Range::new(1e-3, 1e3, "m");
+/// Each coordinate of an attachment point (m; may be negative).
+pub const ATTACHMENT: Range = Range::new(-1e3, 1e3, "m");
 /// Cable damping (N s/m); 0 for none.
 pub const DAMPING: Range = Range::new(0.0, 1e6, "N s/m");
 /// Fastest cable mode allowed (rad/s): `sqrt(K (1/m_i + 1/m_L))`, and the damping rate
@@ -489,13 +660,15 @@ impl Range {
 
     /// Checks `v`, naming `field` and the fix.
     pub fn check(&self, field: impl Into<String>, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v >= self.min && v <= self.max && (self.min > 0.0 || v >= 0.0) {
+        if v.is_finite() && v >= self.min && v <= self.max {
             return Ok(());
         }
         let sign = if self.min > 0.0 {
             "a positive, finite number"
-        } else {
+        } else if self.min == 0.0 {
             "a finite, non-negative number"
+        } else {
+            "a finite number"
         };
         Err(invalid(
             field,
@@ -519,6 +692,29 @@ impl Team {
         quads: Vec<Quadrotor>,
         cables: Vec<Cable>,
     ) -> Result<Self, ScenarioError> {
+        Self::build(name, gravity, load, None, quads, cables)
+    }
+
+    /// [`Team::new`] with a rigid load of body `body` (MODEL.md "Rigid-body loads").
+    pub fn new_rigid(
+        name: impl Into<String>,
+        gravity: f64,
+        load: Load,
+        body: RigidBody,
+        quads: Vec<Quadrotor>,
+        cables: Vec<Cable>,
+    ) -> Result<Self, ScenarioError> {
+        Self::build(name, gravity, load, Some(body), quads, cables)
+    }
+
+    fn build(
+        name: impl Into<String>,
+        gravity: f64,
+        load: Load,
+        body: Option<RigidBody>,
+        quads: Vec<Quadrotor>,
+        cables: Vec<Cable>,
+    ) -> Result<Self, ScenarioError> {
         let n = quads.len();
         if cables.len() != n {
             return Err(invalid(
@@ -534,13 +730,14 @@ impl Team {
         }
         let qs: Vec<String> = (0..n).map(|i| format!("quadrotor[{i}]")).collect();
         let cs: Vec<String> = (0..n).map(|i| format!("cable[{i}]")).collect();
-        Self::check(name.into(), gravity, load, quads, cables, &qs, &cs)
+        Self::check(name.into(), gravity, load, body, quads, cables, &qs, &cs)
     }
 
     fn check(
         name: String,
         gravity: f64,
         load: Load,
+        body: Option<RigidBody>,
         quads: Vec<Quadrotor>,
         cables: Vec<Cable>,
         quad_src: &[String],
@@ -557,19 +754,7 @@ impl Team {
             ARM_LENGTH.check(format!("{src}.arm_length"), q.arm_length)?;
             TORQUE_CONSTANT.check(format!("{src}.torque_constant"), q.torque_constant)?;
             MAX_ROTOR_THRUST.check(format!("{src}.max_rotor_thrust"), q.max_rotor_thrust)?;
-            let [jx, jy, jz] = q.inertia;
-            // A rigid body's principal moments obey J_a <= J_b + J_c; a set that does
-            // not is legal here (the equations do not need it) but is not a real body.
-            for (a, b, c, name) in [(jx, jy, jz, 'x'), (jy, jx, jz, 'y'), (jz, jx, jy, 'z')] {
-                if a > (b + c) * (1.0 + 1e-12) {
-                    warnings.push(format!(
-                        "{src}.inertia: J{name} = {} exceeds the sum of the other two ({}); no rigid body has such moments (check the order x, y, z)",
-                        Num(a),
-                        Num(b + c)
-                    ));
-                    break;
-                }
-            }
+            warnings.extend(triangle_warning(src, q.inertia));
         }
         for (k, (c, src)) in cables.iter().zip(cable_src).enumerate() {
             CABLE_LENGTH.check(format!("{src}.length"), c.length)?;
@@ -609,6 +794,41 @@ impl Team {
                 ),
             ));
         }
+        let mut load_inverse_inertia = [1.0; 3];
+        if let Some(body) = &body {
+            if body.attachments.len() != quads.len() {
+                return Err(invalid(
+                    "load.attachments",
+                    format!(
+                        "has {} points for {} cables: give one per cable",
+                        body.attachments.len(),
+                        quads.len()
+                    ),
+                ));
+            }
+            for (k, j) in body.inertia.iter().enumerate() {
+                INERTIA.check(format!("load.inertia[{k}]"), *j)?;
+            }
+            warnings.extend(triangle_warning("load", body.inertia));
+            let j_min = body.inertia.iter().copied().fold(f64::INFINITY, f64::min);
+            // The cable's pull at r_i turns the load too: that mode is bounded like the
+            // translational one.
+            for (k, (c, r)) in cables.iter().zip(&body.attachments).enumerate() {
+                let arm2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+                let omega = (c.stiffness * arm2 / j_min).sqrt();
+                if omega > MAX_CABLE_RATE {
+                    return Err(invalid(
+                        "load.inertia",
+                        format!(
+                            "with cable {k}'s stiffness and attachment makes the load turn at {} rad/s (sqrt(K |r|^2 / J_min)); at most {} rad/s is supported: raise the inertia or lower the stiffness",
+                            Num(omega),
+                            Num(MAX_CABLE_RATE)
+                        ),
+                    ));
+                }
+            }
+            load_inverse_inertia = body.inertia.map(|j| 1.0 / j);
+        }
         let inverse = quads
             .iter()
             .map(|q| {
@@ -628,6 +848,8 @@ impl Team {
             cables,
             inverse,
             warnings,
+            body,
+            load_inverse_inertia,
         })
     }
 
@@ -652,6 +874,20 @@ impl Team {
         &self.cables
     }
 
+    /// The load's kind.
+    pub fn load_kind(&self) -> LoadKind {
+        if self.body.is_some() {
+            LoadKind::Rigid
+        } else {
+            LoadKind::Point
+        }
+    }
+
+    /// The rigid load's body (`None` for a point load).
+    pub fn rigid_body(&self) -> Option<&RigidBody> {
+        self.body.as_ref()
+    }
+
     /// Values the team accepted that are legal but physically odd (principal moments
     /// that break the triangle inequality), each a sentence naming the field. Tools
     /// print them; the dynamics do not depend on them.
@@ -673,6 +909,22 @@ impl Team {
     pub fn total_mass(&self) -> f64 {
         self.quads.iter().map(|q| q.mass).sum::<f64>() + self.load.mass
     }
+}
+
+/// The warning for principal moments that break the triangle inequality `J_a <= J_b +
+/// J_c` (legal here, since the equations do not need it, but no real body's).
+fn triangle_warning(src: &str, inertia: [f64; 3]) -> Option<String> {
+    let [jx, jy, jz] = inertia;
+    [(jx, jy, jz, 'x'), (jy, jx, jz, 'y'), (jz, jx, jy, 'z')]
+        .into_iter()
+        .find(|(a, b, c, _)| *a > (b + c) * (1.0 + 1e-12))
+        .map(|(a, b, c, name)| {
+            format!(
+                "{src}.inertia: J{name} = {} exceeds the sum of the other two ({}); no rigid body has such moments (check the order x, y, z)",
+                Num(a),
+                Num(b + c)
+            )
+        })
 }
 
 /// 1-based (line, column) of a byte offset.

@@ -259,7 +259,13 @@ impl<C: Controller + ?Sized> HybridOde for ClosedLoop<'_, C> {
     fn guard(&self, i: usize, y: &[f64]) -> f64 {
         let lay = self.team.layout();
         let p = &y[lay.quad_position(i)];
-        let l = &y[lay.load_position()];
+        let anchor;
+        let l = if lay.load_quaternion().is_some() {
+            anchor = self.team.anchor(y, i).0;
+            &anchor[..]
+        } else {
+            &y[lay.load_position()]
+        };
         let d = [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
         let len = self.team.cables[i].length;
         d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - len * len

@@ -12,7 +12,6 @@ pub use nlp::{
 };
 
 use crate::control::HoverController;
-use crate::dynamics::Layout;
 use crate::math::{matrix_to_quat, norm, rotation_from_z_yaw};
 use crate::model::Team;
 use serde::{Deserialize, Serialize};
@@ -52,6 +51,17 @@ pub enum FormationError {
         /// Which input.
         field: &'static str,
     },
+    /// A rigid load whose attachments are not arranged so that equal, radially spread
+    /// cables balance it.
+    #[error(
+        "the attachment points hold no symmetric formation: equal tensions spread radially leave a force of {force:.3e} N and a torque of {torque:.3e} N m on the load; solve the equilibrium program instead"
+    )]
+    Unbalanced {
+        /// Force left on the load (N).
+        force: f64,
+        /// Torque left on the load (N m).
+        torque: f64,
+    },
     /// A rotor would need more than its maximum thrust.
     #[error(
         "quadrotor {quad} needs {needed:.4} N per rotor at this cable angle, above its max_rotor_thrust {max} N; use a smaller angle"
@@ -76,6 +86,13 @@ pub enum FormationError {
 /// quadrotor's thrust vector is `f_i R_i e3 = m_i g e3 + T q_i`, its attitude follows
 /// from that direction and the yaw, and zero moments make all four rotors equal,
 /// `u = f_i / 4`. Per-quadrotor masses and cables may differ: the tensions stay equal.
+///
+/// With a rigid load the load is level (body axes along the world's) and cable `i`
+/// leaves its attachment point `r_i` at `cable_angle` from vertical towards the
+/// horizontal direction of `r_i`, with the same equal tensions. That balances the load's
+/// force and torque when the attachments are spread symmetrically (opposite pairs or
+/// equal angles, as `box4` and `triangle3` are); other arrangements give
+/// [`FormationError::Unbalanced`].
 pub fn symmetric_formation(
     team: &Team,
     cable_angle: f64,
@@ -95,19 +112,43 @@ pub fn symmetric_formation(
         return Err(FormationError::NotFinite { field: "yaw" });
     }
     let n = team.n();
-    let lay = Layout::new(n);
+    let lay = team.layout();
     let g = team.gravity;
     let (sa, ca) = cable_angle.sin_cos();
     let tension = team.load.mass * g / (n as f64 * ca);
     let mut state = vec![0.0; lay.state_len()];
     let mut input = vec![0.0; lay.input_len()];
+    let (mut force, mut torque) = ([0.0, 0.0, -team.load.mass * g], [0.0; 3]);
     for i in 0..n {
-        let phi = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+        // Where the cable is tied, and the azimuth it leaves in.
+        let (r, phi) = match team.rigid_body() {
+            Some(body) => {
+                let r = body.attachments[i];
+                let phi = if r[0].hypot(r[1]) > 1e-12 {
+                    r[1].atan2(r[0])
+                } else {
+                    2.0 * std::f64::consts::PI * i as f64 / n as f64
+                };
+                (r, phi)
+            }
+            None => ([0.0; 3], 2.0 * std::f64::consts::PI * i as f64 / n as f64),
+        };
         let (sp, cp) = phi.sin_cos();
         let q = [sa * cp, sa * sp, ca];
-        let len = team.cables[i].length + tension / team.cables[i].stiffness;
+        let pull = q.map(|v| tension * v);
+        let arm = crate::math::cross(r, pull);
         for k in 0..3 {
-            state[lay.quad_position(i).start + k] = load_position[k] + len * q[k];
+            force[k] += pull[k];
+            torque[k] += arm[k];
+        }
+        let len = team.cables[i].length + tension / team.cables[i].stiffness;
+        // (A point load adds no attachment offset, so its formation is unchanged.)
+        let anchor = match team.rigid_body() {
+            Some(_) => std::array::from_fn(|k| load_position[k] + r[k]),
+            None => load_position,
+        };
+        for k in 0..3 {
+            state[lay.quad_position(i).start + k] = anchor[k] + len * q[k];
         }
         let m = team.quads[i].mass;
         let thrust_vec = [tension * q[0], tension * q[1], m * g + tension * q[2]];
@@ -127,6 +168,14 @@ pub fn symmetric_formation(
         input[lay.quad_input(i)].fill(per_rotor);
     }
     state[lay.load_position()].copy_from_slice(&load_position);
+    if let Some(qr) = lay.load_quaternion() {
+        state[qr].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+        let scale = team.load.mass * g;
+        let (f, t) = (norm(force), norm(torque));
+        if !(f <= 1e-12 * scale && t <= 1e-12 * scale) {
+            return Err(FormationError::Unbalanced { force: f, torque: t });
+        }
+    }
     Ok(Equilibrium {
         state,
         input,
