@@ -790,10 +790,17 @@ impl Solver {
         let mode = self.modes[guard];
         let crossed = |g: f64| (g > 0.0) != mode;
         let mut side = 0i8;
-        for _ in 0..MAX_EVENT_ITERATIONS {
-            if b - a <= s.event_time_tol {
-                return Ok((a, b));
+        let mut iterations = 0;
+        while b - a > s.event_time_tol {
+            if iterations == MAX_EVENT_ITERATIONS {
+                return Err(OdeError::EventNotLocated {
+                    t: self.t + a,
+                    width: b - a,
+                    iterations,
+                    tolerance: s.event_time_tol,
+                });
             }
+            iterations += 1;
             let mut m = if gb != ga {
                 b - gb * (b - a) / (gb - ga)
             } else {
@@ -820,15 +827,7 @@ impl Solver {
                 side = -1;
             }
         }
-        if b - a <= s.event_time_tol {
-            return Ok((a, b));
-        }
-        Err(OdeError::EventNotLocated {
-            t: self.t + a,
-            width: b - a,
-            iterations: MAX_EVENT_ITERATIONS,
-            tolerance: s.event_time_tol,
-        })
+        Ok((a, b))
     }
 }
 

@@ -133,6 +133,12 @@ fn bad_problems_get_clear_errors() {
         solve_care(a.as_ref(), b.as_ref(), q.as_ref(), bad_r.as_ref()),
         Err(LqrError::RNotPositiveDefinite { .. })
     ));
+    // R = 0 is not positive definite either (its smallest eigenvalue equals the bound).
+    let zero_r = Mat::<f64>::zeros(1, 1);
+    assert!(matches!(
+        solve_care(a.as_ref(), b.as_ref(), q.as_ref(), zero_r.as_ref()),
+        Err(LqrError::RNotPositiveDefinite { .. })
+    ));
     let bad_q = Mat::from_fn(2, 2, |i, j| if i == j { -1.0 } else { 0.0 });
     assert!(matches!(
         solve_care(a.as_ref(), b.as_ref(), bad_q.as_ref(), r.as_ref()),
@@ -146,6 +152,17 @@ fn bad_problems_get_clear_errors() {
     let wrong = Mat::<f64>::identity(3, 3);
     let e = solve_care(a.as_ref(), b.as_ref(), wrong.as_ref(), r.as_ref()).unwrap_err();
     assert!(e.to_string().contains("`Q` is 3x3, expected 2x2"), "{e}");
+    // `stable` is the sign of the slowest closed-loop mode: a design with a mode on
+    // the imaginary axis is not stable.
+    let da = Mat::from_fn(2, 2, |i, j| if i == 0 && j == 1 { 1.0 } else { 0.0 });
+    let db = Mat::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 });
+    let good = solve_care(da.as_ref(), db.as_ref(), q.as_ref(), r.as_ref()).unwrap();
+    assert!(good.stable() && good.max_closed_loop_real < 0.0);
+    let marginal = slung::control::CareSolution {
+        max_closed_loop_real: 0.0,
+        ..good
+    };
+    assert!(!marginal.stable());
 }
 
 #[test]
