@@ -192,6 +192,36 @@ fn retraction_and_difference_invert_each_other() {
         "quad2.quaternion"
     );
     assert_eq!(lay.block_name(lay.load_velocity().start), "load.velocity");
+    // Every entry is named after the block that holds it, at the block boundaries too.
+    let names: Vec<String> = (0..lay.state_len()).map(|j| lay.block_name(j)).collect();
+    assert_eq!(names[lay.quad_rate(3).end - 1], "quad3.angular_velocity");
+    assert_eq!(names[lay.load_position().start], "load.position");
+    assert_eq!(names[lay.state_len() - 1], "load.velocity");
+    assert!(lay.block_name(lay.state_len()).contains("beyond the state"));
+}
+
+#[test]
+fn state_magnitudes_are_vector_norms() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let mut x = eq.state.clone();
+    assert!(lay.check_state(&x).is_ok());
+    // 3e3 and 4e3 m/s: a speed of 5e3 m/s, beyond the 1e3 allowed, reported as such.
+    let v = lay.quad_velocity(1).start;
+    x[v] = 3e3;
+    x[v + 1] = 4e3;
+    match lay.check_state(&x) {
+        Err(slung::dynamics::StateError::TooLarge { block, value, .. }) => {
+            assert_eq!(block, "quad1.velocity");
+            assert!((value - 5e3).abs() < 1e-9, "{value}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // 600 and 800 m/s: 1000 m/s exactly, the limit, allowed.
+    x[v] = 600.0;
+    x[v + 1] = 800.0;
+    assert!(lay.check_magnitudes(&x).is_ok());
 }
 
 #[test]
