@@ -236,26 +236,72 @@ fn riccati_ode_run_long_converges_to_the_sign_function_solution() {
 fn exact_propagation_agrees_with_the_integrated_riccati_equation() {
     let team = team(3);
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
-    let w = LqrWeights::paper(team.layout());
-    let run = |method| {
-        let s = RiccatiSettings {
-            rtol: 1e-11,
-            atol: 1e-11,
-            knot_dt: 0.05,
-            method,
-        };
-        finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 3.0, &s).unwrap()
+    let paper = LqrWeights::paper(team.layout());
+    // The paper's R = I, and an R that is not the identity (the integrator then works
+    // through R's Cholesky factor).
+    let m = team.layout().input_len();
+    let uneven = LqrWeights {
+        q: paper.q.clone(),
+        r: Mat::from_fn(
+            m,
+            m,
+            |i, j| if i == j { 0.5 + 0.25 * (i % 7) as f64 } else { 0.0 },
+        ),
     };
-    let (exact, integrated) = (run(RiccatiMethod::Exact), run(RiccatiMethod::Integrate));
-    assert_eq!(exact.times.len(), integrated.times.len());
-    let mut worst = 0.0f64;
-    for (k, (a, b)) in exact.s.iter().zip(&integrated.s).enumerate() {
-        assert!((exact.times[k] - integrated.times[k]).abs() < 1e-12);
-        worst = worst.max((a - b).norm_max() / b.norm_max());
+    for (label, w) in [("R = I", paper), ("R diagonal, uneven", uneven)] {
+        let run = |method| {
+            let s = RiccatiSettings {
+                rtol: 1e-11,
+                atol: 1e-11,
+                knot_dt: 0.05,
+                method,
+            };
+            finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 3.0, &s).unwrap()
+        };
+        let (exact, integrated) = (run(RiccatiMethod::Exact), run(RiccatiMethod::Integrate));
+        assert_eq!(exact.times.len(), integrated.times.len());
+        let mut worst = 0.0f64;
+        for (k, (a, b)) in exact.s.iter().zip(&integrated.s).enumerate() {
+            assert!((exact.times[k] - integrated.times[k]).abs() < 1e-12);
+            worst = worst.max((a - b).norm_max() / b.norm_max());
+        }
+        println!("{label}: exact vs integrated, worst relative difference {worst:e}");
+        // The integrator's global error at tolerance 1e-11 over 3 s (4e-10 seen).
+        assert!(worst < 4e-9, "{label}: {worst:e}");
     }
-    println!("exact vs integrated: worst relative difference {worst:e}");
-    // The integrator's global error at tolerance 1e-11 over 3 s.
-    assert!(worst < 1e-8, "{worst:e}");
+}
+
+/// TVLQR linearises on its knot grid and interpolates A(t), B(t) linearly between:
+/// halving the knot spacing about a moving nominal cuts the change in S(0) about
+/// fourfold (second order), where holding each knot's A, B would only halve it.
+#[test]
+fn tvlqr_interpolates_its_linearisations_to_second_order() {
+    let team = team(3);
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let w = LqrWeights::paper(team.layout());
+    let plan = slung::flatness::plan_flat(
+        &team,
+        &eq,
+        &slung::flatness::Waypoints::new(vec![0.0, 3.0], vec![[0.0; 3], [1.0, 0.5, 0.2]]),
+        &slung::flatness::FlatSettings::default(),
+    )
+    .unwrap();
+    let s0 = |knot_dt: f64| {
+        let s = RiccatiSettings {
+            rtol: 1e-12,
+            atol: 1e-12,
+            knot_dt,
+            method: RiccatiMethod::Integrate,
+        };
+        tvlqr(&team, &plan, &w, None, &s).unwrap().s[0].clone()
+    };
+    let (a, b, c) = (s0(0.06), s0(0.03), s0(0.015));
+    let (d1, d2) = ((&a - &b).norm_max(), (&b - &c).norm_max());
+    println!(
+        "TVLQR S(0) changes {d1:.3e} then {d2:.3e} when the knots halve: ratio {:.2}",
+        d1 / d2
+    );
+    assert!(d1 / d2 > 3.0 && d1 / d2 < 5.0, "ratio {}", d1 / d2);
 }
 
 #[test]
