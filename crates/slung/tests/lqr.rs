@@ -286,15 +286,13 @@ fn tvlqr_interpolates_its_linearisations_to_second_order() {
         &slung::flatness::FlatSettings::default(),
     )
     .unwrap();
-    let s0 = |knot_dt: f64| {
-        let s = RiccatiSettings {
-            rtol: 1e-12,
-            atol: 1e-12,
-            knot_dt,
-            method: RiccatiMethod::Integrate,
-        };
-        tvlqr(&team, &plan, &w, None, &s).unwrap().s[0].clone()
+    let settings = |knot_dt: f64| RiccatiSettings {
+        rtol: 1e-12,
+        atol: 1e-12,
+        knot_dt,
+        method: RiccatiMethod::Integrate,
     };
+    let s0 = |knot_dt: f64| tvlqr(&team, &plan, &w, None, &settings(knot_dt)).unwrap().s[0].clone();
     let (a, b, c) = (s0(0.06), s0(0.03), s0(0.015));
     let (d1, d2) = ((&a - &b).norm_max(), (&b - &c).norm_max());
     println!(
@@ -302,6 +300,20 @@ fn tvlqr_interpolates_its_linearisations_to_second_order() {
         d1 / d2
     );
     assert!(d1 / d2 > 3.0 && d1 / d2 < 5.0, "ratio {}", d1 / d2);
+    // The same plan 2 s later: the design is the same, knot for knot.
+    let later = slung::flatness::plan_flat(
+        &team,
+        &eq,
+        &slung::flatness::Waypoints::new(vec![2.0, 5.0], vec![[0.0; 3], [1.0, 0.5, 0.2]]),
+        &slung::flatness::FlatSettings::default(),
+    )
+    .unwrap();
+    let shifted = tvlqr(&team, &later, &w, None, &settings(0.015)).unwrap();
+    assert!((shifted.times[0] - 2.0).abs() < 1e-12);
+    let rel = (&shifted.s[0] - &c).norm_max() / c.norm_max();
+    println!("TVLQR about the plan 2 s later: S differs by {rel:.1e} (relative)");
+    // Only the rounding of the shifted knot times differs (3e-15 seen).
+    assert!(rel < 1e-12, "{rel:e}");
 }
 
 #[test]
