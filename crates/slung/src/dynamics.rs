@@ -719,6 +719,62 @@ impl Team {
         p
     }
 
+    /// Total angular momentum about the point `about` (world frame, kg m^2/s): every
+    /// body's `m (x - about) x v` plus its spin `R J w` (the quadrotors', and a rigid
+    /// load's). With zero thrust and uniform gravity, conserved about the team's centre
+    /// of mass (the cables' forces are equal and opposite along one line).
+    pub fn angular_momentum(&self, x: &[f64], about: [f64; 3]) -> [f64; 3] {
+        let lay = self.layout();
+        let mut total = [0.0; 3];
+        let mut body = |pos: &[f64], vel: &[f64], mass: f64, spin: Option<([f64; 4], [f64; 3], [f64; 3])>| {
+            let r = [pos[0] - about[0], pos[1] - about[1], pos[2] - about[2]];
+            let p = [mass * vel[0], mass * vel[1], mass * vel[2]];
+            total = add(total, cross(r, p));
+            if let Some((q, w, j)) = spin {
+                let rot = quat_to_matrix::<f64>(q);
+                total = add(total, mat_vec(&rot, [j[0] * w[0], j[1] * w[1], j[2] * w[2]]));
+            }
+        };
+        for (i, quad) in self.quads.iter().enumerate() {
+            let q: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("4");
+            let w: [f64; 3] = x[lay.quad_rate(i)].try_into().expect("3");
+            body(
+                &x[lay.quad_position(i)],
+                &x[lay.quad_velocity(i)],
+                quad.mass,
+                Some((q, w, quad.inertia)),
+            );
+        }
+        let spin = match (&self.body, lay.load_quaternion(), lay.load_rate()) {
+            (Some(b), Some(qr), Some(wr)) => Some((
+                x[qr].try_into().expect("4"),
+                x[wr].try_into().expect("3"),
+                b.inertia,
+            )),
+            _ => None,
+        };
+        body(
+            &x[lay.load_position()],
+            &x[lay.load_velocity()],
+            self.load.mass,
+            spin,
+        );
+        total
+    }
+
+    /// The team's centre of mass (world, m).
+    pub fn center_of_mass(&self, x: &[f64]) -> [f64; 3] {
+        let lay = self.layout();
+        let mut c = [0.0; 3];
+        for (i, quad) in self.quads.iter().enumerate() {
+            let p = &x[lay.quad_position(i)];
+            (0..3).for_each(|k| c[k] += quad.mass * p[k]);
+        }
+        let p = &x[lay.load_position()];
+        (0..3).for_each(|k| c[k] += self.load.mass * p[k]);
+        c.map(|v| v / self.total_mass())
+    }
+
     /// Collective thrust `f` and body moments `M` of quadrotor `i` from its four rotor
     /// thrusts (the plus-layout mixer).
     pub fn mix(&self, i: usize, u: [f64; 4]) -> (f64, [f64; 3]) {

@@ -543,6 +543,12 @@ impl Nlp for EquilibriumNlp {
 /// the solver does.
 fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     let bad = |field, reason: String| Err(EquilibriumError::Settings { field, reason });
+    if team.rigid_body().is_some() {
+        return bad(
+            "team",
+            "has a rigid load; the equilibrium program takes point loads only so far: use the closed-form formation (`symmetric_formation`, `--equilibrium formation`), which balances symmetric attachments exactly".into(),
+        );
+    }
     if team.n() > MAX_TEAM {
         return bad(
             "team",

@@ -126,6 +126,11 @@ pub enum FlatError {
 pub fn flat_map(team: &Team, z: &FlatOutputs, t: f64) -> Result<FlatPoint, FlatError> {
     use jet3::{add, cross, diff, norm, scale, sub, value};
     let n = team.n();
+    if team.rigid_body().is_some() {
+        return Err(FlatError::Input(
+            "the flat map takes point loads only so far; a rigid load's pose as a flat output is not built yet".into(),
+        ));
+    }
     if z.tensions.len() + 1 != n || z.yaws.len() != n {
         return Err(FlatError::Shape(format!(
             "a team of {n} needs {} tension vectors and {n} yaws, got {} and {}",

@@ -518,6 +518,11 @@ pub fn plan_flat(
     waypoints: &Waypoints,
     settings: &FlatSettings,
 ) -> Result<FlatPlan, FlatError> {
+    if team.rigid_body().is_some() {
+        return Err(FlatError::Input(
+            "flatness planning takes point loads only so far; planning for a rigid load (its pose as a flat output) is not built yet".into(),
+        ));
+    }
     if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
         return Err(FlatError::Damped {
             cable,

@@ -225,10 +225,13 @@ pub fn perturbed_start(
         }
     }
     let l = lay.load_error().start;
+    // The load's velocity error follows its position error (and, on a rigid load, its
+    // attitude error, left unperturbed here).
+    let lv = l + if lay.load_quaternion().is_some() { 6 } else { 3 };
     let (d, v) = (direction(&mut rng), direction(&mut rng));
     for k in 0..3 {
         delta[l + k] = drawn[4] * d[k];
-        delta[l + 3 + k] = drawn[1] * v[k];
+        delta[lv + k] = drawn[1] * v[k];
     }
     delta[l + 2] += drawn[5];
     let mut x = x_ref.to_vec();

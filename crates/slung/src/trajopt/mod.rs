@@ -473,6 +473,12 @@ pub fn dircol(
 ) -> Result<DircolSolution, DircolError> {
     settings.validate()?;
     let lay = team.layout();
+    if team.rigid_body().is_some() {
+        return Err(DircolError::Settings(
+            "direct collocation takes point loads only so far; collocation for a rigid load is not built yet"
+                .into(),
+        ));
+    }
     if team.n() > MAX_TEAM {
         return Err(DircolError::Settings(format!(
             "the team has {} quadrotors; direct collocation supports at most {MAX_TEAM} (n = 6 takes about 7 s at 21 knots, and the work grows faster than n^3)",
