@@ -53,6 +53,65 @@ fn section(
     }
 }
 
+/// The rigid-load analogue of Fig. 4: `box4` raised 0.25 m (every cable slack) and tilted
+/// 10 degrees, caught by LQR about its closed-form formation.
+fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
+    use slung::control::{LqrController, LqrWeights, lqr};
+    let head = "Rigid load (box4): a 1.2 kg box on four cables tied to its top edges, raised 0.25 m (every cable slack) and tilted 10 degrees, caught by LQR, 10 s";
+    println!("\n[6] {head}");
+    let team = Team::open("box4")?;
+    let lay = team.layout();
+    let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0)?;
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
+    let mut delta = vec![0.0; lay.error_len()];
+    let l = lay.load_error().start;
+    delta[l + 2] = 0.25;
+    delta[l + 3] = 10f64.to_radians();
+    let mut x0 = vec![0.0; lay.state_len()];
+    lay.retract(&eq.state, &delta, &mut x0);
+    let trace = simulate(
+        &team,
+        &LqrController::new(&design, &team),
+        &x0,
+        &SimSettings::default(),
+        None,
+    )?;
+    write_trace(&trace, &out.join("rigid_catch.csv"))?;
+    let mut err = vec![0.0; lay.error_len()];
+    lay.difference(trace.final_state(), &eq.state, &mut err);
+    let norm = |v: &[f64]| v.iter().map(|e| e * e).sum::<f64>().sqrt();
+    let (pos, att) = (norm(&err[l..l + 3]), norm(&err[l + 3..l + 6]));
+    let lines = vec![
+        format!(
+            "error state 12n + 12 = {} (the box's attitude as a body-frame rotation vector); CARE residual {:.1e}, slowest closed-loop mode {:.3} /s",
+            lay.error_len(),
+            design.care.residual,
+            design.care.max_closed_loop_real
+        ),
+        format!(
+            "{} cable switches; after 10 s the load is {pos:.1e} m from its formation position and {att:.1e} rad from level",
+            trace.switches.len()
+        ),
+    ];
+    let reference = eq.state[lay.load_position()].repeat(trace.len());
+    let figures = json!({
+        "care_residual": design.care.residual,
+        "switches": trace.switches.len(),
+        "final_load_position_error_m": pos,
+        "final_load_attitude_error_rad": att,
+    });
+    Ok((
+        section(
+            &team,
+            "06-rigid-box",
+            head,
+            lines,
+            Some((&trace, "box4 caught by LQR", Some(reference))),
+        ),
+        figures,
+    ))
+}
+
 pub fn demo(args: &DemoArgs) -> Result<()> {
     let clock = Instant::now();
     let team = Team::open("paper3")?;
@@ -379,12 +438,17 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     }
 
     figures.insert("collocation".into(), dircol_figures);
+
+    // Experiment 6: a rigid load, the Fig. 4 catch for a box on four cables.
+    let (box_section, box_figures) = rigid_catch(out)?;
+    sections.push(box_section);
+    figures.insert("rigid_catch".into(), box_figures);
     write_in_stage(
         &out.join("demo.json"),
         serde_json::to_string_pretty(&serde_json::Value::Object(figures))?.as_bytes(),
     )?;
     let report = Report {
-        title: "slung demo: the paper's experiments on paper3".into(),
+        title: "slung demo: the paper's experiments on paper3, and a rigid load".into(),
         intro: vec![
             intro,
             "Each section has its numbers, a 3D replay (cables coloured by tension, dashed magenta when slack) and plots. The CSV files beside this page hold every run in MODEL.md's columns.".into(),

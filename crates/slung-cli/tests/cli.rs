@@ -195,8 +195,8 @@ fn demo_writes_its_results() {
     assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
     // One report, a section per experiment, each with a replay and plots.
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
-    assert_eq!(index.matches("<section").count(), 5);
-    assert_eq!(index.matches("replay.html\" title=").count(), 5);
+    assert_eq!(index.matches("<section").count(), 6);
+    assert_eq!(index.matches("replay.html\" title=").count(), 6);
     assert!(index.contains("tracking_error.png"));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -234,6 +234,11 @@ fn demo_writes_its_results() {
     assert!((num(&["collocation", "cost"]) - 194.5064).abs() < 1e-3);
     assert_eq!(f["collocation"]["slack"], false);
     assert!(num(&["collocation", "tracking", "rms_load_error_m"]) < 1e-3);
+    // 6: the rigid-load catch, settled in position and attitude.
+    assert!(num(&["rigid_catch", "final_load_position_error_m"]) < 1e-4);
+    assert!(num(&["rigid_catch", "final_load_attitude_error_rad"]) < 1e-3);
+    assert!(num(&["rigid_catch", "switches"]) > 0.0);
+    assert!(dir.join("06-rigid-box").join("load_attitude.png").exists());
 }
 
 /// `slung report` turns a trace (and a reference plan) into plots, a

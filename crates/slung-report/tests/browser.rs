@@ -207,3 +207,74 @@ fn report_plots_replay_and_browser() {
     let n = files.plots.len();
     assert!(body.contains(&format!("data-images=\"{n}/{n}\"")), "{body}");
 }
+
+/// A rigid load's replay: the box and the cables at its attachment points are in the
+/// data, the page draws without script errors, and the box turns as the load does.
+#[test]
+fn rigid_load_replay_draws_the_box() {
+    let team = Team::open("box4").unwrap();
+    let lay = team.layout();
+    let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_rate().unwrap().start + 2] = 1.5; // the box spins about z
+    let trace = slung::sim::simulate(
+        &team,
+        &eq.hover(),
+        &x0,
+        &SimSettings {
+            t_final: 2.0,
+            ..SimSettings::default()
+        },
+        None,
+    )
+    .unwrap();
+    let run = Run::from_trace(&team, &trace, "box4 spin");
+    let dir = tmp_dir("rigid");
+    let replay = dir.join("replay.html");
+    slung_report::write_replay(&run, &replay).unwrap();
+    let html = std::fs::read_to_string(&replay).unwrap();
+    assert!(
+        html.contains("\"body\":{\"size\":[0.8,0.5,0.2],\"attachments\":[[0.4,0,0.1],"),
+        "the box is in the data"
+    );
+    let plots = slung_report::write_plots(&run, &dir).unwrap();
+    assert!(plots.iter().any(|p| p.name == "load_attitude") && plots.iter().any(|p| p.name == "load_rate"));
+
+    let Some(exe) = chromium() else {
+        assert!(
+            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
+            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
+        );
+        println!("note: no chromium on this machine; the browser checks were skipped");
+        return;
+    };
+    let profile = dir.join("profile");
+    let url = |t: f64| format!("file://{}#t={t}", replay.display());
+    let body = body_tag(&exe, &profile, &url(1.0));
+    println!("rigid replay body: {body}");
+    assert!(
+        body.contains("data-status=\"drawn\"") && body.contains("data-errors=\"0\""),
+        "{body}"
+    );
+    let shots: Vec<Vec<[u8; 3]>> = [0.0, 1.0]
+        .iter()
+        .map(|t| {
+            let png = dir.join(format!("rigid-{t}.png"));
+            browser(
+                &exe,
+                &profile,
+                &[format!("--screenshot={}", png.display())],
+                &url(*t),
+            );
+            pixels(&png).2
+        })
+        .collect();
+    let changed =
+        shots[0].iter().zip(&shots[1]).filter(|(p, q)| p != q).count() as f64 / shots[0].len() as f64;
+    println!(
+        "rigid replay: ink {:.2} %, {:.2} % of pixels changed as the box turned",
+        100.0 * ink(&shots[0]),
+        100.0 * changed
+    );
+    assert!(ink(&shots[0]) > 0.02 && changed > 0.002);
+}

@@ -68,3 +68,22 @@ fn run_10s_adaptive_1e8(bencher: Bencher, start: &str) {
     let mut run = ten_seconds(adaptive, start == "slack_drop");
     bencher.bench_local(&mut run);
 }
+
+/// 10 s of a point load (`paper4`) against a rigid one (`box4`, the same four quadrotors
+/// and cables) under hover feedforward from the formation, RK4 at 1 kHz: the price of
+/// the load's rotation and of tying each cable at an attachment point.
+#[divan::bench(args = ["paper4", "box4"], sample_count = 30)]
+fn run_10s_rk4_1khz_load(bencher: Bencher, scenario: &str) {
+    let team = Team::open(scenario).unwrap();
+    let eq = symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let settings = SimSettings {
+        t_final: 10.0,
+        integrator: Integrator::Rk4 { dt: 1e-3 },
+        sample_dt: 0.01,
+    };
+    let hover = eq.hover();
+    bencher.bench_local(|| {
+        let trace = simulate(&team, &hover, black_box(&eq.state), &settings, None).unwrap();
+        black_box(trace.final_state()[0]);
+    });
+}
