@@ -159,6 +159,29 @@ fn bad_requests_are_refused() {
     };
     let err = plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &low).unwrap_err();
     assert!(err.to_string().contains("use degree 13"), "{err}");
+    // The objective's order must lie within the degree (13 at most for degree 13).
+    let beyond = PlanSettings {
+        objective: slung::poly::Objective::Derivative(14),
+        ..PlanSettings::default()
+    };
+    let err = plan(&[0.0, 1.0], &[vec![0.0], vec![1.0]], &beyond).unwrap_err();
+    assert!(err.to_string().contains("derivative order 14"), "{err}");
+    // A fixed derivative must have one finite value per dimension.
+    for value in [vec![1.0, 2.0], vec![f64::NAN]] {
+        let bad = PlanSettings {
+            fixed: vec![FixedDerivative {
+                waypoint: 1,
+                order: 1,
+                value: value.clone(),
+            }],
+            ..PlanSettings::default()
+        };
+        let err = plan(&[0.0, 1.0, 2.0], &[vec![0.0], vec![1.0], vec![2.0]], &bad).unwrap_err();
+        assert!(
+            err.to_string().contains("expected 1 finite values"),
+            "{value:?}: {err}"
+        );
+    }
 }
 
 /// A velocity bound sampled along the path makes a QP (Clarabel): it holds at the
@@ -271,8 +294,12 @@ fn flat_map_satisfies_the_dynamics() {
             // operations: 1.6e-13 to 4.9e-13 seen.
             assert!(worst < 2e-12, "{name} {mode:?}: {worst}");
         }
-        // The start is the equilibrium formation moved with the load, at rest.
-        let plan = plan_flat(&team, &eq, &waypoints(), &FlatSettings::default()).unwrap();
+        // The start is the equilibrium formation moved with the load, at rest (the
+        // formation 1 m up, so that every coordinate of the tension directions counts).
+        let eq = slung::symmetric_formation(&team, 0.5, [0.0, 0.0, 1.0], 0.0).unwrap();
+        let mut w = waypoints();
+        w.load.iter_mut().for_each(|p| p[2] += 1.0);
+        let plan = plan_flat(&team, &eq, &w, &FlatSettings::default()).unwrap();
         let mut x = vec![0.0; team.layout().state_len()];
         plan.state(0.0, &mut x);
         let err = x
@@ -280,7 +307,42 @@ fn flat_map_satisfies_the_dynamics() {
             .zip(&eq.state)
             .fold(0.0f64, |a, (p, q)| a.max((p - q).abs()));
         assert!(err < 1e-12, "{name}: start {err}");
+        // The margins are what the plan's own samples give: the closest two quadrotors
+        // come, checked against the states at every margin sample.
+        let times = plan.sample_times(FlatSettings::default().sample_dt).unwrap();
+        let lay = team.layout();
+        let mut closest = f64::INFINITY;
+        for &t in &times {
+            let p = plan.point(t).unwrap();
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (a, b) = (&p.state[lay.quad_position(i)], &p.state[lay.quad_position(j)]);
+                    closest = closest
+                        .min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+                }
+            }
+        }
+        assert_eq!(plan.margins().samples, times.len());
+        assert!(
+            (plan.margins().min_separation.value - closest).abs() < 1e-15,
+            "{name}"
+        );
     }
+    // A margin interval of zero is refused by name (not taken for an endless one).
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let zero = FlatSettings {
+        sample_dt: 0.0,
+        ..FlatSettings::default()
+    };
+    let err = plan_flat(&team, &eq, &waypoints(), &zero).unwrap_err();
+    assert!(err.to_string().contains("must be positive"), "{err}");
+    let plan = plan_flat(&team, &eq, &waypoints(), &FlatSettings::default()).unwrap();
+    for dt in [0.0, -0.01, f64::NAN] {
+        let err = plan.sample_times(dt).unwrap_err();
+        assert!(err.to_string().contains("must be positive"), "{dt}: {err}");
+    }
+    assert!(plan.sample_times(1e-9).unwrap_err().to_string().contains("limit"));
 }
 
 /// A plan too fast for the cables: the load would fall faster than gravity, so a
