@@ -235,6 +235,36 @@ fn sampled_velocity_bounds() {
         plan(&times, &values, &slow),
         Err(PlanError::Infeasible(_))
     ));
+    // An acceleration bound (order 2, whose rows carry 2! / h^2) holds at its samples too.
+    let accel = |p: &slung::poly::PiecewisePolynomial| {
+        (0..=2000)
+            .map(|j| p.derivative(j as f64 * 1e-3, 2)[0].abs())
+            .fold(0.0, f64::max)
+    };
+    let a_free = accel(&free);
+    let a_limit = 0.95 * a_free;
+    let bounded = PlanSettings {
+        bounds: vec![SampledBound {
+            order: 2,
+            lower: vec![-a_limit],
+            upper: vec![a_limit],
+            samples: 41,
+        }],
+        ..PlanSettings::default()
+    };
+    let p = plan(&times, &values, &bounded).unwrap();
+    let mut at_samples = 0.0f64;
+    for k in 0..2 {
+        for j in 0..41 {
+            at_samples = at_samples.max(p.derivative(k as f64 + j as f64 / 40.0, 2)[0].abs());
+        }
+    }
+    println!(
+        "peak acceleration {a_free:.4} free, {at_samples:.4} at the samples with the bound {a_limit:.4}"
+    );
+    assert!(at_samples <= a_limit * (1.0 + 1e-6), "{at_samples} > {a_limit}");
+    // The bound is active: the samples reach it (Clarabel's accuracy is about 1e-8).
+    assert!(at_samples > a_limit * (1.0 - 1e-4), "{at_samples}");
 }
 
 /// Along plans for n = 2, 3, 4, 6 the recovered (x(t), u(t)) satisfy
