@@ -93,6 +93,12 @@ struct SweepRunArgs {
     /// Raise the load by this much first (m; 0.3 makes every cable slack).
     #[arg(long, default_value_t = 0.0)]
     slack_rise: f64,
+    /// Largest attitude error of a rigid load (degrees).
+    #[arg(long, default_value_t = 0.0)]
+    load_attitude: f64,
+    /// A rigid load's attitude must settle within this of the reference's (degrees).
+    #[arg(long, default_value_t = 1.0)]
+    attitude_tolerance: f64,
     /// Every size exactly its maximum (random directions only), instead of uniform.
     #[arg(long)]
     exact: bool,
@@ -237,6 +243,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
             rate: a.rate,
             load_offset: a.load_offset,
             slack_rise: a.slack_rise,
+            load_attitude: a.load_attitude.to_radians(),
         },
         sizes: if a.exact { Sizes::Exact } else { Sizes::Uniform },
         sim: slung::sim::SimSettings {
@@ -245,6 +252,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         },
         tolerance: a.tolerance,
         hold: a.hold,
+        attitude_tolerance: a.attitude_tolerance.to_radians(),
     };
     settings
         .check(&team)
@@ -325,6 +333,12 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
     comments.push(
         "success = finite states and load and every quadrotor within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into(),
     );
+    if team.rigid_body().is_some() {
+        comments.push(format!(
+            "rigid load: load_attitude_deg={} attitude_tolerance_deg={}; success also needs the load's attitude within attitude_tolerance of the reference's over the same samples",
+            a.load_attitude, a.attitude_tolerance
+        ));
+    }
     if let Some(s) = &shard {
         comments.insert(0, s.clone());
     }

@@ -36,6 +36,7 @@ fn settings(runs: usize) -> SweepSettings {
             rate: 0.5,
             load_offset: 0.2,
             slack_rise: 0.0,
+            load_attitude: 0.0,
         },
         sim: SimSettings {
             t_final: 6.0,
@@ -194,4 +195,72 @@ fn success_follows_the_stated_criterion() {
         )
         .is_err()
     );
+}
+
+/// A rigid load's sweep: its attitude is perturbed and judged, the file gains the two
+/// columns that say so, and shards still merge into the single run.
+#[test]
+fn rigid_load_sweeps_perturb_and_judge_the_attitude() {
+    let team = Team::open("box4").unwrap();
+    let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
+    let reference = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0).unwrap();
+    let mut settings = SweepSettings {
+        runs: 6,
+        seed: 5,
+        perturbation: Perturbation {
+            load_offset: 0.1,
+            load_attitude: 10f64.to_radians(),
+            ..Perturbation::default()
+        },
+        sizes: Sizes::Exact,
+        ..SweepSettings::default()
+    };
+    let runs: Vec<usize> = (0..6).collect();
+    let go = |s: &SweepSettings, runs: &[usize]| {
+        sweep(
+            &team,
+            &reference,
+            || LqrController::new(&design, &team),
+            s,
+            runs,
+            None,
+        )
+        .unwrap()
+    };
+    let out = go(&settings, &runs);
+    for o in &out {
+        let (drawn, last) = o.load_attitude.unwrap();
+        assert!((drawn - 10f64.to_radians()).abs() < 1e-12, "exact size: {drawn}");
+        assert!(o.success && last < settings.attitude_tolerance, "{o:?}");
+    }
+    let csv = sweep_csv(&["slung sweep scenario=box4 runs=6 seed=5".into()], &out);
+    assert!(
+        csv.lines()
+            .nth(1)
+            .unwrap()
+            .ends_with("failure,load_attitude_deg,final_load_attitude_error")
+    );
+    let parts: Vec<String> = (1..=2)
+        .map(|k| {
+            sweep_csv(
+                &["slung sweep scenario=box4 runs=6 seed=5".into()],
+                &go(&settings, &shard_runs(6, k, 2).unwrap()),
+            )
+        })
+        .collect();
+    assert_eq!(merge_sweep_csv(&parts).unwrap(), csv);
+    // The attitude counts: a tolerance the box cannot meet in time fails every run.
+    settings.attitude_tolerance = 1e-9;
+    assert!(go(&settings, &runs).iter().all(|o| !o.success));
+    // A point load has no attitude to perturb.
+    let point = Team::open("paper3").unwrap();
+    let bad = SweepSettings {
+        perturbation: Perturbation {
+            load_attitude: 0.1,
+            ..Perturbation::default()
+        },
+        ..SweepSettings::default()
+    };
+    assert!(bad.check(&point).is_err());
 }

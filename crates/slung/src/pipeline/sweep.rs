@@ -31,6 +31,8 @@ pub struct Perturbation {
     pub load_offset: f64,
     /// Raise the load by this much first (m); enough of it makes every cable slack.
     pub slack_rise: f64,
+    /// A rigid load's attitude error (rad, about a random axis); zero for a point load.
+    pub load_attitude: f64,
 }
 
 /// How the sizes of a run's perturbation are drawn.
@@ -63,6 +65,9 @@ pub struct SweepSettings {
     /// The run must stay within tolerance for at least this long before its end (s).
     /// Default 1.
     pub hold: f64,
+    /// A rigid load's attitude must also come within this of the reference's (rad).
+    /// Default 0.02 (about 1.1 degrees); not used for a point load.
+    pub attitude_tolerance: f64,
 }
 
 impl Default for SweepSettings {
@@ -79,6 +84,7 @@ impl Default for SweepSettings {
             },
             tolerance: 0.01,
             hold: 1.0,
+            attitude_tolerance: 0.02,
         }
     }
 }
@@ -94,6 +100,12 @@ impl SweepSettings {
     pub fn check(&self, team: &Team) -> Result<(), PipelineError> {
         self.validate()?;
         self.sim.check(team)?;
+        if team.rigid_body().is_none() && self.perturbation.load_attitude != 0.0 {
+            return Err(PipelineError::Settings(
+                "sweep load_attitude: the load is a point; only a rigid load has an attitude to perturb"
+                    .into(),
+            ));
+        }
         Ok(())
     }
 
@@ -114,6 +126,12 @@ impl SweepSettings {
             ("rate", p.rate, MAX_RATE, "rad/s"),
             ("load_offset", p.load_offset, MAX_POSITION, "m"),
             ("slack_rise", p.slack_rise, MAX_POSITION, "m"),
+            (
+                "load_attitude",
+                p.load_attitude,
+                std::f64::consts::PI * (1.0 + 1e-12),
+                "rad",
+            ),
         ] {
             if !(v >= 0.0 && v <= limit) {
                 return bad(
@@ -125,6 +143,12 @@ impl SweepSettings {
                     ),
                 );
             }
+        }
+        if !(self.attitude_tolerance > 0.0 && self.attitude_tolerance.is_finite()) {
+            return bad(
+                "attitude_tolerance",
+                format!("is {}; it must be positive (rad)", Num(self.attitude_tolerance)),
+            );
         }
         if !(self.tolerance > 0.0 && self.tolerance.is_finite()) {
             return bad(
@@ -151,7 +175,8 @@ impl SweepSettings {
 
 /// What one run did. Success: no failure, every state finite, and from `settling_time`
 /// to the end (at least `hold` seconds) the load and every quadrotor within `tolerance`
-/// of the reference at every sample.
+/// of the reference at every sample (and a rigid load's attitude within
+/// `attitude_tolerance` of the reference's).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunOutcome {
     /// Run index.
@@ -177,6 +202,9 @@ pub struct RunOutcome {
     pub switches: usize,
     /// Why the run failed outright (simulation error, non-finite state), if it did.
     pub failure: Option<String>,
+    /// A rigid load's attitude error drawn (rad) and its attitude error at the end
+    /// (rad); `None` for a point load.
+    pub load_attitude: Option<(f64, f64)>,
 }
 
 /// The seed of run `run` of a sweep seeded `seed`.
@@ -234,9 +262,30 @@ pub fn perturbed_start(
         delta[lv + k] = drawn[1] * v[k];
     }
     delta[l + 2] += drawn[5];
+    // A rigid load's attitude: drawn after everything else, so a point load's starts
+    // are what they were.
+    if lay.load_quaternion().is_some() {
+        let a = size(p.load_attitude, &mut rng);
+        let d = direction(&mut rng);
+        for k in 0..3 {
+            delta[l + 3 + k] = a * d[k];
+        }
+    }
     let mut x = x_ref.to_vec();
     lay.retract(x_ref, &delta, &mut x);
     (x, drawn)
+}
+
+/// The angle between a rigid load's attitudes in `x` and `y` (rad); `None` for a point
+/// load.
+fn load_attitude_error(team: &Team, x: &[f64], y: &[f64]) -> Option<f64> {
+    let r = team.layout().load_quaternion()?;
+    let qx: [f64; 4] = x[r.clone()].try_into().expect("4");
+    let qy: [f64; 4] = y[r].try_into().expect("4");
+    Some(crate::math::norm(crate::math::quat_log(crate::math::quat_mul(
+        crate::math::quat_conj(qy),
+        qx,
+    ))))
 }
 
 /// Runs the sweep's runs `runs` (a subset of `0 .. settings.runs`, any order), each from
@@ -302,7 +351,13 @@ fn judge(
         min_tension: f64::NAN,
         switches: 0,
         failure: None,
+        load_attitude: None,
     };
+    let lay = team.layout();
+    let mut x_ref = vec![0.0; lay.state_len()];
+    reference.state(reference.start(), &mut x_ref);
+    let drawn_attitude = load_attitude_error(team, x0, &x_ref);
+    out.load_attitude = drawn_attitude.map(|a| (a, f64::NAN));
     let trace = match simulate(team, controller, x0, &settings.sim, None) {
         Ok(t) => t,
         Err(e) => {
@@ -310,13 +365,11 @@ fn judge(
             return out;
         }
     };
-    let lay = team.layout();
-    let mut x_ref = vec![0.0; lay.state_len()];
     let dist = |x: &[f64], y: &[f64], r: std::ops::Range<usize>| {
         r.map(|j| (x[j] - y[j]).powi(2)).sum::<f64>().sqrt()
     };
     let mut last_outside = None;
-    let (mut max_load, mut load, mut quad) = (0.0f64, 0.0, 0.0);
+    let (mut max_load, mut load, mut quad, mut attitude) = (0.0f64, 0.0, 0.0, None);
     for k in 0..trace.len() {
         let x = trace.state(k);
         if x.iter().any(|v| !v.is_finite()) {
@@ -329,9 +382,16 @@ fn judge(
             .map(|i| dist(x, &x_ref, lay.quad_position(i)))
             .fold(0.0, f64::max);
         max_load = max_load.max(load);
-        if load > settings.tolerance || quad > settings.tolerance {
+        attitude = load_attitude_error(team, x, &x_ref);
+        if load > settings.tolerance
+            || quad > settings.tolerance
+            || attitude.is_some_and(|a| a > settings.attitude_tolerance)
+        {
             last_outside = Some(k);
         }
+    }
+    if let (Some(d), Some(a)) = (drawn_attitude, attitude) {
+        out.load_attitude = Some((d, a));
     }
     out.final_load_error = load;
     out.final_quad_error = quad;
@@ -350,6 +410,18 @@ fn judge(
 
 /// The header row of a sweep CSV.
 pub const SWEEP_HEADER: &str = "run,seed,position,velocity,attitude_deg,rate,load_offset,slack_rise,success,settling_time,final_load_error,final_quad_error,max_load_error,min_tension,switches,failure";
+/// The columns a rigid load's sweep adds at the end of [`SWEEP_HEADER`]: the load's
+/// attitude error drawn (degrees) and at the end (rad).
+pub const RIGID_COLUMNS: &str = "load_attitude_deg,final_load_attitude_error";
+
+/// The header of a sweep CSV of outcomes like `outcomes` (rigid loads add columns).
+fn header_for(outcomes: &[RunOutcome]) -> String {
+    if outcomes.iter().any(|o| o.load_attitude.is_some()) {
+        format!("{SWEEP_HEADER},{RIGID_COLUMNS}")
+    } else {
+        SWEEP_HEADER.to_string()
+    }
+}
 
 /// Writes outcomes as CSV lines (no header), numbers in shortest round-trip form.
 pub fn sweep_rows(outcomes: &[RunOutcome]) -> String {
@@ -377,7 +449,11 @@ pub fn sweep_rows(outcomes: &[RunOutcome]) -> String {
         ] {
             s.push_str(&format!(",{}", Num(v)));
         }
-        s.push_str(&format!(",{},{failure}\n", o.switches));
+        s.push_str(&format!(",{},{failure}", o.switches));
+        if let Some((drawn, last)) = o.load_attitude {
+            s.push_str(&format!(",{},{}", Num(drawn.to_degrees()), Num(last)));
+        }
+        s.push('\n');
     }
     s
 }
@@ -391,7 +467,7 @@ pub fn sweep_csv(comments: &[String], outcomes: &[RunOutcome]) -> String {
         s.push_str(c);
         s.push('\n');
     }
-    s.push_str(SWEEP_HEADER);
+    s.push_str(&header_for(outcomes));
     s.push('\n');
     s.push_str(&sweep_rows(outcomes));
     s
@@ -417,7 +493,8 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
     }
     let mut comments: Option<Vec<&str>> = None;
     let mut rows: Vec<(usize, &str)> = Vec::new();
-    let fields = SWEEP_HEADER.split(',').count();
+    let rigid_header = format!("{SWEEP_HEADER},{RIGID_COLUMNS}");
+    let mut found_header: Option<&str> = None;
     for (p, text) in parts.iter().enumerate() {
         if !text.ends_with('\n') {
             return bad(format!(
@@ -435,6 +512,7 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
             } else if header.is_none() {
                 header = Some(line);
             } else if !line.is_empty() {
+                let fields = header.map_or(0, |h| h.split(',').count());
                 let cells: Vec<&str> = line.split(',').collect();
                 if cells.len() != fields {
                     return bad(format!(
@@ -450,12 +528,22 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
                 }
             }
         }
-        if header != Some(SWEEP_HEADER) {
+        match header {
+            Some(h) if h == SWEEP_HEADER || h == rigid_header => {}
+            _ => {
+                return bad(format!(
+                    "part {} is not a slung sweep CSV (header differs)",
+                    p + 1
+                ));
+            }
+        }
+        if found_header.is_some_and(|h| Some(h) != header) {
             return bad(format!(
-                "part {} is not a slung sweep CSV (header differs)",
+                "part {} comes from a different sweep (its columns differ from part 1's)",
                 p + 1
             ));
         }
+        found_header = header;
         match &comments {
             None => comments = Some(own),
             Some(c) if *c != own => {
@@ -512,7 +600,7 @@ pub fn merge_sweep_csv(parts: &[String]) -> Result<String, PipelineError> {
         s.push_str(c);
         s.push('\n');
     }
-    s.push_str(SWEEP_HEADER);
+    s.push_str(found_header.unwrap_or(SWEEP_HEADER));
     s.push('\n');
     for (_, line) in rows {
         s.push_str(line);
