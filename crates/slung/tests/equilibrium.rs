@@ -270,5 +270,63 @@ fn warm_start_reaches_the_cold_optimum() {
             tensions: vec![],
         };
         assert!(solve_warm(&heavy, &s, &wrong).is_err());
+        // A guess whose state fits but whose input does not is refused too.
+        let half = slung::Equilibrium {
+            input: guess.input[..2].to_vec(),
+            ..guess.clone()
+        };
+        let err = solve_warm(&heavy, &s, &half).unwrap_err();
+        assert!(err.to_string().contains("input entries"), "{err}");
     }
+}
+
+/// With `best_of_all` every start runs and the cheapest verified answer is kept: for
+/// n = 7 a random start beats the formation's (BENCHMARKS: 125.734021 against 125.817846).
+#[test]
+fn best_of_all_keeps_the_cheapest_start() {
+    let team = team(7);
+    let first = find_equilibrium(&team, &EquilibriumSettings::default()).unwrap();
+    let all = find_equilibrium(
+        &team,
+        &EquilibriumSettings {
+            best_of_all: true,
+            restarts: 12,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    println!(
+        "n = 7: first verified {:.6} ({:?}), best of {} starts {:.6} ({:?})",
+        first.cost, first.start, all.starts_tried, all.cost, all.start
+    );
+    assert!(all.cost < first.cost - 1e-6, "{} vs {}", all.cost, first.cost);
+    assert_eq!(all.starts_tried, 13);
+}
+
+/// With the yaw free, random starts draw every quadrotor's yaw over the whole circle,
+/// and the program (whose cost does not depend on yaw) keeps them.
+#[test]
+fn free_yaw_starts_cover_the_circle() {
+    let team = team(3);
+    let s = EquilibriumSettings {
+        yaw: None,
+        ..Default::default()
+    };
+    let mut yaws = Vec::new();
+    for k in 0..8 {
+        let sol = slung::equilibrium::solve_from(&team, &s, Start::Random(k)).unwrap();
+        let lay = team.layout();
+        for i in 0..3 {
+            let q: [f64; 4] = sol.equilibrium.state[lay.quad_quaternion(i)].try_into().unwrap();
+            let r = slung::math::quat_to_matrix(q);
+            yaws.push(r[1][0].atan2(r[0][0]));
+        }
+    }
+    let near_zero = yaws.iter().filter(|y| y.abs() < 1.5).count();
+    let far = yaws.iter().filter(|y| y.abs() > 1.5).count();
+    println!(
+        "free-yaw starts: {near_zero} of {} yaws within 1.5 rad of 0, {far} beyond",
+        yaws.len()
+    );
+    assert!(near_zero > 0 && far > 0, "{yaws:?}");
 }
