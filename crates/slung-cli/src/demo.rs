@@ -54,14 +54,16 @@ fn section(
 }
 
 /// The rigid-load analogue of Fig. 4: `box4` raised 0.25 m (every cable slack) and tilted
-/// 10 degrees, caught by LQR about its closed-form formation.
+/// 10 degrees, caught by LQR about its solved equilibrium (the program with the box's
+/// pose free).
 fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
     use slung::control::{LqrController, LqrWeights, lqr};
     let head = "Rigid load (box4): a 1.2 kg box on four cables tied to its top edges, raised 0.25 m (every cable slack) and tilted 10 degrees, caught by LQR, 10 s";
     println!("\n[6] {head}");
     let team = Team::open("box4")?;
     let lay = team.layout();
-    let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0)?;
+    let sol = slung::equilibrium::find_equilibrium(&team, &Default::default())?;
+    let eq = &sol.equilibrium;
     let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
     let mut delta = vec![0.0; lay.error_len()];
     let l = lay.load_error().start;
@@ -83,18 +85,31 @@ fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
     let (pos, att) = (norm(&err[l..l + 3]), norm(&err[l + 3..l + 6]));
     let lines = vec![
         format!(
+            "equilibrium: cost {:.6}, |f(x, u)| = {:.1e}, box level to {:.1e} rad, {:.1} ms",
+            sol.cost,
+            sol.residual,
+            2.0 * eq.state[lay.load_quaternion().expect("rigid")][1..]
+                .iter()
+                .map(|v| v * v)
+                .sum::<f64>()
+                .sqrt(),
+            sol.wall_time * 1e3
+        ),
+        format!(
             "error state 12n + 12 = {} (the box's attitude as a body-frame rotation vector); CARE residual {:.1e}, slowest closed-loop mode {:.3} /s",
             lay.error_len(),
             design.care.residual,
             design.care.max_closed_loop_real
         ),
         format!(
-            "{} cable switches; after 10 s the load is {pos:.1e} m from its formation position and {att:.1e} rad from level",
+            "{} cable switches; after 10 s the load is {pos:.1e} m from its equilibrium position and {att:.1e} rad from its attitude",
             trace.switches.len()
         ),
     ];
     let reference = eq.state[lay.load_position()].repeat(trace.len());
     let figures = json!({
+        "equilibrium_cost": sol.cost,
+        "equilibrium_residual": sol.residual,
         "care_residual": design.care.residual,
         "switches": trace.switches.len(),
         "final_load_position_error_m": pos,

@@ -644,6 +644,64 @@ fn equilibrium_json_round_trips_through_simulate() {
     }
 }
 
+/// `slung equilibrium --scenario box4` solves the rigid-load program from its default
+/// starts; the box then hangs still in simulation and LQR designs about it.
+#[test]
+fn a_rigid_load_equilibrium_is_solved_and_holds_still() {
+    let eq = tmp("box4-eq.json");
+    let o = slung(&[
+        "equilibrium",
+        "--scenario",
+        "box4",
+        "--out",
+        eq.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(summary["residual"].as_f64().unwrap() <= 1e-9);
+    assert_eq!(summary["start"], "formation");
+    let out = tmp("box4-still.csv");
+    let o = slung(&[
+        "simulate",
+        "--scenario",
+        "box4",
+        "--t-final",
+        "5",
+        "--start",
+        eq.to_str().unwrap(),
+        "--controller",
+        "hover",
+        "--thrusts",
+        eq.to_str().unwrap(),
+        "--rtol",
+        "1e-10",
+        "--atol",
+        "1e-10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = slung::io::Table::parse_csv(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let mut drift = 0.0f64;
+    for name in table.names.iter().filter(|n| n.starts_with("load.")) {
+        let c = table.column(name).unwrap();
+        drift = c.iter().fold(drift, |m, v| m.max((v - c[0]).abs()));
+    }
+    // |f| <= 1e-9 at the start: the load's pose moves by about |f| t^2 / 2 in 5 s.
+    assert!(drift < 1e-7, "the box drifts by {drift:e}");
+    let o = slung(&[
+        "lqr",
+        "--scenario",
+        "box4",
+        "--equilibrium",
+        eq.to_str().unwrap(),
+        "--out",
+        tmp("box4-g.json").to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 /// `slung plan` prints margins, writes the plan CSV, tracks it, and
 /// fails with a clear message and nothing written when a hard limit is broken, unless
 /// told to warn only.

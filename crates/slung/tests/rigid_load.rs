@@ -6,6 +6,7 @@
 
 use slung::control::{LqrController, LqrWeights, lqr};
 use slung::dynamics::StateError;
+use slung::equilibrium::{EquilibriumSettings, EquilibriumSolution, Start, find_equilibrium, solve_from};
 use slung::linearize::{error_rhs, linearize};
 use slung::math::finite_difference_error;
 use slung::model::{LoadKind, RigidBody};
@@ -321,12 +322,14 @@ fn formations_balance_symmetric_attachments_and_refuse_others() {
 }
 
 /// The rigid-load analogue of the paper's Fig. 4: box4 raised so every cable is slack
-/// and tilted by 10 degrees, caught and settled by LQR about the formation.
+/// and tilted by 10 degrees, caught and settled by LQR about the solved equilibrium.
 #[test]
 fn lqr_catches_a_dropped_tilted_box() {
     let team = Team::open("box4").unwrap();
     let lay = team.layout();
-    let eq = symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
     let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
     println!(
         "box4 LQR: CARE residual {:.1e}, slowest closed-loop mode {:.3} /s",
@@ -356,4 +359,68 @@ fn lqr_catches_a_dropped_tilted_box() {
     assert!(!trace.switches.is_empty());
     assert!(pos < 1e-4, "{pos:e} m");
     assert!(att < 1e-3, "{att:e} rad");
+}
+
+/// Checks a rigid-load equilibrium against its rules, independently of the solver: the
+/// whole state at rest (forces and torques on every body), thrusts within limits, every
+/// cable stretched by the margin, the quadrotors apart, and both the load's and every
+/// quadrotor's quaternion of unit length.
+fn check_rigid_equilibrium(team: &Team, s: &EquilibriumSettings, sol: &EquilibriumSolution) {
+    let lay = team.layout();
+    let (x, u) = (&sol.equilibrium.state, &sol.equilibrium.input);
+    let mut dx = vec![0.0; lay.state_len()];
+    team.f(x, u, &mut dx);
+    let res = dx.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(res <= 1e-9, "|f| = {res:e}");
+    let unit = |q: &[f64]| (q.iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs();
+    let ql = &x[lay.load_quaternion().unwrap()];
+    assert!(unit(ql) <= 1e-12);
+    let up = ql[0] * ql[0] - ql[1] * ql[1] - ql[2] * ql[2] + ql[3] * ql[3];
+    assert!(up >= -1e-9, "the load's z-axis points down: R_L[2][2] = {up}");
+    for (i, quad) in team.quads().iter().enumerate() {
+        assert!(unit(&x[lay.quad_quaternion(i)]) <= 1e-12);
+        for v in &u[lay.quad_input(i)] {
+            assert!(*v >= -1e-9 && *v <= quad.max_rotor_thrust + 1e-9, "thrust {v}");
+        }
+    }
+    for (i, stretch) in team.stretches(x).iter().enumerate() {
+        assert!(*stretch >= s.delta - 1e-9, "cable {i} stretch {stretch}");
+    }
+    for i in 0..team.n() {
+        for j in i + 1..team.n() {
+            let (a, b) = (&x[lay.quad_position(i)], &x[lay.quad_position(j)]);
+            let d = norm([a[0] - b[0], a[1] - b[1], a[2] - b[2]]);
+            assert!(d >= s.d_min - 1e-9, "quads {i} and {j} {d} m apart");
+        }
+    }
+}
+
+/// The equilibrium program with the load's pose among its variables and torque balance
+/// among its rows: box4 (symmetric attachments) solves from the formation start and
+/// stays level; a lopsided three-point load, which no closed-form formation balances,
+/// solves too. Every one of a hundred random starts solves for both, none of them
+/// with the load upside down.
+#[test]
+fn the_equilibrium_program_balances_rigid_loads() {
+    let s = EquilibriumSettings::default();
+    let box4 = Team::open("box4").unwrap();
+    let sol = find_equilibrium(&box4, &s).unwrap();
+    assert_eq!(sol.start, Start::Formation);
+    check_rigid_equilibrium(&box4, &s, &sol);
+    let q = &sol.equilibrium.state[box4.layout().load_quaternion().unwrap()];
+    assert!((q[0].abs() - 1.0).abs() <= 1e-9, "box4 hangs level: q_L = {q:?}");
+    let text = "[load]\nkind = \"rigid\"\nmass = 0.6\ninertia = [0.02, 0.02, 0.03]\nattachments = [[0.3, 0.0, 0.0], [0.0, 0.2, 0.0], [-0.1, -0.1, 0.0]]\n[team]\ncount = 3\n";
+    let lopsided = Scenario::parse(text).unwrap().team().unwrap();
+    let sol = find_equilibrium(&lopsided, &s).unwrap();
+    check_rigid_equilibrium(&lopsided, &s, &sol);
+    for (name, team) in [("box4", &box4), ("lopsided", &lopsided)] {
+        let mut best = f64::INFINITY;
+        for k in 0..100 {
+            let sol = solve_from(team, &s, Start::Random(k))
+                .unwrap_or_else(|e| panic!("{name}, random start {k}: {e}"));
+            check_rigid_equilibrium(team, &s, &sol);
+            best = best.min(sol.cost);
+        }
+        println!("{name}: 100 / 100 random starts, best cost {best:.6}");
+    }
 }

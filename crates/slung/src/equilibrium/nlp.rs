@@ -14,7 +14,6 @@
 //! (own variables plus the load position) and pairwise distance terms.
 
 use super::{Equilibrium, symmetric_formation};
-use crate::dynamics::Layout;
 use crate::math::{Scalar, SplitMix64, c, dot, quat_normalize, quat_z_axis, sub};
 use crate::model::Team;
 use crate::numfmt::Num;
@@ -24,8 +23,15 @@ use std::collections::BTreeMap;
 
 /// Variables per quadrotor.
 const QV: usize = 11;
-/// Variables in one quadrotor's group: its own and the load position.
-const GV: usize = QV + 3;
+/// Most variables in one quadrotor's group: its own, the load position and (a rigid
+/// load's) quaternion.
+const GV: usize = QV + 7;
+/// A rigid load stays upright: its body z-axis points into the upper half-space,
+/// `R_L[2][2] = qw^2 - qx^2 - qy^2 + qz^2 >= 0` (these are its coefficients). Without
+/// this row the program also admits the load hanging upside down (box4: cost 113.600
+/// against 113.916 upright), which the model cannot tell from the right one but which
+/// would pass the cables through a box tied on its top face.
+const UPRIGHT: [f64; 4] = [1.0, -1.0, -1.0, 1.0];
 
 /// The equilibrium program's settings (every default written out).
 #[derive(Clone, Debug, PartialEq)]
@@ -140,6 +146,11 @@ pub struct EquilibriumNlp {
     settings: EquilibriumSettings,
     /// Constraint rows per quadrotor.
     rows: usize,
+    /// The load's variables: its position (3), and a rigid load's quaternion (4 more).
+    lv: usize,
+    /// The load's rows: force balance (3), and for a rigid load torque balance (3),
+    /// `|q_L|^2 = 1` and the upright row (see [`UPRIGHT`]).
+    load_rows: usize,
     jac: Vec<(usize, usize)>,
     hess: Vec<(usize, usize)>,
     /// The group-local pairs `(a, b)`, `b <= a`, with a second derivative (see
@@ -167,15 +178,29 @@ fn couples(a: usize, b: usize) -> bool {
     matches!((block(a), block(b)), (0, 0) | (1, 1) | (1, 2) | (2, 1))
 }
 
-/// One quadrotor's constraint rows and its cable force on the load, from its group
-/// variables `[x_i (3), q_i (4), u_i (4), x_L (3)]`.
-fn quad_rows<T: Scalar>(team: &Team, i: usize, yaw: Option<f64>, z: &[T; GV], rows: &mut [T]) -> [T; 3] {
+/// One quadrotor's constraint rows, and its cable's force on the load and (a rigid
+/// load's) torque about the load's centre in the load's frame, from its group variables
+/// `[x_i (3), q_i (4), u_i (4), x_L (3)]` and for a rigid load `q_L (4)`: the cable is
+/// tied at `x_L + R(q_L) r_i`.
+fn quad_rows<T: Scalar>(team: &Team, i: usize, yaw: Option<f64>, z: &[T], rows: &mut [T]) -> [T; 6] {
     let (quad, cable) = (&team.quads[i], &team.cables[i]);
     let p = [z[0], z[1], z[2]];
     let q = [z[3], z[4], z[5], z[6]];
     let u = [z[7], z[8], z[9], z[10]];
     let pl = [z[11], z[12], z[13]];
-    let d = sub(p, pl);
+    let rigid = team.rigid_body().map(|body| {
+        let r = crate::math::quat_to_matrix([z[14], z[15], z[16], z[17]]);
+        let ri = body.attachments[i].map(c::<T>);
+        (r, ri)
+    });
+    let anchor = match &rigid {
+        None => pl,
+        Some((r, ri)) => {
+            let world: [T; 3] = std::array::from_fn(|k| r[k][0] * ri[0] + r[k][1] * ri[1] + r[k][2] * ri[2]);
+            crate::math::add(pl, world)
+        }
+    };
+    let d = sub(p, anchor);
     let len2 = dot(d, d);
     let len = len2.sqrt();
     // Taut law (the program keeps the cable taut), T q = K (len - L) d / len.
@@ -201,7 +226,23 @@ fn quad_rows<T: Scalar>(team: &Team, i: usize, yaw: Option<f64>, z: &[T; GV], ro
         k = 9;
     }
     rows[k] = len2;
-    cable_force
+    let torque = match &rigid {
+        None => [c::<T>(0.0); 3],
+        Some((r, ri)) => {
+            let body: [T; 3] = std::array::from_fn(|k| {
+                r[0][k] * cable_force[0] + r[1][k] * cable_force[1] + r[2][k] * cable_force[2]
+            });
+            crate::math::cross(*ri, body)
+        }
+    };
+    [
+        cable_force[0],
+        cable_force[1],
+        cable_force[2],
+        torque[0],
+        torque[1],
+        torque[2],
+    ]
 }
 
 impl EquilibriumNlp {
@@ -209,28 +250,41 @@ impl EquilibriumNlp {
     pub fn new(team: &Team, settings: &EquilibriumSettings) -> Self {
         let n = team.n();
         let rows = if settings.yaw.is_some() { 10 } else { 8 };
+        let (lv, load_rows) = if team.rigid_body().is_some() {
+            (7, 8)
+        } else {
+            (3, 3)
+        };
         let load_row = rows * n;
         let load_col = QV * n;
         let mut jac = Vec::new();
         for i in 0..n {
-            let group: Vec<usize> = (QV * i..QV * i + QV).chain(load_col..load_col + 3).collect();
+            let group: Vec<usize> = (QV * i..QV * i + QV).chain(load_col..load_col + lv).collect();
             for r in 0..rows {
                 for &col in &group {
                     jac.push((rows * i + r, col));
                 }
             }
         }
-        for r in 0..3 {
+        // Force (and torque) balance: every quadrotor's position and the load's variables.
+        for r in 0..load_rows.min(6) {
             for i in 0..n {
                 for k in 0..3 {
                     jac.push((load_row + r, QV * i + k));
                 }
             }
-            for k in 0..3 {
+            for k in 0..lv {
                 jac.push((load_row + r, load_col + k));
             }
         }
-        let mut pair_row = load_row + 3;
+        if lv == 7 {
+            for row in [6, 7] {
+                for k in 3..7 {
+                    jac.push((load_row + row, load_col + k));
+                }
+            }
+        }
+        let mut pair_row = load_row + load_rows;
         for i in 0..n {
             for j in i + 1..n {
                 for k in 0..3 {
@@ -246,7 +300,7 @@ impl EquilibriumNlp {
             let len = hess_index.len();
             hess_index.entry(key).or_insert(len);
         };
-        let pairs: Vec<(usize, usize)> = (0..GV)
+        let pairs: Vec<(usize, usize)> = (0..QV + lv)
             .flat_map(|a| (0..=a).map(move |b| (a, b)))
             .filter(|&(a, b)| couples(a, b))
             .collect();
@@ -256,7 +310,7 @@ impl EquilibriumNlp {
                 add(global(i, a), global(i, b));
             }
         }
-        for v in 0..load_col + 3 {
+        for v in 0..load_col + lv {
             add(v, v);
         }
         for i in 0..n {
@@ -271,7 +325,7 @@ impl EquilibriumNlp {
             .flat_map(|i| pairs.iter().map(move |&(a, b)| (global(i, a), global(i, b))))
             .map(|(r, c)| slot(r, c))
             .collect();
-        let diagonal = (0..load_col + 3).map(|v| slot(v, v)).collect();
+        let diagonal = (0..load_col + lv).map(|v| slot(v, v)).collect();
         let mut spacing_slots = Vec::new();
         for i in 0..n {
             for j in i + 1..n {
@@ -292,6 +346,8 @@ impl EquilibriumNlp {
             team: team.clone(),
             settings: settings.clone(),
             rows,
+            lv,
+            load_rows,
             jac,
             hess,
             pairs,
@@ -305,15 +361,24 @@ impl EquilibriumNlp {
         self.team.n()
     }
 
+    /// Quadrotor `i`'s group variables (the first `QV + lv` entries; the rest unused).
     fn group(&self, z: &[f64], i: usize) -> [f64; GV] {
         let lc = QV * self.n();
-        std::array::from_fn(|k| if k < QV { z[QV * i + k] } else { z[lc + k - QV] })
+        std::array::from_fn(|k| {
+            if k < QV {
+                z[QV * i + k]
+            } else if k < QV + self.lv {
+                z[lc + k - QV]
+            } else {
+                0.0
+            }
+        })
     }
 
     /// The state and input of a solution vector.
     pub fn unpack(&self, z: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let n = self.n();
-        let lay = Layout::new(n);
+        let lay = self.team.layout();
         let mut x = vec![0.0; lay.state_len()];
         let mut u = vec![0.0; lay.input_len()];
         for i in 0..n {
@@ -323,31 +388,38 @@ impl EquilibriumNlp {
             u[lay.quad_input(i)].copy_from_slice(&z[QV * i + 7..QV * i + 11]);
         }
         x[lay.load_position()].copy_from_slice(&z[QV * n..QV * n + 3]);
+        if let Some(r) = lay.load_quaternion() {
+            let q: [f64; 4] = z[QV * n + 3..QV * n + 7].try_into().expect("quaternion");
+            x[r].copy_from_slice(&quat_normalize(q));
+        }
         (x, u)
     }
 
     /// The solution vector of a state and input.
     pub fn pack(&self, x: &[f64], u: &[f64]) -> Vec<f64> {
         let n = self.n();
-        let lay = Layout::new(n);
-        let mut z = vec![0.0; QV * n + 3];
+        let lay = self.team.layout();
+        let mut z = vec![0.0; QV * n + self.lv];
         for i in 0..n {
             z[QV * i..QV * i + 3].copy_from_slice(&x[lay.quad_position(i)]);
             z[QV * i + 3..QV * i + 7].copy_from_slice(&x[lay.quad_quaternion(i)]);
             z[QV * i + 7..QV * i + 11].copy_from_slice(&u[lay.quad_input(i)]);
         }
         z[QV * n..QV * n + 3].copy_from_slice(&x[lay.load_position()]);
+        if let Some(r) = lay.load_quaternion() {
+            z[QV * n + 3..QV * n + 7].copy_from_slice(&x[r]);
+        }
         z
     }
 }
 
 impl Nlp for EquilibriumNlp {
     fn num_variables(&self) -> usize {
-        QV * self.n() + 3
+        QV * self.n() + self.lv
     }
     fn num_constraints(&self) -> usize {
         let n = self.n();
-        self.rows * n + 3 + n * (n - 1) / 2
+        self.rows * n + self.load_rows + n * (n - 1) / 2
     }
     fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
         lower.fill(-INF);
@@ -361,6 +433,11 @@ impl Nlp for EquilibriumNlp {
                 lower[QV * i + k] = 0.0;
                 upper[QV * i + k] = quad.max_rotor_thrust;
             }
+        }
+        let lc = QV * self.n();
+        for k in lc + 3..lc + self.lv {
+            lower[k] = -1.5;
+            upper[k] = 1.5;
         }
     }
     fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
@@ -378,7 +455,12 @@ impl Nlp for EquilibriumNlp {
             lower[r + self.rows - 1] = taut * taut;
             upper[r + self.rows - 1] = INF;
         }
-        for k in self.rows * n + 3..self.num_constraints() {
+        if self.lv == 7 {
+            lower[self.rows * n + 6] = 1.0;
+            upper[self.rows * n + 6] = 1.0;
+            upper[self.rows * n + 7] = INF;
+        }
+        for k in self.rows * n + self.load_rows..self.num_constraints() {
             lower[k] = self.settings.d_min * self.settings.d_min;
             upper[k] = INF;
         }
@@ -391,7 +473,7 @@ impl Nlp for EquilibriumNlp {
             f += s.weight_quad_position * z[QV * i..QV * i + 3].iter().map(|v| v * v).sum::<f64>();
             f += s.weight_input * z[QV * i + 7..QV * i + 11].iter().map(|v| v * v).sum::<f64>();
         }
-        f + s.weight_load_position * z[QV * n..].iter().map(|v| v * v).sum::<f64>()
+        f + s.weight_load_position * z[QV * n..QV * n + 3].iter().map(|v| v * v).sum::<f64>()
     }
     fn gradient(&self, z: &[f64], g: &mut [f64]) {
         let s = &self.settings;
@@ -412,23 +494,30 @@ impl Nlp for EquilibriumNlp {
     fn constraints(&self, z: &[f64], out: &mut [f64]) {
         let n = self.n();
         let load_row = self.rows * n;
-        let mut load = [0.0; 3];
+        let gv = QV + self.lv;
+        let mut load = [0.0; 6];
         for i in 0..n {
             let g = self.group(z, i);
             let f = quad_rows(
                 &self.team,
                 i,
                 self.settings.yaw,
-                &g,
+                &g[..gv],
                 &mut out[self.rows * i..self.rows * (i + 1)],
             );
-            for k in 0..3 {
+            for k in 0..6 {
                 load[k] += f[k];
             }
         }
         load[2] -= self.team.load.mass * self.team.gravity;
-        out[load_row..load_row + 3].copy_from_slice(&load);
-        let mut r = load_row + 3;
+        out[load_row..load_row + 3].copy_from_slice(&load[..3]);
+        if self.lv == 7 {
+            out[load_row + 3..load_row + 6].copy_from_slice(&load[3..]);
+            let q = &z[QV * n + 3..QV * n + 7];
+            out[load_row + 6] = q.iter().map(|v| v * v).sum();
+            out[load_row + 7] = q[0] * q[0] - q[1] * q[1] - q[2] * q[2] + q[3] * q[3];
+        }
+        let mut r = load_row + self.load_rows;
         for i in 0..n {
             for j in i + 1..n {
                 let d: f64 = (0..3).map(|k| (z[QV * i + k] - z[QV * j + k]).powi(2)).sum();
@@ -443,22 +532,24 @@ impl Nlp for EquilibriumNlp {
     fn jacobian_values(&self, z: &[f64], values: &mut [f64]) {
         let n = self.n();
         let rows = self.rows;
-        // Per-quadrotor rows (dense over the group), and the cable forces' derivatives
-        // for the load rows: dF_i/d(x_i) and dF_i/d(x_L).
-        let mut df_dp = vec![[[0.0; 3]; 3]; n];
-        let mut df_dl = [[0.0; 3]; 3];
+        let (lv, gv) = (self.lv, QV + self.lv);
+        let balance = self.load_rows.min(6);
+        // Per-quadrotor rows (dense over the group), and the cable forces' (and
+        // torques') derivatives for the load rows: d/d(x_i) and d/d(load variables).
+        let mut df_dp = vec![[[0.0; 3]; 6]; n];
+        let mut df_dl = [[0.0; 7]; 6];
         let mut pos = 0;
         let mut out = vec![Dual64::from(0.0); rows];
         let mut cols = vec![[0.0; GV]; rows];
         for (i, dp) in df_dp.iter_mut().enumerate() {
             let g = self.group(z, i);
-            for v in 0..GV {
+            for v in 0..gv {
                 let zd = crate::math::dual_seeded(&g, v);
-                let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
+                let f = quad_rows(&self.team, i, self.settings.yaw, &zd[..gv], &mut out);
                 for r in 0..rows {
                     cols[r][v] = out[r].eps;
                 }
-                for k in 0..3 {
+                for k in 0..balance {
                     if v < 3 {
                         dp[k][v] = f[k].eps;
                     } else if v >= QV {
@@ -467,17 +558,27 @@ impl Nlp for EquilibriumNlp {
                 }
             }
             for col in cols.iter() {
-                values[pos..pos + GV].copy_from_slice(col);
-                pos += GV;
+                values[pos..pos + gv].copy_from_slice(&col[..gv]);
+                pos += gv;
             }
         }
-        for k in 0..3 {
+        for k in 0..balance {
             for d in df_dp.iter() {
                 values[pos..pos + 3].copy_from_slice(&d[k]);
                 pos += 3;
             }
-            values[pos..pos + 3].copy_from_slice(&df_dl[k]);
-            pos += 3;
+            values[pos..pos + lv].copy_from_slice(&df_dl[k][..lv]);
+            pos += lv;
+        }
+        if lv == 7 {
+            for k in 3..7 {
+                values[pos] = 2.0 * z[QV * n + k];
+                pos += 1;
+            }
+            for (k, sign) in (3..7).zip(UPRIGHT) {
+                values[pos] = 2.0 * sign * z[QV * n + k];
+                pos += 1;
+            }
         }
         for i in 0..n {
             for j in i + 1..n {
@@ -496,7 +597,9 @@ impl Nlp for EquilibriumNlp {
     fn hessian_values(&self, z: &[f64], sigma: f64, lambda: &[f64], values: &mut [f64]) {
         let n = self.n();
         let rows = self.rows;
-        let load_l = &lambda[rows * n..rows * n + 3];
+        let gv = QV + self.lv;
+        let balance = self.load_rows.min(6);
+        let load_l = &lambda[rows * n..rows * n + balance];
         values.fill(0.0);
         let mut out = vec![HyperDual64::from(0.0); rows];
         let np = self.pairs.len();
@@ -505,15 +608,22 @@ impl Nlp for EquilibriumNlp {
             let li = &lambda[rows * i..rows * (i + 1)];
             for (&(a, b), &slot) in self.pairs.iter().zip(&self.pair_slots[i * np..(i + 1) * np]) {
                 let zd = crate::math::hyper_dual_seeded(&g, a, b);
-                let f = quad_rows(&self.team, i, self.settings.yaw, &zd, &mut out);
+                let f = quad_rows(&self.team, i, self.settings.yaw, &zd[..gv], &mut out);
                 let mut h = 0.0;
                 for r in 0..rows {
                     h += li[r] * out[r].eps1eps2;
                 }
-                for k in 0..3 {
+                for k in 0..balance {
                     h += load_l[k] * f[k].eps1eps2;
                 }
                 values[slot] += h;
+            }
+        }
+        if self.lv == 7 {
+            // |q_L|^2 = 1, and the upright row.
+            let (unit, upright) = (lambda[rows * n + 6], lambda[rows * n + 7]);
+            for (k, sign) in (3..7).zip(UPRIGHT) {
+                values[self.diagonal[QV * n + k]] += 2.0 * (unit + sign * upright);
             }
         }
         // Objective (diagonal) and spacing terms.
@@ -529,7 +639,11 @@ impl Nlp for EquilibriumNlp {
         for k in 0..3 {
             values[self.diagonal[QV * n + k]] += 2.0 * sigma * s.weight_load_position;
         }
-        for (slots, l) in self.spacing_slots.iter().zip(&lambda[rows * n + 3..]) {
+        for (slots, l) in self
+            .spacing_slots
+            .iter()
+            .zip(&lambda[rows * n + self.load_rows..])
+        {
             for [ii, jj, ji] in slots {
                 values[*ii] += 2.0 * l;
                 values[*jj] += 2.0 * l;
@@ -543,12 +657,6 @@ impl Nlp for EquilibriumNlp {
 /// the solver does.
 fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     let bad = |field, reason: String| Err(EquilibriumError::Settings { field, reason });
-    if team.rigid_body().is_some() {
-        return bad(
-            "team",
-            "has a rigid load; the equilibrium program takes point loads only so far: use the closed-form formation (`symmetric_formation`, `--equilibrium formation`), which balances symmetric attachments exactly".into(),
-        );
-    }
     if team.n() > MAX_TEAM {
         return bad(
             "team",
@@ -641,25 +749,64 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
 fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     let team = &nlp.team;
     let n = team.n();
-    let mut z = vec![0.0; QV * n + 3];
+    let mut z = vec![0.0; QV * n + nlp.lv];
     let pl = [
         0.3 * rng.symmetric(),
         0.3 * rng.symmetric(),
         -0.4 - 0.8 * rng.unit(),
     ];
-    z[QV * n..].copy_from_slice(&pl);
+    z[QV * n..QV * n + 3].copy_from_slice(&pl);
+    // A rigid load with spread attachments starts at a random pose (any heading, tilted
+    // up to 10 degrees) with every cable's line through one point below its centre of
+    // mass: the weight's line passes through that point too, so the cables' torques
+    // about it vanish whatever their tensions and the start balances the load's torque
+    // exactly. Attachments (nearly) at the centre give the point load's random cables.
+    let attachments = team.rigid_body().map(|b| b.attachments.clone());
+    let spread = attachments
+        .as_ref()
+        .map_or(0.0, |a| a.iter().map(|r| r[0].hypot(r[1])).fold(0.0, f64::max));
+    let (pose, anchors) = if let Some(a) = attachments.as_ref().filter(|_| spread >= 0.05) {
+        let heading = crate::math::quat_exp([0.0, 0.0, 0.5 * std::f64::consts::PI * rng.symmetric()]);
+        let tilt = 10f64.to_radians() * rng.unit();
+        let axis = std::f64::consts::TAU * rng.unit();
+        let tilt = crate::math::quat_exp([0.5 * tilt * axis.cos(), 0.5 * tilt * axis.sin(), 0.0]);
+        let q = crate::math::quat_mul(tilt, heading);
+        let r = crate::math::quat_to_matrix(q);
+        let anchors: Vec<[f64; 3]> = a
+            .iter()
+            .map(|ri| std::array::from_fn(|k| (0..3).map(|j| r[k][j] * ri[j]).sum()))
+            .collect();
+        (Some(q), anchors)
+    } else {
+        (None, attachments.unwrap_or_else(|| vec![[0.0; 3]; n]))
+    };
+    if nlp.lv == 7 {
+        z[QV * n + 3..QV * n + 7].copy_from_slice(&pose.unwrap_or([1.0, 0.0, 0.0, 0.0]));
+    }
     let tau = std::f64::consts::TAU;
     let offset = tau * rng.unit();
+    // The concurrent cables' meeting point, deep enough that the widest cable leans
+    // between 10 and 70 degrees from vertical.
+    let depth = match pose {
+        Some(_) => spread / (10.0 + 60.0 * rng.unit()).to_radians().tan(),
+        None => 0.0,
+    };
     let mut dirs = Vec::with_capacity(n);
     let mut shares = Vec::with_capacity(n);
-    for _ in 0..n {
+    for anchor in &anchors {
         let i = dirs.len();
-        // Two cables can only hold the load in a vertical plane: opposite azimuths.
-        let jitter = if n == 2 { 0.0 } else { 0.4 * rng.symmetric() };
-        let phi = offset + tau * (i as f64 + jitter) / n as f64;
-        let alpha = (10.0 + 60.0 * rng.unit()).to_radians();
-        dirs.push([alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()]);
-        shares.push(team.load.mass * team.gravity / (n as f64 * alpha.cos()) * (0.8 + 0.4 * rng.unit()));
+        let dir = if pose.is_some() {
+            let v = [anchor[0], anchor[1], anchor[2] + depth];
+            v.map(|c| c / crate::math::norm(v))
+        } else {
+            // Two cables can only hold the load in a vertical plane: opposite azimuths.
+            let jitter = if n == 2 { 0.0 } else { 0.4 * rng.symmetric() };
+            let phi = offset + tau * (i as f64 + jitter) / n as f64;
+            let alpha = (10.0 + 60.0 * rng.unit()).to_radians();
+            [alpha.sin() * phi.cos(), alpha.sin() * phi.sin(), alpha.cos()]
+        };
+        shares.push(team.load.mass * team.gravity / (n as f64 * dir[2]) * (0.8 + 0.4 * rng.unit()));
+        dirs.push(dir);
     }
     let yaws: Vec<f64> = (0..n)
         .map(|_| {
@@ -678,7 +825,7 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
         let (cable, q, tension) = (&team.cables[i], dirs[i], tensions[i]);
         let len = cable.length + tension / cable.stiffness;
         for k in 0..3 {
-            z[QV * i + k] = pl[k] + len * q[k];
+            z[QV * i + k] = pl[k] + anchors[i][k] + len * q[k];
         }
         let f = [
             tension * q[0],
@@ -1045,22 +1192,79 @@ mod tests {
         assert!(worst < 1e-13, "rows and simulator differ by {worst:e}");
     }
 
+    /// A rigid load's rows are its equations at rest: at random points (not
+    /// equilibria) with every velocity and rate zero, the force rows are `m_L dv_L/dt`
+    /// and the torque rows `J_L dω_L/dt` of [`Team::f`].
+    #[test]
+    fn rigid_load_rows_are_its_equations_at_rest() {
+        let team = Team::open("box4").unwrap();
+        let body = team.rigid_body().unwrap().clone();
+        let settings = EquilibriumSettings::default();
+        let nlp = EquilibriumNlp::new(&team, &settings);
+        let lay = team.layout();
+        let mut rng = SplitMix64(9);
+        let mut worst = 0.0f64;
+        for _ in 0..20 {
+            // Off the balanced start by up to 0.1 in every entry, then each quadrotor
+            // moved along its cable to stretch it by 1 to 5 %: taut, but not balanced.
+            let n = team.n();
+            let mut z = random_start(&nlp, &mut rng);
+            z.iter_mut().for_each(|v| *v += 0.1 * rng.symmetric());
+            for start in (0..n).map(|i| QV * i + 3).chain([QV * n + 3]) {
+                let q: [f64; 4] = z[start..start + 4].try_into().unwrap();
+                z[start..start + 4].copy_from_slice(&quat_normalize(q));
+            }
+            let r = crate::math::quat_to_matrix([z[QV * n + 3], z[QV * n + 4], z[QV * n + 5], z[QV * n + 6]]);
+            for (i, ri) in body.attachments.iter().enumerate() {
+                let anchor: [f64; 3] =
+                    std::array::from_fn(|k| z[QV * n + k] + (0..3).map(|j| r[k][j] * ri[j]).sum::<f64>());
+                let d: [f64; 3] = std::array::from_fn(|k| z[QV * i + k] - anchor[k]);
+                let len = team.cables[i].length * (1.01 + 0.04 * rng.unit()) / crate::math::norm(d);
+                for k in 0..3 {
+                    z[QV * i + k] = anchor[k] + len * d[k];
+                }
+            }
+            let mut rows = vec![0.0; nlp.num_constraints()];
+            nlp.constraints(&z, &mut rows);
+            let (x, u) = nlp.unpack(&z);
+            assert!(team.stretches(&x).iter().all(|s| *s > 0.0));
+            let mut dx = vec![0.0; lay.state_len()];
+            team.f(&x, &u, &mut dx);
+            let load = &rows[nlp.rows * team.n()..];
+            let (dv, dw) = (&dx[lay.load_velocity()], &dx[lay.load_rate().unwrap()]);
+            for k in 0..3 {
+                worst = worst.max((load[k] - team.load.mass * dv[k]).abs() / load[k].abs().max(1.0));
+                worst = worst.max((load[3 + k] - body.inertia[k] * dw[k]).abs() / load[3 + k].abs().max(1.0));
+            }
+        }
+        assert!(worst < 1e-12, "rows and simulator differ by {worst:e}");
+    }
+
     /// The Jacobian and the Lagrangian Hessian (with every structurally left-out entry)
     /// against central differences of the constraints and of the Lagrangian gradient.
     #[test]
     fn derivatives_match_central_differences() {
-        for yaw in [Some(0.3), None] {
-            let team = crate::Scenario::parse("[team]\ncount = 3\n")
-                .unwrap()
-                .team()
-                .unwrap();
+        let point = crate::Scenario::parse("[team]\ncount = 3\n")
+            .unwrap()
+            .team()
+            .unwrap();
+        let rigid = Team::open("box4").unwrap();
+        for (team, yaw) in [
+            (&point, Some(0.3)),
+            (&point, None),
+            (&rigid, Some(0.3)),
+            (&rigid, None),
+        ] {
             let settings = EquilibriumSettings {
                 yaw,
                 ..EquilibriumSettings::default()
             };
-            let nlp = EquilibriumNlp::new(&team, &settings);
+            let nlp = EquilibriumNlp::new(team, &settings);
             let mut rng = SplitMix64(11);
-            let z = random_start(&nlp, &mut rng);
+            // A random start, moved off its balanced point (and the load's quaternion
+            // off unit length) so no row is at a special value.
+            let mut z = random_start(&nlp, &mut rng);
+            z.iter_mut().for_each(|v| *v += 0.05 * rng.symmetric());
             let (nv, m) = (nlp.num_variables(), nlp.num_constraints());
             let lambda: Vec<f64> = (0..m).map(|_| rng.symmetric()).collect();
             let sigma = 0.7;
@@ -1102,8 +1306,9 @@ mod tests {
                 }
             }
             // Central differences with h = 1e-6: truncation ~h^2, rounding ~1e-16 / h.
-            assert!(jac_err < 1e-6, "yaw {yaw:?}: Jacobian error {jac_err:e}");
-            assert!(hess_err < 1e-6, "yaw {yaw:?}: Hessian error {hess_err:e}");
+            let name = team.name();
+            assert!(jac_err < 1e-6, "{name}, yaw {yaw:?}: Jacobian error {jac_err:e}");
+            assert!(hess_err < 1e-6, "{name}, yaw {yaw:?}: Hessian error {hess_err:e}");
         }
     }
 }
