@@ -1,7 +1,7 @@
 //! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
 //! formation (also with pounce alone), from a seeded random start and over 100 random
 //! starts, and warm-started from the answer to a nearby problem (cold for comparison),
-//! n = 3, 6, 10.
+//! n = 3, 6, 10; and the point load `paper4` against the rigid `box4`.
 //! Run with `cargo bench -p slung --bench equilibrium`.
 
 use divan::{Bencher, black_box};
@@ -96,4 +96,14 @@ fn cold_heavier_load(bencher: Bencher, n: usize) {
         .unwrap();
     let s = EquilibriumSettings::default();
     bencher.bench_local(|| black_box(slung::equilibrium::find_equilibrium(&heavy, &s).unwrap().cost));
+}
+
+/// A point load (`paper4`) against a rigid one (`box4`, the same four quadrotors, the
+/// load's quaternion among the variables and its torque balance among the rows), each
+/// from its formation start: issue 14, point 5.
+#[divan::bench(args = ["paper4", "box4"], sample_count = 30)]
+fn point_against_rigid(bencher: Bencher, name: &str) {
+    let team = slung::Team::open(name).unwrap();
+    let s = EquilibriumSettings::default();
+    bencher.bench_local(|| black_box(solve_from(&team, &s, Start::Formation).unwrap().cost));
 }
