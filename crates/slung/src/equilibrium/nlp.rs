@@ -83,7 +83,10 @@ impl Default for EquilibriumSettings {
 /// Where a solve started.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Start {
-    /// The closed-form symmetric formation.
+    /// The closed-form symmetric formation (at 30 degrees, else 20, 10, 0); for a team
+    /// with none (a rigid load's lopsided attachments) the middle of the random starts'
+    /// ranges: the load level at 0.8 m below the origin, the cables meeting below its
+    /// centre of mass at 40 degrees, tensions allocated to hold it.
     Formation,
     /// Random start number `k` (0-based) of the seeded generator.
     Random(usize),
@@ -740,13 +743,34 @@ fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), EquilibriumError> {
     Ok(())
 }
 
+/// Where a start's numbers come from: a seeded generator, or the middle of every range
+/// (the deterministic start for a team with no closed-form formation).
+enum Draws<'a> {
+    Seeded(&'a mut SplitMix64),
+    Middle,
+}
+
+impl Draws<'_> {
+    /// Uniform in `[0, 1)`; 0.5 in the middle.
+    fn unit(&mut self) -> f64 {
+        match self {
+            Draws::Seeded(rng) => rng.unit(),
+            Draws::Middle => 0.5,
+        }
+    }
+    /// Uniform in `[-1, 1)`; 0 in the middle.
+    fn symmetric(&mut self) -> f64 {
+        2.0 * self.unit() - 1.0
+    }
+}
+
 /// A seeded random start: the load at a random point; each cable at a random direction
 /// (azimuth jittered about an even spread, opposite for two cables; angle from vertical
 /// between 10 and 70 degrees) and a random tension near its share of the load; each quadrotor where that
 /// cable puts it, attitude and thrusts balancing its weight and cable exactly (with a
 /// random yaw when yaw is free). Only the load's balance and the spacing are left for
 /// the solver to fix.
-fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
+fn random_start(nlp: &EquilibriumNlp, rng: &mut Draws) -> Vec<f64> {
     let team = &nlp.team;
     let n = team.n();
     let mut z = vec![0.0; QV * n + nlp.lv];
@@ -757,7 +781,7 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
     ];
     z[QV * n..QV * n + 3].copy_from_slice(&pl);
     // A rigid load with spread attachments starts at a random pose (any heading, tilted
-    // up to 10 degrees) with every cable's line through one point below its centre of
+    // up to 10 degrees about each horizontal axis) with every cable's line through one point below its centre of
     // mass: the weight's line passes through that point too, so the cables' torques
     // about it vanish whatever their tensions and the start balances the load's torque
     // exactly. Attachments (nearly) at the centre give the point load's random cables.
@@ -766,10 +790,9 @@ fn random_start(nlp: &EquilibriumNlp, rng: &mut SplitMix64) -> Vec<f64> {
         .as_ref()
         .map_or(0.0, |a| a.iter().map(|r| r[0].hypot(r[1])).fold(0.0, f64::max));
     let (pose, anchors) = if let Some(a) = attachments.as_ref().filter(|_| spread >= 0.05) {
-        let heading = crate::math::quat_exp([0.0, 0.0, 0.5 * std::f64::consts::PI * rng.symmetric()]);
-        let tilt = 10f64.to_radians() * rng.unit();
-        let axis = std::f64::consts::TAU * rng.unit();
-        let tilt = crate::math::quat_exp([0.5 * tilt * axis.cos(), 0.5 * tilt * axis.sin(), 0.0]);
+        let heading = crate::math::quat_exp([0.0, 0.0, std::f64::consts::PI * rng.symmetric()]);
+        let tilt = 10f64.to_radians();
+        let tilt = crate::math::quat_exp([tilt * rng.symmetric(), tilt * rng.symmetric(), 0.0]);
         let q = crate::math::quat_mul(tilt, heading);
         let r = crate::math::quat_to_matrix(q);
         let anchors: Vec<[f64; 3]> = a
@@ -883,7 +906,7 @@ fn start_point(nlp: &EquilibriumNlp, settings: &EquilibriumSettings, start: Star
                 .find_map(|deg| symmetric_formation(team, f64::to_radians(*deg), [0.0; 3], yaw).ok());
             match eq {
                 Some(eq) => nlp.pack(&eq.state, &eq.input),
-                None => random_start(nlp, &mut SplitMix64(settings.seed)),
+                None => random_start(nlp, &mut Draws::Middle),
             }
         }
         // `solve_from` has no guess to start from: the formation stands in.
@@ -891,7 +914,7 @@ fn start_point(nlp: &EquilibriumNlp, settings: &EquilibriumSettings, start: Star
         Start::Random(k) => {
             // Each draw has its own stream, so start k is the same whatever ran before.
             let mut rng = SplitMix64(settings.seed ^ (k as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
-            random_start(nlp, &mut rng)
+            random_start(nlp, &mut Draws::Seeded(&mut rng))
         }
     }
 }
@@ -1208,7 +1231,7 @@ mod tests {
             // Off the balanced start by up to 0.1 in every entry, then each quadrotor
             // moved along its cable to stretch it by 1 to 5 %: taut, but not balanced.
             let n = team.n();
-            let mut z = random_start(&nlp, &mut rng);
+            let mut z = random_start(&nlp, &mut Draws::Seeded(&mut rng));
             z.iter_mut().for_each(|v| *v += 0.1 * rng.symmetric());
             for start in (0..n).map(|i| QV * i + 3).chain([QV * n + 3]) {
                 let q: [f64; 4] = z[start..start + 4].try_into().unwrap();
@@ -1263,7 +1286,7 @@ mod tests {
             let mut rng = SplitMix64(11);
             // A random start, moved off its balanced point (and the load's quaternion
             // off unit length) so no row is at a special value.
-            let mut z = random_start(&nlp, &mut rng);
+            let mut z = random_start(&nlp, &mut Draws::Seeded(&mut rng));
             z.iter_mut().for_each(|v| *v += 0.05 * rng.symmetric());
             let (nv, m) = (nlp.num_variables(), nlp.num_constraints());
             let lambda: Vec<f64> = (0..m).map(|_| rng.symmetric()).collect();
