@@ -166,6 +166,8 @@ pub struct OdeStats {
     pub evals: u64,
     /// Located switches.
     pub switches: u64,
+    /// Iterations spent locating them (Illinois steps, one dense-output step each).
+    pub event_iterations: u64,
 }
 
 /// Why an integration stopped.
@@ -801,6 +803,7 @@ impl Solver {
                 });
             }
             iterations += 1;
+            self.stats.event_iterations += 1;
             let mut m = if gb != ga {
                 b - gb * (b - a) / (gb - ga)
             } else {

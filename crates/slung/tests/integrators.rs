@@ -285,6 +285,49 @@ impl slung::ode::HybridOde for Ramp {
     }
 }
 
+/// `y' = y` from 1, switching where `y = 2` (at `ln 2`): a guard curved along the step.
+struct Growth;
+impl slung::ode::HybridOde for Growth {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn num_guards(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], _m: Option<&[bool]>, dy: &mut [f64]) {
+        dy[0] = y[0];
+    }
+    fn guard(&self, _i: usize, y: &[f64]) -> f64 {
+        y[0] - 2.0
+    }
+}
+
+/// The Illinois method converges superlinearly: from a bracket of one step to 1e-12 s
+/// it takes 14 iterations here, where plain regula falsi (no halving of the retained
+/// end) takes 35 and bisection 36; the bound, 20, sits between. The located time is
+/// `ln 2` to the tolerance (the dense output's error is far below it at rtol 1e-12).
+#[test]
+fn a_curved_guard_is_located_in_few_iterations() {
+    use slung::ode::Solver;
+    let settings = Integrator::Adaptive(AdaptiveSettings {
+        rtol: 1e-12,
+        atol: 1e-12,
+        ..AdaptiveSettings::default()
+    });
+    let mut switches = Vec::new();
+    let mut s = Solver::new(settings, &Growth, 0.0, &[1.0]).unwrap();
+    s.advance(&mut Growth, 1.0, &mut switches).unwrap();
+    let iterations = s.stats().event_iterations;
+    println!(
+        "switch at {:.15} s (ln 2 = {:.15}), {iterations} iterations",
+        switches[0].t,
+        std::f64::consts::LN_2
+    );
+    assert_eq!(switches.len(), 1);
+    assert!((switches[0].t - std::f64::consts::LN_2).abs() <= 2e-12);
+    assert!(iterations <= 20, "{iterations} iterations");
+}
+
 #[test]
 fn a_switch_is_located_to_its_tolerance_or_the_step_fails_saying_so() {
     use slung::ode::Solver;
