@@ -301,6 +301,21 @@ fn best_of_all_keeps_the_cheapest_start() {
     );
     assert!(all.cost < first.cost - 1e-6, "{} vs {}", all.cost, first.cost);
     assert_eq!(all.starts_tried, 13);
+    // The kept answer is the cheapest of the thirteen solved one by one; of answers
+    // equal to within 1e-12 (the twelve random starts reach one optimum to about 4e-13 of
+    // it), the first tried.
+    let costs: Vec<(Start, f64)> = std::iter::once(Start::Formation)
+        .chain((0..12).map(Start::Random))
+        .filter_map(|start| {
+            solve_from(&team, &EquilibriumSettings::default(), start)
+                .ok()
+                .map(|s| (start, s.cost))
+        })
+        .collect();
+    let cheapest = costs.iter().map(|c| c.1).fold(f64::INFINITY, f64::min);
+    let first_cheapest = costs.iter().find(|c| c.1 <= cheapest * (1.0 + 1e-12)).unwrap();
+    assert_eq!(all.start, first_cheapest.0, "{costs:?}");
+    assert!((all.cost - first_cheapest.1).abs() <= 1e-12 * cheapest);
 }
 
 /// With the yaw free, random starts draw every quadrotor's yaw over the whole circle,

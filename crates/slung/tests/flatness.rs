@@ -325,10 +325,14 @@ fn flat_map_satisfies_the_dynamics() {
             assert!(worst < 2e-12, "{name} {mode:?}: {worst}");
         }
         // The start is the equilibrium formation moved with the load, at rest (the
-        // formation 1 m up, so that every coordinate of the tension directions counts).
-        let eq = slung::symmetric_formation(&team, 0.5, [0.0, 0.0, 1.0], 0.0).unwrap();
+        // formation off the origin in every coordinate, so that every coordinate of the
+        // tension directions counts).
+        let offset = [0.3, -0.2, 1.0];
+        let eq = slung::symmetric_formation(&team, 0.5, offset, 0.0).unwrap();
         let mut w = waypoints();
-        w.load.iter_mut().for_each(|p| p[2] += 1.0);
+        w.load
+            .iter_mut()
+            .for_each(|p| (0..3).for_each(|k| p[k] += offset[k]));
         let plan = plan_flat(&team, &eq, &w, &FlatSettings::default()).unwrap();
         let mut x = vec![0.0; team.layout().state_len()];
         plan.state(0.0, &mut x);

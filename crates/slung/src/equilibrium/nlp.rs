@@ -1215,6 +1215,35 @@ mod tests {
         assert!(worst < 1e-13, "rows and simulator differ by {worst:e}");
     }
 
+    /// With the yaw free, random starts draw every quadrotor's yaw uniformly over the
+    /// circle: of 300 starting yaws (100 starts of three), each quarter of the circle
+    /// holds at least 15 % (uniform: 25 %; a draw over one radian about pi leaves two
+    /// quarters empty).
+    #[test]
+    fn free_yaw_starts_draw_yaws_over_the_whole_circle() {
+        let team = crate::Scenario::parse("[team]\ncount = 3\n")
+            .unwrap()
+            .team()
+            .unwrap();
+        let settings = EquilibriumSettings {
+            yaw: None,
+            ..Default::default()
+        };
+        let nlp = EquilibriumNlp::new(&team, &settings);
+        let mut quarters = [0usize; 4];
+        for k in 0..100 {
+            let z = random_start(&nlp, &mut Draws::Seeded(&mut SplitMix64(k)));
+            for i in 0..3 {
+                let q: [f64; 4] = z[QV * i + 3..QV * i + 7].try_into().unwrap();
+                let r = crate::math::quat_to_matrix(q);
+                let yaw = r[1][0].atan2(r[0][0]);
+                let quarter = ((yaw + std::f64::consts::PI) / std::f64::consts::FRAC_PI_2) as usize;
+                quarters[quarter.min(3)] += 1;
+            }
+        }
+        assert!(quarters.iter().all(|&c| c >= 45), "yaws per quarter {quarters:?}");
+    }
+
     /// A rigid load's rows are its equations at rest: at random points (not
     /// equilibria) with every velocity and rate zero, the force rows are `m_L dv_L/dt`
     /// and the torque rows `J_L dω_L/dt` of [`Team::f`].
