@@ -22,6 +22,7 @@ pub mod control;
 pub mod dynamics;
 pub mod equilibrium;
 pub mod flatness;
+pub mod flight;
 pub mod io;
 pub mod limits;
 pub mod linearize;

@@ -158,7 +158,16 @@ pub enum ScenarioError {
     },
 }
 
-fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
+fn syntax(text: &str, e: toml::de::Error) -> ScenarioError {
+    let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
+    ScenarioError::Syntax {
+        line,
+        column,
+        message: e.message().trim().to_string(),
+    }
+}
+
+pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> ScenarioError {
     ScenarioError::Invalid {
         field: field.into(),
         reason: reason.into(),
@@ -186,6 +195,10 @@ pub struct Scenario {
     pub cable: CableSpec,
     /// `[team]`.
     pub team: TeamSpec,
+    /// `[flight]`: flight conditions (MODEL.md "Flight conditions"); absent, the flight
+    /// is ideal. Checked by `slung::flight::Flight::new`.
+    #[serde(default)]
+    pub flight: Option<FlightSpec>,
 }
 
 /// `[load]` table.
@@ -285,6 +298,91 @@ pub struct QuadrotorOverride {
     pub torque_constant: Option<f64>,
     /// N.
     pub max_rotor_thrust: Option<f64>,
+}
+
+/// `[flight]`: every key optional, absent meaning "ideal" for that aspect.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightSpec {
+    /// Hz: the controller runs at `t = k / control_rate`, thrusts held in between.
+    pub control_rate: Option<f64>,
+    /// s: the controller sees the measurement taken `latency` earlier.
+    pub latency: Option<f64>,
+    /// s: each rotor's thrust follows its command by a first-order lag.
+    pub motor_time_constant: Option<f64>,
+    /// Seed of the measurement noise and the gusts (default 0).
+    pub seed: Option<i64>,
+    /// `[flight.noise]`.
+    pub noise: Option<NoiseSpec>,
+    /// `[flight.wind]`.
+    pub wind: Option<WindSpec>,
+    /// `[[flight.fault]]`, in time order.
+    #[serde(default)]
+    pub fault: Vec<FaultSpec>,
+}
+
+/// `[flight.noise]`: standard deviations of white Gaussian measurement noise.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// m.
+    pub position: Option<f64>,
+    /// rad, rotation vector.
+    pub attitude: Option<f64>,
+    /// m/s.
+    pub velocity: Option<f64>,
+    /// rad/s.
+    pub rate: Option<f64>,
+}
+
+/// `[flight.wind]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindSpec {
+    /// m/s, world frame.
+    #[serde(default, deserialize_with = "three_opt")]
+    pub mean: Option<[f64; 3]>,
+    /// m/s: the standard deviation of each axis's Ornstein-Uhlenbeck gust.
+    pub gust: Option<f64>,
+    /// s: the gusts' correlation time.
+    pub gust_time: Option<f64>,
+    /// N s^2/m^2, on each quadrotor.
+    pub quadrotor_drag: Option<f64>,
+    /// N s^2/m^2, on the load.
+    pub load_drag: Option<f64>,
+}
+
+/// One `[[flight.fault]]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    /// s.
+    pub t: f64,
+    /// `"rotor"`, `"cable"` or `"quadrotor"`.
+    pub kind: String,
+    /// The quadrotor (or, for `"cable"`, its cable).
+    pub quad: i64,
+    /// `"rotor"` only: 0..3.
+    pub rotor: Option<i64>,
+    /// `"rotor"` only: the fraction of its command the rotor gives, in [0, 1].
+    pub efficiency: Option<f64>,
+}
+
+/// A file of flight conditions (`--flight FILE`): the `[flight]` tables alone.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightFile {
+    /// `[flight]`.
+    pub flight: FlightSpec,
+}
+
+impl FlightFile {
+    /// Parses the TOML text of a flight-conditions file; errors as [`Scenario::parse`].
+    pub fn parse(text: &str) -> Result<FlightSpec, ScenarioError> {
+        toml::from_str::<FlightFile>(text)
+            .map(|f| f.flight)
+            .map_err(|e| syntax(text, e))
+    }
 }
 
 /// Optional cable fields of an override.
@@ -417,14 +515,7 @@ impl Scenario {
     /// Parses scenario TOML. Syntax errors and unknown keys give
     /// [`ScenarioError::Syntax`] with line and column.
     pub fn parse(text: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
-            ScenarioError::Syntax {
-                line,
-                column,
-                message: e.message().trim().to_string(),
-            }
-        })
+        toml::from_str(text).map_err(|e| syntax(text, e))
     }
 
     /// Loads a built-in scenario by name, or else reads the file at that path.

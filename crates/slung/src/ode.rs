@@ -351,6 +351,18 @@ impl Solver {
         self.stats
     }
 
+    /// Restarts the integration at the current point after the system's right-hand side
+    /// changed there (a held input that jumps, a cable that breaks): the next step
+    /// evaluates it afresh instead of reusing the last stage, and every mode that now
+    /// disagrees with its guard flips at the current time (appended to `switches`).
+    pub fn restart(&mut self, sys: &impl HybridOde, switches: &mut Vec<Switch>) {
+        self.k1_valid = false;
+        self.flip_inconsistent(sys, switches);
+        for (i, g) in self.guard_prev.iter_mut().enumerate() {
+            *g = sys.guard(i, &self.y);
+        }
+    }
+
     /// Integrates to exactly `t_end`, appending every switch to `switches`.
     pub fn advance(
         &mut self,

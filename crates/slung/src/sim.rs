@@ -93,6 +93,20 @@ pub struct Trace {
     pub switches: Vec<CableSwitch>,
     /// Counters.
     pub stats: SimStats,
+    /// Rotor commands at each sample (4n per sample) when they differ from the thrusts
+    /// given (a flight with motor lag or faults, [`crate::flight`]); empty otherwise.
+    pub commands: Vec<f64>,
+    /// Faults injected during the run, in time order.
+    pub faults: Vec<FaultRecord>,
+}
+
+/// A fault as it happened in a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FaultRecord {
+    /// Time (s).
+    pub t: f64,
+    /// What failed, e.g. `cable 2 broke` or `quad1 rotor 3 at efficiency 0.5`.
+    pub what: String,
 }
 
 impl SimSettings {
@@ -257,22 +271,29 @@ impl<C: Controller + ?Sized> HybridOde for ClosedLoop<'_, C> {
     /// square root.
     #[inline]
     fn guard(&self, i: usize, y: &[f64]) -> f64 {
-        let lay = self.team.layout();
-        let p = &y[lay.quad_position(i)];
-        let anchor;
-        let l = if lay.load_quaternion().is_some() {
-            anchor = self.team.anchor(y, i).0;
-            &anchor[..]
-        } else {
-            &y[lay.load_position()]
-        };
-        let d = [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
-        let len = self.team.cables[i].length;
-        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - len * len
+        cable_guard(self.team, i, y)
     }
     fn project(&self, y: &mut [f64]) {
         self.team.layout().normalize_quaternions(y);
     }
+}
+
+/// `|x_i - a_i|^2 - L_i^2` of cable `i` (`a_i` its anchor on the load): the sign and
+/// the root of `len_i - L_i`, without a square root.
+#[inline]
+pub(crate) fn cable_guard(team: &Team, i: usize, y: &[f64]) -> f64 {
+    let lay = team.layout();
+    let p = &y[lay.quad_position(i)];
+    let anchor;
+    let l = if lay.load_quaternion().is_some() {
+        anchor = team.anchor(y, i).0;
+        &anchor[..]
+    } else {
+        &y[lay.load_position()]
+    };
+    let d = [p[0] - l[0], p[1] - l[1], p[2] - l[2]];
+    let len = team.cables[i].length;
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - len * len
 }
 
 /// Simulates the closed loop `dx/dt = f(x, sat(k(t, x)))` from `x0` at t = 0.
@@ -315,6 +336,8 @@ pub fn simulate<C: Controller + ?Sized>(
         tensions: Vec::with_capacity(samples * lay.n()),
         switches: Vec::new(),
         stats: SimStats::default(),
+        commands: Vec::new(),
+        faults: Vec::new(),
     };
     let mut switches: Vec<Switch> = Vec::new();
     let mut saturated = 0usize;
@@ -417,9 +440,20 @@ impl Trace {
         if scale > 0.0 { drift / scale } else { drift }
     }
 
-    /// MODEL.md's CSV header: `t`, the state, the inputs, then `cable{i}.tension`.
+    /// Rotor commands at sample `k`, when the run recorded them.
+    pub fn command(&self, k: usize) -> Option<&[f64]> {
+        let d = self.layout.input_len();
+        self.commands.get(k * d..(k + 1) * d)
+    }
+
+    /// MODEL.md's CSV header: `t`, the state, the inputs, then `cable{i}.tension`, and
+    /// `quad{i}.cmd{j}` when the run recorded commands.
     pub fn csv_header(&self) -> Vec<String> {
-        crate::io::trajectory_header(self.layout)
+        let mut h = crate::io::trajectory_header(self.layout);
+        if !self.commands.is_empty() {
+            h.extend((0..self.layout.n()).flat_map(|i| (0..4).map(move |j| format!("quad{i}.cmd{j}"))));
+        }
+        h
     }
 
     /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in their
@@ -430,7 +464,14 @@ impl Trace {
         writeln!(w, "{}", self.csv_header().join(","))?;
         for k in 0..self.len() {
             write!(w, "{}", Num(self.times[k]))?;
-            for v in self.state(k).iter().chain(self.input(k)).chain(self.tension(k)) {
+            let cmd = self.command(k).unwrap_or(&[]);
+            for v in self
+                .state(k)
+                .iter()
+                .chain(self.input(k))
+                .chain(self.tension(k))
+                .chain(cmd)
+            {
                 write!(w, ",{}", Num(*v))?;
             }
             writeln!(w)?;

@@ -21,6 +21,7 @@ const ORDER: &[&str] = &[
     "flatness",
     "trajopt",
     "sim",
+    "flight",
     "pipeline",
 ];
 
