@@ -110,3 +110,42 @@ pub fn finite(flag: &str, v: &[f64]) -> Result<()> {
         Some(x) => bail!("{flag} must be finite numbers, got {}", Num(*x)),
     }
 }
+
+/// The flight conditions of a run: `--flight FILE` if given, else the scenario's
+/// `[flight]` table; `None` when neither is there (the ideal simulator runs).
+pub fn flight(scenario: &Spec, file: Option<&InFile>, team: &Team) -> Result<Option<slung::flight::Flight>> {
+    let (spec, source) = match file {
+        Some(f) => {
+            let text = read_text("--flight", f.path(), MAX_TEXT_BYTES)?;
+            let spec = slung::model::FlightFile::parse(&text).with_context(|| format!("--flight {f}"))?;
+            (Some(spec), format!("--flight {f}"))
+        }
+        None => {
+            let s = slung::Scenario::load(scenario).with_context(|| format!("--scenario {scenario}"))?;
+            (s.flight, format!("--scenario {scenario}"))
+        }
+    };
+    spec.map(|spec| slung::flight::Flight::new(&spec, team).with_context(|| source))
+        .transpose()
+}
+
+/// The team a controller designed on `team` flies (`--truth NAME|FILE`): it must have
+/// the same number of quadrotors and the same kind of load, so that states and inputs
+/// mean the same.
+pub fn truth(spec: Option<&Spec>, team: &Team) -> Result<Option<Team>> {
+    let Some(spec) = spec else { return Ok(None) };
+    let truth = Team::open(spec).with_context(|| format!("--truth {spec}"))?;
+    for w in truth.warnings() {
+        eprintln!("warning: --truth {spec}: {w}");
+    }
+    if truth.layout() != team.layout() {
+        bail!(
+            "--truth {spec}: its team has {} quadrotors and a {:?} load, the --scenario's {} and a {:?} load; the controller can only fly a team of the same size and load kind",
+            truth.n(),
+            truth.load_kind(),
+            team.n(),
+            team.load_kind()
+        );
+    }
+    Ok(Some(truth))
+}

@@ -4,6 +4,7 @@
 
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use slung::flight::{Flight, fly};
 use slung::sim::{SimSettings, Trace, simulate};
 use slung::{Controller, Team};
 use std::time::{Duration, Instant};
@@ -51,12 +52,14 @@ pub fn bar(len: usize, label: &str, unit: &str) -> ProgressBar {
     bar
 }
 
-/// [`simulate`] with a bar of simulated milliseconds after the first second.
-pub fn simulate_with_progress(
+/// [`fly`] under `flight` (none: [`simulate`]), with a bar of simulated milliseconds
+/// after the first second.
+pub fn fly_with_progress(
     team: &Team,
     controller: &dyn Controller,
     x0: &[f64],
     settings: &SimSettings,
+    flight: Option<&Flight>,
 ) -> Result<Trace> {
     let bar = ProgressBar::hidden();
     bar.set_length((settings.t_final * 1000.0).ceil() as u64);
@@ -73,7 +76,10 @@ pub fn simulate_with_progress(
         }
         bar.set_position((t * 1000.0) as u64);
     };
-    let trace = simulate(team, controller, x0, settings, Some(&mut progress))?;
+    let trace = match flight {
+        None => simulate(team, controller, x0, settings, Some(&mut progress))?,
+        Some(f) => fly(team, controller, x0, settings, f, Some(&mut progress))?,
+    };
     bar.finish_and_clear();
     Ok(trace)
 }

@@ -1,12 +1,13 @@
 //! `slung roa`: the success rate of seeded closed-loop runs against the size of a
 //! perturbation or a plan's speed, as a table and a plot.
 
-use crate::paths::{OutDir, Spec};
+use crate::paths::{InFile, OutDir, Spec};
 use crate::sweep::{Design, Reference, run_sweep};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use slung::control::{LqrWeights, RiccatiSettings, lqr};
 use slung::flatness::{FlatSettings, plan_flat};
+use slung::flight::{Flight, Noise};
 use slung::pipeline::{Sizes, SweepSettings, SweepSummary, tvlqr_to_rest};
 use slung::trajectory::SampledTrajectory;
 use slung_report::{Axes, Curve, write_curves};
@@ -22,6 +23,30 @@ pub enum RoaKind {
     Attitude,
     /// TVLQR tracking the flatness plan run LEVEL times faster, from a 5 cm load offset.
     PlanSpeed,
+    /// The control rate (Hz) of the flight, from a --offset load offset.
+    ControlRate,
+    /// The latency (ms) of the flight (at its control rate, 100 Hz if it has none).
+    Latency,
+    /// The measurement noise, LEVEL times the flight's (or MODEL.md's example's).
+    NoiseScale,
+    /// A mean wind along x (m/s) with the flight's drag (or MODEL.md's example's).
+    WindSpeed,
+    /// The true load's mass off the designed one by LEVEL percent (--truth).
+    LoadMassError,
+}
+
+impl RoaKind {
+    fn is_condition(self) -> bool {
+        !matches!(self, RoaKind::LoadOffset | RoaKind::Attitude | RoaKind::PlanSpeed)
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
+pub enum RoaController {
+    /// The paper's continuous LQR (held at the control rate when there is one).
+    Lqr,
+    /// Discrete LQR at the control rate, predicting across the latency.
+    Dlqr,
 }
 
 #[derive(clap::Args)]
@@ -44,6 +69,15 @@ pub struct RoaArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Flight conditions of every run (the base a condition kind varies).
+    #[arg(long)]
+    flight: Option<InFile>,
+    /// The controller of the equilibrium kinds.
+    #[arg(long, value_enum, default_value_t = RoaController::Lqr)]
+    controller: RoaController,
+    /// Load offset (m) every run of a condition kind starts from.
+    #[arg(long, default_value_t = 0.3)]
+    offset: f64,
     /// Directory for roa_<kind>.csv and its plot.
     #[arg(long)]
     out: OutDir,
@@ -57,6 +91,14 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         RoaKind::LoadOffset => (0..=12).map(|k| k as f64 / 10.0).collect(),
         RoaKind::Attitude => (0..=12).map(|k| 15.0 * k as f64).collect(),
         RoaKind::PlanSpeed => (0..=8).map(|k| 1.0 + k as f64 / 10.0).collect(),
+        RoaKind::ControlRate => [
+            40.0, 50.0, 60.0, 65.0, 70.0, 72.0, 74.0, 76.0, 80.0, 100.0, 150.0, 200.0,
+        ]
+        .to_vec(),
+        RoaKind::Latency => (0..=10).map(|k| 2.0 * k as f64).collect(),
+        RoaKind::NoiseScale => [0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0].to_vec(),
+        RoaKind::WindSpeed => (0..=10).map(|k| k as f64).collect(),
+        RoaKind::LoadMassError => (-5..=10).map(|k| 10.0 * k as f64).collect(),
     });
     if levels.is_empty() || levels.len() > MAX_LEVELS {
         bail!("--levels: give 1 to {MAX_LEVELS} levels, got {}", levels.len());
@@ -66,6 +108,11 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         RoaKind::Attitude => (0.0, 180.0, "degrees"),
         // A factor f runs the 4 s example in 4 / f s; the margins are sampled every 1 ms.
         RoaKind::PlanSpeed => (1e-3, 1e3, "x the example's speed"),
+        RoaKind::ControlRate => (1.0, slung::flight::MAX_CONTROL_RATE, "Hz"),
+        RoaKind::Latency => (0.0, 1e3 * slung::flight::MAX_LATENCY, "ms"),
+        RoaKind::NoiseScale => (0.0, 1e4, "x the base noise"),
+        RoaKind::WindSpeed => (0.0, 100.0, "m/s"),
+        RoaKind::LoadMassError => (-99.0, 1e4, "%"),
     };
     if let Some(v) = levels.iter().find(|v| !(**v >= lo && **v <= hi)) {
         bail!(
@@ -95,6 +142,20 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         a.runs
     );
     let design_lqr = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
+    let base = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
+    if !a.kind.is_condition()
+        && a.controller == RoaController::Dlqr
+        && base.as_ref().and_then(|f| f.control_rate).is_none()
+    {
+        bail!("--controller dlqr needs a control rate: give --flight FILE with `control_rate`");
+    }
+    if !(a.offset.is_finite() && a.offset >= 0.0 && a.offset <= slung::limits::MAX_POSITION) {
+        bail!(
+            "--offset must be a load offset from 0 to {} m, got {}",
+            slung::numfmt::Num(slung::limits::MAX_POSITION),
+            slung::numfmt::Num(a.offset)
+        );
+    }
     for &level in &levels {
         let mut settings = SweepSettings {
             runs: a.runs,
@@ -102,6 +163,8 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
             sizes: Sizes::Exact,
             ..SweepSettings::default()
         };
+        settings.flight = base.clone();
+        let mut truth = None;
         let (reference, design, note) = match a.kind {
             RoaKind::LoadOffset | RoaKind::Attitude => {
                 if a.kind == RoaKind::LoadOffset {
@@ -111,8 +174,69 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 }
                 (
                     Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                    Design::Lqr(design_lqr.clone()),
+                    hold_design(&team, &eq, &design_lqr, a.controller, settings.flight.as_ref())?,
                     String::new(),
+                )
+            }
+            kind @ (RoaKind::ControlRate
+            | RoaKind::Latency
+            | RoaKind::NoiseScale
+            | RoaKind::WindSpeed
+            | RoaKind::LoadMassError) => {
+                settings.perturbation.load_offset = a.offset;
+                let mut f = base.clone().unwrap_or_default();
+                if f.control_rate.is_none() && matches!(kind, RoaKind::Latency | RoaKind::NoiseScale) {
+                    f.control_rate = Some(100.0);
+                }
+                match kind {
+                    RoaKind::ControlRate => f.control_rate = Some(level),
+                    RoaKind::Latency => f.latency = level / 1e3,
+                    RoaKind::NoiseScale => {
+                        let n = if f.noise == Noise::default() {
+                            EXAMPLE_NOISE
+                        } else {
+                            f.noise
+                        };
+                        f.noise = Noise {
+                            position: level * n.position,
+                            attitude: level * n.attitude,
+                            velocity: level * n.velocity,
+                            rate: level * n.rate,
+                        };
+                    }
+                    RoaKind::WindSpeed => {
+                        if f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0 {
+                            (f.wind.quadrotor_drag, f.wind.load_drag) = EXAMPLE_DRAG;
+                        }
+                        f.wind.mean = [level, 0.0, 0.0];
+                    }
+                    RoaKind::LoadMassError => {
+                        let mut s = slung::Scenario::load(&a.scenario)
+                            .with_context(|| format!("--scenario {}", a.scenario))?;
+                        s.load.mass *= 1.0 + level / 100.0;
+                        truth = Some(
+                            s.team()
+                                .with_context(|| format!("the load mass at {level} % error"))?,
+                        );
+                    }
+                    _ => {}
+                }
+                settings.flight = (f != Flight::default()).then_some(f);
+                // A steady wind or a wrong mass moves the rest point of a controller
+                // without integral action: judge coming to rest, report the offset.
+                settings.settle_at_end = matches!(kind, RoaKind::WindSpeed | RoaKind::LoadMassError);
+                let note = if kind == RoaKind::LoadMassError {
+                    format!(
+                        "true load mass {} kg",
+                        slung::numfmt::Num(truth.as_ref().map_or(f64::NAN, |t: &slung::Team| t.load().mass))
+                    )
+                } else {
+                    String::new()
+                };
+                (
+                    Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+                    hold_design(&team, &eq, &design_lqr, a.controller, settings.flight.as_ref())?,
+                    note,
                 )
             }
             RoaKind::PlanSpeed => {
@@ -152,6 +276,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         let runs: Vec<usize> = (0..a.runs).collect();
         let out = run_sweep(
             &team,
+            truth.as_ref(),
             &reference,
             &design,
             &settings,
@@ -177,6 +302,11 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         RoaKind::LoadOffset => "load offset (m)",
         RoaKind::Attitude => "attitude error of every quadrotor (degrees)",
         RoaKind::PlanSpeed => "plan speed (x the 4 s example)",
+        RoaKind::ControlRate => "control rate (Hz)",
+        RoaKind::Latency => "latency (ms)",
+        RoaKind::NoiseScale => "measurement noise (x the base)",
+        RoaKind::WindSpeed => "mean wind (m/s)",
+        RoaKind::LoadMassError => "true load mass off the design (%)",
     };
     let plot = write_curves(
         &dir,
@@ -198,6 +328,34 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         a.out.shown(&plot.png).display()
     );
     Ok(())
+}
+
+/// MODEL.md's example noise and drag: the base of `noise-scale` and `wind-speed` when
+/// the flight gives none.
+const EXAMPLE_NOISE: Noise = Noise {
+    position: 0.002,
+    attitude: 0.005,
+    velocity: 0.01,
+    rate: 0.01,
+};
+const EXAMPLE_DRAG: (f64, f64) = (0.05, 0.1);
+
+/// The controller that holds the equilibrium: the paper's LQR, or the discrete one at
+/// the flight's rate.
+fn hold_design(
+    team: &slung::Team,
+    eq: &slung::Equilibrium,
+    continuous: &slung::control::Lqr,
+    controller: RoaController,
+    flight: Option<&Flight>,
+) -> Result<Design> {
+    Ok(match controller {
+        RoaController::Lqr => Design::Lqr(continuous.clone()),
+        RoaController::Dlqr => {
+            let (d, latency) = crate::sweep::discrete_design(team, eq, flight)?;
+            Design::Discrete(Box::new(d), latency)
+        }
+    })
 }
 
 /// One level's row: into the CSV, the plot, and the terminal.

@@ -6,7 +6,9 @@ use crate::paths::{InFile, OutFile, Spec};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
+use slung::control::discrete::DiscreteLqrController;
 use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
+use slung::flight::Flight;
 use slung::numfmt::Num;
 use slung::ode::Integrator;
 use slung::sim::{CableState, SimError, SimSettings, Trace};
@@ -32,6 +34,9 @@ enum ControllerArg {
     Lqr,
     /// Finite-horizon LQR about --equilibrium over --horizon (S(T) = S_inf).
     Fhlqr,
+    /// Discrete LQR about --equilibrium at the flight's control rate, predicting across
+    /// its latency (needs `control_rate` in --flight or the scenario's `[flight]`).
+    Dlqr,
 }
 
 #[derive(clap::Args)]
@@ -77,6 +82,15 @@ pub struct SimulateArgs {
     /// Output sample interval (s).
     #[arg(long, default_value_t = 0.01)]
     sample: f64,
+    /// Flight conditions (MODEL.md "Flight conditions": `[flight]` and its tables);
+    /// overrides the scenario's own `[flight]`.
+    #[arg(long)]
+    flight: Option<InFile>,
+    /// Fly the controller designed on --scenario against this team instead (same
+    /// number of quadrotors and load kind): a wrong model of the load, cables or
+    /// quadrotors.
+    #[arg(long)]
+    truth: Option<Spec>,
     /// Trajectory CSV to write (MODEL.md columns).
     #[arg(long)]
     out: OutFile,
@@ -170,8 +184,20 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         }
         None => None,
     };
+    let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
+    let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     let mut design_note = None;
     let controller: Box<dyn Controller> = match a.controller {
+        ControllerArg::Dlqr => {
+            let (d, latency) = crate::sweep::discrete_design(&team, &eq, flight.as_ref())?;
+            design_note = Some(format!(
+                "discrete LQR at {} Hz: DARE residual {:.1e}, closed-loop spectral radius {:.6}",
+                Num(d.rate),
+                d.dare.residual,
+                d.dare.spectral_radius
+            ));
+            Box::new(DiscreteLqrController::new(&d, &team, latency))
+        }
         ControllerArg::Zero => Box::new(ZeroController),
         ControllerArg::Constant => {
             let Some(u) = thrusts else {
@@ -213,12 +239,33 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             Box::new(TvlqrController::new(&design, &team))
         }
     };
-    let trace = crate::progress::simulate_with_progress(&team, controller.as_ref(), &x0, &settings)?;
+    let flown = truth.as_ref().unwrap_or(&team);
+    let flight = flight.or_else(|| truth.as_ref().map(|_| Flight::default()));
+    let trace =
+        crate::progress::fly_with_progress(flown, controller.as_ref(), &x0, &settings, flight.as_ref())?;
     write_trace(&trace, &a.out)?;
-    let conserved = a.controller == ControllerArg::Zero && team.cables().iter().all(|c| c.damping == 0.0);
-    let mut summary = summary(&team, &trace, &settings, controller.as_ref(), conserved, &a.out);
+    let calm = flight
+        .as_ref()
+        .is_none_or(|f| f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0);
+    let conserved =
+        a.controller == ControllerArg::Zero && flown.cables().iter().all(|c| c.damping == 0.0) && calm;
+    let mut summary = summary(flown, &trace, &settings, controller.as_ref(), conserved, &a.out);
     if let Some(note) = design_note {
         summary["design"] = json!(note);
+    }
+    if let Some(f) = &flight {
+        summary["flight"] = flight_summary(f);
+        summary["faults"] = json!(
+            trace
+                .faults
+                .iter()
+                .map(|f| json!({"t": f.t, "what": f.what}))
+                .collect::<Vec<_>>()
+        );
+    }
+    if let Some(t) = &truth {
+        summary["designed_on"] = json!(team.name());
+        summary["truth"] = json!(t.name());
     }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -226,6 +273,24 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         print_summary(&summary);
     }
     Ok(())
+}
+
+/// The conditions of a run, for summaries.
+pub fn flight_summary(f: &Flight) -> serde_json::Value {
+    let faults: Vec<_> = f
+        .faults
+        .iter()
+        .map(|x| json!({"t": x.t, "kind": format!("{:?}", x.kind)}))
+        .collect();
+    json!({
+        "control_rate": f.control_rate,
+        "latency": f.latency,
+        "motor_time_constant": f.motor_time_constant,
+        "seed": f.seed,
+        "noise": {"position": f.noise.position, "attitude": f.noise.attitude, "velocity": f.noise.velocity, "rate": f.noise.rate},
+        "wind": {"mean": f.wind.mean, "gust": f.wind.gust, "gust_time": f.wind.gust_time, "quadrotor_drag": f.wind.quadrotor_drag, "load_drag": f.wind.load_drag},
+        "faults": faults,
+    })
 }
 
 /// Writes a trace as MODEL.md's CSV to `out` (staged: see `paths`).
@@ -295,6 +360,33 @@ fn print_summary(s: &serde_json::Value) {
     );
     if let Some(d) = s["design"].as_str() {
         println!("  controller: {d}");
+    }
+    if let Some(t) = s["truth"].as_str() {
+        println!(
+            "  designed on {}, flown on {t}",
+            s["designed_on"].as_str().unwrap_or("?")
+        );
+    }
+    if s["flight"].is_object() {
+        let f = &s["flight"];
+        let rate = f["control_rate"]
+            .as_f64()
+            .map_or("continuous".to_string(), |r| format!("{} Hz", Num(r)));
+        println!(
+            "  flight: control {rate}, latency {} s, motors {}, seed {}",
+            Num(f["latency"].as_f64().unwrap_or(0.0)),
+            f["motor_time_constant"]
+                .as_f64()
+                .map_or("instant".to_string(), |t| format!("tau {} s", Num(t))),
+            f["seed"]
+        );
+        for x in s["faults"].as_array().into_iter().flatten() {
+            println!(
+                "  fault at {} s: {}",
+                Num(x["t"].as_f64().unwrap_or(f64::NAN)),
+                x["what"].as_str().unwrap_or("?")
+            );
+        }
     }
     println!(
         "  {} steps ({} rejected), {} derivative evaluations, {} cable switches",

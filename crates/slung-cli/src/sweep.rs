@@ -8,10 +8,12 @@ use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
 use serde_json::json;
 use slung::Team;
+use slung::control::discrete::{DiscreteLqr, DiscreteLqrController, dlqr};
 use slung::control::{
     LqrController, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController, finite_horizon_lqr, lqr,
 };
 use slung::flatness::{FlatPlan, FlatSettings, plan_flat};
+use slung::flight::Flight;
 use slung::pipeline::{
     Perturbation, RunOutcome, Sizes, SweepSettings, SweepSummary, merge_sweep_csv, shard_runs, sweep,
     sweep_csv, tvlqr_to_rest,
@@ -28,6 +30,9 @@ pub enum SweepController {
     Fhlqr,
     /// TVLQR about a flatness plan through --waypoints (or the built-in example).
     Tvlqr,
+    /// Discrete LQR at the flight's control rate, predicting across its latency (needs
+    /// `control_rate` in --flight or the scenario's `[flight]`).
+    Dlqr,
 }
 
 #[derive(clap::Args)]
@@ -117,6 +122,18 @@ struct SweepRunArgs {
     /// Run only part K of N of the sweep (e.g. 2/4) and write its own CSV.
     #[arg(long, allow_hyphen_values = true)]
     shard: Option<String>,
+    /// Flight conditions for every run (MODEL.md "Flight conditions"); overrides the
+    /// scenario's `[flight]`. Run i draws its noise and gusts from its own seed.
+    #[arg(long)]
+    flight: Option<InFile>,
+    /// Judge settling against where each run ends, not the reference: "comes to rest",
+    /// for a steady wind or a wrong model that moves the rest point (final errors are
+    /// still against the reference).
+    #[arg(long)]
+    settle_at_end: bool,
+    /// Fly the controllers designed on --scenario against this team (same n and load kind).
+    #[arg(long)]
+    truth: Option<Spec>,
     /// Where to write the CSV (one row per run).
     #[arg(long)]
     out: Option<OutFile>,
@@ -132,6 +149,28 @@ const MAX_THREADS: usize = 1024;
 pub(crate) enum Design {
     Lqr(slung::control::Lqr),
     TimeVarying(TimeVaryingLqr),
+    /// A discrete design and the latency its controller predicts across.
+    Discrete(Box<DiscreteLqr>, f64),
+}
+
+/// The discrete LQR at `flight`'s control rate about `eq` and the latency its controller
+/// predicts across, or why there is none.
+pub(crate) fn discrete_design(
+    team: &Team,
+    eq: &slung::Equilibrium,
+    flight: Option<&Flight>,
+) -> Result<(DiscreteLqr, f64)> {
+    let Some(f) = flight else {
+        bail!(
+            "--controller dlqr needs flight conditions with a control rate (--flight FILE with `control_rate`)"
+        )
+    };
+    let Some(rate) = f.control_rate else {
+        bail!("--controller dlqr needs `control_rate` in the flight conditions")
+    };
+    let w = LqrWeights::paper(team.layout());
+    let d = dlqr(team, &eq.state, &eq.input, &w, rate).context("discrete LQR design")?;
+    Ok((d, f.latency))
 }
 
 /// What the runs track: the equilibrium (held) or the plan.
@@ -161,6 +200,7 @@ fn parse_shard(spec: &str) -> Result<(usize, usize)> {
 /// bar on a terminal.
 pub(crate) fn run_sweep(
     team: &Team,
+    truth: Option<&Team>,
     reference: &Reference,
     design: &Design,
     settings: &SweepSettings,
@@ -183,9 +223,18 @@ pub(crate) fn run_sweep(
         bar.set_position(d);
     };
     let r = reference.as_dyn();
+    let flown = truth.unwrap_or(team);
     let out = pool.install(|| match design {
+        Design::Discrete(d, latency) => sweep(
+            flown,
+            r,
+            || DiscreteLqrController::new(d, team, *latency),
+            settings,
+            runs,
+            Some(&tick),
+        ),
         Design::Lqr(d) => sweep(
-            team,
+            flown,
             r,
             || LqrController::new(d, team),
             settings,
@@ -193,7 +242,7 @@ pub(crate) fn run_sweep(
             Some(&tick),
         ),
         Design::TimeVarying(d) => sweep(
-            team,
+            flown,
             r,
             || TvlqrController::new(d, team),
             settings,
@@ -253,7 +302,10 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         tolerance: a.tolerance,
         hold: a.hold,
         attitude_tolerance: a.attitude_tolerance.to_radians(),
+        flight: crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+        settle_at_end: a.settle_at_end,
     };
+    let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     settings
         .check(&team)
         .context("the perturbation, --runs, --t-final, --tolerance or --hold")?;
@@ -290,6 +342,11 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
                 tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
             (Reference::Plan(Box::new(plan)), Design::TimeVarying(design))
         }
+        SweepController::Dlqr => (
+            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+            discrete_design(&team, &eq, settings.flight.as_ref())
+                .map(|(d, l)| Design::Discrete(Box::new(d), l))?,
+        ),
     };
     let (runs, shard) = match &a.shard {
         Some(spec) => {
@@ -308,7 +365,16 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         );
     }
     let clock = Instant::now();
-    let outcomes = run_sweep(&team, &reference, &design, &settings, &runs, a.threads, "sweep")?;
+    let outcomes = run_sweep(
+        &team,
+        truth.as_ref(),
+        &reference,
+        &design,
+        &settings,
+        &runs,
+        a.threads,
+        "sweep",
+    )?;
     let wall = clock.elapsed().as_secs_f64();
     let p = &settings.perturbation;
     let mut comments = vec![format!(
@@ -330,6 +396,16 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         a.tolerance,
         a.hold
     )];
+    if let Some(f) = &settings.flight {
+        comments.push(format!("flight {}", crate::simulate::flight_summary(f)));
+    }
+    if let Some(t) = &truth {
+        comments.push(format!(
+            "truth={} (controllers designed on {})",
+            t.name(),
+            team.name()
+        ));
+    }
     comments.push(
         "success = finite states and load and every quadrotor within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into(),
     );

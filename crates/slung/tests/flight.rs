@@ -2,6 +2,7 @@
 //! latency, rotor lag, seeded noise with one stream per quantity, gusts against their
 //! settings, drag that only takes energy out, faults, and the keys' errors.
 
+use slung::control::discrete::{DiscreteLqrController, dlqr, solve_dare, zoh};
 use slung::control::{LqrController, LqrWeights, lqr};
 use slung::flight::{Flight, GUST_STEP, Gusts, Wind, fly};
 use slung::model::FlightFile;
@@ -601,4 +602,122 @@ fn flight_keys_are_checked_by_name() {
             .control_rate,
         Some(100.0)
     );
+}
+
+/// The zero-order hold of a double integrator is `Φ = [[1, h], [0, 1]]`,
+/// `Γ = [h^2 / 2, h]`; of `x' = -a x + u`, `Φ = e^{-a h}`, `Γ = (1 - e^{-a h}) / a`.
+#[test]
+fn the_zero_order_hold_matches_closed_forms() {
+    use faer::Mat;
+    let h = 0.01;
+    let a = Mat::<f64>::from_fn(2, 2, |i, j| if i == 0 && j == 1 { 1.0 } else { 0.0 });
+    let b = Mat::<f64>::from_fn(2, 1, |i, _| if i == 1 { 1.0 } else { 0.0 });
+    let (phi, gamma) = zoh(a.as_ref(), b.as_ref(), h);
+    let expect_phi = [[1.0, h], [0.0, 1.0]];
+    for i in 0..2 {
+        for j in 0..2 {
+            assert!((phi[(i, j)] - expect_phi[i][j]).abs() < 1e-16);
+        }
+    }
+    assert!((gamma[(0, 0)] - h * h / 2.0).abs() < 1e-18 && (gamma[(1, 0)] - h).abs() < 1e-16);
+    let (phi, gamma) = zoh(
+        Mat::from_fn(1, 1, |_, _| -3.0).as_ref(),
+        Mat::from_fn(1, 1, |_, _| 1.0).as_ref(),
+        h,
+    );
+    assert!((phi[(0, 0)] - (-3.0 * h).exp()).abs() < 1e-16);
+    assert!((gamma[(0, 0)] - (1.0 - (-3.0 * h).exp()) / 3.0).abs() < 1e-17);
+}
+
+/// A scalar DARE has a closed form: `x = a^2 x - a^2 b^2 x^2 / (r + b^2 x) + q` is the
+/// quadratic `b^2 x^2 + (r (1 - a^2) - q b^2) x - q r = 0`; its positive root.
+#[test]
+fn the_dare_of_a_scalar_system_is_its_closed_form() {
+    use faer::Mat;
+    let m = |v: f64| Mat::<f64>::from_fn(1, 1, |_, _| v);
+    for (a, b, q, r) in [
+        (1.2, 0.5, 2.0, 0.3),
+        (0.9, 1.0, 1.0, 1.0),
+        (1.0, 0.01, 1e-3, 1e-4),
+    ] {
+        let d = solve_dare(m(a).as_ref(), m(b).as_ref(), m(q).as_ref(), m(r).as_ref()).unwrap();
+        let (qa, qb, qc) = (b * b, r * (1.0 - a * a) - q * b * b, -q * r);
+        let x = (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa);
+        assert!(
+            (d.x[(0, 0)] - x).abs() < 1e-12 * x,
+            "{a} {b}: {} vs {x}",
+            d.x[(0, 0)]
+        );
+        assert!(d.spectral_radius < 1.0 && d.residual < 1e-14);
+    }
+}
+
+/// The discrete design of the paper's LQR: the DARE solved to a residual of at most
+/// 1e-9 at 10 Hz to 1 kHz, a stable closed loop, and the gain tending to the
+/// continuous one at first order in the period (each doubling of the rate halves the
+/// difference, to 10 %).
+#[test]
+fn discrete_lqr_solves_its_dare_and_tends_to_the_continuous_design() {
+    let (team, eq) = paper3();
+    let w = LqrWeights::paper(team.layout());
+    let cont = lqr(&team, &eq.state, &eq.input, &w).unwrap();
+    let kc = &cont.care.k;
+    let mut diffs = Vec::new();
+    for rate in [10.0, 50.0, 100.0, 200.0, 400.0, 800.0, 1000.0] {
+        let d = dlqr(&team, &eq.state, &eq.input, &w, rate).unwrap();
+        assert!(
+            d.dare.residual <= 1e-9,
+            "{rate} Hz: residual {:e}",
+            d.dare.residual
+        );
+        assert!(d.dare.spectral_radius < 1.0);
+        if [200.0, 400.0, 800.0].contains(&rate) {
+            diffs.push((&d.dare.k - kc).norm_l2() / kc.norm_l2());
+        }
+        eprintln!(
+            "{rate} Hz: DARE residual {:.1e}, {} doubling steps, spectral radius {:.6}, |K_d - K_c| / |K_c| {:.3e}",
+            d.dare.residual,
+            d.dare.iterations,
+            d.dare.spectral_radius,
+            (&d.dare.k - kc).norm_l2() / kc.norm_l2()
+        );
+    }
+    for pair in diffs.windows(2) {
+        let ratio = pair[0] / pair[1];
+        assert!((1.8..2.2).contains(&ratio), "{diffs:?}");
+    }
+}
+
+fn catch_error(team: &Team, eq: &Equilibrium, c: &dyn Controller, f: &Flight) -> f64 {
+    let trace = fly(team, c, &dropped(team, eq), &settings(10.0, 0.01), f, None).unwrap();
+    let x = trace.final_state();
+    team.layout()
+        .load_position()
+        .map(|j| (x[j] - eq.state[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Where the continuous design stops stabilising the Fig. 4 catch, the discrete one
+/// does not: the continuous gain held at 60 Hz, or at 100 Hz with 10 ms latency, leaves
+/// the load centimetres off (a limit cycle of the attitude loops); the discrete LQR at
+/// the same rate, predicting across the latency, brings it within 0.1 mm.
+#[test]
+fn the_discrete_design_stabilises_where_the_held_continuous_gain_does_not() {
+    let (team, eq) = paper3();
+    let w = LqrWeights::paper(team.layout());
+    let cont = LqrController::new(&lqr(&team, &eq.state, &eq.input, &w).unwrap(), &team);
+    for (rate, latency) in [(60.0, 0.0), (100.0, 0.01)] {
+        let f = flight(&team, &format!("control_rate = {rate}\nlatency = {latency}"));
+        let held = catch_error(&team, &eq, &cont, &f);
+        let d = DiscreteLqrController::new(
+            &dlqr(&team, &eq.state, &eq.input, &w, rate).unwrap(),
+            &team,
+            latency,
+        );
+        let digital = catch_error(&team, &eq, &d, &f);
+        eprintln!("{rate} Hz, latency {latency} s: continuous gain {held:.3e} m, discrete {digital:.3e} m");
+        assert!(held > 0.02, "{held}");
+        assert!(digital < 1e-4, "{digital}");
+    }
 }

@@ -98,14 +98,14 @@ pub struct LqrController {
 }
 
 /// Row-major copy of a matrix.
-fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+pub(crate) fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
     (0..m.nrows())
         .flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)]))
         .collect()
 }
 
 /// `u = clamp(u_nom - K δ, 0, u_max)` for a row-major `K`.
-fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64], u_max: &[f64]) {
+pub(crate) fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64], u_max: &[f64]) {
     let ne = delta.len();
     for (i, ui) in u.iter_mut().enumerate() {
         let row = &k[i * ne..(i + 1) * ne];
@@ -122,7 +122,7 @@ fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64], u_max: &[f64
 }
 
 /// `u_max` of every rotor of `team`, in the input layout.
-fn rotor_limits(team: &Team) -> Vec<f64> {
+pub(crate) fn rotor_limits(team: &Team) -> Vec<f64> {
     team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect()
 }
 

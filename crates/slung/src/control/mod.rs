@@ -4,6 +4,7 @@
 
 use crate::model::Team;
 
+pub mod discrete;
 pub mod lqr;
 pub mod riccati;
 

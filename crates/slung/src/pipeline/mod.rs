@@ -1,11 +1,13 @@
 //! The paper's experiments as reusable runs, shared by the CLI's `demo`, the examples
 //! and the tests.
 
+use crate::control::discrete::{DiscreteLqrController, dlqr};
 use crate::control::{
     HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr,
     TvlqrController, lqr, tvlqr,
 };
 use crate::equilibrium::{Equilibrium, FormationError, symmetric_formation};
+use crate::flight::{Flight, fly};
 use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
@@ -112,6 +114,12 @@ pub struct LqrCatch {
     pub settings: SimSettings,
     /// LQR weights (default: the paper's).
     pub weights: Option<LqrWeights>,
+    /// Flight conditions (default none: the ideal simulator, a continuous-time law).
+    pub flight: Option<Flight>,
+    /// With a control rate in `flight`: fly the discrete LQR at that rate, predicting
+    /// across the latency ([`DiscreteLqrController`]), instead of the continuous gain
+    /// held (default false: the paper's controller).
+    pub discrete: bool,
 }
 
 impl Default for LqrCatch {
@@ -123,6 +131,8 @@ impl Default for LqrCatch {
                 sample_dt: 0.01,
             },
             weights: None,
+            flight: None,
+            discrete: false,
         }
     }
 }
@@ -150,8 +160,22 @@ impl LqrCatch {
         let lay = team.layout();
         let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
         let design = lqr(team, &eq.state, &eq.input, &weights)?;
-        let controller = LqrController::new(&design, team);
-        let trace = simulate(team, &controller, x0, &self.settings, None)?;
+        let trace = match (&self.flight, self.flight.as_ref().and_then(|f| f.control_rate)) {
+            (None, _) => simulate(team, &LqrController::new(&design, team), x0, &self.settings, None)?,
+            (Some(f), Some(rate)) if self.discrete => {
+                let d = dlqr(team, &eq.state, &eq.input, &weights, rate)?;
+                let c = DiscreteLqrController::new(&d, team, f.latency);
+                fly(team, &c, x0, &self.settings, f, None)?
+            }
+            (Some(f), _) => fly(
+                team,
+                &LqrController::new(&design, team),
+                x0,
+                &self.settings,
+                f,
+                None,
+            )?,
+        };
         let (first_all_taut, stays_taut_from) = taut_times(team, x0, &trace);
         let xf = trace.final_state();
         let dist = |r: std::ops::Range<usize>| r.map(|j| (xf[j] - eq.state[j]).powi(2)).sum::<f64>().sqrt();

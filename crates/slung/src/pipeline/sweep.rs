@@ -8,6 +8,7 @@
 
 use super::{PipelineError, Shifted};
 use crate::control::Controller;
+use crate::flight::{Flight, fly};
 use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::numfmt::Num;
@@ -68,6 +69,14 @@ pub struct SweepSettings {
     /// A rigid load's attitude must also come within this of the reference's (rad).
     /// Default 0.02 (about 1.1 degrees); not used for a point load.
     pub attitude_tolerance: f64,
+    /// Flight conditions of every run (default none: the ideal simulator). Run `i`
+    /// draws its noise and gusts from seed `run_seed(flight.seed, i)`.
+    pub flight: Option<Flight>,
+    /// Judge settling against where the run ends instead of the reference (default
+    /// false): "comes to rest somewhere", for conditions that move the rest point (a
+    /// steady wind, a wrong load mass) under a controller without integral action. The
+    /// final errors are still against the reference.
+    pub settle_at_end: bool,
 }
 
 impl Default for SweepSettings {
@@ -85,6 +94,8 @@ impl Default for SweepSettings {
             tolerance: 0.01,
             hold: 1.0,
             attitude_tolerance: 0.02,
+            flight: None,
+            settle_at_end: false,
         }
     }
 }
@@ -100,6 +111,9 @@ impl SweepSettings {
     pub fn check(&self, team: &Team) -> Result<(), PipelineError> {
         self.validate()?;
         self.sim.check(team)?;
+        if let Some(f) = &self.flight {
+            f.check(team, &self.sim)?;
+        }
         if team.rigid_body().is_none() && self.perturbation.load_attitude != 0.0 {
             return Err(PipelineError::Settings(
                 "sweep load_attitude: the load is a point; only a rigid load has an attitude to perturb"
@@ -358,7 +372,17 @@ fn judge(
     reference.state(reference.start(), &mut x_ref);
     let drawn_attitude = load_attitude_error(team, x0, &x_ref);
     out.load_attitude = drawn_attitude.map(|a| (a, f64::NAN));
-    let trace = match simulate(team, controller, x0, &settings.sim, None) {
+    let flown = match &settings.flight {
+        None => simulate(team, controller, x0, &settings.sim, None),
+        Some(f) => {
+            let f = Flight {
+                seed: run_seed(f.seed, run),
+                ..f.clone()
+            };
+            fly(team, controller, x0, &settings.sim, &f, None)
+        }
+    };
+    let trace = match flown {
         Ok(t) => t,
         Err(e) => {
             out.failure = Some(e.to_string());
@@ -370,6 +394,7 @@ fn judge(
     };
     let mut last_outside = None;
     let (mut max_load, mut load, mut quad, mut attitude) = (0.0f64, 0.0, 0.0, None);
+    let end = trace.final_state().to_vec();
     for k in 0..trace.len() {
         let x = trace.state(k);
         if x.iter().any(|v| !v.is_finite()) {
@@ -383,9 +408,11 @@ fn judge(
             .fold(0.0, f64::max);
         max_load = max_load.max(load);
         attitude = load_attitude_error(team, x, &x_ref);
-        if load > settings.tolerance
-            || quad > settings.tolerance
-            || attitude.is_some_and(|a| a > settings.attitude_tolerance)
+        let target = if settings.settle_at_end { &end[..] } else { &x_ref[..] };
+        let off = |r: std::ops::Range<usize>| dist(x, target, r) > settings.tolerance;
+        if off(lay.load_position())
+            || (0..team.n()).any(|i| off(lay.quad_position(i)))
+            || load_attitude_error(team, x, target).is_some_and(|a| a > settings.attitude_tolerance)
         {
             last_outside = Some(k);
         }
