@@ -2,12 +2,15 @@
 //! latency, rotor lag, seeded noise with one stream per quantity, gusts against their
 //! settings, drag that only takes energy out, faults, and the keys' errors.
 
-use slung::control::discrete::{DiscreteLqrController, dlqr, solve_dare, zoh};
+use slung::control::discrete::{DiscreteLqrController, discrete_tvlqr, dlqr, solve_dare, zoh};
 use slung::control::{LqrController, LqrWeights, lqr};
+use slung::flatness::{FlatSettings, Waypoints, plan_flat};
 use slung::flight::{Flight, GUST_STEP, Gusts, Wind, fly};
 use slung::model::FlightFile;
 use slung::ode::{AdaptiveSettings, Integrator};
+use slung::pipeline::PlanTrack;
 use slung::sim::{CableState, SimSettings, simulate};
+use slung::trajectory::SampledTrajectory;
 use slung::{Controller, Equilibrium, ScenarioError, Team, ZeroController, symmetric_formation};
 use std::sync::Mutex;
 
@@ -720,4 +723,59 @@ fn the_discrete_design_stabilises_where_the_held_continuous_gain_does_not() {
         assert!(held > 0.02, "{held}");
         assert!(digital < 1e-4, "{digital}");
     }
+}
+
+/// About a nominal that holds an equilibrium, the time-varying discrete design is the
+/// time-invariant one: the Riccati difference equation starts from the DARE's solution
+/// and stays there, so every gain is the DLQR gain to rounding.
+#[test]
+fn discrete_tvlqr_about_an_equilibrium_is_discrete_lqr() {
+    let (team, eq) = paper3();
+    let w = LqrWeights::paper(team.layout());
+    let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 2.0).unwrap();
+    let tv = discrete_tvlqr(&team, &hold, &w, 100.0).unwrap();
+    let ti = dlqr(&team, &eq.state, &eq.input, &w, 100.0).unwrap();
+    assert_eq!(tv.k.len(), 201);
+    let worst =
+        tv.k.iter()
+            .map(|k| (k - &ti.dare.k).norm_l2() / ti.dare.k.norm_l2())
+            .fold(0.0, f64::max);
+    assert!(worst < 1e-9, "{worst:e}");
+}
+
+/// Tracking the flatness plan at 40 Hz: the continuous TVLQR gains held leave the load
+/// far off the plan; the discrete design on the same grid tracks it as the continuous
+/// loop does (RMS load error within 1 cm).
+#[test]
+fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let waypoints = Waypoints::new(
+        vec![0.0, 2.0, 4.0],
+        vec![[0.0; 3], [1.0, 0.5, 0.25], [2.0, 0.0, 0.0]],
+    );
+    let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).unwrap();
+    let ideal = PlanTrack::default().run(&team, &plan, None).unwrap();
+    let f = flight(&team, "control_rate = 40.0");
+    let held = PlanTrack {
+        flight: Some(f.clone()),
+        ..PlanTrack::default()
+    }
+    .run(&team, &plan, None);
+    let digital = PlanTrack {
+        flight: Some(f),
+        discrete: true,
+        ..PlanTrack::default()
+    }
+    .run(&team, &plan, None)
+    .unwrap();
+    let held_rms = held.as_ref().map_or(f64::INFINITY, |r| r.rms_load_error);
+    eprintln!(
+        "RMS load error: continuous loop {:.3e} m, continuous gains held at 40 Hz {held_rms:.3e} m, discrete TVLQR {:.3e} m",
+        ideal.rms_load_error, digital.rms_load_error
+    );
+    assert!(digital.rms_load_error < 0.01, "{}", digital.rms_load_error);
+    assert!(held_rms > 3.0 * digital.rms_load_error, "{held_rms}");
 }

@@ -2,7 +2,7 @@
 //! linearisation, the discrete-time algebraic Riccati equation (DARE) by the
 //! structure-preserving doubling algorithm, discrete LQR about an equilibrium, and its
 //! controller, which predicts the state across the measurement latency from the
-//! commands it has held.
+//! commands it has held; time-varying LQR on the same grid about a nominal trajectory.
 //!
 //! ```
 //! use slung::control::{LqrWeights, discrete::dlqr};
@@ -18,10 +18,12 @@ use crate::control::Controller;
 use crate::dynamics::Layout;
 use crate::linearize::linearize;
 use crate::model::Team;
+use crate::trajectory::Trajectory;
 use faer::prelude::*;
 use faer::{Mat, MatRef, Scale};
 use std::cell::RefCell;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// `(Φ, Γ)` of the zero-order hold over `h`: `Φ = exp(A h)`, `Γ = ∫_0^h exp(A s) ds B`,
 /// both from one exponential of `[[A, B], [0, 0]] h`.
@@ -214,7 +216,7 @@ pub struct DiscreteLqrController {
     full: (Mat<f64>, Mat<f64>),
     part: (Mat<f64>, Mat<f64>),
     /// Commands held, by control instant.
-    held: RefCell<BTreeMap<u64, Vec<f64>>>,
+    held: RefCell<Held>,
 }
 
 impl DiscreteLqrController {
@@ -232,56 +234,74 @@ impl DiscreteLqrController {
             latency,
             full: (d.phi.clone(), d.gamma.clone()),
             part: zoh(d.a.as_ref(), d.b.as_ref(), rem.max(0.0)),
-            held: RefCell::new(BTreeMap::new()),
+            held: RefCell::new(Held::default()),
+        }
+    }
+}
+
+/// The pieces of held command between a measurement and control instant `k` at
+/// `rate` with `latency`: `(j, partial)`, command `j` held over a whole period or (the
+/// first piece, when the latency is not a whole number of periods) over its remainder.
+/// Before `latency` has passed since `t = 0`, the measurement is of `t = 0`.
+fn pieces(k: u64, rate: f64, latency: f64) -> Vec<(u64, bool)> {
+    let h = 1.0 / rate;
+    let lat = latency.min(k as f64 * h);
+    if lat <= 0.0 {
+        return Vec::new();
+    }
+    let s0 = k as f64 * h - lat;
+    let first = (s0 * rate + 1e-9).floor() as u64;
+    let partial = (first + 1) as f64 * h - s0 < h * (1.0 - 1e-9);
+    std::iter::once((first, partial))
+        .chain((first + 1..k).map(|j| (j, false)))
+        .collect()
+}
+
+/// `z <- Φ z + Γ du`.
+fn carry(z: &mut [f64], phi: MatRef<'_, f64>, gamma: MatRef<'_, f64>, du: &[f64]) {
+    let next = phi * faer::ColRef::from_slice(z) + gamma * faer::ColRef::from_slice(du);
+    for (zi, v) in z.iter_mut().zip(next.iter()) {
+        *zi = *v;
+    }
+}
+
+/// The commands a controller held, by control instant (only as many as a prediction
+/// across the latency can need).
+#[derive(Debug, Default)]
+struct Held {
+    by_instant: BTreeMap<u64, Vec<f64>>,
+}
+
+impl Held {
+    fn get(&self, j: u64) -> Option<&Vec<f64>> {
+        self.by_instant.get(&j)
+    }
+    fn insert(&mut self, k: u64, u: &[f64], rate: f64, latency: f64) {
+        self.by_instant.insert(k, u.to_vec());
+        let keep = (latency * rate).ceil() as usize + 2;
+        while self.by_instant.len() > keep {
+            self.by_instant.pop_first();
         }
     }
 }
 
 impl Controller for DiscreteLqrController {
     fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
-        let h = 1.0 / self.rate;
         let k = (t * self.rate).round().max(0.0) as u64;
         let mut z = vec![0.0; self.layout.error_len()];
         self.layout.difference(x, &self.x_nom, &mut z);
         let mut held = self.held.borrow_mut();
-        // The measurement is of `s0 = t_k - min(latency, t_k)`; the commands held since
-        // then are those of instants j with t_j in [s0 - h, t_k).
-        let lat = self.latency.min(k as f64 * h);
-        if lat > 0.0 {
-            let s0 = k as f64 * h - lat;
-            let first = (s0 * self.rate + 1e-9).floor() as u64;
-            let mut du = vec![0.0; self.u_nom.len()];
-            let mut step = |z: &mut Vec<f64>, (phi, gamma): &(Mat<f64>, Mat<f64>), j: u64| {
-                let uj = held.get(&j).unwrap_or(&self.u_nom);
-                for (d, (a, b)) in du.iter_mut().zip(uj.iter().zip(&self.u_nom)) {
-                    *d = a - b;
-                }
-                let zc = faer::ColRef::from_slice(z);
-                let ducol = faer::ColRef::from_slice(&du);
-                let next = phi * zc + gamma * ducol;
-                for (zi, v) in z.iter_mut().zip(next.iter()) {
-                    *zi = *v;
-                }
-            };
-            // The first piece: from s0 to the next instant (a whole period when s0 is
-            // an instant).
-            let partial = (first + 1) as f64 * h - s0;
-            if partial < h * (1.0 - 1e-9) {
-                step(&mut z, &self.part, first);
-            } else {
-                step(&mut z, &self.full, first);
+        let mut du = vec![0.0; self.u_nom.len()];
+        for (j, partial) in pieces(k, self.rate, self.latency) {
+            let uj = held.get(j).unwrap_or(&self.u_nom);
+            for (d, (a, b)) in du.iter_mut().zip(uj.iter().zip(&self.u_nom)) {
+                *d = a - b;
             }
-            for j in first + 1..k {
-                step(&mut z, &self.full, j);
-            }
+            let (phi, gamma) = if partial { &self.part } else { &self.full };
+            carry(&mut z, phi.as_ref(), gamma.as_ref(), &du);
         }
         feedback(u, &self.u_nom, &self.k, &z, &self.u_max);
-        held.insert(k, u.to_vec());
-        // Only the commands a later prediction can need are kept.
-        let keep = (self.latency * self.rate).ceil() as u64 + 2;
-        while held.len() as u64 > keep {
-            held.pop_first();
-        }
+        held.insert(k, u, self.rate, self.latency);
     }
     fn name(&self) -> String {
         if self.latency > 0.0 {
@@ -292,5 +312,191 @@ impl Controller for DiscreteLqrController {
         } else {
             format!("discrete LQR at {} Hz", self.rate)
         }
+    }
+}
+
+/// Time-varying discrete LQR about a nominal trajectory on the grid `t_k = start + k /
+/// rate`: each period's linearisation at its midpoint, held over the period (zero-order
+/// hold), and the Riccati difference equation `X_k = Q h + Φ_k^T X_{k+1} (Φ_k - Γ_k
+/// K_k)`, `K_k = (R h + Γ_k^T X_{k+1} Γ_k)^-1 Γ_k^T X_{k+1} Φ_k`, backward from the
+/// DARE's solution at the nominal's end (its rest), or `Q h` when there is none.
+#[derive(Clone)]
+pub struct DiscreteTvlqr {
+    /// The nominal.
+    pub nominal: Arc<dyn Trajectory + Send + Sync>,
+    /// Control rate (Hz).
+    pub rate: f64,
+    /// Gains at the instants `0..=N` (`K_N`: the end's DARE gain, held after).
+    pub k: Vec<Mat<f64>>,
+    /// `(A, B)` of each period (the last: at the end), for prediction.
+    pub ab: Vec<(Mat<f64>, Mat<f64>)>,
+    /// `(Φ, Γ)` of each period.
+    pub zoh: Vec<(Mat<f64>, Mat<f64>)>,
+    /// The DARE at the end, when it has a stabilising solution.
+    pub end: Option<DareSolution>,
+}
+
+impl std::fmt::Debug for DiscreteTvlqr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DiscreteTvlqr")
+            .field("rate", &self.rate)
+            .field("instants", &self.k.len())
+            .finish()
+    }
+}
+
+/// Designs [`DiscreteTvlqr`] about `nominal` at `rate` Hz.
+pub fn discrete_tvlqr<T: Trajectory + Clone + Send + Sync + 'static>(
+    team: &Team,
+    nominal: &T,
+    weights: &LqrWeights,
+    rate: f64,
+) -> Result<DiscreteTvlqr, LqrError> {
+    use crate::limits::{MAX_KNOTS, MAX_VALUES, check};
+    let lay = team.layout();
+    assert_eq!(nominal.layout(), lay, "nominal trajectory of another team");
+    check_weights(
+        weights.q.as_ref(),
+        weights.r.as_ref(),
+        lay.error_len(),
+        lay.input_len(),
+    )?;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(LqrError::Integration {
+            detail: format!("the control rate must be positive and finite, got {rate}"),
+        });
+    }
+    let (t0, t1, h) = (nominal.start(), nominal.end(), 1.0 / rate);
+    let periods = ((t1 - t0) * rate - 1e-9).ceil().max(1.0);
+    let (ne, m) = (lay.error_len() as f64, lay.input_len() as f64);
+    let too_large = |e: crate::limits::TooLarge| LqrError::Integration {
+        detail: format!("{e}: use a slower rate or a shorter nominal"),
+    };
+    let what = format!("{} s at {rate} Hz", t1 - t0);
+    check(what.clone(), periods, MAX_KNOTS, "instants").map_err(too_large)?;
+    check(what, periods * (3.0 * ne * (ne + m)), MAX_VALUES, "values").map_err(too_large)?;
+    let n = periods as usize;
+    let (qh, rh) = (Scale(h) * &weights.q, Scale(h) * &weights.r);
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    let mut ab = Vec::with_capacity(n + 1);
+    let mut zohs = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        let t = if k == n {
+            t1
+        } else {
+            (t0 + (k as f64 + 0.5) * h).min(t1)
+        };
+        nominal.state_input(t, &mut x, &mut u);
+        let lin = linearize(team, &x, &u);
+        zohs.push(zoh(lin.a.as_ref(), lin.b.as_ref(), h));
+        ab.push((lin.a, lin.b));
+    }
+    let (phi_n, gamma_n) = &zohs[n];
+    let end = solve_dare(phi_n.as_ref(), gamma_n.as_ref(), qh.as_ref(), rh.as_ref()).ok();
+    let mut xk = end.as_ref().map_or_else(|| qh.clone(), |d| d.x.clone());
+    let gain = |x: &Mat<f64>, phi: &Mat<f64>, gamma: &Mat<f64>| {
+        let xg = x * gamma;
+        (&rh + gamma.transpose() * &xg)
+            .partial_piv_lu()
+            .solve(xg.transpose() * phi)
+    };
+    let mut k = vec![Mat::<f64>::zeros(0, 0); n + 1];
+    k[n] = gain(&xk, phi_n, gamma_n);
+    for j in (0..n).rev() {
+        let (phi, gamma) = &zohs[j];
+        let kj = gain(&xk, phi, gamma);
+        xk = symmetrize(&(&qh + phi.transpose() * &xk * (phi - gamma * &kj)));
+        k[j] = kj;
+    }
+    Ok(DiscreteTvlqr {
+        nominal: Arc::new(nominal.clone()),
+        rate,
+        k,
+        ab,
+        zoh: zohs,
+        end,
+    })
+}
+
+/// The law of [`DiscreteTvlqr`] at its instants: `u_k = clamp(u_nom(t_k) - K_k z_k, 0,
+/// u_max)`, `z_k` the measured error carried across the latency as in
+/// [`DiscreteLqrController`] by each period's own `(Φ, Γ)`; after the nominal's end the
+/// end gain holds its final state.
+#[derive(Debug)]
+pub struct DiscreteTvlqrController {
+    design: DiscreteTvlqr,
+    layout: Layout,
+    u_max: Vec<f64>,
+    k: Vec<Vec<f64>>,
+    latency: f64,
+    /// `(Φ, Γ)` of each period over the latency's remainder.
+    part: Vec<(Mat<f64>, Mat<f64>)>,
+    held: RefCell<Held>,
+}
+
+impl DiscreteTvlqrController {
+    /// The controller of a design, for a measurement `latency` (s).
+    pub fn new(design: &DiscreteTvlqr, team: &Team, latency: f64) -> Self {
+        let h = 1.0 / design.rate;
+        let rem = (latency - (latency / h + 1e-9).floor() * h).max(0.0);
+        let part = if rem > 0.0 {
+            design
+                .ab
+                .iter()
+                .map(|(a, b)| zoh(a.as_ref(), b.as_ref(), rem))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        Self {
+            design: design.clone(),
+            layout: team.layout(),
+            u_max: rotor_limits(team),
+            k: design.k.iter().map(|k| row_major(k.as_ref())).collect(),
+            latency,
+            part,
+            held: RefCell::new(Held::default()),
+        }
+    }
+    fn nominal_at(&self, j: u64, x: &mut [f64], u: &mut [f64]) {
+        let d = &self.design;
+        d.nominal.state_input(d.nominal.start() + j as f64 / d.rate, x, u);
+    }
+}
+
+impl Controller for DiscreteTvlqrController {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let d = &self.design;
+        let k = ((t - d.nominal.start()) * d.rate).round().max(0.0) as u64;
+        let last = d.k.len() - 1;
+        let at = |j: u64| (j as usize).min(last);
+        let (mut xn, mut un) = (
+            vec![0.0; self.layout.state_len()],
+            vec![0.0; self.layout.input_len()],
+        );
+        let mut held = self.held.borrow_mut();
+        let steps = pieces(k, d.rate, self.latency);
+        // The error is taken against the nominal at the measurement's time.
+        let t_k = k as f64 / d.rate;
+        let s0 = t_k - self.latency.min(t_k);
+        d.nominal.state_input(d.nominal.start() + s0, &mut xn, &mut un);
+        let mut z = vec![0.0; self.layout.error_len()];
+        self.layout.difference(x, &xn, &mut z);
+        let mut du = vec![0.0; un.len()];
+        for (j, partial) in steps {
+            self.nominal_at(j, &mut xn, &mut un);
+            let uj = held.get(j).unwrap_or(&un);
+            for (dd, (a, b)) in du.iter_mut().zip(uj.iter().zip(&un)) {
+                *dd = a - b;
+            }
+            let (phi, gamma) = if partial { &self.part[at(j)] } else { &d.zoh[at(j)] };
+            carry(&mut z, phi.as_ref(), gamma.as_ref(), &du);
+        }
+        self.nominal_at(k, &mut xn, &mut un);
+        feedback(u, &un, &self.k[at(k)], &z, &self.u_max);
+        held.insert(k, u, d.rate, self.latency);
+    }
+    fn name(&self) -> String {
+        format!("discrete time-varying LQR at {} Hz", self.design.rate)
     }
 }

@@ -25,6 +25,15 @@ pub trait Controller {
     fn name(&self) -> String;
 }
 
+impl<C: Controller + ?Sized> Controller for Box<C> {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        (**self).control(t, x, u);
+    }
+    fn name(&self) -> String {
+        (**self).name()
+    }
+}
+
 /// Clamps every rotor thrust to `[0, u_max]` of its quadrotor; returns how many
 /// rotors were clamped. A NaN thrust stays NaN (the simulator reports it).
 pub fn saturate(team: &Team, u: &mut [f64]) -> usize {

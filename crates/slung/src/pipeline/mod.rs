@@ -1,7 +1,7 @@
 //! The paper's experiments as reusable runs, shared by the CLI's `demo`, the examples
 //! and the tests.
 
-use crate::control::discrete::{DiscreteLqrController, dlqr};
+use crate::control::discrete::{DiscreteLqrController, DiscreteTvlqrController, discrete_tvlqr, dlqr};
 use crate::control::{
     HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr,
     TvlqrController, lqr, tvlqr,
@@ -206,6 +206,11 @@ pub struct PlanTrack {
     pub riccati: RiccatiSettings,
     /// Time simulated after the plan ends, holding its final state (s). Default 1.
     pub settle: f64,
+    /// Flight conditions (default none: the ideal simulator, a continuous-time law).
+    pub flight: Option<Flight>,
+    /// With a control rate in `flight`: fly the discrete time-varying LQR on that grid
+    /// ([`DiscreteTvlqrController`]) instead of the continuous gains held.
+    pub discrete: bool,
 }
 
 impl Default for PlanTrack {
@@ -219,6 +224,8 @@ impl Default for PlanTrack {
             weights: None,
             riccati: RiccatiSettings::default(),
             settle: 1.0,
+            flight: None,
+            discrete: false,
         }
     }
 }
@@ -265,22 +272,42 @@ impl PlanTrack {
         let lay = team.layout();
         let weights = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
         let design = tvlqr_to_rest(team, plan, &weights, &self.riccati)?;
-        let controller = TvlqrController::new(&design, team);
         let mut start = vec![0.0; lay.state_len()];
         match x0 {
             Some(x) => start.copy_from_slice(x),
             None => plan.state(plan.start(), &mut start),
         }
-        // The simulator starts at t = 0; the plan's clock is shifted onto it.
-        let shifted = Shifted {
-            inner: controller,
-            offset: plan.start(),
-        };
         let settings = SimSettings {
             t_final: plan.end() - plan.start() + self.settle,
             ..self.settings.clone()
         };
-        let trace = simulate(team, &shifted, &start, &settings, None)?;
+        // The simulator starts at t = 0; the plan's clock is shifted onto it.
+        let shift = |inner: Box<dyn crate::control::Controller>| Shifted {
+            inner,
+            offset: plan.start(),
+        };
+        let trace = match (&self.flight, self.flight.as_ref().and_then(|f| f.control_rate)) {
+            (None, _) => simulate(
+                team,
+                &shift(Box::new(TvlqrController::new(&design, team))),
+                &start,
+                &settings,
+                None,
+            )?,
+            (Some(f), Some(rate)) if self.discrete => {
+                let d = discrete_tvlqr(team, plan, &weights, rate)?;
+                let c = shift(Box::new(DiscreteTvlqrController::new(&d, team, f.latency)));
+                fly(team, &c, &start, &settings, f, None)?
+            }
+            (Some(f), _) => fly(
+                team,
+                &shift(Box::new(TvlqrController::new(&design, team))),
+                &start,
+                &settings,
+                f,
+                None,
+            )?,
+        };
         let mut reference = Vec::with_capacity(3 * trace.len());
         let (mut sum, mut max_load_error, mut final_load_error) = (0.0, 0.0f64, 0.0);
         let mut x_ref = vec![0.0; lay.state_len()];

@@ -408,7 +408,11 @@ fn judge(
             .fold(0.0, f64::max);
         max_load = max_load.max(load);
         attitude = load_attitude_error(team, x, &x_ref);
-        let target = if settings.settle_at_end { &end[..] } else { &x_ref[..] };
+        let target = if settings.settle_at_end {
+            &end[..]
+        } else {
+            &x_ref[..]
+        };
         let off = |r: std::ops::Range<usize>| dist(x, target, r) > settings.tolerance;
         if off(lay.load_position())
             || (0..team.n()).any(|i| off(lay.quad_position(i)))
