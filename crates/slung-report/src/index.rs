@@ -110,9 +110,16 @@ impl Report {
                 html.push_str("</section>\n");
                 continue;
             };
-            if !run.summary.is_empty() {
+            if !run.summary.is_empty() || !run.faults.is_empty() {
                 html.push_str("<table>\n");
-                for (key, value) in &run.summary {
+                let faults = run.faults.iter().map(|(t, what)| {
+                    (
+                        "fault".to_string(),
+                        format!("t = {} s: {what}", slung::numfmt::Num(*t)),
+                    )
+                });
+                for (key, value) in run.summary.iter().cloned().chain(faults) {
+                    let (key, value) = (&key, &value);
                     let _ = writeln!(
                         html,
                         "<tr><th>{}</th><td>{}</td></tr>",

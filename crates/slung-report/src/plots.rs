@@ -191,6 +191,7 @@ fn time_chart<DB: DrawingBackend>(
     lines: &[Line],
     shade: &[(f64, f64, RGBColor)],
     log10_y: bool,
+    faults: &[(f64, String)],
 ) -> Result<(), String> {
     let t = span(lines.iter().flat_map(|l| l.points.iter().map(|p| &p.0)), 0.0);
     let t = (
@@ -230,7 +231,24 @@ fn time_chart<DB: DrawingBackend>(
             )))
             .map_err(err)?;
     }
-    let mut any_legend = false;
+    // Faults: a black vertical line each, labelled once in the legend.
+    for (k, (tf, _)) in faults
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.0 >= t.0 && f.0 <= t.1)
+    {
+        let s = chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![(*tf, y.0), (*tf, y.1)],
+                BLACK.stroke_width(2),
+            )))
+            .map_err(err)?;
+        if k == 0 {
+            s.label("fault")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(3)));
+        }
+    }
+    let mut any_legend = !faults.is_empty();
     for line in lines {
         let style = ShapeStyle::from(line.color).stroke_width(2);
         let series = if line.dashed {
@@ -362,7 +380,15 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     });
                 }
                 let caption = if axis == 0 { plot.title() } else { "" };
-                time_chart(area, caption, &format!("load {name} (m)"), &lines, &[], false)?;
+                time_chart(
+                    area,
+                    caption,
+                    &format!("load {name} (m)"),
+                    &lines,
+                    &[],
+                    false,
+                    &run.faults,
+                )?;
             }
             Ok(())
         }
@@ -382,6 +408,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                 &[line],
                 &[],
                 true,
+                &run.faults,
             )
         }
         Plot::Tensions => {
@@ -401,7 +428,15 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                         .map(move |(a, b)| (a, b, color(i)))
                 })
                 .collect();
-            time_chart(root, plot.title(), "tension (N)", &lines, &shade, false)
+            time_chart(
+                root,
+                plot.title(),
+                "tension (N)",
+                &lines,
+                &shade,
+                false,
+                &run.faults,
+            )
         }
         Plot::Thrusts => {
             let mut lines = Vec::new();
@@ -436,7 +471,15 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                 dashed: true,
                 legend: false,
             });
-            time_chart(root, plot.title(), "rotor thrust (N)", &lines, &[], false)
+            time_chart(
+                root,
+                plot.title(),
+                "rotor thrust (N)",
+                &lines,
+                &[],
+                false,
+                &run.faults,
+            )
         }
         Plot::Tilt => {
             let lines: Vec<Line> = (0..n)
@@ -448,7 +491,15 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     legend: true,
                 })
                 .collect();
-            time_chart(root, plot.title(), "tilt (degrees)", &lines, &[], false)
+            time_chart(
+                root,
+                plot.title(),
+                "tilt (degrees)",
+                &lines,
+                &[],
+                false,
+                &run.faults,
+            )
         }
         Plot::LoadAttitude | Plot::LoadRate => {
             let (names, unit, get): ([&str; 3], &str, &dyn Fn(usize) -> [f64; 3]) =
@@ -470,7 +521,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     legend: true,
                 })
                 .collect();
-            time_chart(root, plot.title(), unit, &lines, &[], false)
+            time_chart(root, plot.title(), unit, &lines, &[], false, &run.faults)
         }
         Plot::Top => path_chart(root, plot.title(), (0, 1), run),
         Plot::Side => path_chart(root, plot.title(), (0, 2), run),

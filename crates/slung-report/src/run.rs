@@ -28,6 +28,8 @@ pub struct Run {
     pub reference: Option<Vec<f64>>,
     /// Lines of the run's summary, as (label, value).
     pub summary: Vec<(String, String)>,
+    /// Faults during the run: time (s) and what failed; marked on every time plot.
+    pub faults: Vec<(f64, String)>,
 }
 
 /// Largest time a CSV row may have (s).
@@ -47,6 +49,7 @@ impl Run {
             tensions: trace.tensions.clone(),
             reference: None,
             summary: Vec::new(),
+            faults: trace.faults.iter().map(|f| (f.t, f.what.clone())).collect(),
         }
     }
 
@@ -65,6 +68,7 @@ impl Run {
             tensions: Vec::new(),
             reference: None,
             summary: Vec::new(),
+            faults: Vec::new(),
         };
         for t in times {
             let p = plan.point(t).map_err(|e| ReportError::Input(e.to_string()))?;
@@ -123,6 +127,7 @@ impl Run {
             tensions: Vec::new(),
             reference: None,
             summary: Vec::new(),
+            faults: Vec::new(),
         };
         for (k, row) in table.rows.iter().enumerate() {
             let t = row[t_col];
@@ -162,6 +167,19 @@ impl Run {
         }
         if run.times.is_empty() {
             return Err(ReportError::Input("the CSV has no rows".into()));
+        }
+        // A flight's `fault_count` column counts the faults so far: each rise is one.
+        if let Some(c) = table.index(slung::sim::FAULT_COLUMN) {
+            let mut before = 0.0;
+            for (k, row) in table.rows.iter().enumerate() {
+                let now = row[c];
+                if now.is_finite() && now > before {
+                    for f in before as usize..(now.min(1e6) as usize) {
+                        run.faults.push((run.times[k], format!("fault {}", f + 1)));
+                    }
+                    before = now;
+                }
+            }
         }
         Ok(run)
     }

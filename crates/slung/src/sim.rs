@@ -100,6 +100,10 @@ pub struct Trace {
     pub faults: Vec<FaultRecord>,
 }
 
+/// The trajectory CSV column a run with faults adds: how many faults have happened by
+/// each sample (so a reader finds their times without the summary).
+pub const FAULT_COLUMN: &str = "fault_count";
+
 /// A fault as it happened in a run.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FaultRecord {
@@ -453,6 +457,9 @@ impl Trace {
         if !self.commands.is_empty() {
             h.extend((0..self.layout.n()).flat_map(|i| (0..4).map(move |j| format!("quad{i}.cmd{j}"))));
         }
+        if !self.faults.is_empty() {
+            h.push(FAULT_COLUMN.to_string());
+        }
         h
     }
 
@@ -473,6 +480,10 @@ impl Trace {
                 .chain(cmd)
             {
                 write!(w, ",{}", Num(*v))?;
+            }
+            if !self.faults.is_empty() {
+                let t = self.times[k];
+                write!(w, ",{}", self.faults.iter().filter(|f| f.t <= t).count())?;
             }
             writeln!(w)?;
         }
