@@ -996,3 +996,152 @@ fn region_of_attraction_tables_hold_at_two_levels_each() {
         assert_eq!(got, want, "{kind}: {table}");
     }
 }
+
+/// Flight conditions through the CLI: `--flight` adds the command columns, records the
+/// fault in the summary and the CSV, and the discrete LQR holds the catch at 100 Hz
+/// with 10 ms latency; a sweep under conditions is the same file from shards (every
+/// run's noise from its own seed); `--truth` must fly a team of the same size; the
+/// discrete LQR needs a control rate.
+#[test]
+fn flight_conditions_through_the_cli() {
+    let flight = tmp("real.toml");
+    std::fs::write(
+        &flight,
+        "[flight]\ncontrol_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02\nseed = 7\n\
+         [flight.noise]\nposition = 0.002\nattitude = 0.005\nvelocity = 0.01\nrate = 0.01\n\
+         [[flight.fault]]\nt = 4.0\nkind = \"rotor\"\nquad = 1\nrotor = 0\nefficiency = 0.9\n",
+    )
+    .unwrap();
+    let out = tmp("flight.csv");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "6",
+        "--start",
+        "slack-drop",
+        "0.3",
+        "--controller",
+        "dlqr",
+        "--flight",
+        flight.to_str().unwrap(),
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["flight"]["control_rate"], 100.0);
+    assert_eq!(s["faults"][0]["what"], "quad1 rotor 0 at efficiency 0.9");
+    let text = std::fs::read_to_string(&out).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.starts_with(&model_header(3)));
+    assert!(header.ends_with("quad2.cmd3,fault_count"), "{header}");
+    let rows = read_table(&out);
+    let load = |r: &std::collections::HashMap<String, f64>| {
+        (r["load.x"].powi(2) + r["load.y"].powi(2) + r["load.z"].powi(2)).sqrt()
+    };
+    // Settled within 1 cm by t = 4 s; the rotor fault at 4 s then moves the rest point
+    // (the controller has no integral action).
+    let at4 = rows.iter().find(|r| r["t"] == 4.0).unwrap();
+    assert_eq!(at4["fault_count"], 1.0);
+    assert!(load(at4) < 0.01, "load {} m off at 4 s", load(at4));
+    let last = rows.last().unwrap();
+    assert!(load(last) > 2.0 * load(at4));
+
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "sweep",
+            "--equilibrium",
+            "formation",
+            "--runs",
+            "4",
+            "--load-offset",
+            "0.2",
+            "--t-final",
+            "4",
+            "--flight",
+            flight.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = slung(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let (whole, a, b) = (tmp("fsweep.csv"), tmp("fsweep1.csv"), tmp("fsweep2.csv"));
+    sweep(&["--out", whole.to_str().unwrap()]);
+    sweep(&["--shard", "1/2", "--out", a.to_str().unwrap()]);
+    sweep(&["--shard", "2/2", "--out", b.to_str().unwrap()]);
+    let merged = tmp("fsweep_merged.csv");
+    let o = slung(&[
+        "sweep",
+        "merge",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&merged).unwrap(), std::fs::read(&whole).unwrap());
+    assert!(std::fs::read_to_string(&whole).unwrap().contains("# flight"));
+
+    for (args, says) in [
+        (&["--truth", "paper4"][..], "same size"),
+        (&["--controller", "dlqr"], "control rate"),
+    ] {
+        let mut all = vec!["simulate", "--t-final", "1", "--out", "/tmp/never.csv"];
+        all.extend_from_slice(args);
+        let o = slung(&all);
+        assert!(
+            !o.status.success() && stderr(&o).contains(says),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    // A heavier true load: the run is on the truth team, the summary says so.
+    let heavy = tmp("heavy.toml");
+    std::fs::write(
+        &heavy,
+        "name = \"heavy\"\n[load]\nmass = 0.6\n[team]\ncount = 3\n",
+    )
+    .unwrap();
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "1",
+        "--controller",
+        "lqr",
+        "--truth",
+        heavy.to_str().unwrap(),
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (s["truth"].as_str(), s["designed_on"].as_str()),
+        (Some("heavy"), Some("paper3"))
+    );
+}
+
+/// `slung roa` sweeps a condition: latency under the paper's LQR at 100 Hz stabilises
+/// at 4 ms and not at 10 ms (the threshold is near 7 ms, BENCHMARKS.md).
+#[test]
+fn roa_sweeps_a_flight_condition() {
+    let dir = tmp("roa_latency");
+    let o = slung(&[
+        "roa",
+        "--kind",
+        "latency",
+        "--levels",
+        "4,10",
+        "--runs",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.join("roa_latency.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!((rows[0][0], rows[0][3]), ("4", "1"), "{text}");
+    assert_eq!((rows[1][0], rows[1][3]), ("10", "0"), "{text}");
+}
