@@ -8,7 +8,7 @@ use slung::flatness::{FlatSettings, Waypoints, plan_flat};
 use slung::flight::{Flight, GUST_STEP, Gusts, Wind, fly};
 use slung::model::FlightFile;
 use slung::ode::{AdaptiveSettings, Integrator};
-use slung::pipeline::PlanTrack;
+use slung::pipeline::{LqrCatch, PlanTrack};
 use slung::sim::{CableState, SimSettings, simulate};
 use slung::trajectory::SampledTrajectory;
 use slung::{Controller, Equilibrium, ScenarioError, Team, ZeroController, symmetric_formation};
@@ -778,4 +778,39 @@ fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
     );
     assert!(digital.rms_load_error < 0.01, "{}", digital.rms_load_error);
     assert!(held_rms > 3.0 * digital.rms_load_error, "{held_rms}");
+}
+
+/// The Fig. 4 catch of `paper3` outdoors (`scenarios/flight/outdoor.toml`: 100 Hz, 10 ms
+/// latency, MODEL.md's noise, 20 ms motors, a 3 m/s breeze with 1 m/s gusts): the
+/// discrete LQR with the paper's weights, integral action on the load and prediction
+/// across the latency holds the load within 2 cm of its equilibrium from t = 5 s to
+/// the end in every seeded run (20 here, 100 in the demo); the paper's continuous gain
+/// held at the same rate does not in any.
+#[test]
+fn the_catch_settles_outdoors_under_the_digital_controller() {
+    let (team, eq) = paper3();
+    let spec = FlightFile::parse(include_str!("../../../scenarios/flight/outdoor.toml")).unwrap();
+    let f = Flight::new(&spec, &team).unwrap();
+    let x0 = dropped(&team, &eq);
+    let digital = LqrCatch {
+        flight: Some(f.clone()),
+        discrete: true,
+        integral: Some(1e4),
+        ..LqrCatch::default()
+    };
+    let runs = digital.seeded(&team, &eq, &x0, 20, 5.0).unwrap();
+    let worst = runs.iter().map(|r| r.max_load_error_after).fold(0.0, f64::max);
+    let paper = LqrCatch {
+        flight: Some(f),
+        ..LqrCatch::default()
+    }
+    .seeded(&team, &eq, &x0, 20, 5.0)
+    .unwrap();
+    let best_paper = paper
+        .iter()
+        .map(|r| r.max_load_error_after)
+        .fold(f64::INFINITY, f64::min);
+    eprintln!("worst digital {worst:.3e} m, best held continuous {best_paper:.3e} m");
+    assert!(worst < 0.02, "{runs:?}");
+    assert!(best_paper > 0.02, "{paper:?}");
 }

@@ -157,8 +157,12 @@ pub struct DiscreteLqr {
     /// See [`DiscreteLqr::phi`].
     pub gamma: Mat<f64>,
     /// The DARE with the continuous weights integrated over a period (`Q h`, `R h`, so
-    /// that `X` tends to the CARE's `S` as the rate grows).
+    /// that `X` tends to the CARE's `S` as the rate grows). With integral action it is
+    /// the augmented system's, and `K`'s last 3 columns act on the integral.
     pub dare: DareSolution,
+    /// The weight of the integral of the load's position error, when the design has
+    /// integral action ([`dlqr_integral`]).
+    pub integral: Option<f64>,
 }
 
 /// Discrete LQR for a controller running at `rate` Hz with its output held: the
@@ -193,6 +197,56 @@ pub fn dlqr(
         phi,
         gamma,
         dare,
+        integral: None,
+    })
+}
+
+/// [`dlqr`] with integral action on the load's position: the state is augmented with
+/// `ξ_{k+1} = ξ_k + h (x_L - x_L*)` and `ξ` weighted by `weight` (per s^2 m^2, times
+/// `h` as `Q`), so that a constant disturbance (a steady wind, a wrong load mass, a weak
+/// rotor) leaves no offset in the load's position at rest.
+pub fn dlqr_integral(
+    team: &Team,
+    x: &[f64],
+    u: &[f64],
+    weights: &LqrWeights,
+    rate: f64,
+    weight: f64,
+) -> Result<DiscreteLqr, LqrError> {
+    if !(weight.is_finite() && weight > 0.0) {
+        return Err(LqrError::NotPositiveSemidefinite {
+            what: "the integral weight",
+            min_eigenvalue: weight,
+        });
+    }
+    let plain = dlqr(team, x, u, weights, rate)?;
+    let h = 1.0 / rate;
+    let lay = team.layout();
+    let (ne, m) = (lay.error_len(), lay.input_len());
+    let l = lay.load_error().start;
+    let mut phi = Mat::<f64>::zeros(ne + 3, ne + 3);
+    phi.as_mut().submatrix_mut(0, 0, ne, ne).copy_from(&plain.phi);
+    let mut gamma = Mat::<f64>::zeros(ne + 3, m);
+    gamma.as_mut().submatrix_mut(0, 0, ne, m).copy_from(&plain.gamma);
+    let mut q = Mat::<f64>::zeros(ne + 3, ne + 3);
+    q.as_mut()
+        .submatrix_mut(0, 0, ne, ne)
+        .copy_from(Scale(h) * &weights.q);
+    for j in 0..3 {
+        phi[(ne + j, ne + j)] = 1.0;
+        phi[(ne + j, l + j)] = h;
+        q[(ne + j, ne + j)] = weight * h;
+    }
+    let dare = solve_dare(
+        phi.as_ref(),
+        gamma.as_ref(),
+        q.as_ref(),
+        (Scale(h) * &weights.r).as_ref(),
+    )?;
+    Ok(DiscreteLqr {
+        dare,
+        integral: Some(weight),
+        ..plain
     })
 }
 
@@ -217,6 +271,8 @@ pub struct DiscreteLqrController {
     part: (Mat<f64>, Mat<f64>),
     /// Commands held, by control instant.
     held: RefCell<Held>,
+    /// With integral action: its gain (row-major, 4n x 3) and the integral so far.
+    integral: Option<(Vec<f64>, RefCell<[f64; 3]>)>,
 }
 
 impl DiscreteLqrController {
@@ -229,12 +285,19 @@ impl DiscreteLqrController {
             x_nom: d.x_nom.clone(),
             u_nom: d.u_nom.clone(),
             u_max: rotor_limits(team),
-            k: row_major(d.dare.k.as_ref()),
+            k: row_major(d.dare.k.as_ref().submatrix(0, 0, d.gamma.ncols(), d.phi.nrows())),
             rate: d.rate,
             latency,
             full: (d.phi.clone(), d.gamma.clone()),
             part: zoh(d.a.as_ref(), d.b.as_ref(), rem.max(0.0)),
             held: RefCell::new(Held::default()),
+            integral: d.integral.map(|_| {
+                let k = d.dare.k.as_ref();
+                (
+                    row_major(k.submatrix(0, d.phi.nrows(), k.nrows(), 3)),
+                    RefCell::new([0.0; 3]),
+                )
+            }),
         }
     }
 }
@@ -300,11 +363,30 @@ impl Controller for DiscreteLqrController {
             let (phi, gamma) = if partial { &self.part } else { &self.full };
             carry(&mut z, phi.as_ref(), gamma.as_ref(), &du);
         }
-        feedback(u, &self.u_nom, &self.k, &z, &self.u_max);
+        match &self.integral {
+            None => feedback(u, &self.u_nom, &self.k, &z, &self.u_max),
+            Some((ki, xi)) => {
+                let mut xi = xi.borrow_mut();
+                // The feedforward carries the integral's share: u_nom - Ki ξ.
+                let shifted: Vec<f64> = self
+                    .u_nom
+                    .iter()
+                    .enumerate()
+                    .map(|(i, u0)| u0 - (0..3).map(|j| ki[3 * i + j] * xi[j]).sum::<f64>())
+                    .collect();
+                feedback(u, &shifted, &self.k, &z, &self.u_max);
+                let l = self.layout.load_error().start;
+                for j in 0..3 {
+                    xi[j] += z[l + j] / self.rate;
+                }
+            }
+        }
         held.insert(k, u, self.rate, self.latency);
     }
     fn name(&self) -> String {
-        if self.latency > 0.0 {
+        if self.integral.is_some() {
+            format!("discrete LQR with integral action at {} Hz", self.rate)
+        } else if self.latency > 0.0 {
             format!(
                 "discrete LQR at {} Hz, predicting across {} s",
                 self.rate, self.latency

@@ -1,7 +1,9 @@
 //! The paper's experiments as reusable runs, shared by the CLI's `demo`, the examples
 //! and the tests.
 
-use crate::control::discrete::{DiscreteLqrController, DiscreteTvlqrController, discrete_tvlqr, dlqr};
+use crate::control::discrete::{
+    DiscreteLqrController, DiscreteTvlqrController, discrete_tvlqr, dlqr, dlqr_integral,
+};
 use crate::control::{
     HoverController, Lqr, LqrController, LqrError, LqrWeights, RiccatiSettings, TimeVaryingLqr,
     TvlqrController, lqr, tvlqr,
@@ -120,6 +122,9 @@ pub struct LqrCatch {
     /// across the latency ([`DiscreteLqrController`]), instead of the continuous gain
     /// held (default false: the paper's controller).
     pub discrete: bool,
+    /// With `discrete`: integral action on the load's position with this weight
+    /// ([`crate::control::discrete::dlqr_integral`]); default none.
+    pub integral: Option<f64>,
 }
 
 impl Default for LqrCatch {
@@ -133,6 +138,7 @@ impl Default for LqrCatch {
             weights: None,
             flight: None,
             discrete: false,
+            integral: None,
         }
     }
 }
@@ -163,7 +169,10 @@ impl LqrCatch {
         let trace = match (&self.flight, self.flight.as_ref().and_then(|f| f.control_rate)) {
             (None, _) => simulate(team, &LqrController::new(&design, team), x0, &self.settings, None)?,
             (Some(f), Some(rate)) if self.discrete => {
-                let d = dlqr(team, &eq.state, &eq.input, &weights, rate)?;
+                let d = match self.integral {
+                    None => dlqr(team, &eq.state, &eq.input, &weights, rate)?,
+                    Some(wi) => dlqr_integral(team, &eq.state, &eq.input, &weights, rate, wi)?,
+                };
                 let c = DiscreteLqrController::new(&d, team, f.latency);
                 fly(team, &c, x0, &self.settings, f, None)?
             }
@@ -191,6 +200,71 @@ impl LqrCatch {
             final_load_error,
             final_quad_error,
         })
+    }
+}
+
+/// One seeded run of [`LqrCatch::seeded`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SeededCatch {
+    /// The flight seed of the run.
+    pub seed: u64,
+    /// Largest `|x_L - x_L*|` from `settled_after` to the end (m).
+    pub max_load_error_after: f64,
+    /// RMS of `|x_L - x_L*|` over the same samples (m).
+    pub rms_load_error_after: f64,
+    /// `|x_L - x_L*|` at the end (m).
+    pub final_load_error: f64,
+}
+
+impl LqrCatch {
+    /// The catch from `x0` under `self.flight` (which must be given) `runs` times, run
+    /// `i` with the flight's seed replaced by `run_seed(seed, i)` as in sweeps, in
+    /// parallel; each run's load error measured from `settled_after` (s) to the end.
+    pub fn seeded(
+        &self,
+        team: &Team,
+        eq: &Equilibrium,
+        x0: &[f64],
+        runs: usize,
+        settled_after: f64,
+    ) -> Result<Vec<SeededCatch>, PipelineError> {
+        use rayon::prelude::*;
+        let Some(base) = &self.flight else {
+            return Err(PipelineError::Settings(
+                "seeded catches need flight conditions".into(),
+            ));
+        };
+        let lay = team.layout();
+        (0..runs)
+            .into_par_iter()
+            .map(|i| {
+                let seed = run_seed(base.seed, i);
+                let catch = LqrCatch {
+                    flight: Some(Flight { seed, ..base.clone() }),
+                    ..self.clone()
+                };
+                let run = catch.run(team, eq, x0)?;
+                let t = &run.trace;
+                let errors: Vec<f64> = (0..t.len())
+                    .filter(|&k| t.times[k] >= settled_after)
+                    .map(|k| {
+                        let x = t.state(k);
+                        lay.load_position()
+                            .map(|j| (x[j] - eq.state[j]).powi(2))
+                            .sum::<f64>()
+                            .sqrt()
+                    })
+                    .collect();
+                Ok(SeededCatch {
+                    seed,
+                    max_load_error_after: errors.iter().copied().fold(0.0, f64::max),
+                    rms_load_error_after: (errors.iter().map(|e| e * e).sum::<f64>()
+                        / errors.len().max(1) as f64)
+                        .sqrt(),
+                    final_load_error: run.final_load_error,
+                })
+            })
+            .collect()
     }
 }
 
