@@ -127,6 +127,196 @@ fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
     ))
 }
 
+/// The outdoor flight of `scenarios/flight/outdoor.toml`.
+pub const OUTDOOR: &str = include_str!("../../../scenarios/flight/outdoor.toml");
+
+/// Fig. 4 outdoors: the catch under the outdoor conditions, by the paper's LQR held at
+/// 100 Hz and by the digital controller, over 100 seeds; the flatness plan tracked
+/// under the same conditions.
+fn outdoor_catch(
+    team: &Team,
+    eq: &slung::Equilibrium,
+    plan: &slung::flatness::FlatPlan,
+    out: &Path,
+) -> Result<(Section, serde_json::Value)> {
+    use slung::flight::Flight;
+    use slung::pipeline::PlanTrack;
+    let head = "Fig. 4 outdoors: the same catch at 100 Hz on a 10 ms old, noisy estimate, 20 ms motors, a 3 m/s breeze with 1 m/s gusts (scenarios/flight/outdoor.toml), 100 seeds";
+    println!("\n[7] {head}");
+    let flight = Flight::new(&slung::model::FlightFile::parse(OUTDOOR)?, team)?;
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start + 2] += 0.3;
+    let ideal = LqrCatch::default().run(team, eq, &x0)?;
+    let digital = LqrCatch {
+        flight: Some(flight.clone()),
+        discrete: true,
+        integral: Some(1e4),
+        ..LqrCatch::default()
+    };
+    let paper = LqrCatch {
+        flight: Some(flight.clone()),
+        ..LqrCatch::default()
+    };
+    let (runs, tolerance, hold, t_final) = (100, 0.02, 2.0, 10.0);
+    let seeded = digital.seeded(team, eq, &x0, runs, tolerance, hold)?;
+    let held = paper.seeded(team, eq, &x0, runs, tolerance, hold)?;
+    let settled = |v: &[slung::pipeline::SeededCatch]| v.iter().filter(|r| r.settled(t_final, hold)).count();
+    let worst =
+        |v: &[slung::pipeline::SeededCatch]| v.iter().map(|r| r.max_load_error_held).fold(0.0, f64::max);
+    let quantile = |v: &[slung::pipeline::SeededCatch], q: f64| {
+        let mut e: Vec<f64> = v
+            .iter()
+            .map(|r| r.settling_time.unwrap_or(f64::INFINITY))
+            .collect();
+        e.sort_by(f64::total_cmp);
+        e[((e.len() - 1) as f64 * q).round() as usize]
+    };
+    let shown = digital.run(team, eq, &x0)?;
+    write_trace(&shown.trace, &out.join("outdoor_catch.csv"))?;
+    let track = |discrete: bool| {
+        PlanTrack {
+            flight: Some(flight.clone()),
+            discrete,
+            ..PlanTrack::default()
+        }
+        .run(team, plan, None)
+    };
+    let (tv_held, tv_digital) = (track(false)?, track(true)?);
+    let lines = vec![
+        format!(
+            "criterion: settled when the load stays within {} cm of its equilibrium for at least the last {hold} s of the {t_final} s run",
+            tolerance * 100.0
+        ),
+        format!(
+            "discrete LQR (paper weights, integral action on the load, predicting across the latency): {} of {runs} runs settle; settling time median {:.2} s, 90 % {:.2} s, slowest {:.2} s; worst error over the last {hold} s {:.1} cm",
+            settled(&seeded),
+            quantile(&seeded, 0.5),
+            quantile(&seeded, 0.9),
+            quantile(&seeded, 1.0),
+            worst(&seeded) * 100.0
+        ),
+        format!(
+            "the paper's continuous LQR held at 100 Hz: {} of {runs} settle; worst error over the last {hold} s {:.1} cm (the latency alone puts its attitude loops into a limit cycle)",
+            settled(&held),
+            worst(&held) * 100.0
+        ),
+        format!(
+            "the plan of section 4 under the same conditions: TVLQR gains held, load error RMS {:.1} cm; discrete TVLQR on the 100 Hz grid, RMS {:.1} cm (no integral action: the breeze's mean push stays)",
+            tv_held.rms_load_error * 100.0,
+            tv_digital.rms_load_error * 100.0
+        ),
+        "below: seed 0 of the digital controller, the ideal run's load path dashed as the reference".into(),
+    ];
+    let lay = team.layout();
+    let reference: Vec<f64> = (0..shown.trace.len())
+        .flat_map(|k| ideal.trace.state(k.min(ideal.trace.len() - 1))[lay.load_position()].to_vec())
+        .collect();
+    let figures = json!({
+        "runs": runs,
+        "settled": settled(&seeded),
+        "settling_time_median_s": quantile(&seeded, 0.5),
+        "settling_time_max_s": quantile(&seeded, 1.0),
+        "worst_load_error_last_2s_m": worst(&seeded),
+        "paper_lqr_settled": settled(&held),
+        "paper_lqr_worst_last_2s_m": worst(&held),
+        "plan_rms_held_tvlqr_m": tv_held.rms_load_error,
+        "plan_rms_discrete_tvlqr_m": tv_digital.rms_load_error,
+    });
+    Ok((
+        section(
+            team,
+            "07-outdoor-catch",
+            head,
+            lines,
+            Some((
+                &shown.trace,
+                "Fig. 4 outdoors, discrete LQR (seed 0)",
+                Some(reference),
+            )),
+        ),
+        figures,
+    ))
+}
+
+/// A cable of `paper4` breaks at t = 3 s in a hover under LQR at 100 Hz: what happens.
+fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
+    use slung::control::{LqrController, LqrWeights, lqr};
+    use slung::flight::{Fault, FaultKind, Flight, fly};
+    let head = "A cable breaks: paper4 hovering under LQR at 100 Hz, cable 0 breaks at t = 3 s, 10 s";
+    println!("\n[8] {head}");
+    let team = Team::open("paper4")?;
+    let lay = team.layout();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
+    let flight = Flight {
+        control_rate: Some(100.0),
+        faults: vec![Fault {
+            t: 3.0,
+            kind: FaultKind::Cable { cable: 0 },
+        }],
+        ..Flight::default()
+    };
+    let trace = fly(
+        &team,
+        &LqrController::new(&design, &team),
+        &eq.state,
+        &SimSettings::default(),
+        &flight,
+        None,
+    )?;
+    write_trace(&trace, &out.join("cable_break.csv"))?;
+    let load_error = |k: usize| {
+        lay.load_position()
+            .map(|j| (trace.state(k)[j] - eq.state[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let lost = (0..trace.len())
+        .find(|&k| load_error(k) > 0.5)
+        .map(|k| trace.times[k]);
+    let at = |t: f64| load_error(((t / 0.01).round() as usize).min(trace.len() - 1));
+    let freed = lay
+        .quad_position(0)
+        .map(|j| (trace.final_state()[j] - eq.state[j]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let lines = vec![
+        format!(
+            "the equilibrium's tensions {:.3?} N; after the break the three remaining cables carry the load alone and no longer balance it about the designed formation",
+            eq.tensions
+        ),
+        format!(
+            "load off its hover point by {:.2} m at 4 s, {:.2} m at 6 s, {:.2} m at 10 s; more than 0.5 m off from {}",
+            at(4.0),
+            at(6.0),
+            at(10.0),
+            lost.map_or("never".to_string(), |t| format!("t = {t:.2} s"))
+        ),
+        format!(
+            "the freed quadrotor ends {freed:.2} m from its place; {} cable switches after the break; the run ends cleanly at 10 s (recovery is the controller's business: a new equilibrium for three)",
+            trace.switches.iter().filter(|s| s.t > 3.0).count()
+        ),
+    ];
+    let figures = json!({
+        "fault_t": 3.0,
+        "load_error_4s_m": at(4.0),
+        "load_error_10s_m": at(10.0),
+        "lost_after_s": lost,
+        "freed_quad_distance_m": freed,
+    });
+    let reference = eq.state[lay.load_position()].repeat(trace.len());
+    Ok((
+        section(
+            &team,
+            "08-cable-break",
+            head,
+            lines,
+            Some((&trace, "paper4, cable 0 breaks at 3 s", Some(reference))),
+        ),
+        figures,
+    ))
+}
+
 pub fn demo(args: &DemoArgs) -> Result<()> {
     let clock = Instant::now();
     let team = Team::open("paper3")?;
@@ -458,6 +648,14 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let (box_section, box_figures) = rigid_catch(out)?;
     sections.push(box_section);
     figures.insert("rigid_catch".into(), box_figures);
+
+    // Experiments 7 and 8: flight conditions.
+    let (outdoor_section, outdoor_figures) = outdoor_catch(&team, &eq, &flat, out)?;
+    sections.push(outdoor_section);
+    figures.insert("outdoor_catch".into(), outdoor_figures);
+    let (break_section, break_figures) = cable_break(out)?;
+    sections.push(break_section);
+    figures.insert("cable_break".into(), break_figures);
     write_in_stage(
         &out.join("demo.json"),
         serde_json::to_string_pretty(&serde_json::Value::Object(figures))?.as_bytes(),

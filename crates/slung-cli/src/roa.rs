@@ -75,6 +75,9 @@ pub struct RoaArgs {
     /// The controller of the equilibrium kinds.
     #[arg(long, value_enum, default_value_t = RoaController::Lqr)]
     controller: RoaController,
+    /// With --controller dlqr: integral action on the load's position with this weight.
+    #[arg(long)]
+    integral: Option<f64>,
     /// Load offset (m) every run of a condition kind starts from.
     #[arg(long, default_value_t = 0.3)]
     offset: f64,
@@ -149,6 +152,9 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     {
         bail!("--controller dlqr needs a control rate: give --flight FILE with `control_rate`");
     }
+    if a.integral.is_some() && a.controller != RoaController::Dlqr {
+        bail!("--integral is for --controller dlqr");
+    }
     if !(a.offset.is_finite() && a.offset >= 0.0 && a.offset <= slung::limits::MAX_POSITION) {
         bail!(
             "--offset must be a load offset from 0 to {} m, got {}",
@@ -174,7 +180,14 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 }
                 (
                     Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                    hold_design(&team, &eq, &design_lqr, a.controller, settings.flight.as_ref())?,
+                    hold_design(
+                        &team,
+                        &eq,
+                        &design_lqr,
+                        a.controller,
+                        settings.flight.as_ref(),
+                        a.integral,
+                    )?,
                     String::new(),
                 )
             }
@@ -235,7 +248,14 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 };
                 (
                     Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                    hold_design(&team, &eq, &design_lqr, a.controller, settings.flight.as_ref())?,
+                    hold_design(
+                        &team,
+                        &eq,
+                        &design_lqr,
+                        a.controller,
+                        settings.flight.as_ref(),
+                        a.integral,
+                    )?,
                     note,
                 )
             }
@@ -348,11 +368,12 @@ fn hold_design(
     continuous: &slung::control::Lqr,
     controller: RoaController,
     flight: Option<&Flight>,
+    integral: Option<f64>,
 ) -> Result<Design> {
     Ok(match controller {
         RoaController::Lqr => Design::Lqr(continuous.clone()),
         RoaController::Dlqr => {
-            let (d, latency) = crate::sweep::discrete_design(team, eq, flight)?;
+            let (d, latency) = crate::sweep::discrete_design(team, eq, flight, integral)?;
             Design::Discrete(Box::new(d), latency)
         }
     })

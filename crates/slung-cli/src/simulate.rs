@@ -82,6 +82,10 @@ pub struct SimulateArgs {
     /// Output sample interval (s).
     #[arg(long, default_value_t = 0.01)]
     sample: f64,
+    /// With --controller dlqr: integral action on the load's position with this weight
+    /// (1e4 rejects a steady wind; see BENCHMARKS.md).
+    #[arg(long)]
+    integral: Option<f64>,
     /// Flight conditions (MODEL.md "Flight conditions": `[flight]` and its tables);
     /// overrides the scenario's own `[flight]`.
     #[arg(long)]
@@ -186,10 +190,13 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     };
     let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
+    if a.integral.is_some() && a.controller != ControllerArg::Dlqr {
+        bail!("--integral is for --controller dlqr");
+    }
     let mut design_note = None;
     let controller: Box<dyn Controller> = match a.controller {
         ControllerArg::Dlqr => {
-            let (d, latency) = crate::sweep::discrete_design(&team, &eq, flight.as_ref())?;
+            let (d, latency) = crate::sweep::discrete_design(&team, &eq, flight.as_ref(), a.integral)?;
             design_note = Some(format!(
                 "discrete LQR at {} Hz: DARE residual {:.1e}, closed-loop spectral radius {:.6}",
                 Num(d.rate),

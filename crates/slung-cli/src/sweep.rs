@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
 use serde_json::json;
 use slung::Team;
-use slung::control::discrete::{DiscreteLqr, DiscreteLqrController, dlqr};
+use slung::control::discrete::{DiscreteLqr, DiscreteLqrController, dlqr, dlqr_integral};
 use slung::control::{
     LqrController, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController, finite_horizon_lqr, lqr,
 };
@@ -126,6 +126,10 @@ struct SweepRunArgs {
     /// scenario's `[flight]`. Run i draws its noise and gusts from its own seed.
     #[arg(long)]
     flight: Option<InFile>,
+    /// With --controller dlqr: integral action on the load's position with this weight
+    /// (1e4 rejects a steady wind; see BENCHMARKS.md).
+    #[arg(long)]
+    integral: Option<f64>,
     /// Judge settling against where each run ends, not the reference: "comes to rest",
     /// for a steady wind or a wrong model that moves the rest point (final errors are
     /// still against the reference).
@@ -159,6 +163,7 @@ pub(crate) fn discrete_design(
     team: &Team,
     eq: &slung::Equilibrium,
     flight: Option<&Flight>,
+    integral: Option<f64>,
 ) -> Result<(DiscreteLqr, f64)> {
     let Some(f) = flight else {
         bail!(
@@ -169,7 +174,19 @@ pub(crate) fn discrete_design(
         bail!("--controller dlqr needs `control_rate` in the flight conditions")
     };
     let w = LqrWeights::paper(team.layout());
-    let d = dlqr(team, &eq.state, &eq.input, &w, rate).context("discrete LQR design")?;
+    let d = match integral {
+        None => dlqr(team, &eq.state, &eq.input, &w, rate),
+        Some(wi) => {
+            if !(wi.is_finite() && wi > 0.0) {
+                bail!(
+                    "--integral must be a positive weight, got {}",
+                    slung::numfmt::Num(wi)
+                );
+            }
+            dlqr_integral(team, &eq.state, &eq.input, &w, rate, wi)
+        }
+    }
+    .context("discrete LQR design")?;
     Ok((d, f.latency))
 }
 
@@ -309,6 +326,9 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
     settings
         .check(&team)
         .context("the perturbation, --runs, --t-final, --tolerance or --hold")?;
+    if a.controller != SweepController::Dlqr && a.integral.is_some() {
+        bail!("--integral is for --controller dlqr");
+    }
     if a.controller != SweepController::Tvlqr && a.waypoints.is_some() {
         bail!("--waypoints is for --controller tvlqr");
     }
@@ -344,7 +364,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         }
         SweepController::Dlqr => (
             Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            discrete_design(&team, &eq, settings.flight.as_ref())
+            discrete_design(&team, &eq, settings.flight.as_ref(), a.integral)
                 .map(|(d, l)| Design::Discrete(Box::new(d), l))?,
         ),
     };

@@ -195,8 +195,8 @@ fn demo_writes_its_results() {
     assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
     // One report, a section per experiment, each with a replay and plots.
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
-    assert_eq!(index.matches("<section").count(), 6);
-    assert_eq!(index.matches("replay.html\" title=").count(), 6);
+    assert_eq!(index.matches("<section").count(), 8);
+    assert_eq!(index.matches("replay.html\" title=").count(), 8);
     assert!(index.contains("tracking_error.png"));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -239,6 +239,22 @@ fn demo_writes_its_results() {
     assert!(num(&["rigid_catch", "final_load_attitude_error_rad"]) < 1e-3);
     assert!(num(&["rigid_catch", "switches"]) > 0.0);
     assert!(dir.join("06-rigid-box").join("load_attitude.png").exists());
+    // 7: Fig. 4 outdoors, 100 seeds: every run settles under the digital controller,
+    // none under the paper's continuous gain held.
+    assert_eq!(num(&["outdoor_catch", "settled"]), 100.0);
+    assert_eq!(num(&["outdoor_catch", "paper_lqr_settled"]), 0.0);
+    assert!(num(&["outdoor_catch", "worst_load_error_last_2s_m"]) <= 0.02);
+    // 8: a broken cable: the run ends cleanly, the fault is in the CSV and the report.
+    assert_eq!(num(&["cable_break", "fault_t"]), 3.0);
+    assert!(
+        std::fs::read_to_string(dir.join("cable_break.csv"))
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap()
+            .ends_with("fault_count")
+    );
+    assert!(index.contains("cable 0 broke"));
 }
 
 /// `slung report` turns a trace (and a reference plan) into plots, a

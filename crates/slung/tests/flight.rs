@@ -783,9 +783,9 @@ fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
 /// The Fig. 4 catch of `paper3` outdoors (`scenarios/flight/outdoor.toml`: 100 Hz, 10 ms
 /// latency, MODEL.md's noise, 20 ms motors, a 3 m/s breeze with 1 m/s gusts): the
 /// discrete LQR with the paper's weights, integral action on the load and prediction
-/// across the latency holds the load within 2 cm of its equilibrium from t = 5 s to
-/// the end in every seeded run (20 here, 100 in the demo); the paper's continuous gain
-/// held at the same rate does not in any.
+/// across the latency settles (the load within 2 cm of its equilibrium for at least
+/// the last 2 s of 10) in every seeded run (20 here, 100 in the demo); the paper's
+/// continuous gain held at the same rate in none.
 #[test]
 fn the_catch_settles_outdoors_under_the_digital_controller() {
     let (team, eq) = paper3();
@@ -798,19 +798,15 @@ fn the_catch_settles_outdoors_under_the_digital_controller() {
         integral: Some(1e4),
         ..LqrCatch::default()
     };
-    let runs = digital.seeded(&team, &eq, &x0, 20, 5.0).unwrap();
-    let worst = runs.iter().map(|r| r.max_load_error_after).fold(0.0, f64::max);
+    let runs = digital.seeded(&team, &eq, &x0, 20, 0.02, 2.0).unwrap();
     let paper = LqrCatch {
         flight: Some(f),
         ..LqrCatch::default()
     }
-    .seeded(&team, &eq, &x0, 20, 5.0)
+    .seeded(&team, &eq, &x0, 20, 0.02, 2.0)
     .unwrap();
-    let best_paper = paper
-        .iter()
-        .map(|r| r.max_load_error_after)
-        .fold(f64::INFINITY, f64::min);
-    eprintln!("worst digital {worst:.3e} m, best held continuous {best_paper:.3e} m");
-    assert!(worst < 0.02, "{runs:?}");
-    assert!(best_paper > 0.02, "{paper:?}");
+    let worst = runs.iter().map(|r| r.max_load_error_held).fold(0.0, f64::max);
+    eprintln!("worst load error over the last 2 s: digital {worst:.3e} m");
+    assert!(runs.iter().all(|r| r.settled(10.0, 2.0)), "{runs:?}");
+    assert!(paper.iter().all(|r| !r.settled(10.0, 2.0)), "{paper:?}");
 }

@@ -139,6 +139,11 @@ pub fn solve_dare(
     })
 }
 
+/// The integral of [`dlqr_integral`]'s controller grows only while the load is within
+/// this distance of its equilibrium (m): conditional integration, so that a large
+/// transient (a catch from slack cables) does not wind it up.
+pub const INTEGRAL_ZONE: f64 = 0.1;
+
 /// A discrete-time LQR design about `(x_nom, u_nom)` at a control rate.
 #[derive(Clone, Debug)]
 pub struct DiscreteLqr {
@@ -375,9 +380,14 @@ impl Controller for DiscreteLqrController {
                     .map(|(i, u0)| u0 - (0..3).map(|j| ki[3 * i + j] * xi[j]).sum::<f64>())
                     .collect();
                 feedback(u, &shifted, &self.k, &z, &self.u_max);
+                // Conditional integration (anti-windup): only near the equilibrium, so
+                // that a catch from slack cables does not wind the integral up.
                 let l = self.layout.load_error().start;
-                for j in 0..3 {
-                    xi[j] += z[l + j] / self.rate;
+                let off = (z[l] * z[l] + z[l + 1] * z[l + 1] + z[l + 2] * z[l + 2]).sqrt();
+                if off < INTEGRAL_ZONE {
+                    for j in 0..3 {
+                        xi[j] += z[l + j] / self.rate;
+                    }
                 }
             }
         }

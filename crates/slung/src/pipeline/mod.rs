@@ -208,25 +208,36 @@ impl LqrCatch {
 pub struct SeededCatch {
     /// The flight seed of the run.
     pub seed: u64,
-    /// Largest `|x_L - x_L*|` from `settled_after` to the end (m).
-    pub max_load_error_after: f64,
-    /// RMS of `|x_L - x_L*|` over the same samples (m).
-    pub rms_load_error_after: f64,
-    /// `|x_L - x_L*|` at the end (m).
-    pub final_load_error: f64,
+    /// From when the load stayed within the tolerance of its equilibrium to the end
+    /// (s); `None` if it was outside at the end.
+    pub settling_time: Option<f64>,
+    /// Largest `|x_L - x_L*|` over the last `hold` seconds (m).
+    pub max_load_error_held: f64,
+    /// RMS of `|x_L - x_L*|` over the last `hold` seconds (m).
+    pub rms_load_error_held: f64,
+}
+
+impl SeededCatch {
+    /// Settled: within the tolerance for at least the last `hold` seconds of a run of
+    /// `t_final` seconds.
+    pub fn settled(&self, t_final: f64, hold: f64) -> bool {
+        self.settling_time.is_some_and(|t| t <= t_final - hold + 1e-9)
+    }
 }
 
 impl LqrCatch {
     /// The catch from `x0` under `self.flight` (which must be given) `runs` times, run
     /// `i` with the flight's seed replaced by `run_seed(seed, i)` as in sweeps, in
-    /// parallel; each run's load error measured from `settled_after` (s) to the end.
+    /// parallel; each judged by the load's distance from its equilibrium: when it came
+    /// within `tolerance` (m) for good, and its errors over the last `hold` seconds.
     pub fn seeded(
         &self,
         team: &Team,
         eq: &Equilibrium,
         x0: &[f64],
         runs: usize,
-        settled_after: f64,
+        tolerance: f64,
+        hold: f64,
     ) -> Result<Vec<SeededCatch>, PipelineError> {
         use rayon::prelude::*;
         let Some(base) = &self.flight else {
@@ -243,10 +254,8 @@ impl LqrCatch {
                     flight: Some(Flight { seed, ..base.clone() }),
                     ..self.clone()
                 };
-                let run = catch.run(team, eq, x0)?;
-                let t = &run.trace;
+                let t = catch.run(team, eq, x0)?.trace;
                 let errors: Vec<f64> = (0..t.len())
-                    .filter(|&k| t.times[k] >= settled_after)
                     .map(|k| {
                         let x = t.state(k);
                         lay.load_position()
@@ -255,13 +264,22 @@ impl LqrCatch {
                             .sqrt()
                     })
                     .collect();
+                let settling_time = match errors.iter().rposition(|e| *e > tolerance) {
+                    None => Some(t.times[0]),
+                    Some(k) if k + 1 < t.len() => Some(t.times[k + 1]),
+                    Some(_) => None,
+                };
+                let t_end = t.times[t.len() - 1];
+                let held: Vec<f64> = (0..t.len())
+                    .filter(|&k| t.times[k] >= t_end - hold - 1e-9)
+                    .map(|k| errors[k])
+                    .collect();
                 Ok(SeededCatch {
                     seed,
-                    max_load_error_after: errors.iter().copied().fold(0.0, f64::max),
-                    rms_load_error_after: (errors.iter().map(|e| e * e).sum::<f64>()
-                        / errors.len().max(1) as f64)
+                    settling_time,
+                    max_load_error_held: held.iter().copied().fold(0.0, f64::max),
+                    rms_load_error_held: (held.iter().map(|e| e * e).sum::<f64>() / held.len().max(1) as f64)
                         .sqrt(),
-                    final_load_error: run.final_load_error,
                 })
             })
             .collect()
