@@ -87,3 +87,50 @@ fn run_10s_rk4_1khz_load(bencher: Bencher, scenario: &str) {
         black_box(trace.final_state()[0]);
     });
 }
+
+/// Issue 16, point 9: 10 s of the `paper3` LQR catch (load dropped 0.3 m onto slack
+/// cables, adaptive at 1e-8) in the ideal simulator against the same catch with every
+/// flight condition on (`scenarios/flight/outdoor.toml` plus a rotor at 90 % from
+/// t = 5 s): the discrete LQR with integral action, and the paper's gain held.
+#[divan::bench(args = ["ideal", "outdoor_dlqr", "outdoor_paper_lqr"], sample_count = 30)]
+fn lqr_catch_10s_conditions(bencher: Bencher, case: &str) {
+    use slung::control::discrete::{DiscreteLqrController, dlqr_integral};
+    use slung::control::{Controller, LqrController, LqrWeights, lqr};
+    use slung::flight::{Fault, FaultKind, Flight, fly};
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let lay = team.layout();
+    let w = LqrWeights::paper(lay);
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start + 2] += 0.3;
+    let settings = SimSettings::default();
+    let mut flight = Flight::new(
+        &slung::model::FlightFile::parse(include_str!("../../../scenarios/flight/outdoor.toml")).unwrap(),
+        &team,
+    )
+    .unwrap();
+    flight.faults.push(Fault {
+        t: 5.0,
+        kind: FaultKind::Rotor {
+            quad: 1,
+            rotor: 2,
+            efficiency: 0.9,
+        },
+    });
+    let continuous = lqr(&team, &eq.state, &eq.input, &w).unwrap();
+    let digital = dlqr_integral(&team, &eq.state, &eq.input, &w, 100.0, 1e4).unwrap();
+    bencher.bench_local(|| {
+        let c: Box<dyn Controller> = match case {
+            "outdoor_dlqr" => Box::new(DiscreteLqrController::new(&digital, &team, flight.latency)),
+            _ => Box::new(LqrController::new(&continuous, &team)),
+        };
+        let trace = if case == "ideal" {
+            simulate(&team, &c, &x0, &settings, None).unwrap()
+        } else {
+            fly(&team, &c, &x0, &settings, &flight, None).unwrap()
+        };
+        black_box(trace.len());
+    });
+}

@@ -810,3 +810,61 @@ fn the_catch_settles_outdoors_under_the_digital_controller() {
     assert!(runs.iter().all(|r| r.settled(10.0, 2.0)), "{runs:?}");
     assert!(paper.iter().all(|r| !r.settled(10.0, 2.0)), "{paper:?}");
 }
+
+/// Where the continuous gain stops stabilising when held: the sampled closed loop
+/// `Φ(h) - Γ(h) K_c` of the paper's design about the solved equilibrium has spectral
+/// radius 1 at 74.4 Hz (bisection to 0.01 Hz), and the hybrid simulation agrees: the
+/// Fig. 4 catch held at 76 Hz settles, at 73 Hz it ends in a limit cycle centimetres
+/// off.
+#[test]
+fn the_held_continuous_gain_loses_stability_where_the_sampled_loop_says() {
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let w = LqrWeights::paper(team.layout());
+    let design = lqr(&team, &eq.state, &eq.input, &w).unwrap();
+    let kc = &design.care.k;
+    let radius = |rate: f64| {
+        let (phi, gamma) = zoh(
+            design.linearization.a.as_ref(),
+            design.linearization.b.as_ref(),
+            1.0 / rate,
+        );
+        let closed = &phi - &gamma * kc;
+        closed
+            .eigenvalues()
+            .unwrap()
+            .iter()
+            .map(|z| z.norm())
+            .fold(0.0, f64::max)
+    };
+    let (mut lo, mut hi) = (50.0, 150.0);
+    assert!(radius(lo) > 1.0 && radius(hi) < 1.0);
+    while hi - lo > 0.01 {
+        let mid = 0.5 * (lo + hi);
+        if radius(mid) > 1.0 { lo = mid } else { hi = mid }
+    }
+    eprintln!("the held continuous gain's sampled loop loses stability below {hi:.2} Hz");
+    assert!((73.0..76.0).contains(&hi), "{hi}");
+    let c = LqrController::new(&design, &team);
+    let error = |rate: f64| {
+        let t = fly(
+            &team,
+            &c,
+            &dropped(&team, &eq),
+            &settings(20.0, 0.01),
+            &flight(&team, &format!("control_rate = {rate}")),
+            None,
+        )
+        .unwrap();
+        let x = t.final_state();
+        team.layout()
+            .load_position()
+            .map(|j| (x[j] - eq.state[j]).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    assert!(error(76.0) < 1e-6, "{}", error(76.0));
+    assert!(error(73.0) > 1e-3, "{}", error(73.0));
+}
