@@ -78,9 +78,10 @@ pub struct RoaArgs {
     /// With --controller dlqr: integral action on the load's position with this weight.
     #[arg(long)]
     integral: Option<f64>,
-    /// Load offset (m) every run of a condition kind starts from.
-    #[arg(long, default_value_t = 0.3)]
-    offset: f64,
+    /// Load offsets (m) the runs of a condition kind start from, comma-separated: one
+    /// curve (and a block of rows) per offset.
+    #[arg(long, value_delimiter = ',', default_value = "0.3")]
+    offset: Vec<f64>,
     /// Directory for roa_<kind>.csv and its plot.
     #[arg(long)]
     out: OutDir,
@@ -135,9 +136,13 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         .kind
         .to_possible_value()
         .map_or("roa".to_string(), |v| v.get_name().to_string());
-    let mut csv =
-        "level,runs,successes,success_rate,median_settling_time,median_final_load_error,note\n".to_string();
-    let mut curve = Vec::new();
+    let mut csv = if a.kind.is_condition() {
+        "level,offset,runs,successes,success_rate,median_settling_time,median_final_load_error,note\n"
+    } else {
+        "level,runs,successes,success_rate,median_settling_time,median_final_load_error,note\n"
+    }
+    .to_string();
+    let mut curves = Vec::new();
     println!(
         "{} (n = {}): region of attraction, {name}, {} runs per level",
         team.name(),
@@ -155,166 +160,191 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     if a.integral.is_some() && a.controller != RoaController::Dlqr {
         bail!("--integral is for --controller dlqr");
     }
-    if !(a.offset.is_finite() && a.offset >= 0.0 && a.offset <= slung::limits::MAX_POSITION) {
+    if let Some(bad) = a
+        .offset
+        .iter()
+        .find(|o| !(o.is_finite() && **o >= 0.0 && **o <= slung::limits::MAX_POSITION))
+    {
         bail!(
-            "--offset must be a load offset from 0 to {} m, got {}",
+            "--offset must be load offsets from 0 to {} m, got {}",
             slung::numfmt::Num(slung::limits::MAX_POSITION),
-            slung::numfmt::Num(a.offset)
+            slung::numfmt::Num(*bad)
         );
     }
-    for &level in &levels {
-        let mut settings = SweepSettings {
-            runs: a.runs,
-            seed: a.seed,
-            sizes: Sizes::Exact,
-            ..SweepSettings::default()
-        };
-        settings.flight = base.clone();
-        let mut truth = None;
-        let (reference, design, note) = match a.kind {
-            RoaKind::LoadOffset | RoaKind::Attitude => {
-                if a.kind == RoaKind::LoadOffset {
-                    settings.perturbation.load_offset = level;
-                } else {
-                    settings.perturbation.attitude = level.to_radians();
-                }
-                (
-                    Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                    hold_design(
-                        &team,
-                        &eq,
-                        &design_lqr,
-                        a.controller,
-                        settings.flight.as_ref(),
-                        a.integral,
-                    )?,
-                    String::new(),
-                )
-            }
-            kind @ (RoaKind::ControlRate
-            | RoaKind::Latency
-            | RoaKind::NoiseScale
-            | RoaKind::WindSpeed
-            | RoaKind::LoadMassError) => {
-                settings.perturbation.load_offset = a.offset;
-                let mut f = base.clone().unwrap_or_default();
-                if f.control_rate.is_none() && matches!(kind, RoaKind::Latency | RoaKind::NoiseScale) {
-                    f.control_rate = Some(100.0);
-                }
-                match kind {
-                    RoaKind::ControlRate => f.control_rate = Some(level),
-                    RoaKind::Latency => f.latency = level / 1e3,
-                    RoaKind::NoiseScale => {
-                        let n = if f.noise == Noise::default() {
-                            EXAMPLE_NOISE
-                        } else {
-                            f.noise
-                        };
-                        f.noise = Noise {
-                            position: level * n.position,
-                            attitude: level * n.attitude,
-                            velocity: level * n.velocity,
-                            rate: level * n.rate,
-                        };
-                    }
-                    RoaKind::WindSpeed => {
-                        if f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0 {
-                            (f.wind.quadrotor_drag, f.wind.load_drag) = EXAMPLE_DRAG;
-                        }
-                        f.wind.mean = [level, 0.0, 0.0];
-                    }
-                    RoaKind::LoadMassError => {
-                        let mut s = slung::Scenario::load(&a.scenario)
-                            .with_context(|| format!("--scenario {}", a.scenario))?;
-                        s.load.mass *= 1.0 + level / 100.0;
-                        truth = Some(
-                            s.team()
-                                .with_context(|| format!("the load mass at {level} % error"))?,
-                        );
-                    }
-                    _ => {}
-                }
-                settings.flight = (f != Flight::default()).then_some(f);
-                // A steady wind or a wrong mass moves the rest point of a controller
-                // without integral action: judge coming to rest, report the offset.
-                settings.settle_at_end = matches!(kind, RoaKind::WindSpeed | RoaKind::LoadMassError);
-                let note = if kind == RoaKind::LoadMassError {
-                    format!(
-                        "true load mass {} kg",
-                        slung::numfmt::Num(truth.as_ref().map_or(f64::NAN, |t: &slung::Team| t.load().mass))
-                    )
-                } else {
-                    String::new()
-                };
-                (
-                    Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                    hold_design(
-                        &team,
-                        &eq,
-                        &design_lqr,
-                        a.controller,
-                        settings.flight.as_ref(),
-                        a.integral,
-                    )?,
-                    note,
-                )
-            }
-            RoaKind::PlanSpeed => {
-                if level <= 0.0 {
-                    bail!("plan-speed levels are speed factors above 0");
-                }
-                let (mut waypoints, _) = crate::plan::load_waypoints(&team, None)?;
-                waypoints.times.iter_mut().for_each(|t| *t /= level);
-                settings.perturbation.load_offset = 0.05;
-                let planned = plan_flat(&team, &eq, &waypoints, &FlatSettings::default());
-                let limits = FlatSettings::default().limits;
-                let checked = planned.map_err(|e| format!("no plan: {e}")).and_then(|p| {
-                    let broken = p.margins().violations(&limits);
-                    if broken.is_empty() {
-                        Ok(p)
+    if a.offset.is_empty() || a.offset.len() > 16 {
+        bail!("--offset: give 1 to 16 offsets");
+    }
+    let passes: Vec<Option<f64>> = if a.kind.is_condition() {
+        a.offset.iter().copied().map(Some).collect()
+    } else {
+        vec![None]
+    };
+    for offset in passes {
+        let mut curve = Vec::new();
+        for &level in &levels {
+            let mut settings = SweepSettings {
+                runs: a.runs,
+                seed: a.seed,
+                sizes: Sizes::Exact,
+                ..SweepSettings::default()
+            };
+            settings.flight = base.clone();
+            let mut truth = None;
+            let (reference, design, note) = match a.kind {
+                RoaKind::LoadOffset | RoaKind::Attitude => {
+                    if a.kind == RoaKind::LoadOffset {
+                        settings.perturbation.load_offset = level;
                     } else {
-                        Err(format!("plan breaks limits: {}", broken.join("; ")))
+                        settings.perturbation.attitude = level.to_radians();
                     }
-                });
-                let plan = match checked {
-                    Ok(p) => p,
-                    Err(why) => {
-                        record(&mut csv, &mut curve, level, a.runs, 0, None, None, &why);
-                        continue;
+                    (
+                        Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+                        hold_design(
+                            &team,
+                            &eq,
+                            &design_lqr,
+                            a.controller,
+                            settings.flight.as_ref(),
+                            a.integral,
+                        )?,
+                        String::new(),
+                    )
+                }
+                kind @ (RoaKind::ControlRate
+                | RoaKind::Latency
+                | RoaKind::NoiseScale
+                | RoaKind::WindSpeed
+                | RoaKind::LoadMassError) => {
+                    settings.perturbation.load_offset = offset.unwrap_or(0.3);
+                    let mut f = base.clone().unwrap_or_default();
+                    if f.control_rate.is_none() && matches!(kind, RoaKind::Latency | RoaKind::NoiseScale) {
+                        f.control_rate = Some(100.0);
                     }
-                };
-                settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
-                let design =
-                    tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
-                (
-                    Reference::Plan(Box::new(plan)),
-                    Design::TimeVarying(design),
-                    String::new(),
-                )
-            }
-        };
-        let runs: Vec<usize> = (0..a.runs).collect();
-        let out = run_sweep(
-            &team,
-            truth.as_ref(),
-            &reference,
-            &design,
-            &settings,
-            &runs,
-            a.threads,
-            &format!("level {level}"),
-        )?;
-        let s = SweepSummary::of(&out);
-        record(
-            &mut csv,
-            &mut curve,
-            level,
-            s.runs,
-            s.successes,
-            Some(s.settling[0]),
-            Some(s.final_error[0]),
-            &note,
-        );
+                    match kind {
+                        RoaKind::ControlRate => f.control_rate = Some(level),
+                        RoaKind::Latency => f.latency = level / 1e3,
+                        RoaKind::NoiseScale => {
+                            let n = if f.noise == Noise::default() {
+                                EXAMPLE_NOISE
+                            } else {
+                                f.noise
+                            };
+                            f.noise = Noise {
+                                position: level * n.position,
+                                attitude: level * n.attitude,
+                                velocity: level * n.velocity,
+                                rate: level * n.rate,
+                            };
+                        }
+                        RoaKind::WindSpeed => {
+                            if f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0 {
+                                (f.wind.quadrotor_drag, f.wind.load_drag) = EXAMPLE_DRAG;
+                            }
+                            f.wind.mean = [level, 0.0, 0.0];
+                        }
+                        RoaKind::LoadMassError => {
+                            let mut s = slung::Scenario::load(&a.scenario)
+                                .with_context(|| format!("--scenario {}", a.scenario))?;
+                            s.load.mass *= 1.0 + level / 100.0;
+                            truth = Some(
+                                s.team()
+                                    .with_context(|| format!("the load mass at {level} % error"))?,
+                            );
+                        }
+                        _ => {}
+                    }
+                    settings.flight = (f != Flight::default()).then_some(f);
+                    // A steady wind or a wrong mass moves the rest point of a controller
+                    // without integral action: judge coming to rest, report the offset.
+                    settings.settle_at_end = matches!(kind, RoaKind::WindSpeed | RoaKind::LoadMassError);
+                    let note = if kind == RoaKind::LoadMassError {
+                        format!(
+                            "true load mass {} kg",
+                            slung::numfmt::Num(
+                                truth.as_ref().map_or(f64::NAN, |t: &slung::Team| t.load().mass)
+                            )
+                        )
+                    } else {
+                        String::new()
+                    };
+                    (
+                        Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+                        hold_design(
+                            &team,
+                            &eq,
+                            &design_lqr,
+                            a.controller,
+                            settings.flight.as_ref(),
+                            a.integral,
+                        )?,
+                        note,
+                    )
+                }
+                RoaKind::PlanSpeed => {
+                    if level <= 0.0 {
+                        bail!("plan-speed levels are speed factors above 0");
+                    }
+                    let (mut waypoints, _) = crate::plan::load_waypoints(&team, None)?;
+                    waypoints.times.iter_mut().for_each(|t| *t /= level);
+                    settings.perturbation.load_offset = 0.05;
+                    let planned = plan_flat(&team, &eq, &waypoints, &FlatSettings::default());
+                    let limits = FlatSettings::default().limits;
+                    let checked = planned.map_err(|e| format!("no plan: {e}")).and_then(|p| {
+                        let broken = p.margins().violations(&limits);
+                        if broken.is_empty() {
+                            Ok(p)
+                        } else {
+                            Err(format!("plan breaks limits: {}", broken.join("; ")))
+                        }
+                    });
+                    let plan = match checked {
+                        Ok(p) => p,
+                        Err(why) => {
+                            record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
+                            continue;
+                        }
+                    };
+                    settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
+                    let design = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
+                        .context("TVLQR design")?;
+                    (
+                        Reference::Plan(Box::new(plan)),
+                        Design::TimeVarying(design),
+                        String::new(),
+                    )
+                }
+            };
+            let runs: Vec<usize> = (0..a.runs).collect();
+            let out = run_sweep(
+                &team,
+                truth.as_ref(),
+                &reference,
+                &design,
+                &settings,
+                &runs,
+                a.threads,
+                &format!("level {level}"),
+            )?;
+            let s = SweepSummary::of(&out);
+            record(
+                &mut csv,
+                &mut curve,
+                level,
+                offset,
+                s.runs,
+                s.successes,
+                Some(s.settling[0]),
+                Some(s.final_error[0]),
+                &note,
+            );
+        }
+        curves.push(Curve {
+            label: match offset {
+                Some(o) => format!("load offset {o} m, {} runs per level", a.runs),
+                None => format!("{} runs per level", a.runs),
+            },
+            points: curve,
+        });
     }
     let path = dir.join(format!("roa_{name}.csv"));
     crate::paths::write_in_stage(&path, csv.as_bytes())?;
@@ -332,15 +362,20 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         &dir,
         &format!("roa_{name}"),
         &Axes {
-            title: format!("{}: success rate against {name}", team.name()),
+            title: format!(
+                "{}: success rate against {name}{}",
+                team.name(),
+                match (a.controller, a.kind) {
+                    (_, RoaKind::PlanSpeed) => "",
+                    (RoaController::Lqr, _) => " (the paper's LQR)",
+                    (RoaController::Dlqr, _) => " (discrete LQR)",
+                }
+            ),
             x: x.into(),
             y: "success rate (%)".into(),
             log_log: false,
         },
-        &[Curve {
-            label: format!("{} runs per level", a.runs),
-            points: curve,
-        }],
+        &curves,
     )?;
     println!(
         "  table: {}\n  plot: {}",
@@ -384,6 +419,7 @@ fn record(
     csv: &mut String,
     curve: &mut Vec<(f64, f64)>,
     level: f64,
+    offset: Option<f64>,
     runs: usize,
     successes: usize,
     settle: Option<f64>,
@@ -396,15 +432,17 @@ fn record(
         v.filter(|v| v.is_finite())
             .map_or(String::new(), |v| slung::numfmt::Num(v).to_string())
     };
+    let at = offset.map_or(String::new(), |o| format!("{o},"));
     csv.push_str(&format!(
-        "{level},{runs},{successes},{rate},{},{},{}\n",
+        "{level},{at}{runs},{successes},{rate},{},{},{}\n",
         f(settle),
         f(error),
         note.replace(',', ";")
     ));
     curve.push((level, 100.0 * rate));
     println!(
-        "  level {level:>6}: {successes:>4} / {runs} ({:5.1} %){}",
+        "  level {level:>6}{}: {successes:>4} / {runs} ({:5.1} %){}",
+        offset.map_or(String::new(), |o| format!(" (offset {o} m)")),
         100.0 * rate,
         if note.is_empty() {
             String::new()

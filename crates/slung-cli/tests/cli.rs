@@ -1158,6 +1158,6 @@ fn roa_sweeps_a_flight_condition() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(dir.join("roa_latency.csv")).unwrap();
     let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    assert_eq!((rows[0][0], rows[0][3]), ("4", "1"), "{text}");
-    assert_eq!((rows[1][0], rows[1][3]), ("10", "0"), "{text}");
+    assert_eq!((rows[0][0], rows[0][1], rows[0][4]), ("4", "0.3", "1"), "{text}");
+    assert_eq!((rows[1][0], rows[1][1], rows[1][4]), ("10", "0.3", "0"), "{text}");
 }
