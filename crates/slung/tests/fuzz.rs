@@ -292,3 +292,104 @@ fn short_runs_from_generated_starts_are_finite_or_refused() {
     );
     assert!(finished.get() > 5);
 }
+
+/// A flight key's value: hostile one time in 20 (a file has a dozen keys).
+fn plain(typical: f64) -> impl Strategy<Value = String> {
+    number_weighted(typical, 200)
+}
+
+fn flight_text() -> impl Strategy<Value = String> {
+    let kinds = prop_oneof![
+        6 => Just("\"rotor\""),
+        3 => Just("\"cable\""),
+        3 => Just("\"quadrotor\""),
+        1 => Just("\"wing\""),
+        1 => Just("3")
+    ];
+    let index = |n: i64| prop_oneof![12 => 0..n, 1 => -1i64..n + 2];
+    let fault = (
+        plain(1.0),
+        kinds,
+        -1i64..5,
+        prop::option::of(-1i64..5),
+        prop::option::of(plain(0.5)),
+    )
+        .prop_map(|(t, kind, quad, rotor, e)| {
+            let mut s = format!("[[flight.fault]]\nt = {t}\nkind = {kind}\nquad = {quad}\n");
+            if let Some(r) = rotor {
+                s.push_str(&format!("rotor = {r}\n"));
+            }
+            if let Some(e) = e {
+                s.push_str(&format!("efficiency = {e}\n"));
+            }
+            s
+        });
+    let structured = (
+        table(vec![
+            ("latency", plain(0.01).boxed()),
+            ("motor_time_constant", plain(0.02).boxed()),
+            (
+                "seed",
+                prop_oneof![
+                    Just("7".to_string()),
+                    Just("-1".to_string()),
+                    Just("1.5".to_string())
+                ]
+                .boxed(),
+            ),
+        ]),
+        table(vec![
+            ("position", plain(0.002).boxed()),
+            ("attitude", plain(0.005).boxed()),
+            ("velocity", plain(0.01).boxed()),
+            ("rate", plain(0.01).boxed()),
+        ]),
+        table(vec![
+            ("mean", numbers(3.0, 3).boxed()),
+            ("gust", plain(1.0).boxed()),
+            ("quadrotor_drag", plain(0.02).boxed()),
+            ("load_drag", plain(0.015).boxed()),
+        ]),
+        prop::collection::vec(fault, 0..3),
+        prop::option::weighted(0.05, Just("unknown = 1\n")),
+        prop::option::weighted(0.9, plain(100.0)),
+        prop::option::weighted(0.9, plain(2.0)),
+    )
+        .prop_map(|(f, n, w, faults, u, rate, gust_time)| {
+            // The rate and the gust's time are there nine times in ten: without them the
+            // latency, noise and gusts are refused (tested by name in tests/flight.rs).
+            let rate = rate.map_or(String::new(), |r| format!("control_rate = {r}\n"));
+            let gust_time = gust_time.map_or(String::new(), |g| format!("gust_time = {g}\n"));
+            format!(
+                "[flight]\n{rate}{f}{}[flight.noise]\n{n}[flight.wind]\n{gust_time}{w}{}",
+                u.unwrap_or(""),
+                faults.join("")
+            )
+        });
+    prop_oneof![9 => structured, 1 => ".{0,200}"]
+}
+
+/// Flight-condition files: a clean error, or a short flight (LQR from a perturbed
+/// formation) that ends finite or stops cleanly.
+#[test]
+fn flight_files_give_a_flight_or_a_clean_error() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
+    let c = LqrController::new(&design, &team);
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start + 2] += 0.1;
+    let flown = std::cell::Cell::new(0);
+    proptest!(config(5), |(text in flight_text())| {
+        let Ok(spec) = slung::model::FlightFile::parse(&text) else { return Ok(()) };
+        let Ok(flight) = slung::flight::Flight::new(&spec, &team) else { return Ok(()) };
+        let settings = SimSettings { t_final: 0.1, sample_dt: 0.02, ..SimSettings::default() };
+        if let Ok(trace) = slung::flight::fly(&team, &c, &x0, &settings, &flight, None) {
+            flown.set(flown.get() + 1);
+            prop_assert!(trace.states.iter().chain(&trace.inputs).chain(&trace.commands).all(|v| v.is_finite()));
+        }
+    });
+    println!("{} of {} flight files flown", flown.get(), config(5).cases);
+    assert!(flown.get() > 5);
+}
