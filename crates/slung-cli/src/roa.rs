@@ -72,6 +72,10 @@ pub struct RoaArgs {
     /// Flight conditions of every run (the base a condition kind varies).
     #[arg(long)]
     flight: Option<InFile>,
+    /// Fly the controllers designed on --scenario against this team (same n and load
+    /// kind); `load-mass-error` makes its own.
+    #[arg(long)]
+    truth: Option<Spec>,
     /// The controller of the equilibrium kinds.
     #[arg(long, value_enum, default_value_t = RoaController::Lqr)]
     controller: RoaController,
@@ -160,6 +164,10 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     if a.integral.is_some() && a.controller != RoaController::Dlqr {
         bail!("--integral is for --controller dlqr");
     }
+    let base_truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
+    if base_truth.is_some() && a.kind == RoaKind::LoadMassError {
+        bail!("--truth: --kind load-mass-error makes its own true team from --scenario");
+    }
     if let Some(bad) = a
         .offset
         .iter()
@@ -189,7 +197,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 ..SweepSettings::default()
             };
             settings.flight = base.clone();
-            let mut truth = None;
+            let mut truth = base_truth.clone();
             let (reference, design, note) = match a.kind {
                 RoaKind::LoadOffset | RoaKind::Attitude => {
                     if a.kind == RoaKind::LoadOffset {

@@ -868,3 +868,35 @@ fn the_held_continuous_gain_loses_stability_where_the_sampled_loop_says() {
     assert!(error(76.0) < 1e-6, "{}", error(76.0));
     assert!(error(73.0) > 1e-3, "{}", error(73.0));
 }
+
+/// A rigid load's attitude and body rate are measured with noise too (as a quadrotor's):
+/// `box4` hovering, attitude noise 0.01 rad and rate noise 0.02 rad/s, 101 instants
+/// (303 draws each: a relative standard error of 4 %, checked to 20 %).
+#[test]
+fn a_rigid_load_is_measured_with_noise_on_its_attitude_and_rate() {
+    let team = Team::open("box4").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let c = Recorder::new(eq.hover());
+    let f = flight(
+        &team,
+        "control_rate = 100.0\n[flight.noise]\nattitude = 0.01\nrate = 0.02\n",
+    );
+    let trace = fly(&team, &c, &eq.state, &settings(1.0, 0.01), &f, None).unwrap();
+    let (q, w) = (lay.load_quaternion().unwrap(), lay.load_rate().unwrap());
+    let (mut sa, mut sw, mut count) = (0.0, 0.0, 0.0);
+    for (k, (_, seen)) in c.calls().iter().enumerate() {
+        let truth = trace.state(k);
+        let qt: [f64; 4] = truth[q.clone()].try_into().unwrap();
+        let qs: [f64; 4] = seen[q.clone()].try_into().unwrap();
+        let r = slung::math::quat_log(slung::math::quat_mul(slung::math::quat_conj(qt), qs));
+        sa += r.iter().map(|v| v * v).sum::<f64>();
+        sw += w.clone().map(|j| (seen[j] - truth[j]).powi(2)).sum::<f64>();
+        count += 3.0;
+        // Positions are not noised here: exact.
+        assert_eq!(seen[lay.load_position()], truth[lay.load_position()]);
+    }
+    let (sa, sw) = ((sa / count).sqrt(), (sw / count).sqrt());
+    assert!((sa / 0.01 - 1.0).abs() < 0.2, "{sa}");
+    assert!((sw / 0.02 - 1.0).abs() < 0.2, "{sw}");
+}
