@@ -310,8 +310,8 @@ fn flight_text() -> impl Strategy<Value = String> {
     let fault = (
         plain(1.0),
         kinds,
-        -1i64..5,
-        prop::option::of(-1i64..5),
+        index(3),
+        prop::option::of(index(4)),
         prop::option::of(plain(0.5)),
     )
         .prop_map(|(t, kind, quad, rotor, e)| {
