@@ -187,6 +187,20 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     } else {
         vec![None]
     };
+    // The equilibrium held by the chosen controller (under the level's flight).
+    let hold = |settings: &SweepSettings| -> Result<(Reference, Design)> {
+        Ok((
+            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+            hold_design(
+                &team,
+                &eq,
+                &design_lqr,
+                a.controller,
+                settings.flight.as_ref(),
+                a.integral,
+            )?,
+        ))
+    };
     for offset in passes {
         let mut curve = Vec::new();
         for &level in &levels {
@@ -205,18 +219,8 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     } else {
                         settings.perturbation.attitude = level.to_radians();
                     }
-                    (
-                        Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                        hold_design(
-                            &team,
-                            &eq,
-                            &design_lqr,
-                            a.controller,
-                            settings.flight.as_ref(),
-                            a.integral,
-                        )?,
-                        String::new(),
-                    )
+                    let (reference, design) = hold(&settings)?;
+                    (reference, design, String::new())
                 }
                 kind @ (RoaKind::ControlRate
                 | RoaKind::Latency
@@ -275,18 +279,8 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     } else {
                         String::new()
                     };
-                    (
-                        Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-                        hold_design(
-                            &team,
-                            &eq,
-                            &design_lqr,
-                            a.controller,
-                            settings.flight.as_ref(),
-                            a.integral,
-                        )?,
-                        note,
-                    )
+                    let (reference, design) = hold(&settings)?;
+                    (reference, design, note)
                 }
                 RoaKind::PlanSpeed => {
                     if level <= 0.0 {

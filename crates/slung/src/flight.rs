@@ -31,7 +31,7 @@ use crate::math::{SplitMix64, quat_exp, quat_mul};
 use crate::model::{FlightSpec, ScenarioError, Team, invalid};
 use crate::numfmt::Num;
 use crate::ode::{HybridOde, OdeError, Solver, Switch};
-use crate::sim::{CableState, CableSwitch, FaultRecord, SimError, SimSettings, SimStats, Trace, cable_guard};
+use crate::sim::{FaultRecord, SimError, SimSettings, SimStats, Trace, cable_guard, cable_switches};
 use std::collections::VecDeque;
 use std::time::Instant;
 
@@ -863,14 +863,6 @@ pub fn fly<C: Controller + ?Sized>(
         saturated_fraction: sys.saturated as f64 / (sys.commands_given.max(1) * m) as f64,
         wall_time: start.elapsed().as_secs_f64(),
     };
-    trace.switches = switches
-        .iter()
-        .map(|s| CableSwitch {
-            t: s.t,
-            uncertainty: s.uncertainty,
-            cable: s.guard,
-            to: if s.on { CableState::Taut } else { CableState::Slack },
-        })
-        .collect();
+    trace.switches = cable_switches(&switches);
     Ok(trace)
 }

@@ -388,7 +388,13 @@ pub fn simulate<C: Controller + ?Sized>(
         saturated_fraction: saturated as f64 / (samples * lay.input_len()) as f64,
         wall_time: start.elapsed().as_secs_f64(),
     };
-    trace.switches = switches
+    trace.switches = cable_switches(&switches);
+    Ok(trace)
+}
+
+/// The integrator's guard switches as the log of cable switches.
+pub(crate) fn cable_switches(switches: &[Switch]) -> Vec<CableSwitch> {
+    switches
         .iter()
         .map(|s| CableSwitch {
             t: s.t,
@@ -396,8 +402,7 @@ pub fn simulate<C: Controller + ?Sized>(
             cable: s.guard,
             to: if s.on { CableState::Taut } else { CableState::Slack },
         })
-        .collect();
-    Ok(trace)
+        .collect()
 }
 
 impl Trace {
