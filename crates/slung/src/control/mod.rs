@@ -5,6 +5,7 @@
 use crate::model::Team;
 
 pub mod discrete;
+pub mod geometric;
 pub mod lqr;
 pub mod riccati;
 

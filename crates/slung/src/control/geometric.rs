@@ -1,0 +1,388 @@
+//! The field's standard cascade for a point load on cables (after Lee, Sreenath and
+//! Kumar 2013): a load-level PD law with feedforward gives the force the load needs; an
+//! allocation splits it into cable forces (the least change from the reference's,
+//! every tension within bounds: a small QP solved exactly by an active set); each
+//! quadrotor then tracks the position its cable force asks for with the geometric
+//! controller on SE(3) (Lee, Leok and McClamroch 2010): thrust along the desired force,
+//! attitude error `e_R = vee(R_d^T R - R^T R_d) / 2` on SO(3), no Euler angles.
+//!
+//! Elastic cables: the published derivation has inextensible cables and controls each
+//! cable's direction on S^2. Here a cable is a stiff spring, so a desired cable force
+//! `mu_i = T_i q_i` fixes where quadrotor `i` must be: `x_L + (L_i + T_i / K_i) q_i`, the
+//! stretch included; the quadrotor tracks that point (and the reference's relative
+//! velocity and acceleration) with the cable force as feedforward.
+//!
+//! ```
+//! use slung::control::{Controller, geometric::{GeometricController, GeometricGains}};
+//! use slung::trajectory::SampledTrajectory;
+//! let team = slung::Team::open("paper3").unwrap();
+//! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+//! let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0).unwrap();
+//! let c = GeometricController::new(&team, hold, GeometricGains::default()).unwrap();
+//! let mut u = vec![0.0; 12];
+//! c.control(0.0, &eq.state, &mut u); // at the equilibrium: its thrusts
+//! assert!(u.iter().zip(&eq.input).all(|(a, b)| (a - b).abs() < 1e-9));
+//! ```
+
+use super::Controller;
+use crate::dynamics::Layout;
+use crate::math::{cross, dot, norm, quat_to_matrix, rotation_from_z_yaw, scale, sub};
+use crate::model::Team;
+use crate::trajectory::Trajectory;
+use std::cell::{Cell, RefCell};
+use std::sync::Arc;
+
+/// Gains of the cascade, as natural frequencies (rad/s) and damping ratios: each loop's
+/// PD gains are `m w^2` and `2 zeta m w` for its mass (or inertia), so they scale with
+/// the team.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeometricGains {
+    /// Load position loop (default 2 rad/s).
+    pub load_frequency: f64,
+    /// Its damping ratio (default 0.9).
+    pub load_damping: f64,
+    /// Each quadrotor's position loop about its cable's point (default 5 rad/s).
+    pub quad_frequency: f64,
+    /// Its damping ratio (default 0.9).
+    pub quad_damping: f64,
+    /// The attitude loop on SO(3) (default 25 rad/s).
+    pub attitude_frequency: f64,
+    /// Its damping ratio (default 0.9).
+    pub attitude_damping: f64,
+    /// The yaw axis's frequency (default 4 rad/s): the rotors' yaw authority (`k_m`) is
+    /// small, so a roll-pitch bandwidth on yaw saturates them.
+    pub yaw_frequency: f64,
+    /// Least tension the allocation leaves a cable (N, default 0.2): taut.
+    pub min_tension: f64,
+    /// Most tension it asks of a cable (N, default: the weight the team can lift, per
+    /// cable).
+    pub max_tension: Option<f64>,
+}
+
+impl Default for GeometricGains {
+    fn default() -> Self {
+        Self {
+            load_frequency: 2.0,
+            load_damping: 0.9,
+            quad_frequency: 5.0,
+            quad_damping: 0.9,
+            attitude_frequency: 25.0,
+            attitude_damping: 0.9,
+            yaw_frequency: 4.0,
+            min_tension: 0.2,
+            max_tension: None,
+        }
+    }
+}
+
+/// Why a geometric controller cannot be built.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum GeometricError {
+    /// Only point loads so far.
+    #[error("the geometric controller handles point loads; this team carries a rigid load")]
+    RigidLoad,
+    /// A gain that is not positive and finite, or tension bounds out of order.
+    #[error("geometric gain `{field}` is {value}; {rule}")]
+    Gain {
+        /// The setting.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The rule.
+        rule: &'static str,
+    },
+    /// The reference is of another team.
+    #[error("the reference trajectory is of another team's layout")]
+    Layout,
+}
+
+/// Cable forces `mu_i` closest to `reference` (sum of squared changes) that sum to
+/// `force`, with each tension along its reference direction, `mu_i . q_i`, within
+/// `[t_min, t_max]`. Exact: an active set over the bounds (each step solves the 3x3
+/// system of the equality's multiplier with the active bounds substituted); at most
+/// `4 n` steps. Returns the forces and whether the bounds could all be met (if not,
+/// the equality is kept and the last iterate returned).
+pub fn allocate_forces(
+    reference: &[[f64; 3]],
+    directions: &[[f64; 3]],
+    force: [f64; 3],
+    t_min: f64,
+    t_max: f64,
+) -> ([f64; 3], Vec<[f64; 3]>, bool) {
+    let n = reference.len();
+    // active[i]: None, Some(bound value).
+    let mut active: Vec<Option<f64>> = vec![None; n];
+    let sum_ref = reference.iter().fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
+    let mut mu = reference.to_vec();
+    let mut lambda = [0.0; 3];
+    for _ in 0..4 * n + 1 {
+        // (n I - sum_S q q^T) lambda = F - sum mu_ref - sum_S (c - mu_ref . q) q
+        let mut m = [[0.0; 3]; 3];
+        let mut rhs = sub(force, sum_ref);
+        for j in 0..3 {
+            m[j][j] = n as f64;
+        }
+        for (i, a) in active.iter().enumerate() {
+            if let Some(c) = a {
+                let q = directions[i];
+                let s = c - dot(reference[i], q);
+                for j in 0..3 {
+                    rhs[j] -= s * q[j];
+                    for k in 0..3 {
+                        m[j][k] -= q[j] * q[k];
+                    }
+                }
+            }
+        }
+        lambda = solve3(m, rhs).unwrap_or(lambda);
+        let mut worst: Option<(usize, f64, f64)> = None;
+        let mut drop = None;
+        for i in 0..n {
+            let q = directions[i];
+            let nu = match active[i] {
+                Some(c) => c - dot(reference[i], q) - dot(lambda, q),
+                None => 0.0,
+            };
+            for j in 0..3 {
+                mu[i][j] = reference[i][j] + lambda[j] + nu * q[j];
+            }
+            match active[i] {
+                // A lower bound's multiplier must push up, an upper's down.
+                Some(c) if (c == t_min && nu < -1e-12) || (c == t_max && nu > 1e-12) => drop = Some(i),
+                Some(_) => {}
+                None => {
+                    let t = dot(mu[i], q);
+                    let (gap, bound) = if t < t_min { (t_min - t, t_min) } else { (t - t_max, t_max) };
+                    if gap > 1e-12 * (1.0 + t.abs()) && worst.is_none_or(|w| gap > w.1) {
+                        worst = Some((i, gap, bound));
+                    }
+                }
+            }
+        }
+        match (worst, drop) {
+            (None, None) => return (lambda, mu, true),
+            (Some((i, _, bound)), _) => active[i] = Some(bound),
+            (None, Some(i)) => active[i] = None,
+        }
+    }
+    (lambda, mu, false)
+}
+
+/// Solves a 3x3 system by Cramer's rule (`None` if singular).
+fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
+    let det = |a: [[f64; 3]; 3]| dot(a[0], cross(a[1], a[2]));
+    let d = det(m);
+    if d.abs() < 1e-300 {
+        return None;
+    }
+    let col = |k: usize| {
+        let mut a = m;
+        for j in 0..3 {
+            a[j][k] = b[j];
+        }
+        det(a) / d
+    };
+    Some([col(0), col(1), col(2)])
+}
+
+/// `vee` of a skew-symmetric matrix.
+fn vee(m: [[f64; 3]; 3]) -> [f64; 3] {
+    [m[2][1], m[0][2], m[1][0]]
+}
+
+fn transpose(m: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[j][i]))
+}
+
+fn matmul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+fn matvec(a: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    std::array::from_fn(|i| dot(a[i], v))
+}
+
+/// The geometric attitude error `e_R = vee(R_d^T R - R^T R_d) / 2` (defined for every
+/// pair of rotations; it vanishes at `R = R_d` and, with the gain, drives any attitude
+/// but the one exactly 180 degrees away towards `R_d`).
+pub fn attitude_error(r: [[f64; 3]; 3], rd: [[f64; 3]; 3]) -> [f64; 3] {
+    let a = matmul(transpose(rd), r);
+    let b = matmul(transpose(r), rd);
+    let d = std::array::from_fn(|i| std::array::from_fn(|j| 0.5 * (a[i][j] - b[i][j])));
+    vee(d)
+}
+
+/// The cascade as a [`Controller`] about a reference trajectory (a hover, a flatness
+/// plan, a collocation result).
+pub struct GeometricController {
+    team: Team,
+    layout: Layout,
+    reference: Arc<dyn Trajectory + Send + Sync>,
+    gains: GeometricGains,
+    t_max: f64,
+    scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+    /// Calls whose allocation could not keep every tension within its bounds.
+    fallbacks: Cell<u64>,
+    calls: Cell<u64>,
+}
+
+impl std::fmt::Debug for GeometricController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GeometricController").field("gains", &self.gains).finish()
+    }
+}
+
+impl GeometricController {
+    /// The controller of `team` about `reference` (point loads).
+    pub fn new<T: Trajectory + Send + Sync + 'static>(
+        team: &Team,
+        reference: T,
+        gains: GeometricGains,
+    ) -> Result<Self, GeometricError> {
+        if team.rigid_body().is_some() {
+            return Err(GeometricError::RigidLoad);
+        }
+        if reference.layout() != team.layout() {
+            return Err(GeometricError::Layout);
+        }
+        let positive = [
+            ("load_frequency", gains.load_frequency),
+            ("load_damping", gains.load_damping),
+            ("quad_frequency", gains.quad_frequency),
+            ("quad_damping", gains.quad_damping),
+            ("attitude_frequency", gains.attitude_frequency),
+            ("attitude_damping", gains.attitude_damping),
+            ("yaw_frequency", gains.yaw_frequency),
+        ];
+        for (field, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(GeometricError::Gain {
+                    field,
+                    value,
+                    rule: "give a positive, finite value",
+                });
+            }
+        }
+        let lift: f64 = team.quads().iter().map(|q| 4.0 * q.max_rotor_thrust - q.mass * team.gravity()).sum();
+        let t_max = gains.max_tension.unwrap_or(lift.max(0.0) / team.n() as f64);
+        if !(gains.min_tension.is_finite() && gains.min_tension >= 0.0 && gains.min_tension < t_max) {
+            return Err(GeometricError::Gain {
+                field: "min_tension",
+                value: gains.min_tension,
+                rule: "give a tension from 0 to below max_tension (N)",
+            });
+        }
+        let lay = team.layout();
+        Ok(Self {
+            team: team.clone(),
+            layout: lay,
+            reference: Arc::new(reference),
+            gains,
+            t_max,
+            scratch: RefCell::new((vec![0.0; lay.state_len()], vec![0.0; lay.input_len()], vec![0.0; lay.state_len()])),
+            fallbacks: Cell::new(0),
+            calls: Cell::new(0),
+        })
+    }
+
+    /// `(calls, calls whose allocation had to give up a tension bound)`.
+    pub fn allocation_stats(&self) -> (u64, u64) {
+        (self.calls.get(), self.fallbacks.get())
+    }
+}
+
+impl Controller for GeometricController {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let lay = self.layout;
+        let team = &self.team;
+        let g = team.gravity();
+        let e3 = [0.0, 0.0, 1.0];
+        let mut s = self.scratch.borrow_mut();
+        let (x_ref, u_ref, dx_ref) = &mut *s;
+        self.reference.state_input(t, x_ref, u_ref);
+        // The reference's own accelerations: exact for a dynamically consistent one.
+        team.f(x_ref, u_ref, dx_ref);
+        let n = team.n();
+        let v3 = |v: &[f64], r: std::ops::Range<usize>| -> [f64; 3] { [v[r.start], v[r.start + 1], v[r.start + 2]] };
+        let (xl, vl) = (v3(x, lay.load_position()), v3(x, lay.load_velocity()));
+        let (xl_ref, vl_ref) = (v3(x_ref, lay.load_position()), v3(x_ref, lay.load_velocity()));
+        // Reference cable forces and directions.
+        let tensions = team.tensions(x_ref);
+        let mut mu_ref = Vec::with_capacity(n);
+        let mut q_ref = Vec::with_capacity(n);
+        for (i, t_i) in tensions.iter().enumerate() {
+            let d = sub(v3(x_ref, lay.quad_position(i)), xl_ref);
+            let q = scale(d, 1.0 / norm(d));
+            q_ref.push(q);
+            mu_ref.push(scale(q, *t_i));
+        }
+        // Load law: the reference's cable forces, corrected by PD on the load.
+        let ml = team.load().mass;
+        let (wl, zl) = (self.gains.load_frequency, self.gains.load_damping);
+        let sum_ref = mu_ref.iter().fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
+        let el = sub(xl, xl_ref);
+        let evl = sub(vl, vl_ref);
+        let force: [f64; 3] = std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
+        let (_, mu, feasible) = allocate_forces(&mu_ref, &q_ref, force, self.gains.min_tension, self.t_max);
+        self.calls.set(self.calls.get() + 1);
+        if !feasible {
+            self.fallbacks.set(self.fallbacks.get() + 1);
+        }
+        let (wq, zq) = (self.gains.quad_frequency, self.gains.quad_damping);
+        let (wa, za) = (self.gains.attitude_frequency, self.gains.attitude_damping);
+        for (i, quad) in team.quads().iter().enumerate() {
+            let cable = &team.cables()[i];
+            // Where the cable force puts the quadrotor: its direction, stretched.
+            let tension = norm(mu[i]).max(1e-9);
+            let qd = scale(mu[i], 1.0 / tension);
+            let (xi, vi) = (v3(x, lay.quad_position(i)), v3(x, lay.quad_velocity(i)));
+            let variant = std::env::var("GV").unwrap_or_default();
+            let anchor = if variant.contains('r') { xl_ref } else { xl };
+            let xd: [f64; 3] = std::array::from_fn(|j| anchor[j] + (cable.length + tension / cable.stiffness) * qd[j]);
+            let vi_ref = v3(x_ref, lay.quad_velocity(i));
+            let vd: [f64; 3] = if variant.contains('r') { vi_ref } else { std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j]) };
+            let measured = {
+                let d = sub(xi, xl);
+                let len = norm(d);
+                let t = (cable.stiffness * (len - cable.length)).max(0.0);
+                scale(d, t / len)
+            };
+            let cable_ff = if variant.contains('m') { measured } else { mu[i] };
+            let ad = v3(dx_ref, lay.quad_velocity(i));
+            let m = quad.mass;
+            let ex = sub(xi, xd);
+            let ev = sub(vi, vd);
+            let f_des: [f64; 3] = std::array::from_fn(|j| {
+                m * (ad[j] + g * e3[j]) + cable_ff[j] - m * wq * wq * ex[j] - 2.0 * zq * m * wq * ev[j]
+            });
+            // Attitude: body z along the desired force, the reference's yaw.
+            let qi: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("quaternion");
+            let r = quat_to_matrix(qi);
+            let qr: [f64; 4] = x_ref[lay.quad_quaternion(i)].try_into().expect("quaternion");
+            let rr = quat_to_matrix(qr);
+            let psi = rr[1][0].atan2(rr[0][0]);
+            let fn_ = norm(f_des);
+            let b3d = if fn_ > 1e-9 { scale(f_des, 1.0 / fn_) } else { e3 };
+            let rd = rotation_from_z_yaw(b3d, psi);
+            let thrust = dot(f_des, [r[0][2], r[1][2], r[2][2]]).max(0.0);
+            let e_r = attitude_error(r, rd);
+            let w = v3(x, lay.quad_rate(i));
+            let w_ref = v3(x_ref, lay.quad_rate(i));
+            // Desired rate in the body frame: the reference's, carried by R^T R_d.
+            let wd = matvec(matmul(transpose(r), rd), w_ref);
+            let e_w = sub(w, wd);
+            let j = quad.inertia;
+            let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
+            let gyro = cross(w, jw);
+            let moment: [f64; 3] = std::array::from_fn(|k| {
+                // Yaw has little authority (k_m): its own, slower loop.
+                let w_k = if k == 2 { self.gains.yaw_frequency } else { wa };
+                -j[k] * w_k * w_k * e_r[k] - 2.0 * za * j[k] * w_k * e_w[k] + gyro[k]
+            });
+            u[lay.quad_input(i)].copy_from_slice(&team.unmix(i, thrust, moment));
+        }
+    }
+    fn name(&self) -> String {
+        "geometric".into()
+    }
+}
