@@ -345,14 +345,6 @@ impl Flight {
         })
     }
 
-    /// Whether every aspect is ideal.
-    pub fn is_ideal(&self) -> bool {
-        Self {
-            seed: self.seed,
-            ..Self::default()
-        } == *self
-    }
-
     /// Checks the run's size under these conditions: control instants and gust knots
     /// count as steps, the measurements in flight as stored values.
     pub fn check(&self, team: &Team, settings: &SimSettings) -> Result<(), SimError> {
