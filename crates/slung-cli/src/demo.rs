@@ -238,80 +238,116 @@ fn outdoor_catch(
     ))
 }
 
-/// A cable of `paper4` breaks at t = 3 s in a hover under LQR at 100 Hz: what happens.
+/// A cable of `paper4` breaks at t = 3 s in a hover under LQR at 100 Hz: what the LQR
+/// alone does, and the supervisor's recovery (and the same for a quadrotor that stops).
 fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
     use slung::control::{LqrController, LqrWeights, lqr};
     use slung::flight::{Fault, FaultKind, Flight, fly};
-    let head = "A cable breaks: paper4 hovering under LQR at 100 Hz, cable 0 breaks at t = 3 s, 10 s";
+    use slung::pipeline::Supervisor;
+    let head = "A lost vehicle: paper4 hovering under LQR at 100 Hz, cable 0 breaks at t = 3 s; alone, and with a supervisor that re-solves the equilibrium of the remaining three and switches to their LQR, 15 s";
     println!("\n[8] {head}");
     let team = Team::open("paper4")?;
     let lay = team.layout();
     let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
     let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
-    let flight = Flight {
-        control_rate: Some(100.0),
-        faults: vec![Fault {
-            t: 3.0,
-            kind: FaultKind::Cable { cable: 0 },
-        }],
-        ..Flight::default()
+    let settings = SimSettings {
+        t_final: 15.0,
+        ..SimSettings::default()
     };
-    let trace = fly(
-        &team,
-        &LqrController::new(&design, &team),
-        &eq.state,
-        &SimSettings::default(),
-        &flight,
-        None,
-    )?;
-    write_trace(&trace, &out.join("cable_break.csv"))?;
-    let load_error = |k: usize| {
-        lay.load_position()
-            .map(|j| (trace.state(k)[j] - eq.state[j]).powi(2))
-            .sum::<f64>()
-            .sqrt()
+    let run = |kind: FaultKind,
+               supervised: bool|
+     -> Result<(slung::sim::Trace, Option<slung::pipeline::RecoveryReport>)> {
+        let fault = Fault { t: 3.0, kind };
+        let flight = Flight {
+            control_rate: Some(100.0),
+            faults: vec![fault],
+            ..Flight::default()
+        };
+        let plain = LqrController::new(&design, &team);
+        if supervised {
+            let sup = Supervisor::new(&team, plain, fault, 0.0);
+            let trace = fly(&team, &sup, &eq.state, &settings, &flight, None)?;
+            Ok((trace, Some(sup.report())))
+        } else {
+            Ok((fly(&team, &plain, &eq.state, &settings, &flight, None)?, None))
+        }
     };
-    let lost = (0..trace.len())
-        .find(|&k| load_error(k) > 0.5)
-        .map(|k| trace.times[k]);
-    let at = |t: f64| load_error(((t / 0.01).round() as usize).min(trace.len() - 1));
-    let freed = lay
-        .quad_position(0)
-        .map(|j| (trace.final_state()[j] - eq.state[j]).powi(2))
-        .sum::<f64>()
-        .sqrt();
+    let off = |trace: &slung::sim::Trace, k: usize, target: &[f64]| {
+        let x = &trace.state(k)[lay.load_position()];
+        (0..3).map(|j| (x[j] - target[j]).powi(2)).sum::<f64>().sqrt()
+    };
+    let hover_point = eq.state[lay.load_position()].to_vec();
+    let (alone, _) = run(FaultKind::Cable { cable: 0 }, false)?;
+    let lost = (0..alone.len())
+        .find(|&k| off(&alone, k, &hover_point) > 0.5)
+        .map(|k| alone.times[k]);
+    let (recovered, report) = run(FaultKind::Cable { cable: 0 }, true)?;
+    let report = report.expect("supervised");
+    let (Some(rest), Some(eq3)) = (report.team.clone(), report.equilibrium.clone()) else {
+        anyhow::bail!("the supervisor did not switch: {:?}", report.failure)
+    };
+    let target = eq3.state[rest.layout().load_position()].to_vec();
+    let last = recovered.len() - 1;
+    let peak = (0..recovered.len())
+        .map(|k| off(&recovered, k, &target))
+        .fold(0.0, f64::max);
+    let (stopped, stop_report) = run(FaultKind::Quadrotor { quad: 0 }, true)?;
+    let stop_report = stop_report.expect("supervised");
+    let stop_target = stop_report
+        .equilibrium
+        .as_ref()
+        .zip(stop_report.team.as_ref())
+        .map(|(e, t)| e.state[t.layout().load_position()].to_vec());
+    let stop_final = stop_target.as_ref().map(|t| off(&stopped, stopped.len() - 1, t));
+    write_trace(&recovered, &out.join("cable_break.csv"))?;
     let lines = vec![
         format!(
-            "the equilibrium's tensions {:.3?} N; after the break the three remaining cables carry the load alone and no longer balance it about the designed formation",
-            eq.tensions
+            "alone, the LQR of four loses the load: more than 0.5 m off from {}, {:.0} m off at 15 s",
+            lost.map_or("never".to_string(), |t| format!("t = {t:.2} s")),
+            off(&alone, alone.len() - 1, &hover_point)
         ),
         format!(
-            "load off its hover point by {:.2} m at 4 s, {:.2} m at 6 s, {:.2} m at 10 s; more than 0.5 m off from {}",
-            at(4.0),
-            at(6.0),
-            at(10.0),
-            lost.map_or("never".to_string(), |t| format!("t = {t:.2} s"))
+            "supervised: at t = 3 s the three's equilibrium ({} start) in {:.1} ms and their LQR in {:.1} ms (the control period is 10 ms); the load's new rest point is {:.1} mm from the old",
+            if report.warm { "warm" } else { "cold" },
+            report.equilibrium_wall * 1e3,
+            report.lqr_wall * 1e3,
+            1e3 * (0..3)
+                .map(|j| (target[j] - hover_point[j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
         ),
         format!(
-            "the freed quadrotor ends {freed:.2} m from its place; {} cable switches after the break; the run ends cleanly at 10 s (recovery is the controller's business: a new equilibrium for three)",
-            trace.switches.iter().filter(|s| s.t > 3.0).count()
+            "the load swings up to {:.1} cm from it and settles: {:.1e} m at 15 s; the freed quadrotor, left on its hover thrusts, drifts away",
+            peak * 100.0,
+            off(&recovered, last, &target)
+        ),
+        format!(
+            "a stopped quadrotor instead (it hangs from the load on its cable): the three carry its mass with the load's, equilibrium in {:.1} ms, the load {} from their equilibrium at 15 s (the hanging quadrotor swings)",
+            stop_report.equilibrium_wall * 1e3,
+            stop_final.map_or("not held".to_string(), |e| format!("{:.1} mm", e * 1e3))
         ),
     ];
     let figures = json!({
         "fault_t": 3.0,
-        "load_error_4s_m": at(4.0),
-        "load_error_10s_m": at(10.0),
-        "lost_after_s": lost,
-        "freed_quad_distance_m": freed,
+        "alone_lost_after_s": lost,
+        "supervised_equilibrium_ms": report.equilibrium_wall * 1e3,
+        "supervised_lqr_ms": report.lqr_wall * 1e3,
+        "supervised_peak_m": peak,
+        "supervised_final_m": off(&recovered, last, &target),
+        "stopped_final_m": stop_final,
     });
-    let reference = eq.state[lay.load_position()].repeat(trace.len());
+    let reference = target.repeat(recovered.len());
     Ok((
         section(
             &team,
-            "08-cable-break",
+            "08-lost-vehicle",
             head,
             lines,
-            Some((&trace, "paper4, cable 0 breaks at 3 s", Some(reference))),
+            Some((
+                &recovered,
+                "paper4, cable 0 breaks at 3 s, supervised",
+                Some(reference),
+            )),
         ),
         figures,
     ))

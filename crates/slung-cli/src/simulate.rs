@@ -8,9 +8,10 @@ use clap::ValueEnum;
 use serde_json::json;
 use slung::control::discrete::DiscreteLqrController;
 use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
-use slung::flight::Flight;
+use slung::flight::{FaultKind, Flight};
 use slung::numfmt::Num;
 use slung::ode::Integrator;
+use slung::pipeline::Supervisor;
 use slung::sim::{CableState, SimError, SimSettings, Trace};
 use slung::{ConstantController, Controller, HoverController, Team, ZeroController};
 
@@ -86,6 +87,11 @@ pub struct SimulateArgs {
     /// (1e4 rejects a steady wind; see BENCHMARKS.md).
     #[arg(long)]
     integral: Option<f64>,
+    /// With --controller lqr and a `quadrotor` or `cable` fault in the flight: a
+    /// supervisor re-solves the remaining team's equilibrium at the fault and switches to
+    /// their LQR.
+    #[arg(long)]
+    recover: bool,
     /// Flight conditions (MODEL.md "Flight conditions": `[flight]` and its tables);
     /// overrides the scenario's own `[flight]`.
     #[arg(long)]
@@ -248,15 +254,43 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     };
     let flown = truth.as_ref().unwrap_or(&team);
     let flight = flight.or_else(|| truth.as_ref().map(|_| Flight::default()));
-    let trace =
-        crate::progress::fly_with_progress(flown, controller.as_ref(), &x0, &settings, flight.as_ref())?;
+    let supervisor = if a.recover {
+        if a.controller != ControllerArg::Lqr {
+            bail!("--recover supervises --controller lqr");
+        }
+        let fault = flight
+            .as_ref()
+            .and_then(|f| {
+                f.faults
+                    .iter()
+                    .find(|x| matches!(x.kind, FaultKind::Quadrotor { .. } | FaultKind::Cable { .. }))
+            })
+            .copied()
+            .context(
+                "--recover needs a `quadrotor` or `cable` fault in the flight conditions (--flight FILE)",
+            )?;
+        let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
+        Some(Supervisor::new(
+            &team,
+            LqrController::new(&design, &team),
+            fault,
+            0.0,
+        ))
+    } else {
+        None
+    };
+    let active: &dyn Controller = match &supervisor {
+        Some(s) => s,
+        None => controller.as_ref(),
+    };
+    let trace = crate::progress::fly_with_progress(flown, active, &x0, &settings, flight.as_ref())?;
     write_trace(&trace, &a.out)?;
     let calm = flight
         .as_ref()
         .is_none_or(|f| f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0);
     let conserved =
         a.controller == ControllerArg::Zero && flown.cables().iter().all(|c| c.damping == 0.0) && calm;
-    let mut summary = summary(flown, &trace, &settings, controller.as_ref(), conserved, &a.out);
+    let mut summary = summary(flown, &trace, &settings, active, conserved, &a.out);
     if let Some(note) = design_note {
         summary["design"] = json!(note);
     }
@@ -269,6 +303,16 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 .map(|f| json!({"t": f.t, "what": f.what}))
                 .collect::<Vec<_>>()
         );
+    }
+    if let Some(r) = supervisor.as_ref().map(|s| s.report()) {
+        summary["recovery"] = json!({
+            "switched_at": r.switched_at,
+            "warm_start": r.warm,
+            "equilibrium_ms": r.equilibrium_wall * 1e3,
+            "lqr_ms": r.lqr_wall * 1e3,
+            "new_equilibrium": r.equilibrium.as_ref().map(|e| json!({"state": e.state, "input": e.input})),
+            "failure": r.failure,
+        });
     }
     if let Some(t) = &truth {
         summary["designed_on"] = json!(team.name());
@@ -387,6 +431,16 @@ fn print_summary(s: &serde_json::Value) {
                 .map_or("instant".to_string(), |t| format!("tau {} s", Num(t))),
             f["seed"]
         );
+        if let Some(t) = s["recovery"]["switched_at"].as_f64() {
+            println!(
+                "  recovery: at {} s the remaining team's equilibrium in {:.1} ms, their LQR in {:.1} ms",
+                Num(t),
+                s["recovery"]["equilibrium_ms"].as_f64().unwrap_or(f64::NAN),
+                s["recovery"]["lqr_ms"].as_f64().unwrap_or(f64::NAN)
+            );
+        } else if let Some(why) = s["recovery"]["failure"].as_str() {
+            println!("  recovery failed: {why}");
+        }
         for x in s["faults"].as_array().into_iter().flatten() {
             println!(
                 "  fault at {} s: {}",

@@ -244,8 +244,12 @@ fn demo_writes_its_results() {
     assert_eq!(num(&["outdoor_catch", "settled"]), 100.0);
     assert_eq!(num(&["outdoor_catch", "paper_lqr_settled"]), 0.0);
     assert!(num(&["outdoor_catch", "worst_load_error_last_2s_m"]) <= 0.02);
-    // 8: a broken cable: the run ends cleanly, the fault is in the CSV and the report.
+    // 8: a broken cable: alone the LQR loses the load, the supervisor settles it on the
+    // remaining three; the fault is in the CSV and the report.
     assert_eq!(num(&["cable_break", "fault_t"]), 3.0);
+    assert!(num(&["cable_break", "alone_lost_after_s"]) < 5.0);
+    assert!(num(&["cable_break", "supervised_final_m"]) < 1e-5);
+    assert!(num(&["cable_break", "stopped_final_m"]) < 0.03);
     assert!(
         std::fs::read_to_string(dir.join("cable_break.csv"))
             .unwrap()
@@ -1160,4 +1164,67 @@ fn roa_sweeps_a_flight_condition() {
     let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
     assert_eq!((rows[0][0], rows[0][1], rows[0][4]), ("4", "0.3", "1"), "{text}");
     assert_eq!((rows[1][0], rows[1][1], rows[1][4]), ("10", "0.3", "0"), "{text}");
+}
+
+/// `--recover`: paper4 loses a cable at 3 s; the supervisor switches to the remaining
+/// three's LQR and the summary says when and how long the redesign took.
+#[test]
+fn simulate_recovers_from_a_lost_vehicle() {
+    let flight = tmp("break.toml");
+    std::fs::write(
+        &flight,
+        "[flight]\ncontrol_rate = 100.0\n[[flight.fault]]\nt = 3.0\nkind = \"cable\"\nquad = 0\n",
+    )
+    .unwrap();
+    let out = tmp("recover.csv");
+    let o = slung(&[
+        "simulate",
+        "--scenario",
+        "paper4",
+        "--equilibrium",
+        "solve",
+        "--t-final",
+        "10",
+        "--controller",
+        "lqr",
+        "--flight",
+        flight.to_str().unwrap(),
+        "--recover",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["recovery"]["switched_at"], 3.0);
+    assert!(s["recovery"]["equilibrium_ms"].as_f64().unwrap() > 0.0);
+    let eq = &s["recovery"]["new_equilibrium"]["state"];
+    assert_eq!(eq.as_array().unwrap().len(), 13 * 3 + 6);
+    let rows = read_table(&out);
+    let last = rows.last().unwrap();
+    let target = [
+        eq[39].as_f64().unwrap(),
+        eq[40].as_f64().unwrap(),
+        eq[41].as_f64().unwrap(),
+    ];
+    let off = ((last["load.x"] - target[0]).powi(2)
+        + (last["load.y"] - target[1]).powi(2)
+        + (last["load.z"] - target[2]).powi(2))
+    .sqrt();
+    assert!(off < 1e-3, "load {off} m from the three's equilibrium");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "1",
+        "--controller",
+        "lqr",
+        "--recover",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("fault"),
+        "{}",
+        stderr(&o)
+    );
 }

@@ -996,6 +996,48 @@ impl Team {
         Scenario::load(name_or_path)?.team()
     }
 
+    /// The team left when quadrotor `lost` is gone (it stopped, or its cable broke), its
+    /// load `extra_load_mass` heavier (a stopped quadrotor hanging from the load on its
+    /// cable). Quadrotors after `lost` move down one index. `None` for a rigid load (its
+    /// attachments and inertia would change too) or when fewer than two would remain.
+    pub fn without(&self, lost: usize, extra_load_mass: f64) -> Option<Team> {
+        if self.body.is_some() || self.n() < 3 || lost >= self.n() || !(extra_load_mass >= 0.0) {
+            return None;
+        }
+        let keep = |v: &[_]| -> Vec<_> {
+            v.iter()
+                .enumerate()
+                .filter(|(i, _)| *i != lost)
+                .map(|(_, x)| *x)
+                .collect()
+        };
+        Some(Team {
+            name: format!("{} without quad{lost}", self.name),
+            gravity: self.gravity,
+            load: Load {
+                mass: self.load.mass + extra_load_mass,
+            },
+            quads: self
+                .quads
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != lost)
+                .map(|(_, q)| q.clone())
+                .collect(),
+            cables: self
+                .cables
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != lost)
+                .map(|(_, c)| c.clone())
+                .collect(),
+            inverse: keep(&self.inverse),
+            warnings: Vec::new(),
+            body: None,
+            load_inverse_inertia: self.load_inverse_inertia,
+        })
+    }
+
     /// Total mass of quadrotors and load (kg).
     pub fn total_mass(&self) -> f64 {
         self.quads.iter().map(|q| q.mass).sum::<f64>() + self.load.mass

@@ -900,3 +900,67 @@ fn a_rigid_load_is_measured_with_noise_on_its_attitude_and_rate() {
     assert!((sa / 0.01 - 1.0).abs() < 0.2, "{sa}");
     assert!((sw / 0.02 - 1.0).abs() < 0.2, "{sw}");
 }
+
+/// Recovery from a lost vehicle: `paper4` hovering under LQR at 100 Hz loses quadrotor 0
+/// at t = 3 s. Without the supervisor the load ends far off (it falls away when the
+/// cable broke, 8 cm off when the quadrotor stopped); with it
+/// the remaining three re-solve their equilibrium warm from where they are, redesign
+/// their LQR and settle the load: to 1e-5 m of the new equilibrium by 15 s when the
+/// cable broke, to 3 cm when the quadrotor stopped (it hangs and swings from the load
+/// on its cable, which the three's equilibrium carries as extra load mass).
+#[test]
+fn a_supervisor_recovers_the_load_after_a_lost_quadrotor() {
+    use slung::flight::{Fault, FaultKind};
+    use slung::pipeline::Supervisor;
+    let team = Team::open("paper4").unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
+    let s = settings(15.0, 0.01);
+    for (kind, bound) in [
+        (FaultKind::Cable { cable: 0 }, 1e-5),
+        (FaultKind::Quadrotor { quad: 0 }, 0.03),
+    ] {
+        let fault = Fault { t: 3.0, kind };
+        let f = Flight {
+            control_rate: Some(100.0),
+            faults: vec![fault],
+            ..Flight::default()
+        };
+        let plain = fly(
+            &team,
+            &LqrController::new(&design, &team),
+            &eq.state,
+            &s,
+            &f,
+            None,
+        )
+        .unwrap();
+        let off = |x: &[f64], target: &[f64]| (0..3).map(|j| (x[j] - target[j]).powi(2)).sum::<f64>().sqrt();
+        let plain_off = off(
+            &plain.final_state()[lay.load_position()],
+            &eq.state[lay.load_position()],
+        );
+        eprintln!("{kind:?}: without the supervisor the load ends {plain_off:.2} m off");
+        let sup = Supervisor::new(&team, LqrController::new(&design, &team), fault, 0.0);
+        let trace = fly(&team, &sup, &eq.state, &s, &f, None).unwrap();
+        let r = sup.report();
+        assert_eq!(r.switched_at, Some(3.0));
+        let (rest, eq3) = (r.team.unwrap(), r.equilibrium.unwrap());
+        assert_eq!(rest.n(), 3);
+        let err = off(
+            &trace.final_state()[lay.load_position()],
+            &eq3.state[rest.layout().load_position()],
+        );
+        eprintln!(
+            "{kind:?}: load {err:.2e} m from the three's equilibrium at 15 s; equilibrium {:.2} ms (warm: {}), LQR {:.2} ms",
+            r.equilibrium_wall * 1e3,
+            r.warm,
+            r.lqr_wall * 1e3
+        );
+        assert!(err < bound, "{kind:?}: {err}");
+        assert!(plain_off > 10.0 * err, "{kind:?}: {plain_off}");
+    }
+}

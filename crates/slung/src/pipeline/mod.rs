@@ -15,7 +15,9 @@ use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
 use crate::trajectory::Trajectory;
 
+mod recovery;
 mod sweep;
+pub use recovery::{RecoveryReport, Supervisor};
 pub use sweep::{
     MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
     perturbed_start, run_seed, shard_runs, sweep, sweep_csv, sweep_rows,

@@ -1,0 +1,206 @@
+//! Recovery from a lost vehicle: a supervisor that flies the team's LQR until a
+//! quadrotor is lost (its rotors stop, or its cable breaks), then re-solves the
+//! equilibrium of the remaining `n - 1` warm-started from where they are, designs their
+//! LQR and switches to it.
+//!
+//! The supervisor is told of the fault (an ideal detector, after `detection_delay`); a
+//! stopped quadrotor still hangs from the load on its cable, so the remaining team's
+//! equilibrium carries its mass with the load's. A quadrotor whose cable broke is left to
+//! its own flight controller, here its hover thrusts held.
+
+use crate::control::{Controller, LqrController, LqrWeights, lqr};
+use crate::equilibrium::{Equilibrium, EquilibriumSettings, find_equilibrium, solve_warm};
+use crate::flight::{Fault, FaultKind};
+use crate::model::Team;
+use std::cell::RefCell;
+use std::time::Instant;
+
+/// What the supervisor did at the fault.
+#[derive(Clone, Debug, Default)]
+pub struct RecoveryReport {
+    /// When it switched to the remaining team's controller (s).
+    pub switched_at: Option<f64>,
+    /// The remaining team's equilibrium, full layout of the remaining team.
+    pub equilibrium: Option<Equilibrium>,
+    /// Its team.
+    pub team: Option<Team>,
+    /// Whether the warm start solved (or the cold program had to).
+    pub warm: bool,
+    /// Wall time of the equilibrium solve (s).
+    pub equilibrium_wall: f64,
+    /// Wall time of the LQR design (s).
+    pub lqr_wall: f64,
+    /// Why it could not switch, when it could not.
+    pub failure: Option<String>,
+}
+
+enum Phase {
+    Before,
+    After { controller: LqrController },
+    Failed,
+}
+
+/// The team's LQR, then the remaining team's after a lost quadrotor.
+pub struct Supervisor {
+    team: Team,
+    before: LqrController,
+    fault: Fault,
+    lost: usize,
+    detection_delay: f64,
+    weights: Option<LqrWeights>,
+    phase: RefCell<Phase>,
+    report: RefCell<RecoveryReport>,
+}
+
+impl std::fmt::Debug for Supervisor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Supervisor").field("fault", &self.fault).finish()
+    }
+}
+
+/// The state of the team without quadrotor `lost` (point load: drop its 13 entries).
+fn without(team: &Team, lost: usize, x: &[f64]) -> Vec<f64> {
+    let r = team.layout().quad_position(lost).start..team.layout().quad_rate(lost).end;
+    x.iter()
+        .enumerate()
+        .filter(|(j, _)| !r.contains(j))
+        .map(|(_, v)| *v)
+        .collect()
+}
+
+impl Supervisor {
+    /// Supervises `before` (the team's LQR) against `fault`, a quadrotor stop or a cable
+    /// break (other faults leave it flying `before`).
+    pub fn new(team: &Team, before: LqrController, fault: Fault, detection_delay: f64) -> Self {
+        let lost = match fault.kind {
+            FaultKind::Quadrotor { quad } => quad,
+            FaultKind::Cable { cable } => cable,
+            FaultKind::Rotor { quad, .. } => quad,
+        };
+        Self {
+            team: team.clone(),
+            before,
+            fault,
+            lost,
+            detection_delay,
+            weights: None,
+            phase: RefCell::new(Phase::Before),
+            report: RefCell::new(RecoveryReport::default()),
+        }
+    }
+
+    /// What it did.
+    pub fn report(&self) -> RecoveryReport {
+        self.report.borrow().clone()
+    }
+
+    /// Re-solves and re-designs for the remaining team from the state `x` at `t`.
+    fn switch(&self, t: f64, x: &[f64]) -> Phase {
+        let mut report = self.report.borrow_mut();
+        let extra = match self.fault.kind {
+            FaultKind::Quadrotor { quad } => self.team.quads()[quad].mass,
+            _ => 0.0,
+        };
+        let Some(rest) = self.team.without(self.lost, extra) else {
+            report.failure = Some("no remaining team (a rigid load, or fewer than two would be left)".into());
+            return Phase::Failed;
+        };
+        // Warm start: where the remaining team is, at rest, each rotor its share.
+        let lay = rest.layout();
+        let mut state = without(&self.team, self.lost, x);
+        for i in 0..rest.n() {
+            state[lay.quad_velocity(i)].fill(0.0);
+            state[lay.quad_rate(i)].fill(0.0);
+        }
+        state[lay.load_velocity()].fill(0.0);
+        let g = rest.gravity();
+        let share = rest.load().mass * g / rest.n() as f64;
+        let input: Vec<f64> = rest
+            .quads()
+            .iter()
+            .flat_map(|q| [(q.mass * g + share) / 4.0; 4])
+            .collect();
+        let tensions = rest.tensions(&state);
+        let guess = Equilibrium {
+            state,
+            input,
+            tensions,
+        };
+        let settings = EquilibriumSettings::default();
+        let clock = Instant::now();
+        let solved = match solve_warm(&rest, &settings, &guess) {
+            Ok(s) => {
+                report.warm = true;
+                Ok(s.equilibrium)
+            }
+            Err(_) => find_equilibrium(&rest, &settings).map(|s| s.equilibrium),
+        };
+        report.equilibrium_wall = clock.elapsed().as_secs_f64();
+        let eq = match solved {
+            Ok(eq) => eq,
+            Err(e) => {
+                report.failure = Some(format!("the remaining team has no equilibrium: {e}"));
+                return Phase::Failed;
+            }
+        };
+        let clock = Instant::now();
+        let w = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
+        let design = match lqr(&rest, &eq.state, &eq.input, &w) {
+            Ok(d) => d,
+            Err(e) => {
+                report.failure = Some(format!("no LQR for the remaining team: {e}"));
+                return Phase::Failed;
+            }
+        };
+        report.lqr_wall = clock.elapsed().as_secs_f64();
+        report.switched_at = Some(t);
+        report.equilibrium = Some(eq);
+        report.team = Some(rest.clone());
+        Phase::After {
+            controller: LqrController::new(&design, &rest),
+        }
+    }
+}
+
+impl Controller for Supervisor {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let detected = t >= self.fault.t + self.detection_delay
+            && matches!(
+                self.fault.kind,
+                FaultKind::Quadrotor { .. } | FaultKind::Cable { .. }
+            );
+        if detected && matches!(*self.phase.borrow(), Phase::Before) {
+            let next = self.switch(t, x);
+            *self.phase.borrow_mut() = next;
+        }
+        match &*self.phase.borrow() {
+            Phase::After { controller } => {
+                let lay = self.team.layout();
+                let mut sub = vec![0.0; 4 * (self.team.n() - 1)];
+                controller.control(t, &without(&self.team, self.lost, x), &mut sub);
+                let lost = lay.quad_input(self.lost);
+                let mut k = 0;
+                for i in 0..self.team.n() {
+                    let r = lay.quad_input(i);
+                    if r == lost {
+                        // Stopped: nothing; freed: its own hover thrusts.
+                        let q = &self.team.quads()[i];
+                        let hover = q.mass * self.team.gravity() / 4.0;
+                        u[r].fill(if matches!(self.fault.kind, FaultKind::Cable { .. }) {
+                            hover
+                        } else {
+                            0.0
+                        });
+                    } else {
+                        u[r].copy_from_slice(&sub[4 * k..4 * k + 4]);
+                        k += 1;
+                    }
+                }
+            }
+            _ => self.before.control(t, x, u),
+        }
+    }
+    fn name(&self) -> String {
+        "LQR with a supervisor for a lost quadrotor".into()
+    }
+}
