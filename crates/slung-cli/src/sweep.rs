@@ -130,6 +130,10 @@ struct SweepRunArgs {
     /// (1e4 rejects a steady wind; see BENCHMARKS.md).
     #[arg(long)]
     integral: Option<f64>,
+    /// Judge the load alone, not every quadrotor too (wind moves the quadrotors of a
+    /// controller whose integral action is on the load).
+    #[arg(long)]
+    load_only: bool,
     /// Judge settling against where each run ends, not the reference: "comes to rest",
     /// for a steady wind or a wrong model that moves the rest point (final errors are
     /// still against the reference).
@@ -321,6 +325,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         attitude_tolerance: a.attitude_tolerance.to_radians(),
         flight: crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
         settle_at_end: a.settle_at_end,
+        load_only: a.load_only,
     };
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     settings
@@ -427,7 +432,11 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         ));
     }
     comments.push(
-        "success = finite states and load and every quadrotor within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into(),
+        if a.load_only {
+            "success = finite states and the load within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into()
+        } else {
+            "success = finite states and load and every quadrotor within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into()
+        },
     );
     if team.rigid_body().is_some() {
         comments.push(format!(

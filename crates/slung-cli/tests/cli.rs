@@ -1228,3 +1228,47 @@ fn simulate_recovers_from_a_lost_vehicle() {
         stderr(&o)
     );
 }
+
+/// `sweep --load-only` judges the load alone: outdoors the discrete LQR with integral
+/// action holds the load in every run while the wind moves the quadrotors, so judging
+/// them too fails most runs.
+#[test]
+fn an_outdoor_sweep_judged_on_the_load() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/flight/outdoor.toml");
+    let out = tmp("outdoor_sweep.csv");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "sweep",
+            "--runs",
+            "8",
+            "--controller",
+            "dlqr",
+            "--integral",
+            "1e4",
+            "--flight",
+            root.to_str().unwrap(),
+            "--slack-rise",
+            "0.3",
+            "--tolerance",
+            "0.02",
+            "--hold",
+            "2",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = slung(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        s["successes"].as_u64().unwrap()
+    };
+    assert_eq!(run(&["--load-only"]), 8);
+    assert!(run(&[]) < 8);
+    // The file states its criterion: the last run judged every quadrotor too.
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.contains("load and every quadrotor within tolerance"),
+        "{text}"
+    );
+}

@@ -77,6 +77,10 @@ pub struct SweepSettings {
     /// steady wind, a wrong load mass) under a controller without integral action. The
     /// final errors are still against the reference.
     pub settle_at_end: bool,
+    /// Judge the load alone (default false: the load and every quadrotor): for
+    /// conditions that move the quadrotors while the load is held (wind on a controller
+    /// whose integral acts on the load).
+    pub load_only: bool,
 }
 
 impl Default for SweepSettings {
@@ -96,6 +100,7 @@ impl Default for SweepSettings {
             attitude_tolerance: 0.02,
             flight: None,
             settle_at_end: false,
+            load_only: false,
         }
     }
 }
@@ -415,7 +420,7 @@ fn judge(
         };
         let off = |r: std::ops::Range<usize>| dist(x, target, r) > settings.tolerance;
         if off(lay.load_position())
-            || (0..team.n()).any(|i| off(lay.quad_position(i)))
+            || (!settings.load_only && (0..team.n()).any(|i| off(lay.quad_position(i))))
             || load_attitude_error(team, x, target).is_some_and(|a| a > settings.attitude_tolerance)
         {
             last_outside = Some(k);
