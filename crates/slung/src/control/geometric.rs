@@ -8,9 +8,12 @@
 //!
 //! Elastic cables: the published derivation has inextensible cables and controls each
 //! cable's direction on S^2. Here a cable is a stiff spring, so a desired cable force
-//! `mu_i = T_i q_i` fixes where quadrotor `i` must be: `x_L + (L_i + T_i / K_i) q_i`, the
-//! stretch included; the quadrotor tracks that point (and the reference's relative
-//! velocity and acceleration) with the cable force as feedforward.
+//! `mu_i = T_i q_i` fixes where quadrotor `i` must be relative to the load:
+//! `x_L + (L_i + T_i / K_i) q_i`, the stretch included. The quadrotor tracks that point,
+//! moving with the load (its velocity, and the load's desired acceleration `F_d / m_L -
+//! g e3` as feedforward, which the published law has too) with the cable force as
+//! feedforward. While its cable is slack nothing ties it to the load, and it holds its
+//! place about the reference instead (the Fig. 4 catch starts so).
 //!
 //! ```
 //! use slung::control::{Controller, geometric::{GeometricController, GeometricGains}};
@@ -336,19 +339,21 @@ impl Controller for GeometricController {
             let tension = norm(mu[i]).max(1e-9);
             let qd = scale(mu[i], 1.0 / tension);
             let (xi, vi) = (v3(x, lay.quad_position(i)), v3(x, lay.quad_velocity(i)));
-            let variant = std::env::var("GV").unwrap_or_default();
-            let anchor = if variant.contains('r') { xl_ref } else { xl };
+            // Slack-aware anchor: a taut cable ties the quadrotor to the load where it is;
+            // a slack one leaves it holding its place about the reference.
+            let use_ref = norm(sub(xi, xl)) <= cable.length;
+            let anchor = if use_ref { xl_ref } else { xl };
             let xd: [f64; 3] = std::array::from_fn(|j| anchor[j] + (cable.length + tension / cable.stiffness) * qd[j]);
             let vi_ref = v3(x_ref, lay.quad_velocity(i));
-            let vd: [f64; 3] = if variant.contains('r') { vi_ref } else { std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j]) };
-            let measured = {
-                let d = sub(xi, xl);
-                let len = norm(d);
-                let t = (cable.stiffness * (len - cable.length)).max(0.0);
-                scale(d, t / len)
+            let vd: [f64; 3] = if use_ref { vi_ref } else { std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j]) };
+            let cable_ff = mu[i];
+            // The quadrotor accelerates with the load's desired acceleration (taut).
+            let al_ref = v3(dx_ref, lay.load_velocity());
+            let al_des: [f64; 3] = std::array::from_fn(|j| force[j] / ml - g * e3[j]);
+            let ad: [f64; 3] = {
+                let a = v3(dx_ref, lay.quad_velocity(i));
+                if use_ref { a } else { std::array::from_fn(|j| a[j] + al_des[j] - al_ref[j]) }
             };
-            let cable_ff = if variant.contains('m') { measured } else { mu[i] };
-            let ad = v3(dx_ref, lay.quad_velocity(i));
             let m = quad.mass;
             let ex = sub(xi, xd);
             let ev = sub(vi, vd);
