@@ -101,10 +101,12 @@ pub enum GeometricError {
 
 /// Cable forces `mu_i` closest to `reference` (sum of squared changes) that sum to
 /// `force`, with each tension along its reference direction, `mu_i . q_i`, within
-/// `[t_min, t_max]`. Exact: an active set over the bounds (each step solves the 3x3
-/// system of the equality's multiplier with the active bounds substituted); at most
-/// `4 n` steps. Returns the forces and whether the bounds could all be met (if not,
-/// the equality is kept and the last iterate returned).
+/// `[t_min, t_max]` (the tension bounds linearised about the reference's directions).
+/// Exact: an active set over the bounds (each step solves the 3x3 system of the
+/// equality's multiplier with the active bounds substituted); at most `4 n` steps.
+/// The components across the reference directions are free, so for two or more
+/// cables that are not parallel the program is always feasible; the flag reports an
+/// active set that did not settle within the step cap (the equality is still met).
 pub fn allocate_forces(
     reference: &[[f64; 3]],
     directions: &[[f64; 3]],
@@ -115,7 +117,9 @@ pub fn allocate_forces(
     let n = reference.len();
     // active[i]: None, Some(bound value).
     let mut active: Vec<Option<f64>> = vec![None; n];
-    let sum_ref = reference.iter().fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
+    let sum_ref = reference
+        .iter()
+        .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
     let mut mu = reference.to_vec();
     let mut lambda = [0.0; 3];
     for _ in 0..4 * n + 1 {
@@ -155,7 +159,11 @@ pub fn allocate_forces(
                 Some(_) => {}
                 None => {
                     let t = dot(mu[i], q);
-                    let (gap, bound) = if t < t_min { (t_min - t, t_min) } else { (t - t_max, t_max) };
+                    let (gap, bound) = if t < t_min {
+                        (t_min - t, t_min)
+                    } else {
+                        (t - t_max, t_max)
+                    };
                     if gap > 1e-12 * (1.0 + t.abs()) && worst.is_none_or(|w| gap > w.1) {
                         worst = Some((i, gap, bound));
                     }
@@ -231,7 +239,9 @@ pub struct GeometricController {
 
 impl std::fmt::Debug for GeometricController {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GeometricController").field("gains", &self.gains).finish()
+        f.debug_struct("GeometricController")
+            .field("gains", &self.gains)
+            .finish()
     }
 }
 
@@ -266,7 +276,11 @@ impl GeometricController {
                 });
             }
         }
-        let lift: f64 = team.quads().iter().map(|q| 4.0 * q.max_rotor_thrust - q.mass * team.gravity()).sum();
+        let lift: f64 = team
+            .quads()
+            .iter()
+            .map(|q| 4.0 * q.max_rotor_thrust - q.mass * team.gravity())
+            .sum();
         let t_max = gains.max_tension.unwrap_or(lift.max(0.0) / team.n() as f64);
         if !(gains.min_tension.is_finite() && gains.min_tension >= 0.0 && gains.min_tension < t_max) {
             return Err(GeometricError::Gain {
@@ -282,7 +296,11 @@ impl GeometricController {
             reference: Arc::new(reference),
             gains,
             t_max,
-            scratch: RefCell::new((vec![0.0; lay.state_len()], vec![0.0; lay.input_len()], vec![0.0; lay.state_len()])),
+            scratch: RefCell::new((
+                vec![0.0; lay.state_len()],
+                vec![0.0; lay.input_len()],
+                vec![0.0; lay.state_len()],
+            )),
             fallbacks: Cell::new(0),
             calls: Cell::new(0),
         })
@@ -306,7 +324,9 @@ impl Controller for GeometricController {
         // The reference's own accelerations: exact for a dynamically consistent one.
         team.f(x_ref, u_ref, dx_ref);
         let n = team.n();
-        let v3 = |v: &[f64], r: std::ops::Range<usize>| -> [f64; 3] { [v[r.start], v[r.start + 1], v[r.start + 2]] };
+        let v3 = |v: &[f64], r: std::ops::Range<usize>| -> [f64; 3] {
+            [v[r.start], v[r.start + 1], v[r.start + 2]]
+        };
         let (xl, vl) = (v3(x, lay.load_position()), v3(x, lay.load_velocity()));
         let (xl_ref, vl_ref) = (v3(x_ref, lay.load_position()), v3(x_ref, lay.load_velocity()));
         // Reference cable forces and directions.
@@ -322,10 +342,13 @@ impl Controller for GeometricController {
         // Load law: the reference's cable forces, corrected by PD on the load.
         let ml = team.load().mass;
         let (wl, zl) = (self.gains.load_frequency, self.gains.load_damping);
-        let sum_ref = mu_ref.iter().fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
+        let sum_ref = mu_ref
+            .iter()
+            .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
         let el = sub(xl, xl_ref);
         let evl = sub(vl, vl_ref);
-        let force: [f64; 3] = std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
+        let force: [f64; 3] =
+            std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
         let (_, mu, feasible) = allocate_forces(&mu_ref, &q_ref, force, self.gains.min_tension, self.t_max);
         self.calls.set(self.calls.get() + 1);
         if !feasible {
@@ -343,16 +366,25 @@ impl Controller for GeometricController {
             // a slack one leaves it holding its place about the reference.
             let use_ref = norm(sub(xi, xl)) <= cable.length;
             let anchor = if use_ref { xl_ref } else { xl };
-            let xd: [f64; 3] = std::array::from_fn(|j| anchor[j] + (cable.length + tension / cable.stiffness) * qd[j]);
+            let xd: [f64; 3] =
+                std::array::from_fn(|j| anchor[j] + (cable.length + tension / cable.stiffness) * qd[j]);
             let vi_ref = v3(x_ref, lay.quad_velocity(i));
-            let vd: [f64; 3] = if use_ref { vi_ref } else { std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j]) };
+            let vd: [f64; 3] = if use_ref {
+                vi_ref
+            } else {
+                std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j])
+            };
             let cable_ff = mu[i];
             // The quadrotor accelerates with the load's desired acceleration (taut).
             let al_ref = v3(dx_ref, lay.load_velocity());
             let al_des: [f64; 3] = std::array::from_fn(|j| force[j] / ml - g * e3[j]);
             let ad: [f64; 3] = {
                 let a = v3(dx_ref, lay.quad_velocity(i));
-                if use_ref { a } else { std::array::from_fn(|j| a[j] + al_des[j] - al_ref[j]) }
+                if use_ref {
+                    a
+                } else {
+                    std::array::from_fn(|j| a[j] + al_des[j] - al_ref[j])
+                }
             };
             let m = quad.mass;
             let ex = sub(xi, xd);
