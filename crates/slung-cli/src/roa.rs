@@ -47,6 +47,8 @@ pub enum RoaController {
     Lqr,
     /// Discrete LQR at the control rate, predicting across the latency.
     Dlqr,
+    /// The geometric cascade (default gains; point loads).
+    Geometric,
 }
 
 #[derive(clap::Args)]
@@ -371,6 +373,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     (_, RoaKind::PlanSpeed) => "",
                     (RoaController::Lqr, _) => " (the paper's LQR)",
                     (RoaController::Dlqr, _) => " (discrete LQR)",
+                    (RoaController::Geometric, _) => " (geometric)",
                 }
             ),
             x: x.into(),
@@ -413,6 +416,7 @@ fn hold_design(
             let (d, latency) = crate::sweep::discrete_design(team, eq, flight, integral)?;
             Design::Discrete(Box::new(d), latency)
         }
+        RoaController::Geometric => crate::sweep::geometric_design(team, eq)?,
     })
 }
 

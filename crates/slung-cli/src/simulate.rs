@@ -38,6 +38,9 @@ enum ControllerArg {
     /// Discrete LQR about --equilibrium at the flight's control rate, predicting across
     /// its latency (needs `control_rate` in --flight or the scenario's `[flight]`).
     Dlqr,
+    /// The geometric cascade holding --equilibrium: load PD, cable-force allocation,
+    /// SE(3) attitude law, default gains (point loads).
+    Geometric,
 }
 
 #[derive(clap::Args)]
@@ -201,6 +204,13 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     }
     let mut design_note = None;
     let controller: Box<dyn Controller> = match a.controller {
+        ControllerArg::Geometric => {
+            let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
+            Box::new(
+                slung::control::geometric::GeometricController::new(&team, hold, Default::default())
+                    .context("--controller geometric")?,
+            )
+        }
         ControllerArg::Dlqr => {
             let (d, latency) = crate::sweep::discrete_design(&team, &eq, flight.as_ref(), a.integral)?;
             design_note = Some(format!(

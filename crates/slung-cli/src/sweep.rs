@@ -9,6 +9,7 @@ use clap::{Subcommand, ValueEnum};
 use serde_json::json;
 use slung::Team;
 use slung::control::discrete::{DiscreteLqr, DiscreteLqrController, dlqr, dlqr_integral};
+use slung::control::geometric::{GeometricController, GeometricGains};
 use slung::control::{
     LqrController, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController, finite_horizon_lqr, lqr,
 };
@@ -33,6 +34,9 @@ pub enum SweepController {
     /// Discrete LQR at the flight's control rate, predicting across its latency (needs
     /// `control_rate` in --flight or the scenario's `[flight]`).
     Dlqr,
+    /// The geometric cascade (load PD, cable-force allocation, SE(3) attitude law)
+    /// holding the equilibrium, default gains (point loads).
+    Geometric,
 }
 
 #[derive(clap::Args)]
@@ -159,6 +163,16 @@ pub(crate) enum Design {
     TimeVarying(TimeVaryingLqr),
     /// A discrete design and the latency its controller predicts across.
     Discrete(Box<DiscreteLqr>, f64),
+    /// The geometric cascade about a reference.
+    Geometric(SampledTrajectory),
+}
+
+/// The geometric cascade holding `eq` (checked once here, so each run's copy builds).
+pub(crate) fn geometric_design(team: &Team, eq: &slung::Equilibrium) -> Result<Design> {
+    let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0)?;
+    GeometricController::new(team, hold.clone(), GeometricGains::default())
+        .context("--controller geometric")?;
+    Ok(Design::Geometric(hold))
 }
 
 /// The discrete LQR at `flight`'s control rate about `eq` and the latency its controller
@@ -250,6 +264,17 @@ pub(crate) fn run_sweep(
             flown,
             r,
             || DiscreteLqrController::new(d, team, *latency),
+            settings,
+            runs,
+            Some(&tick),
+        ),
+        Design::Geometric(reference) => sweep(
+            flown,
+            r,
+            || {
+                GeometricController::new(team, reference.clone(), GeometricGains::default())
+                    .expect("checked when the design was made")
+            },
             settings,
             runs,
             Some(&tick),
@@ -367,6 +392,10 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
                 tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
             (Reference::Plan(Box::new(plan)), Design::TimeVarying(design))
         }
+        SweepController::Geometric => (
+            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
+            geometric_design(&team, &eq)?,
+        ),
         SweepController::Dlqr => (
             Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
             discrete_design(&team, &eq, settings.flight.as_ref(), a.integral)

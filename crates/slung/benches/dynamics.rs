@@ -134,3 +134,41 @@ fn lqr_catch_10s_conditions(bencher: Bencher, case: &str) {
         black_box(trace.len());
     });
 }
+
+/// Issue 17, point 2: one call of the geometric controller (load law, the allocation's
+/// active set, every quadrotor's SE(3) law) at a perturbed state, against one LQR call.
+#[divan::bench(args = [3, 6], sample_count = 50)]
+fn geometric_control_step(bencher: Bencher, n: usize) {
+    use slung::control::geometric::{GeometricController, GeometricGains};
+    use slung::control::Controller;
+    let team = team(n);
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let lay = team.layout();
+    let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+    let c = GeometricController::new(&team, hold, GeometricGains::default()).unwrap();
+    let mut x = eq.state.clone();
+    x[lay.load_position().start] += 0.05;
+    let mut u = vec![0.0; lay.input_len()];
+    bencher.bench_local(|| {
+        c.control(black_box(0.5), black_box(&x), &mut u);
+        black_box(&u);
+    });
+}
+
+/// One LQR call at the same state, for scale.
+#[divan::bench(args = [3, 6], sample_count = 50)]
+fn lqr_control_step(bencher: Bencher, n: usize) {
+    use slung::control::{Controller, LqrController, LqrWeights, lqr};
+    let team = team(n);
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let lay = team.layout();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
+    let c = LqrController::new(&design, &team);
+    let mut x = eq.state.clone();
+    x[lay.load_position().start] += 0.05;
+    let mut u = vec![0.0; lay.input_len()];
+    bencher.bench_local(|| {
+        c.control(black_box(0.5), black_box(&x), &mut u);
+        black_box(&u);
+    });
+}
