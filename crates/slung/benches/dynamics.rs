@@ -139,8 +139,8 @@ fn lqr_catch_10s_conditions(bencher: Bencher, case: &str) {
 /// active set, every quadrotor's SE(3) law) at a perturbed state, against one LQR call.
 #[divan::bench(args = [3, 6], sample_count = 50)]
 fn geometric_control_step(bencher: Bencher, n: usize) {
-    use slung::control::geometric::{GeometricController, GeometricGains};
     use slung::control::Controller;
+    use slung::control::geometric::{GeometricController, GeometricGains};
     let team = team(n);
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
     let lay = team.layout();

@@ -124,11 +124,9 @@ pub fn allocate_forces(
     let mut lambda = [0.0; 3];
     for _ in 0..4 * n + 1 {
         // (n I - sum_S q q^T) lambda = F - sum mu_ref - sum_S (c - mu_ref . q) q
-        let mut m = [[0.0; 3]; 3];
+        let mut m: [[f64; 3]; 3] =
+            std::array::from_fn(|j| std::array::from_fn(|k| if j == k { n as f64 } else { 0.0 }));
         let mut rhs = sub(force, sum_ref);
-        for j in 0..3 {
-            m[j][j] = n as f64;
-        }
         for (i, a) in active.iter().enumerate() {
             if let Some(c) = a {
                 let q = directions[i];
