@@ -38,7 +38,7 @@ fn section(
     lines: Vec<String>,
     run: Option<(&slung::sim::Trace, &str, Option<Vec<f64>>)>,
 ) -> Section {
-    lines.iter().for_each(|l| println!("    {l}"));
+    lines.iter().for_each(|l| say!("    {l}"));
     let run = run.map(|(trace, label, reference)| {
         let mut r = Run::from_trace(team, trace, label);
         r.reference = reference;
@@ -59,7 +59,7 @@ fn section(
 fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
     use slung::control::{LqrController, LqrWeights, lqr};
     let head = "Rigid load (box4): a 1.2 kg box on four cables tied to its top edges, raised 0.25 m (every cable slack) and tilted 10 degrees, caught by LQR, 10 s";
-    println!("\n[6] {head}");
+    say!("\n[6] {head}");
     let team = Team::open("box4")?;
     let lay = team.layout();
     let sol = slung::equilibrium::find_equilibrium(&team, &Default::default())?;
@@ -142,7 +142,7 @@ fn outdoor_catch(
     use slung::flight::Flight;
     use slung::pipeline::PlanTrack;
     let head = "Fig. 4 outdoors: the same catch at 100 Hz on a 10 ms old, noisy estimate, 20 ms motors, a 3 m/s breeze with 1 m/s gusts (scenarios/flight/outdoor.toml), 100 seeds";
-    println!("\n[7] {head}");
+    say!("\n[7] {head}");
     let flight = Flight::new(&slung::model::FlightFile::parse(OUTDOOR)?, team)?;
     let mut x0 = eq.state.clone();
     x0[team.layout().load_position().start + 2] += 0.3;
@@ -245,7 +245,7 @@ fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
     use slung::flight::{Fault, FaultKind, Flight, fly};
     use slung::pipeline::Supervisor;
     let head = "A lost vehicle: paper4 hovering under LQR at 100 Hz, cable 0 breaks at t = 3 s; alone, and with a supervisor that re-solves the equilibrium of the remaining three and switches to their LQR, 15 s";
-    println!("\n[8] {head}");
+    say!("\n[8] {head}");
     let team = Team::open("paper4")?;
     let lay = team.layout();
     let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
@@ -365,7 +365,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         team.cables()[0].stiffness,
         team.quads()[0].max_rotor_thrust
     );
-    println!("slung demo: {intro}");
+    say!("slung demo: {intro}");
     let out = &args.out.stage()?;
     let mut sections = Vec::new();
     // The key figure of every experiment, written as demo.json (tests read it).
@@ -380,7 +380,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         drop.rise,
         drop.settings.t_final
     );
-    println!("\n[1] {head}");
+    say!("\n[1] {head}");
     let run = drop.run(&team, None)?;
     write_trace(&run.trace, &out.join("slack_drop.csv"))?;
     let st = run.trace.stats;
@@ -426,7 +426,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 
     // Experiment 2: the equilibrium program (section IV-A).
     let head = "Equilibrium program (paper IV-A): f(x, u) = 0, 0 <= u <= u_max, cables taut by 2 mm, quadrotors 0.8 m apart";
-    println!("\n[2] {head}");
+    say!("\n[2] {head}");
     let sol = find_equilibrium(&team, &EquilibriumSettings::default())?;
     let eq = sol.equilibrium.clone();
     write_in_stage(
@@ -488,7 +488,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 
     // Experiment 3: the paper's Fig. 4, LQR catching the dropped load.
     let head = "Fig. 4: infinite-horizon LQR (paper weights) about that equilibrium catches the load dropped from 0.3 m, 10 s";
-    println!("\n[3] {head}");
+    say!("\n[3] {head}");
     let mut x0 = eq.state.clone();
     x0[team.layout().load_position().start + 2] += drop.rise;
     let run = LqrCatch::default().run(&team, &eq, &x0)?;
@@ -539,7 +539,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 
     // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
     let head = "Fig. 6: flatness plan (paper IV-C) through three waypoints, minimum snap, tensions shared, tracked by TVLQR";
-    println!("\n[4] {head}");
+    say!("\n[4] {head}");
     let waypoints = Waypoints::parse(plan::EXAMPLE_WAYPOINTS, team.n())?;
     let started = Instant::now();
     let flat = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())?;
@@ -609,7 +609,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
 
     // Experiment 5: direct collocation (paper IV-B), the costed move the paper could not solve.
     let head = "Direct collocation (paper IV-B): load moved 2 m in 3 s between equilibria, input-effort cost, cables taut, tracked by TVLQR";
-    println!("\n[5] {head}");
+    say!("\n[5] {head}");
     let goal = slung::trajopt::translated(&team, &eq, [2.0, 0.0, 0.0]);
     let settings = slung::trajopt::DircolSettings::default();
     let sol = slung::trajopt::dircol(
@@ -705,7 +705,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         sections,
     };
     let files = report.write(out)?;
-    println!(
+    say!(
         "\nReport: {} ({} replays, {} plots); CSV and JSON beside it. {:.1} s in all.",
         args.out.shown(&files.index).display(),
         files.replays.len(),

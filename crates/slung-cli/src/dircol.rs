@@ -223,10 +223,10 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         out["out"] = json!(path.to_string());
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         let q = &sol.quality;
-        println!(
+        say!(
             "{} (n = {}), {} knots, cost {:?}{}: {:?} (KKT error {:.1e}) in {} iterations ({} attempt(s)), {:.2} s; objective {:.6}",
             team.name(),
             team.n(),
@@ -240,7 +240,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             sol.wall_time,
             sol.cost
         );
-        println!(
+        say!(
             "  on the spline: dynamics mismatch max {:.2e}, RMS {:.2e} (relative); min tension {:.3} N; {}",
             q.max_defect,
             q.rms_defect,
@@ -252,7 +252,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             }
         );
         if let Some(t) = out.get("tracking") {
-            println!(
+            say!(
                 "  TVLQR tracking: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m",
                 t["rms_load_error"].as_f64().unwrap_or(f64::NAN),
                 t["max_load_error"].as_f64().unwrap_or(f64::NAN),
@@ -262,7 +262,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         if let Some(p) = &a.out
             && converged
         {
-            println!("  trajectory written to {p}");
+            say!("  trajectory written to {p}");
         }
     }
     if !converged {
@@ -302,7 +302,7 @@ fn write_trajectory(team: &Team, sol: &DircolSolution, path: &OutFile, dt: f64) 
 
 /// The paper's comparison: no cost and `--cost`, from seeds `0..k`.
 fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k: u64) -> Result<()> {
-    println!(
+    say!(
         "{} (n = {}): {} knots, {} s, cables {}; guesses `{:?}` seeds 0..{k}",
         team.name(),
         team.n(),
@@ -326,7 +326,7 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
                 worst_defect = worst_defect.max(sol.quality.max_defect);
                 clean += usize::from(!sol.quality.slack);
             }
-            println!(
+            say!(
                 "  {:?} seed {seed}: {:?}, {} iterations, {} attempt(s), {:.2} s, objective {:.4}, mismatch {:.1e}, {}",
                 cost,
                 sol.info.status,
@@ -346,15 +346,15 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
             "median_time_s": median, "max_time_s": max, "max_mismatch": (solved > 0).then_some(worst_defect)}),
         );
         match (median, max) {
-            (Some(median), Some(max)) => println!(
+            (Some(median), Some(max)) => say!(
                 "  => {:?}: solved {solved} / {k}, without slack {clean}, median {median:.2} s, slowest {max:.2} s",
                 cost
             ),
-            _ => println!("  => {cost:?}: solved 0 / {k}: no time to report"),
+            _ => say!("  => {cost:?}: solved 0 / {k}: no time to report"),
         }
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&rows)?);
+        say!("{}", serde_json::to_string_pretty(&rows)?);
     }
     Ok(())
 }

@@ -102,9 +102,9 @@ pub fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
         path.write_str(&serde_json::to_string_pretty(&out)?)?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!(
+        say!(
             "{} (n = {}): cost {:.6}, |f(x, u)| = {:.1e}, constraints met to {:.1e}, {:?} (KKT error {:.1e}), from the {start} start \
              ({} tried), {} iterations ({} solver), {:.1} ms",
             team.name(),
@@ -119,9 +119,9 @@ pub fn equilibrium_cmd(a: &EquilibriumArgs) -> Result<()> {
             sol.info.solver,
             sol.wall_time * 1e3
         );
-        println!("  tensions {:.4?} N", sol.equilibrium.tensions);
+        say!("  tensions {:.4?} N", sol.equilibrium.tensions);
         if let Some(path) = &a.out {
-            println!("  written to {path}");
+            say!("  written to {path}");
         }
     }
     Ok(())

@@ -93,7 +93,7 @@ pub fn lqr_cmd(a: &LqrArgs) -> Result<()> {
     match &a.out {
         Some(path) => {
             path.write_str(&text)?;
-            println!(
+            say!(
                 "{} (n = {}): {label} LQR, CARE residual {:.2e}, closed loop {} (max Re = {:.4} /s), {:.1} ms; written to {path}",
                 team.name(),
                 team.n(),
@@ -107,7 +107,7 @@ pub fn lqr_cmd(a: &LqrArgs) -> Result<()> {
                 wall * 1e3,
             );
         }
-        None => println!("{text}"),
+        None => say!("{text}"),
     }
     Ok(())
 }

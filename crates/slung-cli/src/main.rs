@@ -5,6 +5,16 @@
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
+/// `println!` for the commands' reports on stdout, except that a reader who went away
+/// (`slung ... | head`, a broken pipe) ends the printing, not the run: outputs are still
+/// committed and the exit status is the command's.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 mod demo;
 mod dircol;
 mod equilibrium;
@@ -89,8 +99,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             for name in slung::model::builtin_names() {
                 match slung::Team::open(name) {
                     Ok(team) => match team.rigid_body() {
-                        None => println!("{name:10} n = {}, point load {} kg", team.n(), team.load().mass),
-                        Some(b) => println!(
+                        None => say!("{name:10} n = {}, point load {} kg", team.n(), team.load().mass),
+                        Some(b) => say!(
                             "{name:10} n = {}, rigid load {} kg{}, cables tied at {:.3?} m (body frame)",
                             team.n(),
                             team.load().mass,
@@ -101,7 +111,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                             b.attachments
                         ),
                     },
-                    Err(e) => println!("{name:10} invalid: {e}"),
+                    Err(e) => say!("{name:10} invalid: {e}"),
                 }
             }
             Ok(())

@@ -170,7 +170,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     };
     let summary = summary(&team, &plan, &violations, plan_time, &source, a, tracked.as_ref());
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary);
     }
@@ -183,13 +183,13 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     if let Some(path) = &a.out {
         path.write(|w| Ok(plan.write_csv(w, a.sample)?))?;
         if !a.json {
-            println!("  plan written to {path}");
+            say!("  plan written to {path}");
         }
     }
     if let (Some(run), Some(path)) = (&tracked, &a.trace_out) {
         write_trace(&run.trace, path)?;
         if !a.json {
-            println!("  tracking run written to {path}");
+            say!("  tracking run written to {path}");
         }
     }
     Ok(())
@@ -268,7 +268,7 @@ fn summary(
 fn print_summary(s: &serde_json::Value) {
     let v = |k: &str| s[k]["value"].as_f64().unwrap_or(f64::NAN);
     let t = |k: &str| s[k]["t"].as_f64().unwrap_or(f64::NAN);
-    println!(
+    say!(
         "{} (n = {}): {} s plan through {} ({} segments, degree {}, tensions: {}), {:.1} ms",
         s["scenario"].as_str().unwrap_or("?"),
         s["n"],
@@ -279,39 +279,39 @@ fn print_summary(s: &serde_json::Value) {
         s["tensions"].as_str().unwrap_or("?"),
         s["plan_time_s"].as_f64().unwrap_or(0.0) * 1e3
     );
-    println!("  margins at {} samples (every 1 ms):", s["margin_samples"]);
-    println!(
+    say!("  margins at {} samples (every 1 ms):", s["margin_samples"]);
+    say!(
         "    min tension     {:9.4} N   at t = {:.3} s",
         v("min_tension"),
         t("min_tension")
     );
-    println!(
+    say!(
         "    rotor thrust    {:9.4} .. {:.4} N",
         v("min_rotor"),
         v("max_rotor")
     );
-    println!(
+    say!(
         "    max tilt        {:9.2} deg at t = {:.3} s",
         v("max_tilt_deg"),
         t("max_tilt_deg")
     );
-    println!(
+    say!(
         "    min separation  {:9.4} m   at t = {:.3} s",
         v("min_separation"),
         t("min_separation")
     );
-    println!(
+    say!(
         "    dynamics residual {:.1e} (|dx/dt - f(x, u)|, relative)",
         s["max_dynamics_residual"].as_f64().unwrap_or(f64::NAN)
     );
     if let Some(list) = s["violations"].as_array() {
         for item in list {
-            println!("  LIMIT: {}", item.as_str().unwrap_or("?"));
+            say!("  LIMIT: {}", item.as_str().unwrap_or("?"));
         }
     }
     let tr = &s["tracking"];
     if !tr.is_null() {
-        println!(
+        say!(
             "  TVLQR tracking: load error RMS {:.2e} m, max {:.2e} m, final {:.2e} m, {} slack interval(s)",
             tr["rms_load_error"].as_f64().unwrap_or(f64::NAN),
             tr["max_load_error"].as_f64().unwrap_or(f64::NAN),

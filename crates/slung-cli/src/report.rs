@@ -79,7 +79,7 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
         }],
     };
     let files = report.write(&a.out.stage()?)?;
-    println!(
+    say!(
         "report: {} ({} plots, replay {})",
         a.out.shown(&files.index).display(),
         files.plots.len(),

@@ -149,7 +149,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     }
     .to_string();
     let mut curves = Vec::new();
-    println!(
+    say!(
         "{} (n = {}): region of attraction, {name}, {} runs per level",
         team.name(),
         team.n(),
@@ -382,7 +382,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         },
         &curves,
     )?;
-    println!(
+    say!(
         "  table: {}\n  plot: {}",
         a.out.shown(&path).display(),
         a.out.shown(&plot.png).display()
@@ -446,7 +446,7 @@ fn record(
         note.replace(',', ";")
     ));
     curve.push((level, 100.0 * rate));
-    println!(
+    say!(
         "  level {level:>6}{}: {successes:>4} / {runs} ({:5.1} %){}",
         offset.map_or(String::new(), |o| format!(" (offset {o} m)")),
         100.0 * rate,

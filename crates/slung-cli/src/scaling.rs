@@ -73,7 +73,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
     ];
     let mut table: Vec<Vec<(f64, f64)>> = vec![Vec::new(); names.len()];
     let mut csv = "n,equilibrium_s,lqr_s,sim_hover_s,sim_lqr_s,flat_plan_s\n".to_string();
-    println!("scaling with team size, median of {} repeats each", a.repeats);
+    say!("scaling with team size, median of {} repeats each", a.repeats);
     for &n in &a.sizes {
         let team = slung::Scenario::parse(&format!("[team]\ncount = {n}\n"))?.team()?;
         let lay = team.layout();
@@ -116,7 +116,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
             table[k].push((n as f64, *t));
         }
         csv.push_str(&format!("{n},{t_eq},{t_lqr},{t_hover},{t_lqr_sim},{t_plan}\n"));
-        println!(
+        say!(
             "  n = {n:>2}: equilibrium {:8.2} ms, LQR {:8.2} ms, sim hover {:7.2} ms, sim LQR {:8.2} ms, plan {:7.2} ms",
             t_eq * 1e3,
             t_lqr * 1e3,
@@ -144,7 +144,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
     for (k, col) in table.iter().enumerate() {
         let e = exponent(col);
         md.push_str(&format!(" {e:.2} |"));
-        println!("  growth exponent of {}: {e:.2}", names[k]);
+        say!("  growth exponent of {}: {e:.2}", names[k]);
         curves.push(Curve {
             label: format!("{} (n^{e:.2})", names[k]),
             points: col.clone(),
@@ -164,8 +164,8 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
         },
         &curves,
     )?;
-    println!("{md}");
-    println!(
+    say!("{md}");
+    say!(
         "  written: {}, {}, {}",
         a.out.path().join("scaling.csv").display(),
         a.out.path().join("scaling.md").display(),

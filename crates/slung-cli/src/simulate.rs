@@ -329,7 +329,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         summary["truth"] = json!(t.name());
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary);
     }
@@ -408,7 +408,7 @@ fn summary(
 
 fn print_summary(s: &serde_json::Value) {
     let f = |k: &str| Num(s[k].as_f64().unwrap_or(f64::NAN));
-    println!(
+    say!(
         "{} (n = {}), {} controller, {} integrator{}: {} s simulated",
         s["scenario"].as_str().unwrap_or("?"),
         s["n"],
@@ -420,10 +420,10 @@ fn print_summary(s: &serde_json::Value) {
         f("t_final")
     );
     if let Some(d) = s["design"].as_str() {
-        println!("  controller: {d}");
+        say!("  controller: {d}");
     }
     if let Some(t) = s["truth"].as_str() {
-        println!(
+        say!(
             "  designed on {}, flown on {t}",
             s["designed_on"].as_str().unwrap_or("?")
         );
@@ -433,7 +433,7 @@ fn print_summary(s: &serde_json::Value) {
         let rate = f["control_rate"]
             .as_f64()
             .map_or("continuous".to_string(), |r| format!("{} Hz", Num(r)));
-        println!(
+        say!(
             "  flight: control {rate}, latency {} s, motors {}, seed {}",
             Num(f["latency"].as_f64().unwrap_or(0.0)),
             f["motor_time_constant"]
@@ -442,42 +442,45 @@ fn print_summary(s: &serde_json::Value) {
             f["seed"]
         );
         if let Some(t) = s["recovery"]["switched_at"].as_f64() {
-            println!(
+            say!(
                 "  recovery: at {} s the remaining team's equilibrium in {:.1} ms, their LQR in {:.1} ms",
                 Num(t),
                 s["recovery"]["equilibrium_ms"].as_f64().unwrap_or(f64::NAN),
                 s["recovery"]["lqr_ms"].as_f64().unwrap_or(f64::NAN)
             );
         } else if let Some(why) = s["recovery"]["failure"].as_str() {
-            println!("  recovery failed: {why}");
+            say!("  recovery failed: {why}");
         }
         for x in s["faults"].as_array().into_iter().flatten() {
-            println!(
+            say!(
                 "  fault at {} s: {}",
                 Num(x["t"].as_f64().unwrap_or(f64::NAN)),
                 x["what"].as_str().unwrap_or("?")
             );
         }
     }
-    println!(
+    say!(
         "  {} steps ({} rejected), {} derivative evaluations, {} cable switches",
-        s["steps"], s["rejected_steps"], s["derivative_evaluations"], s["cable_switches"]
+        s["steps"],
+        s["rejected_steps"],
+        s["derivative_evaluations"],
+        s["cable_switches"]
     );
-    println!(
+    say!(
         "  max tension {:.3} N, saturated fraction {:.3}",
         f("max_tension"),
         f("saturated_fraction")
     );
     if let Some(d) = s["energy_drift"].as_f64() {
-        println!("  relative energy drift {d:.3e}");
+        say!("  relative energy drift {d:.3e}");
     }
     match s["sim_seconds_per_wall_second"].as_f64() {
-        Some(r) => println!(
+        Some(r) => say!(
             "  wall time {:.4} s ({:.0} simulated s per wall s)",
             f("wall_time_s"),
             Num(r)
         ),
-        None => println!("  wall time {:.4} s", f("wall_time_s")),
+        None => say!("  wall time {:.4} s", f("wall_time_s")),
     }
-    println!("  trajectory written to {}", s["out"].as_str().unwrap_or("?"));
+    say!("  trajectory written to {}", s["out"].as_str().unwrap_or("?"));
 }

@@ -314,7 +314,7 @@ fn merge_cmd(parts: &[InFile], out: &OutFile) -> Result<()> {
         .collect::<Result<_>>()?;
     let merged = merge_sweep_csv(&texts)?;
     out.write_str(&merged)?;
-    println!(
+    say!(
         "merged {} parts ({} runs) into {out}",
         parts.len(),
         merged.lines().filter(|l| !l.starts_with('#')).count() - 1,
@@ -414,7 +414,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         && !d.propagated
         && !a.json
     {
-        println!(
+        say!(
             "fhlqr: the default final cost S(T) = S_inf solves the Riccati equation exactly, so the gain is K_inf throughout (nothing propagated)"
         );
     }
@@ -495,9 +495,9 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         "out": a.out.as_ref().map(|p| p.to_string()),
     });
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        println!(
+        say!(
             "{} (n = {}), {:?}: {} of {} runs succeeded ({:.1} %) in {:.2} s{}",
             team.name(),
             team.n(),
@@ -508,20 +508,25 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
             wall,
             shard.map_or(String::new(), |s| format!(" [{s}]"))
         );
-        println!(
+        say!(
             "  settling time (successes): median {:.2} s, 90 % {:.2} s, max {:.2} s",
-            s.settling[0], s.settling[1], s.settling[2]
+            s.settling[0],
+            s.settling[1],
+            s.settling[2]
         );
-        println!(
+        say!(
             "  final load error: median {:.2e} m, 90 % {:.2e} m, max {:.2e} m",
-            s.final_error[0], s.final_error[1], s.final_error[2]
+            s.final_error[0],
+            s.final_error[1],
+            s.final_error[2]
         );
-        println!(
+        say!(
             "  smallest tension: min {:.3} N, median {:.3} N",
-            s.min_tension[0], s.min_tension[1]
+            s.min_tension[0],
+            s.min_tension[1]
         );
         if let Some(p) = &a.out {
-            println!("  one row per run: {p}");
+            say!("  one row per run: {p}");
         }
     }
     Ok(())

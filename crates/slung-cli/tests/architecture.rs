@@ -1,7 +1,8 @@
 //! Holds the CLI to the rules that keep its files safe (see `src/paths.rs`): only `paths`
 //! touches the file system, and no argument is a bare path, so a subcommand added later
 //! gets the same checks (no clobbered input, no partial file, nothing left on failure)
-//! without having to remember them.
+//! without having to remember them; and nothing prints to stdout with `println!`,
+//! which panics on a closed pipe.
 
 use std::path::Path;
 
@@ -40,6 +41,16 @@ fn only_paths_touches_files_and_no_argument_is_a_bare_path() {
                     k + 1
                 );
             }
+            // `print!`/`println!` panic when the reader went away (`| head`); `say!`
+            // writes and lets the run finish.
+            assert!(
+                !code
+                    .match_indices("println!(")
+                    .any(|(i, _)| i == 0 || code.as_bytes()[i - 1] != b'e')
+                    && !code.contains(" print!("),
+                "{name}:{}: print to stdout with say!, which survives a closed pipe",
+                k + 1
+            );
             assert!(
                 !code.contains("PathBuf"),
                 "{name}:{}: a PathBuf argument skips the path checks; use InFile, Spec, OutFile or OutDir",

@@ -532,3 +532,36 @@ fn messages_a_person_can_act_on() {
         "a long cell"
     );
 }
+
+/// A reader that goes away (`slung sweep ... | head -1`) ends the printing, not the run:
+/// no panic, the command's own exit status, and its output file committed whole. The
+/// pipe's read end is closed before the child prints (its start-up takes longer), so
+/// every write meets a broken pipe.
+#[test]
+fn a_closed_stdout_is_not_a_crash() {
+    let d = dir("pipe");
+    let out = d.join("sweep.csv");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_slung"))
+        .args([
+            "sweep",
+            "--runs",
+            "3",
+            "--load-offset",
+            "0.1",
+            "--t-final",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().filter(|l| !l.starts_with('#')).count(), 4);
+}
