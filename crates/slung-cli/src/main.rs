@@ -15,6 +15,7 @@ macro_rules! say {
     }};
 }
 
+mod compare;
 mod demo;
 mod dircol;
 mod equilibrium;
@@ -63,6 +64,9 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Success rate against perturbation size (or plan speed): table and plot.
     Roa(roa::RoaArgs),
+    /// The paper's LQR and the geometric controller on the same seeded cases: one
+    /// table, one plot.
+    Compare(compare::CompareArgs),
     /// Cost of the main computations against team size: table, log-log plot, exponents.
     Scaling(scaling::ScalingArgs),
     /// List the built-in scenarios.
@@ -94,6 +98,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Dircol(args) => dircol::dircol_cmd(&args),
         Command::Sweep(args) => sweep::sweep_cmd(&args),
         Command::Roa(args) => roa::roa_cmd(&args),
+        Command::Compare(args) => compare::compare_cmd(&args),
         Command::Scaling(args) => scaling::scaling_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {

@@ -165,6 +165,8 @@ pub(crate) enum Design {
     Discrete(Box<DiscreteLqr>, f64),
     /// The geometric cascade about a reference.
     Geometric(SampledTrajectory),
+    /// The geometric cascade tracking a plan.
+    GeometricPlan(Box<FlatPlan>),
 }
 
 /// The geometric cascade holding `eq` (checked once here, so each run's copy builds).
@@ -274,6 +276,17 @@ pub(crate) fn run_sweep(
             || {
                 GeometricController::new(team, reference.clone(), GeometricGains::default())
                     .expect("checked when the design was made")
+            },
+            settings,
+            runs,
+            Some(&tick),
+        ),
+        Design::GeometricPlan(plan) => sweep(
+            flown,
+            r,
+            || {
+                GeometricController::new(team, plan.as_ref().clone(), GeometricGains::default())
+                    .expect("a point-load plan of this team")
             },
             settings,
             runs,

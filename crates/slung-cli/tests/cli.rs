@@ -1272,3 +1272,21 @@ fn an_outdoor_sweep_judged_on_the_load() {
         "{text}"
     );
 }
+
+/// `slung compare` writes one row per case and controller, each with its criterion,
+/// and a plot; the same seeded cases for both controllers.
+#[test]
+fn compare_runs_both_controllers_on_the_same_cases() {
+    let dir = tmp("compare");
+    let o = slung(&["compare", "--runs", "4", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.join("compare.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 12, "{text}");
+    assert!(rows.iter().all(|r| r[2] == "4" && !r[7].is_empty()));
+    // The catch: both settle every run; in the lab the paper's gain held settles none.
+    assert_eq!((rows[0][1], rows[0][4]), ("lqr", "1"));
+    assert_eq!((rows[1][1], rows[1][4]), ("geometric", "1"));
+    assert_eq!((rows[10][0], rows[10][1], rows[10][4]), ("lab-catch", "lqr", "0"));
+    assert!(dir.join("compare.png").exists());
+}

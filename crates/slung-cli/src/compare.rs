@@ -1,0 +1,253 @@
+//! `slung compare`: the paper's LQR (TVLQR for a plan) and the geometric cascade on the
+//! same seeded cases, one table and one plot, each case with its success criterion.
+
+use crate::paths::{OutDir, Spec};
+use crate::sweep::{Design, Reference, geometric_design, run_sweep};
+use anyhow::{Context, Result, bail};
+use slung::control::{LqrWeights, RiccatiSettings, lqr};
+use slung::flatness::{FlatSettings, plan_flat};
+use slung::flight::Flight;
+use slung::pipeline::{Perturbation, Sizes, SweepSettings, SweepSummary, tvlqr_to_rest};
+use slung::trajectory::SampledTrajectory;
+use slung_report::{Axes, Curve, write_curves};
+
+#[derive(clap::Args)]
+pub struct CompareArgs {
+    /// Built-in scenario name or a scenario TOML file (a point load).
+    #[arg(long, default_value = "paper3")]
+    scenario: Spec,
+    /// Runs per case and controller.
+    #[arg(long, default_value_t = 100)]
+    runs: usize,
+    /// Seed (the same cases for every controller).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Directory for compare.csv and compare.png/svg.
+    #[arg(long)]
+    out: OutDir,
+}
+
+/// One case: its name, what it draws, and the flight it flies (if any).
+struct Case {
+    name: &'static str,
+    criterion: &'static str,
+    perturbation: Perturbation,
+    sizes: Sizes,
+    tolerance: f64,
+    flight: Option<Flight>,
+    plan: bool,
+}
+
+fn cases() -> Vec<Case> {
+    let p = Perturbation::default();
+    let lab = Flight {
+        control_rate: Some(200.0),
+        latency: 0.005,
+        motor_time_constant: Some(0.02),
+        noise: slung::flight::Noise {
+            position: 0.002,
+            attitude: 0.005,
+            velocity: 0.01,
+            rate: 0.01,
+        },
+        ..Flight::default()
+    };
+    let within = "load and every quadrotor within 1 cm of the reference for the last 1 s of 10 s";
+    vec![
+        Case {
+            name: "fig4-catch",
+            criterion: within,
+            perturbation: Perturbation {
+                slack_rise: 0.3,
+                position: 0.1,
+                attitude: 10f64.to_radians(),
+                ..p
+            },
+            sizes: Sizes::Uniform,
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+        },
+        Case {
+            name: "perturbed",
+            criterion: within,
+            perturbation: Perturbation {
+                position: 0.2,
+                velocity: 0.2,
+                attitude: 15f64.to_radians(),
+                rate: 0.5,
+                load_offset: 0.2,
+                ..p
+            },
+            sizes: Sizes::Uniform,
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+        },
+        Case {
+            name: "load-offset-0.3m",
+            criterion: within,
+            perturbation: Perturbation {
+                load_offset: 0.3,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+        },
+        Case {
+            name: "attitude-135deg",
+            criterion: within,
+            perturbation: Perturbation {
+                attitude: 135f64.to_radians(),
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+        },
+        Case {
+            name: "plan-5cm-off",
+            criterion: "load and every quadrotor within 1 cm of the plan for the last 1 s (the plan ends at rest at 4 s; 10 s runs)",
+            perturbation: Perturbation {
+                load_offset: 0.05,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: None,
+            plan: true,
+        },
+        Case {
+            name: "lab-catch",
+            criterion: "200 Hz, 5 ms latency, noise, 20 ms motors; load raised 0.3 m; load and every quadrotor within 2 cm for the last 1 s",
+            perturbation: Perturbation { slack_rise: 0.3, ..p },
+            sizes: Sizes::Uniform,
+            tolerance: 0.02,
+            flight: Some(lab),
+            plan: false,
+        },
+    ]
+}
+
+pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
+    let team = crate::inputs::team(&a.scenario)?;
+    if team.rigid_body().is_some() {
+        bail!("--scenario: the geometric controller handles point loads; compare needs one");
+    }
+    if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
+        bail!("--runs: give 1 to {} runs per case", slung::pipeline::MAX_RUNS);
+    }
+    let lay = team.layout();
+    let w = LqrWeights::paper(lay);
+    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", 30.0)?;
+    let hold = SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
+    let design = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
+    let (waypoints, _) = crate::plan::load_waypoints(&team, None)?;
+    let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).context("planning")?;
+    let tv = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
+    let dir = a.out.stage()?;
+    let mut csv = "case,controller,runs,successes,success_rate,median_settling_time,median_final_load_error,criterion\n".to_string();
+    let mut curves = vec![
+        Curve {
+            label: "LQR (TVLQR for the plan)".into(),
+            points: Vec::new(),
+        },
+        Curve {
+            label: "geometric".into(),
+            points: Vec::new(),
+        },
+    ];
+    say!(
+        "{} (n = {}): the paper's LQR and the geometric controller on the same seeded cases, {} runs each",
+        team.name(),
+        team.n(),
+        a.runs
+    );
+    let runs: Vec<usize> = (0..a.runs).collect();
+    for (k, case) in cases().iter().enumerate() {
+        let settings = SweepSettings {
+            runs: a.runs,
+            seed: a.seed,
+            perturbation: case.perturbation,
+            sizes: case.sizes,
+            tolerance: case.tolerance,
+            flight: case.flight.clone(),
+            ..SweepSettings::default()
+        };
+        let mut line = format!("  {:18}", case.name);
+        for (c, curve) in curves.iter_mut().enumerate() {
+            let (reference, design) = match (c, case.plan) {
+                (0, false) => (Reference::Hold(hold.clone()), Design::Lqr(design.clone())),
+                (0, true) => (
+                    Reference::Plan(Box::new(plan.clone())),
+                    Design::TimeVarying(tv.clone()),
+                ),
+                (_, false) => (Reference::Hold(hold.clone()), geometric_design(&team, &eq)?),
+                (_, true) => (
+                    Reference::Plan(Box::new(plan.clone())),
+                    Design::GeometricPlan(Box::new(plan.clone())),
+                ),
+            };
+            let label = if c == 0 { "lqr" } else { "geometric" };
+            let out = run_sweep(
+                &team,
+                None,
+                &reference,
+                &design,
+                &settings,
+                &runs,
+                a.threads,
+                &format!("{} {label}", case.name),
+            )?;
+            let s = SweepSummary::of(&out);
+            let f = |v: f64| {
+                if v.is_finite() {
+                    slung::numfmt::Num(v).to_string()
+                } else {
+                    String::new()
+                }
+            };
+            csv.push_str(&format!(
+                "{},{label},{},{},{},{},{},{}\n",
+                case.name,
+                s.runs,
+                s.successes,
+                s.rate(),
+                f(s.settling[0]),
+                f(s.final_error[0]),
+                case.criterion.replace(',', ";")
+            ));
+            curve.points.push((k as f64, 100.0 * s.rate()));
+            line.push_str(&format!("  {label} {:>5.1} %", 100.0 * s.rate()));
+        }
+        say!("{line}");
+    }
+    let path = dir.join("compare.csv");
+    crate::paths::write_in_stage(&path, csv.as_bytes())?;
+    let plot = write_curves(
+        &dir,
+        "compare",
+        &Axes {
+            title: format!(
+                "{}: success rate per case (0 fig4-catch, 1 perturbed, 2 load offset 0.3 m, 3 attitude 135 deg, 4 plan, 5 lab)",
+                team.name()
+            ),
+            x: "case".into(),
+            y: "success rate (%)".into(),
+            log_log: false,
+        },
+        &curves,
+    )?;
+    say!(
+        "  table: {}\n  plot: {}",
+        a.out.shown(&path).display(),
+        a.out.shown(&plot.png).display()
+    );
+    Ok(())
+}
