@@ -1,7 +1,7 @@
 //! `slung compare`: the paper's LQR (TVLQR for a plan) and the geometric cascade on the
 //! same seeded cases, one table and one plot, each case with its success criterion.
 
-use crate::paths::{OutDir, Spec};
+use crate::paths::{InFile, OutDir, Spec};
 use crate::sweep::{Design, Reference, geometric_design, run_sweep};
 use anyhow::{Context, Result, bail};
 use slung::control::{LqrWeights, RiccatiSettings, lqr};
@@ -25,6 +25,10 @@ pub struct CompareArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// The geometric controller's gains, a `[geometric]` TOML table (default: its
+    /// documented defaults).
+    #[arg(long)]
+    gains: Option<InFile>,
     /// Directory for compare.csv and compare.png/svg.
     #[arg(long)]
     out: OutDir,
@@ -151,6 +155,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     let (waypoints, _) = crate::plan::load_waypoints(&team, None)?;
     let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).context("planning")?;
     let tv = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
+    let gains = crate::inputs::geometric_gains(a.gains.as_ref())?;
     let dir = a.out.stage()?;
     let mut csv = "case,controller,runs,successes,success_rate,median_settling_time,median_final_load_error,criterion\n".to_string();
     let mut curves = vec![
@@ -188,10 +193,13 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                     Reference::Plan(Box::new(plan.clone())),
                     Design::TimeVarying(tv.clone()),
                 ),
-                (_, false) => (Reference::Hold(hold.clone()), geometric_design(&team, &eq)?),
+                (_, false) => (
+                    Reference::Hold(hold.clone()),
+                    geometric_design(&team, &eq, gains)?,
+                ),
                 (_, true) => (
                     Reference::Plan(Box::new(plan.clone())),
-                    Design::GeometricPlan(Box::new(plan.clone())),
+                    Design::GeometricPlan(Box::new(plan.clone()), gains),
                 ),
             };
             let label = if c == 0 { "lqr" } else { "geometric" };

@@ -149,3 +149,15 @@ pub fn truth(spec: Option<&Spec>, team: &Team) -> Result<Option<Team>> {
     }
     Ok(Some(truth))
 }
+
+/// The geometric controller's gains: `--gains FILE` (a `[geometric]` table) or the
+/// defaults.
+pub fn geometric_gains(file: Option<&InFile>) -> Result<slung::control::geometric::GeometricGains> {
+    match file {
+        None => Ok(Default::default()),
+        Some(f) => {
+            let text = read_text("--gains", f.path(), MAX_TEXT_BYTES)?;
+            slung::control::geometric::GeometricGains::parse(&text).with_context(|| format!("--gains {f}"))
+        }
+    }
+}

@@ -84,6 +84,9 @@ pub struct RoaArgs {
     /// With --controller dlqr: integral action on the load's position with this weight.
     #[arg(long)]
     integral: Option<f64>,
+    /// With --controller geometric: its gains, a `[geometric]` TOML table.
+    #[arg(long)]
+    gains: Option<InFile>,
     /// Load offsets (m) the runs of a condition kind start from, comma-separated: one
     /// curve (and a block of rows) per offset.
     #[arg(long, value_delimiter = ',', default_value = "0.3")]
@@ -166,6 +169,9 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     if a.integral.is_some() && a.controller != RoaController::Dlqr {
         bail!("--integral is for --controller dlqr");
     }
+    if a.gains.is_some() && a.controller != RoaController::Geometric {
+        bail!("--gains is for --controller geometric");
+    }
     let base_truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     if base_truth.is_some() && a.kind == RoaKind::LoadMassError {
         bail!("--truth: --kind load-mass-error makes its own true team from --scenario");
@@ -189,6 +195,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     } else {
         vec![None]
     };
+    let gains = crate::inputs::geometric_gains(a.gains.as_ref())?;
     // The equilibrium held by the chosen controller (under the level's flight).
     let hold = |settings: &SweepSettings| -> Result<(Reference, Design)> {
         Ok((
@@ -200,6 +207,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 a.controller,
                 settings.flight.as_ref(),
                 a.integral,
+                gains,
             )?,
         ))
     };
@@ -409,6 +417,7 @@ fn hold_design(
     controller: RoaController,
     flight: Option<&Flight>,
     integral: Option<f64>,
+    gains: slung::control::geometric::GeometricGains,
 ) -> Result<Design> {
     Ok(match controller {
         RoaController::Lqr => Design::Lqr(continuous.clone()),
@@ -416,7 +425,7 @@ fn hold_design(
             let (d, latency) = crate::sweep::discrete_design(team, eq, flight, integral)?;
             Design::Discrete(Box::new(d), latency)
         }
-        RoaController::Geometric => crate::sweep::geometric_design(team, eq)?,
+        RoaController::Geometric => crate::sweep::geometric_design(team, eq, gains)?,
     })
 }
 

@@ -90,6 +90,11 @@ pub struct SimulateArgs {
     /// (1e4 rejects a steady wind; see BENCHMARKS.md).
     #[arg(long)]
     integral: Option<f64>,
+    /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
+    /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
+    /// attitude_damping, yaw_frequency, min_tension, max_tension).
+    #[arg(long)]
+    gains: Option<InFile>,
     /// With --controller lqr and a `quadrotor` or `cable` fault in the flight: a
     /// supervisor re-solves the remaining team's equilibrium at the fault and switches to
     /// their LQR.
@@ -202,13 +207,20 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     if a.integral.is_some() && a.controller != ControllerArg::Dlqr {
         bail!("--integral is for --controller dlqr");
     }
+    if a.gains.is_some() && a.controller != ControllerArg::Geometric {
+        bail!("--gains is for --controller geometric");
+    }
     let mut design_note = None;
     let controller: Box<dyn Controller> = match a.controller {
         ControllerArg::Geometric => {
             let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
             Box::new(
-                slung::control::geometric::GeometricController::new(&team, hold, Default::default())
-                    .context("--controller geometric")?,
+                slung::control::geometric::GeometricController::new(
+                    &team,
+                    hold,
+                    crate::inputs::geometric_gains(a.gains.as_ref())?,
+                )
+                .context("--controller geometric")?,
             )
         }
         ControllerArg::Dlqr => {

@@ -134,6 +134,9 @@ struct SweepRunArgs {
     /// (1e4 rejects a steady wind; see BENCHMARKS.md).
     #[arg(long)]
     integral: Option<f64>,
+    /// With --controller geometric: its gains, a `[geometric]` TOML table.
+    #[arg(long)]
+    gains: Option<InFile>,
     /// Judge the load alone, not every quadrotor too (wind moves the quadrotors of a
     /// controller whose integral action is on the load).
     #[arg(long)]
@@ -163,18 +166,21 @@ pub(crate) enum Design {
     TimeVarying(TimeVaryingLqr),
     /// A discrete design and the latency its controller predicts across.
     Discrete(Box<DiscreteLqr>, f64),
-    /// The geometric cascade about a reference.
-    Geometric(SampledTrajectory),
+    /// The geometric cascade about a reference, with its gains.
+    Geometric(SampledTrajectory, GeometricGains),
     /// The geometric cascade tracking a plan.
-    GeometricPlan(Box<FlatPlan>),
+    GeometricPlan(Box<FlatPlan>, GeometricGains),
 }
 
 /// The geometric cascade holding `eq` (checked once here, so each run's copy builds).
-pub(crate) fn geometric_design(team: &Team, eq: &slung::Equilibrium) -> Result<Design> {
+pub(crate) fn geometric_design(
+    team: &Team,
+    eq: &slung::Equilibrium,
+    gains: GeometricGains,
+) -> Result<Design> {
     let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0)?;
-    GeometricController::new(team, hold.clone(), GeometricGains::default())
-        .context("--controller geometric")?;
-    Ok(Design::Geometric(hold))
+    GeometricController::new(team, hold.clone(), gains).context("--controller geometric")?;
+    Ok(Design::Geometric(hold, gains))
 }
 
 /// The discrete LQR at `flight`'s control rate about `eq` and the latency its controller
@@ -270,22 +276,22 @@ pub(crate) fn run_sweep(
             runs,
             Some(&tick),
         ),
-        Design::Geometric(reference) => sweep(
+        Design::Geometric(reference, gains) => sweep(
             flown,
             r,
             || {
-                GeometricController::new(team, reference.clone(), GeometricGains::default())
+                GeometricController::new(team, reference.clone(), *gains)
                     .expect("checked when the design was made")
             },
             settings,
             runs,
             Some(&tick),
         ),
-        Design::GeometricPlan(plan) => sweep(
+        Design::GeometricPlan(plan, gains) => sweep(
             flown,
             r,
             || {
-                GeometricController::new(team, plan.as_ref().clone(), GeometricGains::default())
+                GeometricController::new(team, plan.as_ref().clone(), *gains)
                     .expect("a point-load plan of this team")
             },
             settings,
@@ -372,6 +378,9 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
     if a.controller != SweepController::Dlqr && a.integral.is_some() {
         bail!("--integral is for --controller dlqr");
     }
+    if a.controller != SweepController::Geometric && a.gains.is_some() {
+        bail!("--gains is for --controller geometric");
+    }
     if a.controller != SweepController::Tvlqr && a.waypoints.is_some() {
         bail!("--waypoints is for --controller tvlqr");
     }
@@ -407,7 +416,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         }
         SweepController::Geometric => (
             Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            geometric_design(&team, &eq)?,
+            geometric_design(&team, &eq, crate::inputs::geometric_gains(a.gains.as_ref())?)?,
         ),
         SweepController::Dlqr => (
             Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),

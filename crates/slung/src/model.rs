@@ -158,7 +158,7 @@ pub enum ScenarioError {
     },
 }
 
-fn syntax(text: &str, e: toml::de::Error) -> ScenarioError {
+pub(crate) fn syntax(text: &str, e: toml::de::Error) -> ScenarioError {
     let (line, column) = e.span().map(|s| line_column(text, s.start)).unwrap_or((1, 1));
     ScenarioError::Syntax {
         line,

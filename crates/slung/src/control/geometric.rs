@@ -38,7 +38,19 @@ use std::sync::Arc;
 /// Gains of the cascade, as natural frequencies (rad/s) and damping ratios: each loop's
 /// PD gains are `m w^2` and `2 zeta m w` for its mass (or inertia), so they scale with
 /// the team.
-#[derive(Clone, Copy, Debug, PartialEq)]
+///
+/// As a file (`--gains FILE`), a `[geometric]` table with any of these keys, the rest
+/// defaulted:
+///
+/// ```
+/// let g = slung::control::geometric::GeometricGains::parse(
+///     "[geometric]\nload_frequency = 1.5\nyaw_frequency = 3.0\n",
+/// )
+/// .unwrap();
+/// assert_eq!((g.load_frequency, g.quad_frequency), (1.5, 5.0));
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GeometricGains {
     /// Load position loop (default 2 rad/s).
     pub load_frequency: f64,
@@ -75,6 +87,21 @@ impl Default for GeometricGains {
             min_tension: 0.2,
             max_tension: None,
         }
+    }
+}
+
+impl GeometricGains {
+    /// Reads a `[geometric]` table (TOML); unknown keys are errors with their place.
+    /// The values are checked when a controller is built ([`GeometricController::new`]).
+    pub fn parse(text: &str) -> Result<Self, crate::model::ScenarioError> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct File {
+            geometric: GeometricGains,
+        }
+        toml::from_str::<File>(text)
+            .map(|f| f.geometric)
+            .map_err(|e| crate::model::syntax(text, e))
     }
 }
 
