@@ -1,5 +1,7 @@
 //! `slung compare`: the paper's LQR (TVLQR for a plan) and the geometric cascade on the
-//! same seeded cases, one table and one plot, each case with its success criterion.
+//! same seeded cases (perturbations, regions of attraction, a plan, and flight
+//! conditions: a lab flight, latency, wind, a wrong load mass), one table and one plot,
+//! each case with its success criterion.
 
 use crate::paths::{InFile, OutDir, Spec};
 use crate::sweep::{Design, Reference, geometric_design, run_sweep};
@@ -43,6 +45,10 @@ struct Case {
     tolerance: f64,
     flight: Option<Flight>,
     plan: bool,
+    /// The true load's mass over the designed one (a wrong model), if not 1.
+    mass_factor: Option<f64>,
+    /// Judge coming to rest where the run ends (a steady push moves the rest point).
+    settle_at_end: bool,
 }
 
 fn cases() -> Vec<Case> {
@@ -74,6 +80,8 @@ fn cases() -> Vec<Case> {
             tolerance: 0.01,
             flight: None,
             plan: false,
+            mass_factor: None,
+            settle_at_end: false,
         },
         Case {
             name: "perturbed",
@@ -90,6 +98,8 @@ fn cases() -> Vec<Case> {
             tolerance: 0.01,
             flight: None,
             plan: false,
+            mass_factor: None,
+            settle_at_end: false,
         },
         Case {
             name: "load-offset-0.3m",
@@ -102,6 +112,8 @@ fn cases() -> Vec<Case> {
             tolerance: 0.01,
             flight: None,
             plan: false,
+            mass_factor: None,
+            settle_at_end: false,
         },
         Case {
             name: "attitude-135deg",
@@ -114,6 +126,8 @@ fn cases() -> Vec<Case> {
             tolerance: 0.01,
             flight: None,
             plan: false,
+            mass_factor: None,
+            settle_at_end: false,
         },
         Case {
             name: "plan-5cm-off",
@@ -126,6 +140,8 @@ fn cases() -> Vec<Case> {
             tolerance: 0.01,
             flight: None,
             plan: true,
+            mass_factor: None,
+            settle_at_end: false,
         },
         Case {
             name: "lab-catch",
@@ -135,6 +151,62 @@ fn cases() -> Vec<Case> {
             tolerance: 0.02,
             flight: Some(lab),
             plan: false,
+            mass_factor: None,
+            settle_at_end: false,
+        },
+        Case {
+            name: "latency-10ms",
+            criterion: "100 Hz, 10 ms latency; load 0.1 m off; load and every quadrotor within 1 cm for the last 1 s",
+            perturbation: Perturbation {
+                load_offset: 0.1,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: Some(Flight {
+                control_rate: Some(100.0),
+                latency: 0.01,
+                ..Flight::default()
+            }),
+            plan: false,
+            mass_factor: None,
+            settle_at_end: false,
+        },
+        Case {
+            name: "wind-3mps",
+            criterion: "3 m/s steady wind, drag 0.02 / 0.015 N s^2/m^2; load 0.1 m off; comes to rest (within 1 cm of where it ends for the last 1 s)",
+            perturbation: Perturbation {
+                load_offset: 0.1,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: Some(Flight {
+                wind: slung::flight::Wind {
+                    mean: [3.0, 0.0, 0.0],
+                    quadrotor_drag: 0.02,
+                    load_drag: 0.015,
+                    ..slung::flight::Wind::default()
+                },
+                ..Flight::default()
+            }),
+            plan: false,
+            mass_factor: None,
+            settle_at_end: true,
+        },
+        Case {
+            name: "load-mass+30%",
+            criterion: "the true load 30 % heavier than designed; load 0.3 m off; comes to rest (within 1 cm of where it ends for the last 1 s)",
+            perturbation: Perturbation {
+                load_offset: 0.3,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+            mass_factor: Some(1.3),
+            settle_at_end: true,
         },
     ]
 }
@@ -183,7 +255,17 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
             sizes: case.sizes,
             tolerance: case.tolerance,
             flight: case.flight.clone(),
+            settle_at_end: case.settle_at_end,
             ..SweepSettings::default()
+        };
+        let truth = match case.mass_factor {
+            None => None,
+            Some(k) => {
+                let mut s = slung::Scenario::load(&a.scenario)
+                    .with_context(|| format!("--scenario {}", a.scenario))?;
+                s.load.mass *= k;
+                Some(s.team()?)
+            }
         };
         let mut line = format!("  {:18}", case.name);
         for (c, curve) in curves.iter_mut().enumerate() {
@@ -205,7 +287,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
             let label = if c == 0 { "lqr" } else { "geometric" };
             let out = run_sweep(
                 &team,
-                None,
+                truth.as_ref(),
                 &reference,
                 &design,
                 &settings,
@@ -242,11 +324,9 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         &dir,
         "compare",
         &Axes {
-            title: format!(
-                "{}: success rate per case (0 fig4-catch, 1 perturbed, 2 load offset 0.3 m, 3 attitude 135 deg, 4 plan, 5 lab)",
-                team.name()
-            ),
-            x: "case".into(),
+            title: format!("{}: success rate per case, LQR against geometric", team.name()),
+            x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 latency, 7 wind, 8 mass"
+                .into(),
             y: "success rate (%)".into(),
             log_log: false,
         },
