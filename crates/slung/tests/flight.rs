@@ -964,3 +964,51 @@ fn a_supervisor_recovers_the_load_after_a_lost_quadrotor() {
         assert!(plain_off > 10.0 * err, "{kind:?}: {plain_off}");
     }
 }
+
+/// A loss the rest cannot carry: a 2 kg load on three quadrotors, quadrotor 0 stops at
+/// t = 2 s. The two left cannot hold the load and the stopped one hanging from it (no
+/// equilibrium within the rotor limits); the supervisor says so and sinks as slowly as
+/// the limits allow, every remaining rotor near full thrust and each quadrotor level:
+/// the team's centre of mass then falls at close to `(W - 8 u_max) / M` (2.4 m/s^2).
+#[test]
+fn a_team_that_cannot_hold_the_load_descends_as_slowly_as_it_can() {
+    use slung::flight::{Fault, FaultKind};
+    use slung::pipeline::Supervisor;
+    let team = slung::Scenario::parse("name = \"heavy3\"\n[load]\nmass = 2.0\n[team]\ncount = 3\n")
+        .unwrap()
+        .team()
+        .unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).unwrap();
+    let fault = Fault {
+        t: 2.0,
+        kind: FaultKind::Quadrotor { quad: 0 },
+    };
+    let f = Flight {
+        control_rate: Some(100.0),
+        faults: vec![fault],
+        ..Flight::default()
+    };
+    let sup = Supervisor::new(&team, LqrController::new(&design, &team), fault, 0.0);
+    let trace = fly(&team, &sup, &eq.state, &settings(5.0, 0.01), &f, None).unwrap();
+    let r = sup.report();
+    assert!(
+        r.failure.as_deref().is_some_and(|w| w.contains("descending")),
+        "{r:?}"
+    );
+    assert_eq!(r.switched_at, Some(2.0));
+    let g = team.gravity();
+    let m = team.total_mass();
+    let lift = 2.0 * 4.0 * team.quads()[1].max_rotor_thrust;
+    let expected = (m * g - lift) / m;
+    // Mean acceleration of the centre of mass from 2.5 s to 5 s (z = z0 + v0 t - a t^2 / 2).
+    let z = |k: usize| team.center_of_mass(trace.state(k))[2];
+    let (k0, k1, k2) = (250, 375, 500);
+    let h = 1.25;
+    let a = -(z(k2) - 2.0 * z(k1) + z(k0)) / (h * h);
+    eprintln!("centre of mass sinks at {a:.3} m/s^2; the limit {expected:.3} m/s^2");
+    assert!((a - expected).abs() < 0.1 * expected, "{a} vs {expected}");
+}

@@ -3,6 +3,11 @@
 //! equilibrium of the remaining `n - 1` warm-started from where they are, designs their
 //! LQR and switches to it.
 //!
+//! If the remaining team has no equilibrium within its rotor limits, the supervisor
+//! says so (`RecoveryReport::failure`) and sinks as slowly as the limits allow: every
+//! remaining rotor at full thrust less the margin its attitude law needs, each
+//! quadrotor held level.
+//!
 //! The supervisor is told of the fault (an ideal detector, after `detection_delay`); a
 //! stopped quadrotor still hangs from the load on its cable, so the remaining team's
 //! equilibrium carries its mass with the load's. A quadrotor whose cable broke is left to
@@ -36,7 +41,12 @@ pub struct RecoveryReport {
 
 enum Phase {
     Before,
-    After { controller: LqrController },
+    After {
+        controller: LqrController,
+    },
+    /// No equilibrium for the rest: every remaining rotor at full thrust, each
+    /// quadrotor held level, so the team sinks as slowly as its limits allow.
+    Descend,
     Failed,
 }
 
@@ -139,8 +149,12 @@ impl Supervisor {
         let eq = match solved {
             Ok(eq) => eq,
             Err(e) => {
-                report.failure = Some(format!("the remaining team has no equilibrium: {e}"));
-                return Phase::Failed;
+                report.failure = Some(format!(
+                    "the remaining team has no equilibrium ({e}); descending at full thrust, level"
+                ));
+                report.switched_at = Some(t);
+                report.team = Some(rest);
+                return Phase::Descend;
             }
         };
         let clock = Instant::now();
@@ -194,6 +208,33 @@ impl Controller for Supervisor {
                     } else {
                         u[r].copy_from_slice(&sub[4 * k..4 * k + 4]);
                         k += 1;
+                    }
+                }
+            }
+            Phase::Descend => {
+                let lay = self.team.layout();
+                for (i, q) in self.team.quads().iter().enumerate() {
+                    let r = lay.quad_input(i);
+                    if i == self.lost {
+                        u[r].fill(0.0);
+                        continue;
+                    }
+                    // Level, yaw kept: the geometric attitude law towards R_d = Rz(psi).
+                    let quat: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("quaternion");
+                    let rot = crate::math::quat_to_matrix(quat);
+                    let psi = rot[1][0].atan2(rot[0][0]);
+                    let rd = crate::math::rotation_from_z_yaw([0.0, 0.0, 1.0], psi);
+                    let e_r = crate::control::geometric::attitude_error(rot, rd);
+                    let w = &x[lay.quad_rate(i)];
+                    let (wa, za) = (25.0, 0.9);
+                    let moment: [f64; 3] =
+                        std::array::from_fn(|k| -q.inertia[k] * (wa * wa * e_r[k] + 2.0 * za * wa * w[k]));
+                    // Full collective thrust, less the margin the moments need.
+                    let m = self.team.unmix(i, 0.0, moment);
+                    let spare = m.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                    let top = q.max_rotor_thrust - spare.min(q.max_rotor_thrust);
+                    for (uj, mj) in u[r].iter_mut().zip(m) {
+                        *uj = (top + mj).clamp(0.0, q.max_rotor_thrust);
                     }
                 }
             }
