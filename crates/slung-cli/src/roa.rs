@@ -47,7 +47,7 @@ pub enum RoaController {
     Lqr,
     /// Discrete LQR at the control rate, predicting across the latency.
     Dlqr,
-    /// The geometric cascade (default gains; point loads).
+    /// The geometric cascade (point or rigid load).
     Geometric,
 }
 

@@ -39,7 +39,7 @@ enum ControllerArg {
     /// its latency (needs `control_rate` in --flight or the scenario's `[flight]`).
     Dlqr,
     /// The geometric cascade holding --equilibrium: load PD, cable-force allocation,
-    /// SE(3) attitude law, default gains (point loads).
+    /// SE(3) attitude law (and the load's attitude for a rigid load).
     Geometric,
 }
 

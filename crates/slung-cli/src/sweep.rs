@@ -35,7 +35,7 @@ pub enum SweepController {
     /// `control_rate` in --flight or the scenario's `[flight]`).
     Dlqr,
     /// The geometric cascade (load PD, cable-force allocation, SE(3) attitude law)
-    /// holding the equilibrium, default gains (point loads).
+    /// holding the equilibrium (point or rigid load).
     Geometric,
 }
 

@@ -216,3 +216,82 @@ fn the_geometric_controller_catches_the_dropped_load() {
     assert!(err < 1e-6, "{err}");
     assert!(!trace.switches.is_empty());
 }
+
+/// Rigid loads (Lee 2018's payload-attitude loop, here on the same cascade): at the
+/// solved equilibria of `box4` and `triangle3` the controller returns the equilibrium
+/// thrusts to 1e-9; the allocation with lever arms makes the asked force and torque to
+/// 1e-9; `box4` dropped 0.25 m onto slack cables and tilted 10 degrees is caught and
+/// settled, position and attitude.
+#[test]
+fn rigid_loads_are_held_and_caught() {
+    for name in ["box4", "triangle3"] {
+        let team = Team::open(name).unwrap();
+        let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+            .unwrap()
+            .equilibrium;
+        let mut u = vec![0.0; eq.input.len()];
+        hold(&team, &eq).control(0.0, &eq.state, &mut u);
+        let worst = u
+            .iter()
+            .zip(&eq.input)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{name}: {worst:e}");
+    }
+    // The wrench allocation.
+    let q = [
+        [0.3, 0.0, 0.95],
+        [0.0, 0.3, 0.95],
+        [-0.3, 0.0, 0.95],
+        [0.0, -0.3, 0.95],
+    ];
+    let arms = [
+        [0.4, 0.0, 0.1],
+        [0.0, 0.25, 0.1],
+        [-0.4, 0.0, 0.1],
+        [0.0, -0.25, 0.1],
+    ];
+    let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| 3.0 * c)).collect();
+    let (force, torque) = ([0.5, -0.3, 11.0], [0.2, -0.1, 0.05]);
+    let (_, mu, ok) =
+        slung::control::geometric::allocate_wrench(&mu_ref, &q, Some(&arms), force, torque, 0.2, 20.0);
+    assert!(ok);
+    let mut f = [0.0; 3];
+    let mut m = [0.0; 3];
+    for i in 0..4 {
+        let c = slung::math::cross(arms[i], mu[i]);
+        for j in 0..3 {
+            f[j] += mu[i][j];
+            m[j] += c[j];
+        }
+    }
+    for j in 0..3 {
+        assert!(
+            (f[j] - force[j]).abs() < 1e-9 && (m[j] - torque[j]).abs() < 1e-9,
+            "{f:?} {m:?}"
+        );
+    }
+    // The box4 catch.
+    let team = Team::open("box4").unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let l = lay.load_error().start;
+    let mut d = vec![0.0; lay.error_len()];
+    d[l + 2] = 0.25;
+    d[l + 3] = 10f64.to_radians();
+    let mut x0 = vec![0.0; lay.state_len()];
+    lay.retract(&eq.state, &d, &mut x0);
+    let trace = simulate(&team, &hold(&team, &eq), &x0, &settings(10.0), None).unwrap();
+    let mut e = vec![0.0; lay.error_len()];
+    lay.difference(trace.final_state(), &eq.state, &mut e);
+    let pos = (0..3).map(|j| e[l + j].powi(2)).sum::<f64>().sqrt();
+    let att = (3..6).map(|j| e[l + j].powi(2)).sum::<f64>().sqrt();
+    eprintln!(
+        "box4 caught: {} switches, after 10 s {pos:.1e} m and {att:.1e} rad off",
+        trace.switches.len()
+    );
+    assert!(pos < 1e-4 && att < 1e-3, "{pos} {att}");
+    assert!(!trace.switches.is_empty());
+}

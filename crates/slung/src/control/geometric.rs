@@ -1,5 +1,7 @@
-//! The field's standard cascade for a point load on cables (after Lee, Sreenath and
-//! Kumar 2013): a load-level PD law with feedforward gives the force the load needs; an
+//! The field's standard cascade for a load on cables (after Lee, Sreenath and Kumar
+//! 2013 for a point load, Lee 2018 for a rigid one): a load-level PD law with
+//! feedforward gives the force the load needs (and for a rigid load the torque, from the
+//! geometric attitude law on the load's SO(3)); an
 //! allocation splits it into cable forces (the least change from the reference's,
 //! every tension within bounds: a small QP solved exactly by an active set); each
 //! quadrotor then tracks the position its cable force asks for with the geometric
@@ -108,9 +110,6 @@ impl GeometricGains {
 /// Why a geometric controller cannot be built.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum GeometricError {
-    /// Only point loads so far.
-    #[error("the geometric controller handles point loads; this team carries a rigid load")]
-    RigidLoad,
     /// A gain that is not positive and finite, or tension bounds out of order.
     #[error("geometric gain `{field}` is {value}; {rule}")]
     Gain {
@@ -141,42 +140,97 @@ pub fn allocate_forces(
     t_min: f64,
     t_max: f64,
 ) -> ([f64; 3], Vec<[f64; 3]>, bool) {
+    let (lambda, mu, ok) = allocate_wrench(reference, directions, None, force, [0.0; 3], t_min, t_max);
+    ([lambda[0], lambda[1], lambda[2]], mu, ok)
+}
+
+/// [`allocate_forces`] for a rigid load: the cable forces also make the torque `torque`
+/// (world frame, about the load's centre of mass) through the lever arms `arms` (the
+/// attachment points relative to it, world frame), the constraint rows `[I; hat(p_i)]`
+/// per cable; 6x6 systems in the active set. Without `arms` it is the force alone.
+/// Returns the equality's multiplier (3 or 6 entries), the forces and the settle flag.
+pub fn allocate_wrench(
+    reference: &[[f64; 3]],
+    directions: &[[f64; 3]],
+    arms: Option<&[[f64; 3]]>,
+    force: [f64; 3],
+    torque: [f64; 3],
+    t_min: f64,
+    t_max: f64,
+) -> (Vec<f64>, Vec<[f64; 3]>, bool) {
     let n = reference.len();
-    // active[i]: None, Some(bound value).
+    let dim = if arms.is_some() { 6 } else { 3 };
+    // A_i^T y for a multiplier y = (y_f, y_t): y_f + y_t x p_i.
+    let at = |i: usize, y: &[f64]| -> [f64; 3] {
+        match arms {
+            None => [y[0], y[1], y[2]],
+            Some(p) => {
+                let c = cross([y[3], y[4], y[5]], p[i]);
+                [y[0] + c[0], y[1] + c[1], y[2] + c[2]]
+            }
+        }
+    };
+    // A_i v = (v, p_i x v).
+    let a_of = |i: usize, v: [f64; 3]| -> Vec<f64> {
+        match arms {
+            None => v.to_vec(),
+            Some(p) => {
+                let c = cross(p[i], v);
+                vec![v[0], v[1], v[2], c[0], c[1], c[2]]
+            }
+        }
+    };
+    let mut target = force.to_vec();
+    if arms.is_some() {
+        target.extend_from_slice(&torque);
+    }
     let mut active: Vec<Option<f64>> = vec![None; n];
-    let sum_ref = reference
-        .iter()
-        .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
     let mut mu = reference.to_vec();
-    let mut lambda = [0.0; 3];
+    let mut y = vec![0.0; dim];
     for _ in 0..4 * n + 1 {
-        // (n I - sum_S q q^T) lambda = F - sum mu_ref - sum_S (c - mu_ref . q) q
-        let mut m: [[f64; 3]; 3] =
-            std::array::from_fn(|j| std::array::from_fn(|k| if j == k { n as f64 } else { 0.0 }));
-        let mut rhs = sub(force, sum_ref);
-        for (i, a) in active.iter().enumerate() {
-            if let Some(c) = a {
+        // (sum_i A_i A_i^T - sum_S A_i q q^T A_i^T) y = b - sum A_i mu_ref - sum_S (c - mu_ref.q) A_i q
+        let mut m = vec![vec![0.0; dim]; dim];
+        let mut rhs = target.clone();
+        for i in 0..n {
+            let ar = a_of(i, reference[i]);
+            for r in 0..dim {
+                rhs[r] -= ar[r];
+            }
+            for k in 0..dim {
+                let mut e = vec![0.0; dim];
+                e[k] = 1.0;
+                let col = a_of(i, at(i, &e));
+                for r in 0..dim {
+                    m[r][k] += col[r];
+                }
+            }
+            if let Some(c) = active[i] {
                 let q = directions[i];
+                let aq = a_of(i, q);
                 let s = c - dot(reference[i], q);
-                for j in 0..3 {
-                    rhs[j] -= s * q[j];
-                    for k in 0..3 {
-                        m[j][k] -= q[j] * q[k];
+                for r in 0..dim {
+                    rhs[r] -= s * aq[r];
+                    for k in 0..dim {
+                        m[r][k] -= aq[r] * aq[k];
                     }
                 }
             }
         }
-        lambda = solve3(m, rhs).unwrap_or(lambda);
+        if let Some(sol) = solve_dense(m, rhs) {
+            y = sol;
+        }
         let mut worst: Option<(usize, f64, f64)> = None;
         let mut drop = None;
         for i in 0..n {
             let q = directions[i];
+            let base = at(i, &y);
+            let free: [f64; 3] = std::array::from_fn(|j| reference[i][j] + base[j]);
             let nu = match active[i] {
-                Some(c) => c - dot(reference[i], q) - dot(lambda, q),
+                Some(c) => c - dot(free, q),
                 None => 0.0,
             };
             for j in 0..3 {
-                mu[i][j] = reference[i][j] + lambda[j] + nu * q[j];
+                mu[i][j] = free[j] + nu * q[j];
             }
             match active[i] {
                 // A lower bound's multiplier must push up, an upper's down.
@@ -196,29 +250,42 @@ pub fn allocate_forces(
             }
         }
         match (worst, drop) {
-            (None, None) => return (lambda, mu, true),
+            (None, None) => return (y, mu, true),
             (Some((i, _, bound)), _) => active[i] = Some(bound),
             (None, Some(i)) => active[i] = None,
         }
     }
-    (lambda, mu, false)
+    (y, mu, false)
 }
 
-/// Solves a 3x3 system by Cramer's rule (`None` if singular).
-fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
-    let det = |a: [[f64; 3]; 3]| dot(a[0], cross(a[1], a[2]));
-    let d = det(m);
-    if d.abs() < 1e-300 {
-        return None;
-    }
-    let col = |k: usize| {
-        let mut a = m;
-        for j in 0..3 {
-            a[j][k] = b[j];
+/// Solves a small dense system by Gaussian elimination with partial pivoting (`None` if
+/// singular).
+fn solve_dense(mut m: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let d = b.len();
+    for c in 0..d {
+        let p = (c..d).max_by(|&i, &j| m[i][c].abs().total_cmp(&m[j][c].abs()))?;
+        if m[p][c].abs() < 1e-300 {
+            return None;
         }
-        det(a) / d
-    };
-    Some([col(0), col(1), col(2)])
+        m.swap(c, p);
+        b.swap(c, p);
+        let (top, below) = m.split_at_mut(c + 1);
+        let pivot = &top[c];
+        let bc = b[c];
+        for (row, br) in below.iter_mut().zip(b[c + 1..].iter_mut()) {
+            let f = row[c] / pivot[c];
+            for (v, pv) in row[c..].iter_mut().zip(&pivot[c..]) {
+                *v -= f * pv;
+            }
+            *br -= f * bc;
+        }
+    }
+    let mut x = vec![0.0; d];
+    for r in (0..d).rev() {
+        let s: f64 = (r + 1..d).map(|k| m[r][k] * x[k]).sum();
+        x[r] = (b[r] - s) / m[r][r];
+    }
+    Some(x)
 }
 
 /// `vee` of a skew-symmetric matrix.
@@ -271,15 +338,12 @@ impl std::fmt::Debug for GeometricController {
 }
 
 impl GeometricController {
-    /// The controller of `team` about `reference` (point loads).
+    /// The controller of `team` about `reference` (point or rigid load).
     pub fn new<T: Trajectory + Send + Sync + 'static>(
         team: &Team,
         reference: T,
         gains: GeometricGains,
     ) -> Result<Self, GeometricError> {
-        if team.rigid_body().is_some() {
-            return Err(GeometricError::RigidLoad);
-        }
         if reference.layout() != team.layout() {
             return Err(GeometricError::Layout);
         }
@@ -354,12 +418,14 @@ impl Controller for GeometricController {
         };
         let (xl, vl) = (v3(x, lay.load_position()), v3(x, lay.load_velocity()));
         let (xl_ref, vl_ref) = (v3(x_ref, lay.load_position()), v3(x_ref, lay.load_velocity()));
-        // Reference cable forces and directions.
+        // Reference cable forces and directions (from each attachment point).
         let tensions = team.tensions(x_ref);
+        let anchors_ref: Vec<([f64; 3], [f64; 3])> = (0..n).map(|i| team.anchor(x_ref, i)).collect();
+        let anchors: Vec<([f64; 3], [f64; 3])> = (0..n).map(|i| team.anchor(x, i)).collect();
         let mut mu_ref = Vec::with_capacity(n);
         let mut q_ref = Vec::with_capacity(n);
         for (i, t_i) in tensions.iter().enumerate() {
-            let d = sub(v3(x_ref, lay.quad_position(i)), xl_ref);
+            let d = sub(v3(x_ref, lay.quad_position(i)), anchors_ref[i].0);
             let q = scale(d, 1.0 / norm(d));
             q_ref.push(q);
             mu_ref.push(scale(q, *t_i));
@@ -374,7 +440,44 @@ impl Controller for GeometricController {
         let evl = sub(vl, vl_ref);
         let force: [f64; 3] =
             std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
-        let (_, mu, feasible) = allocate_forces(&mu_ref, &q_ref, force, self.gains.min_tension, self.t_max);
+        // A rigid load's attitude: the reference's torque, corrected by the geometric
+        // law on SO(3) at the load's frequency, made by the cables' lever arms.
+        let (mu, feasible) = match (team.rigid_body(), lay.load_quaternion(), lay.load_rate()) {
+            (Some(body), Some(qr), Some(wr)) => {
+                let rl = quat_to_matrix::<f64>(x[qr.clone()].try_into().expect("quaternion"));
+                let rl_ref = quat_to_matrix::<f64>(x_ref[qr].try_into().expect("quaternion"));
+                let arms_ref: Vec<[f64; 3]> = body.attachments.iter().map(|r| matvec(rl_ref, *r)).collect();
+                let torque_ref = (0..n).fold([0.0; 3], |a, i| {
+                    let c = cross(arms_ref[i], mu_ref[i]);
+                    [a[0] + c[0], a[1] + c[1], a[2] + c[2]]
+                });
+                let e_r = attitude_error(rl, rl_ref);
+                let w = v3(x, wr.clone());
+                let wd = matvec(matmul(transpose(rl), rl_ref), v3(x_ref, wr));
+                let e_w = sub(w, wd);
+                let j = body.inertia;
+                // Body-frame correction, to the world frame.
+                let corr: [f64; 3] =
+                    std::array::from_fn(|k| -j[k] * (wl * wl * e_r[k] + 2.0 * zl * wl * e_w[k]));
+                let corr_w = matvec(rl, corr);
+                let torque: [f64; 3] = std::array::from_fn(|k| torque_ref[k] + corr_w[k]);
+                let arms: Vec<[f64; 3]> = body.attachments.iter().map(|r| matvec(rl, *r)).collect();
+                let (_, mu, ok) = allocate_wrench(
+                    &mu_ref,
+                    &q_ref,
+                    Some(&arms),
+                    force,
+                    torque,
+                    self.gains.min_tension,
+                    self.t_max,
+                );
+                (mu, ok)
+            }
+            _ => {
+                let (_, mu, ok) = allocate_forces(&mu_ref, &q_ref, force, self.gains.min_tension, self.t_max);
+                (mu, ok)
+            }
+        };
         self.calls.set(self.calls.get() + 1);
         if !feasible {
             self.fallbacks.set(self.fallbacks.get() + 1);
@@ -389,15 +492,15 @@ impl Controller for GeometricController {
             let (xi, vi) = (v3(x, lay.quad_position(i)), v3(x, lay.quad_velocity(i)));
             // Slack-aware anchor: a taut cable ties the quadrotor to the load where it is;
             // a slack one leaves it holding its place about the reference.
-            let use_ref = norm(sub(xi, xl)) <= cable.length;
-            let anchor = if use_ref { xl_ref } else { xl };
+            let use_ref = norm(sub(xi, anchors[i].0)) <= cable.length;
+            let anchor = if use_ref { anchors_ref[i].0 } else { anchors[i].0 };
             let xd: [f64; 3] =
                 std::array::from_fn(|j| anchor[j] + (cable.length + tension / cable.stiffness) * qd[j]);
             let vi_ref = v3(x_ref, lay.quad_velocity(i));
             let vd: [f64; 3] = if use_ref {
                 vi_ref
             } else {
-                std::array::from_fn(|j| vl[j] + vi_ref[j] - vl_ref[j])
+                std::array::from_fn(|j| anchors[i].1[j] + vi_ref[j] - anchors_ref[i].1[j])
             };
             let cable_ff = mu[i];
             // The quadrotor accelerates with the load's desired acceleration (taut).
