@@ -155,6 +155,29 @@ fn cases() -> Vec<Case> {
             settle_at_end: false,
         },
         Case {
+            name: "noise-200hz",
+            criterion: "200 Hz, MODEL.md's example noise, no latency; load 0.1 m off; load and every quadrotor within 2 cm for the last 1 s",
+            perturbation: Perturbation {
+                load_offset: 0.1,
+                ..p
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.02,
+            flight: Some(Flight {
+                control_rate: Some(200.0),
+                noise: slung::flight::Noise {
+                    position: 0.002,
+                    attitude: 0.005,
+                    velocity: 0.01,
+                    rate: 0.01,
+                },
+                ..Flight::default()
+            }),
+            plan: false,
+            mass_factor: None,
+            settle_at_end: false,
+        },
+        Case {
             name: "latency-10ms",
             criterion: "100 Hz, 10 ms latency; load 0.1 m off; load and every quadrotor within 1 cm for the last 1 s",
             perturbation: Perturbation {
@@ -214,7 +237,9 @@ fn cases() -> Vec<Case> {
 pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
     if team.rigid_body().is_some() {
-        bail!("--scenario: compare's plan case needs a flatness plan, which rigid loads do not have yet; give a point-load scenario");
+        bail!(
+            "--scenario: compare's plan case needs a flatness plan, which rigid loads do not have yet; give a point-load scenario"
+        );
     }
     if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
         bail!("--runs: give 1 to {} runs per case", slung::pipeline::MAX_RUNS);

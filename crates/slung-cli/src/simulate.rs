@@ -214,6 +214,10 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let controller: Box<dyn Controller> = match a.controller {
         ControllerArg::Geometric => {
             let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
+            design_note = Some(
+                "geometric cascade: load PD, cable-force allocation (least change within the tension bounds), SE(3) attitude law"
+                    .to_string(),
+            );
             Box::new(
                 slung::control::geometric::GeometricController::new(
                     &team,
@@ -315,6 +319,9 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let mut summary = summary(flown, &trace, &settings, active, conserved, &a.out);
     if let Some(note) = design_note {
         summary["design"] = json!(note);
+    }
+    if let Some(r) = active.report() {
+        summary["controller_report"] = json!(r);
     }
     if let Some(f) = &flight {
         summary["flight"] = flight_summary(f);
@@ -433,6 +440,9 @@ fn print_summary(s: &serde_json::Value) {
     );
     if let Some(d) = s["design"].as_str() {
         say!("  controller: {d}");
+    }
+    if let Some(r) = s["controller_report"].as_str() {
+        say!("  {r}");
     }
     if let Some(t) = s["truth"].as_str() {
         say!(

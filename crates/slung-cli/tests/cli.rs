@@ -1282,7 +1282,7 @@ fn compare_runs_both_controllers_on_the_same_cases() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(dir.join("compare.csv")).unwrap();
     let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
-    assert_eq!(rows.len(), 18, "{text}");
+    assert_eq!(rows.len(), 20, "{text}");
     assert!(rows.iter().all(|r| r[2] == "4" && !r[7].is_empty()));
     // The catch: both settle every run; in the lab the paper's gain held settles none.
     assert_eq!((rows[0][1], rows[0][4]), ("lqr", "1"));

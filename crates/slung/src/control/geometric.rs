@@ -550,4 +550,10 @@ impl Controller for GeometricController {
     fn name(&self) -> String {
         "geometric".into()
     }
+    fn report(&self) -> Option<String> {
+        let (calls, fallbacks) = self.allocation_stats();
+        Some(format!(
+            "allocation: {calls} calls, {fallbacks} whose active set did not settle (equality kept)"
+        ))
+    }
 }

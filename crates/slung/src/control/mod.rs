@@ -24,6 +24,11 @@ pub trait Controller {
     fn control(&self, t: f64, x: &[f64], u: &mut [f64]);
     /// A short description for summaries and reports.
     fn name(&self) -> String;
+    /// What the controller counted during a run, for its summary (e.g. the geometric
+    /// controller's allocation fallbacks); `None` by default.
+    fn report(&self) -> Option<String> {
+        None
+    }
 }
 
 impl<C: Controller + ?Sized> Controller for Box<C> {
@@ -32,6 +37,9 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     }
     fn name(&self) -> String {
         (**self).name()
+    }
+    fn report(&self) -> Option<String> {
+        (**self).report()
     }
 }
 
