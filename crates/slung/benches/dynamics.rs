@@ -172,3 +172,41 @@ fn lqr_control_step(bencher: Bencher, n: usize) {
         black_box(&u);
     });
 }
+
+/// Issue 17, point 2: the allocation alone, four cables: free (no bound active) and with
+/// a floor active, force only and with a rigid load's torque rows.
+#[divan::bench(args = ["force", "force_floor", "wrench", "wrench_floor"], sample_count = 50)]
+fn allocation(bencher: Bencher, case: &str) {
+    use slung::control::geometric::allocate_wrench;
+    let q: Vec<[f64; 3]> = [
+        [0.3, 0.0, 0.95],
+        [0.0, 0.3, 0.95],
+        [-0.3, 0.0, 0.95],
+        [0.0, -0.3, 0.95],
+    ]
+    .to_vec();
+    let arms = [
+        [0.4, 0.0, 0.1],
+        [0.0, 0.25, 0.1],
+        [-0.4, 0.0, 0.1],
+        [0.0, -0.25, 0.1],
+    ];
+    let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| 3.0 * c)).collect();
+    let force = if case.ends_with("floor") {
+        [-60.0, 0.0, 11.0]
+    } else {
+        [0.5, -0.3, 11.0]
+    };
+    let arms = case.starts_with("wrench").then_some(&arms[..]);
+    bencher.bench_local(|| {
+        black_box(allocate_wrench(
+            &mu_ref,
+            &q,
+            arms,
+            black_box(force),
+            [0.2, -0.1, 0.05],
+            0.2,
+            20.0,
+        ));
+    });
+}
