@@ -350,7 +350,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         "compare",
         &Axes {
             title: format!("{}: success rate per case, LQR against geometric", team.name()),
-            x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 latency, 7 wind, 8 mass"
+            x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass"
                 .into(),
             y: "success rate (%)".into(),
             log_log: false,
