@@ -480,3 +480,63 @@ fn tvlqr_tracks_the_plan() {
     assert!(late < 6.7e-3, "{late:e}");
     assert!(off.final_load_error < 3e-4, "{}", off.final_load_error);
 }
+
+/// Attitude paths for a rigid load (issue 15, point 1): the waypoint attitudes are
+/// met, six derivatives of the chart's rotation vector are continuous, the path is at
+/// rest at both ends, it does not depend on where time zero is, the body rate is the
+/// derivative of the attitude (central differences on SO(3) to 1e-7), and a turn the
+/// chart cannot take is refused with the waypoint named.
+#[test]
+fn attitude_paths_are_smooth_on_so3() {
+    use slung::flatness::attitude::{plan_attitude, quat_from_rpy};
+    use slung::math::{quat_conj, quat_log, quat_mul};
+    let times = [0.0, 1.5, 3.0, 5.0];
+    let rpy = [
+        [0.0, 0.0, 0.0],
+        [0.4, -0.3, 1.2],
+        [-0.2, 0.5, 2.4],
+        [0.0, 0.0, 2.0],
+    ];
+    let p = plan_attitude(&times, &rpy, &Default::default()).unwrap();
+    let angle = |a: [f64; 4], b: [f64; 4]| {
+        let v = quat_log(quat_mul(quat_conj(a), b));
+        (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+    };
+    for (t, a) in times.iter().zip(&rpy) {
+        // The planner meets its waypoints to its KKT residual, about 1e-12 of the
+        // rotation vectors' size (up to 2.6 rad here).
+        let e = angle(p.quaternion(*t), quat_from_rpy(*a));
+        assert!(e < 1e-11, "t = {t}: {e:e}");
+    }
+    for order in 0..=6 {
+        let c = p.path.continuity_error(order);
+        assert!(c < 1e-8, "order {order}: {c:e}");
+    }
+    for t in [0.0, 5.0] {
+        for order in 1..=6 {
+            assert!(
+                p.path.derivative(t, order).iter().all(|v| v.abs() < 1e-8),
+                "t = {t}, order {order}"
+            );
+        }
+        assert!(p.body_rate(t).iter().all(|v| v.abs() < 1e-9));
+    }
+    let later: Vec<f64> = times.iter().map(|t| t + 100.0).collect();
+    let q = plan_attitude(&later, &rpy, &Default::default()).unwrap();
+    for k in 0..=50 {
+        let t = 0.1 * k as f64;
+        assert!(angle(p.quaternion(t), q.quaternion(t + 100.0)) < 1e-10, "t = {t}");
+    }
+    let h = 1e-5;
+    let mut worst = 0.0f64;
+    for k in 1..50 {
+        let t = 0.1 * k as f64;
+        let fd =
+            quat_log(quat_mul(quat_conj(p.quaternion(t - h)), p.quaternion(t + h))).map(|v| v / (2.0 * h));
+        let w = p.body_rate(t);
+        worst = worst.max((0..3).map(|j| (fd[j] - w[j]).abs()).fold(0.0, f64::max));
+    }
+    assert!(worst < 1e-7, "{worst:e}");
+    let far = plan_attitude(&[0.0, 1.0], &[[0.0; 3], [0.0, 0.0, 3.1]], &Default::default());
+    assert!(matches!(far, Err(slung::poly::PlanError::Input(m)) if m.contains("waypoint 1")));
+}

@@ -16,6 +16,7 @@
 //! involves R_i'' and so x_i''''). The map exists while every `T_i > 0`, every `f_i > 0`
 //! and every body z axis stays above the horizon; elsewhere it reports which failed.
 
+pub mod attitude;
 mod plan;
 
 pub use plan::{Extreme, FlatPlan, FlatSettings, Limits, Margins, TensionMode, Waypoints, plan_flat};
