@@ -145,6 +145,14 @@ pub struct WaypointSpec {
         deserialize_with = "crate::model::threes"
     )]
     pub tensions: Option<Vec<[f64; 3]>>,
+    /// A rigid load's attitude as Z-Y-X angles `[roll, pitch, yaw]` (rad); absent: level,
+    /// yaw 0.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::model::three_opt"
+    )]
+    pub load_attitude: Option<[f64; 3]>,
 }
 
 impl WaypointFile {

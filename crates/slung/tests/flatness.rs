@@ -540,3 +540,31 @@ fn attitude_paths_are_smooth_on_so3() {
     let far = plan_attitude(&[0.0, 1.0], &[[0.0; 3], [0.0, 0.0, 3.1]], &Default::default());
     assert!(matches!(far, Err(slung::poly::PlanError::Input(m)) if m.contains("waypoint 1")));
 }
+
+/// `load_attitude` in waypoint files: level with yaw 0 where a waypoint gives none,
+/// three angles or a clear error, and refused for a point load's plan.
+#[test]
+fn waypoint_files_carry_load_attitudes() {
+    let text = "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n\n[[waypoint]]\nt = 2.0\nload = [1.0, 0.0, 0.0]\nload_attitude = [0.1, 0.0, 1.0]\n";
+    let w = Waypoints::parse(text, 3).unwrap();
+    assert_eq!(w.load_attitude, Some(vec![[0.0; 3], [0.1, 0.0, 1.0]]));
+    let p = slung::flatness::attitude::plan_attitude(
+        &w.times,
+        w.load_attitude.as_ref().unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    assert!(p.body_rate(2.0).iter().all(|v| v.abs() < 1e-9));
+    let bad = text.replace("[0.1, 0.0, 1.0]", "[0.1, 1.0]");
+    assert!(Waypoints::parse(&bad, 3).is_err());
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let refused = plan_flat(&team, &eq, &w, &FlatSettings::default());
+    assert!(matches!(refused, Err(slung::flatness::FlatError::Input(m)) if m.contains("load_attitude")));
+    assert!(
+        Waypoints::parse(&text.replace("\nload_attitude = [0.1, 0.0, 1.0]", ""), 3)
+            .unwrap()
+            .load_attitude
+            .is_none()
+    );
+}

@@ -23,6 +23,10 @@ pub struct Waypoints {
     pub yaws: Option<Vec<Vec<f64>>>,
     /// `F_1 .. F_{n-1}` at every waypoint (N), for [`TensionMode::Waypoints`].
     pub tensions: Option<Vec<Vec<[f64; 3]>>>,
+    /// A rigid load's attitude at every waypoint (Z-Y-X angles, rad; level with yaw 0
+    /// where a waypoint gives none), when any waypoint gives one
+    /// ([`crate::flatness::attitude::plan_attitude`] plans through them).
+    pub load_attitude: Option<Vec<[f64; 3]>>,
 }
 
 impl Waypoints {
@@ -33,6 +37,7 @@ impl Waypoints {
             load,
             yaws: None,
             tensions: None,
+            load_attitude: None,
         }
     }
 
@@ -78,6 +83,10 @@ impl Waypoints {
             yaws: has_yaw.then(|| w.iter().map(|p| p.yaw.clone().unwrap_or_default()).collect()),
             tensions: has_tensions
                 .then(|| w.iter().map(|p| p.tensions.clone().unwrap_or_default()).collect()),
+            load_attitude: w
+                .iter()
+                .any(|p| p.load_attitude.is_some())
+                .then(|| w.iter().map(|p| p.load_attitude.unwrap_or([0.0; 3])).collect()),
         })
     }
 
@@ -521,6 +530,11 @@ pub fn plan_flat(
     if team.rigid_body().is_some() {
         return Err(FlatError::Input(
             "flatness planning takes point loads only so far; planning for a rigid load (its pose as a flat output) is not built yet".into(),
+        ));
+    }
+    if waypoints.load_attitude.is_some() {
+        return Err(FlatError::Input(
+            "waypoints: `load_attitude` is for a rigid load; this team's load is a point".into(),
         ));
     }
     if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
