@@ -1290,3 +1290,66 @@ fn compare_runs_both_controllers_on_the_same_cases() {
     assert_eq!((rows[10][0], rows[10][1], rows[10][4]), ("lab-catch", "lqr", "0"));
     assert!(dir.join("compare.png").exists());
 }
+
+/// `--gains FILE` for the geometric controller: the shipped gentle set flies the catch;
+/// an unknown key is refused with its place, and `--gains` without the geometric
+/// controller is refused.
+#[test]
+fn geometric_gains_come_from_a_file() {
+    let gentle = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/gains/geometric_gentle.toml");
+    let out = tmp("gentle.csv");
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "10",
+        "--start",
+        "slack-drop",
+        "0.3",
+        "--controller",
+        "geometric",
+        "--gains",
+        gentle.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = read_table(&out);
+    let (first, last) = (&rows[0], rows.last().unwrap());
+    let off = ((last["load.x"] - first["load.x"]).powi(2)
+        + (last["load.y"] - first["load.y"]).powi(2)
+        + (last["load.z"] - (first["load.z"] - 0.3)).powi(2))
+    .sqrt();
+    assert!(off < 1e-3, "load {off} m off after 10 s");
+    let bad = tmp("bad_gains.toml");
+    std::fs::write(&bad, "[geometric]\nload_freq = 1.0\n").unwrap();
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "1",
+        "--controller",
+        "geometric",
+        "--gains",
+        bad.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("line 2") && stderr(&o).contains("load_freq"),
+        "{}",
+        stderr(&o)
+    );
+    let o = slung(&[
+        "simulate",
+        "--t-final",
+        "1",
+        "--gains",
+        gentle.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("--controller geometric"),
+        "{}",
+        stderr(&o)
+    );
+}
