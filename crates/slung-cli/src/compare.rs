@@ -36,7 +36,8 @@ pub struct CompareArgs {
     out: OutDir,
 }
 
-/// One case: its name, what it draws, and the flight it flies (if any).
+/// One case: its name, what it draws, and the flight it flies (if any). The default is
+/// an ideal flight about the equilibrium, judged within 1 cm.
 struct Case {
     name: &'static str,
     criterion: &'static str,
@@ -49,6 +50,22 @@ struct Case {
     mass_factor: Option<f64>,
     /// Judge coming to rest where the run ends (a steady push moves the rest point).
     settle_at_end: bool,
+}
+
+impl Default for Case {
+    fn default() -> Self {
+        Self {
+            name: "",
+            criterion: "",
+            perturbation: Perturbation::default(),
+            sizes: Sizes::default(),
+            tolerance: 0.01,
+            flight: None,
+            plan: false,
+            mass_factor: None,
+            settle_at_end: false,
+        }
+    }
 }
 
 fn cases() -> Vec<Case> {
@@ -77,11 +94,7 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Uniform,
-            tolerance: 0.01,
-            flight: None,
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "perturbed",
@@ -95,11 +108,7 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Uniform,
-            tolerance: 0.01,
-            flight: None,
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "load-offset-0.3m",
@@ -109,11 +118,7 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
-            flight: None,
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "attitude-135deg",
@@ -123,11 +128,7 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
-            flight: None,
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "plan-5cm-off",
@@ -137,11 +138,8 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
-            flight: None,
             plan: true,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "lab-catch",
@@ -150,9 +148,7 @@ fn cases() -> Vec<Case> {
             sizes: Sizes::Uniform,
             tolerance: 0.02,
             flight: Some(lab),
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "noise-200hz",
@@ -173,9 +169,7 @@ fn cases() -> Vec<Case> {
                 },
                 ..Flight::default()
             }),
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "latency-10ms",
@@ -185,15 +179,12 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
             flight: Some(Flight {
                 control_rate: Some(100.0),
                 latency: 0.01,
                 ..Flight::default()
             }),
-            plan: false,
-            mass_factor: None,
-            settle_at_end: false,
+            ..Case::default()
         },
         Case {
             name: "wind-3mps",
@@ -203,7 +194,6 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
             flight: Some(Flight {
                 wind: slung::flight::Wind {
                     mean: [3.0, 0.0, 0.0],
@@ -213,9 +203,8 @@ fn cases() -> Vec<Case> {
                 },
                 ..Flight::default()
             }),
-            plan: false,
-            mass_factor: None,
             settle_at_end: true,
+            ..Case::default()
         },
         Case {
             name: "load-mass+30%",
@@ -225,11 +214,9 @@ fn cases() -> Vec<Case> {
                 ..p
             },
             sizes: Sizes::Exact,
-            tolerance: 0.01,
-            flight: None,
-            plan: false,
             mass_factor: Some(1.3),
             settle_at_end: true,
+            ..Case::default()
         },
     ]
 }
