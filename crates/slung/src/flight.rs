@@ -30,8 +30,10 @@ use crate::dynamics::{CableModes, Layout};
 use crate::math::{SplitMix64, quat_exp, quat_mul};
 use crate::model::{FlightSpec, ScenarioError, Team, invalid};
 use crate::numfmt::Num;
-use crate::ode::{HybridOde, OdeError, Solver, Switch};
-use crate::sim::{FaultRecord, SimError, SimSettings, SimStats, Trace, cable_guard, cable_switches};
+use crate::ode::{HybridOde, Solver, Switch};
+use crate::sim::{
+    FaultRecord, SimError, SimSettings, SimStats, Trace, cable_guard, cable_switches, ode_error,
+};
 use std::collections::VecDeque;
 use std::time::Instant;
 
@@ -630,20 +632,6 @@ impl<C: Controller + ?Sized> HybridOde for FlightLoop<'_, C> {
     }
     fn project(&self, y: &mut [f64]) {
         self.team.layout().normalize_quaternions(&mut y[..self.d]);
-    }
-}
-
-fn ode_error(lay: Layout, e: OdeError) -> SimError {
-    match e {
-        OdeError::NonFinite { t, index } if index < lay.state_len() => SimError::NonFinite {
-            t,
-            block: lay.block_name(index),
-        },
-        OdeError::NonFinite { t, index } => SimError::NonFinite {
-            t,
-            block: format!("rotor thrust {}", index - lay.state_len()),
-        },
-        e => SimError::Integrator(e),
     }
 }
 

@@ -325,13 +325,8 @@ pub fn simulate<C: Controller + ?Sized>(
         u_max: team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect(),
         bad_input: None,
     };
-    let mut solver = Solver::new(settings.integrator.clone(), &sys, 0.0, &x0).map_err(|e| match e {
-        OdeError::NonFinite { t, index } => SimError::NonFinite {
-            t,
-            block: lay.block_name(index),
-        },
-        e => SimError::Integrator(e),
-    })?;
+    let mut solver =
+        Solver::new(settings.integrator.clone(), &sys, 0.0, &x0).map_err(|e| ode_error(lay, e))?;
     let mut trace = Trace {
         layout: lay,
         times: Vec::with_capacity(samples),
@@ -361,13 +356,7 @@ pub fn simulate<C: Controller + ?Sized>(
                 rotor: index % 4,
             });
         }
-        result.map_err(|e| match e {
-            OdeError::NonFinite { t, index } => SimError::NonFinite {
-                t,
-                block: lay.block_name(index),
-            },
-            e => SimError::Integrator(e),
-        })?;
+        result.map_err(|e| ode_error(lay, e))?;
         let x = solver.y();
         if let Err(reason) = lay.check_magnitudes(x) {
             return Err(SimError::Diverged { t, reason });
@@ -390,6 +379,22 @@ pub fn simulate<C: Controller + ?Sized>(
     };
     trace.switches = cable_switches(&switches);
     Ok(trace)
+}
+
+/// An integrator error as a simulation error, naming the state block of a non-finite
+/// entry (entries past the team's state: the rotor thrusts of a flight's motor lag).
+pub(crate) fn ode_error(lay: Layout, e: OdeError) -> SimError {
+    match e {
+        OdeError::NonFinite { t, index } if index < lay.state_len() => SimError::NonFinite {
+            t,
+            block: lay.block_name(index),
+        },
+        OdeError::NonFinite { t, index } => SimError::NonFinite {
+            t,
+            block: format!("rotor thrust {}", index - lay.state_len()),
+        },
+        e => SimError::Integrator(e),
+    }
 }
 
 /// The integrator's guard switches as the log of cable switches.
