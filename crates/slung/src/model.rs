@@ -1004,34 +1004,22 @@ impl Team {
         if self.body.is_some() || self.n() < 3 || lost >= self.n() || !(extra_load_mass >= 0.0) {
             return None;
         }
-        let keep = |v: &[_]| -> Vec<_> {
+        fn all_but<T: Clone>(v: &[T], lost: usize) -> Vec<T> {
             v.iter()
                 .enumerate()
                 .filter(|(i, _)| *i != lost)
-                .map(|(_, x)| *x)
+                .map(|(_, x)| x.clone())
                 .collect()
-        };
+        }
         Some(Team {
             name: format!("{} without quad{lost}", self.name),
             gravity: self.gravity,
             load: Load {
                 mass: self.load.mass + extra_load_mass,
             },
-            quads: self
-                .quads
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != lost)
-                .map(|(_, q)| q.clone())
-                .collect(),
-            cables: self
-                .cables
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != lost)
-                .map(|(_, c)| c.clone())
-                .collect(),
-            inverse: keep(&self.inverse),
+            quads: all_but(&self.quads, lost),
+            cables: all_but(&self.cables, lost),
+            inverse: all_but(&self.inverse, lost),
             warnings: Vec::new(),
             body: None,
             load_inverse_inertia: self.load_inverse_inertia,
