@@ -153,6 +153,15 @@ pub struct WaypointSpec {
         deserialize_with = "crate::model::three_opt"
     )]
     pub load_attitude: Option<[f64; 3]>,
+    /// A rigid load's cable forces `f_0 .. f_{n-1}` in its body frame (N), for the
+    /// internal-force waypoint mode: only their internal part `N^T f` is used, the rest
+    /// is what the motion needs.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "crate::model::threes"
+    )]
+    pub cable_forces: Option<Vec<[f64; 3]>>,
 }
 
 impl WaypointFile {

@@ -18,6 +18,7 @@
 
 pub mod attitude;
 mod plan;
+pub mod rigid;
 
 pub use plan::{Extreme, FlatPlan, FlatSettings, Limits, Margins, TensionMode, Waypoints, plan_flat};
 
@@ -125,11 +126,12 @@ pub enum FlatError {
 /// assert!(p.input.iter().zip(&eq.input).all(|(a, b)| (a - b).abs() < 1e-12));
 /// ```
 pub fn flat_map(team: &Team, z: &FlatOutputs, t: f64) -> Result<FlatPoint, FlatError> {
-    use jet3::{add, cross, diff, norm, scale, sub, value};
+    use jet3::{add, diff, scale, sub, value};
     let n = team.n();
     if team.rigid_body().is_some() {
         return Err(FlatError::Input(
-            "the flat map takes point loads only so far; a rigid load's pose as a flat output is not built yet".into(),
+            "flat_map takes a point load; a rigid load's pose is a flat output of rigid::rigid_flat_map"
+                .into(),
         ));
     }
     if z.tensions.len() + 1 != n || z.yaws.len() != n {
@@ -169,61 +171,87 @@ pub fn flat_map(team: &Team, z: &FlatOutputs, t: f64) -> Result<FlatPoint, FlatE
     };
     for i in 0..n {
         let force = if i == 0 { f0 } else { z.tensions[i - 1] };
-        let tension = norm(force);
-        if !(tension.value() > 0.0) {
-            return Err(FlatError::Tension {
-                cable: i,
-                tension: tension.value(),
-                t,
-            });
-        }
-        let (quad, cable) = (&team.quads()[i], &team.cables()[i]);
-        let dir = scale(force, tension.recip());
-        let length = tension * (1.0 / cable.stiffness) + cable.length;
-        let x = add(z.load, scale(dir, length));
-        let a = diff(diff(x));
-        let thrust_vec = add(scale(add(a, up), k(quad.mass)), force);
-        let thrust = norm(thrust_vec);
-        let b3 = scale(thrust_vec, thrust.recip());
-        if !(thrust.value() > 0.0) || !(b3[2].value() > 0.0) {
-            return Err(FlatError::Attitude { quad: i, t });
-        }
-        let (s, c) = z.yaws[i].sin_cos();
-        let yc = [-s, c, k(0.0)];
-        let b1 = cross(yc, b3);
-        let b1 = scale(b1, norm(b1).recip());
-        let b2 = cross(b3, b1);
-        let r: [[FlatJet; 3]; 3] = std::array::from_fn(|row| [b1[row], b2[row], b3[row]]);
-        // hat(w) = R^T R': w = (W_21, W_02, W_10).
-        let rd: [[FlatJet; 3]; 3] = r.map(|row| row.map(|e| e.diff()));
-        let w_entry = |a: usize, b: usize| (0..3).fold(k(0.0), |acc, row| acc + r[row][a] * rd[row][b]);
-        let w = [w_entry(2, 1), w_entry(0, 2), w_entry(1, 0)];
-        let wv = value(w);
-        let dw = w.map(|e| e.derivative(1));
-        let jw = [0, 1, 2].map(|j| quad.inertia[j] * wv[j]);
-        let gyro = crate::math::cross(wv, jw);
-        let moment = [0, 1, 2].map(|j| quad.inertia[j] * dw[j] + gyro[j]);
-        let u = team.unmix(i, thrust.value(), moment);
-        let q = matrix_to_quat(r);
-
-        point.state[lay.quad_position(i)].copy_from_slice(&value(x));
-        point.state[lay.quad_quaternion(i)].copy_from_slice(&q.map(|e| e.value()));
-        point.state[lay.quad_velocity(i)].copy_from_slice(&x.map(|e| e.derivative(1)));
-        point.state[lay.quad_rate(i)].copy_from_slice(&wv);
-        point.state_dot[lay.quad_position(i)].copy_from_slice(&x.map(|e| e.derivative(1)));
-        point.state_dot[lay.quad_quaternion(i)].copy_from_slice(&q.map(|e| e.derivative(1)));
-        point.state_dot[lay.quad_velocity(i)].copy_from_slice(&a.map(|e| e.value()));
-        point.state_dot[lay.quad_rate(i)].copy_from_slice(&dw);
-        point.input[lay.quad_input(i)].copy_from_slice(&u);
-        point.tensions[i] = tension.value();
-        point.thrusts[i] = thrust.value();
-        point.tilts[i] = b3[2].value().clamp(-1.0, 1.0).acos();
+        quadrotor(team, i, z.load, force, z.yaws[i], t, &mut point)?;
     }
     point.state[lay.load_position()].copy_from_slice(&value(z.load));
     point.state[lay.load_velocity()].copy_from_slice(&z.load.map(|e| e.derivative(1)));
     point.state_dot[lay.load_position()].copy_from_slice(&z.load.map(|e| e.derivative(1)));
     point.state_dot[lay.load_velocity()].copy_from_slice(&a_load.map(|e| e.value()));
     Ok(point)
+}
+
+/// Quadrotor `i` of the flat map: its cable is tied at `anchor` (the load's position, or
+/// a rigid load's attachment point) and pulls the load with `force = T_i q_i` (world
+/// frame); fills the quadrotor's entries of `point`, its tension, thrust and tilt.
+fn quadrotor(
+    team: &Team,
+    i: usize,
+    anchor: [FlatJet; 3],
+    force: [FlatJet; 3],
+    yaw: FlatJet,
+    t: f64,
+    point: &mut FlatPoint,
+) -> Result<(), FlatError> {
+    use jet3::{add, cross, diff, norm, scale, value};
+    let lay = team.layout();
+    let k = |v: f64| FlatJet::constant(v);
+    let up = [k(0.0), k(0.0), k(team.gravity())];
+    let tension = norm(force);
+    if !(tension.value() > 0.0) {
+        return Err(FlatError::Tension {
+            cable: i,
+            tension: tension.value(),
+            t,
+        });
+    }
+    let (quad, cable) = (&team.quads()[i], &team.cables()[i]);
+    let dir = scale(force, tension.recip());
+    let length = tension * (1.0 / cable.stiffness) + cable.length;
+    let x = add(anchor, scale(dir, length));
+    let a = diff(diff(x));
+    let thrust_vec = add(scale(add(a, up), k(quad.mass)), force);
+    let thrust = norm(thrust_vec);
+    let b3 = scale(thrust_vec, thrust.recip());
+    if !(thrust.value() > 0.0) || !(b3[2].value() > 0.0) {
+        return Err(FlatError::Attitude { quad: i, t });
+    }
+    let (s, c) = yaw.sin_cos();
+    let yc = [-s, c, k(0.0)];
+    let b1 = cross(yc, b3);
+    let b1 = scale(b1, norm(b1).recip());
+    let b2 = cross(b3, b1);
+    let r: [[FlatJet; 3]; 3] = std::array::from_fn(|row| [b1[row], b2[row], b3[row]]);
+    let w = body_rate(&r);
+    let wv = value(w);
+    let dw = w.map(|e| e.derivative(1));
+    let jw = [0, 1, 2].map(|j| quad.inertia[j] * wv[j]);
+    let gyro = crate::math::cross(wv, jw);
+    let moment = [0, 1, 2].map(|j| quad.inertia[j] * dw[j] + gyro[j]);
+    let u = team.unmix(i, thrust.value(), moment);
+    let q = matrix_to_quat(r);
+
+    point.state[lay.quad_position(i)].copy_from_slice(&value(x));
+    point.state[lay.quad_quaternion(i)].copy_from_slice(&q.map(|e| e.value()));
+    point.state[lay.quad_velocity(i)].copy_from_slice(&x.map(|e| e.derivative(1)));
+    point.state[lay.quad_rate(i)].copy_from_slice(&wv);
+    point.state_dot[lay.quad_position(i)].copy_from_slice(&x.map(|e| e.derivative(1)));
+    point.state_dot[lay.quad_quaternion(i)].copy_from_slice(&q.map(|e| e.derivative(1)));
+    point.state_dot[lay.quad_velocity(i)].copy_from_slice(&a.map(|e| e.value()));
+    point.state_dot[lay.quad_rate(i)].copy_from_slice(&dw);
+    point.input[lay.quad_input(i)].copy_from_slice(&u);
+    point.tensions[i] = tension.value();
+    point.thrusts[i] = thrust.value();
+    point.tilts[i] = b3[2].value().clamp(-1.0, 1.0).acos();
+    Ok(())
+}
+
+/// The body angular velocity of a rotation given as jets: `hat(w) = R^T R'`, so
+/// `w = (W_21, W_02, W_10)` (one order fewer than `R` is exact).
+fn body_rate(r: &[[FlatJet; 3]; 3]) -> [FlatJet; 3] {
+    let rd: [[FlatJet; 3]; 3] = r.map(|row| row.map(|e| e.diff()));
+    let w_entry =
+        |a: usize, b: usize| (0..3).fold(FlatJet::constant(0.0), |acc, row| acc + r[row][a] * rd[row][b]);
+    [w_entry(2, 1), w_entry(0, 2), w_entry(1, 0)]
 }
 
 /// The dynamics residual of a flat point: `max_j |x'_j - f_j(x, u)| / max(1, |f|_inf)`,

@@ -2,6 +2,8 @@
 //! of three modes, the yaws held or planned; the full state and inputs by the flat map,
 //! with feasibility margins sampled densely along the whole plan.
 
+use super::attitude::{AttitudePlan, plan_attitude, quat_from_rpy};
+use super::rigid::{Grasp, Internal, RigidOutputs, TensionBand, rigid_flat_map};
 use super::{FlatError, FlatJet, FlatOutputs, FlatPoint, JET_LEN, dynamics_residual, flat_map};
 use crate::dynamics::Layout;
 use crate::equilibrium::Equilibrium;
@@ -27,6 +29,9 @@ pub struct Waypoints {
     /// where a waypoint gives none), when any waypoint gives one
     /// ([`crate::flatness::attitude::plan_attitude`] plans through them).
     pub load_attitude: Option<Vec<[f64; 3]>>,
+    /// A rigid load's body-frame cable forces `f_0 .. f_{n-1}` at every waypoint (N), for
+    /// [`TensionMode::Waypoints`] with a rigid load: their internal parts are planned.
+    pub cable_forces: Option<Vec<Vec<[f64; 3]>>>,
 }
 
 impl Waypoints {
@@ -38,6 +43,7 @@ impl Waypoints {
             yaws: None,
             tensions: None,
             load_attitude: None,
+            cable_forces: None,
         }
     }
 
@@ -57,6 +63,10 @@ impl Waypoints {
         };
         let has_yaw = all_or_none("yaw", w.iter().filter(|p| p.yaw.is_some()).count())?;
         let has_tensions = all_or_none("tensions", w.iter().filter(|p| p.tensions.is_some()).count())?;
+        let has_forces = all_or_none(
+            "cable_forces",
+            w.iter().filter(|p| p.cable_forces.is_some()).count(),
+        )?;
         for (k, p) in w.iter().enumerate() {
             if let Some(y) = &p.yaw
                 && y.len() != n
@@ -64,6 +74,14 @@ impl Waypoints {
                 return Err(FlatError::Input(format!(
                     "waypoint {k}: `yaw` has {} values, the team has {n} quadrotors",
                     y.len()
+                )));
+            }
+            if let Some(f) = &p.cable_forces
+                && f.len() != n
+            {
+                return Err(FlatError::Input(format!(
+                    "waypoint {k}: `cable_forces` has {} vectors; a team of {n} has {n} cables",
+                    f.len()
                 )));
             }
             if let Some(f) = &p.tensions
@@ -87,6 +105,11 @@ impl Waypoints {
                 .iter()
                 .any(|p| p.load_attitude.is_some())
                 .then(|| w.iter().map(|p| p.load_attitude.unwrap_or([0.0; 3])).collect()),
+            cable_forces: has_forces.then(|| {
+                w.iter()
+                    .map(|p| p.cable_forces.clone().unwrap_or_default())
+                    .collect()
+            }),
         })
     }
 
@@ -97,8 +120,16 @@ impl Waypoints {
     }
 }
 
-/// How the tension paths `F_1 .. F_{n-1}` are chosen.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// How the tension paths `F_1 .. F_{n-1}` (point load) or the internal forces (rigid
+/// load) are chosen.
+///
+/// With a rigid load the wrench the motion needs is always spread by `G^+` (the least
+/// cable forces that make it), and the mode picks the internal forces `lambda` on top:
+/// `Hold` and `Share` both hold the equilibrium's (`lambda = N^T f*`, so at rest the
+/// equilibrium's forces come back exactly); `Band` keeps every tension within a band with
+/// the least internal force ([`TensionBand`] says what it guarantees); `Waypoints` plans
+/// `lambda` through the internal parts of the `cable_forces` given at every waypoint.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum TensionMode {
     /// The paper's: `F_1 .. F_{n-1}` held at the equilibrium's values, so cable 0 alone
     /// takes every change of load force, `F_0 = F_0* + m_L a_L`. Guarantees constant
@@ -115,6 +146,8 @@ pub enum TensionMode {
     /// vectors given at every waypoint. Guarantees only what those vectors imply; check
     /// the margins.
     Waypoints,
+    /// Rigid loads only: every tension within `[min, max]` by the least internal force.
+    Band(TensionBand),
 }
 
 /// Hard limits a plan is checked against (the rotor limits come from the team).
@@ -126,6 +159,8 @@ pub struct Limits {
     pub max_tilt: f64,
     /// Smallest distance between quadrotor centres (m). Default 0.5.
     pub min_separation: f64,
+    /// Largest tilt of a rigid load's body z axis from vertical (rad). Default 90 degrees.
+    pub max_load_tilt: f64,
 }
 
 impl Default for Limits {
@@ -134,6 +169,7 @@ impl Default for Limits {
             min_tension: 0.0,
             max_tilt: 60f64.to_radians(),
             min_separation: 0.5,
+            max_load_tilt: std::f64::consts::FRAC_PI_2,
         }
     }
 }
@@ -217,6 +253,11 @@ pub struct Margins {
     pub min_headroom: Extreme,
     /// Largest dynamics residual `|x' - f(x, u)| / max(1, |f|)` at the samples.
     pub max_residual: f64,
+    /// A rigid load's largest tilt from level (rad; NaN for a point load).
+    pub max_load_tilt: Extreme,
+    /// A rigid load's attitude error: the largest angle between the plan's attitude at a
+    /// waypoint's time and the `load_attitude` asked for there (rad; 0 for a point load).
+    pub load_attitude_error: f64,
 }
 
 impl Margins {
@@ -254,6 +295,15 @@ impl Margins {
                 limits.max_tilt.to_degrees()
             ));
         }
+        let l = &self.max_load_tilt;
+        if l.value > limits.max_load_tilt {
+            out.push(format!(
+                "the load tilts {:.1} degrees at t = {:.3} s (limit {:.1})",
+                l.value.to_degrees(),
+                l.t,
+                limits.max_load_tilt.to_degrees()
+            ));
+        }
         let d = &self.min_separation;
         if d.value < limits.min_separation {
             out.push(format!(
@@ -276,6 +326,38 @@ enum TensionPaths {
     Planned(PiecewisePolynomial),
 }
 
+/// The internal forces of a rigid plan.
+#[derive(Clone, Debug, PartialEq)]
+enum InternalPaths {
+    /// Constant (the equilibrium's).
+    Hold(Vec<f64>),
+    /// Chosen by a band at each time.
+    Band(Internal),
+    /// Planned polynomials, dimension `3 n - 6`.
+    Planned(PiecewisePolynomial),
+}
+
+/// The cable forces of a plan: a point load's tension paths, or a rigid load's attitude
+/// and internal forces.
+#[derive(Clone, Debug)]
+enum Forces {
+    Point(TensionPaths),
+    Rigid {
+        grasp: Grasp,
+        attitude: AttitudePlan,
+        internal: InternalPaths,
+    },
+}
+
+/// The flat outputs of a plan at one time.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlanOutputs {
+    /// A point load's.
+    Point(FlatOutputs),
+    /// A rigid load's.
+    Rigid(RigidOutputs),
+}
+
 /// The yaw paths of a plan.
 #[derive(Clone, Debug, PartialEq)]
 enum YawPaths {
@@ -289,7 +371,7 @@ enum YawPaths {
 pub struct FlatPlan {
     team: Team,
     load: PiecewisePolynomial,
-    tensions: TensionPaths,
+    forces: Forces,
     yaws: YawPaths,
     margins: Margins,
 }
@@ -318,20 +400,33 @@ impl FlatPlan {
         &self.load
     }
 
+    /// A rigid load's attitude path (`None` for a point load).
+    pub fn attitude_path(&self) -> Option<&AttitudePlan> {
+        match &self.forces {
+            Forces::Rigid { attitude, .. } => Some(attitude),
+            Forces::Point(_) => None,
+        }
+    }
+
     /// Margins sampled along the plan when it was built.
     pub fn margins(&self) -> &Margins {
         &self.margins
     }
 
     /// The flat outputs at `t` (clamped to the plan's span).
-    pub fn outputs(&self, t: f64) -> FlatOutputs {
+    pub fn outputs(&self, t: f64) -> PlanOutputs {
+        let t = t.clamp(self.load.start(), self.load.end());
         let mut scratch = Vec::new();
         let l = jets(&self.load, t, &mut scratch);
         let load = [l[0], l[1], l[2]];
         let n = self.team.n();
-        let tensions = match &self.tensions {
-            TensionPaths::Hold(f) => f.iter().map(|v| v.map(FlatJet::constant)).collect(),
-            TensionPaths::Share { base, weights } => {
+        let yaws = match &self.yaws {
+            YawPaths::Hold(y) => y.iter().map(|v| FlatJet::constant(*v)).collect(),
+            YawPaths::Planned(p) => jets(p, t, &mut scratch),
+        };
+        let tensions = match &self.forces {
+            Forces::Point(TensionPaths::Hold(f)) => f.iter().map(|v| v.map(FlatJet::constant)).collect(),
+            Forces::Point(TensionPaths::Share { base, weights }) => {
                 let ma = jet3::scale(
                     jet3::diff(jet3::diff(load)),
                     FlatJet::constant(self.team.load().mass),
@@ -345,24 +440,42 @@ impl FlatPlan {
                     })
                     .collect()
             }
-            TensionPaths::Planned(p) => {
+            Forces::Point(TensionPaths::Planned(p)) => {
                 let f = jets(p, t, &mut scratch);
                 (0..n - 1)
                     .map(|i| [f[3 * i], f[3 * i + 1], f[3 * i + 2]])
                     .collect()
             }
+            Forces::Rigid {
+                attitude, internal, ..
+            } => {
+                let phi = jets(&attitude.path, t, &mut scratch);
+                let internal = match internal {
+                    InternalPaths::Hold(l) => {
+                        Internal::Given(l.iter().map(|v| FlatJet::constant(*v)).collect())
+                    }
+                    InternalPaths::Band(b) => b.clone(),
+                    InternalPaths::Planned(p) => Internal::Given(jets(p, t, &mut scratch)),
+                };
+                return PlanOutputs::Rigid(RigidOutputs {
+                    load,
+                    attitude: (attitude.origin, [phi[0], phi[1], phi[2]]),
+                    internal,
+                    yaws,
+                });
+            }
         };
-        let yaws = match &self.yaws {
-            YawPaths::Hold(y) => y.iter().map(|v| FlatJet::constant(*v)).collect(),
-            YawPaths::Planned(p) => jets(p, t, &mut scratch),
-        };
-        FlatOutputs { load, tensions, yaws }
+        PlanOutputs::Point(FlatOutputs { load, tensions, yaws })
     }
 
     /// State, input and more at `t` (clamped to the plan's span).
     pub fn point(&self, t: f64) -> Result<FlatPoint, FlatError> {
         let t = t.clamp(self.load.start(), self.load.end());
-        flat_map(&self.team, &self.outputs(t), t)
+        match (self.outputs(t), &self.forces) {
+            (PlanOutputs::Rigid(z), Forces::Rigid { grasp, .. }) => rigid_flat_map(&self.team, grasp, &z, t),
+            (PlanOutputs::Point(z), _) => flat_map(&self.team, &z, t),
+            (PlanOutputs::Rigid(_), Forces::Point(_)) => unreachable!("rigid outputs come from a rigid plan"),
+        }
     }
 
     /// Sample times every `dt` from start to end, the end included. Fails when `dt` is
@@ -480,7 +593,22 @@ impl Trajectory for FlatPlan {
     }
 }
 
-/// The tension vectors `F_i = T_i q_i` of an equilibrium, and its yaws.
+/// A rigid load's attachment points in the world `x_L + R_L r_i` (`None`: a point load).
+fn load_anchors(team: &Team, state: &[f64]) -> Option<Vec<[f64; 3]>> {
+    let lay = team.layout();
+    let body = team.rigid_body()?;
+    let q: [f64; 4] = state[lay.load_quaternion()?].try_into().expect("quaternion");
+    let r = quat_to_matrix(crate::math::quat_normalize(q));
+    let xl = &state[lay.load_position()];
+    Some(
+        body.attachments
+            .iter()
+            .map(|a| std::array::from_fn(|k| xl[k] + r[k][0] * a[0] + r[k][1] * a[1] + r[k][2] * a[2]))
+            .collect(),
+    )
+}
+
+/// The tension vectors `F_i = T_i q_i` of an equilibrium (world frame), and its yaws.
 fn equilibrium_outputs(team: &Team, eq: &Equilibrium) -> Result<(Vec<[f64; 3]>, Vec<f64>), FlatError> {
     let lay = team.layout();
     if eq.state.len() != lay.state_len() || eq.tensions.len() != team.n() {
@@ -494,10 +622,12 @@ fn equilibrium_outputs(team: &Team, eq: &Equilibrium) -> Result<(Vec<[f64; 3]>, 
         )));
     }
     let xl = &eq.state[lay.load_position()];
+    let anchors = load_anchors(team, &eq.state);
     let forces = (0..team.n())
         .map(|i| {
             let xi = &eq.state[lay.quad_position(i)];
-            let d = [xi[0] - xl[0], xi[1] - xl[1], xi[2] - xl[2]];
+            let p = anchors.as_ref().map_or([xl[0], xl[1], xl[2]], |a| a[i]);
+            let d = [xi[0] - p[0], xi[1] - p[1], xi[2] - p[2]];
             let len = crate::math::norm(d);
             d.map(|v| eq.tensions[i] * v / len)
         })
@@ -527,12 +657,7 @@ pub fn plan_flat(
     waypoints: &Waypoints,
     settings: &FlatSettings,
 ) -> Result<FlatPlan, FlatError> {
-    if team.rigid_body().is_some() {
-        return Err(FlatError::Input(
-            "flatness planning takes point loads only so far; planning for a rigid load (its pose as a flat output) is not built yet".into(),
-        ));
-    }
-    if waypoints.load_attitude.is_some() {
+    if team.rigid_body().is_none() && waypoints.load_attitude.is_some() {
         return Err(FlatError::Input(
             "waypoints: `load_attitude` is for a rigid load; this team's load is a point".into(),
         ));
@@ -553,6 +678,12 @@ pub fn plan_flat(
     if let (Some(first), Some(last)) = (waypoints.times.first(), waypoints.times.last()) {
         check_samples(last - first, settings.sample_dt, "the margins' sample_dt")?;
     }
+    if team.rigid_body().is_none() && waypoints.cable_forces.is_some() {
+        return Err(FlatError::Input(
+            "waypoints: `cable_forces` is for a rigid load; this team's load is a point (use `tensions`)"
+                .into(),
+        ));
+    }
     if waypoints.load.len() != waypoints.times.len() {
         return Err(FlatError::Input(format!(
             "{} waypoint times but {} load positions",
@@ -563,10 +694,64 @@ pub fn plan_flat(
     let (forces, eq_yaws) = equilibrium_outputs(team, eq)?;
     let load_values: Vec<Vec<f64>> = waypoints.load.iter().map(|p| p.to_vec()).collect();
     let load = plan(&waypoints.times, &load_values, &settings.poly)?;
-    let tensions = match (settings.tensions, &waypoints.tensions) {
+    let forces = if team.rigid_body().is_some() {
+        rigid_forces(team, eq, &forces, waypoints, settings)?
+    } else {
+        Forces::Point(point_tensions(eq, forces, waypoints, settings)?)
+    };
+    let yaws = match &waypoints.yaws {
+        None => YawPaths::Hold(eq_yaws),
+        Some(y) => YawPaths::Planned(plan(&waypoints.times, y, &settings.poly)?),
+    };
+    let mut plan = FlatPlan {
+        team: team.clone(),
+        load,
+        forces,
+        yaws,
+        margins: Margins {
+            samples: 0,
+            min_tension: Extreme::new(f64::INFINITY),
+            max_rotor: Extreme::new(f64::NEG_INFINITY),
+            min_rotor: Extreme::new(f64::INFINITY),
+            max_tilt: Extreme::new(f64::NEG_INFINITY),
+            min_separation: Extreme::new(f64::INFINITY),
+            min_headroom: Extreme::new(f64::INFINITY),
+            max_residual: 0.0,
+            max_load_tilt: Extreme::new(if team.rigid_body().is_some() {
+                f64::NEG_INFINITY
+            } else {
+                f64::NAN
+            }),
+            load_attitude_error: 0.0,
+        },
+    };
+    let asked: Option<Vec<(f64, [f64; 3])>> = team.rigid_body().map(|_| {
+        let a = waypoints
+            .load_attitude
+            .clone()
+            .unwrap_or_else(|| vec![[0.0; 3]; waypoints.times.len()]);
+        waypoints.times.iter().copied().zip(a).collect()
+    });
+    plan.margins = measure(&plan, settings.sample_dt, n, asked.as_deref())?;
+    Ok(plan)
+}
+
+/// A point load's tension paths for the mode.
+fn point_tensions(
+    eq: &Equilibrium,
+    forces: Vec<[f64; 3]>,
+    waypoints: &Waypoints,
+    settings: &FlatSettings,
+) -> Result<TensionPaths, FlatError> {
+    Ok(match (settings.tensions, &waypoints.tensions) {
         (TensionMode::Waypoints, None) => {
             return Err(FlatError::Input(
                 "tension mode `waypoints` needs `tensions` (F_1..F_{n-1}) at every waypoint".into(),
+            ));
+        }
+        (TensionMode::Band(_), _) => {
+            return Err(FlatError::Input(
+                "tension mode `band` is for a rigid load, whose internal forces it chooses; a point load's tensions follow from `share`, `hold` or `waypoints`".into(),
             ));
         }
         (TensionMode::Hold | TensionMode::Share, Some(_)) => {
@@ -586,33 +771,90 @@ pub fn plan_flat(
             let values: Vec<Vec<f64>> = f.iter().map(|w| w.iter().flatten().copied().collect()).collect();
             TensionPaths::Planned(plan(&waypoints.times, &values, &settings.poly)?)
         }
+    })
+}
+
+/// A rigid load's attitude path and internal forces for the mode.
+fn rigid_forces(
+    team: &Team,
+    eq: &Equilibrium,
+    world_forces: &[[f64; 3]],
+    waypoints: &Waypoints,
+    settings: &FlatSettings,
+) -> Result<Forces, FlatError> {
+    let grasp = Grasp::new(team)?;
+    let lay = team.layout();
+    let q: [f64; 4] = eq.state[lay.load_quaternion().expect("rigid")]
+        .try_into()
+        .expect("quaternion");
+    let r_eq = quat_to_matrix(crate::math::quat_normalize(q));
+    let body: Vec<[f64; 3]> = world_forces
+        .iter()
+        .map(|f| std::array::from_fn(|k| r_eq[0][k] * f[0] + r_eq[1][k] * f[1] + r_eq[2][k] * f[2]))
+        .collect();
+    let attitudes = waypoints
+        .load_attitude
+        .clone()
+        .unwrap_or_else(|| vec![[0.0; 3]; waypoints.times.len()]);
+    let attitude = plan_attitude(&waypoints.times, &attitudes, &settings.poly)?;
+    let internal = match (settings.tensions, &waypoints.cable_forces) {
+        (TensionMode::Hold | TensionMode::Share | TensionMode::Band(_), Some(_)) => {
+            return Err(FlatError::Input(
+                "the waypoints give `cable_forces`; use tension mode `waypoints` to plan the internal forces through them".into(),
+            ));
+        }
+        (TensionMode::Waypoints, None) => {
+            return Err(FlatError::Input(
+                "tension mode `waypoints` with a rigid load needs `cable_forces` (n body-frame vectors) at every waypoint".into(),
+            ));
+        }
+        (TensionMode::Waypoints, Some(f)) => {
+            let values: Vec<Vec<f64>> = f.iter().map(|w| grasp.internal_of(w)).collect();
+            InternalPaths::Planned(plan(&waypoints.times, &values, &settings.poly)?)
+        }
+        (TensionMode::Hold | TensionMode::Share, None) => InternalPaths::Hold(grasp.internal_of(&body)),
+        (TensionMode::Band(band), None) => {
+            band.validate()?;
+            if let Some((i, t)) = eq
+                .tensions
+                .iter()
+                .enumerate()
+                .find(|(_, t)| !(**t > band.min && **t < band.max))
+            {
+                return Err(FlatError::Input(format!(
+                    "the equilibrium's cable {i} tension {t:.4} N is outside the band [{}, {}] N; the band's search starts from the equilibrium: widen the band or give an equilibrium inside it",
+                    band.min, band.max
+                )));
+            }
+            let mut wrench = [0.0; 6];
+            for (f, r) in body.iter().zip(grasp.attachments()) {
+                let tq = crate::math::cross(*r, *f);
+                for k in 0..3 {
+                    wrench[k] += f[k];
+                    wrench[3 + k] += tq[k];
+                }
+            }
+            InternalPaths::Band(Internal::Band {
+                band,
+                start: grasp.internal_of(&body),
+                start_wrench: wrench,
+            })
+        }
     };
-    let yaws = match &waypoints.yaws {
-        None => YawPaths::Hold(eq_yaws),
-        Some(y) => YawPaths::Planned(plan(&waypoints.times, y, &settings.poly)?),
-    };
-    let mut plan = FlatPlan {
-        team: team.clone(),
-        load,
-        tensions,
-        yaws,
-        margins: Margins {
-            samples: 0,
-            min_tension: Extreme::new(f64::INFINITY),
-            max_rotor: Extreme::new(f64::NEG_INFINITY),
-            min_rotor: Extreme::new(f64::INFINITY),
-            max_tilt: Extreme::new(f64::NEG_INFINITY),
-            min_separation: Extreme::new(f64::INFINITY),
-            min_headroom: Extreme::new(f64::INFINITY),
-            max_residual: 0.0,
-        },
-    };
-    plan.margins = measure(&plan, settings.sample_dt, n)?;
-    Ok(plan)
+    Ok(Forces::Rigid {
+        grasp,
+        attitude,
+        internal,
+    })
 }
 
 /// Samples the plan and records its margins.
-fn measure(plan: &FlatPlan, dt: f64, n: usize) -> Result<Margins, FlatError> {
+fn measure(
+    plan: &FlatPlan,
+    dt: f64,
+    n: usize,
+    waypoints_attitudes: Option<&[(f64, [f64; 3])]>,
+) -> Result<Margins, FlatError> {
     let mut m = plan.margins.clone();
     let lay = plan.team.layout();
     for t in plan.sample_times(dt)? {
@@ -635,6 +877,18 @@ fn measure(plan: &FlatPlan, dt: f64, n: usize) -> Result<Margins, FlatError> {
             }
         }
         m.max_residual = m.max_residual.max(dynamics_residual(&plan.team, &p));
+        if let Some(range) = lay.load_quaternion() {
+            let q: [f64; 4] = p.state[range].try_into().expect("quaternion");
+            let z = quat_to_matrix(q)[2][2];
+            m.max_load_tilt.take(z.clamp(-1.0, 1.0).acos(), t, 0, 0, false);
+        }
+    }
+    if let (Some(a), Some(asked)) = (plan.attitude_path(), waypoints_attitudes) {
+        for (t, rpy) in asked {
+            let e = crate::math::quat_mul(crate::math::quat_conj(a.quaternion(*t)), quat_from_rpy(*rpy));
+            let angle = 2.0 * crate::math::norm([e[1], e[2], e[3]]).atan2(e[0].abs());
+            m.load_attitude_error = m.load_attitude_error.max(angle);
+        }
     }
     Ok(m)
 }
