@@ -569,7 +569,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         "max_tilt_deg": m.max_tilt.value.to_degrees(),
     });
     for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
-        let run = plan::track(&team, &flat, Some(&offset))?;
+        let run = plan::track(&team, &flat, Some(&offset), None)?;
         let key = if offset[0] == 0.0 {
             "exact_start"
         } else {

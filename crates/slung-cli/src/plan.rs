@@ -35,8 +35,11 @@ pub enum TensionArg {
     Share,
     /// The paper's: F_1..F_{n-1} held at the equilibrium, cable 0 takes the rest.
     Hold,
-    /// Planned through the `tensions` given at every waypoint.
+    /// Planned through the `tensions` (point load) or `cable_forces` (rigid load) given
+    /// at every waypoint.
     Waypoints,
+    /// Rigid load: every tension within --band MIN MAX by the least internal force.
+    Band,
 }
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -64,9 +67,16 @@ pub struct PlanArgs {
     /// Cable angle from vertical of the closed-form formation (degrees).
     #[arg(long, default_value_t = 30.0)]
     cable_angle: f64,
-    /// How the tension paths are chosen.
+    /// How the tension paths (point load) or internal forces (rigid load; `share` and
+    /// `hold` both hold the equilibrium's) are chosen.
     #[arg(long, value_enum, default_value_t = TensionArg::Share)]
     tensions: TensionArg,
+    /// With --tensions band: the tension band (N).
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    band: Option<Vec<f64>>,
+    /// With --tensions band: the barrier's smoothing mu (N^2).
+    #[arg(long, default_value_t = slung::flatness::rigid::TensionBand::DEFAULT_SMOOTHING)]
+    band_smoothing: f64,
     /// What the load path minimises.
     #[arg(long, value_enum, default_value_t = ObjectiveArg::Snap)]
     objective: ObjectiveArg,
@@ -85,6 +95,9 @@ pub struct PlanArgs {
     /// Smallest allowed distance between quadrotors (m).
     #[arg(long, default_value_t = 0.5)]
     min_separation: f64,
+    /// Rigid load: largest allowed tilt of the load from level (degrees).
+    #[arg(long, default_value_t = 90.0)]
+    max_load_tilt: f64,
     /// Report broken limits but still write the plan and exit 0.
     #[arg(long)]
     warn_only: bool,
@@ -100,6 +113,10 @@ pub struct PlanArgs {
     /// With --track: a load offset at the start (m, x y z).
     #[arg(long, num_args = 3, value_names = ["DX", "DY", "DZ"])]
     offset: Option<Vec<f64>>,
+    /// With --track, rigid load: the load's attitude at the start turned by this rotation
+    /// vector (degrees, body frame).
+    #[arg(long, num_args = 3, value_names = ["RX", "RY", "RZ"])]
+    attitude_offset: Option<Vec<f64>>,
     /// With --track: where to write the simulated run (CSV).
     #[arg(long)]
     trace_out: Option<OutFile>,
@@ -120,12 +137,39 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     }
     non_negative("--min-tension", a.min_tension)?;
     non_negative("--min-separation", a.min_separation)?;
-    if !a.track && (a.offset.is_some() || a.trace_out.is_some()) {
-        bail!("--offset and --trace-out need --track");
+    if !a.track && (a.offset.is_some() || a.attitude_offset.is_some() || a.trace_out.is_some()) {
+        bail!("--offset, --attitude-offset and --trace-out need --track");
     }
     if let Some(d) = &a.offset {
         finite("--offset", d)?;
     }
+    if let Some(d) = &a.attitude_offset {
+        finite("--attitude-offset", d)?;
+        if team.rigid_body().is_none() {
+            bail!("--attitude-offset turns a rigid load; this scenario's load is a point");
+        }
+    }
+    if !(a.max_load_tilt > 0.0 && a.max_load_tilt <= 180.0) {
+        bail!(
+            "--max-load-tilt must be in (0, 180] degrees, got {}",
+            slung::numfmt::Num(a.max_load_tilt)
+        );
+    }
+    let band = match (a.tensions, &a.band) {
+        (TensionArg::Band, Some(b)) => {
+            finite("--band", b)?;
+            let band = slung::flatness::rigid::TensionBand {
+                min: b[0],
+                max: b[1],
+                smoothing: a.band_smoothing,
+            };
+            band.validate().context("--band")?;
+            Some(band)
+        }
+        (TensionArg::Band, None) => bail!("--tensions band needs --band MIN MAX (N)"),
+        (_, Some(_)) => bail!("--band needs --tensions band"),
+        (_, None) => None,
+    };
     let (waypoints, source) = load_waypoints(&team, a.waypoints.as_ref())?;
     let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
     let settings = FlatSettings {
@@ -143,11 +187,13 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
             TensionArg::Share => TensionMode::Share,
             TensionArg::Hold => TensionMode::Hold,
             TensionArg::Waypoints => TensionMode::Waypoints,
+            TensionArg::Band => TensionMode::Band(band.expect("checked above")),
         },
         limits: Limits {
             min_tension: a.min_tension,
             max_tilt: a.max_tilt.to_radians(),
             min_separation: a.min_separation,
+            max_load_tilt: a.max_load_tilt.to_radians(),
         },
         sample_dt: 1e-3,
     };
@@ -164,7 +210,12 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let violations = plan.margins().violations(&settings.limits);
     let tracked = if a.track {
         let _busy = crate::progress::busy("designing TVLQR and tracking the plan");
-        Some(track(&team, &plan, a.offset.as_deref())?)
+        Some(track(
+            &team,
+            &plan,
+            a.offset.as_deref(),
+            a.attitude_offset.as_deref(),
+        )?)
     } else {
         None
     };
@@ -205,8 +256,14 @@ pub fn load_waypoints(team: &Team, file: Option<&InFile>) -> Result<(Waypoints, 
     Ok((waypoints, source))
 }
 
-/// TVLQR tracking from the plan's start, optionally with the load moved.
-pub fn track(team: &Team, plan: &FlatPlan, offset: Option<&[f64]>) -> Result<PlanTrackRun> {
+/// TVLQR tracking from the plan's start, optionally with the load moved (m) and a rigid
+/// load turned (a body-frame rotation vector, degrees).
+pub fn track(
+    team: &Team,
+    plan: &FlatPlan,
+    offset: Option<&[f64]>,
+    attitude_offset: Option<&[f64]>,
+) -> Result<PlanTrackRun> {
     use slung::trajectory::Trajectory;
     let lay = team.layout();
     let mut x0 = vec![0.0; lay.state_len()];
@@ -215,6 +272,11 @@ pub fn track(team: &Team, plan: &FlatPlan, offset: Option<&[f64]>) -> Result<Pla
         for (k, v) in d.iter().enumerate() {
             x0[lay.load_position().start + k] += v;
         }
+    }
+    if let (Some(d), Some(q)) = (attitude_offset, lay.load_quaternion()) {
+        let turn = slung::math::quat_exp([d[0].to_radians(), d[1].to_radians(), d[2].to_radians()]);
+        let q0: [f64; 4] = x0[q.clone()].try_into().expect("quaternion");
+        x0[q].copy_from_slice(&slung::math::quat_mul(q0, turn));
     }
     PlanTrack::default()
         .run(team, plan, Some(&x0))
@@ -248,11 +310,25 @@ fn summary(
         "max_tilt_deg": ext(&slung::flatness::Extreme { value: m.max_tilt.value.to_degrees(), ..m.max_tilt }),
         "min_separation": ext(&m.min_separation),
         "max_dynamics_residual": m.max_residual,
+        "load": if team.rigid_body().is_some() { "rigid" } else { "point" },
         "violations": violations,
         "plan_time_s": plan_time,
     });
+    if team.rigid_body().is_some() {
+        s["max_load_tilt_deg"] = ext(&slung::flatness::Extreme {
+            value: m.max_load_tilt.value.to_degrees(),
+            ..m.max_load_tilt
+        });
+        s["load_attitude_error_rad"] = json!(m.load_attitude_error);
+        if let Some(b) = &a.band {
+            s["band"] = json!({"min": b[0], "max": b[1], "smoothing": a.band_smoothing});
+        }
+    }
     if let Some(r) = tracked {
         s["tracking"] = json!({
+            "rms_attitude_error_rad": r.attitude_error[0],
+            "max_attitude_error_rad": r.attitude_error[1],
+            "final_attitude_error_rad": r.attitude_error[2],
             "rms_load_error": r.rms_load_error,
             "max_load_error": r.max_load_error,
             "final_load_error": r.final_load_error,
@@ -300,6 +376,14 @@ fn print_summary(s: &serde_json::Value) {
         v("min_separation"),
         t("min_separation")
     );
+    if !s["max_load_tilt_deg"].is_null() {
+        say!(
+            "    load tilt       {:9.2} deg at t = {:.3} s; attitude at the waypoints within {:.1e} rad",
+            v("max_load_tilt_deg"),
+            t("max_load_tilt_deg"),
+            s["load_attitude_error_rad"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
     say!(
         "    dynamics residual {:.1e} (|dx/dt - f(x, u)|, relative)",
         s["max_dynamics_residual"].as_f64().unwrap_or(f64::NAN)
@@ -318,5 +402,13 @@ fn print_summary(s: &serde_json::Value) {
             tr["final_load_error"].as_f64().unwrap_or(f64::NAN),
             tr["slack_intervals"].as_array().map_or(0, |a| a.len())
         );
+        if s["load"] == "rigid" {
+            say!(
+                "  load attitude error RMS {:.2e} rad, max {:.2e} rad, final {:.2e} rad",
+                tr["rms_attitude_error_rad"].as_f64().unwrap_or(f64::NAN),
+                tr["max_attitude_error_rad"].as_f64().unwrap_or(f64::NAN),
+                tr["final_attitude_error_rad"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
     }
 }

@@ -400,6 +400,7 @@ fn infeasible_plans_are_reported() {
         min_tension: 2.0,
         max_tilt: 5f64.to_radians(),
         min_separation: 2.0,
+        max_load_tilt: 0.0,
     };
     let v = plan.margins().violations(&tight);
     println!("{v:#?}");

@@ -91,6 +91,13 @@ fn the_rigid_flat_map_satisfies_the_dynamics() {
         assert!(m.samples >= 1000, "{}", m.samples);
         assert!(m.max_residual < 5e-12, "{name}: {}", m.max_residual);
         assert!(m.load_attitude_error < 1e-12, "{name}: {}", m.load_attitude_error);
+        // The load's tilt is a limit like the others.
+        let tight = slung::flatness::Limits {
+            max_load_tilt: 5f64.to_radians(),
+            ..Default::default()
+        };
+        let v = m.violations(&tight);
+        assert!(v.iter().any(|s| s.contains("the load tilts")), "{v:?}");
         // The last sample's yaw is the waypoint's 90 degrees, at rest.
         let end = p.point(4.0).unwrap();
         let lay = team.layout();
@@ -250,4 +257,60 @@ fn a_rigid_plan_is_a_trajectory() {
     assert_eq!(x, pt.state);
     assert!(dynamics_residual(&team, &pt) < 5e-12);
     assert_eq!(x.len(), 13 * 4 + 13);
+}
+
+/// The demo's carry: box4 moved 2 m in 4 s while it yaws 90 degrees.
+fn yaw_carry() -> Waypoints {
+    let mut w = Waypoints::new(vec![0.0, 4.0], vec![[0.0; 3], [2.0, 0.0, 0.0]]);
+    w.load_attitude = Some(vec![[0.0; 3], [0.0, 0.0, std::f64::consts::FRAC_PI_2]]);
+    w
+}
+
+/// TVLQR about a rigid plan in the hybrid simulator. From the exact start the plan is a
+/// solution, so the run stays on it to the integrator's tolerance (1e-9): load errors
+/// below 1e-8 m and 1e-8 rad. From a start with the load 5 cm and 5 degrees off, the
+/// loop converges to the plan's end.
+#[test]
+fn tvlqr_tracks_a_rigid_plan() {
+    let team = team("box4");
+    let p = plan(&team, &yaw_carry(), TensionMode::Hold);
+    let v = p.margins().violations(&slung::flatness::Limits::default());
+    println!(
+        "box4 yaw carry: violations {v:?}, residual {:.2e}",
+        p.margins().max_residual
+    );
+    assert!(v.is_empty(), "{v:?}");
+    let exact = slung::pipeline::PlanTrack::default()
+        .run(&team, &p, None)
+        .unwrap();
+    println!(
+        "exact start: load error RMS {:.2e} max {:.2e} m, attitude RMS {:.2e} max {:.2e} rad, {} slack intervals",
+        exact.rms_load_error,
+        exact.max_load_error,
+        exact.attitude_error[0],
+        exact.attitude_error[1],
+        exact.slack.len()
+    );
+    assert!(exact.max_load_error < 1e-8 && exact.attitude_error[1] < 1e-8);
+    assert!(exact.slack.is_empty());
+    let lay = team.layout();
+    let mut x0 = vec![0.0; lay.state_len()];
+    p.state(0.0, &mut x0);
+    x0[lay.load_position().start] += 0.05;
+    let tilt = slung::math::quat_exp([0.0, 5f64.to_radians(), 0.0]);
+    let q = lay.load_quaternion().unwrap();
+    let q0: [f64; 4] = x0[q.clone()].try_into().unwrap();
+    x0[q].copy_from_slice(&slung::math::quat_mul(q0, tilt));
+    let off = slung::pipeline::PlanTrack::default()
+        .run(&team, &p, Some(&x0))
+        .unwrap();
+    println!(
+        "5 cm and 5 degrees off: load error RMS {:.2e} m, final {:.2e} m; attitude RMS {:.2e}, final {:.2e} rad; {} slack intervals",
+        off.rms_load_error,
+        off.final_load_error,
+        off.attitude_error[0],
+        off.attitude_error[2],
+        off.slack.len()
+    );
+    assert!(off.final_load_error < 1e-3 && off.attitude_error[2] < 1e-3);
 }

@@ -331,11 +331,21 @@ enum TensionPaths {
 enum InternalPaths {
     /// Constant (the equilibrium's).
     Hold(Vec<f64>),
-    /// Chosen by a band at each time.
-    Band(Internal),
+    /// Chosen by a band at each time, the search started from the nearest entry of a
+    /// table of solutions every [`BAND_TABLE_STEP`] from the plan's start (each entry
+    /// `(lambda, W)`, tabulated in time order when the plan is built, so a time's answer
+    /// does not depend on which times were asked for before).
+    Band {
+        band: TensionBand,
+        table: Vec<(Vec<f64>, [f64; 6])>,
+        start: f64,
+    },
     /// Planned polynomials, dimension `3 n - 6`.
     Planned(PiecewisePolynomial),
 }
+
+/// Spacing of the band's table of warm starts (s).
+const BAND_TABLE_STEP: f64 = 0.01;
 
 /// The cable forces of a plan: a point load's tension paths, or a rigid load's attitude
 /// and internal forces.
@@ -353,9 +363,9 @@ enum Forces {
 #[derive(Clone, Debug, PartialEq)]
 pub enum PlanOutputs {
     /// A point load's.
-    Point(FlatOutputs),
+    Point(Box<FlatOutputs>),
     /// A rigid load's.
-    Rigid(RigidOutputs),
+    Rigid(Box<RigidOutputs>),
 }
 
 /// The yaw paths of a plan.
@@ -454,18 +464,26 @@ impl FlatPlan {
                     InternalPaths::Hold(l) => {
                         Internal::Given(l.iter().map(|v| FlatJet::constant(*v)).collect())
                     }
-                    InternalPaths::Band(b) => b.clone(),
+                    InternalPaths::Band { band, table, start } => {
+                        let k = ((t - start) / BAND_TABLE_STEP).round().max(0.0) as usize;
+                        let (lambda, wrench) = &table[k.min(table.len() - 1)];
+                        Internal::Band {
+                            band: *band,
+                            start: lambda.clone(),
+                            start_wrench: *wrench,
+                        }
+                    }
                     InternalPaths::Planned(p) => Internal::Given(jets(p, t, &mut scratch)),
                 };
-                return PlanOutputs::Rigid(RigidOutputs {
+                return PlanOutputs::Rigid(Box::new(RigidOutputs {
                     load,
                     attitude: (attitude.origin, [phi[0], phi[1], phi[2]]),
                     internal,
                     yaws,
-                });
+                }));
             }
         };
-        PlanOutputs::Point(FlatOutputs { load, tensions, yaws })
+        PlanOutputs::Point(Box::new(FlatOutputs { load, tensions, yaws }))
     }
 
     /// State, input and more at `t` (clamped to the plan's span).
@@ -725,6 +743,7 @@ pub fn plan_flat(
             load_attitude_error: 0.0,
         },
     };
+    tabulate_band(&mut plan)?;
     let asked: Option<Vec<(f64, [f64; 3])>> = team.rigid_body().map(|_| {
         let a = waypoints
             .load_attitude
@@ -834,11 +853,11 @@ fn rigid_forces(
                     wrench[3 + k] += tq[k];
                 }
             }
-            InternalPaths::Band(Internal::Band {
+            InternalPaths::Band {
                 band,
-                start: grasp.internal_of(&body),
-                start_wrench: wrench,
-            })
+                table: vec![(grasp.internal_of(&body), wrench)],
+                start: waypoints.times.first().copied().unwrap_or(0.0),
+            }
         }
     };
     Ok(Forces::Rigid {
@@ -846,6 +865,38 @@ fn rigid_forces(
         attitude,
         internal,
     })
+}
+
+/// Fills a band plan's table of warm starts in time order, each entry's search started
+/// from the one before (the first is the equilibrium's).
+fn tabulate_band(plan: &mut FlatPlan) -> Result<(), FlatError> {
+    let (start, end) = (plan.load.start(), plan.load.end());
+    let Forces::Rigid {
+        internal: InternalPaths::Band { .. },
+        ..
+    } = &plan.forces
+    else {
+        return Ok(());
+    };
+    let count = ((end - start) / BAND_TABLE_STEP).ceil() as usize;
+    for k in 0..=count {
+        let t = (start + k as f64 * BAND_TABLE_STEP).min(end);
+        let (PlanOutputs::Rigid(z), Forces::Rigid { grasp, .. }) = (plan.outputs(t), &plan.forces) else {
+            unreachable!("a rigid plan");
+        };
+        let entry = super::rigid::band_point(&plan.team, grasp, &z, t)?;
+        if let Forces::Rigid {
+            internal: InternalPaths::Band { table: t, .. },
+            ..
+        } = &mut plan.forces
+        {
+            if k == 0 {
+                t.clear();
+            }
+            t.push(entry);
+        }
+    }
+    Ok(())
 }
 
 /// Samples the plan and records its margins.

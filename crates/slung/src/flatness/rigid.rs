@@ -242,7 +242,7 @@ fn series(s: FlatJet, terms: usize, coef: impl Fn(usize) -> f64) -> FlatJet {
 pub fn quat_exp_jet(phi: [FlatJet; 3]) -> [FlatJet; 4] {
     let s = jet3::dot(phi, phi);
     let fact = |k: usize| (1..=k).fold(1.0, |a, j| a * j as f64);
-    let sign = |k: usize| if k % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = |k: usize| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
     let c = series(s, 18, |k| sign(k) / (4f64.powi(k as i32) * fact(2 * k)));
     let d = series(s, 18, |k| {
         sign(k) / (2f64.powi(2 * k as i32 + 1) * fact(2 * k + 1))
@@ -294,9 +294,80 @@ fn mat_t_vec(r: &[[FlatJet; 3]; 3], v: [FlatJet; 3]) -> [FlatJet; 3] {
     std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
 }
 
+/// The load's attitude, rate, acceleration and wrench as jets.
+struct LoadJets {
+    q: [FlatJet; 4],
+    r: [[FlatJet; 3]; 3],
+    w: [FlatJet; 3],
+    dw: [FlatJet; 3],
+    a_load: [FlatJet; 3],
+    wrench: [FlatJet; 6],
+}
+
+fn load_jets(team: &Team, inertia: &[f64; 3], z: &RigidOutputs) -> LoadJets {
+    use jet3::{add, cross, diff, scale};
+    let k = |v: f64| FlatJet::constant(v);
+    let (origin, phi) = z.attitude;
+    let q = quat_mul_const(origin, quat_exp_jet(phi));
+    let r = quat_matrix(q);
+    let w = body_rate(&r);
+    let dw = diff(w);
+    let a_load = diff(diff(z.load));
+    let force_world = scale(
+        add(a_load, [k(0.0), k(0.0), k(team.gravity())]),
+        k(team.load().mass),
+    );
+    let force_body = mat_t_vec(&r, force_world);
+    let j = inertia.map(k);
+    let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
+    let torque = add([j[0] * dw[0], j[1] * dw[1], j[2] * dw[2]], cross(w, jw));
+    let wrench = [
+        force_body[0],
+        force_body[1],
+        force_body[2],
+        torque[0],
+        torque[1],
+        torque[2],
+    ];
+    LoadJets {
+        q,
+        r,
+        w,
+        dw,
+        a_load,
+        wrench,
+    }
+}
+
+/// The band's internal forces (plain values) and the wrench at the outputs `z`, whose
+/// `internal` must be [`Internal::Band`]: for tabulating warm starts along a plan.
+pub(crate) fn band_point(
+    team: &Team,
+    grasp: &Grasp,
+    z: &RigidOutputs,
+    t: f64,
+) -> Result<(Vec<f64>, [f64; 6]), FlatError> {
+    let (
+        Some(body),
+        Internal::Band {
+            band,
+            start,
+            start_wrench,
+        },
+    ) = (team.rigid_body(), &z.internal)
+    else {
+        return Err(FlatError::Input(
+            "band_point needs a rigid load and a tension band".into(),
+        ));
+    };
+    let wrench = load_jets(team, &body.inertia, z).wrench.map(|e| e.value());
+    let lambda = band_value(grasp, band, &wrench, start, start_wrench, t)?;
+    Ok((lambda, wrench))
+}
+
 /// The flat map for a rigid load at one time `t` (used in error messages).
 pub fn rigid_flat_map(team: &Team, grasp: &Grasp, z: &RigidOutputs, t: f64) -> Result<FlatPoint, FlatError> {
-    use jet3::{add, cross, diff, scale, value};
+    use jet3::{add, value};
     let n = team.n();
     let Some(body) = team.rigid_body() else {
         return Err(FlatError::Input("rigid_flat_map needs a rigid load".into()));
@@ -316,26 +387,14 @@ pub fn rigid_flat_map(team: &Team, grasp: &Grasp, z: &RigidOutputs, t: f64) -> R
     }
     let k = |v: f64| FlatJet::constant(v);
     let lay = team.layout();
-    let (origin, phi) = z.attitude;
-    let q = quat_mul_const(origin, quat_exp_jet(phi));
-    let r = quat_matrix(q);
-    let w = body_rate(&r);
-    let dw = jet3::diff(w);
-    let m = team.load().mass;
-    let a_load = diff(diff(z.load));
-    let force_world = scale(add(a_load, [k(0.0), k(0.0), k(team.gravity())]), k(m));
-    let force_body = mat_t_vec(&r, force_world);
-    let j = body.inertia.map(k);
-    let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
-    let torque = add([j[0] * dw[0], j[1] * dw[1], j[2] * dw[2]], cross(w, jw));
-    let wrench = [
-        force_body[0],
-        force_body[1],
-        force_body[2],
-        torque[0],
-        torque[1],
-        torque[2],
-    ];
+    let LoadJets {
+        q,
+        r,
+        w,
+        dw,
+        a_load,
+        wrench,
+    } = load_jets(team, &body.inertia, z);
     let lambda = match &z.internal {
         Internal::Given(l) => {
             if l.len() != grasp.internal_len() {
@@ -362,9 +421,9 @@ pub fn rigid_flat_map(team: &Team, grasp: &Grasp, z: &RigidOutputs, t: f64) -> R
         thrusts: vec![0.0; n],
         tilts: vec![0.0; n],
     };
-    for i in 0..n {
-        let anchor = add(z.load, mat_vec(&r, grasp.attachments[i].map(k)));
-        quadrotor(team, i, anchor, mat_vec(&r, forces[i]), z.yaws[i], t, &mut point)?;
+    for (i, (force, attachment)) in forces.iter().zip(&grasp.attachments).enumerate() {
+        let anchor = add(z.load, mat_vec(&r, attachment.map(k)));
+        quadrotor(team, i, anchor, mat_vec(&r, *force), z.yaws[i], t, &mut point)?;
     }
     let quat = lay.load_quaternion().expect("rigid layout");
     let rate = lay.load_rate().expect("rigid layout");
@@ -384,19 +443,68 @@ pub fn chart_quaternion(origin: [f64; 4], phi: [f64; 3]) -> [f64; 4] {
     crate::math::quat_mul(origin, quat_exp(phi))
 }
 
-/// Gradient and Hessian of the band's barrier objective at plain values: `a` the body
-/// forces `G^+ W` (3 n), `lambda` the internal forces. `None` outside the band.
-fn band_step(
-    grasp: &Grasp,
-    band: &TensionBand,
-    a: &[f64],
-    lambda: &[f64],
-) -> Option<(f64, Vec<f64>, Mat<f64>)> {
+/// A small symmetric matrix, row-major (`p x p`).
+#[derive(Clone, Debug)]
+struct Small {
+    p: usize,
+    a: Vec<f64>,
+}
+
+impl Small {
+    fn identity(p: usize) -> Self {
+        let mut a = vec![0.0; p * p];
+        for i in 0..p {
+            a[i * p + i] = 1.0;
+        }
+        Self { p, a }
+    }
+    /// The Cholesky factor of `A + shift I` (lower, row-major), `None` unless positive
+    /// definite.
+    fn cholesky(&self, shift: f64) -> Option<Vec<f64>> {
+        let p = self.p;
+        let mut l = vec![0.0; p * p];
+        for i in 0..p {
+            for j in 0..=i {
+                let mut v = self.a[i * p + j] + if i == j { shift } else { 0.0 };
+                for k in 0..j {
+                    v -= l[i * p + k] * l[j * p + k];
+                }
+                if i == j {
+                    if !(v > 0.0) {
+                        return None;
+                    }
+                    l[i * p + i] = v.sqrt();
+                } else {
+                    l[i * p + j] = v / l[j * p + j];
+                }
+            }
+        }
+        Some(l)
+    }
+}
+
+/// Solves `L L^T x = b` in place.
+fn cholesky_solve(l: &[f64], b: &mut [f64]) {
+    let p = b.len();
+    for i in 0..p {
+        let v = b[i] - (0..i).map(|k| l[i * p + k] * b[k]).sum::<f64>();
+        b[i] = v / l[i * p + i];
+    }
+    for i in (0..p).rev() {
+        let v = b[i] - (i + 1..p).map(|k| l[k * p + i] * b[k]).sum::<f64>();
+        b[i] = v / l[i * p + i];
+    }
+}
+
+/// Value, gradient and Hessian of the band's barrier objective at plain values: `a` the
+/// body forces `G^+ W` (3 n), `lambda` the internal forces. `None` outside the band.
+fn band_step(grasp: &Grasp, band: &TensionBand, a: &[f64], lambda: &[f64]) -> Option<(f64, Vec<f64>, Small)> {
     let p = lambda.len();
     let mu = band.smoothing;
     let mut value = 0.5 * lambda.iter().map(|l| l * l).sum::<f64>();
     let mut grad = lambda.to_vec();
-    let mut hess = Mat::<f64>::identity(p, p);
+    let mut hess = Small::identity(p);
+    let mut nu = vec![0.0; p];
     for i in 0..grasp.attachments.len() {
         let rows = &grasp.null[3 * i..3 * i + 3];
         let f: [f64; 3] = std::array::from_fn(|k| {
@@ -410,45 +518,53 @@ fn band_step(
         value -= mu * (lo.ln() + hi.ln());
         let u = f.map(|v| v / t);
         // d T / d lambda = N_i^T u; d^2 T = N_i^T (I - u u^T) N_i / T.
-        let nu: Vec<f64> = (0..p).map(|c| (0..3).map(|k| rows[k][c] * u[k]).sum()).collect();
+        for (c, v) in nu.iter_mut().enumerate() {
+            *v = (0..3).map(|k| rows[k][c] * u[k]).sum();
+        }
         let c1 = mu * (1.0 / hi - 1.0 / lo);
         let c2 = mu * (1.0 / (lo * lo) + 1.0 / (hi * hi));
         for a in 0..p {
             grad[a] += c1 * nu[a];
             for b in 0..p {
                 let nn: f64 = (0..3).map(|k| rows[k][a] * rows[k][b]).sum();
-                hess[(a, b)] += c2 * nu[a] * nu[b] + c1 * (nn - nu[a] * nu[b]) / t;
+                hess.a[a * p + b] += c2 * nu[a] * nu[b] + c1 * (nn - nu[a] * nu[b]) / t;
             }
         }
     }
     Some((value, grad, hess))
 }
 
-/// Solves `H d = g` (with a Levenberg shift when `H` is not positive definite).
-fn newton_direction(hess: &Mat<f64>, grad: &[f64]) -> Vec<f64> {
-    let p = grad.len();
-    let g = Mat::<f64>::from_fn(p, 1, |i, _| grad[i]);
+/// The Cholesky factor of `H`, shifted by a multiple of `I` (Levenberg) until positive
+/// definite.
+fn factor(hess: &Small) -> Vec<f64> {
     let mut shift = 0.0;
     loop {
-        let h = Mat::<f64>::from_fn(p, p, |i, j| hess[(i, j)] + if i == j { shift } else { 0.0 });
-        if let Ok(llt) = h.llt(faer::Side::Lower) {
-            let d = llt.solve(&g);
-            return (0..p).map(|i| d[(i, 0)]).collect();
+        if let Some(l) = hess.cholesky(shift) {
+            return l;
         }
-        shift = if shift == 0.0 { 1e-6 } else { shift * 10.0 };
+        shift = if shift == 0.0 { 1e-8 } else { shift * 10.0 };
     }
 }
 
 /// Damped Newton on the barrier from a point inside the band; `None` when it leaves
-/// the band or does not converge in 100 steps.
+/// the band or does not converge in 100 steps. Stops one full step after the Newton
+/// decrement falls below `1e-12 max(1, |objective|)`.
 fn band_solve(grasp: &Grasp, band: &TensionBand, a: &[f64], start: &[f64]) -> Option<Vec<f64>> {
     let mut lambda = start.to_vec();
     let (mut value, mut grad, mut hess) = band_step(grasp, band, a, &lambda)?;
     for _ in 0..100 {
-        let d = newton_direction(&hess, &grad);
+        let mut d = grad.clone();
+        cholesky_solve(&factor(&hess), &mut d);
         let decrement: f64 = d.iter().zip(&grad).map(|(x, y)| x * y).sum();
-        if decrement.abs() < 1e-24 {
-            return Some(lambda);
+        if decrement.abs() < 1e-12 * value.abs().max(1.0) {
+            // Below the objective's rounding a line search cannot judge; Newton is in its
+            // quadratic phase, so one full step lands at rounding.
+            let last: Vec<f64> = lambda.iter().zip(&d).map(|(l, d)| l - d).collect();
+            return Some(if band_step(grasp, band, a, &last).is_some() {
+                last
+            } else {
+                lambda
+            });
         }
         let mut step = 1.0;
         loop {
@@ -460,8 +576,8 @@ fn band_solve(grasp: &Grasp, band: &TensionBand, a: &[f64], start: &[f64]) -> Op
                 break;
             }
             step *= 0.5;
-            if step < 1e-12 {
-                return (decrement.abs() < 1e-16).then_some(lambda);
+            if step < 1e-10 {
+                return (decrement.abs() < 1e-10).then_some(lambda);
             }
         }
     }
@@ -477,17 +593,51 @@ fn band_internal(
     start_wrench: &[f64; 6],
     t: f64,
 ) -> Result<Vec<FlatJet>, FlatError> {
+    let lambda = band_value(grasp, band, &wrench.map(|e| e.value()), start, start_wrench, t)?;
+    let target = plain_forces(grasp, &wrench.map(|e| e.value()));
+    // Jets: Newton steps at the converged Hessian, each one more exact order.
+    let (_, _, hess) = band_step(grasp, band, &target, &lambda).expect("inside the band");
+    let l = hess.cholesky(0.0).ok_or_else(|| {
+        FlatError::Input(format!(
+            "the tension band's internal forces are not a strict minimum at t = {t:.4} s; widen the band"
+        ))
+    })?;
+    let mut jets: Vec<FlatJet> = lambda.iter().map(|l| FlatJet::constant(*l)).collect();
+    for _ in 1..JET_LEN {
+        let g = band_gradient_jets(grasp, band, wrench, &jets);
+        for c in 1..JET_LEN {
+            let mut d: Vec<f64> = g.iter().map(|e| e.0[c]).collect();
+            cholesky_solve(&l, &mut d);
+            for (jet, v) in jets.iter_mut().zip(&d) {
+                jet.0[c] -= v;
+            }
+        }
+    }
+    Ok(jets)
+}
+
+/// `G^+ W` at plain values (3 n).
+fn plain_forces(grasp: &Grasp, w: &[f64; 6]) -> Vec<f64> {
+    grasp
+        .forces(&w.map(Jet::<1>::constant), &[])
+        .iter()
+        .flat_map(|f| f.map(|e| e.value()))
+        .collect()
+}
+
+/// The band's internal forces at the wrench `wrench` (plain values), by continuation
+/// from `start`, which keeps the band at `start_wrench`.
+fn band_value(
+    grasp: &Grasp,
+    band: &TensionBand,
+    wrench: &[f64; 6],
+    start: &[f64],
+    start_wrench: &[f64; 6],
+    t: f64,
+) -> Result<Vec<f64>, FlatError> {
     let cables = grasp.attachments.len();
-    let plain = |w: &[f64; 6]| -> Vec<f64> {
-        let zero = vec![Jet::<1>::constant(0.0); 0];
-        grasp
-            .forces(&w.map(Jet::<1>::constant), &zero)
-            .iter()
-            .flat_map(|f| f.map(|e| e.value()))
-            .collect()
-    };
-    let target = plain(&wrench.map(|e| e.value()));
-    let from = plain(start_wrench);
+    let target = plain_forces(grasp, wrench);
+    let from = plain_forces(grasp, start_wrench);
     // Continuation from the reference forces (where `start` keeps the band) to these,
     // halving the step where Newton leaves the band.
     let (mut s, mut ds, mut lambda) = (0.0f64, 1.0f64, start.to_vec());
@@ -512,27 +662,7 @@ fn band_internal(
             }
         }
     }
-    // Jets: Newton steps at the converged Hessian, each one more exact order.
-    let (_, _, hess) = band_step(grasp, band, &target, &lambda).expect("inside the band");
-    let p = lambda.len();
-    let h = Mat::<f64>::from_fn(p, p, |i, j| hess[(i, j)]);
-    let llt = h.llt(faer::Side::Lower).map_err(|_| {
-        FlatError::Input(format!(
-            "the tension band's internal forces are not a strict minimum at t = {t:.4} s; widen the band"
-        ))
-    })?;
-    let mut jets: Vec<FlatJet> = lambda.iter().map(|l| FlatJet::constant(*l)).collect();
-    for _ in 1..JET_LEN {
-        let g = band_gradient_jets(grasp, band, wrench, &jets);
-        let rhs = Mat::<f64>::from_fn(p, JET_LEN, |i, c| g[i].0[c]);
-        let d = llt.solve(&rhs);
-        for (i, jet) in jets.iter_mut().enumerate() {
-            for c in 1..JET_LEN {
-                jet.0[c] -= d[(i, c)];
-            }
-        }
-    }
-    Ok(jets)
+    Ok(lambda)
 }
 
 /// The barrier objective's gradient with jets (the same formula as [`band_step`]).

@@ -350,6 +350,9 @@ pub struct PlanTrackRun {
     pub max_load_error: f64,
     /// `|x_L - x_L,ref|` at the end (m).
     pub final_load_error: f64,
+    /// A rigid load's attitude error, the angle of `R_ref^T R_L`: RMS over the samples,
+    /// largest and at the end (rad; zero for a point load).
+    pub attitude_error: [f64; 3],
     /// Every interval in which a cable was slack.
     pub slack: Vec<SlackInterval>,
 }
@@ -404,6 +407,7 @@ impl PlanTrack {
         };
         let mut reference = Vec::with_capacity(3 * trace.len());
         let (mut sum, mut max_load_error, mut final_load_error) = (0.0, 0.0f64, 0.0);
+        let (mut attitude_sum, mut attitude_error) = (0.0, [0.0f64; 3]);
         let mut x_ref = vec![0.0; lay.state_len()];
         for k in 0..trace.len() {
             plan.state(trace.times[k] + plan.start(), &mut x_ref);
@@ -414,7 +418,18 @@ impl PlanTrack {
             sum += e * e;
             max_load_error = max_load_error.max(e);
             final_load_error = e;
+            if let Some(q) = lay.load_quaternion() {
+                let a =
+                    crate::math::quat_normalize(trace.state(k)[q.clone()].try_into().expect("quaternion"));
+                let b: [f64; 4] = x_ref[q].try_into().expect("quaternion");
+                let d = crate::math::quat_mul(crate::math::quat_conj(b), a);
+                let angle = 2.0 * crate::math::norm([d[1], d[2], d[3]]).atan2(d[0].abs());
+                attitude_sum += angle * angle;
+                attitude_error[1] = attitude_error[1].max(angle);
+                attitude_error[2] = angle;
+            }
         }
+        attitude_error[0] = (attitude_sum / trace.len().max(1) as f64).sqrt();
         let rms_load_error = (sum / trace.len().max(1) as f64).sqrt();
         let slack = slack_intervals(team, &start, &trace, settings.t_final);
         Ok(PlanTrackRun {
@@ -424,6 +439,7 @@ impl PlanTrack {
             rms_load_error,
             max_load_error,
             final_load_error,
+            attitude_error,
             slack,
         })
     }
