@@ -127,6 +127,79 @@ fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
     ))
 }
 
+/// The box carried 2 m in 4 s while it yaws 90 degrees (issue 15): its pose a flat
+/// output, planned and checked, then tracked by TVLQR from a start 5 cm and 5 degrees off.
+fn rigid_carry(out: &Path) -> Result<(Section, serde_json::Value)> {
+    let head = "Rigid-load planning (box4): the box carried 2 m in 4 s while it yaws 90 degrees, its pose a flat output, tracked by TVLQR";
+    say!("\n[9] {head}");
+    let team = Team::open("box4")?;
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
+    let mut waypoints = Waypoints::new(vec![0.0, 4.0], vec![[0.0; 3], [2.0, 0.0, 0.0]]);
+    waypoints.load_attitude = Some(vec![[0.0; 3], [0.0, 0.0, std::f64::consts::FRAC_PI_2]]);
+    let started = Instant::now();
+    let settings = FlatSettings::default();
+    let flat = plan_flat(&team, &eq, &waypoints, &settings)?;
+    let plan_ms = started.elapsed().as_secs_f64() * 1e3;
+    let m = flat.margins();
+    let violations = m.violations(&settings.limits);
+    let mut bytes = Vec::new();
+    flat.write_csv(&mut bytes, 0.01)?;
+    write_in_stage(&out.join("rigid_plan.csv"), &bytes)?;
+    let run = plan::track(&team, &flat, Some(&[0.05, 0.0, 0.0]), Some(&[0.0, 5.0, 0.0]))?;
+    write_trace(&run.trace, &out.join("rigid_track.csv"))?;
+    let lines = vec![
+        format!(
+            "planned in {plan_ms:.1} ms (internal forces held at the equilibrium's); margins every 1 ms: tension >= {:.3} N, rotors {:.3} .. {:.3} N, tilt <= {:.1} deg, separation >= {:.3} m, {}",
+            m.min_tension.value,
+            m.min_rotor.value,
+            m.max_rotor.value,
+            m.max_tilt.value.to_degrees(),
+            m.min_separation.value,
+            if violations.is_empty() {
+                "every limit met".to_string()
+            } else {
+                violations.join("; ")
+            }
+        ),
+        format!(
+            "dynamics residual of the recovered states and inputs {:.1e} (relative); the box's attitude at the waypoints within {:.1e} rad",
+            m.max_residual, m.load_attitude_error
+        ),
+        format!(
+            "TVLQR from the box 5 cm and 5 degrees off: load error RMS {:.2e} m, final {:.2e} m; attitude error RMS {:.2e} rad, final {:.2e} rad; {} slack interval(s)",
+            run.rms_load_error,
+            run.final_load_error,
+            run.attitude_error[0],
+            run.attitude_error[2],
+            run.slack.len()
+        ),
+    ];
+    let figures = json!({
+        "dynamics_residual": m.max_residual,
+        "load_attitude_error_rad": m.load_attitude_error,
+        "violations": violations,
+        "rms_load_error_m": run.rms_load_error,
+        "final_load_error_m": run.final_load_error,
+        "rms_attitude_error_rad": run.attitude_error[0],
+        "final_attitude_error_rad": run.attitude_error[2],
+        "slack_intervals": run.slack.len(),
+    });
+    Ok((
+        section(
+            &team,
+            "09-rigid-carry",
+            head,
+            lines,
+            Some((
+                &run.trace,
+                "box4 carried and yawed 90 degrees, tracked by TVLQR (5 cm, 5 degrees off)",
+                Some(run.reference.clone()),
+            )),
+        ),
+        figures,
+    ))
+}
+
 /// The outdoor flight of `scenarios/flight/outdoor.toml`.
 pub const OUTDOOR: &str = include_str!("../../../scenarios/flight/outdoor.toml");
 
@@ -692,6 +765,10 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let (break_section, break_figures) = cable_break(out)?;
     sections.push(break_section);
     figures.insert("cable_break".into(), break_figures);
+    // Experiment 9: planning for a rigid load.
+    let (carry_section, carry_figures) = rigid_carry(out)?;
+    sections.push(carry_section);
+    figures.insert("rigid_carry".into(), carry_figures);
     write_in_stage(
         &out.join("demo.json"),
         serde_json::to_string_pretty(&serde_json::Value::Object(figures))?.as_bytes(),

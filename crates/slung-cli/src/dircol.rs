@@ -11,7 +11,7 @@ use slung::equilibrium::Equilibrium;
 use slung::opt::Progress;
 use slung::pipeline::PlanTrack;
 use slung::trajectory::Trajectory;
-use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess, dircol, translated};
+use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess, dircol, moved};
 use std::io::{IsTerminal, Write};
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
@@ -46,6 +46,10 @@ pub struct DircolArgs {
     /// The goal as the start moved by DX DY DZ (m).
     #[arg(long = "move", num_args = 3, value_names = ["DX", "DY", "DZ"])]
     move_by: Option<Vec<f64>>,
+    /// With --move: the goal also turned by this yaw about the vertical through the load
+    /// (degrees; the whole formation turns, so a rigid load's goal attitude turns too).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    yaw: f64,
     /// Duration of the move (s).
     #[arg(long, default_value_t = 3.0)]
     duration: f64,
@@ -92,7 +96,12 @@ pub struct DircolArgs {
 
 fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium> {
     match (&a.to, &a.move_by) {
-        (Some(spec), _) => equilibrium(team, "--to", spec, 30.0),
+        (Some(spec), _) => {
+            if a.yaw != 0.0 {
+                bail!("--yaw turns the --move goal; with --to the goal file gives the attitude");
+            }
+            equilibrium(team, "--to", spec, 30.0)
+        }
         (None, Some(d)) => {
             finite("--move", d)?;
             let reach = slung::limits::MAX_POSITION;
@@ -103,7 +112,8 @@ fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium>
                     d
                 );
             }
-            Ok(translated(team, start, [d[0], d[1], d[2]]))
+            finite("--yaw", &[a.yaw])?;
+            Ok(moved(team, start, [d[0], d[1], d[2]], a.yaw.to_radians()))
         }
         (None, None) => bail!("give the goal: --to eq.json or --move DX DY DZ"),
     }

@@ -195,8 +195,8 @@ fn demo_writes_its_results() {
     assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
     // One report, a section per experiment, each with a replay and plots.
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
-    assert_eq!(index.matches("<section").count(), 8);
-    assert_eq!(index.matches("replay.html\" title=").count(), 8);
+    assert_eq!(index.matches("<section").count(), 9);
+    assert_eq!(index.matches("replay.html\" title=").count(), 9);
     assert!(index.contains("tracking_error.png"));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -250,6 +250,13 @@ fn demo_writes_its_results() {
     assert!(num(&["cable_break", "alone_lost_after_s"]) < 5.0);
     assert!(num(&["cable_break", "supervised_final_m"]) < 1e-5);
     assert!(num(&["cable_break", "stopped_final_m"]) < 0.03);
+    // 9: the box carried and yawed by a flat plan: exact, within every limit, and
+    // tracked from 5 cm and 5 degrees off.
+    assert!(num(&["rigid_carry", "dynamics_residual"]) < 5e-12);
+    assert_eq!(f["rigid_carry"]["violations"].as_array().map(Vec::len), Some(0));
+    assert!(num(&["rigid_carry", "final_load_error_m"]) < 1e-3);
+    assert!(num(&["rigid_carry", "final_attitude_error_rad"]) < 1e-3);
+    assert!(dir.join("rigid_plan.csv").exists() && dir.join("rigid_track.csv").exists());
     assert!(
         std::fs::read_to_string(dir.join("cable_break.csv"))
             .unwrap()

@@ -1,13 +1,13 @@
 //! Direct collocation benchmarks (issue 6): the costed rest-to-rest move of the paper
 //! (2 m in 3 s, input effort, cables taut, the paper's guess perturbed by seed 0) for
 //! n = 3, and its scaling with knots and
-//! with n. One solve takes seconds, so few samples; the success-rate study is
+//! with n, and a rigid load beside a point load. One solve takes seconds, so few samples; the success-rate study is
 //! `slung dircol --move 2 0 0 --duration 3 --taut --study 10` (BENCHMARKS.md).
 //! Run with `cargo bench -p slung --bench dircol`.
 
 use divan::{Bencher, black_box};
 use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
-use slung::trajopt::{DircolSettings, Duration, Guess, dircol, translated};
+use slung::trajopt::{DircolSettings, Duration, Guess, dircol, moved, translated};
 use slung::{Equilibrium, Scenario, Team};
 
 fn main() {
@@ -59,4 +59,26 @@ fn knots(bencher: Bencher, knots: usize) {
 fn team_size(bencher: Bencher, n: usize) {
     let (team, start, goal) = setup(n);
     bencher.bench_local(|| black_box(solve(&team, &start, &goal, 21)));
+}
+
+/// The rigid-load move of issue 15 beside the point-load one: the load moved 2 m in 4 s
+/// and turned 45 degrees, input effort, cables taut, 21 knots, the paper's guess
+/// perturbed by seed 0, for `paper4` (point load) and `box4` (a box on the same four
+/// quadrotors).
+#[divan::bench(args = ["paper4", "box4"], sample_count = 3, sample_size = 1)]
+fn point_against_rigid(bencher: Bencher, scenario: &str) {
+    let team = Team::open(scenario).unwrap();
+    let start = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let goal = moved(&team, &start, [2.0, 0.0, 0.0], 45f64.to_radians());
+    let s = DircolSettings {
+        duration: Duration::Fixed(4.0),
+        ..DircolSettings::default()
+    };
+    bencher.bench_local(|| {
+        let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: Some(0) }, None).unwrap();
+        assert!(sol.info.status.converged(), "{scenario}: {:?}", sol.info.status);
+        black_box(sol.cost)
+    });
 }

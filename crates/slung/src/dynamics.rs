@@ -402,7 +402,7 @@ impl EnergyParts {
 
 /// `dq/dt = q (0, w) / 2` for a unit quaternion `q` and body rate `w`.
 #[inline]
-fn quat_rate<T: Scalar>(q: [T; 4], w: [T; 3]) -> [T; 4] {
+pub(crate) fn quat_rate<T: Scalar>(q: [T; 4], w: [T; 3]) -> [T; 4] {
     let h = c::<T>(0.5);
     [
         (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h,
@@ -414,13 +414,13 @@ fn quat_rate<T: Scalar>(q: [T; 4], w: [T; 3]) -> [T; 4] {
 
 /// `R v`.
 #[inline]
-fn mat_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
+pub(crate) fn mat_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
     std::array::from_fn(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
 }
 
 /// `R^T v`.
 #[inline]
-fn mat_t_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
+pub(crate) fn mat_t_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
     std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
 }
 

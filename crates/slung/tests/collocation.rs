@@ -131,3 +131,44 @@ fn bad_settings_and_impossible_moves() {
     assert!(!sol.info.status.converged());
     assert!(sol.info.constraint_violation > 1e-3);
 }
+
+/// A rigid load: triangle3 moved 1 m in 2 s and turned 30 degrees about the vertical,
+/// input effort, every cable tied taut at its attachment point. The solve meets the
+/// goal pose (the load's quaternion to the constraint tolerance), keeps every tension
+/// positive on the spline, and TVLQR tracks the result in the hybrid simulator.
+#[test]
+fn a_rigid_load_moves_and_turns_by_collocation() {
+    let team = Team::open("triangle3").unwrap();
+    let start = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let goal = slung::trajopt::moved(&team, &start, [1.0, 0.0, 0.0], 30f64.to_radians());
+    let s = DircolSettings { knots: 21, ..small() };
+    let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: Some(1) }, None).unwrap();
+    let lay = team.layout();
+    let mut end = vec![0.0; lay.state_len()];
+    sol.trajectory.state(sol.trajectory.end(), &mut end);
+    let q = lay.load_quaternion().unwrap();
+    let (a, b) = (&end[q.clone()], &goal.state[q]);
+    let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    let turn = 2.0 * (1.0 - dot.abs().min(1.0)).sqrt() * 2f64.sqrt();
+    println!(
+        "triangle3 rigid move: {:?} in {} iterations, cost {:.4}, mismatch {:.2e}, min tension {:.3} N, quaternion drift {:.1e}, goal attitude within {turn:.1e} rad",
+        sol.info.status,
+        sol.info.iterations,
+        sol.cost,
+        sol.quality.max_defect,
+        sol.quality.min_tension,
+        sol.quality.quaternion_error
+    );
+    assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+    assert!(!sol.quality.slack && sol.quality.min_tension > 0.0);
+    // The goal rows hold the quaternion's vector part to the constraint tolerance 1e-8.
+    assert!(turn < 1e-6, "{turn}");
+    let run = PlanTrack::default().run(&team, &sol.trajectory, None).unwrap();
+    println!(
+        "tracked: load error RMS {:.2e} m, final {:.2e} m; attitude final {:.2e} rad",
+        run.rms_load_error, run.final_load_error, run.attitude_error[2]
+    );
+    assert!(run.final_load_error < 1e-3 && run.attitude_error[2] < 1e-3);
+}

@@ -386,8 +386,10 @@ fn initial_point(
             for (a, v) in x.iter_mut().enumerate().take(d) {
                 *v = (1.0 - s) * start.state[a] + s * goal.state[a];
             }
-            for i in 0..team.n() {
-                let r = lay.quad_quaternion(i);
+            for r in (0..team.n())
+                .map(|i| lay.quad_quaternion(i))
+                .chain(lay.load_quaternion())
+            {
                 let norm = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
                 x[r].iter_mut().for_each(|v| *v /= norm);
             }
@@ -396,10 +398,17 @@ fn initial_point(
         Guess::Flatness { .. } => {
             let xl0 = &start.state[lay.load_position()];
             let xl1 = &goal.state[lay.load_position()];
-            let w = Waypoints::new(
+            let mut w = Waypoints::new(
                 vec![0.0, total],
                 vec![[xl0[0], xl0[1], xl0[2]], [xl1[0], xl1[1], xl1[2]]],
             );
+            if let Some(q) = lay.load_quaternion() {
+                let rpy = |e: &Equilibrium| {
+                    let q: [f64; 4] = e.state[q.clone()].try_into().expect("quaternion");
+                    crate::flatness::attitude::rpy_from_quat(crate::math::quat_normalize(q))
+                };
+                w.load_attitude = Some(vec![rpy(start), rpy(goal)]);
+            }
             let plan = plan_flat(team, start, &w, &FlatSettings::default())
                 .map_err(|e| DircolError::Guess(e.to_string()))?;
             Box::new(move |t: f64, x: &mut [f64], u: &mut [f64]| plan.state_input(t, x, u))
@@ -473,12 +482,6 @@ pub fn dircol(
 ) -> Result<DircolSolution, DircolError> {
     settings.validate()?;
     let lay = team.layout();
-    if team.rigid_body().is_some() {
-        return Err(DircolError::Settings(
-            "direct collocation takes point loads only so far; collocation for a rigid load is not built yet"
-                .into(),
-        ));
-    }
     if team.n() > MAX_TEAM {
         return Err(DircolError::Settings(format!(
             "the team has {} quadrotors; direct collocation supports at most {MAX_TEAM} (n = 6 takes about 7 s at 21 knots, and the work grows faster than n^3)",
@@ -637,10 +640,14 @@ fn judge(team: &Team, t: &DircolTrajectory, samples: usize) -> Quality {
             }
         }
     }
+    let quaternions: Vec<_> = (0..team.n())
+        .map(|i| lay.quad_quaternion(i))
+        .chain(lay.load_quaternion())
+        .collect();
     let quaternion_error = (0..t.times.len())
-        .flat_map(|k| (0..team.n()).map(move |i| (k, i)))
-        .map(|(k, i)| {
-            let q = &t.states[k * d..(k + 1) * d][lay.quad_quaternion(i)];
+        .flat_map(|k| quaternions.iter().map(move |r| (k, r.clone())))
+        .map(|(k, r)| {
+            let q = &t.states[k * d..(k + 1) * d][r];
             (q.iter().map(|v| v * v).sum::<f64>().sqrt() - 1.0).abs()
         })
         .fold(0.0, f64::max);
@@ -650,6 +657,48 @@ fn judge(team: &Team, t: &DircolTrajectory, samples: usize) -> Quality {
         min_tension,
         slack,
         quaternion_error,
+    }
+}
+
+/// `start` turned by `yaw` about the vertical through its load, then moved by `offset`:
+/// every position and velocity rotated, every attitude turned, the same thrusts and
+/// tensions. An equilibrium again, since gravity is the same in every heading.
+pub fn moved(team: &Team, start: &Equilibrium, offset: [f64; 3], yaw: f64) -> Equilibrium {
+    let lay = team.layout();
+    let turn = crate::math::quat_exp([0.0, 0.0, yaw]);
+    let r = crate::math::quat_to_matrix(turn);
+    let rot =
+        |v: &[f64]| -> [f64; 3] { std::array::from_fn(|k| r[k][0] * v[0] + r[k][1] * v[1] + r[k][2] * v[2]) };
+    let xl: Vec<f64> = start.state[lay.load_position()].to_vec();
+    let mut state = start.state.clone();
+    let positions = (0..team.n())
+        .map(|i| lay.quad_position(i))
+        .chain([lay.load_position()]);
+    for p in positions {
+        let rel: Vec<f64> = state[p.clone()].iter().zip(&xl).map(|(a, b)| a - b).collect();
+        let turned = rot(&rel);
+        for (k, a) in p.enumerate() {
+            state[a] = xl[k] + turned[k] + offset[k];
+        }
+    }
+    let velocities = (0..team.n())
+        .map(|i| lay.quad_velocity(i))
+        .chain([lay.load_velocity()]);
+    for v in velocities {
+        let turned = rot(&state[v.clone()]);
+        state[v].copy_from_slice(&turned);
+    }
+    for q in (0..team.n())
+        .map(|i| lay.quad_quaternion(i))
+        .chain(lay.load_quaternion())
+    {
+        let old: [f64; 4] = state[q.clone()].try_into().expect("quaternion");
+        state[q].copy_from_slice(&crate::math::quat_mul(turn, old));
+    }
+    Equilibrium {
+        state,
+        input: start.input.clone(),
+        tensions: start.tensions.clone(),
     }
 }
 

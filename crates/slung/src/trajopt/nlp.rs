@@ -24,9 +24,13 @@ use crate::opt::{INF, Nlp};
 use num_dual::Dual64;
 use std::collections::HashMap;
 
-/// Variables of one quadrotor's block of `f`: its state (13), inputs (4), the load's
-/// position and velocity (6).
-const GV: usize = 23;
+/// Variables of one group's block of `f`, at most: a quadrotor's state (13), inputs (4)
+/// and the load's state (6 for a point, 13 for a rigid body). A rigid load's own group
+/// (its quaternion and rate, 7) uses the first entries.
+const GV: usize = 30;
+/// Outputs of one group, at most: a quadrotor's 13 derivatives, its cable's force on the
+/// load over `m_L` (3) and, for a rigid load, its torque through `J_L^-1` (3).
+const GO: usize = 19;
 
 /// Every pair `(i, l)`, `i < l`, of quadrotors, in the order of the spacing rows.
 fn quad_pairs(n: usize) -> Vec<(usize, usize)> {
@@ -101,7 +105,7 @@ impl Transcription {
         let intervals = knots - 1;
         let mut r = intervals * (2 * d + m);
         t.rows.boundary = r;
-        r += 2 * d - n + if settings.fix_end_inputs { 2 * m } else { 0 };
+        r += 2 * d - t.quaternions() + if settings.fix_end_inputs { 2 * m } else { 0 };
         t.rows.duration = r;
         if settings.duration_row() {
             r += 1;
@@ -115,12 +119,57 @@ impl Transcription {
             r += t.points() * n * (n - 1) / 2;
         }
         t.rows.total = r;
-        t.pairs = (0..n).map(|i| t.active_pairs(i)).collect();
+        t.pairs = (0..t.groups()).map(|i| t.active_pairs(i)).collect();
         t.pattern = t.f_pattern();
         t.build_structures();
         t
     }
 
+    /// Whether the load is a rigid body.
+    fn rigid(&self) -> bool {
+        self.team.rigid_body().is_some()
+    }
+    /// Groups of `f`: one per quadrotor, and the rigid load's own.
+    fn groups(&self) -> usize {
+        self.team.n() + usize::from(self.rigid())
+    }
+    /// Quaternions in the state (each fixed at the goal by 3 rows, not 4).
+    fn quaternions(&self) -> usize {
+        self.team.n() + usize::from(self.rigid())
+    }
+    /// Variables of group `i`.
+    fn group_len(&self, i: usize) -> usize {
+        if i < self.team.n() {
+            17 + self.team.layout().load_state_len()
+        } else {
+            7
+        }
+    }
+    /// Outputs of group `i`.
+    fn group_outputs(&self, i: usize) -> usize {
+        match (i < self.team.n(), self.rigid()) {
+            (true, false) => 16,
+            (true, true) => 19,
+            (false, _) => 7,
+        }
+    }
+    /// The state row (of `f`) of group `i`'s output `r`.
+    fn out_row(&self, i: usize, r: usize) -> usize {
+        let n = self.team.n();
+        let ls = QUAD_STATE * n;
+        let vr = self.team.layout().load_velocity().start;
+        if i < n {
+            match r {
+                0..13 => QUAD_STATE * i + r,
+                13..16 => vr + (r - 13),
+                _ => ls + 10 + (r - 16),
+            }
+        } else if r < 4 {
+            ls + 3 + r
+        } else {
+            ls + 10 + (r - 4)
+        }
+    }
     /// Knots plus midpoints.
     fn points(&self) -> usize {
         2 * self.knots - 1
@@ -152,6 +201,10 @@ impl Transcription {
     /// Point-local index of group `i`'s variable `k`.
     fn gidx(&self, i: usize, k: usize) -> usize {
         let n = self.team.n();
+        if i == n {
+            // The rigid load's own group: quaternion, then rate.
+            return QUAD_STATE * n + if k < 4 { 3 + k } else { 10 + (k - 4) };
+        }
         match k {
             0..13 => QUAD_STATE * i + k,
             13..17 => self.d + 4 * i + (k - 13),
@@ -159,16 +212,55 @@ impl Transcription {
         }
     }
 
-    /// Quadrotor `i`'s block of `f` at group variables `w`: its 13 derivatives and its
-    /// cable force on the load (divided by the load's mass), 16 outputs.
-    fn group<T: Scalar>(&self, i: usize, w: &[T; GV], out: &mut [T; 16]) {
+    /// Group `i`'s block of `f` at group variables `w`: quadrotor `i`'s 13 derivatives,
+    /// its cable force on the load (over `m_L`) and for a rigid load the torque of that
+    /// force (through `J_L^-1`); the rigid load's own group (`i = n`): `dq/dt` and the
+    /// gyroscopic term `-J_L^-1 (w x J_L w)`. Summed over groups (plus gravity and
+    /// `dx_L/dt = v_L`), exactly [`Team::f_modes`].
+    fn group<T: Scalar>(&self, i: usize, w: &[T; GV], out: &mut [T; GO]) {
+        use crate::dynamics::{mat_t_vec, mat_vec, quat_rate};
+        use crate::math::{add, cross, quat_to_matrix};
+        let n = self.team.n();
+        let inv_j = self.team.load_inverse_inertia;
+        if i == n {
+            let body = self.team.rigid_body().expect("rigid group");
+            let q = [w[0], w[1], w[2], w[3]];
+            let rate = [w[4], w[5], w[6]];
+            let dq = quat_rate(q, rate);
+            out[..4].copy_from_slice(&dq);
+            let j = body.inertia;
+            let gyro = cross(rate, [rate[0] * j[0], rate[1] * j[1], rate[2] * j[2]]);
+            for k in 0..3 {
+                out[4 + k] = -gyro[k] * inv_j[k];
+            }
+            return;
+        }
         let s: &[T; 13] = w[..13].try_into().expect("13");
         let u: &[T; 4] = w[13..17].try_into().expect("4");
-        let xl = [w[17], w[18], w[19]];
-        let vl = [w[20], w[21], w[22]];
         let taut = self.taut_model.as_ref().map(|m| m[i]);
         let mut dq = [T::from(0.0); 13];
-        let force = self.team.quad_rhs(i, s, u, xl, vl, taut, &mut dq);
+        let xl = [w[17], w[18], w[19]];
+        let force = match self.team.rigid_body() {
+            None => {
+                let vl = [w[20], w[21], w[22]];
+                self.team.quad_rhs(i, s, u, xl, vl, taut, &mut dq)
+            }
+            Some(body) => {
+                let q = [w[20], w[21], w[22], w[23]];
+                let vl = [w[24], w[25], w[26]];
+                let rate = [w[27], w[28], w[29]];
+                let r = quat_to_matrix(q);
+                let ri = body.attachments[i].map(T::from);
+                let anchor = add(xl, mat_vec(&r, ri));
+                let anchor_v = add(vl, mat_vec(&r, cross(rate, ri)));
+                let force = self.team.quad_rhs(i, s, u, anchor, anchor_v, taut, &mut dq);
+                let torque = cross(ri, mat_t_vec(&r, force));
+                for k in 0..3 {
+                    out[16 + k] = torque[k] * inv_j[k];
+                }
+                force
+            }
+        };
         let inv_ml = 1.0 / self.team.load().mass;
         out[..13].copy_from_slice(&dq);
         for k in 0..3 {
@@ -178,20 +270,17 @@ impl Transcription {
 
     /// Group `i`'s variables at point `z`.
     fn group_vars(&self, i: usize, z: &[f64]) -> [f64; GV] {
-        std::array::from_fn(|k| z[self.gidx(i, k)])
+        let len = self.group_len(i);
+        std::array::from_fn(|k| if k < len { z[self.gidx(i, k)] } else { 0.0 })
     }
 
     /// `phi_i(w) = nu_quad . d_i + nu_vl . F_i / m_L`, the group's share of `nu^T f`.
     fn phi<T: Scalar>(&self, i: usize, w: &[T; GV], nu: &[f64]) -> T {
-        let mut out = [T::from(0.0); 16];
+        let mut out = [T::from(0.0); GO];
         self.group(i, w, &mut out);
-        let n = self.team.n();
         let mut acc = T::from(0.0);
-        for (k, o) in out[..13].iter().enumerate() {
-            acc += *o * nu[QUAD_STATE * i + k];
-        }
-        for k in 0..3 {
-            acc += out[13 + k] * nu[QUAD_STATE * n + 3 + k];
+        for (r, o) in out[..self.group_outputs(i)].iter().enumerate() {
+            acc += *o * nu[self.out_row(i, r)];
         }
         acc
     }
@@ -201,6 +290,7 @@ impl Transcription {
     /// of what any state needs: slack cables only remove terms).
     fn active_pairs(&self, i: usize) -> Vec<(usize, usize)> {
         let mut rng = crate::math::SplitMix64(0x5EED + i as u64);
+        let gv = self.group_len(i);
         let mut found = vec![false; GV * GV];
         for x_ref in [&self.start, &self.goal] {
             let mut z = x_ref.clone();
@@ -211,16 +301,16 @@ impl Transcription {
             // Every rate, velocity and input nonzero, so no product term hides.
             let nu: Vec<f64> = (0..self.d).map(|_| 1.0 + rng.unit()).collect();
             let w = self.group_vars(i, &z);
-            for a in 0..GV {
-                for b in a..GV {
+            for a in 0..gv {
+                for b in a..gv {
                     if self.hessian_entry(i, &w, &nu, a, b) != 0.0 {
                         found[a * GV + b] = true;
                     }
                 }
             }
         }
-        (0..GV)
-            .flat_map(|a| (a..GV).map(move |b| (a, b)))
+        (0..gv)
+            .flat_map(|a| (a..gv).map(move |b| (a, b)))
             .filter(|(a, b)| found[a * GV + b])
             .collect()
     }
@@ -246,23 +336,21 @@ impl Transcription {
     fn jac_at(&self, z: &[f64], out: &mut [f64]) {
         let (n, p) = (self.team.n(), self.p());
         out.fill(0.0);
-        for i in 0..n {
+        for i in 0..self.groups() {
             let w = self.group_vars(i, z);
-            for k in 0..GV {
+            for k in 0..self.group_len(i) {
                 let wd = crate::math::dual_seeded(&w, k);
-                let mut o = [Dual64::from(0.0); 16];
+                let mut o = [Dual64::from(0.0); GO];
                 self.group(i, &wd, &mut o);
                 let col = self.gidx(i, k);
-                for r in 0..13 {
-                    out[(QUAD_STATE * i + r) * p + col] += o[r].eps;
-                }
-                for r in 0..3 {
-                    out[(QUAD_STATE * n + 3 + r) * p + col] += o[13 + r].eps;
+                for (r, v) in o[..self.group_outputs(i)].iter().enumerate() {
+                    out[self.out_row(i, r) * p + col] += v.eps;
                 }
             }
         }
+        let vr = self.team.layout().load_velocity().start;
         for r in 0..3 {
-            out[(QUAD_STATE * n + r) * p + QUAD_STATE * n + 3 + r] = 1.0;
+            out[(QUAD_STATE * n + r) * p + vr + r] = 1.0;
         }
     }
 
@@ -332,7 +420,7 @@ impl Transcription {
             }
         }
         if self.settings.fix_end_inputs {
-            let base = self.rows.boundary + 2 * d - n;
+            let base = self.rows.boundary + 2 * d - self.quaternions();
             for e in 0..m {
                 jac.push((base + e, d + e));
                 jac.push((base + m + e, last + d + e));
@@ -349,6 +437,12 @@ impl Transcription {
                 let base = self.point_base(pt);
                 for i in 0..n {
                     let row = self.rows.taut + pt * n + i;
+                    if self.rigid() {
+                        for v in self.taut_vars(i) {
+                            jac.push((row, base + v));
+                        }
+                        continue;
+                    }
                     for c in 0..3 {
                         jac.push((row, base + QUAD_STATE * i + c));
                         jac.push((row, base + QUAD_STATE * n + c));
@@ -386,6 +480,17 @@ impl Transcription {
             for (i, pairs) in self.pairs.iter().enumerate() {
                 for &(a, b) in pairs {
                     add(base + self.gidx(i, a), base + self.gidx(i, b));
+                }
+                if i == n {
+                    continue;
+                }
+                if self.rigid() && self.settings.taut_margin.is_some() {
+                    let vars = self.taut_vars(i);
+                    for (a, &va) in vars.iter().enumerate() {
+                        for &vb in &vars[..=a] {
+                            add(base + va, base + vb);
+                        }
+                    }
                 }
                 // Quaternion norm and tautness terms.
                 for c in 0..4 {
@@ -429,9 +534,9 @@ impl Transcription {
     /// knot's point-local indices; a single-column row means `x[col] = goal[col]`.
     fn goal_rows(&self) -> Vec<Vec<(usize, f64)>> {
         let n = self.team.n();
-        let mut rows = Vec::with_capacity(self.d - n);
-        for i in 0..n {
-            let b = QUAD_STATE * i;
+        let mut rows = Vec::with_capacity(self.d - self.quaternions());
+        // A 13-entry body block at `b`: position, quaternion (3 rows), velocity, rate.
+        let body = |b: usize, rows: &mut Vec<Vec<(usize, f64)>>| {
             for a in (b..b + 3).chain(b + 7..b + 13) {
                 rows.push(vec![(a, 1.0)]);
             }
@@ -442,11 +547,45 @@ impl Transcription {
             rows.push(vec![(q, -gx), (q + 1, gw), (q + 2, gz), (q + 3, -gy)]);
             rows.push(vec![(q, -gy), (q + 1, -gz), (q + 2, gw), (q + 3, gx)]);
             rows.push(vec![(q, -gz), (q + 1, gy), (q + 2, -gx), (q + 3, gw)]);
+        };
+        for i in 0..n {
+            body(QUAD_STATE * i, &mut rows);
         }
-        for a in QUAD_STATE * n..self.d {
-            rows.push(vec![(a, 1.0)]);
+        if self.rigid() {
+            body(QUAD_STATE * n, &mut rows);
+        } else {
+            for a in QUAD_STATE * n..self.d {
+                rows.push(vec![(a, 1.0)]);
+            }
         }
         rows
+    }
+
+    /// Point-local variables of a rigid load's tautness row `i`: `x_i`, `x_L`, `q_L`.
+    fn taut_vars(&self, i: usize) -> [usize; 10] {
+        let ls = QUAD_STATE * self.team.n();
+        std::array::from_fn(|k| match k {
+            0..3 => QUAD_STATE * i + k,
+            3..6 => ls + (k - 3),
+            _ => ls + 3 + (k - 6),
+        })
+    }
+
+    /// `|x_i - x_L - R(q_L) r_i|^2` at `taut_vars(i)`'s values (a rigid load).
+    fn taut_rigid<T: Scalar>(&self, i: usize, v: &[T; 10]) -> T {
+        let body = self.team.rigid_body().expect("rigid");
+        let r = crate::math::quat_to_matrix([v[6], v[7], v[8], v[9]]);
+        let p = crate::math::add(
+            [v[3], v[4], v[5]],
+            crate::dynamics::mat_vec(&r, body.attachments[i].map(T::from)),
+        );
+        let dl = crate::math::sub([v[0], v[1], v[2]], p);
+        crate::math::dot(dl, dl)
+    }
+
+    /// `taut_vars(i)`'s values at the point starting at `base`.
+    fn taut_values(&self, x: &[f64], base: usize, i: usize) -> [f64; 10] {
+        self.taut_vars(i).map(|v| x[base + v])
     }
 
     /// The running-cost integrand `rho(u) = w_e |u|^2 + w_h |u - u_hover|^2`, its
@@ -594,7 +733,7 @@ impl Nlp for Transcription {
                 cols.iter().map(|&(col, w)| w * x[last + col]).sum::<f64>() - offset;
         }
         if self.settings.fix_end_inputs {
-            let base = self.rows.boundary + 2 * d - n;
+            let base = self.rows.boundary + 2 * d - self.quaternions();
             for e in 0..m {
                 c[base + e] = x[d + e] - self.start_input[e];
                 c[base + m + e] = x[last + d + e] - self.goal_input[e];
@@ -608,7 +747,11 @@ impl Nlp for Transcription {
             for pt in 0..self.points() {
                 let base = self.point_base(pt);
                 for i in 0..n {
-                    c[self.rows.taut + pt * n + i] = sq(base + QUAD_STATE * i, base + QUAD_STATE * n);
+                    c[self.rows.taut + pt * n + i] = if self.rigid() {
+                        self.taut_rigid(i, &self.taut_values(x, base, i))
+                    } else {
+                        sq(base + QUAD_STATE * i, base + QUAD_STATE * n)
+                    };
                 }
             }
         }
@@ -690,6 +833,13 @@ impl Nlp for Transcription {
             for pt in 0..self.points() {
                 let base = self.point_base(pt);
                 for i in 0..n {
+                    if self.rigid() {
+                        let v = self.taut_values(x, base, i);
+                        for k in 0..10 {
+                            push(self.taut_rigid(i, &crate::math::dual_seeded(&v, k)).eps);
+                        }
+                        continue;
+                    }
                     for c in 0..3 {
                         let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * n + c];
                         push(2.0 * dl);
@@ -757,7 +907,7 @@ impl Nlp for Transcription {
                 continue;
             }
             let z = &x[base..base + p];
-            for i in 0..n {
+            for i in 0..self.groups() {
                 let w = self.group_vars(i, z);
                 for &(a, b) in &self.pairs[i] {
                     let v = self.hessian_entry(i, &w, nu_p, a, b);
@@ -785,6 +935,19 @@ impl Nlp for Transcription {
                 let base = self.point_base(pt);
                 for i in 0..n {
                     let l = lambda[self.rows.taut + pt * n + i];
+                    if self.rigid() {
+                        let v = self.taut_values(x, base, i);
+                        let vars = self.taut_vars(i);
+                        for a in 0..10 {
+                            for b in 0..=a {
+                                let h = self
+                                    .taut_rigid(i, &crate::math::hyper_dual_seeded(&v, a, b))
+                                    .eps1eps2;
+                                values[idx(base + vars[a], base + vars[b])] += l * h;
+                            }
+                        }
+                        continue;
+                    }
                     for c in 0..3 {
                         let (xi, xl) = (base + QUAD_STATE * i + c, base + QUAD_STATE * n + c);
                         values[idx(xi, xi)] += 2.0 * l;
@@ -822,6 +985,22 @@ mod tests {
     fn derivatives_match_finite_differences() {
         let team = Team::open("paper2").unwrap();
         let eq = crate::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+        check_derivatives(&team, &eq);
+    }
+
+    /// The same for a rigid load (its own group, the attachment points' tautness rows,
+    /// the load quaternion's goal rows).
+    #[test]
+    fn rigid_load_derivatives_match_finite_differences() {
+        let team = Team::open("triangle3").unwrap();
+        let eq = crate::equilibrium::find_equilibrium(&team, &Default::default())
+            .unwrap()
+            .equilibrium;
+        check_derivatives(&team, &eq);
+    }
+
+    fn check_derivatives(team: &Team, eq: &crate::equilibrium::Equilibrium) {
+        let team = team.clone();
         let settings = DircolSettings {
             knots: 4,
             cost: Cost {
@@ -833,7 +1012,7 @@ mod tests {
             step_ratio: 2.0,
             ..DircolSettings::default()
         };
-        let goal = crate::trajopt::translated(&team, &eq, [0.3, 0.0, 0.1]);
+        let goal = crate::trajopt::translated(&team, eq, [0.3, 0.0, 0.1]);
         let tr = Transcription::new(
             &team,
             (&eq.state, &eq.input),
