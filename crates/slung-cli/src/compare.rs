@@ -223,11 +223,6 @@ fn cases() -> Vec<Case> {
 
 pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
-    if team.rigid_body().is_some() {
-        bail!(
-            "--scenario: compare's plan case needs a flatness plan, which rigid loads do not have yet; give a point-load scenario"
-        );
-    }
     if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
         bail!("--runs: give 1 to {} runs per case", slung::pipeline::MAX_RUNS);
     }

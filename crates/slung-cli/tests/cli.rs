@@ -795,6 +795,85 @@ fn plan_reports_margins_and_refuses_broken_limits() {
     assert!(!stderr(&o).contains("panicked"));
 }
 
+/// `slung plan` with a rigid load: the box carried and yawed, tracked with its attitude
+/// error reported; the tension band keeps the tensions but brings the quadrotors too
+/// close (refused, nothing written); flags that do not fit are refused.
+#[test]
+fn plan_takes_rigid_loads() {
+    let wp = tmp("carry.toml");
+    std::fs::write(
+        &wp,
+        "[[waypoint]]\nt = 0.0\nload = [0.0, 0.0, 0.0]\n[[waypoint]]\nt = 4.0\nload = [2.0, 0.0, 0.0]\nload_attitude = [0.0, 0.0, 1.5707963267948966]\n",
+    )
+    .unwrap();
+    let w = wp.to_str().unwrap();
+    let out = tmp("rigid_plan.csv");
+    let o = slung(&[
+        "plan",
+        "--scenario",
+        "box4",
+        "--waypoints",
+        w,
+        "--track",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["load"], "rigid");
+    assert!(s["max_dynamics_residual"].as_f64().unwrap() < 5e-12);
+    assert!(s["load_attitude_error_rad"].as_f64().unwrap() < 1e-10);
+    assert!(s["tracking"]["max_attitude_error_rad"].as_f64().unwrap() < 1e-8);
+    let header = std::fs::read_to_string(&out).unwrap();
+    assert!(header.lines().next().unwrap().contains("load.qw"), "{header}");
+    // A band the motion keeps, with quadrotors that come within 0.5 m.
+    let banded = tmp("banded.csv");
+    let o = slung(&[
+        "plan",
+        "--scenario",
+        "box4",
+        "--waypoints",
+        w,
+        "--tensions",
+        "band",
+        "--band",
+        "2.7",
+        "6",
+        "--out",
+        banded.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("LIMIT: quadrotors"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(!banded.exists());
+    for (args, msg) in [
+        (vec!["--tensions", "band"], "--band MIN MAX"),
+        (vec!["--band", "1", "2"], "--tensions band"),
+        (vec!["--tensions", "band", "--band", "3", "2"], "min < max"),
+        (
+            vec!["--tensions", "band", "--band", "3.5", "6"],
+            "outside the band",
+        ),
+    ] {
+        let mut a = vec!["plan", "--scenario", "box4", "--waypoints", w];
+        a.extend(args);
+        let o = slung(&a);
+        assert!(!o.status.success());
+        assert!(stderr(&o).contains(msg), "{a:?}: {}", stderr(&o));
+    }
+    // A point load refuses the rigid flags and keys.
+    let o = slung(&["plan", "--track", "--attitude-offset", "0", "5", "0"]);
+    assert!(stderr(&o).contains("rigid load"), "{}", stderr(&o));
+    let o = slung(&["plan", "--waypoints", w]);
+    assert!(stderr(&o).contains("load_attitude"), "{}", stderr(&o));
+    let o = slung(&["plan", "--tensions", "band", "--band", "1", "5"]);
+    assert!(stderr(&o).contains("rigid load"), "{}", stderr(&o));
+}
+
 /// `slung sweep` writes one row per run, the same file whatever
 /// the thread count; shards merge into that file byte for byte; bad flags are refused.
 #[test]

@@ -1,5 +1,6 @@
 //! Flatness planning benchmarks: the minimum-snap solve, one flat-map
-//! evaluation, a whole plan with its margins sampled every 1 ms, and the TVLQR design
+//! evaluation, a whole plan with its margins sampled every 1 ms (point and rigid loads),
+//! and the TVLQR design
 //! about it. Run with `cargo bench -p slung --bench flatness`.
 
 use divan::{Bencher, black_box};
@@ -72,4 +73,32 @@ fn tvlqr_about_plan(bencher: Bencher, n: usize) {
     let w = LqrWeights::paper(team.layout());
     let s = RiccatiSettings::default();
     bencher.bench_local(|| black_box(tvlqr(&team, &plan, &w, None, &s).unwrap()));
+}
+
+/// The rigid-load plan of issue 15 beside the point load's: the load carried 2 m in 4 s
+/// while it yaws 90 degrees, margins every 1 ms, for `paper4` (point load, no attitude),
+/// `box4` with its equilibrium's internal forces held, and `box4` in a tension band
+/// (90 % of the equilibrium's smallest tension to twice it).
+#[divan::bench(args = ["paper4", "box4-hold", "box4-band"], sample_count = 10)]
+fn rigid_plan_with_margins(bencher: Bencher, case: &str) {
+    use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
+    use slung::flatness::TensionMode;
+    use slung::flatness::rigid::TensionBand;
+    let team = Team::open(case.split('-').next().unwrap()).unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let mut w = Waypoints::new(vec![0.0, 4.0], vec![[0.0; 3], [2.0, 0.0, 0.0]]);
+    if team.rigid_body().is_some() {
+        w.load_attitude = Some(vec![[0.0; 3], [0.0, 0.0, std::f64::consts::FRAC_PI_2]]);
+    }
+    let lo = eq.tensions.iter().fold(f64::INFINITY, |a, t| a.min(*t));
+    let s = FlatSettings {
+        tensions: match case {
+            "box4-band" => TensionMode::Band(TensionBand::new(0.9 * lo, 2.0 * lo)),
+            _ => TensionMode::Share,
+        },
+        ..FlatSettings::default()
+    };
+    bencher.bench_local(|| black_box(plan_flat(&team, &eq, &w, &s).unwrap()));
 }
