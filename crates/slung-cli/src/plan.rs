@@ -13,20 +13,7 @@ use slung::limits::MAX_TEXT_BYTES;
 use slung::pipeline::{PlanTrack, PlanTrackRun};
 use slung::poly::{Objective, PlanSettings};
 
-/// The built-in waypoints: the load moves 2 m in 4 s through a raised midpoint.
-pub const EXAMPLE_WAYPOINTS: &str = "\
-[[waypoint]]
-t = 0.0
-load = [0.0, 0.0, 0.0]
-
-[[waypoint]]
-t = 2.0
-load = [1.0, 0.5, 0.25]
-
-[[waypoint]]
-t = 4.0
-load = [2.0, 0.0, 0.0]
-";
+pub use slung::flatness::EXAMPLE_WAYPOINTS;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 pub enum TensionArg {

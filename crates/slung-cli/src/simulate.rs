@@ -356,22 +356,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
 }
 
 /// The conditions of a run, for summaries.
-pub fn flight_summary(f: &Flight) -> serde_json::Value {
-    let faults: Vec<_> = f
-        .faults
-        .iter()
-        .map(|x| json!({"t": x.t, "kind": format!("{:?}", x.kind)}))
-        .collect();
-    json!({
-        "control_rate": f.control_rate,
-        "latency": f.latency,
-        "motor_time_constant": f.motor_time_constant,
-        "seed": f.seed,
-        "noise": {"position": f.noise.position, "attitude": f.noise.attitude, "velocity": f.noise.velocity, "rate": f.noise.rate},
-        "wind": {"mean": f.wind.mean, "gust": f.wind.gust, "gust_time": f.wind.gust_time, "quadrotor_drag": f.wind.quadrotor_drag, "load_drag": f.wind.load_drag},
-        "faults": faults,
-    })
-}
+pub use slung::flight::summary as flight_summary;
 
 /// Writes a trace as MODEL.md's CSV to `out` (staged: see `paths`).
 pub fn write_trace(trace: &Trace, out: &OutFile) -> Result<()> {

@@ -8,18 +8,13 @@ use anyhow::{Context, Result, bail};
 use clap::{Subcommand, ValueEnum};
 use serde_json::json;
 use slung::Team;
-use slung::control::discrete::{DiscreteLqr, DiscreteLqrController, dlqr, dlqr_integral};
-use slung::control::geometric::{GeometricController, GeometricGains};
-use slung::control::{
-    LqrController, LqrWeights, RiccatiSettings, TimeVaryingLqr, TvlqrController, finite_horizon_lqr, lqr,
-};
-use slung::flatness::{FlatPlan, FlatSettings, plan_flat};
+use slung::control::discrete::DiscreteLqr;
+use slung::control::geometric::GeometricGains;
 use slung::flight::Flight;
 use slung::pipeline::{
-    Perturbation, RunOutcome, Sizes, SweepSettings, SweepSummary, merge_sweep_csv, shard_runs, sweep,
-    sweep_csv, tvlqr_to_rest,
+    Perturbation, RunOutcome, Sizes, SweepRecipe, SweepSettings, SweepSummary, merge_sweep_csv, shard_runs,
+    sweep_csv,
 };
-use slung::trajectory::SampledTrajectory;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -160,17 +155,7 @@ struct SweepRunArgs {
 /// Most worker threads of a sweep.
 const MAX_THREADS: usize = 1024;
 
-/// The reference and the controller factory of a sweep.
-pub(crate) enum Design {
-    Lqr(slung::control::Lqr),
-    TimeVarying(TimeVaryingLqr),
-    /// A discrete design and the latency its controller predicts across.
-    Discrete(Box<DiscreteLqr>, f64),
-    /// The geometric cascade about a reference, with its gains.
-    Geometric(SampledTrajectory, GeometricGains),
-    /// The geometric cascade tracking a plan.
-    GeometricPlan(Box<FlatPlan>, GeometricGains),
-}
+pub(crate) use slung::pipeline::{SweepDesign as Design, SweepReference as Reference};
 
 /// The geometric cascade holding `eq` (checked once here, so each run's copy builds).
 pub(crate) fn geometric_design(
@@ -178,13 +163,11 @@ pub(crate) fn geometric_design(
     eq: &slung::Equilibrium,
     gains: GeometricGains,
 ) -> Result<Design> {
-    let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0)?;
-    GeometricController::new(team, hold.clone(), gains).context("--controller geometric")?;
-    Ok(Design::Geometric(hold, gains))
+    slung::pipeline::geometric_design(team, eq, gains).context("--controller geometric")
 }
 
 /// The discrete LQR at `flight`'s control rate about `eq` and the latency its controller
-/// predicts across, or why there is none.
+/// predicts across, or why there is none (in the CLI's flags).
 pub(crate) fn discrete_design(
     team: &Team,
     eq: &slung::Equilibrium,
@@ -196,39 +179,18 @@ pub(crate) fn discrete_design(
             "--controller dlqr needs flight conditions with a control rate (--flight FILE with `control_rate`)"
         )
     };
-    let Some(rate) = f.control_rate else {
+    if f.control_rate.is_none() {
         bail!("--controller dlqr needs `control_rate` in the flight conditions")
-    };
-    let w = LqrWeights::paper(team.layout());
-    let d = match integral {
-        None => dlqr(team, &eq.state, &eq.input, &w, rate),
-        Some(wi) => {
-            if !(wi.is_finite() && wi > 0.0) {
-                bail!(
-                    "--integral must be a positive weight, got {}",
-                    slung::numfmt::Num(wi)
-                );
-            }
-            dlqr_integral(team, &eq.state, &eq.input, &w, rate, wi)
-        }
     }
-    .context("discrete LQR design")?;
-    Ok((d, f.latency))
-}
-
-/// What the runs track: the equilibrium (held) or the plan.
-pub(crate) enum Reference {
-    Hold(SampledTrajectory),
-    Plan(Box<FlatPlan>),
-}
-
-impl Reference {
-    fn as_dyn(&self) -> &(dyn slung::trajectory::Trajectory + Sync) {
-        match self {
-            Reference::Hold(r) => r,
-            Reference::Plan(p) => p.as_ref(),
-        }
+    if let Some(wi) = integral
+        && !(wi.is_finite() && wi > 0.0)
+    {
+        bail!(
+            "--integral must be a positive weight, got {}",
+            slung::numfmt::Num(wi)
+        );
     }
+    slung::pipeline::discrete_design(team, eq, Some(f), integral).context("discrete LQR design")
 }
 
 fn parse_shard(spec: &str) -> Result<(usize, usize)> {
@@ -265,55 +227,8 @@ pub(crate) fn run_sweep(
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         bar.set_position(d);
     };
-    let r = reference.as_dyn();
-    let flown = truth.unwrap_or(team);
-    let out = pool.install(|| match design {
-        Design::Discrete(d, latency) => sweep(
-            flown,
-            r,
-            || DiscreteLqrController::new(d, team, *latency),
-            settings,
-            runs,
-            Some(&tick),
-        ),
-        Design::Geometric(reference, gains) => sweep(
-            flown,
-            r,
-            || {
-                GeometricController::new(team, reference.clone(), *gains)
-                    .expect("checked when the design was made")
-            },
-            settings,
-            runs,
-            Some(&tick),
-        ),
-        Design::GeometricPlan(plan, gains) => sweep(
-            flown,
-            r,
-            || {
-                GeometricController::new(team, plan.as_ref().clone(), *gains)
-                    .expect("a point-load plan of this team")
-            },
-            settings,
-            runs,
-            Some(&tick),
-        ),
-        Design::Lqr(d) => sweep(
-            flown,
-            r,
-            || LqrController::new(d, team),
-            settings,
-            runs,
-            Some(&tick),
-        ),
-        Design::TimeVarying(d) => sweep(
-            flown,
-            r,
-            || TvlqrController::new(d, team),
-            settings,
-            runs,
-            Some(&tick),
-        ),
+    let out = pool.install(|| {
+        slung::pipeline::run_design(team, truth, reference, design, settings, runs, Some(&tick))
     })?;
     bar.finish_and_clear();
     Ok(out)
@@ -385,45 +300,39 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         bail!("--waypoints is for --controller tvlqr");
     }
     let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
-    let lay = team.layout();
-    let w = LqrWeights::paper(lay);
-    let (reference, design) = match a.controller {
-        SweepController::Lqr => (
-            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            Design::Lqr(lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?),
-        ),
-        SweepController::Fhlqr => (
-            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            Design::TimeVarying(
-                finite_horizon_lqr(
-                    &team,
-                    &eq.state,
-                    &eq.input,
-                    &w,
-                    None,
-                    a.t_final,
-                    &RiccatiSettings::default(),
-                )
-                .context("finite-horizon LQR design")?,
-            ),
-        ),
-        SweepController::Tvlqr => {
-            let (waypoints, _) = crate::plan::load_waypoints(&team, a.waypoints.as_ref())?;
-            let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).context("planning")?;
-            let design =
-                tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
-            (Reference::Plan(Box::new(plan)), Design::TimeVarying(design))
+    let waypoints = match (a.controller, &a.waypoints) {
+        (SweepController::Tvlqr, Some(_)) => {
+            Some(crate::plan::load_waypoints(&team, a.waypoints.as_ref())?.0)
         }
-        SweepController::Geometric => (
-            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            geometric_design(&team, &eq, crate::inputs::geometric_gains(a.gains.as_ref())?)?,
-        ),
-        SweepController::Dlqr => (
-            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            discrete_design(&team, &eq, settings.flight.as_ref(), a.integral)
-                .map(|(d, l)| Design::Discrete(Box::new(d), l))?,
-        ),
+        _ => None,
     };
+    let recipe = SweepRecipe {
+        team: team.clone(),
+        truth: truth.clone(),
+        equilibrium: eq.clone(),
+        equilibrium_label: a.equilibrium.0.clone(),
+        controller: match a.controller {
+            SweepController::Lqr => slung::pipeline::SweepController::Lqr,
+            SweepController::Fhlqr => slung::pipeline::SweepController::Fhlqr,
+            SweepController::Tvlqr => slung::pipeline::SweepController::Tvlqr,
+            SweepController::Dlqr => slung::pipeline::SweepController::Dlqr,
+            SweepController::Geometric => slung::pipeline::SweepController::Geometric,
+        },
+        waypoints,
+        integral: a.integral,
+        gains: crate::inputs::geometric_gains(a.gains.as_ref())?,
+        settings: settings.clone(),
+        attitude_deg: a.attitude,
+        load_attitude_deg: a.load_attitude,
+        attitude_tolerance_deg: a.attitude_tolerance,
+    };
+    if a.controller == SweepController::Dlqr {
+        // The CLI's own messages (flag names) before the library's.
+        discrete_design(&team, &eq, settings.flight.as_ref(), a.integral)?;
+    }
+    let (reference, design) = recipe
+        .design()
+        .with_context(|| format!("{:?} design", a.controller))?;
     let (runs, shard) = match &a.shard {
         Some(spec) => {
             let (k, n) = parse_shard(spec)?;
@@ -452,52 +361,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         "sweep",
     )?;
     let wall = clock.elapsed().as_secs_f64();
-    let p = &settings.perturbation;
-    let mut comments = vec![format!(
-        "slung sweep scenario={} n={} equilibrium={} controller={:?} runs={} seed={} sizes={} position={} velocity={} attitude_deg={} rate={} load_offset={} slack_rise={} t_final={} tolerance={} hold={}",
-        team.name(),
-        team.n(),
-        a.equilibrium.0,
-        a.controller,
-        a.runs,
-        a.seed,
-        if a.exact { "exact" } else { "uniform" },
-        p.position,
-        p.velocity,
-        a.attitude,
-        p.rate,
-        p.load_offset,
-        p.slack_rise,
-        a.t_final,
-        a.tolerance,
-        a.hold
-    )];
-    if let Some(f) = &settings.flight {
-        comments.push(format!("flight {}", crate::simulate::flight_summary(f)));
-    }
-    if let Some(t) = &truth {
-        comments.push(format!(
-            "truth={} (controllers designed on {})",
-            t.name(),
-            team.name()
-        ));
-    }
-    comments.push(
-        if a.load_only {
-            "success = finite states and the load within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into()
-        } else {
-            "success = finite states and load and every quadrotor within tolerance of the reference at every sample from settling_time to the end, for at least hold s".into()
-        },
-    );
-    if team.rigid_body().is_some() {
-        comments.push(format!(
-            "rigid load: load_attitude_deg={} attitude_tolerance_deg={}; success also needs the load's attitude within attitude_tolerance of the reference's over the same samples",
-            a.load_attitude, a.attitude_tolerance
-        ));
-    }
-    if let Some(s) = &shard {
-        comments.insert(0, s.clone());
-    }
+    let comments = recipe.comments(a.shard.as_deref().map(parse_shard).transpose()?);
     if let Some(path) = &a.out {
         path.write_str(&sweep_csv(&comments, &outcomes))?;
     }

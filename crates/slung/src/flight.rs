@@ -846,3 +846,21 @@ pub fn fly<C: Controller + ?Sized>(
     trace.switches = cable_switches(&switches);
     Ok(trace)
 }
+
+/// The flight conditions as JSON (the run summaries and the sweep header print it).
+pub fn summary(f: &Flight) -> serde_json::Value {
+    let faults: Vec<_> = f
+        .faults
+        .iter()
+        .map(|x| serde_json::json!({"t": x.t, "kind": format!("{:?}", x.kind)}))
+        .collect();
+    serde_json::json!({
+        "control_rate": f.control_rate,
+        "latency": f.latency,
+        "motor_time_constant": f.motor_time_constant,
+        "seed": f.seed,
+        "noise": {"position": f.noise.position, "attitude": f.noise.attitude, "velocity": f.noise.velocity, "rate": f.noise.rate},
+        "wind": {"mean": f.wind.mean, "gust": f.wind.gust, "gust_time": f.wind.gust_time, "quadrotor_drag": f.wind.quadrotor_drag, "load_drag": f.wind.load_drag},
+        "faults": faults,
+    })
+}

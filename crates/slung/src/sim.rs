@@ -236,6 +236,12 @@ pub enum SimError {
     /// The integrator failed.
     #[error(transparent)]
     Integrator(OdeError),
+    /// The caller stopped the run (its `go_on` returned false).
+    #[error("the run was interrupted at t = {} s", Num(*t))]
+    Interrupted {
+        /// Time of the last sample (s).
+        t: f64,
+    },
 }
 
 struct ClosedLoop<'a, C: ?Sized> {
@@ -313,6 +319,31 @@ pub fn simulate<C: Controller + ?Sized>(
     settings: &SimSettings,
     mut progress: Option<&mut dyn FnMut(f64)>,
 ) -> Result<Trace, SimError> {
+    match progress.as_mut() {
+        Some(p) => simulate_until(
+            team,
+            controller,
+            x0,
+            settings,
+            Some(&mut |t| {
+                p(t);
+                true
+            }),
+        ),
+        None => simulate_until(team, controller, x0, settings, None),
+    }
+}
+
+/// [`simulate`] that can be stopped: `go_on`, when given, is called with the simulated
+/// time at every sample, and the run ends with [`SimError::Interrupted`] when it returns
+/// false (a binding checks for Ctrl-C there).
+pub fn simulate_until<C: Controller + ?Sized>(
+    team: &Team,
+    controller: &C,
+    x0: &[f64],
+    settings: &SimSettings,
+    mut progress: Option<&mut dyn FnMut(f64) -> bool>,
+) -> Result<Trace, SimError> {
     let lay = team.layout();
     let samples = settings.check(team)?;
     lay.check_state(x0).map_err(|reason| SimError::Start { reason })?;
@@ -368,8 +399,10 @@ pub fn simulate<C: Controller + ?Sized>(
         trace.states.extend_from_slice(x);
         trace.inputs.extend_from_slice(&sys.u);
         trace.tensions.extend_from_slice(&tension);
-        if let Some(p) = progress.as_mut() {
-            p(t);
+        if let Some(p) = progress.as_mut()
+            && !p(t)
+        {
+            return Err(SimError::Interrupted { t });
         }
     }
     trace.stats = SimStats {

@@ -25,6 +25,22 @@ pub use plan::{Extreme, FlatPlan, FlatSettings, Limits, Margins, TensionMode, Wa
 use crate::math::{Jet, jet3, matrix_to_quat};
 use crate::model::Team;
 
+/// The built-in waypoints (MODEL.md's file): the load moves 2 m in 4 s through a raised
+/// midpoint. `slung plan` and sweeps of `tvlqr` use them when given none.
+pub const EXAMPLE_WAYPOINTS: &str = "\
+[[waypoint]]
+t = 0.0
+load = [0.0, 0.0, 0.0]
+
+[[waypoint]]
+t = 2.0
+load = [1.0, 0.5, 0.25]
+
+[[waypoint]]
+t = 4.0
+load = [2.0, 0.0, 0.0]
+";
+
 /// Jet length used by the flat map: derivatives `0 ..= 6`.
 pub const JET_LEN: usize = 7;
 

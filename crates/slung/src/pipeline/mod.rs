@@ -15,8 +15,12 @@ use crate::model::Team;
 use crate::sim::{CableState, SimError, SimSettings, Trace, simulate};
 use crate::trajectory::Trajectory;
 
+mod recipe;
 mod recovery;
 mod sweep;
+pub use recipe::{
+    SweepController, SweepDesign, SweepRecipe, SweepReference, discrete_design, geometric_design, run_design,
+};
 pub use recovery::{RecoveryReport, Supervisor};
 pub use sweep::{
     MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,

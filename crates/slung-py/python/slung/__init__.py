@@ -1,0 +1,61 @@
+"""slung: plan, simulate and control a team of quadrotors carrying a cable-suspended load.
+
+The Python face of the Rust library (crates/slung): numpy arrays in and out (float64,
+C order), MODEL.md's layouts and units, Python exceptions (``ValueError`` for bad input,
+``SolverError`` for a solver that stopped without an answer). Long calls release the GIL;
+``simulate`` stops at the next sample on Ctrl-C.
+
+>>> import slung
+>>> team = slung.Team.open("paper3")
+>>> eq = slung.find_equilibrium(team).equilibrium
+>>> design = slung.lqr(team, eq)
+>>> trace = slung.simulate(team, design, eq.state, t_final=1.0)
+>>> trace.x.shape
+(101, 45)
+"""
+
+from ._slung import (
+    DircolSolution,
+    Equilibrium,
+    EquilibriumSolution,
+    Layout,
+    Lqr,
+    Plan,
+    SolverError,
+    Team,
+    TimeVaryingLqr,
+    Trace,
+    dircol,
+    find_equilibrium,
+    finite_horizon_lqr,
+    lqr,
+    moved,
+    plan,
+    report,
+    simulate,
+    symmetric_formation,
+    tvlqr,
+)
+
+__all__ = [
+    "DircolSolution",
+    "Equilibrium",
+    "EquilibriumSolution",
+    "Layout",
+    "Lqr",
+    "Plan",
+    "SolverError",
+    "Team",
+    "TimeVaryingLqr",
+    "Trace",
+    "dircol",
+    "find_equilibrium",
+    "finite_horizon_lqr",
+    "lqr",
+    "moved",
+    "plan",
+    "report",
+    "simulate",
+    "symmetric_formation",
+    "tvlqr",
+]

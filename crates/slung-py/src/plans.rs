@@ -1,0 +1,342 @@
+//! Flatness plans and direct collocation from Python.
+
+use crate::{PyEquilibrium, PyTeam, rows, solver_error, value_error};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use slung::flatness::rigid::TensionBand;
+use slung::flatness::{Extreme, FlatPlan, FlatSettings, Limits, TensionMode, Waypoints, plan_flat};
+use slung::trajectory::Trajectory;
+use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess};
+
+/// Samples of a trajectory every `dt` from start to end (the end included) as a dict of
+/// arrays `t`, `x` (samples x state_len), `u` (samples x input_len).
+fn sample<'py, T: Trajectory>(py: Python<'py>, traj: &T, dt: f64) -> PyResult<Bound<'py, PyDict>> {
+    let (start, end) = (traj.start(), traj.end());
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(PyValueError::new_err(format!("dt must be positive and finite, got {dt}")));
+    }
+    slung::limits::check(
+        "sampling the trajectory",
+        slung::limits::count(end - start, dt),
+        slung::limits::MAX_SAMPLES,
+        "samples",
+    )
+    .map_err(value_error)?;
+    let count = (((end - start) / dt) - 1e-9).ceil().max(1.0) as usize;
+    let times: Vec<f64> = (0..=count)
+        .map(|k| if k == count { end } else { start + k as f64 * dt })
+        .collect();
+    let lay = traj.layout();
+    let (d, m) = (lay.state_len(), lay.input_len());
+    let (mut xs, mut us) = (vec![0.0; times.len() * d], vec![0.0; times.len() * m]);
+    for (k, t) in times.iter().enumerate() {
+        traj.state_input(*t, &mut xs[k * d..(k + 1) * d], &mut us[k * m..(k + 1) * m]);
+    }
+    let out = PyDict::new(py);
+    out.set_item("t", times.into_pyarray(py))?;
+    out.set_item("x", rows(py, &xs, d))?;
+    out.set_item("u", rows(py, &us, m))?;
+    Ok(out)
+}
+
+/// A flatness plan: every state and rotor thrust from the load's path (and a rigid
+/// load's attitude), exact to rounding while the cables are taut.
+#[pyclass(name = "Plan", module = "slung", frozen)]
+pub(crate) struct PyPlan {
+    pub(crate) plan: FlatPlan,
+    violations: Vec<String>,
+}
+
+fn extreme<'py>(py: Python<'py>, e: &Extreme) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("value", e.value)?;
+    d.set_item("t", e.t)?;
+    d.set_item("index", e.index)?;
+    d.set_item("other", e.other)?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyPlan {
+    #[getter]
+    fn start(&self) -> f64 {
+        self.plan.start()
+    }
+    #[getter]
+    fn end(&self) -> f64 {
+        self.plan.end()
+    }
+    /// The state at `t` (s).
+    fn state<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.plan.point(t).map(|p| p.state.into_pyarray(py)).map_err(value_error)
+    }
+    /// The rotor thrusts at `t` (s).
+    fn input<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.plan.point(t).map(|p| p.input.into_pyarray(py)).map_err(value_error)
+    }
+    /// Samples every `dt` s: a dict of arrays `t`, `x`, `u`.
+    #[pyo3(signature = (dt=0.01))]
+    fn sample<'py>(&self, py: Python<'py>, dt: f64) -> PyResult<Bound<'py, PyDict>> {
+        sample(py, &self.plan, dt)
+    }
+    /// The margins sampled every 1 ms: each extreme a dict `value, t, index, other`.
+    #[getter]
+    fn margins<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let m = self.plan.margins();
+        let d = PyDict::new(py);
+        d.set_item("samples", m.samples)?;
+        d.set_item("min_tension", extreme(py, &m.min_tension)?)?;
+        d.set_item("max_rotor", extreme(py, &m.max_rotor)?)?;
+        d.set_item("min_rotor", extreme(py, &m.min_rotor)?)?;
+        d.set_item("max_tilt", extreme(py, &m.max_tilt)?)?;
+        d.set_item("min_separation", extreme(py, &m.min_separation)?)?;
+        d.set_item("max_load_tilt", extreme(py, &m.max_load_tilt)?)?;
+        d.set_item("load_attitude_error", m.load_attitude_error)?;
+        d.set_item("max_residual", m.max_residual)?;
+        Ok(d)
+    }
+    /// The limits the plan breaks, as sentences (empty: none).
+    #[getter]
+    fn violations(&self) -> Vec<String> {
+        self.violations.clone()
+    }
+    /// MODEL.md's trajectory CSV sampled every `dt` (the bytes `slung plan --out` writes).
+    #[pyo3(signature = (dt=0.01))]
+    fn to_csv(&self, dt: f64) -> PyResult<String> {
+        let mut bytes = Vec::new();
+        self.plan.write_csv(&mut bytes, dt).map_err(value_error)?;
+        String::from_utf8(bytes).map_err(value_error)
+    }
+}
+
+/// Waypoints from TOML text or a list of dicts (MODEL.md's keys: `t`, `load`, and
+/// optionally `yaw`, `tensions`, `load_attitude`, `cable_forces`).
+fn waypoints(py: Python<'_>, team: &slung::Team, w: &Bound<'_, PyAny>) -> PyResult<Waypoints> {
+    if let Ok(text) = w.extract::<String>() {
+        return Waypoints::parse(&text, team.n()).map_err(value_error);
+    }
+    let json: String = py
+        .import("json")?
+        .call_method1("dumps", (w,))?
+        .extract()?;
+    let file: slung::io::WaypointFile = serde_json::from_str(&format!("{{\"waypoint\": {json}}}"))
+        .map_err(|e| PyValueError::new_err(format!("waypoints: {e}")))?;
+    Waypoints::from_file(&file, team.n()).map_err(value_error)
+}
+
+/// A flatness plan through `waypoints` (TOML text or a list of dicts). `equilibrium`
+/// gives the tensions and yaws (default: the equilibrium program's); `tensions` is
+/// `"share"`, `"hold"`, `"waypoints"` or `"band"` (rigid loads, with `band=(min, max)`).
+/// Limits judge the margins; `violations` lists what breaks them.
+#[pyfunction]
+#[pyo3(signature = (team, waypoints, equilibrium=None, tensions="share", band=None, band_smoothing=0.05, min_tension=0.0, max_tilt=1.0471975511965976, min_separation=0.5, max_load_tilt=1.5707963267948966))]
+pub(crate) fn plan(
+    py: Python<'_>,
+    team: &PyTeam,
+    waypoints: &Bound<'_, PyAny>,
+    equilibrium: Option<&PyEquilibrium>,
+    tensions: &str,
+    band: Option<(f64, f64)>,
+    band_smoothing: f64,
+    min_tension: f64,
+    max_tilt: f64,
+    min_separation: f64,
+    max_load_tilt: f64,
+) -> PyResult<PyPlan> {
+    let t = &team.team;
+    let w = self::waypoints(py, t, waypoints)?;
+    let mode = match (tensions, band) {
+        ("share", None) => TensionMode::Share,
+        ("hold", None) => TensionMode::Hold,
+        ("waypoints", None) => TensionMode::Waypoints,
+        ("band", Some((min, max))) => TensionMode::Band(TensionBand {
+            min,
+            max,
+            smoothing: band_smoothing,
+        }),
+        ("band", None) => return Err(PyValueError::new_err("tensions=\"band\" needs band=(min, max) in N")),
+        (_, Some(_)) => return Err(PyValueError::new_err("band=(min, max) needs tensions=\"band\"")),
+        (other, None) => {
+            return Err(PyValueError::new_err(format!(
+                "tensions must be \"share\", \"hold\", \"waypoints\" or \"band\", got {other:?}"
+            )));
+        }
+    };
+    let settings = FlatSettings {
+        tensions: mode,
+        limits: Limits {
+            min_tension,
+            max_tilt,
+            min_separation,
+            max_load_tilt,
+        },
+        ..FlatSettings::default()
+    };
+    let given = equilibrium.map(|e| e.eq.clone());
+    let result = py.allow_threads(|| -> Result<FlatPlan, String> {
+        let eq = match given {
+            Some(e) => e,
+            None => {
+                slung::equilibrium::find_equilibrium(t, &Default::default())
+                    .map_err(|e| e.to_string())?
+                    .equilibrium
+            }
+        };
+        plan_flat(t, &eq, &w, &settings).map_err(|e| e.to_string())
+    });
+    let plan = result.map_err(value_error)?;
+    let violations = plan.margins().violations(&settings.limits);
+    Ok(PyPlan { plan, violations })
+}
+
+/// A direct-collocation solution: the knots as a trajectory, its quality on the spline.
+#[pyclass(name = "DircolSolution", module = "slung", frozen)]
+pub(crate) struct PyDircol {
+    pub(crate) solution: DircolSolution,
+}
+
+#[pymethods]
+impl PyDircol {
+    #[getter]
+    fn status(&self) -> String {
+        format!("{:?}", self.solution.info.status)
+    }
+    #[getter]
+    fn iterations(&self) -> usize {
+        self.solution.info.iterations
+    }
+    #[getter]
+    fn cost(&self) -> f64 {
+        self.solution.cost
+    }
+    #[getter]
+    fn attempts(&self) -> usize {
+        self.solution.attempts
+    }
+    #[getter]
+    fn wall_time(&self) -> f64 {
+        self.solution.wall_time
+    }
+    /// The spline's quality: dynamics mismatch (max, RMS), smallest tension, slack.
+    #[getter]
+    fn quality<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let q = &self.solution.quality;
+        let d = PyDict::new(py);
+        d.set_item("max_defect", q.max_defect)?;
+        d.set_item("rms_defect", q.rms_defect)?;
+        d.set_item("min_tension", q.min_tension)?;
+        d.set_item("slack", q.slack)?;
+        d.set_item("quaternion_error", q.quaternion_error)?;
+        Ok(d)
+    }
+    /// The knot times (s).
+    #[getter]
+    fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.solution.trajectory.times.clone().into_pyarray(py)
+    }
+    /// The knot states (knots x state_len).
+    #[getter]
+    fn states<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let d = self.solution.trajectory.layout().state_len();
+        rows(py, &self.solution.trajectory.states, d)
+    }
+    /// The knot inputs (knots x input_len).
+    #[getter]
+    fn inputs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let m = self.solution.trajectory.layout().input_len();
+        rows(py, &self.solution.trajectory.inputs, m)
+    }
+    /// The spline sampled every `dt` s: a dict of arrays `t`, `x`, `u`.
+    #[pyo3(signature = (dt=0.01))]
+    fn sample<'py>(&self, py: Python<'py>, dt: f64) -> PyResult<Bound<'py, PyDict>> {
+        sample(py, &self.solution.trajectory, dt)
+    }
+}
+
+/// Direct collocation (Hermite-Simpson) from `start` to `goal` (Equilibrium objects).
+/// `cost` is `"none"`, `"effort"` or `"hover"`; `taut` keeps every cable `taut_margin`
+/// past its rest length; `guess` is `"paper"` or `"flatness"`, perturbed by `seed`.
+/// Raises `SolverError` (with the solution's figures in `diagnostics`) when the solver
+/// does not converge.
+#[pyfunction]
+#[pyo3(signature = (team, start, goal, knots=21, duration=3.0, cost="effort", taut=true, taut_margin=0.002, min_spacing=None, guess="paper", seed=None))]
+pub(crate) fn dircol(
+    py: Python<'_>,
+    team: &PyTeam,
+    start: &PyEquilibrium,
+    goal: &PyEquilibrium,
+    knots: usize,
+    duration: f64,
+    cost: &str,
+    taut: bool,
+    taut_margin: f64,
+    min_spacing: Option<f64>,
+    guess: &str,
+    seed: Option<u64>,
+) -> PyResult<PyDircol> {
+    let cost = match cost {
+        "none" => Cost::none(),
+        "effort" => Cost::effort(),
+        "hover" => Cost::hover(),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "cost must be \"none\", \"effort\" or \"hover\", got {other:?}"
+            )));
+        }
+    };
+    let guess = match guess {
+        "paper" => Guess::Paper { seed },
+        "flatness" => Guess::Flatness { seed },
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "guess must be \"paper\" or \"flatness\", got {other:?}"
+            )));
+        }
+    };
+    let settings = DircolSettings {
+        knots,
+        duration: Duration::Fixed(duration),
+        cost,
+        taut_margin: taut.then_some(taut_margin),
+        min_spacing,
+        ..DircolSettings::default()
+    };
+    let t = &team.team;
+    let (s, g) = (&start.eq, &goal.eq);
+    let solution = py
+        .allow_threads(|| slung::trajopt::dircol(t, s, g, &settings, &guess, None))
+        .map_err(value_error)?;
+    if !solution.info.status.converged() {
+        let d = PyDict::new(py);
+        d.set_item("iterations", solution.info.iterations)?;
+        d.set_item("constraint_violation", solution.info.constraint_violation)?;
+        d.set_item("attempts", solution.attempts)?;
+        d.set_item("max_defect", solution.quality.max_defect)?;
+        let status = format!("{:?}", solution.info.status);
+        return Err(solver_error(
+            py,
+            format!(
+                "direct collocation did not converge ({status} after {} iterations, {} attempt(s), constraint violation {:.3e})",
+                solution.info.iterations, solution.attempts, solution.info.constraint_violation
+            ),
+            status,
+            d,
+        ));
+    }
+    Ok(PyDircol { solution })
+}
+
+/// `start` turned by `yaw` (rad) about the vertical through its load and moved by
+/// `offset` (m): a goal for `dircol`.
+#[pyfunction]
+#[pyo3(signature = (team, start, offset, yaw=0.0))]
+pub(crate) fn moved(team: &PyTeam, start: &PyEquilibrium, offset: [f64; 3], yaw: f64) -> PyResult<PyEquilibrium> {
+    if start.eq.state.len() != team.team.layout().state_len() {
+        return Err(PyValueError::new_err("the equilibrium is of another team"));
+    }
+    Ok(PyEquilibrium {
+        eq: slung::trajopt::moved(&team.team, &start.eq, offset, yaw),
+    })
+}
