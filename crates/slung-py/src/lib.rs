@@ -16,6 +16,7 @@ use slung::{Equilibrium, Team};
 use std::sync::Mutex;
 
 mod plans;
+mod sweeps;
 
 create_exception!(
     _slung,
@@ -30,7 +31,12 @@ pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
 }
 
 /// A [`SolverError`] with `status` and `diagnostics` set.
-pub(crate) fn solver_error(py: Python<'_>, message: String, status: String, diagnostics: Bound<'_, PyDict>) -> PyErr {
+pub(crate) fn solver_error(
+    py: Python<'_>,
+    message: String,
+    status: String,
+    diagnostics: Bound<'_, PyDict>,
+) -> PyErr {
     let err = SolverError::new_err(message);
     let value = err.value(py);
     // Setting attributes on a fresh exception instance cannot fail.
@@ -72,7 +78,7 @@ pub(crate) fn matrix<'py>(py: Python<'py>, m: &Mat<f64>) -> Bound<'py, PyArray2<
 
 /// Row-major samples as a 2-D numpy array of `width` columns.
 pub(crate) fn rows<'py>(py: Python<'py>, data: &[f64], width: usize) -> Bound<'py, PyArray2<f64>> {
-    let count = if width == 0 { 0 } else { data.len() / width };
+    let count = data.len().checked_div(width).unwrap_or(0);
     Array2::from_shape_vec((count, width), data.to_vec())
         .expect("whole rows")
         .into_pyarray(py)
@@ -103,6 +109,9 @@ fn weights(team: &Team, q: Option<&Bound<'_, PyAny>>, r: Option<&Bound<'_, PyAny
     }
     Ok(w)
 }
+
+/// Two matrices.
+type Pair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 
 /// A team: quadrotors, cables and the load (MODEL.md's scenario).
 #[pyclass(name = "Team", module = "slung", frozen)]
@@ -153,7 +162,11 @@ impl PyTeam {
     /// `"point"` or `"rigid"`.
     #[getter]
     fn load_kind(&self) -> &'static str {
-        if self.team.rigid_body().is_some() { "rigid" } else { "point" }
+        if self.team.rigid_body().is_some() {
+            "rigid"
+        } else {
+            "point"
+        }
     }
     /// A rigid load's diagonal inertia (kg m^2), or None.
     #[getter]
@@ -207,7 +220,12 @@ impl PyTeam {
 
     /// `dx/dt = f(x, u)`: the hybrid dynamics (MODEL.md), `x` of length `state_len`,
     /// `u` of `input_len`; returns a new float64 array of `state_len`.
-    fn f<'py>(&self, py: Python<'py>, x: &Bound<'py, PyAny>, u: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn f<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let lay = self.team.layout();
         let out = PyArray1::<f64>::zeros(py, lay.state_len(), false);
         {
@@ -243,7 +261,7 @@ impl PyTeam {
         py: Python<'py>,
         x: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    ) -> PyResult<Pair<'py>> {
         let lay = self.team.layout();
         let xv = vector(x, "x", Some(lay.state_len()))?;
         let uv = vector(u, "u", Some(lay.input_len()))?;
@@ -274,8 +292,15 @@ pub(crate) struct PyLayout {
     lay: slung::Layout,
 }
 
+/// `slice(start, stop)` (step None, as Python writes it).
 fn slice(py: Python<'_>, r: std::ops::Range<usize>) -> Bound<'_, PySlice> {
-    PySlice::new(py, r.start as isize, r.end as isize, 1)
+    let s = PySlice::new(py, r.start as isize, r.end as isize, 1);
+    py.import("builtins")
+        .and_then(|b| b.getattr("slice"))
+        .and_then(|f| f.call1((r.start, r.end)))
+        .ok()
+        .and_then(|v| v.downcast_into::<PySlice>().ok())
+        .unwrap_or(s)
 }
 
 impl PyLayout {
@@ -369,10 +394,15 @@ impl PyEquilibrium {
         let lay = team.team.layout();
         let state = vector(state, "state", Some(lay.state_len()))?;
         let input = vector(input, "input", Some(lay.input_len()))?;
-        lay.check_state(&state).map_err(|e| value_error(format!("state: {e}")))?;
+        lay.check_state(&state)
+            .map_err(|e| value_error(format!("state: {e}")))?;
         let tensions = team.team.tensions(&state);
         Ok(Self {
-            eq: Equilibrium { state, input, tensions },
+            eq: Equilibrium {
+                state,
+                input,
+                tensions,
+            },
         })
     }
     #[getter]
@@ -409,7 +439,12 @@ pub(crate) struct PyEquilibriumSolution {
 /// vertical, the load at `load_position`, every quadrotor with yaw `yaw` (rad).
 #[pyfunction]
 #[pyo3(signature = (team, cable_angle=0.5235987755982988, load_position=[0.0, 0.0, 0.0], yaw=0.0))]
-fn symmetric_formation(team: &PyTeam, cable_angle: f64, load_position: [f64; 3], yaw: f64) -> PyResult<PyEquilibrium> {
+fn symmetric_formation(
+    team: &PyTeam,
+    cable_angle: f64,
+    load_position: [f64; 3],
+    yaw: f64,
+) -> PyResult<PyEquilibrium> {
     slung::symmetric_formation(&team.team, cable_angle, load_position, yaw)
         .map(|eq| PyEquilibrium { eq })
         .map_err(value_error)
@@ -457,7 +492,13 @@ fn find_equilibrium(
             wall_time: sol.wall_time,
         }),
         Err(e @ EquilibriumError::Settings { .. }) => Err(value_error(e)),
-        Err(ref e @ EquilibriumError::NotFound { tried, ref last, violation }) => {
+        Err(
+            ref e @ EquilibriumError::NotFound {
+                tried,
+                ref last,
+                violation,
+            },
+        ) => {
             let d = PyDict::new(py);
             d.set_item("starts_tried", tried)?;
             d.set_item("violation", violation)?;
@@ -490,6 +531,7 @@ fn operating_point(team: &Team, at: &Bound<'_, PyAny>) -> PyResult<(Vec<f64>, Ve
 #[pyclass(name = "Lqr", module = "slung", frozen)]
 pub(crate) struct PyLqr {
     lqr: Lqr,
+    team: Team,
 }
 
 #[pymethods]
@@ -528,6 +570,20 @@ impl PyLqr {
     fn max_closed_loop_real(&self) -> f64 {
         self.lqr.care.max_closed_loop_real
     }
+    /// The controller's rotor thrusts at `(t, x)`, before saturation: what `simulate`
+    /// applies (clamped to `[0, u_max]`).
+    fn control<'py>(
+        &self,
+        py: Python<'py>,
+        t: f64,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let team = &self.team;
+        let x = vector(x, "x", Some(team.layout().state_len()))?;
+        let mut u = vec![0.0; team.layout().input_len()];
+        LqrController::new(&self.lqr, team).control(t, &x, &mut u);
+        Ok(u.into_pyarray(py))
+    }
 }
 
 /// Infinite-horizon LQR about `at` (an Equilibrium or `(x, u)`); `Q`, `R` default to
@@ -543,11 +599,14 @@ fn lqr(
     R: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<PyLqr> {
     let (x, u) = operating_point(&team.team, at)?;
-    team.team.layout().check_state(&x).map_err(|e| value_error(format!("x: {e}")))?;
+    team.team
+        .layout()
+        .check_state(&x)
+        .map_err(|e| value_error(format!("x: {e}")))?;
     let w = weights(&team.team, Q, R)?;
     let t = &team.team;
     py.allow_threads(|| slung::control::lqr(t, &x, &u, &w))
-        .map(|lqr| PyLqr { lqr })
+        .map(|lqr| PyLqr { lqr, team: t.clone() })
         .map_err(value_error)
 }
 
@@ -629,7 +688,9 @@ fn tvlqr(
         let traj = &d.get().solution.trajectory;
         py.allow_threads(|| slung::pipeline::tvlqr_to_rest(t, traj, &w, &settings))
     } else {
-        return Err(PyValueError::new_err("trajectory must be a Plan or a DircolSolution"));
+        return Err(PyValueError::new_err(
+            "trajectory must be a Plan or a DircolSolution",
+        ));
     };
     result.map(|tv| PyTimeVarying { tv }).map_err(value_error)
 }
@@ -870,7 +931,13 @@ fn simulate(
 /// not at all (written beside it, then moved in place); returns the index page's path.
 #[pyfunction]
 #[pyo3(signature = (team, trace, out_dir, title="run"))]
-fn report(py: Python<'_>, team: &PyTeam, trace: &PyTrace, out_dir: std::path::PathBuf, title: &str) -> PyResult<String> {
+fn report(
+    py: Python<'_>,
+    team: &PyTeam,
+    trace: &PyTrace,
+    out_dir: std::path::PathBuf,
+    title: &str,
+) -> PyResult<String> {
     let t = &team.team;
     if trace.trace.layout != t.layout() {
         return Err(PyValueError::new_err("the trace is of another team"));
@@ -895,7 +962,8 @@ fn report(py: Python<'_>, team: &PyTeam, trace: &PyTrace, out_dir: std::path::Pa
         if out_dir.exists() {
             std::fs::remove_dir_all(&out_dir).map_err(|e| format!("replacing {}: {e}", out_dir.display()))?;
         }
-        std::fs::rename(&stage, &out_dir).map_err(|e| format!("moving the report to {}: {e}", out_dir.display()))?;
+        std::fs::rename(&stage, &out_dir)
+            .map_err(|e| format!("moving the report to {}: {e}", out_dir.display()))?;
         Ok(out_dir.join("index.html"))
     });
     match result {
@@ -930,5 +998,8 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(plans::plan, m)?)?;
     m.add_function(wrap_pyfunction!(plans::dircol, m)?)?;
     m.add_function(wrap_pyfunction!(plans::moved, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps::sweep_shard, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps::merge_shards, m)?)?;
+    m.add_function(wrap_pyfunction!(sweeps::shard_runs, m)?)?;
     Ok(())
 }

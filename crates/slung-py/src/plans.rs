@@ -15,7 +15,9 @@ use slung::trajopt::{Cost, DircolSettings, DircolSolution, Duration, Guess};
 fn sample<'py, T: Trajectory>(py: Python<'py>, traj: &T, dt: f64) -> PyResult<Bound<'py, PyDict>> {
     let (start, end) = (traj.start(), traj.end());
     if !(dt.is_finite() && dt > 0.0) {
-        return Err(PyValueError::new_err(format!("dt must be positive and finite, got {dt}")));
+        return Err(PyValueError::new_err(format!(
+            "dt must be positive and finite, got {dt}"
+        )));
     }
     slung::limits::check(
         "sampling the trajectory",
@@ -70,11 +72,17 @@ impl PyPlan {
     }
     /// The state at `t` (s).
     fn state<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.plan.point(t).map(|p| p.state.into_pyarray(py)).map_err(value_error)
+        self.plan
+            .point(t)
+            .map(|p| p.state.into_pyarray(py))
+            .map_err(value_error)
     }
     /// The rotor thrusts at `t` (s).
     fn input<'py>(&self, py: Python<'py>, t: f64) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.plan.point(t).map(|p| p.input.into_pyarray(py)).map_err(value_error)
+        self.plan
+            .point(t)
+            .map(|p| p.input.into_pyarray(py))
+            .map_err(value_error)
     }
     /// Samples every `dt` s: a dict of arrays `t`, `x`, `u`.
     #[pyo3(signature = (dt=0.01))]
@@ -117,10 +125,7 @@ fn waypoints(py: Python<'_>, team: &slung::Team, w: &Bound<'_, PyAny>) -> PyResu
     if let Ok(text) = w.extract::<String>() {
         return Waypoints::parse(&text, team.n()).map_err(value_error);
     }
-    let json: String = py
-        .import("json")?
-        .call_method1("dumps", (w,))?
-        .extract()?;
+    let json: String = py.import("json")?.call_method1("dumps", (w,))?.extract()?;
     let file: slung::io::WaypointFile = serde_json::from_str(&format!("{{\"waypoint\": {json}}}"))
         .map_err(|e| PyValueError::new_err(format!("waypoints: {e}")))?;
     Waypoints::from_file(&file, team.n()).map_err(value_error)
@@ -129,9 +134,10 @@ fn waypoints(py: Python<'_>, team: &slung::Team, w: &Bound<'_, PyAny>) -> PyResu
 /// A flatness plan through `waypoints` (TOML text or a list of dicts). `equilibrium`
 /// gives the tensions and yaws (default: the equilibrium program's); `tensions` is
 /// `"share"`, `"hold"`, `"waypoints"` or `"band"` (rigid loads, with `band=(min, max)`).
-/// Limits judge the margins; `violations` lists what breaks them.
+/// Limits judge the margins (angles in rad; `max_tilt` 60 degrees and `max_load_tilt` 90
+/// by default); `violations` lists what breaks them.
 #[pyfunction]
-#[pyo3(signature = (team, waypoints, equilibrium=None, tensions="share", band=None, band_smoothing=0.05, min_tension=0.0, max_tilt=1.0471975511965976, min_separation=0.5, max_load_tilt=1.5707963267948966))]
+#[pyo3(signature = (team, waypoints, equilibrium=None, tensions="share", band=None, band_smoothing=0.05, min_tension=0.0, max_tilt=None, min_separation=0.5, max_load_tilt=None))]
 pub(crate) fn plan(
     py: Python<'_>,
     team: &PyTeam,
@@ -141,10 +147,13 @@ pub(crate) fn plan(
     band: Option<(f64, f64)>,
     band_smoothing: f64,
     min_tension: f64,
-    max_tilt: f64,
+    max_tilt: Option<f64>,
     min_separation: f64,
-    max_load_tilt: f64,
+    max_load_tilt: Option<f64>,
 ) -> PyResult<PyPlan> {
+    let defaults = Limits::default();
+    let max_tilt = max_tilt.unwrap_or(defaults.max_tilt);
+    let max_load_tilt = max_load_tilt.unwrap_or(defaults.max_load_tilt);
     let t = &team.team;
     let w = self::waypoints(py, t, waypoints)?;
     let mode = match (tensions, band) {
@@ -156,7 +165,11 @@ pub(crate) fn plan(
             max,
             smoothing: band_smoothing,
         }),
-        ("band", None) => return Err(PyValueError::new_err("tensions=\"band\" needs band=(min, max) in N")),
+        ("band", None) => {
+            return Err(PyValueError::new_err(
+                "tensions=\"band\" needs band=(min, max) in N",
+            ));
+        }
         (_, Some(_)) => return Err(PyValueError::new_err("band=(min, max) needs tensions=\"band\"")),
         (other, None) => {
             return Err(PyValueError::new_err(format!(
@@ -332,7 +345,12 @@ pub(crate) fn dircol(
 /// `offset` (m): a goal for `dircol`.
 #[pyfunction]
 #[pyo3(signature = (team, start, offset, yaw=0.0))]
-pub(crate) fn moved(team: &PyTeam, start: &PyEquilibrium, offset: [f64; 3], yaw: f64) -> PyResult<PyEquilibrium> {
+pub(crate) fn moved(
+    team: &PyTeam,
+    start: &PyEquilibrium,
+    offset: [f64; 3],
+    yaw: f64,
+) -> PyResult<PyEquilibrium> {
     if start.eq.state.len() != team.team.layout().state_len() {
         return Err(PyValueError::new_err("the equilibrium is of another team"));
     }

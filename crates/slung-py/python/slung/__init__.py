@@ -36,6 +36,7 @@ from ._slung import (
     symmetric_formation,
     tvlqr,
 )
+from .sweeps import frame, merge_shards, shard_runs, sweep, sweep_shard
 
 __all__ = [
     "DircolSolution",
@@ -58,4 +59,9 @@ __all__ = [
     "simulate",
     "symmetric_formation",
     "tvlqr",
+    "frame",
+    "merge_shards",
+    "shard_runs",
+    "sweep",
+    "sweep_shard",
 ]

@@ -1,0 +1,154 @@
+"""Type stubs of slung's compiled module. Arrays are float64 numpy arrays in C order;
+shapes use n (quadrotors), S = state_len (13n + 6, or 13n + 13 with a rigid load),
+E = error_len (12n + 6 or 12n + 12), M = input_len (4n), K = samples or knots."""
+
+from collections.abc import Callable, Sequence
+from os import PathLike
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+ArrayLike = npt.ArrayLike
+
+class SolverError(RuntimeError):
+    """A solver stopped without an answer."""
+    status: str
+    diagnostics: dict[str, Any]
+
+class Layout:
+    n: int
+    state_len: int
+    input_len: int
+    error_len: int
+    load_position: slice
+    load_velocity: slice
+    load_quaternion: slice | None
+    load_rate: slice | None
+    columns: list[str]
+    def quad_position(self, i: int) -> slice: ...
+    def quad_quaternion(self, i: int) -> slice: ...
+    def quad_velocity(self, i: int) -> slice: ...
+    def quad_rate(self, i: int) -> slice: ...
+    def quad_input(self, i: int) -> slice: ...
+
+class Team:
+    name: str
+    n: int
+    gravity: float
+    load_mass: float
+    load_kind: Literal["point", "rigid"]
+    load_inertia: list[float] | None
+    attachments: list[list[float]] | None
+    quadrotors: list[dict[str, Any]]
+    cables: list[dict[str, float]]
+    layout: Layout
+    @staticmethod
+    def open(name: str) -> Team: ...
+    @staticmethod
+    def from_toml(text: str) -> Team: ...
+    @staticmethod
+    def builtin() -> list[str]: ...
+    def f(self, x: ArrayLike, u: ArrayLike) -> Array:
+        """dx/dt, shape (S,)."""
+    def jacobians(self, x: ArrayLike, u: ArrayLike) -> tuple[Array, Array]:
+        """(A, B) in the error state, shapes (E, E) and (E, M)."""
+    def tensions(self, x: ArrayLike) -> Array:
+        """Cable tensions (N), shape (n,)."""
+
+class Equilibrium:
+    state: Array
+    input: Array
+    tensions: Array
+    def __init__(self, team: Team, state: ArrayLike, input: ArrayLike) -> None: ...
+
+class EquilibriumSolution:
+    equilibrium: Equilibrium
+    cost: float
+    residual: float
+    violation: float
+    status: str
+    iterations: int
+    starts_tried: int
+    wall_time: float
+
+class Lqr:
+    A: Array  # (E, E)
+    B: Array  # (E, M)
+    K: Array  # (M, E)
+    S: Array  # (E, E)
+    x_nominal: Array
+    u_nominal: Array
+    care_residual: float
+    max_closed_loop_real: float
+    def control(self, t: float, x: ArrayLike) -> Array: ...
+
+class TimeVaryingLqr:
+    times: Array  # (K,)
+    K: Array  # (K, M, E)
+    S: Array  # (K, E, E)
+
+class Trace:
+    t: Array  # (K,)
+    x: Array  # (K, S)
+    u: Array  # (K, M)
+    tension: Array  # (K, n)
+    switches: list[tuple[float, int, Literal["taut", "slack"]]]
+    stats: dict[str, float]
+    columns: list[str]
+    def to_csv(self) -> str: ...
+    def to_pandas(self) -> Any: ...
+    def __len__(self) -> int: ...
+
+class Plan:
+    start: float
+    end: float
+    margins: dict[str, Any]
+    violations: list[str]
+    def state(self, t: float) -> Array: ...
+    def input(self, t: float) -> Array: ...
+    def sample(self, dt: float = 0.01) -> dict[str, Array]: ...
+    def to_csv(self, dt: float = 0.01) -> str: ...
+
+class DircolSolution:
+    status: str
+    iterations: int
+    cost: float
+    attempts: int
+    wall_time: float
+    quality: dict[str, Any]
+    times: Array
+    states: Array
+    inputs: Array
+    def sample(self, dt: float = 0.01) -> dict[str, Array]: ...
+
+Controller = Lqr | TimeVaryingLqr | Equilibrium | Callable[[float, Array], ArrayLike]
+
+def symmetric_formation(team: Team, cable_angle: float = ..., load_position: Sequence[float] = ..., yaw: float = 0.0) -> Equilibrium: ...
+def find_equilibrium(team: Team, *, delta: float | None = None, d_min: float | None = None, yaw: float | None = None,
+                     seed: int | None = None, restarts: int | None = None) -> EquilibriumSolution: ...
+def lqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike], Q: ArrayLike | None = None, R: ArrayLike | None = None) -> Lqr: ...
+def finite_horizon_lqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike], horizon: float, Q: ArrayLike | None = None,
+                       R: ArrayLike | None = None, Qf: ArrayLike | None = None) -> TimeVaryingLqr: ...
+def tvlqr(team: Team, trajectory: Plan | DircolSolution, Q: ArrayLike | None = None, R: ArrayLike | None = None) -> TimeVaryingLqr: ...
+def simulate(team: Team, controller: Controller, x0: ArrayLike, t_final: float = 10.0, sample_dt: float = 0.01,
+             integrator: Literal["adaptive", "rk4"] = "adaptive", rtol: float = 1e-8, atol: float = 1e-8, dt: float = 0.001) -> Trace: ...
+def report(team: Team, trace: Trace, out_dir: str | PathLike[str], title: str = "run") -> str: ...
+def plan(team: Team, waypoints: str | Sequence[dict[str, Any]], equilibrium: Equilibrium | None = None,
+         tensions: Literal["share", "hold", "waypoints", "band"] = "share", band: tuple[float, float] | None = None,
+         band_smoothing: float = 0.05, min_tension: float = 0.0, max_tilt: float | None = None, min_separation: float = 0.5,
+         max_load_tilt: float | None = None) -> Plan: ...
+def dircol(team: Team, start: Equilibrium, goal: Equilibrium, knots: int = 21, duration: float = 3.0,
+           cost: Literal["none", "effort", "hover"] = "effort", taut: bool = True, taut_margin: float = 0.002,
+           min_spacing: float | None = None, guess: Literal["paper", "flatness"] = "paper", seed: int | None = None) -> DircolSolution: ...
+def moved(team: Team, start: Equilibrium, offset: Sequence[float], yaw: float = 0.0) -> Equilibrium: ...
+def sweep_shard(scenario: str = "paper3", *, runs: int = 100, seed: int = 0, controller: str = "lqr", equilibrium: str = "solve",
+                cable_angle: float = 30.0, waypoints: str | None = None, position: float = 0.0, velocity: float = 0.0,
+                attitude: float = 0.0, rate: float = 0.0, load_offset: float = 0.0, slack_rise: float = 0.0,
+                load_attitude: float = 0.0, attitude_tolerance: float = 1.0, exact: bool = False, t_final: float = 10.0,
+                tolerance: float = 0.01, hold: float = 1.0, flight: str | None = None, integral: float | None = None,
+                load_only: bool = False, settle_at_end: bool = False, shard: tuple[int, int] | None = None,
+                threads: int | None = None) -> str: ...
+def merge_shards(parts: list[str]) -> str: ...
+def shard_runs(runs: int, k: int, n: int) -> list[int]: ...

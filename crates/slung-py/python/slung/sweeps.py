@@ -1,0 +1,51 @@
+"""Monte Carlo sweeps on this machine (every core), as ``slung sweep`` runs them."""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from typing import Any
+
+from ._slung import merge_shards, shard_runs, sweep_shard
+
+
+def write_atomically(path: str | os.PathLike, text: str) -> None:
+    """Writes ``text`` to ``path`` whole or not at all (a temporary file renamed)."""
+    path = os.fspath(path)
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".slung-", suffix=".tmp", dir=directory)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def frame(csv: str):
+    """A sweep's CSV as a pandas DataFrame (the ``#`` header lines dropped; needs pandas)."""
+    try:
+        import pandas as pd
+    except ImportError as e:  # pragma: no cover - the message is the point
+        raise ImportError("slung.sweeps.frame needs pandas: pip install pandas") from e
+    return pd.read_csv(io.StringIO(csv), comment="#")
+
+
+def sweep(scenario: str = "paper3", *, out: str | os.PathLike | None = None, threads: int | None = None, **settings: Any) -> str:
+    """Runs a whole sweep on this machine and returns its CSV, byte for byte what
+    ``slung sweep --out`` writes with the same settings.
+
+    ``settings`` are ``slung sweep``'s flags as keywords (``runs``, ``seed``,
+    ``controller``, ``load_offset``, ``attitude`` in degrees, ``t_final``, ...; see
+    ``slung._slung.sweep_shard``). ``out`` also writes the CSV (atomically).
+    """
+    csv = sweep_shard(scenario, threads=threads, **settings)
+    if out is not None:
+        write_atomically(out, csv)
+    return csv
+
+
+__all__ = ["frame", "merge_shards", "shard_runs", "sweep", "sweep_shard", "write_atomically"]

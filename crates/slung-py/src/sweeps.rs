@@ -1,0 +1,189 @@
+//! Monte Carlo sweeps from Python: one shard as a pure function of its settings (what a
+//! Dask task runs), and the merge of shards, both the library's `SweepRecipe` and
+//! `merge_sweep_csv`, so the CSV is `slung sweep`'s byte for byte.
+
+use crate::value_error;
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use slung::Team;
+use slung::control::geometric::GeometricGains;
+use slung::pipeline::{Perturbation, Sizes, SweepController, SweepRecipe, SweepSettings};
+
+/// The team of `scenario`: a built-in name, a TOML file's path, or TOML text (anything
+/// with a newline), and the scenario's own `[flight]` table.
+fn scenario(spec: &str) -> PyResult<(Team, Option<slung::model::FlightSpec>)> {
+    let s = if spec.contains('\n') {
+        slung::Scenario::parse(spec)
+    } else {
+        slung::Scenario::load(spec)
+    }
+    .map_err(value_error)?;
+    let flight = s.flight.clone();
+    Ok((s.team().map_err(value_error)?, flight))
+}
+
+/// Runs one shard `(k, n)` of a sweep (all runs when `shard` is None) and returns its
+/// CSV: the bytes `slung sweep --out` writes with the same settings (angles in degrees,
+/// as the CLI's flags). Runs use `threads` worker threads (default: all cores); the
+/// result does not depend on it. A pure function of its arguments: what a Dask task runs.
+#[pyfunction]
+#[pyo3(signature = (
+    scenario="paper3", *, runs=100, seed=0, controller="lqr", equilibrium="solve",
+    cable_angle=30.0, waypoints=None, position=0.0, velocity=0.0, attitude=0.0, rate=0.0,
+    load_offset=0.0, slack_rise=0.0, load_attitude=0.0, attitude_tolerance=1.0, exact=false,
+    t_final=10.0, tolerance=0.01, hold=1.0, flight=None, integral=None, load_only=false,
+    settle_at_end=false, shard=None, threads=None
+))]
+pub(crate) fn sweep_shard(
+    py: Python<'_>,
+    scenario: &str,
+    runs: usize,
+    seed: u64,
+    controller: &str,
+    equilibrium: &str,
+    cable_angle: f64,
+    waypoints: Option<&str>,
+    position: f64,
+    velocity: f64,
+    attitude: f64,
+    rate: f64,
+    load_offset: f64,
+    slack_rise: f64,
+    load_attitude: f64,
+    attitude_tolerance: f64,
+    exact: bool,
+    t_final: f64,
+    tolerance: f64,
+    hold: f64,
+    flight: Option<&str>,
+    integral: Option<f64>,
+    load_only: bool,
+    settle_at_end: bool,
+    shard: Option<(usize, usize)>,
+    threads: Option<usize>,
+) -> PyResult<String> {
+    let (team, own_flight) = self::scenario(scenario)?;
+    let controller = match controller {
+        "lqr" => SweepController::Lqr,
+        "fhlqr" => SweepController::Fhlqr,
+        "tvlqr" => SweepController::Tvlqr,
+        "dlqr" => SweepController::Dlqr,
+        "geometric" => SweepController::Geometric,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "controller must be \"lqr\", \"fhlqr\", \"tvlqr\", \"dlqr\" or \"geometric\", got {other:?}"
+            )));
+        }
+    };
+    let flight_spec = match flight {
+        Some(text) => Some(slung::model::FlightFile::parse(text).map_err(value_error)?),
+        None => own_flight,
+    };
+    let flight = flight_spec
+        .map(|f| slung::flight::Flight::new(&f, &team))
+        .transpose()
+        .map_err(value_error)?;
+    let waypoints = waypoints
+        .map(|w| slung::flatness::Waypoints::parse(w, team.n()))
+        .transpose()
+        .map_err(value_error)?;
+    let settings = SweepSettings {
+        runs,
+        seed,
+        perturbation: Perturbation {
+            position,
+            velocity,
+            attitude: attitude.to_radians(),
+            rate,
+            load_offset,
+            slack_rise,
+            load_attitude: load_attitude.to_radians(),
+        },
+        sizes: if exact { Sizes::Exact } else { Sizes::Uniform },
+        sim: slung::SimSettings {
+            t_final,
+            ..SweepSettings::default().sim
+        },
+        tolerance,
+        hold,
+        attitude_tolerance: attitude_tolerance.to_radians(),
+        flight,
+        settle_at_end,
+        load_only,
+    };
+    settings.check(&team).map_err(value_error)?;
+    let threads = match threads {
+        Some(t) if !(1..=1024).contains(&t) => {
+            return Err(PyValueError::new_err(format!(
+                "threads must be from 1 to 1024, got {t}"
+            )));
+        }
+        t => t,
+    };
+    let label = equilibrium.to_string();
+    py.allow_threads(move || -> Result<String, String> {
+        let eq = match label.as_str() {
+            "solve" => {
+                slung::equilibrium::find_equilibrium(&team, &Default::default())
+                    .map_err(|e| format!("equilibrium solve: {e}"))?
+                    .equilibrium
+            }
+            "formation" => {
+                if !(cable_angle.is_finite() && cable_angle > 0.0 && cable_angle < 90.0) {
+                    return Err(format!(
+                        "cable_angle must be between 0 and 90 degrees, got {cable_angle}"
+                    ));
+                }
+                slung::symmetric_formation(&team, cable_angle.to_radians(), [0.0; 3], 0.0)
+                    .map_err(|e| format!("equilibrium formation: {e}"))?
+            }
+            other => {
+                return Err(format!(
+                    "equilibrium must be \"solve\" or \"formation\", got {other:?}"
+                ));
+            }
+        };
+        let recipe = SweepRecipe {
+            team: team.clone(),
+            truth: None,
+            equilibrium: eq,
+            equilibrium_label: label.clone(),
+            controller,
+            waypoints,
+            integral,
+            gains: GeometricGains::default(),
+            settings,
+            attitude_deg: attitude,
+            load_attitude_deg: load_attitude,
+            attitude_tolerance_deg: attitude_tolerance,
+        };
+        let pool = rayon_pool(threads)?;
+        let (csv, _) = pool
+            .install(|| recipe.run_csv(shard, None))
+            .map_err(|e| e.to_string())?;
+        Ok(csv)
+    })
+    .map_err(value_error)
+}
+
+/// A thread pool of `threads` workers (all cores when None).
+fn rayon_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        b = b.num_threads(t);
+    }
+    b.build().map_err(|e| format!("thread pool: {e}"))
+}
+
+/// Merges the CSVs of every shard of one sweep into the CSV of the whole sweep, exactly
+/// as `slung sweep merge` does (shards in any order; each once).
+#[pyfunction]
+pub(crate) fn merge_shards(parts: Vec<String>) -> PyResult<String> {
+    slung::pipeline::merge_sweep_csv(&parts).map_err(value_error)
+}
+
+/// The run indices of shard `k` of `n` (1-based) of a sweep of `runs` runs.
+#[pyfunction]
+pub(crate) fn shard_runs(runs: usize, k: usize, n: usize) -> PyResult<Vec<usize>> {
+    slung::pipeline::shard_runs(runs, k, n).map_err(value_error)
+}

@@ -1,0 +1,335 @@
+"""The Python binding: every entry point, arrays equal to the CLI's files for the same
+run (to the last bit: both print shortest round-trip numbers), a Python controller that
+gives the built-in one's run, the right exceptions for bad input, a Dask LocalCluster
+sweep byte-identical to ``slung sweep``, and Ctrl-C during a long simulation.
+
+The CLI comparisons run the ``slung`` binary: ``SLUNG_BIN`` names it, else the
+repository's ``target/release/slung`` (``cargo build --release`` makes it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import slung
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def slung_bin() -> str:
+    for candidate in (os.environ.get("SLUNG_BIN"), str(REPO / "target" / "release" / "slung"), shutil.which("slung")):
+        if candidate and os.path.exists(candidate):
+            return candidate
+    pytest.fail("the slung binary is needed for the CLI comparisons: set SLUNG_BIN or run cargo build --release")
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    out = subprocess.run([slung_bin(), *args], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    return out
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    data = np.array([[float(v) for v in line.split(",")] for line in lines[1:]])
+    return header, data
+
+
+@pytest.fixture(scope="module")
+def paper3():
+    return slung.Team.open("paper3")
+
+
+def formation(team):
+    return slung.symmetric_formation(team, math.radians(30.0))
+
+
+# -- Team, layout, dynamics --------------------------------------------------------
+
+
+def test_team_properties_and_layout(paper3):
+    assert paper3.n == 3 and paper3.name == "paper3" and paper3.load_kind == "point"
+    assert paper3.quadrotors[0]["mass"] == 0.775 and paper3.cables[0]["length"] == 1.0
+    lay = paper3.layout
+    assert (lay.state_len, lay.input_len, lay.error_len) == (45, 12, 42)
+    assert lay.quad_position(1) == slice(13, 16)
+    assert lay.load_position == slice(39, 42) and lay.load_velocity == slice(42, 45)
+    assert lay.load_quaternion is None
+    assert lay.columns[:2] == ["t", "quad0.x"] and len(lay.columns) == 1 + 45 + 12 + 3
+    with pytest.raises(IndexError):
+        lay.quad_position(3)
+    box = slung.Team.open("box4")
+    assert box.load_kind == "rigid" and box.layout.load_quaternion == slice(55, 59)
+    assert box.attachments[0] == [0.4, 0.0, 0.1]
+    text = "[load]\nmass = 0.7\n[team]\ncount = 2\n"
+    t = slung.Team.from_toml(text)
+    assert t.n == 2 and t.load_mass == 0.7
+    assert "paper3" in slung.Team.builtin()
+
+
+def test_f_and_jacobians(paper3):
+    eq = formation(paper3)
+    dx = paper3.f(eq.state, eq.input)
+    assert dx.dtype == np.float64 and dx.shape == (45,)
+    # The closed-form formation is an equilibrium to rounding.
+    assert np.max(np.abs(dx)) < 1e-12
+    # Lists work too, with the same answer.
+    assert np.array_equal(paper3.f(list(eq.state), list(eq.input)), dx)
+    a, b = paper3.jacobians(eq.state, eq.input)
+    assert a.shape == (42, 42) and b.shape == (42, 12)
+    # B against a central difference of f in the input (velocity and rate rows).
+    h = 1e-6
+    u = eq.input.copy()
+    u[0] += h
+    up = paper3.f(eq.state, u)
+    u[0] -= 2 * h
+    um = paper3.f(eq.state, u)
+    fd = (up - um) / (2 * h)
+    lay = paper3.layout
+    # Quad 0's velocity rows: state 7..10, error 6..9.
+    assert np.allclose(fd[7:10], b[6:9, 0], atol=1e-8)
+    assert np.allclose(paper3.tensions(eq.state), eq.tensions)
+    assert lay.state_len == len(eq.state)
+
+
+def test_lqr_matches_the_cli_json(tmp_path, paper3):
+    out = tmp_path / "gains.json"
+    cli("lqr", "--scenario", "paper3", "--out", str(out))
+    j = json.loads(out.read_text())
+    design = slung.lqr(paper3, formation(paper3))
+    for key in ("A", "B", "K", "S"):
+        assert np.array_equal(np.array(j[key.lower()]), getattr(design, key)), key
+    assert design.care_residual < 1e-11
+    # (x, u) pairs work as well as an Equilibrium.
+    eq = formation(paper3)
+    assert np.array_equal(slung.lqr(paper3, (eq.state, eq.input)).K, design.K)
+
+
+def test_simulate_matches_the_cli_csv(tmp_path, paper3):
+    out = tmp_path / "run.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "lqr", "--start", "slack-drop", "0.3",
+        "--t-final", "3", "--out", str(out))
+    eq = formation(paper3)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.3
+    trace = slung.simulate(paper3, slung.lqr(paper3, eq), x0, t_final=3.0)
+    assert trace.to_csv() == out.read_text()
+    header, data = read_csv(out)
+    assert header == trace.columns
+    assert np.array_equal(data[:, 0], trace.t)
+    assert np.array_equal(data[:, 1:46], trace.x)
+    assert np.array_equal(data[:, 46:58], trace.u)
+    assert np.array_equal(data[:, 58:61], trace.tension)
+    assert len(trace.switches) > 0 and trace.switches[0][2] in ("taut", "slack")
+    frame = trace.to_pandas()
+    assert list(frame.columns) == header and np.array_equal(frame["load.z"].to_numpy(), data[:, header.index("load.z")])
+    assert trace.stats["steps"] > 0 and len(trace) == len(trace.t)
+
+
+def test_a_python_controller_gives_the_built_in_run(paper3):
+    eq = formation(paper3)
+    design = slung.lqr(paper3, eq)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position] += [0.05, -0.02, 0.1]
+    built_in = slung.simulate(paper3, design, x0, t_final=2.0)
+    calls = []
+
+    def k(t, x):
+        calls.append(t)
+        return design.control(t, x)
+
+    python = slung.simulate(paper3, k, x0, t_final=2.0)
+    assert len(calls) > 100
+    assert np.array_equal(built_in.x, python.x) and np.array_equal(built_in.u, python.u)
+    # The thrusts held open loop, as an Equilibrium or a callable.
+    held = slung.simulate(paper3, eq, eq.state, t_final=1.0)
+    same = slung.simulate(paper3, lambda t, x: eq.input, eq.state, t_final=1.0)
+    assert np.array_equal(held.x, same.x)
+
+
+def test_rk4_and_a_rigid_load():
+    box = slung.Team.open("box4")
+    sol = slung.find_equilibrium(box)
+    assert sol.status == "Solved" and sol.residual < 1e-9
+    design = slung.lqr(box, sol.equilibrium)
+    assert design.A.shape == (60, 60)
+    trace = slung.simulate(box, design, sol.equilibrium.state, t_final=0.5, integrator="rk4", dt=1e-3)
+    assert trace.x.shape == (51, 65)
+    assert np.max(np.abs(trace.x[-1] - sol.equilibrium.state)) < 1e-9
+
+
+# -- Planning and collocation -------------------------------------------------------
+
+WAYPOINTS = [
+    {"t": 0.0, "load": [0.0, 0.0, 0.0]},
+    {"t": 2.0, "load": [1.0, 0.5, 0.25]},
+    {"t": 4.0, "load": [2.0, 0.0, 0.0]},
+]
+
+
+def test_plan_matches_the_cli_and_is_tracked(tmp_path, paper3):
+    out = tmp_path / "plan.csv"
+    cli("plan", "--scenario", "paper3", "--out", str(out))
+    p = slung.plan(paper3, WAYPOINTS)
+    assert p.to_csv(0.01) == out.read_text()
+    toml = "".join(f"[[waypoint]]\nt = {w['t']}\nload = {w['load']}\n\n" for w in WAYPOINTS)
+    q = slung.plan(paper3, toml)
+    s, r = p.sample(0.05), q.sample(0.05)
+    assert np.array_equal(s["x"], r["x"]) and s["x"].shape == (81, 45)
+    assert p.margins["max_residual"] < 2e-12 and p.violations == []
+    assert (p.start, p.end) == (0.0, 4.0)
+    tv = slung.tvlqr(paper3, p)
+    assert tv.K.shape[1:] == (12, 42) and len(tv.times) == tv.K.shape[0]
+    run = slung.simulate(paper3, tv, p.state(0.0), t_final=5.0)
+    err = np.abs(run.x[-1][paper3.layout.load_position] - p.state(4.0)[paper3.layout.load_position])
+    assert np.max(err) < 1e-6
+
+
+def test_rigid_plan_and_band():
+    box = slung.Team.open("box4")
+    w = [{"t": 0.0, "load": [0, 0, 0]}, {"t": 4.0, "load": [2, 0, 0], "load_attitude": [0, 0, math.pi / 2]}]
+    p = slung.plan(box, w)
+    assert p.margins["max_residual"] < 5e-12 and p.violations == []
+    banded = slung.plan(box, w, tensions="band", band=(2.7, 6.0))
+    assert banded.margins["min_tension"]["value"] > 2.7
+    assert any("quadrotors" in v for v in banded.violations)
+
+
+def test_finite_horizon_lqr_and_dircol():
+    team = slung.Team.open("paper2")
+    start = slung.symmetric_formation(team, math.radians(30))
+    fh = slung.finite_horizon_lqr(team, start, 2.0)
+    assert fh.K.shape[1:] == (8, 30) and fh.S.shape[1:] == (30, 30)
+    goal = slung.moved(team, start, [1.0, 0.0, 0.0])
+    sol = slung.dircol(team, start, goal, knots=11, duration=2.0, seed=3)
+    assert sol.status == "Solved" and sol.quality["slack"] is False
+    assert sol.states.shape == (11, 32) and sol.times[-1] == pytest.approx(2.0)
+    assert slung.tvlqr(team, sol).K.shape[1:] == (8, 30)
+    assert sol.sample(0.1)["x"].shape == (21, 32)
+
+
+# -- Errors --------------------------------------------------------------------------
+
+
+def test_bad_input_raises_value_error(paper3):
+    eq = formation(paper3)
+    with pytest.raises(ValueError, match="needs 45"):
+        paper3.f(eq.state[:-1], eq.input)
+    with pytest.raises(ValueError):
+        paper3.f("not numbers", eq.input)
+    with pytest.raises(ValueError, match="unknown"):
+        slung.Team.from_toml("[load]\nmas = 1.0\n[team]\ncount = 3\n")
+    with pytest.raises(ValueError):
+        slung.Team.open("no-such-scenario")
+    with pytest.raises(ValueError, match="integrator"):
+        slung.simulate(paper3, eq, eq.state, integrator="euler")
+    with pytest.raises(ValueError, match="t_final"):
+        slung.simulate(paper3, eq, eq.state, t_final=-1.0)
+    with pytest.raises(ValueError, match="controller"):
+        slung.simulate(paper3, 42, eq.state)
+    with pytest.raises(ValueError, match="return value"):
+        slung.simulate(paper3, lambda t, x: [1.0, 2.0], eq.state, t_final=0.1)
+    with pytest.raises(ValueError, match="Q must be"):
+        slung.lqr(paper3, eq, Q=np.eye(3))
+    with pytest.raises(ValueError, match="strictly increasing"):
+        slung.plan(paper3, [{"t": 0.0, "load": [0, 0, 0]}, {"t": 0.0, "load": [1, 0, 0]}])
+    with pytest.raises(ValueError, match="band"):
+        slung.plan(paper3, WAYPOINTS, tensions="band")
+
+    class Boom(Exception):
+        pass
+
+    def broken(t, x):
+        raise Boom("inside the controller")
+
+    with pytest.raises(Boom):
+        slung.simulate(paper3, broken, eq.state, t_final=1.0)
+
+
+def test_a_failed_solver_raises_solver_error(paper3):
+    with pytest.raises(slung.SolverError) as e:
+        # Quadrotors 2.1 m apart on 1 m cables: within reach, but not with these thrusts.
+        slung.find_equilibrium(paper3, d_min=2.1, restarts=1)
+    assert "RestorationFailed" in e.value.status and e.value.diagnostics["starts_tried"] == 2
+    # A setting no equilibrium can meet is bad input, not a solver failure.
+    with pytest.raises(ValueError, match="d_min"):
+        slung.find_equilibrium(paper3, d_min=5.0)
+    assert isinstance(e.value, RuntimeError)
+
+
+# -- Sweeps ----------------------------------------------------------------------------
+
+SWEEP = dict(runs=24, seed=5, load_offset=0.3, t_final=4.0)
+
+
+@pytest.fixture(scope="module")
+def cli_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "sweep.csv"
+    cli("sweep", "--runs", "24", "--seed", "5", "--load-offset", "0.3", "--t-final", "4", "--out", str(out))
+    return out.read_text()
+
+
+def test_a_local_sweep_is_the_cli_sweep(tmp_path, cli_sweep):
+    out = tmp_path / "local.csv"
+    assert slung.sweep("paper3", out=out, **SWEEP) == cli_sweep
+    assert out.read_text() == cli_sweep
+    parts = [slung.sweep_shard("paper3", shard=(k, 3), **SWEEP) for k in (3, 1, 2)]
+    assert slung.merge_shards(parts) == cli_sweep
+    assert slung.shard_runs(10, 2, 3) == [1, 4, 7]
+    frame = slung.frame(cli_sweep)
+    assert len(frame) == 24 and "success" in frame.columns
+    with pytest.raises(ValueError, match="controller"):
+        slung.sweep("paper3", controller="pid", **SWEEP)
+
+
+def test_a_dask_local_cluster_sweep_is_the_cli_sweep(cli_sweep):
+    distributed = pytest.importorskip("distributed")
+    import slung.distributed
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            csv = slung.distributed.sweep(client, "paper3", shards=4, **SWEEP)
+    assert csv == cli_sweep
+
+
+# -- Report, Ctrl-C ----------------------------------------------------------------------
+
+
+def test_report(tmp_path, paper3):
+    eq = formation(paper3)
+    trace = slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=0.5)
+    index = slung.report(paper3, trace, tmp_path / "rep")
+    assert Path(index).exists() and list((tmp_path / "rep").rglob("replay.html"))
+    # Written again over the old one, whole.
+    slung.report(paper3, trace, tmp_path / "rep")
+    assert not list(tmp_path.glob("*partial*"))
+    with pytest.raises(ValueError, match="another team"):
+        slung.report(slung.Team.open("paper2"), trace, tmp_path / "other")
+
+
+def test_ctrl_c_stops_a_long_simulation(paper3):
+    eq = formation(paper3)
+    main = threading.main_thread().ident
+
+    def interrupt():
+        time.sleep(0.5)
+        signal.pthread_kill(main, signal.SIGINT)
+
+    threading.Thread(target=interrupt, daemon=True).start()
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        # Half a minute of work or more uninterrupted (1e5 simulated seconds).
+        slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=1e5, sample_dt=1.0)
+    assert time.monotonic() - start < 10.0
