@@ -45,6 +45,47 @@ pub(crate) fn solver_error(
     err
 }
 
+/// Runs `work` on a helper thread with the GIL released, looking for Ctrl-C every 10 ms
+/// on this one. On a signal it asks the library to stop ([`slung::limits::interrupt`]:
+/// solvers, sweeps and simulations return at their next check), waits for the helper
+/// and raises the signal's exception (`KeyboardInterrupt`), whatever the helper returned.
+pub(crate) fn interruptible<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
+    use std::sync::Condvar;
+    use std::time::Duration;
+    slung::limits::clear_interrupt();
+    let done = (Mutex::new(false), Condvar::new());
+    std::thread::scope(|scope| {
+        let handle = scope.spawn(|| {
+            let result = work();
+            *done.0.lock().unwrap_or_else(|p| p.into_inner()) = true;
+            done.1.notify_all();
+            result
+        });
+        loop {
+            let finished = py.allow_threads(|| {
+                let guard = done.0.lock().unwrap_or_else(|p| p.into_inner());
+                let (guard, _) = done
+                    .1
+                    .wait_timeout_while(guard, Duration::from_millis(10), |d| !*d)
+                    .unwrap_or_else(|p| p.into_inner());
+                *guard
+            });
+            if finished || handle.is_finished() {
+                break;
+            }
+            if let Err(e) = py.check_signals() {
+                slung::limits::interrupt();
+                let _ = handle.join();
+                slung::limits::clear_interrupt();
+                return Err(e);
+            }
+        }
+        handle
+            .join()
+            .map_err(|_| PyRuntimeError::new_err("slung panicked (a bug: please report it)"))
+    })
+}
+
 /// A float vector from a numpy array (fast path) or any sequence, of length `len`.
 pub(crate) fn vector(obj: &Bound<'_, PyAny>, name: &str, len: Option<usize>) -> PyResult<Vec<f64>> {
     let v: Vec<f64> = if let Ok(a) = obj.downcast::<PyArray1<f64>>() {
@@ -480,7 +521,7 @@ fn find_equilibrium(
         s.restarts = v;
     }
     let t = &team.team;
-    match py.allow_threads(|| slung::equilibrium::find_equilibrium(t, &s)) {
+    match interruptible(py, || slung::equilibrium::find_equilibrium(t, &s))? {
         Ok(sol) => Ok(PyEquilibriumSolution {
             equilibrium: PyEquilibrium { eq: sol.equilibrium },
             cost: sol.cost,
@@ -615,6 +656,23 @@ fn lqr(
 #[pyclass(name = "TimeVaryingLqr", module = "slung", frozen)]
 pub(crate) struct PyTimeVarying {
     pub(crate) tv: TimeVaryingLqr,
+    pub(crate) team: Team,
+}
+
+impl PyTimeVarying {
+    /// The linearisation `(A, B)` about the nominal at every knot.
+    fn linearizations(&self) -> Vec<slung::linearize::Linearization> {
+        let lay = self.team.layout();
+        let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+        self.tv
+            .times
+            .iter()
+            .map(|t| {
+                self.tv.nominal.state_input(*t, &mut x, &mut u);
+                slung::linearize::linearize(&self.team, &x, &u)
+            })
+            .collect()
+    }
 }
 
 fn stack<'py>(py: Python<'py>, mats: &[Mat<f64>]) -> Bound<'py, PyArray3<f64>> {
@@ -635,6 +693,18 @@ impl PyTimeVarying {
     #[getter(S)]
     fn s<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
         stack(py, &self.tv.s)
+    }
+    /// `A` at every knot (knots x error x error), the linearisation about the nominal.
+    #[getter(A)]
+    fn a<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let l: Vec<Mat<f64>> = self.linearizations().into_iter().map(|l| l.a).collect();
+        stack(py, &l)
+    }
+    /// `B` at every knot (knots x error x 4n).
+    #[getter(B)]
+    fn b<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        let l: Vec<Mat<f64>> = self.linearizations().into_iter().map(|l| l.b).collect();
+        stack(py, &l)
     }
 }
 
@@ -659,10 +729,10 @@ fn finite_horizon_lqr(
         .transpose()?;
     let t = &team.team;
     let settings = slung::control::RiccatiSettings::default();
-    py.allow_threads(|| {
+    interruptible(py, || {
         slung::control::finite_horizon_lqr(t, &x, &u, &w, qf.as_ref().map(|m| m.as_ref()), horizon, &settings)
-    })
-    .map(|tv| PyTimeVarying { tv })
+    })?
+    .map(|tv| PyTimeVarying { tv, team: t.clone() })
     .map_err(value_error)
 }
 
@@ -683,22 +753,25 @@ fn tvlqr(
     let settings = slung::control::RiccatiSettings::default();
     let result = if let Ok(p) = trajectory.downcast::<plans::PyPlan>() {
         let plan: &FlatPlan = &p.get().plan;
-        py.allow_threads(|| slung::pipeline::tvlqr_to_rest(t, plan, &w, &settings))
+        interruptible(py, || slung::pipeline::tvlqr_to_rest(t, plan, &w, &settings))?
     } else if let Ok(d) = trajectory.downcast::<plans::PyDircol>() {
         let traj = &d.get().solution.trajectory;
-        py.allow_threads(|| slung::pipeline::tvlqr_to_rest(t, traj, &w, &settings))
+        interruptible(py, || slung::pipeline::tvlqr_to_rest(t, traj, &w, &settings))?
     } else {
         return Err(PyValueError::new_err(
             "trajectory must be a Plan or a DircolSolution",
         ));
     };
-    result.map(|tv| PyTimeVarying { tv }).map_err(value_error)
+    result
+        .map(|tv| PyTimeVarying { tv, team: t.clone() })
+        .map_err(value_error)
 }
 
 /// A sampled run: times, states, inputs, tensions and the cable switches.
 #[pyclass(name = "Trace", module = "slung", frozen)]
 pub(crate) struct PyTrace {
     pub(crate) trace: slung::Trace,
+    pub(crate) team: Team,
 }
 
 #[pymethods]
@@ -854,7 +927,8 @@ fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec
 /// Simulates the closed loop from `x0` at t = 0 for `t_final` s, sampled every
 /// `sample_dt` s. `integrator` is `"adaptive"` (Dormand-Prince at `rtol`, `atol`, every
 /// cable switch located) or `"rk4"` (fixed step `dt`). The GIL is released except to
-/// call a Python controller; Ctrl-C stops the run at the next sample.
+/// call a Python controller; Ctrl-C stops the run at its next sample
+/// (`KeyboardInterrupt`).
 #[pyfunction]
 #[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001))]
 fn simulate(
@@ -886,62 +960,43 @@ fn simulate(
         sample_dt,
     };
     let spec = controller_spec(t, controller)?;
-    let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
     let callback_error: Mutex<Option<PyErr>> = Mutex::new(None);
-    let result = py.allow_threads(|| {
-        let mut go_on = |_t: f64| {
-            Python::with_gil(|py| match py.check_signals() {
-                Ok(()) => true,
-                Err(e) => {
-                    *interrupt.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                    false
-                }
-            })
-        };
-        let run = |c: &dyn Controller, go_on: &mut dyn FnMut(f64) -> bool| {
-            slung::sim::simulate_until(t, c, &x0, &settings, Some(go_on))
-        };
+    let result = interruptible(py, || {
+        let run = |c: &dyn Controller| slung::simulate(t, c, &x0, &settings, None);
         match spec {
-            ControllerSpec::Lqr(l) => run(&LqrController::new(&l, t), &mut go_on),
-            ControllerSpec::TimeVarying(d) => run(&TvlqrController::new(&d, t), &mut go_on),
-            ControllerSpec::Hover(thrusts) => run(&slung::HoverController { thrusts }, &mut go_on),
+            ControllerSpec::Lqr(l) => run(&LqrController::new(&l, t)),
+            ControllerSpec::TimeVarying(d) => run(&TvlqrController::new(&d, t)),
+            ControllerSpec::Hover(thrusts) => run(&slung::HoverController { thrusts }),
             ControllerSpec::Callable(f) => {
                 let c = Callback {
                     f,
                     error: Mutex::new(None),
                     len: t.layout().input_len(),
                 };
-                let r = run(&c, &mut go_on);
+                let r = run(&c);
                 *callback_error.lock().unwrap_or_else(|p| p.into_inner()) =
                     c.error.into_inner().unwrap_or_else(|p| p.into_inner());
                 r
             }
         }
-    });
-    if let Some(e) = interrupt.into_inner().unwrap_or_else(|p| p.into_inner()) {
-        return Err(e);
-    }
+    })?;
     if let Some(e) = callback_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
         return Err(e);
     }
-    result.map(|trace| PyTrace { trace }).map_err(value_error)
+    result
+        .map(|trace| PyTrace {
+            trace,
+            team: t.clone(),
+        })
+        .map_err(value_error)
 }
 
 /// Writes the HTML report of a run (3D replay, plots, summary) into `out_dir`, whole or
 /// not at all (written beside it, then moved in place); returns the index page's path.
 #[pyfunction]
-#[pyo3(signature = (team, trace, out_dir, title="run"))]
-fn report(
-    py: Python<'_>,
-    team: &PyTeam,
-    trace: &PyTrace,
-    out_dir: std::path::PathBuf,
-    title: &str,
-) -> PyResult<String> {
-    let t = &team.team;
-    if trace.trace.layout != t.layout() {
-        return Err(PyValueError::new_err("the trace is of another team"));
-    }
+#[pyo3(signature = (trace, out_dir, title="run"))]
+fn report(py: Python<'_>, trace: &PyTrace, out_dir: std::path::PathBuf, title: &str) -> PyResult<String> {
+    let t = &trace.team;
     let stage = out_dir.with_extension(format!("partial-{}", std::process::id()));
     let result = py.allow_threads(|| -> Result<std::path::PathBuf, String> {
         let mut run = slung_report::Run::from_trace(t, &trace.trace, title);

@@ -188,7 +188,7 @@ pub(crate) fn plan(
         ..FlatSettings::default()
     };
     let given = equilibrium.map(|e| e.eq.clone());
-    let result = py.allow_threads(|| -> Result<FlatPlan, String> {
+    let result = crate::interruptible(py, || -> Result<FlatPlan, String> {
         let eq = match given {
             Some(e) => e,
             None => {
@@ -198,7 +198,7 @@ pub(crate) fn plan(
             }
         };
         plan_flat(t, &eq, &w, &settings).map_err(|e| e.to_string())
-    });
+    })?;
     let plan = result.map_err(value_error)?;
     let violations = plan.margins().violations(&settings.limits);
     Ok(PyPlan { plan, violations })
@@ -318,8 +318,7 @@ pub(crate) fn dircol(
     };
     let t = &team.team;
     let (s, g) = (&start.eq, &goal.eq);
-    let solution = py
-        .allow_threads(|| slung::trajopt::dircol(t, s, g, &settings, &guess, None))
+    let solution = crate::interruptible(py, || slung::trajopt::dircol(t, s, g, &settings, &guess, None))?
         .map_err(value_error)?;
     if !solution.info.status.converged() {
         let d = PyDict::new(py);

@@ -121,7 +121,7 @@ pub(crate) fn sweep_shard(
         t => t,
     };
     let label = equilibrium.to_string();
-    py.allow_threads(move || -> Result<String, String> {
+    crate::interruptible(py, move || -> Result<String, String> {
         let eq = match label.as_str() {
             "solve" => {
                 slung::equilibrium::find_equilibrium(&team, &Default::default())
@@ -162,7 +162,7 @@ pub(crate) fn sweep_shard(
             .install(|| recipe.run_csv(shard, None))
             .map_err(|e| e.to_string())?;
         Ok(csv)
-    })
+    })?
     .map_err(value_error)
 }
 

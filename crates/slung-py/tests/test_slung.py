@@ -212,6 +212,8 @@ def test_finite_horizon_lqr_and_dircol():
     start = slung.symmetric_formation(team, math.radians(30))
     fh = slung.finite_horizon_lqr(team, start, 2.0)
     assert fh.K.shape[1:] == (8, 30) and fh.S.shape[1:] == (30, 30)
+    a, b = slung.lqr(team, start).A, slung.lqr(team, start).B
+    assert np.array_equal(fh.A[0], a) and np.array_equal(fh.B[-1], b)
     goal = slung.moved(team, start, [1.0, 0.0, 0.0])
     sol = slung.dircol(team, start, goal, knots=11, duration=2.0, seed=3)
     assert sol.status == "Solved" and sol.quality["slack"] is False
@@ -310,26 +312,61 @@ def test_a_dask_local_cluster_sweep_is_the_cli_sweep(cli_sweep):
 def test_report(tmp_path, paper3):
     eq = formation(paper3)
     trace = slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=0.5)
-    index = slung.report(paper3, trace, tmp_path / "rep")
+    index = slung.report(trace, tmp_path / "rep")
     assert Path(index).exists() and list((tmp_path / "rep").rglob("replay.html"))
     # Written again over the old one, whole.
-    slung.report(paper3, trace, tmp_path / "rep")
+    slung.report(trace, tmp_path / "rep", title="again")
+    assert "again" in (tmp_path / "rep" / "index.html").read_text()
     assert not list(tmp_path.glob("*partial*"))
-    with pytest.raises(ValueError, match="another team"):
-        slung.report(slung.Team.open("paper2"), trace, tmp_path / "other")
+
+
+def sigint_soon(delay=0.5):
+    main = threading.main_thread().ident
+
+    def interrupt():
+        time.sleep(delay)
+        signal.pthread_kill(main, signal.SIGINT)
+
+    threading.Thread(target=interrupt, daemon=True).start()
+
+
+def test_the_docs_are_current_and_their_examples_run():
+    import doctest
+    import importlib.util
+
+    assert doctest.testmod(slung, raise_on_error=False).failed == 0
+    spec = importlib.util.spec_from_file_location("api_reference", REPO / "crates/slung-py/tools/api_reference.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.render() == (REPO / "crates/slung-py/API.md").read_text(), \
+        "API.md is stale: python crates/slung-py/tools/api_reference.py > crates/slung-py/API.md"
+
+
+def test_an_equilibrium_from_arrays(paper3):
+    eq = formation(paper3)
+    again = slung.Equilibrium(paper3, eq.state, eq.input)
+    # Recomputed from the stretch, K (|d| - L): a rounding of |d| is K eps = 4e-14 N.
+    assert np.allclose(again.tensions, eq.tensions, rtol=0, atol=1e-13)
+    with pytest.raises(ValueError, match="needs 12"):
+        slung.Equilibrium(paper3, eq.state, eq.input[:-1])
 
 
 def test_ctrl_c_stops_a_long_simulation(paper3):
     eq = formation(paper3)
-    main = threading.main_thread().ident
-
-    def interrupt():
-        time.sleep(0.5)
-        signal.pthread_kill(main, signal.SIGINT)
-
-    threading.Thread(target=interrupt, daemon=True).start()
+    sigint_soon()
     start = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         # Half a minute of work or more uninterrupted (1e5 simulated seconds).
         slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=1e5, sample_dt=1.0)
+    assert time.monotonic() - start < 10.0
+    # The next call runs normally: the request to stop was for that call only.
+    assert len(slung.simulate(paper3, eq, eq.state, t_final=0.1)) == 11
+
+
+def test_ctrl_c_stops_a_long_sweep():
+    sigint_soon()
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        # Minutes of work uninterrupted.
+        slung.sweep("paper3", runs=100_000, load_offset=0.3)
     assert time.monotonic() - start < 10.0

@@ -807,6 +807,9 @@ pub fn fly<C: Controller + ?Sized>(
             if let Some(p) = progress.as_mut() {
                 p(t_s);
             }
+            if crate::limits::interrupted() {
+                return Err(SimError::Interrupted { t: t_s });
+            }
             k_sample += 1;
             if k_sample == samples {
                 break;

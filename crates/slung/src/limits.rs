@@ -110,6 +110,27 @@ pub fn read_text(path: &std::path::Path, max_bytes: u64) -> std::io::Result<Stri
     })
 }
 
+static INTERRUPT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Asks every long computation in this process to stop at its next check: the
+/// interior-point iterations, the equilibrium program's restarts, a sweep's runs and
+/// every simulation's samples. A binding calls it on Ctrl-C (the CLI never does: a
+/// signal ends the process there); each computation then returns its "interrupted" or
+/// failed status, never a partial answer as a whole one.
+pub fn interrupt() {
+    INTERRUPT.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Clears [`interrupt`]'s request (a binding does so before each call).
+pub fn clear_interrupt() {
+    INTERRUPT.store(false, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// Whether [`interrupt`] was called since the last [`clear_interrupt`].
+pub fn interrupted() -> bool {
+    INTERRUPT.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

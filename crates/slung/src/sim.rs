@@ -404,6 +404,9 @@ pub fn simulate_until<C: Controller + ?Sized>(
         {
             return Err(SimError::Interrupted { t });
         }
+        if crate::limits::interrupted() {
+            return Err(SimError::Interrupted { t });
+        }
     }
     trace.stats = SimStats {
         ode: solver.stats(),

@@ -356,3 +356,34 @@ fn a_switch_is_located_to_its_tolerance_or_the_step_fails_saying_so() {
         other => panic!("{other:?}"),
     }
 }
+
+/// `simulate_until` stops where its caller says, with the time of the last sample, and
+/// otherwise gives `simulate`'s run bit for bit.
+#[test]
+fn a_run_stops_when_its_caller_says() {
+    let (team, x0, hover) = taut_oscillation();
+    let settings = SimSettings {
+        t_final: 2.0,
+        ..SimSettings::default()
+    };
+    let mut seen = 0;
+    let err = slung::sim::simulate_until(
+        &team,
+        &hover,
+        &x0,
+        &settings,
+        Some(&mut |t| {
+            seen += 1;
+            t < 0.5
+        }),
+    )
+    .unwrap_err();
+    match err {
+        SimError::Interrupted { t } => assert!((t - 0.5).abs() < 1e-12, "{t}"),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(seen, 51);
+    let whole = simulate(&team, &hover, &x0, &settings, None).unwrap();
+    let same = slung::sim::simulate_until(&team, &hover, &x0, &settings, Some(&mut |_| true)).unwrap();
+    assert_eq!(whole.states, same.states);
+}

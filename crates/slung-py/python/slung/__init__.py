@@ -2,8 +2,8 @@
 
 The Python face of the Rust library (crates/slung): numpy arrays in and out (float64,
 C order), MODEL.md's layouts and units, Python exceptions (``ValueError`` for bad input,
-``SolverError`` for a solver that stopped without an answer). Long calls release the GIL;
-``simulate`` stops at the next sample on Ctrl-C.
+``SolverError`` for a solver that stopped without an answer). Long calls release the GIL
+and stop on Ctrl-C (``KeyboardInterrupt``).
 
 >>> import slung
 >>> team = slung.Team.open("paper3")

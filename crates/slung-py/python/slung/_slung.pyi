@@ -86,6 +86,8 @@ class Lqr:
 
 class TimeVaryingLqr:
     times: Array  # (K,)
+    A: Array  # (K, E, E), about the nominal at each knot
+    B: Array  # (K, E, M)
     K: Array  # (K, M, E)
     S: Array  # (K, E, E)
 
@@ -134,7 +136,7 @@ def finite_horizon_lqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike]
 def tvlqr(team: Team, trajectory: Plan | DircolSolution, Q: ArrayLike | None = None, R: ArrayLike | None = None) -> TimeVaryingLqr: ...
 def simulate(team: Team, controller: Controller, x0: ArrayLike, t_final: float = 10.0, sample_dt: float = 0.01,
              integrator: Literal["adaptive", "rk4"] = "adaptive", rtol: float = 1e-8, atol: float = 1e-8, dt: float = 0.001) -> Trace: ...
-def report(team: Team, trace: Trace, out_dir: str | PathLike[str], title: str = "run") -> str: ...
+def report(trace: Trace, out_dir: str | PathLike[str], title: str = "run") -> str: ...
 def plan(team: Team, waypoints: str | Sequence[dict[str, Any]], equilibrium: Equilibrium | None = None,
          tensions: Literal["share", "hold", "waypoints", "band"] = "share", band: tuple[float, float] | None = None,
          band_smoothing: float = 0.05, min_tension: float = 0.0, max_tilt: float | None = None, min_separation: float = 0.5,

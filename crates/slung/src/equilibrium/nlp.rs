@@ -1085,6 +1085,10 @@ pub fn find_equilibrium(
     let mut smallest_violation = f64::INFINITY;
     let total = settings.restarts + 1;
     for k in 0..total {
+        if crate::limits::interrupted() {
+            last = SolveStatus::Failed("interrupted".into());
+            break;
+        }
         let start = if k == 0 {
             Start::Formation
         } else {

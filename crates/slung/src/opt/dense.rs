@@ -330,6 +330,9 @@ fn run(
         if clock.elapsed().as_secs_f64() > settings.max_wall_time {
             return Err((SolveStatus::MaxTime, x.to_vec()));
         }
+        if crate::limits::interrupted() {
+            return Err((SolveStatus::Failed("interrupted".into()), x.to_vec()));
+        }
         let floor = settings.tol / 10.0;
         let mut decreased = false;
         while mu > floor && err(mu).0 <= KAPPA_EPS * mu {

@@ -375,7 +375,8 @@ impl<N: Nlp> TNLP for Adapter<N> {
                 mu: stats.mu,
             });
         }
-        true
+        // False asks the solver to stop (Ipopt's user-requested stop).
+        !crate::limits::interrupted()
     }
     fn finalize_solution(&mut self, sol: Solution<'_>, _d: &IpoptData, _q: &IpoptCq) {
         let multipliers = Multipliers {

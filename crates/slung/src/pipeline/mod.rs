@@ -82,6 +82,9 @@ pub enum PipelineError {
     /// A setting that breaks a rule (named in the message).
     #[error("{0}")]
     Settings(String),
+    /// [`crate::limits::interrupt`] was called during the sweep.
+    #[error("the sweep was interrupted")]
+    Interrupted,
 }
 
 impl SlackDrop {

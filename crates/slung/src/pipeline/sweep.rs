@@ -329,9 +329,12 @@ pub fn sweep<C: Controller, F: Fn() -> C + Sync>(
     let lay = team.layout();
     let mut x_ref = vec![0.0; lay.state_len()];
     reference.state(reference.start(), &mut x_ref);
-    Ok(runs
+    let outcomes: Vec<Option<RunOutcome>> = runs
         .par_iter()
         .map(|&run| {
+            if crate::limits::interrupted() {
+                return None;
+            }
             let seed = run_seed(settings.seed, run);
             let (x0, sizes) = perturbed_start(team, &x_ref, &settings.perturbation, settings.sizes, seed);
             let controller = Shifted {
@@ -342,9 +345,14 @@ pub fn sweep<C: Controller, F: Fn() -> C + Sync>(
             if let Some(p) = progress {
                 p();
             }
-            outcome
+            Some(outcome)
         })
-        .collect())
+        .collect();
+    if crate::limits::interrupted() {
+        // Runs cut short would be judged as failures: no partial sweep is returned.
+        return Err(PipelineError::Interrupted);
+    }
+    Ok(outcomes.into_iter().flatten().collect())
 }
 
 /// Simulates one run and judges it.
