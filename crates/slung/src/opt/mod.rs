@@ -11,6 +11,7 @@
 //! a hundred rows or so; when it does not converge, pounce solves from the same start.
 
 mod dense;
+pub mod ocp;
 
 use pounce_rs::prelude::*;
 use std::cell::RefCell;
@@ -594,6 +595,9 @@ pub struct ConicProgram {
     pub b: Vec<f64>,
     /// Cones, in row order.
     pub cones: Vec<Cone>,
+    /// Clarabel's gap and feasibility tolerances (default: Clarabel's own, 1e-8); a
+    /// reference solution for a test asks for more.
+    pub tolerance: Option<f64>,
 }
 
 /// Solves a conic program with Clarabel (interior point). The status is `Solved` only
@@ -622,10 +626,16 @@ pub fn solve_conic(prog: &ConicProgram) -> SolveInfo {
             Cone::SecondOrder(d) => SupportedConeT::SecondOrderConeT(d),
         })
         .collect();
-    let settings = DefaultSettings {
+    let mut settings = DefaultSettings {
         verbose: false,
         ..DefaultSettings::default()
     };
+    if let Some(t) = prog.tolerance {
+        settings.tol_gap_abs = t;
+        settings.tol_gap_rel = t;
+        settings.tol_feas = t;
+        settings.tol_ktratio = t.min(settings.tol_ktratio);
+    }
     let failed = |detail: String| SolveInfo {
         status: SolveStatus::Failed(detail),
         x: vec![0.0; prog.n],
