@@ -767,6 +767,128 @@ fn tvlqr(
         .map_err(value_error)
 }
 
+/// A discrete-time LQR design at a control rate: `Phi`, `Gamma` (one period, error
+/// state), `K`, `S` (the DARE's); a controller for `simulate` with flight conditions
+/// that set that control rate.
+#[pyclass(name = "DiscreteLqr", module = "slung", frozen)]
+pub(crate) struct PyDiscreteLqr {
+    d: slung::control::discrete::DiscreteLqr,
+}
+
+#[pymethods]
+impl PyDiscreteLqr {
+    #[getter(Phi)]
+    fn phi<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        matrix(py, &self.d.phi)
+    }
+    #[getter(Gamma)]
+    fn gamma<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        matrix(py, &self.d.gamma)
+    }
+    #[getter(K)]
+    fn k<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        matrix(py, &self.d.dare.k)
+    }
+    #[getter(S)]
+    fn s<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        matrix(py, &self.d.dare.x)
+    }
+    /// The control rate (Hz).
+    #[getter]
+    fn rate(&self) -> f64 {
+        self.d.rate
+    }
+    /// The DARE's relative residual.
+    #[getter]
+    fn dare_residual(&self) -> f64 {
+        self.d.dare.residual
+    }
+}
+
+/// Discrete LQR at `rate` Hz about `at` (zero-order hold, DARE by doubling), the
+/// paper's weights; `integral` adds integral action on the load's position with that
+/// weight.
+#[pyfunction]
+#[pyo3(signature = (team, at, rate, integral=None))]
+fn dlqr(
+    py: Python<'_>,
+    team: &PyTeam,
+    at: &Bound<'_, PyAny>,
+    rate: f64,
+    integral: Option<f64>,
+) -> PyResult<PyDiscreteLqr> {
+    let (x, u) = operating_point(&team.team, at)?;
+    let t = &team.team;
+    let w = LqrWeights::paper(t.layout());
+    let d = py.allow_threads(|| match integral {
+        None => slung::control::discrete::dlqr(t, &x, &u, &w, rate),
+        Some(wi) => slung::control::discrete::dlqr_integral(t, &x, &u, &w, rate, wi),
+    });
+    d.map(|d| PyDiscreteLqr { d }).map_err(value_error)
+}
+
+/// The geometric controller (load PD, cable-force allocation, SE(3) attitude law)
+/// holding an Equilibrium or tracking a Plan.
+#[pyclass(name = "Geometric", module = "slung", frozen)]
+pub(crate) struct PyGeometric {
+    reference: GeometricReference,
+    gains: slung::control::geometric::GeometricGains,
+}
+
+#[derive(Clone)]
+enum GeometricReference {
+    Hold(slung::trajectory::SampledTrajectory),
+    Plan(Box<FlatPlan>),
+}
+
+impl PyGeometric {
+    fn build(&self, team: &Team) -> PyResult<slung::control::geometric::GeometricController> {
+        use slung::control::geometric::GeometricController;
+        match &self.reference {
+            GeometricReference::Hold(r) => GeometricController::new(team, r.clone(), self.gains),
+            GeometricReference::Plan(p) => GeometricController::new(team, p.as_ref().clone(), self.gains),
+        }
+        .map_err(value_error)
+    }
+}
+
+/// The geometric controller of `team` holding `reference` (an Equilibrium) or tracking
+/// it (a Plan); `gains` is a `[geometric]` TOML table (default: the documented gains).
+#[pyfunction]
+#[pyo3(signature = (team, reference, gains=None))]
+fn geometric(team: &PyTeam, reference: &Bound<'_, PyAny>, gains: Option<&str>) -> PyResult<PyGeometric> {
+    let t = &team.team;
+    let gains = match gains {
+        Some(text) => slung::control::geometric::GeometricGains::parse(text).map_err(value_error)?,
+        None => Default::default(),
+    };
+    let reference = if let Ok(e) = reference.downcast::<PyEquilibrium>() {
+        let e = &e.get().eq;
+        GeometricReference::Hold(
+            slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
+                .map_err(value_error)?,
+        )
+    } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
+        GeometricReference::Plan(Box::new(p.get().plan.clone()))
+    } else {
+        return Err(PyValueError::new_err(
+            "reference must be an Equilibrium or a Plan",
+        ));
+    };
+    let g = PyGeometric { reference, gains };
+    g.build(t)?;
+    Ok(g)
+}
+
+/// Flight conditions from a flight file's TOML text (MODEL.md "Flight conditions").
+fn flight(team: &Team, text: Option<&str>) -> PyResult<Option<slung::flight::Flight>> {
+    text.map(|t| {
+        let spec = slung::model::FlightFile::parse(t).map_err(value_error)?;
+        slung::flight::Flight::new(&spec, team).map_err(value_error)
+    })
+    .transpose()
+}
+
 /// A sampled run: times, states, inputs, tensions and the cable switches.
 #[pyclass(name = "Trace", module = "slung", frozen)]
 pub(crate) struct PyTrace {
@@ -810,6 +932,17 @@ impl PyTrace {
                 (s.t, s.cable, to)
             })
             .collect()
+    }
+    /// The rotor commands given (samples x input_len) when the flight had motor lag
+    /// (the thrusts `u` then lag them); empty otherwise.
+    #[getter]
+    fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        rows(py, &self.trace.commands, self.trace.layout.input_len())
+    }
+    /// The faults that happened: `(t, what)`.
+    #[getter]
+    fn faults(&self) -> Vec<(f64, String)> {
+        self.trace.faults.iter().map(|f| (f.t, f.what.clone())).collect()
     }
     /// The run's statistics: steps, derivative evaluations, wall time (s).
     #[getter]
@@ -896,6 +1029,8 @@ impl Controller for Callback {
 
 /// What `simulate` was given as its controller.
 enum ControllerSpec {
+    Dlqr(Box<slung::control::discrete::DiscreteLqr>),
+    Geometric(Box<slung::control::geometric::GeometricController>),
     Lqr(Lqr),
     TimeVarying(TimeVaryingLqr),
     Hover(Vec<f64>),
@@ -903,6 +1038,12 @@ enum ControllerSpec {
 }
 
 fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec> {
+    if let Ok(d) = c.downcast::<PyDiscreteLqr>() {
+        return Ok(ControllerSpec::Dlqr(Box::new(d.get().d.clone())));
+    }
+    if let Ok(g) = c.downcast::<PyGeometric>() {
+        return Ok(ControllerSpec::Geometric(Box::new(g.get().build(team)?)));
+    }
     if let Ok(l) = c.downcast::<PyLqr>() {
         return Ok(ControllerSpec::Lqr(l.get().lqr.clone()));
     }
@@ -920,17 +1061,19 @@ fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec
         return Ok(ControllerSpec::Callable(c.clone().unbind()));
     }
     Err(PyValueError::new_err(
-        "controller must be an Lqr, a TimeVaryingLqr, an Equilibrium (its thrusts held) or a callable u = k(t, x)",
+        "controller must be an Lqr, a TimeVaryingLqr, a DiscreteLqr, a Geometric, an Equilibrium (its thrusts held) or a callable u = k(t, x)",
     ))
 }
 
 /// Simulates the closed loop from `x0` at t = 0 for `t_final` s, sampled every
-/// `sample_dt` s. `integrator` is `"adaptive"` (Dormand-Prince at `rtol`, `atol`, every
+/// `sample_dt` s. `flight` is a flight file's TOML text (control rate, latency, noise,
+/// motor lag, wind, faults: MODEL.md "Flight conditions"); `truth` is the team flown
+/// when the controller was designed on another (same n and load kind). `integrator` is `"adaptive"` (Dormand-Prince at `rtol`, `atol`, every
 /// cable switch located) or `"rk4"` (fixed step `dt`). The GIL is released except to
 /// call a Python controller; Ctrl-C stops the run at its next sample
 /// (`KeyboardInterrupt`).
 #[pyfunction]
-#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001))]
+#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001, flight=None, truth=None))]
 fn simulate(
     py: Python<'_>,
     team: &PyTeam,
@@ -942,8 +1085,23 @@ fn simulate(
     rtol: f64,
     atol: f64,
     dt: f64,
+    flight: Option<&str>,
+    truth: Option<&PyTeam>,
 ) -> PyResult<PyTrace> {
     let t = &team.team;
+    let flown = match truth {
+        Some(tr) if tr.team.layout() != t.layout() => {
+            return Err(PyValueError::new_err(
+                "truth must have the same number of quadrotors and the same kind of load as team",
+            ));
+        }
+        Some(tr) => tr.team.clone(),
+        None => t.clone(),
+    };
+    // As `slung simulate --truth`: a wrong model flies the flight loop (ideal conditions
+    // unless given), which records the commands beside the thrusts.
+    let conditions =
+        self::flight(&flown, flight)?.or_else(|| truth.map(|_| slung::flight::Flight::default()));
     let x0 = vector(x0, "x0", Some(t.layout().state_len()))?;
     let integrator = match integrator {
         "adaptive" => slung::ode::Integrator::adaptive(rtol, atol),
@@ -961,9 +1119,22 @@ fn simulate(
     };
     let spec = controller_spec(t, controller)?;
     let callback_error: Mutex<Option<PyErr>> = Mutex::new(None);
+    if matches!(spec, ControllerSpec::Dlqr(_)) && conditions.as_ref().and_then(|f| f.control_rate).is_none() {
+        return Err(PyValueError::new_err(
+            "a DiscreteLqr runs at a control rate: give flight conditions with `control_rate`",
+        ));
+    }
+    let latency = conditions.as_ref().map_or(0.0, |f| f.latency);
     let result = interruptible(py, || {
-        let run = |c: &dyn Controller| slung::simulate(t, c, &x0, &settings, None);
+        let run = |c: &dyn Controller| match &conditions {
+            Some(f) => slung::flight::fly(&flown, c, &x0, &settings, f, None),
+            None => slung::simulate(&flown, c, &x0, &settings, None),
+        };
         match spec {
+            ControllerSpec::Dlqr(d) => run(&slung::control::discrete::DiscreteLqrController::new(
+                &d, t, latency,
+            )),
+            ControllerSpec::Geometric(g) => run(g.as_ref()),
             ControllerSpec::Lqr(l) => run(&LqrController::new(&l, t)),
             ControllerSpec::TimeVarying(d) => run(&TvlqrController::new(&d, t)),
             ControllerSpec::Hover(thrusts) => run(&slung::HoverController { thrusts }),
@@ -986,7 +1157,7 @@ fn simulate(
     result
         .map(|trace| PyTrace {
             trace,
-            team: t.clone(),
+            team: flown.clone(),
         })
         .map_err(value_error)
 }
@@ -1041,6 +1212,10 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLqr>()?;
     m.add_class::<PyTimeVarying>()?;
     m.add_class::<PyTrace>()?;
+    m.add_class::<PyDiscreteLqr>()?;
+    m.add_class::<PyGeometric>()?;
+    m.add_function(wrap_pyfunction!(dlqr, m)?)?;
+    m.add_function(wrap_pyfunction!(geometric, m)?)?;
     m.add_class::<plans::PyPlan>()?;
     m.add_class::<plans::PyDircol>()?;
     m.add_function(wrap_pyfunction!(symmetric_formation, m)?)?;

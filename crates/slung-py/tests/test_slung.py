@@ -159,6 +159,46 @@ def test_a_python_controller_gives_the_built_in_run(paper3):
     assert np.array_equal(held.x, same.x)
 
 
+OUTDOOR = (REPO / "scenarios" / "flight" / "outdoor.toml").read_text()
+
+
+def test_flight_conditions_and_the_digital_controller_match_the_cli(tmp_path, paper3):
+    out = tmp_path / "outdoor.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "dlqr", "--integral", "1e4", "--flight",
+        str(REPO / "scenarios" / "flight" / "outdoor.toml"), "--start", "slack-drop", "0.3", "--t-final", "3",
+        "--out", str(out))
+    eq = formation(paper3)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.3
+    d = slung.dlqr(paper3, eq, 100.0, integral=1e4)
+    assert d.rate == 100.0 and d.dare_residual < 1e-12 and d.Phi.shape == (42, 42)
+    trace = slung.simulate(paper3, d, x0, t_final=3.0, flight=OUTDOOR)
+    assert trace.to_csv() == out.read_text()
+    assert trace.commands.shape == trace.u.shape and trace.faults == []
+    with pytest.raises(ValueError, match="control_rate"):
+        slung.simulate(paper3, d, x0, t_final=1.0)
+    with pytest.raises(ValueError, match="flight"):
+        slung.simulate(paper3, d, x0, t_final=1.0, flight="[flight]\ncontrol_rate = -5.0\n")
+
+
+def test_the_geometric_controller_and_a_wrong_model_match_the_cli(tmp_path, paper3):
+    out = tmp_path / "geometric.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "geometric", "--start", "slack-drop", "0.2",
+        "--t-final", "3", "--truth", "paper3", "--out", str(out))
+    eq = formation(paper3)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.2
+    trace = slung.simulate(paper3, slung.geometric(paper3, eq), x0, t_final=3.0, truth=paper3)
+    assert trace.to_csv() == out.read_text()
+    heavy = slung.Team.from_toml("[load]\nmass = 0.65\n[team]\ncount = 3\n")
+    wrong = slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=3.0, truth=heavy)
+    assert wrong.x[-1][paper3.layout.load_position.start + 2] < eq.state[paper3.layout.load_position.start + 2]
+    with pytest.raises(ValueError, match="truth"):
+        slung.simulate(paper3, eq, eq.state, truth=slung.Team.open("paper2"))
+    with pytest.raises(ValueError):
+        slung.geometric(paper3, eq, gains="[geometric]\nload_frequency = -1.0\n")
+
+
 def test_rk4_and_a_rigid_load():
     box = slung.Team.open("box4")
     sol = slung.find_equilibrium(box)

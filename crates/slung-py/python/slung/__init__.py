@@ -16,6 +16,8 @@ and stop on Ctrl-C (``KeyboardInterrupt``).
 
 from ._slung import (
     DircolSolution,
+    DiscreteLqr,
+    Geometric,
     Equilibrium,
     EquilibriumSolution,
     Layout,
@@ -26,7 +28,9 @@ from ._slung import (
     TimeVaryingLqr,
     Trace,
     dircol,
+    dlqr,
     find_equilibrium,
+    geometric,
     finite_horizon_lqr,
     lqr,
     moved,
@@ -40,6 +44,8 @@ from .sweeps import frame, merge_shards, shard_runs, sweep, sweep_shard
 
 __all__ = [
     "DircolSolution",
+    "DiscreteLqr",
+    "Geometric",
     "Equilibrium",
     "EquilibriumSolution",
     "Layout",
@@ -50,7 +56,9 @@ __all__ = [
     "TimeVaryingLqr",
     "Trace",
     "dircol",
+    "dlqr",
     "find_equilibrium",
+    "geometric",
     "finite_horizon_lqr",
     "lqr",
     "moved",

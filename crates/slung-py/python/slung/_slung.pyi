@@ -91,12 +91,25 @@ class TimeVaryingLqr:
     K: Array  # (K, M, E)
     S: Array  # (K, E, E)
 
+class DiscreteLqr:
+    Phi: Array  # (E, E), one control period
+    Gamma: Array  # (E, M)
+    K: Array  # (M, E), or (M, E + 3) with integral action
+    S: Array
+    rate: float
+    dare_residual: float
+
+class Geometric:
+    """The geometric controller, holding an Equilibrium or tracking a Plan."""
+
 class Trace:
     t: Array  # (K,)
     x: Array  # (K, S)
     u: Array  # (K, M)
     tension: Array  # (K, n)
     switches: list[tuple[float, int, Literal["taut", "slack"]]]
+    commands: Array  # (K, M) with motor lag, else empty
+    faults: list[tuple[float, str]]
     stats: dict[str, float]
     columns: list[str]
     def to_csv(self) -> str: ...
@@ -125,7 +138,7 @@ class DircolSolution:
     inputs: Array
     def sample(self, dt: float = 0.01) -> dict[str, Array]: ...
 
-Controller = Lqr | TimeVaryingLqr | Equilibrium | Callable[[float, Array], ArrayLike]
+Controller = Lqr | TimeVaryingLqr | DiscreteLqr | Geometric | Equilibrium | Callable[[float, Array], ArrayLike]
 
 def symmetric_formation(team: Team, cable_angle: float = ..., load_position: Sequence[float] = ..., yaw: float = 0.0) -> Equilibrium: ...
 def find_equilibrium(team: Team, *, delta: float | None = None, d_min: float | None = None, yaw: float | None = None,
@@ -135,7 +148,10 @@ def finite_horizon_lqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike]
                        R: ArrayLike | None = None, Qf: ArrayLike | None = None) -> TimeVaryingLqr: ...
 def tvlqr(team: Team, trajectory: Plan | DircolSolution, Q: ArrayLike | None = None, R: ArrayLike | None = None) -> TimeVaryingLqr: ...
 def simulate(team: Team, controller: Controller, x0: ArrayLike, t_final: float = 10.0, sample_dt: float = 0.01,
-             integrator: Literal["adaptive", "rk4"] = "adaptive", rtol: float = 1e-8, atol: float = 1e-8, dt: float = 0.001) -> Trace: ...
+             integrator: Literal["adaptive", "rk4"] = "adaptive", rtol: float = 1e-8, atol: float = 1e-8, dt: float = 0.001,
+             flight: str | None = None, truth: Team | None = None) -> Trace: ...
+def dlqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike], rate: float, integral: float | None = None) -> DiscreteLqr: ...
+def geometric(team: Team, reference: Equilibrium | Plan, gains: str | None = None) -> Geometric: ...
 def report(trace: Trace, out_dir: str | PathLike[str], title: str = "run") -> str: ...
 def plan(team: Team, waypoints: str | Sequence[dict[str, Any]], equilibrium: Equilibrium | None = None,
          tensions: Literal["share", "hold", "waypoints", "band"] = "share", band: tuple[float, float] | None = None,
