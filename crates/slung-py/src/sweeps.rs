@@ -24,15 +24,17 @@ fn scenario(spec: &str) -> PyResult<(Team, Option<slung::model::FlightSpec>)> {
 
 /// Runs one shard `(k, n)` of a sweep (all runs when `shard` is None) and returns its
 /// CSV: the bytes `slung sweep --out` writes with the same settings (angles in degrees,
-/// as the CLI's flags). Runs use `threads` worker threads (default: all cores); the
-/// result does not depend on it. A pure function of its arguments: what a Dask task runs.
+/// as the CLI's flags; `flight` a flight file's TOML text, `truth` the scenario flown
+/// (a name, path or TOML text), `gains` a `[geometric]` table's text). Runs use `threads`
+/// worker threads (default: all cores); the result does not depend on it. A pure function
+/// of its arguments: what a Dask task runs.
 #[pyfunction]
 #[pyo3(signature = (
     scenario="paper3", *, runs=100, seed=0, controller="lqr", equilibrium="solve",
     cable_angle=30.0, waypoints=None, position=0.0, velocity=0.0, attitude=0.0, rate=0.0,
     load_offset=0.0, slack_rise=0.0, load_attitude=0.0, attitude_tolerance=1.0, exact=false,
     t_final=10.0, tolerance=0.01, hold=1.0, flight=None, integral=None, load_only=false,
-    settle_at_end=false, shard=None, threads=None
+    settle_at_end=false, truth=None, gains=None, shard=None, threads=None
 ))]
 pub(crate) fn sweep_shard(
     py: Python<'_>,
@@ -59,10 +61,27 @@ pub(crate) fn sweep_shard(
     integral: Option<f64>,
     load_only: bool,
     settle_at_end: bool,
+    truth: Option<&str>,
+    gains: Option<&str>,
     shard: Option<(usize, usize)>,
     threads: Option<usize>,
 ) -> PyResult<String> {
     let (team, own_flight) = self::scenario(scenario)?;
+    let truth = truth.map(|t| self::scenario(t).map(|(t, _)| t)).transpose()?;
+    if let Some(t) = &truth
+        && t.layout() != team.layout()
+    {
+        return Err(PyValueError::new_err(
+            "truth must have the same number of quadrotors and the same kind of load as the scenario",
+        ));
+    }
+    if controller != "geometric" && gains.is_some() {
+        return Err(PyValueError::new_err("gains are for controller=\"geometric\""));
+    }
+    let gains = match gains {
+        Some(text) => GeometricGains::parse(text).map_err(value_error)?,
+        None => GeometricGains::default(),
+    };
     let controller = match controller {
         "lqr" => SweepController::Lqr,
         "fhlqr" => SweepController::Fhlqr,
@@ -145,13 +164,13 @@ pub(crate) fn sweep_shard(
         };
         let recipe = SweepRecipe {
             team: team.clone(),
-            truth: None,
+            truth,
             equilibrium: eq,
             equilibrium_label: label.clone(),
             controller,
             waypoints,
             integral,
-            gains: GeometricGains::default(),
+            gains,
             settings,
             attitude_deg: attitude,
             load_attitude_deg: load_attitude,

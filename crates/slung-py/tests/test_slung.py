@@ -330,6 +330,16 @@ def test_a_local_sweep_is_the_cli_sweep(tmp_path, cli_sweep):
     parts = [slung.sweep_shard("paper3", shard=(k, 3), **SWEEP) for k in (3, 1, 2)]
     assert slung.merge_shards(parts) == cli_sweep
     assert slung.shard_runs(10, 2, 3) == [1, 4, 7]
+    # A wrong model and the geometric controller's gains, as the CLI's --truth and --gains.
+    gains_file = tmp_path / "gains.toml"
+    gains_file.write_text("[geometric]\nload_frequency = 1.5\n")
+    wrong = tmp_path / "wrong.csv"
+    heavy = "[load]\nmass = 0.6\n[team]\ncount = 3\n"
+    (tmp_path / "heavy.toml").write_text(heavy)
+    cli("sweep", "--runs", "6", "--seed", "2", "--controller", "geometric", "--gains", str(gains_file),
+        "--truth", str(tmp_path / "heavy.toml"), "--load-offset", "0.1", "--t-final", "3", "--out", str(wrong))
+    assert slung.sweep("paper3", runs=6, seed=2, controller="geometric", gains=gains_file.read_text(),
+                       truth=str(tmp_path / "heavy.toml"), load_offset=0.1, t_final=3.0) == wrong.read_text()
     frame = slung.frame(cli_sweep)
     assert len(frame) == 24 and "success" in frame.columns
     with pytest.raises(ValueError, match="controller"):

@@ -166,7 +166,8 @@ def sweep_shard(scenario: str = "paper3", *, runs: int = 100, seed: int = 0, con
                 attitude: float = 0.0, rate: float = 0.0, load_offset: float = 0.0, slack_rise: float = 0.0,
                 load_attitude: float = 0.0, attitude_tolerance: float = 1.0, exact: bool = False, t_final: float = 10.0,
                 tolerance: float = 0.01, hold: float = 1.0, flight: str | None = None, integral: float | None = None,
-                load_only: bool = False, settle_at_end: bool = False, shard: tuple[int, int] | None = None,
+                load_only: bool = False, settle_at_end: bool = False, truth: str | None = None,
+                gains: str | None = None, shard: tuple[int, int] | None = None,
                 threads: int | None = None) -> str: ...
 def merge_shards(parts: list[str]) -> str: ...
 def shard_runs(runs: int, k: int, n: int) -> list[int]: ...
