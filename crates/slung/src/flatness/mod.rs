@@ -77,6 +77,33 @@ pub struct FlatPoint {
     pub tilts: Vec<f64>,
 }
 
+impl FlatPoint {
+    /// All zeros, sized for `team`.
+    fn zeros(team: &Team) -> Self {
+        let (lay, n) = (team.layout(), team.n());
+        Self {
+            state: vec![0.0; lay.state_len()],
+            state_dot: vec![0.0; lay.state_len()],
+            input: vec![0.0; lay.input_len()],
+            tensions: vec![0.0; n],
+            thrusts: vec![0.0; n],
+            tilts: vec![0.0; n],
+        }
+    }
+}
+
+/// The flat map needs undamped cables: with damping `T_i` would depend on the stretch
+/// rate, and the map on an ODE.
+fn undamped(team: &Team) -> Result<(), FlatError> {
+    match team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
+        Some((cable, c)) => Err(FlatError::Damped {
+            cable,
+            damping: c.damping,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Why the flat map (or a flat plan) does not exist or was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum FlatError {
@@ -158,12 +185,7 @@ pub fn flat_map(team: &Team, z: &FlatOutputs, t: f64) -> Result<FlatPoint, FlatE
             z.yaws.len()
         )));
     }
-    if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
-        return Err(FlatError::Damped {
-            cable,
-            damping: c.damping,
-        });
-    }
+    undamped(team)?;
     let lay = team.layout();
     let g = team.gravity();
     let up = [
@@ -177,14 +199,7 @@ pub fn flat_map(team: &Team, z: &FlatOutputs, t: f64) -> Result<FlatPoint, FlatE
     for f in &z.tensions {
         f0 = sub(f0, *f);
     }
-    let mut point = FlatPoint {
-        state: vec![0.0; lay.state_len()],
-        state_dot: vec![0.0; lay.state_len()],
-        input: vec![0.0; lay.input_len()],
-        tensions: vec![0.0; n],
-        thrusts: vec![0.0; n],
-        tilts: vec![0.0; n],
-    };
+    let mut point = FlatPoint::zeros(team);
     for i in 0..n {
         let force = if i == 0 { f0 } else { z.tensions[i - 1] };
         quadrotor(team, i, z.load, force, z.yaws[i], t, &mut point)?;

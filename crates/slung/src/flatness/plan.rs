@@ -4,7 +4,7 @@
 
 use super::attitude::{AttitudePlan, plan_attitude, quat_from_rpy};
 use super::rigid::{Grasp, Internal, RigidOutputs, TensionBand, rigid_flat_map};
-use super::{FlatError, FlatJet, FlatOutputs, FlatPoint, JET_LEN, dynamics_residual, flat_map};
+use super::{FlatError, FlatJet, FlatOutputs, FlatPoint, JET_LEN, dynamics_residual, flat_map, undamped};
 use crate::dynamics::Layout;
 use crate::equilibrium::Equilibrium;
 use crate::io::WaypointFile;
@@ -680,12 +680,7 @@ pub fn plan_flat(
             "waypoints: `load_attitude` is for a rigid load; this team's load is a point".into(),
         ));
     }
-    if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
-        return Err(FlatError::Damped {
-            cable,
-            damping: c.damping,
-        });
-    }
+    undamped(team)?;
     if !(settings.sample_dt > 0.0) || !settings.sample_dt.is_finite() {
         return Err(FlatError::Input(format!(
             "sample_dt must be positive and finite, got {}",

@@ -16,7 +16,7 @@
 //! `N lambda` is the internal (squeezing) part of the cable forces and `|lambda|` its size;
 //! every mode here is independent of which basis `N` is.
 
-use super::{FlatError, FlatJet, FlatPoint, JET_LEN, body_rate, quadrotor};
+use super::{FlatError, FlatJet, FlatPoint, JET_LEN, body_rate, quadrotor, undamped};
 use crate::math::{Jet, jet3, quat_exp};
 use crate::model::Team;
 use faer::Mat;
@@ -379,12 +379,7 @@ pub fn rigid_flat_map(team: &Team, grasp: &Grasp, z: &RigidOutputs, t: f64) -> R
             grasp.attachments.len()
         )));
     }
-    if let Some((cable, c)) = team.cables().iter().enumerate().find(|(_, c)| c.damping != 0.0) {
-        return Err(FlatError::Damped {
-            cable,
-            damping: c.damping,
-        });
-    }
+    undamped(team)?;
     let k = |v: f64| FlatJet::constant(v);
     let lay = team.layout();
     let LoadJets {
@@ -413,14 +408,7 @@ pub fn rigid_flat_map(team: &Team, grasp: &Grasp, z: &RigidOutputs, t: f64) -> R
         } => band_internal(grasp, band, &wrench, start, start_wrench, t)?,
     };
     let forces = grasp.forces(&wrench, &lambda);
-    let mut point = FlatPoint {
-        state: vec![0.0; lay.state_len()],
-        state_dot: vec![0.0; lay.state_len()],
-        input: vec![0.0; lay.input_len()],
-        tensions: vec![0.0; n],
-        thrusts: vec![0.0; n],
-        tilts: vec![0.0; n],
-    };
+    let mut point = FlatPoint::zeros(team);
     for (i, (force, attachment)) in forces.iter().zip(&grasp.attachments).enumerate() {
         let anchor = add(z.load, mat_vec(&r, attachment.map(k)));
         quadrotor(team, i, anchor, mat_vec(&r, *force), z.yaws[i], t, &mut point)?;
