@@ -300,6 +300,47 @@ def test_bad_input_raises_value_error(paper3):
         slung.simulate(paper3, broken, eq.state, t_final=1.0)
 
 
+def test_hostile_input_raises_never_crashes(paper3):
+    """Seeded garbage through every entry point: each call returns or raises an
+    ordinary exception (a Rust panic would arrive as PanicException, a BaseException,
+    and fail this test)."""
+    rng = np.random.default_rng(0)
+    eq = formation(paper3)
+    specials = [np.nan, np.inf, -np.inf, 1e300, -1e300, 0.0, -1.0]
+    expected = (ValueError, TypeError, OverflowError, IndexError, slung.SolverError)
+
+    def garbage(n):
+        v = rng.normal(size=n) * 10.0 ** rng.integers(-3, 8)
+        for i in rng.integers(0, n, size=rng.integers(0, 3)):
+            v[i] = specials[rng.integers(len(specials))]
+        return v
+
+    calls = 0
+    for _ in range(60):
+        size = int(rng.choice([44, 45, 46, 0]))
+        x = garbage(size) if size else np.array([])
+        u = garbage(12)
+        for call in (
+            lambda: paper3.f(x, u),
+            lambda: paper3.jacobians(x, u),
+            lambda: paper3.tensions(x),
+            lambda: slung.lqr(paper3, (x, u)),
+            lambda: slung.simulate(paper3, eq, x, t_final=float(rng.choice([0.05, -1.0, np.nan, 1e12]))),
+            lambda: slung.simulate(paper3, eq, eq.state, t_final=0.05, sample_dt=float(rng.choice([0.0, -0.1, 1e-9, np.inf]))),
+            lambda: slung.plan(paper3, [{"t": float(t), "load": list(garbage(3))} for t in np.sort(garbage(3))]),
+            lambda: slung.Equilibrium(paper3, x, u),
+            lambda: slung.Team.from_toml(f"[load]\nmass = {garbage(1)[0]}\n[team]\ncount = {int(rng.integers(-2, 80))}\n"),
+            lambda: slung.sweep("paper3", runs=int(rng.integers(0, 3)), t_final=float(garbage(1)[0]) % 2.0,
+                                load_offset=float(abs(garbage(1)[0]))),
+        ):
+            calls += 1
+            try:
+                call()
+            except expected:
+                pass
+    assert calls == 600
+
+
 def test_a_failed_solver_raises_solver_error(paper3):
     with pytest.raises(slung.SolverError) as e:
         # Quadrotors 2.1 m apart on 1 m cables: within reach, but not with these thrusts.

@@ -28,6 +28,7 @@ pub mod limits;
 pub mod linearize;
 pub mod math;
 pub mod model;
+pub mod mpc;
 pub mod numfmt;
 pub mod ode;
 pub mod opt;

@@ -20,6 +20,7 @@ const ORDER: &[&str] = &[
     "poly",
     "flatness",
     "trajopt",
+    "mpc",
     "sim",
     "flight",
     "pipeline",

@@ -584,7 +584,11 @@ fn band_internal(
     let lambda = band_value(grasp, band, &wrench.map(|e| e.value()), start, start_wrench, t)?;
     let target = plain_forces(grasp, &wrench.map(|e| e.value()));
     // Jets: Newton steps at the converged Hessian, each one more exact order.
-    let (_, _, hess) = band_step(grasp, band, &target, &lambda).expect("inside the band");
+    let (_, _, hess) = band_step(grasp, band, &target, &lambda).ok_or_else(|| {
+        FlatError::Input(format!(
+            "the tension band's internal forces reach the band's edge at t = {t:.4} s; widen the band or raise its smoothing"
+        ))
+    })?;
     let l = hess.cholesky(0.0).ok_or_else(|| {
         FlatError::Input(format!(
             "the tension band's internal forces are not a strict minimum at t = {t:.4} s; widen the band"

@@ -1,0 +1,427 @@
+//! Nonlinear MPC of the team (issue 19, first version): multiple shooting over a horizon
+//! of `N` nodes on the taut-cable model, one explicit RK4 step per interval with its
+//! exact sensitivities by dual numbers, a Gauss-Newton QP in the error state solved by
+//! [`crate::opt::ocp`] (input bounds `[0, u_max]`), and real-time iterations: one QP per
+//! control step, warm-started by the previous solution shifted by the elapsed nodes.
+//!
+//! The QP at nodes `(x_k, u_k)`: `d_{k+1} = A_k d_k + B_k du_k + b_k` with
+//! `A_k = d(Phi(x_k + d, u_k) - Phi_k)/dd`, `B_k` likewise in `u`, the defect
+//! `b_k = Phi(x_k, u_k) - x_{k+1}` (all in the error state, `-` being MODEL.md's
+//! difference); the cost is the paper's LQR weights on the deviation from the reference
+//! at every node and its CARE solution `S` at the last (so the tail is the LQR's). The
+//! measured state fixes node 0. It is a controller ([`Controller`]) for `flight::fly` at
+//! a control rate (one call per control instant); every step's wall time is recorded.
+
+use crate::control::{Controller, LqrWeights, lqr};
+use crate::dynamics::{CableModes, Layout};
+use crate::math::{Scalar, quat_conj, quat_mul};
+use crate::model::Team;
+use crate::opt::ocp::{OcpQp, OcpStage, QpSettings, QpStatus, solve_ocp};
+use crate::trajectory::Trajectory;
+use faer::Mat;
+use num_dual::Dual64;
+use std::cell::RefCell;
+use std::sync::Arc;
+
+/// Settings of [`Nmpc`].
+#[derive(Clone, Debug)]
+pub struct NmpcSettings {
+    /// Horizon (s). Default 1.
+    pub horizon: f64,
+    /// Intervals of the horizon. Default 20.
+    pub nodes: usize,
+    /// Weights (default: the paper's LQR weights).
+    pub weights: Option<LqrWeights>,
+    /// The QP solver's settings (default tolerance 1e-8, 30 iterations).
+    pub qp: QpSettings,
+    /// Gauss-Newton iterations per control step (1: real-time iterations). Default 1.
+    pub iterations: usize,
+}
+
+impl Default for NmpcSettings {
+    fn default() -> Self {
+        Self {
+            horizon: 1.0,
+            nodes: 20,
+            weights: None,
+            qp: QpSettings {
+                tol: 1e-8,
+                max_iterations: 30,
+            },
+            iterations: 1,
+        }
+    }
+}
+
+/// Why an NMPC could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum NmpcError {
+    /// A setting breaks a rule.
+    #[error("NMPC setting {0}")]
+    Settings(String),
+    /// The terminal cost's CARE failed.
+    #[error(transparent)]
+    Lqr(#[from] crate::control::LqrError),
+}
+
+/// The shooting nodes and what the controller measured.
+struct Nodes {
+    x: Vec<Vec<f64>>,
+    u: Vec<Vec<f64>>,
+    /// Time of node 0 (s), once stepped.
+    t0: Option<f64>,
+    /// Wall time of every step (s).
+    times: Vec<f64>,
+    /// QP statuses other than solved, counted.
+    failures: usize,
+}
+
+/// The NMPC controller (see the module documentation).
+pub struct Nmpc {
+    team: Team,
+    reference: Arc<dyn Trajectory + Send + Sync>,
+    settings: NmpcSettings,
+    weights: LqrWeights,
+    terminal: Mat<f64>,
+    u_max: Vec<f64>,
+    nodes: RefCell<Nodes>,
+}
+
+/// `y - x_ref` in the error state, generic in `y`'s scalar, exact to first order at
+/// `y = x_ref` (positions, velocities and rates subtract; a quaternion gives
+/// `2 vec(conj(q_ref) q)`, the logarithm's derivative at the identity).
+fn difference_near<T: Scalar>(lay: Layout, y: &[T], x_ref: &[f64], out: &mut [T]) {
+    use crate::dynamics::QUAD_STATE;
+    const QUAD_ERROR: usize = 12;
+    for i in 0..lay.rigid_blocks() {
+        let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
+        for k in 0..3 {
+            out[e + k] = y[s + k] - x_ref[s + k];
+            out[e + 6 + k] = y[s + 7 + k] - x_ref[s + 7 + k];
+            out[e + 9 + k] = y[s + 10 + k] - x_ref[s + 10 + k];
+        }
+        let qr: [T; 4] = std::array::from_fn(|k| T::from(x_ref[s + 3 + k]));
+        let q = [y[s + 3], y[s + 4], y[s + 5], y[s + 6]];
+        let d = quat_mul(quat_conj(qr), q);
+        let sign = if d[0].re() < 0.0 { -2.0 } else { 2.0 };
+        for k in 0..3 {
+            out[e + 3 + k] = d[1 + k] * sign;
+        }
+    }
+    if lay.load_kind() == crate::model::LoadKind::Point {
+        let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
+        for k in 0..6 {
+            out[e + k] = y[s + k] - x_ref[s + k];
+        }
+    }
+}
+
+impl Nmpc {
+    /// An NMPC tracking `reference` (a plan, a collocation solution or a held
+    /// equilibrium); the terminal cost is the CARE's `S` at the reference's end.
+    pub fn new<T: Trajectory + Send + Sync + 'static>(
+        team: &Team,
+        reference: T,
+        settings: NmpcSettings,
+    ) -> Result<Self, NmpcError> {
+        let lay = team.layout();
+        if reference.layout() != lay {
+            return Err(NmpcError::Settings(
+                "reference: a trajectory of another team".into(),
+            ));
+        }
+        if !(settings.horizon.is_finite() && settings.horizon > 0.0) {
+            return Err(NmpcError::Settings(format!(
+                "horizon must be positive, got {}",
+                settings.horizon
+            )));
+        }
+        if !(1..=200).contains(&settings.nodes) {
+            return Err(NmpcError::Settings(format!(
+                "nodes must be 1 to 200, got {}",
+                settings.nodes
+            )));
+        }
+        if !(1..=50).contains(&settings.iterations) {
+            return Err(NmpcError::Settings(format!(
+                "iterations must be 1 to 50, got {}",
+                settings.iterations
+            )));
+        }
+        let weights = settings.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
+        let (mut x_end, mut u_end) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+        reference.state_input(reference.end(), &mut x_end, &mut u_end);
+        let terminal = lqr(team, &x_end, &u_end, &weights)?.care.s;
+        let h = settings.horizon / settings.nodes as f64;
+        let (mut x, mut u) = (Vec::new(), Vec::new());
+        for k in 0..=settings.nodes {
+            let (mut xk, mut uk) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+            reference.state_input(reference.start() + k as f64 * h, &mut xk, &mut uk);
+            x.push(xk);
+            if k < settings.nodes {
+                u.push(uk);
+            }
+        }
+        Ok(Self {
+            team: team.clone(),
+            reference: Arc::new(reference),
+            u_max: team
+                .quads()
+                .iter()
+                .flat_map(|q| [q.max_rotor_thrust; 4])
+                .collect(),
+            settings,
+            weights,
+            terminal,
+            nodes: RefCell::new(Nodes {
+                x,
+                u,
+                t0: None,
+                times: Vec::new(),
+                failures: 0,
+            }),
+        })
+    }
+
+    /// The interval (s).
+    fn h(&self) -> f64 {
+        self.settings.horizon / self.settings.nodes as f64
+    }
+
+    /// One RK4 step of the taut-cable dynamics from `x` with `u` held, generic.
+    fn rk4<T: Scalar>(&self, x: &[T], u: &[T]) -> Vec<T> {
+        let taut = vec![true; self.team.n()];
+        let modes = CableModes::Fixed(&taut);
+        let h = self.h();
+        let d = x.len();
+        let f = |y: &[T]| {
+            let mut dy = vec![T::from(0.0); d];
+            self.team.f_modes(y, u, modes, &mut dy);
+            dy
+        };
+        let k1 = f(x);
+        let y2: Vec<T> = x.iter().zip(&k1).map(|(a, k)| *a + *k * (0.5 * h)).collect();
+        let k2 = f(&y2);
+        let y3: Vec<T> = x.iter().zip(&k2).map(|(a, k)| *a + *k * (0.5 * h)).collect();
+        let k3 = f(&y3);
+        let y4: Vec<T> = x.iter().zip(&k3).map(|(a, k)| *a + *k * h).collect();
+        let k4 = f(&y4);
+        (0..d)
+            .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * (h / 6.0))
+            .collect()
+    }
+
+    /// `A`, `B` and the defect of interval `k` about nodes `x`, `u` (and `x_next`).
+    fn interval(&self, x: &[f64], u: &[f64], x_next: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
+        let lay = self.team.layout();
+        let (ne, nu) = (lay.error_len(), lay.input_len());
+        let phi = self.rk4(x, u);
+        let mut defect = vec![0.0; ne];
+        lay.difference(&phi, x_next, &mut defect);
+        let mut a = Mat::zeros(ne, ne);
+        let mut b = Mat::zeros(ne, nu);
+        let mut y = vec![Dual64::from(0.0); lay.state_len()];
+        let mut out = vec![Dual64::from(0.0); ne];
+        for j in 0..ne + nu {
+            let delta: Vec<Dual64> = (0..ne)
+                .map(|i| {
+                    if i == j {
+                        Dual64::new(0.0, 1.0)
+                    } else {
+                        Dual64::from(0.0)
+                    }
+                })
+                .collect();
+            lay.retract(x, &delta, &mut y);
+            let ud: Vec<Dual64> = (0..nu)
+                .map(|i| Dual64::new(u[i], if ne + i == j { 1.0 } else { 0.0 }))
+                .collect();
+            let next = self.rk4(&y, &ud);
+            difference_near(lay, &next, &phi, &mut out);
+            for i in 0..ne {
+                if j < ne {
+                    a[(i, j)] = out[i].eps;
+                } else {
+                    b[(i, j - ne)] = out[i].eps;
+                }
+            }
+        }
+        (a, b, defect)
+    }
+
+    /// One control step at `t` from the measured `x`: shift, linearise, one QP (or
+    /// `iterations`), update; returns the first input.
+    pub fn step(&self, t: f64, x: &[f64]) -> Vec<f64> {
+        let clock = std::time::Instant::now();
+        let lay = self.team.layout();
+        let (ne, nu, n) = (lay.error_len(), lay.input_len(), self.settings.nodes);
+        let h = self.h();
+        let mut nodes = self.nodes.borrow_mut();
+        // Shift by the nodes elapsed since the last step.
+        if let Some(t0) = nodes.t0 {
+            let shift = (((t - t0) / h).round().max(0.0) as usize).min(n);
+            for _ in 0..shift {
+                nodes.x.remove(0);
+                let last = nodes.x.last().expect("nodes").clone();
+                nodes.x.push(last);
+                nodes.u.remove(0);
+                let last = nodes.u.last().expect("nodes").clone();
+                nodes.u.push(last);
+            }
+            nodes.t0 = Some(t0 + shift as f64 * h);
+        } else {
+            nodes.t0 = Some(t);
+        }
+        let t0 = nodes.t0.expect("set");
+        let mut xr = vec![0.0; lay.state_len()];
+        let mut ur = vec![0.0; nu];
+        for _ in 0..self.settings.iterations {
+            let mut stages = Vec::with_capacity(n + 1);
+            for k in 0..=n {
+                let last = k == n;
+                let mut st = OcpStage::new(ne, if last { 0 } else { nu });
+                let tk = (t0 + k as f64 * h).min(self.reference.end());
+                self.reference.state_input(tk, &mut xr, &mut ur);
+                let mut e = vec![0.0; ne];
+                lay.difference(&nodes.x[k], &xr, &mut e);
+                // The paper's weights are continuous-time: each interval carries `h` of
+                // them, the tail the CARE's cost-to-go.
+                st.q = if last {
+                    self.terminal.clone()
+                } else {
+                    &self.weights.q * faer::Scale(h)
+                };
+                st.qv = (0..ne)
+                    .map(|i| (0..ne).map(|j| st.q[(i, j)] * e[j]).sum())
+                    .collect();
+                if !last {
+                    st.r = &self.weights.r * faer::Scale(h);
+                    let du: Vec<f64> = nodes.u[k].iter().zip(&ur).map(|(a, b)| a - b).collect();
+                    st.rv = (0..nu)
+                        .map(|i| (0..nu).map(|j| st.r[(i, j)] * du[j]).sum())
+                        .collect();
+                    st.dynamics = Some(self.interval(&nodes.x[k], &nodes.u[k], &nodes.x[k + 1]));
+                    st.cx = Mat::zeros(nu, ne);
+                    st.cu = Mat::<f64>::identity(nu, nu);
+                    st.lower = nodes.u[k].iter().map(|u| -u).collect();
+                    st.upper = self.u_max.iter().zip(&nodes.u[k]).map(|(m, u)| m - u).collect();
+                }
+                stages.push(st);
+            }
+            let mut d0 = vec![0.0; ne];
+            lay.difference(x, &nodes.x[0], &mut d0);
+            let sol = solve_ocp(&OcpQp { x0: d0, stages }, &self.settings.qp);
+            if sol.status != QpStatus::Solved && sol.status != QpStatus::MaxIterations {
+                nodes.failures += 1;
+                break;
+            }
+            for k in 0..=n {
+                let mut next = vec![0.0; lay.state_len()];
+                lay.retract(&nodes.x[k], &sol.x[k], &mut next);
+                nodes.x[k] = next;
+                if k < n {
+                    for (a, d) in nodes.u[k].iter_mut().zip(&sol.u[k]) {
+                        *a += d;
+                    }
+                }
+            }
+        }
+        let mut u0 = nodes.u[0].clone();
+        for (u, m) in u0.iter_mut().zip(&self.u_max) {
+            *u = u.clamp(0.0, *m);
+        }
+        nodes.times.push(clock.elapsed().as_secs_f64());
+        u0
+    }
+
+    /// Wall time of every control step so far (s).
+    pub fn step_times(&self) -> Vec<f64> {
+        self.nodes.borrow().times.clone()
+    }
+}
+
+impl Controller for Nmpc {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        u.copy_from_slice(&self.step(t, x));
+    }
+    fn name(&self) -> String {
+        format!(
+            "NMPC ({} nodes over {} s, {} QP per step)",
+            self.settings.nodes, self.settings.horizon, self.settings.iterations
+        )
+    }
+    fn report(&self) -> Option<String> {
+        let nodes = self.nodes.borrow();
+        let mut t = nodes.times.clone();
+        if t.is_empty() {
+            return None;
+        }
+        t.sort_by(f64::total_cmp);
+        Some(format!(
+            "{} steps, median {:.2} ms, worst {:.2} ms per step; {} QP failures",
+            t.len(),
+            1e3 * t[t.len() / 2],
+            1e3 * t[t.len() - 1],
+            nodes.failures
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The dual-number sensitivities of the shooting map against central differences of
+    /// the same map through the retraction (step 1e-6: truncation 1e-12, rounding
+    /// 1e-10 of O(1) values).
+    #[test]
+    fn sensitivities_match_finite_differences() {
+        let team = Team::open("paper2").unwrap();
+        let eq = crate::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+        let lay = team.layout();
+        let hold =
+            crate::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+        let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+        // A state off the equilibrium: moving, tilted.
+        let delta: Vec<f64> = (0..lay.error_len())
+            .map(|i| 0.05 * ((i * 7 % 11) as f64 - 5.0) / 5.0)
+            .collect();
+        let mut x = vec![0.0; lay.state_len()];
+        lay.retract(&eq.state, &delta, &mut x);
+        let u: Vec<f64> = eq
+            .input
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.1 * (i as f64 - 3.0))
+            .collect();
+        let (a, b, _) = nmpc.interval(&x, &u, &eq.state);
+        let phi = nmpc.rk4(&x, &u);
+        let (ne, nu) = (lay.error_len(), lay.input_len());
+        let h = 1e-6;
+        let mut worst = 0.0f64;
+        for j in 0..ne + nu {
+            let eval = |s: f64| {
+                let mut d = vec![0.0; ne];
+                let mut uu = u.clone();
+                if j < ne {
+                    d[j] = s;
+                } else {
+                    uu[j - ne] += s;
+                }
+                let mut y = vec![0.0; lay.state_len()];
+                lay.retract(&x, &d, &mut y);
+                let next = nmpc.rk4(&y, &uu);
+                let mut out = vec![0.0; ne];
+                lay.difference(&next, &phi, &mut out);
+                out
+            };
+            let (p, m) = (eval(h), eval(-h));
+            for i in 0..ne {
+                let fd = (p[i] - m[i]) / (2.0 * h);
+                let exact = if j < ne { a[(i, j)] } else { b[(i, j - ne)] };
+                worst = worst.max((fd - exact).abs() / (1.0 + exact.abs()));
+            }
+        }
+        assert!(worst < 1e-6, "{worst}");
+    }
+}
