@@ -41,6 +41,11 @@ enum ControllerArg {
     /// The geometric cascade holding --equilibrium: load PD, cable-force allocation,
     /// SE(3) attitude law (and the load's attitude for a rigid load).
     Geometric,
+    /// Nonlinear MPC holding --equilibrium (multiple shooting, one QP per control step;
+    /// needs `control_rate` in the flight conditions). First version: about 8 ms per step
+    /// for paper3, so runs are slower than real time at 100 Hz; the summary gives the
+    /// step times.
+    Nmpc,
 }
 
 #[derive(clap::Args)]
@@ -90,6 +95,15 @@ pub struct SimulateArgs {
     /// (1e4 rejects a steady wind; see BENCHMARKS.md).
     #[arg(long)]
     integral: Option<f64>,
+    /// With --controller nmpc: its horizon (s).
+    #[arg(long, default_value_t = 1.0)]
+    nmpc_horizon: f64,
+    /// With --controller nmpc: intervals of the horizon.
+    #[arg(long, default_value_t = 20)]
+    nmpc_nodes: usize,
+    /// With --controller nmpc: QPs per control step (1: real-time iterations).
+    #[arg(long, default_value_t = 1)]
+    nmpc_iterations: usize,
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
     /// attitude_damping, yaw_frequency, min_tension, max_tension).
@@ -236,6 +250,27 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 d.dare.spectral_radius
             ));
             Box::new(DiscreteLqrController::new(&d, &team, latency))
+        }
+        ControllerArg::Nmpc => {
+            if flight.as_ref().and_then(|f| f.control_rate).is_none() {
+                bail!(
+                    "--controller nmpc runs once per control instant: give flight conditions with `control_rate` (--flight FILE)"
+                );
+            }
+            let hold = slung::trajectory::SampledTrajectory::constant(
+                team.layout(),
+                &eq.state,
+                &eq.input,
+                0.0,
+                1.0,
+            )?;
+            let settings = slung::mpc::NmpcSettings {
+                horizon: a.nmpc_horizon,
+                nodes: a.nmpc_nodes,
+                iterations: a.nmpc_iterations,
+                ..Default::default()
+            };
+            Box::new(slung::mpc::Nmpc::new(&team, hold, settings).context("--controller nmpc")?)
         }
         ControllerArg::Zero => Box::new(ZeroController),
         ControllerArg::Constant => {

@@ -795,6 +795,47 @@ fn plan_reports_margins_and_refuses_broken_limits() {
     assert!(!stderr(&o).contains("panicked"));
 }
 
+/// `slung simulate --controller nmpc`: refused without a control rate, and with one the
+/// summary gives the NMPC's step times.
+#[test]
+fn simulate_takes_the_nmpc_at_a_control_rate() {
+    let o = slung(&[
+        "simulate",
+        "--controller",
+        "nmpc",
+        "--t-final",
+        "0.2",
+        "--out",
+        tmp("nmpc0.csv").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("control_rate"), "{}", stderr(&o));
+    let flight = tmp("f50.toml");
+    std::fs::write(&flight, "[flight]\ncontrol_rate = 50.0\n").unwrap();
+    let out = tmp("nmpc.csv");
+    let o = slung(&[
+        "simulate",
+        "--controller",
+        "nmpc",
+        "--equilibrium",
+        "solve",
+        "--flight",
+        flight.to_str().unwrap(),
+        "--t-final",
+        "0.5",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let report = s["controller_report"].as_str().unwrap();
+    assert!(
+        report.contains("26 steps") && report.contains("median"),
+        "{report}"
+    );
+}
+
 /// `slung plan` with a rigid load: the box carried and yawed, tracked with its attitude
 /// error reported; the tension band keeps the tensions but brings the quadrotors too
 /// close (refused, nothing written); flags that do not fit are refused.

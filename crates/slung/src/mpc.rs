@@ -2,7 +2,8 @@
 //! of `N` nodes on the taut-cable model, one explicit RK4 step per interval with its
 //! exact sensitivities by dual numbers, a Gauss-Newton QP in the error state solved by
 //! [`crate::opt::ocp`] (input bounds `[0, u_max]`), and real-time iterations: one QP per
-//! control step, warm-started by the previous solution shifted by the elapsed nodes.
+//! control step, warm-started by the previous solution shifted by the elapsed time
+//! (interpolated between its nodes, so the control period need not be the interval).
 //!
 //! The QP at nodes `(x_k, u_k)`: `d_{k+1} = A_k d_k + B_k du_k + b_k` with
 //! `A_k = d(Phi(x_k + d, u_k) - Phi_k)/dd`, `B_k` likewise in `u`, the defect
@@ -36,6 +37,11 @@ pub struct NmpcSettings {
     pub qp: QpSettings,
     /// Gauss-Newton iterations per control step (1: real-time iterations). Default 1.
     pub iterations: usize,
+    /// Longest RK4 step inside an interval (s): each interval takes
+    /// `ceil(interval / max_step)` steps. Default 0.02: the cables' stretch mode (about
+    /// 26 rad/s for paper3) is then integrated to a few parts in 1e4 per step; at one
+    /// 50 ms step the predictor's error left centimetre oscillations in the loop.
+    pub max_step: f64,
 }
 
 impl Default for NmpcSettings {
@@ -49,6 +55,7 @@ impl Default for NmpcSettings {
                 max_iterations: 30,
             },
             iterations: 1,
+            max_step: 0.02,
         }
     }
 }
@@ -142,6 +149,12 @@ impl Nmpc {
                 settings.nodes
             )));
         }
+        if !(settings.max_step.is_finite() && settings.max_step > 0.0) {
+            return Err(NmpcError::Settings(format!(
+                "max_step must be positive, got {}",
+                settings.max_step
+            )));
+        }
         if !(1..=50).contains(&settings.iterations) {
             return Err(NmpcError::Settings(format!(
                 "iterations must be 1 to 50, got {}",
@@ -188,11 +201,21 @@ impl Nmpc {
         self.settings.horizon / self.settings.nodes as f64
     }
 
-    /// One RK4 step of the taut-cable dynamics from `x` with `u` held, generic.
+    /// RK4 steps of the taut-cable dynamics over one interval from `x` with `u` held,
+    /// generic in the scalar.
     fn rk4<T: Scalar>(&self, x: &[T], u: &[T]) -> Vec<T> {
+        let steps = (self.h() / self.settings.max_step - 1e-9).ceil().max(1.0) as usize;
+        let h = self.h() / steps as f64;
+        let mut y = x.to_vec();
+        for _ in 0..steps {
+            y = self.rk4_step(&y, u, h);
+        }
+        y
+    }
+
+    fn rk4_step<T: Scalar>(&self, x: &[T], u: &[T], h: f64) -> Vec<T> {
         let taut = vec![true; self.team.n()];
         let modes = CableModes::Fixed(&taut);
-        let h = self.h();
         let d = x.len();
         let f = |y: &[T]| {
             let mut dy = vec![T::from(0.0); d];
@@ -257,21 +280,32 @@ impl Nmpc {
         let (ne, nu, n) = (lay.error_len(), lay.input_len(), self.settings.nodes);
         let h = self.h();
         let mut nodes = self.nodes.borrow_mut();
-        // Shift by the nodes elapsed since the last step.
+        // Warm start: the previous solution at the new node times `t + k h`, states
+        // interpolated along its intervals (in the error state), inputs held.
         if let Some(t0) = nodes.t0 {
-            let shift = (((t - t0) / h).round().max(0.0) as usize).min(n);
-            for _ in 0..shift {
-                nodes.x.remove(0);
-                let last = nodes.x.last().expect("nodes").clone();
-                nodes.x.push(last);
-                nodes.u.remove(0);
-                let last = nodes.u.last().expect("nodes").clone();
-                nodes.u.push(last);
+            let shift = ((t - t0) / h).max(0.0);
+            if shift > 0.0 {
+                let (old_x, old_u) = (nodes.x.clone(), nodes.u.clone());
+                let mut d = vec![0.0; ne];
+                let mut delta = vec![0.0; ne];
+                for k in 0..=n {
+                    let pos = (k as f64 + shift).min(n as f64);
+                    let j = (pos.floor() as usize).min(n);
+                    let frac = pos - j as f64;
+                    if j < n && frac > 0.0 {
+                        lay.difference(&old_x[j + 1], &old_x[j], &mut d);
+                        delta.iter_mut().zip(&d).for_each(|(a, b)| *a = frac * b);
+                        lay.retract(&old_x[j], &delta, &mut nodes.x[k]);
+                    } else {
+                        nodes.x[k].copy_from_slice(&old_x[j]);
+                    }
+                    if k < n {
+                        nodes.u[k].copy_from_slice(&old_u[j.min(n - 1)]);
+                    }
+                }
             }
-            nodes.t0 = Some(t0 + shift as f64 * h);
-        } else {
-            nodes.t0 = Some(t);
         }
+        nodes.t0 = Some(t);
         let t0 = nodes.t0.expect("set");
         let mut xr = vec![0.0; lay.state_len()];
         let mut ur = vec![0.0; nu];

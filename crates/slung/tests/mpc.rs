@@ -33,19 +33,13 @@ fn at_rest_the_nmpc_holds_the_equilibrium_thrusts() {
     assert!(worst < 1e-8, "{worst}");
 }
 
-/// The load 10 cm off with every cable taut, the NMPC at 50 Hz (20 nodes over 0.4 s, one
-/// QP per step): the load settles on the equilibrium.
+/// The load 10 cm off with every cable taut, the NMPC at 50 Hz (its defaults: 20 nodes
+/// over 1 s, one QP per step, the warm start shifted by 20 ms, 0.4 of an interval): the
+/// load settles on the equilibrium.
 #[test]
 fn the_nmpc_settles_an_offset_load() {
     let (team, eq, hold) = setup();
-    // Nodes 20 ms apart, the control period: each step shifts the warm start by one
-    // whole node (a 50 ms spacing at 50 Hz, misaligned, leaves cm oscillations: the
-    // shift would need interpolation, not built).
-    let settings = NmpcSettings {
-        horizon: 0.4,
-        nodes: 20,
-        ..NmpcSettings::default()
-    };
+    let settings = NmpcSettings::default();
     let nmpc = Nmpc::new(&team, hold, settings).unwrap();
     let flight = Flight::new(
         &FlightSpec {
