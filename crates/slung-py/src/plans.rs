@@ -26,10 +26,7 @@ fn sample<'py, T: Trajectory>(py: Python<'py>, traj: &T, dt: f64) -> PyResult<Bo
         "samples",
     )
     .map_err(value_error)?;
-    let count = (((end - start) / dt) - 1e-9).ceil().max(1.0) as usize;
-    let times: Vec<f64> = (0..=count)
-        .map(|k| if k == count { end } else { start + k as f64 * dt })
-        .collect();
+    let times = slung::trajectory::sample_times(start, end, dt);
     let lay = traj.layout();
     let (d, m) = (lay.state_len(), lay.input_len());
     let (mut xs, mut us) = (vec![0.0; times.len() * d], vec![0.0; times.len() * m]);

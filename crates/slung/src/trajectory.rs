@@ -109,6 +109,15 @@ impl SampledTrajectory {
     }
 }
 
+/// Sample times `start, start + dt, ...` and `end` (each `start + k dt` from its integer,
+/// so nothing accumulates), for a positive `dt`: how plans and traces are sampled.
+pub fn sample_times(start: f64, end: f64, dt: f64) -> Vec<f64> {
+    let count = (((end - start) / dt) - 1e-9).ceil().max(1.0) as usize;
+    (0..=count)
+        .map(|k| if k == count { end } else { start + k as f64 * dt })
+        .collect()
+}
+
 /// The interval `i` of increasing `times` (at least two) that holds `t`, clamped to the
 /// first and last, and the fraction `s` in `[0, 1]` of the way through it.
 pub fn segment(times: &[f64], t: f64) -> (usize, f64) {

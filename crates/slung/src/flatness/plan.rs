@@ -500,7 +500,11 @@ impl FlatPlan {
     /// not positive or gives more than [`MAX_SAMPLES`](crate::limits::MAX_SAMPLES).
     pub fn sample_times(&self, dt: f64) -> Result<Vec<f64>, FlatError> {
         check_samples(self.load.end() - self.load.start(), dt, "sample interval")?;
-        Ok(sample_times(self.load.start(), self.load.end(), dt))
+        Ok(crate::trajectory::sample_times(
+            self.load.start(),
+            self.load.end(),
+            dt,
+        ))
     }
 
     /// The plan sampled every `dt` as knots of a [`SampledTrajectory`] (at most
@@ -564,14 +568,6 @@ fn check_samples(span: f64, dt: f64, what: &str) -> Result<usize, FlatError> {
         "samples",
     )
     .map_err(|e| FlatError::Input(format!("{e}: sample less often or shorten the plan")))
-}
-
-/// `start, start + dt, ...` and `end`.
-fn sample_times(start: f64, end: f64, dt: f64) -> Vec<f64> {
-    let count = (((end - start) / dt) - 1e-9).ceil().max(1.0) as usize;
-    (0..=count)
-        .map(|k| if k == count { end } else { start + k as f64 * dt })
-        .collect()
 }
 
 impl Trajectory for FlatPlan {
