@@ -295,6 +295,10 @@ pub fn preflight() -> Result<()> {
             }
         }
         let target = &resolved[i];
+        if *kind == Kind::OutFile && is_stream(path) {
+            // Written into at commit (opening a FIFO here would wait for its reader).
+            continue;
+        }
         match kind {
             Kind::OutFile if target.is_dir() => bail!(
                 "{flag} {} is a directory; give a file name (for example {})",
@@ -329,10 +333,22 @@ pub fn preflight() -> Result<()> {
     Ok(())
 }
 
-/// A fresh staging path for `target`, in the nearest existing directory above it.
+/// Whether `path` names an existing stream or device (`/dev/null`, `/dev/stdout`, a
+/// FIFO): something to write into, never to replace by `rename`.
+fn is_stream(path: &Path) -> bool {
+    std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir())
+}
+
+/// A fresh staging path for `target`, in the nearest existing directory above it (for a
+/// stream, in the temporary directory: its directory, `/dev` say, is not ours to write).
 fn staging_for(target: &Path) -> PathBuf {
-    let resolved = resolve(target);
-    let base = nearest_existing(resolved.parent().unwrap_or(Path::new("/")));
+    let (resolved, base) = if is_stream(target) {
+        (target.to_path_buf(), std::env::temp_dir())
+    } else {
+        let resolved = resolve(target);
+        let base = nearest_existing(resolved.parent().unwrap_or(Path::new("/")));
+        (resolved, base)
+    };
     let mut reg = register();
     reg.counter += 1;
     let name = format!(".slung-{}-{}.tmp", std::process::id(), reg.counter);
@@ -410,8 +426,19 @@ pub fn commit() -> Result<()> {
 }
 
 /// Renames `from` to `to`; across file systems, copies to a temporary file beside `to`
-/// and renames that (so `to` is still replaced in one step).
+/// and renames that (so `to` is still replaced in one step). A stream or device `to`
+/// (`--out /dev/stdout`) is written into instead: renaming over it would replace the
+/// device node itself.
 fn place(from: &Path, to: &Path) -> Result<()> {
+    if is_stream(to) {
+        let copied = std::fs::File::open(from).and_then(|mut src| {
+            let mut dst = std::fs::OpenOptions::new().write(true).open(to)?;
+            std::io::copy(&mut src, &mut dst)
+        });
+        let _ = std::fs::remove_file(from);
+        copied.with_context(|| format!("cannot write the result into {}", to.display()))?;
+        return Ok(());
+    }
     if std::fs::rename(from, to).is_ok() {
         return Ok(());
     }

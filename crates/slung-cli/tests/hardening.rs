@@ -476,6 +476,38 @@ fn outputs_are_whole_or_untouched_and_never_inputs() {
     );
 }
 
+/// A stream or device given as an output (`--out /dev/stdout`, `/dev/null`, a FIFO) is
+/// written into, never replaced: renaming a staged file over `/dev/null` (as root) once
+/// turned it into a regular file that later readers of `/dev/null` saw text in.
+#[test]
+fn streams_and_devices_are_written_into_never_replaced() {
+    let d = dir("streams");
+    let fifo = d.join("out.fifo");
+    let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read_to_string(fifo).unwrap())
+    };
+    let r = slung(&["simulate", "--t-final", "0.1", "--out", fifo.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = reader.join().unwrap();
+    assert!(
+        text.starts_with("t,"),
+        "the CSV went through the FIFO: {text:.40}"
+    );
+    assert_eq!(text.lines().count(), 12, "header and 11 samples");
+    use std::os::unix::fs::FileTypeExt;
+    let kind = std::fs::symlink_metadata(&fifo).unwrap().file_type();
+    assert!(kind.is_fifo(), "the FIFO is still a FIFO");
+    assert_eq!(files_in(&d), ["out.fifo"], "no staging file left beside it");
+    // `--out /dev/stdout` prints the file (stdout a pipe here).
+    let r = slung(&["simulate", "--t-final", "0.1", "--out", "/dev/stdout"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let out = String::from_utf8_lossy(&r.stdout);
+    assert!(out.contains("t,"), "{out:.80}");
+}
+
 #[test]
 fn messages_a_person_can_act_on() {
     let d = dir("messages");

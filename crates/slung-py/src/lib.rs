@@ -1162,8 +1162,25 @@ fn simulate(
         .map_err(value_error)
 }
 
-/// Writes the HTML report of a run (3D replay, plots, summary) into `out_dir`, whole or
-/// not at all (written beside it, then moved in place); returns the index page's path.
+/// Moves the files under `from` into `to` (made if missing), replacing files of the same
+/// name and leaving every other file of `to` as it was.
+fn move_into(from: &std::path::Path, to: &std::path::Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for entry in std::fs::read_dir(from)? {
+        let entry = entry?;
+        let dest = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            move_into(&entry.path(), &dest)?;
+        } else {
+            std::fs::rename(entry.path(), dest)?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes the HTML report of a run (3D replay, plots, summary) into `out_dir` (made if
+/// missing; other files in it are left as they are): written in full beside it first, then
+/// moved in file by file, so a failed report changes nothing. Returns the index page's path.
 #[pyfunction]
 #[pyo3(signature = (trace, out_dir, title="run"))]
 fn report(py: Python<'_>, trace: &PyTrace, out_dir: std::path::PathBuf, title: &str) -> PyResult<String> {
@@ -1182,14 +1199,18 @@ fn report(py: Python<'_>, trace: &PyTrace, out_dir: std::path::PathBuf, title: &
                 run: Some(run),
             }],
         };
+        if out_dir.exists() && !out_dir.is_dir() {
+            return Err(format!(
+                "out_dir {} is a file, not a directory; give a directory for the report",
+                out_dir.display()
+            ));
+        }
         let _ = std::fs::remove_dir_all(&stage);
         std::fs::create_dir_all(&stage).map_err(|e| format!("creating {}: {e}", stage.display()))?;
         report.write(&stage).map_err(|e| e.to_string())?;
-        if out_dir.exists() {
-            std::fs::remove_dir_all(&out_dir).map_err(|e| format!("replacing {}: {e}", out_dir.display()))?;
-        }
-        std::fs::rename(&stage, &out_dir)
-            .map_err(|e| format!("moving the report to {}: {e}", out_dir.display()))?;
+        move_into(&stage, &out_dir)
+            .map_err(|e| format!("moving the report into {}: {e}", out_dir.display()))?;
+        let _ = std::fs::remove_dir_all(&stage);
         Ok(out_dir.join("index.html"))
     });
     match result {

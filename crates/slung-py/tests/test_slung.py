@@ -405,10 +405,16 @@ def test_report(tmp_path, paper3):
     trace = slung.simulate(paper3, slung.lqr(paper3, eq), eq.state, t_final=0.5)
     index = slung.report(trace, tmp_path / "rep")
     assert Path(index).exists() and list((tmp_path / "rep").rglob("replay.html"))
-    # Written again over the old one, whole.
+    # Written again over the old one, whole; a file of the user's beside it is kept.
+    (tmp_path / "rep" / "notes.txt").write_text("mine")
     slung.report(trace, tmp_path / "rep", title="again")
     assert "again" in (tmp_path / "rep" / "index.html").read_text()
+    assert (tmp_path / "rep" / "notes.txt").read_text() == "mine"
     assert not list(tmp_path.glob("*partial*"))
+    # A file is not a directory to write into, and is left as it was.
+    with pytest.raises(ValueError, match="is a file"):
+        slung.report(trace, tmp_path / "rep" / "notes.txt")
+    assert (tmp_path / "rep" / "notes.txt").read_text() == "mine"
 
 
 def sigint_soon(delay=0.5):
