@@ -71,14 +71,27 @@ pub enum NmpcError {
     Lqr(#[from] crate::control::LqrError),
 }
 
+/// Where one control step's wall time went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTime {
+    /// The whole step (s).
+    pub total: f64,
+    /// Shooting and sensitivities of every interval (s).
+    pub linearize: f64,
+    /// The QP solves (s).
+    pub qp: f64,
+    /// Interior-point iterations of the QPs.
+    pub qp_iterations: usize,
+}
+
 /// The shooting nodes and what the controller measured.
 struct Nodes {
     x: Vec<Vec<f64>>,
     u: Vec<Vec<f64>>,
     /// Time of node 0 (s), once stepped.
     t0: Option<f64>,
-    /// Wall time of every step (s).
-    times: Vec<f64>,
+    /// Every step's wall time.
+    times: Vec<StepTime>,
     /// QP statuses other than solved, counted.
     failures: usize,
 }
@@ -309,7 +322,9 @@ impl Nmpc {
         let t0 = nodes.t0.expect("set");
         let mut xr = vec![0.0; lay.state_len()];
         let mut ur = vec![0.0; nu];
+        let mut time = StepTime::default();
         for _ in 0..self.settings.iterations {
+            let lin_clock = std::time::Instant::now();
             let mut stages = Vec::with_capacity(n + 1);
             for k in 0..=n {
                 let last = k == n;
@@ -344,7 +359,11 @@ impl Nmpc {
             }
             let mut d0 = vec![0.0; ne];
             lay.difference(x, &nodes.x[0], &mut d0);
+            time.linearize += lin_clock.elapsed().as_secs_f64();
+            let qp_clock = std::time::Instant::now();
             let sol = solve_ocp(&OcpQp { x0: d0, stages }, &self.settings.qp);
+            time.qp += qp_clock.elapsed().as_secs_f64();
+            time.qp_iterations += sol.iterations;
             if sol.status != QpStatus::Solved && sol.status != QpStatus::MaxIterations {
                 nodes.failures += 1;
                 break;
@@ -364,12 +383,18 @@ impl Nmpc {
         for (u, m) in u0.iter_mut().zip(&self.u_max) {
             *u = u.clamp(0.0, *m);
         }
-        nodes.times.push(clock.elapsed().as_secs_f64());
+        time.total = clock.elapsed().as_secs_f64();
+        nodes.times.push(time);
         u0
     }
 
     /// Wall time of every control step so far (s).
     pub fn step_times(&self) -> Vec<f64> {
+        self.nodes.borrow().times.iter().map(|t| t.total).collect()
+    }
+
+    /// Where every control step's time went.
+    pub fn step_breakdown(&self) -> Vec<StepTime> {
         self.nodes.borrow().times.clone()
     }
 }
@@ -386,16 +411,26 @@ impl Controller for Nmpc {
     }
     fn report(&self) -> Option<String> {
         let nodes = self.nodes.borrow();
-        let mut t = nodes.times.clone();
-        if t.is_empty() {
+        if nodes.times.is_empty() {
             return None;
         }
-        t.sort_by(f64::total_cmp);
+        let median = |f: &dyn Fn(&StepTime) -> f64| {
+            let mut v: Vec<f64> = nodes.times.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            (v[v.len() / 2], v[v.len() - 1])
+        };
+        let (total, worst) = median(&|t| t.total);
+        let (lin, _) = median(&|t| t.linearize);
+        let (qp, _) = median(&|t| t.qp);
+        let (its, _) = median(&|t| t.qp_iterations as f64);
         Some(format!(
-            "{} steps, median {:.2} ms, worst {:.2} ms per step; {} QP failures",
-            t.len(),
-            1e3 * t[t.len() / 2],
-            1e3 * t[t.len() - 1],
+            "{} steps, median {:.2} ms, worst {:.2} ms per step (median linearisation {:.2} ms, \
+             QP {:.2} ms in {its} iterations); {} QP failures",
+            nodes.times.len(),
+            1e3 * total,
+            1e3 * worst,
+            1e3 * lin,
+            1e3 * qp,
             nodes.failures
         ))
     }

@@ -18,8 +18,9 @@
 //! affine terms and a forward rollout. `R + B^T P B` not positive definite means the
 //! program is not convex on the dynamics' subspace ([`QpStatus::NotConvex`]).
 
-use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::{Accum, Mat, MatRef, Par};
 
 /// One stage of the program (the last has `nu = 0` and no dynamics).
 #[derive(Clone, Debug)]
@@ -144,14 +145,123 @@ pub struct OcpSolution {
     pub residuals: [f64; 4],
 }
 
-fn col(v: &[f64]) -> Mat<f64> {
-    Mat::from_fn(v.len(), 1, |i, _| v[i])
-}
-fn vecof(m: &Mat<f64>) -> Vec<f64> {
-    (0..m.nrows()).map(|i| m[(i, 0)]).collect()
-}
 fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+/// `out = M x`, or `out += M x` (column by column: contiguous in faer's layout). The
+/// matrix-vector kernels run under `pulp`'s dispatch, so that they are compiled for the
+/// machine's vector instructions (the crate itself is built for baseline x86-64).
+fn gemv(out: &mut [f64], m: &Mat<f64>, x: &[f64], add: bool) {
+    pulp::Arch::new().dispatch(|| {
+        if !add {
+            out.fill(0.0);
+        }
+        for (j, xj) in x.iter().enumerate() {
+            if *xj != 0.0 {
+                for (o, v) in out.iter_mut().zip(m.col_as_slice(j)) {
+                    *o += v * xj;
+                }
+            }
+        }
+    })
+}
+
+/// `a . b` in eight independent partial sums (a single running sum is one long chain of
+/// dependent additions; these vectorise).
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for i in 0..8 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// `out = M^T x`, or `out += M^T x` (a dot product per column).
+fn gemtv(out: &mut [f64], m: &Mat<f64>, x: &[f64], add: bool) {
+    pulp::Arch::new().dispatch(|| {
+        for (j, o) in out.iter_mut().enumerate() {
+            let d = dot(m.col_as_slice(j), x);
+            if add {
+                *o += d;
+            } else {
+                *o = d;
+            }
+        }
+    })
+}
+
+/// `dst = lhs * rhs` or `dst += alpha lhs * rhs` on views, one thread.
+fn mm(dst: &mut Mat<f64>, add: bool, lhs: MatRef<'_, f64>, rhs: MatRef<'_, f64>, alpha: f64) {
+    let accum = if add { Accum::Add } else { Accum::Replace };
+    matmul(dst.as_mut(), accum, lhs, rhs, alpha, Par::Seq);
+}
+
+/// Cholesky factorisation in place (the lower triangle; the upper is zeroed): `false`
+/// if the matrix is not positive definite.
+fn cholesky(m: &mut Mat<f64>) -> bool {
+    let n = m.nrows();
+    for j in 0..n {
+        let mut d = m[(j, j)];
+        for k in 0..j {
+            d -= m[(j, k)] * m[(j, k)];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        m[(j, j)] = d;
+        for i in j + 1..n {
+            let mut v = m[(i, j)];
+            for k in 0..j {
+                v -= m[(i, k)] * m[(j, k)];
+            }
+            m[(i, j)] = v / d;
+        }
+        for i in 0..j {
+            m[(i, j)] = 0.0;
+        }
+    }
+    true
+}
+
+/// Overwrites the columns of `y` with `L^{-1} y` (`l` lower triangular).
+fn forward(l: &Mat<f64>, y: &mut Mat<f64>) {
+    solve_lower_triangular_in_place(l.as_ref(), y.as_mut(), Par::Seq);
+}
+
+/// Overwrites the columns of `y` with `L^{-T} y`.
+fn backward(l: &Mat<f64>, y: &mut Mat<f64>) {
+    solve_upper_triangular_in_place(l.transpose(), y.as_mut(), Par::Seq);
+}
+
+/// `v = (L L^T)^{-1} v` for a vector.
+fn llt_solve(l: &Mat<f64>, v: &mut [f64]) {
+    let n = l.nrows();
+    for i in 0..n {
+        let mut s = v[i];
+        for k in 0..i {
+            s -= l[(i, k)] * v[k];
+        }
+        v[i] = s / l[(i, i)];
+    }
+    for i in (0..n).rev() {
+        let mut s = v[i];
+        for k in i + 1..n {
+            s -= l[(k, i)] * v[k];
+        }
+        v[i] = s / l[(i, i)];
+    }
 }
 
 /// Per stage: the rows with a finite lower / upper side, their slacks and multipliers.
@@ -239,25 +349,92 @@ fn check(qp: &OcpQp) -> Result<(), String> {
     Ok(())
 }
 
-/// `Cx x + Cu u` at one stage.
-fn rows_at(st: &OcpStage, x: &[f64], u: &[f64]) -> Vec<f64> {
-    (0..st.ng())
-        .map(|i| {
-            (0..st.nx()).map(|j| st.cx[(i, j)] * x[j]).sum::<f64>()
-                + (0..st.nu()).map(|j| st.cu[(i, j)] * u[j]).sum::<f64>()
-        })
-        .collect()
+/// The non-zero entries of every row of `Cx` and `Cu` (products with structural zeros,
+/// such as the NMPC's `Cx = 0`, are skipped).
+struct Pattern {
+    cx: Vec<Vec<usize>>,
+    cu: Vec<Vec<usize>>,
 }
 
-/// The Riccati factorisation of one iteration.
+impl Pattern {
+    fn of(st: &OcpStage) -> Self {
+        let rows = |m: &Mat<f64>| {
+            (0..m.nrows())
+                .map(|i| (0..m.ncols()).filter(|&j| m[(i, j)] != 0.0).collect())
+                .collect()
+        };
+        Self {
+            cx: rows(&st.cx),
+            cu: rows(&st.cu),
+        }
+    }
+}
+
+/// `Cx x + Cu u` at one stage.
+fn rows_at(st: &OcpStage, pat: &Pattern, x: &[f64], u: &[f64], out: &mut [f64]) {
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = pat.cx[i].iter().map(|&j| st.cx[(i, j)] * x[j]).sum::<f64>()
+            + pat.cu[i].iter().map(|&j| st.cu[(i, j)] * u[j]).sum::<f64>();
+    }
+}
+
+/// `gx += Cx^T w`, `gu += Cu^T w`.
+fn add_rows_t(st: &OcpStage, pat: &Pattern, w: &[f64], gx: &mut [f64], gu: &mut [f64]) {
+    for (i, wi) in w.iter().enumerate() {
+        if *wi != 0.0 {
+            pat.cx[i].iter().for_each(|&j| gx[j] += st.cx[(i, j)] * wi);
+            pat.cu[i].iter().for_each(|&j| gu[j] += st.cu[(i, j)] * wi);
+        }
+    }
+}
+
+/// The Riccati factorisation of one iteration, in buffers allocated once per solve.
 struct Factor {
     /// `P_k` (k = 0 .. N).
     p: Vec<Mat<f64>>,
-    /// `K_k` and the Cholesky factor of `R + B^T P B` (k = 0 .. N-1).
-    k: Vec<Mat<f64>>,
-    llt: Vec<faer::linalg::solvers::Llt<f64>>,
+    /// `K_k` (k = 0 .. N-1).
+    gain: Vec<Mat<f64>>,
+    /// The Cholesky factor of `R + B^T P B`.
+    chol: Vec<Mat<f64>>,
     /// `S~ + B^T P A`.
     rux: Vec<Mat<f64>>,
+    /// `P_{k+1} A_k` and `P_{k+1} B_k` (scratch).
+    pa: Vec<Mat<f64>>,
+    pb: Vec<Mat<f64>>,
+}
+
+impl Factor {
+    fn new(st: &[OcpStage]) -> Self {
+        let n = st.len();
+        let inner = &st[..n - 1];
+        let next = |k: usize| st[k + 1].nx();
+        Self {
+            p: st.iter().map(|s| Mat::zeros(s.nx(), s.nx())).collect(),
+            gain: inner.iter().map(|s| Mat::zeros(s.nu(), s.nx())).collect(),
+            chol: inner.iter().map(|s| Mat::zeros(s.nu(), s.nu())).collect(),
+            rux: inner.iter().map(|s| Mat::zeros(s.nu(), s.nx())).collect(),
+            pa: inner
+                .iter()
+                .enumerate()
+                .map(|(k, s)| Mat::zeros(next(k), s.nx()))
+                .collect(),
+            pb: inner
+                .iter()
+                .enumerate()
+                .map(|(k, s)| Mat::zeros(next(k), s.nu()))
+                .collect(),
+        }
+    }
+}
+
+/// Per-stage vectors of one iteration: the stationarity residuals (x and u parts), the
+/// dynamics residuals and the bound residuals (lower, upper).
+struct Residuals {
+    rx: Vec<Vec<f64>>,
+    ru: Vec<Vec<f64>>,
+    dynamics: Vec<Vec<f64>>,
+    lower: Vec<Vec<f64>>,
+    upper: Vec<Vec<f64>>,
 }
 
 /// Solves the program. Never panics on bad input: sizes that do not fit give
@@ -278,41 +455,31 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         return empty(QpStatus::BadInput(e));
     }
     let st = &qp.stages;
+    let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
     // Start: the rollout with zero inputs; slacks at least 1 from the bounds.
     let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
-    let mut u: Vec<Vec<f64>> = Vec::with_capacity(n);
+    let mut u: Vec<Vec<f64>> = st.iter().map(|s| vec![0.0; s.nu()]).collect();
     x.push(qp.x0.clone());
-    for k in 0..n {
-        u.push(vec![0.0; st[k].nu()]);
-        if let Some((a, b, c)) = &st[k].dynamics {
-            let next = vecof(&(a * col(&x[k]) + b * col(&u[k])))
-                .iter()
-                .zip(c)
-                .map(|(v, c)| v + c)
-                .collect();
-            x.push(next);
-        }
+    for k in 0..n - 1 {
+        let (a, _, c) = st[k].dynamics.as_ref().expect("checked");
+        let mut next = c.clone();
+        gemv(&mut next, a, &x[k], true);
+        x.push(next);
     }
     let mut pi: Vec<Vec<f64>> = (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect();
-    let mut sides: Vec<Sides> = st
-        .iter()
-        .zip(x.iter().zip(&u))
-        .map(|(s, (xk, uk))| {
-            let g = rows_at(s, xk, uk);
+    let mut g = Vec::new();
+    let mut sides: Vec<Sides> = (0..n)
+        .map(|k| {
+            let s = &st[k];
+            g.resize(s.ng(), 0.0);
+            rows_at(s, &pat[k], &x[k], &u[k], &mut g);
             let mut d = Sides::default();
             for (i, gi) in g.iter().enumerate() {
-                d.s_l.push(if s.lower[i].is_finite() {
-                    (gi - s.lower[i]).max(1.0)
-                } else {
-                    0.0
-                });
-                d.l_l.push(if s.lower[i].is_finite() { 1.0 } else { 0.0 });
-                d.s_u.push(if s.upper[i].is_finite() {
-                    (s.upper[i] - gi).max(1.0)
-                } else {
-                    0.0
-                });
-                d.l_u.push(if s.upper[i].is_finite() { 1.0 } else { 0.0 });
+                let (lo, hi) = (s.lower[i].is_finite(), s.upper[i].is_finite());
+                d.s_l.push(if lo { (gi - s.lower[i]).max(1.0) } else { 0.0 });
+                d.l_l.push(if lo { 1.0 } else { 0.0 });
+                d.s_u.push(if hi { (s.upper[i] - gi).max(1.0) } else { 0.0 });
+                d.l_u.push(if hi { 1.0 } else { 0.0 });
             }
             d
         })
@@ -328,49 +495,51 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         + st.iter()
             .map(|s| inf_norm(&s.qv).max(inf_norm(&s.rv)))
             .fold(0.0f64, f64::max);
+    let mut factor = Factor::new(st);
+    let mut res = Residuals {
+        rx: st.iter().map(|s| vec![0.0; s.nx()]).collect(),
+        ru: st.iter().map(|s| vec![0.0; s.nu()]).collect(),
+        dynamics: (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect(),
+        lower: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
+        upper: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
+    };
     let mut status = QpStatus::MaxIterations;
     let mut iterations = 0;
     let mut residuals = [f64::INFINITY; 4];
     let mut best_primal = f64::INFINITY;
     let mut stalled = 0;
+    let mut w = Vec::new();
     for it in 0..=settings.max_iterations {
         // Residuals.
-        let mut r_stat: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(n);
-        let mut r_dyn: Vec<Vec<f64>> = Vec::with_capacity(n);
-        let mut r_bounds: Vec<(Vec<f64>, Vec<f64>)> = Vec::with_capacity(n);
         for k in 0..n {
             let s = &st[k];
-            let (xk, uk) = (col(&x[k]), col(&u[k]));
-            let mut rx = vecof(&(&s.q * &xk + s.s.transpose() * &uk));
-            let mut ru = vecof(&(&s.r * &uk + &s.s * &xk));
-            rx.iter_mut().zip(&s.qv).for_each(|(a, b)| *a += b);
-            ru.iter_mut().zip(&s.rv).for_each(|(a, b)| *a += b);
+            let (rx, ru) = (&mut res.rx[k], &mut res.ru[k]);
+            rx.copy_from_slice(&s.qv);
+            ru.copy_from_slice(&s.rv);
+            gemv(rx, &s.q, &x[k], true);
+            gemtv(rx, &s.s, &u[k], true);
+            gemv(ru, &s.r, &u[k], true);
+            gemv(ru, &s.s, &x[k], true);
             if let Some((a, b, c)) = &s.dynamics {
-                let p = col(&pi[k]);
-                vecof(&(a.transpose() * &p))
-                    .iter()
-                    .zip(rx.iter_mut())
-                    .for_each(|(v, r)| *r += v);
-                vecof(&(b.transpose() * &p))
-                    .iter()
-                    .zip(ru.iter_mut())
-                    .for_each(|(v, r)| *r += v);
-                let next: Vec<f64> = vecof(&(a * &xk + b * &uk))
-                    .iter()
+                gemtv(rx, a, &pi[k], true);
+                gemtv(ru, b, &pi[k], true);
+                let next = &mut res.dynamics[k];
+                next.iter_mut()
                     .zip(c)
                     .zip(&x[k + 1])
-                    .map(|((v, c), x1)| v + c - x1)
-                    .collect();
-                r_dyn.push(next);
+                    .for_each(|((r, c), x1)| *r = c - x1);
+                gemv(next, a, &x[k], true);
+                gemv(next, b, &u[k], true);
             }
             if k > 0 {
                 rx.iter_mut().zip(&pi[k - 1]).for_each(|(r, p)| *r -= p);
             }
             let d = &sides[k];
-            let g = rows_at(s, &x[k], &u[k]);
-            let mut rl = vec![0.0; s.ng()];
-            let mut rup = vec![0.0; s.ng()];
-            let mut w = vec![0.0; s.ng()];
+            g.resize(s.ng(), 0.0);
+            rows_at(s, &pat[k], &x[k], &u[k], &mut g);
+            w.clear();
+            w.resize(s.ng(), 0.0);
+            let (rl, rup) = (&mut res.lower[k], &mut res.upper[k]);
             for i in 0..s.ng() {
                 if s.lower[i].is_finite() {
                     rl[i] = g[i] - s.lower[i] - d.s_l[i];
@@ -381,21 +550,11 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                     w[i] += d.l_u[i];
                 }
             }
-            let wv = col(&w);
-            vecof(&(s.cx.transpose() * &wv))
-                .iter()
-                .zip(rx.iter_mut())
-                .for_each(|(v, r)| *r += v);
-            vecof(&(s.cu.transpose() * &wv))
-                .iter()
-                .zip(ru.iter_mut())
-                .for_each(|(v, r)| *r += v);
+            add_rows_t(s, &pat[k], &w, rx, ru);
             if k == 0 {
                 // x_0 is fixed: its row is balanced by the initial condition's multiplier.
                 rx.fill(0.0);
             }
-            r_stat.push((rx, ru));
-            r_bounds.push((rl, rup));
         }
         let comp: f64 = sides
             .iter()
@@ -409,15 +568,10 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         } else {
             0.0
         };
-        let stat = r_stat
-            .iter()
-            .map(|(a, b)| inf_norm(a).max(inf_norm(b)))
-            .fold(0.0f64, f64::max);
-        let dynr = r_dyn.iter().map(|v| inf_norm(v)).fold(0.0f64, f64::max);
-        let bnd = r_bounds
-            .iter()
-            .map(|(a, b)| inf_norm(a).max(inf_norm(b)))
-            .fold(0.0f64, f64::max);
+        let max_of = |v: &[Vec<f64>]| v.iter().map(|v| inf_norm(v)).fold(0.0f64, f64::max);
+        let stat = max_of(&res.rx).max(max_of(&res.ru));
+        let dynr = max_of(&res.dynamics);
+        let bnd = max_of(&res.lower).max(max_of(&res.upper));
         residuals = [stat, dynr, bnd, mu];
         iterations = it;
         // The gap far below the residuals: an active side with a small multiplier would
@@ -470,19 +624,16 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                     .collect()
             })
             .collect();
-        let factor = match factorize(st, &weights) {
-            Ok(f) => f,
-            Err(stage) => {
-                status = QpStatus::NotConvex { stage };
-                break;
-            }
-        };
+        if let Err(stage) = factorize(st, &pat, &weights, &mut factor) {
+            status = QpStatus::NotConvex { stage };
+            break;
+        }
         // The stage gradient of the reduced system for a complementarity target.
         let reduced = |tau_l: &dyn Fn(usize, usize) -> f64, tau_u: &dyn Fn(usize, usize) -> f64| {
             (0..n)
                 .map(|k| {
                     let (s, d) = (&st[k], &sides[k]);
-                    let (rl, rup) = &r_bounds[k];
+                    let (rl, rup) = (&res.lower[k], &res.upper[k]);
                     let w: Vec<f64> = (0..s.ng())
                         .map(|i| {
                             let mut w = 0.0;
@@ -495,17 +646,8 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                             w
                         })
                         .collect();
-                    let wv = col(&w);
-                    let gx: Vec<f64> = vecof(&(s.cx.transpose() * &wv))
-                        .iter()
-                        .zip(&r_stat[k].0)
-                        .map(|(a, b)| a + b)
-                        .collect();
-                    let gu: Vec<f64> = vecof(&(s.cu.transpose() * &wv))
-                        .iter()
-                        .zip(&r_stat[k].1)
-                        .map(|(a, b)| a + b)
-                        .collect();
+                    let (mut gx, mut gu) = (res.rx[k].clone(), res.ru[k].clone());
+                    add_rows_t(s, &pat[k], &w, &mut gx, &mut gu);
                     (gx, gu)
                 })
                 .collect::<Vec<_>>()
@@ -518,8 +660,9 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
             (0..n)
                 .map(|k| {
                     let (s, d) = (&st[k], &sides[k]);
-                    let (rl, rup) = &r_bounds[k];
-                    let gd = rows_at(s, &dx[k], &du[k]);
+                    let (rl, rup) = (&res.lower[k], &res.upper[k]);
+                    let mut gd = vec![0.0; s.ng()];
+                    rows_at(s, &pat[k], &dx[k], &du[k], &mut gd);
                     let mut out = Sides {
                         s_l: vec![0.0; s.ng()],
                         l_l: vec![0.0; s.ng()],
@@ -565,7 +708,7 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         // Predictor (affine scaling).
         let zero = |_: usize, _: usize| 0.0;
         let g_aff = reduced(&zero, &zero);
-        let (dx_a, du_a, _) = back_solve(st, &factor, &g_aff, &r_dyn);
+        let (dx_a, du_a, _) = back_solve(st, &factor, &g_aff, &res.dynamics);
         let ds_a = recover(&dx_a, &du_a, &zero, &zero);
         let alpha_a = step_to_boundary(&ds_a).min(1.0);
         let comp_aff: f64 = sides
@@ -590,11 +733,10 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         // Corrector: the centring target and Mehrotra's second-order term.
         let tau_l = |k: usize, i: usize| sigma * mu - ds_a[k].s_l[i] * ds_a[k].l_l[i];
         let tau_u = |k: usize, i: usize| sigma * mu - ds_a[k].s_u[i] * ds_a[k].l_u[i];
-        let g = reduced(&tau_l, &tau_u);
-        let (dx, du, dpi) = back_solve(st, &factor, &g, &r_dyn);
+        let g_cor = reduced(&tau_l, &tau_u);
+        let (dx, du, dpi) = back_solve(st, &factor, &g_cor, &res.dynamics);
         let ds = recover(&dx, &du, &tau_l, &tau_u);
         let alpha = (0.995 * step_to_boundary(&ds)).min(1.0);
-        let _ = alpha_a;
         for k in 0..n {
             x[k].iter_mut().zip(&dx[k]).for_each(|(a, d)| *a += alpha * d);
             u[k].iter_mut().zip(&du[k]).for_each(|(a, d)| *a += alpha * d);
@@ -614,18 +756,18 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
             p.iter_mut().zip(d).for_each(|(a, b)| *a += alpha * b);
         }
     }
-    let objective = st
-        .iter()
-        .enumerate()
-        .map(|(k, s)| {
-            let (xk, uk) = (col(&x[k]), col(&u[k]));
-            let quad = (xk.transpose() * &s.q * &xk)[(0, 0)] / 2.0
-                + (uk.transpose() * &s.s * &xk)[(0, 0)]
-                + (uk.transpose() * &s.r * &uk)[(0, 0)] / 2.0;
-            quad + x[k].iter().zip(&s.qv).map(|(a, b)| a * b).sum::<f64>()
-                + u[k].iter().zip(&s.rv).map(|(a, b)| a * b).sum::<f64>()
-        })
-        .sum();
+    let mut objective = 0.0;
+    for (k, s) in st.iter().enumerate() {
+        let mut t = vec![0.0; s.nx()];
+        gemv(&mut t, &s.q, &x[k], false);
+        let mut su = vec![0.0; s.nu()];
+        gemv(&mut su, &s.s, &x[k], false);
+        let mut ru = vec![0.0; s.nu()];
+        gemv(&mut ru, &s.r, &u[k], false);
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
+        objective += dot(&x[k], &t) / 2.0 + dot(&u[k], &su) + dot(&u[k], &ru) / 2.0;
+        objective += dot(&x[k], &s.qv) + dot(&u[k], &s.rv);
+    }
     u.truncate(n - 1);
     OcpSolution {
         status,
@@ -639,37 +781,61 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
     }
 }
 
-/// The backward Riccati pass for the Hessians with `G^T W G` added: `Err(stage)` where
-/// `R + B^T P B` is not positive definite.
-fn factorize(st: &[OcpStage], weights: &[Vec<f64>]) -> Result<Factor, usize> {
+/// `H += G_a^T W G_b` over the non-zero pattern (`G_a`, `G_b` each `Cx` or `Cu`).
+fn add_weighted(
+    h: &mut Mat<f64>,
+    w: &[f64],
+    (ga, pa): (&Mat<f64>, &[Vec<usize>]),
+    (gb, pb): (&Mat<f64>, &[Vec<usize>]),
+) {
+    for (i, wi) in w.iter().enumerate() {
+        if *wi == 0.0 {
+            continue;
+        }
+        for &r in &pa[i] {
+            let v = wi * ga[(i, r)];
+            for &c in &pb[i] {
+                h[(r, c)] += v * gb[(i, c)];
+            }
+        }
+    }
+}
+
+/// The backward Riccati pass for the Hessians with `G^T W G` added, into `f`:
+/// `Err(stage)` where `R + B^T P B` is not positive definite.
+fn factorize(st: &[OcpStage], pat: &[Pattern], weights: &[Vec<f64>], f: &mut Factor) -> Result<(), usize> {
     let n = st.len();
-    let hess = |k: usize| {
-        let s = &st[k];
-        let w = &weights[k];
-        let wcx = Mat::from_fn(s.ng(), s.nx(), |i, j| w[i] * s.cx[(i, j)]);
-        let wcu = Mat::from_fn(s.ng(), s.nu(), |i, j| w[i] * s.cu[(i, j)]);
-        (
-            &s.q + s.cx.transpose() * &wcx,
-            &s.s + s.cu.transpose() * &wcx,
-            &s.r + s.cu.transpose() * &wcu,
-        )
-    };
-    let mut p = vec![Mat::zeros(0, 0); n];
-    let mut k_gain = Vec::with_capacity(n);
-    let mut llt = Vec::with_capacity(n);
-    let mut rux_all = Vec::with_capacity(n);
-    p[n - 1] = hess(n - 1).0;
+    let last = n - 1;
+    f.p[last].copy_from(&st[last].q);
+    let (s, p, w) = (&st[last], &pat[last], &weights[last]);
+    add_weighted(&mut f.p[last], w, (&s.cx, &p.cx), (&s.cx, &p.cx));
     for k in (0..n - 1).rev() {
-        let (a, b, _) = st[k].dynamics.as_ref().expect("checked");
-        let (q, s, r) = hess(k);
-        let pn = &p[k + 1];
-        let pb = pn * b;
-        let ruu = &r + b.transpose() * &pb;
-        let rux = &s + pb.transpose() * a;
-        let f = ruu.llt(Side::Lower).map_err(|_| k)?;
-        let gain = -f.solve(&rux);
-        let pa = pn * a;
-        let mut pk = &q + a.transpose() * &pa + rux.transpose() * &gain;
+        let (s, p, w) = (&st[k], &pat[k], &weights[k]);
+        let (a, b, _) = s.dynamics.as_ref().expect("checked");
+        let (head, tail) = f.p.split_at_mut(k + 1);
+        let (pk, pn) = (&mut head[k], &tail[0]);
+        let (pa, pb) = (&mut f.pa[k], &mut f.pb[k]);
+        mm(pa, false, pn.as_ref(), a.as_ref(), 1.0);
+        mm(pb, false, pn.as_ref(), b.as_ref(), 1.0);
+        let ruu = &mut f.chol[k];
+        ruu.copy_from(&s.r);
+        add_weighted(ruu, w, (&s.cu, &p.cu), (&s.cu, &p.cu));
+        mm(ruu, true, b.transpose(), pb.as_ref(), 1.0);
+        let rux = &mut f.rux[k];
+        rux.copy_from(&s.s);
+        add_weighted(rux, w, (&s.cu, &p.cu), (&s.cx, &p.cx));
+        mm(rux, true, b.transpose(), pa.as_ref(), 1.0);
+        if !cholesky(ruu) {
+            return Err(k);
+        }
+        // Y = L^{-1} Rux; P_k = Q~ + A^T P A - Y^T Y; K = -L^{-T} Y.
+        let y = &mut f.gain[k];
+        y.copy_from(&*rux);
+        forward(ruu, y);
+        pk.copy_from(&s.q);
+        add_weighted(pk, w, (&s.cx, &p.cx), (&s.cx, &p.cx));
+        mm(pk, true, a.transpose(), pa.as_ref(), 1.0);
+        mm(pk, true, y.transpose(), y.as_ref(), -1.0);
         // Symmetric to rounding; kept exactly so.
         for i in 0..pk.nrows() {
             for j in 0..i {
@@ -678,20 +844,12 @@ fn factorize(st: &[OcpStage], weights: &[Vec<f64>]) -> Result<Factor, usize> {
                 pk[(j, i)] = v;
             }
         }
-        p[k] = pk;
-        k_gain.push(gain);
-        llt.push(f);
-        rux_all.push(rux);
+        backward(ruu, y);
+        for j in 0..y.ncols() {
+            y.col_as_slice_mut(j).iter_mut().for_each(|v| *v = -*v);
+        }
     }
-    k_gain.reverse();
-    llt.reverse();
-    rux_all.reverse();
-    Ok(Factor {
-        p,
-        k: k_gain,
-        llt,
-        rux: rux_all,
-    })
+    Ok(())
 }
 
 /// The LQ step for stage gradients `g` and dynamics residuals `r_dyn` with the
@@ -700,28 +858,38 @@ type Step = (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>);
 
 fn back_solve(st: &[OcpStage], f: &Factor, g: &[(Vec<f64>, Vec<f64>)], r_dyn: &[Vec<f64>]) -> Step {
     let n = st.len();
-    let mut pvec: Vec<Mat<f64>> = vec![Mat::zeros(0, 1); n];
-    let mut kff: Vec<Mat<f64>> = vec![Mat::zeros(0, 1); n.saturating_sub(1)];
-    pvec[n - 1] = col(&g[n - 1].0);
+    let mut pvec: Vec<Vec<f64>> = vec![Vec::new(); n];
+    let mut kff: Vec<Vec<f64>> = vec![Vec::new(); n - 1];
+    pvec[n - 1] = g[n - 1].0.clone();
     for k in (0..n - 1).rev() {
         let (a, b, _) = st[k].dynamics.as_ref().expect("checked");
-        let t = &f.p[k + 1] * col(&r_dyn[k]) + &pvec[k + 1];
-        let ru = col(&g[k].1) + b.transpose() * &t;
-        let kk = -f.llt[k].solve(&ru);
-        pvec[k] = col(&g[k].0) + a.transpose() * &t + f.rux[k].transpose() * &kk;
+        let mut t = pvec[k + 1].clone();
+        gemv(&mut t, &f.p[k + 1], &r_dyn[k], true);
+        let mut kk = g[k].1.clone();
+        gemtv(&mut kk, b, &t, true);
+        llt_solve(&f.chol[k], &mut kk);
+        kk.iter_mut().for_each(|v| *v = -*v);
+        let mut pv = g[k].0.clone();
+        gemtv(&mut pv, a, &t, true);
+        gemtv(&mut pv, &f.rux[k], &kk, true);
+        pvec[k] = pv;
         kff[k] = kk;
     }
     let mut dx = vec![vec![0.0; st[0].nx()]];
     let mut du = Vec::with_capacity(n);
-    let mut dpi = Vec::with_capacity(n.saturating_sub(1));
+    let mut dpi = Vec::with_capacity(n - 1);
     for k in 0..n - 1 {
         let (a, b, _) = st[k].dynamics.as_ref().expect("checked");
-        let xk = col(&dx[k]);
-        let uk = &f.k[k] * &xk + &kff[k];
-        let next = a * &xk + b * &uk + col(&r_dyn[k]);
-        dpi.push(vecof(&(&f.p[k + 1] * &next + &pvec[k + 1])));
-        du.push(vecof(&uk));
-        dx.push(vecof(&next));
+        let mut uk = kff[k].clone();
+        gemv(&mut uk, &f.gain[k], &dx[k], true);
+        let mut next = r_dyn[k].clone();
+        gemv(&mut next, a, &dx[k], true);
+        gemv(&mut next, b, &uk, true);
+        let mut pi = pvec[k + 1].clone();
+        gemv(&mut pi, &f.p[k + 1], &next, true);
+        dpi.push(pi);
+        du.push(uk);
+        dx.push(next);
     }
     du.push(Vec::new());
     (dx, du, dpi)
