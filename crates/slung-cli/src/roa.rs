@@ -49,6 +49,9 @@ pub enum RoaController {
     Dlqr,
     /// The geometric cascade (point or rigid load).
     Geometric,
+    /// The NMPC (its defaults), at the flight's control rate; with plan-speed it tracks
+    /// the plan, every rotor within its limits even where the plan itself breaks them.
+    Nmpc,
 }
 
 #[derive(clap::Args)]
@@ -78,7 +81,8 @@ pub struct RoaArgs {
     /// kind); `load-mass-error` makes its own.
     #[arg(long)]
     truth: Option<Spec>,
-    /// The controller of the equilibrium kinds.
+    /// The controller (of the equilibrium kinds; plan-speed takes TVLQR, the default, or
+    /// nmpc).
     #[arg(long, value_enum, default_value_t = RoaController::Lqr)]
     controller: RoaController,
     /// With --controller dlqr: integral action on the load's position with this weight.
@@ -91,6 +95,10 @@ pub struct RoaArgs {
     /// curve (and a block of rows) per offset.
     #[arg(long, value_delimiter = ',', default_value = "0.3")]
     offset: Vec<f64>,
+    /// With --kind plan-speed and TVLQR: fly a plan that breaks the rotor or tilt limits
+    /// too (the rotors clip at their limits) instead of counting it a failure unflown.
+    #[arg(long)]
+    fly_any_plan: bool,
     /// Directory for roa_<kind>.csv and its plot.
     #[arg(long)]
     out: OutDir,
@@ -161,10 +169,20 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     let design_lqr = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
     let base = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
     if !a.kind.is_condition()
-        && a.controller == RoaController::Dlqr
+        && matches!(a.controller, RoaController::Dlqr | RoaController::Nmpc)
         && base.as_ref().and_then(|f| f.control_rate).is_none()
     {
-        bail!("--controller dlqr needs a control rate: give --flight FILE with `control_rate`");
+        bail!(
+            "--controller {} needs a control rate: give --flight FILE with `control_rate` (scenarios/flight/lab.toml has 200 Hz)",
+            if a.controller == RoaController::Dlqr {
+                "dlqr"
+            } else {
+                "nmpc"
+            }
+        );
+    }
+    if a.kind == RoaKind::PlanSpeed && !matches!(a.controller, RoaController::Lqr | RoaController::Nmpc) {
+        bail!("--kind plan-speed tracks the plan by TVLQR (the default) or --controller nmpc");
     }
     if a.integral.is_some() && a.controller != RoaController::Dlqr {
         bail!("--integral is for --controller dlqr");
@@ -309,21 +327,38 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                             Err(format!("plan breaks limits: {}", broken.join("; ")))
                         }
                     });
-                    let plan = match checked {
-                        Ok(p) => p,
-                        Err(why) => {
-                            record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
-                            continue;
-                        }
-                    };
                     settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
-                    let design = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
-                        .context("TVLQR design")?;
-                    (
-                        Reference::Plan(Box::new(plan)),
-                        Design::TimeVarying(design),
-                        String::new(),
-                    )
+                    if a.controller == RoaController::Nmpc {
+                        // The NMPC tracks the plan whatever its margins: its QP keeps every
+                        // rotor within [0, u_max] and the cables in their band.
+                        let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())
+                            .map_err(|e| anyhow::anyhow!("no plan at {level}x: {e}"))?;
+                        let note = checked.err().unwrap_or_default();
+                        (
+                            Reference::Plan(Box::new(plan)),
+                            Design::Nmpc(slung::mpc::NmpcSettings::default()),
+                            note,
+                        )
+                    } else {
+                        let plan = match checked {
+                            Ok(p) => p,
+                            Err(_) if a.fly_any_plan => {
+                                plan_flat(&team, &eq, &waypoints, &FlatSettings::default())
+                                    .map_err(|e| anyhow::anyhow!("no plan at {level}x: {e}"))?
+                            }
+                            Err(why) => {
+                                record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
+                                continue;
+                            }
+                        };
+                        let design = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
+                            .context("TVLQR design")?;
+                        (
+                            Reference::Plan(Box::new(plan)),
+                            Design::TimeVarying(design),
+                            String::new(),
+                        )
+                    }
                 }
             };
             let runs: Vec<usize> = (0..a.runs).collect();
@@ -378,7 +413,9 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 "{}: success rate against {name}{}",
                 team.name(),
                 match (a.controller, a.kind) {
-                    (_, RoaKind::PlanSpeed) => "",
+                    (RoaController::Nmpc, RoaKind::PlanSpeed) => " (NMPC)",
+                    (_, RoaKind::PlanSpeed) => " (TVLQR)",
+                    (RoaController::Nmpc, _) => " (NMPC)",
                     (RoaController::Lqr, _) => " (the paper's LQR)",
                     (RoaController::Dlqr, _) => " (discrete LQR)",
                     (RoaController::Geometric, _) => " (geometric)",
@@ -426,6 +463,7 @@ fn hold_design(
             Design::Discrete(Box::new(d), latency)
         }
         RoaController::Geometric => crate::sweep::geometric_design(team, eq, gains)?,
+        RoaController::Nmpc => Design::Nmpc(slung::mpc::NmpcSettings::default()),
     })
 }
 

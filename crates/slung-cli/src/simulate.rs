@@ -104,6 +104,13 @@ pub struct SimulateArgs {
     /// With --controller nmpc: QPs per control step (1: real-time iterations).
     #[arg(long, default_value_t = 1)]
     nmpc_iterations: usize,
+    /// With --controller nmpc: keep every predicted cable tension within MIN MAX (N;
+    /// default: from a twentieth of the smallest hover tension up).
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    nmpc_tension_band: Option<Vec<f64>>,
+    /// With --controller nmpc: no tension band (input bounds alone).
+    #[arg(long)]
+    nmpc_no_tension_band: bool,
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
     /// attitude_damping, yaw_frequency, min_tension, max_tension).
@@ -268,6 +275,8 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 horizon: a.nmpc_horizon,
                 nodes: a.nmpc_nodes,
                 iterations: a.nmpc_iterations,
+                tension_band: a.nmpc_tension_band.as_ref().map(|b| [b[0], b[1]]),
+                tension_constraints: !a.nmpc_no_tension_band,
                 ..Default::default()
             };
             Box::new(slung::mpc::Nmpc::new(&team, hold, settings).context("--controller nmpc")?)

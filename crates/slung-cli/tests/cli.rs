@@ -1036,6 +1036,49 @@ fn roa_and_scaling_write_tables_and_plots() {
     assert!(dir.join("scaling.png").exists());
 }
 
+/// `slung roa --kind plan-speed --controller nmpc` flies the NMPC on a plan that breaks
+/// the rotor limits (1.7x: a rotor above u_max and one below zero), notes the broken
+/// limits and succeeds; it needs a control rate, and says so.
+#[test]
+fn roa_flies_the_nmpc_on_a_plan_beyond_the_limits() {
+    let dir = tmp("roa-nmpc");
+    let flight = tmp("roa-nmpc-flight.toml");
+    std::fs::write(&flight, "[flight]\ncontrol_rate = 50.0\n").unwrap();
+    let o = slung(&[
+        "roa",
+        "--kind",
+        "plan-speed",
+        "--controller",
+        "nmpc",
+        "--flight",
+        flight.to_str().unwrap(),
+        "--levels",
+        "1.7",
+        "--runs",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(dir.join("roa_plan-speed.csv")).unwrap();
+    let row = table.lines().nth(1).unwrap();
+    assert!(row.starts_with("1.7,1,1,1,"), "{table}");
+    assert!(row.contains("max_rotor_thrust"), "{row}");
+    let o = slung(&[
+        "roa",
+        "--kind",
+        "plan-speed",
+        "--controller",
+        "nmpc",
+        "--runs",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("control_rate"), "{}", stderr(&o));
+}
+
 /// `slung dircol` solves a move, reports its quality, tracks it, writes
 /// MODEL.md's CSV; without a goal it says how to give one.
 #[test]

@@ -42,6 +42,14 @@ pub struct NmpcSettings {
     /// 26 rad/s for paper3) is then integrated to a few parts in 1e4 per step; at one
     /// 50 ms step the predictor's error left centimetre oscillations in the loop.
     pub max_step: f64,
+    /// Every cable's tension at every predicted node from 1 on is kept within this band
+    /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
+    /// (the default): from a twentieth of the smallest tension at the reference's start
+    /// up, no upper side. A step whose QP has no point inside the band (cables slack at
+    /// the measurement, say) is solved again without it, and counted.
+    pub tension_band: Option<[f64; 2]>,
+    /// Keep the tension band (default true).
+    pub tension_constraints: bool,
 }
 
 impl Default for NmpcSettings {
@@ -56,6 +64,8 @@ impl Default for NmpcSettings {
             },
             iterations: 1,
             max_step: 0.02,
+            tension_band: None,
+            tension_constraints: true,
         }
     }
 }
@@ -94,6 +104,8 @@ struct Nodes {
     times: Vec<StepTime>,
     /// QP statuses other than solved, counted.
     failures: usize,
+    /// Steps solved again without the tension band.
+    relaxed: usize,
 }
 
 /// The NMPC controller (see the module documentation).
@@ -104,6 +116,8 @@ pub struct Nmpc {
     weights: LqrWeights,
     terminal: Mat<f64>,
     u_max: Vec<f64>,
+    /// The tension band kept (N), if any.
+    band: Option<[f64; 2]>,
     nodes: RefCell<Nodes>,
 }
 
@@ -134,6 +148,48 @@ fn difference_near<T: Scalar>(lay: Layout, y: &[T], x_ref: &[f64], out: &mut [T]
             out[e + k] = y[s + k] - x_ref[s + k];
         }
     }
+}
+
+/// Every cable's tension on the taut branch of MODEL.md's law (`K (len - L) + c d.dv /
+/// len`, not clipped at zero), generic in the scalar.
+fn taut_tensions<T: Scalar>(team: &Team, x: &[T]) -> Vec<T> {
+    use crate::math::quat_to_matrix;
+    let lay = team.layout();
+    let (xl, vl) = (lay.load_position().start, lay.load_velocity().start);
+    let body = team
+        .rigid_body()
+        .zip(lay.load_quaternion().map(|q| q.start))
+        .zip(lay.load_rate().map(|w| w.start));
+    let rot = body.map(|((_, q), _)| quat_to_matrix([x[q], x[q + 1], x[q + 2], x[q + 3]]));
+    team.cables()
+        .iter()
+        .enumerate()
+        .map(|(i, cable)| {
+            let (p, v) = (lay.quad_position(i).start, lay.quad_velocity(i).start);
+            let mut anchor = [x[xl], x[xl + 1], x[xl + 2]];
+            let mut anchor_v = [x[vl], x[vl + 1], x[vl + 2]];
+            if let (Some(((b, _), w)), Some(r)) = (body, rot) {
+                let ri = b.attachments[i];
+                let w = [x[w], x[w + 1], x[w + 2]];
+                let wxr = [
+                    w[1] * ri[2] - w[2] * ri[1],
+                    w[2] * ri[0] - w[0] * ri[2],
+                    w[0] * ri[1] - w[1] * ri[0],
+                ];
+                for a in 0..3 {
+                    for c in 0..3 {
+                        anchor[a] += r[a][c] * ri[c];
+                        anchor_v[a] += r[a][c] * wxr[c];
+                    }
+                }
+            }
+            let d: [T; 3] = std::array::from_fn(|a| x[p + a] - anchor[a]);
+            let dv: [T; 3] = std::array::from_fn(|a| x[v + a] - anchor_v[a]);
+            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let rate = (d[0] * dv[0] + d[1] * dv[1] + d[2] * dv[2]) / len;
+            (len - cable.length) * cable.stiffness + rate * cable.damping
+        })
+        .collect()
 }
 
 impl Nmpc {
@@ -178,6 +234,26 @@ impl Nmpc {
         let (mut x_end, mut u_end) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
         reference.state_input(reference.end(), &mut x_end, &mut u_end);
         let terminal = lqr(team, &x_end, &u_end, &weights)?.care.s;
+        let band = if settings.tension_constraints {
+            let band = match settings.tension_band {
+                Some(b) => b,
+                None => {
+                    let mut x0 = vec![0.0; lay.state_len()];
+                    reference.state(reference.start(), &mut x0);
+                    let least = team.tensions(&x0).into_iter().fold(f64::INFINITY, f64::min);
+                    [least / 20.0, f64::INFINITY]
+                }
+            };
+            if !(band[0].is_finite() && band[0] >= 0.0 && band[1] > band[0]) {
+                return Err(NmpcError::Settings(format!(
+                    "tension_band [{}, {}] must be 0 <= T_min < T_max (N)",
+                    band[0], band[1]
+                )));
+            }
+            Some(band)
+        } else {
+            None
+        };
         let h = settings.horizon / settings.nodes as f64;
         let (mut x, mut u) = (Vec::new(), Vec::new());
         for k in 0..=settings.nodes {
@@ -199,12 +275,14 @@ impl Nmpc {
             settings,
             weights,
             terminal,
+            band,
             nodes: RefCell::new(Nodes {
                 x,
                 u,
                 t0: None,
                 times: Vec::new(),
                 failures: 0,
+                relaxed: 0,
             }),
         })
     }
@@ -285,6 +363,26 @@ impl Nmpc {
         (a, b, defect)
     }
 
+    /// The tension rows of node `x`: the tensions and their gradient in the error state
+    /// (`n x ne`, one dual pass per error component).
+    fn tension_rows(&self, x: &[f64]) -> (Vec<f64>, Mat<f64>) {
+        let lay = self.team.layout();
+        let ne = lay.error_len();
+        let t = taut_tensions(&self.team, x);
+        let mut g = Mat::zeros(t.len(), ne);
+        let mut y = vec![Dual64::from(0.0); lay.state_len()];
+        for j in 0..ne {
+            let delta: Vec<Dual64> = (0..ne)
+                .map(|i| Dual64::new(0.0, if i == j { 1.0 } else { 0.0 }))
+                .collect();
+            lay.retract(x, &delta, &mut y);
+            for (i, ti) in taut_tensions(&self.team, &y).iter().enumerate() {
+                g[(i, j)] = ti.eps;
+            }
+        }
+        (t, g)
+    }
+
     /// One control step at `t` from the measured `x`: shift, linearise, one QP (or
     /// `iterations`), update; returns the first input.
     pub fn step(&self, t: f64, x: &[f64]) -> Vec<f64> {
@@ -350,10 +448,32 @@ impl Nmpc {
                         .map(|i| (0..nu).map(|j| st.r[(i, j)] * du[j]).sum())
                         .collect();
                     st.dynamics = Some(self.interval(&nodes.x[k], &nodes.u[k], &nodes.x[k + 1]));
-                    st.cx = Mat::zeros(nu, ne);
-                    st.cu = Mat::<f64>::identity(nu, nu);
-                    st.lower = nodes.u[k].iter().map(|u| -u).collect();
-                    st.upper = self.u_max.iter().zip(&nodes.u[k]).map(|(m, u)| m - u).collect();
+                }
+                // Rows: the inputs within [0, u_max], then (from node 1) the tensions
+                // within the band.
+                let rows = match self.band {
+                    Some(band) if k > 0 => Some((band, self.tension_rows(&nodes.x[k]))),
+                    _ => None,
+                };
+                let (nb, nt) = (
+                    if last { 0 } else { nu },
+                    rows.as_ref().map_or(0, |r| r.1.0.len()),
+                );
+                st.cx = Mat::zeros(nb + nt, ne);
+                st.cu = Mat::zeros(nb + nt, if last { 0 } else { nu });
+                for i in 0..nb {
+                    st.cu[(i, i)] = 1.0;
+                    st.lower.push(-nodes.u[k][i]);
+                    st.upper.push(self.u_max[i] - nodes.u[k][i]);
+                }
+                if let Some((band, (t, g))) = &rows {
+                    for (i, ti) in t.iter().enumerate() {
+                        for j in 0..ne {
+                            st.cx[(nb + i, j)] = g[(i, j)];
+                        }
+                        st.lower.push(band[0] - ti);
+                        st.upper.push(band[1] - ti);
+                    }
                 }
                 stages.push(st);
             }
@@ -361,9 +481,23 @@ impl Nmpc {
             lay.difference(x, &nodes.x[0], &mut d0);
             time.linearize += lin_clock.elapsed().as_secs_f64();
             let qp_clock = std::time::Instant::now();
-            let sol = solve_ocp(&OcpQp { x0: d0, stages }, &self.settings.qp);
-            time.qp += qp_clock.elapsed().as_secs_f64();
+            let mut qp = OcpQp { x0: d0, stages };
+            let mut sol = solve_ocp(&qp, &self.settings.qp);
             time.qp_iterations += sol.iterations;
+            if self.band.is_some() && !matches!(sol.status, QpStatus::Solved | QpStatus::MaxIterations) {
+                // No point inside the band: again with the input bounds alone.
+                for (k, st) in qp.stages.iter_mut().enumerate() {
+                    let nb = if k == n { 0 } else { nu };
+                    st.cx = st.cx.subrows(0, nb).to_owned();
+                    st.cu = st.cu.subrows(0, nb).to_owned();
+                    st.lower.truncate(nb);
+                    st.upper.truncate(nb);
+                }
+                sol = solve_ocp(&qp, &self.settings.qp);
+                time.qp_iterations += sol.iterations;
+                nodes.relaxed += 1;
+            }
+            time.qp += qp_clock.elapsed().as_secs_f64();
             if sol.status != QpStatus::Solved && sol.status != QpStatus::MaxIterations {
                 nodes.failures += 1;
                 break;
@@ -391,6 +525,22 @@ impl Nmpc {
     /// Wall time of every control step so far (s).
     pub fn step_times(&self) -> Vec<f64> {
         self.nodes.borrow().times.iter().map(|t| t.total).collect()
+    }
+
+    /// The predicted states at the nodes (after the last step).
+    pub fn predicted(&self) -> Vec<Vec<f64>> {
+        self.nodes.borrow().x.clone()
+    }
+
+    /// Every cable's tension on the taut branch of the law at `x` (N), as the predictor
+    /// sees it.
+    pub fn predicted_tensions(&self, x: &[f64]) -> Vec<f64> {
+        taut_tensions(&self.team, x)
+    }
+
+    /// Steps solved again without the tension band so far.
+    pub fn relaxed_steps(&self) -> usize {
+        self.nodes.borrow().relaxed
     }
 
     /// Where every control step's time went.
@@ -425,13 +575,14 @@ impl Controller for Nmpc {
         let (its, _) = median(&|t| t.qp_iterations as f64);
         Some(format!(
             "{} steps, median {:.2} ms, worst {:.2} ms per step (median linearisation {:.2} ms, \
-             QP {:.2} ms in {its} iterations); {} QP failures",
+             QP {:.2} ms in {its} iterations); {} QP failures, {} steps without the tension band",
             nodes.times.len(),
             1e3 * total,
             1e3 * worst,
             1e3 * lin,
             1e3 * qp,
-            nodes.failures
+            nodes.failures,
+            nodes.relaxed
         ))
     }
 }
@@ -439,6 +590,55 @@ impl Controller for Nmpc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The predictor's tension rows: on taut cables `taut_tensions` is the law
+    /// `Team::tensions` uses (to rounding, 1e-12 of O(1) N), for a point and a rigid load
+    /// moving and turning; its gradient in the error state matches central differences
+    /// through the retraction (step 1e-6: truncation 1e-12, rounding 1e-10 relative).
+    #[test]
+    fn tension_rows_are_the_law_and_its_gradient() {
+        for name in ["paper3", "box4"] {
+            let team = Team::open(name).unwrap();
+            let lay = team.layout();
+            let eq = crate::equilibrium::find_equilibrium(&team, &Default::default())
+                .unwrap()
+                .equilibrium;
+            let delta: Vec<f64> = (0..lay.error_len())
+                .map(|i| 1e-4 * ((i * 5 % 13) as f64 - 6.0) / 6.0)
+                .collect();
+            let mut x = vec![0.0; lay.state_len()];
+            lay.retract(&eq.state, &delta, &mut x);
+            assert!(team.modes(&x).iter().all(|t| *t), "{name}: taut");
+            let exact = team.tensions(&x);
+            let ours = taut_tensions(&team, &x);
+            let worst = exact
+                .iter()
+                .zip(&ours)
+                .fold(0.0f64, |a, (e, o)| a.max((e - o).abs()));
+            assert!(worst < 1e-12, "{name}: {worst}");
+            let hold =
+                crate::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+            let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+            let (_, g) = nmpc.tension_rows(&x);
+            let h = 1e-6;
+            let mut worst = 0.0f64;
+            for j in 0..lay.error_len() {
+                let at = |s: f64| {
+                    let mut d = vec![0.0; lay.error_len()];
+                    d[j] = s;
+                    let mut y = vec![0.0; lay.state_len()];
+                    lay.retract(&x, &d, &mut y);
+                    taut_tensions(&team, &y)
+                };
+                let (p, m) = (at(h), at(-h));
+                for i in 0..team.n() {
+                    let fd = (p[i] - m[i]) / (2.0 * h);
+                    worst = worst.max((fd - g[(i, j)]).abs() / (1.0 + g[(i, j)].abs()));
+                }
+            }
+            assert!(worst < 1e-6, "{name}: gradient off by {worst}");
+        }
+    }
 
     /// The dual-number sensitivities of the shooting map against central differences of
     /// the same map through the retraction (step 1e-6: truncation 1e-12, rounding

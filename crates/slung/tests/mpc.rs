@@ -70,3 +70,48 @@ fn the_nmpc_settles_an_offset_load() {
     );
     assert!(err < 1e-3, "{err}");
 }
+
+/// The tension band binds: the load falling at 0.4 m/s onto taut cables, one control
+/// step of 8 Gauss-Newton iterations (the SQP converged, so the linearised rows are the
+/// law). Without the band the predicted tensions peak well above the band's top; with
+/// it every predicted node is inside to 1e-6 N.
+#[test]
+fn the_tension_band_holds_at_every_predicted_node() {
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_velocity().start + 2] -= 0.4;
+    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    let band = [0.5 * hover_max, 1.3 * hover_max];
+    let peak = |constrained: bool| {
+        let settings = NmpcSettings {
+            iterations: 8,
+            tension_band: Some(band),
+            tension_constraints: constrained,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        nmpc.step(0.0, &x0);
+        assert_eq!(nmpc.relaxed_steps(), 0, "a point inside the band exists");
+        let nodes = nmpc.predicted();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for x in &nodes[1..] {
+            for t in nmpc.predicted_tensions(x) {
+                lo = lo.min(t);
+                hi = hi.max(t);
+            }
+        }
+        (lo, hi)
+    };
+    let (free_lo, free_hi) = peak(false);
+    let (lo, hi) = peak(true);
+    println!(
+        "band [{:.3}, {:.3}] N: predicted tensions {free_lo:.3} .. {free_hi:.3} N without it, {lo:.3} .. {hi:.3} N with it",
+        band[0], band[1]
+    );
+    assert!(
+        free_hi > band[1] + 0.1 || free_lo < band[0] - 0.1,
+        "the band must bind"
+    );
+    assert!(lo >= band[0] - 1e-6 && hi <= band[1] + 1e-6, "{lo} .. {hi}");
+}

@@ -14,6 +14,7 @@ use crate::equilibrium::Equilibrium;
 use crate::flatness::{FlatPlan, FlatSettings, Waypoints, plan_flat};
 use crate::flight::Flight;
 use crate::model::Team;
+use crate::mpc::{Nmpc, NmpcSettings};
 use crate::trajectory::{SampledTrajectory, Trajectory};
 
 /// The controller of a sweep's runs.
@@ -43,6 +44,8 @@ pub enum SweepDesign {
     Geometric(SampledTrajectory, GeometricGains),
     /// The geometric cascade tracking a plan.
     GeometricPlan(Box<FlatPlan>, GeometricGains),
+    /// The NMPC tracking the sweep's reference (it runs at the flight's control rate).
+    Nmpc(NmpcSettings),
 }
 
 /// What the runs track: the equilibrium (held) or a plan.
@@ -152,6 +155,27 @@ pub fn run_design(
             progress,
         ),
         SweepDesign::Lqr(d) => sweep(flown, r, || LqrController::new(d, team), settings, runs, progress),
+        SweepDesign::Nmpc(nmpc) => {
+            if settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
+                return Err(PipelineError::Settings(
+                    "the NMPC runs once per control instant: give flight conditions with `control_rate`"
+                        .into(),
+                ));
+            }
+            let make = || match reference {
+                SweepReference::Hold(h) => Nmpc::new(team, h.clone(), nmpc.clone()),
+                SweepReference::Plan(p) => Nmpc::new(team, p.as_ref().clone(), nmpc.clone()),
+            };
+            make().map_err(|e| PipelineError::Settings(format!("the NMPC: {e}")))?;
+            sweep(
+                flown,
+                r,
+                || make().expect("checked above"),
+                settings,
+                runs,
+                progress,
+            )
+        }
         SweepDesign::TimeVarying(d) => sweep(
             flown,
             r,
