@@ -106,6 +106,8 @@ struct Nodes {
     failures: usize,
     /// Steps solved again without the tension band.
     relaxed: usize,
+    /// QPs stopped at the iteration limit (their iterate used).
+    unconverged: usize,
 }
 
 /// The NMPC controller (see the module documentation).
@@ -283,6 +285,7 @@ impl Nmpc {
                 times: Vec::new(),
                 failures: 0,
                 relaxed: 0,
+                unconverged: 0,
             }),
         })
     }
@@ -498,6 +501,9 @@ impl Nmpc {
                 nodes.relaxed += 1;
             }
             time.qp += qp_clock.elapsed().as_secs_f64();
+            if sol.status == QpStatus::MaxIterations {
+                nodes.unconverged += 1;
+            }
             if sol.status != QpStatus::Solved && sol.status != QpStatus::MaxIterations {
                 nodes.failures += 1;
                 break;
@@ -575,13 +581,14 @@ impl Controller for Nmpc {
         let (its, _) = median(&|t| t.qp_iterations as f64);
         Some(format!(
             "{} steps, median {:.2} ms, worst {:.2} ms per step (median linearisation {:.2} ms, \
-             QP {:.2} ms in {its} iterations); {} QP failures, {} steps without the tension band",
+             QP {:.2} ms in {its} iterations); {} QP failures, {} QPs at the iteration limit, {} steps solved again without the tension band",
             nodes.times.len(),
             1e3 * total,
             1e3 * worst,
             1e3 * lin,
             1e3 * qp,
             nodes.failures,
+            nodes.unconverged,
             nodes.relaxed
         ))
     }

@@ -235,6 +235,29 @@ fn cholesky(m: &mut Mat<f64>) -> bool {
     true
 }
 
+/// [`cholesky`], and when it fails, again with `delta I` added for `delta` from 1e-12 to
+/// 1e-6 of the largest diagonal entry: late in an interior-point solve the barrier's
+/// weights (`lambda / s` of active rows, up to 1e12 and more) make `R + B^T P B` lose
+/// its definiteness to rounding alone; a program that is not convex has a negative
+/// curvature of the data's own size and still fails.
+fn cholesky_regularised(m: &mut Mat<f64>) -> bool {
+    let keep = m.clone();
+    if cholesky(m) {
+        return true;
+    }
+    let size = (0..keep.nrows()).fold(0.0f64, |a, i| a.max(keep[(i, i)].abs()));
+    for delta in [1e-12, 1e-10, 1e-8, 1e-6] {
+        m.copy_from(&keep);
+        for i in 0..m.nrows() {
+            m[(i, i)] += delta * size;
+        }
+        if cholesky(m) {
+            return true;
+        }
+    }
+    false
+}
+
 /// Overwrites the columns of `y` with `L^{-1} y` (`l` lower triangular).
 fn forward(l: &Mat<f64>, y: &mut Mat<f64>) {
     solve_lower_triangular_in_place(l.as_ref(), y.as_mut(), Par::Seq);
@@ -491,10 +514,25 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                 + s.upper.iter().filter(|v| v.is_finite()).count()
         })
         .sum();
-    let scale = 1.0
+    // Scales of the tests: stationarity per component against its own linear cost (a
+    // large penalty on one variable, a constraint's slack say, must not loosen the
+    // others); the primal residuals against the data they are made of.
+    let dual_scale = 1.0
         + st.iter()
             .map(|s| inf_norm(&s.qv).max(inf_norm(&s.rv)))
             .fold(0.0f64, f64::max);
+    let finite_norm = |v: &[f64]| {
+        v.iter()
+            .filter(|x| x.is_finite())
+            .fold(0.0f64, |a, x| a.max(x.abs()))
+    };
+    let primal_scale = 1.0
+        + st.iter()
+            .map(|s| {
+                let b = s.dynamics.as_ref().map_or(0.0, |(_, _, c)| inf_norm(c));
+                b.max(finite_norm(&s.lower)).max(finite_norm(&s.upper))
+            })
+            .fold(inf_norm(&qp.x0), f64::max);
     let mut factor = Factor::new(st);
     let mut res = Residuals {
         rx: st.iter().map(|s| vec![0.0; s.nx()]).collect(),
@@ -570,15 +608,25 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         };
         let max_of = |v: &[Vec<f64>]| v.iter().map(|v| inf_norm(v)).fold(0.0f64, f64::max);
         let stat = max_of(&res.rx).max(max_of(&res.ru));
+        let relative = |r: &[Vec<f64>], x_part: bool| {
+            r.iter()
+                .zip(st)
+                .flat_map(|(v, s)| {
+                    let g = if x_part { &s.qv } else { &s.rv };
+                    v.iter().zip(g).map(|(r, g)| r.abs() / (1.0 + g.abs()))
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let stat_scaled = relative(&res.rx, true).max(relative(&res.ru, false));
         let dynr = max_of(&res.dynamics);
         let bnd = max_of(&res.lower).max(max_of(&res.upper));
         residuals = [stat, dynr, bnd, mu];
         iterations = it;
         // The gap far below the residuals: an active side with a small multiplier would
         // otherwise stay `mu / lambda` away from its bound.
-        if stat <= settings.tol * scale
-            && dynr <= settings.tol * scale
-            && bnd <= settings.tol * scale
+        if stat_scaled <= settings.tol
+            && dynr <= settings.tol * primal_scale
+            && bnd <= settings.tol * primal_scale
             && mu <= 1e-5 * settings.tol
         {
             status = QpStatus::Solved;
@@ -595,12 +643,12 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
             .iter()
             .map(|d| inf_norm(&d.l_l).max(inf_norm(&d.l_u)))
             .fold(0.0f64, f64::max);
-        if primal > settings.tol * scale && stalled >= 10 && lam_max > 1e8 * scale {
+        if primal > settings.tol * primal_scale && stalled >= 10 && lam_max > 1e8 * dual_scale {
             status = QpStatus::Infeasible;
             break;
         }
         if it == settings.max_iterations {
-            if primal > 1e-6 * scale {
+            if primal > 1e-6 * primal_scale {
                 status = QpStatus::Infeasible;
             }
             break;
@@ -825,7 +873,7 @@ fn factorize(st: &[OcpStage], pat: &[Pattern], weights: &[Vec<f64>], f: &mut Fac
         rux.copy_from(&s.s);
         add_weighted(rux, w, (&s.cu, &p.cu), (&s.cx, &p.cx));
         mm(rux, true, b.transpose(), pa.as_ref(), 1.0);
-        if !cholesky(ruu) {
+        if !cholesky_regularised(ruu) {
             return Err(k);
         }
         // Y = L^{-1} Rux; P_k = Q~ + A^T P A - Y^T Y; K = -L^{-T} Y.
