@@ -4,7 +4,7 @@
 //! each case with its success criterion.
 
 use crate::paths::{InFile, OutDir, Spec};
-use crate::sweep::{Design, Reference, geometric_design, run_sweep};
+use crate::sweep::{Design, Reference, geometric_design, run_nmpc_sweep, run_sweep};
 use anyhow::{Context, Result, bail};
 use slung::control::{LqrWeights, RiccatiSettings, lqr};
 use slung::flatness::{FlatSettings, plan_flat};
@@ -31,6 +31,17 @@ pub struct CompareArgs {
     /// documented defaults).
     #[arg(long)]
     gains: Option<InFile>,
+    /// Only these cases (comma-separated names, as in compare.csv; default: all).
+    #[arg(long, value_delimiter = ',')]
+    cases: Option<Vec<String>>,
+    /// Fly the NMPC too (its defaults) on every case, at the case's control rate or
+    /// 100 Hz where the case has none; its rows give the median wall time per control
+    /// step.
+    #[arg(long)]
+    nmpc: bool,
+    /// Runs per case of the NMPC (each costs seconds of one core).
+    #[arg(long, default_value_t = 20)]
+    nmpc_runs: usize,
     /// Directory for compare.csv and compare.png/svg.
     #[arg(long)]
     out: OutDir,
@@ -236,7 +247,13 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     let tv = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
     let gains = crate::inputs::geometric_gains(a.gains.as_ref())?;
     let dir = a.out.stage()?;
-    let mut csv = "case,controller,runs,successes,success_rate,median_settling_time,median_final_load_error,criterion\n".to_string();
+    if a.nmpc && !(1..=slung::pipeline::MAX_RUNS).contains(&a.nmpc_runs) {
+        bail!(
+            "--nmpc-runs: give 1 to {} runs per case",
+            slung::pipeline::MAX_RUNS
+        );
+    }
+    let mut csv = "case,controller,runs,successes,success_rate,median_settling_time,median_final_load_error,criterion,median_step_ms\n".to_string();
     let mut curves = vec![
         Curve {
             label: "LQR (TVLQR for the plan)".into(),
@@ -247,14 +264,34 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
             points: Vec::new(),
         },
     ];
+    if a.nmpc {
+        curves.push(Curve {
+            label: format!("NMPC ({} runs per case)", a.nmpc_runs),
+            points: Vec::new(),
+        });
+    }
     say!(
-        "{} (n = {}): the paper's LQR and the geometric controller on the same seeded cases, {} runs each",
+        "{} (n = {}): the paper's LQR and the geometric controller{} on the same seeded cases, {} runs each",
         team.name(),
         team.n(),
+        if a.nmpc { " (and the NMPC)" } else { "" },
         a.runs
     );
     let runs: Vec<usize> = (0..a.runs).collect();
-    for (k, case) in cases().iter().enumerate() {
+    let all = cases();
+    if let Some(names) = &a.cases {
+        if let Some(bad) = names.iter().find(|n| !all.iter().any(|c| c.name == n.as_str())) {
+            let known: Vec<&str> = all.iter().map(|c| c.name).collect();
+            bail!("--cases: no case {bad}; the cases are {}", known.join(", "));
+        }
+    }
+    for (k, case) in all.iter().enumerate() {
+        if a.cases
+            .as_ref()
+            .is_some_and(|names| !names.iter().any(|n| n == case.name))
+        {
+            continue;
+        }
         let settings = SweepSettings {
             runs: a.runs,
             seed: a.seed,
@@ -276,6 +313,56 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         };
         let mut line = format!("  {:18}", case.name);
         for (c, curve) in curves.iter_mut().enumerate() {
+            let f = |v: f64| {
+                if v.is_finite() {
+                    slung::numfmt::Num(v).to_string()
+                } else {
+                    String::new()
+                }
+            };
+            if c == 2 {
+                // The NMPC: at the case's control rate, or 100 Hz.
+                let mut flight = case.flight.clone().unwrap_or_default();
+                flight.control_rate.get_or_insert(100.0);
+                let settings = SweepSettings {
+                    runs: a.nmpc_runs,
+                    flight: Some(flight),
+                    ..settings.clone()
+                };
+                let reference = if case.plan {
+                    Reference::Plan(Box::new(plan.clone()))
+                } else {
+                    Reference::Hold(hold.clone())
+                };
+                let nruns: Vec<usize> = (0..a.nmpc_runs).collect();
+                let (out, mut times) = run_nmpc_sweep(
+                    &team,
+                    truth.as_ref(),
+                    &reference,
+                    &slung::mpc::NmpcSettings::default(),
+                    &settings,
+                    &nruns,
+                    a.threads,
+                    &format!("{} nmpc", case.name),
+                )?;
+                times.sort_by(f64::total_cmp);
+                let step = times.get(times.len() / 2).map_or(f64::NAN, |t| 1e3 * t);
+                let s = SweepSummary::of(&out);
+                csv.push_str(&format!(
+                    "{},nmpc,{},{},{},{},{},{},{}\n",
+                    case.name,
+                    s.runs,
+                    s.successes,
+                    s.rate(),
+                    f(s.settling[0]),
+                    f(s.final_error[0]),
+                    case.criterion.replace(',', ";"),
+                    f(step)
+                ));
+                curve.points.push((k as f64, 100.0 * s.rate()));
+                line.push_str(&format!("  nmpc {:>5.1} % ({step:.1} ms/step)", 100.0 * s.rate()));
+                continue;
+            }
             let (reference, design) = match (c, case.plan) {
                 (0, false) => (Reference::Hold(hold.clone()), Design::Lqr(design.clone())),
                 (0, true) => (
@@ -303,15 +390,8 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 &format!("{} {label}", case.name),
             )?;
             let s = SweepSummary::of(&out);
-            let f = |v: f64| {
-                if v.is_finite() {
-                    slung::numfmt::Num(v).to_string()
-                } else {
-                    String::new()
-                }
-            };
             csv.push_str(&format!(
-                "{},{label},{},{},{},{},{},{}\n",
+                "{},{label},{},{},{},{},{},{},\n",
                 case.name,
                 s.runs,
                 s.successes,
@@ -331,7 +411,11 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         &dir,
         "compare",
         &Axes {
-            title: format!("{}: success rate per case, LQR against geometric", team.name()),
+            title: format!(
+                "{}: success rate per case, LQR against geometric{}",
+                team.name(),
+                if a.nmpc { " and NMPC" } else { "" }
+            ),
             x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass"
                 .into(),
             y: "success rate (%)".into(),

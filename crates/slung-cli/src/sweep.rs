@@ -213,6 +213,35 @@ pub(crate) fn run_sweep(
     threads: Option<usize>,
     label: &str,
 ) -> Result<Vec<RunOutcome>> {
+    in_pool(threads, runs.len(), label, |tick| {
+        slung::pipeline::run_design(team, truth, reference, design, settings, runs, Some(tick))
+    })
+}
+
+/// The NMPC's runs of a sweep, with every control step's wall time (s).
+pub(crate) fn run_nmpc_sweep(
+    team: &Team,
+    truth: Option<&Team>,
+    reference: &Reference,
+    nmpc: &slung::mpc::NmpcSettings,
+    settings: &SweepSettings,
+    runs: &[usize],
+    threads: Option<usize>,
+    label: &str,
+) -> Result<(Vec<RunOutcome>, Vec<f64>)> {
+    in_pool(threads, runs.len(), label, |tick| {
+        slung::pipeline::nmpc_sweep(team, truth, reference, nmpc, settings, runs, Some(tick))
+    })
+}
+
+/// Runs `work` on a pool of `threads` (default: all cores) with a progress bar of
+/// `total` runs that `work` ticks once per run.
+fn in_pool<T: Send>(
+    threads: Option<usize>,
+    total: usize,
+    label: &str,
+    work: impl FnOnce(&(dyn Fn() + Sync)) -> Result<T, slung::pipeline::PipelineError> + Send,
+) -> Result<T> {
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {
         if !(1..=MAX_THREADS).contains(&t) {
@@ -221,15 +250,13 @@ pub(crate) fn run_sweep(
         builder = builder.num_threads(t);
     }
     let pool = builder.build().context("thread pool")?;
-    let bar = crate::progress::bar(runs.len(), label, "runs");
+    let bar = crate::progress::bar(total, label, "runs");
     let done = AtomicU64::new(0);
     let tick = || {
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         bar.set_position(d);
     };
-    let out = pool.install(|| {
-        slung::pipeline::run_design(team, truth, reference, design, settings, runs, Some(&tick))
-    })?;
+    let out = pool.install(|| work(&tick))?;
     bar.finish_and_clear();
     Ok(out)
 }

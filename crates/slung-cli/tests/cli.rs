@@ -1461,6 +1461,41 @@ fn compare_runs_both_controllers_on_the_same_cases() {
     assert!(dir.join("compare.png").exists());
 }
 
+/// `slung compare --nmpc` adds the NMPC's rows with its median time per control step;
+/// `--cases` picks cases by name and refuses an unknown one with the list.
+#[test]
+fn compare_adds_the_nmpc_with_its_step_time() {
+    let dir = tmp("compare-nmpc");
+    let o = slung(&[
+        "compare",
+        "--runs",
+        "2",
+        "--cases",
+        "latency-10ms",
+        "--nmpc",
+        "--nmpc-runs",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.join("compare.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 3, "{text}");
+    let nmpc = &rows[2];
+    assert_eq!(
+        (nmpc[0], nmpc[1], nmpc[2]),
+        ("latency-10ms", "nmpc", "1"),
+        "{text}"
+    );
+    let step: f64 = nmpc[8].parse().unwrap();
+    assert!(step > 0.0 && step < 1e3, "{text}");
+    assert!(rows[0][8].is_empty(), "no step time for LQR: {text}");
+    let o = slung(&["compare", "--cases", "nope", "--out", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("fig4-catch"), "{}", stderr(&o));
+}
+
 /// `--gains FILE` for the geometric controller: the shipped gentle set flies the catch;
 /// an unknown key is refused with its place, and `--gains` without the geometric
 /// controller is refused.

@@ -121,6 +121,17 @@ pub struct Nmpc {
     /// The tension band kept (N), if any.
     band: Option<[f64; 2]>,
     nodes: RefCell<Nodes>,
+    /// Where the step times go when the controller is dropped (a sweep's runs).
+    sink: Option<Arc<std::sync::Mutex<Vec<f64>>>>,
+}
+
+impl Drop for Nmpc {
+    fn drop(&mut self) {
+        if let Some(sink) = &self.sink {
+            let times = self.nodes.get_mut().times.iter().map(|t| t.total);
+            sink.lock().unwrap_or_else(|e| e.into_inner()).extend(times);
+        }
+    }
 }
 
 /// `y - x_ref` in the error state, generic in `y`'s scalar, exact to first order at
@@ -278,6 +289,7 @@ impl Nmpc {
             weights,
             terminal,
             band,
+            sink: None,
             nodes: RefCell::new(Nodes {
                 x,
                 u,
@@ -531,6 +543,12 @@ impl Nmpc {
     /// Wall time of every control step so far (s).
     pub fn step_times(&self) -> Vec<f64> {
         self.nodes.borrow().times.iter().map(|t| t.total).collect()
+    }
+
+    /// Hands every step's wall time (s) to `sink` when the controller is dropped.
+    pub fn with_time_sink(mut self, sink: Arc<std::sync::Mutex<Vec<f64>>>) -> Self {
+        self.sink = Some(sink);
+        self
     }
 
     /// The predicted states at the nodes (after the last step).

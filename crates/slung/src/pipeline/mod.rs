@@ -19,7 +19,8 @@ mod recipe;
 mod recovery;
 mod sweep;
 pub use recipe::{
-    SweepController, SweepDesign, SweepRecipe, SweepReference, discrete_design, geometric_design, run_design,
+    SweepController, SweepDesign, SweepRecipe, SweepReference, discrete_design, geometric_design, nmpc_sweep,
+    run_design,
 };
 pub use recovery::{RecoveryReport, Supervisor};
 pub use sweep::{

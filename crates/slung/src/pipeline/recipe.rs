@@ -156,25 +156,7 @@ pub fn run_design(
         ),
         SweepDesign::Lqr(d) => sweep(flown, r, || LqrController::new(d, team), settings, runs, progress),
         SweepDesign::Nmpc(nmpc) => {
-            if settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
-                return Err(PipelineError::Settings(
-                    "the NMPC runs once per control instant: give flight conditions with `control_rate`"
-                        .into(),
-                ));
-            }
-            let make = || match reference {
-                SweepReference::Hold(h) => Nmpc::new(team, h.clone(), nmpc.clone()),
-                SweepReference::Plan(p) => Nmpc::new(team, p.as_ref().clone(), nmpc.clone()),
-            };
-            make().map_err(|e| PipelineError::Settings(format!("the NMPC: {e}")))?;
-            sweep(
-                flown,
-                r,
-                || make().expect("checked above"),
-                settings,
-                runs,
-                progress,
-            )
+            nmpc_sweep(team, truth, reference, nmpc, settings, runs, progress).map(|(out, _)| out)
         }
         SweepDesign::TimeVarying(d) => sweep(
             flown,
@@ -185,6 +167,40 @@ pub fn run_design(
             progress,
         ),
     }
+}
+
+/// The NMPC's runs of a sweep (at the flight's control rate), with the wall time (s) of
+/// every control step of every run, in no particular order.
+pub fn nmpc_sweep(
+    team: &Team,
+    truth: Option<&Team>,
+    reference: &SweepReference,
+    nmpc: &NmpcSettings,
+    settings: &SweepSettings,
+    runs: &[usize],
+    progress: Option<&(dyn Fn() + Sync)>,
+) -> Result<(Vec<RunOutcome>, Vec<f64>), PipelineError> {
+    if settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
+        return Err(PipelineError::Settings(
+            "the NMPC runs once per control instant: give flight conditions with `control_rate`".into(),
+        ));
+    }
+    let make = || match reference {
+        SweepReference::Hold(h) => Nmpc::new(team, h.clone(), nmpc.clone()),
+        SweepReference::Plan(p) => Nmpc::new(team, p.as_ref().clone(), nmpc.clone()),
+    };
+    make().map_err(|e| PipelineError::Settings(format!("the NMPC: {e}")))?;
+    let sink = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let out = sweep(
+        truth.unwrap_or(team),
+        reference.as_dyn(),
+        || make().expect("checked above").with_time_sink(sink.clone()),
+        settings,
+        runs,
+        progress,
+    )?;
+    let times = std::mem::take(&mut *sink.lock().unwrap_or_else(|e| e.into_inner()));
+    Ok((out, times))
 }
 
 /// Everything `slung sweep` is told, as values: the design team, the equilibrium and
