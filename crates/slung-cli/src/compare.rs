@@ -279,11 +279,11 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     );
     let runs: Vec<usize> = (0..a.runs).collect();
     let all = cases();
-    if let Some(names) = &a.cases {
-        if let Some(bad) = names.iter().find(|n| !all.iter().any(|c| c.name == n.as_str())) {
-            let known: Vec<&str> = all.iter().map(|c| c.name).collect();
-            bail!("--cases: no case {bad}; the cases are {}", known.join(", "));
-        }
+    if let Some(names) = &a.cases
+        && let Some(bad) = names.iter().find(|n| !all.iter().any(|c| c.name == n.as_str()))
+    {
+        let known: Vec<&str> = all.iter().map(|c| c.name).collect();
+        bail!("--cases: no case {bad}; the cases are {}", known.join(", "));
     }
     for (k, case) in all.iter().enumerate() {
         if a.cases
