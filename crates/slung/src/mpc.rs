@@ -312,32 +312,35 @@ impl Nmpc {
     fn rk4<T: Scalar>(&self, x: &[T], u: &[T]) -> Vec<T> {
         let steps = (self.h() / self.settings.max_step - 1e-9).ceil().max(1.0) as usize;
         let h = self.h() / steps as f64;
-        let mut y = x.to_vec();
-        for _ in 0..steps {
-            y = self.rk4_step(&y, u, h);
-        }
-        y
-    }
-
-    fn rk4_step<T: Scalar>(&self, x: &[T], u: &[T], h: f64) -> Vec<T> {
         let taut = vec![true; self.team.n()];
         let modes = CableModes::Fixed(&taut);
         let d = x.len();
-        let f = |y: &[T]| {
-            let mut dy = vec![T::from(0.0); d];
-            self.team.f_modes(y, u, modes, &mut dy);
-            dy
-        };
-        let k1 = f(x);
-        let y2: Vec<T> = x.iter().zip(&k1).map(|(a, k)| *a + *k * (0.5 * h)).collect();
-        let k2 = f(&y2);
-        let y3: Vec<T> = x.iter().zip(&k2).map(|(a, k)| *a + *k * (0.5 * h)).collect();
-        let k3 = f(&y3);
-        let y4: Vec<T> = x.iter().zip(&k3).map(|(a, k)| *a + *k * h).collect();
-        let k4 = f(&y4);
-        (0..d)
-            .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * (h / 6.0))
-            .collect()
+        let zero = T::from(0.0);
+        // One buffer each for the stages and the point they are taken at.
+        let (mut y, mut k, mut acc, mut at) = (x.to_vec(), vec![zero; d], vec![zero; d], vec![zero; d]);
+        for _ in 0..steps {
+            // k1 at y; then k2, k3 at y + c h k; k4 at y + h k3; acc sums the weights.
+            self.team.f_modes(&y, u, modes, &mut k);
+            for i in 0..d {
+                acc[i] = k[i];
+                at[i] = y[i] + k[i] * (0.5 * h);
+            }
+            self.team.f_modes(&at, u, modes, &mut k);
+            for i in 0..d {
+                acc[i] += k[i] * 2.0;
+                at[i] = y[i] + k[i] * (0.5 * h);
+            }
+            self.team.f_modes(&at, u, modes, &mut k);
+            for i in 0..d {
+                acc[i] += k[i] * 2.0;
+                at[i] = y[i] + k[i] * h;
+            }
+            self.team.f_modes(&at, u, modes, &mut k);
+            for i in 0..d {
+                y[i] += (acc[i] + k[i]) * (h / 6.0);
+            }
+        }
+        y
     }
 
     /// `A`, `B` and the defect of interval `k` about nodes `x`, `u` (and `x_next`).

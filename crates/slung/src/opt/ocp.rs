@@ -151,20 +151,62 @@ fn inf_norm(v: &[f64]) -> f64 {
 
 /// `out = M x`, or `out += M x` (column by column: contiguous in faer's layout). The
 /// matrix-vector kernels run under `pulp`'s dispatch, so that they are compiled for the
-/// machine's vector instructions (the crate itself is built for baseline x86-64).
+/// machine's vector instructions (the crate itself is built for baseline x86-64): a
+/// [`pulp::WithSimd`] whose body is inlined into the dispatched function.
 fn gemv(out: &mut [f64], m: &Mat<f64>, x: &[f64], add: bool) {
-    pulp::Arch::new().dispatch(|| {
-        if !add {
-            out.fill(0.0);
-        }
-        for (j, xj) in x.iter().enumerate() {
-            if *xj != 0.0 {
-                for (o, v) in out.iter_mut().zip(m.col_as_slice(j)) {
-                    *o += v * xj;
+    pulp::Arch::new().dispatch(Kernel::Mv { out, m, x, add })
+}
+
+/// `out = M^T x`, or `out += M^T x` (a dot product per column).
+fn gemtv(out: &mut [f64], m: &Mat<f64>, x: &[f64], add: bool) {
+    pulp::Arch::new().dispatch(Kernel::Mtv { out, m, x, add })
+}
+
+/// The matrix-vector kernels, as one [`pulp::WithSimd`].
+enum Kernel<'a> {
+    Mv {
+        out: &'a mut [f64],
+        m: &'a Mat<f64>,
+        x: &'a [f64],
+        add: bool,
+    },
+    Mtv {
+        out: &'a mut [f64],
+        m: &'a Mat<f64>,
+        x: &'a [f64],
+        add: bool,
+    },
+}
+
+impl pulp::WithSimd for Kernel<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        match self {
+            Kernel::Mv { out, m, x, add } => {
+                if !add {
+                    out.fill(0.0);
+                }
+                for (j, xj) in x.iter().enumerate() {
+                    if *xj != 0.0 {
+                        for (o, v) in out.iter_mut().zip(m.col_as_slice(j)) {
+                            *o += v * xj;
+                        }
+                    }
+                }
+            }
+            Kernel::Mtv { out, m, x, add } => {
+                for (j, o) in out.iter_mut().enumerate() {
+                    let d = dot(m.col_as_slice(j), x);
+                    if add {
+                        *o += d;
+                    } else {
+                        *o = d;
+                    }
                 }
             }
         }
-    })
+    }
 }
 
 /// `a . b` in eight independent partial sums (a single running sum is one long chain of
@@ -185,20 +227,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     acc.iter().sum::<f64>() + tail
-}
-
-/// `out = M^T x`, or `out += M^T x` (a dot product per column).
-fn gemtv(out: &mut [f64], m: &Mat<f64>, x: &[f64], add: bool) {
-    pulp::Arch::new().dispatch(|| {
-        for (j, o) in out.iter_mut().enumerate() {
-            let d = dot(m.col_as_slice(j), x);
-            if add {
-                *o += d;
-            } else {
-                *o = d;
-            }
-        }
-    })
 }
 
 /// `dst = lhs * rhs` or `dst += alpha lhs * rhs` on views, one thread.
