@@ -880,6 +880,83 @@ fn geometric(team: &PyTeam, reference: &Bound<'_, PyAny>, gains: Option<&str>) -
     Ok(g)
 }
 
+/// The nonlinear MPC (slung::mpc) holding an Equilibrium or tracking a Plan; it runs at
+/// the flight's control rate, so `simulate` needs flight conditions with `control_rate`.
+#[pyclass(name = "Nmpc", module = "slung", frozen)]
+pub(crate) struct PyNmpc {
+    reference: GeometricReference,
+    settings: slung::mpc::NmpcSettings,
+    times: std::sync::Arc<Mutex<Vec<f64>>>,
+}
+
+impl PyNmpc {
+    fn build(&self, team: &Team) -> PyResult<slung::mpc::Nmpc> {
+        use slung::mpc::Nmpc;
+        match &self.reference {
+            GeometricReference::Hold(r) => Nmpc::new(team, r.clone(), self.settings.clone()),
+            GeometricReference::Plan(p) => Nmpc::new(team, p.as_ref().clone(), self.settings.clone()),
+        }
+        .map_err(value_error)
+    }
+}
+
+#[pymethods]
+impl PyNmpc {
+    /// Wall time (s) of every control step of the most recent `simulate` with this
+    /// controller.
+    #[getter]
+    fn step_times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let t = self.times.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        t.into_pyarray(py)
+    }
+}
+
+/// The NMPC of `team` holding `reference` (an Equilibrium) or tracking it (a Plan):
+/// `nodes` intervals over `horizon` s, `iterations` Gauss-Newton QPs per control step,
+/// every predicted cable tension within `tension_band` (N; default from a twentieth of
+/// the least tension at the reference's start up) unless `tension_constraints` is false.
+#[pyfunction]
+#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true))]
+fn nmpc(
+    team: &PyTeam,
+    reference: &Bound<'_, PyAny>,
+    horizon: f64,
+    nodes: usize,
+    iterations: usize,
+    tension_band: Option<(f64, f64)>,
+    tension_constraints: bool,
+) -> PyResult<PyNmpc> {
+    let t = &team.team;
+    let reference = if let Ok(e) = reference.downcast::<PyEquilibrium>() {
+        let e = &e.get().eq;
+        GeometricReference::Hold(
+            slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
+                .map_err(value_error)?,
+        )
+    } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
+        GeometricReference::Plan(Box::new(p.get().plan.clone()))
+    } else {
+        return Err(PyValueError::new_err(
+            "reference must be an Equilibrium or a Plan",
+        ));
+    };
+    let settings = slung::mpc::NmpcSettings {
+        horizon,
+        nodes,
+        iterations,
+        tension_band: tension_band.map(|(a, b)| [a, b]),
+        tension_constraints,
+        ..Default::default()
+    };
+    let n = PyNmpc {
+        reference,
+        settings,
+        times: Default::default(),
+    };
+    n.build(t)?;
+    Ok(n)
+}
+
 /// Flight conditions from a flight file's TOML text (MODEL.md "Flight conditions").
 fn flight(team: &Team, text: Option<&str>) -> PyResult<Option<slung::flight::Flight>> {
     text.map(|t| {
@@ -1031,6 +1108,7 @@ impl Controller for Callback {
 enum ControllerSpec {
     Dlqr(Box<slung::control::discrete::DiscreteLqr>),
     Geometric(Box<slung::control::geometric::GeometricController>),
+    Nmpc(Box<slung::mpc::Nmpc>),
     Lqr(Lqr),
     TimeVarying(TimeVaryingLqr),
     Hover(Vec<f64>),
@@ -1047,6 +1125,13 @@ fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec
     if let Ok(l) = c.downcast::<PyLqr>() {
         return Ok(ControllerSpec::Lqr(l.get().lqr.clone()));
     }
+    if let Ok(m) = c.downcast::<PyNmpc>() {
+        let m = m.get();
+        m.times.lock().unwrap_or_else(|p| p.into_inner()).clear();
+        return Ok(ControllerSpec::Nmpc(Box::new(
+            m.build(team)?.with_time_sink(m.times.clone()),
+        )));
+    }
     if let Ok(l) = c.downcast::<PyTimeVarying>() {
         return Ok(ControllerSpec::TimeVarying(l.get().tv.clone()));
     }
@@ -1061,7 +1146,7 @@ fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec
         return Ok(ControllerSpec::Callable(c.clone().unbind()));
     }
     Err(PyValueError::new_err(
-        "controller must be an Lqr, a TimeVaryingLqr, a DiscreteLqr, a Geometric, an Equilibrium (its thrusts held) or a callable u = k(t, x)",
+        "controller must be an Lqr, a TimeVaryingLqr, a DiscreteLqr, a Geometric, an Nmpc, an Equilibrium (its thrusts held) or a callable u = k(t, x)",
     ))
 }
 
@@ -1119,9 +1204,11 @@ fn simulate(
     };
     let spec = controller_spec(t, controller)?;
     let callback_error: Mutex<Option<PyErr>> = Mutex::new(None);
-    if matches!(spec, ControllerSpec::Dlqr(_)) && conditions.as_ref().and_then(|f| f.control_rate).is_none() {
+    if matches!(spec, ControllerSpec::Dlqr(_) | ControllerSpec::Nmpc(_))
+        && conditions.as_ref().and_then(|f| f.control_rate).is_none()
+    {
         return Err(PyValueError::new_err(
-            "a DiscreteLqr runs at a control rate: give flight conditions with `control_rate`",
+            "a DiscreteLqr or an Nmpc runs at a control rate: give flight conditions with `control_rate`",
         ));
     }
     let latency = conditions.as_ref().map_or(0.0, |f| f.latency);
@@ -1135,6 +1222,7 @@ fn simulate(
                 &d, t, latency,
             )),
             ControllerSpec::Geometric(g) => run(g.as_ref()),
+            ControllerSpec::Nmpc(m) => run(m.as_ref()),
             ControllerSpec::Lqr(l) => run(&LqrController::new(&l, t)),
             ControllerSpec::TimeVarying(d) => run(&TvlqrController::new(&d, t)),
             ControllerSpec::Hover(thrusts) => run(&slung::HoverController { thrusts }),
@@ -1235,8 +1323,10 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrace>()?;
     m.add_class::<PyDiscreteLqr>()?;
     m.add_class::<PyGeometric>()?;
+    m.add_class::<PyNmpc>()?;
     m.add_function(wrap_pyfunction!(dlqr, m)?)?;
     m.add_function(wrap_pyfunction!(geometric, m)?)?;
+    m.add_function(wrap_pyfunction!(nmpc, m)?)?;
     m.add_class::<plans::PyPlan>()?;
     m.add_class::<plans::PyDircol>()?;
     m.add_function(wrap_pyfunction!(symmetric_formation, m)?)?;

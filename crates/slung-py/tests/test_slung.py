@@ -199,6 +199,25 @@ def test_the_geometric_controller_and_a_wrong_model_match_the_cli(tmp_path, pape
         slung.geometric(paper3, eq, gains="[geometric]\nload_frequency = -1.0\n")
 
 
+def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
+    out = tmp_path / "nmpc.csv"
+    rate = "[flight]\ncontrol_rate = 50.0\n"
+    (tmp_path / "f.toml").write_text(rate)
+    cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),
+        "--start", "slack-drop", "0.1", "--t-final", "1", "--out", str(out))
+    eq = formation(paper3)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.1
+    controller = slung.nmpc(paper3, eq)
+    trace = slung.simulate(paper3, controller, x0, t_final=1.0, flight=rate)
+    assert trace.to_csv() == out.read_text()
+    assert controller.step_times.shape == (51,) and (controller.step_times > 0).all()
+    with pytest.raises(ValueError, match="control rate"):
+        slung.simulate(paper3, controller, x0, t_final=1.0)
+    with pytest.raises(ValueError, match="tension_band"):
+        slung.nmpc(paper3, eq, tension_band=(3.0, 1.0))
+
+
 def test_rk4_and_a_rigid_load():
     box = slung.Team.open("box4")
     sol = slung.find_equilibrium(box)

@@ -102,6 +102,10 @@ class DiscreteLqr:
 class Geometric:
     """The geometric controller, holding an Equilibrium or tracking a Plan."""
 
+class Nmpc:
+    """The nonlinear MPC, holding an Equilibrium or tracking a Plan (needs a control rate)."""
+    step_times: Array  # (steps,) wall time of each control step of the last simulate, s
+
 class Trace:
     t: Array  # (K,)
     x: Array  # (K, S)
@@ -138,7 +142,7 @@ class DircolSolution:
     inputs: Array
     def sample(self, dt: float = 0.01) -> dict[str, Array]: ...
 
-Controller = Lqr | TimeVaryingLqr | DiscreteLqr | Geometric | Equilibrium | Callable[[float, Array], ArrayLike]
+Controller = Lqr | TimeVaryingLqr | DiscreteLqr | Geometric | Nmpc | Equilibrium | Callable[[float, Array], ArrayLike]
 
 def symmetric_formation(team: Team, cable_angle: float = ..., load_position: Sequence[float] = ..., yaw: float = 0.0) -> Equilibrium: ...
 def find_equilibrium(team: Team, *, delta: float | None = None, d_min: float | None = None, yaw: float | None = None,
@@ -152,6 +156,8 @@ def simulate(team: Team, controller: Controller, x0: ArrayLike, t_final: float =
              flight: str | None = None, truth: Team | None = None) -> Trace: ...
 def dlqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike], rate: float, integral: float | None = None) -> DiscreteLqr: ...
 def geometric(team: Team, reference: Equilibrium | Plan, gains: str | None = None) -> Geometric: ...
+def nmpc(team: Team, reference: Equilibrium | Plan, horizon: float = 1.0, nodes: int = 20, iterations: int = 1,
+         tension_band: tuple[float, float] | None = None, tension_constraints: bool = True) -> Nmpc: ...
 def report(trace: Trace, out_dir: str | PathLike[str], title: str = "run") -> str: ...
 def plan(team: Team, waypoints: str | Sequence[dict[str, Any]], equilibrium: Equilibrium | None = None,
          tensions: Literal["share", "hold", "waypoints", "band"] = "share", band: tuple[float, float] | None = None,
