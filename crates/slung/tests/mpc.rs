@@ -115,3 +115,45 @@ fn the_tension_band_holds_at_every_predicted_node() {
     );
     assert!(lo >= band[0] - 1e-6 && hi <= band[1] + 1e-6, "{lo} .. {hi}");
 }
+
+/// A rigid load: box4 held by the NMPC at 50 Hz from the box 5 cm off and turned 5
+/// degrees about z; its position and attitude settle (after 4 s, to 9.8e-4 m and
+/// 2.6e-3 rad in one run: asserted below a sixteenth and a tenth of the start).
+#[test]
+fn the_nmpc_settles_a_rigid_load() {
+    let team = Team::open("box4").unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let lay = team.layout();
+    let hold = SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+    let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+    let mut delta = vec![0.0; lay.error_len()];
+    delta[lay.load_error().start] = 0.05;
+    delta[lay.load_error().start + 5] = 5f64.to_radians();
+    let mut x0 = vec![0.0; lay.state_len()];
+    lay.retract(&eq.state, &delta, &mut x0);
+    let flight = Flight::new(
+        &FlightSpec {
+            control_rate: Some(50.0),
+            ..FlightSpec::default()
+        },
+        &team,
+    )
+    .unwrap();
+    let settings = SimSettings {
+        t_final: 4.0,
+        ..SimSettings::default()
+    };
+    let trace = fly(&team, &nmpc, &x0, &settings, &flight, None).unwrap();
+    let mut e = vec![0.0; lay.error_len()];
+    lay.difference(trace.final_state(), &eq.state, &mut e);
+    let l = lay.load_error().start;
+    let pos = (e[l].powi(2) + e[l + 1].powi(2) + e[l + 2].powi(2)).sqrt();
+    let att = (e[l + 3].powi(2) + e[l + 4].powi(2) + e[l + 5].powi(2)).sqrt();
+    println!(
+        "box4 NMPC: final load error {pos:.2e} m, attitude {att:.2e} rad after 4 s; {}",
+        slung::control::Controller::report(&nmpc).unwrap()
+    );
+    assert!(pos < 0.05 / 16.0 && att < 5f64.to_radians() / 10.0, "{pos} {att}");
+}
