@@ -320,7 +320,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                     String::new()
                 }
             };
-            if c == 2 {
+            let (label, out, step) = if c == 2 {
                 // The NMPC: at the case's control rate, or 100 Hz.
                 let mut flight = case.flight.clone().unwrap_or_default();
                 flight.control_rate.get_or_insert(100.0);
@@ -347,61 +347,53 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 )?;
                 times.sort_by(f64::total_cmp);
                 let step = times.get(times.len() / 2).map_or(f64::NAN, |t| 1e3 * t);
-                let s = SweepSummary::of(&out);
-                csv.push_str(&format!(
-                    "{},nmpc,{},{},{},{},{},{},{}\n",
-                    case.name,
-                    s.runs,
-                    s.successes,
-                    s.rate(),
-                    f(s.settling[0]),
-                    f(s.final_error[0]),
-                    case.criterion.replace(',', ";"),
-                    f(step)
-                ));
-                curve.points.push((k as f64, 100.0 * s.rate()));
-                line.push_str(&format!("  nmpc {:>5.1} % ({step:.1} ms/step)", 100.0 * s.rate()));
-                continue;
-            }
-            let (reference, design) = match (c, case.plan) {
-                (0, false) => (Reference::Hold(hold.clone()), Design::Lqr(design.clone())),
-                (0, true) => (
-                    Reference::Plan(Box::new(plan.clone())),
-                    Design::TimeVarying(tv.clone()),
-                ),
-                (_, false) => (
-                    Reference::Hold(hold.clone()),
-                    geometric_design(&team, &eq, gains)?,
-                ),
-                (_, true) => (
-                    Reference::Plan(Box::new(plan.clone())),
-                    Design::GeometricPlan(Box::new(plan.clone()), gains),
-                ),
+                ("nmpc", out, Some(step))
+            } else {
+                let (reference, design) = match (c, case.plan) {
+                    (0, false) => (Reference::Hold(hold.clone()), Design::Lqr(design.clone())),
+                    (0, true) => (
+                        Reference::Plan(Box::new(plan.clone())),
+                        Design::TimeVarying(tv.clone()),
+                    ),
+                    (_, false) => (
+                        Reference::Hold(hold.clone()),
+                        geometric_design(&team, &eq, gains)?,
+                    ),
+                    (_, true) => (
+                        Reference::Plan(Box::new(plan.clone())),
+                        Design::GeometricPlan(Box::new(plan.clone()), gains),
+                    ),
+                };
+                let label = if c == 0 { "lqr" } else { "geometric" };
+                let out = run_sweep(
+                    &team,
+                    truth.as_ref(),
+                    &reference,
+                    &design,
+                    &settings,
+                    &runs,
+                    a.threads,
+                    &format!("{} {label}", case.name),
+                )?;
+                (label, out, None)
             };
-            let label = if c == 0 { "lqr" } else { "geometric" };
-            let out = run_sweep(
-                &team,
-                truth.as_ref(),
-                &reference,
-                &design,
-                &settings,
-                &runs,
-                a.threads,
-                &format!("{} {label}", case.name),
-            )?;
             let s = SweepSummary::of(&out);
             csv.push_str(&format!(
-                "{},{label},{},{},{},{},{},{},\n",
+                "{},{label},{},{},{},{},{},{},{}\n",
                 case.name,
                 s.runs,
                 s.successes,
                 s.rate(),
                 f(s.settling[0]),
                 f(s.final_error[0]),
-                case.criterion.replace(',', ";")
+                case.criterion.replace(',', ";"),
+                step.map_or(String::new(), f)
             ));
             curve.points.push((k as f64, 100.0 * s.rate()));
             line.push_str(&format!("  {label} {:>5.1} %", 100.0 * s.rate()));
+            if let Some(step) = step {
+                line.push_str(&format!(" ({step:.1} ms/step)"));
+            }
         }
         say!("{line}");
     }

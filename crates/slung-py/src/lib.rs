@@ -841,6 +841,23 @@ enum GeometricReference {
     Plan(Box<FlatPlan>),
 }
 
+/// An Equilibrium (held) or a Plan (tracked) as a controller's reference.
+fn reference_of(t: &Team, reference: &Bound<'_, PyAny>) -> PyResult<GeometricReference> {
+    if let Ok(e) = reference.downcast::<PyEquilibrium>() {
+        let e = &e.get().eq;
+        Ok(GeometricReference::Hold(
+            slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
+                .map_err(value_error)?,
+        ))
+    } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
+        Ok(GeometricReference::Plan(Box::new(p.get().plan.clone())))
+    } else {
+        Err(PyValueError::new_err(
+            "reference must be an Equilibrium or a Plan",
+        ))
+    }
+}
+
 impl PyGeometric {
     fn build(&self, team: &Team) -> PyResult<slung::control::geometric::GeometricController> {
         use slung::control::geometric::GeometricController;
@@ -862,19 +879,7 @@ fn geometric(team: &PyTeam, reference: &Bound<'_, PyAny>, gains: Option<&str>) -
         Some(text) => slung::control::geometric::GeometricGains::parse(text).map_err(value_error)?,
         None => Default::default(),
     };
-    let reference = if let Ok(e) = reference.downcast::<PyEquilibrium>() {
-        let e = &e.get().eq;
-        GeometricReference::Hold(
-            slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
-                .map_err(value_error)?,
-        )
-    } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
-        GeometricReference::Plan(Box::new(p.get().plan.clone()))
-    } else {
-        return Err(PyValueError::new_err(
-            "reference must be an Equilibrium or a Plan",
-        ));
-    };
+    let reference = reference_of(t, reference)?;
     let g = PyGeometric { reference, gains };
     g.build(t)?;
     Ok(g)
@@ -927,19 +932,7 @@ fn nmpc(
     tension_constraints: bool,
 ) -> PyResult<PyNmpc> {
     let t = &team.team;
-    let reference = if let Ok(e) = reference.downcast::<PyEquilibrium>() {
-        let e = &e.get().eq;
-        GeometricReference::Hold(
-            slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
-                .map_err(value_error)?,
-        )
-    } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
-        GeometricReference::Plan(Box::new(p.get().plan.clone()))
-    } else {
-        return Err(PyValueError::new_err(
-            "reference must be an Equilibrium or a Plan",
-        ));
-    };
+    let reference = reference_of(t, reference)?;
     let settings = slung::mpc::NmpcSettings {
         horizon,
         nodes,

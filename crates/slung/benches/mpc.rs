@@ -14,18 +14,11 @@ use slung::mpc::{Nmpc, NmpcSettings};
 use slung::sim::SimSettings;
 use slung::trajectory::SampledTrajectory;
 
+mod common;
+use common::team;
+
 fn main() {
     divan::main();
-}
-
-fn team(name: &str) -> Team {
-    match name.strip_prefix('n') {
-        Some(n) => slung::Scenario::parse(&format!("[team]\ncount = {n}\n"))
-            .unwrap()
-            .team()
-            .unwrap(),
-        None => Team::open(name).unwrap(),
-    }
 }
 
 /// A controller after five closed-loop steps, and the time and state of the sixth.

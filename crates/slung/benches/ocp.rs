@@ -12,18 +12,11 @@ use slung::control::discrete::zoh;
 use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
 use slung::opt::ocp::{OcpQp, OcpStage, QpSettings, QpStatus, solve_ocp};
 
+mod common;
+use common::team;
+
 fn main() {
     divan::main();
-}
-
-fn team(name: &str) -> Team {
-    match name.strip_prefix('n') {
-        Some(n) => slung::Scenario::parse(&format!("[team]\ncount = {n}\n"))
-            .unwrap()
-            .team()
-            .unwrap(),
-        None => Team::open(name).unwrap(),
-    }
 }
 
 /// The hover QP of `team` over `knots` intervals of a 1 s horizon.

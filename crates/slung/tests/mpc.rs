@@ -19,6 +19,15 @@ fn setup() -> (Team, slung::Equilibrium, SampledTrajectory) {
     (team, eq, hold)
 }
 
+/// Ideal flight conditions at a 50 Hz control rate.
+fn at_50_hz(team: &Team) -> Flight {
+    let spec = FlightSpec {
+        control_rate: Some(50.0),
+        ..FlightSpec::default()
+    };
+    Flight::new(&spec, team).unwrap()
+}
+
 /// At the equilibrium the first input is the equilibrium's (the QP's answer is zero).
 #[test]
 fn at_rest_the_nmpc_holds_the_equilibrium_thrusts() {
@@ -41,14 +50,7 @@ fn the_nmpc_settles_an_offset_load() {
     let (team, eq, hold) = setup();
     let settings = NmpcSettings::default();
     let nmpc = Nmpc::new(&team, hold, settings).unwrap();
-    let flight = Flight::new(
-        &FlightSpec {
-            control_rate: Some(50.0),
-            ..FlightSpec::default()
-        },
-        &team,
-    )
-    .unwrap();
+    let flight = at_50_hz(&team);
     let lay = team.layout();
     let mut x0 = eq.state.clone();
     x0[lay.load_position().start] += 0.1;
@@ -133,14 +135,7 @@ fn the_nmpc_settles_a_rigid_load() {
     delta[lay.load_error().start + 5] = 5f64.to_radians();
     let mut x0 = vec![0.0; lay.state_len()];
     lay.retract(&eq.state, &delta, &mut x0);
-    let flight = Flight::new(
-        &FlightSpec {
-            control_rate: Some(50.0),
-            ..FlightSpec::default()
-        },
-        &team,
-    )
-    .unwrap();
+    let flight = at_50_hz(&team);
     let settings = SimSettings {
         t_final: 4.0,
         ..SimSettings::default()
