@@ -108,6 +108,10 @@ pub struct SimulateArgs {
     /// default: from a twentieth of the smallest hover tension up).
     #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
     nmpc_tension_band: Option<Vec<f64>>,
+    /// With --controller nmpc: diagonal weights POSITION OTHER INPUT (positions of every
+    /// body, every other error-state entry, every rotor; default the paper's 10 1 1).
+    #[arg(long, num_args = 3, value_names = ["POSITION", "OTHER", "INPUT"])]
+    nmpc_weights: Option<Vec<f64>>,
     /// With --controller nmpc: no tension band (input bounds alone).
     #[arg(long)]
     nmpc_no_tension_band: bool,
@@ -271,7 +275,19 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 0.0,
                 1.0,
             )?;
+            let weights = match a.nmpc_weights.as_deref() {
+                Some(&[p, o, i]) => {
+                    if !(p.is_finite() && o.is_finite() && i.is_finite() && p >= 0.0 && o >= 0.0 && i > 0.0) {
+                        bail!(
+                            "--nmpc-weights: POSITION and OTHER must be finite and >= 0, INPUT finite and > 0; got {p} {o} {i}"
+                        );
+                    }
+                    Some(slung::control::LqrWeights::diagonal(team.layout(), p, o, i))
+                }
+                _ => None,
+            };
             let settings = slung::mpc::NmpcSettings {
+                weights,
                 horizon: a.nmpc_horizon,
                 nodes: a.nmpc_nodes,
                 iterations: a.nmpc_iterations,

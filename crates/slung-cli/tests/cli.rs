@@ -1491,6 +1491,28 @@ fn compare_adds_the_nmpc_with_its_step_time() {
     let step: f64 = nmpc[8].parse().unwrap();
     assert!(step > 0.0 && step < 1e3, "{text}");
     assert!(rows[0][8].is_empty(), "no step time for LQR: {text}");
+    // The NMPC's weights from the command line; a zero input weight is refused.
+    let flight = tmp("compare-nmpc-flight.toml");
+    std::fs::write(&flight, "[flight]\ncontrol_rate = 50.0\n").unwrap();
+    let f = flight.to_str().unwrap();
+    let csv = tmp("nmpc-weights.csv");
+    let c = csv.to_str().unwrap();
+    let args = [
+        "simulate",
+        "--controller",
+        "nmpc",
+        "--flight",
+        f,
+        "--t-final",
+        "0.2",
+        "--out",
+        c,
+    ];
+    let o = slung(&[&args[..], &["--nmpc-weights", "20", "1", "0.5"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = slung(&[&args[..], &["--nmpc-weights", "20", "1", "0"]].concat());
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--nmpc-weights"), "{}", stderr(&o));
     let o = slung(&["compare", "--cases", "nope", "--out", dir.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("fig4-catch"), "{}", stderr(&o));

@@ -37,19 +37,27 @@ impl LqrWeights {
     /// The paper's weights: `R = I`; `Q` = 10 on the position entries of every
     /// quadrotor and of the load, 1 on every other entry.
     pub fn paper(layout: Layout) -> Self {
+        Self::diagonal(layout, 10.0, 1.0, 1.0)
+    }
+
+    /// Diagonal weights of the paper's shape: `position` on the position entries of
+    /// every quadrotor and of the load, `other` on every other state entry, `input` on
+    /// every rotor (`paper` is `10, 1, 1`).
+    pub fn diagonal(layout: Layout, position: f64, other: f64, input: f64) -> Self {
         let ne = layout.error_len();
-        let mut q = Mat::<f64>::identity(ne, ne);
+        let mut q = Mat::<f64>::identity(ne, ne) * Scale(other);
         let positions = (0..layout.n())
             .map(|i| layout.quad_error(i).start)
             .chain([layout.load_error().start]);
         for start in positions {
             for j in start..start + 3 {
-                q[(j, j)] = 10.0;
+                q[(j, j)] = position;
             }
         }
+        let nu = layout.input_len();
         Self {
             q,
-            r: Mat::identity(layout.input_len(), layout.input_len()),
+            r: Mat::<f64>::identity(nu, nu) * Scale(input),
         }
     }
 }
