@@ -317,48 +317,38 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     let (mut waypoints, _) = crate::plan::load_waypoints(&team, None)?;
                     waypoints.times.iter_mut().for_each(|t| *t /= level);
                     settings.perturbation.load_offset = 0.05;
-                    let planned = plan_flat(&team, &eq, &waypoints, &FlatSettings::default());
-                    let limits = FlatSettings::default().limits;
-                    let checked = planned.map_err(|e| format!("no plan: {e}")).and_then(|p| {
-                        let broken = p.margins().violations(&limits);
-                        if broken.is_empty() {
-                            Ok(p)
-                        } else {
-                            Err(format!("plan breaks limits: {}", broken.join("; ")))
-                        }
-                    });
                     settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
-                    if a.controller == RoaController::Nmpc {
-                        // The NMPC tracks the plan whatever its margins: its QP keeps every
-                        // rotor within [0, u_max] and the cables in their band.
-                        let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())
-                            .map_err(|e| anyhow::anyhow!("no plan at {level}x: {e}"))?;
-                        let note = checked.err().unwrap_or_default();
-                        (
-                            Reference::Plan(Box::new(plan)),
-                            Design::Nmpc(slung::mpc::NmpcSettings::default()),
-                            note,
-                        )
+                    let plan = match plan_flat(&team, &eq, &waypoints, &FlatSettings::default()) {
+                        Ok(p) => p,
+                        Err(e) => {
+                            let why = format!("no plan: {e}");
+                            record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
+                            continue;
+                        }
+                    };
+                    let broken = plan.margins().violations(&FlatSettings::default().limits);
+                    let why = if broken.is_empty() {
+                        String::new()
                     } else {
-                        let plan = match checked {
-                            Ok(p) => p,
-                            Err(_) if a.fly_any_plan => {
-                                plan_flat(&team, &eq, &waypoints, &FlatSettings::default())
-                                    .map_err(|e| anyhow::anyhow!("no plan at {level}x: {e}"))?
-                            }
-                            Err(why) => {
-                                record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
-                                continue;
-                            }
-                        };
-                        let design = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
-                            .context("TVLQR design")?;
-                        (
-                            Reference::Plan(Box::new(plan)),
-                            Design::TimeVarying(design),
-                            String::new(),
-                        )
+                        format!("plan breaks limits: {}", broken.join("; "))
+                    };
+                    // The NMPC tracks the plan whatever its margins (its QP keeps every
+                    // rotor within [0, u_max] and the cables in their band); TVLQR flies a
+                    // plan that breaks a limit only with --fly-any-plan.
+                    let nmpc = a.controller == RoaController::Nmpc;
+                    if !why.is_empty() && !nmpc && !a.fly_any_plan {
+                        record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
+                        continue;
                     }
+                    let design = if nmpc {
+                        Design::Nmpc(slung::mpc::NmpcSettings::default())
+                    } else {
+                        Design::TimeVarying(
+                            tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
+                                .context("TVLQR design")?,
+                        )
+                    };
+                    (Reference::Plan(Box::new(plan)), design, why)
                 }
             };
             let runs: Vec<usize> = (0..a.runs).collect();
