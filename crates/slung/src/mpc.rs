@@ -24,6 +24,10 @@ use num_dual::Dual64;
 use std::cell::RefCell;
 use std::sync::Arc;
 
+/// The QP iterations a step with the tension band may take before it is solved again
+/// without the band.
+const BAND_ITERATIONS: usize = 15;
+
 /// Settings of [`Nmpc`].
 #[derive(Clone, Debug)]
 pub struct NmpcSettings {
@@ -45,8 +49,9 @@ pub struct NmpcSettings {
     /// Every cable's tension at every predicted node from 1 on is kept within this band
     /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
     /// (the default): from a twentieth of the smallest tension at the reference's start
-    /// up, no upper side. A step whose QP has no point inside the band (cables slack at
-    /// the measurement, say) is solved again without it, and counted.
+    /// up, no upper side. A step whose QP finds no point inside the band within 15
+    /// iterations (cables slack at the measurement, say) is solved again without it, and
+    /// counted.
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,
@@ -500,10 +505,21 @@ impl Nmpc {
             time.linearize += lin_clock.elapsed().as_secs_f64();
             let qp_clock = std::time::Instant::now();
             let mut qp = OcpQp { x0: d0, stages };
-            let mut sol = solve_ocp(&qp, &self.settings.qp);
+            // With the band the first solve gets a budget of BAND_ITERATIONS: a solvable
+            // band converges in 6-10, while proving a band infeasible takes the interior
+            // point 10-30 iterations of growing multipliers.
+            let first = match self.band {
+                Some(_) => QpSettings {
+                    max_iterations: self.settings.qp.max_iterations.min(BAND_ITERATIONS),
+                    ..self.settings.qp
+                },
+                None => self.settings.qp,
+            };
+            let mut sol = solve_ocp(&qp, &first);
             time.qp_iterations += sol.iterations;
-            if self.band.is_some() && !matches!(sol.status, QpStatus::Solved | QpStatus::MaxIterations) {
-                // No point inside the band: again with the input bounds alone.
+            if self.band.is_some() && sol.status != QpStatus::Solved {
+                // No point inside the band (or none found in the budget): again with the
+                // input bounds alone.
                 for (k, st) in qp.stages.iter_mut().enumerate() {
                     let nb = if k == n { 0 } else { nu };
                     st.cx = st.cx.subrows(0, nb).to_owned();
