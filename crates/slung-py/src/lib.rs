@@ -831,26 +831,28 @@ fn dlqr(
 /// holding an Equilibrium or tracking a Plan.
 #[pyclass(name = "Geometric", module = "slung", frozen)]
 pub(crate) struct PyGeometric {
-    reference: GeometricReference,
+    reference: HeldOrTracked,
     gains: slung::control::geometric::GeometricGains,
 }
 
+/// A controller's reference: an equilibrium held, or a plan tracked (the geometric
+/// controller's and the NMPC's).
 #[derive(Clone)]
-enum GeometricReference {
+enum HeldOrTracked {
     Hold(slung::trajectory::SampledTrajectory),
     Plan(Box<FlatPlan>),
 }
 
 /// An Equilibrium (held) or a Plan (tracked) as a controller's reference.
-fn reference_of(t: &Team, reference: &Bound<'_, PyAny>) -> PyResult<GeometricReference> {
+fn reference_of(t: &Team, reference: &Bound<'_, PyAny>) -> PyResult<HeldOrTracked> {
     if let Ok(e) = reference.downcast::<PyEquilibrium>() {
         let e = &e.get().eq;
-        Ok(GeometricReference::Hold(
+        Ok(HeldOrTracked::Hold(
             slung::trajectory::SampledTrajectory::constant(t.layout(), &e.state, &e.input, 0.0, 1.0)
                 .map_err(value_error)?,
         ))
     } else if let Ok(p) = reference.downcast::<plans::PyPlan>() {
-        Ok(GeometricReference::Plan(Box::new(p.get().plan.clone())))
+        Ok(HeldOrTracked::Plan(Box::new(p.get().plan.clone())))
     } else {
         Err(PyValueError::new_err(
             "reference must be an Equilibrium or a Plan",
@@ -862,8 +864,8 @@ impl PyGeometric {
     fn build(&self, team: &Team) -> PyResult<slung::control::geometric::GeometricController> {
         use slung::control::geometric::GeometricController;
         match &self.reference {
-            GeometricReference::Hold(r) => GeometricController::new(team, r.clone(), self.gains),
-            GeometricReference::Plan(p) => GeometricController::new(team, p.as_ref().clone(), self.gains),
+            HeldOrTracked::Hold(r) => GeometricController::new(team, r.clone(), self.gains),
+            HeldOrTracked::Plan(p) => GeometricController::new(team, p.as_ref().clone(), self.gains),
         }
         .map_err(value_error)
     }
@@ -889,7 +891,7 @@ fn geometric(team: &PyTeam, reference: &Bound<'_, PyAny>, gains: Option<&str>) -
 /// the flight's control rate, so `simulate` needs flight conditions with `control_rate`.
 #[pyclass(name = "Nmpc", module = "slung", frozen)]
 pub(crate) struct PyNmpc {
-    reference: GeometricReference,
+    reference: HeldOrTracked,
     settings: slung::mpc::NmpcSettings,
     times: std::sync::Arc<Mutex<Vec<f64>>>,
 }
@@ -898,8 +900,8 @@ impl PyNmpc {
     fn build(&self, team: &Team) -> PyResult<slung::mpc::Nmpc> {
         use slung::mpc::Nmpc;
         match &self.reference {
-            GeometricReference::Hold(r) => Nmpc::new(team, r.clone(), self.settings.clone()),
-            GeometricReference::Plan(p) => Nmpc::new(team, p.as_ref().clone(), self.settings.clone()),
+            HeldOrTracked::Hold(r) => Nmpc::new(team, r.clone(), self.settings.clone()),
+            HeldOrTracked::Plan(p) => Nmpc::new(team, p.as_ref().clone(), self.settings.clone()),
         }
         .map_err(value_error)
     }
