@@ -3,7 +3,9 @@
 //! (the load 10 cm off, 50 Hz, five steps) and times the sixth step from the state the
 //! loop reached. Growth in N (10, 20, 40 for paper3) and in n (2, 3, 4, 6 and box4 at
 //! N = 20). Run with `cargo bench -p slung --bench mpc`; the per-step breakdown
-//! (linearisation, QP, iterations) is printed once per case.
+//! (linearisation, QP, iterations) is printed once per case. `closed_loop` times a whole
+//! 2 s run at 100 Hz (the load 5 cm off, paper3 and box4) and prints the run's own median
+//! step, its parts, and how many QPs were one Riccati pass (no bound reached).
 
 use divan::{Bencher, black_box};
 use slung::Team;
@@ -23,6 +25,12 @@ fn main() {
 
 /// A controller after five closed-loop steps, and the time and state of the sixth.
 fn warmed(team: &Team, nodes: usize) -> (Nmpc, f64, Vec<f64>) {
+    run(team, nodes, 50.0, 0.1, 0.1)
+}
+
+/// A controller holding the equilibrium after a closed loop of `t_final` at `rate` from
+/// the load `offset` off in x, and the time and state the loop reached.
+fn run(team: &Team, nodes: usize, rate: f64, offset: f64, t_final: f64) -> (Nmpc, f64, Vec<f64>) {
     let eq = find_equilibrium(team, &EquilibriumSettings::default())
         .unwrap()
         .equilibrium;
@@ -38,16 +46,16 @@ fn warmed(team: &Team, nodes: usize) -> (Nmpc, f64, Vec<f64>) {
     let nmpc = make();
     let flight = Flight::new(
         &FlightSpec {
-            control_rate: Some(50.0),
+            control_rate: Some(rate),
             ..FlightSpec::default()
         },
         team,
     )
     .unwrap();
     let mut x0 = eq.state.clone();
-    x0[lay.load_position().start] += 0.1;
+    x0[lay.load_position().start] += offset;
     let settings = SimSettings {
-        t_final: 0.1,
+        t_final,
         sample_dt: 0.02,
         ..SimSettings::default()
     };
@@ -83,4 +91,27 @@ fn horizon(bencher: Bencher, nodes: usize) {
 #[divan::bench(args = ["n2", "n3", "n4", "n6", "box4"], sample_count = 10)]
 fn team_size(bencher: Bencher, name: &str) {
     bench(bencher, &team(name), 20);
+}
+
+/// A whole 2 s closed loop at 100 Hz from the load 5 cm off (N = 20).
+#[divan::bench(args = ["paper3", "box4"], sample_count = 3)]
+fn closed_loop(bencher: Bencher, name: &str) {
+    let team = team(name);
+    let (probe, _, _) = run(&team, 20, 100.0, 0.05, 2.0);
+    let steps = probe.step_breakdown();
+    let median = |f: &dyn Fn(&slung::mpc::StepTime) -> f64| {
+        let mut v: Vec<f64> = steps.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let single = steps.iter().filter(|s| s.qp_iterations == 1).count();
+    println!(
+        "{name} closed loop: {} steps, median {:.2} ms (linearisation {:.2} ms, QP {:.2} ms), worst {:.2} ms; {single} QPs in one Riccati pass",
+        steps.len(),
+        1e3 * median(&|s| s.total),
+        1e3 * median(&|s| s.linearize),
+        1e3 * median(&|s| s.qp),
+        1e3 * steps.iter().map(|s| s.total).fold(0.0, f64::max),
+    );
+    bencher.bench_local(|| black_box(run(&team, 20, 100.0, 0.05, 2.0)));
 }

@@ -401,25 +401,30 @@ impl EnergyParts {
 }
 
 /// `dq/dt = q (0, w) / 2` for a unit quaternion `q` and body rate `w`.
-#[inline]
+#[inline(always)]
 pub(crate) fn quat_rate<T: Scalar>(q: [T; 4], w: [T; 3]) -> [T; 4] {
-    let h = c::<T>(0.5);
     [
-        (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * h,
-        (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * h,
-        (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * h,
-        (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * h,
+        (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2]) * 0.5,
+        (q[0] * w[0] + q[2] * w[2] - q[3] * w[1]) * 0.5,
+        (q[0] * w[1] - q[1] * w[2] + q[3] * w[0]) * 0.5,
+        (q[0] * w[2] + q[1] * w[1] - q[2] * w[0]) * 0.5,
     ]
 }
 
 /// `R v`.
-#[inline]
+#[inline(always)]
 pub(crate) fn mat_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
     std::array::from_fn(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
 }
 
+/// `R v` for a constant `v`.
+#[inline(always)]
+pub(crate) fn mat_vec_const<T: Scalar>(r: &[[T; 3]; 3], v: [f64; 3]) -> [T; 3] {
+    std::array::from_fn(|i| r[i][0] * v[0] + r[i][1] * v[1] + r[i][2] * v[2])
+}
+
 /// `R^T v`.
-#[inline]
+#[inline(always)]
 pub(crate) fn mat_t_vec<T: Scalar>(r: &[[T; 3]; 3], v: [T; 3]) -> [T; 3] {
     std::array::from_fn(|i| r[0][i] * v[0] + r[1][i] * v[1] + r[2][i] * v[2])
 }
@@ -498,12 +503,24 @@ impl Team {
                 }
                 Some((body, r, _, w)) => {
                     // Cable i is tied at p_i = x_L + R r_i, moving at v_L + R (w x r_i).
-                    let ri = body.attachments[i].map(c::<T>);
-                    let anchor = add(xl, mat_vec(r, ri));
-                    let anchor_v = add(vl, mat_vec(r, cross(*w, ri)));
+                    // r_i is a constant: products with it cost no derivative terms.
+                    let ri = body.attachments[i];
+                    let anchor = add(xl, mat_vec_const(r, ri));
+                    let wxr = [
+                        w[1] * ri[2] - w[2] * ri[1],
+                        w[2] * ri[0] - w[0] * ri[2],
+                        w[0] * ri[1] - w[1] * ri[0],
+                    ];
+                    let anchor_v = add(vl, mat_vec(r, wxr));
                     let cable_force = self.quad_rhs(i, s, ui, anchor, anchor_v, taut, d);
                     load_force = add(load_force, cable_force);
-                    load_torque = add(load_torque, cross(ri, mat_t_vec(r, cable_force)));
+                    let f = mat_t_vec(r, cable_force);
+                    let torque = [
+                        f[2] * ri[1] - f[1] * ri[2],
+                        f[0] * ri[2] - f[2] * ri[0],
+                        f[1] * ri[0] - f[0] * ri[1],
+                    ];
+                    load_torque = add(load_torque, torque);
                 }
             }
         }
@@ -535,7 +552,7 @@ impl Team {
     /// geometric law). [`Team::f_modes`] is the sum of these over the team plus the
     /// load's own terms, so planners that need per-body derivative blocks (collocation)
     /// evaluate exactly the simulator's equations.
-    #[inline]
+    #[inline(always)]
     pub fn quad_rhs<T: Scalar>(
         &self,
         i: usize,

@@ -200,6 +200,41 @@ fn an_unconstrained_program_is_one_riccati_solve() {
     assert!(d < 1e-8, "{d}");
 }
 
+/// Boxes the unconstrained answer stays inside: that answer (one Riccati pass, every
+/// multiplier zero), equal to the box-free program's to the last bit. Boxes it crosses:
+/// the interior point runs and still matches Clarabel.
+#[test]
+fn inactive_bounds_cost_one_riccati_pass() {
+    let mut free = random_qp(7, 6, 3, 21, 0.0, false);
+    for st in &mut free.stages {
+        st.cx = Mat::zeros(0, st.q.nrows());
+        st.cu = Mat::zeros(0, st.r.nrows());
+        st.lower.clear();
+        st.upper.clear();
+    }
+    let unconstrained = solve_ocp(&free, &QpSettings::default());
+    let largest = unconstrained.u.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    for (scale, shortcut) in [(1.01, true), (0.9, false)] {
+        let boxed = random_qp(7, 6, 3, 21, scale * largest, false);
+        let sol = solve_ocp(&boxed, &QpSettings::default());
+        assert_eq!(sol.status, QpStatus::Solved);
+        let reference = solve_conic(&stacked(&boxed).0);
+        let d = difference(&sol, &reference.x, &stacked(&boxed).1);
+        println!(
+            "boxes at {scale} of the largest free input: {} iterations, difference from Clarabel {d:.2e}",
+            sol.iterations
+        );
+        assert!(d < 1e-8, "{d}");
+        if shortcut {
+            assert_eq!(sol.iterations, unconstrained.iterations);
+            assert_eq!(sol.u, unconstrained.u);
+            assert!(sol.lambda.iter().all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0)));
+        } else {
+            assert!(sol.iterations > unconstrained.iterations + 2, "{}", sol.iterations);
+        }
+    }
+}
+
 /// A terminal state no input within the boxes can reach: `Infeasible` (Clarabel agrees),
 /// never a silent answer.
 #[test]

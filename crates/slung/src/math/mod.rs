@@ -7,14 +7,91 @@
 
 use num_dual::DualNum;
 
+mod dual_vec;
 mod jet;
+pub use dual_vec::DualVec;
 pub use jet::{Jet, vec3 as jet3};
 
-/// A real scalar the models are generic over: `f64` itself, or any num-dual number
-/// built on `f64` (`Dual64`, `DualSVec64<N>`, hyper-duals, ...), so Jacobians and
-/// Hessian blocks come from the same code the simulator runs.
-pub trait Scalar: DualNum<Primitive = f64> + Copy {}
-impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {}
+/// A real scalar the models are generic over: `f64` itself, any num-dual number built
+/// on `f64` (`Dual64`, hyper-duals, ...), or [`DualVec`] (many derivative directions in
+/// one pass), so Jacobians and Hessian blocks come from the same code the simulator
+/// runs. The operations are the ones the models use.
+pub trait Scalar:
+    Copy
+    + std::fmt::Debug
+    + From<f64>
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+    + std::ops::Add<f64, Output = Self>
+    + std::ops::Sub<f64, Output = Self>
+    + std::ops::Mul<f64, Output = Self>
+    + std::ops::Div<f64, Output = Self>
+    + std::ops::AddAssign
+    + std::ops::SubAssign
+    + std::ops::MulAssign
+    + std::ops::DivAssign
+{
+    /// The plain value.
+    fn re(&self) -> f64;
+    /// Square root.
+    fn sqrt(&self) -> Self;
+    /// `1 / self`.
+    fn recip(&self) -> Self;
+    /// Sine.
+    fn sin(&self) -> Self;
+    /// Cosine.
+    fn cos(&self) -> Self;
+    /// `atan2(self, x)`.
+    fn atan2(&self, x: Self) -> Self;
+    /// `self^n`.
+    fn powi(&self, n: i32) -> Self;
+    /// Natural logarithm.
+    fn ln(&self) -> Self;
+    /// Exponential.
+    fn exp(&self) -> Self;
+}
+
+impl<T: DualNum<Primitive = f64> + Copy> Scalar for T {
+    #[inline(always)]
+    fn re(&self) -> f64 {
+        num_dual::DualStruct::re(self)
+    }
+    #[inline(always)]
+    fn sqrt(&self) -> Self {
+        DualNum::sqrt(self)
+    }
+    #[inline(always)]
+    fn recip(&self) -> Self {
+        DualNum::recip(self)
+    }
+    #[inline(always)]
+    fn sin(&self) -> Self {
+        DualNum::sin(self)
+    }
+    #[inline(always)]
+    fn cos(&self) -> Self {
+        DualNum::cos(self)
+    }
+    #[inline(always)]
+    fn atan2(&self, x: Self) -> Self {
+        DualNum::atan2(self, x)
+    }
+    #[inline(always)]
+    fn powi(&self, n: i32) -> Self {
+        DualNum::powi(self, n)
+    }
+    #[inline(always)]
+    fn ln(&self) -> Self {
+        DualNum::ln(self)
+    }
+    #[inline(always)]
+    fn exp(&self) -> Self {
+        DualNum::exp(self)
+    }
+}
 
 /// `values` as dual numbers with the derivative seeded in entry `k`: one pass of a
 /// function through them gives its derivative along `e_k`.
@@ -108,34 +185,33 @@ pub fn quat_conj<T: Scalar>(q: [T; 4]) -> [T; 4] {
 #[inline(always)]
 pub fn quat_z_axis<T: Scalar>(q: [T; 4]) -> [T; 3] {
     let [w, x, y, z] = q;
-    let two = c::<T>(2.0);
     [
-        (x * z + w * y) * two,
-        (y * z - w * x) * two,
-        c::<T>(1.0) - (x * x + y * y) * two,
+        (x * z + w * y) * 2.0,
+        (y * z - w * x) * 2.0,
+        c::<T>(1.0) - (x * x + y * y) * 2.0,
     ]
 }
 
 /// Rotation matrix `R(q)` (body to world, row-major) of a unit quaternion.
+#[inline(always)]
 pub fn quat_to_matrix<T: Scalar>(q: [T; 4]) -> [[T; 3]; 3] {
     let [w, x, y, z] = q;
     let one = c::<T>(1.0);
-    let two = c::<T>(2.0);
     [
         [
-            one - (y * y + z * z) * two,
-            (x * y - w * z) * two,
-            (x * z + w * y) * two,
+            one - (y * y + z * z) * 2.0,
+            (x * y - w * z) * 2.0,
+            (x * z + w * y) * 2.0,
         ],
         [
-            (x * y + w * z) * two,
-            one - (x * x + z * z) * two,
-            (y * z - w * x) * two,
+            (x * y + w * z) * 2.0,
+            one - (x * x + z * z) * 2.0,
+            (y * z - w * x) * 2.0,
         ],
         [
-            (x * z - w * y) * two,
-            (y * z + w * x) * two,
-            one - (x * x + y * y) * two,
+            (x * z - w * y) * 2.0,
+            (y * z + w * x) * 2.0,
+            one - (x * x + y * y) * 2.0,
         ],
     ]
 }

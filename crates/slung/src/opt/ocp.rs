@@ -488,6 +488,51 @@ struct Residuals {
     upper: Vec<Vec<f64>>,
 }
 
+/// The program's minimiser subject to the dynamics alone (one Riccati pass), if it meets
+/// every row: it is then the program's solution, every multiplier zero (the KKT
+/// conditions hold with no side active). Near a held reference, where no bound is
+/// reached, this is most of an NMPC's QPs; otherwise it costs one extra factorisation.
+fn unconstrained_if_feasible(qp: &OcpQp, settings: &QpSettings) -> Option<OcpSolution> {
+    let bare = OcpQp {
+        x0: qp.x0.clone(),
+        stages: qp
+            .stages
+            .iter()
+            .map(|s| OcpStage {
+                q: s.q.clone(),
+                s: s.s.clone(),
+                r: s.r.clone(),
+                qv: s.qv.clone(),
+                rv: s.rv.clone(),
+                dynamics: s.dynamics.clone(),
+                ..OcpStage::new(s.nx(), s.nu())
+            })
+            .collect(),
+    };
+    let mut sol = solve_ocp(&bare, settings);
+    if sol.status != QpStatus::Solved {
+        return None;
+    }
+    for (k, s) in qp.stages.iter().enumerate() {
+        let mut g = vec![0.0; s.ng()];
+        gemv(&mut g, &s.cx, &sol.x[k], false);
+        gemv(&mut g, &s.cu, sol.u.get(k).map_or(&[], |u| u), true);
+        let inside = g
+            .iter()
+            .zip(s.lower.iter().zip(&s.upper))
+            .all(|(g, (lo, hi))| lo <= g && g <= hi);
+        if !inside {
+            return None;
+        }
+    }
+    sol.lambda = qp
+        .stages
+        .iter()
+        .map(|s| (vec![0.0; s.ng()], vec![0.0; s.ng()]))
+        .collect();
+    Some(sol)
+}
+
 /// Solves the program. Never panics on bad input: sizes that do not fit give
 /// [`QpStatus::BadInput`].
 pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
@@ -506,6 +551,11 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         return empty(QpStatus::BadInput(e));
     }
     let st = &qp.stages;
+    if st.iter().any(|s| s.ng() > 0)
+        && let Some(sol) = unconstrained_if_feasible(qp, settings)
+    {
+        return sol;
+    }
     let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
     // Start: the rollout with zero inputs; slacks at least 1 from the bounds.
     let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
@@ -784,7 +834,18 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         // Predictor (affine scaling).
         let zero = |_: usize, _: usize| 0.0;
         let g_aff = reduced(&zero, &zero);
-        let (dx_a, du_a, _) = back_solve(st, &factor, &g_aff, &res.dynamics);
+        let (dx_a, du_a, dpi_a) = back_solve(st, &factor, &g_aff, &res.dynamics);
+        if sides_count == 0 {
+            // No sides: the predictor is the Newton step of the LQ problem, exact.
+            for k in 0..n {
+                x[k].iter_mut().zip(&dx_a[k]).for_each(|(a, d)| *a += d);
+                u[k].iter_mut().zip(&du_a[k]).for_each(|(a, d)| *a += d);
+            }
+            for (p, d) in pi.iter_mut().zip(&dpi_a) {
+                p.iter_mut().zip(d).for_each(|(a, b)| *a += b);
+            }
+            continue;
+        }
         let ds_a = recover(&dx_a, &du_a, &zero, &zero);
         let alpha_a = step_to_boundary(&ds_a).min(1.0);
         let comp_aff: f64 = sides

@@ -15,18 +15,20 @@
 
 use crate::control::{Controller, LqrWeights, lqr};
 use crate::dynamics::{CableModes, Layout};
-use crate::math::{Scalar, quat_conj, quat_mul};
+use crate::math::{DualVec, Scalar, quat_conj, quat_exp, quat_log, quat_mul};
 use crate::model::Team;
 use crate::opt::ocp::{OcpQp, OcpStage, QpSettings, QpStatus, solve_ocp};
 use crate::trajectory::Trajectory;
 use faer::Mat;
-use num_dual::Dual64;
 use std::cell::RefCell;
 use std::sync::Arc;
 
-/// The QP iterations a step with the tension band may take before it is solved again
-/// without the band.
-const BAND_ITERATIONS: usize = 15;
+mod nlp;
+pub use nlp::HorizonNlp;
+
+/// Derivative directions per pass of the sensitivities.
+const LANES: usize = 8;
+type Lanes = DualVec<LANES>;
 
 /// Settings of [`Nmpc`].
 #[derive(Clone, Debug)]
@@ -41,6 +43,9 @@ pub struct NmpcSettings {
     pub qp: QpSettings,
     /// Gauss-Newton iterations per control step (1: real-time iterations). Default 1.
     pub iterations: usize,
+    /// With more than one iteration, stop once a QP step's largest entry (error state
+    /// and inputs) is below this. Default 1e-10.
+    pub step_tol: f64,
     /// Longest RK4 step inside an interval (s): each interval takes
     /// `ceil(interval / max_step)` steps. Default 0.02: the cables' stretch mode (about
     /// 26 rad/s for paper3) is then integrated to a few parts in 1e4 per step; at one
@@ -49,12 +54,17 @@ pub struct NmpcSettings {
     /// Every cable's tension at every predicted node from 1 on is kept within this band
     /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
     /// (the default): from a twentieth of the smallest tension at the reference's start
-    /// up, no upper side. A step whose QP finds no point inside the band within 15
-    /// iterations (cables slack at the measurement, say) is solved again without it, and
-    /// counted.
+    /// up, no upper side. A step whose QP finds no point inside the band within
+    /// `band_iterations` (cables slack at the measurement, say) is solved again without
+    /// it, and counted.
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,
+    /// The QP iterations a step with the tension band may take before it is solved
+    /// again without the band. Default 15: a solvable band converges in 6-10 at the
+    /// default tolerance, while proving a band infeasible takes the interior point 10-30
+    /// iterations of growing multipliers.
+    pub band_iterations: usize,
 }
 
 impl Default for NmpcSettings {
@@ -68,9 +78,11 @@ impl Default for NmpcSettings {
                 max_iterations: 30,
             },
             iterations: 1,
+            step_tol: 1e-10,
             max_step: 0.02,
             tension_band: None,
             tension_constraints: true,
+            band_iterations: 15,
         }
     }
 }
@@ -95,8 +107,14 @@ pub struct StepTime {
     pub linearize: f64,
     /// The QP solves (s).
     pub qp: f64,
-    /// Interior-point iterations of the QPs.
+    /// Interior-point iterations of the QPs (1: the QP's unconstrained answer met every
+    /// bound).
     pub qp_iterations: usize,
+    /// Gauss-Newton iterations taken (at most [`NmpcSettings::iterations`]; fewer when a
+    /// step falls below [`NmpcSettings::step_tol`]).
+    pub sqp_iterations: usize,
+    /// The largest entry of the last iteration's QP step (error state and inputs).
+    pub last_step: f64,
 }
 
 /// The shooting nodes and what the controller measured.
@@ -210,6 +228,113 @@ fn taut_tensions<T: Scalar>(team: &Team, x: &[T]) -> Vec<T> {
         .collect()
 }
 
+/// RK4 steps of the taut-cable dynamics over an interval `h` from `x` with `u` held,
+/// `ceil(h / max_step)` of them, generic in the scalar.
+fn rk4<T: Scalar>(team: &Team, h: f64, max_step: f64, x: &[T], u: &[T]) -> Vec<T> {
+    let steps = (h / max_step - 1e-9).ceil().max(1.0) as usize;
+    let h = h / steps as f64;
+    let taut = vec![true; team.n()];
+    let modes = CableModes::Fixed(&taut);
+    let d = x.len();
+    let zero = T::from(0.0);
+    // One buffer each for the stages and the point they are taken at.
+    let (mut y, mut k, mut acc, mut at) = (x.to_vec(), vec![zero; d], vec![zero; d], vec![zero; d]);
+    for _ in 0..steps {
+        // k1 at y; then k2, k3 at y + c h k; k4 at y + h k3; acc sums the weights.
+        team.f_modes(&y, u, modes, &mut k);
+        for i in 0..d {
+            acc[i] = k[i];
+            at[i] = y[i] + k[i] * (0.5 * h);
+        }
+        team.f_modes(&at, u, modes, &mut k);
+        for i in 0..d {
+            acc[i] += k[i] * 2.0;
+            at[i] = y[i] + k[i] * (0.5 * h);
+        }
+        team.f_modes(&at, u, modes, &mut k);
+        for i in 0..d {
+            acc[i] += k[i] * 2.0;
+            at[i] = y[i] + k[i] * h;
+        }
+        team.f_modes(&at, u, modes, &mut k);
+        for i in 0..d {
+            y[i] += (acc[i] + k[i]) * (h / 6.0);
+        }
+    }
+    y
+}
+
+/// `y ⊖ x` exactly as [`Layout::difference`] (quaternion part `log(conj(q_x) q_y)`),
+/// generic in both states' scalar.
+fn difference_exact<T: Scalar>(lay: Layout, y: &[T], x: &[T], out: &mut [T]) {
+    use crate::dynamics::QUAD_STATE;
+    const QUAD_ERROR: usize = 12;
+    for i in 0..lay.rigid_blocks() {
+        let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
+        for k in 0..3 {
+            out[e + k] = y[s + k] - x[s + k];
+            out[e + 6 + k] = y[s + 7 + k] - x[s + 7 + k];
+            out[e + 9 + k] = y[s + 10 + k] - x[s + 10 + k];
+        }
+        let qx = [x[s + 3], x[s + 4], x[s + 5], x[s + 6]];
+        let qy = [y[s + 3], y[s + 4], y[s + 5], y[s + 6]];
+        out[e + 3..e + 6].copy_from_slice(&quat_log(quat_mul(quat_conj(qx), qy)));
+    }
+    if lay.load_kind() == crate::model::LoadKind::Point {
+        let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
+        for k in 0..6 {
+            out[e + k] = y[s + k] - x[s + k];
+        }
+    }
+}
+
+/// The Gauss-Newton terms of a weight `w` on the error `e = x ⊖ x_ref` at node `x`, in
+/// the node's own perturbation `d` (`x ⊕ d`): the gradient `J^T w e` and Hessian
+/// `J^T w J` with `J = d((x ⊕ d) ⊖ x_ref)/dd` at 0. `J` is the identity but for one
+/// 3 x 3 block per body (the rotation error's inverse right Jacobian, by dual numbers),
+/// so the products touch those rows and columns alone. With `J = I` (the first version)
+/// the iterations' fixed point was not the horizon problem's optimum once an attitude
+/// error was present.
+fn gauss_newton(lay: Layout, w: &Mat<f64>, x: &[f64], x_ref: &[f64]) -> (Mat<f64>, Vec<f64>) {
+    use crate::dynamics::QUAD_STATE;
+    let ne = lay.error_len();
+    let mut e = vec![0.0; ne];
+    lay.difference(x, x_ref, &mut e);
+    let blocks: Vec<(usize, [[f64; 3]; 3])> = (0..lay.rigid_blocks())
+        .map(|i| {
+            let s = QUAD_STATE * i;
+            let q: [DualVec<3>; 4] = std::array::from_fn(|k| x[s + 3 + k].into());
+            let qr: [DualVec<3>; 4] = std::array::from_fn(|k| x_ref[s + 3 + k].into());
+            let d = std::array::from_fn(|k| DualVec::seeded(0.0, k));
+            let err = quat_log(quat_mul(quat_conj(qr), quat_mul(q, quat_exp(d))));
+            (12 * i + 3, std::array::from_fn(|r| std::array::from_fn(|c| err[r].eps[c])))
+        })
+        .collect();
+    // v = J^T w e; h = J^T (w J).
+    let mut v: Vec<f64> = (0..ne).map(|i| (0..ne).map(|j| w[(i, j)] * e[j]).sum()).collect();
+    let mut m = w.clone();
+    for (c, b) in &blocks {
+        let part: Vec<f64> = (0..3).map(|r| (0..3).map(|k| b[k][r] * v[c + k]).sum()).collect();
+        v[*c..c + 3].copy_from_slice(&part);
+        for i in 0..ne {
+            let row: [f64; 3] = std::array::from_fn(|k| w[(i, c + k)]);
+            for r in 0..3 {
+                m[(i, c + r)] = (0..3).map(|k| row[k] * b[k][r]).sum();
+            }
+        }
+    }
+    let mut h = m.clone();
+    for (c, b) in &blocks {
+        for j in 0..ne {
+            let col: [f64; 3] = std::array::from_fn(|k| m[(c + k, j)]);
+            for r in 0..3 {
+                h[(c + r, j)] = (0..3).map(|k| b[k][r] * col[k]).sum();
+            }
+        }
+    }
+    (h, v)
+}
+
 impl Nmpc {
     /// An NMPC tracking `reference` (a plan, a collocation solution or a held
     /// equilibrium); the terminal cost is the CARE's `S` at the reference's end.
@@ -246,6 +371,12 @@ impl Nmpc {
             return Err(NmpcError::Settings(format!(
                 "iterations must be 1 to 50, got {}",
                 settings.iterations
+            )));
+        }
+        if !(settings.step_tol.is_finite() && settings.step_tol >= 0.0) {
+            return Err(NmpcError::Settings(format!(
+                "step_tol must be finite and non-negative, got {}",
+                settings.step_tol
             )));
         }
         let weights = settings.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
@@ -312,43 +443,13 @@ impl Nmpc {
         self.settings.horizon / self.settings.nodes as f64
     }
 
-    /// RK4 steps of the taut-cable dynamics over one interval from `x` with `u` held,
-    /// generic in the scalar.
+    /// RK4 over one interval from `x` with `u` held (see [`rk4`]).
     fn rk4<T: Scalar>(&self, x: &[T], u: &[T]) -> Vec<T> {
-        let steps = (self.h() / self.settings.max_step - 1e-9).ceil().max(1.0) as usize;
-        let h = self.h() / steps as f64;
-        let taut = vec![true; self.team.n()];
-        let modes = CableModes::Fixed(&taut);
-        let d = x.len();
-        let zero = T::from(0.0);
-        // One buffer each for the stages and the point they are taken at.
-        let (mut y, mut k, mut acc, mut at) = (x.to_vec(), vec![zero; d], vec![zero; d], vec![zero; d]);
-        for _ in 0..steps {
-            // k1 at y; then k2, k3 at y + c h k; k4 at y + h k3; acc sums the weights.
-            self.team.f_modes(&y, u, modes, &mut k);
-            for i in 0..d {
-                acc[i] = k[i];
-                at[i] = y[i] + k[i] * (0.5 * h);
-            }
-            self.team.f_modes(&at, u, modes, &mut k);
-            for i in 0..d {
-                acc[i] += k[i] * 2.0;
-                at[i] = y[i] + k[i] * (0.5 * h);
-            }
-            self.team.f_modes(&at, u, modes, &mut k);
-            for i in 0..d {
-                acc[i] += k[i] * 2.0;
-                at[i] = y[i] + k[i] * h;
-            }
-            self.team.f_modes(&at, u, modes, &mut k);
-            for i in 0..d {
-                y[i] += (acc[i] + k[i]) * (h / 6.0);
-            }
-        }
-        y
+        rk4(&self.team, self.h(), self.settings.max_step, x, u)
     }
 
-    /// `A`, `B` and the defect of interval `k` about nodes `x`, `u` (and `x_next`).
+    /// `A`, `B` and the defect of interval `k` about nodes `x`, `u` (and `x_next`): the
+    /// columns of `[A B]` in passes of [`LANES`] directions at once.
     fn interval(&self, x: &[f64], u: &[f64], x_next: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
         let lay = self.team.layout();
         let (ne, nu) = (lay.error_len(), lay.input_len());
@@ -357,29 +458,26 @@ impl Nmpc {
         lay.difference(&phi, x_next, &mut defect);
         let mut a = Mat::zeros(ne, ne);
         let mut b = Mat::zeros(ne, nu);
-        let mut y = vec![Dual64::from(0.0); lay.state_len()];
-        let mut out = vec![Dual64::from(0.0); ne];
-        for j in 0..ne + nu {
-            let delta: Vec<Dual64> = (0..ne)
-                .map(|i| {
-                    if i == j {
-                        Dual64::new(0.0, 1.0)
-                    } else {
-                        Dual64::from(0.0)
-                    }
-                })
+        let mut y = vec![Lanes::from(0.0); lay.state_len()];
+        let mut out = vec![Lanes::from(0.0); ne];
+        for first in (0..ne + nu).step_by(LANES) {
+            // Columns first .. first + LANES: error components, then inputs.
+            let delta: Vec<Lanes> = (0..ne)
+                .map(|i| Lanes::seeded(0.0, i.wrapping_sub(first)))
                 .collect();
             lay.retract(x, &delta, &mut y);
-            let ud: Vec<Dual64> = (0..nu)
-                .map(|i| Dual64::new(u[i], if ne + i == j { 1.0 } else { 0.0 }))
+            let ud: Vec<Lanes> = (0..nu)
+                .map(|i| Lanes::seeded(u[i], (ne + i).wrapping_sub(first)))
                 .collect();
             let next = self.rk4(&y, &ud);
             difference_near(lay, &next, &phi, &mut out);
-            for i in 0..ne {
-                if j < ne {
-                    a[(i, j)] = out[i].eps;
-                } else {
-                    b[(i, j - ne)] = out[i].eps;
+            for (lane, j) in (first..(first + LANES).min(ne + nu)).enumerate() {
+                for (i, o) in out.iter().enumerate() {
+                    if j < ne {
+                        a[(i, j)] = o.eps[lane];
+                    } else {
+                        b[(i, j - ne)] = o.eps[lane];
+                    }
                 }
             }
         }
@@ -387,20 +485,22 @@ impl Nmpc {
     }
 
     /// The tension rows of node `x`: the tensions and their gradient in the error state
-    /// (`n x ne`, one dual pass per error component).
+    /// (`n x ne`, [`LANES`] error components per pass).
     fn tension_rows(&self, x: &[f64]) -> (Vec<f64>, Mat<f64>) {
         let lay = self.team.layout();
         let ne = lay.error_len();
         let t = taut_tensions(&self.team, x);
         let mut g = Mat::zeros(t.len(), ne);
-        let mut y = vec![Dual64::from(0.0); lay.state_len()];
-        for j in 0..ne {
-            let delta: Vec<Dual64> = (0..ne)
-                .map(|i| Dual64::new(0.0, if i == j { 1.0 } else { 0.0 }))
+        let mut y = vec![Lanes::from(0.0); lay.state_len()];
+        for first in (0..ne).step_by(LANES) {
+            let delta: Vec<Lanes> = (0..ne)
+                .map(|i| Lanes::seeded(0.0, i.wrapping_sub(first)))
                 .collect();
             lay.retract(x, &delta, &mut y);
             for (i, ti) in taut_tensions(&self.team, &y).iter().enumerate() {
-                g[(i, j)] = ti.eps;
+                for (lane, j) in (first..(first + LANES).min(ne)).enumerate() {
+                    g[(i, j)] = ti.eps[lane];
+                }
             }
         }
         (t, g)
@@ -452,18 +552,14 @@ impl Nmpc {
                 let mut st = OcpStage::new(ne, if last { 0 } else { nu });
                 let tk = (t0 + k as f64 * h).min(self.reference.end());
                 self.reference.state_input(tk, &mut xr, &mut ur);
-                let mut e = vec![0.0; ne];
-                lay.difference(&nodes.x[k], &xr, &mut e);
                 // The paper's weights are continuous-time: each interval carries `h` of
                 // them, the tail the CARE's cost-to-go.
-                st.q = if last {
+                let w = if last {
                     self.terminal.clone()
                 } else {
                     &self.weights.q * faer::Scale(h)
                 };
-                st.qv = (0..ne)
-                    .map(|i| (0..ne).map(|j| st.q[(i, j)] * e[j]).sum())
-                    .collect();
+                (st.q, st.qv) = gauss_newton(lay, &w, &nodes.x[k], &xr);
                 if !last {
                     st.r = &self.weights.r * faer::Scale(h);
                     let du: Vec<f64> = nodes.u[k].iter().zip(&ur).map(|(a, b)| a - b).collect();
@@ -505,12 +601,10 @@ impl Nmpc {
             time.linearize += lin_clock.elapsed().as_secs_f64();
             let qp_clock = std::time::Instant::now();
             let mut qp = OcpQp { x0: d0, stages };
-            // With the band the first solve gets a budget of BAND_ITERATIONS: a solvable
-            // band converges in 6-10, while proving a band infeasible takes the interior
-            // point 10-30 iterations of growing multipliers.
+            // With the band the first solve gets a budget of `band_iterations`.
             let first = match self.band {
                 Some(_) => QpSettings {
-                    max_iterations: self.settings.qp.max_iterations.min(BAND_ITERATIONS),
+                    max_iterations: self.settings.qp.max_iterations.min(self.settings.band_iterations),
                     ..self.settings.qp
                 },
                 None => self.settings.qp,
@@ -539,6 +633,13 @@ impl Nmpc {
                 nodes.failures += 1;
                 break;
             }
+            time.sqp_iterations += 1;
+            time.last_step = sol
+                .x
+                .iter()
+                .chain(&sol.u)
+                .flatten()
+                .fold(0.0f64, |a, v| a.max(v.abs()));
             for k in 0..=n {
                 let mut next = vec![0.0; lay.state_len()];
                 lay.retract(&nodes.x[k], &sol.x[k], &mut next);
@@ -548,6 +649,9 @@ impl Nmpc {
                         *a += d;
                     }
                 }
+            }
+            if time.last_step < self.settings.step_tol {
+                break;
             }
         }
         let mut u0 = nodes.u[0].clone();
@@ -573,6 +677,11 @@ impl Nmpc {
     /// The predicted states at the nodes (after the last step).
     pub fn predicted(&self) -> Vec<Vec<f64>> {
         self.nodes.borrow().x.clone()
+    }
+
+    /// The predicted inputs at the nodes (after the last step).
+    pub fn predicted_inputs(&self) -> Vec<Vec<f64>> {
+        self.nodes.borrow().u.clone()
     }
 
     /// Every cable's tension on the taut branch of the law at `x` (N), as the predictor
@@ -634,6 +743,70 @@ impl Controller for Nmpc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cost's Gauss-Newton terms with attitude errors of 0.3-0.6 rad (where `J` is far
+    /// from the identity): the gradient `J^T W e` matches central differences of the
+    /// cost and the Hessian `J^T W J` those of `e(d) = (x ⊕ d) ⊖ x_ref`, for a point and
+    /// a rigid load and a full weight (step 1e-6: truncation 1e-12; rounding 1e-16 of a
+    /// cost of O(100) over the step, some 1e-9 relative; seen 1.2e-9 and 3.1e-9).
+    #[test]
+    fn gauss_newton_terms_match_finite_differences() {
+        for name in ["paper3", "box4"] {
+            let team = Team::open(name).unwrap();
+            let lay = team.layout();
+            let eq = crate::equilibrium::find_equilibrium(&team, &Default::default())
+                .unwrap()
+                .equilibrium;
+            let ne = lay.error_len();
+            let mut tilt = vec![0.0; ne];
+            for i in 0..lay.rigid_blocks() {
+                let a = 0.3 + 0.1 * i as f64;
+                tilt[12 * i + 3..12 * i + 6].copy_from_slice(&[a, -0.5 * a, 0.7 * a]);
+                tilt[12 * i] = 0.1;
+            }
+            let mut x = vec![0.0; lay.state_len()];
+            lay.retract(&eq.state, &tilt, &mut x);
+            let mut rng = crate::math::SplitMix64(7);
+            let m = Mat::from_fn(ne, ne, |_, _| rng.symmetric());
+            let w = m.transpose() * &m + Mat::<f64>::identity(ne, ne);
+            let (h, v) = gauss_newton(lay, &w, &x, &eq.state);
+            let e_at = |d: &[f64]| {
+                let (mut y, mut e) = (vec![0.0; lay.state_len()], vec![0.0; ne]);
+                lay.retract(&x, d, &mut y);
+                lay.difference(&y, &eq.state, &mut e);
+                e
+            };
+            let cost = |d: &[f64]| {
+                let e = e_at(d);
+                0.5 * (0..ne).map(|i| (0..ne).map(|j| e[i] * w[(i, j)] * e[j]).sum::<f64>()).sum::<f64>()
+            };
+            let step = 1e-6;
+            let mut j_fd = Mat::zeros(ne, ne);
+            let mut worst_g = 0.0f64;
+            for c in 0..ne {
+                let (mut p, mut q) = (vec![0.0; ne], vec![0.0; ne]);
+                p[c] = step;
+                q[c] = -step;
+                let g = (cost(&p) - cost(&q)) / (2.0 * step);
+                worst_g = worst_g.max((g - v[c]).abs() / (1.0 + v[c].abs()));
+                let (ep, eq_) = (e_at(&p), e_at(&q));
+                for r in 0..ne {
+                    j_fd[(r, c)] = (ep[r] - eq_[r]) / (2.0 * step);
+                }
+            }
+            let h_fd = j_fd.transpose() * &w * &j_fd;
+            let scale = (0..ne).fold(0.0f64, |a, i| a.max(h[(i, i)].abs()));
+            let worst_h = (0..ne)
+                .flat_map(|i| (0..ne).map(move |j| (i, j)))
+                .fold(0.0f64, |a, (i, j)| a.max((h[(i, j)] - h_fd[(i, j)]).abs() / scale));
+            let off_identity = (0..ne)
+                .flat_map(|i| (0..ne).map(move |j| (i, j)))
+                .fold(0.0f64, |a, (i, j)| a.max((j_fd[(i, j)] - f64::from(i == j)).abs()));
+            println!("{name}: gradient within {worst_g:.1e}, Hessian within {worst_h:.1e}; J - I up to {off_identity:.2}");
+            assert!(off_identity > 0.05, "the test must leave J = I");
+            assert!(worst_g < 1e-8 && worst_h < 1e-8, "{worst_g} {worst_h}");
+        }
+    }
 
     /// The predictor's tension rows: on taut cables `taut_tensions` is the law
     /// `Team::tensions` uses (to rounding, 1e-12 of O(1) N), for a point and a rigid load
