@@ -213,7 +213,11 @@ fn inactive_bounds_cost_one_riccati_pass() {
         st.upper.clear();
     }
     let unconstrained = solve_ocp(&free, &QpSettings::default());
-    let largest = unconstrained.u.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    let largest = unconstrained
+        .u
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
     for (scale, shortcut) in [(1.01, true), (0.9, false)] {
         let boxed = random_qp(7, 6, 3, 21, scale * largest, false);
         let sol = solve_ocp(&boxed, &QpSettings::default());
@@ -228,9 +232,17 @@ fn inactive_bounds_cost_one_riccati_pass() {
         if shortcut {
             assert_eq!(sol.iterations, unconstrained.iterations);
             assert_eq!(sol.u, unconstrained.u);
-            assert!(sol.lambda.iter().all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0)));
+            assert!(
+                sol.lambda
+                    .iter()
+                    .all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0))
+            );
         } else {
-            assert!(sol.iterations > unconstrained.iterations + 2, "{}", sol.iterations);
+            assert!(
+                sol.iterations > unconstrained.iterations + 2,
+                "{}",
+                sol.iterations
+            );
         }
     }
 }

@@ -85,6 +85,8 @@ impl<const W: usize> Sub for DualVec<W> {
 
 impl<const W: usize> Mul for DualVec<W> {
     type Output = Self;
+    // The product rule adds.
+    #[allow(clippy::suspicious_arithmetic_impl)]
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
         Self {
@@ -96,6 +98,8 @@ impl<const W: usize> Mul for DualVec<W> {
 
 impl<const W: usize> Div for DualVec<W> {
     type Output = Self;
+    // The quotient rule subtracts and multiplies.
+    #[allow(clippy::suspicious_arithmetic_impl)]
     #[inline(always)]
     fn div(self, o: Self) -> Self {
         let inv = 1.0 / o.re;

@@ -27,7 +27,7 @@ mod nlp;
 pub use nlp::HorizonNlp;
 
 /// Derivative directions per pass of the sensitivities.
-const LANES: usize = 8;
+const LANES: usize = 9;
 type Lanes = DualVec<LANES>;
 
 /// Settings of [`Nmpc`].
@@ -295,7 +295,7 @@ fn difference_exact<T: Scalar>(lay: Layout, y: &[T], x: &[T], out: &mut [T]) {
 /// so the products touch those rows and columns alone. With `J = I` (the first version)
 /// the iterations' fixed point was not the horizon problem's optimum once an attitude
 /// error was present.
-fn gauss_newton(lay: Layout, w: &Mat<f64>, x: &[f64], x_ref: &[f64]) -> (Mat<f64>, Vec<f64>) {
+fn gauss_newton(lay: Layout, w: Mat<f64>, x: &[f64], x_ref: &[f64]) -> (Mat<f64>, Vec<f64>) {
     use crate::dynamics::QUAD_STATE;
     let ne = lay.error_len();
     let mut e = vec![0.0; ne];
@@ -307,26 +307,29 @@ fn gauss_newton(lay: Layout, w: &Mat<f64>, x: &[f64], x_ref: &[f64]) -> (Mat<f64
             let qr: [DualVec<3>; 4] = std::array::from_fn(|k| x_ref[s + 3 + k].into());
             let d = std::array::from_fn(|k| DualVec::seeded(0.0, k));
             let err = quat_log(quat_mul(quat_conj(qr), quat_mul(q, quat_exp(d))));
-            (12 * i + 3, std::array::from_fn(|r| std::array::from_fn(|c| err[r].eps[c])))
+            (
+                12 * i + 3,
+                std::array::from_fn(|r| std::array::from_fn(|c| err[r].eps[c])),
+            )
         })
         .collect();
     // v = J^T w e; h = J^T (w J).
     let mut v: Vec<f64> = (0..ne).map(|i| (0..ne).map(|j| w[(i, j)] * e[j]).sum()).collect();
-    let mut m = w.clone();
+    // In place: the blocks' columns (w J), then their rows (J^T (w J)).
+    let mut h = w;
     for (c, b) in &blocks {
         let part: Vec<f64> = (0..3).map(|r| (0..3).map(|k| b[k][r] * v[c + k]).sum()).collect();
         v[*c..c + 3].copy_from_slice(&part);
         for i in 0..ne {
-            let row: [f64; 3] = std::array::from_fn(|k| w[(i, c + k)]);
+            let row: [f64; 3] = std::array::from_fn(|k| h[(i, c + k)]);
             for r in 0..3 {
-                m[(i, c + r)] = (0..3).map(|k| row[k] * b[k][r]).sum();
+                h[(i, c + r)] = (0..3).map(|k| row[k] * b[k][r]).sum();
             }
         }
     }
-    let mut h = m.clone();
     for (c, b) in &blocks {
         for j in 0..ne {
-            let col: [f64; 3] = std::array::from_fn(|k| m[(c + k, j)]);
+            let col: [f64; 3] = std::array::from_fn(|k| h[(c + k, j)]);
             for r in 0..3 {
                 h[(c + r, j)] = (0..3).map(|k| b[k][r] * col[k]).sum();
             }
@@ -559,7 +562,7 @@ impl Nmpc {
                 } else {
                     &self.weights.q * faer::Scale(h)
                 };
-                (st.q, st.qv) = gauss_newton(lay, &w, &nodes.x[k], &xr);
+                (st.q, st.qv) = gauss_newton(lay, w, &nodes.x[k], &xr);
                 if !last {
                     st.r = &self.weights.r * faer::Scale(h);
                     let du: Vec<f64> = nodes.u[k].iter().zip(&ur).map(|(a, b)| a - b).collect();
@@ -769,7 +772,7 @@ mod tests {
             let mut rng = crate::math::SplitMix64(7);
             let m = Mat::from_fn(ne, ne, |_, _| rng.symmetric());
             let w = m.transpose() * &m + Mat::<f64>::identity(ne, ne);
-            let (h, v) = gauss_newton(lay, &w, &x, &eq.state);
+            let (h, v) = gauss_newton(lay, w.clone(), &x, &eq.state);
             let e_at = |d: &[f64]| {
                 let (mut y, mut e) = (vec![0.0; lay.state_len()], vec![0.0; ne]);
                 lay.retract(&x, d, &mut y);
@@ -778,7 +781,9 @@ mod tests {
             };
             let cost = |d: &[f64]| {
                 let e = e_at(d);
-                0.5 * (0..ne).map(|i| (0..ne).map(|j| e[i] * w[(i, j)] * e[j]).sum::<f64>()).sum::<f64>()
+                0.5 * (0..ne)
+                    .map(|i| (0..ne).map(|j| e[i] * w[(i, j)] * e[j]).sum::<f64>())
+                    .sum::<f64>()
             };
             let step = 1e-6;
             let mut j_fd = Mat::zeros(ne, ne);
@@ -798,11 +803,17 @@ mod tests {
             let scale = (0..ne).fold(0.0f64, |a, i| a.max(h[(i, i)].abs()));
             let worst_h = (0..ne)
                 .flat_map(|i| (0..ne).map(move |j| (i, j)))
-                .fold(0.0f64, |a, (i, j)| a.max((h[(i, j)] - h_fd[(i, j)]).abs() / scale));
+                .fold(0.0f64, |a, (i, j)| {
+                    a.max((h[(i, j)] - h_fd[(i, j)]).abs() / scale)
+                });
             let off_identity = (0..ne)
                 .flat_map(|i| (0..ne).map(move |j| (i, j)))
-                .fold(0.0f64, |a, (i, j)| a.max((j_fd[(i, j)] - f64::from(i == j)).abs()));
-            println!("{name}: gradient within {worst_g:.1e}, Hessian within {worst_h:.1e}; J - I up to {off_identity:.2}");
+                .fold(0.0f64, |a, (i, j)| {
+                    a.max((j_fd[(i, j)] - f64::from(i == j)).abs())
+                });
+            println!(
+                "{name}: gradient within {worst_g:.1e}, Hessian within {worst_h:.1e}; J - I up to {off_identity:.2}"
+            );
             assert!(off_identity > 0.05, "the test must leave J = I");
             assert!(worst_g < 1e-8 && worst_h < 1e-8, "{worst_g} {worst_h}");
         }

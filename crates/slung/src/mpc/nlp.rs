@@ -14,7 +14,7 @@
 //! constraints' curvature, which moves the iterates' path, not the optimum the solver's
 //! own KKT test accepts.
 
-use super::{Lanes, LANES, Nmpc, difference_exact, rk4, taut_tensions};
+use super::{LANES, Lanes, Nmpc, difference_exact, rk4, taut_tensions};
 use crate::dynamics::Layout;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};

@@ -454,7 +454,23 @@ struct Factor {
     pb: Vec<Mat<f64>>,
 }
 
+thread_local! {
+    static FACTOR: std::cell::RefCell<Option<Factor>> = const { std::cell::RefCell::new(None) };
+}
+
 impl Factor {
+    /// Whether the buffers have the shapes of `st`'s stages.
+    fn fits(&self, st: &[OcpStage]) -> bool {
+        let n = st.len();
+        self.p.len() == n
+            && st.iter().zip(&self.p).all(|(s, p)| p.nrows() == s.nx())
+            && st[..n - 1].iter().enumerate().all(|(k, s)| {
+                self.gain[k].nrows() == s.nu()
+                    && self.pa[k].nrows() == st[k + 1].nx()
+                    && self.pa[k].ncols() == s.nx()
+            })
+    }
+
     fn new(st: &[OcpStage]) -> Self {
         let n = st.len();
         let inner = &st[..n - 1];
@@ -611,7 +627,12 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                 b.max(finite_norm(&s.lower)).max(finite_norm(&s.upper))
             })
             .fold(inf_norm(&qp.x0), f64::max);
-    let mut factor = Factor::new(st);
+    // The factorisation's buffers of the previous solve on this thread, if they fit
+    // (an NMPC solves programs of one shape at every step).
+    let mut factor = FACTOR
+        .with(|c| c.borrow_mut().take())
+        .filter(|f| f.fits(st))
+        .unwrap_or_else(|| Factor::new(st));
     let mut res = Residuals {
         rx: st.iter().map(|s| vec![0.0; s.nx()]).collect(),
         ru: st.iter().map(|s| vec![0.0; s.nu()]).collect(),
@@ -906,6 +927,7 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         objective += dot(&x[k], &s.qv) + dot(&u[k], &s.rv);
     }
     u.truncate(n - 1);
+    FACTOR.with(|c| *c.borrow_mut() = Some(factor));
     OcpSolution {
         status,
         x,
