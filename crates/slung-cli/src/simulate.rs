@@ -115,6 +115,10 @@ pub struct SimulateArgs {
     /// With --controller nmpc: no tension band (input bounds alone).
     #[arg(long)]
     nmpc_no_tension_band: bool,
+    /// With --controller nmpc: keep every pair of quadrotors at least D apart (m) at
+    /// every predicted node.
+    #[arg(long, value_name = "D")]
+    nmpc_separation: Option<f64>,
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
     /// attitude_damping, yaw_frequency, min_tension, max_tension).
@@ -293,6 +297,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
                 iterations: a.nmpc_iterations,
                 tension_band: a.nmpc_tension_band.as_ref().map(|b| [b[0], b[1]]),
                 tension_constraints: !a.nmpc_no_tension_band,
+                separation: a.nmpc_separation,
                 ..Default::default()
             };
             Box::new(slung::mpc::Nmpc::new(&team, hold, settings).context("--controller nmpc")?)

@@ -796,7 +796,7 @@ fn plan_reports_margins_and_refuses_broken_limits() {
 }
 
 /// `slung simulate --controller nmpc`: refused without a control rate, and with one the
-/// summary gives the NMPC's step times.
+/// summary gives the NMPC's step times; a separation of zero is refused.
 #[test]
 fn simulate_takes_the_nmpc_at_a_control_rate() {
     let o = slung(&[
@@ -834,6 +834,22 @@ fn simulate_takes_the_nmpc_at_a_control_rate() {
         report.contains("26 steps") && report.contains("median"),
         "{report}"
     );
+    // A separation that is no distance: refused, the setting named.
+    let o = slung(&[
+        "simulate",
+        "--controller",
+        "nmpc",
+        "--nmpc-separation",
+        "0",
+        "--flight",
+        flight.to_str().unwrap(),
+        "--t-final",
+        "0.1",
+        "--out",
+        tmp("nmpc-sep.csv").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("separation"), "{}", stderr(&o));
 }
 
 /// `slung plan` with a rigid load: the box carried and yawed, tracked with its attitude

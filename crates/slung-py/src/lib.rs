@@ -921,9 +921,11 @@ impl PyNmpc {
 /// The NMPC of `team` holding `reference` (an Equilibrium) or tracking it (a Plan):
 /// `nodes` intervals over `horizon` s, `iterations` Gauss-Newton QPs per control step,
 /// every predicted cable tension within `tension_band` (N; default from a twentieth of
-/// the least tension at the reference's start up) unless `tension_constraints` is false.
+/// the least tension at the reference's start up) unless `tension_constraints` is false,
+/// and every pair of quadrotors at least `separation` m apart if given.
 #[pyfunction]
-#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true))]
+#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None))]
+#[allow(clippy::too_many_arguments)]
 fn nmpc(
     team: &PyTeam,
     reference: &Bound<'_, PyAny>,
@@ -932,6 +934,7 @@ fn nmpc(
     iterations: usize,
     tension_band: Option<(f64, f64)>,
     tension_constraints: bool,
+    separation: Option<f64>,
 ) -> PyResult<PyNmpc> {
     let t = &team.team;
     let reference = reference_of(t, reference)?;
@@ -941,6 +944,7 @@ fn nmpc(
         iterations,
         tension_band: tension_band.map(|(a, b)| [a, b]),
         tension_constraints,
+        separation,
         ..Default::default()
     };
     let n = PyNmpc {

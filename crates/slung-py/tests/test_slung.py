@@ -216,6 +216,14 @@ def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
         slung.simulate(paper3, controller, x0, t_final=1.0)
     with pytest.raises(ValueError, match="tension_band"):
         slung.nmpc(paper3, eq, tension_band=(3.0, 1.0))
+    with pytest.raises(ValueError, match="separation"):
+        slung.nmpc(paper3, eq, separation=-1.0)
+    # With a separation the CLI's run again, byte for byte.
+    sep = tmp_path / "nmpc-sep.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),
+        "--start", "slack-drop", "0.1", "--t-final", "0.5", "--nmpc-separation", "0.5", "--out", str(sep))
+    trace = slung.simulate(paper3, slung.nmpc(paper3, eq, separation=0.5), x0, t_final=0.5, flight=rate)
+    assert trace.to_csv() == sep.read_text()
 
 
 def test_rk4_and_a_rigid_load():

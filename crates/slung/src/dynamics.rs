@@ -218,8 +218,9 @@ impl Layout {
     }
 
     /// The difference `x ⊖ y`: the error state `δ` with `y ⊕ δ = x` (quaternion
-    /// part `log(q_y^-1 q_x)`, the shorter of the two rotations).
-    pub fn difference(&self, x: &[f64], y: &[f64], out: &mut [f64]) {
+    /// part `log(q_y^-1 q_x)`, the shorter of the two rotations). Generic in the scalar,
+    /// so its derivatives come by dual numbers.
+    pub fn difference<T: Scalar>(&self, x: &[T], y: &[T], out: &mut [T]) {
         assert_eq!(x.len(), self.state_len(), "state length");
         assert_eq!(y.len(), self.state_len(), "state length");
         assert_eq!(out.len(), self.error_len(), "error-state length");
@@ -230,8 +231,8 @@ impl Layout {
                 out[e + 6 + k] = x[s + 7 + k] - y[s + 7 + k];
                 out[e + 9 + k] = x[s + 10 + k] - y[s + 10 + k];
             }
-            let qx: [f64; 4] = std::array::from_fn(|k| x[s + 3 + k]);
-            let qy: [f64; 4] = std::array::from_fn(|k| y[s + 3 + k]);
+            let qx: [T; 4] = std::array::from_fn(|k| x[s + 3 + k]);
+            let qy: [T; 4] = std::array::from_fn(|k| y[s + 3 + k]);
             out[e + 3..e + 6].copy_from_slice(&quat_log(quat_mul(quat_conj(qy), qx)));
         }
         if self.load == LoadKind::Point {

@@ -228,3 +228,77 @@ fn full_sqp_reaches_the_horizon_programs_optimum() {
     // interior point's 1e-10): 1e-8 leaves a decade; the issue asks 1e-6.
     assert!(dx < 1e-8 && du < 1e-8, "{dx} {du}");
 }
+
+/// The separation binds: quadrotors 0 and 1 flying at each other (0.3 m/s each), the
+/// least distance kept at 0.9 of their hover spacing, one control step run to
+/// convergence (the tension band off, so the rows tested are these). Without the rows the predicted spacing dips below that; with them every
+/// predicted node from 1 on keeps it (to 1e-6 m), and the horizon program's interior
+/// point agrees with the SQP to 1e-8. (At 0.6 m/s each the full-step Gauss-Newton
+/// iterations cycle: the distance rows' curvature, which Gauss-Newton leaves out, times
+/// their large multipliers; the SQP has no line search.)
+#[test]
+fn the_separation_holds_at_every_predicted_node() {
+    use slung::opt::{SolverSettings, solve};
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let (p0, p1) = (lay.quad_position(0), lay.quad_position(1));
+    let gap = |x: &[f64]| {
+        let d: Vec<f64> = x[p0.clone()]
+            .iter()
+            .zip(&x[p1.clone()])
+            .map(|(a, b)| a - b)
+            .collect();
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    };
+    let spacing = gap(&eq.state);
+    let mut x0 = eq.state.clone();
+    let v0 = lay.quad_velocity(0).start;
+    let v1 = lay.quad_velocity(1).start;
+    for a in 0..3 {
+        let u = (eq.state[p1.start + a] - eq.state[p0.start + a]) / spacing;
+        x0[v0 + a] += 0.3 * u;
+        x0[v1 + a] -= 0.3 * u;
+    }
+    let d_min = 0.9 * spacing;
+    let least = |separation: Option<f64>| {
+        let settings = NmpcSettings {
+            iterations: 50,
+            band_iterations: 100,
+            step_tol: 1e-9,
+            separation,
+            tension_constraints: false,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        let nlp = nmpc.horizon_nlp(0.0, &x0);
+        nmpc.step(0.0, &x0);
+        assert_eq!(nmpc.relaxed_steps(), 0);
+        let nodes = nmpc.predicted();
+        let least = nodes[1..].iter().map(|x| gap(x)).fold(f64::INFINITY, f64::min);
+        let b = nmpc.step_breakdown()[0];
+        assert!(b.sqp_iterations > 0 && b.last_step < 1e-9, "{b:?}");
+        (least, nmpc, nlp)
+    };
+    let (free, _, _) = least(None);
+    let (kept, nmpc, nlp) = least(Some(d_min));
+    let start = nlp.start();
+    let solver = SolverSettings {
+        adaptive_mu: true,
+        ..SolverSettings::default()
+    };
+    let (info, nlp) = solve(nlp, &start, &solver);
+    assert!(info.status.converged(), "{:?}", info.status);
+    let (states, _) = nlp.trajectory(&info.x);
+    let mut dx = 0.0f64;
+    let mut e = vec![0.0; lay.error_len()];
+    for (a, b) in nmpc.predicted().iter().zip(&states) {
+        lay.difference(a, b, &mut e);
+        dx = e.iter().fold(dx, |m, v| m.max(v.abs()));
+    }
+    println!(
+        "separation {d_min:.4} m (hover spacing {spacing:.4} m): least predicted {free:.4} m without the rows, {kept:.4} m with them; interior point within {dx:.2e}"
+    );
+    assert!(free < d_min - 0.01, "the separation must bind: {free}");
+    assert!(kept >= d_min - 1e-6, "{kept}");
+    assert!(dx < 1e-8, "{dx}");
+}

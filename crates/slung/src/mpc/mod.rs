@@ -60,6 +60,10 @@ pub struct NmpcSettings {
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,
+    /// Keep every pair of quadrotors at least this far apart (m) at every predicted node
+    /// from 1 on (each pair's distance, linearised at the node). Default `None`. Kept
+    /// when a step is solved again without the tension band.
+    pub separation: Option<f64>,
     /// The QP iterations a step with the tension band may take before it is solved
     /// again without the band. Default 15: a solvable band converges in 6-10 at the
     /// default tolerance, while proving a band infeasible takes the interior point 10-30
@@ -83,6 +87,7 @@ impl Default for NmpcSettings {
             tension_band: None,
             tension_constraints: true,
             band_iterations: 15,
+            separation: None,
         }
     }
 }
@@ -153,35 +158,6 @@ impl Drop for Nmpc {
         if let Some(sink) = &self.sink {
             let times = self.nodes.get_mut().times.iter().map(|t| t.total);
             sink.lock().unwrap_or_else(|e| e.into_inner()).extend(times);
-        }
-    }
-}
-
-/// `y - x_ref` in the error state, generic in `y`'s scalar, exact to first order at
-/// `y = x_ref` (positions, velocities and rates subtract; a quaternion gives
-/// `2 vec(conj(q_ref) q)`, the logarithm's derivative at the identity).
-fn difference_near<T: Scalar>(lay: Layout, y: &[T], x_ref: &[f64], out: &mut [T]) {
-    use crate::dynamics::QUAD_STATE;
-    const QUAD_ERROR: usize = 12;
-    for i in 0..lay.rigid_blocks() {
-        let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
-        for k in 0..3 {
-            out[e + k] = y[s + k] - x_ref[s + k];
-            out[e + 6 + k] = y[s + 7 + k] - x_ref[s + 7 + k];
-            out[e + 9 + k] = y[s + 10 + k] - x_ref[s + 10 + k];
-        }
-        let qr: [T; 4] = std::array::from_fn(|k| T::from(x_ref[s + 3 + k]));
-        let q = [y[s + 3], y[s + 4], y[s + 5], y[s + 6]];
-        let d = quat_mul(quat_conj(qr), q);
-        let sign = if d[0].re() < 0.0 { -2.0 } else { 2.0 };
-        for k in 0..3 {
-            out[e + 3 + k] = d[1 + k] * sign;
-        }
-    }
-    if lay.load_kind() == crate::model::LoadKind::Point {
-        let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
-        for k in 0..6 {
-            out[e + k] = y[s + k] - x_ref[s + k];
         }
     }
 }
@@ -264,28 +240,20 @@ fn rk4<T: Scalar>(team: &Team, h: f64, max_step: f64, x: &[T], u: &[T]) -> Vec<T
     y
 }
 
-/// `y ⊖ x` exactly as [`Layout::difference`] (quaternion part `log(conj(q_x) q_y)`),
-/// generic in both states' scalar.
-fn difference_exact<T: Scalar>(lay: Layout, y: &[T], x: &[T], out: &mut [T]) {
-    use crate::dynamics::QUAD_STATE;
-    const QUAD_ERROR: usize = 12;
-    for i in 0..lay.rigid_blocks() {
-        let (s, e) = (QUAD_STATE * i, QUAD_ERROR * i);
-        for k in 0..3 {
-            out[e + k] = y[s + k] - x[s + k];
-            out[e + 6 + k] = y[s + 7 + k] - x[s + 7 + k];
-            out[e + 9 + k] = y[s + 10 + k] - x[s + 10 + k];
-        }
-        let qx = [x[s + 3], x[s + 4], x[s + 5], x[s + 6]];
-        let qy = [y[s + 3], y[s + 4], y[s + 5], y[s + 6]];
-        out[e + 3..e + 6].copy_from_slice(&quat_log(quat_mul(quat_conj(qx), qy)));
-    }
-    if lay.load_kind() == crate::model::LoadKind::Point {
-        let (s, e) = (QUAD_STATE * lay.n(), QUAD_ERROR * lay.n());
-        for k in 0..6 {
-            out[e + k] = y[s + k] - x[s + k];
+/// Every pair `i < j` of quadrotors at `x`: their distance and the unit vector from `j`
+/// to `i`.
+fn separation_rows(team: &Team, x: &[f64]) -> Vec<(usize, usize, f64, [f64; 3])> {
+    let lay = team.layout();
+    let mut out = Vec::new();
+    for i in 0..team.n() {
+        for j in i + 1..team.n() {
+            let (pi, pj) = (&x[lay.quad_position(i)], &x[lay.quad_position(j)]);
+            let d: [f64; 3] = std::array::from_fn(|a| pi[a] - pj[a]);
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            out.push((i, j, dist, d.map(|v| v / dist)));
         }
     }
+    out
 }
 
 /// The Gauss-Newton terms of a weight `w` on the error `e = x ⊖ x_ref` at node `x`, in
@@ -376,6 +344,13 @@ impl Nmpc {
                 settings.iterations
             )));
         }
+        if let Some(d) = settings.separation
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(NmpcError::Settings(format!(
+                "separation must be a positive distance (m), got {d}"
+            )));
+        }
         if !(settings.step_tol.is_finite() && settings.step_tol >= 0.0) {
             return Err(NmpcError::Settings(format!(
                 "step_tol must be finite and non-negative, got {}",
@@ -463,6 +438,7 @@ impl Nmpc {
         let mut b = Mat::zeros(ne, nu);
         let mut y = vec![Lanes::from(0.0); lay.state_len()];
         let mut out = vec![Lanes::from(0.0); ne];
+        let phi_l: Vec<Lanes> = phi.iter().map(|v| Lanes::from(*v)).collect();
         for first in (0..ne + nu).step_by(LANES) {
             // Columns first .. first + LANES: error components, then inputs.
             let delta: Vec<Lanes> = (0..ne)
@@ -473,7 +449,7 @@ impl Nmpc {
                 .map(|i| Lanes::seeded(u[i], (ne + i).wrapping_sub(first)))
                 .collect();
             let next = self.rk4(&y, &ud);
-            difference_near(lay, &next, &phi, &mut out);
+            lay.difference(&next, &phi_l, &mut out);
             for (lane, j) in (first..(first + LANES).min(ne + nu)).enumerate() {
                 for (i, o) in out.iter().enumerate() {
                     if j < ne {
@@ -571,27 +547,44 @@ impl Nmpc {
                         .collect();
                     st.dynamics = Some(self.interval(&nodes.x[k], &nodes.u[k], &nodes.x[k + 1]));
                 }
-                // Rows: the inputs within [0, u_max], then (from node 1) the tensions
-                // within the band.
+                // Rows: the inputs within [0, u_max], then (from node 1) the separations
+                // and the tensions within the band.
                 let rows = match self.band {
                     Some(band) if k > 0 => Some((band, self.tension_rows(&nodes.x[k]))),
                     _ => None,
                 };
-                let (nb, nt) = (
+                let pairs = match self.settings.separation {
+                    Some(d_min) if k > 0 => separation_rows(&self.team, &nodes.x[k])
+                        .into_iter()
+                        .map(|(i, j, dist, unit)| (i, j, d_min - dist, unit))
+                        .collect(),
+                    _ => Vec::new(),
+                };
+                let (nb, ns, nt) = (
                     if last { 0 } else { nu },
+                    pairs.len(),
                     rows.as_ref().map_or(0, |r| r.1.0.len()),
                 );
-                st.cx = Mat::zeros(nb + nt, ne);
-                st.cu = Mat::zeros(nb + nt, if last { 0 } else { nu });
+                st.cx = Mat::zeros(nb + ns + nt, ne);
+                st.cu = Mat::zeros(nb + ns + nt, if last { 0 } else { nu });
                 for i in 0..nb {
                     st.cu[(i, i)] = 1.0;
                     st.lower.push(-nodes.u[k][i]);
                     st.upper.push(self.u_max[i] - nodes.u[k][i]);
                 }
+                // Separation: (p_i - p_j) / |p_i - p_j| . (d_i - d_j) >= d_min - |p_i - p_j|.
+                for (r, (i, j, gap, unit)) in pairs.iter().enumerate() {
+                    for (a, v) in unit.iter().enumerate() {
+                        st.cx[(nb + r, 12 * i + a)] = *v;
+                        st.cx[(nb + r, 12 * j + a)] = -*v;
+                    }
+                    st.lower.push(*gap);
+                    st.upper.push(f64::INFINITY);
+                }
                 if let Some((band, (t, g))) = &rows {
                     for (i, ti) in t.iter().enumerate() {
                         for j in 0..ne {
-                            st.cx[(nb + i, j)] = g[(i, j)];
+                            st.cx[(nb + ns + i, j)] = g[(i, j)];
                         }
                         st.lower.push(band[0] - ti);
                         st.upper.push(band[1] - ti);
@@ -616,9 +609,13 @@ impl Nmpc {
             time.qp_iterations += sol.iterations;
             if self.band.is_some() && sol.status != QpStatus::Solved {
                 // No point inside the band (or none found in the budget): again with the
-                // input bounds alone.
+                // input bounds (and separations) alone.
+                let pairs = self.settings.separation.map_or(0, |_| {
+                    let m = self.team.n();
+                    m * (m - 1) / 2
+                });
                 for (k, st) in qp.stages.iter_mut().enumerate() {
-                    let nb = if k == n { 0 } else { nu };
+                    let nb = if k == n { 0 } else { nu } + if k > 0 { pairs } else { 0 };
                     st.cx = st.cx.subrows(0, nb).to_owned();
                     st.cu = st.cu.subrows(0, nb).to_owned();
                     st.lower.truncate(nb);

@@ -1,20 +1,20 @@
 //! The NMPC's horizon problem as an [`Nlp`] for the general interior-point solver
 //! ([`crate::opt::solve`]): the same multiple-shooting transcription the Gauss-Newton
 //! iterations linearise (RK4 intervals on the taut-cable model, the tracking cost with
-//! the CARE's tail, the inputs in `[0, u_max]`, the tension band at nodes 1..N), in the
-//! perturbations `d_k` of fixed base nodes (`x_k = x̄_k ⊕ d_k`, so the quaternions stay
-//! unit) and the inputs. It is the check that the real-time machinery (Riccati QP, the
-//! error-state updates, the shift) converges to the problem's own optimum, and a way to
-//! solve one horizon to convergence by another method.
+//! the CARE's tail, the inputs in `[0, u_max]`, the tension band and the separation at
+//! nodes 1..N), in the perturbations `d_k` of fixed base nodes (`x_k = x̄_k ⊕ d_k`, so
+//! the quaternions stay unit) and the inputs. It is the check that the real-time
+//! machinery (Riccati QP, the error-state updates, the shift) converges to the problem's
+//! own optimum, and a way to solve one horizon to convergence by another method.
 //!
 //! Variables `z = (d_0 .. d_N, u_0 .. u_{N-1})`, `d_0` fixed to the measurement;
-//! constraints: the defects `(Phi(x_k, u_k)) ⊖ x_{k+1} = 0`, then the tensions. First
-//! derivatives are exact (dual numbers, eight directions per pass); the Hessian is the
-//! cost's Gauss-Newton one (`J^T W J` per node, `R h` per input), without the
-//! constraints' curvature, which moves the iterates' path, not the optimum the solver's
-//! own KKT test accepts.
+//! constraints: the defects `Phi(x_k, u_k) ⊖ x_{k+1} = 0`, then per node from 1 the
+//! tensions and the pairs' distances. First derivatives are exact (dual numbers, nine
+//! directions per pass); the Hessian is the cost's Gauss-Newton one (`J^T W J` per node,
+//! `R h` per input), without the constraints' curvature, which moves the iterates' path,
+//! not the optimum the solver's own KKT test accepts.
 
-use super::{LANES, Lanes, Nmpc, difference_exact, rk4, taut_tensions};
+use super::{LANES, Lanes, Nmpc, rk4, taut_tensions};
 use crate::dynamics::Layout;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};
@@ -40,6 +40,7 @@ pub struct HorizonNlp {
     wr: Mat<f64>,
     u_max: Vec<f64>,
     band: Option<[f64; 2]>,
+    separation: Option<f64>,
     /// The start's inputs (the controller's nodes).
     u_start: Vec<Vec<f64>>,
 }
@@ -86,6 +87,7 @@ impl Nmpc {
             wr: &self.weights.r * faer::Scale(h),
             u_max: self.u_max.clone(),
             band: self.band,
+            separation: self.settings.separation,
             u_start: nodes.u.clone(),
         }
     }
@@ -105,6 +107,19 @@ impl HorizonNlp {
     /// Tension rows per node (0 without the band).
     fn nt(&self) -> usize {
         if self.band.is_some() { self.team.n() } else { 0 }
+    }
+    /// Separation rows per node (0 without a separation).
+    fn np(&self) -> usize {
+        let n = self.team.n();
+        if self.separation.is_some() {
+            n * (n - 1) / 2
+        } else {
+            0
+        }
+    }
+    /// Rows per node from 1 on beyond the defects: tensions, then separations.
+    fn nx_rows(&self) -> usize {
+        self.nt() + self.np()
     }
 
     /// The start: the controller's nodes (`d = 0` but `d_0`, the measurement) and inputs.
@@ -140,7 +155,7 @@ impl HorizonNlp {
         self.lay.retract(&self.base[k], d, &mut x);
         let xr: Vec<T> = self.xr[k].iter().map(|v| T::from(*v)).collect();
         let mut e = vec![T::from(0.0); self.ne()];
-        difference_exact(self.lay, &x, &xr, &mut e);
+        self.lay.difference(&x, &xr, &mut e);
         e
     }
 
@@ -172,15 +187,31 @@ impl HorizonNlp {
         self.lay.retract(&self.base[k + 1], dn, &mut next);
         let phi = rk4(&self.team, self.h, self.max_step, &x, uk);
         let mut out = vec![zero; self.ne()];
-        difference_exact(self.lay, &phi, &next, &mut out);
+        self.lay.difference(&phi, &next, &mut out);
         out
     }
 
-    /// The tensions at node `k` on the taut branch.
-    fn tensions<T: crate::math::Scalar>(&self, k: usize, d: &[T]) -> Vec<T> {
+    /// Node `k`'s rows beyond the defects: the tensions on the taut branch (with the
+    /// band), then every pair's distance (with a separation).
+    fn node_rows<T: crate::math::Scalar>(&self, k: usize, d: &[T]) -> Vec<T> {
         let mut x = vec![T::from(0.0); self.lay.state_len()];
         self.lay.retract(&self.base[k], d, &mut x);
-        taut_tensions(&self.team, &x)
+        let mut rows = if self.band.is_some() {
+            taut_tensions(&self.team, &x)
+        } else {
+            Vec::new()
+        };
+        if self.separation.is_some() {
+            let n = self.team.n();
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (pi, pj) = (self.lay.quad_position(i).start, self.lay.quad_position(j).start);
+                    let d: [T; 3] = std::array::from_fn(|a| x[pi + a] - x[pj + a]);
+                    rows.push((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+                }
+            }
+        }
+        rows
     }
 }
 
@@ -189,7 +220,7 @@ impl Nlp for HorizonNlp {
         (self.nodes + 1) * self.ne() + self.nodes * self.nu()
     }
     fn num_constraints(&self) -> usize {
-        self.nodes * (self.ne() + self.nt())
+        self.nodes * (self.ne() + self.nx_rows())
     }
     fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
         lower.fill(-INF);
@@ -207,10 +238,17 @@ impl Nlp for HorizonNlp {
     fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
         lower.fill(0.0);
         upper.fill(0.0);
-        if let Some([lo, hi]) = self.band {
-            let start = self.nodes * self.ne();
-            lower[start..].fill(lo);
-            upper[start..].fill(if hi.is_finite() { hi } else { INF });
+        let (nt, m) = (self.nt(), self.nx_rows());
+        for k in 0..self.nodes {
+            let at = self.nodes * self.ne() + k * m;
+            if let Some([lo, hi]) = self.band {
+                lower[at..at + nt].fill(lo);
+                upper[at..at + nt].fill(if hi.is_finite() { hi } else { INF });
+            }
+            if let Some(d_min) = self.separation {
+                lower[at + nt..at + m].fill(d_min);
+                upper[at + nt..at + m].fill(INF);
+            }
         }
     }
     fn objective(&self, z: &[f64]) -> f64 {
@@ -249,7 +287,7 @@ impl Nlp for HorizonNlp {
         }
     }
     fn constraints(&self, z: &[f64], c: &mut [f64]) {
-        let (ne, nu, nt) = (self.ne(), self.nu(), self.nt());
+        let (ne, nu, nt) = (self.ne(), self.nu(), self.nx_rows());
         for k in 0..self.nodes {
             let d = self.defect(
                 k,
@@ -259,14 +297,14 @@ impl Nlp for HorizonNlp {
             );
             c[k * ne..(k + 1) * ne].copy_from_slice(&d);
             if nt > 0 {
-                let t = self.tensions(k + 1, &z[(k + 1) * ne..(k + 2) * ne]);
+                let t = self.node_rows(k + 1, &z[(k + 1) * ne..(k + 2) * ne]);
                 let at = self.nodes * ne + k * nt;
                 c[at..at + nt].copy_from_slice(&t);
             }
         }
     }
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
-        let (ne, nu, nt) = (self.ne(), self.nu(), self.nt());
+        let (ne, nu, nt) = (self.ne(), self.nu(), self.nx_rows());
         let mut s = Vec::new();
         for k in 0..self.nodes {
             let cols: Vec<usize> = (k * ne..(k + 1) * ne)
@@ -286,7 +324,7 @@ impl Nlp for HorizonNlp {
         s
     }
     fn jacobian_values(&self, z: &[f64], values: &mut [f64]) {
-        let (ne, nu, nt) = (self.ne(), self.nu(), self.nt());
+        let (ne, nu, nt) = (self.ne(), self.nu(), self.nx_rows());
         let width = 2 * ne + nu;
         let mut v = 0;
         for k in 0..self.nodes {
@@ -327,7 +365,7 @@ impl Nlp for HorizonNlp {
                 let dd: Vec<Lanes> = (0..ne)
                     .map(|i| Lanes::seeded(d[i], i.wrapping_sub(first)))
                     .collect();
-                let out = self.tensions(k + 1, &dd);
+                let out = self.node_rows(k + 1, &dd);
                 for (lane, c) in (first..(first + LANES).min(ne)).enumerate() {
                     for (r, o) in out.iter().enumerate() {
                         g[(r, c)] = o.eps[lane];
