@@ -2,7 +2,9 @@
 //! linearisation about hover discretised by zero-order hold over a 1 s horizon, the
 //! paper's LQR weights at every stage, every rotor within `[0, u_max]` about the hover
 //! thrusts, from the load 0.3 m off. Growth in N (10, 20, 40 for paper3) and in n (2, 3,
-//! 4, 6 and box4 at N = 20). Run with `cargo bench -p slung --bench ocp`.
+//! 4, 6 and box4 at N = 20). No bound binds there, so the solver's answer is one Riccati
+//! pass; `*_binding` start the load 3 m off, where rotor bounds bind and the interior
+//! point runs. Run with `cargo bench -p slung --bench ocp`.
 
 use divan::{Bencher, black_box};
 use faer::Mat;
@@ -20,7 +22,7 @@ fn main() {
 }
 
 /// The hover QP of `team` over `knots` intervals of a 1 s horizon.
-fn hover_qp(team: &Team, knots: usize) -> OcpQp {
+fn hover_qp(team: &Team, knots: usize, offset: f64) -> OcpQp {
     let eq = find_equilibrium(team, &EquilibriumSettings::default())
         .unwrap()
         .equilibrium;
@@ -50,26 +52,49 @@ fn hover_qp(team: &Team, knots: usize) -> OcpQp {
         stages.push(st);
     }
     let mut x0 = vec![0.0; nx];
-    x0[lay.load_error().start] = 0.3;
+    x0[lay.load_error().start] = offset;
     OcpQp { x0, stages }
 }
 
-fn bench(bencher: Bencher, team: &Team, knots: usize) {
-    let qp = hover_qp(team, knots);
+fn bench(bencher: Bencher, team: &Team, knots: usize, offset: f64) {
+    let qp = hover_qp(team, knots, offset);
     let s = QpSettings::default();
     let sol = solve_ocp(&qp, &s);
     assert_eq!(sol.status, QpStatus::Solved);
+    let binding = sol
+        .lambda
+        .iter()
+        .flat_map(|(l, u)| l.iter().chain(u))
+        .any(|m| *m > 1e-6);
+    assert_eq!(binding, offset > 1.0, "bounds bind only from the far start");
+    println!(
+        "{} N = {knots}, load {offset} m off: {} iterations",
+        team.name(),
+        sol.iterations
+    );
     bencher.bench_local(|| black_box(solve_ocp(&qp, &s)));
 }
 
 /// paper3, N = 10, 20, 40.
 #[divan::bench(args = [10, 20, 40], sample_count = 20)]
 fn horizon(bencher: Bencher, knots: usize) {
-    bench(bencher, &team("paper3"), knots);
+    bench(bencher, &team("paper3"), knots, 0.3);
 }
 
 /// N = 20, teams of 2, 3, 4, 6 and the rigid box4.
 #[divan::bench(args = ["n2", "n3", "n4", "n6", "box4"], sample_count = 10)]
 fn team_size(bencher: Bencher, name: &str) {
-    bench(bencher, &team(name), 20);
+    bench(bencher, &team(name), 20, 0.3);
+}
+
+/// paper3, N = 10, 20, 40, rotor bounds binding.
+#[divan::bench(args = [10, 20, 40], sample_count = 20)]
+fn horizon_binding(bencher: Bencher, knots: usize) {
+    bench(bencher, &team("paper3"), knots, 3.0);
+}
+
+/// N = 20, teams of 2, 3, 4, 6 and the rigid box4, rotor bounds binding.
+#[divan::bench(args = ["n2", "n3", "n4", "n6", "box4"], sample_count = 10)]
+fn team_size_binding(bencher: Bencher, name: &str) {
+    bench(bencher, &team(name), 20, 3.0);
 }

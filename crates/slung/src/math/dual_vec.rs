@@ -1,8 +1,10 @@
 //! Dual numbers with `W` derivative directions at once: one pass of a [`Scalar`]
 //! function through them gives `W` columns of its Jacobian for the price of one value
 //! and `W` derivative lanes (fixed-size arrays the compiler vectorises), where `W`
-//! passes of `Dual64` would compute the value `W` times. The NMPC's sensitivities of
-//! an RK4 interval take 7 passes of `DualVec<8>` for paper3 instead of 54 of `Dual64`.
+//! passes of `Dual64` would compute the value `W` times. The value is computed by the
+//! same operations as in `f64`, so it is the `f64` function's to the bit. The NMPC's
+//! sensitivities of an RK4 interval take 6 passes of `DualVec<9>` for paper3 instead of
+//! 54 of `Dual64`.
 
 use super::Scalar;
 use std::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
@@ -102,8 +104,9 @@ impl<const W: usize> Div for DualVec<W> {
     #[allow(clippy::suspicious_arithmetic_impl)]
     #[inline(always)]
     fn div(self, o: Self) -> Self {
+        // The value by a true division, so that it is f64's to the bit.
         let inv = 1.0 / o.re;
-        let q = self.re * inv;
+        let q = self.re / o.re;
         Self {
             re: q,
             eps: std::array::from_fn(|k| (self.eps[k] - o.eps[k] * q) * inv),
@@ -220,10 +223,7 @@ impl<const W: usize> Scalar for DualVec<W> {
     fn powi(&self, n: i32) -> Self {
         match n {
             0 => Self::from(1.0),
-            _ => {
-                let p = self.re.powi(n - 1);
-                self.chain(p * self.re, f64::from(n) * p)
-            }
+            _ => self.chain(self.re.powi(n), f64::from(n) * self.re.powi(n - 1)),
         }
     }
     #[inline(always)]
@@ -260,6 +260,7 @@ mod tests {
         let dx = f(Dual64::new(x0, 1.0), Dual64::from(y0));
         let dy = f(Dual64::from(x0), Dual64::new(y0, 1.0));
         assert_eq!(v.re, dx.re);
+        assert_eq!(v.re, f(x0, y0), "the value is f64's to the bit");
         // The same rules with the quotient's and arctangent's terms grouped otherwise:
         // a few roundings apart over the function's dozen operations.
         assert!((v.eps[0] - dx.eps).abs() <= 1e-14 * dx.eps.abs());

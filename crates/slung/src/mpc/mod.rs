@@ -17,7 +17,7 @@ use crate::control::{Controller, LqrWeights, lqr};
 use crate::dynamics::{CableModes, Layout};
 use crate::math::{DualVec, Scalar, quat_conj, quat_exp, quat_log, quat_mul};
 use crate::model::Team;
-use crate::opt::ocp::{OcpQp, OcpStage, QpSettings, QpStatus, solve_ocp};
+use crate::opt::ocp::{OcpQp, OcpStage, QpSettings, QpStatus, solve_ocp_in_place};
 use crate::trajectory::Trajectory;
 use faer::Mat;
 use std::cell::RefCell;
@@ -431,14 +431,12 @@ impl Nmpc {
     fn interval(&self, x: &[f64], u: &[f64], x_next: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
         let lay = self.team.layout();
         let (ne, nu) = (lay.error_len(), lay.input_len());
-        let phi = self.rk4(x, u);
-        let mut defect = vec![0.0; ne];
-        lay.difference(&phi, x_next, &mut defect);
         let mut a = Mat::zeros(ne, ne);
         let mut b = Mat::zeros(ne, nu);
         let mut y = vec![Lanes::from(0.0); lay.state_len()];
         let mut out = vec![Lanes::from(0.0); ne];
-        let phi_l: Vec<Lanes> = phi.iter().map(|v| Lanes::from(*v)).collect();
+        // Phi itself: every pass's value, the f64 map's to the bit (taken from the first).
+        let mut phi: Option<(Vec<f64>, Vec<Lanes>)> = None;
         for first in (0..ne + nu).step_by(LANES) {
             // Columns first .. first + LANES: error components, then inputs.
             let delta: Vec<Lanes> = (0..ne)
@@ -449,7 +447,12 @@ impl Nmpc {
                 .map(|i| Lanes::seeded(u[i], (ne + i).wrapping_sub(first)))
                 .collect();
             let next = self.rk4(&y, &ud);
-            lay.difference(&next, &phi_l, &mut out);
+            let (_, phi_l) = phi.get_or_insert_with(|| {
+                let v: Vec<f64> = next.iter().map(|l| l.re).collect();
+                let l = v.iter().map(|v| Lanes::from(*v)).collect();
+                (v, l)
+            });
+            lay.difference(&next, phi_l, &mut out);
             for (lane, j) in (first..(first + LANES).min(ne + nu)).enumerate() {
                 for (i, o) in out.iter().enumerate() {
                     if j < ne {
@@ -460,6 +463,9 @@ impl Nmpc {
                 }
             }
         }
+        let (phi, _) = phi.expect("at least one pass");
+        let mut defect = vec![0.0; ne];
+        lay.difference(&phi, x_next, &mut defect);
         (a, b, defect)
     }
 
@@ -605,7 +611,7 @@ impl Nmpc {
                 },
                 None => self.settings.qp,
             };
-            let mut sol = solve_ocp(&qp, &first);
+            let mut sol = solve_ocp_in_place(&mut qp, &first);
             time.qp_iterations += sol.iterations;
             if self.band.is_some() && sol.status != QpStatus::Solved {
                 // No point inside the band (or none found in the budget): again with the
@@ -621,7 +627,7 @@ impl Nmpc {
                     st.lower.truncate(nb);
                     st.upper.truncate(nb);
                 }
-                sol = solve_ocp(&qp, &self.settings.qp);
+                sol = solve_ocp_in_place(&mut qp, &self.settings.qp);
                 time.qp_iterations += sol.iterations;
                 nodes.relaxed += 1;
             }
@@ -888,9 +894,13 @@ mod tests {
             .enumerate()
             .map(|(i, v)| v + 0.1 * (i as f64 - 3.0))
             .collect();
-        let (a, b, _) = nmpc.interval(&x, &u, &eq.state);
+        let (a, b, defect) = nmpc.interval(&x, &u, &eq.state);
         let phi = nmpc.rk4(&x, &u);
         let (ne, nu) = (lay.error_len(), lay.input_len());
+        // The defect from the dual passes' value is the f64 map's to the bit.
+        let mut expected = vec![0.0; ne];
+        lay.difference(&phi, &eq.state, &mut expected);
+        assert_eq!(defect, expected);
         let h = 1e-6;
         let mut worst = 0.0f64;
         for j in 0..ne + nu {

@@ -17,6 +17,10 @@
 //! iteration and reused by the predictor and the corrector, each a backward pass for the
 //! affine terms and a forward rollout. `R + B^T P B` not positive definite means the
 //! program is not convex on the dynamics' subspace ([`QpStatus::NotConvex`]).
+//!
+//! First, a program with rows is solved without them (one Riccati pass); when that
+//! answer meets every row it is the solution, every multiplier zero, and the interior
+//! point does not run.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
@@ -508,24 +512,26 @@ struct Residuals {
 /// every row: it is then the program's solution, every multiplier zero (the KKT
 /// conditions hold with no side active). Near a held reference, where no bound is
 /// reached, this is most of an NMPC's QPs; otherwise it costs one extra factorisation.
-fn unconstrained_if_feasible(qp: &OcpQp, settings: &QpSettings) -> Option<OcpSolution> {
-    let bare = OcpQp {
-        x0: qp.x0.clone(),
-        stages: qp
-            .stages
-            .iter()
-            .map(|s| OcpStage {
-                q: s.q.clone(),
-                s: s.s.clone(),
-                r: s.r.clone(),
-                qv: s.qv.clone(),
-                rv: s.rv.clone(),
-                dynamics: s.dynamics.clone(),
-                ..OcpStage::new(s.nx(), s.nu())
-            })
-            .collect(),
-    };
-    let mut sol = solve_ocp(&bare, settings);
+/// The rows are moved out of `qp` for the pass and back, nothing copied.
+fn unconstrained_if_feasible(qp: &mut OcpQp, settings: &QpSettings) -> Option<OcpSolution> {
+    type Rows = (Mat<f64>, Mat<f64>, Vec<f64>, Vec<f64>);
+    let rows: Vec<Rows> = qp
+        .stages
+        .iter_mut()
+        .map(|s| {
+            let (nx, nu) = (s.nx(), s.nu());
+            (
+                std::mem::replace(&mut s.cx, Mat::zeros(0, nx)),
+                std::mem::replace(&mut s.cu, Mat::zeros(0, nu)),
+                std::mem::take(&mut s.lower),
+                std::mem::take(&mut s.upper),
+            )
+        })
+        .collect();
+    let mut sol = solve_interior(qp, settings);
+    for (s, (cx, cu, lower, upper)) in qp.stages.iter_mut().zip(rows) {
+        (s.cx, s.cu, s.lower, s.upper) = (cx, cu, lower, upper);
+    }
     if sol.status != QpStatus::Solved {
         return None;
     }
@@ -550,8 +556,30 @@ fn unconstrained_if_feasible(qp: &OcpQp, settings: &QpSettings) -> Option<OcpSol
 }
 
 /// Solves the program. Never panics on bad input: sizes that do not fit give
-/// [`QpStatus::BadInput`].
+/// [`QpStatus::BadInput`]. A program with rows is copied once for
+/// [`solve_ocp_in_place`].
 pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
+    if qp.stages.iter().any(|s| s.ng() > 0) {
+        solve_ocp_in_place(&mut qp.clone(), settings)
+    } else {
+        solve_interior(qp, settings)
+    }
+}
+
+/// [`solve_ocp`] on a program it may take apart and put back together (its rows moved out
+/// for the unconstrained pass, then restored): no copy. `qp` is unchanged on return.
+pub fn solve_ocp_in_place(qp: &mut OcpQp, settings: &QpSettings) -> OcpSolution {
+    if check(qp).is_ok()
+        && qp.stages.iter().any(|s| s.ng() > 0)
+        && let Some(sol) = unconstrained_if_feasible(qp, settings)
+    {
+        return sol;
+    }
+    solve_interior(qp, settings)
+}
+
+/// The interior point itself (see the module documentation).
+fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
     let n = qp.stages.len();
     let empty = |status| OcpSolution {
         status,
@@ -567,11 +595,6 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         return empty(QpStatus::BadInput(e));
     }
     let st = &qp.stages;
-    if st.iter().any(|s| s.ng() > 0)
-        && let Some(sol) = unconstrained_if_feasible(qp, settings)
-    {
-        return sol;
-    }
     let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
     // Start: the rollout with zero inputs; slacks at least 1 from the bounds.
     let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
