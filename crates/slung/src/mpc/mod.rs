@@ -240,6 +240,30 @@ fn rk4<T: Scalar>(team: &Team, h: f64, max_step: f64, x: &[T], u: &[T]) -> Vec<T
     y
 }
 
+/// `f(w)` and its Jacobian at `w` (`f`'s length x `w`'s), in passes of [`LANES`]
+/// directions: each pass seeds the next `LANES` entries of `w`.
+fn jacobian<F: FnMut(&[Lanes]) -> Vec<Lanes>>(w: &[f64], mut f: F) -> (Vec<f64>, Mat<f64>) {
+    let (mut value, mut jac) = (Vec::new(), Mat::zeros(0, w.len()));
+    for first in (0..w.len()).step_by(LANES) {
+        let seeded: Vec<Lanes> = w
+            .iter()
+            .enumerate()
+            .map(|(i, v)| Lanes::seeded(*v, i.wrapping_sub(first)))
+            .collect();
+        let out = f(&seeded);
+        if first == 0 {
+            value = out.iter().map(|o| o.re).collect();
+            jac = Mat::zeros(out.len(), w.len());
+        }
+        for (lane, c) in (first..(first + LANES).min(w.len())).enumerate() {
+            for (r, o) in out.iter().enumerate() {
+                jac[(r, c)] = o.eps[lane];
+            }
+        }
+    }
+    (value, jac)
+}
+
 /// Every pair `i < j` of quadrotors at `x`: their distance and the unit vector from `j`
 /// to `i`.
 fn separation_rows(team: &Team, x: &[f64]) -> Vec<(usize, usize, f64, [f64; 3])> {
@@ -431,64 +455,41 @@ impl Nmpc {
     fn interval(&self, x: &[f64], u: &[f64], x_next: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
         let lay = self.team.layout();
         let (ne, nu) = (lay.error_len(), lay.input_len());
-        let mut a = Mat::zeros(ne, ne);
-        let mut b = Mat::zeros(ne, nu);
         let mut y = vec![Lanes::from(0.0); lay.state_len()];
         let mut out = vec![Lanes::from(0.0); ne];
         // Phi itself: every pass's value, the f64 map's to the bit (taken from the first).
         let mut phi: Option<(Vec<f64>, Vec<Lanes>)> = None;
-        for first in (0..ne + nu).step_by(LANES) {
-            // Columns first .. first + LANES: error components, then inputs.
-            let delta: Vec<Lanes> = (0..ne)
-                .map(|i| Lanes::seeded(0.0, i.wrapping_sub(first)))
-                .collect();
-            lay.retract(x, &delta, &mut y);
-            let ud: Vec<Lanes> = (0..nu)
-                .map(|i| Lanes::seeded(u[i], (ne + i).wrapping_sub(first)))
-                .collect();
-            let next = self.rk4(&y, &ud);
+        let w: Vec<f64> = std::iter::repeat_n(0.0, ne).chain(u.iter().copied()).collect();
+        let (_, ab) = jacobian(&w, |w| {
+            lay.retract(x, &w[..ne], &mut y);
+            let next = self.rk4(&y, &w[ne..]);
             let (_, phi_l) = phi.get_or_insert_with(|| {
                 let v: Vec<f64> = next.iter().map(|l| l.re).collect();
                 let l = v.iter().map(|v| Lanes::from(*v)).collect();
                 (v, l)
             });
             lay.difference(&next, phi_l, &mut out);
-            for (lane, j) in (first..(first + LANES).min(ne + nu)).enumerate() {
-                for (i, o) in out.iter().enumerate() {
-                    if j < ne {
-                        a[(i, j)] = o.eps[lane];
-                    } else {
-                        b[(i, j - ne)] = o.eps[lane];
-                    }
-                }
-            }
-        }
+            out.clone()
+        });
         let (phi, _) = phi.expect("at least one pass");
         let mut defect = vec![0.0; ne];
         lay.difference(&phi, x_next, &mut defect);
-        (a, b, defect)
+        (
+            ab.subcols(0, ne).to_owned(),
+            ab.subcols(ne, nu).to_owned(),
+            defect,
+        )
     }
 
     /// The tension rows of node `x`: the tensions and their gradient in the error state
     /// (`n x ne`, [`LANES`] error components per pass).
     fn tension_rows(&self, x: &[f64]) -> (Vec<f64>, Mat<f64>) {
         let lay = self.team.layout();
-        let ne = lay.error_len();
-        let t = taut_tensions(&self.team, x);
-        let mut g = Mat::zeros(t.len(), ne);
         let mut y = vec![Lanes::from(0.0); lay.state_len()];
-        for first in (0..ne).step_by(LANES) {
-            let delta: Vec<Lanes> = (0..ne)
-                .map(|i| Lanes::seeded(0.0, i.wrapping_sub(first)))
-                .collect();
-            lay.retract(x, &delta, &mut y);
-            for (i, ti) in taut_tensions(&self.team, &y).iter().enumerate() {
-                for (lane, j) in (first..(first + LANES).min(ne)).enumerate() {
-                    g[(i, j)] = ti.eps[lane];
-                }
-            }
-        }
-        (t, g)
+        jacobian(&vec![0.0; lay.error_len()], |d| {
+            lay.retract(x, d, &mut y);
+            taut_tensions(&self.team, &y)
+        })
     }
 
     /// One control step at `t` from the measured `x`: shift, linearise, one QP (or

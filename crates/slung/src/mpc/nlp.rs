@@ -14,7 +14,7 @@
 //! `R h` per input), without the constraints' curvature, which moves the iterates' path,
 //! not the optimum the solver's own KKT test accepts.
 
-use super::{LANES, Lanes, Nmpc, rk4, taut_tensions};
+use super::{Nmpc, jacobian, rk4, taut_tensions};
 use crate::dynamics::Layout;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};
@@ -162,21 +162,7 @@ impl HorizonNlp {
     /// Node `k`'s error and its Jacobian in `d_k` (`ne x ne`).
     fn error_jacobian(&self, k: usize, z: &[f64]) -> (Vec<f64>, Mat<f64>) {
         let ne = self.ne();
-        let d = &z[k * ne..(k + 1) * ne];
-        let e = self.error(k, d);
-        let mut j = Mat::zeros(ne, ne);
-        for first in (0..ne).step_by(LANES) {
-            let dd: Vec<Lanes> = (0..ne)
-                .map(|i| Lanes::seeded(d[i], i.wrapping_sub(first)))
-                .collect();
-            let out = self.error(k, &dd);
-            for (lane, c) in (first..(first + LANES).min(ne)).enumerate() {
-                for (r, o) in out.iter().enumerate() {
-                    j[(r, c)] = o.eps[lane];
-                }
-            }
-        }
-        (e, j)
+        jacobian(&z[k * ne..(k + 1) * ne], |d| self.error(k, d))
     }
 
     /// The defect of interval `k`: `Phi(x̄_k ⊕ d_k, u_k) ⊖ (x̄_{k+1} ⊕ d_{k+1})`.
@@ -336,18 +322,7 @@ impl Nlp for HorizonNlp {
                 .chain(&z[(k + 1) * ne..(k + 2) * ne])
                 .copied()
                 .collect();
-            let mut block = Mat::zeros(ne, width);
-            for first in (0..width).step_by(LANES) {
-                let wd: Vec<Lanes> = (0..width)
-                    .map(|i| Lanes::seeded(w[i], i.wrapping_sub(first)))
-                    .collect();
-                let out = self.defect(k, &wd[..ne], &wd[ne..ne + nu], &wd[ne + nu..]);
-                for (lane, c) in (first..(first + LANES).min(width)).enumerate() {
-                    for (r, o) in out.iter().enumerate() {
-                        block[(r, c)] = o.eps[lane];
-                    }
-                }
-            }
+            let (_, block) = jacobian(&w, |w| self.defect(k, &w[..ne], &w[ne..ne + nu], &w[ne + nu..]));
             for r in 0..ne {
                 for c in 0..width {
                     values[v] = block[(r, c)];
@@ -359,19 +334,7 @@ impl Nlp for HorizonNlp {
             if nt == 0 {
                 break;
             }
-            let d = &z[(k + 1) * ne..(k + 2) * ne];
-            let mut g = Mat::zeros(nt, ne);
-            for first in (0..ne).step_by(LANES) {
-                let dd: Vec<Lanes> = (0..ne)
-                    .map(|i| Lanes::seeded(d[i], i.wrapping_sub(first)))
-                    .collect();
-                let out = self.node_rows(k + 1, &dd);
-                for (lane, c) in (first..(first + LANES).min(ne)).enumerate() {
-                    for (r, o) in out.iter().enumerate() {
-                        g[(r, c)] = o.eps[lane];
-                    }
-                }
-            }
+            let (_, g) = jacobian(&z[(k + 1) * ne..(k + 2) * ne], |d| self.node_rows(k + 1, d));
             for r in 0..nt {
                 for c in 0..ne {
                     values[v] = g[(r, c)];
