@@ -339,48 +339,39 @@ impl Nmpc {
         settings: NmpcSettings,
     ) -> Result<Self, NmpcError> {
         let lay = team.layout();
-        if reference.layout() != lay {
-            return Err(NmpcError::Settings(
-                "reference: a trajectory of another team".into(),
-            ));
+        // Each rule and what breaking it says.
+        let rule = |ok: bool, why: String| if ok { Ok(()) } else { Err(NmpcError::Settings(why)) };
+        rule(
+            reference.layout() == lay,
+            "reference: a trajectory of another team".into(),
+        )?;
+        let s = &settings;
+        rule(
+            s.horizon.is_finite() && s.horizon > 0.0,
+            format!("horizon must be positive, got {}", s.horizon),
+        )?;
+        rule(
+            (1..=200).contains(&s.nodes),
+            format!("nodes must be 1 to 200, got {}", s.nodes),
+        )?;
+        rule(
+            s.max_step.is_finite() && s.max_step > 0.0,
+            format!("max_step must be positive, got {}", s.max_step),
+        )?;
+        rule(
+            (1..=50).contains(&s.iterations),
+            format!("iterations must be 1 to 50, got {}", s.iterations),
+        )?;
+        if let Some(d) = s.separation {
+            rule(
+                d.is_finite() && d > 0.0,
+                format!("separation must be a positive distance (m), got {d}"),
+            )?;
         }
-        if !(settings.horizon.is_finite() && settings.horizon > 0.0) {
-            return Err(NmpcError::Settings(format!(
-                "horizon must be positive, got {}",
-                settings.horizon
-            )));
-        }
-        if !(1..=200).contains(&settings.nodes) {
-            return Err(NmpcError::Settings(format!(
-                "nodes must be 1 to 200, got {}",
-                settings.nodes
-            )));
-        }
-        if !(settings.max_step.is_finite() && settings.max_step > 0.0) {
-            return Err(NmpcError::Settings(format!(
-                "max_step must be positive, got {}",
-                settings.max_step
-            )));
-        }
-        if !(1..=50).contains(&settings.iterations) {
-            return Err(NmpcError::Settings(format!(
-                "iterations must be 1 to 50, got {}",
-                settings.iterations
-            )));
-        }
-        if let Some(d) = settings.separation
-            && !(d.is_finite() && d > 0.0)
-        {
-            return Err(NmpcError::Settings(format!(
-                "separation must be a positive distance (m), got {d}"
-            )));
-        }
-        if !(settings.step_tol.is_finite() && settings.step_tol >= 0.0) {
-            return Err(NmpcError::Settings(format!(
-                "step_tol must be finite and non-negative, got {}",
-                settings.step_tol
-            )));
-        }
+        rule(
+            s.step_tol.is_finite() && s.step_tol >= 0.0,
+            format!("step_tol must be finite and non-negative, got {}", s.step_tol),
+        )?;
         let weights = settings.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
         let (mut x_end, mut u_end) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
         reference.state_input(reference.end(), &mut x_end, &mut u_end);
