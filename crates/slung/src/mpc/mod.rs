@@ -369,6 +369,10 @@ impl Nmpc {
             )?;
         }
         rule(
+            s.band_iterations >= 1,
+            "band_iterations must be at least 1, got 0".into(),
+        )?;
+        rule(
             s.step_tol.is_finite() && s.step_tol >= 0.0,
             format!("step_tol must be finite and non-negative, got {}", s.step_tol),
         )?;
@@ -741,6 +745,53 @@ impl Controller for Nmpc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Settings that break a rule are refused with the setting named.
+    #[test]
+    fn bad_settings_are_refused_by_name() {
+        let team = Team::open("paper3").unwrap();
+        let eq = crate::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+        let hold =
+            crate::trajectory::SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0)
+                .unwrap();
+        let cases = [
+            (
+                "band_iterations",
+                NmpcSettings {
+                    band_iterations: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "separation",
+                NmpcSettings {
+                    separation: Some(-1.0),
+                    ..Default::default()
+                },
+            ),
+            (
+                "step_tol",
+                NmpcSettings {
+                    step_tol: f64::NAN,
+                    ..Default::default()
+                },
+            ),
+            (
+                "nodes",
+                NmpcSettings {
+                    nodes: 0,
+                    ..Default::default()
+                },
+            ),
+        ];
+        for (name, settings) in cases {
+            let e = Nmpc::new(&team, hold.clone(), settings)
+                .err()
+                .expect("refused")
+                .to_string();
+            assert!(e.contains(name), "{name}: {e}");
+        }
+    }
 
     /// The cost's Gauss-Newton terms with attitude errors of 0.3-0.6 rad (where `J` is far
     /// from the identity): the gradient `J^T W e` matches central differences of the
