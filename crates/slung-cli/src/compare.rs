@@ -1,16 +1,14 @@
-//! `slung compare`: the paper's LQR (TVLQR for a plan) and the geometric cascade on the
-//! same seeded cases (perturbations, regions of attraction, a plan, and flight
+//! `slung compare`: controllers of the registry (by default the paper's LQR, TVLQR for a
+//! plan, and the geometric cascade) on the same seeded cases (perturbations, regions of attraction, a plan, and flight
 //! conditions: a lab flight, latency, wind, a wrong load mass), one table and one plot,
 //! each case with its success criterion.
 
-use crate::paths::{InFile, OutDir, Spec};
-use crate::sweep::{Design, Reference, geometric_design, run_nmpc_sweep, run_sweep};
+use crate::paths::{OutDir, Spec};
 use anyhow::{Context, Result, bail};
-use slung::control::{LqrWeights, RiccatiSettings, lqr};
 use slung::flatness::{FlatSettings, plan_flat};
 use slung::flight::Flight;
-use slung::pipeline::{Perturbation, Sizes, SweepSettings, SweepSummary, tvlqr_to_rest};
-use slung::trajectory::SampledTrajectory;
+use slung::pipeline::{Perturbation, Sizes, SweepSettings, SweepSummary};
+use slung::{ControllerKind, Reference};
 use slung_report::{Axes, Curve, write_curves};
 
 #[derive(clap::Args)]
@@ -27,16 +25,18 @@ pub struct CompareArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
-    /// The geometric controller's gains, a `[geometric]` TOML table (default: its
-    /// documented defaults).
-    #[arg(long)]
-    gains: Option<InFile>,
+    /// The controllers compared, comma-separated names of the registry (each about the
+    /// equilibrium, or tracking the plan in the plan case: LQR then means TVLQR).
+    #[arg(long, value_delimiter = ',', value_parser = crate::inputs::controller_kind(), default_value = "lqr,geometric")]
+    controllers: Vec<ControllerKind>,
+    #[command(flatten)]
+    design: crate::inputs::DesignArgs,
     /// Only these cases (comma-separated names, as in compare.csv; default: all).
     #[arg(long, value_delimiter = ',')]
     cases: Option<Vec<String>>,
-    /// Fly the NMPC too (its defaults) on every case, at the case's control rate or
-    /// 100 Hz where the case has none; its rows give the median wall time per control
-    /// step.
+    /// Fly the NMPC too on every case (as `--controllers ...,nmpc`). A controller that
+    /// runs at a control rate flies at the case's, or 100 Hz where the case has none; the
+    /// NMPC's rows give the median wall time per control step.
     #[arg(long)]
     nmpc: bool,
     /// Runs per case of the NMPC (each costs seconds of one core).
@@ -85,12 +85,7 @@ fn cases() -> Vec<Case> {
         control_rate: Some(200.0),
         latency: 0.005,
         motor_time_constant: Some(0.02),
-        noise: slung::flight::Noise {
-            position: 0.002,
-            attitude: 0.005,
-            velocity: 0.01,
-            rate: 0.01,
-        },
+        noise: slung::flight::Noise::EXAMPLE,
         ..Flight::default()
     };
     let within = "load and every quadrotor within 1 cm of the reference for the last 1 s of 10 s";
@@ -172,12 +167,7 @@ fn cases() -> Vec<Case> {
             tolerance: 0.02,
             flight: Some(Flight {
                 control_rate: Some(200.0),
-                noise: slung::flight::Noise {
-                    position: 0.002,
-                    attitude: 0.005,
-                    velocity: 0.01,
-                    rate: 0.01,
-                },
+                noise: slung::flight::Noise::EXAMPLE,
                 ..Flight::default()
             }),
             ..Case::default()
@@ -237,47 +227,49 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
         bail!("--runs: give 1 to {} runs per case", slung::pipeline::MAX_RUNS);
     }
-    let lay = team.layout();
-    let w = LqrWeights::paper(lay);
     let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", 30.0)?;
-    let hold = SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
-    let design = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
-    let (waypoints, _) = crate::plan::load_waypoints(&team, None)?;
-    let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).context("planning")?;
-    let tv = tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default()).context("TVLQR design")?;
-    let gains = crate::inputs::geometric_gains(a.gains.as_ref())?;
+    let hold = Reference::hold(&team, &eq)?;
+    let (waypoints, _) = crate::inputs::load_waypoints(&team, None)?;
+    let plan =
+        Reference::track(plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).context("planning")?);
+    let mut kinds = a.controllers.clone();
+    if a.nmpc && !kinds.contains(&ControllerKind::Nmpc) {
+        kinds.push(ControllerKind::Nmpc);
+    }
+    a.design.check(&kinds)?;
     let dir = a.out.stage()?;
-    if a.nmpc && !(1..=slung::pipeline::MAX_RUNS).contains(&a.nmpc_runs) {
+    if kinds.contains(&ControllerKind::Nmpc) && !(1..=slung::pipeline::MAX_RUNS).contains(&a.nmpc_runs) {
         bail!(
             "--nmpc-runs: give 1 to {} runs per case",
             slung::pipeline::MAX_RUNS
         );
     }
+    let runs_of = |k: ControllerKind| {
+        if k == ControllerKind::Nmpc {
+            a.nmpc_runs
+        } else {
+            a.runs
+        }
+    };
     let mut csv = "case,controller,runs,successes,success_rate,median_settling_time,median_final_load_error,criterion,median_step_ms\n".to_string();
-    let mut curves = vec![
-        Curve {
-            label: "LQR (TVLQR for the plan)".into(),
+    let mut curves: Vec<Curve> = kinds
+        .iter()
+        .map(|&k| Curve {
+            label: match k {
+                ControllerKind::Lqr => "LQR (TVLQR for the plan)".to_string(),
+                k if runs_of(k) != a.runs => format!("{k} ({} runs per case)", runs_of(k)),
+                k => k.to_string(),
+            },
             points: Vec::new(),
-        },
-        Curve {
-            label: "geometric".into(),
-            points: Vec::new(),
-        },
-    ];
-    if a.nmpc {
-        curves.push(Curve {
-            label: format!("NMPC ({} runs per case)", a.nmpc_runs),
-            points: Vec::new(),
-        });
-    }
+        })
+        .collect();
     say!(
-        "{} (n = {}): the paper's LQR and the geometric controller{} on the same seeded cases, {} runs each",
+        "{} (n = {}): {} on the same seeded cases, {} runs each",
         team.name(),
         team.n(),
-        if a.nmpc { " (and the NMPC)" } else { "" },
+        kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(", "),
         a.runs
     );
-    let runs: Vec<usize> = (0..a.runs).collect();
     let all = cases();
     if let Some(names) = &a.cases
         && let Some(bad) = names.iter().find(|n| !all.iter().any(|c| c.name == n.as_str()))
@@ -320,63 +312,39 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                     String::new()
                 }
             };
-            let (label, out, step) = if c == 2 {
-                // The NMPC: at the case's control rate, or 100 Hz.
-                let mut flight = case.flight.clone().unwrap_or_default();
-                flight.control_rate.get_or_insert(100.0);
-                let settings = SweepSettings {
-                    runs: a.nmpc_runs,
-                    flight: Some(flight),
-                    ..settings.clone()
-                };
-                let reference = if case.plan {
-                    Reference::Plan(Box::new(plan.clone()))
-                } else {
-                    Reference::Hold(hold.clone())
-                };
-                let nruns: Vec<usize> = (0..a.nmpc_runs).collect();
-                let (out, mut times) = run_nmpc_sweep(
-                    &team,
-                    truth.as_ref(),
-                    &reference,
-                    &slung::mpc::NmpcSettings::default(),
-                    &settings,
-                    &nruns,
-                    a.threads,
-                    &format!("{} nmpc", case.name),
-                )?;
-                times.sort_by(f64::total_cmp);
-                let step = times.get(times.len() / 2).map_or(f64::NAN, |t| 1e3 * t);
-                ("nmpc", out, Some(step))
-            } else {
-                let (reference, design) = match (c, case.plan) {
-                    (0, false) => (Reference::Hold(hold.clone()), Design::Lqr(design.clone())),
-                    (0, true) => (
-                        Reference::Plan(Box::new(plan.clone())),
-                        Design::TimeVarying(tv.clone()),
-                    ),
-                    (_, false) => (
-                        Reference::Hold(hold.clone()),
-                        geometric_design(&team, &eq, gains)?,
-                    ),
-                    (_, true) => (
-                        Reference::Plan(Box::new(plan.clone())),
-                        Design::GeometricPlan(Box::new(plan.clone()), gains),
-                    ),
-                };
-                let label = if c == 0 { "lqr" } else { "geometric" };
-                let out = run_sweep(
-                    &team,
-                    truth.as_ref(),
-                    &reference,
-                    &design,
-                    &settings,
-                    &runs,
-                    a.threads,
-                    &format!("{} {label}", case.name),
-                )?;
-                (label, out, None)
+            let kind = kinds[c];
+            let mut flight = case.flight.clone();
+            if kind.needs_control_rate() {
+                flight
+                    .get_or_insert_with(Flight::default)
+                    .control_rate
+                    .get_or_insert(100.0);
+            }
+            let settings = SweepSettings {
+                runs: runs_of(kind),
+                flight,
+                ..settings.clone()
             };
+            let reference = if case.plan { &plan } else { &hold };
+            let design = crate::inputs::design(
+                kind,
+                &team,
+                reference,
+                &a.design.settings(kind, &team, settings.flight.as_ref())?,
+            )?;
+            let label = kind.name();
+            let runs: Vec<usize> = (0..settings.runs).collect();
+            let (out, mut times) = crate::runs::run_sweep(
+                truth.as_ref(),
+                reference,
+                &design,
+                &settings,
+                &runs,
+                a.threads,
+                &format!("{} {label}", case.name),
+            )?;
+            times.sort_by(f64::total_cmp);
+            let step = (!times.is_empty()).then(|| 1e3 * times[times.len() / 2]);
             let s = SweepSummary::of(&out);
             csv.push_str(&format!(
                 "{},{label},{},{},{},{},{},{},{}\n",
@@ -404,9 +372,9 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         "compare",
         &Axes {
             title: format!(
-                "{}: success rate per case, LQR against geometric{}",
+                "{}: success rate per case, {}",
                 team.name(),
-                if a.nmpc { " and NMPC" } else { "" }
+                kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" against ")
             ),
             x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass"
                 .into(),

@@ -1,14 +1,12 @@
 //! `slung demo`: the paper's experiments on `paper3`, end to end, written as one report.
 
 use crate::paths::{OutDir, write_in_stage};
-use crate::plan;
-use crate::report::run_summary;
 use anyhow::Result;
 use serde_json::json;
 use slung::Team;
 use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
 use slung::flatness::{FlatSettings, Waypoints, plan_flat};
-use slung::pipeline::{LqrCatch, SlackDrop, perturb};
+use slung::pipeline::{LqrCatch, PlanTrack, SlackDrop, perturb};
 use slung::sim::{SimSettings, simulate};
 use slung_report::{Report, Run, Section};
 use std::path::Path;
@@ -42,7 +40,7 @@ fn section(
     let run = run.map(|(trace, label, reference)| {
         let mut r = Run::from_trace(team, trace, label);
         r.reference = reference;
-        r.summary = run_summary(&r);
+        r.summary = r.standard_summary();
         r
     });
     Section {
@@ -57,32 +55,15 @@ fn section(
 /// 10 degrees, caught by LQR about its solved equilibrium (the program with the box's
 /// pose free).
 fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
-    use slung::control::{LqrController, LqrWeights, lqr};
     let head = "Rigid load (box4): a 1.2 kg box on four cables tied to its top edges, raised 0.25 m (every cable slack) and tilted 10 degrees, caught by LQR, 10 s";
     say!("\n[6] {head}");
     let team = Team::open("box4")?;
     let lay = team.layout();
-    let sol = slung::equilibrium::find_equilibrium(&team, &Default::default())?;
+    let caught = slung::pipeline::RigidCatch::default().run(&team)?;
+    let (sol, design, trace) = (&caught.solution, &caught.lqr, &caught.trace);
     let eq = &sol.equilibrium;
-    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
-    let mut delta = vec![0.0; lay.error_len()];
-    let l = lay.load_error().start;
-    delta[l + 2] = 0.25;
-    delta[l + 3] = 10f64.to_radians();
-    let mut x0 = vec![0.0; lay.state_len()];
-    lay.retract(&eq.state, &delta, &mut x0);
-    let trace = simulate(
-        &team,
-        &LqrController::new(&design, &team),
-        &x0,
-        &SimSettings::default(),
-        None,
-    )?;
-    write_trace(&trace, &out.join("rigid_catch.csv"))?;
-    let mut err = vec![0.0; lay.error_len()];
-    lay.difference(trace.final_state(), &eq.state, &mut err);
-    let norm = |v: &[f64]| v.iter().map(|e| e * e).sum::<f64>().sqrt();
-    let (pos, att) = (norm(&err[l..l + 3]), norm(&err[l + 3..l + 6]));
+    write_trace(trace, &out.join("rigid_catch.csv"))?;
+    let (pos, att) = (caught.final_position_error, caught.final_attitude_error);
     let lines = vec![
         format!(
             "equilibrium: cost {:.6}, |f(x, u)| = {:.1e}, box level to {:.1e} rad, {:.1} ms",
@@ -121,31 +102,25 @@ fn rigid_catch(out: &Path) -> Result<(Section, serde_json::Value)> {
             "06-rigid-box",
             head,
             lines,
-            Some((&trace, "box4 caught by LQR", Some(reference))),
+            Some((trace, "box4 caught by LQR", Some(reference))),
         ),
         figures,
     ))
 }
 
-/// The box carried 2 m in 4 s while it yaws 90 degrees (issue 15): its pose a flat
+/// The box carried 2 m in 4 s while it yaws 90 degrees: its pose a flat
 /// output, planned and checked, then tracked by TVLQR from a start 5 cm and 5 degrees off.
 fn rigid_carry(out: &Path) -> Result<(Section, serde_json::Value)> {
     let head = "Rigid-load planning (box4): the box carried 2 m in 4 s while it yaws 90 degrees, its pose a flat output, tracked by TVLQR";
     say!("\n[9] {head}");
     let team = Team::open("box4")?;
-    let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
-    let mut waypoints = Waypoints::new(vec![0.0, 4.0], vec![[0.0; 3], [2.0, 0.0, 0.0]]);
-    waypoints.load_attitude = Some(vec![[0.0; 3], [0.0, 0.0, std::f64::consts::FRAC_PI_2]]);
-    let started = Instant::now();
-    let settings = FlatSettings::default();
-    let flat = plan_flat(&team, &eq, &waypoints, &settings)?;
-    let plan_ms = started.elapsed().as_secs_f64() * 1e3;
+    let carried = slung::pipeline::RigidCarry::default().run(&team)?;
+    let (flat, run, violations) = (&carried.plan, &carried.track, &carried.violations);
+    let plan_ms = carried.plan_wall * 1e3;
     let m = flat.margins();
-    let violations = m.violations(&settings.limits);
     let mut bytes = Vec::new();
     flat.write_csv(&mut bytes, 0.01)?;
     write_in_stage(&out.join("rigid_plan.csv"), &bytes)?;
-    let run = plan::track(&team, &flat, Some(&[0.05, 0.0, 0.0]), Some(&[0.0, 5.0, 0.0]))?;
     write_trace(&run.trace, &out.join("rigid_track.csv"))?;
     let lines = vec![
         format!(
@@ -213,48 +188,19 @@ fn outdoor_catch(
     out: &Path,
 ) -> Result<(Section, serde_json::Value)> {
     use slung::flight::Flight;
-    use slung::pipeline::PlanTrack;
     let head = "Fig. 4 outdoors: the same catch at 100 Hz on a 10 ms old, noisy estimate, 20 ms motors, a 3 m/s breeze with 1 m/s gusts (scenarios/flight/outdoor.toml), 100 seeds";
     say!("\n[7] {head}");
     let flight = Flight::new(&slung::model::FlightFile::parse(OUTDOOR)?, team)?;
-    let mut x0 = eq.state.clone();
-    x0[team.layout().load_position().start + 2] += 0.3;
-    let ideal = LqrCatch::default().run(team, eq, &x0)?;
-    let digital = LqrCatch {
-        flight: Some(flight.clone()),
-        discrete: true,
-        integral: Some(1e4),
-        ..LqrCatch::default()
-    };
-    let paper = LqrCatch {
-        flight: Some(flight.clone()),
-        ..LqrCatch::default()
-    };
-    let (runs, tolerance, hold, t_final) = (100, 0.02, 2.0, 10.0);
-    let seeded = digital.seeded(team, eq, &x0, runs, tolerance, hold)?;
-    let held = paper.seeded(team, eq, &x0, runs, tolerance, hold)?;
-    let settled = |v: &[slung::pipeline::SeededCatch]| v.iter().filter(|r| r.settled(t_final, hold)).count();
-    let worst =
-        |v: &[slung::pipeline::SeededCatch]| v.iter().map(|r| r.max_load_error_held).fold(0.0, f64::max);
-    let quantile = |v: &[slung::pipeline::SeededCatch], q: f64| {
-        let mut e: Vec<f64> = v
-            .iter()
-            .map(|r| r.settling_time.unwrap_or(f64::INFINITY))
-            .collect();
-        e.sort_by(f64::total_cmp);
-        e[((e.len() - 1) as f64 * q).round() as usize]
-    };
-    let shown = digital.run(team, eq, &x0)?;
+    let experiment = slung::pipeline::OutdoorCatch::new(flight);
+    let (runs, tolerance, hold) = (experiment.runs, experiment.tolerance, experiment.hold);
+    let outdoor = experiment.run(team, eq, plan)?;
+    let t_final = outdoor.t_final;
+    let (seeded, held, shown, ideal) = (&outdoor.digital, &outdoor.held, &outdoor.shown, &outdoor.ideal);
+    let settled = |v: &[slung::pipeline::SeededCatch]| outdoor.settled(v, hold);
+    let worst = slung::pipeline::OutdoorCatchRun::worst;
+    let quantile = slung::pipeline::OutdoorCatchRun::settling_quantile;
     write_trace(&shown.trace, &out.join("outdoor_catch.csv"))?;
-    let track = |discrete: bool| {
-        PlanTrack {
-            flight: Some(flight.clone()),
-            discrete,
-            ..PlanTrack::default()
-        }
-        .run(team, plan, None)
-    };
-    let (tv_held, tv_digital) = (track(false)?, track(true)?);
+    let (tv_held, tv_digital) = (&outdoor.plan_held, &outdoor.plan_digital);
     let lines = vec![
         format!(
             "criterion: settled when the load stays within {} cm of its equilibrium for at least the last {hold} s of the {t_final} s run",
@@ -262,16 +208,16 @@ fn outdoor_catch(
         ),
         format!(
             "discrete LQR (paper weights, integral action on the load, predicting across the latency): {} of {runs} runs settle; settling time median {:.2} s, 90 % {:.2} s, slowest {:.2} s; worst error over the last {hold} s {:.1} cm",
-            settled(&seeded),
-            quantile(&seeded, 0.5),
-            quantile(&seeded, 0.9),
-            quantile(&seeded, 1.0),
-            worst(&seeded) * 100.0
+            settled(seeded),
+            quantile(seeded, 0.5),
+            quantile(seeded, 0.9),
+            quantile(seeded, 1.0),
+            worst(seeded) * 100.0
         ),
         format!(
             "the paper's continuous LQR held at 100 Hz: {} of {runs} settle; worst error over the last {hold} s {:.1} cm (the latency alone puts its attitude loops into a limit cycle)",
-            settled(&held),
-            worst(&held) * 100.0
+            settled(held),
+            worst(held) * 100.0
         ),
         format!(
             "the plan of section 4 under the same conditions: TVLQR gains held, load error RMS {:.1} cm; discrete TVLQR on the 100 Hz grid, RMS {:.1} cm (no integral action: the breeze's mean push stays)",
@@ -286,12 +232,12 @@ fn outdoor_catch(
         .collect();
     let figures = json!({
         "runs": runs,
-        "settled": settled(&seeded),
-        "settling_time_median_s": quantile(&seeded, 0.5),
-        "settling_time_max_s": quantile(&seeded, 1.0),
-        "worst_load_error_last_2s_m": worst(&seeded),
-        "paper_lqr_settled": settled(&held),
-        "paper_lqr_worst_last_2s_m": worst(&held),
+        "settled": settled(seeded),
+        "settling_time_median_s": quantile(seeded, 0.5),
+        "settling_time_max_s": quantile(seeded, 1.0),
+        "worst_load_error_last_2s_m": worst(seeded),
+        "paper_lqr_settled": settled(held),
+        "paper_lqr_worst_last_2s_m": worst(held),
         "plan_rms_held_tvlqr_m": tv_held.rms_load_error,
         "plan_rms_discrete_tvlqr_m": tv_digital.rms_load_error,
     });
@@ -314,70 +260,43 @@ fn outdoor_catch(
 /// A cable of `paper4` breaks at t = 3 s in a hover under LQR at 100 Hz: what the LQR
 /// alone does, and the supervisor's recovery (and the same for a quadrotor that stops).
 fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
-    use slung::control::{LqrController, LqrWeights, lqr};
-    use slung::flight::{Fault, FaultKind, Flight, fly};
-    use slung::pipeline::Supervisor;
     let head = "A lost vehicle: paper4 hovering under LQR at 100 Hz, cable 0 breaks at t = 3 s; alone, and with a supervisor that re-solves the equilibrium of the remaining three and switches to their LQR, 15 s";
     say!("\n[8] {head}");
     let team = Team::open("paper4")?;
     let lay = team.layout();
-    let eq = find_equilibrium(&team, &EquilibriumSettings::default())?.equilibrium;
-    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay))?;
-    let settings = SimSettings {
-        t_final: 15.0,
-        ..SimSettings::default()
-    };
-    let run = |kind: FaultKind,
-               supervised: bool|
-     -> Result<(slung::sim::Trace, Option<slung::pipeline::RecoveryReport>)> {
-        let fault = Fault { t: 3.0, kind };
-        let flight = Flight {
-            control_rate: Some(100.0),
-            faults: vec![fault],
-            ..Flight::default()
-        };
-        let plain = LqrController::new(&design, &team);
-        if supervised {
-            let sup = Supervisor::new(&team, plain, fault, 0.0);
-            let trace = fly(&team, &sup, &eq.state, &settings, &flight, None)?;
-            Ok((trace, Some(sup.report())))
-        } else {
-            Ok((fly(&team, &plain, &eq.state, &settings, &flight, None)?, None))
-        }
-    };
+    let lost_vehicle = slung::pipeline::LostVehicle::default().run(&team)?;
+    let eq = &lost_vehicle.equilibrium;
     let off = |trace: &slung::sim::Trace, k: usize, target: &[f64]| {
         let x = &trace.state(k)[lay.load_position()];
         (0..3).map(|j| (x[j] - target[j]).powi(2)).sum::<f64>().sqrt()
     };
     let hover_point = eq.state[lay.load_position()].to_vec();
-    let (alone, _) = run(FaultKind::Cable { cable: 0 }, false)?;
+    let alone = &lost_vehicle.alone;
     let lost = (0..alone.len())
-        .find(|&k| off(&alone, k, &hover_point) > 0.5)
+        .find(|&k| off(alone, k, &hover_point) > 0.5)
         .map(|k| alone.times[k]);
-    let (recovered, report) = run(FaultKind::Cable { cable: 0 }, true)?;
-    let report = report.expect("supervised");
+    let (recovered, report) = (&lost_vehicle.recovered, &lost_vehicle.report);
     let (Some(rest), Some(eq3)) = (report.team.clone(), report.equilibrium.clone()) else {
         anyhow::bail!("the supervisor did not switch: {:?}", report.failure)
     };
     let target = eq3.state[rest.layout().load_position()].to_vec();
     let last = recovered.len() - 1;
     let peak = (0..recovered.len())
-        .map(|k| off(&recovered, k, &target))
+        .map(|k| off(recovered, k, &target))
         .fold(0.0, f64::max);
-    let (stopped, stop_report) = run(FaultKind::Quadrotor { quad: 0 }, true)?;
-    let stop_report = stop_report.expect("supervised");
+    let (stopped, stop_report) = (&lost_vehicle.stopped, &lost_vehicle.stopped_report);
     let stop_target = stop_report
         .equilibrium
         .as_ref()
         .zip(stop_report.team.as_ref())
         .map(|(e, t)| e.state[t.layout().load_position()].to_vec());
-    let stop_final = stop_target.as_ref().map(|t| off(&stopped, stopped.len() - 1, t));
-    write_trace(&recovered, &out.join("cable_break.csv"))?;
+    let stop_final = stop_target.as_ref().map(|t| off(stopped, stopped.len() - 1, t));
+    write_trace(recovered, &out.join("cable_break.csv"))?;
     let lines = vec![
         format!(
             "alone, the LQR of four loses the load: more than 0.5 m off from {}, {:.0} m off at 15 s",
             lost.map_or("never".to_string(), |t| format!("t = {t:.2} s")),
-            off(&alone, alone.len() - 1, &hover_point)
+            off(alone, alone.len() - 1, &hover_point)
         ),
         format!(
             "supervised: at t = 3 s the three's equilibrium ({} start) in {:.1} ms and their LQR in {:.1} ms (the control period is 10 ms); the load's new rest point is {:.1} mm from the old",
@@ -392,7 +311,7 @@ fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
         format!(
             "the load swings up to {:.1} cm from it and settles: {:.1e} m at 15 s; the freed quadrotor, left on its hover thrusts, drifts away",
             peak * 100.0,
-            off(&recovered, last, &target)
+            off(recovered, last, &target)
         ),
         format!(
             "a stopped quadrotor instead (it hangs from the load on its cable): the three carry its mass with the load's, equilibrium in {:.1} ms, the load {} from their equilibrium at 15 s (the hanging quadrotor swings)",
@@ -406,7 +325,7 @@ fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
         "supervised_equilibrium_ms": report.equilibrium_wall * 1e3,
         "supervised_lqr_ms": report.lqr_wall * 1e3,
         "supervised_peak_m": peak,
-        "supervised_final_m": off(&recovered, last, &target),
+        "supervised_final_m": off(recovered, last, &target),
         "stopped_final_m": stop_final,
     });
     let reference = target.repeat(recovered.len());
@@ -417,7 +336,7 @@ fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
             head,
             lines,
             Some((
-                &recovered,
+                recovered,
                 "paper4, cable 0 breaks at 3 s, supervised",
                 Some(reference),
             )),
@@ -613,7 +532,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     // Experiment 4: the paper's Fig. 6, a flatness plan through waypoints tracked by TVLQR.
     let head = "Fig. 6: flatness plan (paper IV-C) through three waypoints, minimum snap, tensions shared, tracked by TVLQR";
     say!("\n[4] {head}");
-    let waypoints = Waypoints::parse(plan::EXAMPLE_WAYPOINTS, team.n())?;
+    let waypoints = Waypoints::parse(slung::flatness::EXAMPLE_WAYPOINTS, team.n())?;
     let started = Instant::now();
     let flat = plan_flat(&team, &eq, &waypoints, &FlatSettings::default())?;
     let plan_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -642,7 +561,7 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
         "max_tilt_deg": m.max_tilt.value.to_degrees(),
     });
     for (label, offset) in [("exact start", [0.0; 3]), ("load 5 cm off", [0.05, 0.0, 0.0])] {
-        let run = plan::track(&team, &flat, Some(&offset), None)?;
+        let run = PlanTrack::default().run_offset(&team, &flat, Some(&offset), None)?;
         let key = if offset[0] == 0.0 {
             "exact_start"
         } else {

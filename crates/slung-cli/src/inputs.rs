@@ -161,3 +161,153 @@ pub fn geometric_gains(file: Option<&InFile>) -> Result<slung::control::geometri
         }
     }
 }
+
+/// The waypoints of `--waypoints FILE` (or the built-in example), and where they came from.
+pub fn load_waypoints(team: &Team, file: Option<&InFile>) -> Result<(slung::flatness::Waypoints, String)> {
+    let (text, source) = match file {
+        Some(f) => (read_text("--waypoints", f.path(), MAX_TEXT_BYTES)?, f.to_string()),
+        None => (
+            slung::flatness::EXAMPLE_WAYPOINTS.to_string(),
+            "built-in example".to_string(),
+        ),
+    };
+    let waypoints = slung::flatness::Waypoints::parse(&text, team.n())
+        .with_context(|| format!("--waypoints {source}"))?;
+    Ok((waypoints, source))
+}
+
+/// `--controller`'s parser: every kind of the registry, each listed with its help.
+pub fn controller_kind() -> impl clap::builder::TypedValueParser<Value = slung::ControllerKind> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    PossibleValuesParser::new(slung::ControllerKind::ALL.map(|k| PossibleValue::new(k.name()).help(k.help())))
+        .map(|s| {
+            s.parse::<slung::ControllerKind>()
+                .expect("one of the registry's names")
+        })
+}
+
+/// The flags that set a controller's design beyond the team and the reference, shared
+/// by every subcommand that flies a controller of the registry.
+#[derive(clap::Args)]
+pub struct DesignArgs {
+    /// With --controller dlqr: integral action on the load's position with this weight
+    /// (1e4 rejects a steady wind; see BENCHMARKS.md).
+    #[arg(long)]
+    pub integral: Option<f64>,
+    /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
+    /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
+    /// attitude_damping, yaw_frequency, min_tension, max_tension).
+    #[arg(long)]
+    pub gains: Option<InFile>,
+    /// With --controller nmpc: its horizon (s; default 1).
+    #[arg(long)]
+    nmpc_horizon: Option<f64>,
+    /// With --controller nmpc: intervals of the horizon (default 20).
+    #[arg(long)]
+    nmpc_nodes: Option<usize>,
+    /// With --controller nmpc: QPs per control step (default 1: real-time iterations).
+    #[arg(long)]
+    nmpc_iterations: Option<usize>,
+    /// With --controller nmpc: keep every predicted cable tension within MIN MAX (N;
+    /// default: from a twentieth of the smallest hover tension up).
+    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
+    nmpc_tension_band: Option<Vec<f64>>,
+    /// With --controller nmpc: diagonal weights POSITION OTHER INPUT (positions of every
+    /// body, every other error-state entry, every rotor; default the paper's 10 1 1).
+    #[arg(long, num_args = 3, value_names = ["POSITION", "OTHER", "INPUT"])]
+    nmpc_weights: Option<Vec<f64>>,
+    /// With --controller nmpc: no tension band (input bounds alone).
+    #[arg(long)]
+    nmpc_no_tension_band: bool,
+    /// With --controller nmpc: keep every pair of quadrotors at least D apart (m) at
+    /// every predicted node.
+    #[arg(long, value_name = "D")]
+    nmpc_separation: Option<f64>,
+}
+
+impl DesignArgs {
+    /// Refuses a flag that none of `kinds` reads, naming it.
+    pub fn check(&self, kinds: &[slung::ControllerKind]) -> Result<()> {
+        use slung::ControllerKind as K;
+        let nmpc = self.nmpc_horizon.is_some()
+            || self.nmpc_nodes.is_some()
+            || self.nmpc_iterations.is_some()
+            || self.nmpc_tension_band.is_some()
+            || self.nmpc_weights.is_some()
+            || self.nmpc_no_tension_band
+            || self.nmpc_separation.is_some();
+        for (given, flag, owner) in [
+            (self.integral.is_some(), "--integral", K::Dlqr),
+            (self.gains.is_some(), "--gains", K::Geometric),
+            (nmpc, "--nmpc-* flags", K::Nmpc),
+        ] {
+            if given && !kinds.contains(&owner) {
+                bail!("{flag} is for --controller {owner}");
+            }
+        }
+        Ok(())
+    }
+
+    /// The design settings of `kind` under `flight` (only what `kind` reads).
+    pub fn settings(
+        &self,
+        kind: slung::ControllerKind,
+        team: &Team,
+        flight: Option<&slung::flight::Flight>,
+    ) -> Result<slung::DesignSettings> {
+        use slung::ControllerKind as K;
+        self.check(&[kind])?;
+        if let Some(wi) = self.integral
+            && !(wi.is_finite() && wi > 0.0)
+        {
+            bail!("--integral must be a positive weight, got {}", Num(wi));
+        }
+        let nmpc = if kind == K::Nmpc {
+            let weights = match self.nmpc_weights.as_deref() {
+                Some(&[p, o, i]) => {
+                    if !(p.is_finite() && o.is_finite() && i.is_finite() && p >= 0.0 && o >= 0.0 && i > 0.0) {
+                        bail!(
+                            "--nmpc-weights: POSITION and OTHER must be finite and >= 0, INPUT finite and > 0; got {p} {o} {i}"
+                        );
+                    }
+                    Some(slung::control::LqrWeights::diagonal(team.layout(), p, o, i))
+                }
+                _ => None,
+            };
+            let d = slung::mpc::NmpcSettings::default();
+            Some(slung::mpc::NmpcSettings {
+                weights,
+                horizon: self.nmpc_horizon.unwrap_or(d.horizon),
+                nodes: self.nmpc_nodes.unwrap_or(d.nodes),
+                iterations: self.nmpc_iterations.unwrap_or(d.iterations),
+                tension_band: self.nmpc_tension_band.as_ref().map(|b| [b[0], b[1]]),
+                tension_constraints: !self.nmpc_no_tension_band,
+                separation: self.nmpc_separation,
+                ..d
+            })
+        } else {
+            None
+        };
+        Ok(slung::DesignSettings {
+            flight: flight.cloned(),
+            integral: self.integral.filter(|_| kind == K::Dlqr),
+            gains: match kind {
+                K::Geometric => Some(geometric_gains(self.gains.as_ref())?),
+                _ => None,
+            },
+            nmpc,
+            ..slung::DesignSettings::default()
+        })
+    }
+}
+
+/// The registry's design of `kind`, its errors in the CLI's words.
+pub fn design(
+    kind: slung::ControllerKind,
+    team: &Team,
+    reference: &slung::Reference,
+    settings: &slung::DesignSettings,
+) -> Result<slung::Design> {
+    // The registry's errors start with the kind's name.
+    slung::registry::design(kind, team, reference, settings).map_err(|e| anyhow::anyhow!("--controller {e}"))
+}

@@ -26,6 +26,7 @@ mod plan;
 mod progress;
 mod report;
 mod roa;
+mod runs;
 mod scaling;
 mod simulate;
 mod sweep;
@@ -45,7 +46,7 @@ struct Cli {
 enum Command {
     /// Run the paper's experiments on the built-in `paper3` scenario and write the results.
     Demo(demo::DemoArgs),
-    /// Simulate a team from a start state under an open-loop or LQR controller.
+    /// Simulate a team from a start state under any controller of the registry.
     Simulate(simulate::SimulateArgs),
     /// Find an equilibrium by the paper's nonlinear program and write it as JSON.
     Equilibrium(equilibrium::EquilibriumArgs),
@@ -64,8 +65,8 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Success rate against perturbation size (or plan speed): table and plot.
     Roa(roa::RoaArgs),
-    /// The paper's LQR and the geometric controller on the same seeded cases: one
-    /// table, one plot.
+    /// Controllers of the registry (LQR and the geometric cascade by default) on the same
+    /// seeded cases: one table, one plot.
     Compare(compare::CompareArgs),
     /// Cost of the main computations against team size: table, log-log plot, exponents.
     Scaling(scaling::ScalingArgs),

@@ -2,18 +2,15 @@
 //! TVLQR tracking in the hybrid simulator.
 
 use crate::inputs::{equilibrium, finite, non_negative, positive};
-use crate::paths::{InFile, OutFile, Spec, read_text};
-use crate::simulate::write_trace;
+use crate::paths::{InFile, OutFile, Spec};
+use crate::runs::write_trace;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
 use slung::Team;
-use slung::flatness::{FlatPlan, FlatSettings, Limits, TensionMode, Waypoints, plan_flat};
-use slung::limits::MAX_TEXT_BYTES;
+use slung::flatness::{FlatPlan, FlatSettings, Limits, TensionMode, plan_flat};
 use slung::pipeline::{PlanTrack, PlanTrackRun};
 use slung::poly::{Objective, PlanSettings};
-
-pub use slung::flatness::EXAMPLE_WAYPOINTS;
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 pub enum TensionArg {
@@ -157,7 +154,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         (_, Some(_)) => bail!("--band needs --tensions band"),
         (_, None) => None,
     };
-    let (waypoints, source) = load_waypoints(&team, a.waypoints.as_ref())?;
+    let (waypoints, source) = crate::inputs::load_waypoints(&team, a.waypoints.as_ref())?;
     let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
     let settings = FlatSettings {
         poly: PlanSettings {
@@ -197,12 +194,17 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let violations = plan.margins().violations(&settings.limits);
     let tracked = if a.track {
         let _busy = crate::progress::busy("designing TVLQR and tracking the plan");
-        Some(track(
-            &team,
-            &plan,
-            a.offset.as_deref(),
-            a.attitude_offset.as_deref(),
-        )?)
+        let at = |v: &Option<Vec<f64>>| v.as_deref().map(|d| [d[0], d[1], d[2]]);
+        Some(
+            PlanTrack::default()
+                .run_offset(
+                    &team,
+                    &plan,
+                    at(&a.offset).as_ref(),
+                    at(&a.attitude_offset).as_ref(),
+                )
+                .context("tracking the plan")?,
+        )
     } else {
         None
     };
@@ -231,43 +233,6 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// The waypoints of `--waypoints FILE` (or the built-in example), and where they came from.
-pub fn load_waypoints(team: &Team, file: Option<&InFile>) -> Result<(Waypoints, String)> {
-    let (text, source) = match file {
-        Some(f) => (read_text("--waypoints", f.path(), MAX_TEXT_BYTES)?, f.to_string()),
-        None => (EXAMPLE_WAYPOINTS.to_string(), "built-in example".to_string()),
-    };
-    let waypoints = Waypoints::parse(&text, team.n()).with_context(|| format!("--waypoints {source}"))?;
-    Ok((waypoints, source))
-}
-
-/// TVLQR tracking from the plan's start, optionally with the load moved (m) and a rigid
-/// load turned (a body-frame rotation vector, degrees).
-pub fn track(
-    team: &Team,
-    plan: &FlatPlan,
-    offset: Option<&[f64]>,
-    attitude_offset: Option<&[f64]>,
-) -> Result<PlanTrackRun> {
-    use slung::trajectory::Trajectory;
-    let lay = team.layout();
-    let mut x0 = vec![0.0; lay.state_len()];
-    plan.state(plan.start(), &mut x0);
-    if let Some(d) = offset {
-        for (k, v) in d.iter().enumerate() {
-            x0[lay.load_position().start + k] += v;
-        }
-    }
-    if let (Some(d), Some(q)) = (attitude_offset, lay.load_quaternion()) {
-        let turn = slung::math::quat_exp([d[0].to_radians(), d[1].to_radians(), d[2].to_radians()]);
-        let q0: [f64; 4] = x0[q.clone()].try_into().expect("quaternion");
-        x0[q].copy_from_slice(&slung::math::quat_mul(q0, turn));
-    }
-    PlanTrack::default()
-        .run(team, plan, Some(&x0))
-        .context("tracking the plan")
 }
 
 fn summary(

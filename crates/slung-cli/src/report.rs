@@ -59,7 +59,7 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
     if let Some(c) = &a.controller {
         run.summary.push(("controller".to_string(), c.clone()));
     }
-    run.summary.extend(run_summary(&run));
+    run.summary.extend(run.standard_summary());
     let report = slung_report::Report {
         title: title.clone(),
         intro: vec![format!(
@@ -86,59 +86,4 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
         a.out.shown(&files.replays[0]).display()
     );
     Ok(())
-}
-
-/// Summary lines every run gets: duration, tensions, slack, thrusts, tracking error.
-pub fn run_summary(run: &slung_report::Run) -> Vec<(String, String)> {
-    let n = run.team.n();
-    let mut s = vec![(
-        "samples".to_string(),
-        format!(
-            "{} over {:.3} s",
-            run.len(),
-            run.times[run.len() - 1] - run.times[0]
-        ),
-    )];
-    let t_max = run.tensions.iter().copied().fold(0.0f64, f64::max);
-    s.push(("max tension".into(), format!("{t_max:.3} N")));
-    let slack: usize = (0..n).map(|i| run.slack_intervals(i).len()).sum();
-    s.push(("slack intervals (at the samples)".into(), slack.to_string()));
-    let switches = (1..run.len())
-        .flat_map(|k| (0..n).map(move |i| (k, i)))
-        .filter(|&(k, i)| (run.tension(k)[i] > 0.0) != (run.tension(k - 1)[i] > 0.0))
-        .count();
-    s.push(("cable switches (at the samples)".into(), switches.to_string()));
-    let t_min = run.tensions.iter().copied().fold(f64::INFINITY, f64::min);
-    s.push(("min tension".into(), format!("{t_min:.3} N")));
-    let tilt = (0..run.len())
-        .flat_map(|k| (0..n).map(move |i| (k, i)))
-        .map(|(k, i)| run.tilt(k, i))
-        .fold(0.0f64, f64::max);
-    s.push(("max tilt".into(), format!("{:.2} degrees", tilt.to_degrees())));
-    let mut sep = f64::INFINITY;
-    for k in 0..run.len() {
-        for i in 0..n {
-            for j in i + 1..n {
-                let (a, b) = (run.quad(k, i), run.quad(k, j));
-                sep = sep.min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
-            }
-        }
-    }
-    s.push(("min quadrotor separation".into(), format!("{sep:.3} m")));
-    let (u_lo, u_hi) = run
-        .inputs
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| {
-            (a.min(*u), b.max(*u))
-        });
-    s.push(("rotor thrusts".into(), format!("{u_lo:.3} .. {u_hi:.3} N")));
-    if let Some(e) = run.load_errors() {
-        let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
-        let max = e.iter().copied().fold(0.0f64, f64::max);
-        s.push((
-            "load error".into(),
-            format!("RMS {rms:.2e} m, max {max:.2e} m, final {:.2e} m", e[e.len() - 1]),
-        ));
-    }
-    s
 }

@@ -2,14 +2,12 @@
 //! perturbation or a plan's speed, as a table and a plot.
 
 use crate::paths::{InFile, OutDir, Spec};
-use crate::sweep::{Design, Reference, run_sweep};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
-use slung::control::{LqrWeights, RiccatiSettings, lqr};
 use slung::flatness::{FlatSettings, plan_flat};
 use slung::flight::{Flight, Noise};
-use slung::pipeline::{Sizes, SweepSettings, SweepSummary, tvlqr_to_rest};
-use slung::trajectory::SampledTrajectory;
+use slung::pipeline::{Sizes, SweepSettings, SweepSummary};
+use slung::{ControllerKind, Design, Reference};
 use slung_report::{Axes, Curve, write_curves};
 
 /// Most levels of one table.
@@ -41,19 +39,6 @@ impl RoaKind {
     }
 }
 
-#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
-pub enum RoaController {
-    /// The paper's continuous LQR (held at the control rate when there is one).
-    Lqr,
-    /// Discrete LQR at the control rate, predicting across the latency.
-    Dlqr,
-    /// The geometric cascade (point or rigid load).
-    Geometric,
-    /// The NMPC (its defaults), at the flight's control rate; with plan-speed it tracks
-    /// the plan, every rotor within its limits even where the plan itself breaks them.
-    Nmpc,
-}
-
 #[derive(clap::Args)]
 pub struct RoaArgs {
     /// Built-in scenario name or a scenario TOML file.
@@ -81,16 +66,12 @@ pub struct RoaArgs {
     /// kind); `load-mass-error` makes its own.
     #[arg(long)]
     truth: Option<Spec>,
-    /// The controller (of the equilibrium kinds; plan-speed takes TVLQR, the default, or
-    /// nmpc).
-    #[arg(long, value_enum, default_value_t = RoaController::Lqr)]
-    controller: RoaController,
-    /// With --controller dlqr: integral action on the load's position with this weight.
-    #[arg(long)]
-    integral: Option<f64>,
-    /// With --controller geometric: its gains, a `[geometric]` TOML table.
-    #[arg(long)]
-    gains: Option<InFile>,
+    /// The controller (any of the registry's; with plan-speed one that tracks: lqr, the
+    /// default, tracks the plan by TVLQR).
+    #[arg(long, value_parser = crate::inputs::controller_kind(), default_value = "lqr")]
+    controller: ControllerKind,
+    #[command(flatten)]
+    design: crate::inputs::DesignArgs,
     /// Load offsets (m) the runs of a condition kind start from, comma-separated: one
     /// curve (and a block of rows) per offset.
     #[arg(long, value_delimiter = ',', default_value = "0.3")]
@@ -106,8 +87,6 @@ pub struct RoaArgs {
 
 pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
-    let lay = team.layout();
-    let w = LqrWeights::paper(lay);
     let levels = a.levels.clone().unwrap_or_else(|| match a.kind {
         RoaKind::LoadOffset => (0..=12).map(|k| k as f64 / 10.0).collect(),
         RoaKind::Attitude => (0..=12).map(|k| 15.0 * k as f64).collect(),
@@ -166,30 +145,23 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         team.n(),
         a.runs
     );
-    let design_lqr = lqr(&team, &eq.state, &eq.input, &w).context("LQR design")?;
     let base = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
     if !a.kind.is_condition()
-        && matches!(a.controller, RoaController::Dlqr | RoaController::Nmpc)
+        && a.controller.needs_control_rate()
         && base.as_ref().and_then(|f| f.control_rate).is_none()
     {
         bail!(
             "--controller {} needs a control rate: give --flight FILE with `control_rate` (scenarios/flight/lab.toml has 200 Hz)",
-            if a.controller == RoaController::Dlqr {
-                "dlqr"
-            } else {
-                "nmpc"
-            }
+            a.controller
         );
     }
-    if a.kind == RoaKind::PlanSpeed && !matches!(a.controller, RoaController::Lqr | RoaController::Nmpc) {
-        bail!("--kind plan-speed tracks the plan by TVLQR (the default) or --controller nmpc");
+    if a.kind == RoaKind::PlanSpeed && !a.controller.tracks() {
+        bail!(
+            "--kind plan-speed tracks the plan: give a controller that tracks ({}; lqr, the default, by TVLQR)",
+            ControllerKind::tracking_names()
+        );
     }
-    if a.integral.is_some() && a.controller != RoaController::Dlqr {
-        bail!("--integral is for --controller dlqr");
-    }
-    if a.gains.is_some() && a.controller != RoaController::Geometric {
-        bail!("--gains is for --controller geometric");
-    }
+    a.design.check(&[a.controller])?;
     let base_truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     if base_truth.is_some() && a.kind == RoaKind::LoadMassError {
         bail!("--truth: --kind load-mass-error makes its own true team from --scenario");
@@ -213,21 +185,15 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     } else {
         vec![None]
     };
-    let gains = crate::inputs::geometric_gains(a.gains.as_ref())?;
-    // The equilibrium held by the chosen controller (under the level's flight).
-    let hold = |settings: &SweepSettings| -> Result<(Reference, Design)> {
-        Ok((
-            Reference::Hold(SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?),
-            hold_design(
-                &team,
-                &eq,
-                &design_lqr,
-                a.controller,
-                settings.flight.as_ref(),
-                a.integral,
-                gains,
-            )?,
-        ))
+    let held = Reference::hold(&team, &eq)?;
+    // The chosen controller about `reference` under the level's flight.
+    let design_for = |reference: &Reference, settings: &SweepSettings| -> Result<Design> {
+        crate::inputs::design(
+            a.controller,
+            &team,
+            reference,
+            &a.design.settings(a.controller, &team, settings.flight.as_ref())?,
+        )
     };
     for offset in passes {
         let mut curve = Vec::new();
@@ -247,8 +213,8 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     } else {
                         settings.perturbation.attitude = level.to_radians();
                     }
-                    let (reference, design) = hold(&settings)?;
-                    (reference, design, String::new())
+                    let design = design_for(&held, &settings)?;
+                    (held.clone(), design, String::new())
                 }
                 kind @ (RoaKind::ControlRate
                 | RoaKind::Latency
@@ -265,16 +231,11 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                         RoaKind::Latency => f.latency = level / 1e3,
                         RoaKind::NoiseScale => {
                             let n = if f.noise == Noise::default() {
-                                EXAMPLE_NOISE
+                                Noise::EXAMPLE
                             } else {
                                 f.noise
                             };
-                            f.noise = Noise {
-                                position: level * n.position,
-                                attitude: level * n.attitude,
-                                velocity: level * n.velocity,
-                                rate: level * n.rate,
-                            };
+                            f.noise = n.scaled(level);
                         }
                         RoaKind::WindSpeed => {
                             if f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0 {
@@ -307,14 +268,14 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                     } else {
                         String::new()
                     };
-                    let (reference, design) = hold(&settings)?;
-                    (reference, design, note)
+                    let design = design_for(&held, &settings)?;
+                    (held.clone(), design, note)
                 }
                 RoaKind::PlanSpeed => {
                     if level <= 0.0 {
                         bail!("plan-speed levels are speed factors above 0");
                     }
-                    let (mut waypoints, _) = crate::plan::load_waypoints(&team, None)?;
+                    let (mut waypoints, _) = crate::inputs::load_waypoints(&team, None)?;
                     waypoints.times.iter_mut().for_each(|t| *t /= level);
                     settings.perturbation.load_offset = 0.05;
                     settings.sim.t_final = waypoints.times[waypoints.times.len() - 1] + 5.0;
@@ -333,27 +294,20 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                         format!("plan breaks limits: {}", broken.join("; "))
                     };
                     // The NMPC tracks the plan whatever its margins (its QP keeps every
-                    // rotor within [0, u_max] and the cables in their band); TVLQR flies a
-                    // plan that breaks a limit only with --fly-any-plan.
-                    let nmpc = a.controller == RoaController::Nmpc;
+                    // rotor within [0, u_max] and the cables in their band); the others fly
+                    // a plan that breaks a limit only with --fly-any-plan.
+                    let nmpc = a.controller == ControllerKind::Nmpc;
                     if !why.is_empty() && !nmpc && !a.fly_any_plan {
                         record(&mut csv, &mut curve, level, offset, a.runs, 0, None, None, &why);
                         continue;
                     }
-                    let design = if nmpc {
-                        Design::Nmpc(slung::mpc::NmpcSettings::default())
-                    } else {
-                        Design::TimeVarying(
-                            tvlqr_to_rest(&team, &plan, &w, &RiccatiSettings::default())
-                                .context("TVLQR design")?,
-                        )
-                    };
-                    (Reference::Plan(Box::new(plan)), design, why)
+                    let reference = Reference::track(plan);
+                    let design = design_for(&reference, &settings)?;
+                    (reference, design, why)
                 }
             };
             let runs: Vec<usize> = (0..a.runs).collect();
-            let out = run_sweep(
-                &team,
+            let (out, _) = crate::runs::run_sweep(
                 truth.as_ref(),
                 &reference,
                 &design,
@@ -403,12 +357,9 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                 "{}: success rate against {name}{}",
                 team.name(),
                 match (a.controller, a.kind) {
-                    (RoaController::Nmpc, RoaKind::PlanSpeed) => " (NMPC)",
-                    (_, RoaKind::PlanSpeed) => " (TVLQR)",
-                    (RoaController::Nmpc, _) => " (NMPC)",
-                    (RoaController::Lqr, _) => " (the paper's LQR)",
-                    (RoaController::Dlqr, _) => " (discrete LQR)",
-                    (RoaController::Geometric, _) => " (geometric)",
+                    (ControllerKind::Lqr, RoaKind::PlanSpeed) => " (TVLQR)".to_string(),
+                    (ControllerKind::Lqr, _) => " (the paper's LQR)".to_string(),
+                    (k, _) => format!(" ({k})"),
                 }
             ),
             x: x.into(),
@@ -425,37 +376,8 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     Ok(())
 }
 
-/// MODEL.md's example noise and drag: the base of `noise-scale` and `wind-speed` when
-/// the flight gives none.
-const EXAMPLE_NOISE: Noise = Noise {
-    position: 0.002,
-    attitude: 0.005,
-    velocity: 0.01,
-    rate: 0.01,
-};
+/// MODEL.md's example drag: the base of `wind-speed` when the flight gives none.
 const EXAMPLE_DRAG: (f64, f64) = (0.05, 0.1);
-
-/// The controller that holds the equilibrium: the paper's LQR, or the discrete one at
-/// the flight's rate.
-fn hold_design(
-    team: &slung::Team,
-    eq: &slung::Equilibrium,
-    continuous: &slung::control::Lqr,
-    controller: RoaController,
-    flight: Option<&Flight>,
-    integral: Option<f64>,
-    gains: slung::control::geometric::GeometricGains,
-) -> Result<Design> {
-    Ok(match controller {
-        RoaController::Lqr => Design::Lqr(continuous.clone()),
-        RoaController::Dlqr => {
-            let (d, latency) = crate::sweep::discrete_design(team, eq, flight, integral)?;
-            Design::Discrete(Box::new(d), latency)
-        }
-        RoaController::Geometric => crate::sweep::geometric_design(team, eq, gains)?,
-        RoaController::Nmpc => Design::Nmpc(slung::mpc::NmpcSettings::default()),
-    })
-}
 
 /// One level's row: into the CSV, the plot, and the terminal.
 fn record(

@@ -106,7 +106,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
             simulate(&team, &controller, &x0, &sim, None)?;
             Ok(())
         })?;
-        let (waypoints, _) = crate::plan::load_waypoints(&team, None)?;
+        let (waypoints, _) = crate::inputs::load_waypoints(&team, None)?;
         let t_plan = median_time(a.repeats, || {
             plan_flat(&team, &eq, &waypoints, &FlatSettings::default())?;
             Ok(())

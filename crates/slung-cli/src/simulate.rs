@@ -1,4 +1,4 @@
-//! `slung simulate`: a team from a start state under an open-loop or LQR controller,
+//! `slung simulate`: a team from a start state under any controller of the registry,
 //! written as MODEL.md's trajectory CSV, with a summary.
 
 use crate::inputs::{equilibrium, non_negative, positive, start_state, state_file};
@@ -6,14 +6,12 @@ use crate::paths::{InFile, OutFile, Spec};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
-use slung::control::discrete::DiscreteLqrController;
-use slung::control::{LqrController, LqrWeights, RiccatiSettings, TvlqrController, finite_horizon_lqr, lqr};
 use slung::flight::{FaultKind, Flight};
 use slung::numfmt::Num;
 use slung::ode::Integrator;
 use slung::pipeline::Supervisor;
 use slung::sim::{CableState, SimError, SimSettings, Trace};
-use slung::{ConstantController, Controller, HoverController, Team, ZeroController};
+use slung::{Controller, ControllerKind, Team};
 
 #[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
 enum IntegratorArg {
@@ -21,31 +19,6 @@ enum IntegratorArg {
     Rk4,
     /// Dormand-Prince 5(4) with error control and cable-switch location.
     Adaptive,
-}
-
-#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
-enum ControllerArg {
-    /// All rotors off.
-    Zero,
-    /// The equilibrium thrusts of the formation (or of --thrusts), held open loop.
-    Hover,
-    /// The thrusts in --thrusts FILE.json.
-    Constant,
-    /// Infinite-horizon LQR about --equilibrium (the paper's weights).
-    Lqr,
-    /// Finite-horizon LQR about --equilibrium over --horizon (S(T) = S_inf).
-    Fhlqr,
-    /// Discrete LQR about --equilibrium at the flight's control rate, predicting across
-    /// its latency (needs `control_rate` in --flight or the scenario's `[flight]`).
-    Dlqr,
-    /// The geometric cascade holding --equilibrium: load PD, cable-force allocation,
-    /// SE(3) attitude law (and the load's attitude for a rigid load).
-    Geometric,
-    /// Nonlinear MPC holding --equilibrium (multiple shooting, one QP per control step;
-    /// needs `control_rate` in the flight conditions). First version: about 8 ms per step
-    /// for paper3, so runs are slower than real time at 100 Hz; the summary gives the
-    /// step times.
-    Nmpc,
 }
 
 #[derive(clap::Args)]
@@ -79,54 +52,23 @@ pub struct SimulateArgs {
     /// `solve` or a JSON file with `state` and `input` (as `slung equilibrium` writes).
     #[arg(long, default_value = "formation")]
     equilibrium: Spec,
-    /// Horizon of `fhlqr` (s).
-    #[arg(long, default_value_t = 10.0)]
-    horizon: f64,
+    /// Horizon of `fhlqr` (s; default 10).
+    #[arg(long)]
+    horizon: Option<f64>,
     /// Controller.
-    #[arg(long, value_enum, default_value_t = ControllerArg::Hover)]
-    controller: ControllerArg,
+    #[arg(long, value_parser = crate::inputs::controller_kind(), default_value = "hover")]
+    controller: ControllerKind,
     /// Rotor thrusts as JSON ({"input": [4n numbers]}), for `constant` (and `hover`).
     #[arg(long)]
     thrusts: Option<InFile>,
     /// Output sample interval (s).
     #[arg(long, default_value_t = 0.01)]
     sample: f64,
-    /// With --controller dlqr: integral action on the load's position with this weight
-    /// (1e4 rejects a steady wind; see BENCHMARKS.md).
-    #[arg(long)]
-    integral: Option<f64>,
-    /// With --controller nmpc: its horizon (s).
-    #[arg(long, default_value_t = 1.0)]
-    nmpc_horizon: f64,
-    /// With --controller nmpc: intervals of the horizon.
-    #[arg(long, default_value_t = 20)]
-    nmpc_nodes: usize,
-    /// With --controller nmpc: QPs per control step (1: real-time iterations).
-    #[arg(long, default_value_t = 1)]
-    nmpc_iterations: usize,
-    /// With --controller nmpc: keep every predicted cable tension within MIN MAX (N;
-    /// default: from a twentieth of the smallest hover tension up).
-    #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
-    nmpc_tension_band: Option<Vec<f64>>,
-    /// With --controller nmpc: diagonal weights POSITION OTHER INPUT (positions of every
-    /// body, every other error-state entry, every rotor; default the paper's 10 1 1).
-    #[arg(long, num_args = 3, value_names = ["POSITION", "OTHER", "INPUT"])]
-    nmpc_weights: Option<Vec<f64>>,
-    /// With --controller nmpc: no tension band (input bounds alone).
-    #[arg(long)]
-    nmpc_no_tension_band: bool,
-    /// With --controller nmpc: keep every pair of quadrotors at least D apart (m) at
-    /// every predicted node.
-    #[arg(long, value_name = "D")]
-    nmpc_separation: Option<f64>,
-    /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
-    /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
-    /// attitude_damping, yaw_frequency, min_tension, max_tension).
-    #[arg(long)]
-    gains: Option<InFile>,
-    /// With --controller lqr and a `quadrotor` or `cable` fault in the flight: a
-    /// supervisor re-solves the remaining team's equilibrium at the fault and switches to
-    /// their LQR.
+    #[command(flatten)]
+    design: crate::inputs::DesignArgs,
+    /// With a `quadrotor` or `cable` fault in the flight: a supervisor re-solves the
+    /// remaining team's equilibrium at the fault and switches to the same controller
+    /// designed for them (any controller that holds an equilibrium; lqr by default).
     #[arg(long)]
     recover: bool,
     /// Flight conditions (MODEL.md "Flight conditions": `[flight]` and its tables);
@@ -210,16 +152,6 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         anyhow::Error::new(e).context(flag)
     })?;
     let start = parse_start(&a.start)?;
-    let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
-    let (x0, start_input) = match start {
-        Start::Formation => (eq.state.clone(), None),
-        Start::SlackDrop(dz) => {
-            let mut x = eq.state.clone();
-            x[lay.load_position().start + 2] += dz;
-            (x, None)
-        }
-        Start::File(file) => start_state(&team, "--start", &file)?,
-    };
     let thrusts = match &a.thrusts {
         Some(file) => {
             let u = state_file("--thrusts", file.path())?
@@ -231,123 +163,80 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         }
         None => None,
     };
+    // The equilibrium only where the run uses it: a start about it, a feedback design,
+    // or hover thrusts that nothing else gives.
+    let (file_start, start_input) = match &start {
+        Start::File(file) => {
+            let (x, u) = start_state(&team, "--start", file)?;
+            (Some(x), u)
+        }
+        _ => (None, None),
+    };
+    let needs_eq = file_start.is_none()
+        || a.controller.is_feedback()
+        || (a.controller == ControllerKind::Hover && thrusts.is_none() && start_input.is_none());
+    let eq = if needs_eq {
+        Some(equilibrium(
+            &team,
+            "--equilibrium",
+            &a.equilibrium,
+            a.cable_angle,
+        )?)
+    } else {
+        None
+    };
+    let x0 = match (start, &eq) {
+        (Start::Formation, Some(eq)) => eq.state.clone(),
+        (Start::SlackDrop(dz), Some(eq)) => {
+            let mut x = eq.state.clone();
+            x[lay.load_position().start + 2] += dz;
+            x
+        }
+        _ => file_start
+            .clone()
+            .expect("a start file when no equilibrium is needed"),
+    };
     let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
-    if a.integral.is_some() && a.controller != ControllerArg::Dlqr {
-        bail!("--integral is for --controller dlqr");
+    if a.horizon.is_some() && a.controller != ControllerKind::Fhlqr {
+        bail!("--horizon is for --controller fhlqr");
     }
-    if a.gains.is_some() && a.controller != ControllerArg::Geometric {
-        bail!("--gains is for --controller geometric");
+    if let Some(h) = a.horizon {
+        positive("--horizon", h)?;
     }
-    let mut design_note = None;
-    let controller: Box<dyn Controller> = match a.controller {
-        ControllerArg::Geometric => {
-            let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0)?;
-            design_note = Some(
-                "geometric cascade: load PD, cable-force allocation (least change within the tension bounds), SE(3) attitude law"
-                    .to_string(),
-            );
-            Box::new(
-                slung::control::geometric::GeometricController::new(
-                    &team,
-                    hold,
-                    crate::inputs::geometric_gains(a.gains.as_ref())?,
-                )
-                .context("--controller geometric")?,
-            )
+    let mut settings_design = a.design.settings(a.controller, &team, flight.as_ref())?;
+    settings_design.horizon = a.horizon.filter(|_| a.controller == ControllerKind::Fhlqr);
+    settings_design.thrusts = match a.controller {
+        ControllerKind::Constant if thrusts.is_none() => {
+            bail!("--controller constant needs --thrusts FILE.json")
         }
-        ControllerArg::Dlqr => {
-            let (d, latency) = crate::sweep::discrete_design(&team, &eq, flight.as_ref(), a.integral)?;
-            design_note = Some(format!(
-                "discrete LQR at {} Hz: DARE residual {:.1e}, closed-loop spectral radius {:.6}",
-                Num(d.rate),
-                d.dare.residual,
-                d.dare.spectral_radius
-            ));
-            Box::new(DiscreteLqrController::new(&d, &team, latency))
-        }
-        ControllerArg::Nmpc => {
-            if flight.as_ref().and_then(|f| f.control_rate).is_none() {
-                bail!(
-                    "--controller nmpc runs once per control instant: give flight conditions with `control_rate` (--flight FILE)"
-                );
-            }
-            let hold = slung::trajectory::SampledTrajectory::constant(
-                team.layout(),
-                &eq.state,
-                &eq.input,
-                0.0,
-                1.0,
-            )?;
-            let weights = match a.nmpc_weights.as_deref() {
-                Some(&[p, o, i]) => {
-                    if !(p.is_finite() && o.is_finite() && i.is_finite() && p >= 0.0 && o >= 0.0 && i > 0.0) {
-                        bail!(
-                            "--nmpc-weights: POSITION and OTHER must be finite and >= 0, INPUT finite and > 0; got {p} {o} {i}"
-                        );
-                    }
-                    Some(slung::control::LqrWeights::diagonal(team.layout(), p, o, i))
-                }
-                _ => None,
-            };
-            let settings = slung::mpc::NmpcSettings {
-                weights,
-                horizon: a.nmpc_horizon,
-                nodes: a.nmpc_nodes,
-                iterations: a.nmpc_iterations,
-                tension_band: a.nmpc_tension_band.as_ref().map(|b| [b[0], b[1]]),
-                tension_constraints: !a.nmpc_no_tension_band,
-                separation: a.nmpc_separation,
-                ..Default::default()
-            };
-            Box::new(slung::mpc::Nmpc::new(&team, hold, settings).context("--controller nmpc")?)
-        }
-        ControllerArg::Zero => Box::new(ZeroController),
-        ControllerArg::Constant => {
-            let Some(u) = thrusts else {
-                bail!("--controller constant needs --thrusts FILE.json")
-            };
-            Box::new(ConstantController { thrusts: u })
-        }
-        ControllerArg::Hover => {
-            // --thrusts, else the start file's input, else the equilibrium's.
-            Box::new(HoverController {
-                thrusts: thrusts.or(start_input).unwrap_or_else(|| eq.input.clone()),
-            })
-        }
-        ControllerArg::Lqr => {
-            let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
-            Box::new(LqrController::new(&design, &team))
-        }
-        ControllerArg::Fhlqr => {
-            positive("--horizon", a.horizon)?;
-            let w = LqrWeights::paper(lay);
-            let design = finite_horizon_lqr(
-                &team,
-                &eq.state,
-                &eq.input,
-                &w,
-                None,
-                a.horizon,
-                &RiccatiSettings::default(),
-            )
-            .context("--horizon: finite-horizon LQR design")?;
-            design_note = Some(if design.propagated {
-                format!("finite-horizon LQR over {} s", Num(a.horizon))
-            } else {
-                format!(
-                    "finite-horizon LQR over {} s with the default final cost S(T) = S_inf, which solves the Riccati equation exactly: S(t) = S_inf and K(t) = K_inf throughout (nothing propagated)",
-                    Num(a.horizon)
-                )
-            });
-            Box::new(TvlqrController::new(&design, &team))
-        }
+        // --thrusts, else the start file's input, else the equilibrium's.
+        ControllerKind::Hover => thrusts
+            .or(start_input)
+            .or_else(|| eq.as_ref().map(|e| e.input.clone())),
+        ControllerKind::Constant => thrusts,
+        _ => None,
     };
+    let reference = match &eq {
+        Some(eq) => slung::Reference::hold(&team, eq)?,
+        // An open-loop run with its thrusts given: nothing refers to an equilibrium.
+        None => slung::Reference::track(slung::trajectory::SampledTrajectory::hold(
+            lay,
+            &x0,
+            &vec![0.0; lay.input_len()],
+        )?),
+    };
+    let design = crate::inputs::design(a.controller, &team, &reference, &settings_design)?;
+    let controller = design.build();
+    let design_note = design.note().map(str::to_string);
     let flown = truth.as_ref().unwrap_or(&team);
     let flight = flight.or_else(|| truth.as_ref().map(|_| Flight::default()));
     let supervisor = if a.recover {
-        if a.controller != ControllerArg::Lqr {
-            bail!("--recover supervises --controller lqr");
+        if !(a.controller.is_feedback() && a.controller.holds()) {
+            bail!(
+                "--recover supervises a feedback controller that holds the equilibrium, not {}",
+                a.controller
+            );
         }
         let fault = flight
             .as_ref()
@@ -360,13 +249,9 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             .context(
                 "--recover needs a `quadrotor` or `cable` fault in the flight conditions (--flight FILE)",
             )?;
-        let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(lay)).context("LQR design")?;
-        Some(Supervisor::new(
-            &team,
-            LqrController::new(&design, &team),
-            fault,
-            0.0,
-        ))
+        let mut rest = settings_design.clone();
+        rest.thrusts = None;
+        Some(Supervisor::new(&design, rest, fault, 0.0))
     } else {
         None
     };
@@ -375,12 +260,12 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         None => controller.as_ref(),
     };
     let trace = crate::progress::fly_with_progress(flown, active, &x0, &settings, flight.as_ref())?;
-    write_trace(&trace, &a.out)?;
+    crate::runs::write_trace(&trace, &a.out)?;
     let calm = flight
         .as_ref()
         .is_none_or(|f| f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0);
     let conserved =
-        a.controller == ControllerArg::Zero && flown.cables().iter().all(|c| c.damping == 0.0) && calm;
+        a.controller == ControllerKind::Zero && flown.cables().iter().all(|c| c.damping == 0.0) && calm;
     let mut summary = summary(flown, &trace, &settings, active, conserved, &a.out);
     if let Some(note) = design_note {
         summary["design"] = json!(note);
@@ -422,11 +307,6 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
 
 /// The conditions of a run, for summaries.
 pub use slung::flight::summary as flight_summary;
-
-/// Writes a trace as MODEL.md's CSV to `out` (staged: see `paths`).
-pub fn write_trace(trace: &Trace, out: &OutFile) -> Result<()> {
-    out.write(|w| Ok(trace.write_csv(w)?))
-}
 
 fn summary(
     team: &Team,

@@ -1,38 +1,16 @@
 //! `slung sweep`: Monte Carlo robustness from seeded random perturbations, in shards
-//! that `slung sweep merge` combines byte for byte. The sweep machinery here is shared
-//! with `slung roa`.
+//! that `slung sweep merge` combines byte for byte.
 
 use crate::inputs::{equilibrium, positive};
 use crate::paths::{InFile, OutFile, Spec, read_text};
 use anyhow::{Context, Result, bail};
-use clap::{Subcommand, ValueEnum};
+use clap::Subcommand;
 use serde_json::json;
-use slung::Team;
-use slung::control::discrete::DiscreteLqr;
-use slung::control::geometric::GeometricGains;
-use slung::flight::Flight;
+use slung::ControllerKind;
 use slung::pipeline::{
-    Perturbation, RunOutcome, Sizes, SweepRecipe, SweepSettings, SweepSummary, merge_sweep_csv, shard_runs,
-    sweep_csv,
+    Perturbation, Sizes, SweepRecipe, SweepSettings, SweepSummary, merge_sweep_csv, shard_runs, sweep_csv,
 };
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
-
-#[derive(Clone, Copy, ValueEnum, PartialEq, Eq, Debug)]
-pub enum SweepController {
-    /// Infinite-horizon LQR about the equilibrium.
-    Lqr,
-    /// Finite-horizon LQR about the equilibrium over the run (S(T) = S_inf).
-    Fhlqr,
-    /// TVLQR about a flatness plan through --waypoints (or the built-in example).
-    Tvlqr,
-    /// Discrete LQR at the flight's control rate, predicting across its latency (needs
-    /// `control_rate` in --flight or the scenario's `[flight]`).
-    Dlqr,
-    /// The geometric cascade (load PD, cable-force allocation, SE(3) attitude law)
-    /// holding the equilibrium (point or rigid load).
-    Geometric,
-}
 
 #[derive(clap::Args)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -68,8 +46,8 @@ struct SweepRunArgs {
     #[arg(long, default_value_t = 30.0)]
     cable_angle: f64,
     /// Controller.
-    #[arg(long, value_enum, default_value_t = SweepController::Lqr)]
-    controller: SweepController,
+    #[arg(long, value_parser = crate::inputs::controller_kind(), default_value = "lqr")]
+    controller: ControllerKind,
     /// Waypoints of the plan TVLQR tracks (default: the built-in example).
     #[arg(long)]
     waypoints: Option<InFile>,
@@ -125,13 +103,8 @@ struct SweepRunArgs {
     /// scenario's `[flight]`. Run i draws its noise and gusts from its own seed.
     #[arg(long)]
     flight: Option<InFile>,
-    /// With --controller dlqr: integral action on the load's position with this weight
-    /// (1e4 rejects a steady wind; see BENCHMARKS.md).
-    #[arg(long)]
-    integral: Option<f64>,
-    /// With --controller geometric: its gains, a `[geometric]` TOML table.
-    #[arg(long)]
-    gains: Option<InFile>,
+    #[command(flatten)]
+    design: crate::inputs::DesignArgs,
     /// Judge the load alone, not every quadrotor too (wind moves the quadrotors of a
     /// controller whose integral action is on the load).
     #[arg(long)]
@@ -152,113 +125,12 @@ struct SweepRunArgs {
     json: bool,
 }
 
-/// Most worker threads of a sweep.
-const MAX_THREADS: usize = 1024;
-
-pub(crate) use slung::pipeline::{SweepDesign as Design, SweepReference as Reference};
-
-/// The geometric cascade holding `eq` (checked once here, so each run's copy builds).
-pub(crate) fn geometric_design(
-    team: &Team,
-    eq: &slung::Equilibrium,
-    gains: GeometricGains,
-) -> Result<Design> {
-    slung::pipeline::geometric_design(team, eq, gains).context("--controller geometric")
-}
-
-/// The discrete LQR at `flight`'s control rate about `eq` and the latency its controller
-/// predicts across, or why there is none (in the CLI's flags).
-pub(crate) fn discrete_design(
-    team: &Team,
-    eq: &slung::Equilibrium,
-    flight: Option<&Flight>,
-    integral: Option<f64>,
-) -> Result<(DiscreteLqr, f64)> {
-    let Some(f) = flight else {
-        bail!(
-            "--controller dlqr needs flight conditions with a control rate (--flight FILE with `control_rate`)"
-        )
-    };
-    if f.control_rate.is_none() {
-        bail!("--controller dlqr needs `control_rate` in the flight conditions")
-    }
-    if let Some(wi) = integral
-        && !(wi.is_finite() && wi > 0.0)
-    {
-        bail!(
-            "--integral must be a positive weight, got {}",
-            slung::numfmt::Num(wi)
-        );
-    }
-    slung::pipeline::discrete_design(team, eq, Some(f), integral).context("discrete LQR design")
-}
-
 fn parse_shard(spec: &str) -> Result<(usize, usize)> {
     let parse = |s: &str| s.trim().parse::<usize>().ok();
     match spec.split_once('/').map(|(a, b)| (parse(a), parse(b))) {
         Some((Some(k), Some(n))) if k >= 1 && k <= n => Ok((k, n)),
         _ => bail!("--shard {spec}: expected K/N with 1 <= K <= N, for example --shard 2/4"),
     }
-}
-
-/// Runs the sweep's runs on a pool of `threads` (all cores when `None`), with a progress
-/// bar on a terminal.
-pub(crate) fn run_sweep(
-    team: &Team,
-    truth: Option<&Team>,
-    reference: &Reference,
-    design: &Design,
-    settings: &SweepSettings,
-    runs: &[usize],
-    threads: Option<usize>,
-    label: &str,
-) -> Result<Vec<RunOutcome>> {
-    in_pool(threads, runs.len(), label, |tick| {
-        slung::pipeline::run_design(team, truth, reference, design, settings, runs, Some(tick))
-    })
-}
-
-/// The NMPC's runs of a sweep, with every control step's wall time (s).
-pub(crate) fn run_nmpc_sweep(
-    team: &Team,
-    truth: Option<&Team>,
-    reference: &Reference,
-    nmpc: &slung::mpc::NmpcSettings,
-    settings: &SweepSettings,
-    runs: &[usize],
-    threads: Option<usize>,
-    label: &str,
-) -> Result<(Vec<RunOutcome>, Vec<f64>)> {
-    in_pool(threads, runs.len(), label, |tick| {
-        slung::pipeline::nmpc_sweep(team, truth, reference, nmpc, settings, runs, Some(tick))
-    })
-}
-
-/// Runs `work` on a pool of `threads` (default: all cores) with a progress bar of
-/// `total` runs that `work` ticks once per run.
-fn in_pool<T: Send>(
-    threads: Option<usize>,
-    total: usize,
-    label: &str,
-    work: impl FnOnce(&(dyn Fn() + Sync)) -> Result<T, slung::pipeline::PipelineError> + Send,
-) -> Result<T> {
-    let mut builder = rayon::ThreadPoolBuilder::new();
-    if let Some(t) = threads {
-        if !(1..=MAX_THREADS).contains(&t) {
-            bail!("--threads must be from 1 to {MAX_THREADS}, got {t}");
-        }
-        builder = builder.num_threads(t);
-    }
-    let pool = builder.build().context("thread pool")?;
-    let bar = crate::progress::bar(total, label, "runs");
-    let done = AtomicU64::new(0);
-    let tick = || {
-        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-        bar.set_position(d);
-    };
-    let out = pool.install(|| work(&tick))?;
-    bar.finish_and_clear();
-    Ok(out)
 }
 
 pub fn sweep_cmd(a: &SweepArgs) -> Result<()> {
@@ -317,19 +189,14 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
     settings
         .check(&team)
         .context("the perturbation, --runs, --t-final, --tolerance or --hold")?;
-    if a.controller != SweepController::Dlqr && a.integral.is_some() {
-        bail!("--integral is for --controller dlqr");
-    }
-    if a.controller != SweepController::Geometric && a.gains.is_some() {
-        bail!("--gains is for --controller geometric");
-    }
-    if a.controller != SweepController::Tvlqr && a.waypoints.is_some() {
+    if a.controller != ControllerKind::Tvlqr && a.waypoints.is_some() {
         bail!("--waypoints is for --controller tvlqr");
     }
+    let design_settings = a.design.settings(a.controller, &team, settings.flight.as_ref())?;
     let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
     let waypoints = match (a.controller, &a.waypoints) {
-        (SweepController::Tvlqr, Some(_)) => {
-            Some(crate::plan::load_waypoints(&team, a.waypoints.as_ref())?.0)
+        (ControllerKind::Tvlqr, Some(_)) => {
+            Some(crate::inputs::load_waypoints(&team, a.waypoints.as_ref())?.0)
         }
         _ => None,
     };
@@ -338,28 +205,17 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         truth: truth.clone(),
         equilibrium: eq.clone(),
         equilibrium_label: a.equilibrium.0.clone(),
-        controller: match a.controller {
-            SweepController::Lqr => slung::pipeline::SweepController::Lqr,
-            SweepController::Fhlqr => slung::pipeline::SweepController::Fhlqr,
-            SweepController::Tvlqr => slung::pipeline::SweepController::Tvlqr,
-            SweepController::Dlqr => slung::pipeline::SweepController::Dlqr,
-            SweepController::Geometric => slung::pipeline::SweepController::Geometric,
-        },
+        controller: a.controller,
         waypoints,
-        integral: a.integral,
-        gains: crate::inputs::geometric_gains(a.gains.as_ref())?,
+        integral: design_settings.integral,
+        gains: design_settings.gains,
+        nmpc: design_settings.nmpc,
         settings: settings.clone(),
         attitude_deg: a.attitude,
         load_attitude_deg: a.load_attitude,
         attitude_tolerance_deg: a.attitude_tolerance,
     };
-    if a.controller == SweepController::Dlqr {
-        // The CLI's own messages (flag names) before the library's.
-        discrete_design(&team, &eq, settings.flight.as_ref(), a.integral)?;
-    }
-    let (reference, design) = recipe
-        .design()
-        .with_context(|| format!("{:?} design", a.controller))?;
+    let (reference, design) = recipe.design().context("designing the sweep's controller")?;
     let (runs, shard) = match &a.shard {
         Some(spec) => {
             let (k, n) = parse_shard(spec)?;
@@ -367,8 +223,8 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         }
         None => ((0..a.runs).collect(), None),
     };
-    if let Design::TimeVarying(d) = &design
-        && a.controller == SweepController::Fhlqr
+    if let Some(d) = design.time_varying()
+        && a.controller == ControllerKind::Fhlqr
         && !d.propagated
         && !a.json
     {
@@ -377,8 +233,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         );
     }
     let clock = Instant::now();
-    let outcomes = run_sweep(
-        &team,
+    let (outcomes, _) = crate::runs::run_sweep(
         truth.as_ref(),
         &reference,
         &design,

@@ -1,4 +1,4 @@
-"""The binding's overhead (issue 18), one run on this machine; BENCHMARKS.md has the
+"""The binding's overhead, one run on this machine; BENCHMARKS.md has the
 figures. Run after `pip install ./crates/slung-py` and `cargo build --release`:
 
     SLUNG_BIN=target/release/slung python crates/slung-py/benches/bench.py

@@ -45,7 +45,7 @@ fn sample<'py, T: Trajectory>(py: Python<'py>, traj: &T, dt: f64) -> PyResult<Bo
 #[pyclass(name = "Plan", module = "slung", frozen)]
 pub(crate) struct PyPlan {
     pub(crate) plan: FlatPlan,
-    violations: Vec<String>,
+    pub(crate) violations: Vec<String>,
 }
 
 fn extreme<'py>(py: Python<'py>, e: &Extreme) -> PyResult<Bound<'py, PyDict>> {

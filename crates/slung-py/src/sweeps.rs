@@ -5,9 +5,9 @@
 use crate::value_error;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use slung::Team;
 use slung::control::geometric::GeometricGains;
-use slung::pipeline::{Perturbation, Sizes, SweepController, SweepRecipe, SweepSettings};
+use slung::pipeline::{Perturbation, Sizes, SweepRecipe, SweepSettings};
+use slung::{ControllerKind, Team};
 
 /// The team of `scenario`: a built-in name, a TOML file's path, or TOML text (anything
 /// with a newline), and the scenario's own `[flight]` table.
@@ -78,22 +78,10 @@ pub(crate) fn sweep_shard(
     if controller != "geometric" && gains.is_some() {
         return Err(PyValueError::new_err("gains are for controller=\"geometric\""));
     }
-    let gains = match gains {
-        Some(text) => GeometricGains::parse(text).map_err(value_error)?,
-        None => GeometricGains::default(),
-    };
-    let controller = match controller {
-        "lqr" => SweepController::Lqr,
-        "fhlqr" => SweepController::Fhlqr,
-        "tvlqr" => SweepController::Tvlqr,
-        "dlqr" => SweepController::Dlqr,
-        "geometric" => SweepController::Geometric,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "controller must be \"lqr\", \"fhlqr\", \"tvlqr\", \"dlqr\" or \"geometric\", got {other:?}"
-            )));
-        }
-    };
+    let gains = gains
+        .map(|text| GeometricGains::parse(text).map_err(value_error))
+        .transpose()?;
+    let controller: ControllerKind = controller.parse().map_err(value_error)?;
     let flight_spec = match flight {
         Some(text) => Some(slung::model::FlightFile::parse(text).map_err(value_error)?),
         None => own_flight,
@@ -171,6 +159,7 @@ pub(crate) fn sweep_shard(
             waypoints,
             integral,
             gains,
+            nmpc: None,
             settings,
             attitude_deg: attitude,
             load_attitude_deg: load_attitude,
@@ -205,4 +194,12 @@ pub(crate) fn merge_shards(parts: Vec<String>) -> PyResult<String> {
 #[pyfunction]
 pub(crate) fn shard_runs(runs: usize, k: usize, n: usize) -> PyResult<Vec<usize>> {
     slung::pipeline::shard_runs(runs, k, n).map_err(value_error)
+}
+
+/// Writes `text` to `path` whole or not at all (`slung::io::write_whole`: a temporary
+/// file beside it, renamed; a stream or device written into).
+#[pyfunction]
+pub(crate) fn write_whole(path: std::path::PathBuf, text: &str) -> PyResult<()> {
+    slung::io::write_whole(&path, text.as_bytes())
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("writing {}: {e}", path.display())))
 }

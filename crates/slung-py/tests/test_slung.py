@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 import slung
+import slung.experiments
 
 REPO = Path(__file__).resolve().parents[3]
 
@@ -454,11 +455,64 @@ def sigint_soon(delay=0.5):
     threading.Thread(target=interrupt, daemon=True).start()
 
 
+@pytest.fixture(scope="module")
+def demo_figures(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    cli("demo", "--out", str(out / "demo"))
+    return json.loads((out / "demo" / "demo.json").read_text())
+
+
+def test_the_experiments_give_the_demo_s_figures(demo_figures):
+    ex = slung.experiments
+    box4 = slung.Team.open("box4")
+    caught = ex.rigid_catch(box4)
+    fig = demo_figures["rigid_catch"]
+    assert caught["final_position_error"] == fig["final_load_position_error_m"]
+    assert caught["final_attitude_error"] == fig["final_load_attitude_error_rad"]
+    assert caught["equilibrium_cost"] == fig["equilibrium_cost"]
+    assert len(caught["trace"].switches) == fig["switches"]
+    carried = ex.rigid_carry(box4)
+    fig = demo_figures["rigid_carry"]
+    assert carried["rms_load_error"] == fig["rms_load_error_m"]
+    assert carried["attitude_error"][2] == fig["final_attitude_error_rad"]
+    assert carried["violations"] == fig["violations"] and len(carried["slack_intervals"]) == fig["slack_intervals"]
+    assert carried["plan"].violations == []
+    lost = ex.lost_vehicle(slung.Team.open("paper4"))
+    assert lost["recovery"]["switched_at"] == 3.0 and lost["recovery"]["warm_start"]
+    assert lost["stopped_recovery"]["equilibrium"] is not None
+    x = lost["alone"].x
+    hover = lost["equilibrium"].state
+    lay = slung.Team.open("paper4").layout
+    off = np.linalg.norm(x[:, lay.load_position] - hover[lay.load_position], axis=1)
+    assert lost["alone"].t[np.argmax(off > 0.5)] == demo_figures["cable_break"]["alone_lost_after_s"]
+    drop = ex.slack_drop(slung.Team.open("paper3"))
+    assert drop["first_all_taut"] is not None and drop["max_tension"] > drop["equilibrium_tension"]
+
+
+def test_the_outdoor_catch_and_a_tracked_plan(paper3):
+    ex = slung.experiments
+    eq = slung.find_equilibrium(paper3).equilibrium
+    p = slung.plan(paper3, WAYPOINTS, equilibrium=eq)
+    flight = (REPO / "scenarios/flight/outdoor.toml").read_text()
+    out = ex.outdoor_catch(paper3, eq, p, flight, runs=2)
+    assert out["settled"] == 2 and out["paper_settled"] == 0
+    assert [r[0] for r in out["digital"]] == [r[0] for r in out["held"]]
+    exact = ex.plan_track(paper3, p)
+    assert exact["rms_load_error"] < 1e-8
+    off = ex.plan_track(paper3, p, offset=[0.05, 0.0, 0.0])
+    assert 1e-3 < off["rms_load_error"] < 0.05
+    with pytest.raises(ValueError, match="rigid load"):
+        ex.rigid_catch(paper3)
+    with pytest.raises(ValueError, match="lost quadrotor"):
+        ex.lost_vehicle(paper3, lost=5)
+
+
 def test_the_docs_are_current_and_their_examples_run():
     import doctest
     import importlib.util
 
     assert doctest.testmod(slung, raise_on_error=False).failed == 0
+    assert doctest.testmod(slung.experiments, raise_on_error=False).failed == 0
     spec = importlib.util.spec_from_file_location("api_reference", REPO / "crates/slung-py/tools/api_reference.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -8,6 +8,7 @@ import inspect
 
 import slung
 import slung.distributed
+import slung.experiments
 import slung.sweeps
 
 
@@ -37,6 +38,10 @@ def render() -> str:
         out += [f"### `{signature(name, f)}`", "", doc(f), ""]
     out += ["### `distributed.sweep(client, scenario='paper3', *, shards, out=None, threads=1, **settings)`", "",
             doc(slung.distributed.sweep), ""]
+    out += ["## Experiments (`slung.experiments`)", "", doc(slung.experiments), ""]
+    for name in sorted(slung.experiments.__all__):
+        f = getattr(slung.experiments, name)
+        out += [f"### `experiments.{signature(name, f)}`", "", doc(f), ""]
     out += ["## Classes", ""]
     for name in sorted(classes):
         c = getattr(slung, name)

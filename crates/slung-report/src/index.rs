@@ -65,7 +65,43 @@ fn slug(k: usize, section: &Section) -> String {
     s
 }
 
+/// Moves the files under `from` into `to` (made if missing), replacing files of the same
+/// name and leaving every other file of `to` as it was.
+fn move_into(from: &Path, to: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for entry in std::fs::read_dir(from)? {
+        let entry = entry?;
+        let dest = to.join(entry.file_name());
+        if entry.file_type()?.is_dir() {
+            move_into(&entry.path(), &dest)?;
+        } else {
+            std::fs::rename(entry.path(), dest)?;
+        }
+    }
+    Ok(())
+}
+
 impl Report {
+    /// Writes the report into `dir` (made if missing; other files in it are left as they
+    /// are): in full beside it first (`DIR.partial-PID`), then moved in file by file, so a
+    /// report that fails changes nothing. Returns the index page's path. A `dir` that is a
+    /// file is refused.
+    pub fn write_into(&self, dir: &Path) -> Result<PathBuf, ReportError> {
+        if dir.exists() && !dir.is_dir() {
+            return Err(ReportError::Input(format!(
+                "{} is a file, not a directory; give a directory for the report",
+                dir.display()
+            )));
+        }
+        let stage = dir.with_extension(format!("partial-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&stage);
+        let written = self
+            .write(&stage)
+            .and_then(|_| move_into(&stage, dir).map_err(|e| ReportError::Io(dir.to_path_buf(), e)));
+        let _ = std::fs::remove_dir_all(&stage);
+        written.map(|_| dir.join("index.html"))
+    }
+
     /// Writes `index.html` into `dir`, with a directory per section holding its plots
     /// (SVG and PNG) and `replay.html`.
     pub fn write(&self, dir: &Path) -> Result<ReportFiles, ReportError> {

@@ -18,7 +18,7 @@ pub struct Run {
     pub team: Team,
     /// Sample times (s).
     pub times: Vec<f64>,
-    /// States, row-major (`13 n + 6` per sample).
+    /// States, row-major (the layout's state length per sample).
     pub states: Vec<f64>,
     /// Rotor thrusts, row-major (`4 n` per sample).
     pub inputs: Vec<f64>,
@@ -321,5 +321,64 @@ impl Run {
             out.push((f, self.times[self.len() - 1]));
         }
         out
+    }
+}
+
+impl Run {
+    /// Summary lines every run gets: duration, tensions, slack, thrusts, tracking error.
+    pub fn standard_summary(&self) -> Vec<(String, String)> {
+        let run = self;
+        let n = run.team.n();
+        let mut s = vec![(
+            "samples".to_string(),
+            format!(
+                "{} over {:.3} s",
+                run.len(),
+                run.times[run.len() - 1] - run.times[0]
+            ),
+        )];
+        let t_max = run.tensions.iter().copied().fold(0.0f64, f64::max);
+        s.push(("max tension".into(), format!("{t_max:.3} N")));
+        let slack: usize = (0..n).map(|i| run.slack_intervals(i).len()).sum();
+        s.push(("slack intervals (at the samples)".into(), slack.to_string()));
+        let switches = (1..run.len())
+            .flat_map(|k| (0..n).map(move |i| (k, i)))
+            .filter(|&(k, i)| (run.tension(k)[i] > 0.0) != (run.tension(k - 1)[i] > 0.0))
+            .count();
+        s.push(("cable switches (at the samples)".into(), switches.to_string()));
+        let t_min = run.tensions.iter().copied().fold(f64::INFINITY, f64::min);
+        s.push(("min tension".into(), format!("{t_min:.3} N")));
+        let tilt = (0..run.len())
+            .flat_map(|k| (0..n).map(move |i| (k, i)))
+            .map(|(k, i)| run.tilt(k, i))
+            .fold(0.0f64, f64::max);
+        s.push(("max tilt".into(), format!("{:.2} degrees", tilt.to_degrees())));
+        let mut sep = f64::INFINITY;
+        for k in 0..run.len() {
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (a, b) = (run.quad(k, i), run.quad(k, j));
+                    sep = sep
+                        .min(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+                }
+            }
+        }
+        s.push(("min quadrotor separation".into(), format!("{sep:.3} m")));
+        let (u_lo, u_hi) = run
+            .inputs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), u| {
+                (a.min(*u), b.max(*u))
+            });
+        s.push(("rotor thrusts".into(), format!("{u_lo:.3} .. {u_hi:.3} N")));
+        if let Some(e) = run.load_errors() {
+            let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+            let max = e.iter().copied().fold(0.0f64, f64::max);
+            s.push((
+                "load error".into(),
+                format!("RMS {rms:.2e} m, max {max:.2e} m, final {:.2e} m", e[e.len() - 1]),
+            ));
+        }
+        s
     }
 }

@@ -1,4 +1,4 @@
-//! Direct collocation benchmarks (issue 6): the costed rest-to-rest move of the paper
+//! Direct collocation benchmarks: the costed rest-to-rest move of the paper
 //! (2 m in 3 s, input effort, cables taut, the paper's guess perturbed by seed 0) for
 //! n = 3, and its scaling with knots and
 //! with n, and a rigid load beside a point load. One solve takes seconds, so few samples; the success-rate study is
@@ -61,7 +61,7 @@ fn team_size(bencher: Bencher, n: usize) {
     bencher.bench_local(|| black_box(solve(&team, &start, &goal, 21)));
 }
 
-/// The rigid-load move of issue 15 beside the point-load one: the load moved 2 m in 4 s
+/// The rigid-load move beside the point-load one: the load moved 2 m in 4 s
 /// and turned 45 degrees, input effort, cables taut, 21 knots, the paper's guess
 /// perturbed by seed 0, for `paper4` (point load) and `box4` (a box on the same four
 /// quadrotors).

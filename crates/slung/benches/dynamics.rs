@@ -1,4 +1,4 @@
-//! Foundation benchmarks (issue 2, point 10): one derivative evaluation, and 10 s runs
+//! Foundation benchmarks: one derivative evaluation, and 10 s runs
 //! of `paper3` under hover feedforward. Run with `cargo bench -p slung --bench dynamics`.
 
 use divan::{Bencher, black_box};
@@ -88,7 +88,7 @@ fn run_10s_rk4_1khz_load(bencher: Bencher, scenario: &str) {
     });
 }
 
-/// Issue 16, point 9: 10 s of the `paper3` LQR catch (load dropped 0.3 m onto slack
+/// 10 s of the `paper3` LQR catch (load dropped 0.3 m onto slack
 /// cables, adaptive at 1e-8) in the ideal simulator against the same catch with every
 /// flight condition on (`scenarios/flight/outdoor.toml` plus a rotor at 90 % from
 /// t = 5 s): the discrete LQR with integral action, and the paper's gain held.
@@ -135,7 +135,7 @@ fn lqr_catch_10s_conditions(bencher: Bencher, case: &str) {
     });
 }
 
-/// Issue 17, point 2: one call of the geometric controller (load law, the allocation's
+/// One call of the geometric controller (load law, the allocation's
 /// active set, every quadrotor's SE(3) law) at a perturbed state, against one LQR call.
 #[divan::bench(args = [3, 6], sample_count = 50)]
 fn geometric_control_step(bencher: Bencher, n: usize) {
@@ -144,7 +144,7 @@ fn geometric_control_step(bencher: Bencher, n: usize) {
     let team = team(n);
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
     let lay = team.layout();
-    let hold = slung::trajectory::SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+    let hold = slung::trajectory::SampledTrajectory::hold(lay, &eq.state, &eq.input).unwrap();
     let c = GeometricController::new(&team, hold, GeometricGains::default()).unwrap();
     let mut x = eq.state.clone();
     x[lay.load_position().start] += 0.05;
@@ -173,7 +173,7 @@ fn lqr_control_step(bencher: Bencher, n: usize) {
     });
 }
 
-/// Issue 17, point 2: the allocation alone, four cables: free (no bound active) and with
+/// The allocation alone, four cables: free (no bound active) and with
 /// a floor active, force only and with a rigid load's torque rows.
 #[divan::bench(args = ["force", "force_floor", "wrench", "wrench_floor"], sample_count = 50)]
 fn allocation(bencher: Bencher, case: &str) {

@@ -1,4 +1,4 @@
-//! Equilibrium-program benchmarks (issue 3, point 9): one solve from the closed-form
+//! Equilibrium-program benchmarks: one solve from the closed-form
 //! formation (also with pounce alone), from a seeded random start and over 100 random
 //! starts, and warm-started from the answer to a nearby problem (cold for comparison),
 //! n = 3, 6, 10; and the point load `paper4` against the rigid `box4`.
@@ -100,7 +100,7 @@ fn cold_heavier_load(bencher: Bencher, n: usize) {
 
 /// A point load (`paper4`) against a rigid one (`box4`, the same four quadrotors, the
 /// load's quaternion among the variables and its torque balance among the rows), each
-/// from its formation start: issue 14, point 5.
+/// from its formation start.
 #[divan::bench(args = ["paper4", "box4"], sample_count = 30)]
 fn point_against_rigid(bencher: Bencher, name: &str) {
     let team = slung::Team::open(name).unwrap();

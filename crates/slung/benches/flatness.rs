@@ -75,7 +75,7 @@ fn tvlqr_about_plan(bencher: Bencher, n: usize) {
     bencher.bench_local(|| black_box(tvlqr(&team, &plan, &w, None, &s).unwrap()));
 }
 
-/// The rigid-load plan of issue 15 beside the point load's: the load carried 2 m in 4 s
+/// The rigid-load plan beside the point load's: the load carried 2 m in 4 s
 /// while it yaws 90 degrees, margins every 1 ms, for `paper4` (point load, no attitude),
 /// `box4` with its equilibrium's internal forces held, and `box4` in a tension band
 /// (90 % of the equilibrium's smallest tension to twice it).

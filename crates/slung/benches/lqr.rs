@@ -1,4 +1,4 @@
-//! LQR benchmarks (issue 4, point 9): linearisation, infinite-horizon synthesis and 10 s
+//! LQR benchmarks: linearisation, infinite-horizon synthesis and 10 s
 //! finite-horizon synthesis, n = 3 and 10. Run with `cargo bench -p slung --bench lqr`.
 
 use divan::{Bencher, black_box};

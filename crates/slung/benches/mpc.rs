@@ -1,4 +1,4 @@
-//! One NMPC control step (issue 19): shooting and sensitivities of every interval, the
+//! One NMPC control step: shooting and sensitivities of every interval, the
 //! QP, the update. Each sample takes a controller warmed up along its own closed loop
 //! (the load 10 cm off, 50 Hz, five steps) and times the sixth step from the state the
 //! loop reached. Growth in N (10, 20, 40 for paper3) and in n (2, 3, 4, 6 and box4 at
@@ -36,7 +36,7 @@ fn run(team: &Team, nodes: usize, rate: f64, offset: f64, t_final: f64) -> (Nmpc
         .equilibrium;
     let lay = team.layout();
     let make = || {
-        let hold = SampledTrajectory::constant(lay, &eq.state, &eq.input, 0.0, 1.0).unwrap();
+        let hold = SampledTrajectory::hold(lay, &eq.state, &eq.input).unwrap();
         let settings = NmpcSettings {
             nodes,
             ..NmpcSettings::default()

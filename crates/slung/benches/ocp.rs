@@ -1,4 +1,4 @@
-//! The structured QP solver (issue 19): one QP of the NMPC's kind, the team's
+//! The structured QP solver: one QP of the NMPC's kind, the team's
 //! linearisation about hover discretised by zero-order hold over a 1 s horizon, the
 //! paper's LQR weights at every stage, every rotor within `[0, u_max]` about the hover
 //! thrusts, from the load 0.3 m off. Growth in N (10, 20, 40 for paper3) and in n (2, 3,
@@ -31,11 +31,7 @@ fn hover_qp(team: &Team, knots: usize, offset: f64) -> OcpQp {
     let (a, b) = zoh(lin.a.as_ref(), lin.b.as_ref(), 1.0 / knots as f64);
     let w = LqrWeights::paper(lay);
     let (nx, nu) = (lay.error_len(), lay.input_len());
-    let u_max: Vec<f64> = team
-        .quads()
-        .iter()
-        .flat_map(|q| [q.max_rotor_thrust; 4])
-        .collect();
+    let u_max = team.rotor_limits();
     let mut stages = Vec::new();
     for k in 0..=knots {
         let last = k == knots;

@@ -13,8 +13,8 @@
 //! ```
 
 use crate::math::{
-    Scalar, add, c, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, quat_z_axis, scale,
-    sub,
+    Scalar, add, constant, cross, dot, quat_conj, quat_exp, quat_log, quat_mul, quat_to_matrix, quat_z_axis,
+    scale, sub,
 };
 use crate::model::{LoadKind, Team};
 use std::ops::Range;
@@ -205,7 +205,7 @@ impl Layout {
                 out[s + 7 + k] = delta[e + 6 + k] + x[s + 7 + k];
                 out[s + 10 + k] = delta[e + 9 + k] + x[s + 10 + k];
             }
-            let q: [T; 4] = std::array::from_fn(|k| c(x[s + 3 + k]));
+            let q: [T; 4] = std::array::from_fn(|k| constant(x[s + 3 + k]));
             let dq = quat_exp([delta[e + 3], delta[e + 4], delta[e + 5]]);
             out[s + 3..s + 7].copy_from_slice(&quat_mul(q, dq));
         }
@@ -454,7 +454,7 @@ impl Team {
     /// k_m (u_0 - u_1 + u_2 - u_3))`; tension `T_i = max(K_i (len_i - L_i) + c_i
     /// d(len_i)/dt, 0)` when `len_i > L_i`, else 0; force `+T_i q_i` on the load and
     /// `-T_i q_i` on quadrotor `i`, with `q_i` the unit vector from the load to the
-    /// quadrotor. `x`: `13 n + 6`, `u`: `4 n`, `dx`: `13 n + 6`; panics on other lengths
+    /// quadrotor. `x` and `dx`: the layout's state length, `u`: `4 n`; panics on other lengths
     /// (a bug, not bad input). The quaternion derivative is `q (0, w) / 2`.
     ///
     /// Generic over the scalar (f64 or num-dual numbers); allocates nothing.
@@ -482,8 +482,8 @@ impl Team {
             let w = [x[ls + 10], x[ls + 11], x[ls + 12]];
             (body, quat_to_matrix(q), q, w)
         });
-        let mut load_force = [c::<T>(0.0); 3];
-        let mut load_torque = [c::<T>(0.0); 3];
+        let mut load_force = [constant::<T>(0.0); 3];
+        let mut load_torque = [constant::<T>(0.0); 3];
         for (i, (s, d)) in x
             .chunks_exact(QUAD_STATE)
             .zip(dx.chunks_exact_mut(QUAD_STATE))
@@ -580,12 +580,12 @@ impl Team {
                 let len_dot = dot(dl, sub(v, anchor_v)) * inv_len;
                 tension += len_dot * cable.damping;
                 if len.re() > cable.length && tension.re() < 0.0 {
-                    tension = c(0.0); // a damped cable never pushes
+                    tension = constant(0.0); // a damped cable never pushes
                 }
             }
             scale(dl, tension * inv_len)
         } else {
-            [c::<T>(0.0); 3]
+            [constant::<T>(0.0); 3]
         };
 
         // Rotors: collective thrust and moments (plus layout).

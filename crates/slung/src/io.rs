@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 /// `{"state": [...], "input": [...]}`; either may be absent, unknown fields are ignored.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StateFile {
-    /// State, `13 n + 6`.
+    /// State, `13 n + 6` (point load) or `13 n + 13` (rigid load).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub state: Option<Vec<f64>>,
     /// Rotor thrusts, `4 n`.
@@ -30,7 +30,7 @@ pub enum FormatError {
     },
     /// A required field is missing.
     #[error(
-        "field `{field}` is missing; MODEL.md's format is {{\"state\": [13n+6 numbers], \"input\": [4n numbers]}}"
+        "field `{field}` is missing; MODEL.md's format is {{\"state\": [13n+6 numbers, 13n+13 for a rigid load], \"input\": [4n numbers]}}"
     )]
     Missing {
         /// The field.
@@ -235,5 +235,57 @@ impl Table {
     pub fn column(&self, name: &str) -> Option<Vec<f64>> {
         let j = self.index(name)?;
         Some(self.rows.iter().map(|r| r[j]).collect())
+    }
+}
+
+/// Writes `bytes` to `path` whole or not at all: into a temporary file beside it, renamed
+/// over `path` once complete (removed if anything fails). A stream or device `path`
+/// (`/dev/stdout`, `/dev/null`, a FIFO) is written into instead: renaming over it would
+/// replace the device node itself.
+pub fn write_whole(path: &std::path::Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) {
+        return std::fs::OpenOptions::new()
+            .write(true)
+            .open(path)?
+            .write_all(bytes);
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map_or("out".into(), |n| n.to_string_lossy().into_owned());
+    let temp = dir.join(format!(".slung-{}-{name}.tmp", std::process::id()));
+    let written = std::fs::File::create(&temp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|_| f.sync_all()))
+        .and_then(|_| std::fs::rename(&temp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&temp);
+    }
+    written
+}
+
+#[cfg(test)]
+mod tests {
+    use super::write_whole;
+
+    #[test]
+    fn a_whole_write_replaces_a_file_and_writes_into_a_device() {
+        let dir = std::env::temp_dir().join(format!("slung-io-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("out.csv");
+        std::fs::write(&p, "old").unwrap();
+        write_whole(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        // Nothing is left beside it.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        // A directory that does not exist: an error, and no file.
+        assert!(write_whole(&dir.join("missing/out.csv"), b"x").is_err());
+        // /dev/null stays a device.
+        write_whole(std::path::Path::new("/dev/null"), b"x").unwrap();
+        assert!(!std::fs::metadata("/dev/null").unwrap().is_file());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

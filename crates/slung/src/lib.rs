@@ -1,7 +1,8 @@
 //! # slung
 //!
-//! Plan, simulate and control a team of `n >= 2` quadrotors carrying one point-mass
-//! load on one-sided spring cables (Cohn and Shaw, after Sreenath and Kumar 2013).
+//! Plan, simulate and control a team of `n >= 2` quadrotors carrying one load (a point
+//! mass or a rigid body) on one-sided spring cables (Cohn and Shaw, after Sreenath and
+//! Kumar 2013).
 //! The physics, signs, units and layouts are those of the project's MODEL.md.
 //!
 //! ```
@@ -34,6 +35,7 @@ pub mod ode;
 pub mod opt;
 pub mod pipeline;
 pub mod poly;
+pub mod registry;
 pub mod sim;
 pub mod trajectory;
 pub mod trajopt;
@@ -41,5 +43,7 @@ pub mod trajopt;
 pub use control::{ConstantController, Controller, HoverController, ZeroController};
 pub use dynamics::{CableModes, EnergyParts, Layout};
 pub use equilibrium::{Equilibrium, symmetric_formation};
+pub use flight::run;
 pub use model::{Scenario, ScenarioError, Team};
+pub use registry::{ControllerKind, Design, DesignSettings, Reference};
 pub use sim::{SimSettings, Trace, simulate};

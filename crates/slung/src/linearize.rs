@@ -22,7 +22,7 @@
 //! ```
 
 use crate::dynamics::{Layout, QUAD_ERROR, QUAD_STATE};
-use crate::math::{Scalar, c, cross, dot, quat_conj, quat_exp, quat_mul};
+use crate::math::{Scalar, constant, cross, dot, quat_conj, quat_exp, quat_mul};
 use crate::model::Team;
 use faer::Mat;
 use num_dual::Dual64;
@@ -41,7 +41,7 @@ pub struct Linearization {
 fn right_jacobian_inverse_times<T: Scalar>(phi: [T; 3], v: [T; 3]) -> [T; 3] {
     let th2 = dot(phi, phi);
     let k = if th2.re() < 1e-4 {
-        c::<T>(1.0 / 12.0) + th2 * (1.0 / 720.0) + th2 * th2 * (1.0 / 30240.0)
+        constant::<T>(1.0 / 12.0) + th2 * (1.0 / 720.0) + th2 * th2 * (1.0 / 30240.0)
     } else {
         let th = th2.sqrt();
         th2.recip() - (th.cos() + 1.0) / (th * th.sin() * 2.0)
@@ -67,10 +67,10 @@ pub fn error_rhs<T: Scalar>(
     out: &mut [T],
 ) {
     let lay = team.layout();
-    let mut x = vec![c::<T>(0.0); lay.state_len()];
+    let mut x = vec![constant::<T>(0.0); lay.state_len()];
     lay.retract(x_nom, delta, &mut x);
     let u: Vec<T> = u_nom.iter().zip(du).map(|(a, d)| *d + *a).collect();
-    let mut dx = vec![c::<T>(0.0); lay.state_len()];
+    let mut dx = vec![constant::<T>(0.0); lay.state_len()];
     team.f(&x, &u, &mut dx);
     // Every body with an attitude (the quadrotors, a rigid load): dx, dtheta, dv, dw.
     for i in 0..lay.rigid_blocks() {
@@ -82,10 +82,17 @@ pub fn error_rhs<T: Scalar>(
         }
         let phi = [delta[e + 3], delta[e + 4], delta[e + 5]];
         let w = [x[s + 10], x[s + 11], x[s + 12]];
-        let wn = [c::<T>(x_nom[s + 10]), c(x_nom[s + 11]), c(x_nom[s + 12])];
+        let wn = [
+            constant::<T>(x_nom[s + 10]),
+            constant(x_nom[s + 11]),
+            constant(x_nom[s + 12]),
+        ];
         // exp(δθ)^T w_n: rotate w_n by the inverse of the error rotation.
         let e_q = quat_exp(phi);
-        let r = quat_mul(quat_mul(quat_conj(e_q), [c(0.0), wn[0], wn[1], wn[2]]), e_q);
+        let r = quat_mul(
+            quat_mul(quat_conj(e_q), [constant(0.0), wn[0], wn[1], wn[2]]),
+            e_q,
+        );
         let rel = [w[0] - r[1], w[1] - r[2], w[2] - r[3]];
         out[e + 3..e + 6].copy_from_slice(&right_jacobian_inverse_times(phi, rel));
     }

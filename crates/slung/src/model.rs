@@ -960,6 +960,10 @@ impl Team {
     pub fn quads(&self) -> &[Quadrotor] {
         &self.quads
     }
+    /// `u_max` of every rotor, in MODEL.md's input layout (`4 n`).
+    pub fn rotor_limits(&self) -> Vec<f64> {
+        self.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect()
+    }
     /// Cable `i` joins quadrotor `i` to the load.
     pub fn cables(&self) -> &[Cable] {
         &self.cables

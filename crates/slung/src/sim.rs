@@ -83,7 +83,7 @@ pub struct Trace {
     pub layout: Layout,
     /// Sample times (s).
     pub times: Vec<f64>,
-    /// States, row-major: sample `k` is `states[k * (13n+6)..]`.
+    /// States, row-major: sample `k` is `states[k * d..]` with `d` the layout's state length.
     pub states: Vec<f64>,
     /// Saturated rotor thrusts applied at each sample, row-major (4n per sample).
     pub inputs: Vec<f64>,
@@ -353,7 +353,7 @@ pub fn simulate_until<C: Controller + ?Sized>(
         team,
         controller,
         u: vec![0.0; lay.input_len()],
-        u_max: team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect(),
+        u_max: team.rotor_limits(),
         bad_input: None,
     };
     let mut solver =

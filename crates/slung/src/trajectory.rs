@@ -12,7 +12,7 @@ pub trait Trajectory: std::fmt::Debug {
     fn start(&self) -> f64;
     /// Last time (s).
     fn end(&self) -> f64;
-    /// State at `t` (clamped to `[start, end]`), into `out` (`13 n + 6`).
+    /// State at `t` (clamped to `[start, end]`), into `out` (the layout's state length).
     fn state(&self, t: f64, out: &mut [f64]);
     /// Input at `t` (clamped to `[start, end]`), into `out` (`4 n`).
     fn input(&self, t: f64, out: &mut [f64]);
@@ -20,6 +20,27 @@ pub trait Trajectory: std::fmt::Debug {
     fn state_input(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
         self.state(t, x);
         self.input(t, u);
+    }
+}
+
+impl<T: Trajectory + ?Sized> Trajectory for std::sync::Arc<T> {
+    fn layout(&self) -> Layout {
+        (**self).layout()
+    }
+    fn start(&self) -> f64 {
+        (**self).start()
+    }
+    fn end(&self) -> f64 {
+        (**self).end()
+    }
+    fn state(&self, t: f64, out: &mut [f64]) {
+        (**self).state(t, out);
+    }
+    fn input(&self, t: f64, out: &mut [f64]) {
+        (**self).input(t, out);
+    }
+    fn state_input(&self, t: f64, x: &mut [f64], u: &mut [f64]) {
+        (**self).state_input(t, x, u);
     }
 }
 
@@ -48,7 +69,7 @@ pub enum TrajectoryError {
 }
 
 impl SampledTrajectory {
-    /// Knots at `times` with states (row-major, `13 n + 6` each) and inputs (`4 n` each).
+    /// Knots at `times` with states (row-major, the layout's state length each) and inputs (`4 n` each).
     pub fn new(
         layout: Layout,
         times: Vec<f64>,
@@ -92,6 +113,12 @@ impl SampledTrajectory {
         let mut inputs = u.to_vec();
         inputs.extend_from_slice(u);
         Self::new(layout, vec![start, end], states, inputs)
+    }
+
+    /// The state and input held: a constant trajectory over `[0, 1]` (its value is the
+    /// same at every time, so the interval only has to be valid).
+    pub fn hold(layout: Layout, x: &[f64], u: &[f64]) -> Result<Self, TrajectoryError> {
+        Self::constant(layout, x, u, 0.0, 1.0)
     }
 
     /// Knot times.

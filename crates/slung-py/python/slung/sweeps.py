@@ -4,25 +4,16 @@ from __future__ import annotations
 
 import io
 import os
-import tempfile
 from typing import Any
 
-from ._slung import merge_shards, shard_runs, sweep_shard
+from ._slung import merge_shards, shard_runs, sweep_shard, write_whole
 
 
 def write_atomically(path: str | os.PathLike, text: str) -> None:
-    """Writes ``text`` to ``path`` whole or not at all (a temporary file renamed)."""
-    path = os.fspath(path)
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".slung-", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """Writes ``text`` to ``path`` whole or not at all (the library's ``write_whole``: a
+    temporary file beside it, renamed; a stream or device such as ``/dev/null`` written
+    into, never replaced)."""
+    write_whole(os.fspath(path), text)
 
 
 def frame(csv: str):

@@ -12,7 +12,7 @@
 //! assert!(d.dare.residual < 1e-9 && d.dare.spectral_radius < 1.0);
 //! ```
 
-use super::lqr::{LqrWeights, feedback, rotor_limits, row_major};
+use super::lqr::{LqrWeights, feedback, row_major};
 use super::riccati::{LqrError, check_weights, symmetrize};
 use crate::control::Controller;
 use crate::dynamics::Layout;
@@ -289,7 +289,7 @@ impl DiscreteLqrController {
             layout: team.layout(),
             x_nom: d.x_nom.clone(),
             u_nom: d.u_nom.clone(),
-            u_max: rotor_limits(team),
+            u_max: team.rotor_limits(),
             k: row_major(d.dare.k.as_ref().submatrix(0, 0, d.gamma.ncols(), d.phi.nrows())),
             rate: d.rate,
             latency,
@@ -543,7 +543,7 @@ impl DiscreteTvlqrController {
         Self {
             design: design.clone(),
             layout: team.layout(),
-            u_max: rotor_limits(team),
+            u_max: team.rotor_limits(),
             k: design.k.iter().map(|k| row_major(k.as_ref())).collect(),
             latency,
             part,

@@ -22,7 +22,7 @@
 //! use slung::trajectory::SampledTrajectory;
 //! let team = slung::Team::open("paper3").unwrap();
 //! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
-//! let hold = SampledTrajectory::constant(team.layout(), &eq.state, &eq.input, 0.0, 1.0).unwrap();
+//! let hold = SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap();
 //! let c = GeometricController::new(&team, hold, GeometricGains::default()).unwrap();
 //! let mut u = vec![0.0; 12];
 //! c.control(0.0, &eq.state, &mut u); // at the equilibrium: its thrusts

@@ -129,11 +129,6 @@ pub(crate) fn feedback(u: &mut [f64], u_nom: &[f64], k: &[f64], delta: &[f64], u
     }
 }
 
-/// `u_max` of every rotor of `team`, in the input layout.
-pub(crate) fn rotor_limits(team: &Team) -> Vec<f64> {
-    team.quads.iter().flat_map(|q| [q.max_rotor_thrust; 4]).collect()
-}
-
 impl LqrController {
     /// The controller of an infinite-horizon design for `team`.
     pub fn new(lqr: &Lqr, team: &Team) -> Self {
@@ -152,7 +147,7 @@ impl LqrController {
             layout,
             x_nom: x_nom.to_vec(),
             u_nom: u_nom.to_vec(),
-            u_max: rotor_limits(team),
+            u_max: team.rotor_limits(),
             k: row_major(k),
             scratch: RefCell::new(vec![0.0; layout.error_len()]),
         }
@@ -957,7 +952,7 @@ impl TvlqrController {
         Self {
             nominal: design.nominal.clone(),
             times: design.times.clone(),
-            u_max: rotor_limits(team),
+            u_max: team.rotor_limits(),
             k: design.k.iter().map(|k| row_major(k.as_ref())).collect(),
             scratch: RefCell::new(TvScratch {
                 x_nom: vec![0.0; lay.state_len()],
@@ -998,4 +993,29 @@ impl Controller for TvlqrController {
     fn name(&self) -> String {
         "time-varying LQR".into()
     }
+}
+
+/// TVLQR about a plan that ends at rest, with the final cost `S(T) = S_inf`, the
+/// infinite-horizon solution at the plan's last state: the gains then end on the LQR
+/// gain of that equilibrium, so holding them after the plan ends stabilises it. (With
+/// `S(T) = Q` the held end gain `R^-1 B^T Q` need not stabilise; runs held past the end
+/// drifted by millimetres.) Falls back to `S(T) = Q` when the last state is not an
+/// equilibrium the CARE can be solved about.
+pub fn tvlqr_to_rest<T: Trajectory + Clone + Send + Sync + 'static>(
+    team: &Team,
+    plan: &T,
+    weights: &LqrWeights,
+    riccati: &RiccatiSettings,
+) -> Result<TimeVaryingLqr, LqrError> {
+    let lay = team.layout();
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    plan.state_input(plan.end(), &mut x, &mut u);
+    let at_rest = lqr(team, &x, &u, weights).ok().filter(|d| d.care.stable());
+    tvlqr(
+        team,
+        plan,
+        weights,
+        at_rest.as_ref().map(|d| d.care.s.as_ref()),
+        riccati,
+    )
 }

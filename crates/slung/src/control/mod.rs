@@ -11,7 +11,7 @@ pub mod riccati;
 
 pub use lqr::{
     FiniteHorizonStart, Lqr, LqrController, LqrWeights, RiccatiMethod, RiccatiSettings, RiccatiStats,
-    TimeVaryingLqr, TvlqrController, finite_horizon_lqr, finite_horizon_lqr_start, lqr, tvlqr,
+    TimeVaryingLqr, TvlqrController, finite_horizon_lqr, finite_horizon_lqr_start, lqr, tvlqr, tvlqr_to_rest,
 };
 pub use riccati::{CareSolution, LqrError, care_residual, solve_care, solve_lyapunov};
 

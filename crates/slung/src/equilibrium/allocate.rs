@@ -239,7 +239,7 @@ mod tests {
         let mut rng = crate::math::SplitMix64(7);
         let (mut direct, mut both_refused, mut agreed) = (0, 0, 0);
         for n in [2, 3] {
-            let team = crate::Scenario::parse(&format!("[team]\ncount = {n}\n"))
+            let team = crate::model::Scenario::parse(&format!("[team]\ncount = {n}\n"))
                 .unwrap()
                 .team()
                 .unwrap();

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 /// A static configuration: state (velocities zero) and the rotor thrusts that hold it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Equilibrium {
-    /// State, `13 n + 6` (MODEL.md layout).
+    /// State, `13 n + 6` for a point load or `13 n + 13` for a rigid one (MODEL.md layout).
     pub state: Vec<f64>,
     /// Rotor thrusts, `4 n`.
     pub input: Vec<f64>,

@@ -1,4 +1,4 @@
-//! Attitude paths for a rigid load (issue 15, point 1): through waypoint attitudes,
+//! Attitude paths for a rigid load: through waypoint attitudes,
 //! smooth on SO(3) with 6 continuous derivatives, at rest at both ends.
 //!
 //! Method: one chart for the whole path. With `R_0` the first waypoint's attitude, each

@@ -63,7 +63,7 @@ pub struct FlatOutputs {
 /// Everything the flat map recovers at one time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FlatPoint {
-    /// State, `13 n + 6` (MODEL.md layout).
+    /// State, `13 n + 6` for a point load or `13 n + 13` for a rigid one (MODEL.md layout).
     pub state: Vec<f64>,
     /// Its time derivative, taken from the jets (so from the polynomials), not from `f`.
     pub state_dot: Vec<f64>,

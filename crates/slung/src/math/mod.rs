@@ -120,7 +120,7 @@ pub fn hyper_dual_seeded<const N: usize>(
 
 /// A scalar from an `f64` constant.
 #[inline(always)]
-pub fn c<T: Scalar>(v: f64) -> T {
+pub fn constant<T: Scalar>(v: f64) -> T {
     T::from(v)
 }
 
@@ -188,7 +188,7 @@ pub fn quat_z_axis<T: Scalar>(q: [T; 4]) -> [T; 3] {
     [
         (x * z + w * y) * 2.0,
         (y * z - w * x) * 2.0,
-        c::<T>(1.0) - (x * x + y * y) * 2.0,
+        constant::<T>(1.0) - (x * x + y * y) * 2.0,
     ]
 }
 
@@ -196,7 +196,7 @@ pub fn quat_z_axis<T: Scalar>(q: [T; 4]) -> [T; 3] {
 #[inline(always)]
 pub fn quat_to_matrix<T: Scalar>(q: [T; 4]) -> [[T; 3]; 3] {
     let [w, x, y, z] = q;
-    let one = c::<T>(1.0);
+    let one = constant::<T>(1.0);
     [
         [
             one - (y * y + z * z) * 2.0,
@@ -340,8 +340,8 @@ pub fn quat_exp<T: Scalar>(v: [T; 3]) -> [T; 4] {
         // cos(t/2) and sin(t/2)/t as series in t^2, error below 1e-20.
         let t4 = th2 * th2;
         (
-            c::<T>(1.0) - th2 * (1.0 / 8.0) + t4 * (1.0 / 384.0),
-            c::<T>(0.5) - th2 * (1.0 / 48.0) + t4 * (1.0 / 3840.0),
+            constant::<T>(1.0) - th2 * (1.0 / 8.0) + t4 * (1.0 / 384.0),
+            constant::<T>(0.5) - th2 * (1.0 / 48.0) + t4 * (1.0 / 3840.0),
         )
     } else {
         let th = th2.sqrt();
@@ -361,7 +361,7 @@ pub fn quat_log<T: Scalar>(q: [T; 4]) -> [T; 3] {
         // 2 atan(s / w) / s for small s, as a series in s^2 / w^2.
         let w = q[0];
         let r = s2 / (w * w);
-        (c::<T>(2.0) - r * (2.0 / 3.0) + r * r * (2.0 / 5.0)) / w
+        (constant::<T>(2.0) - r * (2.0 / 3.0) + r * r * (2.0 / 5.0)) / w
     } else {
         let s = s2.sqrt();
         s.atan2(q[0]) * 2.0 / s

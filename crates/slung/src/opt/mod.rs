@@ -7,7 +7,7 @@
 //! a [`SolveInfo`] with a [`SolveStatus`] and diagnostics, never a bare answer.
 //!
 //! Small programs (see [`Backend`]) go first to the project's own dense interior-point
-//! method ([`dense`]), whose per-iteration work is a dense factorisation of a matrix of
+//! method (`dense`), whose per-iteration work is a dense factorisation of a matrix of
 //! a hundred rows or so; when it does not converge, pounce solves from the same start.
 
 mod dense;

@@ -1,4 +1,4 @@
-//! A structured QP solver for optimal-control problems (issue 19): a primal-dual
+//! A structured QP solver for optimal-control problems: a primal-dual
 //! interior-point method (Mehrotra's predictor-corrector) whose Newton steps come from a
 //! Riccati recursion over the stages, so the cost grows linearly with the horizon.
 //!
@@ -578,100 +578,105 @@ pub fn solve_ocp_in_place(qp: &mut OcpQp, settings: &QpSettings) -> OcpSolution 
     solve_interior(qp, settings)
 }
 
-/// The interior point itself (see the module documentation).
-fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
-    let n = qp.stages.len();
-    let empty = |status| OcpSolution {
-        status,
-        x: Vec::new(),
-        u: Vec::new(),
-        pi: Vec::new(),
-        lambda: Vec::new(),
-        objective: f64::NAN,
-        iterations: 0,
-        residuals: [f64::NAN; 4],
-    };
-    if let Err(e) = check(qp) {
-        return empty(QpStatus::BadInput(e));
-    }
-    let st = &qp.stages;
-    let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
-    // Start: the rollout with zero inputs; slacks at least 1 from the bounds.
-    let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
-    let mut u: Vec<Vec<f64>> = st.iter().map(|s| vec![0.0; s.nu()]).collect();
-    x.push(qp.x0.clone());
-    for k in 0..n - 1 {
-        let (a, _, c) = st[k].dynamics.as_ref().expect("checked");
-        let mut next = c.clone();
-        gemv(&mut next, a, &x[k], true);
-        x.push(next);
-    }
-    let mut pi: Vec<Vec<f64>> = (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect();
-    let mut g = Vec::new();
-    let mut sides: Vec<Sides> = (0..n)
-        .map(|k| {
-            let s = &st[k];
-            g.resize(s.ng(), 0.0);
-            rows_at(s, &pat[k], &x[k], &u[k], &mut g);
-            let mut d = Sides::default();
-            for (i, gi) in g.iter().enumerate() {
-                let (lo, hi) = (s.lower[i].is_finite(), s.upper[i].is_finite());
-                d.s_l.push(if lo { (gi - s.lower[i]).max(1.0) } else { 0.0 });
-                d.l_l.push(if lo { 1.0 } else { 0.0 });
-                d.s_u.push(if hi { (s.upper[i] - gi).max(1.0) } else { 0.0 });
-                d.l_u.push(if hi { 1.0 } else { 0.0 });
-            }
-            d
-        })
-        .collect();
-    let sides_count: usize = st
-        .iter()
-        .map(|s| {
-            s.lower.iter().filter(|v| v.is_finite()).count()
-                + s.upper.iter().filter(|v| v.is_finite()).count()
-        })
-        .sum();
-    // Scales of the tests: stationarity per component against its own linear cost (a
-    // large penalty on one variable, a constraint's slack say, must not loosen the
-    // others); the primal residuals against the data they are made of.
-    let dual_scale = 1.0
-        + st.iter()
-            .map(|s| inf_norm(&s.qv).max(inf_norm(&s.rv)))
-            .fold(0.0f64, f64::max);
-    let finite_norm = |v: &[f64]| {
-        v.iter()
-            .filter(|x| x.is_finite())
-            .fold(0.0f64, |a, x| a.max(x.abs()))
-    };
-    let primal_scale = 1.0
-        + st.iter()
-            .map(|s| {
-                let b = s.dynamics.as_ref().map_or(0.0, |(_, _, c)| inf_norm(c));
-                b.max(finite_norm(&s.lower)).max(finite_norm(&s.upper))
+/// The interior point's iterate: states, inputs, dynamics multipliers and each row's
+/// sides (slacks and multipliers).
+struct Iterate {
+    x: Vec<Vec<f64>>,
+    u: Vec<Vec<f64>>,
+    pi: Vec<Vec<f64>>,
+    sides: Vec<Sides>,
+}
+
+/// A complementarity target per row and side: `tau(k, i)`.
+type Target<'a> = &'a dyn Fn(usize, usize) -> f64;
+
+impl Iterate {
+    /// The start: the rollout with zero inputs; slacks at least 1 from the bounds,
+    /// multipliers 1.
+    fn start(qp: &OcpQp, pat: &[Pattern]) -> Self {
+        let st = &qp.stages;
+        let n = st.len();
+        let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
+        let u: Vec<Vec<f64>> = st.iter().map(|s| vec![0.0; s.nu()]).collect();
+        x.push(qp.x0.clone());
+        for k in 0..n - 1 {
+            let (a, _, c) = st[k].dynamics.as_ref().expect("checked");
+            let mut next = c.clone();
+            gemv(&mut next, a, &x[k], true);
+            x.push(next);
+        }
+        let pi: Vec<Vec<f64>> = (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect();
+        let mut g = Vec::new();
+        let sides: Vec<Sides> = (0..n)
+            .map(|k| {
+                let s = &st[k];
+                g.resize(s.ng(), 0.0);
+                rows_at(s, &pat[k], &x[k], &u[k], &mut g);
+                let mut d = Sides::default();
+                for (i, gi) in g.iter().enumerate() {
+                    let (lo, hi) = (s.lower[i].is_finite(), s.upper[i].is_finite());
+                    d.s_l.push(if lo { (gi - s.lower[i]).max(1.0) } else { 0.0 });
+                    d.l_l.push(if lo { 1.0 } else { 0.0 });
+                    d.s_u.push(if hi { (s.upper[i] - gi).max(1.0) } else { 0.0 });
+                    d.l_u.push(if hi { 1.0 } else { 0.0 });
+                }
+                d
             })
-            .fold(inf_norm(&qp.x0), f64::max);
-    // The factorisation's buffers of the previous solve on this thread, if they fit
-    // (an NMPC solves programs of one shape at every step).
-    let mut factor = FACTOR
-        .with(|c| c.borrow_mut().take())
-        .filter(|f| f.fits(st))
-        .unwrap_or_else(|| Factor::new(st));
-    let mut res = Residuals {
-        rx: st.iter().map(|s| vec![0.0; s.nx()]).collect(),
-        ru: st.iter().map(|s| vec![0.0; s.nu()]).collect(),
-        dynamics: (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect(),
-        lower: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
-        upper: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
-    };
-    let mut status = QpStatus::MaxIterations;
-    let mut iterations = 0;
-    let mut residuals = [f64::INFINITY; 4];
-    let mut best_primal = f64::INFINITY;
-    let mut stalled = 0;
-    let mut w = Vec::new();
-    for it in 0..=settings.max_iterations {
-        // Residuals.
-        for k in 0..n {
+            .collect();
+        Self { x, u, pi, sides }
+    }
+
+    /// Moves by `alpha` along a step.
+    fn advance(&mut self, alpha: f64, (dx, du, dpi): &Step, ds: &[Sides]) {
+        for k in 0..self.x.len() {
+            self.x[k]
+                .iter_mut()
+                .zip(&dx[k])
+                .for_each(|(a, d)| *a += alpha * d);
+            self.u[k]
+                .iter_mut()
+                .zip(&du[k])
+                .for_each(|(a, d)| *a += alpha * d);
+            let (d, dd) = (&mut self.sides[k], &ds[k]);
+            for (a, b) in d
+                .s_l
+                .iter_mut()
+                .chain(d.l_l.iter_mut())
+                .chain(d.s_u.iter_mut())
+                .chain(d.l_u.iter_mut())
+                .zip(dd.s_l.iter().chain(&dd.l_l).chain(&dd.s_u).chain(&dd.l_u))
+            {
+                *a += alpha * b;
+            }
+        }
+        for (p, d) in self.pi.iter_mut().zip(dpi) {
+            p.iter_mut().zip(d).for_each(|(a, b)| *a += alpha * b);
+        }
+    }
+
+    /// The full Newton step of a problem without sides (exact for the LQ problem).
+    fn advance_primal(&mut self, (dx, du, dpi): &Step) {
+        for k in 0..self.x.len() {
+            self.x[k].iter_mut().zip(&dx[k]).for_each(|(a, d)| *a += d);
+            self.u[k].iter_mut().zip(&du[k]).for_each(|(a, d)| *a += d);
+        }
+        for (p, d) in self.pi.iter_mut().zip(dpi) {
+            p.iter_mut().zip(d).for_each(|(a, b)| *a += b);
+        }
+    }
+
+    /// The residuals of the KKT conditions at this iterate, into `res` (`g` and `w` are
+    /// scratch space).
+    fn residuals(
+        &self,
+        st: &[OcpStage],
+        pat: &[Pattern],
+        res: &mut Residuals,
+        g: &mut Vec<f64>,
+        w: &mut Vec<f64>,
+    ) {
+        let (x, u, pi) = (&self.x, &self.u, &self.pi);
+        for k in 0..st.len() {
             let s = &st[k];
             let (rx, ru) = (&mut res.rx[k], &mut res.ru[k]);
             rx.copy_from_slice(&s.qv);
@@ -694,9 +699,9 @@ fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
             if k > 0 {
                 rx.iter_mut().zip(&pi[k - 1]).for_each(|(r, p)| *r -= p);
             }
-            let d = &sides[k];
+            let d = &self.sides[k];
             g.resize(s.ng(), 0.0);
-            rows_at(s, &pat[k], &x[k], &u[k], &mut g);
+            rows_at(s, &pat[k], &x[k], &u[k], g);
             w.clear();
             w.resize(s.ng(), 0.0);
             let (rl, rup) = (&mut res.lower[k], &mut res.upper[k]);
@@ -710,73 +715,46 @@ fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                     w[i] += d.l_u[i];
                 }
             }
-            add_rows_t(s, &pat[k], &w, rx, ru);
+            add_rows_t(s, &pat[k], w, rx, ru);
             if k == 0 {
                 // x_0 is fixed: its row is balanced by the initial condition's multiplier.
                 rx.fill(0.0);
             }
         }
-        let comp: f64 = sides
+    }
+
+    /// The complementarity `sum s lambda` over every side.
+    fn complementarity(&self) -> f64 {
+        self.sides
             .iter()
             .map(|d| {
                 d.s_l.iter().zip(&d.l_l).map(|(s, l)| s * l).sum::<f64>()
                     + d.s_u.iter().zip(&d.l_u).map(|(s, l)| s * l).sum::<f64>()
             })
-            .sum();
-        let mu = if sides_count > 0 {
-            comp / sides_count as f64
-        } else {
-            0.0
-        };
-        let max_of = |v: &[Vec<f64>]| v.iter().map(|v| inf_norm(v)).fold(0.0f64, f64::max);
-        let stat = max_of(&res.rx).max(max_of(&res.ru));
-        let relative = |r: &[Vec<f64>], x_part: bool| {
-            r.iter()
-                .zip(st)
-                .flat_map(|(v, s)| {
-                    let g = if x_part { &s.qv } else { &s.rv };
-                    v.iter().zip(g).map(|(r, g)| r.abs() / (1.0 + g.abs()))
-                })
-                .fold(0.0f64, f64::max)
-        };
-        let stat_scaled = relative(&res.rx, true).max(relative(&res.ru, false));
-        let dynr = max_of(&res.dynamics);
-        let bnd = max_of(&res.lower).max(max_of(&res.upper));
-        residuals = [stat, dynr, bnd, mu];
-        iterations = it;
-        // The gap far below the residuals: an active side with a small multiplier would
-        // otherwise stay `mu / lambda` away from its bound.
-        if stat_scaled <= settings.tol
-            && dynr <= settings.tol * primal_scale
-            && bnd <= settings.tol * primal_scale
-            && mu <= 1e-5 * settings.tol
-        {
-            status = QpStatus::Solved;
-            break;
-        }
-        let primal = dynr.max(bnd);
-        if primal < 0.9 * best_primal {
-            best_primal = primal;
-            stalled = 0;
-        } else {
-            stalled += 1;
-        }
-        let lam_max = sides
+            .sum()
+    }
+
+    /// The complementarity after a step of `alpha` along `ds`.
+    fn complementarity_after(&self, ds: &[Sides], alpha: f64) -> f64 {
+        self.sides
             .iter()
-            .map(|d| inf_norm(&d.l_l).max(inf_norm(&d.l_u)))
-            .fold(0.0f64, f64::max);
-        if primal > settings.tol * primal_scale && stalled >= 10 && lam_max > 1e8 * dual_scale {
-            status = QpStatus::Infeasible;
-            break;
-        }
-        if it == settings.max_iterations {
-            if primal > 1e-6 * primal_scale {
-                status = QpStatus::Infeasible;
-            }
-            break;
-        }
-        // Factorise: the stage Hessians with G^T (lambda / s) G.
-        let weights: Vec<Vec<f64>> = sides
+            .zip(ds)
+            .map(|(d, dd)| {
+                let part = |s: &[f64], l: &[f64], ds: &[f64], dl: &[f64]| {
+                    s.iter()
+                        .zip(l)
+                        .zip(ds.iter().zip(dl))
+                        .map(|((s, l), (ds, dl))| (s + alpha * ds) * (l + alpha * dl))
+                        .sum::<f64>()
+                };
+                part(&d.s_l, &d.l_l, &dd.s_l, &dd.l_l) + part(&d.s_u, &d.l_u, &dd.s_u, &dd.l_u)
+            })
+            .sum()
+    }
+
+    /// The barrier's weights `lambda / s` per row: `G^T W G` joins the stage Hessians.
+    fn weights(&self, st: &[OcpStage]) -> Vec<Vec<f64>> {
+        self.sides
             .iter()
             .zip(st)
             .map(|(d, s)| {
@@ -793,163 +771,302 @@ fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
                     })
                     .collect()
             })
-            .collect();
-        if let Err(stage) = factorize(st, &pat, &weights, &mut factor) {
+            .collect()
+    }
+
+    /// The stage gradients of the reduced system for a complementarity target.
+    fn reduced(
+        &self,
+        st: &[OcpStage],
+        pat: &[Pattern],
+        res: &Residuals,
+        tau_l: Target<'_>,
+        tau_u: Target<'_>,
+    ) -> Vec<(Vec<f64>, Vec<f64>)> {
+        (0..st.len())
+            .map(|k| {
+                let (s, d) = (&st[k], &self.sides[k]);
+                let (rl, rup) = (&res.lower[k], &res.upper[k]);
+                let w: Vec<f64> = (0..s.ng())
+                    .map(|i| {
+                        let mut w = 0.0;
+                        if s.lower[i].is_finite() {
+                            w -= (tau_l(k, i) - d.s_l[i] * d.l_l[i] - d.l_l[i] * rl[i]) / d.s_l[i];
+                        }
+                        if s.upper[i].is_finite() {
+                            w += (tau_u(k, i) - d.s_u[i] * d.l_u[i] - d.l_u[i] * rup[i]) / d.s_u[i];
+                        }
+                        w
+                    })
+                    .collect();
+                let (mut gx, mut gu) = (res.rx[k].clone(), res.ru[k].clone());
+                add_rows_t(s, &pat[k], &w, &mut gx, &mut gu);
+                (gx, gu)
+            })
+            .collect()
+    }
+
+    /// The slack and multiplier steps that go with a primal step, for a target.
+    fn recover(
+        &self,
+        st: &[OcpStage],
+        pat: &[Pattern],
+        res: &Residuals,
+        (dx, du): (&[Vec<f64>], &[Vec<f64>]),
+        tau_l: Target<'_>,
+        tau_u: Target<'_>,
+    ) -> Vec<Sides> {
+        (0..st.len())
+            .map(|k| {
+                let (s, d) = (&st[k], &self.sides[k]);
+                let (rl, rup) = (&res.lower[k], &res.upper[k]);
+                let mut gd = vec![0.0; s.ng()];
+                rows_at(s, &pat[k], &dx[k], &du[k], &mut gd);
+                let mut out = Sides {
+                    s_l: vec![0.0; s.ng()],
+                    l_l: vec![0.0; s.ng()],
+                    s_u: vec![0.0; s.ng()],
+                    l_u: vec![0.0; s.ng()],
+                };
+                for i in 0..s.ng() {
+                    if s.lower[i].is_finite() {
+                        out.s_l[i] = rl[i] + gd[i];
+                        out.l_l[i] = (tau_l(k, i) - d.s_l[i] * d.l_l[i] - d.l_l[i] * out.s_l[i]) / d.s_l[i];
+                    }
+                    if s.upper[i].is_finite() {
+                        out.s_u[i] = rup[i] - gd[i];
+                        out.l_u[i] = (tau_u(k, i) - d.s_u[i] * d.l_u[i] - d.l_u[i] * out.s_u[i]) / d.s_u[i];
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+
+    /// The largest step keeping every slack and multiplier non-negative (infinite: none
+    /// blocks).
+    fn step_to_boundary(&self, ds: &[Sides]) -> f64 {
+        let mut alpha = f64::INFINITY;
+        for (d, dd) in self.sides.iter().zip(ds) {
+            for (v, dv) in d
+                .s_l
+                .iter()
+                .chain(&d.l_l)
+                .chain(&d.s_u)
+                .chain(&d.l_u)
+                .zip(dd.s_l.iter().chain(&dd.l_l).chain(&dd.s_u).chain(&dd.l_u))
+            {
+                if *dv < 0.0 && *v > 0.0 {
+                    alpha = alpha.min(-v / dv);
+                }
+            }
+        }
+        alpha
+    }
+
+    /// The program's objective at this iterate.
+    fn objective(&self, st: &[OcpStage]) -> f64 {
+        let (x, u) = (&self.x, &self.u);
+        let mut objective = 0.0;
+        for (k, s) in st.iter().enumerate() {
+            let mut t = vec![0.0; s.nx()];
+            gemv(&mut t, &s.q, &x[k], false);
+            let mut su = vec![0.0; s.nu()];
+            gemv(&mut su, &s.s, &x[k], false);
+            let mut ru = vec![0.0; s.nu()];
+            gemv(&mut ru, &s.r, &u[k], false);
+            let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
+            objective += dot(&x[k], &t) / 2.0 + dot(&u[k], &su) + dot(&u[k], &ru) / 2.0;
+            objective += dot(&x[k], &s.qv) + dot(&u[k], &s.rv);
+        }
+        objective
+    }
+}
+
+/// The scales the convergence tests compare with: stationarity per component against
+/// its own linear cost (a large penalty on one variable, a constraint's slack say, must
+/// not loosen the others); the primal residuals against the data they are made of.
+struct Scales {
+    dual: f64,
+    primal: f64,
+    sides: usize,
+}
+
+impl Scales {
+    fn of(qp: &OcpQp) -> Self {
+        let st = &qp.stages;
+        let sides = st
+            .iter()
+            .map(|s| {
+                s.lower.iter().filter(|v| v.is_finite()).count()
+                    + s.upper.iter().filter(|v| v.is_finite()).count()
+            })
+            .sum();
+        let dual = 1.0
+            + st.iter()
+                .map(|s| inf_norm(&s.qv).max(inf_norm(&s.rv)))
+                .fold(0.0f64, f64::max);
+        let finite_norm = |v: &[f64]| {
+            v.iter()
+                .filter(|x| x.is_finite())
+                .fold(0.0f64, |a, x| a.max(x.abs()))
+        };
+        let primal = 1.0
+            + st.iter()
+                .map(|s| {
+                    let b = s.dynamics.as_ref().map_or(0.0, |(_, _, c)| inf_norm(c));
+                    b.max(finite_norm(&s.lower)).max(finite_norm(&s.upper))
+                })
+                .fold(inf_norm(&qp.x0), f64::max);
+        Self { dual, primal, sides }
+    }
+}
+
+impl Residuals {
+    fn zeros(st: &[OcpStage]) -> Self {
+        let n = st.len();
+        Self {
+            rx: st.iter().map(|s| vec![0.0; s.nx()]).collect(),
+            ru: st.iter().map(|s| vec![0.0; s.nu()]).collect(),
+            dynamics: (0..n - 1).map(|k| vec![0.0; st[k + 1].nx()]).collect(),
+            lower: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
+            upper: st.iter().map(|s| vec![0.0; s.ng()]).collect(),
+        }
+    }
+
+    /// Stationarity (absolute and per component against its linear cost), dynamics and
+    /// bound residuals.
+    fn norms(&self, st: &[OcpStage]) -> [f64; 4] {
+        let max_of = |v: &[Vec<f64>]| v.iter().map(|v| inf_norm(v)).fold(0.0f64, f64::max);
+        let stat = max_of(&self.rx).max(max_of(&self.ru));
+        let relative = |r: &[Vec<f64>], x_part: bool| {
+            r.iter()
+                .zip(st)
+                .flat_map(|(v, s)| {
+                    let g = if x_part { &s.qv } else { &s.rv };
+                    v.iter().zip(g).map(|(r, g)| r.abs() / (1.0 + g.abs()))
+                })
+                .fold(0.0f64, f64::max)
+        };
+        let stat_scaled = relative(&self.rx, true).max(relative(&self.ru, false));
+        [
+            stat,
+            stat_scaled,
+            max_of(&self.dynamics),
+            max_of(&self.lower).max(max_of(&self.upper)),
+        ]
+    }
+}
+
+/// The interior point itself (see the module documentation): Mehrotra's predictor and
+/// corrector on the Riccati factorisation of the barrier's reduced system.
+fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
+    let empty = |status| OcpSolution {
+        status,
+        x: Vec::new(),
+        u: Vec::new(),
+        pi: Vec::new(),
+        lambda: Vec::new(),
+        objective: f64::NAN,
+        iterations: 0,
+        residuals: [f64::NAN; 4],
+    };
+    if let Err(e) = check(qp) {
+        return empty(QpStatus::BadInput(e));
+    }
+    let st = &qp.stages;
+    let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
+    let mut iterate = Iterate::start(qp, &pat);
+    let scales = Scales::of(qp);
+    // The factorisation's buffers of the previous solve on this thread, if they fit
+    // (an NMPC solves programs of one shape at every step).
+    let mut factor = FACTOR
+        .with(|c| c.borrow_mut().take())
+        .filter(|f| f.fits(st))
+        .unwrap_or_else(|| Factor::new(st));
+    let mut res = Residuals::zeros(st);
+    let mut status = QpStatus::MaxIterations;
+    let mut iterations = 0;
+    let mut residuals = [f64::INFINITY; 4];
+    let mut best_primal = f64::INFINITY;
+    let mut stalled = 0;
+    let (mut g, mut w) = (Vec::new(), Vec::new());
+    for it in 0..=settings.max_iterations {
+        iterate.residuals(st, &pat, &mut res, &mut g, &mut w);
+        let comp = iterate.complementarity();
+        let mu = if scales.sides > 0 {
+            comp / scales.sides as f64
+        } else {
+            0.0
+        };
+        let [stat, stat_scaled, dynr, bnd] = res.norms(st);
+        residuals = [stat, dynr, bnd, mu];
+        iterations = it;
+        // The gap far below the residuals: an active side with a small multiplier would
+        // otherwise stay `mu / lambda` away from its bound.
+        if stat_scaled <= settings.tol
+            && dynr <= settings.tol * scales.primal
+            && bnd <= settings.tol * scales.primal
+            && mu <= 1e-5 * settings.tol
+        {
+            status = QpStatus::Solved;
+            break;
+        }
+        let primal = dynr.max(bnd);
+        if primal < 0.9 * best_primal {
+            best_primal = primal;
+            stalled = 0;
+        } else {
+            stalled += 1;
+        }
+        let lam_max = iterate
+            .sides
+            .iter()
+            .map(|d| inf_norm(&d.l_l).max(inf_norm(&d.l_u)))
+            .fold(0.0f64, f64::max);
+        if primal > settings.tol * scales.primal && stalled >= 10 && lam_max > 1e8 * scales.dual {
+            status = QpStatus::Infeasible;
+            break;
+        }
+        if it == settings.max_iterations {
+            if primal > 1e-6 * scales.primal {
+                status = QpStatus::Infeasible;
+            }
+            break;
+        }
+        if let Err(stage) = factorize(st, &pat, &iterate.weights(st), &mut factor) {
             status = QpStatus::NotConvex { stage };
             break;
         }
-        // The stage gradient of the reduced system for a complementarity target.
-        let reduced = |tau_l: &dyn Fn(usize, usize) -> f64, tau_u: &dyn Fn(usize, usize) -> f64| {
-            (0..n)
-                .map(|k| {
-                    let (s, d) = (&st[k], &sides[k]);
-                    let (rl, rup) = (&res.lower[k], &res.upper[k]);
-                    let w: Vec<f64> = (0..s.ng())
-                        .map(|i| {
-                            let mut w = 0.0;
-                            if s.lower[i].is_finite() {
-                                w -= (tau_l(k, i) - d.s_l[i] * d.l_l[i] - d.l_l[i] * rl[i]) / d.s_l[i];
-                            }
-                            if s.upper[i].is_finite() {
-                                w += (tau_u(k, i) - d.s_u[i] * d.l_u[i] - d.l_u[i] * rup[i]) / d.s_u[i];
-                            }
-                            w
-                        })
-                        .collect();
-                    let (mut gx, mut gu) = (res.rx[k].clone(), res.ru[k].clone());
-                    add_rows_t(s, &pat[k], &w, &mut gx, &mut gu);
-                    (gx, gu)
-                })
-                .collect::<Vec<_>>()
-        };
-        // The slack and multiplier steps from the primal step, for a target.
-        let recover = |dx: &[Vec<f64>],
-                       du: &[Vec<f64>],
-                       tau_l: &dyn Fn(usize, usize) -> f64,
-                       tau_u: &dyn Fn(usize, usize) -> f64| {
-            (0..n)
-                .map(|k| {
-                    let (s, d) = (&st[k], &sides[k]);
-                    let (rl, rup) = (&res.lower[k], &res.upper[k]);
-                    let mut gd = vec![0.0; s.ng()];
-                    rows_at(s, &pat[k], &dx[k], &du[k], &mut gd);
-                    let mut out = Sides {
-                        s_l: vec![0.0; s.ng()],
-                        l_l: vec![0.0; s.ng()],
-                        s_u: vec![0.0; s.ng()],
-                        l_u: vec![0.0; s.ng()],
-                    };
-                    for i in 0..s.ng() {
-                        if s.lower[i].is_finite() {
-                            out.s_l[i] = rl[i] + gd[i];
-                            out.l_l[i] =
-                                (tau_l(k, i) - d.s_l[i] * d.l_l[i] - d.l_l[i] * out.s_l[i]) / d.s_l[i];
-                        }
-                        if s.upper[i].is_finite() {
-                            out.s_u[i] = rup[i] - gd[i];
-                            out.l_u[i] =
-                                (tau_u(k, i) - d.s_u[i] * d.l_u[i] - d.l_u[i] * out.s_u[i]) / d.s_u[i];
-                        }
-                    }
-                    out
-                })
-                .collect::<Vec<_>>()
-        };
-        // The largest step keeping every slack and multiplier non-negative (infinite: none
-        // blocks).
-        let step_to_boundary = |ds: &[Sides]| {
-            let mut alpha = f64::INFINITY;
-            for (d, dd) in sides.iter().zip(ds) {
-                for (v, dv) in d
-                    .s_l
-                    .iter()
-                    .chain(&d.l_l)
-                    .chain(&d.s_u)
-                    .chain(&d.l_u)
-                    .zip(dd.s_l.iter().chain(&dd.l_l).chain(&dd.s_u).chain(&dd.l_u))
-                {
-                    if *dv < 0.0 && *v > 0.0 {
-                        alpha = alpha.min(-v / dv);
-                    }
-                }
-            }
-            alpha
-        };
         // Predictor (affine scaling).
         let zero = |_: usize, _: usize| 0.0;
-        let g_aff = reduced(&zero, &zero);
-        let (dx_a, du_a, dpi_a) = back_solve(st, &factor, &g_aff, &res.dynamics);
-        if sides_count == 0 {
+        let g_aff = iterate.reduced(st, &pat, &res, &zero, &zero);
+        let step_a = back_solve(st, &factor, &g_aff, &res.dynamics);
+        if scales.sides == 0 {
             // No sides: the predictor is the Newton step of the LQ problem, exact.
-            for k in 0..n {
-                x[k].iter_mut().zip(&dx_a[k]).for_each(|(a, d)| *a += d);
-                u[k].iter_mut().zip(&du_a[k]).for_each(|(a, d)| *a += d);
-            }
-            for (p, d) in pi.iter_mut().zip(&dpi_a) {
-                p.iter_mut().zip(d).for_each(|(a, b)| *a += b);
-            }
+            iterate.advance_primal(&step_a);
             continue;
         }
-        let ds_a = recover(&dx_a, &du_a, &zero, &zero);
-        let alpha_a = step_to_boundary(&ds_a).min(1.0);
-        let comp_aff: f64 = sides
-            .iter()
-            .zip(&ds_a)
-            .map(|(d, dd)| {
-                let part = |s: &[f64], l: &[f64], ds: &[f64], dl: &[f64]| {
-                    s.iter()
-                        .zip(l)
-                        .zip(ds.iter().zip(dl))
-                        .map(|((s, l), (ds, dl))| (s + alpha_a * ds) * (l + alpha_a * dl))
-                        .sum::<f64>()
-                };
-                part(&d.s_l, &d.l_l, &dd.s_l, &dd.l_l) + part(&d.s_u, &d.l_u, &dd.s_u, &dd.l_u)
-            })
-            .sum();
-        let sigma = if sides_count > 0 && mu > 0.0 {
-            ((comp_aff / sides_count as f64) / mu).clamp(0.0, 1.0).powi(3)
+        let ds_a = iterate.recover(st, &pat, &res, (&step_a.0, &step_a.1), &zero, &zero);
+        let alpha_a = iterate.step_to_boundary(&ds_a).min(1.0);
+        let comp_aff = iterate.complementarity_after(&ds_a, alpha_a);
+        let sigma = if scales.sides > 0 && mu > 0.0 {
+            ((comp_aff / scales.sides as f64) / mu).clamp(0.0, 1.0).powi(3)
         } else {
             0.0
         };
         // Corrector: the centring target and Mehrotra's second-order term.
         let tau_l = |k: usize, i: usize| sigma * mu - ds_a[k].s_l[i] * ds_a[k].l_l[i];
         let tau_u = |k: usize, i: usize| sigma * mu - ds_a[k].s_u[i] * ds_a[k].l_u[i];
-        let g_cor = reduced(&tau_l, &tau_u);
-        let (dx, du, dpi) = back_solve(st, &factor, &g_cor, &res.dynamics);
-        let ds = recover(&dx, &du, &tau_l, &tau_u);
-        let alpha = (0.995 * step_to_boundary(&ds)).min(1.0);
-        for k in 0..n {
-            x[k].iter_mut().zip(&dx[k]).for_each(|(a, d)| *a += alpha * d);
-            u[k].iter_mut().zip(&du[k]).for_each(|(a, d)| *a += alpha * d);
-            let (d, dd) = (&mut sides[k], &ds[k]);
-            for (a, b) in d
-                .s_l
-                .iter_mut()
-                .chain(d.l_l.iter_mut())
-                .chain(d.s_u.iter_mut())
-                .chain(d.l_u.iter_mut())
-                .zip(dd.s_l.iter().chain(&dd.l_l).chain(&dd.s_u).chain(&dd.l_u))
-            {
-                *a += alpha * b;
-            }
-        }
-        for (p, d) in pi.iter_mut().zip(&dpi) {
-            p.iter_mut().zip(d).for_each(|(a, b)| *a += alpha * b);
-        }
+        let g_cor = iterate.reduced(st, &pat, &res, &tau_l, &tau_u);
+        let step = back_solve(st, &factor, &g_cor, &res.dynamics);
+        let ds = iterate.recover(st, &pat, &res, (&step.0, &step.1), &tau_l, &tau_u);
+        let alpha = (0.995 * iterate.step_to_boundary(&ds)).min(1.0);
+        iterate.advance(alpha, &step, &ds);
     }
-    let mut objective = 0.0;
-    for (k, s) in st.iter().enumerate() {
-        let mut t = vec![0.0; s.nx()];
-        gemv(&mut t, &s.q, &x[k], false);
-        let mut su = vec![0.0; s.nu()];
-        gemv(&mut su, &s.s, &x[k], false);
-        let mut ru = vec![0.0; s.nu()];
-        gemv(&mut ru, &s.r, &u[k], false);
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a * b).sum::<f64>();
-        objective += dot(&x[k], &t) / 2.0 + dot(&u[k], &su) + dot(&u[k], &ru) / 2.0;
-        objective += dot(&x[k], &s.qv) + dot(&u[k], &s.rv);
-    }
-    u.truncate(n - 1);
+    let objective = iterate.objective(st);
+    let Iterate { x, mut u, pi, sides } = iterate;
+    u.truncate(st.len() - 1);
     FACTOR.with(|c| *c.borrow_mut() = Some(factor));
     OcpSolution {
         status,

@@ -13,10 +13,11 @@
 //! equilibrium carries its mass with the load's. A quadrotor whose cable broke is left to
 //! its own flight controller, here its hover thrusts held.
 
-use crate::control::{Controller, LqrController, LqrWeights, lqr};
+use crate::control::Controller;
 use crate::equilibrium::{Equilibrium, EquilibriumSettings, find_equilibrium, solve_warm};
 use crate::flight::{Fault, FaultKind};
 use crate::model::Team;
+use crate::registry::{Design, DesignSettings, Reference, design};
 use std::cell::RefCell;
 use std::time::Instant;
 
@@ -42,7 +43,7 @@ pub struct RecoveryReport {
 enum Phase {
     Before,
     After {
-        controller: LqrController,
+        controller: Box<dyn Controller>,
     },
     /// No equilibrium for the rest: every remaining rotor at full thrust, each
     /// quadrotor held level, so the team sinks as slowly as its limits allow.
@@ -53,11 +54,12 @@ enum Phase {
 /// The team's LQR, then the remaining team's after a lost quadrotor.
 pub struct Supervisor {
     team: Team,
-    before: LqrController,
+    before: Design,
+    flying: Box<dyn Controller>,
     fault: Fault,
     lost: usize,
     detection_delay: f64,
-    weights: Option<LqrWeights>,
+    settings: DesignSettings,
     phase: RefCell<Phase>,
     report: RefCell<RecoveryReport>,
 }
@@ -79,9 +81,12 @@ fn without(team: &Team, lost: usize, x: &[f64]) -> Vec<f64> {
 }
 
 impl Supervisor {
-    /// Supervises `before` (the team's LQR) against `fault`, a quadrotor stop or a cable
-    /// break (other faults leave it flying `before`).
-    pub fn new(team: &Team, before: LqrController, fault: Fault, detection_delay: f64) -> Self {
+    /// Supervises `before` (a design of the registry holding the team's equilibrium)
+    /// against `fault`, a quadrotor stop or a cable break (other faults leave it flying
+    /// `before`); after the fault it designs the same kind, with `settings`, for the
+    /// remaining team.
+    pub fn new(before: &Design, settings: DesignSettings, fault: Fault, detection_delay: f64) -> Self {
+        let team = before.team();
         let lost = match fault.kind {
             FaultKind::Quadrotor { quad } => quad,
             FaultKind::Cable { cable } => cable,
@@ -89,11 +94,12 @@ impl Supervisor {
         };
         Self {
             team: team.clone(),
-            before,
+            flying: before.build(),
+            before: before.clone(),
             fault,
             lost,
             detection_delay,
-            weights: None,
+            settings,
             phase: RefCell::new(Phase::Before),
             report: RefCell::new(RecoveryReport::default()),
         }
@@ -158,11 +164,13 @@ impl Supervisor {
             }
         };
         let clock = Instant::now();
-        let w = self.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
-        let design = match lqr(&rest, &eq.state, &eq.input, &w) {
+        let designed = Reference::hold(&rest, &eq)
+            .map_err(|e| e.to_string())
+            .and_then(|r| design(self.before.kind(), &rest, &r, &self.settings).map_err(|e| e.to_string()));
+        let after = match designed {
             Ok(d) => d,
             Err(e) => {
-                report.failure = Some(format!("no LQR for the remaining team: {e}"));
+                report.failure = Some(format!("no {} for the remaining team: {e}", self.before.kind()));
                 return Phase::Failed;
             }
         };
@@ -171,7 +179,7 @@ impl Supervisor {
         report.equilibrium = Some(eq);
         report.team = Some(rest.clone());
         Phase::After {
-            controller: LqrController::new(&design, &rest),
+            controller: after.build(),
         }
     }
 }
@@ -238,10 +246,118 @@ impl Controller for Supervisor {
                     }
                 }
             }
-            _ => self.before.control(t, x, u),
+            _ => self.flying.control(t, x, u),
         }
     }
     fn name(&self) -> String {
-        "LQR with a supervisor for a lost quadrotor".into()
+        let kind = match self.before.kind() {
+            crate::registry::ControllerKind::Lqr => "LQR".to_string(),
+            k => k.to_string(),
+        };
+        format!("{kind} with a supervisor for a lost quadrotor")
+    }
+}
+
+/// A lost vehicle in a hover: the team's LQR at `control_rate`, quadrotor or cable
+/// `lost` failing at `t_fault`; flown alone, with the supervisor, and (a stopped
+/// quadrotor instead of a broken cable) with the supervisor again.
+#[derive(Clone, Debug)]
+pub struct LostVehicle {
+    /// The quadrotor (or its cable) lost. Default 0.
+    pub lost: usize,
+    /// When (s). Default 3.
+    pub t_fault: f64,
+    /// The control rate (Hz). Default 100.
+    pub control_rate: f64,
+    /// Simulation settings (default 15 s).
+    pub settings: crate::sim::SimSettings,
+}
+
+impl Default for LostVehicle {
+    fn default() -> Self {
+        Self {
+            lost: 0,
+            t_fault: 3.0,
+            control_rate: 100.0,
+            settings: crate::sim::SimSettings {
+                t_final: 15.0,
+                ..crate::sim::SimSettings::default()
+            },
+        }
+    }
+}
+
+/// What the lost-vehicle experiment did.
+#[derive(Clone, Debug)]
+pub struct LostVehicleRun {
+    /// The equilibrium held before the fault.
+    pub equilibrium: Equilibrium,
+    /// The cable broken, the LQR alone.
+    pub alone: crate::sim::Trace,
+    /// The cable broken, supervised.
+    pub recovered: crate::sim::Trace,
+    /// The supervisor's report of that run.
+    pub report: RecoveryReport,
+    /// The quadrotor stopped, supervised.
+    pub stopped: crate::sim::Trace,
+    /// The supervisor's report of that run.
+    pub stopped_report: RecoveryReport,
+}
+
+impl LostVehicle {
+    /// Flies the three runs for `team`.
+    pub fn run(&self, team: &Team) -> Result<LostVehicleRun, super::PipelineError> {
+        use crate::flight::{Flight, fly};
+        if self.lost >= team.n() {
+            return Err(super::PipelineError::Settings(format!(
+                "the lost quadrotor must be one of 0..{}, got {}",
+                team.n(),
+                self.lost
+            )));
+        }
+        let eq = find_equilibrium(team, &EquilibriumSettings::default())?.equilibrium;
+        let reference =
+            Reference::hold(team, &eq).map_err(|e| super::PipelineError::Settings(e.to_string()))?;
+        let lqr = design(
+            crate::registry::ControllerKind::Lqr,
+            team,
+            &reference,
+            &DesignSettings::default(),
+        )?;
+        let fly_with = |kind: FaultKind,
+                        supervised: bool|
+         -> Result<(crate::sim::Trace, Option<RecoveryReport>), super::PipelineError> {
+            let fault = Fault {
+                t: self.t_fault,
+                kind,
+            };
+            let flight = Flight {
+                control_rate: Some(self.control_rate),
+                faults: vec![fault],
+                ..Flight::default()
+            };
+            if supervised {
+                let sup = Supervisor::new(&lqr, DesignSettings::default(), fault, 0.0);
+                let trace = fly(team, &sup, &eq.state, &self.settings, &flight, None)?;
+                Ok((trace, Some(sup.report())))
+            } else {
+                Ok((
+                    fly(team, &lqr.build(), &eq.state, &self.settings, &flight, None)?,
+                    None,
+                ))
+            }
+        };
+        let cable = FaultKind::Cable { cable: self.lost };
+        let (alone, _) = fly_with(cable, false)?;
+        let (recovered, report) = fly_with(cable, true)?;
+        let (stopped, stopped_report) = fly_with(FaultKind::Quadrotor { quad: self.lost }, true)?;
+        Ok(LostVehicleRun {
+            equilibrium: eq,
+            alone,
+            recovered,
+            report: report.expect("supervised"),
+            stopped,
+            stopped_report: stopped_report.expect("supervised"),
+        })
     }
 }

@@ -8,11 +8,11 @@
 
 use super::{PipelineError, Shifted};
 use crate::control::Controller;
-use crate::flight::{Flight, fly};
+use crate::flight::Flight;
 use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::numfmt::Num;
-use crate::sim::{SimSettings, simulate};
+use crate::sim::SimSettings;
 use crate::trajectory::Trajectory;
 use rayon::prelude::*;
 
@@ -385,16 +385,11 @@ fn judge(
     reference.state(reference.start(), &mut x_ref);
     let drawn_attitude = load_attitude_error(team, x0, &x_ref);
     out.load_attitude = drawn_attitude.map(|a| (a, f64::NAN));
-    let flown = match &settings.flight {
-        None => simulate(team, controller, x0, &settings.sim, None),
-        Some(f) => {
-            let f = Flight {
-                seed: run_seed(f.seed, run),
-                ..f.clone()
-            };
-            fly(team, controller, x0, &settings.sim, &f, None)
-        }
-    };
+    let flight = settings.flight.as_ref().map(|f| Flight {
+        seed: run_seed(f.seed, run),
+        ..f.clone()
+    });
+    let flown = crate::flight::run(team, controller, x0, &settings.sim, flight.as_ref(), None);
     let trace = match flown {
         Ok(t) => t,
         Err(e) => {
@@ -442,14 +437,21 @@ fn judge(
     out.max_load_error = max_load;
     out.min_tension = trace.tensions.iter().copied().fold(f64::INFINITY, f64::min);
     out.switches = trace.switches.len();
-    out.settling_time = match last_outside {
-        None => Some(trace.times[0]),
-        Some(k) if k + 1 < trace.len() => Some(trace.times[k + 1]),
-        Some(_) => None,
-    };
+    out.settling_time = settling_time(&trace.times, last_outside);
     let t_end = trace.times[trace.len() - 1];
     out.success = out.settling_time.is_some_and(|t| t <= t_end - settings.hold);
     out
+}
+
+/// The settling time of a run sampled at `times` whose last sample outside the
+/// tolerance is `last_outside`: the first sample after it (the first sample when none
+/// was outside), `None` when the last sample itself was outside.
+pub fn settling_time(times: &[f64], last_outside: Option<usize>) -> Option<f64> {
+    match last_outside {
+        None => times.first().copied(),
+        Some(k) if k + 1 < times.len() => Some(times[k + 1]),
+        Some(_) => None,
+    }
 }
 
 /// The header row of a sweep CSV.

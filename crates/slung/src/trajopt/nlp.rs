@@ -625,12 +625,7 @@ impl Nlp for Transcription {
         lower.fill(-INF);
         upper.fill(INF);
         let (d, m) = (self.d, self.m);
-        let u_max: Vec<f64> = self
-            .team
-            .quads()
-            .iter()
-            .flat_map(|q| [q.max_rotor_thrust; 4])
-            .collect();
+        let u_max = self.team.rotor_limits();
         let mut bound_inputs = |base: usize| {
             for e in 0..m {
                 lower[base + d + e] = 0.0;
@@ -984,7 +979,7 @@ mod tests {
     #[test]
     fn derivatives_match_finite_differences() {
         let team = Team::open("paper2").unwrap();
-        let eq = crate::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+        let eq = crate::equilibrium::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
         check_derivatives(&team, &eq);
     }
 

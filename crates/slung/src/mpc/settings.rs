@@ -1,0 +1,96 @@
+//! The NMPC's settings, errors and step-time breakdown.
+
+use crate::control::LqrWeights;
+use crate::opt::ocp::QpSettings;
+
+/// Settings of [`super::Nmpc`].
+#[derive(Clone, Debug)]
+pub struct NmpcSettings {
+    /// Horizon (s). Default 1.
+    pub horizon: f64,
+    /// Intervals of the horizon. Default 20.
+    pub nodes: usize,
+    /// Weights (default: the paper's LQR weights).
+    pub weights: Option<LqrWeights>,
+    /// The QP solver's settings (default tolerance 1e-8, 30 iterations).
+    pub qp: QpSettings,
+    /// Gauss-Newton iterations per control step (1: real-time iterations). Default 1.
+    pub iterations: usize,
+    /// With more than one iteration, stop once a QP step's largest entry (error state
+    /// and inputs) is below this. Default 1e-10.
+    pub step_tol: f64,
+    /// Longest RK4 step inside an interval (s): each interval takes
+    /// `ceil(interval / max_step)` steps. Default 0.02: the cables' stretch mode (about
+    /// 26 rad/s for paper3) is then integrated to a few parts in 1e4 per step; at one
+    /// 50 ms step the predictor's error left centimetre oscillations in the loop.
+    pub max_step: f64,
+    /// Every cable's tension at every predicted node from 1 on is kept within this band
+    /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
+    /// (the default): from a twentieth of the smallest tension at the reference's start
+    /// up, no upper side. A step whose QP finds no point inside the band within
+    /// `band_iterations` (cables slack at the measurement, say) is solved again without
+    /// it, and counted.
+    pub tension_band: Option<[f64; 2]>,
+    /// Keep the tension band (default true).
+    pub tension_constraints: bool,
+    /// Keep every pair of quadrotors at least this far apart (m) at every predicted node
+    /// from 1 on (each pair's distance, linearised at the node). Default `None`. Kept
+    /// when a step is solved again without the tension band.
+    pub separation: Option<f64>,
+    /// The QP iterations a step with the tension band may take before it is solved
+    /// again without the band. Default 15: a solvable band converges in 6-10 at the
+    /// default tolerance, while proving a band infeasible takes the interior point 10-30
+    /// iterations of growing multipliers.
+    pub band_iterations: usize,
+}
+
+impl Default for NmpcSettings {
+    fn default() -> Self {
+        Self {
+            horizon: 1.0,
+            nodes: 20,
+            weights: None,
+            qp: QpSettings {
+                tol: 1e-8,
+                max_iterations: 30,
+            },
+            iterations: 1,
+            step_tol: 1e-10,
+            max_step: 0.02,
+            tension_band: None,
+            tension_constraints: true,
+            band_iterations: 15,
+            separation: None,
+        }
+    }
+}
+
+/// Why an NMPC could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum NmpcError {
+    /// A setting breaks a rule.
+    #[error("NMPC setting {0}")]
+    Settings(String),
+    /// The terminal cost's CARE failed.
+    #[error(transparent)]
+    Lqr(#[from] crate::control::LqrError),
+}
+
+/// Where one control step's wall time went.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTime {
+    /// The whole step (s).
+    pub total: f64,
+    /// Shooting and sensitivities of every interval (s).
+    pub linearize: f64,
+    /// The QP solves (s).
+    pub qp: f64,
+    /// Interior-point iterations of the QPs (1: the QP's unconstrained answer met every
+    /// bound).
+    pub qp_iterations: usize,
+    /// Gauss-Newton iterations taken (at most [`NmpcSettings::iterations`]; fewer when a
+    /// step falls below [`NmpcSettings::step_tol`]).
+    pub sqp_iterations: usize,
+    /// The largest entry of the last iteration's QP step (error state and inputs).
+    pub last_step: f64,
+}

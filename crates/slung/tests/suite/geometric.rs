@@ -1,0 +1,297 @@
+//! The geometric cascade (`control::geometric`): equilibrium thrusts at an equilibrium,
+//! the allocation's exactness and bounds, the attitude error on SO(3) up to 180 degrees,
+//! tracking a constant-velocity reference, and the Fig. 4 catch.
+
+use slung::control::Controller;
+use slung::control::geometric::{GeometricController, GeometricGains, allocate_forces, attitude_error};
+use slung::math::{quat_exp, quat_mul, quat_to_matrix};
+use slung::ode::{AdaptiveSettings, Integrator};
+use slung::sim::{SimSettings, simulate};
+use slung::trajectory::SampledTrajectory;
+use slung::{Equilibrium, Team, symmetric_formation};
+
+fn settings(t_final: f64) -> SimSettings {
+    SimSettings {
+        t_final,
+        integrator: Integrator::Adaptive(AdaptiveSettings {
+            rtol: 1e-10,
+            atol: 1e-10,
+            ..AdaptiveSettings::default()
+        }),
+        sample_dt: 0.01,
+    }
+}
+
+fn hold(team: &Team, eq: &Equilibrium) -> GeometricController {
+    let r = SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap();
+    GeometricController::new(team, r, GeometricGains::default()).unwrap()
+}
+
+fn load_error(team: &Team, x: &[f64], target: &[f64]) -> f64 {
+    team.layout()
+        .load_position()
+        .map(|j| (x[j] - target[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// At an equilibrium every error is zero and the allocation returns the equilibrium's
+/// cable forces, so the controller gives the equilibrium thrusts: to 1e-9 for the closed
+/// form of n = 2, 3, 4, 6 and the program's solution for paper3 and paper4.
+#[test]
+fn at_an_equilibrium_it_returns_the_equilibrium_thrusts() {
+    let mut cases: Vec<(Team, Equilibrium)> = ["paper2", "paper3", "paper4", "paper6"]
+        .iter()
+        .map(|n| {
+            let t = Team::open(n).unwrap();
+            let eq = symmetric_formation(&t, 0.5, [0.2, -0.1, 1.0], 0.3).unwrap();
+            (t, eq)
+        })
+        .collect();
+    for n in ["paper3", "paper4"] {
+        let t = Team::open(n).unwrap();
+        let eq = slung::equilibrium::find_equilibrium(&t, &Default::default())
+            .unwrap()
+            .equilibrium;
+        cases.push((t, eq));
+    }
+    for (team, eq) in &cases {
+        let mut u = vec![0.0; eq.input.len()];
+        hold(team, eq).control(0.0, &eq.state, &mut u);
+        let worst = u
+            .iter()
+            .zip(&eq.input)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{}: {worst:e}", team.name());
+    }
+}
+
+/// The allocation produces the asked force to rounding and keeps every tension along
+/// its reference direction in bounds: free (every bound inactive: the closed form
+/// `mu_ref + (F - sum mu_ref) / n`), with one cable pushed to its floor, and even for a
+/// force pointing down (the components across the reference directions are free, so
+/// the program is always feasible; the cables then lean).
+#[test]
+fn the_allocation_meets_the_force_and_the_bounds() {
+    let q = [[0.5, 0.0, 0.866], [-0.25, 0.433, 0.866], [-0.25, -0.433, 0.866]].map(|v: [f64; 3]| {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        v.map(|c| c / n)
+    });
+    let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| 1.9 * c)).collect();
+    let sum = |mu: &[[f64; 3]]| {
+        mu.iter()
+            .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]])
+    };
+    let tension = |mu: &[[f64; 3]], i: usize| (0..3).map(|j| mu[i][j] * q[i][j]).sum::<f64>();
+    for (force, t_min, t_max, feasible) in [
+        ([0.3, -0.2, 5.0], 0.2, 10.0, true),
+        ([3.0, 0.0, 4.9], 0.2, 10.0, true),
+        ([0.0, 0.0, -1.0], 0.2, 10.0, true),
+    ] {
+        let (_, mu, ok) = allocate_forces(&mu_ref, &q, force, t_min, t_max);
+        assert_eq!(ok, feasible, "{force:?}");
+        let s = sum(&mu);
+        for j in 0..3 {
+            assert!((s[j] - force[j]).abs() < 1e-9, "{force:?}: {s:?}");
+        }
+        {
+            for i in 0..3 {
+                let t = tension(&mu, i);
+                assert!(
+                    t >= t_min - 1e-9 && t <= t_max + 1e-9,
+                    "{force:?}: tension {i} {t}"
+                );
+            }
+        }
+    }
+    // A force far along -x drives cable 0 (along +x) to its floor: exactly t_min.
+    let (_, mu, _) = allocate_forces(&mu_ref, &q, [-12.0, 0.0, 4.9], 0.2, 10.0);
+    assert!((tension(&mu, 0) - 0.2).abs() < 1e-12, "{}", tension(&mu, 0));
+}
+
+/// `e_R` is `sin(theta)` times the axis for a rotation by `theta` (so it is defined up
+/// to 180 degrees, where it vanishes); and from a quadrotor turned 170 degrees the
+/// controller returns finite thrusts and the hovering team rights it, every quaternion
+/// of unit norm.
+#[test]
+fn attitude_errors_stay_on_so3_up_to_180_degrees() {
+    let axis = [0.6, -0.48, 0.64];
+    for deg in [10.0, 90.0, 170.0, 179.0, 180.0] {
+        let theta: f64 = f64::to_radians(deg);
+        let r = quat_to_matrix(quat_exp(axis.map(|a| a * theta)));
+        let id = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        let e = attitude_error(r, id);
+        for k in 0..3 {
+            assert!((e[k] - theta.sin() * axis[k]).abs() < 1e-12, "{deg}: {e:?}");
+        }
+    }
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let c = hold(&team, &eq);
+    let mut x0 = eq.state.clone();
+    let qr = lay.quad_quaternion(0);
+    let q0: [f64; 4] = x0[qr.clone()].try_into().unwrap();
+    x0[qr.clone()].copy_from_slice(&quat_mul(q0, quat_exp([170f64.to_radians(), 0.0, 0.0])));
+    let mut u = vec![0.0; lay.input_len()];
+    c.control(0.0, &x0, &mut u);
+    assert!(u.iter().all(|v| v.is_finite()));
+    let trace = simulate(&team, &c, &x0, &settings(10.0), None).unwrap();
+    let qf: [f64; 4] = trace.final_state()[qr].try_into().unwrap();
+    let qe: [f64; 4] = eq.state[lay.quad_quaternion(0)].try_into().unwrap();
+    let e = attitude_error(quat_to_matrix(qf), quat_to_matrix(qe));
+    let norm = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    eprintln!(
+        "quadrotor turned 170 degrees: attitude error after 10 s {norm:.2e}, load {:.2e} m off",
+        load_error(&team, trace.final_state(), &eq.state)
+    );
+    assert!(norm < 1e-3, "{norm}");
+}
+
+/// With a reference moving at constant velocity (the formation translating at
+/// 0.5 m/s: every force the same, dynamically consistent) and a start 5 cm off, the
+/// load's tracking error decays: below 1e-5 m after 10 s, and shrinking second by second
+/// once the transient is over.
+#[test]
+fn a_constant_velocity_reference_is_tracked() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let v = [0.5, 0.0, 0.0];
+    let moved = |t: f64| {
+        let mut x = eq.state.clone();
+        for r in (0..3).map(|i| lay.quad_position(i)).chain([lay.load_position()]) {
+            (0..3).for_each(|j| x[r.start + j] += v[j] * t);
+        }
+        for r in (0..3).map(|i| lay.quad_velocity(i)).chain([lay.load_velocity()]) {
+            x[r.clone()].copy_from_slice(&v);
+        }
+        x
+    };
+    let (x0, x1) = (moved(0.0), moved(12.0));
+    let reference = SampledTrajectory::new(
+        lay,
+        vec![0.0, 12.0],
+        [x0.clone(), x1].concat(),
+        [eq.input.clone(), eq.input.clone()].concat(),
+    )
+    .unwrap();
+    let c = GeometricController::new(&team, reference.clone(), GeometricGains::default()).unwrap();
+    let mut start = x0.clone();
+    start[lay.load_position().start + 1] += 0.05;
+    let trace = simulate(&team, &c, &start, &settings(10.0), None).unwrap();
+    let mut x_ref = vec![0.0; lay.state_len()];
+    let errors: Vec<f64> = (0..=10)
+        .map(|s| {
+            let k = (s * 100).min(trace.len() - 1);
+            slung::trajectory::Trajectory::state(&reference, trace.times[k], &mut x_ref);
+            load_error(&team, trace.state(k), &x_ref)
+        })
+        .collect();
+    eprintln!("load tracking error each second: {errors:?}");
+    assert!(errors[10] < 1e-5, "{errors:?}");
+    assert!(errors[5..].windows(2).all(|w| w[1] < w[0]), "{errors:?}");
+}
+
+/// The Fig. 4 catch: the load dropped 0.3 m onto slack cables above the program's
+/// equilibrium is caught and settled to 1e-6 m in 10 s.
+#[test]
+fn the_geometric_controller_catches_the_dropped_load() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start + 2] += 0.3;
+    let c = hold(&team, &eq);
+    let trace = simulate(&team, &c, &x0, &settings(10.0), None).unwrap();
+    let err = load_error(&team, trace.final_state(), &eq.state);
+    eprintln!(
+        "{} switches, final load error {err:.2e} m, allocation {:?}",
+        trace.switches.len(),
+        c.allocation_stats()
+    );
+    assert!(err < 1e-6, "{err}");
+    assert!(!trace.switches.is_empty());
+}
+
+/// Rigid loads (Lee 2018's payload-attitude loop, here on the same cascade): at the
+/// solved equilibria of `box4` and `triangle3` the controller returns the equilibrium
+/// thrusts to 1e-9; the allocation with lever arms makes the asked force and torque to
+/// 1e-9; `box4` dropped 0.25 m onto slack cables and tilted 10 degrees is caught and
+/// settled, position and attitude.
+#[test]
+fn rigid_loads_are_held_and_caught() {
+    for name in ["box4", "triangle3"] {
+        let team = Team::open(name).unwrap();
+        let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+            .unwrap()
+            .equilibrium;
+        let mut u = vec![0.0; eq.input.len()];
+        hold(&team, &eq).control(0.0, &eq.state, &mut u);
+        let worst = u
+            .iter()
+            .zip(&eq.input)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{name}: {worst:e}");
+    }
+    // The wrench allocation.
+    let q = [
+        [0.3, 0.0, 0.95],
+        [0.0, 0.3, 0.95],
+        [-0.3, 0.0, 0.95],
+        [0.0, -0.3, 0.95],
+    ];
+    let arms = [
+        [0.4, 0.0, 0.1],
+        [0.0, 0.25, 0.1],
+        [-0.4, 0.0, 0.1],
+        [0.0, -0.25, 0.1],
+    ];
+    let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| 3.0 * c)).collect();
+    let (force, torque) = ([0.5, -0.3, 11.0], [0.2, -0.1, 0.05]);
+    let (_, mu, ok) =
+        slung::control::geometric::allocate_wrench(&mu_ref, &q, Some(&arms), force, torque, 0.2, 20.0);
+    assert!(ok);
+    let mut f = [0.0; 3];
+    let mut m = [0.0; 3];
+    for i in 0..4 {
+        let c = slung::math::cross(arms[i], mu[i]);
+        for j in 0..3 {
+            f[j] += mu[i][j];
+            m[j] += c[j];
+        }
+    }
+    for j in 0..3 {
+        assert!(
+            (f[j] - force[j]).abs() < 1e-9 && (m[j] - torque[j]).abs() < 1e-9,
+            "{f:?} {m:?}"
+        );
+    }
+    // The box4 catch.
+    let team = Team::open("box4").unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let l = lay.load_error().start;
+    let mut d = vec![0.0; lay.error_len()];
+    d[l + 2] = 0.25;
+    d[l + 3] = 10f64.to_radians();
+    let mut x0 = vec![0.0; lay.state_len()];
+    lay.retract(&eq.state, &d, &mut x0);
+    let trace = simulate(&team, &hold(&team, &eq), &x0, &settings(10.0), None).unwrap();
+    let mut e = vec![0.0; lay.error_len()];
+    lay.difference(trace.final_state(), &eq.state, &mut e);
+    let pos = (0..3).map(|j| e[l + j].powi(2)).sum::<f64>().sqrt();
+    let att = (3..6).map(|j| e[l + j].powi(2)).sum::<f64>().sqrt();
+    eprintln!(
+        "box4 caught: {} switches, after 10 s {pos:.1e} m and {att:.1e} rad off",
+        trace.switches.len()
+    );
+    assert!(pos < 1e-4 && att < 1e-3, "{pos} {att}");
+    assert!(!trace.switches.is_empty());
+}

@@ -1,0 +1,304 @@
+//! The NMPC: its shooting sensitivities against finite
+//! differences of the same RK4 map, the first input at an equilibrium, and the
+//! Fig. 4-like catch from taut cables at a control rate.
+
+use slung::Team;
+use slung::equilibrium::{EquilibriumSettings, find_equilibrium};
+use slung::flight::{Flight, fly};
+use slung::model::FlightSpec;
+use slung::mpc::{Nmpc, NmpcSettings};
+use slung::sim::SimSettings;
+use slung::trajectory::SampledTrajectory;
+
+fn setup() -> (Team, slung::Equilibrium, SampledTrajectory) {
+    let team = Team::open("paper3").unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let hold = SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap();
+    (team, eq, hold)
+}
+
+/// Ideal flight conditions at a 50 Hz control rate.
+fn at_50_hz(team: &Team) -> Flight {
+    let spec = FlightSpec {
+        control_rate: Some(50.0),
+        ..FlightSpec::default()
+    };
+    Flight::new(&spec, team).unwrap()
+}
+
+/// At the equilibrium the first input is the equilibrium's (the QP's answer is zero).
+#[test]
+fn at_rest_the_nmpc_holds_the_equilibrium_thrusts() {
+    let (team, eq, hold) = setup();
+    let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+    let u = nmpc.step(0.0, &eq.state);
+    let worst = u
+        .iter()
+        .zip(&eq.input)
+        .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+    println!("at rest: first input within {worst:.1e} N of the equilibrium's");
+    assert!(worst < 1e-8, "{worst}");
+}
+
+/// The load 10 cm off with every cable taut, the NMPC at 50 Hz (its defaults: 20 nodes
+/// over 1 s, one QP per step, the warm start shifted by 20 ms, 0.4 of an interval): the
+/// load settles on the equilibrium.
+#[test]
+fn the_nmpc_settles_an_offset_load() {
+    let (team, eq, hold) = setup();
+    let settings = NmpcSettings::default();
+    let nmpc = Nmpc::new(&team, hold, settings).unwrap();
+    let flight = at_50_hz(&team);
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start] += 0.1;
+    let settings = SimSettings {
+        t_final: 6.0,
+        ..SimSettings::default()
+    };
+    let trace = fly(&team, &nmpc, &x0, &settings, &flight, None).unwrap();
+    let xl = &trace.final_state()[lay.load_position()];
+    let e0 = &eq.state[lay.load_position()];
+    let err = ((xl[0] - e0[0]).powi(2) + (xl[1] - e0[1]).powi(2) + (xl[2] - e0[2]).powi(2)).sqrt();
+    let mut t = nmpc.step_times();
+    t.sort_by(f64::total_cmp);
+    println!(
+        "NMPC catch: final load error {err:.2e} m after 6 s, {} steps, median {:.2} ms, worst {:.2} ms",
+        t.len(),
+        1e3 * t[t.len() / 2],
+        1e3 * t[t.len() - 1]
+    );
+    assert!(err < 1e-3, "{err}");
+}
+
+/// The tension band binds: the load falling at 0.4 m/s onto taut cables, one control
+/// step of 8 Gauss-Newton iterations (the SQP converged, so the linearised rows are the
+/// law). Without the band the predicted tensions peak well above the band's top; with
+/// it every predicted node is inside to 1e-6 N.
+#[test]
+fn the_tension_band_holds_at_every_predicted_node() {
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_velocity().start + 2] -= 0.4;
+    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    let band = [0.5 * hover_max, 1.3 * hover_max];
+    let peak = |constrained: bool| {
+        let settings = NmpcSettings {
+            iterations: 8,
+            tension_band: Some(band),
+            tension_constraints: constrained,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        nmpc.step(0.0, &x0);
+        assert_eq!(nmpc.relaxed_steps(), 0, "a point inside the band exists");
+        let nodes = nmpc.predicted();
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        for x in &nodes[1..] {
+            for t in nmpc.predicted_tensions(x) {
+                lo = lo.min(t);
+                hi = hi.max(t);
+            }
+        }
+        (lo, hi)
+    };
+    let (free_lo, free_hi) = peak(false);
+    let (lo, hi) = peak(true);
+    println!(
+        "band [{:.3}, {:.3}] N: predicted tensions {free_lo:.3} .. {free_hi:.3} N without it, {lo:.3} .. {hi:.3} N with it",
+        band[0], band[1]
+    );
+    assert!(
+        free_hi > band[1] + 0.1 || free_lo < band[0] - 0.1,
+        "the band must bind"
+    );
+    assert!(lo >= band[0] - 1e-6 && hi <= band[1] + 1e-6, "{lo} .. {hi}");
+}
+
+/// A rigid load: box4 held by the NMPC at 50 Hz from the box 5 cm off and turned 5
+/// degrees about z; its position and attitude settle (after 4 s, to 9.8e-4 m and
+/// 2.6e-3 rad in one run: asserted below a sixteenth and a tenth of the start).
+#[test]
+fn the_nmpc_settles_a_rigid_load() {
+    let team = Team::open("box4").unwrap();
+    let eq = find_equilibrium(&team, &EquilibriumSettings::default())
+        .unwrap()
+        .equilibrium;
+    let lay = team.layout();
+    let hold = SampledTrajectory::hold(lay, &eq.state, &eq.input).unwrap();
+    let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+    let mut delta = vec![0.0; lay.error_len()];
+    delta[lay.load_error().start] = 0.05;
+    delta[lay.load_error().start + 5] = 5f64.to_radians();
+    let mut x0 = vec![0.0; lay.state_len()];
+    lay.retract(&eq.state, &delta, &mut x0);
+    let flight = at_50_hz(&team);
+    let settings = SimSettings {
+        t_final: 4.0,
+        ..SimSettings::default()
+    };
+    let trace = fly(&team, &nmpc, &x0, &settings, &flight, None).unwrap();
+    let mut e = vec![0.0; lay.error_len()];
+    lay.difference(trace.final_state(), &eq.state, &mut e);
+    let l = lay.load_error().start;
+    let pos = (e[l].powi(2) + e[l + 1].powi(2) + e[l + 2].powi(2)).sqrt();
+    let att = (e[l + 3].powi(2) + e[l + 4].powi(2) + e[l + 5].powi(2)).sqrt();
+    println!(
+        "box4 NMPC: final load error {pos:.2e} m, attitude {att:.2e} rad after 4 s; {}",
+        slung::control::Controller::report(&nmpc).unwrap()
+    );
+    assert!(pos < 0.05 / 16.0 && att < 5f64.to_radians() / 10.0, "{pos} {att}");
+}
+
+/// Point 2's check: Gauss-Newton SQP run to convergence on one horizon problem (the
+/// band case above: the load falling at 0.4 m/s, the tension band binding) reaches the
+/// optimum the general interior-point solver finds for the same multiple-shooting
+/// program ([`slung::mpc::HorizonNlp`], exact first derivatives, its own KKT test). The
+/// two agree to 1e-8 in every node's state (error state) and input; the SQP's last step
+/// is below 1e-9.
+#[test]
+fn full_sqp_reaches_the_horizon_programs_optimum() {
+    use slung::opt::{SolverSettings, solve};
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_velocity().start + 2] -= 0.4;
+    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    let settings = NmpcSettings {
+        iterations: 50,
+        band_iterations: 100,
+        step_tol: 1e-9,
+        tension_band: Some([0.5 * hover_max, 1.3 * hover_max]),
+        ..NmpcSettings::default()
+    };
+    let nlp = Nmpc::new(&team, hold.clone(), settings.clone())
+        .unwrap()
+        .horizon_nlp(0.0, &x0);
+    let start = nlp.start();
+    let clock = std::time::Instant::now();
+    let solver = SolverSettings {
+        max_wall_time: 120.0,
+        ..SolverSettings::default()
+    };
+    let (info, nlp) = solve(nlp, &start, &solver);
+    let nlp_time = clock.elapsed().as_secs_f64();
+    assert!(info.status.converged(), "{:?}", info.status);
+    let (states, inputs) = nlp.trajectory(&info.x);
+
+    let sqp = Nmpc::new(&team, hold, settings).unwrap();
+    let clock = std::time::Instant::now();
+    sqp.step(0.0, &x0);
+    let sqp_time = clock.elapsed().as_secs_f64();
+    let b = sqp.step_breakdown()[0];
+    assert_eq!(sqp.relaxed_steps(), 0);
+    assert!(b.last_step < 1e-9 && b.sqp_iterations < 50, "{b:?}");
+    let mut dx = 0.0f64;
+    let mut e = vec![0.0; lay.error_len()];
+    for (a, b) in sqp.predicted().iter().zip(&states) {
+        lay.difference(a, b, &mut e);
+        dx = e.iter().fold(dx, |m, v| m.max(v.abs()));
+    }
+    let du = sqp
+        .predicted_inputs()
+        .iter()
+        .flatten()
+        .zip(inputs.iter().flatten())
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    let band = [0.5 * hover_max, 1.3 * hover_max];
+    let active = states[1..]
+        .iter()
+        .flat_map(|x| sqp.predicted_tensions(x))
+        .filter(|t| (t - band[0]).abs() < 1e-6 || (t - band[1]).abs() < 1e-6)
+        .count();
+    println!(
+        "horizon program: SQP {} iterations ({:.1} ms, last step {:.1e}); interior point ({}) {} iterations ({:.2} s, KKT error {:.1e}); states within {dx:.2e}, inputs within {du:.2e} N; {active} tensions on the band's edges",
+        b.sqp_iterations,
+        1e3 * sqp_time,
+        b.last_step,
+        info.solver,
+        info.iterations,
+        nlp_time,
+        info.kkt_error
+    );
+    assert!(active > 0, "the band must bind");
+    // Both stop at residuals near 1e-10 (the QPs' 1e-8 relative to O(1e-2) gradients, the
+    // interior point's 1e-10): 1e-8 leaves a decade; the issue asks 1e-6.
+    assert!(dx < 1e-8 && du < 1e-8, "{dx} {du}");
+}
+
+/// The separation binds: quadrotors 0 and 1 flying at each other (0.3 m/s each), the
+/// least distance kept at 0.9 of their hover spacing, one control step run to
+/// convergence (the tension band off, so the rows tested are these). Without the rows the predicted spacing dips below that; with them every
+/// predicted node from 1 on keeps it (to 1e-6 m), and the horizon program's interior
+/// point agrees with the SQP to 1e-8. (At 0.6 m/s each the full-step Gauss-Newton
+/// iterations cycle: the distance rows' curvature, which Gauss-Newton leaves out, times
+/// their large multipliers; the SQP has no line search.)
+#[test]
+fn the_separation_holds_at_every_predicted_node() {
+    use slung::opt::{SolverSettings, solve};
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let (p0, p1) = (lay.quad_position(0), lay.quad_position(1));
+    let gap = |x: &[f64]| {
+        let d: Vec<f64> = x[p0.clone()]
+            .iter()
+            .zip(&x[p1.clone()])
+            .map(|(a, b)| a - b)
+            .collect();
+        (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+    };
+    let spacing = gap(&eq.state);
+    let mut x0 = eq.state.clone();
+    let v0 = lay.quad_velocity(0).start;
+    let v1 = lay.quad_velocity(1).start;
+    for a in 0..3 {
+        let u = (eq.state[p1.start + a] - eq.state[p0.start + a]) / spacing;
+        x0[v0 + a] += 0.3 * u;
+        x0[v1 + a] -= 0.3 * u;
+    }
+    let d_min = 0.9 * spacing;
+    let least = |separation: Option<f64>| {
+        let settings = NmpcSettings {
+            iterations: 50,
+            band_iterations: 100,
+            step_tol: 1e-9,
+            separation,
+            tension_constraints: false,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        let nlp = nmpc.horizon_nlp(0.0, &x0);
+        nmpc.step(0.0, &x0);
+        assert_eq!(nmpc.relaxed_steps(), 0);
+        let nodes = nmpc.predicted();
+        let least = nodes[1..].iter().map(|x| gap(x)).fold(f64::INFINITY, f64::min);
+        let b = nmpc.step_breakdown()[0];
+        assert!(b.sqp_iterations > 0 && b.last_step < 1e-9, "{b:?}");
+        (least, nmpc, nlp)
+    };
+    let (free, _, _) = least(None);
+    let (kept, nmpc, nlp) = least(Some(d_min));
+    let start = nlp.start();
+    let solver = SolverSettings {
+        adaptive_mu: true,
+        ..SolverSettings::default()
+    };
+    let (info, nlp) = solve(nlp, &start, &solver);
+    assert!(info.status.converged(), "{:?}", info.status);
+    let (states, _) = nlp.trajectory(&info.x);
+    let mut dx = 0.0f64;
+    let mut e = vec![0.0; lay.error_len()];
+    for (a, b) in nmpc.predicted().iter().zip(&states) {
+        lay.difference(a, b, &mut e);
+        dx = e.iter().fold(dx, |m, v| m.max(v.abs()));
+    }
+    println!(
+        "separation {d_min:.4} m (hover spacing {spacing:.4} m): least predicted {free:.4} m without the rows, {kept:.4} m with them; interior point within {dx:.2e}"
+    );
+    assert!(free < d_min - 0.01, "the separation must bind: {free}");
+    assert!(kept >= d_min - 1e-6, "{kept}");
+    assert!(dx < 1e-8, "{dx}");
+}

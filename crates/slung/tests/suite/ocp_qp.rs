@@ -1,0 +1,332 @@
+//! The structured QP solver (`opt::ocp`): seeded random stage-structured QPs
+//! against Clarabel on the same program stacked densely, the unconstrained case against
+//! the plain Riccati answer, and clear statuses for infeasible, degenerate, non-convex
+//! and ill-sized programs.
+
+use faer::Mat;
+use slung::math::SplitMix64;
+use slung::opt::ocp::{OcpQp, OcpSolution, OcpStage, QpSettings, QpStatus, solve_ocp};
+use slung::opt::{Cone, ConicProgram, SolveStatus, solve_conic};
+
+/// A random stage-structured QP: `n` stages of `nx` states and `nu` inputs, convex cost
+/// (each stage Hessian `M^T M + 0.1 I`, cross term included), dynamics near the identity,
+/// input boxes and (`state_bounds`) a bound on the first state at every stage.
+fn random_qp(seed: u64, nx: usize, nu: usize, n: usize, u_box: f64, state_bounds: bool) -> OcpQp {
+    let mut rng = SplitMix64(seed);
+    let mut m = |r: usize, c: usize, s: f64| Mat::from_fn(r, c, |_, _| s * rng.symmetric());
+    let mut stages = Vec::new();
+    for k in 0..n {
+        let last = k + 1 == n;
+        let nu_k = if last { 0 } else { nu };
+        let mut st = OcpStage::new(nx, nu_k);
+        // The stage Hessian [Q S^T; S R] = M^T M + 0.1 I: convex with a cross term.
+        let mh = m(nx + nu_k, nx + nu_k, 1.0);
+        let h = mh.transpose() * &mh + Mat::<f64>::identity(nx + nu_k, nx + nu_k) * faer::Scale(0.1);
+        st.q = Mat::from_fn(nx, nx, |i, j| h[(i, j)]);
+        st.s = Mat::from_fn(nu_k, nx, |i, j| h[(nx + i, j)]);
+        st.r = Mat::from_fn(nu_k, nu_k, |i, j| h[(nx + i, nx + j)]);
+        st.qv = (0..nx).map(|i| m(1, 1, 1.0)[(0, 0)] + i as f64 * 0.0).collect();
+        st.rv = (0..nu_k).map(|_| m(1, 1, 1.0)[(0, 0)]).collect();
+        if !last {
+            let a = Mat::<f64>::identity(nx, nx) + m(nx, nx, 0.2);
+            let b = m(nx, nu_k, 1.0);
+            let c: Vec<f64> = (0..nx).map(|_| m(1, 1, 0.1)[(0, 0)]).collect();
+            st.dynamics = Some((a, b, c));
+        }
+        let ng = nu_k + usize::from(state_bounds);
+        st.cx = Mat::zeros(ng, nx);
+        st.cu = Mat::zeros(ng, nu_k);
+        st.lower = vec![-u_box; ng];
+        st.upper = vec![u_box; ng];
+        for i in 0..nu_k {
+            st.cu[(i, i)] = 1.0;
+        }
+        if state_bounds {
+            st.cx[(ng - 1, 0)] = 1.0;
+            st.lower[ng - 1] = f64::NEG_INFINITY;
+            st.upper[ng - 1] = 0.5;
+        }
+        stages.push(st);
+    }
+    let x0 = (0..nx)
+        .map(|i| if i == 0 { 0.4 } else { 0.1 * i as f64 })
+        .collect();
+    OcpQp { x0, stages }
+}
+
+/// The same program stacked for Clarabel: `z = (x_0, u_0, x_1, u_1, .., x_N)`.
+fn stacked(qp: &OcpQp) -> (ConicProgram, Vec<(usize, usize, usize)>) {
+    let mut offsets = Vec::new();
+    let mut at = 0;
+    for st in &qp.stages {
+        offsets.push((at, at + st.q.nrows(), st.r.nrows()));
+        at += st.q.nrows() + st.r.nrows();
+    }
+    let mut prog = ConicProgram {
+        n: at,
+        q: vec![0.0; at],
+        // Clarabel to 1e-12, so that the comparison measures the structured solver.
+        tolerance: Some(1e-12),
+        ..ConicProgram::default()
+    };
+    let mut row = 0;
+    let mut eq_rows = Vec::new();
+    let mut ineq_rows = Vec::new();
+    for (k, st) in qp.stages.iter().enumerate() {
+        let (ox, ou, nu) = offsets[k];
+        let nx = st.q.nrows();
+        for i in 0..nx {
+            for j in i..nx {
+                prog.p.push((ox + i, ox + j, st.q[(i, j)]));
+            }
+            for j in 0..nu {
+                prog.p.push((ox + i, ou + j, st.s[(j, i)]));
+            }
+            prog.q[ox + i] = st.qv[i];
+        }
+        for i in 0..nu {
+            for j in i..nu {
+                prog.p.push((ou + i, ou + j, st.r[(i, j)]));
+            }
+            prog.q[ou + i] = st.rv[i];
+        }
+        if let Some((a, b, c)) = &st.dynamics {
+            let (nx1, _, _) = offsets[k + 1];
+            for i in 0..a.nrows() {
+                let mut r = vec![(nx1 + i, 1.0)];
+                r.extend((0..nx).map(|j| (ox + j, -a[(i, j)])));
+                r.extend((0..nu).map(|j| (ou + j, -b[(i, j)])));
+                eq_rows.push((r, c[i]));
+            }
+        }
+        for i in 0..st.lower.len() {
+            let g: Vec<(usize, f64)> = (0..nx)
+                .map(|j| (ox + j, st.cx[(i, j)]))
+                .chain((0..nu).map(|j| (ou + j, st.cu[(i, j)])))
+                .collect();
+            if st.upper[i].is_finite() {
+                ineq_rows.push((g.clone(), st.upper[i]));
+            }
+            if st.lower[i].is_finite() {
+                ineq_rows.push((g.iter().map(|(c, v)| (*c, -v)).collect(), -st.lower[i]));
+            }
+        }
+    }
+    for i in 0..qp.x0.len() {
+        eq_rows.insert(i, (vec![(i, 1.0)], qp.x0[i]));
+    }
+    let neq = eq_rows.len();
+    for (cols, b) in eq_rows.into_iter().chain(ineq_rows.clone()) {
+        for (c, v) in cols {
+            if v != 0.0 {
+                prog.a.push((row, c, v));
+            }
+        }
+        prog.b.push(b);
+        row += 1;
+    }
+    prog.cones = vec![Cone::Zero(neq), Cone::Nonnegative(ineq_rows.len())];
+    (prog, offsets)
+}
+
+/// Largest difference between the structured solution and Clarabel's (states, inputs).
+fn difference(sol: &OcpSolution, z: &[f64], offsets: &[(usize, usize, usize)]) -> f64 {
+    let mut worst = 0.0f64;
+    for (k, &(ox, ou, nu)) in offsets.iter().enumerate() {
+        for (i, v) in sol.x[k].iter().enumerate() {
+            worst = worst.max((v - z[ox + i]).abs());
+        }
+        for i in 0..nu {
+            worst = worst.max((sol.u[k][i] - z[ou + i]).abs());
+        }
+    }
+    worst
+}
+
+/// Forty seeded programs of three sizes, boxes active at some stages and a state bound:
+/// the structured solver and Clarabel agree to 1e-8 (both solve to about 1e-10 in
+/// their residuals; the programs are well conditioned, so the solutions agree to that).
+#[test]
+fn random_programs_match_clarabel() {
+    let mut worst = 0.0f64;
+    let mut iterations = Vec::new();
+    let mut active = 0;
+    for seed in 0..40u64 {
+        let (nx, nu, n) = [(4, 2, 11), (6, 3, 21), (12, 4, 16)][seed as usize % 3];
+        let qp = random_qp(seed, nx, nu, n, 0.5, seed % 2 == 0);
+        let sol = solve_ocp(&qp, &QpSettings::default());
+        assert_eq!(sol.status, QpStatus::Solved, "seed {seed}: {:?}", sol.residuals);
+        let (prog, offsets) = stacked(&qp);
+        let reference = solve_conic(&prog);
+        assert_eq!(reference.status, SolveStatus::Solved, "seed {seed}");
+        let d = difference(&sol, &reference.x, &offsets);
+        worst = worst.max(d);
+        iterations.push(sol.iterations);
+        active += sol.u.iter().flatten().filter(|v| v.abs() > 0.5 - 1e-6).count();
+        assert!(
+            (sol.objective - reference.objective).abs() <= 1e-8 * (1.0 + reference.objective.abs()),
+            "seed {seed}: {} vs {}",
+            sol.objective,
+            reference.objective
+        );
+    }
+    iterations.sort();
+    println!(
+        "40 programs: largest difference from Clarabel {worst:.2e}; iterations {}..{} (median {}); {active} inputs at a bound",
+        iterations[0], iterations[39], iterations[20]
+    );
+    assert!(active > 0, "the boxes must be active somewhere");
+    assert!(worst < 1e-8, "{worst}");
+}
+
+/// Without inequalities the answer is the LQ problem's, found in one Newton step: the
+/// first iteration solves it and the second confirms.
+#[test]
+fn an_unconstrained_program_is_one_riccati_solve() {
+    let mut qp = random_qp(7, 6, 3, 21, 0.0, false);
+    for st in &mut qp.stages {
+        st.cx = Mat::zeros(0, st.q.nrows());
+        st.cu = Mat::zeros(0, st.r.nrows());
+        st.lower.clear();
+        st.upper.clear();
+    }
+    let sol = solve_ocp(&qp, &QpSettings::default());
+    assert_eq!(sol.status, QpStatus::Solved);
+    assert!(sol.iterations <= 2, "{}", sol.iterations);
+    let (prog, offsets) = stacked(&qp);
+    let reference = solve_conic(&prog);
+    let d = difference(&sol, &reference.x, &offsets);
+    println!("unconstrained: {} iterations, difference {d:.2e}", sol.iterations);
+    assert!(d < 1e-8, "{d}");
+}
+
+/// Boxes the unconstrained answer stays inside: that answer (one Riccati pass, every
+/// multiplier zero), equal to the box-free program's to the last bit. Boxes it crosses:
+/// the interior point runs and still matches Clarabel.
+#[test]
+fn inactive_bounds_cost_one_riccati_pass() {
+    let mut free = random_qp(7, 6, 3, 21, 0.0, false);
+    for st in &mut free.stages {
+        st.cx = Mat::zeros(0, st.q.nrows());
+        st.cu = Mat::zeros(0, st.r.nrows());
+        st.lower.clear();
+        st.upper.clear();
+    }
+    let unconstrained = solve_ocp(&free, &QpSettings::default());
+    let largest = unconstrained
+        .u
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    for (scale, shortcut) in [(1.01, true), (0.9, false)] {
+        let boxed = random_qp(7, 6, 3, 21, scale * largest, false);
+        let sol = solve_ocp(&boxed, &QpSettings::default());
+        assert_eq!(sol.status, QpStatus::Solved);
+        let reference = solve_conic(&stacked(&boxed).0);
+        let d = difference(&sol, &reference.x, &stacked(&boxed).1);
+        println!(
+            "boxes at {scale} of the largest free input: {} iterations, difference from Clarabel {d:.2e}",
+            sol.iterations
+        );
+        assert!(d < 1e-8, "{d}");
+        if shortcut {
+            assert_eq!(sol.iterations, unconstrained.iterations);
+            assert_eq!(sol.u, unconstrained.u);
+            assert!(
+                sol.lambda
+                    .iter()
+                    .all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0))
+            );
+        } else {
+            assert!(
+                sol.iterations > unconstrained.iterations + 2,
+                "{}",
+                sol.iterations
+            );
+        }
+    }
+}
+
+/// A terminal state no input within the boxes can reach: `Infeasible` (Clarabel agrees),
+/// never a silent answer.
+#[test]
+fn an_unreachable_bound_is_infeasible() {
+    let mut qp = random_qp(3, 4, 2, 6, 0.01, false);
+    let last = qp.stages.last_mut().unwrap();
+    last.cx = Mat::from_fn(1, 4, |_, j| f64::from(j == 0));
+    last.cu = Mat::zeros(1, 0);
+    last.lower = vec![50.0];
+    last.upper = vec![f64::INFINITY];
+    let sol = solve_ocp(&qp, &QpSettings::default());
+    let reference = solve_conic(&stacked(&qp).0);
+    println!(
+        "unreachable: {:?} after {} iterations; Clarabel {:?}",
+        sol.status, sol.iterations, reference.status
+    );
+    assert_eq!(sol.status, QpStatus::Infeasible);
+    assert_eq!(reference.status, SolveStatus::Infeasible);
+}
+
+/// Degenerate programs: every input box given twice (dependent constraints), and no
+/// cost on the inputs at all (`R = 0`, the inputs bounded by their boxes alone, an LP in
+/// `u`): solved, and Clarabel's answer.
+#[test]
+fn degenerate_programs_are_solved() {
+    for case in ["duplicated rows", "no input cost"] {
+        let mut qp = random_qp(11, 4, 2, 11, 0.3, false);
+        for st in &mut qp.stages {
+            match case {
+                "duplicated rows" => {
+                    let ng = st.lower.len();
+                    let (nx, nu) = (st.q.nrows(), st.r.nrows());
+                    let cx = st.cx.clone();
+                    let cu = st.cu.clone();
+                    st.cx = Mat::from_fn(2 * ng, nx, |i, j| cx[(i % ng.max(1), j)]);
+                    st.cu = Mat::from_fn(2 * ng, nu, |i, j| cu[(i % ng.max(1), j)]);
+                    st.lower = [st.lower.clone(), st.lower.clone()].concat();
+                    st.upper = [st.upper.clone(), st.upper.clone()].concat();
+                }
+                _ => {
+                    st.r = Mat::zeros(st.r.nrows(), st.r.nrows());
+                    st.s = Mat::zeros(st.s.nrows(), st.s.ncols());
+                }
+            }
+        }
+        let sol = solve_ocp(&qp, &QpSettings::default());
+        let (prog, offsets) = stacked(&qp);
+        let reference = solve_conic(&prog);
+        let d = difference(&sol, &reference.x, &offsets);
+        println!(
+            "{case}: {:?} in {} iterations, difference from Clarabel {d:.2e}",
+            sol.status, sol.iterations
+        );
+        assert_eq!(sol.status, QpStatus::Solved, "{case}");
+        assert!(d < 1e-8, "{case}: {d}");
+    }
+}
+
+/// A concave input cost is refused with the stage, and sizes that do not fit are named.
+#[test]
+fn non_convex_and_ill_sized_programs_are_refused() {
+    let mut qp = random_qp(5, 4, 2, 6, 1.0, false);
+    qp.stages[2].r = Mat::<f64>::identity(2, 2) * faer::Scale(-50.0);
+    let sol = solve_ocp(&qp, &QpSettings::default());
+    assert!(
+        matches!(sol.status, QpStatus::NotConvex { .. }),
+        "{:?}",
+        sol.status
+    );
+    let mut bad = random_qp(5, 4, 2, 6, 1.0, false);
+    bad.x0.pop();
+    match solve_ocp(&bad, &QpSettings::default()).status {
+        QpStatus::BadInput(m) => assert!(m.contains("x0 has 3 entries"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+    let mut bad = random_qp(5, 4, 2, 6, 1.0, false);
+    bad.stages[1].lower[0] = 2.0;
+    bad.stages[1].upper[0] = 1.0;
+    match solve_ocp(&bad, &QpSettings::default()).status {
+        QpStatus::BadInput(m) => assert!(m.contains("not an interval"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+}
