@@ -297,8 +297,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         let truth = match case.mass_factor {
             None => None,
             Some(k) => {
-                let mut s = slung::Scenario::load(&a.scenario)
-                    .with_context(|| format!("--scenario {}", a.scenario))?;
+                let mut s = crate::inputs::scenario("--scenario", &a.scenario)?;
                 s.load.mass *= k;
                 Some(s.team()?)
             }

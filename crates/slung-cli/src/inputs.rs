@@ -10,9 +10,27 @@ use slung::numfmt::Num;
 use slung::{Equilibrium, Team, symmetric_formation};
 use std::path::Path;
 
+/// The scenario `NAME|FILE` given with `flag`, read once per run however many times it
+/// is asked for (a scenario given as `/dev/stdin` or a FIFO can be read only once).
+pub fn scenario(flag: &str, spec: &str) -> Result<slung::Scenario> {
+    use std::collections::HashMap;
+    use std::sync::Mutex;
+    static READ: Mutex<Option<HashMap<String, slung::Scenario>>> = Mutex::new(None);
+    let mut read = READ.lock().unwrap_or_else(|e| e.into_inner());
+    let read = read.get_or_insert_with(HashMap::new);
+    if let Some(s) = read.get(spec) {
+        return Ok(s.clone());
+    }
+    let s = slung::Scenario::load(spec).with_context(|| format!("{flag} {spec}"))?;
+    read.insert(spec.to_string(), s.clone());
+    Ok(s)
+}
+
 /// The team of `--scenario NAME|FILE`; its warnings (legal but odd values) go to stderr.
 pub fn team(spec: &Spec) -> Result<Team> {
-    let team = Team::open(spec).with_context(|| format!("--scenario {spec}"))?;
+    let team = scenario("--scenario", spec)?
+        .team()
+        .with_context(|| format!("--scenario {spec}"))?;
     for w in team.warnings() {
         eprintln!("warning: --scenario {spec}: {w}");
     }
@@ -121,7 +139,7 @@ pub fn flight(scenario: &Spec, file: Option<&InFile>, team: &Team) -> Result<Opt
             (Some(spec), format!("--flight {f}"))
         }
         None => {
-            let s = slung::Scenario::load(scenario).with_context(|| format!("--scenario {scenario}"))?;
+            let s = self::scenario("--scenario", scenario)?;
             (s.flight, format!("--scenario {scenario}"))
         }
     };
@@ -134,7 +152,9 @@ pub fn flight(scenario: &Spec, file: Option<&InFile>, team: &Team) -> Result<Opt
 /// mean the same.
 pub fn truth(spec: Option<&Spec>, team: &Team) -> Result<Option<Team>> {
     let Some(spec) = spec else { return Ok(None) };
-    let truth = Team::open(spec).with_context(|| format!("--truth {spec}"))?;
+    let truth = scenario("--truth", spec)?
+        .team()
+        .with_context(|| format!("--truth {spec}"))?;
     for w in truth.warnings() {
         eprintln!("warning: --truth {spec}: {w}");
     }

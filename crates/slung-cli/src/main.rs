@@ -7,11 +7,16 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 /// `println!` for the commands' reports on stdout, except that a reader who went away
 /// (`slung ... | head`, a broken pipe) ends the printing, not the run: outputs are still
-/// committed and the exit status is the command's.
+/// committed and the exit status is the command's. When an output is stdout itself
+/// (`--out /dev/stdout`), the report goes to stderr and the data stays alone.
 macro_rules! say {
     ($($arg:tt)*) => {{
         use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
+        if crate::paths::stdout_taken() {
+            let _ = writeln!(std::io::stderr(), $($arg)*);
+        } else {
+            let _ = writeln!(std::io::stdout(), $($arg)*);
+        }
     }};
 }
 
@@ -149,15 +154,38 @@ fn main() {
         Err(e) => e.exit(),
     };
     paths::discard_on_signal();
-    let result = paths::preflight()
-        .and_then(|()| run(cli))
-        .and_then(|()| paths::commit());
+    let result = match paths::preflight().and_then(|()| run(cli)) {
+        // The run finished: its outputs are kept, its failure is the exit status.
+        Err(e) if e.is::<RunFailed>() => paths::commit().and(Err(e)),
+        r => r.and_then(|()| paths::commit()),
+    };
     if let Err(e) = result {
-        paths::discard();
+        let failed = e.is::<RunFailed>();
+        if !failed {
+            paths::discard();
+        }
         eprintln!("error: {}", message(&e));
-        std::process::exit(1);
+        std::process::exit(if failed { RunFailed::EXIT_STATUS } else { 1 });
     }
 }
+
+/// A run that finished and wrote its outputs but whose controller or solver did not do
+/// its job (the summary's `failure` field says what): exit status 3, where a run that
+/// could not be made exits 1 and writes nothing.
+#[derive(Debug)]
+pub struct RunFailed(pub String);
+
+impl RunFailed {
+    pub const EXIT_STATUS: i32 = 3;
+}
+
+impl std::fmt::Display for RunFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for RunFailed {}
 
 #[cfg(test)]
 mod tests {

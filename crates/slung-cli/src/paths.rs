@@ -37,6 +37,7 @@ struct Entry {
 
 /// A staged output: where it is being written, and where it goes on commit.
 struct Staged {
+    flag: String,
     staging: PathBuf,
     target: PathBuf,
 }
@@ -295,6 +296,9 @@ pub fn preflight() -> Result<()> {
             }
         }
         let target = &resolved[i];
+        if *kind == Kind::OutFile && is_standard_output(path) {
+            STDOUT_TAKEN.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
         if *kind == Kind::OutFile && is_stream(path) {
             // Written into at commit (opening a FIFO here would wait for its reader).
             continue;
@@ -333,6 +337,25 @@ pub fn preflight() -> Result<()> {
     Ok(())
 }
 
+/// Set by [`preflight`] when an output is this process's standard output.
+static STDOUT_TAKEN: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether an output goes to standard output (`--out /dev/stdout`, or a path that is the
+/// same pipe or file): the command's report then goes to stderr, so that the data on
+/// stdout is the data alone.
+pub fn stdout_taken() -> bool {
+    STDOUT_TAKEN.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Whether `path` is the very file, pipe or terminal this process's stdout is.
+fn is_standard_output(path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(path), std::fs::metadata("/proc/self/fd/1")) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
 /// Whether `path` names an existing stream or device (`/dev/null`, `/dev/stdout`, a
 /// FIFO): something to write into, never to replace by `rename`.
 fn is_stream(path: &Path) -> bool {
@@ -341,7 +364,7 @@ fn is_stream(path: &Path) -> bool {
 
 /// A fresh staging path for `target`, in the nearest existing directory above it (for a
 /// stream, in the temporary directory: its directory, `/dev` say, is not ours to write).
-fn staging_for(target: &Path) -> PathBuf {
+fn staging_for(flag: &str, target: &Path) -> PathBuf {
     let (resolved, base) = if is_stream(target) {
         (target.to_path_buf(), std::env::temp_dir())
     } else {
@@ -354,6 +377,7 @@ fn staging_for(target: &Path) -> PathBuf {
     let name = format!(".slung-{}-{}.tmp", std::process::id(), reg.counter);
     let staging = base.join(name);
     reg.staged.push(Staged {
+        flag: flag.to_string(),
         staging: staging.clone(),
         target: resolved,
     });
@@ -364,7 +388,7 @@ impl OutFile {
     /// Writes the file's whole contents through `fill` into a staging file; the target
     /// is replaced by [`commit`] when the command succeeds.
     pub fn write(&self, fill: impl FnOnce(&mut dyn std::io::Write) -> Result<()>) -> Result<()> {
-        let staging = staging_for(&self.path);
+        let staging = staging_for(&self.flag, &self.path);
         let file = std::fs::File::create(&staging)
             .with_context(|| format!("{} {}: cannot write", self.flag, self.path.display()))?;
         let mut w = std::io::BufWriter::new(file);
@@ -385,7 +409,7 @@ impl OutDir {
     /// A staging directory to write the results into; [`commit`] moves every file in it
     /// into the target directory (replacing files of the same name).
     pub fn stage(&self) -> Result<PathBuf> {
-        let staging = staging_for(&self.path);
+        let staging = staging_for(&self.flag, &self.path);
         std::fs::create_dir(&staging)
             .with_context(|| format!("{} {}: cannot write", self.flag, self.path.display()))?;
         Ok(staging)
@@ -408,9 +432,59 @@ pub fn write_in_stage(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Moves every staged output into place (see the module documentation).
+/// Every file a staged output will write, with where it goes: the staging file itself,
+/// or each file under a staging directory.
+fn destinations(staging: &Path, target: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    if !staging.is_dir() {
+        out.push(target.to_path_buf());
+        return Ok(());
+    }
+    let entries = std::fs::read_dir(staging).with_context(|| format!("cannot read {}", staging.display()))?;
+    for entry in entries {
+        let entry = entry?;
+        destinations(&entry.path(), &target.join(entry.file_name()), out)?;
+    }
+    Ok(())
+}
+
+/// Refuses a staged output that would replace an input of the run: every file it will
+/// write against every input, so a directory output cannot overwrite an input inside it.
+fn check_destinations(staged: &[Staged]) -> Result<()> {
+    let inputs: Vec<(String, PathBuf, PathBuf)> = register()
+        .entries
+        .iter()
+        .filter(|e| e.kind == Kind::Input)
+        .map(|e| (e.flag.clone(), e.path.clone(), resolve(&e.path)))
+        .collect();
+    for s in staged {
+        let mut files = Vec::new();
+        destinations(&s.staging, &s.target, &mut files)?;
+        for file in files {
+            let file = resolve(&file);
+            if let Some((flag, path, _)) = inputs.iter().find(|(_, _, r)| *r == file) {
+                bail!(
+                    "{} {} would replace the input {flag} {} with its {}; nothing was written: \
+                     write the output elsewhere or move the input out of it",
+                    s.flag,
+                    s.target.display(),
+                    path.display(),
+                    file.file_name()
+                        .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Moves every staged output into place (see the module documentation), after checking
+/// that none of them replaces an input; nothing moves when one would.
 pub fn commit() -> Result<()> {
     let staged = std::mem::take(&mut register().staged);
+    if let Err(e) = check_destinations(&staged) {
+        register().staged = staged;
+        return Err(e);
+    }
     for s in &staged {
         if let Some(parent) = s.target.parent() {
             std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;

@@ -58,9 +58,9 @@ pub struct PlanArgs {
     /// With --tensions band: the tension band (N).
     #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
     band: Option<Vec<f64>>,
-    /// With --tensions band: the barrier's smoothing mu (N^2).
-    #[arg(long, default_value_t = slung::flatness::rigid::TensionBand::DEFAULT_SMOOTHING)]
-    band_smoothing: f64,
+    /// With --tensions band: the barrier's smoothing mu (N^2; default 0.05).
+    #[arg(long)]
+    band_smoothing: Option<f64>,
     /// What the load path minimises.
     #[arg(long, value_enum, default_value_t = ObjectiveArg::Snap)]
     objective: ObjectiveArg,
@@ -79,9 +79,9 @@ pub struct PlanArgs {
     /// Smallest allowed distance between quadrotors (m).
     #[arg(long, default_value_t = 0.5)]
     min_separation: f64,
-    /// Rigid load: largest allowed tilt of the load from level (degrees).
-    #[arg(long, default_value_t = 90.0)]
-    max_load_tilt: f64,
+    /// Rigid load: largest allowed tilt of the load from level (degrees; default 90).
+    #[arg(long)]
+    max_load_tilt: Option<f64>,
     /// Report broken limits but still write the plan and exit 0.
     #[arg(long)]
     warn_only: bool,
@@ -133,11 +133,18 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
             bail!("--attitude-offset turns a rigid load; this scenario's load is a point");
         }
     }
-    if !(a.max_load_tilt > 0.0 && a.max_load_tilt <= 180.0) {
+    if a.max_load_tilt.is_some() && team.rigid_body().is_none() {
+        bail!("--max-load-tilt limits a rigid load's tilt; this scenario's load is a point");
+    }
+    let max_load_tilt = a.max_load_tilt.unwrap_or(90.0);
+    if !(max_load_tilt > 0.0 && max_load_tilt <= 180.0) {
         bail!(
             "--max-load-tilt must be in (0, 180] degrees, got {}",
-            slung::numfmt::Num(a.max_load_tilt)
+            slung::numfmt::Num(max_load_tilt)
         );
+    }
+    if a.band_smoothing.is_some() && a.tensions != TensionArg::Band {
+        bail!("--band-smoothing is for --tensions band");
     }
     let band = match (a.tensions, &a.band) {
         (TensionArg::Band, Some(b)) => {
@@ -145,7 +152,9 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
             let band = slung::flatness::rigid::TensionBand {
                 min: b[0],
                 max: b[1],
-                smoothing: a.band_smoothing,
+                smoothing: a
+                    .band_smoothing
+                    .unwrap_or(slung::flatness::rigid::TensionBand::DEFAULT_SMOOTHING),
             };
             band.validate().context("--band")?;
             Some(band)
@@ -177,7 +186,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
             min_tension: a.min_tension,
             max_tilt: a.max_tilt.to_radians(),
             min_separation: a.min_separation,
-            max_load_tilt: a.max_load_tilt.to_radians(),
+            max_load_tilt: max_load_tilt.to_radians(),
         },
         sample_dt: 1e-3,
     };
@@ -273,7 +282,7 @@ fn summary(
         });
         s["load_attitude_error_rad"] = json!(m.load_attitude_error);
         if let Some(b) = &a.band {
-            s["band"] = json!({"min": b[0], "max": b[1], "smoothing": a.band_smoothing});
+            s["band"] = json!({"min": b[0], "max": b[1], "smoothing": a.band_smoothing.unwrap_or(slung::flatness::rigid::TensionBand::DEFAULT_SMOOTHING)});
         }
     }
     if let Some(r) = tracked {

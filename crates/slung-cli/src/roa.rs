@@ -244,8 +244,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
                             f.wind.mean = [level, 0.0, 0.0];
                         }
                         RoaKind::LoadMassError => {
-                            let mut s = slung::Scenario::load(&a.scenario)
-                                .with_context(|| format!("--scenario {}", a.scenario))?;
+                            let mut s = crate::inputs::scenario("--scenario", &a.scenario)?;
                             s.load.mass *= 1.0 + level / 100.0;
                             truth = Some(
                                 s.team()

@@ -273,6 +273,8 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     if let Some(r) = active.report() {
         summary["controller_report"] = json!(r);
     }
+    let verdict = active.verdict();
+    summary["failure"] = json!(verdict.as_ref().err());
     if let Some(f) = &flight {
         summary["flight"] = flight_summary(f);
         summary["faults"] = json!(
@@ -302,7 +304,8 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     } else {
         print_summary(&summary);
     }
-    Ok(())
+    verdict
+        .map_err(|why| crate::RunFailed(format!("the run finished, but its controller failed: {why}")).into())
 }
 
 /// The conditions of a run, for summaries.

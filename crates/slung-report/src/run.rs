@@ -97,6 +97,12 @@ impl Run {
                 team.name()
             )));
         }
+        if team.rigid_body().is_none() && table.index("load.qw").is_some() {
+            return Err(ReportError::Input(format!(
+                "the CSV is of a rigid load (it has load.qw .. columns) but the scenario `{}` carries a point load; pass the scenario it was made with",
+                team.name()
+            )));
+        }
         let col = |name: &str| {
             table.index(name).ok_or_else(|| {
                 ReportError::Input(format!(

@@ -286,9 +286,21 @@ impl Layout {
         }
         for i in 0..self.rigid_blocks() {
             let r = QUAD_STATE * i + 3..QUAD_STATE * i + 7;
-            let norm = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
+            // Scaled, so that a huge quaternion is named rather than overflowing to inf.
+            let big = x[r.clone()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let norm = if big > 0.0 {
+                big * x[r.clone()].iter().map(|v| (v / big).powi(2)).sum::<f64>().sqrt()
+            } else {
+                0.0
+            };
             if norm < 1e-6 {
                 return Err(StateError::ZeroQuaternion {
+                    block: self.block_name(r.start),
+                    norm,
+                });
+            }
+            if norm > 1e6 {
+                return Err(StateError::HugeQuaternion {
                     block: self.block_name(r.start),
                     norm,
                 });
@@ -360,6 +372,18 @@ pub enum StateError {
         crate::numfmt::Num(*norm)
     )]
     ZeroQuaternion {
+        /// The block.
+        block: String,
+        /// Its norm.
+        norm: f64,
+    },
+    /// A quaternion so long (norm above 1e6) that it is no orientation anyone meant, and
+    /// normalising its square in flight would overflow.
+    #[error(
+        "{block} has norm {}, far from a unit quaternion; give a unit quaternion [w, x, y, z], such as [1, 0, 0, 0] for level",
+        crate::numfmt::Num(*norm)
+    )]
+    HugeQuaternion {
         /// The block.
         block: String,
         /// Its norm.

@@ -695,6 +695,24 @@ impl LoadSpec {
             for (k, v) in r.iter().enumerate() {
                 ATTACHMENT.check(format!("load.attachments[{i}][{k}]"), *v)?;
             }
+            // A cable is tied to the box: on its surface or inside it (to rounding).
+            if let Some(size) = self.size {
+                for k in 0..3 {
+                    let half = 0.5 * size[k];
+                    if r[k].abs() > half * (1.0 + 1e-9) {
+                        return Err(invalid(
+                            format!("load.attachments[{i}][{k}]"),
+                            format!(
+                                "is {} m, outside the load's box (size[{k}] = {} m reaches {} m from \
+                                 its centre); tie the cable to the box, or give the size it has",
+                                crate::numfmt::Num(r[k]),
+                                crate::numfmt::Num(size[k]),
+                                crate::numfmt::Num(half)
+                            ),
+                        ));
+                    }
+                }
+            }
         }
         Ok(Some(RigidBody {
             inertia,

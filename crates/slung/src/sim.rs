@@ -69,8 +69,8 @@ pub struct CableSwitch {
 pub struct SimStats {
     /// Integrator counters.
     pub ode: OdeStats,
-    /// Fraction of (rotor, sample) pairs whose commanded thrust was clamped to
-    /// `[0, u_max]`.
+    /// Fraction of (rotor, sample) pairs whose commanded thrust sat at a limit, 0 or
+    /// `u_max` (clamped there by the controller itself or by the simulator).
     pub saturated_fraction: f64,
     /// Wall-clock time of the integration (s).
     pub wall_time: f64,

@@ -18,6 +18,7 @@ mod plan;
 mod report;
 mod roa;
 mod simulate;
+mod surfaces;
 mod sweep;
 
 pub(crate) fn slung(args: &[&str]) -> Output {

@@ -370,12 +370,36 @@ impl GeometricController {
             .iter()
             .map(|q| 4.0 * q.max_rotor_thrust - q.mass * team.gravity())
             .sum();
-        let t_max = gains.max_tension.unwrap_or(lift.max(0.0) / team.n() as f64);
-        if !(gains.min_tension.is_finite() && gains.min_tension >= 0.0 && gains.min_tension < t_max) {
+        if !(gains.min_tension.is_finite() && gains.min_tension >= 0.0) {
             return Err(GeometricError::Gain {
                 field: "min_tension",
                 value: gains.min_tension,
-                rule: "give a tension from 0 to below max_tension (N)",
+                rule: "give a finite tension >= 0 (N)",
+            });
+        }
+        if let Some(t) = gains.max_tension
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(GeometricError::Gain {
+                field: "max_tension",
+                value: t,
+                rule: "give a positive, finite tension (N), or leave it out for the team's spare lift per cable",
+            });
+        }
+        let t_max = gains.max_tension.unwrap_or(lift.max(0.0) / team.n() as f64);
+        if gains.min_tension >= t_max {
+            return Err(match gains.max_tension {
+                Some(t) => GeometricError::Gain {
+                    field: "max_tension",
+                    value: t,
+                    rule: "must be above min_tension (N); raise it or lower min_tension",
+                },
+                None => GeometricError::Gain {
+                    field: "min_tension",
+                    value: gains.min_tension,
+                    rule: "must be below the default max_tension, the team's spare lift per cable \
+                           (N); lower it or give max_tension",
+                },
             });
         }
         let lay = team.layout();

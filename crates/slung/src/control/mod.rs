@@ -29,6 +29,12 @@ pub trait Controller {
     fn report(&self) -> Option<String> {
         None
     }
+    /// `Err(what failed)` when the controller did not do its job over the run so far
+    /// (an NMPC whose programs found no answer and that flew its previous plan instead):
+    /// the run's figures are then not the controller's, and a run reports it as failed.
+    fn verdict(&self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 impl<C: Controller + ?Sized> Controller for Box<C> {
@@ -41,24 +47,29 @@ impl<C: Controller + ?Sized> Controller for Box<C> {
     fn report(&self) -> Option<String> {
         (**self).report()
     }
+    fn verdict(&self) -> Result<(), String> {
+        (**self).verdict()
+    }
 }
 
 /// Clamps every rotor thrust to `[0, u_max]` of its quadrotor; returns how many
-/// rotors were clamped. A NaN thrust stays NaN (the simulator reports it).
+/// rotors sit at a limit afterwards (0 or `u_max`), whether this call clamped them or
+/// the controller did (the LQR designs, the allocations and the NMPC's bounds all clamp
+/// inside themselves). A NaN thrust stays NaN (the simulator reports it).
 pub fn saturate(team: &Team, u: &mut [f64]) -> usize {
-    let mut clamped = 0;
+    let mut at_limit = 0;
     for (quad, ui) in team.quads.iter().zip(u.chunks_exact_mut(4)) {
         for v in ui {
-            if *v < 0.0 {
+            if *v <= 0.0 {
                 *v = 0.0;
-                clamped += 1;
-            } else if *v > quad.max_rotor_thrust {
+                at_limit += 1;
+            } else if *v >= quad.max_rotor_thrust {
                 *v = quad.max_rotor_thrust;
-                clamped += 1;
+                at_limit += 1;
             }
         }
     }
-    clamped
+    at_limit
 }
 
 /// All rotors off.

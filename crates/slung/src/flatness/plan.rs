@@ -687,6 +687,12 @@ pub fn plan_flat(
     if let (Some(first), Some(last)) = (waypoints.times.first(), waypoints.times.last()) {
         check_samples(last - first, settings.sample_dt, "the margins' sample_dt")?;
     }
+    if team.rigid_body().is_some() && waypoints.tensions.is_some() {
+        return Err(FlatError::Input(
+            "waypoints: `tensions` (F_1..F_{n-1}) is for a point load; a rigid load's internal forces come from `cable_forces` (n body-frame vectors, with tension mode `waypoints`)"
+                .into(),
+        ));
+    }
     if team.rigid_body().is_none() && waypoints.cable_forces.is_some() {
         return Err(FlatError::Input(
             "waypoints: `cable_forces` is for a rigid load; this team's load is a point (use `tensions`)"

@@ -281,6 +281,17 @@ impl Flight {
                     "N s^2/m^2",
                 )?,
             };
+            // Air acts only through drag: wind without it would be flown as calm air.
+            if (wind.mean != [0.0; 3] || wind.gust > 0.0)
+                && wind.quadrotor_drag == 0.0
+                && wind.load_drag == 0.0
+            {
+                return Err(invalid(
+                    "flight.wind",
+                    "blows with no drag to act through (quadrotor_drag = load_drag = 0), so it \
+                     would change nothing; give quadrotor_drag or load_drag in N s^2/m^2, such as 0.05",
+                ));
+            }
         }
         let mut faults = Vec::with_capacity(spec.fault.len());
         for (k, f) in spec.fault.iter().enumerate() {
@@ -396,7 +407,30 @@ impl Flight {
             check(what, settings.t_final / GUST_STEP, MAX_STEPS, "knots")
                 .map_err(|e| too_large("t_final", e))?;
         }
-        for f in &self.faults {
+        if self.latency > 0.0 && self.latency >= settings.t_final {
+            return Err(SimError::Settings {
+                field: "flight.latency",
+                reason: format!(
+                    "is {} s, as long as the run (t_final = {} s): no command would arrive; \
+                     give a shorter latency or a longer run",
+                    Num(self.latency),
+                    Num(settings.t_final)
+                ),
+            });
+        }
+        for (k, f) in self.faults.iter().enumerate() {
+            if f.t > settings.t_final {
+                return Err(SimError::Settings {
+                    field: "flight.fault",
+                    reason: format!(
+                        "[{k}] is at t = {} s, after the run ends (t_final = {} s), so it would \
+                         never happen; give t <= {} s or a longer run",
+                        Num(f.t),
+                        Num(settings.t_final),
+                        Num(settings.t_final)
+                    ),
+                });
+            }
             let i = match f.kind {
                 FaultKind::Rotor { quad, .. } | FaultKind::Quadrotor { quad } => quad,
                 FaultKind::Cable { cable } => cable,

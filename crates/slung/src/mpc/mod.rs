@@ -44,6 +44,9 @@ struct Nodes {
     unconverged: usize,
 }
 
+/// Most RK4 steps one prediction of the horizon may take (the default takes 60).
+pub const MAX_RK4_STEPS: usize = 10_000;
+
 /// The NMPC controller (see the module documentation).
 pub struct Nmpc {
     team: Team,
@@ -95,6 +98,21 @@ impl Nmpc {
         rule(
             s.max_step.is_finite() && s.max_step > 0.0,
             format!("max_step must be positive, got {}", s.max_step),
+        )?;
+        // Each control step integrates the whole horizon once per iteration: bound its
+        // RK4 steps so that a long horizon or a tiny step cannot stall the loop.
+        let per_interval = (s.horizon / s.nodes.max(1) as f64 / s.max_step).ceil();
+        let rk4_steps = per_interval * s.nodes as f64;
+        rule(
+            rk4_steps <= MAX_RK4_STEPS as f64,
+            format!(
+                "horizon {} s in {} intervals of RK4 steps up to max_step {} s takes {} steps per \
+                 control step, above the limit {MAX_RK4_STEPS}; give a shorter horizon or a longer max_step",
+                crate::numfmt::Num(s.horizon),
+                s.nodes,
+                crate::numfmt::Num(s.max_step),
+                crate::numfmt::Num(rk4_steps)
+            ),
         )?;
         rule(
             (1..=50).contains(&s.iterations),
@@ -243,6 +261,30 @@ impl Controller for Nmpc {
             nodes.unconverged,
             nodes.relaxed
         ))
+    }
+    /// Failed when a step's program found no answer (the step flew the previous plan,
+    /// open loop), or when the tension band was dropped at more than half the steps (the
+    /// band the run asked for did not hold).
+    fn verdict(&self) -> Result<(), String> {
+        let nodes = self.nodes.borrow();
+        let steps = nodes.times.len();
+        if nodes.failures > 0 {
+            return Err(format!(
+                "{} of {steps} NMPC steps found no QP solution and flew the previous plan open loop \
+                 (the separation, the tension band or the horizon may ask for what the team \
+                 cannot do)",
+                nodes.failures
+            ));
+        }
+        if 2 * nodes.relaxed > steps {
+            return Err(format!(
+                "the tension band was dropped at {} of {steps} NMPC steps (no point inside it); \
+                 widen the band (`tension_band`) or give it more iterations \
+                 (`band_iterations`)",
+                nodes.relaxed
+            ));
+        }
+        Ok(())
     }
 }
 

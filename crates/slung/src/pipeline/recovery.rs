@@ -256,6 +256,13 @@ impl Controller for Supervisor {
         };
         format!("{kind} with a supervisor for a lost quadrotor")
     }
+    fn verdict(&self) -> Result<(), String> {
+        self.flying.verdict()?;
+        match &*self.phase.borrow() {
+            Phase::After { controller } => controller.verdict(),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// A lost vehicle in a hover: the team's LQR at `control_rate`, quadrotor or cable

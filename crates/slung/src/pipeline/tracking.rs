@@ -204,6 +204,12 @@ impl<C: crate::control::Controller> crate::control::Controller for Shifted<C> {
     fn name(&self) -> String {
         self.inner.name()
     }
+    fn report(&self) -> Option<String> {
+        self.inner.report()
+    }
+    fn verdict(&self) -> Result<(), String> {
+        self.inner.verdict()
+    }
 }
 
 /// The slack intervals of every cable in a run that started at `x0` and lasted `t_end`.

@@ -393,3 +393,151 @@ fn flight_files_give_a_flight_or_a_clean_error() {
     println!("{} of {} flight files flown", flown.get(), config(5).cases);
     assert!(flown.get() > 5);
 }
+
+/// Geometric gains files: a clean error, or a controller whose short run ends finite or
+/// stops cleanly (never a panic, and within the run's bounds).
+#[test]
+fn gains_files_give_a_controller_or_a_clean_error() {
+    use slung::control::geometric::{GeometricController, GeometricGains};
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let hold = slung::Reference::hold(&team, &eq).unwrap();
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start] += 0.1;
+    let keys = [
+        ("load_frequency", 2.0),
+        ("load_damping", 0.9),
+        ("quad_frequency", 5.0),
+        ("quad_damping", 0.9),
+        ("attitude_frequency", 25.0),
+        ("attitude_damping", 0.9),
+        ("yaw_frequency", 4.0),
+        ("min_tension", 0.2),
+        ("max_tension", 5.0),
+    ];
+    let text = table(keys.iter().map(|&(k, v)| (k, number(v).boxed())).collect())
+        .prop_map(|body| format!("[geometric]\n{body}"));
+    let flown = std::cell::Cell::new(0);
+    proptest!(config(6), |(text in text)| {
+        let Ok(gains) = GeometricGains::parse(&text) else { return Ok(()) };
+        let Ok(c) = GeometricController::new(&team, hold.trajectory_arc(), gains) else { return Ok(()) };
+        let settings = SimSettings { t_final: 0.05, ..SimSettings::default() };
+        if let Ok(trace) = simulate(&team, &c, &x0, &settings, None) {
+            flown.set(flown.get() + 1);
+            prop_assert!(trace.states.iter().chain(&trace.inputs).all(|v| v.is_finite()));
+        }
+    });
+    println!("{} of {} gains files flown", flown.get(), config(6).cases);
+    assert!(flown.get() > 5);
+}
+
+/// NMPC settings drawn from plausible and hostile values: refused by name, or a
+/// controller whose control steps give finite thrusts within the rotor limits.
+#[test]
+fn nmpc_settings_give_a_controller_or_a_clean_error() {
+    use slung::mpc::{Nmpc, NmpcSettings};
+    let team = Team::open("paper2").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let hold = slung::Reference::hold(&team, &eq).unwrap();
+    let limits = team.rotor_limits();
+    let value = |typical: f64| {
+        prop_oneof![
+            8 => (0.5f64..2.0).prop_map(move |k| k * typical),
+            1 => Just(0.0),
+            1 => Just(-1.0),
+            1 => Just(f64::NAN),
+            1 => Just(1e9),
+            1 => Just(1e-9),
+        ]
+    };
+    let count = |typical: usize| prop_oneof![8 => 1..=typical, 1 => Just(0usize), 1 => Just(100_000usize)];
+    let settings = (
+        value(0.5),
+        count(10),
+        count(2),
+        value(0.02),
+        prop::option::weighted(0.3, (value(0.1), value(50.0))),
+        prop::option::weighted(0.2, value(0.3)),
+        any::<bool>(),
+    );
+    let built = std::cell::Cell::new(0);
+    proptest!(config(7), |((horizon, nodes, iterations, max_step, band, separation, constrained) in settings)| {
+        let s = NmpcSettings {
+            horizon,
+            nodes,
+            iterations,
+            max_step,
+            tension_band: band.map(|(a, b)| [a, b]),
+            separation,
+            tension_constraints: constrained,
+            ..NmpcSettings::default()
+        };
+        let Ok(c) = Nmpc::new(&team, hold.trajectory_arc(), s) else { return Ok(()) };
+        built.set(built.get() + 1);
+        let mut u = vec![0.0; limits.len()];
+        let mut x = eq.state.clone();
+        x[team.layout().load_position().start] += 0.05;
+        for k in 0..2 {
+            c.control(0.01 * k as f64, &x, &mut u);
+            prop_assert!(u.iter().zip(&limits).all(|(v, m)| v.is_finite() && *v >= 0.0 && v <= m), "{u:?}");
+        }
+    });
+    println!("{} of {} NMPC settings built", built.get(), config(7).cases);
+    assert!(built.get() > 5);
+}
+
+/// Waypoint files for a rigid load (attitudes and cable forces, right and wrong): a
+/// plan whose margins are finite, or a clean error.
+#[test]
+fn rigid_waypoint_files_give_a_plan_or_a_clean_error() {
+    let team = Team::open("triangle3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let settings = FlatSettings {
+        sample_dt: 0.05,
+        ..FlatSettings::default()
+    };
+    let point = (
+        0.5f64..3.0,
+        numbers(0.5, 3),
+        prop::option::weighted(0.7, numbers(0.3, 3)),
+        prop::option::weighted(0.1, prop::collection::vec(numbers(2.0, 3), 0..5)),
+        prop::option::weighted(0.05, prop::collection::vec(numbers(1.0, 3), 0..4)),
+    );
+    let text = prop::collection::vec(point, 0..5).prop_map(|points| {
+        let mut t = 0.0;
+        let mut text = String::new();
+        for (k, (step, load, attitude, forces, tensions)) in points.into_iter().enumerate() {
+            if k > 0 {
+                t += step;
+            }
+            text.push_str(&format!("[[waypoint]]\nt = {t:?}\nload = {load}\n"));
+            if let Some(a) = attitude {
+                text.push_str(&format!("load_attitude = {a}\n"));
+            }
+            if let Some(f) = forces {
+                text.push_str(&format!("cable_forces = [{}]\n", f.join(", ")));
+            }
+            if let Some(f) = tensions {
+                text.push_str(&format!("tensions = [{}]\n", f.join(", ")));
+            }
+        }
+        text
+    });
+    let planned = std::cell::Cell::new(0);
+    proptest!(config(8), |(text in text)| {
+        let Ok(w) = Waypoints::parse(&text, team.n()) else { return Ok(()) };
+        if let Ok(plan) = plan_flat(&team, &eq, &w, &settings) {
+            planned.set(planned.get() + 1);
+            prop_assert!(plan.margins().max_residual.is_finite());
+            prop_assert!(plan.margins().min_tension.value.is_finite());
+        }
+    });
+    println!(
+        "{} of {} rigid waypoint files planned",
+        planned.get(),
+        config(8).cases
+    );
+    assert!(planned.get() > 5, "{} plans", planned.get());
+}

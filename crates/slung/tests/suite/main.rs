@@ -12,6 +12,7 @@ mod flatness;
 mod flight;
 mod fuzz;
 mod geometric;
+mod hardening;
 mod integrators;
 mod interior_point;
 mod lqr;

@@ -173,6 +173,23 @@ pub(super) fn check(team: &Team, s: &EquilibriumSettings) -> Result<(), Equilibr
             format!("is {}; use a non-negative margin such as 0.002 m", Num(s.delta)),
         );
     }
+    // A cable stretched by delta pulls its quadrotor with at least K delta; the rotors'
+    // thrust must balance that and the weight, so K delta <= 4 u_max + m g.
+    for (i, (q, c)) in team.quads.iter().zip(&team.cables).enumerate() {
+        let most = 4.0 * q.max_rotor_thrust + q.mass * team.gravity;
+        if c.stiffness * s.delta > most {
+            return bad(
+                "delta",
+                format!(
+                    "is {} m: cable {i} stretched that far pulls with K delta = {:.3} N, more than \
+                     quadrotor {i} can hold (4 u_max + m g = {most:.3} N); give delta below {} m",
+                    Num(s.delta),
+                    c.stiffness * s.delta,
+                    Num(most / c.stiffness)
+                ),
+            );
+        }
+    }
     if !(s.d_min.is_finite() && s.d_min >= 0.0) {
         return bad(
             "d_min",

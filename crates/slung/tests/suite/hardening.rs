@@ -1,0 +1,66 @@
+//! Figures a run reports are the run's: what the summary counts is what the trace
+//! holds.
+
+use slung::flight::Flight;
+use slung::{ControllerKind, DesignSettings, Reference, SimSettings, Team};
+
+/// The fraction of (rotor, sample) pairs of a trace at 0 or at its rotor's `u_max`.
+fn at_limits(team: &Team, inputs: &[f64]) -> f64 {
+    let limits = team.rotor_limits();
+    let at = inputs
+        .chunks_exact(limits.len())
+        .flat_map(|u| u.iter().zip(&limits))
+        .filter(|(v, m)| **v == 0.0 || *v == *m)
+        .count();
+    at as f64 / inputs.len() as f64
+}
+
+/// Every feedback controller clamps inside itself; the run's saturated fraction must
+/// still count the rotors its commands hold at a limit. A load dropped 1.5 m below its
+/// place drives rotors to both limits for every kind.
+#[test]
+fn saturation_is_counted_where_the_command_leaves_every_controller() {
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let hold = Reference::hold(&team, &eq).unwrap();
+    let mut x0 = eq.state.clone();
+    for j in lay.load_position() {
+        x0[j] += [0.8, -0.6, -1.5][j - lay.load_position().start];
+    }
+    let settings = SimSettings {
+        t_final: 1.0,
+        ..SimSettings::default()
+    };
+    let rated = Flight {
+        control_rate: Some(100.0),
+        ..Flight::default()
+    };
+    for kind in ControllerKind::ALL
+        .into_iter()
+        .filter(|k| k.holds() && k.is_feedback())
+    {
+        let flight = kind.needs_control_rate().then_some(&rated);
+        let design_settings = DesignSettings {
+            flight: flight.cloned(),
+            ..DesignSettings::default()
+        };
+        let design = slung::registry::design(kind, &team, &hold, &design_settings).unwrap();
+        let trace = slung::run(&team, &*design.build(), &x0, &settings, flight, None).unwrap();
+        let in_trace = at_limits(&team, &trace.inputs);
+        let reported = trace.stats.saturated_fraction;
+        println!("{kind}: {reported:.4} reported, {in_trace:.4} in the trace");
+        assert!(in_trace > 0.01, "{kind}: the start should saturate ({in_trace})");
+        if flight.is_none() {
+            // The ideal run counts the very commands the trace records.
+            assert_eq!(reported, in_trace, "{kind}");
+        } else {
+            // The flight loop counts at its control instants, the trace holds each
+            // command until the next: the same 100 Hz commands, sampled at 100 Hz.
+            assert!(
+                (reported - in_trace).abs() < 0.05 * in_trace + 0.01,
+                "{kind}: {reported} against {in_trace}"
+            );
+        }
+    }
+}
