@@ -264,7 +264,7 @@ fn odd_geometry_is_refused_with_the_field_named() {
     refused(
         cmd("report --scenario paper3")
             .arg("--trace", &rigid)
-            .arg("--out", &d.join("report")),
+            .arg("--out", d.join("report")),
         &["rigid load", "point load"],
     );
 }
