@@ -53,9 +53,16 @@ pub struct DircolArgs {
     /// Duration of the move (s).
     #[arg(long, default_value_t = 3.0)]
     duration: f64,
-    /// Knots.
+    /// Knots (6 to 500).
     #[arg(long, default_value_t = 21)]
     knots: usize,
+    /// The largest dynamics mismatch on the spline between the knots (relative,
+    /// `|dx/dt - f| / max(1, |f|)`) a solved program may have and still be called a
+    /// trajectory; beyond it the command exits with status 3. 21 knots give 0.04 to 0.06
+    /// for 1 m moves of paper2 .. paper4 and box4; 9 knots give 0.14 (paper3) to 0.78
+    /// (triangle3).
+    #[arg(long, default_value_t = 0.1)]
+    max_mismatch: f64,
     /// Let interval lengths vary within this factor of uniform (1: uniform steps).
     #[arg(long, default_value_t = 1.0)]
     step_ratio: f64,
@@ -178,6 +185,7 @@ fn summary(sol: &DircolSolution) -> serde_json::Value {
 pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
     positive("--duration", a.duration)?;
+    positive("--max-mismatch", a.max_mismatch)?;
     positive("--sample", a.sample)?;
     if let Some(m) = a.min_spacing {
         positive("--min-spacing", m)?;
@@ -217,6 +225,8 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     out["cost_kind"] = json!(format!("{:?}", a.cost).to_lowercase());
     out["taut"] = json!(a.taut);
     let converged = sol.info.status.converged();
+    let mismatched = converged && !(sol.quality.max_defect <= a.max_mismatch);
+    out["failure"] = json!(mismatched.then(|| mismatch_failure(sol.quality.max_defect, a.max_mismatch)));
     if a.track && converged {
         let run = PlanTrack::default()
             .run(&team, &sol.trajectory, None)
@@ -275,6 +285,9 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             say!("  trajectory written to {p}");
         }
     }
+    if mismatched {
+        return Err(crate::RunFailed(mismatch_failure(sol.quality.max_defect, a.max_mismatch)).into());
+    }
     if !converged {
         bail!(
             "the solver did not converge ({:?} after {} iterations, constraint violation {:.1e}); nothing written. Try --guess flatness, another --seed, more --knots or a longer --duration",
@@ -284,6 +297,15 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// What a solved program whose spline misses the dynamics failed at.
+fn mismatch_failure(mismatch: f64, max: f64) -> String {
+    format!(
+        "the knots were solved, but between them the spline misses the dynamics by {:.2e} (relative), more than --max-mismatch {}: it is no trajectory of the team; give more --knots",
+        mismatch,
+        slung::numfmt::Num(max)
+    )
 }
 
 /// MODEL.md's CSV of the solution sampled every `dt`.
@@ -329,7 +351,8 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
         let mut worst_defect = 0.0f64;
         for seed in 0..k {
             let sol = dircol(team, start, goal, &s, &guess(a, Some(seed)), None)?;
-            let ok = sol.info.status.converged();
+            // Solved means a trajectory: converged, and the spline within --max-mismatch.
+            let ok = sol.info.status.converged() && sol.quality.max_defect <= a.max_mismatch;
             if ok {
                 solved += 1;
                 times.push(sol.wall_time);

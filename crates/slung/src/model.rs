@@ -76,6 +76,33 @@ pub struct RigidBody {
 }
 
 impl RigidBody {
+    /// Whether the attachment points lie on one line (to a millionth of their spread):
+    /// then no cable forces make a torque about that line, and no controller holds the
+    /// load's attitude about it.
+    pub fn collinear(&self) -> bool {
+        let r = &self.attachments;
+        let Some(&first) = r.first() else { return true };
+        let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+        let norm = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        let (far, spread) = r
+            .iter()
+            .map(|p| (*p, norm(sub(*p, first))))
+            .fold((first, 0.0), |best, p| if p.1 > best.1 { p } else { best });
+        if spread == 0.0 {
+            return true;
+        }
+        let d = sub(far, first).map(|v| v / spread);
+        r.iter().all(|p| {
+            let v = sub(*p, first);
+            let c = [
+                v[1] * d[2] - v[2] * d[1],
+                v[2] * d[0] - v[0] * d[2],
+                v[0] * d[1] - v[1] * d[0],
+            ];
+            norm(c) <= 1e-6 * spread
+        })
+    }
+
     /// The uniform box's inertia, `m / 12 (b^2 + c^2, a^2 + c^2, a^2 + b^2)`.
     pub fn box_inertia(mass: f64, size: [f64; 3]) -> [f64; 3] {
         let [a, b, c] = size;

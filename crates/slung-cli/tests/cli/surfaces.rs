@@ -268,3 +268,54 @@ fn odd_geometry_is_refused_with_the_field_named() {
         &["rigid load", "point load"],
     );
 }
+
+#[test]
+fn solvers_that_did_not_do_their_job_say_so_and_runs_are_bounded() {
+    let d = dir("solvers");
+    // Nine knots solve paper3's 2 m move, but the spline between them misses the
+    // dynamics by 0.135 (relative): no trajectory.
+    let out = d.join("move.csv");
+    let o = cmd("dircol --scenario paper3 --move 2 0 0 --knots 9 --json")
+        .out(&out)
+        .run();
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("give more --knots"), "{}", stderr(&o));
+    assert!(
+        json_of(&o)["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("--max-mismatch"))
+    );
+    // The same at 21 knots is a trajectory.
+    let o = cmd("dircol --scenario paper3 --move 2 0 0 --json").out(&out).ok();
+    assert!(json_of(&o)["failure"].is_null());
+    refused(
+        cmd("dircol --move 1 0 0 --knots 5"),
+        &["knots must be from 6 to 500"],
+    );
+    // An NMPC horizon that would take a billion RK4 steps per control step.
+    let flight = d.join("flight.toml");
+    std::fs::write(&flight, "[flight]\ncontrol_rate = 100\n").unwrap();
+    refused(
+        cmd("simulate --controller nmpc --t-final 0.1 --nmpc-horizon 1e9")
+            .arg("--flight", &flight)
+            .out(&d.join("run.csv")),
+        &["horizon", "steps per control step", "shorter horizon"],
+    );
+    // A bar on three collinear attachments: no controller holds its roll.
+    let bar = d.join("bar.toml");
+    std::fs::write(
+        &bar,
+        "[load]\nkind = \"rigid\"\nmass = 0.6\ninertia = [0.002, 0.05, 0.05]\n\
+         attachments = [[-0.5, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, 0.0, 0.0]]\n[team]\ncount = 3\n",
+    )
+    .unwrap();
+    refused(
+        cmd("simulate --controller geometric --equilibrium solve --t-final 0.05")
+            .arg("--scenario", &bar)
+            .out(&d.join("run.csv")),
+        &[
+            "on one line",
+            "geometric controller cannot hold the load's attitude",
+        ],
+    );
+}

@@ -123,6 +123,11 @@ pub enum GeometricError {
     /// The reference is of another team.
     #[error("the reference trajectory is of another team's layout")]
     Layout,
+    /// A rigid load whose attitude no cable forces control.
+    #[error(
+        "the rigid load's attachment points are on one line: no cable forces make a torque about it, so the geometric controller cannot hold the load's attitude (its allocation would never settle); tie the cables at three or more points that are not on one line"
+    )]
+    Uncontrollable,
 }
 
 /// Cable forces `mu_i` closest to `reference` (sum of squared changes) that sum to
@@ -346,6 +351,9 @@ impl GeometricController {
     ) -> Result<Self, GeometricError> {
         if reference.layout() != team.layout() {
             return Err(GeometricError::Layout);
+        }
+        if team.rigid_body().is_some_and(|b| b.collinear()) {
+            return Err(GeometricError::Uncontrollable);
         }
         let positive = [
             ("load_frequency", gains.load_frequency),

@@ -40,6 +40,10 @@ pub enum Duration {
 /// Most knots of a transcription (the sparse KKT system of 500 knots for n = 3 has
 /// about 60,000 rows).
 pub const MAX_KNOTS: usize = 500;
+/// Fewest knots of a transcription: with 5 or fewer the interior point finds too few
+/// degrees of freedom once the start, the goal and the spacing rows are counted (seen
+/// for n = 2, 3 and 6 and for rigid loads alike), so no such program can be solved.
+pub const MIN_KNOTS: usize = 6;
 /// Most quadrotors direct collocation takes.
 pub const MAX_TEAM: usize = 8;
 
@@ -157,8 +161,11 @@ impl DircolSettings {
     /// Checks every field, naming the one at fault.
     pub fn validate(&self) -> Result<(), DircolError> {
         let bad = |m: String| Err(DircolError::Settings(m));
-        if !(3..=MAX_KNOTS).contains(&self.knots) {
-            return bad(format!("knots must be from 3 to {MAX_KNOTS}, got {}", self.knots));
+        if !(MIN_KNOTS..=MAX_KNOTS).contains(&self.knots) {
+            return bad(format!(
+                "knots must be from {MIN_KNOTS} to {MAX_KNOTS}, got {}",
+                self.knots
+            ));
         }
         match self.duration {
             Duration::Fixed(t) if !(t > 0.0 && t.is_finite()) => {
