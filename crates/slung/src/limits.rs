@@ -75,12 +75,25 @@ pub fn check(what: impl Into<String>, size: f64, limit: f64, unit: &'static str)
     }
 }
 
+/// How long a read from a pipe or FIFO waits for its next bytes before it gives up.
+pub const PIPE_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(30);
+
 /// Reads a text file of at most `max_bytes` bytes (UTF-8, a leading byte-order mark
 /// dropped). A longer file, or an endless one (`/dev/zero`), stops at the limit with an
-/// error of kind `InvalidData` that says so; so does text that is not UTF-8.
+/// error of kind `InvalidData` that says so; so does text that is not UTF-8. A pipe or
+/// FIFO is opened without blocking and read until its writer closes it after writing,
+/// failing with `TimedOut` when no byte arrives for [`PIPE_TIMEOUT`] (a FIFO nobody
+/// writes into): no input can hang a run.
 pub fn read_text(path: &std::path::Path, max_bytes: u64) -> std::io::Result<String> {
     use std::io::Read;
-    let file = std::fs::File::open(path)?;
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let fifo = std::fs::metadata(path).is_ok_and(|m| m.file_type().is_fifo());
+    // O_NONBLOCK (Linux): open returns at once, reads say WouldBlock until data comes.
+    const NONBLOCK: i32 = 0o4000;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(if fifo { NONBLOCK } else { 0 })
+        .open(path)?;
     if file.metadata()?.is_dir() {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
@@ -88,7 +101,49 @@ pub fn read_text(path: &std::path::Path, max_bytes: u64) -> std::io::Result<Stri
         ));
     }
     let mut bytes = Vec::new();
-    file.take(max_bytes + 1).read_to_end(&mut bytes)?;
+    if fifo {
+        let mut chunk = [0u8; 8192];
+        let mut idle = std::time::Instant::now();
+        let mut file = file;
+        while bytes.len() as u64 <= max_bytes {
+            match file.read(&mut chunk) {
+                // End of data once some came; before that, no writer has come yet.
+                Ok(0) if !bytes.is_empty() => break,
+                Ok(0) => {
+                    if idle.elapsed() > PIPE_TIMEOUT {
+                        return Err(std::io::Error::new(
+                            std::io::ErrorKind::TimedOut,
+                            format!(
+                                "nothing came through the pipe for {} s (no program writes into it); write the input into it, or give a file",
+                                PIPE_TIMEOUT.as_secs()
+                            ),
+                        ));
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Ok(k) => {
+                    bytes.extend_from_slice(&chunk[..k]);
+                    idle = std::time::Instant::now();
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if idle.elapsed() > PIPE_TIMEOUT {
+                        return Err(std::io::Error::new(
+                            std::io::ErrorKind::TimedOut,
+                            format!(
+                                "no data arrived for {} s from the pipe; write the input into it, or give a file",
+                                PIPE_TIMEOUT.as_secs()
+                            ),
+                        ));
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+    } else {
+        file.take(max_bytes + 1).read_to_end(&mut bytes)?;
+    }
     if bytes.len() as u64 > max_bytes {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,

@@ -14,7 +14,7 @@ use crate::control::discrete::{
     DiscreteLqr, DiscreteLqrController, DiscreteTvlqr, DiscreteTvlqrController, discrete_tvlqr, dlqr,
     dlqr_integral,
 };
-use crate::control::geometric::{GeometricController, GeometricGains};
+use crate::control::geometric::{DecoupledController, GeometricController, GeometricGains};
 use crate::control::{
     ConstantController, Controller, HoverController, Lqr, LqrController, LqrError, LqrWeights,
     RiccatiSettings, TimeVaryingLqr, TvlqrController, ZeroController, finite_horizon_lqr, lqr, tvlqr_to_rest,
@@ -48,11 +48,13 @@ pub enum ControllerKind {
     Geometric,
     /// Nonlinear MPC.
     Nmpc,
+    /// Every quadrotor on its own SE(3) position loop, no load feedback (the baseline).
+    Decoupled,
 }
 
 impl ControllerKind {
     /// Every kind, in the order `--help` lists them.
-    pub const ALL: [ControllerKind; 9] = [
+    pub const ALL: [ControllerKind; 10] = [
         ControllerKind::Zero,
         ControllerKind::Hover,
         ControllerKind::Constant,
@@ -62,6 +64,7 @@ impl ControllerKind {
         ControllerKind::Dlqr,
         ControllerKind::Geometric,
         ControllerKind::Nmpc,
+        ControllerKind::Decoupled,
     ];
 
     /// The name the CLI and Python use.
@@ -76,6 +79,7 @@ impl ControllerKind {
             ControllerKind::Dlqr => "dlqr",
             ControllerKind::Geometric => "geometric",
             ControllerKind::Nmpc => "nmpc",
+            ControllerKind::Decoupled => "decoupled",
         }
     }
 
@@ -100,6 +104,9 @@ impl ControllerKind {
             }
             ControllerKind::Nmpc => {
                 "Nonlinear MPC: multiple shooting, one structured QP per control step, rotor bounds and a tension band (needs `control_rate`)."
+            }
+            ControllerKind::Decoupled => {
+                "The baseline: every quadrotor holds its place on the reference with the SE(3) law, its cable's reference force fed forward, no load feedback."
             }
         }
     }
@@ -131,6 +138,7 @@ impl ControllerKind {
                 | ControllerKind::Dlqr
                 | ControllerKind::Geometric
                 | ControllerKind::Nmpc
+                | ControllerKind::Decoupled
         )
     }
 
@@ -274,6 +282,7 @@ enum Inner {
     DiscreteTv(Box<DiscreteTvlqr>, f64),
     Geometric(Arc<dyn Trajectory + Send + Sync>, GeometricGains),
     Nmpc(Arc<dyn Trajectory + Send + Sync>, Box<NmpcSettings>),
+    Decoupled(Arc<dyn Trajectory + Send + Sync>),
 }
 
 impl Design {
@@ -336,6 +345,10 @@ impl Design {
             Inner::DiscreteTv(d, latency) => Box::new(DiscreteTvlqrController::new(d, team, *latency)),
             Inner::Geometric(r, gains) => Box::new(
                 GeometricController::new(team, r.clone(), *gains).expect("checked when it was designed"),
+            ),
+            Inner::Decoupled(r) => Box::new(
+                DecoupledController::new(team, r.clone(), GeometricGains::default())
+                    .expect("checked when it was designed"),
             ),
             Inner::Nmpc(r, settings) => {
                 let m = Nmpc::new(team, r.clone(), settings.as_ref().clone())
@@ -524,6 +537,15 @@ pub fn design(
             let s = settings.nmpc.clone().unwrap_or_default();
             Nmpc::new(team, reference.trajectory.clone(), s.clone()).map_err(|e| refuse(e.to_string()))?;
             Inner::Nmpc(reference.trajectory.clone(), Box::new(s))
+        }
+        (K::Decoupled, _) => {
+            DecoupledController::new(team, reference.trajectory.clone(), GeometricGains::default())
+                .map_err(|e| refuse(e.to_string()))?;
+            note = Some(
+                "decoupled: each quadrotor on its own SE(3) position loop (5 rad/s) with the reference's cable force fed forward; no load feedback"
+                    .into(),
+            );
+            Inner::Decoupled(reference.trajectory.clone())
         }
         (K::Fhlqr, None) => unreachable!("refused above: fhlqr does not track"),
     };

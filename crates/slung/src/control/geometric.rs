@@ -342,6 +342,74 @@ impl std::fmt::Debug for GeometricController {
     }
 }
 
+/// Every loop gain positive and finite, or the one that is not, named.
+fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
+    let positive = [
+        ("load_frequency", gains.load_frequency),
+        ("load_damping", gains.load_damping),
+        ("quad_frequency", gains.quad_frequency),
+        ("quad_damping", gains.quad_damping),
+        ("attitude_frequency", gains.attitude_frequency),
+        ("attitude_damping", gains.attitude_damping),
+        ("yaw_frequency", gains.yaw_frequency),
+    ];
+    for (field, value) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(GeometricError::Gain {
+                field,
+                value,
+                rule: "give a positive, finite value",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Quadrotor `i`'s rotor thrusts for the desired force `f_des` (world frame, N) by the
+/// SE(3) law: body z along the force, the reference's yaw, thrust the force's part along
+/// the body z axis, moments from the attitude error on SO(3) (yaw on its own, slower
+/// loop: the rotors' yaw authority `k_m` is small) with the gyroscopic term.
+fn se3_rotors(
+    team: &Team,
+    i: usize,
+    x: &[f64],
+    x_ref: &[f64],
+    f_des: [f64; 3],
+    gains: &GeometricGains,
+) -> [f64; 4] {
+    let lay = team.layout();
+    let v3 =
+        |v: &[f64], r: std::ops::Range<usize>| -> [f64; 3] { [v[r.start], v[r.start + 1], v[r.start + 2]] };
+    let (wa, za) = (gains.attitude_frequency, gains.attitude_damping);
+    let qi: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("quaternion");
+    let r = quat_to_matrix(qi);
+    let qr: [f64; 4] = x_ref[lay.quad_quaternion(i)].try_into().expect("quaternion");
+    let rr = quat_to_matrix(qr);
+    let psi = rr[1][0].atan2(rr[0][0]);
+    let fn_ = norm(f_des);
+    let b3d = if fn_ > 1e-9 {
+        scale(f_des, 1.0 / fn_)
+    } else {
+        [0.0, 0.0, 1.0]
+    };
+    let rd = rotation_from_z_yaw(b3d, psi);
+    let thrust = dot(f_des, [r[0][2], r[1][2], r[2][2]]).max(0.0);
+    let e_r = attitude_error(r, rd);
+    let w = v3(x, lay.quad_rate(i));
+    let w_ref = v3(x_ref, lay.quad_rate(i));
+    // Desired rate in the body frame: the reference's, carried by R^T R_d.
+    let wd = matvec(matmul(transpose(r), rd), w_ref);
+    let e_w = sub(w, wd);
+    let j = team.quads()[i].inertia;
+    let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
+    let gyro = cross(w, jw);
+    let moment: [f64; 3] = std::array::from_fn(|k| {
+        let w_k = if k == 2 { gains.yaw_frequency } else { wa };
+        -j[k] * w_k * w_k * e_r[k] - 2.0 * za * j[k] * w_k * e_w[k] + gyro[k]
+    });
+    team.unmix(i, thrust, moment)
+}
+
 impl GeometricController {
     /// The controller of `team` about `reference` (point or rigid load).
     pub fn new<T: Trajectory + Send + Sync + 'static>(
@@ -355,24 +423,7 @@ impl GeometricController {
         if team.rigid_body().is_some_and(|b| b.collinear()) {
             return Err(GeometricError::Uncontrollable);
         }
-        let positive = [
-            ("load_frequency", gains.load_frequency),
-            ("load_damping", gains.load_damping),
-            ("quad_frequency", gains.quad_frequency),
-            ("quad_damping", gains.quad_damping),
-            ("attitude_frequency", gains.attitude_frequency),
-            ("attitude_damping", gains.attitude_damping),
-            ("yaw_frequency", gains.yaw_frequency),
-        ];
-        for (field, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(GeometricError::Gain {
-                    field,
-                    value,
-                    rule: "give a positive, finite value",
-                });
-            }
-        }
+        check_loop_gains(&gains)?;
         let lift: f64 = team
             .quads()
             .iter()
@@ -515,7 +566,6 @@ impl Controller for GeometricController {
             self.fallbacks.set(self.fallbacks.get() + 1);
         }
         let (wq, zq) = (self.gains.quad_frequency, self.gains.quad_damping);
-        let (wa, za) = (self.gains.attitude_frequency, self.gains.attitude_damping);
         for (i, quad) in team.quads().iter().enumerate() {
             let cable = &team.cables()[i];
             // Where the cable force puts the quadrotor: its direction, stretched.
@@ -552,31 +602,7 @@ impl Controller for GeometricController {
             let f_des: [f64; 3] = std::array::from_fn(|j| {
                 m * (ad[j] + g * e3[j]) + cable_ff[j] - m * wq * wq * ex[j] - 2.0 * zq * m * wq * ev[j]
             });
-            // Attitude: body z along the desired force, the reference's yaw.
-            let qi: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("quaternion");
-            let r = quat_to_matrix(qi);
-            let qr: [f64; 4] = x_ref[lay.quad_quaternion(i)].try_into().expect("quaternion");
-            let rr = quat_to_matrix(qr);
-            let psi = rr[1][0].atan2(rr[0][0]);
-            let fn_ = norm(f_des);
-            let b3d = if fn_ > 1e-9 { scale(f_des, 1.0 / fn_) } else { e3 };
-            let rd = rotation_from_z_yaw(b3d, psi);
-            let thrust = dot(f_des, [r[0][2], r[1][2], r[2][2]]).max(0.0);
-            let e_r = attitude_error(r, rd);
-            let w = v3(x, lay.quad_rate(i));
-            let w_ref = v3(x_ref, lay.quad_rate(i));
-            // Desired rate in the body frame: the reference's, carried by R^T R_d.
-            let wd = matvec(matmul(transpose(r), rd), w_ref);
-            let e_w = sub(w, wd);
-            let j = quad.inertia;
-            let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
-            let gyro = cross(w, jw);
-            let moment: [f64; 3] = std::array::from_fn(|k| {
-                // Yaw has little authority (k_m): its own, slower loop.
-                let w_k = if k == 2 { self.gains.yaw_frequency } else { wa };
-                -j[k] * w_k * w_k * e_r[k] - 2.0 * za * j[k] * w_k * e_w[k] + gyro[k]
-            });
-            u[lay.quad_input(i)].copy_from_slice(&team.unmix(i, thrust, moment));
+            u[lay.quad_input(i)].copy_from_slice(&se3_rotors(team, i, x, x_ref, f_des, &self.gains));
         }
     }
     fn name(&self) -> String {
@@ -587,5 +613,87 @@ impl Controller for GeometricController {
         Some(format!(
             "allocation: {calls} calls, {fallbacks} whose active set did not settle (equality kept)"
         ))
+    }
+}
+
+/// The baseline the cascade's load loop is measured against: every quadrotor holds its
+/// own place on the reference by the same SE(3) law (its position loop at
+/// `quad_frequency`, the attitude loops of the cascade), with the reference's cable
+/// force fed forward, and nothing fed back from the load. The load is held only through
+/// the cables' geometry and damping: a disturbance of the load decays as slowly as the
+/// cables let it, where the cascade steers the load itself. Point or rigid load.
+pub struct DecoupledController {
+    team: Team,
+    reference: Arc<dyn Trajectory + Send + Sync>,
+    gains: GeometricGains,
+    scratch: RefCell<(Vec<f64>, Vec<f64>, Vec<f64>)>,
+}
+
+impl std::fmt::Debug for DecoupledController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DecoupledController")
+            .field("gains", &self.gains)
+            .finish()
+    }
+}
+
+impl DecoupledController {
+    /// The controller of `team` about `reference`; of `gains` it uses the quadrotors'
+    /// position and attitude loops.
+    pub fn new<T: Trajectory + Send + Sync + 'static>(
+        team: &Team,
+        reference: T,
+        gains: GeometricGains,
+    ) -> Result<Self, GeometricError> {
+        if reference.layout() != team.layout() {
+            return Err(GeometricError::Layout);
+        }
+        check_loop_gains(&gains)?;
+        let lay = team.layout();
+        Ok(Self {
+            team: team.clone(),
+            reference: Arc::new(reference),
+            gains,
+            scratch: RefCell::new((
+                vec![0.0; lay.state_len()],
+                vec![0.0; lay.input_len()],
+                vec![0.0; lay.state_len()],
+            )),
+        })
+    }
+}
+
+impl Controller for DecoupledController {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let team = &self.team;
+        let lay = team.layout();
+        let g = team.gravity();
+        let mut s = self.scratch.borrow_mut();
+        let (x_ref, u_ref, dx_ref) = &mut *s;
+        self.reference.state_input(t, x_ref, u_ref);
+        team.f(x_ref, u_ref, dx_ref);
+        let v3 = |v: &[f64], r: std::ops::Range<usize>| -> [f64; 3] {
+            [v[r.start], v[r.start + 1], v[r.start + 2]]
+        };
+        let tensions = team.tensions(x_ref);
+        let (wq, zq) = (self.gains.quad_frequency, self.gains.quad_damping);
+        for (i, quad) in team.quads().iter().enumerate() {
+            // The reference's pull of cable i on its quadrotor, fed forward.
+            let xi_ref = v3(x_ref, lay.quad_position(i));
+            let along = sub(xi_ref, team.anchor(x_ref, i).0);
+            let cable_ff = scale(along, tensions[i] / norm(along).max(1e-12));
+            let ex = sub(v3(x, lay.quad_position(i)), xi_ref);
+            let ev = sub(v3(x, lay.quad_velocity(i)), v3(x_ref, lay.quad_velocity(i)));
+            let ad = v3(dx_ref, lay.quad_velocity(i));
+            let m = quad.mass;
+            let f_des: [f64; 3] = std::array::from_fn(|j| {
+                let gravity = if j == 2 { g } else { 0.0 };
+                m * (ad[j] + gravity) + cable_ff[j] - m * wq * wq * ex[j] - 2.0 * zq * m * wq * ev[j]
+            });
+            u[lay.quad_input(i)].copy_from_slice(&se3_rotors(team, i, x, x_ref, f_des, &self.gains));
+        }
+    }
+    fn name(&self) -> String {
+        "decoupled".into()
     }
 }

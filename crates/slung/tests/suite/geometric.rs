@@ -295,3 +295,70 @@ fn rigid_loads_are_held_and_caught() {
     assert!(pos < 1e-4 && att < 1e-3, "{pos} {att}");
     assert!(!trace.switches.is_empty());
 }
+
+/// The decoupled baseline holds every quadrotor on its place (a displaced quadrotor
+/// returns at its position loop's rate) and leaves the load to the cables. With two
+/// quadrotors the load hangs from a line, and nothing damps its swing about that line
+/// but the cables (whose damping acts only along them): the swing stays, where the
+/// cascade, which steers the load, settles it.
+#[test]
+fn the_decoupled_baseline_holds_the_quadrotors_and_leaves_the_load_to_the_cables() {
+    use slung::control::geometric::DecoupledController;
+    let decoupled = |team: &Team, eq: &Equilibrium| {
+        let reference = SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap();
+        DecoupledController::new(team, reference, GeometricGains::default()).unwrap()
+    };
+    let team = Team::open("paper3").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    // At the equilibrium: its thrusts.
+    let mut u = vec![0.0; lay.input_len()];
+    decoupled(&team, &eq).control(0.0, &eq.state, &mut u);
+    let off = u
+        .iter()
+        .zip(&eq.input)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(off < 1e-9, "{off}");
+    // Quadrotor 0 displaced 0.2 m: back within a millimetre in 4 s (its loop's envelope,
+    // exp(-0.9 * 5 * 4) = 1.5e-8, leaves the cables' pull on it to decay).
+    let mut x0 = eq.state.clone();
+    x0[lay.quad_position(0).start] += 0.2;
+    let trace = simulate(&team, &decoupled(&team, &eq), &x0, &settings(4.0), None).unwrap();
+    let last = trace.states.chunks_exact(lay.state_len()).last().unwrap();
+    let quad_error = lay
+        .quad_position(0)
+        .map(|j| (last[j] - eq.state[j]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    println!("decoupled: quadrotor 0 from 0.2 m to {quad_error:.2e} m in 4 s");
+    assert!(quad_error < 1e-3, "{quad_error}");
+    // Two quadrotors, the load pushed 0.1 m across the line between them.
+    let team = Team::open("paper2").unwrap();
+    let lay = team.layout();
+    let eq = symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let (p0, p1) = (lay.quad_position(0).start, lay.quad_position(1).start);
+    let line = [eq.state[p1] - eq.state[p0], eq.state[p1 + 1] - eq.state[p0 + 1]];
+    let across = [-line[1], line[0]];
+    let k = 0.1 / (across[0].hypot(across[1]));
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start] += k * across[0];
+    x0[lay.load_position().start + 1] += k * across[1];
+    let swing = |c: &dyn Controller| {
+        let trace = simulate(&team, c, &x0, &settings(6.0), None).unwrap();
+        // The largest load error over the last second.
+        trace
+            .states
+            .chunks_exact(lay.state_len())
+            .zip(&trace.times)
+            .filter(|(_, t)| **t >= 5.0)
+            .map(|(x, _)| load_error(&team, x, &eq.state))
+            .fold(0.0, f64::max)
+    };
+    let (baseline, cascade) = (swing(&decoupled(&team, &eq)), swing(&hold(&team, &eq)));
+    println!(
+        "paper2, load 0.1 m across the line, largest error in 5..6 s: decoupled {baseline:.2e} m, cascade {cascade:.2e} m"
+    );
+    assert!(baseline > 0.03, "the swing should persist: {baseline}");
+    assert!(cascade < 0.1 * baseline, "{cascade} against {baseline}");
+}

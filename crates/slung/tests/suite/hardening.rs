@@ -64,3 +64,31 @@ fn saturation_is_counted_where_the_command_leaves_every_controller() {
         }
     }
 }
+
+/// A FIFO is read without blocking on its open: a writer that comes later is waited
+/// for (up to `PIPE_TIMEOUT`), and what it writes is read whole.
+#[test]
+fn a_fifo_is_read_whole_from_a_writer_that_comes_later() {
+    let dir = std::env::temp_dir().join(format!("slung-fifo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("scenario.toml");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        println!("no mkfifo here: skipped");
+        return;
+    }
+    let text = "name = \"late\"\n[team]\ncount = 3\n".to_string() + &"# padding\n".repeat(2000);
+    let writer = {
+        let (fifo, text) = (fifo.clone(), text.clone());
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            std::fs::write(&fifo, text).unwrap();
+        })
+    };
+    let read = slung::limits::read_text(&fifo, 1 << 20).unwrap();
+    writer.join().unwrap();
+    assert_eq!(read, text);
+    let team = slung::Scenario::parse(&read).unwrap().team().unwrap();
+    assert_eq!(team.n(), 3);
+}
