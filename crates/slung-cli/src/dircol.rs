@@ -63,6 +63,9 @@ pub struct DircolArgs {
     /// (triangle3).
     #[arg(long, default_value_t = 0.1)]
     max_mismatch: f64,
+    /// Wall-time limit of the solve, all restarts together (s).
+    #[arg(long, default_value_t = 60.0)]
+    max_time: f64,
     /// Let interval lengths vary within this factor of uniform (1: uniform steps).
     #[arg(long, default_value_t = 1.0)]
     step_ratio: f64,
@@ -138,6 +141,10 @@ fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
         taut_margin: a.taut.then_some(a.taut_margin),
         min_spacing: a.min_spacing,
         step_ratio: a.step_ratio,
+        solver: slung::opt::SolverSettings {
+            max_wall_time: a.max_time,
+            ..DircolSettings::default().solver
+        },
         ..DircolSettings::default()
     }
 }
@@ -186,6 +193,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
     positive("--duration", a.duration)?;
     positive("--max-mismatch", a.max_mismatch)?;
+    positive("--max-time", a.max_time)?;
     positive("--sample", a.sample)?;
     if let Some(m) = a.min_spacing {
         positive("--min-spacing", m)?;
@@ -287,6 +295,14 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     }
     if mismatched {
         return Err(crate::RunFailed(mismatch_failure(sol.quality.max_defect, a.max_mismatch)).into());
+    }
+    if sol.info.status == slung::opt::SolveStatus::MaxTime {
+        bail!(
+            "the solver stopped at its time limit, --max-time {} s, after {} iterations (constraint violation {:.1e}); nothing written. Give a longer --max-time, or make the problem smaller (fewer --knots, a shorter move)",
+            slung::numfmt::Num(a.max_time),
+            sol.info.iterations,
+            sol.info.constraint_violation
+        );
     }
     if !converged {
         bail!(

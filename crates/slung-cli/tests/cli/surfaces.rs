@@ -292,6 +292,13 @@ fn solvers_that_did_not_do_their_job_say_so_and_runs_are_bounded() {
         cmd("dircol --move 1 0 0 --knots 5"),
         &["knots must be from 6 to 500"],
     );
+    // A solve is bounded by --max-time over all its restarts, and says so.
+    let clock = std::time::Instant::now();
+    refused(
+        cmd("dircol --scenario box4 --move 1 0 0 --max-time 0.2"),
+        &["time limit, --max-time 0.2 s", "Give a longer --max-time"],
+    );
+    assert!(clock.elapsed().as_secs_f64() < 30.0);
     // An NMPC horizon that would take a billion RK4 steps per control step.
     let flight = d.join("flight.toml");
     std::fs::write(&flight, "[flight]\ncontrol_rate = 100\n").unwrap();

@@ -476,7 +476,9 @@ fn initial_point(
 ///
 /// Returns the solution whatever the solver's status (check
 /// [`DircolSolution::acceptable`] and `info.status`); a failed solve is restarted up to
-/// `settings.restarts` times. Errors only for settings or endpoints that cannot be
+/// `settings.restarts` times, all attempts together within
+/// `settings.solver.max_wall_time` (a solve stopped by it ends with
+/// [`SolveStatus::MaxTime`](crate::opt::SolveStatus::MaxTime), and no restart follows). Errors only for settings or endpoints that cannot be
 /// transcribed, or a first guess that cannot be built.
 /// `progress` is called after every interior-point iteration.
 pub fn dircol(
@@ -549,7 +551,16 @@ pub fn dircol(
     let shared = progress.map(|p| std::sync::Arc::new(std::sync::Mutex::new(p)));
     let clock = std::time::Instant::now();
     let mut best: Option<DircolSolution> = None;
+    let mut made = 0;
     for (attempt, g) in guesses.iter().enumerate() {
+        let left = settings.solver.max_wall_time - clock.elapsed().as_secs_f64();
+        if attempt > 0 && left <= 0.0 {
+            break;
+        }
+        made = attempt + 1;
+        let mut attempt_settings = settings.clone();
+        attempt_settings.solver.max_wall_time = left.max(1e-3);
+        let settings = &attempt_settings;
         let tr = Transcription::new(
             team,
             (&start.state, &start.input),
@@ -584,15 +595,19 @@ pub fn dircol(
         if converged {
             return Ok(sol);
         }
+        let timed_out = sol.info.status == crate::opt::SolveStatus::MaxTime;
         if best
             .as_ref()
             .is_none_or(|b| sol.info.constraint_violation < b.info.constraint_violation)
         {
             best = Some(sol);
         }
+        if timed_out {
+            break;
+        }
     }
     let mut sol = best.expect("at least one attempt");
-    sol.attempts = guesses.len();
+    sol.attempts = made;
     sol.wall_time = clock.elapsed().as_secs_f64();
     Ok(sol)
 }
