@@ -47,7 +47,8 @@ pub struct DircolArgs {
     #[arg(long = "move", num_args = 3, value_names = ["DX", "DY", "DZ"])]
     move_by: Option<Vec<f64>>,
     /// With --move: the goal also turned by this yaw about the vertical through the load
-    /// (degrees; the whole formation turns, so a rigid load's goal attitude turns too).
+    /// (degrees, |yaw| < 180, flown as written; the whole formation turns, so a rigid
+    /// load's goal attitude turns too).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     yaw: f64,
     /// Duration of the move (s).
@@ -123,6 +124,14 @@ fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium>
                 );
             }
             finite("--yaw", &[a.yaw])?;
+            // A goal attitude is met by a quaternion up to its sign, so the solve finds
+            // the shortest turn to it: that is the written turn only below 180 degrees.
+            if !(a.yaw.abs() < 180.0) {
+                bail!(
+                    "--yaw {} degrees: the collocation meets the goal attitude by the shortest turn, which is the turn written only for |yaw| < 180 degrees; solve a larger turn as moves of less than 180 degrees each (the next from the last one's goal, --from/--to)",
+                    slung::numfmt::Num(a.yaw)
+                );
+            }
             Ok(moved(team, start, [d[0], d[1], d[2]], a.yaw.to_radians()))
         }
         (None, None) => bail!("give the goal: --to eq.json or --move DX DY DZ"),

@@ -292,6 +292,13 @@ fn solvers_that_did_not_do_their_job_say_so_and_runs_are_bounded() {
         cmd("dircol --move 1 0 0 --knots 5"),
         &["knots must be from 6 to 500"],
     );
+    // A turn the goal's quaternion cannot tell from a shorter one is refused.
+    for yaw in ["180", "360", "-200"] {
+        refused(
+            cmd("dircol --move 1 0 0").arg("--yaw", yaw),
+            &["--yaw", "shortest turn", "less than 180 degrees"],
+        );
+    }
     // A solve is bounded by --max-time over all its restarts, and says so.
     let clock = std::time::Instant::now();
     refused(

@@ -8,8 +8,10 @@
 //! `R(t) = R_0 exp(phi(t))`. The exponential is smooth, so `R(t)` has every derivative
 //! `phi(t)` has; the planner's objective does not depend on where time zero is, so
 //! neither does the path. The chart is singular at `|phi| = pi`, so every waypoint must
-//! be within [`MAX_TURN`] of the first (a turn further than that needs a waypoint
-//! between, in a later chart; refused with the waypoint named). The body rate is
+//! be within [`MAX_TURN`] of the first (refused with the waypoint named: a turn further
+//! than that is planned as several moves). Angles are kept as written: the turn to a
+//! waypoint is the difference of its Z-Y-X angles from the first waypoint's, never the
+//! shortest rotation folded from them. The body rate is
 //! `w = J_r(phi) phi'` with the right Jacobian of SO(3).
 //!
 //! ```
@@ -80,6 +82,20 @@ pub fn plan_attitude(
     let origin = quat_from_rpy(*first);
     let mut values = Vec::with_capacity(attitudes.len());
     for (k, a) in attitudes.iter().enumerate() {
+        // Angles are kept as written: the turn to a waypoint is the difference of its
+        // angles from the first waypoint's, never folded onto the shortest rotation (200
+        // degrees is not -160, 360 is not 0). A written turn beyond the chart is refused.
+        for (axis, name) in ["roll", "pitch", "yaw"].iter().enumerate() {
+            let written = a[axis] - first[axis];
+            if written.abs() > MAX_TURN {
+                return Err(PlanError::Input(format!(
+                    "waypoint {k}: load_attitude's {name} turns {:.1} degrees from the first waypoint's as written; the attitude plan keeps angles as written and its one chart reaches {:.0} degrees from the first waypoint: plan the turn as moves of at most {:.0} degrees each",
+                    written.to_degrees(),
+                    MAX_TURN.to_degrees(),
+                    MAX_TURN.to_degrees()
+                )));
+            }
+        }
         let mut rel = quat_mul(quat_conj(origin), quat_from_rpy(*a));
         if rel[0] < 0.0 {
             rel = rel.map(|v| -v); // the shortest rotation
@@ -88,8 +104,9 @@ pub fn plan_attitude(
         let turn = dot(phi, phi).sqrt();
         if turn > MAX_TURN {
             return Err(PlanError::Input(format!(
-                "waypoint {k}: load_attitude is {:.1} degrees from the first waypoint's; the attitude chart takes at most {:.0}: add a waypoint between",
+                "waypoint {k}: load_attitude is {:.1} degrees from the first waypoint's; the attitude chart takes at most {:.0}: plan the turn as moves of at most {:.0} degrees each",
                 turn.to_degrees(),
+                MAX_TURN.to_degrees(),
                 MAX_TURN.to_degrees()
             )));
         }

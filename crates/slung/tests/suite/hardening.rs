@@ -92,3 +92,33 @@ fn a_fifo_is_read_whole_from_a_writer_that_comes_later() {
     let team = slung::Scenario::parse(&read).unwrap().team().unwrap();
     assert_eq!(team.n(), 3);
 }
+
+/// Angles are kept as written: a load attitude's turn is the difference of its angles
+/// from the first waypoint's. Turns the planner's chart cannot honour (beyond 170
+/// degrees as written) are refused with the waypoint named, never folded onto a
+/// shorter rotation (200 flown as -160, 360 as none, 0 -> 160 -> 320 back through 0).
+#[test]
+fn load_attitudes_are_turned_as_written_or_refused() {
+    use slung::flatness::attitude::plan_attitude;
+    use slung::poly::PlanSettings;
+    let deg = |d: f64| d.to_radians();
+    let settings = PlanSettings::default();
+    let yaws = |list: &[f64]| -> Vec<[f64; 3]> { list.iter().map(|y| [0.0, 0.0, deg(*y)]).collect() };
+    let times = [0.0, 2.0, 4.0];
+    let refused = |list: &[f64], waypoint: &str| {
+        let e = plan_attitude(&times[..list.len()], &yaws(list), &settings)
+            .err()
+            .unwrap_or_else(|| panic!("{list:?} was planned"))
+            .to_string();
+        assert!(e.contains(waypoint) && e.contains("as written"), "{list:?}: {e}");
+    };
+    refused(&[0.0, 200.0], "waypoint 1");
+    refused(&[0.0, 360.0], "waypoint 1");
+    refused(&[0.0, 160.0, 320.0], "waypoint 2");
+    refused(&[10.0, -170.0], "waypoint 1");
+    // Within the chart, the plan reaches what is written.
+    let plan = plan_attitude(&times, &yaws(&[0.0, 90.0, 160.0]), &settings).unwrap();
+    let end = plan.rotation(4.0);
+    let yaw = end[1][0].atan2(end[0][0]);
+    assert!((yaw - deg(160.0)).abs() < 1e-9, "{}", yaw.to_degrees());
+}
