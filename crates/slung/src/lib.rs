@@ -39,6 +39,7 @@ pub mod registry;
 pub mod sim;
 pub mod trajectory;
 pub mod trajopt;
+pub mod world;
 
 pub use control::{ConstantController, Controller, HoverController, ZeroController};
 pub use dynamics::{CableModes, EnergyParts, Layout};

@@ -29,6 +29,9 @@ pub struct Quadrotor {
     pub torque_constant: f64,
     /// Upper rotor thrust limit `u_max` (N); the lower limit is 0.
     pub max_rotor_thrust: f64,
+    /// Radius of the sphere about the centre of mass that stands for it in clearance
+    /// checks (m; MODEL.md "Obstacles, clearance and tasks", default `1.5 l`).
+    pub collision_radius: f64,
 }
 
 /// Parameters of one cable (MODEL.md "Cable tension").
@@ -40,6 +43,9 @@ pub struct Cable {
     pub stiffness: f64,
     /// Damping `c_i` (N s/m), acting only while taut and never pushing.
     pub damping: f64,
+    /// Radius about the cable's chord (quadrotor to attachment) in clearance checks (m,
+    /// default 0).
+    pub collision_radius: f64,
 }
 
 /// The load's mass (for a rigid load, its body is [`RigidBody`]).
@@ -47,6 +53,9 @@ pub struct Cable {
 pub struct Load {
     /// Mass `m_L` (kg).
     pub mass: f64,
+    /// A point load's sphere in clearance checks, or how far a rigid load's box is grown
+    /// (m, default 0).
+    pub collision_radius: f64,
 }
 
 /// What the load is (MODEL.md "Rigid-body loads"): it decides the load's block of the
@@ -247,6 +256,9 @@ pub struct LoadSpec {
     /// Attachment points, body frame (m), one per cable; rigid loads only.
     #[serde(default, deserialize_with = "threes")]
     pub attachments: Option<Vec<[f64; 3]>>,
+    /// m, default 0.
+    #[serde(default)]
+    pub collision_radius: f64,
 }
 
 /// `[quadrotor]` table (defaults: Drake's `QuadrotorPlant`).
@@ -268,6 +280,9 @@ pub struct QuadrotorSpec {
     /// N, default 4.0.
     #[serde(default = "default_umax")]
     pub max_rotor_thrust: f64,
+    /// m, default `1.5 arm_length` (of each quadrotor, after its overrides).
+    #[serde(default)]
+    pub collision_radius: Option<f64>,
 }
 
 /// `[cable]` table.
@@ -283,6 +298,9 @@ pub struct CableSpec {
     /// N s/m, default 0.
     #[serde(default)]
     pub damping: f64,
+    /// m, default 0.
+    #[serde(default)]
+    pub collision_radius: f64,
 }
 
 /// `[team]` table.
@@ -325,6 +343,8 @@ pub struct QuadrotorOverride {
     pub torque_constant: Option<f64>,
     /// N.
     pub max_rotor_thrust: Option<f64>,
+    /// m.
+    pub collision_radius: Option<f64>,
 }
 
 /// `[flight]`: every key optional, absent meaning "ideal" for that aspect.
@@ -422,6 +442,8 @@ pub struct CableOverride {
     pub stiffness: Option<f64>,
     /// N s/m.
     pub damping: Option<f64>,
+    /// m.
+    pub collision_radius: Option<f64>,
 }
 
 /// Exactly three numbers (serde's fixed arrays from TOML accept longer lists and drop
@@ -493,6 +515,7 @@ impl Default for LoadSpec {
             size: None,
             inertia: None,
             attachments: None,
+            collision_radius: 0.0,
         }
     }
 }
@@ -504,6 +527,7 @@ impl Default for QuadrotorSpec {
             arm_length: default_arm(),
             torque_constant: default_km(),
             max_rotor_thrust: default_umax(),
+            collision_radius: None,
         }
     }
 }
@@ -513,6 +537,7 @@ impl Default for CableSpec {
             length: default_length(),
             stiffness: default_stiffness(),
             damping: 0.0,
+            collision_radius: 0.0,
         }
     }
 }
@@ -526,6 +551,11 @@ const BUILTIN: &[(&str, &str)] = &[
     ("mixed4", include_str!("../../../scenarios/mixed4.toml")),
     ("box4", include_str!("../../../scenarios/box4.toml")),
     ("triangle3", include_str!("../../../scenarios/triangle3.toml")),
+    ("crazyflie2", include_str!("../../../scenarios/crazyflie2.toml")),
+    ("crazyflie3", include_str!("../../../scenarios/crazyflie3.toml")),
+    ("crazyflie4", include_str!("../../../scenarios/crazyflie4.toml")),
+    ("crazyflie5", include_str!("../../../scenarios/crazyflie5.toml")),
+    ("crazyflie6", include_str!("../../../scenarios/crazyflie6.toml")),
 ];
 
 /// Names of the built-in scenarios.
@@ -585,13 +615,17 @@ impl Scenario {
             arm_length: q.arm_length,
             torque_constant: q.torque_constant,
             max_rotor_thrust: q.max_rotor_thrust,
+            collision_radius: f64::NAN,
         };
         let base_cable = Cable {
             length: self.cable.length,
             stiffness: self.cable.stiffness,
             damping: self.cable.damping,
+            collision_radius: self.cable.collision_radius,
         };
         let mut quads = vec![base_quad; n];
+        // Set for a quadrotor whose radius is written; the others get `1.5 l` below.
+        let mut quad_radius = vec![q.collision_radius; n];
         let mut cables = vec![base_cable; n];
         // Field names: where a value came from, for error messages.
         let mut quad_src = vec!["quadrotor".to_string(); n];
@@ -625,11 +659,16 @@ impl Scenario {
                 || qo.inertia.is_some()
                 || qo.arm_length.is_some()
                 || qo.torque_constant.is_some()
-                || qo.max_rotor_thrust.is_some();
+                || qo.max_rotor_thrust.is_some()
+                || qo.collision_radius.is_some();
             if any_quad {
                 quad_src[i] = format!("{at}.quadrotor");
             }
-            if co.length.is_some() || co.stiffness.is_some() || co.damping.is_some() {
+            if co.length.is_some()
+                || co.stiffness.is_some()
+                || co.damping.is_some()
+                || co.collision_radius.is_some()
+            {
                 cable_src[i] = format!("{at}.cable");
             }
             quad.mass = qo.mass.unwrap_or(quad.mass);
@@ -640,12 +679,20 @@ impl Scenario {
             cable.length = co.length.unwrap_or(cable.length);
             cable.stiffness = co.stiffness.unwrap_or(cable.stiffness);
             cable.damping = co.damping.unwrap_or(cable.damping);
+            cable.collision_radius = co.collision_radius.unwrap_or(cable.collision_radius);
+            quad_radius[i] = qo.collision_radius.or(quad_radius[i]);
+        }
+        for (quad, r) in quads.iter_mut().zip(&quad_radius) {
+            quad.collision_radius = r.unwrap_or(1.5 * quad.arm_length);
         }
         let body = self.load.body(n)?;
         Team::check(
             self.name.clone(),
             self.gravity,
-            Load { mass: self.load.mass },
+            Load {
+                mass: self.load.mass,
+                collision_radius: self.load.collision_radius,
+            },
             body,
             quads,
             cables,
@@ -781,6 +828,8 @@ pub const STIFFNESS: Range = Range::new(1e-3, 1e9, "N/m");
 pub const LOAD_SIZE: Range = Range::new(1e-3, 1e3, "m");
 /// Each coordinate of an attachment point (m; may be negative).
 pub const ATTACHMENT: Range = Range::new(-1e3, 1e3, "m");
+/// Collision radii of quadrotors, cables and the load (m; 0 for none).
+pub const COLLISION_RADIUS: Range = Range::new(0.0, 100.0, "m");
 /// Cable damping (N s/m); 0 for none.
 pub const DAMPING: Range = Range::new(0.0, 1e6, "N s/m");
 /// Fastest cable mode allowed (rad/s): `sqrt(K (1/m_i + 1/m_L))`, and the damping rate
@@ -881,6 +930,7 @@ impl Team {
     ) -> Result<Self, ScenarioError> {
         GRAVITY.check("gravity", gravity)?;
         MASS.check("load.mass", load.mass)?;
+        COLLISION_RADIUS.check("load.collision_radius", load.collision_radius)?;
         let mut warnings = Vec::new();
         for (q, src) in quads.iter().zip(quad_src) {
             MASS.check(format!("{src}.mass"), q.mass)?;
@@ -890,12 +940,14 @@ impl Team {
             ARM_LENGTH.check(format!("{src}.arm_length"), q.arm_length)?;
             TORQUE_CONSTANT.check(format!("{src}.torque_constant"), q.torque_constant)?;
             MAX_ROTOR_THRUST.check(format!("{src}.max_rotor_thrust"), q.max_rotor_thrust)?;
+            COLLISION_RADIUS.check(format!("{src}.collision_radius"), q.collision_radius)?;
             warnings.extend(triangle_warning(src, q.inertia));
         }
         for (k, (c, src)) in cables.iter().zip(cable_src).enumerate() {
             CABLE_LENGTH.check(format!("{src}.length"), c.length)?;
             STIFFNESS.check(format!("{src}.stiffness"), c.stiffness)?;
             DAMPING.check(format!("{src}.damping"), c.damping)?;
+            COLLISION_RADIUS.check(format!("{src}.collision_radius"), c.collision_radius)?;
             let reduced = 1.0 / quads[k].mass + 1.0 / load.mass;
             let omega = (c.stiffness * reduced).sqrt();
             if omega > MAX_CABLE_RATE {
@@ -1065,6 +1117,7 @@ impl Team {
             gravity: self.gravity,
             load: Load {
                 mass: self.load.mass + extra_load_mass,
+                collision_radius: self.load.collision_radius,
             },
             quads: all_but(&self.quads, lost),
             cables: all_but(&self.cables, lost),

@@ -351,6 +351,26 @@ pub fn quat_exp<T: Scalar>(v: [T; 3]) -> [T; 4] {
     [cw, v[0] * s, v[1] * s, v[2] * s]
 }
 
+/// The quaternion of Z-Y-X angles `[roll, pitch, yaw]` (rad): `Rz(yaw) Ry(pitch) Rx(roll)`.
+pub fn quat_from_rpy(rpy: [f64; 3]) -> [f64; 4] {
+    let [r, p, y] = rpy;
+    let qz = quat_exp([0.0, 0.0, y]);
+    let qy = quat_exp([0.0, p, 0.0]);
+    let qx = quat_exp([r, 0.0, 0.0]);
+    quat_mul(quat_mul(qz, qy), qx)
+}
+
+/// The Z-Y-X angles `[roll, pitch, yaw]` (rad) of a unit quaternion (the inverse of
+/// [`quat_from_rpy`] for pitch within 90 degrees).
+pub fn rpy_from_quat(q: [f64; 4]) -> [f64; 3] {
+    let r = quat_to_matrix(q);
+    [
+        r[2][1].atan2(r[2][2]),
+        (-r[2][0]).clamp(-1.0, 1.0).asin(),
+        r[1][0].atan2(r[0][0]),
+    ]
+}
+
 /// The SO(3) logarithm of a unit quaternion: the rotation vector `v` with
 /// `quat_exp(v) = ±q` and `|v| <= pi`.
 pub fn quat_log<T: Scalar>(q: [T; 4]) -> [T; 3] {

@@ -26,3 +26,4 @@ mod rigid_flatness;
 mod rigid_load;
 mod scenarios;
 mod sweeps;
+mod world;
