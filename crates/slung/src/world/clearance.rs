@@ -9,7 +9,7 @@
 //! ```
 //! use slung::world::{Environment, least_clearance};
 //! let team = slung::Team::open("crazyflie3").unwrap();
-//! let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+//! let eq = slung::symmetric_formation(&team, 0.8, [0.0; 3], 0.0).unwrap();
 //! let env = Environment::parse(
 //!     "[[obstacle]]\nkind = \"sphere\"\ncenter = [0.0, 0.0, -0.5]\nradius = 0.2\n",
 //! )

@@ -17,6 +17,7 @@ const ORDER: &[&str] = &[
     "control",
     "opt",
     "equilibrium",
+    "world",
     "poly",
     "flatness",
     "trajopt",
