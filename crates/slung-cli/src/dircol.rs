@@ -88,6 +88,8 @@ pub struct DircolArgs {
     /// Perturb the guess (positions up to 5 cm, inputs up to 10 %) with this seed.
     #[arg(long)]
     seed: Option<u64>,
+    #[command(flatten)]
+    world: crate::inputs::WorldArgs,
     /// Where to write the trajectory (MODEL.md CSV, sampled every --sample s).
     #[arg(long)]
     out: Option<OutFile>,
@@ -226,6 +228,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             "samples",
         )?;
     }
+    let world = a.world.load()?;
     let start = equilibrium(&team, "--from", &a.from, 30.0)?;
     let goal = goal(&team, &start, a)?;
     if let Some(k) = a.study {
@@ -243,7 +246,44 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     out["taut"] = json!(a.taut);
     let converged = sol.info.status.converged();
     let mismatched = converged && !(sol.quality.max_defect <= a.max_mismatch);
-    out["failure"] = json!(mismatched.then(|| mismatch_failure(sol.quality.max_defect, a.max_mismatch)));
+    // The solution's clearances, checked every 1 ms.
+    let tightest = match (&world, converged) {
+        (Some((env, margin)), true) => {
+            let t = &sol.trajectory;
+            let (mut x, mut u) = (
+                vec![0.0; team.layout().state_len()],
+                vec![0.0; team.layout().input_len()],
+            );
+            let steps = ((t.end() - t.start()) / 1e-3).ceil().max(1.0) as usize;
+            let mut best: Option<slung::world::Tightest> = None;
+            for k in 0..=steps {
+                let time = (t.start() + k as f64 * 1e-3).min(t.end());
+                t.state_input(time, &mut x, &mut u);
+                if let Some(c) = slung::world::least_clearance(&team, env, &x)
+                    && best.is_none_or(|b| c.value < b.clearance.value)
+                {
+                    best = Some(slung::world::Tightest {
+                        t: time,
+                        clearance: c,
+                    });
+                }
+            }
+            out["clearance"] = crate::inputs::clearance_json(best.as_ref(), *margin);
+            Some((best, *margin))
+        }
+        _ => None,
+    };
+    let unclear = tightest.as_ref().and_then(|(t, m)| {
+        t.filter(|t| t.clearance.value < *m)
+            .map(|_| crate::inputs::clearance_line(t.as_ref(), *m))
+    });
+    let reasons: Vec<String> = mismatched
+        .then(|| mismatch_failure(sol.quality.max_defect, a.max_mismatch))
+        .into_iter()
+        .chain(unclear)
+        .collect();
+    let failure = (!reasons.is_empty()).then(|| reasons.join("; and "));
+    out["failure"] = json!(failure);
     if a.track && converged {
         let run = PlanTrack::default()
             .run(&team, &sol.trajectory, None)
@@ -256,7 +296,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         });
     }
     if let (Some(path), true) = (&a.out, converged) {
-        write_trajectory(&team, &sol, path, a.sample)?;
+        write_trajectory(&team, &sol, path, a.sample, world.as_ref().map(|(e, _)| e))?;
         out["out"] = json!(path.to_string());
     }
     if a.json {
@@ -296,14 +336,17 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
                 t["final_load_error"].as_f64().unwrap_or(f64::NAN)
             );
         }
+        if let Some((t, margin)) = &tightest {
+            say!("  {}", crate::inputs::clearance_line(t.as_ref(), *margin));
+        }
         if let Some(p) = &a.out
             && converged
         {
             say!("  trajectory written to {p}");
         }
     }
-    if mismatched {
-        return Err(crate::RunFailed(mismatch_failure(sol.quality.max_defect, a.max_mismatch)).into());
+    if let Some(why) = failure {
+        return Err(crate::RunFailed(why).into());
     }
     if sol.info.status == slung::opt::SolveStatus::MaxTime {
         bail!(
@@ -334,10 +377,20 @@ fn mismatch_failure(mismatch: f64, max: f64) -> String {
 }
 
 /// MODEL.md's CSV of the solution sampled every `dt`.
-fn write_trajectory(team: &Team, sol: &DircolSolution, path: &OutFile, dt: f64) -> Result<()> {
+fn write_trajectory(
+    team: &Team,
+    sol: &DircolSolution,
+    path: &OutFile,
+    dt: f64,
+    env: Option<&slung::world::Environment>,
+) -> Result<()> {
     let lay = team.layout();
     let t = &sol.trajectory;
-    let mut text = slung::io::trajectory_header(lay).join(",");
+    let mut header = slung::io::trajectory_header(lay);
+    if env.is_some() {
+        header.push(slung::world::CLEARANCE_COLUMN.to_string());
+    }
+    let mut text = header.join(",");
     text.push('\n');
     let count = ((t.end() - t.start()) / dt).round().max(1.0) as usize;
     let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
@@ -345,10 +398,13 @@ fn write_trajectory(team: &Team, sol: &DircolSolution, path: &OutFile, dt: f64) 
         let time = (t.start() + k as f64 * dt).min(t.end());
         t.state_input(time, &mut x, &mut u);
         let tensions = team.tensions(&x);
+        let clearance =
+            env.map(|e| slung::world::least_clearance(team, e, &x).map_or(f64::INFINITY, |c| c.value));
         let row: Vec<String> = std::iter::once(time)
             .chain(x.iter().copied())
             .chain(u.iter().copied())
             .chain(tensions)
+            .chain(clearance)
             .map(|v| slung::numfmt::Num(v).to_string())
             .collect();
         text.push_str(&row.join(","));

@@ -331,3 +331,62 @@ pub fn design(
     // The registry's errors start with the kind's name.
     slung::registry::design(kind, team, reference, settings).map_err(|e| anyhow::anyhow!("--controller {e}"))
 }
+
+/// `--env FILE` and `--margin M`: the environment a plan, a collocation or a run is
+/// checked against (MODEL.md "Obstacles, clearance and tasks").
+#[derive(clap::Args, Clone, Debug)]
+pub struct WorldArgs {
+    /// Environment TOML (MODEL.md "Obstacles, clearance and tasks"): every sample is
+    /// checked against it, the CSV gains a `clearance` column, and the tightest pair is
+    /// printed.
+    #[arg(long = "env")]
+    pub env: Option<InFile>,
+    /// With --env: the least clearance allowed (m, default 0).
+    #[arg(long)]
+    pub margin: Option<f64>,
+}
+
+impl WorldArgs {
+    /// The environment and margin, if `--env` was given; `--margin` alone is refused.
+    pub fn load(&self) -> Result<Option<(slung::world::Environment, f64)>> {
+        let Some(file) = &self.env else {
+            if self.margin.is_some() {
+                bail!("--margin is the clearance kept from an environment: give --env FILE too");
+            }
+            return Ok(None);
+        };
+        let margin = self.margin.unwrap_or(0.0);
+        if !(margin.is_finite() && (0.0..=10.0).contains(&margin)) {
+            bail!("--margin must be a clearance from 0 to 10 m, got {}", Num(margin));
+        }
+        let text = read_text("--env", file.path(), MAX_TEXT_BYTES)?;
+        let env = slung::world::Environment::parse(&text).with_context(|| format!("--env {file}"))?;
+        Ok(Some((env, margin)))
+    }
+}
+
+/// The line that names a trajectory's tightest pair against the margin.
+pub fn clearance_line(tightest: Option<&slung::world::Tightest>, margin: f64) -> String {
+    match tightest {
+        Some(t) if t.clearance.value < margin => {
+            format!("clearance: {t}, below the margin {} m", Num(margin))
+        }
+        Some(t) => format!("clearance: tightest {t} (margin {} m)", Num(margin)),
+        None => "clearance: nothing to check (no obstacles, no bounds, one body)".to_string(),
+    }
+}
+
+/// The tightest pair as the JSON summaries give it.
+pub fn clearance_json(tightest: Option<&slung::world::Tightest>, margin: f64) -> serde_json::Value {
+    match tightest {
+        Some(t) => serde_json::json!({
+            "least": t.clearance.value,
+            "t": t.t,
+            "body": t.clearance.body.to_string(),
+            "other": t.clearance.other.to_string(),
+            "margin": margin,
+            "below_margin": t.clearance.value < margin,
+        }),
+        None => serde_json::json!({ "least": null, "margin": margin }),
+    }
+}

@@ -82,6 +82,8 @@ pub struct PlanArgs {
     /// Rigid load: largest allowed tilt of the load from level (degrees; default 90).
     #[arg(long)]
     max_load_tilt: Option<f64>,
+    #[command(flatten)]
+    world: crate::inputs::WorldArgs,
     /// Report broken limits but still write the plan and exit 0.
     #[arg(long)]
     warn_only: bool,
@@ -112,6 +114,7 @@ pub struct PlanArgs {
 /// What `slung plan` reports.
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
+    let world = a.world.load()?;
     positive("--sample", a.sample)?;
     if !(a.max_tilt > 0.0 && a.max_tilt < 90.0) {
         bail!(
@@ -200,7 +203,20 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     if a.out.is_some() {
         plan.sample_times(a.sample).context("--sample")?;
     }
-    let violations = plan.margins().violations(&settings.limits);
+    let mut violations = plan.margins().violations(&settings.limits);
+    // The clearances, checked at the margins' 1 ms.
+    let tightest = match &world {
+        Some((env, margin)) => {
+            let t = plan
+                .tightest(env, settings.sample_dt)
+                .context("checking the clearances")?;
+            if t.is_some_and(|t| t.clearance.value < *margin) {
+                violations.push(crate::inputs::clearance_line(t.as_ref(), *margin));
+            }
+            Some((t, *margin))
+        }
+        None => None,
+    };
     let tracked = if a.track {
         let _busy = crate::progress::busy("designing TVLQR and tracking the plan");
         let at = |v: &Option<Vec<f64>>| v.as_deref().map(|d| [d[0], d[1], d[2]]);
@@ -217,11 +233,20 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
     } else {
         None
     };
-    let summary = summary(&team, &plan, &violations, plan_time, &source, a, tracked.as_ref());
+    let mut summary = summary(&team, &plan, &violations, plan_time, &source, a, tracked.as_ref());
+    if let Some((t, margin)) = &tightest {
+        summary["clearance"] = crate::inputs::clearance_json(t.as_ref(), *margin);
+    }
     if a.json {
         say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_summary(&summary);
+        // Below the margin, the line is among the broken limits printed above.
+        if let Some((t, margin)) = &tightest
+            && t.is_none_or(|t| t.clearance.value >= *margin)
+        {
+            say!("  {}", crate::inputs::clearance_line(t.as_ref(), *margin));
+        }
     }
     if !violations.is_empty() && !a.warn_only {
         bail!(
@@ -230,7 +255,8 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         );
     }
     if let Some(path) = &a.out {
-        path.write(|w| Ok(plan.write_csv(w, a.sample)?))?;
+        let env = world.as_ref().map(|(e, _)| e);
+        path.write(|w| Ok(plan.write_csv_in(w, a.sample, env)?))?;
         if !a.json {
             say!("  plan written to {path}");
         }

@@ -80,6 +80,8 @@ pub struct SimulateArgs {
     /// quadrotors.
     #[arg(long)]
     truth: Option<Spec>,
+    #[command(flatten)]
+    world: crate::inputs::WorldArgs,
     /// Trajectory CSV to write (MODEL.md columns).
     #[arg(long)]
     out: OutFile,
@@ -125,6 +127,7 @@ fn parse_start(words: &[Spec]) -> Result<Start> {
 
 pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let team = crate::inputs::team(&a.scenario)?;
+    let world = a.world.load()?;
     let lay = team.layout();
     non_negative("--t-final", a.t_final)?;
     positive("--sample", a.sample)?;
@@ -259,7 +262,10 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         Some(s) => s,
         None => controller.as_ref(),
     };
-    let trace = crate::progress::fly_with_progress(flown, active, &x0, &settings, flight.as_ref())?;
+    let mut trace = crate::progress::fly_with_progress(flown, active, &x0, &settings, flight.as_ref())?;
+    if let Some((env, _)) = &world {
+        trace.check_world(flown, env);
+    }
     crate::runs::write_trace(&trace, &a.out)?;
     let calm = flight
         .as_ref()
@@ -294,6 +300,17 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             "new_equilibrium": r.equilibrium.as_ref().map(|e| json!({"state": e.state, "input": e.input})),
             "failure": r.failure,
         });
+    }
+    if let Some((_, margin)) = &world {
+        summary["clearance"] = crate::inputs::clearance_json(trace.tightest.as_ref(), *margin);
+        summary["clearance_line"] = json!(crate::inputs::clearance_line(trace.tightest.as_ref(), *margin));
+        summary["contacts"] = json!(
+            trace
+                .contacts
+                .iter()
+                .map(|c| json!({"t": c.t, "body": c.body.to_string(), "other": c.other.to_string()}))
+                .collect::<Vec<_>>()
+        );
     }
     if let Some(t) = &truth {
         summary["designed_on"] = json!(team.name());
@@ -428,6 +445,21 @@ fn print_summary(s: &serde_json::Value) {
     );
     if let Some(d) = s["energy_drift"].as_f64() {
         say!("  relative energy drift {d:.3e}");
+    }
+    if let Some(line) = s["clearance_line"].as_str() {
+        say!("  {line}");
+        let contacts = s["contacts"].as_array().map_or(&[][..], |v| v.as_slice());
+        if contacts.is_empty() {
+            say!("  no contact");
+        }
+        for c in contacts {
+            say!(
+                "  CONTACT: {} with {} at t = {} s",
+                c["body"].as_str().unwrap_or("?"),
+                c["other"].as_str().unwrap_or("?"),
+                Num((c["t"].as_f64().unwrap_or(f64::NAN) * 1e6).round() / 1e6)
+            );
+        }
     }
     match s["sim_seconds_per_wall_second"].as_f64() {
         Some(r) => say!(

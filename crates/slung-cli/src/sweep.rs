@@ -103,6 +103,10 @@ struct SweepRunArgs {
     /// scenario's `[flight]`. Run i draws its noise and gusts from its own seed.
     #[arg(long)]
     flight: Option<InFile>,
+    /// Environment TOML (MODEL.md "Obstacles, clearance and tasks"): a run in which any
+    /// body touches an obstacle, leaves the bounds or touches another body fails.
+    #[arg(long = "env")]
+    env: Option<InFile>,
     #[command(flatten)]
     design: crate::inputs::DesignArgs,
     /// Judge the load alone, not every quadrotor too (wind moves the quadrotors of a
@@ -184,6 +188,12 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         flight: crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
         settle_at_end: a.settle_at_end,
         load_only: a.load_only,
+        environment: crate::inputs::WorldArgs {
+            env: a.env.clone(),
+            margin: None,
+        }
+        .load()?
+        .map(|(e, _)| e),
     };
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     settings

@@ -117,6 +117,7 @@ pub(crate) fn sweep_shard(
         flight,
         settle_at_end,
         load_only,
+        environment: None,
     };
     settings.check(&team).map_err(value_error)?;
     let threads = match threads {

@@ -17,6 +17,8 @@ use crate::dynamics::{CableModes, Layout, StateError};
 use crate::model::Team;
 use crate::numfmt::Num;
 use crate::ode::{HybridOde, Integrator, OdeError, OdeStats, Solver, Switch};
+use crate::world::Environment;
+use crate::world::check::{Contact, Tightest, check_samples, first_contacts};
 use std::io::Write;
 use std::time::Instant;
 
@@ -98,7 +100,17 @@ pub struct Trace {
     pub commands: Vec<f64>,
     /// Faults injected during the run, in time order.
     pub faults: Vec<FaultRecord>,
+    /// The least clearance at each sample, when the run was checked against an
+    /// environment ([`Trace::check_world`]); empty otherwise.
+    pub clearance: Vec<f64>,
+    /// The tightest pair of the run in that environment.
+    pub tightest: Option<Tightest>,
+    /// Each pair's first contact in that environment, in time order (the model has no
+    /// contact forces: the physics is unchanged).
+    pub contacts: Vec<Contact>,
 }
+
+pub use crate::world::CLEARANCE_COLUMN;
 
 /// The trajectory CSV column a run with faults adds: how many faults have happened by
 /// each sample (so a reader finds their times without the summary).
@@ -368,6 +380,9 @@ pub fn simulate_until<C: Controller + ?Sized>(
         stats: SimStats::default(),
         commands: Vec::new(),
         faults: Vec::new(),
+        clearance: Vec::new(),
+        tightest: None,
+        contacts: Vec::new(),
     };
     let mut switches: Vec<Switch> = Vec::new();
     let mut saturated = 0usize;
@@ -506,7 +521,25 @@ impl Trace {
         if !self.faults.is_empty() {
             h.push(FAULT_COLUMN.to_string());
         }
+        if !self.clearance.is_empty() {
+            h.push(CLEARANCE_COLUMN.to_string());
+        }
         h
+    }
+
+    /// Checks the run against an environment: the least clearance at every sample, the
+    /// tightest pair, and each pair's first contact.
+    pub fn check_world(&mut self, team: &Team, env: &Environment) {
+        let d = self.layout.state_len();
+        let samples = self
+            .times
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (*t, &self.states[k * d..(k + 1) * d]));
+        let (least, tightest) = check_samples(team, env, samples);
+        self.contacts = first_contacts(team, env, &self.times, &self.states, &least);
+        self.clearance = least;
+        self.tightest = tightest;
     }
 
     /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in their
@@ -530,6 +563,9 @@ impl Trace {
             if !self.faults.is_empty() {
                 let t = self.times[k];
                 write!(w, ",{}", self.faults.iter().filter(|f| f.t <= t).count())?;
+            }
+            if let Some(c) = self.clearance.get(k) {
+                write!(w, ",{}", Num(*c))?;
             }
             writeln!(w)?;
         }

@@ -20,6 +20,7 @@ mod roa;
 mod simulate;
 mod surfaces;
 mod sweep;
+mod world;
 
 pub(crate) fn slung(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_slung"))

@@ -13,6 +13,7 @@ use crate::model::Team;
 use crate::numfmt::Num;
 use crate::poly::{PiecewisePolynomial, PlanSettings, plan};
 use crate::trajectory::{SampledTrajectory, Trajectory};
+use crate::world::{Environment, Tightest, least_clearance};
 
 /// Load waypoints, with optional yaws and tension vectors (MODEL.md's waypoint file).
 #[derive(Clone, Debug, PartialEq)]
@@ -532,24 +533,53 @@ impl FlatPlan {
     /// Writes the plan sampled every `dt` as MODEL.md's trajectory CSV (state, inputs,
     /// tensions), numbers in shortest round-trip form.
     pub fn write_csv(&self, w: impl std::io::Write, dt: f64) -> Result<(), FlatError> {
+        self.write_csv_in(w, dt, None)
+    }
+
+    /// [`FlatPlan::write_csv`], with a `clearance` column (the least clearance at each
+    /// sample) when checked against an environment.
+    pub fn write_csv_in(
+        &self,
+        w: impl std::io::Write,
+        dt: f64,
+        env: Option<&Environment>,
+    ) -> Result<(), FlatError> {
         use std::io::Write;
         let io = |e: std::io::Error| FlatError::Input(format!("writing the plan: {e}"));
         let mut w = std::io::BufWriter::new(w);
-        writeln!(
-            w,
-            "{}",
-            crate::io::trajectory_header(self.team.layout()).join(",")
-        )
-        .map_err(io)?;
+        let mut header = crate::io::trajectory_header(self.team.layout());
+        if env.is_some() {
+            header.push(crate::world::CLEARANCE_COLUMN.to_string());
+        }
+        writeln!(w, "{}", header.join(",")).map_err(io)?;
         for t in self.sample_times(dt)? {
             let p = self.point(t)?;
             write!(w, "{}", Num(t)).map_err(io)?;
             for v in p.state.iter().chain(&p.input).chain(&p.tensions) {
                 write!(w, ",{}", Num(*v)).map_err(io)?;
             }
+            if let Some(env) = env {
+                let c = least_clearance(&self.team, env, &p.state).map_or(f64::INFINITY, |c| c.value);
+                write!(w, ",{}", Num(c)).map_err(io)?;
+            }
             writeln!(w).map_err(io)?;
         }
         w.flush().map_err(io)
+    }
+
+    /// The plan's tightest pair in an environment, sampled every `dt`.
+    pub fn tightest(&self, env: &Environment, dt: f64) -> Result<Option<Tightest>, FlatError> {
+        let times = self.sample_times(dt)?;
+        let mut best: Option<Tightest> = None;
+        for t in times {
+            let p = self.point(t)?;
+            if let Some(c) = least_clearance(&self.team, env, &p.state)
+                && best.is_none_or(|b| c.value < b.clearance.value)
+            {
+                best = Some(Tightest { t, clearance: c });
+            }
+        }
+        Ok(best)
     }
 }
 

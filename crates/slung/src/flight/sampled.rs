@@ -216,6 +216,9 @@ pub fn fly<C: Controller + ?Sized>(
         stats: SimStats::default(),
         commands: Vec::with_capacity(samples * m),
         faults: Vec::new(),
+        clearance: Vec::new(),
+        tightest: None,
+        contacts: Vec::new(),
     };
     let mut tension = vec![0.0; n];
     let start = Instant::now();

@@ -144,6 +144,14 @@ impl SweepRecipe {
         if let Some(f) = &s.flight {
             comments.push(format!("flight {}", crate::flight::summary(f)));
         }
+        if let Some(e) = &s.environment {
+            comments.push(format!(
+                "environment: {} obstacles{}; a contact fails a run",
+                e.obstacles().len(),
+                e.bounds()
+                    .map_or(String::new(), |b| format!(", bounds {:?} .. {:?}", b.min, b.max))
+            ));
+        }
         if let Some(t) = &self.truth {
             comments.push(format!(
                 "truth={} (controllers designed on {})",

@@ -14,6 +14,7 @@ use crate::model::Team;
 use crate::numfmt::Num;
 use crate::sim::SimSettings;
 use crate::trajectory::Trajectory;
+use crate::world::Environment;
 use rayon::prelude::*;
 
 /// Largest perturbation of each kind (zero: none). Positions and velocities are vectors
@@ -81,6 +82,9 @@ pub struct SweepSettings {
     /// conditions that move the quadrotors while the load is held (wind on a controller
     /// whose integral acts on the load).
     pub load_only: bool,
+    /// An environment every run is checked against (default none): a run in which any
+    /// pair's clearance goes below zero fails, its first contact named.
+    pub environment: Option<Environment>,
 }
 
 impl Default for SweepSettings {
@@ -101,6 +105,7 @@ impl Default for SweepSettings {
             flight: None,
             settle_at_end: false,
             load_only: false,
+            environment: None,
         }
     }
 }
@@ -192,7 +197,8 @@ impl SweepSettings {
     }
 }
 
-/// What one run did. Success: no failure, every state finite, and from `settling_time`
+/// What one run did. Success: no failure, every state finite, no contact in the
+/// sweep's environment (if any), and from `settling_time`
 /// to the end (at least `hold` seconds) the load and every quadrotor within `tolerance`
 /// of the reference at every sample (and a rigid load's attitude within
 /// `attitude_tolerance` of the reference's).
@@ -390,13 +396,16 @@ fn judge(
         ..f.clone()
     });
     let flown = crate::flight::run(team, controller, x0, &settings.sim, flight.as_ref(), None);
-    let trace = match flown {
+    let mut trace = match flown {
         Ok(t) => t,
         Err(e) => {
             out.failure = Some(e.to_string());
             return out;
         }
     };
+    if let Some(env) = &settings.environment {
+        trace.check_world(team, env);
+    }
     let dist = |x: &[f64], y: &[f64], r: std::ops::Range<usize>| {
         r.map(|j| (x[j] - y[j]).powi(2)).sum::<f64>().sqrt()
     };
@@ -440,6 +449,10 @@ fn judge(
     out.settling_time = settling_time(&trace.times, last_outside);
     let t_end = trace.times[trace.len() - 1];
     out.success = out.settling_time.is_some_and(|t| t <= t_end - settings.hold);
+    if let Some(c) = trace.contacts.first() {
+        out.success = false;
+        out.failure = Some(format!("contact: {c}"));
+    }
     out
 }
 

@@ -347,10 +347,12 @@ fn one(body: Body, other: Other, c: Closest, anchor: Anchor, radius: f64) -> Cle
 
 /// The team's bodies, in the order clearances list them.
 fn bodies(n: usize) -> impl Iterator<Item = Body> {
+    // The load before the cables: a cable's end is the load's point, and a tie goes to
+    // the load.
     (0..n)
         .map(Body::Quadrotor)
-        .chain((0..n).map(Body::Cable))
         .chain(std::iter::once(Body::Load))
+        .chain((0..n).map(Body::Cable))
 }
 
 /// Which cable pairs are checked: those tied at different points of a rigid load.
@@ -371,7 +373,7 @@ fn cable_pairs(team: &Team) -> Vec<(usize, usize)> {
 }
 
 /// Every clearance MODEL.md lists, at state `x`: bodies against obstacles (body by
-/// body, obstacles in file order), inside the bounds, quadrotor pairs, cables against
+/// body: quadrotors, the load, cables; obstacles in file order), inside the bounds, quadrotor pairs, cables against
 /// other quadrotors, cable pairs.
 pub fn clearances(team: &Team, env: &Environment, x: &[f64]) -> Vec<Clearance> {
     let pose = Pose::new(team, x);

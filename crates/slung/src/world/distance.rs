@@ -217,7 +217,14 @@ pub fn point(solid: &Solid, p: [f64; 3]) -> Closest {
 /// A segment core from `a` to `b`: the least signed distance over it.
 pub fn segment(solid: &Solid, a: [f64; 3], b: [f64; 3]) -> Closest {
     let d = sub(b, a);
-    let at = |t: f64| [a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]];
+    // The far end is `b` itself (not `a + d`, which may differ in the last bit).
+    let at = |t: f64| {
+        if t >= 1.0 {
+            b
+        } else {
+            [a[0] + t * d[0], a[1] + t * d[1], a[2] + t * d[2]]
+        }
+    };
     let (t, side) = match *solid {
         Solid::Sphere { center, .. } => (closest_on_segment(a, d, center), None),
         Solid::Prism { .. } => {
@@ -525,34 +532,34 @@ fn polygon_least(section: Section, poly: &[[f64; 2]]) -> (f64, [f64; 2]) {
     // Where the polygon's edges cross the rectangle's ridges (its medial line and the
     // four diagonals from the medial segment's ends to the corners): the signed
     // distance is piecewise linear inside, so its least is at one of these points.
-    if let Section::Rect([hx, hy]) = section {
-        if m >= 2 {
-            let mm = (hx - hy).abs();
-            // Lines as (normal, offset): n . q = o.
-            let lines: [([f64; 2], f64); 5] = if hx >= hy {
-                [
-                    ([0.0, 1.0], 0.0),
-                    ([1.0, -1.0], mm),
-                    ([1.0, 1.0], mm),
-                    ([1.0, 1.0], -mm),
-                    ([1.0, -1.0], -mm),
-                ]
-            } else {
-                [
-                    ([1.0, 0.0], 0.0),
-                    ([-1.0, 1.0], mm),
-                    ([1.0, 1.0], mm),
-                    ([1.0, 1.0], -mm),
-                    ([-1.0, 1.0], -mm),
-                ]
-            };
-            for (a, b) in edges() {
-                for (n, o) in lines {
-                    let (fa, fb) = (n[0] * a[0] + n[1] * a[1] - o, n[0] * b[0] + n[1] * b[1] - o);
-                    if (fa <= 0.0 && fb >= 0.0) || (fa >= 0.0 && fb <= 0.0) {
-                        let t = if fa == fb { 0.0 } else { fa / (fa - fb) };
-                        take([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
-                    }
+    if let Section::Rect([hx, hy]) = section
+        && m >= 2
+    {
+        let mm = (hx - hy).abs();
+        // Lines as (normal, offset): n . q = o.
+        let lines: [([f64; 2], f64); 5] = if hx >= hy {
+            [
+                ([0.0, 1.0], 0.0),
+                ([1.0, -1.0], mm),
+                ([1.0, 1.0], mm),
+                ([1.0, 1.0], -mm),
+                ([1.0, -1.0], -mm),
+            ]
+        } else {
+            [
+                ([1.0, 0.0], 0.0),
+                ([-1.0, 1.0], mm),
+                ([1.0, 1.0], mm),
+                ([1.0, 1.0], -mm),
+                ([-1.0, 1.0], -mm),
+            ]
+        };
+        for (a, b) in edges() {
+            for (n, o) in lines {
+                let (fa, fb) = (n[0] * a[0] + n[1] * a[1] - o, n[0] * b[0] + n[1] * b[1] - o);
+                if (fa <= 0.0 && fb >= 0.0) || (fa >= 0.0 && fb <= 0.0) {
+                    let t = if fa == fb { 0.0 } else { fa / (fa - fb) };
+                    take([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
                 }
             }
         }

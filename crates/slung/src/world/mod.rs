@@ -11,10 +11,12 @@
 //! assert_eq!(env.obstacles().len(), 1);
 //! ```
 
+pub mod check;
 pub mod clearance;
 pub mod distance;
 pub mod task;
 
+pub use check::{CLEARANCE_COLUMN, Contact, Tightest, check_samples, first_contacts};
 pub use clearance::{Body, Clearance, Other, clearances, least_clearance};
 pub use distance::Solid;
 pub use task::{Task, TaskError};

@@ -179,13 +179,13 @@ impl Task {
             }
         }
         let p = self.goal.load;
-        if let Some(b) = env.bounds() {
-            if !b.contains(p) {
-                return Err(invalid(
-                    "goal.load",
-                    format!("{p:?} lies outside the bounds {:?} .. {:?}", b.min, b.max),
-                ));
-            }
+        if let Some(b) = env.bounds()
+            && !b.contains(p)
+        {
+            return Err(invalid(
+                "goal.load",
+                format!("{p:?} lies outside the bounds {:?} .. {:?}", b.min, b.max),
+            ));
         }
         for (k, s) in env.solids().iter().enumerate() {
             let d = s.signed(p).value - self.team.load().collision_radius;
@@ -256,7 +256,7 @@ fn end_state(team: &Team, end: &EndFile, name: &str) -> Result<Option<Equilibriu
     }
     let lay = team.layout();
     let g = team.gravity();
-    let rot = end.load_attitude.map(|a| quat_from_rpy(a));
+    let rot = end.load_attitude.map(quat_from_rpy);
     let r = rot.map(quat_to_matrix::<f64>);
     // Where each cable is tied, and the unit vector from there to its quadrotor.
     let mut dirs = Vec::with_capacity(n);

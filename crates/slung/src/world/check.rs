@@ -1,0 +1,130 @@
+//! Checks of whole trajectories against an environment: the least clearance at each
+//! sample (the trajectory CSV's `clearance` column), the tightest pair over the run,
+//! and each pair's first contact (the first time its clearance goes below zero, placed
+//! between the samples that bracket it by linear interpolation of that clearance).
+
+use super::Environment;
+use super::clearance::{Body, Clearance, Other, clearances, least_clearance};
+use crate::model::Team;
+use crate::numfmt::Num;
+
+/// The trajectory CSV column a trajectory checked against an environment adds: the least
+/// clearance at that sample (m).
+pub const CLEARANCE_COLUMN: &str = "clearance";
+
+/// The tightest pair of a trajectory and when.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tightest {
+    /// Time (s).
+    pub t: f64,
+    /// The pair and its clearance then.
+    pub clearance: Clearance,
+}
+
+impl std::fmt::Display for Tightest {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let c = &self.clearance;
+        let what = if c.other == Other::Bounds {
+            format!("{} inside the bounds", c.body)
+        } else {
+            format!("{} against {}", c.body, c.other)
+        };
+        write!(
+            f,
+            "{what} at t = {} s: {} m",
+            Num(round(self.t, 1e6)),
+            Num(round(c.value, 1e6))
+        )
+    }
+}
+
+fn round(v: f64, scale: f64) -> f64 {
+    (v * scale).round() / scale
+}
+
+/// A pair's first contact in a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Contact {
+    /// When its clearance first went below zero (s).
+    pub t: f64,
+    /// The body.
+    pub body: Body,
+    /// What it touched.
+    pub other: Other,
+}
+
+impl std::fmt::Display for Contact {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let what = if self.other == Other::Bounds {
+            format!("{} left the bounds", self.body)
+        } else {
+            format!("{} touched {}", self.body, self.other)
+        };
+        write!(f, "{what} at t = {} s", Num(round(self.t, 1e6)))
+    }
+}
+
+/// The least clearance at each sample and the tightest pair over them (`None` for no
+/// samples or nothing to check). `samples` gives `(t, state)` in time order.
+pub fn check_samples<'a>(
+    team: &Team,
+    env: &Environment,
+    samples: impl IntoIterator<Item = (f64, &'a [f64])>,
+) -> (Vec<f64>, Option<Tightest>) {
+    let mut least = Vec::new();
+    let mut tightest: Option<Tightest> = None;
+    for (t, x) in samples {
+        match least_clearance(team, env, x) {
+            Some(c) => {
+                least.push(c.value);
+                if tightest.is_none_or(|b| c.value < b.clearance.value) {
+                    tightest = Some(Tightest { t, clearance: c });
+                }
+            }
+            None => least.push(f64::INFINITY),
+        }
+    }
+    (least, tightest)
+}
+
+/// Each pair's first contact, in time order, given the samples and their least
+/// clearances (from [`check_samples`]): the whole list of pairs is evaluated only at
+/// samples where the least is below zero, and at the sample before.
+pub fn first_contacts(
+    team: &Team,
+    env: &Environment,
+    times: &[f64],
+    states: &[f64],
+    least: &[f64],
+) -> Vec<Contact> {
+    let d = team.layout().state_len();
+    let mut seen: Vec<(Body, Other)> = Vec::new();
+    let mut out = Vec::new();
+    for (k, &l) in least.iter().enumerate() {
+        if !(l < 0.0) {
+            continue;
+        }
+        let now = clearances(team, env, &states[k * d..(k + 1) * d]);
+        let before = (k > 0).then(|| clearances(team, env, &states[(k - 1) * d..k * d]));
+        for (m, c) in now.iter().enumerate() {
+            if c.value >= 0.0 || seen.contains(&(c.body, c.other)) {
+                continue;
+            }
+            seen.push((c.body, c.other));
+            let t = match &before {
+                Some(b) if b[m].value >= 0.0 => {
+                    let (v0, v1) = (b[m].value, c.value);
+                    times[k - 1] + (times[k] - times[k - 1]) * v0 / (v0 - v1)
+                }
+                _ => times[k],
+            };
+            out.push(Contact {
+                t,
+                body: c.body,
+                other: c.other,
+            });
+        }
+    }
+    out.sort_by(|a, b| a.t.total_cmp(&b.t));
+    out
+}
