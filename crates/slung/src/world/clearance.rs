@@ -421,8 +421,8 @@ fn push_pairs(team: &Team, pose: &Pose, out: &mut Vec<Clearance>, mut best: Opti
 }
 
 /// The least of [`clearances`] (the first of equal ones), `None` when there is nothing
-/// to check. Pairs whose bounding balls are further apart than the least found so far
-/// are skipped, so this costs much less than the whole list.
+/// to check. Pairs whose lower bound (a body's ball against an obstacle's bounding
+/// cylinder) is above the least found so far are skipped, so this costs much less than the whole list.
 pub fn least_clearance(team: &Team, env: &Environment, x: &[f64]) -> Option<Clearance> {
     let pose = Pose::new(team, x);
     let n = team.n();
@@ -438,10 +438,11 @@ pub fn least_clearance(team: &Team, env: &Environment, x: &[f64]) -> Option<Clea
     }
     for body in bodies(n) {
         let (centre, core, radius) = pose.ball(body);
-        for (k, (solid, (oc, or))) in env.solids().iter().zip(env.balls()).enumerate() {
-            // A lower bound: the balls' distance.
-            let bound = norm(sub(centre, *oc)) - core - or - radius;
-            if best.is_some_and(|b| bound >= b.value) {
+        for (k, solid) in env.solids().iter().enumerate() {
+            // A lower bound: the gap from the core's ball to the solid's bounding
+            // cylinder (a prism's signed distance is at least its section's, and at
+            // least its height interval's).
+            if best.is_some_and(|b| !solid.may_beat(centre, core + radius, b.value)) {
                 continue;
             }
             let c = pose.against_solid(body, k, solid);

@@ -116,10 +116,63 @@ impl Solid {
                 ..
             } => {
                 let planar = match section {
-                    Section::Rect([hx, hy]) => hx.hypot(hy),
+                    Section::Rect([hx, hy]) => len2(hx, hy),
                     Section::Disc(r) => r,
                 };
-                (center, planar.hypot(half_height))
+                (center, len2(planar, half_height))
+            }
+        }
+    }
+
+    /// A lower bound of the signed distance at any point within `reach` of `p`: the
+    /// larger of the horizontal and the vertical gaps to the solid's bounding cylinder.
+    pub fn lower_bound(&self, p: [f64; 3], reach: f64) -> f64 {
+        match *self {
+            Solid::Sphere { center, radius } => norm(sub(p, center)) - radius - reach,
+            Solid::Prism {
+                center,
+                section,
+                half_height,
+                ..
+            } => {
+                let planar = match section {
+                    Section::Rect([hx, hy]) => len2(hx, hy),
+                    Section::Disc(r) => r,
+                };
+                let horizontal = len2(p[0] - center[0], p[1] - center[1]) - planar;
+                let vertical = (p[2] - center[2]).abs() - half_height;
+                horizontal.max(vertical) - reach
+            }
+        }
+    }
+
+    /// Whether a point within `reach` of `p` may have a signed distance below `best`
+    /// (`false` only when [`Solid::lower_bound`] is at least `best`; without square
+    /// roots, as it is asked of every body and obstacle).
+    pub fn may_beat(&self, p: [f64; 3], reach: f64, best: f64) -> bool {
+        match *self {
+            Solid::Sphere { center, radius } => {
+                let gap = best + reach + radius;
+                let d = sub(p, center);
+                gap > 0.0 && dot(d, d) < gap * gap
+            }
+            Solid::Prism {
+                center,
+                section,
+                half_height,
+                ..
+            } => {
+                if (p[2] - center[2]).abs() - half_height - reach >= best {
+                    return false;
+                }
+                let planar = match section {
+                    Section::Rect([hx, hy]) => len2(hx, hy),
+                    Section::Disc(r) => r,
+                };
+                // |p - c|_xy - planar - reach < best, squared.
+                let reach_xy = planar + reach + best;
+                let (dx, dy) = (p[0] - center[0], p[1] - center[1]);
+                reach_xy > 0.0 && dx * dx + dy * dy < reach_xy * reach_xy
             }
         }
     }
@@ -153,7 +206,7 @@ impl Solid {
                 let b = d[2].abs() - half_height;
                 let gb = if d[2] >= 0.0 { 1.0 } else { -1.0 };
                 let (value, g2, gz) = if a > 0.0 && b > 0.0 {
-                    let v = a.hypot(b);
+                    let v = len2(a, b);
                     (v, [ga[0] * a / v, ga[1] * a / v], gb * b / v)
                 } else if a > b {
                     (a, ga, 0.0)
@@ -174,7 +227,7 @@ impl Solid {
 fn section_signed(section: Section, q: [f64; 2]) -> (f64, [f64; 2]) {
     match section {
         Section::Disc(r) => {
-            let rho = q[0].hypot(q[1]);
+            let rho = len2(q[0], q[1]);
             let g = if rho > 0.0 {
                 [q[0] / rho, q[1] / rho]
             } else {
@@ -188,7 +241,7 @@ fn section_signed(section: Section, q: [f64; 2]) -> (f64, [f64; 2]) {
             let (sx, sy) = (sign(q[0]), sign(q[1]));
             if dx > 0.0 || dy > 0.0 {
                 let (ox, oy) = (dx.max(0.0), dy.max(0.0));
-                let v = ox.hypot(oy);
+                let v = len2(ox, oy);
                 (v, [sx * ox / v, sy * oy / v])
             } else if dx > dy {
                 (dx, [sx, 0.0])
@@ -197,6 +250,12 @@ fn section_signed(section: Section, q: [f64; 2]) -> (f64, [f64; 2]) {
             }
         }
     }
+}
+
+/// `sqrt(a^2 + b^2)` (the sizes are bounded, so `hypot`'s care against overflow is not
+/// needed, and it costs several times more).
+fn len2(a: f64, b: f64) -> f64 {
+    (a * a + b * b).sqrt()
 }
 
 fn sign(v: f64) -> f64 {

@@ -257,8 +257,6 @@ pub struct Environment {
     bounds: Option<Bounds>,
     obstacles: Vec<Obstacle>,
     solids: Vec<Solid>,
-    /// Each solid's bounding ball (centre, radius), for the quick lower bounds.
-    balls: Vec<([f64; 3], f64)>,
 }
 
 impl Environment {
@@ -314,12 +312,10 @@ impl Environment {
             }
         }
         let solids: Vec<Solid> = obstacles.iter().map(Obstacle::solid).collect();
-        let balls = solids.iter().map(Solid::bounding_sphere).collect();
         Ok(Self {
             bounds,
             obstacles,
             solids,
-            balls,
         })
     }
 
@@ -336,10 +332,6 @@ impl Environment {
     /// The workspace box, if any.
     pub fn bounds(&self) -> Option<&Bounds> {
         self.bounds.as_ref()
-    }
-
-    pub(crate) fn balls(&self) -> &[([f64; 3], f64)] {
-        &self.balls
     }
 
     /// Whether there is nothing to check against.
