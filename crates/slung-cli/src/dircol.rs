@@ -140,6 +140,10 @@ fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium>
     }
 }
 
+/// What `--env` adds to the quadrotor spacing it keeps at the knots and midpoints, for
+/// the spline between them (m).
+const SPLINE_ALLOWANCE: f64 = 0.01;
+
 fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
     DircolSettings {
         knots: a.knots,
@@ -234,7 +238,18 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     if let Some(k) = a.study {
         return study(&team, &start, &goal, a, k);
     }
-    let s = settings(a, a.cost);
+    let mut s = settings(a, a.cost);
+    // With an environment the quadrotors' spheres must stay apart too: without
+    // --min-spacing, the spacing that keeps every pair clear by the margin at the knots
+    // and midpoints, and a centimetre more for the spline between them.
+    if let (Some((_, margin)), None) = (&world, a.min_spacing) {
+        let r = team
+            .quads()
+            .iter()
+            .map(|q| q.collision_radius)
+            .fold(0.0, f64::max);
+        s.min_spacing = Some(2.0 * r + margin + SPLINE_ALLOWANCE);
+    }
     let sol = dircol(&team, &start, &goal, &s, &guess(a, a.seed), progress())?;
     if std::io::stderr().is_terminal() {
         eprintln!();
@@ -244,6 +259,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     out["knots"] = json!(a.knots);
     out["cost_kind"] = json!(format!("{:?}", a.cost).to_lowercase());
     out["taut"] = json!(a.taut);
+    out["min_spacing"] = json!(s.min_spacing);
     let converged = sol.info.status.converged();
     let mismatched = converged && !(sol.quality.max_defect <= a.max_mismatch);
     // The solution's clearances, checked every 1 ms.

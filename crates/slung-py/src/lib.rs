@@ -14,6 +14,7 @@ mod report;
 mod simulate;
 mod sweeps;
 mod team;
+mod world;
 
 pub(crate) use controllers::*;
 pub(crate) use convert::*;
@@ -32,6 +33,7 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyLqr>()?;
     m.add_class::<PyTimeVarying>()?;
     m.add_class::<PyTrace>()?;
+    m.add_class::<world::PyEnvironment>()?;
     m.add_class::<PyDiscreteLqr>()?;
     m.add_class::<PyGeometric>()?;
     m.add_class::<PyNmpc>()?;

@@ -72,6 +72,33 @@ impl PyTrace {
     fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         rows(py, &self.trace.commands, self.trace.layout.input_len())
     }
+    /// The least clearance at each sample, when the run was given `env=`; empty
+    /// otherwise.
+    #[getter]
+    fn clearance<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        crate::world::clearance_array(py, &self.trace)
+    }
+    /// Each pair's first contact in `env=`: `(t, body, other)`, in time order.
+    #[getter]
+    fn contacts(&self) -> Vec<(f64, String, String)> {
+        self.trace
+            .contacts
+            .iter()
+            .map(|c| (c.t, c.body.to_string(), c.other.to_string()))
+            .collect()
+    }
+    /// The tightest pair in `env=`: `(t, body, other, value)`, or None.
+    #[getter]
+    fn tightest(&self) -> Option<(f64, String, String, f64)> {
+        self.trace.tightest.map(|t| {
+            (
+                t.t,
+                t.clearance.body.to_string(),
+                t.clearance.other.to_string(),
+                t.clearance.value,
+            )
+        })
+    }
     /// The faults that happened: `(t, what)`.
     #[getter]
     fn faults(&self) -> Vec<(f64, String)> {
@@ -210,7 +237,7 @@ pub(crate) fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<Con
 /// call a Python controller; Ctrl-C stops the run at its next sample
 /// (`KeyboardInterrupt`).
 #[pyfunction]
-#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001, flight=None, truth=None))]
+#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001, flight=None, truth=None, env=None))]
 pub(crate) fn simulate(
     py: Python<'_>,
     team: &PyTeam,
@@ -224,6 +251,7 @@ pub(crate) fn simulate(
     dt: f64,
     flight: Option<&str>,
     truth: Option<&PyTeam>,
+    env: Option<&crate::world::PyEnvironment>,
 ) -> PyResult<PyTrace> {
     let t = &team.team;
     let flown = match truth {
@@ -304,9 +332,14 @@ pub(crate) fn simulate(
         return Err(e);
     }
     result
-        .map(|trace| PyTrace {
-            trace,
-            team: flown.clone(),
+        .map(|mut trace| {
+            if let Some(e) = env {
+                trace.check_world(&flown, &e.env);
+            }
+            PyTrace {
+                trace,
+                team: flown.clone(),
+            }
         })
         .map_err(value_error)
 }

@@ -35,9 +35,9 @@ def slung_bin() -> str:
     pytest.fail("the slung binary is needed for the CLI comparisons: set SLUNG_BIN or run cargo build --release")
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
+def cli(*args: str, status: int = 0) -> subprocess.CompletedProcess:
     out = subprocess.run([slung_bin(), *args], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr
+    assert out.returncode == status, out.stderr
     return out
 
 
@@ -139,6 +139,37 @@ def test_simulate_matches_the_cli_csv(tmp_path, paper3):
     assert trace.stats["steps"] > 0 and len(trace) == len(trace.t)
 
 
+BALL = '[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, -0.1]\nradius = 0.1\n'
+
+
+def test_environments_clearances_and_contacts_match_the_cli(tmp_path, paper3):
+    env_file = tmp_path / "ball.toml"
+    env_file.write_text(BALL)
+    env = slung.Environment.open(str(env_file))
+    assert env.obstacles == [{"kind": "sphere", "center": [0.0, 0.0, -0.1], "radius": 0.1}] and env.bounds is None
+    eq = formation(paper3)
+    # The load (a point: radius 0) rests on the ball's top.
+    c = env.clearance(paper3, eq.state)
+    assert c["body"] == "load" and c["other"] == "obstacle 0" and abs(c["value"]) < 1e-15
+    # The gradient in the configuration: the load's z moves the clearance one for one.
+    n = paper3.n
+    assert c["gradient"].shape == (3 * n + 3,) and abs(c["gradient"][3 * n + 2] - 1.0) < 1e-12
+    assert len(env.clearances(paper3, eq.state)) == 7 + 3 + 6
+    # A drop onto the ball: the same bytes and contacts as `slung simulate --env`.
+    out = tmp_path / "run.csv"
+    summary = json.loads(cli("simulate", "--controller", "lqr", "--start", "slack-drop", "0.3", "--t-final", "1",
+                             "--env", str(env_file), "--json", "--out", str(out)).stdout)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.3
+    trace = slung.simulate(paper3, slung.lqr(paper3, eq), x0, t_final=1.0, env=env)
+    assert trace.to_csv() == out.read_text()
+    assert [(t, b, o) for t, b, o in trace.contacts] == [(c["t"], c["body"], c["other"]) for c in summary["contacts"]]
+    assert trace.tightest[3] == summary["clearance"]["least"] < 0.0
+    assert trace.clearance.shape == trace.t.shape
+    with pytest.raises(ValueError, match=r"obstacle\[0\]\.radius"):
+        slung.Environment.from_toml('[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = -1.0\n')
+
+
 def test_a_python_controller_gives_the_built_in_run(paper3):
     eq = formation(paper3)
     design = slung.lqr(paper3, eq)
@@ -204,8 +235,11 @@ def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
     out = tmp_path / "nmpc.csv"
     rate = "[flight]\ncontrol_rate = 50.0\n"
     (tmp_path / "f.toml").write_text(rate)
-    cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),
-        "--start", "slack-drop", "0.1", "--t-final", "1", "--out", str(out))
+    # The load falls onto slack cables, so the tension band has no point inside it at
+    # half the steps: the CLI writes the run and exits 3 saying so.
+    failed = cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),
+                 "--start", "slack-drop", "0.1", "--t-final", "1", "--out", str(out), status=3)
+    assert "the tension band was dropped" in failed.stderr
     eq = formation(paper3)
     x0 = eq.state.copy()
     x0[paper3.layout.load_position.start + 2] += 0.1
@@ -222,7 +256,7 @@ def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
     # With a separation the CLI's run again, byte for byte.
     sep = tmp_path / "nmpc-sep.csv"
     cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),
-        "--start", "slack-drop", "0.1", "--t-final", "0.5", "--nmpc-separation", "0.5", "--out", str(sep))
+        "--start", "slack-drop", "0.1", "--t-final", "0.5", "--nmpc-separation", "0.5", "--out", str(sep), status=3)
     trace = slung.simulate(paper3, slung.nmpc(paper3, eq, separation=0.5), x0, t_final=0.5, flight=rate)
     assert trace.to_csv() == sep.read_text()
 

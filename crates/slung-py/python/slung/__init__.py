@@ -17,6 +17,7 @@ and stop on Ctrl-C (``KeyboardInterrupt``).
 from ._slung import (
     DircolSolution,
     DiscreteLqr,
+    Environment,
     Geometric,
     Equilibrium,
     EquilibriumSolution,
@@ -47,6 +48,7 @@ from .sweeps import frame, merge_shards, shard_runs, sweep, sweep_shard
 __all__ = [
     "DircolSolution",
     "DiscreteLqr",
+    "Environment",
     "Geometric",
     "Equilibrium",
     "EquilibriumSolution",
