@@ -229,6 +229,14 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             &vec![0.0; lay.input_len()],
         )?),
     };
+    // With --env the NMPC keeps clear of the obstacles by --margin at every predicted node.
+    if let (Some((env, margin)), ControllerKind::Nmpc) = (&world, a.controller) {
+        let nmpc = settings_design.nmpc.get_or_insert_with(Default::default);
+        nmpc.clearance = Some(slung::mpc::ClearanceRows::new(
+            std::sync::Arc::new(env.clone()),
+            *margin,
+        ));
+    }
     let design = crate::inputs::design(a.controller, &team, &reference, &settings_design)?;
     let controller = design.build();
     let design_note = design.note().map(str::to_string);

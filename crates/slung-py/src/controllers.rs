@@ -367,9 +367,11 @@ impl PyNmpc {
 /// `nodes` intervals over `horizon` s, `iterations` Gauss-Newton QPs per control step,
 /// every predicted cable tension within `tension_band` (N; default from a twentieth of
 /// the least tension at the reference's start up) unless `tension_constraints` is false,
-/// and every pair of quadrotors at least `separation` m apart if given.
+/// every pair of quadrotors at least `separation` m apart if given, and with `env` (an
+/// Environment) every body's clearance to its obstacles and bounds at least `margin` m at
+/// every predicted node.
 #[pyfunction]
-#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None))]
+#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None, env=None, margin=0.0))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn nmpc(
     team: &PyTeam,
@@ -380,6 +382,8 @@ pub(crate) fn nmpc(
     tension_band: Option<(f64, f64)>,
     tension_constraints: bool,
     separation: Option<f64>,
+    env: Option<&crate::world::PyEnvironment>,
+    margin: f64,
 ) -> PyResult<PyNmpc> {
     let t = &team.team;
     let reference = reference_of(t, reference)?;
@@ -390,6 +394,7 @@ pub(crate) fn nmpc(
         tension_band: tension_band.map(|(a, b)| [a, b]),
         tension_constraints,
         separation,
+        clearance: env.map(|e| slung::mpc::ClearanceRows::new(std::sync::Arc::new(e.env.clone()), margin)),
         ..Default::default()
     };
     let n = PyNmpc {

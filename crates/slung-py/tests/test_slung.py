@@ -166,6 +166,10 @@ def test_environments_clearances_and_contacts_match_the_cli(tmp_path, paper3):
     assert [(t, b, o) for t, b, o in trace.contacts] == [(c["t"], c["body"], c["other"]) for c in summary["contacts"]]
     assert trace.tightest[3] == summary["clearance"]["least"] < 0.0
     assert trace.clearance.shape == trace.t.shape
+    # An NMPC keeping clear of it is built (and refuses a bad margin).
+    assert slung.nmpc(paper3, eq, env=env, margin=0.02) is not None
+    with pytest.raises(ValueError, match="clearance margin"):
+        slung.nmpc(paper3, eq, env=env, margin=-1.0)
     with pytest.raises(ValueError, match=r"obstacle\[0\]\.radius"):
         slung.Environment.from_toml('[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = -1.0\n')
 

@@ -115,3 +115,48 @@ fn closed_loop(bencher: Bencher, name: &str) {
     );
     bencher.bench_local(|| black_box(run(&team, 20, 100.0, 0.05, 2.0)));
 }
+
+/// One step with the clearance rows against the same step without them: paper3 holding
+/// the load 15 cm from a short post, the load pushed towards it at 1.1 m/s (the suite's
+/// `clearance_rows_keep_the_load_off_a_post`); each controller warmed along its own
+/// closed loop for 0.1 s at 50 Hz, when the load is closest and the rows bind.
+#[divan::bench(args = [false, true])]
+fn clearance_rows(bencher: Bencher, rows: bool) {
+    let team = Team::open("paper3").unwrap();
+    let env = std::sync::Arc::new(
+        slung::world::Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [-0.2, 0.0, 0.0]\nradius = 0.05\nheight = 0.3\n",
+        )
+        .unwrap(),
+    );
+    let warm = || {
+        let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+        let lay = team.layout();
+        let hold = SampledTrajectory::hold(lay, &eq.state, &eq.input).unwrap();
+        let settings = NmpcSettings {
+            clearance: rows.then(|| slung::mpc::ClearanceRows::new(env.clone(), 0.02)),
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold, settings).unwrap();
+        let flight = Flight::new(
+            &FlightSpec {
+                control_rate: Some(50.0),
+                ..FlightSpec::default()
+            },
+            &team,
+        )
+        .unwrap();
+        let mut x0 = eq.state.clone();
+        x0[lay.load_velocity().start] = -1.1;
+        let settings = SimSettings {
+            t_final: 0.1,
+            sample_dt: 0.02,
+            ..SimSettings::default()
+        };
+        let trace = fly(&team, &nmpc, &x0, &settings, &flight, None).unwrap();
+        (nmpc, *trace.times.last().unwrap(), trace.final_state().to_vec())
+    };
+    bencher
+        .with_inputs(warm)
+        .bench_local_values(|(nmpc, t, x)| black_box(nmpc.step(t, &x)));
+}

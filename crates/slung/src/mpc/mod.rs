@@ -25,7 +25,7 @@ mod settings;
 mod shooting;
 mod step;
 pub use nlp::HorizonNlp;
-pub use settings::{NmpcError, NmpcSettings, StepTime};
+pub use settings::{ClearanceRows, NmpcError, NmpcSettings, StepTime};
 use shooting::{Lanes, gauss_newton, jacobian, rk4, separation_rows, taut_tensions};
 
 /// The shooting nodes and what the controller measured.
@@ -122,6 +122,19 @@ impl Nmpc {
             rule(
                 d.is_finite() && d > 0.0,
                 format!("separation must be a positive distance (m), got {d}"),
+            )?;
+        }
+        if let Some(c) = &s.clearance {
+            rule(
+                c.margin.is_finite() && (0.0..=10.0).contains(&c.margin),
+                format!("clearance margin must be from 0 to 10 m, got {}", c.margin),
+            )?;
+            rule(
+                c.reach.is_finite() && c.reach > 0.0 && c.reach <= 100.0,
+                format!(
+                    "clearance reach must be a positive distance of at most 100 m, got {}",
+                    c.reach
+                ),
             )?;
         }
         rule(

@@ -2,6 +2,33 @@
 
 use crate::control::LqrWeights;
 use crate::opt::ocp::QpSettings;
+use crate::world::Environment;
+use std::sync::Arc;
+
+/// Obstacles the NMPC keeps clear of: every body's clearance to every obstacle and the
+/// bounds, linearised at each predicted node from 1 on, kept at or above `margin` where
+/// it is below `margin + reach` at the node.
+#[derive(Clone, Debug)]
+pub struct ClearanceRows {
+    /// The environment.
+    pub environment: Arc<Environment>,
+    /// The least clearance kept (m).
+    pub margin: f64,
+    /// How far beyond the margin a pair gets a row (m). Default in
+    /// [`ClearanceRows::new`]: 0.3.
+    pub reach: f64,
+}
+
+impl ClearanceRows {
+    /// Rows for `environment` at `margin`, for pairs within 0.3 m of it.
+    pub fn new(environment: Arc<Environment>, margin: f64) -> Self {
+        Self {
+            environment,
+            margin,
+            reach: 0.3,
+        }
+    }
+}
 
 /// Settings of [`super::Nmpc`].
 #[derive(Clone, Debug)]
@@ -37,6 +64,9 @@ pub struct NmpcSettings {
     /// from 1 on (each pair's distance, linearised at the node). Default `None`. Kept
     /// when a step is solved again without the tension band.
     pub separation: Option<f64>,
+    /// Keep clear of obstacles (default none). Kept when a step is solved again without
+    /// the tension band.
+    pub clearance: Option<ClearanceRows>,
     /// The QP iterations a step with the tension band may take before it is solved
     /// again without the band. Default 15: a solvable band converges in 6-10 at the
     /// default tolerance, while proving a band infeasible takes the interior point 10-30
@@ -61,6 +91,7 @@ impl Default for NmpcSettings {
             tension_constraints: true,
             band_iterations: 15,
             separation: None,
+            clearance: None,
         }
     }
 }

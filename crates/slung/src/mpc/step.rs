@@ -100,6 +100,8 @@ impl Nmpc {
         for _ in 0..self.settings.iterations {
             let lin_clock = std::time::Instant::now();
             let mut stages = Vec::with_capacity(n + 1);
+            // Per stage, the rows kept when the band is dropped (all but the tensions).
+            let mut keep = Vec::with_capacity(n + 1);
             for k in 0..=n {
                 let last = k == n;
                 let mut st = OcpStage::new(ne, if last { 0 } else { nu });
@@ -134,13 +136,28 @@ impl Nmpc {
                         .collect(),
                     _ => Vec::new(),
                 };
-                let (nb, ns, nt) = (
+                // Obstacles near the node: each clearance's gradient in the error state.
+                let near = match &self.settings.clearance {
+                    Some(c) if k > 0 => crate::world::near_obstacles(
+                        &self.team,
+                        &c.environment,
+                        &nodes.x[k],
+                        c.margin + c.reach,
+                    )
+                    .into_iter()
+                    .map(|cl| (c.margin - cl.value, cl.gradient(&self.team, &nodes.x[k])))
+                    .collect(),
+                    _ => Vec::new(),
+                };
+                let (nb, ns, nc, nt) = (
                     if last { 0 } else { nu },
                     pairs.len(),
+                    near.len(),
                     rows.as_ref().map_or(0, |r| r.1.0.len()),
                 );
-                st.cx = Mat::zeros(nb + ns + nt, ne);
-                st.cu = Mat::zeros(nb + ns + nt, if last { 0 } else { nu });
+                keep.push(nb + ns + nc);
+                st.cx = Mat::zeros(nb + ns + nc + nt, ne);
+                st.cu = Mat::zeros(nb + ns + nc + nt, if last { 0 } else { nu });
                 for i in 0..nb {
                     st.cu[(i, i)] = 1.0;
                     st.lower.push(-nodes.u[k][i]);
@@ -155,10 +172,27 @@ impl Nmpc {
                     st.lower.push(*gap);
                     st.upper.push(f64::INFINITY);
                 }
+                // Clearance: g . d >= margin - value, g mapped from the configuration
+                // (quadrotor positions, the load's position and attitude) to the error
+                // state (whose attitude parts are body-frame, as the gradient's).
+                let load = lay.load_error().start;
+                for (r, (gap, g)) in near.iter().enumerate() {
+                    let row = nb + ns + r;
+                    for i in 0..self.team.n() {
+                        for a in 0..3 {
+                            st.cx[(row, lay.quad_error(i).start + a)] = g[3 * i + a];
+                        }
+                    }
+                    for a in 0..g.len() - 3 * self.team.n() {
+                        st.cx[(row, load + a)] = g[3 * self.team.n() + a];
+                    }
+                    st.lower.push(*gap);
+                    st.upper.push(f64::INFINITY);
+                }
                 if let Some((band, (t, g))) = &rows {
                     for (i, ti) in t.iter().enumerate() {
                         for j in 0..ne {
-                            st.cx[(nb + ns + i, j)] = g[(i, j)];
+                            st.cx[(nb + ns + nc + i, j)] = g[(i, j)];
                         }
                         st.lower.push(band[0] - ti);
                         st.upper.push(band[1] - ti);
@@ -183,13 +217,8 @@ impl Nmpc {
             time.qp_iterations += sol.iterations;
             if self.band.is_some() && sol.status != QpStatus::Solved {
                 // No point inside the band (or none found in the budget): again with the
-                // input bounds (and separations) alone.
-                let pairs = self.settings.separation.map_or(0, |_| {
-                    let m = self.team.n();
-                    m * (m - 1) / 2
-                });
-                for (k, st) in qp.stages.iter_mut().enumerate() {
-                    let nb = if k == n { 0 } else { nu } + if k > 0 { pairs } else { 0 };
+                // input bounds (and separations and clearances) alone.
+                for (st, &nb) in qp.stages.iter_mut().zip(&keep) {
                     st.cx = st.cx.subrows(0, nb).to_owned();
                     st.cu = st.cu.subrows(0, nb).to_owned();
                     st.lower.truncate(nb);

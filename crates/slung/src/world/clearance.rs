@@ -453,3 +453,30 @@ pub fn least_clearance(team: &Team, env: &Environment, x: &[f64]) -> Option<Clea
     }
     best
 }
+
+/// The clearances of bodies against obstacles and the bounds that are below `limit` at
+/// `x` (body by body, obstacles in file order, then the bounds): the rows an optimiser
+/// keeps. Obstacles whose bounding cylinder is further than `limit` are skipped.
+pub fn near_obstacles(team: &Team, env: &Environment, x: &[f64], limit: f64) -> Vec<Clearance> {
+    let pose = Pose::new(team, x);
+    let mut out = Vec::new();
+    for body in bodies(team.n()) {
+        let (centre, core, radius) = pose.ball(body);
+        for (k, solid) in env.solids().iter().enumerate() {
+            if !solid.may_beat(centre, core + radius, limit) {
+                continue;
+            }
+            let c = pose.against_solid(body, k, solid);
+            if c.value < limit {
+                out.push(c);
+            }
+        }
+        if let Some(b) = env.bounds() {
+            let c = pose.inside_bounds(body, b.min, b.max);
+            if c.value < limit {
+                out.push(c);
+            }
+        }
+    }
+    out
+}

@@ -17,7 +17,7 @@ pub mod distance;
 pub mod task;
 
 pub use check::{CLEARANCE_COLUMN, Contact, Tightest, check_samples, first_contacts};
-pub use clearance::{Body, Clearance, Other, clearances, least_clearance};
+pub use clearance::{Body, Clearance, Other, clearances, least_clearance, near_obstacles};
 pub use distance::Solid;
 pub use task::{Task, TaskError};
 

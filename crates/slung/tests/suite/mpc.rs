@@ -302,3 +302,52 @@ fn the_separation_holds_at_every_predicted_node() {
     assert!(kept >= d_min - 1e-6, "{kept}");
     assert!(dx < 1e-8, "{dx}");
 }
+
+/// Clearance rows: the team holds the load 15 cm from a short post and the load is
+/// pushed towards it. The NMPC without the rows lets it touch; with them (margin 2 cm at
+/// every predicted node) the flown run keeps clear at every sample.
+#[test]
+fn clearance_rows_keep_the_load_off_a_post() {
+    use slung::world::{Environment, Other};
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let hold = SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap();
+    // The post's surface 0.15 m from the load, on the side away from every quadrotor
+    // (azimuth 180 degrees, between quadrotors 1 and 2), below the cables' fan.
+    let env = std::sync::Arc::new(
+        Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [-0.2, 0.0, 0.0]\nradius = 0.05\nheight = 0.3\n",
+        )
+        .unwrap(),
+    );
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_velocity().start] = -SPEED;
+    let flight = at_50_hz(&team);
+    let sim = SimSettings {
+        t_final: 3.0,
+        ..SimSettings::default()
+    };
+    let run = |rows: bool| {
+        let settings = NmpcSettings {
+            clearance: rows.then(|| slung::mpc::ClearanceRows::new(env.clone(), 0.02)),
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        let mut trace = fly(&team, &nmpc, &x0, &sim, &flight, None).unwrap();
+        trace.check_world(&team, &env);
+        let least = trace.clearance.iter().copied().fold(f64::INFINITY, f64::min);
+        let post = trace.contacts.iter().any(|c| c.other == Other::Obstacle(0));
+        (least, post, nmpc.relaxed_steps())
+    };
+    let (free, touched, _) = run(false);
+    let (kept, touched_with_rows, relaxed) = run(true);
+    println!(
+        "load pushed at {SPEED} m/s towards a post 0.15 m away: least clearance {free:.4} m without rows, {kept:.4} m with them ({relaxed} steps without the band)"
+    );
+    assert!(touched && free < 0.0, "{free}");
+    assert!(!touched_with_rows && kept > 0.0, "{kept}");
+}
+
+/// How fast the load is pushed towards the post (m/s).
+const SPEED: f64 = 1.1;
