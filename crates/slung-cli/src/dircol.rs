@@ -250,6 +250,14 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             .fold(0.0, f64::max);
         s.min_spacing = Some(2.0 * r + margin + SPLINE_ALLOWANCE);
     }
+    // ... and every quadrotor (and a point load) clear of the obstacles at every knot
+    // and midpoint, by the same centimetre more than the margin.
+    if let Some((env, margin)) = &world {
+        s.clearance = Some(slung::world::ClearanceRows::new(
+            std::sync::Arc::new(env.clone()),
+            margin + SPLINE_ALLOWANCE,
+        ));
+    }
     let sol = dircol(&team, &start, &goal, &s, &guess(a, a.seed), progress())?;
     if std::io::stderr().is_terminal() {
         eprintln!();

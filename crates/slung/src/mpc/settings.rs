@@ -2,33 +2,7 @@
 
 use crate::control::LqrWeights;
 use crate::opt::ocp::QpSettings;
-use crate::world::Environment;
-use std::sync::Arc;
-
-/// Obstacles the NMPC keeps clear of: every body's clearance to every obstacle and the
-/// bounds, linearised at each predicted node from 1 on, kept at or above `margin` where
-/// it is below `margin + reach` at the node.
-#[derive(Clone, Debug)]
-pub struct ClearanceRows {
-    /// The environment.
-    pub environment: Arc<Environment>,
-    /// The least clearance kept (m).
-    pub margin: f64,
-    /// How far beyond the margin a pair gets a row (m). Default in
-    /// [`ClearanceRows::new`]: 0.3.
-    pub reach: f64,
-}
-
-impl ClearanceRows {
-    /// Rows for `environment` at `margin`, for pairs within 0.3 m of it.
-    pub fn new(environment: Arc<Environment>, margin: f64) -> Self {
-        Self {
-            environment,
-            margin,
-            reach: 0.3,
-        }
-    }
-}
+pub use crate::world::ClearanceRows;
 
 /// Settings of [`super::Nmpc`].
 #[derive(Clone, Debug)]

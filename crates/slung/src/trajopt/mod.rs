@@ -94,6 +94,11 @@ pub struct DircolSettings {
     pub taut_margin: Option<f64>,
     /// Quadrotors at least this far apart at every knot and midpoint (m). Default none.
     pub min_spacing: Option<f64>,
+    /// Keep every quadrotor's sphere (and a point load's) clear of an environment's
+    /// obstacles and inside its bounds by the margin at every knot and midpoint (exact
+    /// first and second derivatives of the signed distance). Default none; cables and a
+    /// rigid load's box are checked after the solve, not constrained.
+    pub clearance: Option<crate::world::ClearanceRows>,
     /// Fix the first and last inputs to the equilibria's (rest at both ends, so the
     /// team can hold the goal). Default true.
     pub fix_end_inputs: bool,
@@ -123,6 +128,7 @@ impl Default for DircolSettings {
             cost: Cost::effort(),
             taut_margin: Some(0.002),
             min_spacing: None,
+            clearance: None,
             fix_end_inputs: true,
             step_ratio: 1.0,
             solver: SolverSettings {

@@ -21,6 +21,7 @@ use crate::dynamics::QUAD_STATE;
 use crate::math::Scalar;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};
+use crate::world::Solid;
 use num_dual::Dual64;
 use std::collections::HashMap;
 
@@ -71,6 +72,7 @@ struct Rows {
     duration: usize,
     taut: usize,
     spacing: usize,
+    obstacles: usize,
     total: usize,
 }
 
@@ -118,11 +120,48 @@ impl Transcription {
         if settings.min_spacing.is_some() {
             r += t.points() * n * (n - 1) / 2;
         }
+        t.rows.obstacles = r;
+        r += t.points() * t.clear_bodies() * t.clear_solids().len();
         t.rows.total = r;
         t.pairs = (0..t.groups()).map(|i| t.active_pairs(i)).collect();
         t.pattern = t.f_pattern();
         t.build_structures();
         t
+    }
+
+    /// The bodies with clearance rows: every quadrotor, and a point load (a rigid load's
+    /// box is checked after the solve, not constrained).
+    fn clear_bodies(&self) -> usize {
+        if self.settings.clearance.is_none() {
+            return 0;
+        }
+        self.team.n() + usize::from(!self.rigid())
+    }
+
+    /// The solids the clearance rows are taken against, with the sign of each (the
+    /// bounds are kept from inside: minus the signed distance of their box).
+    fn clear_solids(&self) -> Vec<(Solid, f64)> {
+        let Some(c) = &self.settings.clearance else {
+            return Vec::new();
+        };
+        let mut out: Vec<(Solid, f64)> = c.environment.solids().iter().map(|s| (*s, 1.0)).collect();
+        if let Some(b) = c.environment.bounds() {
+            let center = std::array::from_fn(|k| 0.5 * (b.min[k] + b.max[k]));
+            let size = std::array::from_fn(|k| b.max[k] - b.min[k]);
+            out.push((Solid::cuboid(center, size, 0.0), -1.0));
+        }
+        out
+    }
+
+    /// Body `b` of the clearance rows: the first of its position's three variables
+    /// (point-local) and its radius.
+    fn clear_body(&self, b: usize) -> (usize, f64) {
+        let n = self.team.n();
+        if b < n {
+            (QUAD_STATE * b, self.team.quads()[b].collision_radius)
+        } else {
+            (QUAD_STATE * n, self.team.load().collision_radius)
+        }
     }
 
     /// Whether the load is a rigid body.
@@ -463,6 +502,19 @@ impl Transcription {
                 }
             }
         }
+        let solids = self.clear_solids().len();
+        for pt in 0..points {
+            let base = self.point_base(pt);
+            for b in 0..self.clear_bodies() {
+                let (at, _) = self.clear_body(b);
+                for k in 0..solids {
+                    let row = self.rows.obstacles + (pt * self.clear_bodies() + b) * solids + k;
+                    for c in 0..3 {
+                        jac.push((row, base + at + c));
+                    }
+                }
+            }
+        }
         self.jac = jac;
 
         // Hessian: lower triangle, deduplicated.
@@ -506,6 +558,15 @@ impl Transcription {
                         for l in i + 1..n {
                             add(xi, base + QUAD_STATE * l + c);
                         }
+                    }
+                }
+            }
+            // Clearance rows: a 3 x 3 block on each body's position.
+            for b in 0..self.clear_bodies() {
+                let (at, _) = self.clear_body(b);
+                for c in 0..3 {
+                    for c2 in 0..=c {
+                        add(base + at + c, base + at + c2);
                     }
                 }
             }
@@ -662,8 +723,15 @@ impl Nlp for Transcription {
             }
         }
         if let Some(dm) = self.settings.min_spacing {
-            for r in self.rows.spacing..self.rows.total {
+            for r in self.rows.spacing..self.rows.obstacles {
                 lower[r] = dm * dm;
+                upper[r] = INF;
+            }
+        }
+        // Clearance rows: sign sd(p) - radius >= margin.
+        if let Some(c) = &self.settings.clearance {
+            for r in self.rows.obstacles..self.rows.total {
+                lower[r] = c.margin;
                 upper[r] = INF;
             }
         }
@@ -760,6 +828,18 @@ impl Nlp for Transcription {
                 }
             }
         }
+        let solids = self.clear_solids();
+        for pt in 0..self.points() {
+            let base = self.point_base(pt);
+            for b in 0..self.clear_bodies() {
+                let (at, radius) = self.clear_body(b);
+                let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
+                for (k, (solid, sign)) in solids.iter().enumerate() {
+                    let row = self.rows.obstacles + (pt * self.clear_bodies() + b) * solids.len() + k;
+                    c[row] = sign * solid.signed(p).value - radius;
+                }
+            }
+        }
     }
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
         self.jac.clone()
@@ -851,6 +931,20 @@ impl Nlp for Transcription {
                         let dl = x[base + QUAD_STATE * i + c] - x[base + QUAD_STATE * l + c];
                         push(2.0 * dl);
                         push(-2.0 * dl);
+                    }
+                }
+            }
+        }
+        let solids = self.clear_solids();
+        for pt in 0..self.points() {
+            let base = self.point_base(pt);
+            for b in 0..self.clear_bodies() {
+                let (at, _) = self.clear_body(b);
+                let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
+                for (solid, sign) in &solids {
+                    let g = solid.signed(p).gradient;
+                    for gc in g {
+                        push(sign * gc);
                     }
                 }
             }
@@ -967,6 +1061,26 @@ impl Nlp for Transcription {
                 }
             }
         }
+        let solids = self.clear_solids();
+        for pt in 0..self.points() {
+            let base = self.point_base(pt);
+            for b in 0..self.clear_bodies() {
+                let (at, _) = self.clear_body(b);
+                let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
+                for (k, (solid, sign)) in solids.iter().enumerate() {
+                    let lam = lambda[self.rows.obstacles + (pt * self.clear_bodies() + b) * solids.len() + k];
+                    if lam == 0.0 {
+                        continue;
+                    }
+                    let h = solid.hessian(p);
+                    for c in 0..3 {
+                        for c2 in 0..=c {
+                            values[idx(base + at + c, base + at + c2)] += lam * sign * h[c][c2];
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -1005,6 +1119,20 @@ mod tests {
             },
             min_spacing: Some(0.5),
             step_ratio: 2.0,
+            // Obstacles whose nearest features to the bodies are curved (a ball, a
+            // cylinder's rim, a box's edges), and the bounds.
+            clearance: Some(crate::world::ClearanceRows::new(
+                std::sync::Arc::new(
+                    crate::world::Environment::parse(
+                        "[bounds]\nmin = [-3.0, -3.0, -2.0]\nmax = [3.0, 3.0, 3.0]\n\
+                         [[obstacle]]\nkind = \"sphere\"\ncenter = [0.8, 0.6, 1.2]\nradius = 0.2\n\
+                         [[obstacle]]\nkind = \"cylinder\"\ncenter = [-0.4, 0.5, -0.6]\nradius = 0.1\nheight = 0.4\n\
+                         [[obstacle]]\nkind = \"box\"\ncenter = [0.6, -0.7, 1.4]\nsize = [0.3, 0.3, 0.3]\nyaw = 0.5\n",
+                    )
+                    .unwrap(),
+                ),
+                0.05,
+            )),
             ..DircolSettings::default()
         };
         let goal = crate::trajopt::translated(&team, eq, [0.3, 0.0, 0.1]);

@@ -223,6 +223,91 @@ impl Solid {
     }
 }
 
+impl Solid {
+    /// The Hessian of the signed distance at `p` (where it is twice differentiable: zero
+    /// on a box's faces and inside it, the curvature of the distance to an edge, a rim,
+    /// a cylinder's side or a sphere elsewhere).
+    pub fn hessian(&self, p: [f64; 3]) -> [[f64; 3]; 3] {
+        let outer = |g: [f64; 3], scale: f64| -> [[f64; 3]; 3] {
+            std::array::from_fn(|i| std::array::from_fn(|j| scale * g[i] * g[j]))
+        };
+        match *self {
+            Solid::Sphere { center, .. } => {
+                let d = sub(p, center);
+                let r = norm(d);
+                if r == 0.0 {
+                    return [[0.0; 3]; 3];
+                }
+                let n = d.map(|v| v / r);
+                let mut h = outer(n, -1.0 / r);
+                for (i, row) in h.iter_mut().enumerate() {
+                    row[i] += 1.0 / r;
+                }
+                h
+            }
+            Solid::Prism {
+                center,
+                turn: [c, s],
+                section,
+                half_height,
+            } => {
+                let d = sub(p, center);
+                let q = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
+                let (a, ga) = section_signed(section, q);
+                // The section's own curvature: a disc's side, a rectangle's corner.
+                let curved = match section {
+                    Section::Disc(_) => len2(q[0], q[1]),
+                    Section::Rect([hx, hy]) => {
+                        if q[0].abs() > hx && q[1].abs() > hy {
+                            a
+                        } else {
+                            0.0
+                        }
+                    }
+                };
+                let mut ha = [[0.0; 2]; 2];
+                if curved > 0.0 {
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            ha[i][j] = (f64::from(u8::from(i == j)) - ga[i] * ga[j]) / curved;
+                        }
+                    }
+                }
+                let b = d[2].abs() - half_height;
+                let gb = if d[2] >= 0.0 { 1.0 } else { -1.0 };
+                // In the prism's axes (x, y of the section, then z).
+                let mut h = [[0.0; 3]; 3];
+                if a > 0.0 && b > 0.0 {
+                    let v = len2(a, b);
+                    let g = [ga[0] * a / v, ga[1] * a / v, gb * b / v];
+                    let (na, nb) = ([ga[0], ga[1], 0.0], [0.0, 0.0, gb]);
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            let hij = if i < 2 && j < 2 { a * ha[i][j] } else { 0.0 };
+                            h[i][j] = (na[i] * na[j] + hij + nb[i] * nb[j]) / v - g[i] * g[j] / v;
+                        }
+                    }
+                } else if a > b {
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            h[i][j] = ha[i][j];
+                        }
+                    }
+                }
+                // To the world's axes: R h R^T with R the turn by yaw about z.
+                let r = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+                std::array::from_fn(|i| {
+                    std::array::from_fn(|j| {
+                        (0..3)
+                            .map(|k| (0..3).map(|l| r[i][k] * h[k][l] * r[j][l]).sum::<f64>())
+                            .sum()
+                    })
+                })
+            }
+        }
+    }
+}
+
 /// The section's signed distance at `q` (prism axes) and its gradient.
 fn section_signed(section: Section, q: [f64; 2]) -> (f64, [f64; 2]) {
     match section {

@@ -339,3 +339,29 @@ impl Environment {
         self.obstacles.is_empty() && self.bounds.is_none()
     }
 }
+
+/// Obstacles an optimiser keeps clear of (the NMPC at each predicted node from 1 on,
+/// the collocation at every knot and midpoint): every body's clearance to every
+/// obstacle and the bounds kept at or above `margin`; the NMPC adds a row where it is
+/// below `margin + reach` at the node.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClearanceRows {
+    /// The environment.
+    pub environment: std::sync::Arc<Environment>,
+    /// The least clearance kept (m).
+    pub margin: f64,
+    /// How far beyond the margin a pair gets a row (m). Default in
+    /// [`ClearanceRows::new`]: 0.3.
+    pub reach: f64,
+}
+
+impl ClearanceRows {
+    /// Rows for `environment` at `margin`, for pairs within 0.3 m of it.
+    pub fn new(environment: std::sync::Arc<Environment>, margin: f64) -> Self {
+        Self {
+            environment,
+            margin,
+            reach: 0.3,
+        }
+    }
+}

@@ -641,3 +641,32 @@ fn bad_environments_and_tasks_are_refused_by_name() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn signed_distance_hessians_match_differences_of_the_gradient() {
+    let mut rng = SplitMix64(41);
+    let (mut curved, mut checked, mut off) = (0, 0, 0);
+    for _ in 0..3000 {
+        let solid = random_solid(&mut rng);
+        let p = random_point(&mut rng, &solid, 1.0);
+        let h = solid.hessian(p);
+        let step = 1e-6;
+        for j in 0..3 {
+            let mut up = p;
+            let mut down = p;
+            up[j] += step;
+            down[j] -= step;
+            let (gu, gd) = (solid.signed(up).gradient, solid.signed(down).gradient);
+            for i in 0..3 {
+                let fd = (gu[i] - gd[i]) / (2.0 * step);
+                checked += 1;
+                // A difference that straddles a kink (a face meeting an edge's region,
+                // a medial plane inside) is no second derivative: such points are rare.
+                off += usize::from((fd - h[i][j]).abs() > 1e-5 * (1.0 + fd.abs()));
+            }
+        }
+        curved += usize::from(h.iter().flatten().any(|v| v.abs() > 1e-9));
+    }
+    assert!(curved > 1000, "{curved} curved");
+    assert!(off * 1000 < checked, "{off} of {checked} entries off");
+}
