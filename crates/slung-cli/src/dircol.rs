@@ -144,6 +144,11 @@ fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium>
 /// the spline between them (m).
 const SPLINE_ALLOWANCE: f64 = 0.01;
 
+/// What `--env` adds to the margin its obstacle rows keep at the knots and midpoints
+/// (m): on a 2 m move past a thin post at 21 knots, the spline between two points cut
+/// 1.6 cm deeper than the rows.
+const OBSTACLE_ALLOWANCE: f64 = 0.03;
+
 fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
     DircolSettings {
         knots: a.knots,
@@ -238,6 +243,18 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     if let Some(k) = a.study {
         return study(&team, &start, &goal, a, k);
     }
+    if let Some((env, margin)) = &world {
+        for (name, end) in [("start (--from)", &start), ("goal", &goal)] {
+            if let Some(c) = slung::world::least_clearance(&team, env, &end.state)
+                && c.value < *margin
+            {
+                bail!(
+                    "the {name} is not clear of the environment: {c}, below the margin {} m; move it, or the obstacle",
+                    slung::numfmt::Num(*margin)
+                );
+            }
+        }
+    }
     let mut s = settings(a, a.cost);
     // With an environment the quadrotors' spheres must stay apart too: without
     // --min-spacing, the spacing that keeps every pair clear by the margin at the knots
@@ -250,12 +267,12 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             .fold(0.0, f64::max);
         s.min_spacing = Some(2.0 * r + margin + SPLINE_ALLOWANCE);
     }
-    // ... and every quadrotor (and a point load) clear of the obstacles at every knot
-    // and midpoint, by the same centimetre more than the margin.
+    // ... and every quadrotor, a point load and its cables clear of the obstacles at
+    // every knot and midpoint, by 3 cm more than the margin for the spline between them.
     if let Some((env, margin)) = &world {
         s.clearance = Some(slung::world::ClearanceRows::new(
             std::sync::Arc::new(env.clone()),
-            margin + SPLINE_ALLOWANCE,
+            margin + OBSTACLE_ALLOWANCE,
         ));
     }
     let sol = dircol(&team, &start, &goal, &s, &guess(a, a.seed), progress())?;

@@ -82,3 +82,30 @@ fn point_against_rigid(bencher: Bencher, scenario: &str) {
         black_box(sol.cost)
     });
 }
+
+/// The 2 m move past a short post 10 cm beside the load's straight line (paper3's
+/// symmetric formation, 21 knots over 3 s, effort cost), with and without the clearance
+/// rows (quadrotors, the load and its cables 3 cm clear at every point; the quadrotors
+/// 0.46 m apart).
+#[divan::bench(args = [false, true], sample_count = 5, sample_size = 1)]
+fn past_a_post(bencher: Bencher, rows: bool) {
+    let team = Team::open("paper3").unwrap();
+    let start = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let goal = translated(&team, &start, [2.0, 0.0, 0.0]);
+    let env = std::sync::Arc::new(
+        slung::world::Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.1, 0.0]\nradius = 0.05\nheight = 0.6\n",
+        )
+        .unwrap(),
+    );
+    let s = DircolSettings {
+        clearance: rows.then(|| slung::world::ClearanceRows::new(env.clone(), 0.03)),
+        min_spacing: rows.then_some(0.46),
+        ..DircolSettings::default()
+    };
+    bencher.bench_local(|| {
+        let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+        assert!(sol.info.status.converged());
+        black_box(sol.cost)
+    });
+}

@@ -127,27 +127,56 @@ fn a_run_records_each_first_contact_and_a_sweep_fails_on_it() {
 }
 
 #[test]
-fn a_collocation_through_a_post_exits_3_with_the_tightest_pair() {
+fn a_collocation_goes_around_a_post_and_refuses_a_start_inside_one() {
     let d = dir("dircol");
+    // A short post 10 cm beside the load's straight line of a 2 m move.
     let env = d.join("post.toml");
-    // A post on the straight line of a 1 m move.
     std::fs::write(
         &env,
-        "[[obstacle]]\nkind = \"cylinder\"\ncenter = [0.5, 0.0, 0.0]\nradius = 0.05\nheight = 4.0\n",
+        "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.1, 0.0]\nradius = 0.05\nheight = 0.6\n",
     )
     .unwrap();
     let out = d.join("move.csv");
-    let o = cmd("dircol --move 1 0 0 --json")
+    let o = cmd("dircol --move 2 0 0 --json")
         .arg("--env", &env)
         .out(&out)
-        .run();
-    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+        .ok();
     let s = json_of(&o);
-    assert!(s["failure"].as_str().unwrap().contains("below the margin"), "{s}");
-    // (Without separation rows the collocation also brings two quadrotors together.)
-    assert!(s["clearance"]["least"].as_f64().unwrap() < 0.0);
+    assert!(s["failure"].is_null(), "{s}");
+    assert!(s["clearance"]["least"].as_f64().unwrap() >= 0.0, "{s}");
     let rows = read_table(&out);
-    assert!(rows.iter().any(|r| r["clearance"] < 0.0));
+    assert!(rows.iter().all(|r| r["clearance"] >= 0.0));
+    // Without the environment the same move runs its cables through the post.
+    let free = d.join("free.csv");
+    cmd("dircol --move 2 0 0").out(&free).ok();
+    let team = slung::Team::open("paper3").unwrap();
+    let post = slung::world::Environment::open(&env).unwrap();
+    let names = team.layout().state_names();
+    let least = read_table(&free)
+        .iter()
+        .map(|r| {
+            let x: Vec<f64> = names.iter().map(|n| r[n]).collect();
+            slung::world::least_clearance(&team, &post, &x).unwrap().value
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(least < 0.0, "{least}");
+    // A post through a quadrotor's start position: refused before any solve.
+    let through = d.join("through.toml");
+    std::fs::write(
+        &through,
+        "[[obstacle]]\nkind = \"cylinder\"\ncenter = [0.5, 0.0, 0.0]\nradius = 0.05\nheight = 4.0\n",
+    )
+    .unwrap();
+    let o = cmd("dircol --move 1 0 0 --from formation")
+        .arg("--env", &through)
+        .out(&d.join("x.csv"))
+        .run();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("the start (--from) is not clear") && e.contains("obstacle 0"),
+        "{e}"
+    );
 }
 
 #[test]

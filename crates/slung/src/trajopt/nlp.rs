@@ -22,6 +22,7 @@ use crate::math::Scalar;
 use crate::model::Team;
 use crate::opt::{INF, Nlp};
 use crate::world::Solid;
+use crate::world::distance;
 use num_dual::Dual64;
 use std::collections::HashMap;
 
@@ -73,6 +74,7 @@ struct Rows {
     taut: usize,
     spacing: usize,
     obstacles: usize,
+    cables: usize,
     total: usize,
 }
 
@@ -122,6 +124,8 @@ impl Transcription {
         }
         t.rows.obstacles = r;
         r += t.points() * t.clear_bodies() * t.clear_solids().len();
+        t.rows.cables = r;
+        r += t.points() * t.clear_cables() * t.obstacle_count();
         t.rows.total = r;
         t.pairs = (0..t.groups()).map(|i| t.active_pairs(i)).collect();
         t.pattern = t.f_pattern();
@@ -151,6 +155,38 @@ impl Transcription {
             out.push((Solid::cuboid(center, size, 0.0), -1.0));
         }
         out
+    }
+
+    /// The cables with clearance rows against the obstacles: every cable of a point load
+    /// (a rigid load's attachments turn with its attitude; its cables are checked after
+    /// the solve). A cable's ends are its quadrotor and the load, whose own rows keep
+    /// them inside the bounds.
+    fn clear_cables(&self) -> usize {
+        if self.settings.clearance.is_none() || self.rigid() {
+            return 0;
+        }
+        self.team.n()
+    }
+
+    /// The row of cable `i` against obstacle `k` at point `pt`.
+    fn cable_row(&self, pt: usize, i: usize, k: usize) -> usize {
+        self.rows.cables + (pt * self.clear_cables() + i) * self.obstacle_count() + k
+    }
+
+    /// Cable `i`'s ends at the point whose variables start at `base`: its quadrotor's
+    /// position and the (point) load's.
+    fn cable_ends(&self, x: &[f64], base: usize, i: usize) -> ([f64; 3], [f64; 3]) {
+        let n = self.team.n();
+        let at = |o: usize| [x[base + o], x[base + o + 1], x[base + o + 2]];
+        (at(QUAD_STATE * i), at(QUAD_STATE * n))
+    }
+
+    /// The obstacles (without the bounds).
+    fn obstacle_count(&self) -> usize {
+        self.settings
+            .clearance
+            .as_ref()
+            .map_or(0, |c| c.environment.solids().len())
     }
 
     /// Body `b` of the clearance rows: the first of its position's three variables
@@ -514,6 +550,17 @@ impl Transcription {
                     }
                 }
             }
+            for i in 0..self.clear_cables() {
+                for k in 0..self.obstacle_count() {
+                    let row = self.cable_row(pt, i, k);
+                    for c in 0..3 {
+                        jac.push((row, base + QUAD_STATE * i + c));
+                    }
+                    for c in 0..3 {
+                        jac.push((row, base + QUAD_STATE * n + c));
+                    }
+                }
+            }
         }
         self.jac = jac;
 
@@ -557,6 +604,18 @@ impl Transcription {
                     if self.settings.min_spacing.is_some() {
                         for l in i + 1..n {
                             add(xi, base + QUAD_STATE * l + c);
+                        }
+                    }
+                }
+            }
+            // Cable rows: the 6 x 6 block of the quadrotor's and the load's positions.
+            for i in 0..self.clear_cables() {
+                let ends = [base + QUAD_STATE * i, base + QUAD_STATE * n];
+                for r in 0..6 {
+                    for c2 in 0..6 {
+                        let (vr, vc) = (ends[r / 3] + r % 3, ends[c2 / 3] + c2 % 3);
+                        if vr >= vc {
+                            add(vr, vc);
                         }
                     }
                 }
@@ -728,7 +787,7 @@ impl Nlp for Transcription {
                 upper[r] = INF;
             }
         }
-        // Clearance rows: sign sd(p) - radius >= margin.
+        // Clearance rows: sign sd(p) - radius >= margin (cables: the least over them).
         if let Some(c) = &self.settings.clearance {
             for r in self.rows.obstacles..self.rows.total {
                 lower[r] = c.margin;
@@ -839,6 +898,13 @@ impl Nlp for Transcription {
                     c[row] = sign * solid.signed(p).value - radius;
                 }
             }
+            for i in 0..self.clear_cables() {
+                let (a, b) = self.cable_ends(x, base, i);
+                let radius = self.team.cables()[i].collision_radius;
+                for (k, (solid, _)) in solids.iter().take(self.obstacle_count()).enumerate() {
+                    c[self.cable_row(pt, i, k)] = distance::segment(solid, a, b).value - radius;
+                }
+            }
         }
     }
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
@@ -945,6 +1011,18 @@ impl Nlp for Transcription {
                     let g = solid.signed(p).gradient;
                     for gc in g {
                         push(sign * gc);
+                    }
+                }
+            }
+            for i in 0..self.clear_cables() {
+                let (a, b) = self.cable_ends(x, base, i);
+                for (solid, _) in solids.iter().take(self.obstacle_count()) {
+                    let c = distance::segment(solid, a, b);
+                    for gc in c.gradient {
+                        push((1.0 - c.t) * gc);
+                    }
+                    for gc in c.gradient {
+                        push(c.t * gc);
                     }
                 }
             }
@@ -1076,6 +1154,26 @@ impl Nlp for Transcription {
                     for c in 0..3 {
                         for c2 in 0..=c {
                             values[idx(base + at + c, base + at + c2)] += lam * sign * h[c][c2];
+                        }
+                    }
+                }
+            }
+            for i in 0..self.clear_cables() {
+                let (a, b) = self.cable_ends(x, base, i);
+                let ends = [base + QUAD_STATE * i, base + QUAD_STATE * n];
+                for (k, (solid, _)) in solids.iter().take(self.obstacle_count()).enumerate() {
+                    let lam = lambda[self.cable_row(pt, i, k)];
+                    if lam == 0.0 {
+                        continue;
+                    }
+                    let c = distance::segment(solid, a, b);
+                    let h = distance::segment_hessian(solid, a, b, &c);
+                    for r in 0..6 {
+                        for c2 in 0..6 {
+                            let (vr, vc) = (ends[r / 3] + r % 3, ends[c2 / 3] + c2 % 3);
+                            if vr >= vc {
+                                values[idx(vr, vc)] += lam * h[r][c2];
+                            }
                         }
                     }
                 }

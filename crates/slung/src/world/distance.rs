@@ -419,6 +419,49 @@ pub fn segment(solid: &Solid, a: [f64; 3], b: [f64; 3]) -> Closest {
     }
 }
 
+/// The Hessian of a segment core's least signed distance in its two ends `(a, b)` (6 x 6,
+/// `a` first), given the [`segment`] answer `c`. Inside the segment, where the solid's
+/// distance is twice differentiable along it, by the implicit function theorem on the
+/// least's parameter: `F_qq - F_qt F_tq / F_tt` with `F(t, q) = sd((1 - t) a + t b)`; at
+/// an end, that end's point Hessian. Where the least sits on a kink (`F_tt` zero, inside
+/// a box), the value is locally the piecewise-linear function's and only `F_qq` is kept.
+pub fn segment_hessian(solid: &Solid, a: [f64; 3], b: [f64; 3], c: &Closest) -> [[f64; 6]; 6] {
+    let h = solid.hessian(c.point);
+    let t = c.t;
+    let w = [1.0 - t, t];
+    let mut out = [[0.0; 6]; 6];
+    for (ea, wa) in w.iter().enumerate() {
+        for (eb, wb) in w.iter().enumerate() {
+            for i in 0..3 {
+                for j in 0..3 {
+                    out[3 * ea + i][3 * eb + j] = wa * wb * h[i][j];
+                }
+            }
+        }
+    }
+    if t <= 0.0 || t >= 1.0 {
+        return out;
+    }
+    let d = sub(b, a);
+    let hd: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| h[i][j] * d[j]).sum());
+    let ftt = dot(d, hd);
+    if !(ftt > 1e-12 * dot(d, d)) {
+        return out;
+    }
+    // F_tq: d/dq of g . d = p_q^T H d + (-g, g).
+    let g = c.gradient;
+    let ftq: [f64; 6] = std::array::from_fn(|k| {
+        let (e, i) = (k / 3, k % 3);
+        w[e] * hd[i] + if e == 0 { -g[i] } else { g[i] }
+    });
+    for i in 0..6 {
+        for j in 0..6 {
+            out[i][j] -= ftq[i] * ftq[j] / ftt;
+        }
+    }
+    out
+}
+
 /// The parameter in `[0, 1]` of the point of `a + t d` nearest `c`.
 pub fn closest_on_segment(a: [f64; 3], d: [f64; 3], c: [f64; 3]) -> f64 {
     let dd = dot(d, d);

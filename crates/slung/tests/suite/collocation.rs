@@ -172,3 +172,53 @@ fn a_rigid_load_moves_and_turns_by_collocation() {
     );
     assert!(run.final_load_error < 1e-3 && run.attitude_error[2] < 1e-3);
 }
+
+/// A 2 m move past a short post 10 cm from the load's straight line (paper3, the CLI's
+/// defaults: 21 knots over 3 s, effort cost). Without clearance rows the answer runs the
+/// load's cables through the post; with them (quadrotors, the load and every cable kept
+/// 3 cm clear at every knot and midpoint) it goes around, clear at every 1 ms sample of
+/// the spline, for a slightly higher cost. (With 1 cm the spline between two points cut
+/// 1.6 cm into the post: a thin obstacle needs a margin of the motion between points.)
+#[test]
+fn a_move_past_a_post_keeps_clear() {
+    use slung::world::{ClearanceRows, Environment, least_clearance};
+    let team = Team::open("paper3").unwrap();
+    let start = slung::symmetric_formation(&team, 30f64.to_radians(), [0.0; 3], 0.0).unwrap();
+    let goal = translated(&team, &start, [2.0, 0.0, 0.0]);
+    let env = std::sync::Arc::new(
+        Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.1, 0.0]\nradius = 0.05\nheight = 0.6\n",
+        )
+        .unwrap(),
+    );
+    let solve = |rows: bool| {
+        let s = DircolSettings {
+            clearance: rows.then(|| ClearanceRows::new(env.clone(), 0.03)),
+            min_spacing: rows.then_some(0.46),
+            ..DircolSettings::default()
+        };
+        let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+        assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+        let t = &sol.trajectory;
+        let lay = team.layout();
+        let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+        let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
+        let least = (0..=steps)
+            .map(|k| {
+                t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+                least_clearance(&team, &env, &x).unwrap()
+            })
+            .min_by(|a, b| a.value.total_cmp(&b.value))
+            .unwrap();
+        println!("  {least}");
+        (least.value, sol.cost)
+    };
+    let (free, free_cost) = solve(false);
+    let (kept, cost) = solve(true);
+    println!(
+        "past a post: least clearance {free:.4} m without rows (cost {free_cost:.3}), {kept:.4} m with them (cost {cost:.3})"
+    );
+    assert!(free < 0.0, "{free}");
+    assert!(kept >= 0.0, "{kept}");
+    assert!(cost >= free_cost, "{cost} vs {free_cost}");
+}
