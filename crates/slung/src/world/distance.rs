@@ -423,8 +423,10 @@ pub fn segment(solid: &Solid, a: [f64; 3], b: [f64; 3]) -> Closest {
 /// `a` first), given the [`segment`] answer `c`. Inside the segment, where the solid's
 /// distance is twice differentiable along it, by the implicit function theorem on the
 /// least's parameter: `F_qq - F_qt F_tq / F_tt` with `F(t, q) = sd((1 - t) a + t b)`; at
-/// an end, that end's point Hessian. Where the least sits on a kink (`F_tt` zero, inside
-/// a box), the value is locally the piecewise-linear function's and only `F_qq` is kept.
+/// an end, that end's point Hessian. Exact where the segment is apart from the solid.
+/// Inside, the least sits on a kink of the piecewise distance (`F_tt` zero inside a box,
+/// or two pieces meeting): there the value is not twice differentiable and this is one
+/// side's curvature, an approximation for an optimiser whose row is broken.
 pub fn segment_hessian(solid: &Solid, a: [f64; 3], b: [f64; 3], c: &Closest) -> [[f64; 6]; 6] {
     let h = solid.hessian(c.point);
     let t = c.t;

@@ -670,3 +670,55 @@ fn signed_distance_hessians_match_differences_of_the_gradient() {
     assert!(curved > 1000, "{curved} curved");
     assert!(off * 1000 < checked, "{off} of {checked} entries off");
 }
+
+/// A segment's least signed distance: its Hessian in the two ends against differences
+/// of its gradient `((1 - t) g, t g)`, where the segment is apart from the solid (there
+/// the least is smooth in the ends; inside, its least sits on a kink of the piecewise
+/// distance and the Hessian is one side's curvature, which the optimisers take as an
+/// approximation while a row is broken).
+#[test]
+fn segment_hessians_match_differences_of_the_gradient() {
+    let mut rng = SplitMix64(43);
+    let grad = |solid: &Solid, a: [f64; 3], b: [f64; 3]| -> [f64; 6] {
+        let c = distance::segment(solid, a, b);
+        std::array::from_fn(|k| {
+            if k < 3 {
+                (1.0 - c.t) * c.gradient[k]
+            } else {
+                c.t * c.gradient[k - 3]
+            }
+        })
+    };
+    let (mut checked, mut off, mut interior) = (0, 0, 0);
+    for _ in 0..1500 {
+        let solid = random_solid(&mut rng);
+        let a = random_point(&mut rng, &solid, 1.5);
+        let b = random_point(&mut rng, &solid, 1.5);
+        let c = distance::segment(&solid, a, b);
+        if c.value <= 1e-3 {
+            continue;
+        }
+        let h = distance::segment_hessian(&solid, a, b, &c);
+        interior += usize::from(c.t > 0.0 && c.t < 1.0);
+        let step = 1e-6;
+        for j in 0..6 {
+            let (mut au, mut bu, mut ad, mut bd) = (a, b, a, b);
+            if j < 3 {
+                au[j] += step;
+                ad[j] -= step;
+            } else {
+                bu[j - 3] += step;
+                bd[j - 3] -= step;
+            }
+            let (gu, gd) = (grad(&solid, au, bu), grad(&solid, ad, bd));
+            for i in 0..6 {
+                let fd = (gu[i] - gd[i]) / (2.0 * step);
+                checked += 1;
+                off += usize::from((fd - h[i][j]).abs() > 1e-4 * (1.0 + fd.abs()));
+            }
+        }
+    }
+    assert!(interior > 300, "{interior}");
+    // A difference that straddles a change of the nearest feature is no derivative.
+    assert!(off * 1000 < checked, "{off} of {checked} entries off");
+}
