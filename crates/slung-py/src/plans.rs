@@ -268,10 +268,12 @@ impl PyDircol {
 /// Direct collocation (Hermite-Simpson) from `start` to `goal` (Equilibrium objects).
 /// `cost` is `"none"`, `"effort"` or `"hover"`; `taut` keeps every cable `taut_margin`
 /// past its rest length; `guess` is `"paper"` or `"flatness"`, perturbed by `seed`.
-/// Raises `SolverError` (with the solution's figures in `diagnostics`) when the solver
-/// does not converge.
+/// With `env` (an Environment) every quadrotor, a point load and its cables are kept
+/// `margin` m clear of its obstacles at every knot and midpoint (as `slung dircol --env`,
+/// which adds 3 cm for the spline between them). Raises `SolverError` (with the
+/// solution's figures in `diagnostics`) when the solver does not converge.
 #[pyfunction]
-#[pyo3(signature = (team, start, goal, knots=21, duration=3.0, cost="effort", taut=true, taut_margin=0.002, min_spacing=None, guess="paper", seed=None))]
+#[pyo3(signature = (team, start, goal, knots=21, duration=3.0, cost="effort", taut=true, taut_margin=0.002, min_spacing=None, guess="paper", seed=None, env=None, margin=0.0))]
 pub(crate) fn dircol(
     py: Python<'_>,
     team: &PyTeam,
@@ -285,6 +287,8 @@ pub(crate) fn dircol(
     min_spacing: Option<f64>,
     guess: &str,
     seed: Option<u64>,
+    env: Option<&crate::world::PyEnvironment>,
+    margin: f64,
 ) -> PyResult<PyDircol> {
     let cost = match cost {
         "none" => Cost::none(),
@@ -311,6 +315,7 @@ pub(crate) fn dircol(
         cost,
         taut_margin: taut.then_some(taut_margin),
         min_spacing,
+        clearance: env.map(|e| slung::world::ClearanceRows::new(std::sync::Arc::new(e.env.clone()), margin)),
         ..DircolSettings::default()
     };
     let t = &team.team;

@@ -166,6 +166,12 @@ def test_environments_clearances_and_contacts_match_the_cli(tmp_path, paper3):
     assert [(t, b, o) for t, b, o in trace.contacts] == [(c["t"], c["body"], c["other"]) for c in summary["contacts"]]
     assert trace.tightest[3] == summary["clearance"]["least"] < 0.0
     assert trace.clearance.shape == trace.t.shape
+    # A collocation past a short post beside the straight line keeps clear of it.
+    post = slung.Environment.from_toml('[[obstacle]]\nkind = "cylinder"\ncenter = [1.0, 0.1, 0.0]\nradius = 0.05\nheight = 0.6\n')
+    goal = slung.moved(paper3, eq, [2.0, 0.0, 0.0])
+    sol = slung.dircol(paper3, eq, goal, taut=False, min_spacing=0.46, env=post, margin=0.03)
+    least = min(post.clearance(paper3, x)["value"] for x in sol.sample(0.001)["x"])
+    assert least >= 0.0, least
     # An NMPC keeping clear of it is built (and refuses a bad margin).
     assert slung.nmpc(paper3, eq, env=env, margin=0.02) is not None
     with pytest.raises(ValueError, match="clearance margin"):
