@@ -204,6 +204,19 @@ impl Task {
     }
 }
 
+/// The pseudo-inverse of a balance matrix (by the SVD, so least-norm and least-squares
+/// at once).
+fn pseudo_inverse(m: &faer::Mat<f64>, name: &str) -> Result<faer::Mat<f64>, WorldError> {
+    Ok(m.thin_svd()
+        .map_err(|_| {
+            invalid(
+                format!("{name}.quadrotors"),
+                "the balance of the load could not be solved",
+            )
+        })?
+        .pseudoinverse())
+}
+
 /// The rest state of an end given by its quadrotors (`None` without them).
 fn end_state(team: &Team, end: &EndFile, name: &str) -> Result<Option<Equilibrium>, WorldError> {
     let n = team.n();
@@ -309,15 +322,7 @@ fn end_state(team: &Team, end: &EndFile, name: &str) -> Result<Option<Equilibriu
     let mut b = faer::Mat::<f64>::zeros(rows, 1);
     let weight = team.load().mass * g;
     b[(2, 0)] = weight;
-    let pinv = a
-        .thin_svd()
-        .map_err(|_| {
-            invalid(
-                format!("{name}.quadrotors"),
-                "the balance of the load could not be solved",
-            )
-        })?
-        .pseudoinverse();
+    let pinv = pseudo_inverse(&a, name)?;
     let mut tensions: Vec<f64> = (0..n)
         .map(|i| (0..rows).map(|k| pinv[(i, k)] * b[(k, 0)]).sum())
         .collect();
@@ -372,15 +377,7 @@ fn end_state(team: &Team, end: &EndFile, name: &str) -> Result<Option<Equilibriu
                 }
             }
         }
-        let cinv = c
-            .thin_svd()
-            .map_err(|_| {
-                invalid(
-                    format!("{name}.quadrotors"),
-                    "the balance of the load could not be solved",
-                )
-            })?
-            .pseudoinverse();
+        let cinv = pseudo_inverse(&c, name)?;
         for i in 0..n {
             let f: [f64; 3] = std::array::from_fn(|k| {
                 tensions[i] * dirs[i][k]
