@@ -64,6 +64,8 @@ pub(crate) struct Transcription {
     hess: Vec<(usize, usize)>,
     hess_index: HashMap<(usize, usize), usize>,
     rows: Rows,
+    /// The solids of the clearance rows and the sign of each (built once).
+    solids: Vec<(Solid, f64)>,
 }
 
 /// Where each family of constraints starts.
@@ -105,6 +107,7 @@ impl Transcription {
             hess: Vec::new(),
             hess_index: HashMap::new(),
             rows: Rows::default(),
+            solids: Vec::new(),
         };
         let intervals = knots - 1;
         let mut r = intervals * (2 * d + m);
@@ -123,7 +126,8 @@ impl Transcription {
             r += t.points() * n * (n - 1) / 2;
         }
         t.rows.obstacles = r;
-        r += t.points() * t.clear_bodies() * t.clear_solids().len();
+        t.solids = t.clear_solids();
+        r += t.points() * t.clear_bodies() * t.solids.len();
         t.rows.cables = r;
         r += t.points() * t.clear_cables() * t.obstacle_count();
         t.rows.total = r;
@@ -155,6 +159,11 @@ impl Transcription {
             out.push((Solid::cuboid(center, size, 0.0), -1.0));
         }
         out
+    }
+
+    /// The row of clearance body `b` against solid `k` at point `pt`.
+    fn obstacle_row(&self, pt: usize, b: usize, k: usize) -> usize {
+        self.rows.obstacles + (pt * self.clear_bodies() + b) * self.solids.len() + k
     }
 
     /// The cables with clearance rows against the obstacles: every cable of a point load
@@ -538,13 +547,12 @@ impl Transcription {
                 }
             }
         }
-        let solids = self.clear_solids().len();
         for pt in 0..points {
             let base = self.point_base(pt);
             for b in 0..self.clear_bodies() {
                 let (at, _) = self.clear_body(b);
-                for k in 0..solids {
-                    let row = self.rows.obstacles + (pt * self.clear_bodies() + b) * solids + k;
+                for k in 0..self.solids.len() {
+                    let row = self.obstacle_row(pt, b, k);
                     for c in 0..3 {
                         jac.push((row, base + at + c));
                     }
@@ -887,14 +895,14 @@ impl Nlp for Transcription {
                 }
             }
         }
-        let solids = self.clear_solids();
+        let solids = &self.solids;
         for pt in 0..self.points() {
             let base = self.point_base(pt);
             for b in 0..self.clear_bodies() {
                 let (at, radius) = self.clear_body(b);
                 let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
                 for (k, (solid, sign)) in solids.iter().enumerate() {
-                    let row = self.rows.obstacles + (pt * self.clear_bodies() + b) * solids.len() + k;
+                    let row = self.obstacle_row(pt, b, k);
                     c[row] = sign * solid.signed(p).value - radius;
                 }
             }
@@ -1001,13 +1009,13 @@ impl Nlp for Transcription {
                 }
             }
         }
-        let solids = self.clear_solids();
+        let solids = &self.solids;
         for pt in 0..self.points() {
             let base = self.point_base(pt);
             for b in 0..self.clear_bodies() {
                 let (at, _) = self.clear_body(b);
                 let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
-                for (solid, sign) in &solids {
+                for (solid, sign) in solids {
                     let g = solid.signed(p).gradient;
                     for gc in g {
                         push(sign * gc);
@@ -1139,14 +1147,14 @@ impl Nlp for Transcription {
                 }
             }
         }
-        let solids = self.clear_solids();
+        let solids = &self.solids;
         for pt in 0..self.points() {
             let base = self.point_base(pt);
             for b in 0..self.clear_bodies() {
                 let (at, _) = self.clear_body(b);
                 let p = [x[base + at], x[base + at + 1], x[base + at + 2]];
                 for (k, (solid, sign)) in solids.iter().enumerate() {
-                    let lam = lambda[self.rows.obstacles + (pt * self.clear_bodies() + b) * solids.len() + k];
+                    let lam = lambda[self.obstacle_row(pt, b, k)];
                     if lam == 0.0 {
                         continue;
                     }

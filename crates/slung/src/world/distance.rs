@@ -199,9 +199,7 @@ impl Solid {
                 section,
                 half_height,
             } => {
-                let d = sub(p, center);
-                // Into the prism's axes (turned by -yaw).
-                let q = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
+                let (d, q) = prism_axes(center, [c, s], p);
                 let (a, ga) = section_signed(section, q);
                 let b = d[2].abs() - half_height;
                 let gb = if d[2] >= 0.0 { 1.0 } else { -1.0 };
@@ -251,8 +249,7 @@ impl Solid {
                 section,
                 half_height,
             } => {
-                let d = sub(p, center);
-                let q = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
+                let (d, q) = prism_axes(center, [c, s], p);
                 let (a, ga) = section_signed(section, q);
                 // The section's own curvature: a disc's side, a rectangle's corner.
                 let curved = match section {
@@ -306,6 +303,13 @@ impl Solid {
             }
         }
     }
+}
+
+/// `p` from a prism's centre (world axes), and its horizontal part in the prism's own
+/// axes (turned by -yaw).
+fn prism_axes(center: [f64; 3], [c, s]: [f64; 2], p: [f64; 3]) -> ([f64; 3], [f64; 2]) {
+    let d = sub(p, center);
+    (d, [c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 }
 
 /// The section's signed distance at `q` (prism axes) and its gradient.
