@@ -316,7 +316,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
     };
     let unclear = tightest.as_ref().and_then(|(t, m)| {
         t.filter(|t| t.clearance.value < *m)
-            .map(|_| crate::inputs::clearance_line(t.as_ref(), *m))
+            .map(|_| slung::world::margin_line(t.as_ref(), *m))
     });
     let reasons: Vec<String> = mismatched
         .then(|| mismatch_failure(sol.quality.max_defect, a.max_mismatch))
@@ -378,7 +378,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             );
         }
         if let Some((t, margin)) = &tightest {
-            say!("  {}", crate::inputs::clearance_line(t.as_ref(), *margin));
+            say!("  {}", slung::world::margin_line(t.as_ref(), *margin));
         }
         if let Some(p) = &a.out
             && converged

@@ -359,21 +359,14 @@ impl WorldArgs {
         if !(margin.is_finite() && (0.0..=10.0).contains(&margin)) {
             bail!("--margin must be a clearance from 0 to 10 m, got {}", Num(margin));
         }
-        let text = read_text("--env", file.path(), MAX_TEXT_BYTES)?;
-        let env = slung::world::Environment::parse(&text).with_context(|| format!("--env {file}"))?;
-        Ok(Some((env, margin)))
+        Ok(Some((environment(file)?, margin)))
     }
 }
 
-/// The line that names a trajectory's tightest pair against the margin.
-pub fn clearance_line(tightest: Option<&slung::world::Tightest>, margin: f64) -> String {
-    match tightest {
-        Some(t) if t.clearance.value < margin => {
-            format!("clearance: {t}, below the margin {} m", Num(margin))
-        }
-        Some(t) => format!("clearance: tightest {t} (margin {} m)", Num(margin)),
-        None => "clearance: nothing to check (no obstacles, no bounds, one body)".to_string(),
-    }
+/// The environment file `--env` names.
+pub fn environment(file: &InFile) -> Result<slung::world::Environment> {
+    let text = read_text("--env", file.path(), MAX_TEXT_BYTES)?;
+    slung::world::Environment::parse(&text).with_context(|| format!("--env {file}"))
 }
 
 /// The tightest pair as the JSON summaries give it.

@@ -211,7 +211,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
                 .tightest(env, settings.sample_dt)
                 .context("checking the clearances")?;
             if t.is_some_and(|t| t.clearance.value < *margin) {
-                violations.push(crate::inputs::clearance_line(t.as_ref(), *margin));
+                violations.push(slung::world::margin_line(t.as_ref(), *margin));
             }
             Some((t, *margin))
         }
@@ -245,7 +245,7 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         if let Some((t, margin)) = &tightest
             && t.is_none_or(|t| t.clearance.value >= *margin)
         {
-            say!("  {}", crate::inputs::clearance_line(t.as_ref(), *margin));
+            say!("  {}", slung::world::margin_line(t.as_ref(), *margin));
         }
     }
     if !violations.is_empty() && !a.warn_only {

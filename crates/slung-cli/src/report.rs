@@ -23,6 +23,10 @@ pub struct ReportArgs {
     /// What controlled the run, for the summary (the CSV does not say).
     #[arg(long)]
     controller: Option<String>,
+    /// Environment TOML the run flew in: the obstacles and bounds drawn in the top and
+    /// side plots and the replay, a clearance plot, and each first contact marked.
+    #[arg(long = "env")]
+    env: Option<InFile>,
     /// Directory for index.html, replay.html and the plots.
     #[arg(long)]
     out: OutDir,
@@ -58,6 +62,10 @@ pub fn report_cmd(a: &ReportArgs) -> Result<()> {
     ];
     if let Some(c) = &a.controller {
         run.summary.push(("controller".to_string(), c.clone()));
+    }
+    if let Some(file) = &a.env {
+        run.set_world(&crate::inputs::environment(file)?);
+        run.summary.push(("environment".to_string(), file.to_string()));
     }
     run.summary.extend(run.standard_summary());
     let report = slung_report::Report {

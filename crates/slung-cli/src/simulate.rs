@@ -311,7 +311,7 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     }
     if let Some((_, margin)) = &world {
         summary["clearance"] = crate::inputs::clearance_json(trace.tightest.as_ref(), *margin);
-        summary["clearance_line"] = json!(crate::inputs::clearance_line(trace.tightest.as_ref(), *margin));
+        summary["clearance_line"] = json!(slung::world::margin_line(trace.tightest.as_ref(), *margin));
         summary["contacts"] = json!(
             trace
                 .contacts

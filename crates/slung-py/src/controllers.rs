@@ -385,6 +385,7 @@ pub(crate) fn nmpc(
     env: Option<&crate::world::PyEnvironment>,
     margin: f64,
 ) -> PyResult<PyNmpc> {
+    crate::world::check_margin(env, margin)?;
     let t = &team.team;
     let reference = reference_of(t, reference)?;
     let settings = slung::mpc::NmpcSettings {

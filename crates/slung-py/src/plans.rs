@@ -46,6 +46,8 @@ fn sample<'py, T: Trajectory>(py: Python<'py>, traj: &T, dt: f64) -> PyResult<Bo
 pub(crate) struct PyPlan {
     pub(crate) plan: FlatPlan,
     pub(crate) violations: Vec<String>,
+    /// The environment it was checked against, with the margin, and its tightest pair.
+    pub(crate) world: Option<(slung::world::Environment, f64, Option<slung::world::Tightest>)>,
 }
 
 fn extreme<'py>(py: Python<'py>, e: &Extreme) -> PyResult<Bound<'py, PyDict>> {
@@ -107,11 +109,28 @@ impl PyPlan {
     fn violations(&self) -> Vec<String> {
         self.violations.clone()
     }
-    /// MODEL.md's trajectory CSV sampled every `dt` (the bytes `slung plan --out` writes).
+    /// With `env`: the tightest pair over the margins' samples, a dict `value, t, body,
+    /// other, margin` (None without `env`, or with nothing to check).
+    #[getter]
+    fn tightest<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyDict>>> {
+        let Some((_, margin, Some(t))) = &self.world else {
+            return Ok(None);
+        };
+        let d = PyDict::new(py);
+        d.set_item("value", t.clearance.value)?;
+        d.set_item("t", t.t)?;
+        d.set_item("body", t.clearance.body.to_string())?;
+        d.set_item("other", t.clearance.other.to_string())?;
+        d.set_item("margin", *margin)?;
+        Ok(Some(d))
+    }
+    /// MODEL.md's trajectory CSV sampled every `dt` (the bytes `slung plan --out` writes;
+    /// with `env`, a `clearance` column).
     #[pyo3(signature = (dt=0.01))]
     fn to_csv(&self, dt: f64) -> PyResult<String> {
         let mut bytes = Vec::new();
-        self.plan.write_csv(&mut bytes, dt).map_err(value_error)?;
+        let env = self.world.as_ref().map(|w| &w.0);
+        self.plan.write_csv_in(&mut bytes, dt, env).map_err(value_error)?;
         String::from_utf8(bytes).map_err(value_error)
     }
 }
@@ -132,9 +151,11 @@ fn waypoints(py: Python<'_>, team: &slung::Team, w: &Bound<'_, PyAny>) -> PyResu
 /// gives the tensions and yaws (default: the equilibrium program's); `tensions` is
 /// `"share"`, `"hold"`, `"waypoints"` or `"band"` (rigid loads, with `band=(min, max)`).
 /// Limits judge the margins (angles in rad; `max_tilt` 60 degrees and `max_load_tilt` 90
-/// by default); `violations` lists what breaks them.
+/// by default); `violations` lists what breaks them. With `env` (an Environment) every
+/// clearance is checked at the margins' samples against `margin` (m) as `slung plan --env`
+/// does: `tightest` names the tightest pair, and one below the margin is a violation.
 #[pyfunction]
-#[pyo3(signature = (team, waypoints, equilibrium=None, tensions="share", band=None, band_smoothing=0.05, min_tension=0.0, max_tilt=None, min_separation=0.5, max_load_tilt=None))]
+#[pyo3(signature = (team, waypoints, equilibrium=None, tensions="share", band=None, band_smoothing=0.05, min_tension=0.0, max_tilt=None, min_separation=0.5, max_load_tilt=None, env=None, margin=0.0))]
 pub(crate) fn plan(
     py: Python<'_>,
     team: &PyTeam,
@@ -147,7 +168,10 @@ pub(crate) fn plan(
     max_tilt: Option<f64>,
     min_separation: f64,
     max_load_tilt: Option<f64>,
+    env: Option<&crate::world::PyEnvironment>,
+    margin: f64,
 ) -> PyResult<PyPlan> {
+    crate::world::check_margin(env, margin)?;
     let defaults = Limits::default();
     let max_tilt = max_tilt.unwrap_or(defaults.max_tilt);
     let max_load_tilt = max_load_tilt.unwrap_or(defaults.max_load_tilt);
@@ -197,8 +221,22 @@ pub(crate) fn plan(
         plan_flat(t, &eq, &w, &settings).map_err(|e| e.to_string())
     })?;
     let plan = result.map_err(value_error)?;
-    let violations = plan.margins().violations(&settings.limits);
-    Ok(PyPlan { plan, violations })
+    let mut violations = plan.margins().violations(&settings.limits);
+    let world = match env {
+        Some(e) => {
+            let tightest = plan.tightest(&e.env, settings.sample_dt).map_err(value_error)?;
+            if tightest.is_some_and(|t| t.clearance.value < margin) {
+                violations.push(slung::world::margin_line(tightest.as_ref(), margin));
+            }
+            Some((e.env.clone(), margin, tightest))
+        }
+        None => None,
+    };
+    Ok(PyPlan {
+        plan,
+        violations,
+        world,
+    })
 }
 
 /// A direct-collocation solution: the knots as a trajectory, its quality on the spline.
@@ -290,6 +328,7 @@ pub(crate) fn dircol(
     env: Option<&crate::world::PyEnvironment>,
     margin: f64,
 ) -> PyResult<PyDircol> {
+    crate::world::check_margin(env, margin)?;
     let cost = match cost {
         "none" => Cost::none(),
         "effort" => Cost::effort(),

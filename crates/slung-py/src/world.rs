@@ -131,3 +131,18 @@ impl PyEnvironment {
 pub(crate) fn clearance_array<'py>(py: Python<'py>, trace: &slung::Trace) -> Bound<'py, PyArray1<f64>> {
     trace.clearance.clone().into_pyarray(py)
 }
+
+/// `margin=` is a clearance from 0 to 10 m, and kept only from an `env=`.
+pub(crate) fn check_margin(env: Option<&PyEnvironment>, margin: f64) -> PyResult<()> {
+    if !(margin.is_finite() && (0.0..=10.0).contains(&margin)) {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "margin must be a clearance from 0 to 10 m, got {margin}"
+        )));
+    }
+    if env.is_none() && margin != 0.0 {
+        return Err(pyo3::exceptions::PyValueError::new_err(
+            "margin= is the clearance kept from an environment: give env= too",
+        ));
+    }
+    Ok(())
+}

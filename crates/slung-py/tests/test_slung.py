@@ -174,8 +174,13 @@ def test_environments_clearances_and_contacts_match_the_cli(tmp_path, paper3):
     assert least >= 0.0, least
     # An NMPC keeping clear of it is built (and refuses a bad margin).
     assert slung.nmpc(paper3, eq, env=env, margin=0.02) is not None
-    with pytest.raises(ValueError, match="clearance margin"):
+    with pytest.raises(ValueError, match="margin must be a clearance"):
         slung.nmpc(paper3, eq, env=env, margin=-1.0)
+    with pytest.raises(ValueError, match="give env= too"):
+        slung.dircol(paper3, eq, goal, margin=0.1)
+    # The report draws the world: a clearance plot beside the others.
+    index = slung.report(trace, tmp_path / "rep", env=env)
+    assert (tmp_path / "rep" / "clearance.svg").exists() and "contacts" in Path(index).read_text()
     with pytest.raises(ValueError, match=r"obstacle\[0\]\.radius"):
         slung.Environment.from_toml('[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = -1.0\n')
 
@@ -300,8 +305,18 @@ def test_plan_matches_the_cli_and_is_tracked(tmp_path, paper3):
     q = slung.plan(paper3, toml)
     s, r = p.sample(0.05), q.sample(0.05)
     assert np.array_equal(s["x"], r["x"]) and s["x"].shape == (81, 45)
-    assert p.margins["max_residual"] < 2e-12 and p.violations == []
+    assert p.margins["max_residual"] < 2e-12 and p.violations == [] and p.tightest is None
     assert (p.start, p.end) == (0.0, 4.0)
+    # Checked against a post on the path: the CLI's clearance column and violation.
+    env_file = tmp_path / "post.toml"
+    env_file.write_text('[[obstacle]]\nkind = "cylinder"\ncenter = [1.0, 0.5, 0.0]\nradius = 0.1\nheight = 1.0\n')
+    post = slung.Environment.open(str(env_file))
+    blocked = slung.plan(paper3, WAYPOINTS, env=post, margin=0.05)
+    assert blocked.tightest["value"] < 0.0 and blocked.tightest["margin"] == 0.05
+    assert [v for v in blocked.violations if v.startswith("clearance: ")] == [blocked.violations[-1]]
+    fenced = tmp_path / "fenced.csv"
+    cli("plan", "--scenario", "paper3", "--env", str(env_file), "--margin", "0.05", "--warn-only", "--out", str(fenced))
+    assert blocked.to_csv(0.01) == fenced.read_text() and fenced.read_text().splitlines()[0].endswith(",clearance")
     tv = slung.tvlqr(paper3, p)
     assert tv.K.shape[1:] == (12, 42) and len(tv.times) == tv.K.shape[0]
     run = slung.simulate(paper3, tv, p.state(0.0), t_final=5.0)

@@ -26,6 +26,22 @@ window.addEventListener("error", function () {
     grow(a[7 * n], a[7 * n + 1], a[7 * n + 2]);
   }
   if (D.reference) for (const p of D.reference) grow(p[0], p[1], p[2]);
+  // The environment (obstacles, bounds) and the run's contacts, when it was checked.
+  const W = D.world || null, obstacles = W ? W.obstacles : [], contacts = W ? W.contacts : [];
+  function extent(o) { // half extents of an obstacle's axis-aligned bounding box
+    if (o.kind === "box") {
+      const c = Math.abs(Math.cos(o.yaw)), s = Math.abs(Math.sin(o.yaw)), h = o.size.map(v => v / 2);
+      return [c * h[0] + s * h[1], s * h[0] + c * h[1], h[2]];
+    }
+    if (o.kind === "cylinder") return [o.radius, o.radius, o.height / 2];
+    return [o.radius, o.radius, o.radius];
+  }
+  for (const o of obstacles) {
+    const e = extent(o);
+    grow(o.center[0] - e[0], o.center[1] - e[1], o.center[2] - e[2]);
+    grow(o.center[0] + e[0], o.center[1] + e[1], o.center[2] + e[2]);
+  }
+  if (W && W.bounds) { grow(...W.bounds[0]); grow(...W.bounds[1]); }
   const center = [0, 1, 2].map(k => (lo[k] + hi[k]) / 2);
   const radius = Math.max(1, Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / 2);
   const ground = lo[2] - 0.2;
@@ -75,6 +91,61 @@ window.addEventListener("error", function () {
     return "hsl(" + Math.round(230 * (1 - s)) + ", 85%, 45%)";
   }
 
+  function fillPolygon(points, color) {
+    ctx.fillStyle = color; ctx.beginPath();
+    points.forEach((pt, k) => { const p = project(pt); if (k === 0) ctx.moveTo(p[0], p[1]); else ctx.lineTo(p[0], p[1]); });
+    ctx.closePath(); ctx.fill();
+  }
+  const solidFill = "rgba(90,90,90,0.10)", solidEdge = "#777";
+  function drawObstacle(o) {
+    const c = o.center;
+    if (o.kind === "box") {
+      const h = o.size.map(v => v / 2), co = Math.cos(o.yaw), si = Math.sin(o.yaw), v = [];
+      for (let k = 0; k < 8; k++) {
+        const u = (k & 1 ? 1 : -1) * h[0], w = (k & 2 ? 1 : -1) * h[1], z = (k & 4 ? 1 : -1) * h[2];
+        v.push([c[0] + co * u - si * w, c[1] + si * u + co * w, c[2] + z]);
+      }
+      for (const f of [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]) fillPolygon(f.map(k => v[k]), solidFill);
+      for (let k = 0; k < 8; k++) for (const bit of [1, 2, 4]) if (!(k & bit)) line(v[k], v[k | bit], solidEdge, 1.5);
+    } else if (o.kind === "cylinder") {
+      const rings = [-1, 1].map(side => {
+        const ring = [];
+        for (let s = 0; s <= 32; s++) {
+          const a = s * Math.PI / 16;
+          ring.push([c[0] + o.radius * Math.cos(a), c[1] + o.radius * Math.sin(a), c[2] + side * o.height / 2]);
+        }
+        return ring;
+      });
+      // The outline seen from the camera: two vertical lines across the view direction.
+      const s = unit([right[0], right[1], 0]), r = o.radius;
+      const edge = sign => [c[0] + sign * r * s[0], c[1] + sign * r * s[1]];
+      const a = edge(-1), b = edge(1), z0 = c[2] - o.height / 2, z1 = c[2] + o.height / 2;
+      fillPolygon([[a[0], a[1], z0], [b[0], b[1], z0], [b[0], b[1], z1], [a[0], a[1], z1]], solidFill);
+      for (const ring of rings) { fillPolygon(ring, solidFill); polyline(ring, solidEdge, 1.5); }
+      line([a[0], a[1], z0], [a[0], a[1], z1], solidEdge, 1.5);
+      line([b[0], b[1], z0], [b[0], b[1], z1], solidEdge, 1.5);
+    } else {
+      const p = project(c), r = focal * o.radius / p[2];
+      ctx.fillStyle = solidFill; ctx.strokeStyle = solidEdge; ctx.lineWidth = 1.5; ctx.setLineDash([]);
+      ctx.beginPath(); ctx.arc(p[0], p[1], r, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    }
+  }
+  function drawBounds(b) {
+    const v = [];
+    for (let k = 0; k < 8; k++) v.push([b[k & 1 ? 1 : 0][0], b[k & 2 ? 1 : 0][1], b[k & 4 ? 1 : 0][2]]);
+    for (let k = 0; k < 8; k++) for (const bit of [1, 2, 4]) if (!(k & bit)) line(v[k], v[k | bit], "#9a9a9a", 1, [4, 4]);
+  }
+  // A strip along the bottom: the run's time, each contact a red tick, the frame a marker.
+  function drawTimeline() {
+    const x0 = 12, x1 = canvas.width - 12, y = canvas.height - 14, t0 = times[0], span = (times[count - 1] - t0) || 1;
+    const at = t => x0 + (x1 - x0) * (t - t0) / span;
+    ctx.setLineDash([]); ctx.strokeStyle = "#bbb"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(x0, y); ctx.lineTo(x1, y); ctx.stroke();
+    ctx.strokeStyle = "#dc0000";
+    for (const c of contacts) { ctx.beginPath(); ctx.moveTo(at(c.t), y - 7); ctx.lineTo(at(c.t), y + 7); ctx.stroke(); }
+    ctx.fillStyle = "#222"; ctx.beginPath(); ctx.arc(at(times[frame]), y, 4, 0, 2 * Math.PI); ctx.fill();
+  }
+
   let frame = 0;
   function draw() {
     setCamera();
@@ -87,6 +158,8 @@ window.addEventListener("error", function () {
       line([gx0 + k * g, gy0, ground], [gx0 + k * g, gy0 + cells * g, ground], "#e2e2e2", 1);
       line([gx0, gy0 + k * g, ground], [gx0 + cells * g, gy0 + k * g, ground], "#e2e2e2", 1);
     }
+    if (W && W.bounds) drawBounds(W.bounds);
+    for (const o of obstacles) drawObstacle(o);
     if (D.reference) polyline(D.reference, "#888", 1.5, [6, 4]);
     const a = frames[frame];
     const load = [a[7 * n], a[7 * n + 1], a[7 * n + 2]];
@@ -151,6 +224,19 @@ window.addEventListener("error", function () {
     ctx.beginPath(); ctx.moveTo(12, 56); ctx.lineTo(162, 56); ctx.stroke(); ctx.setLineDash([]);
     ctx.fillText("slack", 170, 60);
     if (D.reference) { ctx.strokeStyle = "#888"; ctx.setLineDash([6, 4]); ctx.beginPath(); ctx.moveTo(12, 74); ctx.lineTo(162, 74); ctx.stroke(); ctx.setLineDash([]); ctx.fillText("reference", 170, 78); }
+    // Contacts so far: a red ring where each happened, listed under the legend.
+    const now = times[frame], seen = contacts.filter(c => c.t <= now + 1e-9);
+    ctx.font = "13px sans-serif";
+    seen.forEach((c, k) => {
+      const p = project(c.at);
+      ctx.strokeStyle = "#dc0000"; ctx.lineWidth = 2.5; ctx.setLineDash([]);
+      ctx.beginPath(); ctx.arc(p[0], p[1], 9, 0, 2 * Math.PI); ctx.stroke();
+      if (k < 8) { ctx.fillStyle = "#dc0000"; ctx.fillText("contact: " + c.what, 12, 100 + 18 * k); }
+    });
+    if (seen.length > 8) ctx.fillText("... " + (seen.length - 8) + " more", 12, 100 + 18 * 8);
+    if (W) drawTimeline();
+    document.body.dataset.obstacles = String(obstacles.length);
+    document.body.dataset.contacts = String(seen.length);
     label.textContent = "t = " + times[frame].toFixed(3) + " s";
     slider.value = String(frame);
     document.body.dataset.frame = String(frame);

@@ -31,7 +31,7 @@ pub use curves::{Axes, Curve, write_curves};
 pub use index::{Report, ReportFiles, Section};
 pub use plots::{PlotFile, write_plots};
 pub use replay::{replay_html, write_replay};
-pub use run::{MAX_FORCE, MAX_TIME, Run};
+pub use run::{MAX_FORCE, MAX_TIME, Run, RunWorld};
 
 use std::path::PathBuf;
 

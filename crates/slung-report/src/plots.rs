@@ -5,6 +5,7 @@ use crate::ReportError;
 use crate::run::Run;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use slung::world::Obstacle;
 use std::path::{Path, PathBuf};
 
 /// One written plot.
@@ -30,6 +31,7 @@ enum Plot {
     Tilt,
     LoadAttitude,
     LoadRate,
+    Clearance,
     Top,
     Side,
 }
@@ -44,6 +46,7 @@ impl Plot {
             Plot::Tilt => "tilt",
             Plot::LoadAttitude => "load_attitude",
             Plot::LoadRate => "load_rate",
+            Plot::Clearance => "clearance",
             Plot::Top => "paths_top",
             Plot::Side => "paths_side",
         }
@@ -57,6 +60,7 @@ impl Plot {
             Plot::Tilt => "Quadrotor tilt from vertical",
             Plot::LoadAttitude => "Load attitude (roll, pitch, yaw; Z-Y-X)",
             Plot::LoadRate => "Load angular velocity (body frame)",
+            Plot::Clearance => "Least clearance (obstacles, bounds, each other; contacts marked)",
             Plot::Top => "Paths, top view (x-y)",
             Plot::Side => "Paths, side view (x-z)",
         }
@@ -112,6 +116,9 @@ pub fn write_plots(run: &Run, dir: &Path) -> Result<Vec<PlotFile>, ReportError> 
     plots.extend([Plot::Tensions, Plot::Thrusts, Plot::Tilt]);
     if run.team.rigid_body().is_some() {
         plots.extend([Plot::LoadAttitude, Plot::LoadRate]);
+    }
+    if run.world.as_ref().is_some_and(|w| !w.clearance.is_empty()) {
+        plots.push(Plot::Clearance);
     }
     plots.extend([Plot::Top, Plot::Side]);
     let mut out = Vec::new();
@@ -191,7 +198,7 @@ fn time_chart<DB: DrawingBackend>(
     lines: &[Line],
     shade: &[(f64, f64, RGBColor)],
     log10_y: bool,
-    faults: &[(f64, String)],
+    marks: &[Mark],
 ) -> Result<(), String> {
     let t = span(lines.iter().flat_map(|l| l.points.iter().map(|p| &p.0)), 0.0);
     let t = (
@@ -231,24 +238,23 @@ fn time_chart<DB: DrawingBackend>(
             )))
             .map_err(err)?;
     }
-    // Faults: a black vertical line each, labelled once in the legend.
-    for (k, (tf, _)) in faults
-        .iter()
-        .enumerate()
-        .filter(|(_, f)| f.0 >= t.0 && f.0 <= t.1)
-    {
+    // Faults and contacts: a vertical line each, each kind labelled once in the legend.
+    let mut labelled: Vec<&str> = Vec::new();
+    for m in marks.iter().filter(|m| m.t >= t.0 && m.t <= t.1) {
+        let c = m.color;
         let s = chart
             .draw_series(std::iter::once(PathElement::new(
-                vec![(*tf, y.0), (*tf, y.1)],
-                BLACK.stroke_width(2),
+                vec![(m.t, y.0), (m.t, y.1)],
+                c.stroke_width(2),
             )))
             .map_err(err)?;
-        if k == 0 {
-            s.label("fault")
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(3)));
+        if !labelled.contains(&m.label) {
+            labelled.push(m.label);
+            s.label(m.label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
         }
     }
-    let mut any_legend = !faults.is_empty();
+    let mut any_legend = !labelled.is_empty();
     for line in lines {
         let style = ShapeStyle::from(line.color).stroke_width(2);
         let series = if line.dashed {
@@ -311,8 +317,36 @@ fn path_chart<DB: DrawingBackend>(
             legend: true,
         });
     }
-    let xs = span(lines.iter().flat_map(|l| l.points.iter().map(|p| &p.0)), 0.5);
-    let ys = span(lines.iter().flat_map(|l| l.points.iter().map(|p| &p.1)), 0.5);
+    // The world in this view: each obstacle's outline, the bounds' rectangle, and where
+    // each contact happened.
+    let world = run.world.as_ref();
+    let shapes: Vec<Vec<(f64, f64)>> = world
+        .map(|w| {
+            w.environment
+                .obstacles()
+                .iter()
+                .map(|o| outline(o, axes))
+                .collect()
+        })
+        .unwrap_or_default();
+    let bounds = world.and_then(|w| w.environment.bounds()).map(|b| {
+        let (lo, hi) = ((b.min[axes.0], b.min[axes.1]), (b.max[axes.0], b.max[axes.1]));
+        vec![lo, (hi.0, lo.1), hi, (lo.0, hi.1), lo]
+    });
+    let contacts: Vec<(f64, f64)> = world
+        .iter()
+        .flat_map(|w| &w.contacts)
+        .map(|c| (c.at[axes.0], c.at[axes.1]))
+        .collect();
+    let drawn = || {
+        lines
+            .iter()
+            .flat_map(|l| l.points.iter())
+            .chain(shapes.iter().flatten())
+            .chain(bounds.iter().flatten())
+    };
+    let xs = span(drawn().map(|p| &p.0), 0.5);
+    let ys = span(drawn().map(|p| &p.1), 0.5);
     // Equal scales: widen the narrower span (the plot area is about 780 x 680 px).
     let (w, h) = (780.0, 680.0);
     let scale = ((xs.1 - xs.0) / w).max((ys.1 - ys.0) / h);
@@ -334,6 +368,33 @@ fn path_chart<DB: DrawingBackend>(
         .light_line_style(RGBColor(246, 246, 246))
         .draw()
         .map_err(err)?;
+    let gray = RGBColor(120, 120, 120);
+    for (k, shape) in shapes.iter().enumerate() {
+        chart
+            .draw_series(std::iter::once(Polygon::new(
+                shape.clone(),
+                gray.mix(0.35).filled(),
+            )))
+            .map_err(err)?;
+        let s = chart
+            .draw_series(std::iter::once(PathElement::new(
+                shape.clone(),
+                gray.stroke_width(1),
+            )))
+            .map_err(err)?;
+        if k == 0 {
+            s.label("obstacle")
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 24, y + 6)], gray.mix(0.35).filled()));
+        }
+    }
+    if let Some(b) = &bounds {
+        let style = ShapeStyle::from(gray).stroke_width(2);
+        chart
+            .draw_series(DashedLineSeries::new(b.iter().copied(), 10, 6, style))
+            .map_err(err)?
+            .label("bounds")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], gray.stroke_width(2)));
+    }
     for line in &lines {
         let style = ShapeStyle::from(line.color).stroke_width(2);
         let c = line.color;
@@ -350,11 +411,105 @@ fn path_chart<DB: DrawingBackend>(
             .draw_series(std::iter::once(Circle::new(line.points[0], 5, c.filled())))
             .map_err(err)?;
     }
+    if !contacts.is_empty() {
+        chart
+            .draw_series(
+                contacts
+                    .iter()
+                    .map(|p| Cross::new(*p, 9, CONTACT.stroke_width(3))),
+            )
+            .map_err(err)?
+            .label("contact")
+            .legend(|(x, y)| Cross::new((x + 12, y), 7, CONTACT.stroke_width(3)));
+    }
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight)
+}
+
+/// An obstacle's outline in the view of `axes` ((0, 1) from above, (0, 2) from the side),
+/// as a closed polygon.
+fn outline(o: &Obstacle, axes: (usize, usize)) -> Vec<(f64, f64)> {
+    let circle = |c: (f64, f64), r: f64| -> Vec<(f64, f64)> {
+        (0..=48)
+            .map(|k| {
+                let a = std::f64::consts::TAU * k as f64 / 48.0;
+                (c.0 + r * a.cos(), c.1 + r * a.sin())
+            })
+            .collect()
+    };
+    let rect = |c: (f64, f64), h: (f64, f64)| {
+        vec![
+            (c.0 - h.0, c.1 - h.1),
+            (c.0 + h.0, c.1 - h.1),
+            (c.0 + h.0, c.1 + h.1),
+            (c.0 - h.0, c.1 + h.1),
+            (c.0 - h.0, c.1 - h.1),
+        ]
+    };
+    let top = axes.1 != 2;
+    match *o {
+        Obstacle::Box { center, size, yaw } => {
+            let (c, s) = (yaw.cos(), yaw.sin());
+            let h = [0.5 * size[0], 0.5 * size[1], 0.5 * size[2]];
+            if top {
+                [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0)]
+                    .iter()
+                    .map(|(a, b)| {
+                        let (u, v) = (a * h[0], b * h[1]);
+                        (center[0] + c * u - s * v, center[1] + s * u + c * v)
+                    })
+                    .collect()
+            } else {
+                let across = [
+                    c.abs() * h[0] + s.abs() * h[1],
+                    s.abs() * h[0] + c.abs() * h[1],
+                    h[2],
+                ];
+                rect((center[axes.0], center[axes.1]), (across[axes.0], across[axes.1]))
+            }
+        }
+        Obstacle::Cylinder {
+            center,
+            radius,
+            height,
+        } => {
+            if top {
+                circle((center[0], center[1]), radius)
+            } else {
+                let h = [radius, radius, 0.5 * height];
+                rect((center[axes.0], center[axes.1]), (h[axes.0], h[axes.1]))
+            }
+        }
+        Obstacle::Sphere { center, radius } => circle((center[axes.0], center[axes.1]), radius),
+    }
+}
+
+/// A vertical line on every time plot: a fault or a contact.
+struct Mark {
+    t: f64,
+    color: RGBColor,
+    label: &'static str,
+}
+
+/// Red, for contacts and the zero clearance.
+const CONTACT: RGBColor = RGBColor(220, 0, 0);
+
+fn marks(run: &Run) -> Vec<Mark> {
+    let faults = run.faults.iter().map(|(t, _)| Mark {
+        t: *t,
+        color: BLACK,
+        label: "fault",
+    });
+    let contacts = run.world.iter().flat_map(|w| &w.contacts).map(|c| Mark {
+        t: c.t,
+        color: CONTACT,
+        label: "contact",
+    });
+    faults.chain(contacts).collect()
 }
 
 fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     root.fill(&WHITE).map_err(err)?;
+    let marks = marks(run);
     let n = run.team.n();
     let t = &run.times;
     let series = |f: &dyn Fn(usize) -> f64| t.iter().enumerate().map(|(k, t)| (*t, f(k))).collect::<Vec<_>>();
@@ -387,7 +542,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     &lines,
                     &[],
                     false,
-                    &run.faults,
+                    &marks,
                 )?;
             }
             Ok(())
@@ -408,7 +563,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                 &[line],
                 &[],
                 true,
-                &run.faults,
+                &marks,
             )
         }
         Plot::Tensions => {
@@ -428,15 +583,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                         .map(move |(a, b)| (a, b, color(i)))
                 })
                 .collect();
-            time_chart(
-                root,
-                plot.title(),
-                "tension (N)",
-                &lines,
-                &shade,
-                false,
-                &run.faults,
-            )
+            time_chart(root, plot.title(), "tension (N)", &lines, &shade, false, &marks)
         }
         Plot::Thrusts => {
             let mut lines = Vec::new();
@@ -471,15 +618,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                 dashed: true,
                 legend: false,
             });
-            time_chart(
-                root,
-                plot.title(),
-                "rotor thrust (N)",
-                &lines,
-                &[],
-                false,
-                &run.faults,
-            )
+            time_chart(root, plot.title(), "rotor thrust (N)", &lines, &[], false, &marks)
         }
         Plot::Tilt => {
             let lines: Vec<Line> = (0..n)
@@ -491,15 +630,7 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     legend: true,
                 })
                 .collect();
-            time_chart(
-                root,
-                plot.title(),
-                "tilt (degrees)",
-                &lines,
-                &[],
-                false,
-                &run.faults,
-            )
+            time_chart(root, plot.title(), "tilt (degrees)", &lines, &[], false, &marks)
         }
         Plot::LoadAttitude | Plot::LoadRate => {
             let (names, unit, get): ([&str; 3], &str, &dyn Fn(usize) -> [f64; 3]) =
@@ -521,7 +652,31 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                     legend: true,
                 })
                 .collect();
-            time_chart(root, plot.title(), unit, &lines, &[], false, &run.faults)
+            time_chart(root, plot.title(), unit, &lines, &[], false, &marks)
+        }
+        Plot::Clearance => {
+            let c = run
+                .world
+                .as_ref()
+                .map(|w| w.clearance.as_slice())
+                .unwrap_or_default();
+            let lines = [
+                Line {
+                    label: "least clearance".into(),
+                    points: series(&|k| c[k]),
+                    color: color(0),
+                    dashed: false,
+                    legend: true,
+                },
+                Line {
+                    label: "0 (contact)".into(),
+                    points: vec![(t[0], 0.0), (t[t.len() - 1], 0.0)],
+                    color: CONTACT,
+                    dashed: true,
+                    legend: true,
+                },
+            ];
+            time_chart(root, plot.title(), "clearance (m)", &lines, &[], false, &marks)
         }
         Plot::Top => path_chart(root, plot.title(), (0, 1), run),
         Plot::Side => path_chart(root, plot.title(), (0, 2), run),

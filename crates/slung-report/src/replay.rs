@@ -3,7 +3,9 @@
 
 use crate::ReportError;
 use crate::plots::COLORS;
-use crate::run::Run;
+use crate::run::{Run, RunWorld};
+use serde_json::json;
+use slung::world::Obstacle;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -140,6 +142,10 @@ pub fn replay_html(run: &Run) -> String {
         }
         None => d.push_str(",\"reference\":null"),
     }
+    if let Some(w) = &run.world {
+        d.push_str(",\"world\":");
+        d.push_str(&world_json(w));
+    }
     d.push('}');
     // `</` cannot appear inside the JSON script element.
     let data = d.replace("</", "<\\/");
@@ -147,6 +153,43 @@ pub fn replay_html(run: &Run) -> String {
         .replace("__TITLE__", &html_escape(&run.title))
         .replace("__SCRIPT__", SCRIPT)
         .replace("__DATA__", &data)
+}
+
+/// The environment and the contacts as the replay reads them: `bounds` (`[min, max]` or
+/// null), `obstacles` (`kind` with `center` and `size`/`yaw`, `radius`/`height` or
+/// `radius`), `contacts` (`t`, `at` and a line saying what touched what).
+fn world_json(w: &RunWorld) -> String {
+    let round = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| (x * 1e4).round() / 1e4).collect() };
+    let obstacles: Vec<serde_json::Value> = w
+        .environment
+        .obstacles()
+        .iter()
+        .map(|o| match *o {
+            Obstacle::Box { center, size, yaw } => json!({
+                "kind": "box", "center": round(&center), "size": round(&size), "yaw": yaw,
+            }),
+            Obstacle::Cylinder {
+                center,
+                radius,
+                height,
+            } => json!({
+                "kind": "cylinder", "center": round(&center), "radius": radius, "height": height,
+            }),
+            Obstacle::Sphere { center, radius } => json!({
+                "kind": "sphere", "center": round(&center), "radius": radius,
+            }),
+        })
+        .collect();
+    let bounds = w
+        .environment
+        .bounds()
+        .map(|b| json!([round(&b.min), round(&b.max)]));
+    let contacts: Vec<serde_json::Value> = w
+        .contacts
+        .iter()
+        .map(|c| json!({"t": c.t, "at": round(&c.at), "what": c.to_string()}))
+        .collect();
+    json!({"bounds": bounds, "obstacles": obstacles, "contacts": contacts}).to_string()
 }
 
 /// Writes the replay page of `run` to `path`.

@@ -8,6 +8,7 @@ use slung::io::Table;
 use slung::numfmt::Num;
 use slung::sim::Trace;
 use slung::trajectory::Trajectory;
+use slung::world::{Contact, Environment, Tightest, check_samples, first_contacts};
 
 /// A sampled run (or plan) of a team: states, inputs and tensions at increasing times.
 #[derive(Clone, Debug)]
@@ -30,6 +31,22 @@ pub struct Run {
     pub summary: Vec<(String, String)>,
     /// Faults during the run: time (s) and what failed; marked on every time plot.
     pub faults: Vec<(f64, String)>,
+    /// The environment it flew in and the run's check against it ([`Run::set_world`]):
+    /// drawn in the top and side plots and the replay, with a clearance plot.
+    pub world: Option<RunWorld>,
+}
+
+/// An environment and a run's check against it.
+#[derive(Clone, Debug)]
+pub struct RunWorld {
+    /// The obstacles and bounds.
+    pub environment: Environment,
+    /// The least clearance at each sample (m).
+    pub clearance: Vec<f64>,
+    /// The tightest pair over the samples.
+    pub tightest: Option<Tightest>,
+    /// Each pair's first contact, in time order.
+    pub contacts: Vec<Contact>,
 }
 
 /// Largest time a CSV row may have (s).
@@ -50,6 +67,7 @@ impl Run {
             reference: None,
             summary: Vec::new(),
             faults: trace.faults.iter().map(|f| (f.t, f.what.clone())).collect(),
+            world: None,
         }
     }
 
@@ -69,6 +87,7 @@ impl Run {
             reference: None,
             summary: Vec::new(),
             faults: Vec::new(),
+            world: None,
         };
         for t in times {
             let p = plan.point(t).map_err(|e| ReportError::Input(e.to_string()))?;
@@ -134,6 +153,7 @@ impl Run {
             reference: None,
             summary: Vec::new(),
             faults: Vec::new(),
+            world: None,
         };
         for (k, row) in table.rows.iter().enumerate() {
             let t = row[t_col];
@@ -224,6 +244,25 @@ impl Run {
             out.extend(p);
         }
         self.reference = Some(out);
+    }
+
+    /// Checks the run against `env` (the least clearance at every sample, the tightest
+    /// pair, each first contact) and keeps both for the plots and the replay.
+    pub fn set_world(&mut self, env: &Environment) {
+        let d = self.team.layout().state_len();
+        let samples = self
+            .times
+            .iter()
+            .enumerate()
+            .map(|(k, t)| (*t, &self.states[k * d..(k + 1) * d]));
+        let (clearance, tightest) = check_samples(&self.team, env, samples);
+        let contacts = first_contacts(&self.team, env, &self.times, &self.states, &clearance);
+        self.world = Some(RunWorld {
+            environment: env.clone(),
+            clearance,
+            tightest,
+            contacts,
+        });
     }
 
     /// Number of samples.
@@ -377,6 +416,16 @@ impl Run {
                 (a.min(*u), b.max(*u))
             });
         s.push(("rotor thrusts".into(), format!("{u_lo:.3} .. {u_hi:.3} N")));
+        if let Some(w) = &run.world {
+            if let Some(t) = &w.tightest {
+                s.push(("tightest clearance".into(), t.to_string()));
+            }
+            let contacts = match w.contacts.first() {
+                None => "none".to_string(),
+                Some(c) => format!("{} (first: {c})", w.contacts.len()),
+            };
+            s.push(("contacts".into(), contacts));
+        }
         if let Some(e) = run.load_errors() {
             let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
             let max = e.iter().copied().fold(0.0f64, f64::max);

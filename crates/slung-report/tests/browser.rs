@@ -278,3 +278,161 @@ fn rigid_load_replay_draws_the_box() {
     );
     assert!(ink(&shots[0]) > 0.02 && changed > 0.002);
 }
+
+/// A run checked against an environment: the clearance plot, the obstacles and the
+/// contact in the top and side views, and a replay that draws the obstacles and the
+/// bounds, lists no contact before the first and the contact after it.
+#[test]
+fn world_report_draws_obstacles_bounds_and_contacts() {
+    use slung::world::{Body, Bounds, Environment, Obstacle, Other};
+    let team = Team::open("paper3").unwrap();
+    let drop = SlackDrop {
+        settings: SimSettings {
+            t_final: 2.0,
+            ..SlackDrop::default().settings
+        },
+        ..SlackDrop::default()
+    };
+    let trace = drop.run(&team, None).unwrap().trace;
+    let lay = team.layout();
+    let d = lay.state_len();
+    // A ball around where the load is at t = 0.2 s (0.2 m below its start): the falling
+    // load enters it.
+    let k = 20;
+    assert!((trace.times[k] - 0.2).abs() < 1e-9);
+    let at: [f64; 3] = trace.states[k * d..(k + 1) * d][lay.load_position()]
+        .try_into()
+        .unwrap();
+    let env = Environment::new(
+        vec![
+            Obstacle::Sphere {
+                center: at,
+                radius: 0.05,
+            },
+            Obstacle::Box {
+                center: [at[0] + 2.0, at[1], at[2]],
+                size: [0.4, 0.6, 1.5],
+                yaw: 0.4,
+            },
+            Obstacle::Cylinder {
+                center: [at[0] - 2.0, at[1] + 0.5, at[2]],
+                radius: 0.2,
+                height: 2.0,
+            },
+        ],
+        Some(Bounds {
+            min: [at[0] - 3.0, at[1] - 3.0, at[2] - 2.0],
+            max: [at[0] + 3.0, at[1] + 3.0, at[2] + 3.0],
+        }),
+    )
+    .unwrap();
+    let mut run = Run::from_trace(&team, &trace, "paper3 drop through a ball");
+    let plain = run.clone();
+    run.set_world(&env);
+    let world = run.world.as_ref().unwrap();
+    assert_eq!(world.clearance.len(), run.len());
+    let first = world.contacts.first().expect("the load enters the ball");
+    assert_eq!((first.body, first.other), (Body::Load, Other::Obstacle(0)));
+    assert!(first.t > 0.0 && first.t < 0.2, "{first}");
+    let off = ((first.at[0] - at[0]).powi(2) + (first.at[1] - at[1]).powi(2) + (first.at[2] - at[2]).powi(2))
+        .sqrt();
+    assert!(
+        off <= 0.05,
+        "the contact is marked inside the ball: {off} m from its centre"
+    );
+    run.summary = run.standard_summary();
+    assert!(
+        run.summary.iter().any(|(k, v)| k == "contacts"
+            && v.starts_with(&format!(
+                "{} (first: load touched obstacle 0",
+                world.contacts.len()
+            ))),
+        "{:?}",
+        run.summary
+    );
+
+    let dir = tmp_dir("world");
+    let plots = slung_report::write_plots(&run, &dir).unwrap();
+    let clearance = plots
+        .iter()
+        .find(|p| p.name == "clearance")
+        .expect("a clearance plot");
+    assert!(
+        std::fs::read_to_string(&clearance.svg)
+            .unwrap()
+            .contains("contact")
+    );
+    for name in ["paths_top", "paths_side"] {
+        let p = plots.iter().find(|p| p.name == name).unwrap();
+        let svg = std::fs::read_to_string(&p.svg).unwrap();
+        for label in ["obstacle", "bounds", "contact"] {
+            assert!(svg.contains(label), "{name} has no {label}");
+        }
+    }
+    assert!(
+        slung_report::write_plots(&plain, &dir.join("plain"))
+            .unwrap()
+            .iter()
+            .all(|p| p.name != "clearance")
+    );
+
+    let replay = dir.join("replay.html");
+    let plain_replay = dir.join("plain.html");
+    slung_report::write_replay(&run, &replay).unwrap();
+    slung_report::write_replay(&plain, &plain_replay).unwrap();
+    let html = std::fs::read_to_string(&replay).unwrap();
+    assert!(
+        html.contains("\"world\":{\"bounds\":[["),
+        "the world is in the data"
+    );
+    assert!(html.contains("\"kind\":\"cylinder\"") && html.contains("load touched obstacle 0"));
+
+    let Some(exe) = chromium() else {
+        assert!(
+            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
+            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
+        );
+        println!("note: no chromium on this machine; the browser checks were skipped");
+        return;
+    };
+    let profile = dir.join("profile");
+    let url = |page: &Path, t: f64| format!("file://{}#t={t}", page.display());
+    let before = body_tag(&exe, &profile, &url(&replay, 0.0));
+    let after = body_tag(&exe, &profile, &url(&replay, 1.5));
+    println!("world replay: {before} / {after}");
+    for body in [&before, &after] {
+        assert!(
+            body.contains("data-status=\"drawn\"")
+                && body.contains("data-errors=\"0\"")
+                && body.contains("data-obstacles=\"3\""),
+            "{body}"
+        );
+    }
+    assert!(before.contains("data-contacts=\"0\""), "{before}");
+    assert!(
+        after.contains(&format!("data-contacts=\"{}\"", world.contacts.len())),
+        "{after}"
+    );
+    // The obstacles and bounds are drawn: the picture differs from the plain run's.
+    let shots: Vec<Vec<[u8; 3]>> = [&replay, &plain_replay]
+        .iter()
+        .enumerate()
+        .map(|(i, page)| {
+            let png = dir.join(format!("world-{i}.png"));
+            browser(
+                &exe,
+                &profile,
+                &[format!("--screenshot={}", png.display())],
+                &url(page, 0.0),
+            );
+            pixels(&png).2
+        })
+        .collect();
+    let changed =
+        shots[0].iter().zip(&shots[1]).filter(|(p, q)| p != q).count() as f64 / shots[0].len() as f64;
+    println!(
+        "world replay: {:.2} % of pixels differ from the plain run's",
+        100.0 * changed
+    );
+    assert!(changed > 0.01, "the world is not drawn");
+}

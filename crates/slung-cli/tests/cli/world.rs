@@ -94,6 +94,27 @@ fn a_run_records_each_first_contact_and_a_sweep_fails_on_it() {
     let k = rows.iter().position(|r| r["clearance"] < 0.0).unwrap();
     assert!(rows[k - 1]["t"] <= t && t <= rows[k]["t"]);
     assert!(s["clearance"]["least"].as_f64().unwrap() < 0.0);
+    // The report of that CSV draws the ball and marks the contact.
+    let report = d.join("report");
+    cmd("report")
+        .arg("--trace", &out)
+        .arg("--env", &env)
+        .out(&report)
+        .ok();
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(
+        index.contains("load touched obstacle 0"),
+        "the summary names the contact"
+    );
+    let section = std::fs::read_dir(&report)
+        .unwrap()
+        .flatten()
+        .find(|e| e.path().is_dir())
+        .unwrap()
+        .path();
+    assert!(section.join("clearance.svg").exists());
+    let replay = std::fs::read_to_string(section.join("replay.html")).unwrap();
+    assert!(replay.contains("\"kind\":\"sphere\"") && replay.contains("load touched obstacle 0"));
     // Without --env the CSV is MODEL.md's columns alone.
     let plain = d.join("plain.csv");
     cmd("simulate --t-final 0.1").out(&plain).ok();

@@ -51,6 +51,9 @@ pub struct Contact {
     pub body: Body,
     /// What it touched.
     pub other: Other,
+    /// Where on the body (m, world frame): the point of its core nearest to what it
+    /// touched, at the first sample inside.
+    pub at: [f64; 3],
 }
 
 impl std::fmt::Display for Contact {
@@ -61,6 +64,18 @@ impl std::fmt::Display for Contact {
             format!("{} touched {}", self.body, self.other)
         };
         write!(f, "{what} at t = {} s", Num(round(self.t, 1e6)))
+    }
+}
+
+/// The line that names a trajectory's tightest pair against `margin`: "clearance:
+/// tightest ... (margin ...)", or "clearance: ..., below the margin ..." when it breaks it.
+pub fn margin_line(tightest: Option<&Tightest>, margin: f64) -> String {
+    match tightest {
+        Some(t) if t.clearance.value < margin => {
+            format!("clearance: {t}, below the margin {} m", Num(margin))
+        }
+        Some(t) => format!("clearance: tightest {t} (margin {} m)", Num(margin)),
+        None => "clearance: nothing to check (no obstacles, no bounds, one body)".to_string(),
     }
 }
 
@@ -122,6 +137,7 @@ pub fn first_contacts(
                 t,
                 body: c.body,
                 other: c.other,
+                at: c.point(team, &states[k * d..(k + 1) * d]),
             });
         }
     }

@@ -113,6 +113,29 @@ fn round(v: f64) -> f64 {
 }
 
 impl Clearance {
+    /// The point of the body's core (a quadrotor's centre, a cable's axis, the load's
+    /// centre or a point of its box) where the clearance is attained, at state `x`.
+    pub fn point(&self, team: &Team, x: &[f64]) -> [f64; 3] {
+        let lay = team.layout();
+        let quad = |i: usize| -> [f64; 3] { x[lay.quad_position(i)].try_into().expect("3") };
+        let load: [f64; 3] = x[lay.load_position()].try_into().expect("3");
+        match self.touch[0].0 {
+            Anchor::Quad(i) => quad(i),
+            Anchor::Cable(i, t) => {
+                let (a, b) = (quad(i), team.anchor(x, i).0);
+                std::array::from_fn(|k| (1.0 - t) * a[k] + t * b[k])
+            }
+            Anchor::Load(s) => match load_rotation(team, x) {
+                Some(r) => {
+                    let rs: [f64; 3] =
+                        std::array::from_fn(|k| r[k][0] * s[0] + r[k][1] * s[1] + r[k][2] * s[2]);
+                    add(load, rs)
+                }
+                None => load,
+            },
+        }
+    }
+
     /// The value's gradient in the configuration: `3 n` quadrotor positions, the load's
     /// position, and for a rigid load the body-frame attitude error (length `3 n + 3`,
     /// or `3 n + 6`).
