@@ -2,7 +2,7 @@
 //! spline, optionally tracked by TVLQR; `--study K` reruns the paper's comparison.
 
 use crate::inputs::{equilibrium, finite, positive};
-use crate::paths::{OutFile, Spec};
+use crate::paths::{InFile, OutFile, Spec};
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use serde_json::json;
@@ -90,6 +90,17 @@ pub struct DircolArgs {
     seed: Option<u64>,
     #[command(flatten)]
     world: crate::inputs::WorldArgs,
+    /// A task file (MODEL.md "Obstacles, clearance and tasks"): its scenario, start, goal,
+    /// environment and margin, in place of --scenario, --from, --to, --env and --margin
+    /// (--move still gives the goal, from the task's start).
+    #[arg(long, conflicts_with_all = ["scenario", "from", "to", "env", "margin"])]
+    task: Option<InFile>,
+    /// The guess through formations on the way (around an obstacle, narrowed for a gap):
+    /// TOML with a `[[via]]` table per rest state, each with a task start's keys (`load`,
+    /// `quadrotors`, optionally `load_attitude`, `yaw`); each leg's time in proportion to
+    /// the farthest a body moves on it. In place of --guess.
+    #[arg(long, conflicts_with = "guess")]
+    via: Option<InFile>,
     /// Where to write the trajectory (MODEL.md CSV, sampled every --sample s).
     #[arg(long)]
     out: Option<OutFile>,
@@ -169,11 +180,49 @@ fn settings(a: &DircolArgs, cost: CostArg) -> DircolSettings {
     }
 }
 
-fn guess(a: &DircolArgs, seed: Option<u64>) -> Guess {
-    match a.guess {
-        GuessArg::Paper => Guess::Paper { seed },
-        GuessArg::Flatness => Guess::Flatness { seed },
+fn guess(a: &DircolArgs, via: &Option<Vec<Equilibrium>>, seed: Option<u64>) -> Guess {
+    match (via, a.guess) {
+        (Some(via), _) => Guess::Through {
+            via: via.clone(),
+            seed,
+        },
+        (None, GuessArg::Paper) => Guess::Paper { seed },
+        (None, GuessArg::Flatness) => Guess::Flatness { seed },
     }
+}
+
+/// The team, start, goal and environment: from `--task`, or from the separate flags.
+type Problem = (
+    Team,
+    Equilibrium,
+    Equilibrium,
+    Option<(slung::world::Environment, f64)>,
+);
+
+fn problem(a: &DircolArgs) -> Result<Problem> {
+    let Some(file) = &a.task else {
+        let team = crate::inputs::team(&a.scenario)?;
+        let world = a.world.load()?;
+        let start = equilibrium(&team, "--from", &a.from, 30.0)?;
+        let goal = goal(&team, &start, a)?;
+        return Ok((team, start, goal, world));
+    };
+    let task = slung::world::Task::open(file.path()).with_context(|| format!("--task {file}"))?;
+    let goal = match (&a.move_by, &task.goal.formation, task.goal.load_attitude) {
+        (Some(_), _, _) => goal(&task.team, &task.start, a)?,
+        (None, Some(f), _) => f.clone(),
+        (None, None, Some(_)) => bail!(
+            "--task {file}: its goal turns the load but gives no quadrotors; dircol needs the goal's formation (give goal.quadrotors) or --move"
+        ),
+        (None, None, None) => {
+            let lay = task.team.layout();
+            let from = &task.start.state[lay.load_position()];
+            let d: [f64; 3] = std::array::from_fn(|k| task.goal.load[k] - from[k]);
+            moved(&task.team, &task.start, d, 0.0)
+        }
+    };
+    let world = (!task.environment.is_empty()).then(|| (task.environment.clone(), task.margin));
+    Ok((task.team, task.start, goal, world))
 }
 
 /// A progress line per iteration on a terminal.
@@ -210,7 +259,6 @@ fn summary(sol: &DircolSolution) -> serde_json::Value {
 }
 
 pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
-    let team = crate::inputs::team(&a.scenario)?;
     positive("--duration", a.duration)?;
     positive("--max-mismatch", a.max_mismatch)?;
     positive("--max-time", a.max_time)?;
@@ -237,11 +285,21 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             "samples",
         )?;
     }
-    let world = a.world.load()?;
-    let start = equilibrium(&team, "--from", &a.from, 30.0)?;
-    let goal = goal(&team, &start, a)?;
+    let (team, start, goal, world) = problem(a)?;
+    let via = match &a.via {
+        Some(file) => {
+            let text = crate::paths::read_text("--via", file.path(), slung::limits::MAX_TEXT_BYTES)?;
+            Some(slung::world::parse_via(&team, &text).with_context(|| format!("--via {file}"))?)
+        }
+        None => None,
+    };
     if let Some(k) = a.study {
-        return study(&team, &start, &goal, a, k);
+        if world.is_some() {
+            bail!(
+                "--study reruns the paper's comparison in empty space: drop --env (or the task's environment)"
+            );
+        }
+        return study(&team, &start, &goal, a, k, &via);
     }
     if let Some((env, margin)) = &world {
         for (name, end) in [("start (--from)", &start), ("goal", &goal)] {
@@ -275,7 +333,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             margin + OBSTACLE_ALLOWANCE,
         ));
     }
-    let sol = dircol(&team, &start, &goal, &s, &guess(a, a.seed), progress())?;
+    let sol = dircol(&team, &start, &goal, &s, &guess(a, &via, a.seed), progress())?;
     if std::io::stderr().is_terminal() {
         eprintln!();
     }
@@ -455,7 +513,14 @@ fn write_trajectory(
 }
 
 /// The paper's comparison: no cost and `--cost`, from seeds `0..k`.
-fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k: u64) -> Result<()> {
+fn study(
+    team: &Team,
+    start: &Equilibrium,
+    goal: &Equilibrium,
+    a: &DircolArgs,
+    k: u64,
+    via: &Option<Vec<Equilibrium>>,
+) -> Result<()> {
     say!(
         "{} (n = {}): {} knots, {} s, cables {}; guesses `{:?}` seeds 0..{k}",
         team.name(),
@@ -472,7 +537,7 @@ fn study(team: &Team, start: &Equilibrium, goal: &Equilibrium, a: &DircolArgs, k
         let (mut solved, mut clean) = (0, 0);
         let mut worst_defect = 0.0f64;
         for seed in 0..k {
-            let sol = dircol(team, start, goal, &s, &guess(a, Some(seed)), None)?;
+            let sol = dircol(team, start, goal, &s, &guess(a, via, Some(seed)), None)?;
             // Solved means a trajectory: converged, and the spline within --max-mismatch.
             let ok = sol.info.status.converged() && sol.quality.max_defect <= a.max_mismatch;
             if ok {

@@ -191,6 +191,7 @@ pub(crate) fn experiment_rigid_carry<'py>(
         PyPlan {
             plan: r.plan,
             violations: r.violations,
+            world: None,
         },
     )?;
     Ok(d)

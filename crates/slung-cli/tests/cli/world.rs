@@ -230,3 +230,55 @@ fn environments_are_checked_where_they_enter() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--margin must be"));
 }
+
+/// `--task` gives the team, start, goal and environment; `--via` a guess through
+/// formations on the way. dynobench's window_3robots start formation is too wide for the
+/// window; through a line formation the collocation passes it, clear.
+#[test]
+fn a_task_and_a_guess_through_a_line_formation_pass_the_window() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let task = root.join("crates/slung/tests/data/dynobench/window_3robots.task.toml");
+    let via = root.join("scenarios/via/window3_line.toml");
+    let o = cmd("dircol --move 2 0 0 --duration 2.5 --knots 31 --taut --taut-margin 0.0002 --json")
+        .arg("--task", &task)
+        .arg("--via", &via)
+        .ok();
+    let s = json_of(&o);
+    assert_eq!(s["scenario"], "crazyflie3");
+    assert_eq!(s["status"], "Solved");
+    assert!(s["failure"].is_null(), "{s}");
+    let c = &s["clearance"];
+    assert!(
+        !c["below_margin"].as_bool().unwrap() && c["least"].as_f64().unwrap() >= 0.0,
+        "{c}"
+    );
+    assert!(s["max_dynamics_mismatch"].as_f64().unwrap() < 0.1);
+    // The task replaces the flags it gives; a via file is checked where it enters.
+    let o = cmd("dircol --move 2 0 0 --scenario paper3")
+        .arg("--task", &task)
+        .run();
+    assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    let d = dir("via");
+    let bad = d.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[[via]]\nload = [0.5, 0.0, 0.0]\nquadrotors = [[0.5, 0.0, 0.5]]\n",
+    )
+    .unwrap();
+    let o = cmd("dircol --move 2 0 0")
+        .arg("--task", &task)
+        .arg("--via", &bad)
+        .run();
+    let e = stderr(&o);
+    assert!(
+        e.contains("--via")
+            && e.contains("via[0].quadrotors")
+            && e.contains("has 1 positions for a team of 3"),
+        "{e}"
+    );
+    let o = cmd("dircol --move 2 0 0 --guess flatness")
+        .arg("--task", &task)
+        .arg("--via", &via)
+        .run();
+    assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+}

@@ -235,6 +235,17 @@ pub enum Guess {
     /// A previous solution (of this or a related problem), sampled at the new knots with
     /// its time scaled to the new duration: a warm start.
     Previous(Box<DircolTrajectory>),
+    /// Through these rest states (formations on the way: around an obstacle, narrowed
+    /// for a gap) between the start and the goal: positions and inputs interpolated
+    /// linearly between consecutive ones (quaternions normalised) with the legs' constant
+    /// velocities, each leg's time in proportion to the farthest any quadrotor or the load
+    /// moves on it. With a seed, perturbed as above.
+    Through {
+        /// The rest states between the start and the goal, in order.
+        via: Vec<Equilibrium>,
+        /// Seed of the perturbation.
+        seed: Option<u64>,
+    },
 }
 
 /// Why a transcription could not be set up.
@@ -375,6 +386,22 @@ impl Trajectory for DircolTrajectory {
 /// `(t, x, u)`: the guess's state and input at time `t`.
 type Sampler<'a> = dyn Fn(f64, &mut [f64], &mut [f64]) + 'a;
 
+/// The state a fraction `s` of the way from `ends[0]` to `ends[1]`, linearly, with the
+/// quaternions normalised.
+fn interpolate(team: &Team, ends: [&Equilibrium; 2], s: f64, x: &mut [f64]) {
+    let lay = team.layout();
+    for (a, v) in x.iter_mut().enumerate() {
+        *v = (1.0 - s) * ends[0].state[a] + s * ends[1].state[a];
+    }
+    for r in (0..team.n())
+        .map(|i| lay.quad_quaternion(i))
+        .chain(lay.load_quaternion())
+    {
+        let norm = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
+        x[r].iter_mut().for_each(|v| *v /= norm);
+    }
+}
+
 /// The initial point of the program.
 fn initial_point(
     tr: &Transcription,
@@ -395,19 +422,100 @@ fn initial_point(
     // (state, input) at time t of the guess.
     let sample: Box<Sampler<'_>> = match guess {
         Guess::Paper { .. } => Box::new(move |t: f64, x: &mut [f64], u: &mut [f64]| {
-            let s = t / total;
-            for (a, v) in x.iter_mut().enumerate().take(d) {
-                *v = (1.0 - s) * start.state[a] + s * goal.state[a];
-            }
-            for r in (0..team.n())
-                .map(|i| lay.quad_quaternion(i))
-                .chain(lay.load_quaternion())
-            {
-                let norm = x[r.clone()].iter().map(|v| v * v).sum::<f64>().sqrt();
-                x[r].iter_mut().for_each(|v| *v /= norm);
-            }
+            interpolate(team, [start, goal], t / total, x);
             u.copy_from_slice(&start.input);
         }),
+        Guess::Through { via, .. } => {
+            for (k, e) in via.iter().enumerate() {
+                if e.state.len() != d || e.input.len() != m {
+                    return Err(DircolError::Guess(format!(
+                        "via[{k}] is not a rest state of this team ({} state and {} input values, not {d} and {m})",
+                        e.state.len(),
+                        e.input.len()
+                    )));
+                }
+            }
+            let points: Vec<&Equilibrium> = std::iter::once(start).chain(via).chain([goal]).collect();
+            // Each leg takes time in proportion to the farthest any body (a quadrotor or
+            // the load) moves on it, so the fastest body keeps one speed.
+            let positions = |i: usize| {
+                (0..team.n())
+                    .map(move |q| lay.quad_position(q))
+                    .chain([lay.load_position()])
+                    .map(move |r| (i, r))
+            };
+            let reach: Vec<f64> = (0..points.len() - 1)
+                .map(|j| {
+                    positions(j)
+                        .map(|(_, r)| {
+                            let (a, b) = (&points[j].state[r.clone()], &points[j + 1].state[r]);
+                            a.iter()
+                                .zip(b)
+                                .map(|(p, q)| (q - p) * (q - p))
+                                .sum::<f64>()
+                                .sqrt()
+                        })
+                        .fold(0.0, f64::max)
+                })
+                .collect();
+            let whole: f64 = reach.iter().sum();
+            let ends: Vec<f64> = reach
+                .iter()
+                .scan(0.0, |acc, r| {
+                    *acc += if whole > 0.0 {
+                        r / whole
+                    } else {
+                        1.0 / reach.len() as f64
+                    };
+                    Some(*acc * total)
+                })
+                .collect();
+            Box::new(move |t: f64, x: &mut [f64], u: &mut [f64]| {
+                let j = ends.partition_point(|e| *e < t).min(ends.len() - 1);
+                let t0 = if j == 0 { 0.0 } else { ends[j - 1] };
+                let span = ends[j] - t0;
+                let w = if span > 0.0 {
+                    ((t - t0) / span).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let (a, b) = (points[j], points[j + 1]);
+                interpolate(team, [a, b], w, x);
+                // Each cable kept at its length (stretched as interpolated between the two
+                // rest states): a cable between formations would otherwise stretch by
+                // centimetres, a force far above any the program could balance.
+                for q in 0..team.n() {
+                    let stretch = |e: &Equilibrium| {
+                        let (p, c) = (&e.state[lay.quad_position(q)], team.anchor(&e.state, q).0);
+                        (0..3).map(|k| (p[k] - c[k]).powi(2)).sum::<f64>().sqrt()
+                    };
+                    let len = (1.0 - w) * stretch(a) + w * stretch(b);
+                    let c = team.anchor(x, q).0;
+                    let r = lay.quad_position(q);
+                    let d: Vec<f64> = (0..3).map(|k| x[r.start + k] - c[k]).collect();
+                    let now = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    if now > 0.0 {
+                        for k in 0..3 {
+                            x[r.start + k] = c[k] + len * d[k] / now;
+                        }
+                    }
+                }
+                // Velocities of the straight legs (body rates stay zero).
+                let vel = (0..team.n()).map(|q| (lay.quad_position(q), lay.quad_velocity(q)));
+                for (p, v) in vel.chain([(lay.load_position(), lay.load_velocity())]) {
+                    for (pk, vk) in p.zip(v) {
+                        x[vk] = if span > 0.0 {
+                            (b.state[pk] - a.state[pk]) / span
+                        } else {
+                            0.0
+                        };
+                    }
+                }
+                for (e, v) in u.iter_mut().enumerate() {
+                    *v = (1.0 - w) * a.input[e] + w * b.input[e];
+                }
+            })
+        }
         Guess::Flatness { .. } => {
             let xl0 = &start.state[lay.load_position()];
             let xl1 = &goal.state[lay.load_position()];
@@ -452,7 +560,7 @@ fn initial_point(
         z[tr.h(j)] = h;
     }
     let seed = match guess {
-        Guess::Paper { seed } | Guess::Flatness { seed } => *seed,
+        Guess::Paper { seed } | Guess::Flatness { seed } | Guess::Through { seed, .. } => *seed,
         Guess::Previous(_) => None,
     };
     if let Some(seed) = seed {

@@ -19,7 +19,7 @@ pub mod task;
 pub use check::{CLEARANCE_COLUMN, Contact, Tightest, check_samples, first_contacts, margin_line};
 pub use clearance::{Body, Clearance, Other, clearances, least_clearance, near_obstacles};
 pub use distance::Solid;
-pub use task::{Task, TaskError};
+pub use task::{Task, TaskError, parse_via, rest_formation};
 
 use crate::limits::MAX_TEXT_BYTES;
 use crate::numfmt::Num;

@@ -218,6 +218,82 @@ fn pseudo_inverse(m: &faer::Mat<f64>, name: &str) -> Result<faer::Mat<f64>, Worl
 }
 
 /// The rest state of an end given by its quadrotors (`None` without them).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ViaFile {
+    via: Vec<EndFile>,
+}
+
+/// The largest number of formations a via file may list.
+pub const MAX_VIA: usize = 1000;
+
+/// Formations on the way (a collocation's guess through them): TOML with one `[[via]]`
+/// table per rest state, each with a task start's keys (`load`, `quadrotors`, and
+/// optionally `load_attitude`, `yaw`), built as [`rest_formation`] builds them.
+///
+/// ```
+/// let team = slung::Team::open("crazyflie3").unwrap();
+/// let text = "[[via]]\nload = [0.5, 0.0, 0.0]\nquadrotors = [[0.5, 0.0, 0.5], [0.821394, 0.0, 0.383022], [0.178606, 0.0, 0.383022]]\n";
+/// let via = slung::world::parse_via(&team, text).unwrap();
+/// assert_eq!(via.len(), 1);
+/// ```
+pub fn parse_via(team: &Team, text: &str) -> Result<Vec<Equilibrium>, WorldError> {
+    let file: ViaFile = toml::from_str(text).map_err(|e| syntax("via", text, e))?;
+    if file.via.is_empty() || file.via.len() > MAX_VIA {
+        return Err(WorldError::Invalid {
+            what: "via",
+            field: "via".into(),
+            reason: format!(
+                "lists {} formations; give 1 to {MAX_VIA} [[via]] tables",
+                file.via.len()
+            ),
+        });
+    }
+    file.via
+        .iter()
+        .enumerate()
+        .map(|(k, end)| {
+            let name = format!("via[{k}]");
+            if end.quadrotors.is_none() {
+                return Err(invalid(
+                    format!("{name}.quadrotors"),
+                    "is missing: a formation on the way gives every quadrotor's position",
+                ));
+            }
+            Ok(end_state(team, end, &name)?.expect("the quadrotors are given"))
+        })
+        .collect::<Result<_, _>>()
+        .map_err(|e| match e {
+            WorldError::Invalid { field, reason, .. } => WorldError::Invalid {
+                what: "via",
+                field,
+                reason,
+            },
+            e => e,
+        })
+}
+
+/// The team at rest with its quadrotors at `quadrotors` (and a rigid load at
+/// `load_attitude`, Z-Y-X rad), built as a task's start and goal are: the least-norm
+/// tensions along the cables, any imbalance up to 1 % of the load's weight taken up by
+/// the least change of the cable forces, each cable stretched to its tension. Errors name
+/// `formation.*` fields.
+pub fn rest_formation(
+    team: &Team,
+    load: [f64; 3],
+    load_attitude: Option<[f64; 3]>,
+    quadrotors: &[[f64; 3]],
+    yaw: Option<&[f64]>,
+) -> Result<Equilibrium, WorldError> {
+    let end = EndFile {
+        load,
+        load_attitude,
+        quadrotors: Some(quadrotors.to_vec()),
+        yaw: yaw.map(<[f64]>::to_vec),
+    };
+    Ok(end_state(team, &end, "formation")?.expect("the quadrotors are given"))
+}
+
 fn end_state(team: &Team, end: &EndFile, name: &str) -> Result<Option<Equilibrium>, WorldError> {
     let n = team.n();
     for (k, v) in end.load.iter().enumerate() {

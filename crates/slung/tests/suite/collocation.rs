@@ -222,3 +222,95 @@ fn a_move_past_a_post_keeps_clear() {
     assert!(kept >= 0.0, "{kept}");
     assert!(cost >= free_cost, "{cost} vs {free_cost}");
 }
+
+/// dynobench's window_3robots: the start formation (quadrotors 0.5 m apart, 0.1 m
+/// spheres) is too wide for the 0.4 m gap between the two boxes, so the straight move
+/// touches them. Given a guess through a line formation in the gap (the cables in the
+/// x-z plane), the collocation converges to a move that narrows the formation, passes,
+/// and opens it again, clear of both boxes at every 1 ms sample of the spline.
+#[test]
+fn a_formation_narrows_through_the_window() {
+    use slung::world::{ClearanceRows, Task, least_clearance, rest_formation};
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/dynobench");
+    let task = Task::open(dir.join("window_3robots.task.toml")).unwrap();
+    let team = &task.team;
+    let start = &task.start;
+    let lay = team.layout();
+    let load0: [f64; 3] = start.state[lay.load_position()].try_into().unwrap();
+    // Through the window and 0.8 m beyond it (the task's goal is 2 m further on open
+    // ground).
+    let goal = slung::trajopt::moved(team, start, [1.5 - load0[0], 0.0, 0.0], 0.0);
+    let env = std::sync::Arc::new(task.environment.clone());
+    // The line formation: quadrotor 1 ahead, 0 in the middle, 2 behind, 40 degrees apart.
+    let line = |x: f64| {
+        let l = team.cables()[0].length;
+        let a = 40f64.to_radians();
+        let quads = [
+            [x, 0.0, l],
+            [x + l * a.sin(), 0.0, l * a.cos()],
+            [x - l * a.sin(), 0.0, l * a.cos()],
+        ];
+        rest_formation(team, [x, 0.0, 0.0], None, &quads, None).unwrap()
+    };
+    let via = vec![line(0.0), line(0.5), line(1.0)];
+    let s = DircolSettings {
+        knots: 31,
+        duration: slung::trajopt::Duration::Fixed(2.5),
+        clearance: Some(ClearanceRows::new(env.clone(), task.margin + 0.03)),
+        min_spacing: Some(0.21),
+        taut_margin: Some(2e-4),
+        ..DircolSettings::default()
+    };
+    let sol = dircol(team, start, &goal, &s, &Guess::Through { via, seed: None }, None).unwrap();
+    println!(
+        "{:?} in {} iterations, {:.2} s, cost {:.4}",
+        sol.info.status, sol.info.iterations, sol.wall_time, sol.cost
+    );
+    assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+    let t = &sol.trajectory;
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
+    let least = (0..=steps)
+        .map(|k| {
+            t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+            least_clearance(team, &env, &x).unwrap()
+        })
+        .min_by(|a, b| a.value.total_cmp(&b.value))
+        .unwrap();
+    // Across the quadrotors' y: 0.5 m at the start, under the gap's 0.2 m (the gap less
+    // a sphere each side) where the load passes the boxes.
+    let spread = |x: &[f64]| {
+        let y: Vec<f64> = (0..3).map(|i| x[lay.quad_position(i).start + 1]).collect();
+        y.iter().fold(f64::NEG_INFINITY, |a, b| a.max(*b)) - y.iter().fold(f64::INFINITY, |a, b| a.min(*b))
+    };
+    t.state_input(t.start(), &mut x, &mut u);
+    let wide = spread(&x);
+    let mut narrow = 0.0f64;
+    for k in 0..=steps {
+        t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+        if (x[lay.load_position().start] - 0.5).abs() <= 0.2 {
+            narrow = narrow.max(spread(&x));
+        }
+    }
+    println!(
+        "window: least clearance on the spline {least}; formation {wide:.3} m across at the start, at most {narrow:.3} m in the gap; max mismatch {:.3}",
+        sol.quality.max_defect
+    );
+    assert!(least.value >= 0.0, "{least}");
+    assert!(wide > 0.5 && narrow < 0.2, "{wide} {narrow}");
+    assert!(sol.quality.max_defect < 0.1, "{}", sol.quality.max_defect);
+    // The straight move with the start formation touches a box.
+    let straight = (0..=100)
+        .map(|k| {
+            let s = k as f64 / 100.0;
+            let x: Vec<f64> = start
+                .state
+                .iter()
+                .zip(&goal.state)
+                .map(|(a, b)| (1.0 - s) * a + s * b)
+                .collect();
+            least_clearance(team, &env, &x).unwrap().value
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(straight < 0.0, "{straight}");
+}
