@@ -78,6 +78,23 @@ pub(crate) fn symmetric_formation(
         .map_err(value_error)
 }
 
+/// The team at rest with its quadrotors at `quadrotors` (n positions) and the load at
+/// `load` (a rigid load at `load_attitude`, Z-Y-X rad), as a task file's start is built:
+/// least-norm tensions, each cable taut at its length along the line to its quadrotor.
+#[pyfunction]
+#[pyo3(signature = (team, load, quadrotors, load_attitude=None, yaw=None))]
+pub(crate) fn rest_formation(
+    team: &PyTeam,
+    load: [f64; 3],
+    quadrotors: Vec<[f64; 3]>,
+    load_attitude: Option<[f64; 3]>,
+    yaw: Option<Vec<f64>>,
+) -> PyResult<PyEquilibrium> {
+    slung::world::rest_formation(&team.team, load, load_attitude, &quadrotors, yaw.as_deref())
+        .map(|eq| PyEquilibrium { eq })
+        .map_err(value_error)
+}
+
 /// The paper's equilibrium program (interior point, with restarts).
 #[pyfunction]
 #[pyo3(signature = (team, *, delta=None, d_min=None, yaw=None, seed=None, restarts=None))]

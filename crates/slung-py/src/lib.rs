@@ -43,6 +43,7 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<plans::PyPlan>()?;
     m.add_class::<plans::PyDircol>()?;
     m.add_function(wrap_pyfunction!(symmetric_formation, m)?)?;
+    m.add_function(wrap_pyfunction!(equilibria::rest_formation, m)?)?;
     m.add_function(wrap_pyfunction!(find_equilibrium, m)?)?;
     m.add_function(wrap_pyfunction!(lqr, m)?)?;
     m.add_function(wrap_pyfunction!(finite_horizon_lqr, m)?)?;

@@ -305,13 +305,14 @@ impl PyDircol {
 
 /// Direct collocation (Hermite-Simpson) from `start` to `goal` (Equilibrium objects).
 /// `cost` is `"none"`, `"effort"` or `"hover"`; `taut` keeps every cable `taut_margin`
-/// past its rest length; `guess` is `"paper"` or `"flatness"`, perturbed by `seed`.
-/// With `env` (an Environment) every quadrotor, a point load and its cables are kept
+/// past its rest length; `guess` is `"paper"` (default) or `"flatness"`, perturbed by
+/// `seed`; `via` (a list of Equilibrium, rest states on the way, as `rest_formation` makes
+/// them) is the guess through them instead (as `slung dircol --via`). With `env` (an Environment) every quadrotor, a point load and its cables are kept
 /// `margin` m clear of its obstacles at every knot and midpoint (as `slung dircol --env`,
 /// which adds 3 cm for the spline between them). Raises `SolverError` (with the
 /// solution's figures in `diagnostics`) when the solver does not converge.
 #[pyfunction]
-#[pyo3(signature = (team, start, goal, knots=21, duration=3.0, cost="effort", taut=true, taut_margin=0.002, min_spacing=None, guess="paper", seed=None, env=None, margin=0.0))]
+#[pyo3(signature = (team, start, goal, knots=21, duration=3.0, cost="effort", taut=true, taut_margin=0.002, min_spacing=None, guess=None, seed=None, env=None, margin=0.0, via=None))]
 pub(crate) fn dircol(
     py: Python<'_>,
     team: &PyTeam,
@@ -323,10 +324,11 @@ pub(crate) fn dircol(
     taut: bool,
     taut_margin: f64,
     min_spacing: Option<f64>,
-    guess: &str,
+    guess: Option<&str>,
     seed: Option<u64>,
     env: Option<&crate::world::PyEnvironment>,
     margin: f64,
+    via: Option<Vec<PyRef<'_, PyEquilibrium>>>,
 ) -> PyResult<PyDircol> {
     crate::world::check_margin(env, margin)?;
     let cost = match cost {
@@ -339,10 +341,19 @@ pub(crate) fn dircol(
             )));
         }
     };
-    let guess = match guess {
-        "paper" => Guess::Paper { seed },
-        "flatness" => Guess::Flatness { seed },
-        other => {
+    let guess = match (guess, via) {
+        (None, Some(via)) => Guess::Through {
+            via: via.iter().map(|e| e.eq.clone()).collect(),
+            seed,
+        },
+        (Some(_), Some(_)) => {
+            return Err(PyValueError::new_err(
+                "via= is the guess (through those rest states): drop guess=",
+            ));
+        }
+        (None | Some("paper"), None) => Guess::Paper { seed },
+        (Some("flatness"), None) => Guess::Flatness { seed },
+        (Some(other), None) => {
             return Err(PyValueError::new_err(format!(
                 "guess must be \"paper\" or \"flatness\", got {other:?}"
             )));

@@ -180,9 +180,32 @@ def test_environments_clearances_and_contacts_match_the_cli(tmp_path, paper3):
         slung.dircol(paper3, eq, goal, margin=0.1)
     # The report draws the world: a clearance plot beside the others.
     index = slung.report(trace, tmp_path / "rep", env=env)
-    assert (tmp_path / "rep" / "clearance.svg").exists() and "contacts" in Path(index).read_text()
+    assert list((tmp_path / "rep").rglob("clearance.svg")) and "contacts" in Path(index).read_text()
     with pytest.raises(ValueError, match=r"obstacle\[0\]\.radius"):
         slung.Environment.from_toml('[[obstacle]]\nkind = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = -1.0\n')
+
+
+def test_a_formation_on_the_way_guides_the_collocation_through_a_window():
+    data = Path(__file__).resolve().parents[2] / "slung" / "tests" / "data" / "dynobench"
+    cf3 = slung.Team.open(str(data / "crazyflie3.toml"))
+    env = slung.Environment.open(str(data / "window_3robots.env.toml"))
+    start = slung.rest_formation(cf3, [-0.5, 0.0, 0.0], [[-0.499784871421, 0.270151067278, 0.420735492404],
+                                                         [-0.229848847066, 0.0, 0.420735492404],
+                                                         [-0.632444526124, -0.235457199787, 0.420735492404]])
+    # In a line along x, every cable in the x-z plane: narrow enough for the 0.4 m gap.
+    s, c = 0.5 * math.sin(math.radians(40)), 0.5 * math.cos(math.radians(40))
+    via = [slung.rest_formation(cf3, [x, 0.0, 0.0], [[x, 0.0, 0.5], [x + s, 0.0, c], [x - s, 0.0, c]]) for x in (0.0, 0.5, 1.0)]
+    # Each is at rest: every state derivative zero to rounding.
+    assert max(np.abs(cf3.f(v.state, v.input)).max() for v in via) < 1e-9
+    goal = slung.moved(cf3, start, [2.0, 0.0, 0.0])
+    sol = slung.dircol(cf3, start, goal, knots=31, duration=2.5, taut_margin=0.0002, min_spacing=0.21,
+                       env=env, margin=0.03, via=via)
+    least = min(env.clearance(cf3, x)["value"] for x in sol.sample(0.001)["x"])
+    assert sol.status == "Solved" and least >= 0.0, least
+    with pytest.raises(ValueError, match="drop guess="):
+        slung.dircol(cf3, start, goal, guess="paper", via=via)
+    with pytest.raises(ValueError, match="has 1 positions for a team of 3"):
+        slung.rest_formation(cf3, [0.0, 0.0, 0.0], [[0.0, 0.0, 0.5]])
 
 
 def test_a_python_controller_gives_the_built_in_run(paper3):

@@ -41,6 +41,7 @@ from ._slung import (
     report,
     simulate,
     symmetric_formation,
+    rest_formation,
     tvlqr,
 )
 from .sweeps import frame, merge_shards, shard_runs, sweep, sweep_shard
@@ -72,6 +73,7 @@ __all__ = [
     "report",
     "simulate",
     "symmetric_formation",
+    "rest_formation",
     "tvlqr",
     "frame",
     "merge_shards",
