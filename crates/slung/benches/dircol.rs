@@ -109,3 +109,35 @@ fn past_a_post(bencher: Bencher, rows: bool) {
         black_box(sol.cost)
     });
 }
+
+/// dynobench's window_3robots, through the window and 0.8 m beyond (31 knots over
+/// 2.5 s, cables taut by 0.2 mm, 3 cm clear of the boxes): from the guess through a line
+/// formation (`scenarios/via/window3_line.toml`) and from the paper's straight guess.
+#[divan::bench(args = ["through a line formation", "straight"], sample_count = 3, sample_size = 1)]
+fn through_the_window(bencher: Bencher, guess: &str) {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let task = slung::world::Task::open(root.join("tests/data/dynobench/window_3robots.task.toml")).unwrap();
+    let text = std::fs::read_to_string(root.join("../../scenarios/via/window3_line.toml")).unwrap();
+    let via = slung::world::parse_via(&task.team, &text).unwrap();
+    let goal = slung::trajopt::moved(&task.team, &task.start, [2.0, 0.0, 0.0], 0.0);
+    let s = DircolSettings {
+        knots: 31,
+        duration: slung::trajopt::Duration::Fixed(2.5),
+        taut_margin: Some(2e-4),
+        min_spacing: Some(0.21),
+        clearance: Some(slung::world::ClearanceRows::new(
+            std::sync::Arc::new(task.environment.clone()),
+            0.03,
+        )),
+        ..DircolSettings::default()
+    };
+    let guess = match guess {
+        "straight" => Guess::Paper { seed: None },
+        _ => Guess::Through { via, seed: None },
+    };
+    bencher.bench_local(|| {
+        let sol = dircol(&task.team, &task.start, &goal, &s, &guess, None).unwrap();
+        assert!(sol.info.status.converged());
+        black_box(sol.cost)
+    });
+}

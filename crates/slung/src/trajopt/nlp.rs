@@ -138,7 +138,8 @@ impl Transcription {
     }
 
     /// The bodies with clearance rows: every quadrotor, and a point load (a rigid load's
-    /// box is checked after the solve, not constrained).
+    /// box is checked after the solve, not constrained; its cables have rows of their
+    /// own, as every cable does).
     fn clear_bodies(&self) -> usize {
         if self.settings.clearance.is_none() {
             return 0;
@@ -166,15 +167,37 @@ impl Transcription {
         self.rows.obstacles + (pt * self.clear_bodies() + b) * self.solids.len() + k
     }
 
-    /// The cables with clearance rows against the obstacles: every cable of a point load
-    /// (a rigid load's attachments turn with its attitude; its cables are checked after
-    /// the solve). A cable's ends are its quadrotor and the load, whose own rows keep
-    /// them inside the bounds.
+    /// The cables with clearance rows against the obstacles: every cable. A cable's ends
+    /// are its quadrotor, whose own rows keep it inside the bounds, and the load (or a
+    /// rigid load's attachment point, which turns with its attitude).
     fn clear_cables(&self) -> usize {
-        if self.settings.clearance.is_none() || self.rigid() {
+        if self.settings.clearance.is_none() {
             return 0;
         }
         self.team.n()
+    }
+
+    /// Point-local variables cable `i`'s ends move with: its quadrotor's position and the
+    /// load's (and a rigid load's quaternion).
+    fn cable_vars(&self, i: usize) -> Vec<usize> {
+        if self.rigid() {
+            return self.taut_vars(i).to_vec();
+        }
+        let ls = QUAD_STATE * self.team.n();
+        (0..3)
+            .map(|c| QUAD_STATE * i + c)
+            .chain((0..3).map(|c| ls + c))
+            .collect()
+    }
+
+    /// A rigid load's attachment point `i`, `x_L + R(q_L) r_i`, at `taut_vars(i)`'s values.
+    fn attachment<T: Scalar>(&self, i: usize, v: &[T; 10]) -> [T; 3] {
+        let body = self.team.rigid_body().expect("rigid");
+        let r = crate::math::quat_to_matrix([v[6], v[7], v[8], v[9]]);
+        crate::math::add(
+            [v[3], v[4], v[5]],
+            crate::dynamics::mat_vec(&r, body.attachments[i].map(T::from)),
+        )
     }
 
     /// The row of cable `i` against obstacle `k` at point `pt`.
@@ -183,11 +206,45 @@ impl Transcription {
     }
 
     /// Cable `i`'s ends at the point whose variables start at `base`: its quadrotor's
-    /// position and the (point) load's.
+    /// position and the load's (a rigid load's attachment point).
     fn cable_ends(&self, x: &[f64], base: usize, i: usize) -> ([f64; 3], [f64; 3]) {
         let n = self.team.n();
         let at = |o: usize| [x[base + o], x[base + o + 1], x[base + o + 2]];
+        if self.rigid() {
+            return (
+                at(QUAD_STATE * i),
+                self.attachment(i, &self.taut_values(x, base, i)),
+            );
+        }
         (at(QUAD_STATE * i), at(QUAD_STATE * n))
+    }
+
+    /// The derivatives of a rigid load's attachment point `i` in its quaternion: `J[k][j]
+    /// = d b_k / d q_j` and the second derivatives `d^2 b_k / d q_j d q_l` (constant: the
+    /// rotation is quadratic in `q`), at the point starting at `base`.
+    fn attachment_derivatives(
+        &self,
+        x: &[f64],
+        base: usize,
+        i: usize,
+    ) -> ([[f64; 4]; 3], [[[f64; 4]; 4]; 3]) {
+        let v = self.taut_values(x, base, i);
+        let mut jac = [[0.0; 4]; 3];
+        let mut hess = [[[0.0; 4]; 4]; 3];
+        for j in 0..4 {
+            let b = self.attachment(i, &crate::math::dual_seeded(&v, 6 + j));
+            for k in 0..3 {
+                jac[k][j] = b[k].eps;
+            }
+            for l in 0..=j {
+                let b = self.attachment(i, &crate::math::hyper_dual_seeded(&v, 6 + j, 6 + l));
+                for k in 0..3 {
+                    hess[k][j][l] = b[k].eps1eps2;
+                    hess[k][l][j] = b[k].eps1eps2;
+                }
+            }
+        }
+        (jac, hess)
     }
 
     /// The obstacles (without the bounds).
@@ -559,13 +616,11 @@ impl Transcription {
                 }
             }
             for i in 0..self.clear_cables() {
+                let vars = self.cable_vars(i);
                 for k in 0..self.obstacle_count() {
                     let row = self.cable_row(pt, i, k);
-                    for c in 0..3 {
-                        jac.push((row, base + QUAD_STATE * i + c));
-                    }
-                    for c in 0..3 {
-                        jac.push((row, base + QUAD_STATE * n + c));
+                    for v in &vars {
+                        jac.push((row, base + v));
                     }
                 }
             }
@@ -618,12 +673,11 @@ impl Transcription {
             }
             // Cable rows: the 6 x 6 block of the quadrotor's and the load's positions.
             for i in 0..self.clear_cables() {
-                let ends = [base + QUAD_STATE * i, base + QUAD_STATE * n];
-                for r in 0..6 {
-                    for c2 in 0..6 {
-                        let (vr, vc) = (ends[r / 3] + r % 3, ends[c2 / 3] + c2 % 3);
-                        if vr >= vc {
-                            add(vr, vc);
+                let vars = self.cable_vars(i);
+                for a in &vars {
+                    for b in &vars {
+                        if a >= b {
+                            add(base + a, base + b);
                         }
                     }
                 }
@@ -1024,6 +1078,7 @@ impl Nlp for Transcription {
             }
             for i in 0..self.clear_cables() {
                 let (a, b) = self.cable_ends(x, base, i);
+                let turn = self.rigid().then(|| self.attachment_derivatives(x, base, i).0);
                 for (solid, _) in solids.iter().take(self.obstacle_count()) {
                     let c = distance::segment(solid, a, b);
                     for gc in c.gradient {
@@ -1031,6 +1086,11 @@ impl Nlp for Transcription {
                     }
                     for gc in c.gradient {
                         push(c.t * gc);
+                    }
+                    if let Some(jq) = &turn {
+                        for j in 0..4 {
+                            push((0..3).map(|k| c.t * c.gradient[k] * jq[k][j]).sum());
+                        }
                     }
                 }
             }
@@ -1168,7 +1228,18 @@ impl Nlp for Transcription {
             }
             for i in 0..self.clear_cables() {
                 let (a, b) = self.cable_ends(x, base, i);
-                let ends = [base + QUAD_STATE * i, base + QUAD_STATE * n];
+                let vars = self.cable_vars(i);
+                let turn = self.rigid().then(|| self.attachment_derivatives(x, base, i));
+                // The ends (a, b) in the cable's variables: a = x_i; b = x_L (+ R(q) r_i).
+                let nv = vars.len();
+                let mut ends = vec![[0.0; 10]; 6];
+                for k in 0..3 {
+                    ends[k][k] = 1.0;
+                    ends[3 + k][3 + k] = 1.0;
+                    if let Some((jq, _)) = &turn {
+                        ends[3 + k][6..10].copy_from_slice(&jq[k]);
+                    }
+                }
                 for (k, (solid, _)) in solids.iter().take(self.obstacle_count()).enumerate() {
                     let lam = lambda[self.cable_row(pt, i, k)];
                     if lam == 0.0 {
@@ -1176,12 +1247,30 @@ impl Nlp for Transcription {
                     }
                     let c = distance::segment(solid, a, b);
                     let h = distance::segment_hessian(solid, a, b, &c);
-                    for r in 0..6 {
-                        for c2 in 0..6 {
-                            let (vr, vc) = (ends[r / 3] + r % 3, ends[c2 / 3] + c2 % 3);
-                            if vr >= vc {
-                                values[idx(vr, vc)] += lam * h[r][c2];
+                    for r in 0..nv {
+                        for s2 in 0..nv {
+                            if vars[r] < vars[s2] {
+                                continue;
                             }
+                            // J^T H J, and the attachment's own curvature in q.
+                            let mut v = 0.0;
+                            for e in 0..6 {
+                                if ends[e][r] == 0.0 {
+                                    continue;
+                                }
+                                for f in 0..6 {
+                                    v += ends[e][r] * h[e][f] * ends[f][s2];
+                                }
+                            }
+                            if let Some((_, hq)) = &turn
+                                && r >= 6
+                                && s2 >= 6
+                            {
+                                v += (0..3)
+                                    .map(|e| c.t * c.gradient[e] * hq[e][r - 6][s2 - 6])
+                                    .sum::<f64>();
+                            }
+                            values[idx(base + vars[r], base + vars[s2])] += lam * v;
                         }
                     }
                 }

@@ -314,3 +314,66 @@ fn a_formation_narrows_through_the_window() {
         .fold(f64::INFINITY, f64::min);
     assert!(straight < 0.0, "{straight}");
 }
+
+/// A rigid load's cables kept clear too: box4 carried 2 m past a short post that hangs
+/// in its cables' way above the box (the box itself passes beneath it). Without the rows
+/// a cable runs through the post; with them (quadrotors and cables 3 cm clear at every
+/// knot and midpoint, the cables' ends turning with the box) the move is clear at every
+/// 1 ms sample of the spline.
+#[test]
+fn a_rigid_load_carried_past_a_post_keeps_its_cables_clear() {
+    use slung::world::{ClearanceRows, Environment, Other, clearances};
+    let team = Team::open("box4").unwrap();
+    let start = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let goal = translated(&team, &start, [2.0, 0.0, 0.0]);
+    // Cable 1 rises from the box's side at y = 0.25 to its quadrotor at y = 0.42; the
+    // post spans its middle third (the box's top is at z = -0.77, the quadrotors at 0.23).
+    let env = std::sync::Arc::new(
+        Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.333, -0.27]\nradius = 0.15\nheight = 0.3\n",
+        )
+        .unwrap(),
+    );
+    let solve = |rows: bool| {
+        let s = DircolSettings {
+            clearance: rows.then(|| ClearanceRows::new(env.clone(), 0.03)),
+            ..DircolSettings::default()
+        };
+        let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+        assert!(sol.info.status.converged(), "{:?}", sol.info.status);
+        let t = &sol.trajectory;
+        let lay = team.layout();
+        let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+        let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
+        let least = (0..=steps)
+            .map(|k| {
+                t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+                clearances(&team, &env, &x)
+                    .into_iter()
+                    .filter(|c| c.other == Other::Obstacle(0))
+                    .min_by(|a, b| a.value.total_cmp(&b.value))
+                    .unwrap()
+            })
+            .min_by(|a, b| a.value.total_cmp(&b.value))
+            .unwrap();
+        println!(
+            "  {least} ({} iterations, {:.2} s)",
+            sol.info.iterations, sol.wall_time
+        );
+        (least, sol.cost)
+    };
+    let (free, free_cost) = solve(false);
+    let (kept, cost) = solve(true);
+    println!(
+        "box4 past a post: least clearance {:.4} m without rows (cost {free_cost:.3}), {:.4} m with them (cost {cost:.3})",
+        free.value, kept.value
+    );
+    assert!(
+        free.value < 0.0 && matches!(free.body, slung::world::Body::Cable(_)),
+        "{free}"
+    );
+    assert!(kept.value >= 0.0, "{kept}");
+    assert!(cost >= free_cost, "{cost} vs {free_cost}");
+}
