@@ -325,7 +325,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
             .fold(0.0, f64::max);
         s.min_spacing = Some(2.0 * r + margin + SPLINE_ALLOWANCE);
     }
-    // ... and every quadrotor, a point load and its cables clear of the obstacles at
+    // ... and every quadrotor, the load (a rigid load's box) and every cable clear of the obstacles at
     // every knot and midpoint, by 3 cm more than the margin for the spline between them.
     if let Some((env, margin)) = &world {
         s.clearance = Some(slung::world::ClearanceRows::new(

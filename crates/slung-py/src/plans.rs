@@ -307,7 +307,8 @@ impl PyDircol {
 /// `cost` is `"none"`, `"effort"` or `"hover"`; `taut` keeps every cable `taut_margin`
 /// past its rest length; `guess` is `"paper"` (default) or `"flatness"`, perturbed by
 /// `seed`; `via` (a list of Equilibrium, rest states on the way, as `rest_formation` makes
-/// them) is the guess through them instead (as `slung dircol --via`). With `env` (an Environment) every quadrotor, a point load and its cables are kept
+/// them) is the guess through them instead (as `slung dircol --via`). With `env` (an
+/// Environment) every quadrotor, the load (a rigid load's box) and every cable are kept
 /// `margin` m clear of its obstacles at every knot and midpoint (as `slung dircol --env`,
 /// which adds 3 cm for the spline between them). Raises `SolverError` (with the
 /// solution's figures in `diagnostics`) when the solver does not converge.

@@ -94,10 +94,12 @@ pub struct DircolSettings {
     pub taut_margin: Option<f64>,
     /// Quadrotors at least this far apart at every knot and midpoint (m). Default none.
     pub min_spacing: Option<f64>,
-    /// Keep every quadrotor's sphere (and a point load's) clear of an environment's
-    /// obstacles and inside its bounds by the margin at every knot and midpoint (exact
-    /// first and second derivatives of the signed distance). Default none; cables and a
-    /// rigid load's box are checked after the solve, not constrained.
+    /// Keep every body clear of an environment's obstacles by the margin at every knot
+    /// and midpoint, and the quadrotors and the load inside its bounds: each quadrotor's
+    /// sphere and a point load's by the signed distance, every cable (its ends at a rigid
+    /// load's attachment points) by the segment's, a rigid load's box by a separating
+    /// plane per obstacle and its corners, all with exact first and second derivatives.
+    /// Default none.
     pub clearance: Option<crate::world::ClearanceRows>,
     /// Fix the first and last inputs to the equilibria's (rest at both ends, so the
     /// team can hold the goal). Default true.
@@ -583,6 +585,7 @@ fn initial_point(
             }
         }
     }
+    tr.init_planes(&mut z);
     Ok(z)
 }
 

@@ -26,6 +26,8 @@ use crate::world::distance;
 use num_dual::Dual64;
 use std::collections::HashMap;
 
+mod planes;
+
 /// Variables of one group's block of `f`, at most: a quadrotor's state (13), inputs (4)
 /// and the load's state (6 for a point, 13 for a rigid body). A rigid load's own group
 /// (its quaternion and rate, 7) uses the first entries.
@@ -77,6 +79,7 @@ struct Rows {
     spacing: usize,
     obstacles: usize,
     cables: usize,
+    boxes: usize,
     total: usize,
 }
 
@@ -130,6 +133,8 @@ impl Transcription {
         r += t.points() * t.clear_bodies() * t.solids.len();
         t.rows.cables = r;
         r += t.points() * t.clear_cables() * t.obstacle_count();
+        t.rows.boxes = r;
+        r += t.points() * t.box_rows().len();
         t.rows.total = r;
         t.pairs = (0..t.groups()).map(|i| t.active_pairs(i)).collect();
         t.pattern = t.f_pattern();
@@ -137,9 +142,8 @@ impl Transcription {
         t
     }
 
-    /// The bodies with clearance rows: every quadrotor, and a point load (a rigid load's
-    /// box is checked after the solve, not constrained; its cables have rows of their
-    /// own, as every cable does).
+    /// The bodies with signed-distance rows: every quadrotor, and a point load (a rigid
+    /// load's box has separating planes, `planes`; every cable has rows of its own).
     fn clear_bodies(&self) -> usize {
         if self.settings.clearance.is_none() {
             return 0;
@@ -704,6 +708,9 @@ impl Transcription {
                 }
             }
         }
+        let mut box_jac = Vec::new();
+        self.box_structure(&mut box_jac, &mut add);
+        self.jac.extend(box_jac);
         self.hess = hess;
         self.hess_index = index;
     }
@@ -798,7 +805,7 @@ impl Transcription {
 
 impl Nlp for Transcription {
     fn num_variables(&self) -> usize {
-        self.knots * self.p() + (self.knots - 1) * (self.p() + 1)
+        self.planes_start() + self.plane_variables()
     }
     fn num_constraints(&self) -> usize {
         self.rows.total
@@ -851,11 +858,12 @@ impl Nlp for Transcription {
         }
         // Clearance rows: sign sd(p) - radius >= margin (cables: the least over them).
         if let Some(c) = &self.settings.clearance {
-            for r in self.rows.obstacles..self.rows.total {
+            for r in self.rows.obstacles..self.rows.boxes {
                 lower[r] = c.margin;
                 upper[r] = INF;
             }
         }
+        self.box_constraint_bounds(lower, upper);
     }
     fn objective(&self, x: &[f64]) -> f64 {
         let (d, m) = (self.d, self.m);
@@ -968,6 +976,7 @@ impl Nlp for Transcription {
                 }
             }
         }
+        self.box_constraints(x, c);
     }
     fn jacobian_structure(&self) -> Vec<(usize, usize)> {
         self.jac.clone()
@@ -1095,6 +1104,7 @@ impl Nlp for Transcription {
                 }
             }
         }
+        self.box_jacobian(x, &mut push);
         debug_assert_eq!(v, values.len());
     }
     fn hessian_structure(&self) -> Vec<(usize, usize)> {
@@ -1276,6 +1286,7 @@ impl Nlp for Transcription {
                 }
             }
         }
+        self.box_hessian(x, lambda, values, &idx);
     }
 }
 
@@ -1297,6 +1308,17 @@ mod tests {
     #[test]
     fn rigid_load_derivatives_match_finite_differences() {
         let team = Team::open("triangle3").unwrap();
+        let eq = crate::equilibrium::find_equilibrium(&team, &Default::default())
+            .unwrap()
+            .equilibrium;
+        check_derivatives(&team, &eq);
+    }
+
+    /// The same for a rigid load with a box: its separating planes' rows (corners,
+    /// each obstacle's support, the normal's length) and its corners inside the bounds.
+    #[test]
+    fn boxed_load_derivatives_match_finite_differences() {
+        let team = Team::open("box4").unwrap();
         let eq = crate::equilibrium::find_equilibrium(&team, &Default::default())
             .unwrap()
             .equilibrium;
@@ -1353,6 +1375,12 @@ mod tests {
             x[tr.h(j)] = 0.15;
         }
         for v in x.iter_mut() {
+            *v += 0.05 * rng.symmetric();
+        }
+        // A rigid box's separating planes from their own start, moved a little.
+        tr.init_planes(&mut x);
+        let planes = tr.planes_start();
+        for v in x[planes..].iter_mut() {
             *v += 0.05 * rng.symmetric();
         }
         // Jacobian.

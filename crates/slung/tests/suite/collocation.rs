@@ -315,24 +315,28 @@ fn a_formation_narrows_through_the_window() {
     assert!(straight < 0.0, "{straight}");
 }
 
-/// A rigid load's cables kept clear too: box4 carried 2 m past a short post that hangs
-/// in its cables' way above the box (the box itself passes beneath it). Without the rows
-/// a cable runs through the post; with them (quadrotors and cables 3 cm clear at every
-/// knot and midpoint, the cables' ends turning with the box) the move is clear at every
-/// 1 ms sample of the spline.
+/// A rigid load kept clear, cables and box: box4 carried 2 m past two short posts, one
+/// hanging in cable 1's way above the box, one low beside the path that the box's side
+/// would cut 2 cm into. Without the rows both are hit; with them (quadrotors and cables 3
+/// cm clear at every knot and midpoint, the cables' ends turning with the box, the box
+/// held off each post by a separating plane) the move is clear of both at every 1 ms
+/// sample of the spline.
 #[test]
-fn a_rigid_load_carried_past_a_post_keeps_its_cables_clear() {
-    use slung::world::{ClearanceRows, Environment, Other, clearances};
+fn a_rigid_load_carried_past_two_posts_keeps_cables_and_box_clear() {
+    use slung::world::{Body, ClearanceRows, Environment, Other, clearances};
     let team = Team::open("box4").unwrap();
     let start = slung::equilibrium::find_equilibrium(&team, &Default::default())
         .unwrap()
         .equilibrium;
     let goal = translated(&team, &start, [2.0, 0.0, 0.0]);
     // Cable 1 rises from the box's side at y = 0.25 to its quadrotor at y = 0.42; the
-    // post spans its middle third (the box's top is at z = -0.77, the quadrotors at 0.23).
+    // first post spans its middle third (the box's top is at z = -0.77, the quadrotors at
+    // 0.23). The second stands beside the box (its side at y = 0.25, 0.2 m tall about
+    // z = -0.87), its surface at y = 0.23.
     let env = std::sync::Arc::new(
         Environment::parse(
-            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.333, -0.27]\nradius = 0.15\nheight = 0.3\n",
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.333, -0.27]\nradius = 0.15\nheight = 0.3\n\
+             [[obstacle]]\nkind = \"cylinder\"\ncenter = [0.6, 0.28, -0.87]\nradius = 0.05\nheight = 0.2\n",
         )
         .unwrap(),
     );
@@ -347,33 +351,37 @@ fn a_rigid_load_carried_past_a_post_keeps_its_cables_clear() {
         let lay = team.layout();
         let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
         let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
-        let least = (0..=steps)
-            .map(|k| {
-                t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
-                clearances(&team, &env, &x)
-                    .into_iter()
-                    .filter(|c| c.other == Other::Obstacle(0))
-                    .min_by(|a, b| a.value.total_cmp(&b.value))
-                    .unwrap()
-            })
-            .min_by(|a, b| a.value.total_cmp(&b.value))
-            .unwrap();
+        // The least clearance to each post over the spline.
+        let mut least = [None::<slung::world::Clearance>; 2];
+        for k in 0..=steps {
+            t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+            for c in clearances(&team, &env, &x) {
+                if let Other::Obstacle(post) = c.other
+                    && least[post].is_none_or(|l| c.value < l.value)
+                {
+                    least[post] = Some(c);
+                }
+            }
+        }
+        let least = least.map(Option::unwrap);
         println!(
-            "  {least} ({} iterations, {:.2} s)",
-            sol.info.iterations, sol.wall_time
+            "  {}; {} ({} iterations, {:.2} s)",
+            least[0], least[1], sol.info.iterations, sol.wall_time
         );
         (least, sol.cost)
     };
     let (free, free_cost) = solve(false);
     let (kept, cost) = solve(true);
     println!(
-        "box4 past a post: least clearance {:.4} m without rows (cost {free_cost:.3}), {:.4} m with them (cost {cost:.3})",
-        free.value, kept.value
+        "box4 past two posts: least clearances {:.4} and {:.4} m without rows (cost {free_cost:.3}), {:.4} and {:.4} m with them (cost {cost:.3})",
+        free[0].value, free[1].value, kept[0].value, kept[1].value
     );
     assert!(
-        free.value < 0.0 && matches!(free.body, slung::world::Body::Cable(_)),
-        "{free}"
+        free[0].value < 0.0 && matches!(free[0].body, Body::Cable(_)),
+        "{}",
+        free[0]
     );
-    assert!(kept.value >= 0.0, "{kept}");
+    assert!(free[1].value < 0.0 && free[1].body == Body::Load, "{}", free[1]);
+    assert!(kept.iter().all(|c| c.value >= 0.0), "{} {}", kept[0], kept[1]);
     assert!(cost >= free_cost, "{cost} vs {free_cost}");
 }
