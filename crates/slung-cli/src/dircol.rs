@@ -207,7 +207,7 @@ fn problem(a: &DircolArgs) -> Result<Problem> {
         let goal = goal(&team, &start, a)?;
         return Ok((team, start, goal, world));
     };
-    let task = slung::world::Task::open(file.path()).with_context(|| format!("--task {file}"))?;
+    let task = crate::inputs::task(file)?;
     let goal = match (&a.move_by, &task.goal.formation, task.goal.load_attitude) {
         (Some(_), _, _) => goal(&task.team, &task.start, a)?,
         (None, Some(f), _) => f.clone(),

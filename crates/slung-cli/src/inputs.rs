@@ -363,6 +363,40 @@ impl WorldArgs {
     }
 }
 
+/// The task file `--task` names (MODEL.md "Obstacles, clearance and tasks").
+pub fn task(file: &InFile) -> Result<slung::world::Task> {
+    slung::world::Task::open(file.path()).with_context(|| format!("--task {file}"))
+}
+
+/// What `--task` gives a run: the team, the environment and margin (none when the
+/// task names no environment), the start's rest state, and the scenario's flight.
+pub struct TaskRun {
+    pub team: Team,
+    pub world: Option<(slung::world::Environment, f64)>,
+    pub start: slung::equilibrium::Equilibrium,
+    pub flight: Option<slung::model::FlightSpec>,
+}
+
+/// The flight conditions of a task's scenario (its `[flight]` table), if any.
+pub fn task_flight(task: &TaskRun, team: &Team) -> Result<Option<slung::flight::Flight>> {
+    task.flight
+        .as_ref()
+        .map(|spec| slung::flight::Flight::new(spec, team).context("--task: its scenario's [flight]"))
+        .transpose()
+}
+
+/// `--task` read for a run, if given.
+pub fn task_run(file: Option<&InFile>) -> Result<Option<TaskRun>> {
+    let Some(file) = file else { return Ok(None) };
+    let t = task(file)?;
+    Ok(Some(TaskRun {
+        world: (!t.environment.is_empty()).then(|| (t.environment.clone(), t.margin)),
+        team: t.team,
+        start: t.start,
+        flight: t.flight,
+    }))
+}
+
 /// The environment file `--env` names.
 pub fn environment(file: &InFile) -> Result<slung::world::Environment> {
     let text = read_text("--env", file.path(), MAX_TEXT_BYTES)?;

@@ -84,6 +84,12 @@ pub struct PlanArgs {
     max_load_tilt: Option<f64>,
     #[command(flatten)]
     world: crate::inputs::WorldArgs,
+    /// A task file (MODEL.md "Obstacles, clearance and tasks"): its scenario,
+    /// environment and margin, and its start as the equilibrium the plan starts from, in place of --scenario,
+    /// --env, --margin, --equilibrium and --cable-angle.
+    #[arg(long, conflicts_with_all = ["scenario", "env", "margin", "equilibrium", "cable_angle"])]
+    task: Option<InFile>,
+
     /// Report broken limits but still write the plan and exit 0.
     #[arg(long)]
     warn_only: bool,
@@ -113,8 +119,11 @@ pub struct PlanArgs {
 
 /// What `slung plan` reports.
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
-    let team = crate::inputs::team(&a.scenario)?;
-    let world = a.world.load()?;
+    let task = crate::inputs::task_run(a.task.as_ref())?;
+    let (team, world) = match &task {
+        Some(t) => (t.team.clone(), t.world.clone()),
+        None => (crate::inputs::team(&a.scenario)?, a.world.load()?),
+    };
     positive("--sample", a.sample)?;
     if !(a.max_tilt > 0.0 && a.max_tilt < 90.0) {
         bail!(
@@ -166,8 +175,27 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         (_, Some(_)) => bail!("--band needs --tensions band"),
         (_, None) => None,
     };
+    if task.is_some() && a.waypoints.is_none() {
+        bail!(
+            "--task gives the team, the world and the start; give the load's path with --waypoints FILE, its first waypoint at the task's start"
+        );
+    }
     let (waypoints, source) = crate::inputs::load_waypoints(&team, a.waypoints.as_ref())?;
-    let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
+    if let Some(t) = &task {
+        let at = &t.start.state[team.layout().load_position()];
+        let first = waypoints.load[0];
+        if (0..3).any(|k| (first[k] - at[k]).abs() > 1e-3) {
+            bail!(
+                "--waypoints: the first waypoint's load {:?} is not the task's start {:?} (within 1 mm); a plan for the task starts where its load rests",
+                first,
+                at
+            );
+        }
+    }
+    let eq = match &task {
+        Some(t) => t.start.clone(),
+        None => equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?,
+    };
     let settings = FlatSettings {
         poly: PlanSettings {
             degree: a.degree,

@@ -82,6 +82,11 @@ pub struct SimulateArgs {
     truth: Option<Spec>,
     #[command(flatten)]
     world: crate::inputs::WorldArgs,
+    /// A task file (MODEL.md "Obstacles, clearance and tasks"): its scenario,
+    /// environment and margin, and its start as the equilibrium, in place of --scenario,
+    /// --env, --margin, --equilibrium and --cable-angle.
+    #[arg(long, conflicts_with_all = ["scenario", "env", "margin", "equilibrium", "cable_angle"])]
+    task: Option<InFile>,
     /// Trajectory CSV to write (MODEL.md columns).
     #[arg(long)]
     out: OutFile,
@@ -126,8 +131,11 @@ fn parse_start(words: &[Spec]) -> Result<Start> {
 }
 
 pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
-    let team = crate::inputs::team(&a.scenario)?;
-    let world = a.world.load()?;
+    let task = crate::inputs::task_run(a.task.as_ref())?;
+    let (team, world) = match &task {
+        Some(t) => (t.team.clone(), t.world.clone()),
+        None => (crate::inputs::team(&a.scenario)?, a.world.load()?),
+    };
     let lay = team.layout();
     non_negative("--t-final", a.t_final)?;
     positive("--sample", a.sample)?;
@@ -178,15 +186,15 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let needs_eq = file_start.is_none()
         || a.controller.is_feedback()
         || (a.controller == ControllerKind::Hover && thrusts.is_none() && start_input.is_none());
-    let eq = if needs_eq {
-        Some(equilibrium(
+    let eq = match (&task, needs_eq) {
+        (_, false) => None,
+        (Some(t), true) => Some(t.start.clone()),
+        (None, true) => Some(equilibrium(
             &team,
             "--equilibrium",
             &a.equilibrium,
             a.cable_angle,
-        )?)
-    } else {
-        None
+        )?),
     };
     let x0 = match (start, &eq) {
         (Start::Formation, Some(eq)) => eq.state.clone(),
@@ -199,7 +207,10 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
             .clone()
             .expect("a start file when no equilibrium is needed"),
     };
-    let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
+    let flight = match (&task, &a.flight) {
+        (Some(t), None) => crate::inputs::task_flight(t, &team)?,
+        _ => crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+    };
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     if a.horizon.is_some() && a.controller != ControllerKind::Fhlqr {
         bail!("--horizon is for --controller fhlqr");

@@ -282,3 +282,63 @@ fn a_task_and_a_guess_through_a_line_formation_pass_the_window() {
         .run();
     assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
 }
+
+/// `--task` in `simulate` and `plan`: the task's team, environment and margin, its start
+/// as the equilibrium; the flags it replaces refused beside it.
+#[test]
+fn simulate_and_plan_take_a_task() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let task = root.join("crates/slung/tests/data/dynobench/window_3robots.task.toml");
+    let d = dir("task");
+    let out = d.join("run.csv");
+    let o = cmd("simulate --controller lqr --start slack-drop 0.02 --t-final 0.5 --json")
+        .arg("--task", &task)
+        .out(&out)
+        .ok();
+    let s = json_of(&o);
+    assert_eq!(s["scenario"], "crazyflie3");
+    assert!(s["clearance"]["least"].as_f64().unwrap() > 0.0, "{s}");
+    // It starts at the task's start, its load at (-0.5, 0, 0) raised 2 cm.
+    let rows = read_table(&out);
+    assert!((rows[0]["load.x"] + 0.5).abs() < 1e-9 && (rows[0]["load.z"] - 0.02).abs() < 1e-9);
+    assert!(rows[0].contains_key("clearance"));
+    let o = cmd("simulate --t-final 0.1 --equilibrium solve")
+        .arg("--task", &task)
+        .out(&out)
+        .run();
+    assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    // A plan for the task starts at its start; the path is the user's.
+    let way = d.join("up.toml");
+    std::fs::write(
+        &way,
+        "[[waypoint]]\nt = 0\nload = [-0.5, 0, 0]\n\n[[waypoint]]\nt = 2\nload = [-0.5, 0, 0.3]\n",
+    )
+    .unwrap();
+    let plan = d.join("plan.csv");
+    // The Crazyflie formation holds its quadrotors 0.36 m apart (the default limit is 0.5).
+    let o = cmd("plan --json --min-separation 0.3")
+        .arg("--task", &task)
+        .arg("--waypoints", &way)
+        .out(&plan)
+        .ok();
+    let s = json_of(&o);
+    assert_eq!(s["scenario"], "crazyflie3");
+    assert!(!s["clearance"]["below_margin"].as_bool().unwrap(), "{s}");
+    let o = cmd("plan").arg("--task", &task).out(&plan).run();
+    assert!(
+        stderr(&o).contains("give the load's path with --waypoints"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(
+        &way,
+        "[[waypoint]]\nt = 0\nload = [0, 0, 0]\n\n[[waypoint]]\nt = 2\nload = [0, 0, 0.3]\n",
+    )
+    .unwrap();
+    let o = cmd("plan")
+        .arg("--task", &task)
+        .arg("--waypoints", &way)
+        .out(&plan)
+        .run();
+    assert!(stderr(&o).contains("is not the task's start"), "{}", stderr(&o));
+}

@@ -24,7 +24,7 @@ use super::clearance::clearances;
 use super::{Environment, WorldError, read, syntax};
 use crate::equilibrium::{Equilibrium, symmetric_formation};
 use crate::math::{matrix_to_quat, norm, quat_from_rpy, quat_to_matrix, rotation_from_z_yaw, sub};
-use crate::model::Team;
+use crate::model::{FlightSpec, Scenario, Team};
 use crate::numfmt::Num;
 use serde::Deserialize;
 use std::path::Path;
@@ -89,6 +89,8 @@ pub struct Goal {
 pub struct Task {
     /// The team.
     pub team: Team,
+    /// The scenario's flight conditions (its `[flight]` table), if any.
+    pub flight: Option<FlightSpec>,
     /// The environment (empty when the task names none).
     pub environment: Environment,
     /// Every clearance must stay at or above this (m).
@@ -111,12 +113,15 @@ impl Task {
     /// Reads and checks a task's text, with paths relative to `dir`.
     pub fn parse(text: &str, dir: &Path) -> Result<Self, WorldError> {
         let file: TaskFile = toml::from_str(text).map_err(|e| syntax("task", text, e))?;
-        let team = if crate::model::builtin_text(&file.scenario).is_some() {
-            Team::open(&file.scenario)
+        let scenario = if crate::model::builtin_text(&file.scenario).is_some() {
+            Scenario::load(&file.scenario)
         } else {
-            Team::open(&dir.join(&file.scenario).to_string_lossy())
+            Scenario::load(&dir.join(&file.scenario).to_string_lossy())
         }
         .map_err(|e| invalid("scenario", format!("`{}`: {e}", file.scenario)))?;
+        let team = scenario
+            .team()
+            .map_err(|e| invalid("scenario", format!("`{}`: {e}", file.scenario)))?;
         let environment = match &file.environment {
             Some(p) => {
                 Environment::open(dir.join(p)).map_err(|e| invalid("environment", format!("`{p}`: {e}")))?
@@ -147,6 +152,7 @@ impl Task {
         };
         let task = Task {
             team,
+            flight: scenario.flight,
             environment,
             margin: file.margin,
             start,
