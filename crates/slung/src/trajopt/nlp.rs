@@ -235,17 +235,17 @@ impl Transcription {
         let v = self.taut_values(x, base, i);
         let mut jac = [[0.0; 4]; 3];
         let mut hess = [[[0.0; 4]; 4]; 3];
-        for j in 0..4 {
-            let b = self.attachment(i, &crate::math::dual_seeded(&v, 6 + j));
-            for k in 0..3 {
-                jac[k][j] = b[k].eps;
-            }
-            for l in 0..=j {
-                let b = self.attachment(i, &crate::math::hyper_dual_seeded(&v, 6 + j, 6 + l));
-                for k in 0..3 {
-                    hess[k][j][l] = b[k].eps1eps2;
-                    hess[k][l][j] = b[k].eps1eps2;
+        for (j, l) in (0..4).flat_map(|j| (0..=j).map(move |l| (j, l))) {
+            if l == 0 {
+                let b = self.attachment(i, &crate::math::dual_seeded(&v, 6 + j));
+                for (row, bk) in jac.iter_mut().zip(b) {
+                    row[j] = bk.eps;
                 }
+            }
+            let b = self.attachment(i, &crate::math::hyper_dual_seeded(&v, 6 + j, 6 + l));
+            for (h, bk) in hess.iter_mut().zip(b) {
+                h[j][l] = bk.eps1eps2;
+                h[l][j] = bk.eps1eps2;
             }
         }
         (jac, hess)
@@ -1098,7 +1098,7 @@ impl Nlp for Transcription {
                     }
                     if let Some(jq) = &turn {
                         for j in 0..4 {
-                            push((0..3).map(|k| c.t * c.gradient[k] * jq[k][j]).sum());
+                            push(jq.iter().zip(c.gradient).map(|(row, g)| c.t * g * row[j]).sum());
                         }
                     }
                 }

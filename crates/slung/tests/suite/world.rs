@@ -722,3 +722,32 @@ fn segment_hessians_match_differences_of_the_gradient() {
     // A difference that straddles a change of the nearest feature is no derivative.
     assert!(off * 1000 < checked, "{off} of {checked} entries off");
 }
+
+/// MODEL.md's example environment and task, as written there, read and checked.
+#[test]
+fn model_md_examples_are_read() {
+    let env_text = "[bounds]\nmin = [-1.0, -1.5, -1.0]\nmax = [ 4.5,  1.5,  2.0]\n\n\
+        [[obstacle]]\nkind = \"box\"\ncenter = [0.5, 0.4, 0.0]\nsize = [0.4, 0.4, 3.0]\nyaw = 0.0\n\n\
+        [[obstacle]]\nkind = \"cylinder\"\ncenter = [2.0, 0.8, 0.0]\nradius = 0.05\nheight = 3.0\n\n\
+        [[obstacle]]\nkind = \"sphere\"\ncenter = [3.0, -0.5, 0.5]\nradius = 0.2\n";
+    let env = Environment::parse(env_text).unwrap();
+    assert_eq!(env.obstacles().len(), 3);
+    assert_eq!(env.bounds().unwrap().max, [4.5, 1.5, 2.0]);
+    let dir = std::env::temp_dir().join(format!("slung-model-md-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("window.toml"), env_text).unwrap();
+    let task_text = "scenario = \"crazyflie3\"\nenvironment = \"window.toml\"\nmargin = 0.0\n\n\
+        [start]\nload = [-0.5, 0.0, 0.0]\n\n[goal]\nload = [3.5, 0.0, 0.0]\n";
+    std::fs::write(dir.join("task.toml"), task_text).unwrap();
+    let task = Task::open(dir.join("task.toml")).unwrap();
+    assert_eq!(task.team.n(), 3);
+    assert_eq!(task.environment.obstacles().len(), 3);
+    assert_eq!(task.goal.load, [3.5, 0.0, 0.0]);
+    // Without quadrotors: the symmetric formation at rest about the load.
+    let lay = task.team.layout();
+    assert_eq!(&task.start.state[lay.load_position()], &[-0.5, 0.0, 0.0]);
+    let mut f = vec![0.0; lay.state_len()];
+    task.team.f(&task.start.state, &task.start.input, &mut f);
+    assert!(f.iter().all(|v| v.abs() < 1e-9), "{f:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
