@@ -227,7 +227,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
     if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
         bail!("--runs: give 1 to {} runs per case", slung::pipeline::MAX_RUNS);
     }
-    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", 30.0)?;
+    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", None)?;
     let hold = Reference::hold(&team, &eq)?;
     let (waypoints, _) = crate::inputs::load_waypoints(&team, None)?;
     let plan =

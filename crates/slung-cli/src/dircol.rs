@@ -124,7 +124,7 @@ fn goal(team: &Team, start: &Equilibrium, a: &DircolArgs) -> Result<Equilibrium>
             if a.yaw != 0.0 {
                 bail!("--yaw turns the --move goal; with --to the goal file gives the attitude");
             }
-            equilibrium(team, "--to", spec, 30.0)
+            equilibrium(team, "--to", spec, None)
         }
         (None, Some(d)) => {
             finite("--move", d)?;
@@ -203,7 +203,7 @@ fn problem(a: &DircolArgs) -> Result<Problem> {
     let Some(file) = &a.task else {
         let team = crate::inputs::team(&a.scenario)?;
         let world = a.world.load()?;
-        let start = equilibrium(&team, "--from", &a.from, 30.0)?;
+        let start = equilibrium(&team, "--from", &a.from, None)?;
         let goal = goal(&team, &start, a)?;
         return Ok((team, start, goal, world));
     };

@@ -56,11 +56,24 @@ pub fn start_state(team: &Team, flag: &str, file: &InFile) -> Result<(Vec<f64>, 
     Ok((x, f.input.clone().filter(|u| u.len() == lay.input_len())))
 }
 
+/// The cable angle of the closed-form formation when `--cable-angle` is not given (degrees).
+pub const CABLE_ANGLE: f64 = 30.0;
+
 /// The equilibrium named by `flag` (`--equilibrium`, `--from`, `--to`): `formation`
-/// (closed form at `cable_angle` degrees), `solve` (the equilibrium program) or a JSON
-/// file, checked to be an equilibrium of this team.
-pub fn equilibrium(team: &Team, flag: &str, spec: &str, cable_angle: f64) -> Result<Equilibrium> {
+/// (closed form at `--cable-angle`, default 30 degrees), `solve` (the equilibrium program)
+/// or a JSON file, checked to be an equilibrium of this team. A cable angle given with
+/// anything but `formation` is refused: nothing would use it.
+pub fn equilibrium(team: &Team, flag: &str, spec: &str, cable_angle: Option<f64>) -> Result<Equilibrium> {
     let lay = team.layout();
+    if spec != "formation"
+        && let Some(angle) = cable_angle
+    {
+        bail!(
+            "--cable-angle {} sets the closed-form formation's angle, but {flag} is `{spec}`: drop --cable-angle, or use {flag} formation",
+            Num(angle)
+        );
+    }
+    let cable_angle = cable_angle.unwrap_or(CABLE_ANGLE);
     if spec == "formation" {
         if !(cable_angle.is_finite() && cable_angle > 0.0 && cable_angle < 90.0) {
             bail!(

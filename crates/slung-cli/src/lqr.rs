@@ -17,9 +17,10 @@ pub struct LqrArgs {
     /// file with `state` and `input`.
     #[arg(long, default_value = "formation")]
     equilibrium: Spec,
-    /// Cable angle from vertical of the closed-form formation (degrees).
-    #[arg(long, default_value_t = 30.0)]
-    cable_angle: f64,
+    /// Cable angle from vertical of the closed-form formation (degrees; default 30,
+    /// with `--equilibrium formation` only).
+    #[arg(long)]
+    cable_angle: Option<f64>,
     /// Finite horizon (s): integrate the Riccati equation backward from S(T) = Q and
     /// give K and S at t = 0 (at most 10,000 s at the 0.01 s knots).
     #[arg(long, conflicts_with = "infinite")]

@@ -48,9 +48,10 @@ pub struct PlanArgs {
     /// equilibrium program), `formation` (closed form, see --cable-angle) or a JSON file.
     #[arg(long, default_value = "solve")]
     equilibrium: Spec,
-    /// Cable angle from vertical of the closed-form formation (degrees).
-    #[arg(long, default_value_t = 30.0)]
-    cable_angle: f64,
+    /// Cable angle from vertical of the closed-form formation (degrees; default 30,
+    /// with `--equilibrium formation` only).
+    #[arg(long)]
+    cable_angle: Option<f64>,
     /// How the tension paths (point load) or internal forces (rigid load; `share` and
     /// `hold` both hold the equilibrium's) are chosen.
     #[arg(long, value_enum, default_value_t = TensionArg::Share)]

@@ -126,7 +126,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
     if !(1..=slung::pipeline::MAX_RUNS).contains(&a.runs) {
         bail!("--runs: give 1 to {} runs per level", slung::pipeline::MAX_RUNS);
     }
-    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", 30.0)?;
+    let eq = crate::inputs::equilibrium(&team, "the equilibrium", "solve", None)?;
     let dir = a.out.stage()?;
     let name = a
         .kind

@@ -45,9 +45,10 @@ pub struct SimulateArgs {
     /// or a state JSON file ({"state": [...]}).
     #[arg(long, num_args = 1..=2, value_names = ["START", "DZ"], default_values = ["formation"])]
     start: Vec<Spec>,
-    /// Cable angle from vertical of the closed-form formation (degrees).
-    #[arg(long, default_value_t = 30.0)]
-    cable_angle: f64,
+    /// Cable angle from vertical of the closed-form formation (degrees; default 30,
+    /// with `--equilibrium formation` only).
+    #[arg(long)]
+    cable_angle: Option<f64>,
     /// The equilibrium the starts, hover thrusts and LQR designs refer to: `formation`,
     /// `solve` or a JSON file with `state` and `input` (as `slung equilibrium` writes).
     #[arg(long, default_value = "formation")]
@@ -186,6 +187,18 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
     let needs_eq = file_start.is_none()
         || a.controller.is_feedback()
         || (a.controller == ControllerKind::Hover && thrusts.is_none() && start_input.is_none());
+    if !needs_eq && a.cable_angle.is_some() {
+        bail!(
+            "--cable-angle sets the formation this run would hold, but it holds none (a start file and --controller {}): drop --cable-angle",
+            a.controller
+        );
+    }
+    if thrusts.is_some() && !matches!(a.controller, ControllerKind::Constant | ControllerKind::Hover) {
+        bail!(
+            "--thrusts gives the rotor thrusts of --controller constant or hover; --controller {} computes its own: drop --thrusts",
+            a.controller
+        );
+    }
     let eq = match (&task, needs_eq) {
         (_, false) => None,
         (Some(t), true) => Some(t.start.clone()),

@@ -42,9 +42,10 @@ struct SweepRunArgs {
     /// The equilibrium: `solve`, `formation` (see --cable-angle) or a JSON file.
     #[arg(long, default_value = "solve")]
     equilibrium: Spec,
-    /// Cable angle from vertical of the closed-form formation (degrees).
-    #[arg(long, default_value_t = 30.0)]
-    cable_angle: f64,
+    /// Cable angle from vertical of the closed-form formation (degrees; default 30,
+    /// with `--equilibrium formation` only).
+    #[arg(long)]
+    cable_angle: Option<f64>,
     /// Controller.
     #[arg(long, value_parser = crate::inputs::controller_kind(), default_value = "lqr")]
     controller: ControllerKind,

@@ -141,3 +141,31 @@ fn through_the_window(bencher: Bencher, guess: &str) {
         black_box(sol.cost)
     });
 }
+
+/// box4 carried 2 m past two short posts (one in cable 1's way above the box, one low
+/// beside the box's path), 21 knots over 3 s: without the clearance rows, and with them
+/// (quadrotors and cables 3 cm clear, the box by a separating plane per post).
+#[divan::bench(args = [false, true], sample_count = 3, sample_size = 1)]
+fn rigid_past_two_posts(bencher: Bencher, rows: bool) {
+    let team = Team::open("box4").unwrap();
+    let start = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let goal = translated(&team, &start, [2.0, 0.0, 0.0]);
+    let env = std::sync::Arc::new(
+        slung::world::Environment::parse(
+            "[[obstacle]]\nkind = \"cylinder\"\ncenter = [1.0, 0.333, -0.27]\nradius = 0.15\nheight = 0.3\n\
+             [[obstacle]]\nkind = \"cylinder\"\ncenter = [0.6, 0.28, -0.87]\nradius = 0.05\nheight = 0.2\n",
+        )
+        .unwrap(),
+    );
+    let s = DircolSettings {
+        clearance: rows.then(|| slung::world::ClearanceRows::new(env.clone(), 0.03)),
+        ..DircolSettings::default()
+    };
+    bencher.bench_local(|| {
+        let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
+        assert!(sol.info.status.converged());
+        black_box(sol.cost)
+    });
+}

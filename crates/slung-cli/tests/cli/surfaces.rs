@@ -136,6 +136,36 @@ fn inputs_that_cannot_take_effect_are_refused() {
         cmd("plan --scenario box4 --equilibrium formation").arg("--waypoints", &waypoints),
         &["`tensions`", "point load", "`cable_forces`"],
     );
+    // A cable angle shapes only the closed-form formation: refused beside any other
+    // equilibrium, or a run that holds none; thrusts only for the controllers that fly them.
+    for sub in ["simulate --t-final 0.1", "plan", "lqr", "sweep --runs 1"] {
+        refused(
+            cmd(&format!("{sub} --equilibrium solve --cable-angle 20")).out(&d.join("x.csv")),
+            &[
+                "--cable-angle 20",
+                "--equilibrium is `solve`",
+                "drop --cable-angle",
+            ],
+        );
+    }
+    let start = d.join("start.json");
+    let o = cmd("equilibrium").out(&start).ok();
+    let _ = o;
+    let thrusts = d.join("thrusts.json");
+    std::fs::copy(&start, &thrusts).unwrap();
+    refused(
+        cmd("simulate --t-final 0.1 --controller constant --cable-angle 20")
+            .arg("--start", &start)
+            .arg("--thrusts", &thrusts)
+            .out(&out),
+        &["--cable-angle", "holds none", "drop --cable-angle"],
+    );
+    refused(
+        cmd("simulate --t-final 0.1 --controller lqr")
+            .arg("--thrusts", &thrusts)
+            .out(&out),
+        &["--thrusts", "--controller lqr computes its own", "drop --thrusts"],
+    );
 }
 
 #[test]
