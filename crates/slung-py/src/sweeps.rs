@@ -31,7 +31,7 @@ fn scenario(spec: &str) -> PyResult<(Team, Option<slung::model::FlightSpec>)> {
 #[pyfunction]
 #[pyo3(signature = (
     scenario="paper3", *, runs=100, seed=0, controller="lqr", equilibrium="solve",
-    cable_angle=30.0, waypoints=None, position=0.0, velocity=0.0, attitude=0.0, rate=0.0,
+    cable_angle=None, waypoints=None, position=0.0, velocity=0.0, attitude=0.0, rate=0.0,
     load_offset=0.0, slack_rise=0.0, load_attitude=0.0, attitude_tolerance=1.0, exact=false,
     t_final=10.0, tolerance=0.01, hold=1.0, flight=None, integral=None, load_only=false,
     settle_at_end=false, truth=None, gains=None, shard=None, threads=None
@@ -43,7 +43,7 @@ pub(crate) fn sweep_shard(
     seed: u64,
     controller: &str,
     equilibrium: &str,
-    cable_angle: f64,
+    cable_angle: Option<f64>,
     waypoints: Option<&str>,
     position: f64,
     velocity: f64,
@@ -130,6 +130,14 @@ pub(crate) fn sweep_shard(
     };
     let label = equilibrium.to_string();
     crate::interruptible(py, move || -> Result<String, String> {
+        if label != "formation"
+            && let Some(a) = cable_angle
+        {
+            return Err(format!(
+                "cable_angle={a} sets the closed-form formation's angle, but equilibrium is {label:?}: drop cable_angle, or use equilibrium=\"formation\""
+            ));
+        }
+        let cable_angle = cable_angle.unwrap_or(30.0);
         let eq = match label.as_str() {
             "solve" => {
                 slung::equilibrium::find_equilibrium(&team, &Default::default())

@@ -480,6 +480,9 @@ def test_a_local_sweep_is_the_cli_sweep(tmp_path, cli_sweep):
     assert out.read_text() == cli_sweep
     parts = [slung.sweep_shard("paper3", shard=(k, 3), **SWEEP) for k in (3, 1, 2)]
     assert slung.merge_shards(parts) == cli_sweep
+    # A cable angle shapes only the closed-form formation.
+    with pytest.raises(ValueError, match="drop cable_angle"):
+        slung.sweep_shard("paper3", runs=1, equilibrium="solve", cable_angle=20.0)
     assert slung.shard_runs(10, 2, 3) == [1, 4, 7]
     # A wrong model and the geometric controller's gains, as the CLI's --truth and --gains.
     gains_file = tmp_path / "gains.toml"

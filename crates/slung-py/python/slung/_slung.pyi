@@ -186,7 +186,7 @@ def dircol(team: Team, start: Equilibrium, goal: Equilibrium, knots: int = 21, d
            env: Environment | None = None, margin: float = 0.0, via: Sequence[Equilibrium] | None = None) -> DircolSolution: ...
 def moved(team: Team, start: Equilibrium, offset: Sequence[float], yaw: float = 0.0) -> Equilibrium: ...
 def sweep_shard(scenario: str = "paper3", *, runs: int = 100, seed: int = 0, controller: str = "lqr", equilibrium: str = "solve",
-                cable_angle: float = 30.0, waypoints: str | None = None, position: float = 0.0, velocity: float = 0.0,
+                cable_angle: float | None = None, waypoints: str | None = None, position: float = 0.0, velocity: float = 0.0,
                 attitude: float = 0.0, rate: float = 0.0, load_offset: float = 0.0, slack_rise: float = 0.0,
                 load_attitude: float = 0.0, attitude_tolerance: float = 1.0, exact: bool = False, t_final: float = 10.0,
                 tolerance: float = 0.01, hold: float = 1.0, flight: str | None = None, integral: float | None = None,
