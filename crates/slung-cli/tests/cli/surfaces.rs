@@ -89,6 +89,26 @@ fn a_controller_that_failed_ends_the_run_with_its_own_status() {
         .out(&csv)
         .ok();
     assert!(json_of(&o)["failure"].is_null());
+    // A sweep counts such a run as failed, naming the controller's verdict, however
+    // close the load stayed (the held load barely moves in 0.2 s).
+    let sweep = d.join("sweep.csv");
+    cmd("sweep --controller nmpc --runs 2 --t-final 0.2 --hold 0 --tolerance 1 --nmpc-separation 3")
+        .arg("--flight", &flight)
+        .out(&sweep)
+        .ok();
+    let rows: Vec<String> = std::fs::read_to_string(&sweep)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("run,"))
+        .map(String::from)
+        .collect();
+    assert_eq!(rows.len(), 2);
+    for r in &rows {
+        assert!(
+            r.contains(",0,") && r.contains("controller: ") && r.contains("found no QP solution"),
+            "{r}"
+        );
+    }
 }
 
 #[test]

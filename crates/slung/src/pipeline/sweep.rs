@@ -198,7 +198,8 @@ impl SweepSettings {
 }
 
 /// What one run did. Success: no failure, every state finite, no contact in the
-/// sweep's environment (if any), and from `settling_time`
+/// sweep's environment (if any), the controller's own verdict passed
+/// ([`Controller::verdict`](crate::control::Controller::verdict)), and from `settling_time`
 /// to the end (at least `hold` seconds) the load and every quadrotor within `tolerance`
 /// of the reference at every sample (and a rigid load's attitude within
 /// `attitude_tolerance` of the reference's).
@@ -225,7 +226,8 @@ pub struct RunOutcome {
     pub min_tension: f64,
     /// Cable switches.
     pub switches: usize,
-    /// Why the run failed outright (simulation error, non-finite state), if it did.
+    /// Why the run failed outright (simulation error, non-finite state, a contact, the
+    /// controller's verdict), if it did.
     pub failure: Option<String>,
     /// A rigid load's attitude error drawn (rad) and its attitude error at the end
     /// (rad); `None` for a point load.
@@ -452,6 +454,12 @@ fn judge(
     if let Some(c) = trace.contacts.first() {
         out.success = false;
         out.failure = Some(format!("contact: {c}"));
+    }
+    // A controller that did not do its job (an NMPC that flew open loop) fails the run,
+    // however close the load came: the figures are not the controller's.
+    if let Err(why) = controller.verdict() {
+        out.success = false;
+        out.failure.get_or_insert(format!("controller: {why}"));
     }
     out
 }
