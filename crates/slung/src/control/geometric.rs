@@ -342,23 +342,42 @@ impl std::fmt::Debug for GeometricController {
     }
 }
 
-/// Every loop gain positive and finite, or the one that is not, named.
+/// The fastest loop a gains table may ask for (rad/s): far beyond any vehicle's (the
+/// default attitude loop is 25), and it bounds how stiff the closed loop gets, so the
+/// adaptive integrator's steps over a run stay proportional to its length.
+pub const MAX_FREQUENCY: f64 = 1e4;
+
+/// The largest damping ratio a gains table may give.
+pub const MAX_DAMPING: f64 = 100.0;
+
+/// Every loop gain positive, finite and within its limit, or the one that is not, named.
 fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
-    let positive = [
-        ("load_frequency", gains.load_frequency),
-        ("load_damping", gains.load_damping),
-        ("quad_frequency", gains.quad_frequency),
-        ("quad_damping", gains.quad_damping),
-        ("attitude_frequency", gains.attitude_frequency),
-        ("attitude_damping", gains.attitude_damping),
-        ("yaw_frequency", gains.yaw_frequency),
+    let loops = [
+        ("load_frequency", gains.load_frequency, MAX_FREQUENCY),
+        ("load_damping", gains.load_damping, MAX_DAMPING),
+        ("quad_frequency", gains.quad_frequency, MAX_FREQUENCY),
+        ("quad_damping", gains.quad_damping, MAX_DAMPING),
+        ("attitude_frequency", gains.attitude_frequency, MAX_FREQUENCY),
+        ("attitude_damping", gains.attitude_damping, MAX_DAMPING),
+        ("yaw_frequency", gains.yaw_frequency, MAX_FREQUENCY),
     ];
-    for (field, value) in positive {
+    for (field, value, most) in loops {
         if !(value.is_finite() && value > 0.0) {
             return Err(GeometricError::Gain {
                 field,
                 value,
                 rule: "give a positive, finite value",
+            });
+        }
+        if value > most {
+            return Err(GeometricError::Gain {
+                field,
+                value,
+                rule: if most == MAX_FREQUENCY {
+                    "at most 10000 rad/s: no loop of a vehicle is faster, and a faster one only makes the closed loop stiff"
+                } else {
+                    "at most 100: a damping ratio beyond that only makes the closed loop stiff"
+                },
             });
         }
     }

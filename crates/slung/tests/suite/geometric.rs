@@ -362,3 +362,43 @@ fn the_decoupled_baseline_holds_the_quadrotors_and_leaves_the_load_to_the_cables
     assert!(baseline > 0.03, "the swing should persist: {baseline}");
     assert!(cascade < 0.1 * baseline, "{cascade} against {baseline}");
 }
+
+/// Loop gains beyond what any vehicle flies are refused by name, so a gains table cannot
+/// make the closed loop so stiff that a short run takes the integrator's whole step cap.
+#[test]
+fn gains_beyond_any_vehicle_are_refused() {
+    use slung::control::geometric::{GeometricError, MAX_DAMPING, MAX_FREQUENCY};
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let hold = slung::Reference::hold(&team, &eq).unwrap();
+    let build =
+        |gains: GeometricGains| GeometricController::new(&team, hold.trajectory_arc(), gains).map(|_| ());
+    let fast = GeometricGains {
+        attitude_frequency: 2.0 * MAX_FREQUENCY,
+        ..GeometricGains::default()
+    };
+    assert!(matches!(
+        build(fast),
+        Err(GeometricError::Gain {
+            field: "attitude_frequency",
+            ..
+        })
+    ));
+    let damped = GeometricGains {
+        load_damping: 2.0 * MAX_DAMPING,
+        ..GeometricGains::default()
+    };
+    assert!(matches!(
+        build(damped),
+        Err(GeometricError::Gain {
+            field: "load_damping",
+            ..
+        })
+    ));
+    let at_limit = GeometricGains {
+        yaw_frequency: MAX_FREQUENCY,
+        quad_damping: MAX_DAMPING,
+        ..GeometricGains::default()
+    };
+    assert_eq!(build(at_limit), Ok(()));
+}
