@@ -87,6 +87,39 @@ fn cable_keys() -> Vec<(&'static str, BoxedStrategy<String>)> {
     ]
 }
 
+/// The `[load]` table of a team of `n`: a point load three times in four, else a rigid
+/// load (sometimes an unknown kind), its box and inertia each present or not, and as many
+/// attachment points as quadrotors nine times in ten.
+fn load_table(n: i64) -> BoxedStrategy<String> {
+    let matching = if (2..8).contains(&n) { n as usize } else { 3 };
+    let count = prop_oneof![9 => Just(matching), 1 => 2usize..8];
+    let attachments = count
+        .prop_flat_map(|k| prop::collection::vec(numbers(0.1, 3), k))
+        .prop_map(|a| format!("[{}]", a.join(", ")));
+    let rigid = (
+        number(0.5),
+        prop_oneof![9 => Just("rigid"), 1 => Just("liquid")],
+        prop::option::weighted(0.8, numbers(0.5, 3)),
+        prop::option::weighted(0.5, numbers(0.05, 3)),
+        attachments,
+    )
+        .prop_map(|(mass, kind, size, inertia, attachments)| {
+            let mut t = format!("mass = {mass}\nkind = \"{kind}\"\nattachments = {attachments}\n");
+            if let Some(s) = size {
+                t.push_str(&format!("size = {s}\n"));
+            }
+            if let Some(i) = inertia {
+                t.push_str(&format!("inertia = {i}\n"));
+            }
+            t
+        });
+    prop_oneof![
+        3 => table(vec![("mass", number(0.5).boxed()), ("collision_radius", number(0.02).boxed())]).boxed(),
+        1 => rigid.boxed(),
+    ]
+    .boxed()
+}
+
 fn scenario_text() -> impl Strategy<Value = String> {
     let count = prop_oneof![6 => 2i64..7, 1 => -3i64..2, 1 => 60i64..70, 1 => Just(i64::MAX)];
     let overrides = prop::collection::vec(
@@ -100,16 +133,16 @@ fn scenario_text() -> impl Strategy<Value = String> {
         }),
         0..3,
     );
+    let count_and_load = count.prop_flat_map(|n| (Just(n), load_table(n)));
     let structured = (
         table(vec![("gravity", number(9.81).boxed())]),
-        table(vec![("mass", number(0.5).boxed())]),
         table(quadrotor_keys()),
         table(cable_keys()),
-        count,
+        count_and_load,
         overrides,
         prop::option::weighted(0.05, Just("unknown_key = 1\n")),
     )
-        .prop_map(|(g, l, q, c, n, o, u)| {
+        .prop_map(|(g, q, c, (n, l), o, u)| {
             format!(
                 "{g}{}[load]\n{l}[quadrotor]\n{q}[cable]\n{c}[team]\ncount = {n}\n{}",
                 u.unwrap_or(""),
@@ -134,16 +167,24 @@ fn short_run(team: &Team) -> Result<(), String> {
 #[test]
 fn scenario_text_gives_a_team_or_a_clean_error() {
     let accepted = std::cell::Cell::new(0);
+    let rigid = std::cell::Cell::new(0);
     proptest!(config(1), |(text in scenario_text())| {
         if let Ok(team) = Scenario::parse(&text).and_then(|s| s.team()) {
             accepted.set(accepted.get() + 1);
+            rigid.set(rigid.get() + usize::from(team.rigid_body().is_some()));
             let _ = short_run(&team);
             prop_assert!(team.n() >= 2 && team.n() <= slung::limits::MAX_TEAM);
         }
     });
     // The generator makes valid scenarios too, so runs are exercised.
-    println!("{} of {} scenarios accepted", accepted.get(), config(1).cases);
+    println!(
+        "{} of {} scenarios accepted, {} of them rigid loads",
+        accepted.get(),
+        config(1).cases,
+        rigid.get()
+    );
     assert!(accepted.get() > 5, "{} scenarios accepted", accepted.get());
+    assert!(rigid.get() > 0, "no rigid load accepted");
 }
 
 fn state_text() -> impl Strategy<Value = String> {
