@@ -77,6 +77,20 @@ fn chromium() -> Option<PathBuf> {
     None
 }
 
+/// Chromium, or `None` with a note that the browser checks are skipped (a failure when
+/// `SLUNG_REQUIRE_BROWSER` is set).
+fn chromium_or_skip() -> Option<PathBuf> {
+    let exe = chromium();
+    if exe.is_none() {
+        assert!(
+            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
+            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
+        );
+        println!("note: no chromium on this machine; the browser checks were skipped");
+    }
+    exe
+}
+
 fn browser(exe: &Path, profile: &Path, extra: &[String], url: &str) -> std::process::Output {
     let mut cmd = Command::new(exe);
     cmd.args([
@@ -149,12 +163,7 @@ fn report_plots_replay_and_browser() {
         "the replay must not fetch anything"
     );
 
-    let Some(exe) = chromium() else {
-        assert!(
-            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
-            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
-        );
-        println!("note: no chromium on this machine; the browser checks were skipped");
+    let Some(exe) = chromium_or_skip() else {
         return;
     };
     let profile = dir.join("profile");
@@ -240,12 +249,7 @@ fn rigid_load_replay_draws_the_box() {
     let plots = slung_report::write_plots(&run, &dir).unwrap();
     assert!(plots.iter().any(|p| p.name == "load_attitude") && plots.iter().any(|p| p.name == "load_rate"));
 
-    let Some(exe) = chromium() else {
-        assert!(
-            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
-            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
-        );
-        println!("note: no chromium on this machine; the browser checks were skipped");
+    let Some(exe) = chromium_or_skip() else {
         return;
     };
     let profile = dir.join("profile");
@@ -387,12 +391,7 @@ fn world_report_draws_obstacles_bounds_and_contacts() {
     );
     assert!(html.contains("\"kind\":\"cylinder\"") && html.contains("load touched obstacle 0"));
 
-    let Some(exe) = chromium() else {
-        assert!(
-            std::env::var("SLUNG_REQUIRE_BROWSER").is_err(),
-            "SLUNG_REQUIRE_BROWSER is set but no chromium was found"
-        );
-        println!("note: no chromium on this machine; the browser checks were skipped");
+    let Some(exe) = chromium_or_skip() else {
         return;
     };
     let profile = dir.join("profile");

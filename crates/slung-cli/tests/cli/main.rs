@@ -62,6 +62,16 @@ pub(crate) fn model_header(n: usize) -> String {
     h.join(",")
 }
 
+/// The data rows of a sweep CSV (no comment lines, no header).
+pub(crate) fn sweep_rows(path: &Path) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("run,"))
+        .map(String::from)
+        .collect()
+}
+
 /// Rows of a CSV as maps from column name to value.
 pub(crate) fn read_table(path: &Path) -> Vec<std::collections::HashMap<String, f64>> {
     let text = std::fs::read_to_string(path).unwrap();

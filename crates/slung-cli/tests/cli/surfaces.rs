@@ -96,12 +96,7 @@ fn a_controller_that_failed_ends_the_run_with_its_own_status() {
         .arg("--flight", &flight)
         .out(&sweep)
         .ok();
-    let rows: Vec<String> = std::fs::read_to_string(&sweep)
-        .unwrap()
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with("run,"))
-        .map(String::from)
-        .collect();
+    let rows = sweep_rows(&sweep);
     assert_eq!(rows.len(), 2);
     for r in &rows {
         assert!(

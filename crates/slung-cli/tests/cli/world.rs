@@ -132,12 +132,7 @@ fn a_run_records_each_first_contact_and_a_sweep_fails_on_it() {
         .out(&sweep)
         .ok();
     let _ = o;
-    let rows: Vec<String> = std::fs::read_to_string(&sweep)
-        .unwrap()
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with("run,"))
-        .map(String::from)
-        .collect();
+    let rows = sweep_rows(&sweep);
     assert_eq!(rows.len(), 3);
     for r in &rows {
         assert!(

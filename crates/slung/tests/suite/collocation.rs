@@ -173,6 +173,19 @@ fn a_rigid_load_moves_and_turns_by_collocation() {
     assert!(run.final_load_error < 1e-3 && run.attitude_error[2] < 1e-3);
 }
 
+/// The states of a collocation's spline every millisecond, from its start to its end.
+fn every_millisecond(t: &impl Trajectory) -> Vec<Vec<f64>> {
+    let lay = t.layout();
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
+    (0..=steps)
+        .map(|k| {
+            t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+            x.clone()
+        })
+        .collect()
+}
+
 /// A 2 m move past a short post 10 cm from the load's straight line (paper3, the CLI's
 /// defaults: 21 knots over 3 s, effort cost). Without clearance rows the answer runs the
 /// load's cables through the post; with them (quadrotors, the load and every cable kept
@@ -199,15 +212,9 @@ fn a_move_past_a_post_keeps_clear() {
         };
         let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
         assert!(sol.info.status.converged(), "{:?}", sol.info.status);
-        let t = &sol.trajectory;
-        let lay = team.layout();
-        let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
-        let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
-        let least = (0..=steps)
-            .map(|k| {
-                t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
-                least_clearance(&team, &env, &x).unwrap()
-            })
+        let least = every_millisecond(&sol.trajectory)
+            .iter()
+            .map(|x| least_clearance(&team, &env, x).unwrap())
             .min_by(|a, b| a.value.total_cmp(&b.value))
             .unwrap();
         println!("  {least}");
@@ -267,14 +274,10 @@ fn a_formation_narrows_through_the_window() {
         sol.info.status, sol.info.iterations, sol.wall_time, sol.cost
     );
     assert!(sol.info.status.converged(), "{:?}", sol.info.status);
-    let t = &sol.trajectory;
-    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
-    let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
-    let least = (0..=steps)
-        .map(|k| {
-            t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
-            least_clearance(team, &env, &x).unwrap()
-        })
+    let states = every_millisecond(&sol.trajectory);
+    let least = states
+        .iter()
+        .map(|x| least_clearance(team, &env, x).unwrap())
         .min_by(|a, b| a.value.total_cmp(&b.value))
         .unwrap();
     // Across the quadrotors' y: 0.5 m at the start, under the gap's 0.2 m (the gap less
@@ -283,15 +286,12 @@ fn a_formation_narrows_through_the_window() {
         let y: Vec<f64> = (0..3).map(|i| x[lay.quad_position(i).start + 1]).collect();
         y.iter().fold(f64::NEG_INFINITY, |a, b| a.max(*b)) - y.iter().fold(f64::INFINITY, |a, b| a.min(*b))
     };
-    t.state_input(t.start(), &mut x, &mut u);
-    let wide = spread(&x);
-    let mut narrow = 0.0f64;
-    for k in 0..=steps {
-        t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
-        if (x[lay.load_position().start] - 0.5).abs() <= 0.2 {
-            narrow = narrow.max(spread(&x));
-        }
-    }
+    let wide = spread(&states[0]);
+    let narrow = states
+        .iter()
+        .filter(|x| (x[lay.load_position().start] - 0.5).abs() <= 0.2)
+        .map(|x| spread(x))
+        .fold(0.0f64, f64::max);
     println!(
         "window: least clearance on the spline {least}; formation {wide:.3} m across at the start, at most {narrow:.3} m in the gap; max mismatch {:.3}",
         sol.quality.max_defect
@@ -347,14 +347,9 @@ fn a_rigid_load_carried_past_two_posts_keeps_cables_and_box_clear() {
         };
         let sol = dircol(&team, &start, &goal, &s, &Guess::Paper { seed: None }, None).unwrap();
         assert!(sol.info.status.converged(), "{:?}", sol.info.status);
-        let t = &sol.trajectory;
-        let lay = team.layout();
-        let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
-        let steps = ((t.end() - t.start()) / 1e-3).round() as usize;
         // The least clearance to each post over the spline.
         let mut least = [None::<slung::world::Clearance>; 2];
-        for k in 0..=steps {
-            t.state_input((t.start() + k as f64 * 1e-3).min(t.end()), &mut x, &mut u);
+        for x in every_millisecond(&sol.trajectory) {
             for c in clearances(&team, &env, &x) {
                 if let Other::Obstacle(post) = c.other
                     && least[post].is_none_or(|l| c.value < l.value)
