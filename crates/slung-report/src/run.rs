@@ -8,7 +8,7 @@ use slung::io::Table;
 use slung::numfmt::Num;
 use slung::sim::Trace;
 use slung::trajectory::Trajectory;
-use slung::world::{Contact, Environment, Tightest, check_samples, first_contacts};
+use slung::world::{Contact, Environment, Tightest, check_run};
 
 /// A sampled run (or plan) of a team: states, inputs and tensions at increasing times.
 #[derive(Clone, Debug)]
@@ -249,19 +249,12 @@ impl Run {
     /// Checks the run against `env` (the least clearance at every sample, the tightest
     /// pair, each first contact) and keeps both for the plots and the replay.
     pub fn set_world(&mut self, env: &Environment) {
-        let d = self.team.layout().state_len();
-        let samples = self
-            .times
-            .iter()
-            .enumerate()
-            .map(|(k, t)| (*t, &self.states[k * d..(k + 1) * d]));
-        let (clearance, tightest) = check_samples(&self.team, env, samples);
-        let contacts = first_contacts(&self.team, env, &self.times, &self.states, &clearance);
+        let c = check_run(&self.team, env, &self.times, &self.states);
         self.world = Some(RunWorld {
             environment: env.clone(),
-            clearance,
-            tightest,
-            contacts,
+            clearance: c.least,
+            tightest: c.tightest,
+            contacts: c.contacts,
         });
     }
 

@@ -18,7 +18,7 @@ use crate::model::Team;
 use crate::numfmt::Num;
 use crate::ode::{HybridOde, Integrator, OdeError, OdeStats, Solver, Switch};
 use crate::world::Environment;
-use crate::world::check::{Contact, Tightest, check_samples, first_contacts};
+use crate::world::check::{Contact, Tightest, check_run};
 use std::io::Write;
 use std::time::Instant;
 
@@ -530,16 +530,10 @@ impl Trace {
     /// Checks the run against an environment: the least clearance at every sample, the
     /// tightest pair, and each pair's first contact.
     pub fn check_world(&mut self, team: &Team, env: &Environment) {
-        let d = self.layout.state_len();
-        let samples = self
-            .times
-            .iter()
-            .enumerate()
-            .map(|(k, t)| (*t, &self.states[k * d..(k + 1) * d]));
-        let (least, tightest) = check_samples(team, env, samples);
-        self.contacts = first_contacts(team, env, &self.times, &self.states, &least);
-        self.clearance = least;
-        self.tightest = tightest;
+        let c = check_run(team, env, &self.times, &self.states);
+        self.clearance = c.least;
+        self.tightest = c.tightest;
+        self.contacts = c.contacts;
     }
 
     /// Writes the trace as MODEL.md's trajectory CSV. Numbers are written in their

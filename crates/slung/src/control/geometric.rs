@@ -352,16 +352,23 @@ pub const MAX_DAMPING: f64 = 100.0;
 
 /// Every loop gain positive, finite and within its limit, or the one that is not, named.
 fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
+    const FAST: &str = "at most 10000 rad/s: no loop of a vehicle is faster, and a faster one only makes the closed loop stiff";
+    const DAMPED: &str = "at most 100: a damping ratio beyond that only makes the closed loop stiff";
     let loops = [
-        ("load_frequency", gains.load_frequency, MAX_FREQUENCY),
-        ("load_damping", gains.load_damping, MAX_DAMPING),
-        ("quad_frequency", gains.quad_frequency, MAX_FREQUENCY),
-        ("quad_damping", gains.quad_damping, MAX_DAMPING),
-        ("attitude_frequency", gains.attitude_frequency, MAX_FREQUENCY),
-        ("attitude_damping", gains.attitude_damping, MAX_DAMPING),
-        ("yaw_frequency", gains.yaw_frequency, MAX_FREQUENCY),
+        ("load_frequency", gains.load_frequency, MAX_FREQUENCY, FAST),
+        ("load_damping", gains.load_damping, MAX_DAMPING, DAMPED),
+        ("quad_frequency", gains.quad_frequency, MAX_FREQUENCY, FAST),
+        ("quad_damping", gains.quad_damping, MAX_DAMPING, DAMPED),
+        (
+            "attitude_frequency",
+            gains.attitude_frequency,
+            MAX_FREQUENCY,
+            FAST,
+        ),
+        ("attitude_damping", gains.attitude_damping, MAX_DAMPING, DAMPED),
+        ("yaw_frequency", gains.yaw_frequency, MAX_FREQUENCY, FAST),
     ];
-    for (field, value, most) in loops {
+    for (field, value, most, rule) in loops {
         if !(value.is_finite() && value > 0.0) {
             return Err(GeometricError::Gain {
                 field,
@@ -370,15 +377,7 @@ fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
             });
         }
         if value > most {
-            return Err(GeometricError::Gain {
-                field,
-                value,
-                rule: if most == MAX_FREQUENCY {
-                    "at most 10000 rad/s: no loop of a vehicle is faster, and a faster one only makes the closed loop stiff"
-                } else {
-                    "at most 100: a damping ratio beyond that only makes the closed loop stiff"
-                },
-            });
+            return Err(GeometricError::Gain { field, value, rule });
         }
     }
     Ok(())

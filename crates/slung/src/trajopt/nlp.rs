@@ -68,6 +68,8 @@ pub(crate) struct Transcription {
     rows: Rows,
     /// The solids of the clearance rows and the sign of each (built once).
     solids: Vec<(Solid, f64)>,
+    /// The rows of a rigid load's box at each point (built once; see `planes`).
+    boxes: Vec<planes::BoxRow>,
 }
 
 /// Where each family of constraints starts.
@@ -111,6 +113,7 @@ impl Transcription {
             hess_index: HashMap::new(),
             rows: Rows::default(),
             solids: Vec::new(),
+            boxes: Vec::new(),
         };
         let intervals = knots - 1;
         let mut r = intervals * (2 * d + m);
@@ -134,7 +137,8 @@ impl Transcription {
         t.rows.cables = r;
         r += t.points() * t.clear_cables() * t.obstacle_count();
         t.rows.boxes = r;
-        r += t.points() * t.box_rows().len();
+        t.boxes = t.box_rows();
+        r += t.points() * t.boxes.len();
         t.rows.total = r;
         t.pairs = (0..t.groups()).map(|i| t.active_pairs(i)).collect();
         t.pattern = t.f_pattern();

@@ -79,6 +79,34 @@ pub fn margin_line(tightest: Option<&Tightest>, margin: f64) -> String {
     }
 }
 
+/// A sampled run checked against an environment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunCheck {
+    /// The least clearance at each sample (empty when there is nothing to check).
+    pub least: Vec<f64>,
+    /// The tightest pair over the samples.
+    pub tightest: Option<Tightest>,
+    /// Each pair's first contact, in time order.
+    pub contacts: Vec<Contact>,
+}
+
+/// Checks the samples `times` with their `states` (row-major, the team's state length
+/// each): [`check_samples`] and [`first_contacts`] together.
+pub fn check_run(team: &Team, env: &Environment, times: &[f64], states: &[f64]) -> RunCheck {
+    let d = team.layout().state_len();
+    let samples = times
+        .iter()
+        .enumerate()
+        .map(|(k, t)| (*t, &states[k * d..(k + 1) * d]));
+    let (least, tightest) = check_samples(team, env, samples);
+    let contacts = first_contacts(team, env, times, states, &least);
+    RunCheck {
+        least,
+        tightest,
+        contacts,
+    }
+}
+
 /// The least clearance at each sample and the tightest pair over them (`None` for no
 /// samples or nothing to check). `samples` gives `(t, state)` in time order.
 pub fn check_samples<'a>(

@@ -16,7 +16,9 @@ pub mod clearance;
 pub mod distance;
 pub mod task;
 
-pub use check::{CLEARANCE_COLUMN, Contact, Tightest, check_samples, first_contacts, margin_line};
+pub use check::{
+    CLEARANCE_COLUMN, Contact, RunCheck, Tightest, check_run, check_samples, first_contacts, margin_line,
+};
 pub use clearance::{Body, Clearance, Other, clearances, least_clearance, near_obstacles};
 pub use distance::Solid;
 pub use task::{Task, TaskError, parse_via, rest_formation};

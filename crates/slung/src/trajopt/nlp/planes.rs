@@ -78,7 +78,7 @@ impl Transcription {
         self.team.rigid_body()?.size.map(|s| s.map(|v| 0.5 * v))
     }
 
-    /// The rows of one point's block, in order.
+    /// The rows of one point's block, in order (kept in `boxes`).
     pub(super) fn box_rows(&self) -> Vec<BoxRow> {
         let Some(_) = self.load_box() else {
             return Vec::new();
@@ -212,7 +212,7 @@ impl Transcription {
 
     /// Appends the box rows' Jacobian entries and registers their Hessian pairs.
     pub(super) fn box_structure(&self, jac: &mut Vec<(usize, usize)>, add: &mut dyn FnMut(usize, usize)) {
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
             for (q, &row) in rows.iter().enumerate() {
                 let vars = self.box_vars(pt, row);
@@ -230,7 +230,7 @@ impl Transcription {
     }
 
     pub(super) fn box_constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
             for (q, &row) in rows.iter().enumerate() {
                 let r = self.rows.boxes + pt * rows.len() + q;
@@ -240,7 +240,7 @@ impl Transcription {
     }
 
     pub(super) fn box_constraints(&self, x: &[f64], c: &mut [f64]) {
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
             for (q, &row) in rows.iter().enumerate() {
                 let v = self.box_local(x, &self.box_vars(pt, row));
@@ -250,9 +250,9 @@ impl Transcription {
     }
 
     pub(super) fn box_jacobian(&self, x: &[f64], push: &mut dyn FnMut(f64)) {
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
-            for &row in &rows {
+            for &row in rows {
                 let v = self.box_local(x, &self.box_vars(pt, row));
                 for a in row.uses() {
                     push(self.box_row(row, &dual_seeded(&v, a)).eps);
@@ -268,7 +268,7 @@ impl Transcription {
         values: &mut [f64],
         idx: &dyn Fn(usize, usize) -> usize,
     ) {
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
             for (q, &row) in rows.iter().enumerate() {
                 let lam = lambda[self.rows.boxes + pt * rows.len() + q];
@@ -296,7 +296,7 @@ impl Transcription {
         if self.plane_variables() == 0 {
             return;
         }
-        let rows = self.box_rows();
+        let rows = &self.boxes;
         for pt in 0..self.points() {
             for (k, solid) in self.obstacle_solids().iter().enumerate() {
                 let ls = self.point_base(pt) + QUAD_STATE * self.team.n();
