@@ -395,7 +395,7 @@ pub fn dircol_cmd(a: &DircolArgs) -> Result<()> {
         });
     }
     if let (Some(path), true) = (&a.out, converged) {
-        write_trajectory(&team, &sol, path, a.sample, world.as_ref().map(|(e, _)| e))?;
+        crate::runs::write_dircol(&team, &sol, path, a.sample, world.as_ref().map(|(e, _)| e))?;
         out["out"] = json!(path.to_string());
     }
     if a.json {
@@ -473,43 +473,6 @@ fn mismatch_failure(mismatch: f64, max: f64) -> String {
         mismatch,
         slung::numfmt::Num(max)
     )
-}
-
-/// MODEL.md's CSV of the solution sampled every `dt`.
-fn write_trajectory(
-    team: &Team,
-    sol: &DircolSolution,
-    path: &OutFile,
-    dt: f64,
-    env: Option<&slung::world::Environment>,
-) -> Result<()> {
-    let lay = team.layout();
-    let t = &sol.trajectory;
-    let mut header = slung::io::trajectory_header(lay);
-    if env.is_some() {
-        header.push(slung::world::CLEARANCE_COLUMN.to_string());
-    }
-    let mut text = header.join(",");
-    text.push('\n');
-    let count = ((t.end() - t.start()) / dt).round().max(1.0) as usize;
-    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
-    for k in 0..=count {
-        let time = (t.start() + k as f64 * dt).min(t.end());
-        t.state_input(time, &mut x, &mut u);
-        let tensions = team.tensions(&x);
-        let clearance =
-            env.map(|e| slung::world::least_clearance(team, e, &x).map_or(f64::INFINITY, |c| c.value));
-        let row: Vec<String> = std::iter::once(time)
-            .chain(x.iter().copied())
-            .chain(u.iter().copied())
-            .chain(tensions)
-            .chain(clearance)
-            .map(|v| slung::numfmt::Num(v).to_string())
-            .collect();
-        text.push_str(&row.join(","));
-        text.push('\n');
-    }
-    path.write_str(&text)
 }
 
 /// The paper's comparison: no cost and `--cost`, from seeds `0..k`.

@@ -20,6 +20,7 @@ macro_rules! say {
     }};
 }
 
+mod bench_tasks;
 mod compare;
 mod demo;
 mod dircol;
@@ -35,6 +36,7 @@ mod runs;
 mod scaling;
 mod simulate;
 mod sweep;
+mod tasks;
 
 #[derive(Parser)]
 #[command(
@@ -57,8 +59,8 @@ enum Command {
     Equilibrium(equilibrium::EquilibriumArgs),
     /// Design an LQR controller about an equilibrium and write A, B, K, S, Q, R as JSON.
     Lqr(lqr::LqrArgs),
-    /// Plan through waypoints by differential flatness, check its margins, and
-    /// optionally track it with time-varying LQR.
+    /// Plan through waypoints by differential flatness, or a task through its world
+    /// (`--task`), check the margins, and optionally track it with time-varying LQR.
     Plan(plan::PlanArgs),
     /// A move between equilibria by direct collocation (Hermite-Simpson), judged on its
     /// spline, optionally tracked by TVLQR.
@@ -73,6 +75,9 @@ enum Command {
     /// Controllers of the registry (LQR and the geometric cascade by default) on the same
     /// seeded cases: one table, one plot.
     Compare(compare::CompareArgs),
+    /// Every task of a directory planned through its world (and flown with --track):
+    /// the benchmark table.
+    BenchTasks(bench_tasks::BenchTasksArgs),
     /// Cost of the main computations against team size: table, log-log plot, exponents.
     Scaling(scaling::ScalingArgs),
     /// List the built-in scenarios.
@@ -106,6 +111,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Roa(args) => roa::roa_cmd(&args),
         Command::Compare(args) => compare::compare_cmd(&args),
         Command::Scaling(args) => scaling::scaling_cmd(&args),
+        Command::BenchTasks(args) => bench_tasks::bench_tasks_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match slung::Team::open(name) {

@@ -1,5 +1,5 @@
 //! `slung plan`: a flatness plan through waypoints, its margins, and optionally its
-//! TVLQR tracking in the hybrid simulator.
+//! TVLQR tracking in the hybrid simulator; or a task planned through its world.
 
 use crate::inputs::{equilibrium, finite, non_negative, positive};
 use crate::paths::{InFile, OutFile, Spec};
@@ -85,9 +85,13 @@ pub struct PlanArgs {
     max_load_tilt: Option<f64>,
     #[command(flatten)]
     world: crate::inputs::WorldArgs,
-    /// A task file (MODEL.md "Obstacles, clearance and tasks"): its scenario,
-    /// environment and margin, and its start as the equilibrium the plan starts from, in place of --scenario,
-    /// --env, --margin, --equilibrium and --cable-angle.
+    /// A task file (MODEL.md "Obstacles, clearance and tasks"). Without --waypoints: the
+    /// task planned from its start to a rest at its goal through its world (a seeded
+    /// search over the load's position and the formation's heading and stretch, then
+    /// collocation with the clearance rows; exit 3 when not planned). With --waypoints:
+    /// its scenario, environment and margin, and its start as the equilibrium the
+    /// flatness plan starts from, in place of --scenario, --env, --margin, --equilibrium
+    /// and --cable-angle.
     #[arg(long, conflicts_with_all = ["scenario", "env", "margin", "equilibrium", "cable_angle"])]
     task: Option<InFile>,
 
@@ -116,10 +120,21 @@ pub struct PlanArgs {
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
+    /// With --task and no --waypoints: the planner through the task's world.
+    #[command(flatten)]
+    planner: crate::tasks::PlannerArgs,
 }
 
 /// What `slung plan` reports.
 pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
+    if let (Some(file), None) = (&a.task, &a.waypoints) {
+        return task_plan(a, file);
+    }
+    if a.planner.changed() {
+        bail!(
+            "--seed, --max-samples, --speed, --motion-duration and --knots-per-second set the planner through a task's world: give --task FILE without --waypoints"
+        );
+    }
     let task = crate::inputs::task_run(a.task.as_ref())?;
     let (team, world) = match &task {
         Some(t) => (t.team.clone(), t.world.clone()),
@@ -176,11 +191,6 @@ pub fn plan_cmd(a: &PlanArgs) -> Result<()> {
         (_, Some(_)) => bail!("--band needs --tensions band"),
         (_, None) => None,
     };
-    if task.is_some() && a.waypoints.is_none() {
-        bail!(
-            "--task gives the team, the world and the start; give the load's path with --waypoints FILE, its first waypoint at the task's start"
-        );
-    }
     let (waypoints, source) = crate::inputs::load_waypoints(&team, a.waypoints.as_ref())?;
     if let Some(t) = &task {
         let at = &t.start.state[team.layout().load_position()];
@@ -426,5 +436,68 @@ fn print_summary(s: &serde_json::Value) {
                 tr["final_attitude_error_rad"].as_f64().unwrap_or(f64::NAN)
             );
         }
+    }
+}
+
+/// `slung plan --task FILE` without waypoints: the task planned through its world (a
+/// global search, then the collocation), optionally flown by TVLQR.
+fn task_plan(a: &PlanArgs, file: &InFile) -> Result<()> {
+    let flat = [
+        ("--tensions", a.tensions != TensionArg::Share),
+        ("--band", a.band.is_some()),
+        ("--band-smoothing", a.band_smoothing.is_some()),
+        ("--objective", a.objective != ObjectiveArg::Snap),
+        ("--degree", a.degree != 13),
+        ("--continuity", a.continuity != 6),
+        ("--min-tension", a.min_tension != 0.0),
+        ("--max-tilt", a.max_tilt != 60.0),
+        ("--min-separation", a.min_separation != 0.5),
+        ("--max-load-tilt", a.max_load_tilt.is_some()),
+        ("--offset", a.offset.is_some()),
+        ("--attitude-offset", a.attitude_offset.is_some()),
+        ("--warn-only", a.warn_only),
+    ];
+    if let Some((flag, _)) = flat.iter().find(|(_, set)| *set) {
+        bail!(
+            "{flag} is a setting of the flatness plan through --waypoints; a task planned through its world (--task without --waypoints) takes the planner's flags (--seed, --max-samples, --speed, --motion-duration, --knots-per-second)"
+        );
+    }
+    if !a.track && a.trace_out.is_some() {
+        bail!("--trace-out needs --track");
+    }
+    positive("--sample", a.sample)?;
+    let settings = a.planner.settings()?;
+    let task = crate::inputs::task(file)?;
+    let run = {
+        let _busy = crate::progress::busy("searching the world, then optimising the path by collocation");
+        slung::pipeline::run_task(&task, &settings, a.track, None)
+            .with_context(|| format!("--task {file}"))?
+    };
+    if a.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&crate::tasks::summary(&task, &run))?
+        );
+    } else {
+        crate::tasks::print(&task, &run);
+    }
+    if run.plan.summary.solved {
+        if let Some(path) = &a.out {
+            let env = (!task.environment.is_empty()).then_some(&task.environment);
+            crate::runs::write_dircol(&task.team, &run.plan.solution, path, a.sample, env)?;
+            if !a.json {
+                say!("  plan written to {path}");
+            }
+        }
+        if let (Some(f), Some(path)) = (&run.flight, &a.trace_out) {
+            write_trace(&f.trace, path)?;
+            if !a.json {
+                say!("  tracking run written to {path}");
+            }
+        }
+    }
+    match run.failure() {
+        Some(why) => Err(crate::RunFailed(why).into()),
+        None => Ok(()),
     }
 }

@@ -1,10 +1,11 @@
 //! Runs several subcommands make: a sweep's runs on a thread pool with a progress bar,
-//! and a trace written as MODEL.md's CSV.
+//! and a trace or a collocation written as MODEL.md's CSV.
 
 use crate::paths::OutFile;
 use anyhow::{Context, Result, bail};
 use slung::pipeline::{PipelineError, RunOutcome, SweepSettings, run_design};
 use slung::sim::Trace;
+use slung::trajectory::Trajectory;
 use slung::{Design, Reference, Team};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -58,4 +59,41 @@ fn in_pool<T: Send>(
     let out = pool.install(|| work(&tick))?;
     bar.finish_and_clear();
     Ok(out)
+}
+
+/// MODEL.md's CSV of the solution sampled every `dt`.
+pub fn write_dircol(
+    team: &Team,
+    sol: &slung::trajopt::DircolSolution,
+    path: &OutFile,
+    dt: f64,
+    env: Option<&slung::world::Environment>,
+) -> Result<()> {
+    let lay = team.layout();
+    let t = &sol.trajectory;
+    let mut header = slung::io::trajectory_header(lay);
+    if env.is_some() {
+        header.push(slung::world::CLEARANCE_COLUMN.to_string());
+    }
+    let mut text = header.join(",");
+    text.push('\n');
+    let count = ((t.end() - t.start()) / dt).round().max(1.0) as usize;
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    for k in 0..=count {
+        let time = (t.start() + k as f64 * dt).min(t.end());
+        t.state_input(time, &mut x, &mut u);
+        let tensions = team.tensions(&x);
+        let clearance =
+            env.map(|e| slung::world::least_clearance(team, e, &x).map_or(f64::INFINITY, |c| c.value));
+        let row: Vec<String> = std::iter::once(time)
+            .chain(x.iter().copied())
+            .chain(u.iter().copied())
+            .chain(tensions)
+            .chain(clearance)
+            .map(|v| slung::numfmt::Num(v).to_string())
+            .collect();
+        text.push_str(&row.join(","));
+        text.push('\n');
+    }
+    path.write_str(&text)
 }

@@ -34,6 +34,7 @@ pub mod numfmt;
 pub mod ode;
 pub mod opt;
 pub mod pipeline;
+pub mod planner;
 pub mod poly;
 pub mod registry;
 pub mod sim;

@@ -63,7 +63,7 @@ fn only_paths_touches_files_and_no_argument_is_a_bare_path() {
 }
 
 /// The modules several subcommands share; every other module is one subcommand's.
-const SHARED: &[&str] = &["main", "paths", "inputs", "progress", "runs"];
+const SHARED: &[&str] = &["main", "paths", "inputs", "progress", "runs", "tasks"];
 
 /// Every module a file names through `crate::` (in `use` lines, braced groups included,
 /// and in paths inside the code).

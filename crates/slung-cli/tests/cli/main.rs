@@ -20,6 +20,7 @@ mod roa;
 mod simulate;
 mod surfaces;
 mod sweep;
+mod tasks;
 mod world;
 
 pub(crate) fn slung(args: &[&str]) -> Output {

@@ -319,12 +319,6 @@ fn simulate_and_plan_take_a_task() {
     let s = json_of(&o);
     assert_eq!(s["scenario"], "crazyflie3");
     assert!(!s["clearance"]["below_margin"].as_bool().unwrap(), "{s}");
-    let o = cmd("plan").arg("--task", &task).out(&plan).run();
-    assert!(
-        stderr(&o).contains("give the load's path with --waypoints"),
-        "{}",
-        stderr(&o)
-    );
     std::fs::write(
         &way,
         "[[waypoint]]\nt = 0\nload = [0, 0, 0]\n\n[[waypoint]]\nt = 2\nload = [0, 0, 0.3]\n",

@@ -3,7 +3,7 @@
 //! runs them too), and the sweeps: `catches` (drops and catches, seeded catches under
 //! flight conditions, a rigid load's catch, the outdoor catch), `tracking` (a plan
 //! tracked, a rigid load carried), `recovery` (the supervisor after a lost vehicle and
-//! that experiment), `sweep` and `recipe` (Monte Carlo sweeps as `slung sweep` describes
+//! that experiment), `tasks` (a task planned and flown, the benchmark's rows), `sweep` and `recipe` (Monte Carlo sweeps as `slung sweep` describes
 //! them).
 
 use crate::control::LqrError;
@@ -15,6 +15,7 @@ mod catches;
 mod recipe;
 mod recovery;
 mod sweep;
+mod tasks;
 mod tracking;
 pub use catches::{
     LqrCatch, LqrCatchRun, OutdoorCatch, OutdoorCatchRun, RigidCatch, RigidCatchRun, SeededCatch, SlackDrop,
@@ -26,6 +27,7 @@ pub use sweep::{
     MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
     perturbed_start, run_seed, settling_time, shard_runs, sweep, sweep_csv, sweep_rows,
 };
+pub use tasks::{GOAL_TOLERANCE, TASK_TABLE_HEADER, TaskError, TaskFlight, TaskRun, run_task, task_row};
 pub(crate) use tracking::Shifted;
 pub use tracking::{PlanTrack, PlanTrackRun, RigidCarry, RigidCarryRun, SlackInterval, slack_intervals};
 

@@ -20,6 +20,7 @@ mod mpc;
 mod ocp_qp;
 mod oracle;
 mod physics;
+mod planner;
 mod recovery;
 mod registry;
 mod rigid_flatness;
