@@ -21,6 +21,7 @@ const ORDER: &[&str] = &[
     "poly",
     "flatness",
     "trajopt",
+    "planner",
     "mpc",
     "sim",
     "flight",
