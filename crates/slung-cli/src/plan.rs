@@ -484,7 +484,14 @@ fn task_plan(a: &PlanArgs, file: &InFile) -> Result<()> {
     if run.plan.summary.solved {
         if let Some(path) = &a.out {
             let env = (!task.environment.is_empty()).then_some(&task.environment);
-            crate::runs::write_dircol(&task.team, &run.plan.solution, path, a.sample, env)?;
+            match &run.plan.local {
+                slung::planner::LocalPlan::Flat(f) => {
+                    path.write(|w| Ok(f.write_csv_in(w, a.sample, env)?))?
+                }
+                slung::planner::LocalPlan::Collocation(c) => {
+                    crate::runs::write_dircol(&task.team, c, path, a.sample, env)?
+                }
+            }
             if !a.json {
                 say!("  plan written to {path}");
             }

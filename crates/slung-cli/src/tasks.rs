@@ -5,7 +5,7 @@
 use anyhow::{Result, bail};
 use serde_json::json;
 use slung::pipeline::TaskRun;
-use slung::planner::PlanSettings;
+use slung::planner::{LocalPlan, PlanSettings};
 use slung::world::Task;
 
 /// The planner's flags.
@@ -15,7 +15,7 @@ pub struct PlannerArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Samples the global search draws before it gives up.
-    #[arg(long, default_value_t = 20_000)]
+    #[arg(long, default_value_t = 100_000)]
     pub max_samples: usize,
     /// The farthest body's mean speed the motion's duration is chosen for (m/s).
     #[arg(long, default_value_t = 1.0)]
@@ -33,7 +33,7 @@ impl PlannerArgs {
     /// Whether any flag differs from its default.
     pub fn changed(&self) -> bool {
         self.seed != 1
-            || self.max_samples != 20_000
+            || self.max_samples != 100_000
             || self.speed != 1.0
             || self.motion_duration.is_some()
             || self.knots_per_second != 8.0
@@ -66,12 +66,7 @@ pub fn summary(task: &Task, run: &TaskRun) -> serde_json::Value {
         "duration": s.duration,
         "planning_time_s": {"search": s.search_time, "local": s.local_time},
         "search": {"samples": p.samples, "nodes": p.nodes, "configurations": p.configurations.len(), "shortcut": p.shortcut, "via": run.plan.via.len()},
-        "local": {
-            "status": format!("{:?}", run.plan.solution.info.status),
-            "iterations": run.plan.solution.info.iterations,
-            "knots": run.plan.solution.trajectory.times.len(),
-            "max_mismatch": s.max_mismatch,
-        },
+        "local": local_json(run),
         "clearance": crate::inputs::clearance_json(s.tightest.as_ref(), s.margin),
         "min_rotor_thrust": s.rotor_margins[0],
         "rotor_headroom": s.rotor_margins[1],
@@ -90,12 +85,44 @@ pub fn summary(task: &Task, run: &TaskRun) -> serde_json::Value {
     out
 }
 
+/// The local stage's part of the summary.
+fn local_json(run: &TaskRun) -> serde_json::Value {
+    let mut out = match &run.plan.local {
+        LocalPlan::Flat(f) => json!({
+            "stage": "flatness",
+            "segments": f.load_path().segments(),
+        }),
+        LocalPlan::Collocation(c) => json!({
+            "stage": "collocation",
+            "status": format!("{:?}", c.info.status),
+            "iterations": c.info.iterations,
+            "knots": c.trajectory.times.len(),
+        }),
+    };
+    out["max_mismatch"] = json!(run.plan.summary.max_mismatch);
+    out["flatness_failure"] = json!(run.plan.flat_failure);
+    out
+}
+
 /// The summary's lines for a terminal.
 pub fn print(task: &Task, run: &TaskRun) {
     let s = &run.plan.summary;
     let p = &run.plan.path;
+    let local = match &run.plan.local {
+        LocalPlan::Flat(f) => format!(
+            "flatness plan {:.3} s: {} segments",
+            s.local_time,
+            f.load_path().segments()
+        ),
+        LocalPlan::Collocation(c) => format!(
+            "collocation {:.2} s: {} iterations, {} knots",
+            s.local_time,
+            c.info.iterations,
+            c.trajectory.times.len()
+        ),
+    };
     say!(
-        "{} (n = {}): {} in {:.2} s (search {:.3} s: {} samples, {} configurations after {} shortcuts; collocation {:.2} s: {} iterations, {} knots)",
+        "{} (n = {}): {} in {:.2} s (search {:.3} s: {} samples, {} configurations after {} shortcuts; {local})",
         task.team.name(),
         task.team.n(),
         if s.solved { "planned" } else { "NOT PLANNED" },
@@ -104,10 +131,10 @@ pub fn print(task: &Task, run: &TaskRun) {
         p.samples,
         p.configurations.len(),
         p.shortcut,
-        s.local_time,
-        run.plan.solution.info.iterations,
-        run.plan.solution.trajectory.times.len()
     );
+    if let Some(why) = &run.plan.flat_failure {
+        say!("  (flatness was not enough: {why})");
+    }
     say!(
         "  motion {:.2} s; energy {:.3} N s; rotor thrust from {:.4} N, {:.4} N below u_max at the least; min tension {:.4} N; mismatch {:.2e}",
         s.duration,

@@ -3,7 +3,7 @@
 //! task of a directory, one row each.
 
 use super::{PipelineError, PlanTrack};
-use crate::planner::{PlanError, PlanSettings, TaskPlan, plan_task};
+use crate::planner::{LocalPlan, PlanError, PlanSettings, TaskPlan, plan_task};
 use crate::sim::Trace;
 use crate::world::Task;
 
@@ -70,7 +70,15 @@ pub fn run_task(
 ) -> Result<TaskRun, TaskError> {
     let plan = plan_task(task, settings, progress)?;
     let flight = if track && plan.summary.solved {
-        let run = PlanTrack::default().run(&task.team, &plan.solution.trajectory, None)?;
+        // TVLQR keeps its gains every 10 ms; a long plan of a large team keeps them
+        // further apart so that they fit the stored-values limit (30 s per 10 ms).
+        let mut tracker = PlanTrack::default();
+        let t = plan.summary.duration + tracker.settle;
+        tracker.riccati.knot_dt *= (t / 30.0).ceil().max(1.0);
+        let run = match &plan.local {
+            LocalPlan::Flat(p) => tracker.run(&task.team, p.as_ref(), None)?,
+            LocalPlan::Collocation(s) => tracker.run(&task.team, &s.trajectory, None)?,
+        };
         let mut trace = run.trace;
         trace.check_world(&task.team, &task.environment);
         let lay = task.team.layout();

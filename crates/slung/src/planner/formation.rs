@@ -1,12 +1,14 @@
 //! The configurations the global stage searches: the load's position and a formation
 //! that can turn and narrow, each a rest state of the team.
 //!
-//! A point load's formation is the start's, turned by a heading `psi` about the vertical
-//! through the load and stretched by `(a, b)` along the start's own x and y axes before
-//! the turn: quadrotor `i` hangs at `p + (R(psi) diag(a, b) c_i, z_i)`, with `c_i` its
-//! horizontal offset at the start and `z_i` the height that keeps its cable at its start
-//! length. `a = b = 1, psi = 0` is the start formation; `b -> 0` lines the team up along
-//! the turned x axis (the way a team passes a window). A rigid load's formation stays
+//! A point load's formation is the start's, stretched by `(a, b)` along two horizontal
+//! axes at the angle `phi` from the start's x axis and then turned by a heading `psi`
+//! about the vertical through the load: quadrotor `i` hangs at `p + (R(psi) R(phi)
+//! diag(a, b) R(-phi) c_i, z_i)`, with `c_i` its horizontal offset at the start and `z_i`
+//! the height that keeps its cable at its start length. `a = b = 1, psi = 0` is the start
+//! formation (whatever `phi`); `b -> 0` lines the team up along the stretch's first axis
+//! (the way a team passes a window), and `phi` picks that axis so that no two quadrotors
+//! land on one another (a square's diagonal would put two on each point). A rigid load's formation stays
 //! fixed to the box (its cables hold its moments only in that shape): the heading turns
 //! the box and its team together, `(a, b)` stay 1.
 
@@ -23,9 +25,11 @@ pub struct Configuration {
     pub load: [f64; 3],
     /// The formation's turn about the vertical, from the start's (rad).
     pub heading: f64,
-    /// The stretch of the start's horizontal offsets along its x and y axes (1: as at
-    /// the start; always 1 for a rigid load).
+    /// The stretch of the start's horizontal offsets along the stretch's two axes (1: as
+    /// at the start; always 1 for a rigid load).
     pub stretch: [f64; 2],
+    /// The angle of the stretch's first axis from the start's x axis (rad).
+    pub skew: f64,
 }
 
 impl Configuration {
@@ -35,6 +39,7 @@ impl Configuration {
             load,
             heading: 0.0,
             stretch: [1.0, 1.0],
+            skew: 0.0,
         }
     }
 
@@ -48,6 +53,7 @@ impl Configuration {
                 l(self.stretch[0], other.stretch[0]),
                 l(self.stretch[1], other.stretch[1]),
             ],
+            skew: l(self.skew, other.skew),
         }
     }
 }
@@ -112,18 +118,21 @@ impl Formation {
             }
             None => offsets.iter().map(|o| o[0].hypot(o[1])).fold(0.0, f64::max),
         };
-        let limit = |axis: usize| {
-            offsets
-                .iter()
-                .filter(|o| o[axis].abs() > 1e-9)
-                .map(|o| crate::math::norm(*o) * MAX_CABLE_ANGLE.sin() / o[axis].abs())
-                .fold(f64::INFINITY, f64::min)
-        };
+        // A stretch beyond this along an axis leans some cable beyond the limit whatever
+        // the axis: every offset is at most its horizontal length along it.
+        let limit = offsets
+            .iter()
+            .filter(|o| o[0].hypot(o[1]) > 1e-9)
+            .map(|o| crate::math::norm(*o) * MAX_CABLE_ANGLE.sin() / o[0].hypot(o[1]))
+            .fold(f64::INFINITY, f64::min);
         let rigid = team.rigid_body().is_some();
+        // Along one axis a line formation may stretch further (its offsets' components
+        // along that axis are shorter): up to twice, checked configuration by configuration.
         let max_stretch = if rigid {
             [1.0, 1.0]
         } else {
-            [limit(0).clamp(1.0, 10.0), limit(1).clamp(1.0, 10.0)]
+            let m = (2.0 * limit).clamp(1.0, 10.0);
+            [m, m]
         };
         Self {
             team: team.clone(),
@@ -152,10 +161,16 @@ impl Formation {
     /// An upper bound of how far any body moves between two configurations (m): the
     /// load's move plus what the turn and the stretch add at the farthest quadrotor.
     pub fn distance(&self, a: &Configuration, b: &Configuration) -> f64 {
+        // The stretch's derivative in its axes' angle has norm |a - b|.
+        let uneven = (a.stretch[0] - a.stretch[1])
+            .abs()
+            .max((b.stretch[0] - b.stretch[1]).abs());
+        let r = self.reach[0];
         crate::math::norm(crate::math::sub(a.load, b.load))
-            + self.reach[0] * (a.heading - b.heading).abs()
-            + self.reach[1] * (a.stretch[0] - b.stretch[0]).abs()
-            + self.reach[2] * (a.stretch[1] - b.stretch[1]).abs()
+            + r * (a.heading - b.heading).abs()
+            + r * (a.stretch[0] - b.stretch[0]).abs()
+            + r * (a.stretch[1] - b.stretch[1]).abs()
+            + r * uneven * (a.skew - b.skew).abs()
     }
 
     /// The load's attitude in configuration `c` (a rigid load's: the start's turned by
@@ -192,7 +207,11 @@ impl Formation {
                 .iter()
                 .map(|o| {
                     let len = crate::math::norm(*o);
-                    let (x, y) = (c.stretch[0] * o[0], c.stretch[1] * o[1]);
+                    // Into the stretch's axes, stretched, back, and turned.
+                    let (ks, kc) = c.skew.sin_cos();
+                    let (u, v) = (kc * o[0] + ks * o[1], -ks * o[0] + kc * o[1]);
+                    let (u, v) = (c.stretch[0] * u, c.stretch[1] * v);
+                    let (x, y) = (kc * u - ks * v, ks * u + kc * v);
                     let h = [co * x - s * y, s * x + co * y];
                     let horizontal = h[0].hypot(h[1]);
                     if horizontal > len * MAX_CABLE_ANGLE.sin() + 1e-12 {

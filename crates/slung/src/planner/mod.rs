@@ -17,11 +17,19 @@ pub use formation::{Configuration, Formation, MAX_CABLE_ANGLE};
 pub use search::{GlobalPath, SearchError, SearchSettings, search};
 
 use crate::equilibrium::Equilibrium;
+use crate::flatness::{FlatPlan, FlatSettings, Limits, TensionMode, Waypoints, plan_flat};
 use crate::model::Team;
 use crate::opt::Progress;
 use crate::trajectory::Trajectory;
 use crate::trajopt::{DircolError, DircolSettings, DircolSolution, Duration, Guess, dircol};
 use crate::world::{ClearanceRows, Environment, Task, Tightest, check_samples};
+
+/// Flatness plans tried before the collocation runs: after a failed one the motion a
+/// quarter slower and the waypoints twice as close, down to [`MIN_FLAT_SPACING`].
+pub const FLAT_ATTEMPTS: usize = 14;
+
+/// The closest a flatness plan's waypoints get (m, in [`Formation::distance`]).
+pub const MIN_FLAT_SPACING: f64 = 0.1;
 
 /// Most knots of a task's collocation, refinements included.
 pub const MAX_PLAN_KNOTS: usize = 121;
@@ -44,6 +52,15 @@ pub struct PlanSettings {
     /// Rest states handed to the local stage at most this far apart (m, in
     /// [`Formation::distance`]): the path's configurations subdivided. Default 0.6.
     pub via_spacing: f64,
+    /// Try a flatness plan through the path's rest states first (point loads): the load's
+    /// minimum-snap path and the cable forces through the rest states' at each, timed by
+    /// a rest-to-rest minimum-jerk law along the path; taken when every margin and
+    /// clearance holds at every millisecond (up to [`FLAT_ATTEMPTS`] plans, each slower
+    /// with closer waypoints), else the collocation runs. Default true.
+    pub flat: bool,
+    /// The first flatness plan's waypoints at most this far apart (m, in
+    /// [`Formation::distance`]). Default 1.
+    pub flat_spacing: f64,
     /// The collocation (its duration, knots, guess and clearance rows are the planner's;
     /// its cost, tautness and solver settings are taken as given). Default: effort cost,
     /// cables at least 0.1 mm beyond their length, restarts 1.
@@ -65,6 +82,8 @@ impl Default for PlanSettings {
             speed: 1.0,
             knots_per_second: 8.0,
             via_spacing: 0.6,
+            flat: true,
+            flat_spacing: 1.0,
             local: DircolSettings {
                 taut_margin: Some(1e-4),
                 restarts: 1,
@@ -94,6 +113,7 @@ impl PlanSettings {
             ("speed", self.speed, 1e-2, 100.0),
             ("knots per second", self.knots_per_second, 1.0, 100.0),
             ("via spacing", self.via_spacing, 1e-2, 100.0),
+            ("flat spacing", self.flat_spacing, 1e-2, 100.0),
             ("max mismatch", self.max_mismatch, 1e-9, 10.0),
             ("allowance", self.allowance, 0.0, 1.0),
         ] {
@@ -165,12 +185,13 @@ pub struct PlanSummary {
     pub min_tension: f64,
     /// The integral of every rotor's thrust over the motion (N s).
     pub energy: f64,
-    /// The collocation's largest relative dynamics mismatch on its spline.
+    /// The local stage's largest relative dynamics mismatch: the collocation's on its
+    /// spline, a flatness plan's residual of the flat map.
     pub max_mismatch: f64,
 }
 
-/// A planned task: the global path, the rest states the collocation started through,
-/// and the collocation's solution.
+/// A planned task: the global path, the rest states the collocation starts through, and
+/// the local stage's trajectory.
 #[derive(Clone, Debug)]
 pub struct TaskPlan {
     /// The global stage's path.
@@ -180,10 +201,45 @@ pub struct TaskPlan {
     /// The rest states between the start and the goal the local stage was guessed
     /// through.
     pub via: Vec<Equilibrium>,
-    /// The local stage's result.
-    pub solution: DircolSolution,
+    /// The local stage's trajectory.
+    pub local: LocalPlan,
+    /// Why the flatness plan was not taken, when the collocation ran.
+    pub flat_failure: Option<String>,
     /// Its judgement.
     pub summary: PlanSummary,
+}
+
+/// The local stage's trajectory.
+#[derive(Clone, Debug)]
+pub enum LocalPlan {
+    /// A flatness plan through the path's rest states (exact dynamics by the flat map).
+    Flat(Box<FlatPlan>),
+    /// A collocation through them.
+    Collocation(Box<DircolSolution>),
+}
+
+impl LocalPlan {
+    /// The trajectory.
+    pub fn trajectory(&self) -> &dyn Trajectory {
+        match self {
+            LocalPlan::Flat(p) => p.as_ref(),
+            LocalPlan::Collocation(s) => &s.trajectory,
+        }
+    }
+    /// `"flatness"` or `"collocation"`.
+    pub fn stage(&self) -> &'static str {
+        match self {
+            LocalPlan::Flat(_) => "flatness",
+            LocalPlan::Collocation(_) => "collocation",
+        }
+    }
+    /// Interior-point iterations (none for a flatness plan).
+    pub fn iterations(&self) -> usize {
+        match self {
+            LocalPlan::Flat(_) => 0,
+            LocalPlan::Collocation(s) => s.info.iterations,
+        }
+    }
 }
 
 /// The goal configuration of `task`: its formation when it gives one (the start's
@@ -240,6 +296,44 @@ pub fn plan_task(
     let search_time = started.elapsed().as_secs_f64();
     let reach = path_reach(team, &task.start, &via, &goal);
     let duration = settings.duration.unwrap_or(reach / settings.speed + 1.0);
+    let started = std::time::Instant::now();
+    let mut flat_failure = None;
+    if settings.flat && team.rigid_body().is_none() && task.goal.formation.is_none() {
+        // A plan that fails is flown slower with its waypoints closer together.
+        let (mut time, mut spacing) = (duration, settings.flat_spacing);
+        for _ in 0..FLAT_ATTEMPTS {
+            match flat_stage(task, &formation, &path.configurations, time, spacing) {
+                Ok((plan, broke)) => {
+                    let local_time = started.elapsed().as_secs_f64();
+                    let summary = summarize(
+                        team,
+                        &task.environment,
+                        task.margin,
+                        plan.as_ref(),
+                        broke,
+                        plan.margins().max_residual,
+                        [search_time, local_time],
+                    );
+                    if summary.solved {
+                        return Ok(TaskPlan {
+                            path,
+                            goal,
+                            via,
+                            local: LocalPlan::Flat(plan),
+                            flat_failure: None,
+                            summary,
+                        });
+                    }
+                    flat_failure = summary.failure;
+                    (time, spacing) = next_flat_try(time, spacing);
+                }
+                Err(e) => {
+                    flat_failure = Some(e);
+                    (time, spacing) = next_flat_try(time, spacing);
+                }
+            }
+        }
+    }
     let knots = ((duration * settings.knots_per_second).ceil() as usize + 1)
         .clamp(crate::trajopt::MIN_KNOTS.max(11), MAX_PLAN_KNOTS);
     let local = DircolSettings {
@@ -261,7 +355,6 @@ pub fn plan_task(
         }),
         ..settings.local.clone()
     };
-    let started = std::time::Instant::now();
     let solution = dircol(
         team,
         &task.start,
@@ -290,21 +383,153 @@ pub fn plan_task(
         solution = dircol(team, &task.start, &goal, &finer, &guess, None)?;
     }
     let local_time = started.elapsed().as_secs_f64();
+    let q = &solution.quality;
+    let failure = if !solution.info.status.converged() {
+        Some(format!(
+            "the collocation did not converge: {:?} after {} iterations (constraint violation {})",
+            solution.info.status,
+            solution.info.iterations,
+            crate::numfmt::Num(solution.info.constraint_violation)
+        ))
+    } else if q.max_defect > settings.max_mismatch {
+        Some(format!(
+            "the spline leaves the dynamics by {} (bound {})",
+            crate::numfmt::Num(q.max_defect),
+            crate::numfmt::Num(settings.max_mismatch)
+        ))
+    } else if q.slack {
+        Some("a cable goes slack on the spline".into())
+    } else {
+        None
+    };
     let summary = summarize(
         team,
         &task.environment,
         task.margin,
-        &solution,
-        settings.max_mismatch,
+        &solution.trajectory,
+        failure,
+        q.max_defect,
         [search_time, local_time],
     );
     Ok(TaskPlan {
         path,
         goal,
         via,
-        solution,
+        local: LocalPlan::Collocation(Box::new(solution)),
+        flat_failure,
         summary,
     })
+}
+
+/// The flatness plan through the path: its rest states at most `flat_spacing` apart,
+/// each a waypoint with its load position and its cable forces `F_1 .. F_{n-1}`, timed
+/// along the path by the rest-to-rest minimum-jerk law `s = 10 τ^3 - 15 τ^4 + 6 τ^5` of
+/// the farthest body's travel. Returns the plan and its broken margins, if any.
+fn flat_stage(
+    task: &Task,
+    formation: &Formation,
+    path: &[Configuration],
+    duration: f64,
+    spacing: f64,
+) -> Result<(Box<FlatPlan>, Option<String>), String> {
+    let team = &task.team;
+    let lay = team.layout();
+    let configurations = subdivide(formation, path, spacing);
+    let rests: Vec<Equilibrium> = configurations
+        .iter()
+        .map(|c| {
+            formation
+                .rest(c)
+                .expect("the search checked every configuration's rest state")
+        })
+        .collect();
+    let legs: Vec<f64> = rests
+        .windows(2)
+        .map(|w| path_reach(team, &w[0], &[], &w[1]))
+        .collect();
+    let whole: f64 = legs.iter().sum();
+    let mut times = vec![0.0];
+    let mut done = 0.0;
+    for leg in &legs {
+        done += leg;
+        times.push(duration * min_jerk_time((done / whole.max(1e-12)).min(1.0)));
+    }
+    // Legs too short to time apart (a turn in place is timed by its quadrotors' travel,
+    // so only a repeated configuration is dropped).
+    let mut keep = vec![0];
+    for k in 1..times.len() {
+        if times[k] - times[*keep.last().expect("non-empty")] > 1e-3 || k + 1 == times.len() {
+            keep.push(k);
+        }
+    }
+    if keep.len() < 2 {
+        return Err("the path is too short to plan".into());
+    }
+    let load = keep
+        .iter()
+        .map(|&k| array3(&rests[k].state[lay.load_position()]))
+        .collect();
+    let tensions = keep
+        .iter()
+        .map(|&k| {
+            let r = &rests[k];
+            (1..team.n())
+                .map(|i| {
+                    let d = crate::math::sub(
+                        array3(&r.state[lay.quad_position(i)]),
+                        array3(&r.state[lay.load_position()]),
+                    );
+                    crate::math::scale(d, r.tensions[i] / crate::math::norm(d))
+                })
+                .collect()
+        })
+        .collect();
+    let mut waypoints = Waypoints::new(keep.iter().map(|&k| times[k]).collect(), load);
+    waypoints.tensions = Some(tensions);
+    let radius = team
+        .quads()
+        .iter()
+        .map(|q| q.collision_radius)
+        .fold(0.0, f64::max);
+    let flat = FlatSettings {
+        tensions: TensionMode::Waypoints,
+        limits: Limits {
+            min_tension: 0.0,
+            min_separation: 2.0 * radius + task.margin,
+            ..Limits::default()
+        },
+        ..FlatSettings::default()
+    };
+    let plan = plan_flat(team, &task.start, &waypoints, &flat)
+        .map_err(|e| format!("the flatness plan failed: {e}"))?;
+    let violations = plan.margins().violations(&flat.limits);
+    let failure = (!violations.is_empty())
+        .then(|| format!("the flatness plan breaks its limits: {}", violations.join("; ")));
+    Ok((Box::new(plan), failure))
+}
+
+/// The next flatness plan's duration and spacing after a failed one: a quarter slower,
+/// the waypoints twice as close down to [`MIN_FLAT_SPACING`] (closer waypoints keep the
+/// formation nearer the path's; at the same speed their shorter segments swing the cable
+/// forces harder, hence both together).
+fn next_flat_try(time: f64, spacing: f64) -> (f64, f64) {
+    (1.25 * time, (0.5 * spacing).max(MIN_FLAT_SPACING))
+}
+
+/// The time fraction at which the minimum-jerk law `10 τ^3 - 15 τ^4 + 6 τ^5` has
+/// covered the fraction `s` of the path (bisection: the law is increasing on [0, 1]).
+fn min_jerk_time(s: f64) -> f64 {
+    let law = |t: f64| t * t * t * (10.0 - 15.0 * t + 6.0 * t * t);
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if law(mid) < s {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// The path with every edge cut into pieces no longer than `spacing`.
@@ -338,16 +563,17 @@ fn path_reach(team: &Team, start: &Equilibrium, via: &[Equilibrium], goal: &Equi
         .fold(0.0, f64::max)
 }
 
-/// Judges a collocation of a task on its trajectory sampled every millisecond.
+/// Judges a task's trajectory sampled every millisecond: `failure` is what the local
+/// stage already found broken; a clearance below the margin is added here.
 pub fn summarize(
     team: &Team,
     env: &Environment,
     margin: f64,
-    solution: &DircolSolution,
-    max_mismatch: f64,
+    traj: &dyn Trajectory,
+    failure: Option<String>,
+    mismatch: f64,
     [search_time, local_time]: [f64; 2],
 ) -> PlanSummary {
-    let traj = &solution.trajectory;
     let lay = team.layout();
     let (t0, t1) = (traj.start(), traj.end());
     let steps = ((t1 - t0) / 1e-3).ceil().max(1.0) as usize;
@@ -388,27 +614,11 @@ pub fn summarize(
             .enumerate()
             .map(|(k, t)| (*t, &states[k * d..(k + 1) * d])),
     );
-    let q = &solution.quality;
-    let failure = if !solution.info.status.converged() {
-        Some(format!(
-            "the collocation did not converge: {:?} after {} iterations (constraint violation {})",
-            solution.info.status,
-            solution.info.iterations,
-            crate::numfmt::Num(solution.info.constraint_violation)
-        ))
-    } else if q.max_defect > max_mismatch {
-        Some(format!(
-            "the spline leaves the dynamics by {} (bound {})",
-            crate::numfmt::Num(q.max_defect),
-            crate::numfmt::Num(max_mismatch)
-        ))
-    } else if q.slack {
-        Some("a cable goes slack on the spline".into())
-    } else {
+    let failure = failure.or_else(|| {
         tightest
             .filter(|t| t.clearance.value < margin)
             .map(|t| format!("{t}, below the margin {} m", crate::numfmt::Num(margin)))
-    };
+    });
     PlanSummary {
         solved: failure.is_none(),
         failure,
@@ -420,7 +630,7 @@ pub fn summarize(
         rotor_margins: rotor,
         min_tension,
         energy,
-        max_mismatch: q.max_defect,
+        max_mismatch: mismatch,
     }
 }
 

@@ -6,7 +6,7 @@
 //! goal and tries to join them after every extension. It needs no cost-to-go, no
 //! steering beyond straight lines in the configuration space, and finds the narrow
 //! passages of the benchmark's windows in a few hundred samples (its configuration space
-//! has at most six dimensions); the local stage then optimises what it finds, so the
+//! has at most seven dimensions); the local stage then optimises what it finds, so the
 //! asymptotic optimality of RRT* would buy nothing the collocation does not.
 
 use super::formation::{Configuration, Formation};
@@ -19,7 +19,7 @@ use crate::world::{Environment, least_clearance};
 pub struct SearchSettings {
     /// Seed of the sampler and the shortcutting.
     pub seed: u64,
-    /// Samples before the search gives up. Default 20,000.
+    /// Samples before the search gives up. Default 100,000.
     pub max_samples: usize,
     /// The longest extension of a tree (m, in [`Formation::distance`]). Default 0.25.
     pub step: f64,
@@ -39,7 +39,7 @@ impl Default for SearchSettings {
     fn default() -> Self {
         Self {
             seed: 1,
-            max_samples: 20_000,
+            max_samples: 100_000,
             step: 0.25,
             resolution: 0.01,
             inflation: 0.02,
@@ -94,6 +94,12 @@ pub enum SearchError {
     },
 }
 
+/// An angle brought into `[-pi, pi]`.
+fn wrap(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    a - tau * ((a + std::f64::consts::PI) / tau).floor()
+}
+
 fn round(v: f64) -> f64 {
     (v * 1e3).round() / 1e3
 }
@@ -142,9 +148,11 @@ struct Space<'a> {
     env: &'a Environment,
     floor: f64,
     resolution: f64,
-    /// The configuration space's box: load position, heading, stretch.
-    low: [f64; 6],
-    high: [f64; 6],
+    /// The configuration space's box: load position, heading, stretch, skew.
+    low: [f64; 7],
+    high: [f64; 7],
+    /// The direction from the start's load to the goal's (rad about the vertical).
+    way: f64,
 }
 
 impl Space<'_> {
@@ -168,20 +176,36 @@ impl Space<'_> {
         Ok(())
     }
 
-    /// A uniform sample of the box, half of them in the start's shape (so the trees
-    /// change formation only where they have to).
+    /// A sample of the box: half of them in the start's shape (so the trees change
+    /// formation only where they have to); of a shapeable formation a quarter lined up
+    /// along the way from the start to the goal (stretched along one axis, squeezed
+    /// along the other, turned so that the first axis points along the way: the shape
+    /// a gap across the way needs); the rest uniform.
     fn sample(&self, rng: &mut SplitMix64) -> Configuration {
-        let u: [f64; 6] = std::array::from_fn(|k| self.low[k] + rng.unit() * (self.high[k] - self.low[k]));
-        let c = Configuration {
+        let u: [f64; 7] = std::array::from_fn(|k| self.low[k] + rng.unit() * (self.high[k] - self.low[k]));
+        let mut c = Configuration {
             load: [u[0], u[1], u[2]],
             heading: u[3],
             stretch: [u[4], u[5]],
+            skew: u[6],
         };
-        if rng.unit() < 0.5 {
-            Configuration::at(c.load)
-        } else {
-            c
+        let pick = rng.unit();
+        if pick < 0.5 {
+            return Configuration::at(c.load);
         }
+        if pick < 0.75 && self.formation.shapeable() {
+            c.stretch = [
+                1.0 + rng.unit() * (self.high[4] - 1.0).max(0.0),
+                0.05 + 0.45 * rng.unit(),
+            ];
+            let back = if c.heading > 0.0 {
+                std::f64::consts::PI
+            } else {
+                0.0
+            };
+            c.heading = wrap(self.way - c.skew + 0.2 * rng.symmetric() + back);
+        }
+        c
     }
 }
 
@@ -237,6 +261,7 @@ pub fn search(
         resolution: settings.resolution,
         low,
         high,
+        way: (goal.load[1] - start.load[1]).atan2(goal.load[0] - start.load[0]),
     };
     for (which, c) in [("start", &start), ("goal", &goal)] {
         let why = match formation.state(c) {
@@ -360,15 +385,16 @@ fn shortcut(space: &Space<'_>, path: &mut Vec<Configuration>, attempts: usize, r
 
 /// The box the search samples: the load inside the bounds (or, without bounds, 2 m
 /// around the start and the goal, 1 m vertically), headings in `[-pi, pi]`, stretches
-/// from a twentieth of the start's to the widest the cables allow.
+/// from a twentieth of the start's to the widest the cables may allow, skews in
+/// `[-pi/2, pi/2]`.
 fn search_box(
     formation: &Formation,
     env: &Environment,
     start: &Configuration,
     goal: &Configuration,
-) -> ([f64; 6], [f64; 6]) {
-    let mut low = [0.0; 6];
-    let mut high = [0.0; 6];
+) -> ([f64; 7], [f64; 7]) {
+    let mut low = [0.0; 7];
+    let mut high = [0.0; 7];
     for k in 0..3 {
         let (a, b) = (start.load[k].min(goal.load[k]), start.load[k].max(goal.load[k]));
         let pad = if k == 2 { 1.0 } else { 2.0 };
@@ -385,6 +411,7 @@ fn search_box(
         (low[3], high[3]) = (-pi, pi);
         (low[4], high[4]) = (0.05, stretch[0]);
         (low[5], high[5]) = (0.05, stretch[1]);
+        (low[6], high[6]) = (-0.5 * pi, 0.5 * pi);
     } else {
         (low[3], high[3]) = (-pi, pi);
         (low[4], high[4]) = (1.0, 1.0);
