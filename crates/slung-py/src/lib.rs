@@ -53,6 +53,7 @@ fn _slung(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(plans::plan, m)?)?;
     m.add_function(wrap_pyfunction!(plans::dircol, m)?)?;
     m.add_function(wrap_pyfunction!(plans::moved, m)?)?;
+    m.add_function(wrap_pyfunction!(plans::plan_task, m)?)?;
     m.add_function(wrap_pyfunction!(sweeps::sweep_shard, m)?)?;
     m.add_function(wrap_pyfunction!(sweeps::write_whole, m)?)?;
     m.add_function(wrap_pyfunction!(experiments::experiment_slack_drop, m)?)?;

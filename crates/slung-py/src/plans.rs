@@ -410,3 +410,71 @@ pub(crate) fn moved(
         eq: slung::trajopt::moved(&team.team, &start.eq, offset, yaw),
     })
 }
+
+/// Plans a task file (MODEL.md "Obstacles, clearance and tasks") from its start to a rest
+/// at its goal through its world, as `slung plan --task FILE`: a seeded search over the
+/// load's position and the formation, then a flatness plan through the path (or direct
+/// collocation when no flatness plan holds). With `track`, a solved plan is flown by TVLQR
+/// in the hybrid simulator. Returns `(plan, summary)`: the plan (a `Plan` or a
+/// `DircolSolution`) and a dict (`solved`, `failure`, `stage`, `duration`,
+/// `search_time`, `local_time`, `least_clearance`, `tightest`, `min_rotor_thrust`,
+/// `rotor_headroom`, `min_tension`, `energy`, `samples`, and with `track`
+/// `tracking_rms`, `goal_error`, `contacts`). Raises `ValueError` when no path is found
+/// (the message names the blocked passage) or a setting is out of range.
+#[pyfunction]
+#[pyo3(signature = (task, seed=1, max_samples=100_000, speed=1.0, duration=None, track=false))]
+pub(crate) fn plan_task<'py>(
+    py: Python<'py>,
+    task: &str,
+    seed: u64,
+    max_samples: usize,
+    speed: f64,
+    duration: Option<f64>,
+    track: bool,
+) -> PyResult<(PyObject, Bound<'py, PyDict>)> {
+    let task = slung::world::Task::open(task).map_err(value_error)?;
+    let mut settings = slung::planner::PlanSettings::default();
+    settings.search.seed = seed;
+    settings.search.max_samples = max_samples;
+    settings.speed = speed;
+    settings.duration = duration;
+    let run = crate::interruptible(py, || slung::pipeline::run_task(&task, &settings, track, None))?
+        .map_err(value_error)?;
+    let s = &run.plan.summary;
+    let d = PyDict::new(py);
+    d.set_item("solved", run.solved())?;
+    d.set_item("failure", run.failure())?;
+    d.set_item("stage", run.plan.local.stage())?;
+    d.set_item("duration", s.duration)?;
+    d.set_item("search_time", s.search_time)?;
+    d.set_item("local_time", s.local_time)?;
+    d.set_item("least_clearance", s.tightest.map(|t| t.clearance.value))?;
+    d.set_item("tightest", s.tightest.map(|t| t.to_string()))?;
+    d.set_item("min_rotor_thrust", s.rotor_margins[0])?;
+    d.set_item("rotor_headroom", s.rotor_margins[1])?;
+    d.set_item("min_tension", s.min_tension)?;
+    d.set_item("energy", s.energy)?;
+    d.set_item("samples", run.plan.path.samples)?;
+    if let Some(f) = &run.flight {
+        d.set_item("tracking_rms", f.rms_load_error)?;
+        d.set_item("goal_error", f.goal_error)?;
+        d.set_item(
+            "contacts",
+            f.trace.contacts.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
+        )?;
+    }
+    let world = (!task.environment.is_empty()).then(|| (task.environment.clone(), task.margin, s.tightest));
+    let plan = match run.plan.local {
+        slung::planner::LocalPlan::Flat(p) => Py::new(
+            py,
+            PyPlan {
+                plan: *p,
+                violations: Vec::new(),
+                world,
+            },
+        )?
+        .into_any(),
+        slung::planner::LocalPlan::Collocation(c) => Py::new(py, PyDircol { solution: *c })?.into_any(),
+    };
+    Ok((plan, d))
+}

@@ -633,3 +633,22 @@ def test_ctrl_c_stops_a_long_sweep():
         # Minutes of work uninterrupted.
         slung.sweep("paper3", runs=100_000, load_offset=0.3)
     assert time.monotonic() - start < 10.0
+
+
+def test_plan_task_matches_the_cli():
+    # window_2robots through its 0.4 m window: planned, flown clear to the goal, and
+    # the same plan as `slung plan --task` (same seed, same summary figures).
+    task = REPO / "crates" / "slung" / "tests" / "data" / "dynobench" / "window_2robots.task.toml"
+    plan, summary = slung.plan_task(str(task), track=True)
+    assert summary["solved"] and summary["failure"] is None
+    assert summary["stage"] == "flatness"
+    assert summary["least_clearance"] >= 0.0
+    assert summary["goal_error"] <= 0.05 and summary["contacts"] == []
+    assert isinstance(plan, slung.Plan)
+    assert abs(plan.end - plan.start - summary["duration"]) < 1e-9
+    out = cli("plan", "--task", str(task), "--json")
+    printed = json.loads(out.stdout)
+    assert printed["solved"] and printed["duration"] == summary["duration"]
+    assert printed["energy"] == summary["energy"]
+    with pytest.raises(ValueError, match="max samples must be"):
+        slung.plan_task(str(task), max_samples=0)
