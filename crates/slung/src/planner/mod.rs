@@ -285,14 +285,7 @@ pub fn plan_task(
             .expect("the search checked the goal's rest state"),
     };
     let configurations = subdivide(&formation, &path.configurations, settings.via_spacing);
-    let via: Vec<Equilibrium> = configurations[1..configurations.len() - 1]
-        .iter()
-        .map(|c| {
-            formation
-                .rest(c)
-                .expect("the search checked every configuration's rest state")
-        })
-        .collect();
+    let via = rest_states(&formation, &configurations[1..configurations.len() - 1]);
     let search_time = started.elapsed().as_secs_f64();
     let reach = path_reach(team, &task.start, &via, &goal);
     let duration = settings.duration.unwrap_or(reach / settings.speed + 1.0);
@@ -435,14 +428,7 @@ fn flat_stage(
     let team = &task.team;
     let lay = team.layout();
     let configurations = subdivide(formation, path, spacing);
-    let rests: Vec<Equilibrium> = configurations
-        .iter()
-        .map(|c| {
-            formation
-                .rest(c)
-                .expect("the search checked every configuration's rest state")
-        })
-        .collect();
+    let rests = rest_states(formation, &configurations);
     let legs: Vec<f64> = rests
         .windows(2)
         .map(|w| path_reach(team, &w[0], &[], &w[1]))
@@ -530,6 +516,18 @@ fn min_jerk_time(s: f64) -> f64 {
         }
     }
     0.5 * (lo + hi)
+}
+
+/// The rest state of each configuration of a searched path (the search checked each).
+fn rest_states(formation: &Formation, configurations: &[Configuration]) -> Vec<Equilibrium> {
+    configurations
+        .iter()
+        .map(|c| {
+            formation
+                .rest(c)
+                .expect("the search checked every configuration's rest state")
+        })
+        .collect()
 }
 
 /// The path with every edge cut into pieces no longer than `spacing`.

@@ -76,18 +76,14 @@ fn window_path_narrows_the_formation_and_stays_clear() {
     let f = Formation::new(&task.team, &task.start);
     let settings = SearchSettings::default();
     let start = Configuration::at(load_of(&task));
+    let goal = Configuration::at(task.goal.load);
+    let across = |settings: &SearchSettings| {
+        search(&f, &task.environment, task.margin, start, goal, settings).unwrap()
+    };
     // The start formation carried straight through the gap hits the boxes.
     let through = Configuration::at([0.5, 0.0, 0.0]);
     assert!(f.clearance(&task.environment, &through).unwrap() < 0.0);
-    let path = search(
-        &f,
-        &task.environment,
-        task.margin,
-        start,
-        Configuration::at(task.goal.load),
-        &settings,
-    )
-    .unwrap();
+    let path = across(&settings);
     check_path(&task, &f, &path.configurations, task.margin + settings.inflation);
     // Where the load crosses the boxes' middle plane x = 0.5, every quadrotor is within
     // the gap's 0.2 m half-width less its 0.1 m sphere.
@@ -108,30 +104,14 @@ fn window_path_narrows_the_formation_and_stays_clear() {
     }
     assert!(crossed, "the path never crosses x = 0.5");
     // Deterministic: the same seed gives the same path, another seed another.
-    let again = search(
-        &f,
-        &task.environment,
-        task.margin,
-        start,
-        Configuration::at(task.goal.load),
-        &settings,
-    )
-    .unwrap();
+    let again = across(&settings);
     assert_eq!(again.configurations, path.configurations);
     assert_eq!(again.samples, path.samples);
     let other = SearchSettings {
         seed: 2,
         ..settings.clone()
     };
-    let other = search(
-        &f,
-        &task.environment,
-        task.margin,
-        start,
-        Configuration::at(task.goal.load),
-        &other,
-    )
-    .unwrap();
+    let other = across(&other);
     assert_ne!(other.configurations, path.configurations);
 }
 
