@@ -325,12 +325,17 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 ..settings.clone()
             };
             let reference = if case.plan { &plan } else { &hold };
-            let design = crate::inputs::design(
-                kind,
-                &team,
-                reference,
-                &a.design.settings(kind, &team, settings.flight.as_ref())?,
-            )?;
+            let design_settings = a.design.settings(kind, &team, settings.flight.as_ref())?;
+            let design = crate::inputs::design(kind, &team, reference, &design_settings)?;
+            if settings.flight.is_some() {
+                crate::inputs::warn_if_unstable(
+                    &format!("compare, case {}", case.name),
+                    kind,
+                    &team,
+                    reference,
+                    &design_settings,
+                );
+            }
             let label = kind.name();
             let runs: Vec<usize> = (0..settings.runs).collect();
             let (out, mut times) = crate::runs::run_sweep(
@@ -378,7 +383,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
             x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass"
                 .into(),
             y: "success rate (%)".into(),
-            log_log: false,
+            scale: slung_report::Scale::Linear,
         },
         &curves,
     )?;

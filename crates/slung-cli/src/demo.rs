@@ -345,6 +345,103 @@ fn cable_break(out: &Path) -> Result<(Section, serde_json::Value)> {
     ))
 }
 
+/// The dynobench window for three Crazyflies: its walls, and the task's start and goal
+/// (crates/slung/tests/data/dynobench, MIT, see its README) with the built-in team.
+const WINDOW_ENV: &str = include_str!("../../slung/tests/data/dynobench/window_3robots.env.toml");
+const WINDOW_TASK: &str = "scenario = \"crazyflie3\"\nmargin = 0.0\n\n[start]\nload = [-0.5, 0, 0]\nquadrotors = [[-0.499784871421, 0.270151067278, 0.420735492404], [-0.229848847066, 0, 0.420735492404], [-0.632444526124, -0.235457199787, 0.420735492404]]\n\n[goal]\nload = [3.5, 0, 0]\n";
+
+/// Planning through clutter: dynobench's `window_3robots`, three Crazyflies whose hover
+/// formation is wider than the window, planned (search, then flatness), flown by TVLQR
+/// and checked against the walls.
+fn window_task(out: &Path) -> Result<(Section, serde_json::Value)> {
+    let head = "Through a window (dynobench window_3robots): three Crazyflies carry a 5.4 g load 4 m through a 0.4 m gap narrower than their 0.51 m formation, planned by the search over load and formation, then flatness; flown by TVLQR";
+    say!("\n[10] {head}");
+    let env = slung::world::Environment::parse(WINDOW_ENV)?;
+    let task = slung::world::Task::parse(WINDOW_TASK, Path::new("."))?.in_environment(env)?;
+    let settings = slung::planner::PlanSettings::default();
+    let run = slung::pipeline::run_task(&task, &settings, Some(slung::ControllerKind::Tvlqr), None)?;
+    let (s, p) = (&run.plan.summary, &run.plan.path);
+    let Some(flight) = run.flight.as_ref().filter(|_| run.solved()) else {
+        anyhow::bail!(
+            "window_3robots was not solved: {}",
+            run.failure().unwrap_or_default()
+        )
+    };
+    write_trace(&flight.trace, &out.join("window_track.csv"))?;
+    // The formation's width across the gap (y) where the load crosses the walls' plane.
+    let lay = task.team.layout();
+    let (wall_x, mut width) = (0.5, f64::NAN);
+    for k in 1..flight.trace.len() {
+        let (a, b) = (flight.trace.state(k - 1), flight.trace.state(k));
+        let (xa, xb) = (a[lay.load_position()][0], b[lay.load_position()][0]);
+        if (xa - wall_x) * (xb - wall_x) <= 0.0 && xa != xb {
+            let ys = (0..task.team.n()).map(|i| b[lay.quad_position(i)][1]);
+            let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
+                (l.min(y), h.max(y))
+            });
+            width = hi - lo;
+            break;
+        }
+    }
+    let tightest = s.tightest.map_or(f64::NAN, |t| t.clearance.value);
+    let lines = vec![
+        format!(
+            "searched in {:.2} s ({} samples, {} configurations after shortcutting); a flatness plan through the path's rest states in {:.2} s; motion {:.1} s",
+            s.search_time,
+            p.samples,
+            p.configurations.len(),
+            s.local_time,
+            s.duration
+        ),
+        format!(
+            "the quadrotors {:.3} m apart across the gap where the load passes the walls (at rest {:.3} m); least clearance of the plan at every 1 ms {:.4} m; least tension {:.4} N; rotors {:.4} N below u_max at the least",
+            width,
+            {
+                let ys: Vec<f64> = (0..task.team.n())
+                    .map(|i| task.start.state[lay.quad_position(i)][1])
+                    .collect();
+                ys.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                    - ys.iter().copied().fold(f64::INFINITY, f64::min)
+            },
+            tightest,
+            s.min_tension,
+            s.rotor_margins[1]
+        ),
+        format!(
+            "TVLQR in the hybrid simulator: load error RMS {:.1e} m, {:.1e} m from the goal at the end, {} contact(s)",
+            flight.rms_load_error,
+            flight.goal_error,
+            flight.trace.contacts.len()
+        ),
+    ];
+    let figures = json!({
+        "search_s": s.search_time,
+        "local_s": s.local_time,
+        "duration_s": s.duration,
+        "width_in_gap_m": width,
+        "least_clearance_m": tightest,
+        "rms_load_error_m": flight.rms_load_error,
+        "goal_error_m": flight.goal_error,
+        "contacts": flight.trace.contacts.len(),
+    });
+    let mut section = section(
+        &task.team,
+        "10-window",
+        head,
+        lines,
+        Some((
+            &flight.trace,
+            "window_3robots, planned and tracked by TVLQR",
+            Some(flight.reference.clone()),
+        )),
+    );
+    if let Some(r) = section.run.as_mut() {
+        r.set_world(&task.environment);
+        r.summary = r.standard_summary();
+    }
+    Ok((section, figures))
+}
+
 pub fn demo(args: &DemoArgs) -> Result<()> {
     let clock = Instant::now();
     let team = Team::open("paper3")?;
@@ -688,12 +785,16 @@ pub fn demo(args: &DemoArgs) -> Result<()> {
     let (carry_section, carry_figures) = rigid_carry(out)?;
     sections.push(carry_section);
     figures.insert("rigid_carry".into(), carry_figures);
+    // Experiment 10: planning through clutter.
+    let (window_section, window_figures) = window_task(out)?;
+    sections.push(window_section);
+    figures.insert("window".into(), window_figures);
     write_in_stage(
         &out.join("demo.json"),
         serde_json::to_string_pretty(&serde_json::Value::Object(figures))?.as_bytes(),
     )?;
     let report = Report {
-        title: "slung demo: the paper's experiments on paper3, and a rigid load".into(),
+        title: "slung demo: the paper's experiments on paper3, a rigid load, and a window".into(),
         intro: vec![
             intro,
             "Each section has its numbers, a 3D replay (cables coloured by tension, dashed magenta when slack) and plots. The CSV files beside this page hold every run in MODEL.md's columns.".into(),

@@ -183,16 +183,23 @@ pub fn truth(spec: Option<&Spec>, team: &Team) -> Result<Option<Team>> {
     Ok(Some(truth))
 }
 
-/// The geometric controller's gains: `--gains FILE` (a `[geometric]` table) or the
-/// defaults.
-pub fn geometric_gains(file: Option<&InFile>) -> Result<slung::control::geometric::GeometricGains> {
-    match file {
-        None => Ok(Default::default()),
-        Some(f) => {
-            let text = read_text("--gains", f.path(), MAX_TEXT_BYTES)?;
-            slung::control::geometric::GeometricGains::parse(&text).with_context(|| format!("--gains {f}"))
-        }
-    }
+/// The geometric controller's gains of `--gains FILE` (a `[geometric]` table), its
+/// absent keys those designed for the loop of `flight`
+/// ([`slung::control::geometric::GeometricGains::for_loop`]); `None` without a file
+/// (the registry designs them for the loop).
+pub fn geometric_gains(
+    file: Option<&InFile>,
+    flight: Option<&slung::flight::Flight>,
+) -> Result<Option<slung::control::geometric::GeometricGains>> {
+    use slung::control::geometric::GeometricGains;
+    let Some(f) = file else { return Ok(None) };
+    let text = read_text("--gains", f.path(), MAX_TEXT_BYTES)?;
+    let base = flight.map_or_else(GeometricGains::default, |fl| {
+        GeometricGains::for_loop(fl.control_rate, fl.latency, fl.motor_time_constant)
+    });
+    GeometricGains::parse_over(&text, base)
+        .map(Some)
+        .with_context(|| format!("--gains {f}"))
 }
 
 /// The waypoints of `--waypoints FILE` (or the built-in example), and where they came from.
@@ -229,7 +236,8 @@ pub struct DesignArgs {
     pub integral: Option<f64>,
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
-    /// attitude_damping, yaw_frequency, min_tension, max_tension).
+    /// attitude_damping, yaw_frequency, min_tension, max_tension); absent keys are the
+    /// gains designed for the flight conditions' loop (the defaults without them).
     #[arg(long)]
     pub gains: Option<InFile>,
     /// With --controller nmpc: its horizon (s; default 1).
@@ -325,7 +333,7 @@ impl DesignArgs {
             flight: flight.cloned(),
             integral: self.integral.filter(|_| kind == K::Dlqr),
             gains: match kind {
-                K::Geometric => Some(geometric_gains(self.gains.as_ref())?),
+                K::Geometric => geometric_gains(self.gains.as_ref(), flight)?,
                 _ => None,
             },
             nmpc,
@@ -343,6 +351,34 @@ pub fn design(
 ) -> Result<slung::Design> {
     // The registry's errors start with the kind's name.
     slung::registry::design(kind, team, reference, settings).map_err(|e| anyhow::anyhow!("--controller {e}"))
+}
+
+/// Warns on stderr when the loop check ([`slung::loopcheck`]) finds the loop that
+/// `kind` is about to fly about `reference`'s equilibrium unstable (a feedback law that
+/// holds an equilibrium; the NMPC and plans tracked are not checked). `what` names the
+/// run.
+pub fn warn_if_unstable(
+    what: &str,
+    kind: slung::ControllerKind,
+    team: &Team,
+    reference: &slung::Reference,
+    settings: &slung::DesignSettings,
+) {
+    let Some(eq) = reference.equilibrium() else { return };
+    if !kind.is_feedback() || kind == slung::ControllerKind::Nmpc {
+        return;
+    }
+    if let Ok(c) = slung::loopcheck::check_loop(kind, team, eq, settings, false)
+        && !c.stable
+    {
+        let blocks: Vec<&str> = c.mode.blocks.iter().map(|(b, _)| b.as_str()).collect();
+        eprintln!(
+            "warning: {what}: the loop check finds {kind} UNSTABLE in this loop (spectral radius {:.4}; its least stable mode, {:.1} Hz, moves {}); `slung check-loop` gives the margins",
+            c.spectral_radius,
+            c.mode.frequency,
+            blocks.join(", ")
+        );
+    }
 }
 
 /// `--env FILE` and `--margin M`: the environment a plan, a collocation or a run is

@@ -21,10 +21,12 @@ macro_rules! say {
 }
 
 mod bench_tasks;
+mod check_loop;
 mod compare;
 mod demo;
 mod dircol;
 mod equilibrium;
+mod export;
 mod inputs;
 mod lqr;
 mod paths;
@@ -78,6 +80,13 @@ enum Command {
     /// Every task of a directory planned through its world (and flown with --track):
     /// the benchmark table.
     BenchTasks(bench_tasks::BenchTasksArgs),
+    /// Whether a controller holds its equilibrium in the loop it flies in (control rate,
+    /// latency, motor lag), from the linearisation: spectral radius, least stable mode,
+    /// margins.
+    CheckLoop(check_loop::CheckLoopArgs),
+    /// The team in other tools' formats: `export mjcf`, a MuJoCo model with MODEL.md's
+    /// dynamics.
+    Export(export::ExportArgs),
     /// Cost of the main computations against team size: table, log-log plot, exponents.
     Scaling(scaling::ScalingArgs),
     /// List the built-in scenarios.
@@ -112,6 +121,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Compare(args) => compare::compare_cmd(&args),
         Command::Scaling(args) => scaling::scaling_cmd(&args),
         Command::BenchTasks(args) => bench_tasks::bench_tasks_cmd(&args),
+        Command::CheckLoop(args) => check_loop::check_loop_cmd(&args),
+        Command::Export(args) => export::export_cmd(&args),
         Command::Scenarios => {
             for name in slung::model::builtin_names() {
                 match slung::Team::open(name) {

@@ -467,10 +467,11 @@ fn task_plan(a: &PlanArgs, file: &InFile) -> Result<()> {
     }
     positive("--sample", a.sample)?;
     let settings = a.planner.settings()?;
+    let tracker = a.planner.tracker(a.track)?;
     let task = crate::inputs::task(file)?;
     let run = {
         let _busy = crate::progress::busy("searching the world, then optimising the path by collocation");
-        slung::pipeline::run_task(&task, &settings, a.track, None)
+        slung::pipeline::run_task(&task, &settings, tracker, None)
             .with_context(|| format!("--task {file}"))?
     };
     if a.json {

@@ -363,7 +363,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
             ),
             x: x.into(),
             y: "success rate (%)".into(),
-            log_log: false,
+            scale: slung_report::Scale::Linear,
         },
         &curves,
     )?;

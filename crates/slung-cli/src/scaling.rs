@@ -160,7 +160,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
             title: "Cost against team size (median wall time, one core)".into(),
             x: "quadrotors n".into(),
             y: "wall time (s)".into(),
-            log_log: true,
+            scale: slung_report::Scale::LogLog,
         },
         &curves,
     )?;

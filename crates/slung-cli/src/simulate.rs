@@ -262,6 +262,9 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         ));
     }
     let design = crate::inputs::design(a.controller, &team, &reference, &settings_design)?;
+    if flight.is_some() {
+        crate::inputs::warn_if_unstable("simulate", a.controller, &team, &reference, &settings_design);
+    }
     let controller = design.build();
     let design_note = design.note().map(str::to_string);
     let flown = truth.as_ref().unwrap_or(&team);

@@ -227,6 +227,15 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         attitude_tolerance_deg: a.attitude_tolerance,
     };
     let (reference, design) = recipe.design().context("designing the sweep's controller")?;
+    if recipe.settings.flight.is_some() {
+        crate::inputs::warn_if_unstable(
+            "sweep",
+            recipe.controller,
+            &recipe.team,
+            &reference,
+            &recipe.design_settings(),
+        );
+    }
     let (runs, shard) = match &a.shard {
         Some(spec) => {
             let (k, n) = parse_shard(spec)?;

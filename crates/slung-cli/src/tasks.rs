@@ -27,6 +27,11 @@ pub struct PlannerArgs {
     /// Collocation knots per second of motion.
     #[arg(long, default_value_t = 8.0)]
     pub knots_per_second: f64,
+    /// With --track: the controller that flies the plan, one of the registry's that
+    /// track (tvlqr, geometric, decoupled; dlqr and nmpc need the scenario's flight
+    /// conditions with a control rate).
+    #[arg(long, value_parser = crate::inputs::controller_kind())]
+    pub controller: Option<slung::ControllerKind>,
 }
 
 impl PlannerArgs {
@@ -37,6 +42,17 @@ impl PlannerArgs {
             || self.speed != 1.0
             || self.motion_duration.is_some()
             || self.knots_per_second != 8.0
+            || self.controller.is_some()
+    }
+
+    /// The controller that flies the plan with `track` (TVLQR by default); `--controller`
+    /// without `--track` is refused.
+    pub fn tracker(&self, track: bool) -> Result<Option<slung::ControllerKind>> {
+        match (track, self.controller) {
+            (false, Some(_)) => bail!("--controller picks the controller of --track: give --track too"),
+            (false, None) => Ok(None),
+            (true, c) => Ok(Some(c.unwrap_or(slung::ControllerKind::Tvlqr))),
+        }
     }
 
     /// The planner's settings, checked.
@@ -75,7 +91,7 @@ pub fn summary(task: &Task, run: &TaskRun) -> serde_json::Value {
     });
     if let Some(f) = &run.flight {
         out["tracking"] = json!({
-            "controller": "tvlqr",
+            "controller": f.controller.name(),
             "rms_load_error": f.rms_load_error,
             "goal_error": f.goal_error,
             "contacts": f.trace.contacts.iter().map(|c| c.to_string()).collect::<Vec<_>>(),
@@ -147,7 +163,8 @@ pub fn print(task: &Task, run: &TaskRun) {
     say!("  {}", slung::world::margin_line(s.tightest.as_ref(), s.margin));
     if let Some(f) = &run.flight {
         say!(
-            "  TVLQR tracking: load error RMS {:.2e} m, {:.3} m from the goal at the end, {} contact(s)",
+            "  {} tracking: load error RMS {:.2e} m, {:.3} m from the goal at the end, {} contact(s)",
+            f.controller.name(),
             f.rms_load_error,
             f.goal_error,
             f.trace.contacts.len()

@@ -411,18 +411,50 @@ pub(crate) fn moved(
     })
 }
 
+/// The planner's settings and the tracking controller of `plan_task` and `bench_task`.
+fn task_settings(
+    seed: u64,
+    max_samples: usize,
+    speed: f64,
+    duration: Option<f64>,
+    track: bool,
+    controller: Option<&str>,
+) -> PyResult<(slung::planner::PlanSettings, Option<slung::ControllerKind>)> {
+    let mut settings = slung::planner::PlanSettings::default();
+    settings.search.seed = seed;
+    settings.search.max_samples = max_samples;
+    settings.speed = speed;
+    settings.duration = duration;
+    settings.validate().map_err(value_error)?;
+    let tracker = match (track, controller) {
+        (false, Some(_)) => {
+            return Err(PyValueError::new_err(
+                "controller picks the controller that flies the plan: give track=True too",
+            ));
+        }
+        (false, None) => None,
+        (true, c) => Some(
+            c.map_or(Ok(slung::ControllerKind::Tvlqr), str::parse)
+                .map_err(value_error)?,
+        ),
+    };
+    Ok((settings, tracker))
+}
+
 /// Plans a task file (MODEL.md "Obstacles, clearance and tasks") from its start to a rest
 /// at its goal through its world, as `slung plan --task FILE`: a seeded search over the
 /// load's position and the formation, then a flatness plan through the path (or direct
-/// collocation when no flatness plan holds). With `track`, a solved plan is flown by TVLQR
-/// in the hybrid simulator. Returns `(plan, summary)`: the plan (a `Plan` or a
+/// collocation when no flatness plan holds). With `track`, a solved plan is flown in the
+/// hybrid simulator by `controller` (default `"tvlqr"`; any of the registry's that track).
+/// Returns `(plan, summary)`: the plan (a `Plan` or a
 /// `DircolSolution`) and a dict (`solved`, `failure`, `stage`, `duration`,
 /// `search_time`, `local_time`, `least_clearance`, `tightest`, `min_rotor_thrust`,
 /// `rotor_headroom`, `min_tension`, `energy`, `samples`, and with `track`
-/// `tracking_rms`, `goal_error`, `contacts`). Raises `ValueError` when no path is found
-/// (the message names the blocked passage) or a setting is out of range.
+/// `controller`, `tracking_rms`, `goal_error`, `contacts`). Raises `ValueError` when no
+/// path is found (the message names the blocked passage) or a setting is out of range.
 #[pyfunction]
-#[pyo3(signature = (task, seed=1, max_samples=100_000, speed=1.0, duration=None, track=false))]
+#[pyo3(signature = (task, seed=1, max_samples=100_000, speed=1.0, duration=None, track=false, controller=None))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn plan_task<'py>(
     py: Python<'py>,
     task: &str,
@@ -431,14 +463,11 @@ pub(crate) fn plan_task<'py>(
     speed: f64,
     duration: Option<f64>,
     track: bool,
+    controller: Option<&str>,
 ) -> PyResult<(PyObject, Bound<'py, PyDict>)> {
+    let (settings, tracker) = task_settings(seed, max_samples, speed, duration, track, controller)?;
     let task = slung::world::Task::open(task).map_err(value_error)?;
-    let mut settings = slung::planner::PlanSettings::default();
-    settings.search.seed = seed;
-    settings.search.max_samples = max_samples;
-    settings.speed = speed;
-    settings.duration = duration;
-    let run = crate::interruptible(py, || slung::pipeline::run_task(&task, &settings, track, None))?
+    let run = crate::interruptible(py, || slung::pipeline::run_task(&task, &settings, tracker, None))?
         .map_err(value_error)?;
     let s = &run.plan.summary;
     let d = PyDict::new(py);
@@ -456,6 +485,7 @@ pub(crate) fn plan_task<'py>(
     d.set_item("energy", s.energy)?;
     d.set_item("samples", run.plan.path.samples)?;
     if let Some(f) = &run.flight {
+        d.set_item("controller", f.controller.name())?;
         d.set_item("tracking_rms", f.rms_load_error)?;
         d.set_item("goal_error", f.goal_error)?;
         d.set_item(
@@ -477,4 +507,35 @@ pub(crate) fn plan_task<'py>(
         slung::planner::LocalPlan::Collocation(c) => Py::new(py, PyDircol { solution: *c })?.into_any(),
     };
     Ok((plan, d))
+}
+
+/// One task of the benchmark, as `slung bench-tasks` plans it: the task file planned (and
+/// flown with `track`) with these settings, returned as its row of the benchmark table
+/// (`TASK_TABLE_HEADER`'s columns; a task that cannot be planned has its error as the
+/// failure). Pure in its arguments but for the two time columns, so a Dask cluster runs
+/// one a future (`slung.distributed.bench_tasks`).
+#[pyfunction]
+#[pyo3(signature = (task, seed=1, max_samples=100_000, speed=1.0, duration=None, track=false, controller=None))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn bench_task(
+    py: Python<'_>,
+    task: &str,
+    seed: u64,
+    max_samples: usize,
+    speed: f64,
+    duration: Option<f64>,
+    track: bool,
+    controller: Option<&str>,
+) -> PyResult<String> {
+    let (settings, tracker) = task_settings(seed, max_samples, speed, duration, track, controller)?;
+    let path = std::path::Path::new(task);
+    let parsed = slung::world::Task::open(path).map_err(value_error)?;
+    let run = crate::interruptible(py, || {
+        slung::pipeline::run_task(&parsed, &settings, tracker, None)
+    })?;
+    Ok(slung::pipeline::task_row(
+        &slung::pipeline::task_name(path),
+        parsed.team.n(),
+        &run,
+    ))
 }

@@ -78,9 +78,6 @@ pub(crate) fn sweep_shard(
     if controller != "geometric" && gains.is_some() {
         return Err(PyValueError::new_err("gains are for controller=\"geometric\""));
     }
-    let gains = gains
-        .map(|text| GeometricGains::parse(text).map_err(value_error))
-        .transpose()?;
     let controller: ControllerKind = controller.parse().map_err(value_error)?;
     let flight_spec = match flight {
         Some(text) => Some(slung::model::FlightFile::parse(text).map_err(value_error)?),
@@ -90,6 +87,13 @@ pub(crate) fn sweep_shard(
         .map(|f| slung::flight::Flight::new(&f, &team))
         .transpose()
         .map_err(value_error)?;
+    // Absent keys are the gains designed for the loop, as `slung sweep --gains` takes them.
+    let base = flight.as_ref().map_or_else(GeometricGains::default, |f| {
+        GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
+    });
+    let gains = gains
+        .map(|text| GeometricGains::parse_over(text, base).map_err(value_error))
+        .transpose()?;
     let waypoints = waypoints
         .map(|w| slung::flatness::Waypoints::parse(w, team.n()))
         .transpose()

@@ -652,3 +652,50 @@ def test_plan_task_matches_the_cli():
     assert printed["energy"] == summary["energy"]
     with pytest.raises(ValueError, match="max samples must be"):
         slung.plan_task(str(task), max_samples=0)
+
+
+def test_dask_bench_tasks_is_the_cli_table(tmp_path):
+    # Two tasks, one a future on a LocalCluster: every column of the CLI's table but the
+    # two measured times, row for row.
+    distributed = pytest.importorskip("distributed")
+    import slung.distributed
+
+    data = REPO / "crates" / "slung" / "tests" / "data" / "dynobench"
+    only = ["empty_2robots", "window_2robots"]
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            table = slung.distributed.bench_tasks(client, data, only=only, track=True, out=tmp_path / "dask.csv")
+    assert (tmp_path / "dask.csv").read_text() == table
+    cli("bench-tasks", str(data), "--only", only[0], "--only", only[1], "--track", "--out", str(tmp_path / "cli.csv"))
+
+    def untimed(text):
+        rows = [r.split(",") for r in text.strip().split("\n")]
+        return [r[:3] + r[5:] for r in rows]
+
+    got, want = untimed(table), untimed((tmp_path / "cli.csv").read_text())
+    assert got[0] == slung.TASK_TABLE_HEADER.split(",")[:3] + slung.TASK_TABLE_HEADER.split(",")[5:]
+    assert len(got) == 3 and got == want
+    assert all(r[2] == "true" for r in got[1:])
+    with pytest.raises(ValueError, match="give track=True too"):
+        slung.bench_task(str(data / "empty_2robots.task.toml"), controller="geometric")
+
+
+def test_export_crazyflie_follows_the_plan(paper3):
+    # Each quadrotor's polynomials within 1 mm of the plan at 1 ms steps, ten times as
+    # fine as the export sampled it (the fit is checked at its samples only; this plan
+    # is smooth enough that between them it stays within the tolerance too).
+    plan = slung.plan(paper3, WAYPOINTS)
+    out = slung.export_crazyflie(plan, tolerance=1e-3)
+    assert len(out) == 3
+    lay = paper3.layout
+    for i, q in enumerate(out):
+        rows = [list(map(float, line.split(","))) for line in q["csv"].strip().split("\n")[1:]]
+        assert len(rows) == q["pieces"] <= 31 and q["max_error"] <= 1e-3
+        starts = np.cumsum([0.0] + [r[0] for r in rows])
+        for t in np.arange(plan.start, plan.end, 0.001):
+            k = min(np.searchsorted(starts, t - plan.start, side="right") - 1, len(rows) - 1)
+            tau = t - plan.start - starts[k]
+            got = [np.polyval(rows[k][1 + 8 * a : 9 + 8 * a][::-1], tau) for a in range(3)]
+            assert np.linalg.norm(np.array(got) - plan.state(t)[lay.quad_position(i)]) <= 1e-3
+    with pytest.raises(ValueError, match="trajectory memory holds 31"):
+        slung.export_crazyflie(plan, tolerance=1e-9)

@@ -31,13 +31,21 @@ def render() -> str:
            "shapes and types are in `python/slung/_slung.pyi`.", ""]
     out += [doc(slung), ""]
     classes = [n for n in slung.__all__ if inspect.isclass(getattr(slung, n))]
-    functions = [n for n in slung.__all__ if not inspect.isclass(getattr(slung, n))]
+    functions = [n for n in slung.__all__ if callable(getattr(slung, n)) and not inspect.isclass(getattr(slung, n))]
+    constants = [n for n in slung.__all__ if not callable(getattr(slung, n))]
+    if constants:
+        out += ["## Constants", ""]
+        for name in sorted(constants):
+            out += [f"- `{name}` = `{getattr(slung, name)!r}`"]
+        out += [""]
     out += ["## Functions", ""]
     for name in sorted(functions):
         f = getattr(slung, name)
         out += [f"### `{signature(name, f)}`", "", doc(f), ""]
     out += ["### `distributed.sweep(client, scenario='paper3', *, shards, out=None, threads=1, **settings)`", "",
             doc(slung.distributed.sweep), ""]
+    out += ["### `distributed.bench_tasks(client, directory, *, only=(), out=None, **settings)`", "",
+            doc(slung.distributed.bench_tasks), ""]
     out += ["## Experiments (`slung.experiments`)", "", doc(slung.experiments), ""]
     for name in sorted(slung.experiments.__all__):
         f = getattr(slung.experiments, name)

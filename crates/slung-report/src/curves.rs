@@ -25,19 +25,41 @@ pub struct Axes {
     pub x: String,
     /// Y label, with units.
     pub y: String,
-    /// Both axes logarithmic (for growth with team size).
-    pub log_log: bool,
+    /// The axes' scales.
+    pub scale: Scale,
+}
+
+/// How a curve plot's axes are scaled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scale {
+    /// Both linear.
+    Linear,
+    /// Both logarithmic (for growth with team size).
+    LogLog,
+    /// x linear, y logarithmic (for times spread over decades).
+    LogY,
 }
 
 fn err(e: impl std::fmt::Display) -> String {
     e.to_string()
 }
 
-fn bounds(curves: &[Curve], log: bool) -> ((f64, f64), (f64, f64)) {
+/// Whether a point can be drawn on the scale (finite, positive where logarithmic).
+fn drawable(p: &(f64, f64), scale: Scale) -> bool {
+    p.0.is_finite()
+        && p.1.is_finite()
+        && match scale {
+            Scale::Linear => true,
+            Scale::LogLog => p.0 > 0.0 && p.1 > 0.0,
+            Scale::LogY => p.1 > 0.0,
+        }
+}
+
+fn bounds(curves: &[Curve], scale: Scale) -> ((f64, f64), (f64, f64)) {
     let pts = curves
         .iter()
         .flat_map(|c| c.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite() && (!log || (p.0 > 0.0 && p.1 > 0.0)));
+        .filter(|p| drawable(p, scale));
     let (mut x0, mut x1, mut y0, mut y1) =
         (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for p in pts {
@@ -49,11 +71,11 @@ fn bounds(curves: &[Curve], log: bool) -> ((f64, f64), (f64, f64)) {
     if !x0.is_finite() {
         return ((1.0, 2.0), (1.0, 2.0));
     }
-    if log {
-        ((x0 / 1.2, x1 * 1.2), (y0 / 2.0, y1 * 2.0))
-    } else {
-        let (px, py) = (((x1 - x0) * 0.05).max(1e-9), ((y1 - y0) * 0.08).max(1e-3));
-        ((x0 - px, x1 + px), (y0 - py, y1 + py))
+    let (px, py) = (((x1 - x0) * 0.05).max(1e-9), ((y1 - y0) * 0.08).max(1e-3));
+    match scale {
+        Scale::LogLog => ((x0 / 1.2, x1 * 1.2), (y0 / 2.0, y1 * 2.0)),
+        Scale::LogY => ((x0 - px, x1 + px), (y0 / 2.0, y1 * 2.0)),
+        Scale::Linear => ((x0 - px, x1 + px), (y0 - py, y1 + py)),
     }
 }
 
@@ -83,9 +105,7 @@ macro_rules! draw_curves {
                 .points
                 .iter()
                 .copied()
-                .filter(|p| {
-                    p.0.is_finite() && p.1.is_finite() && (!$axes.log_log || (p.0 > 0.0 && p.1 > 0.0))
-                })
+                .filter(|p| drawable(p, $axes.scale))
                 .collect();
             chart
                 .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
@@ -106,11 +126,11 @@ fn draw<DB: DrawingBackend>(
     curves: &[Curve],
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(err)?;
-    let ((x0, x1), (y0, y1)) = bounds(curves, axes.log_log);
-    if axes.log_log {
-        draw_curves!(root, axes, curves, (x0..x1).log_scale(), (y0..y1).log_scale())
-    } else {
-        draw_curves!(root, axes, curves, x0..x1, y0..y1)
+    let ((x0, x1), (y0, y1)) = bounds(curves, axes.scale);
+    match axes.scale {
+        Scale::LogLog => draw_curves!(root, axes, curves, (x0..x1).log_scale(), (y0..y1).log_scale()),
+        Scale::LogY => draw_curves!(root, axes, curves, x0..x1, (y0..y1).log_scale()),
+        Scale::Linear => draw_curves!(root, axes, curves, x0..x1, y0..y1),
     }
 }
 

@@ -27,7 +27,7 @@ mod plots;
 mod replay;
 mod run;
 
-pub use curves::{Axes, Curve, write_curves};
+pub use curves::{Axes, Curve, Scale, write_curves};
 pub use index::{Report, ReportFiles, Section};
 pub use plots::{PlotFile, write_plots};
 pub use replay::{replay_html, write_replay};

@@ -1,5 +1,6 @@
 //! LQR benchmarks: linearisation, infinite-horizon synthesis and 10 s
-//! finite-horizon synthesis, n = 3 and 10. Run with `cargo bench -p slung --bench lqr`.
+//! finite-horizon synthesis, n = 3 and 10, and the loop check. Run with `cargo bench -p
+//! slung --bench lqr`.
 
 use divan::{Bencher, black_box};
 use slung::control::{LqrWeights, RiccatiMethod, RiccatiSettings, finite_horizon_lqr, lqr};
@@ -65,5 +66,23 @@ fn finite_horizon_10s_from_q_integrated(bencher: Bencher, n: usize) {
     };
     bencher.bench_local(|| {
         black_box(finite_horizon_lqr(&team, &eq.state, &eq.input, &w, Some(w.q.as_ref()), 10.0, &s).unwrap())
+    });
+}
+
+/// The loop check of the paper's LQR held at 100 Hz about paper3's formation (a stable
+/// loop): the radius only, and with the margins (extra delay, lowest rate, gain margin
+/// by bisection).
+#[divan::bench(args = [false, true], sample_count = 10)]
+fn loop_check(bencher: Bencher, margins: bool) {
+    let (team, eq, _) = setup(3);
+    let spec = slung::model::FlightFile::parse("[flight]\ncontrol_rate = 100.0\n").unwrap();
+    let settings = slung::registry::DesignSettings {
+        flight: Some(slung::flight::Flight::new(&spec, &team).unwrap()),
+        ..Default::default()
+    };
+    bencher.bench_local(|| {
+        black_box(
+            slung::loopcheck::check_loop(slung::ControllerKind::Lqr, &team, &eq, &settings, margins).unwrap(),
+        )
     });
 }

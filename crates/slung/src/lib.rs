@@ -22,11 +22,13 @@
 pub mod control;
 pub mod dynamics;
 pub mod equilibrium;
+pub mod export;
 pub mod flatness;
 pub mod flight;
 pub mod io;
 pub mod limits;
 pub mod linearize;
+pub mod loopcheck;
 pub mod math;
 pub mod model;
 pub mod mpc;

@@ -254,7 +254,8 @@ pub struct DesignSettings {
     pub flight: Option<Flight>,
     /// `dlqr`: integral action on the load's position with this weight.
     pub integral: Option<f64>,
-    /// `geometric`: its gains (default: the documented ones).
+    /// `geometric`: its gains (default: [`GeometricGains::for_loop`] of the flight
+    /// conditions, the documented defaults without them; `decoupled` takes those too).
     pub gains: Option<GeometricGains>,
     /// `nmpc`: its settings (default: [`NmpcSettings::default`]).
     pub nmpc: Option<NmpcSettings>,
@@ -282,7 +283,7 @@ enum Inner {
     DiscreteTv(Box<DiscreteTvlqr>, f64),
     Geometric(Arc<dyn Trajectory + Send + Sync>, GeometricGains),
     Nmpc(Arc<dyn Trajectory + Send + Sync>, Box<NmpcSettings>),
-    Decoupled(Arc<dyn Trajectory + Send + Sync>),
+    Decoupled(Arc<dyn Trajectory + Send + Sync>, GeometricGains),
 }
 
 impl Design {
@@ -346,9 +347,8 @@ impl Design {
             Inner::Geometric(r, gains) => Box::new(
                 GeometricController::new(team, r.clone(), *gains).expect("checked when it was designed"),
             ),
-            Inner::Decoupled(r) => Box::new(
-                DecoupledController::new(team, r.clone(), GeometricGains::default())
-                    .expect("checked when it was designed"),
+            Inner::Decoupled(r, gains) => Box::new(
+                DecoupledController::new(team, r.clone(), *gains).expect("checked when it was designed"),
             ),
             Inner::Nmpc(r, settings) => {
                 let m = Nmpc::new(team, r.clone(), settings.as_ref().clone())
@@ -404,6 +404,17 @@ fn refuse_what_cannot_take_effect(
         );
     }
     Ok(())
+}
+
+/// The geometric kinds' gains for the loop of `settings.flight`
+/// ([`GeometricGains::for_loop`]; the defaults without flight conditions).
+fn loop_gains(settings: &DesignSettings) -> GeometricGains {
+    settings
+        .flight
+        .as_ref()
+        .map_or_else(GeometricGains::default, |f| {
+            GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
+        })
 }
 
 /// Designs `kind` for `team` about `reference` with `settings`.
@@ -524,7 +535,7 @@ pub fn design(
             }
         }
         (K::Geometric, _) => {
-            let gains = settings.gains.unwrap_or_default();
+            let gains = settings.gains.unwrap_or_else(|| loop_gains(settings));
             GeometricController::new(team, reference.trajectory.clone(), gains)
                 .map_err(|e| refuse(e.to_string()))?;
             note = Some(
@@ -539,13 +550,14 @@ pub fn design(
             Inner::Nmpc(reference.trajectory.clone(), Box::new(s))
         }
         (K::Decoupled, _) => {
-            DecoupledController::new(team, reference.trajectory.clone(), GeometricGains::default())
+            let gains = loop_gains(settings);
+            DecoupledController::new(team, reference.trajectory.clone(), gains)
                 .map_err(|e| refuse(e.to_string()))?;
-            note = Some(
-                "decoupled: each quadrotor on its own SE(3) position loop (5 rad/s) with the reference's cable force fed forward; no load feedback"
-                    .into(),
-            );
-            Inner::Decoupled(reference.trajectory.clone())
+            note = Some(format!(
+                "decoupled: each quadrotor on its own SE(3) position loop ({} rad/s) with the reference's cable force fed forward; no load feedback",
+                Num(gains.quad_frequency)
+            ));
+            Inner::Decoupled(reference.trajectory.clone(), gains)
         }
         (K::Fhlqr, None) => unreachable!("refused above: fhlqr does not track"),
     };

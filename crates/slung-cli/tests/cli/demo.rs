@@ -11,8 +11,8 @@ fn demo_writes_its_results() {
     assert!(dir.join("flat_plan.csv").exists() && dir.join("flat_track.csv").exists());
     // One report, a section per experiment, each with a replay and plots.
     let index = std::fs::read_to_string(dir.join("index.html")).unwrap();
-    assert_eq!(index.matches("<section").count(), 9);
-    assert_eq!(index.matches("replay.html\" title=").count(), 9);
+    assert_eq!(index.matches("<section").count(), 10);
+    assert_eq!(index.matches("replay.html\" title=").count(), 10);
     assert!(index.contains("tracking_error.png"));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -82,4 +82,14 @@ fn demo_writes_its_results() {
             .ends_with("fault_count")
     );
     assert!(index.contains("cable 0 broke"));
+    // The window for three: the formation narrowed to pass the 0.4 m gap (each
+    // quadrotor's 0.1 m sphere within it), flown without contact to the goal, the
+    // replay drawing both walls.
+    assert!(num(&["window", "width_in_gap_m"]) < 0.2);
+    assert!(num(&["window", "least_clearance_m"]) >= 0.0);
+    assert_eq!(num(&["window", "contacts"]), 0.0);
+    assert!(num(&["window", "goal_error_m"]) < 0.05);
+    let replay = std::fs::read_to_string(dir.join("10-window/replay.html")).unwrap();
+    assert!(replay.contains("\"obstacles\":[{"));
+    assert_eq!(replay.matches("\"kind\":\"box\"").count(), 2);
 }

@@ -6,11 +6,13 @@ pub(crate) use std::path::{Path, PathBuf};
 pub(crate) use std::process::{Command, Output};
 
 mod architecture;
+mod check_loop;
 mod compare;
 mod demo;
 mod dircol;
 mod equilibrium;
 mod errors;
+mod export;
 mod hardening;
 mod lqr;
 mod minimal;

@@ -17,6 +17,7 @@ fn every_subcommand_runs_with_only_its_required_flags() {
     cmd("plan").ok();
     cmd("dircol").flag("--move 0.2 0 0").ok();
     cmd("sweep").arg("--runs", "2").ok();
+    cmd("check-loop").ok();
     cmd("report")
         .arg("--trace", dir.join("sim.csv"))
         .out(&dir.join("report"))

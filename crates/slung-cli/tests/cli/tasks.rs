@@ -55,6 +55,29 @@ fn a_task_is_planned_and_flown_clear_to_its_goal() {
     let last = rows.last().unwrap();
     assert!((last["load.x"] - 1.2).abs() < 1e-6 && last["load.vx"].abs() < 1e-6);
     assert!(read_table(&trace).len() > rows.len() / 2);
+    // Another controller of the registry flies the same plan.
+    let o = cmd("plan --json --track --controller decoupled")
+        .arg("--task", dynobench("empty_2robots.task.toml"))
+        .ok();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["tracking"]["controller"], "decoupled", "{s}");
+    assert!(s["tracking"]["goal_error"].as_f64().unwrap() <= 0.05, "{s}");
+    // The benchmark's table and plot for that task.
+    let (table, plots) = (d.join("table.csv"), d.join("plots"));
+    let o = cmd("bench-tasks --only empty_2robots")
+        .flag(&dynobench("").to_string_lossy())
+        .out(&table)
+        .arg("--plot", &plots)
+        .ok();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("1 of 1 solved"));
+    assert!(
+        std::fs::read_to_string(&table)
+            .unwrap()
+            .contains("\nempty_2robots,2,true,")
+    );
+    for ext in ["svg", "png"] {
+        assert!(plots.join(format!("tasks_planning_time.{ext}")).exists());
+    }
 }
 
 #[test]
@@ -103,9 +126,52 @@ fn flags_of_the_other_plan_mode_are_refused() {
         "{}",
         stderr(&o)
     );
+    let o = cmd("plan --controller geometric").arg("--task", &task).run();
+    assert!(stderr(&o).contains("give --track too"), "{}", stderr(&o));
     let o = cmd("plan --speed 0").arg("--task", &task).run();
     assert!(stderr(&o).contains("speed must be from"), "{}", stderr(&o));
     let empty = dir("none");
     let o = cmd("bench-tasks").flag(&empty.to_string_lossy()).run();
     assert!(stderr(&o).contains("holds no task file"), "{}", stderr(&o));
+}
+
+/// Same task, same seed: the same plan and the same flight, byte for byte, on one
+/// worker thread and on two.
+#[test]
+fn a_task_plan_is_the_same_on_any_thread_count() {
+    let d = dir("threads");
+    let path = |what: &str, threads: &str| d.join(format!("{what}{threads}.csv"));
+    // Both at once.
+    let runs: Vec<_> = ["1", "2"]
+        .iter()
+        .map(|threads| {
+            std::process::Command::new(env!("CARGO_BIN_EXE_slung"))
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["plan", "--track", "--task"])
+                .arg(dynobench("window_2robots.task.toml"))
+                .arg("--out")
+                .arg(path("plan", threads))
+                .arg("--trace-out")
+                .arg(path("trace", threads))
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for r in runs {
+        let o = r.wait_with_output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let files: Vec<(Vec<u8>, Vec<u8>)> = ["1", "2"]
+        .iter()
+        .map(|t| {
+            (
+                std::fs::read(path("plan", t)).unwrap(),
+                std::fs::read(path("trace", t)).unwrap(),
+            )
+        })
+        .collect();
+    assert!(files[0].0 == files[1].0, "the plans differ");
+    assert!(files[0].1 == files[1].1, "the flights differ");
 }

@@ -1,6 +1,7 @@
 """Sweeps on a Dask cluster: ``K`` shard tasks, gathered and merged exactly as
 ``slung sweep merge`` does, so the CSV is byte-identical to a single-machine
-``slung sweep`` with the same settings and seed.
+``slung sweep`` with the same settings and seed; and the task benchmark of
+``slung bench-tasks``, one task a future (``bench_tasks``).
 
 Any ``distributed.Client`` works (a ``LocalCluster``, SSH, Kubernetes, Slurm through
 dask-jobqueue). Workers need only this package installed; each task is a pure function
@@ -27,7 +28,9 @@ import functools
 import os
 from typing import Any
 
-from ._slung import merge_shards, sweep_shard
+from pathlib import Path
+
+from ._slung import TASK_TABLE_HEADER, bench_task, merge_shards, sweep_shard
 from .sweeps import write_atomically
 
 
@@ -54,4 +57,34 @@ def sweep(client, scenario: str = "paper3", *, shards: int, out: str | os.PathLi
     return csv
 
 
-__all__ = ["sweep"]
+def bench_tasks(client, directory: str | os.PathLike, *, only: tuple[str, ...] | list[str] = (),
+                out: str | os.PathLike | None = None, **settings: Any) -> str:
+    """The benchmark of ``slung bench-tasks DIR`` on ``client``: every task file of
+    ``directory`` (``*.task.toml``, in name order; with ``only``, those whose file name
+    contains one of its strings) planned, and flown with ``track=True``, one future a
+    task; returns the table (CSV, ``TASK_TABLE_HEADER``'s columns, one row a task in
+    name order) and writes it to ``out`` atomically.
+
+    ``settings`` are ``slung.bench_task``'s keywords (``seed``, ``max_samples``,
+    ``speed``, ``duration``, ``track``, ``controller``). Every column equals the CLI's
+    table for the same settings but ``search_s`` and ``local_s``, the measured times.
+    The workers read the task files: give a directory they all see.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise ValueError(f"{directory} is not a directory of task files")
+    files = sorted(p for p in directory.iterdir() if p.name.endswith(".task.toml")
+                   and (not only or any(o in p.name for o in only)))
+    if not files:
+        raise ValueError(f"{directory} holds no task file (*.task.toml)" + (" matching only" if only else ""))
+    task = functools.partial(bench_task, **settings)
+    futures = [client.submit(task, str(path.resolve()), key=f"slung-task-{path.name}-{os.getpid()}-{id(task)}",
+                             pure=False) for path in files]
+    rows = client.gather(futures)
+    table = TASK_TABLE_HEADER + "\n" + "".join(row + "\n" for row in rows)
+    if out is not None:
+        write_atomically(out, table)
+    return table
+
+
+__all__ = ["bench_tasks", "sweep"]

@@ -592,3 +592,111 @@ impl Controller for DiscreteTvlqrController {
         format!("discrete time-varying LQR at {} Hz", self.design.rate)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::LqrWeights;
+
+    fn m(v: f64) -> Mat<f64> {
+        Mat::from_fn(1, 1, |_, _| v)
+    }
+
+    /// paper3 at rest with every cable vertical: each quadrotor level above the load at
+    /// its stretched cable's length, carrying a third of the load's weight.
+    fn hover(team: &Team) -> (Vec<f64>, Vec<f64>) {
+        let lay = team.layout();
+        let (n, g) = (team.n(), team.gravity());
+        let tension = team.load().mass * g / n as f64;
+        let mut x = vec![0.0; lay.state_len()];
+        let mut u = vec![0.0; lay.input_len()];
+        for (i, (q, c)) in team.quads().iter().zip(team.cables()).enumerate() {
+            x[lay.quad_position(i).start + 2] = c.length + tension / c.stiffness;
+            x[lay.quad_quaternion(i).start] = 1.0;
+            u[4 * i..4 * i + 4].fill((q.mass * g + tension) / 4.0);
+        }
+        (x, u)
+    }
+
+    /// The relative residual of a scalar DARE away from its solution, by hand:
+    /// `(x - a^2 x + a^2 b^2 x^2 / (r + b^2 x) - q) / (|x| + a^2 |x| + |corr| + |q|)`.
+    #[test]
+    fn the_dare_residual_is_the_relative_one() {
+        let (a, b, q, r, x): (f64, f64, f64, f64, f64) = (1.2, 0.5, 2.0, 0.3, 7.0);
+        let corr = a * a * b * b * x * x / (r + b * b * x);
+        let want = (x - a * a * x + corr - q).abs() / (x + a * a * x + corr + q);
+        let got = dare_residual(
+            m(a).as_ref(),
+            m(b).as_ref(),
+            m(q).as_ref(),
+            m(r).as_ref(),
+            m(x).as_ref(),
+        );
+        assert!((got - want).abs() < 1e-15, "{got} vs {want}");
+    }
+
+    /// The pieces of held command between a measurement and control instant `k`: a
+    /// latency of one and a half periods is a half period of command `k - 2`, then a
+    /// whole one of `k - 1`; two whole periods are two whole commands; before the
+    /// latency has passed, the measurement is of `t = 0`.
+    #[test]
+    fn the_latency_is_cut_into_the_commands_held() {
+        assert_eq!(pieces(10, 100.0, 0.015), vec![(8, true), (9, false)]);
+        assert_eq!(pieces(10, 100.0, 0.02), vec![(8, false), (9, false)]);
+        assert_eq!(pieces(1, 100.0, 0.015), vec![(0, false)]);
+        assert_eq!(pieces(5, 100.0, 0.0), vec![]);
+    }
+
+    /// A rate that is not positive is refused by name; the controller's name says what
+    /// it predicts across.
+    #[test]
+    fn rates_and_names() {
+        let team = Team::open("paper3").unwrap();
+        let (x, u) = hover(&team);
+        let w = LqrWeights::paper(team.layout());
+        let err = dlqr(&team, &x, &u, &w, 0.0).unwrap_err();
+        assert!(err.to_string().contains("control rate must be positive"), "{err}");
+        let d = dlqr(&team, &x, &u, &w, 100.0).unwrap();
+        assert_eq!(
+            DiscreteLqrController::new(&d, &team, 0.0).name(),
+            "discrete LQR at 100 Hz"
+        );
+        assert!(
+            DiscreteLqrController::new(&d, &team, 0.01)
+                .name()
+                .contains("predicting across 0.01 s")
+        );
+    }
+
+    /// Integral action only integrates within `INTEGRAL_ZONE` of the equilibrium: from a
+    /// load 0.2 m off in x and in y (0.28 m in all), or in z, the commands stay the same
+    /// call after call; 5 cm off in x or in z they change as the integral grows.
+    #[test]
+    fn the_integral_winds_only_near_the_equilibrium() {
+        let team = Team::open("paper3").unwrap();
+        let lay = team.layout();
+        let (x0, u0) = hover(&team);
+        let w = LqrWeights::paper(lay);
+        let d = dlqr_integral(&team, &x0, &u0, &w, 100.0, 1e4).unwrap();
+        let commands = |dx: f64, dy: f64, dz: f64| {
+            let c = DiscreteLqrController::new(&d, &team, 0.0);
+            let mut x = x0.clone();
+            for (j, v) in [dx, dy, dz].into_iter().enumerate() {
+                x[lay.load_position().start + j] += v;
+            }
+            let mut u = vec![vec![0.0; lay.input_len()]; 3];
+            for (k, uk) in u.iter_mut().enumerate() {
+                c.control(k as f64 / 100.0, &x, uk);
+            }
+            u
+        };
+        for (dx, dy, dz) in [(0.2, 0.2, 0.0), (0.0, 0.0, 0.2)] {
+            let far = commands(dx, dy, dz);
+            assert_eq!(far[0], far[2], "{dx} {dy} {dz}");
+        }
+        for (dx, dy, dz) in [(0.05, 0.0, 0.0), (0.0, 0.0, 0.05)] {
+            let near = commands(dx, dy, dz);
+            assert_ne!(near[0], near[2], "{dx} {dy} {dz}");
+        }
+    }
+}

@@ -92,18 +92,78 @@ impl Default for GeometricGains {
     }
 }
 
+/// The most phase, in radians, that the loop's delay may cost at the attitude loop's
+/// frequency in [`GeometricGains::for_loop`] (0.5 rad, about 29 degrees).
+pub const LOOP_PHASE_BUDGET: f64 = 0.5;
+
 impl GeometricGains {
     /// Reads a `[geometric]` table (TOML); unknown keys are errors with their place.
-    /// The values are checked when a controller is built ([`GeometricController::new`]).
+    /// Absent keys take [`GeometricGains::default`]. The values are checked when a
+    /// controller is built ([`GeometricController::new`]).
     pub fn parse(text: &str) -> Result<Self, crate::model::ScenarioError> {
+        Self::parse_over(text, Self::default())
+    }
+
+    /// As [`GeometricGains::parse`], absent keys taken from `base` (the gains designed
+    /// for the loop, [`GeometricGains::for_loop`]).
+    pub fn parse_over(text: &str, base: Self) -> Result<Self, crate::model::ScenarioError> {
         #[derive(serde::Deserialize)]
         #[serde(deny_unknown_fields)]
         struct File {
-            geometric: GeometricGains,
+            geometric: Partial,
         }
-        toml::from_str::<File>(text)
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Partial {
+            load_frequency: Option<f64>,
+            load_damping: Option<f64>,
+            quad_frequency: Option<f64>,
+            quad_damping: Option<f64>,
+            attitude_frequency: Option<f64>,
+            attitude_damping: Option<f64>,
+            yaw_frequency: Option<f64>,
+            min_tension: Option<f64>,
+            max_tension: Option<f64>,
+        }
+        let p = toml::from_str::<File>(text)
             .map(|f| f.geometric)
-            .map_err(|e| crate::model::syntax(text, e))
+            .map_err(|e| crate::model::syntax(text, e))?;
+        Ok(Self {
+            load_frequency: p.load_frequency.unwrap_or(base.load_frequency),
+            load_damping: p.load_damping.unwrap_or(base.load_damping),
+            quad_frequency: p.quad_frequency.unwrap_or(base.quad_frequency),
+            quad_damping: p.quad_damping.unwrap_or(base.quad_damping),
+            attitude_frequency: p.attitude_frequency.unwrap_or(base.attitude_frequency),
+            attitude_damping: p.attitude_damping.unwrap_or(base.attitude_damping),
+            yaw_frequency: p.yaw_frequency.unwrap_or(base.yaw_frequency),
+            min_tension: p.min_tension.unwrap_or(base.min_tension),
+            max_tension: p.max_tension.or(base.max_tension),
+        })
+    }
+
+    /// The default gains for a loop with a control rate (Hz), a measurement latency (s)
+    /// and a motor time constant (s). The loop delays the attitude law's action by about
+    /// `τ = latency + 1 / (2 rate) + T_motor` (the zero-order hold counts for half a
+    /// period); at the attitude loop's frequency `ω` that costs `ω τ` of phase. The
+    /// attitude frequency is at most [`LOOP_PHASE_BUDGET`]` / τ`, and the other loops'
+    /// frequencies scale with it so that they stay as far below it as the defaults are
+    /// (5 and 12.5 times), yaw too; the damping ratios and tensions are the defaults'.
+    /// A loop fast enough for the default 25 rad/s (`τ` up to 20 ms) keeps the defaults.
+    pub fn for_loop(rate: Option<f64>, latency: f64, motor_time_constant: Option<f64>) -> Self {
+        let d = Self::default();
+        let tau = latency + rate.map_or(0.0, |r| 0.5 / r) + motor_time_constant.unwrap_or(0.0);
+        let scale = if tau > 0.0 {
+            (LOOP_PHASE_BUDGET / tau / d.attitude_frequency).min(1.0)
+        } else {
+            1.0
+        };
+        Self {
+            load_frequency: d.load_frequency * scale,
+            quad_frequency: d.quad_frequency * scale,
+            attitude_frequency: d.attitude_frequency * scale,
+            yaw_frequency: d.yaw_frequency * scale,
+            ..d
+        }
     }
 }
 

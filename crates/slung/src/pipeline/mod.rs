@@ -27,7 +27,9 @@ pub use sweep::{
     MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
     perturbed_start, run_seed, settling_time, shard_runs, sweep, sweep_csv, sweep_rows,
 };
-pub use tasks::{GOAL_TOLERANCE, TASK_TABLE_HEADER, TaskError, TaskFlight, TaskRun, run_task, task_row};
+pub use tasks::{
+    GOAL_TOLERANCE, TASK_TABLE_HEADER, TaskError, TaskFlight, TaskRun, run_task, task_name, task_row,
+};
 pub(crate) use tracking::Shifted;
 pub use tracking::{PlanTrack, PlanTrackRun, RigidCarry, RigidCarryRun, SlackInterval, slack_intervals};
 

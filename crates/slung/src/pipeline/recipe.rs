@@ -103,16 +103,20 @@ impl SweepRecipe {
         } else {
             Reference::hold(team, eq).map_err(|e| PipelineError::Settings(e.to_string()))?
         };
-        let settings = DesignSettings {
+        let d = design(self.controller, team, &reference, &self.design_settings())?;
+        Ok((reference, d))
+    }
+
+    /// The settings [`SweepRecipe::design`] designs the controller with.
+    pub fn design_settings(&self) -> DesignSettings {
+        DesignSettings {
             flight: self.settings.flight.clone(),
             integral: self.integral,
             gains: self.gains,
             nmpc: self.nmpc.clone(),
             horizon: (self.controller == ControllerKind::Fhlqr).then_some(self.settings.sim.t_final),
             ..DesignSettings::default()
-        };
-        let d = design(self.controller, team, &reference, &settings)?;
-        Ok((reference, d))
+        }
     }
 
     /// The CSV's comment lines (`shard` = `(k, n)` adds the shard's own line first).

@@ -1,9 +1,10 @@
-//! A task planned ([`crate::planner::plan_task`]) and its plan flown by TVLQR in the
-//! hybrid simulator, checked against the task's environment; and the benchmark: every
+//! A task planned ([`crate::planner::plan_task`]) and its plan flown by a tracking
+//! controller (TVLQR by default) in the hybrid simulator, checked against the task's environment; and the benchmark: every
 //! task of a directory, one row each.
 
 use super::{PipelineError, PlanTrack};
 use crate::planner::{LocalPlan, PlanError, PlanSettings, TaskPlan, plan_task};
+use crate::registry::ControllerKind;
 use crate::sim::Trace;
 use crate::world::Task;
 
@@ -24,8 +25,12 @@ pub struct TaskRun {
 /// A plan's tracked flight.
 #[derive(Clone, Debug)]
 pub struct TaskFlight {
+    /// The controller flown.
+    pub controller: ControllerKind,
     /// The run, with its clearances and contacts.
     pub trace: Trace,
+    /// The load's planned position at every sample of the trace (m), 3 per sample.
+    pub reference: Vec<f64>,
     /// RMS of the load's distance from the plan's (m).
     pub rms_load_error: f64,
     /// The load's distance from the task's goal at the end (m).
@@ -61,18 +66,31 @@ impl TaskRun {
     }
 }
 
-/// Plans `task` and, with `track`, flies a solved plan by TVLQR (the ideal simulator).
+/// Plans `task` and, with `track`, flies a solved plan by that controller of the
+/// registry (one that tracks: TVLQR, geometric, decoupled; dlqr and nmpc when the
+/// scenario's flight conditions give a control rate) in the scenario's flight
+/// conditions (the ideal simulator without them).
 pub fn run_task(
     task: &Task,
     settings: &PlanSettings,
-    track: bool,
+    track: Option<ControllerKind>,
     progress: Option<crate::opt::Progress>,
 ) -> Result<TaskRun, TaskError> {
     let plan = plan_task(task, settings, progress)?;
-    let flight = if track && plan.summary.solved {
+    let flight = if let Some(controller) = track.filter(|_| plan.summary.solved) {
         // TVLQR keeps its gains every 10 ms; a long plan of a large team keeps them
         // further apart so that they fit the stored-values limit (30 s per 10 ms).
-        let mut tracker = PlanTrack::default();
+        let flight = task
+            .flight
+            .as_ref()
+            .map(|spec| crate::flight::Flight::new(spec, &task.team))
+            .transpose()
+            .map_err(|e| PipelineError::Settings(format!("the scenario's flight conditions: {e}")))?;
+        let mut tracker = PlanTrack {
+            controller,
+            flight,
+            ..PlanTrack::default()
+        };
         let t = plan.summary.duration + tracker.settle;
         tracker.riccati.knot_dt *= (t / 30.0).ceil().max(1.0);
         let run = match &plan.local {
@@ -89,7 +107,9 @@ pub fn run_task(
             .sum::<f64>()
             .sqrt();
         Some(TaskFlight {
+            controller,
             trace,
+            reference: run.reference,
             rms_load_error: run.rms_load_error,
             goal_error,
         })
@@ -113,6 +133,13 @@ pub enum TaskError {
 /// The benchmark table's header.
 pub const TASK_TABLE_HEADER: &str =
     "task,n,solved,search_s,local_s,duration_s,least_clearance,tracking_rms,goal_error,energy,failure";
+
+/// A task's name in the benchmark table: its file name without `.task.toml`.
+pub fn task_name(path: &std::path::Path) -> String {
+    path.file_name()
+        .map(|n| n.to_string_lossy().trim_end_matches(".task.toml").to_string())
+        .unwrap_or_default()
+}
 
 /// One row of the benchmark table (a task that could not be planned has its error as
 /// the failure, the other fields empty).

@@ -11,8 +11,9 @@ use crate::registry::{ControllerKind, DesignSettings, Reference, design};
 use crate::sim::{CableState, SimSettings, Trace};
 use crate::trajectory::Trajectory;
 
-/// Tracking a plan (flatness, collocation or any [`Trajectory`]) with time-varying LQR in
-/// the hybrid simulator, as in the paper's Fig. 6 experiment.
+/// Tracking a plan (flatness, collocation or any [`Trajectory`]) in the hybrid
+/// simulator, by time-varying LQR as in the paper's Fig. 6 experiment or by another
+/// tracking controller of the registry.
 #[derive(Clone, Debug)]
 pub struct PlanTrack {
     /// Simulation settings; `t_final` is ignored (the run lasts the plan plus `settle`).
@@ -28,6 +29,9 @@ pub struct PlanTrack {
     /// With a control rate in `flight`: fly the discrete time-varying LQR on that grid
     /// ([`crate::control::discrete::DiscreteTvlqrController`]) instead of the continuous gains held.
     pub discrete: bool,
+    /// The controller flown (default TVLQR; any kind that tracks, designed with the
+    /// flight conditions and its defaults). The run's `design` is TVLQR's either way.
+    pub controller: ControllerKind,
 }
 
 impl Default for PlanTrack {
@@ -43,6 +47,7 @@ impl Default for PlanTrack {
             settle: 1.0,
             flight: None,
             discrete: false,
+            controller: ControllerKind::Tvlqr,
         }
     }
 }
@@ -133,14 +138,16 @@ impl PlanTrack {
             ..self.settings.clone()
         };
         let rate = self.flight.as_ref().and_then(|f| f.control_rate);
-        let flown = if self.discrete && rate.is_some() {
-            let digital = DesignSettings {
-                flight: self.flight.clone(),
-                ..settings
-            };
-            design(ControllerKind::Dlqr, team, &reference, &digital)?
-        } else {
-            tracking.clone()
+        let digital = DesignSettings {
+            flight: self.flight.clone(),
+            ..settings
+        };
+        let flown = match self.controller {
+            ControllerKind::Tvlqr if self.discrete && rate.is_some() => {
+                design(ControllerKind::Dlqr, team, &reference, &digital)?
+            }
+            ControllerKind::Tvlqr => tracking.clone(),
+            kind => design(kind, team, &reference, &digital)?,
         };
         // The simulator starts at t = 0; the plan's clock is shifted onto it.
         let controller = Shifted {

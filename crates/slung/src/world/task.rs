@@ -162,6 +162,14 @@ impl Task {
         Ok(task)
     }
 
+    /// The task in `environment` instead of its own (for a world built in memory),
+    /// checked again: the start and goal must be clear of it by the margin.
+    pub fn in_environment(self, environment: Environment) -> Result<Self, WorldError> {
+        let task = Task { environment, ..self };
+        task.check_clear()?;
+        Ok(task)
+    }
+
     /// The start (and a goal with its formation) must be clear by the margin; a goal's
     /// load must lie inside the bounds and outside every obstacle.
     fn check_clear(&self) -> Result<(), WorldError> {

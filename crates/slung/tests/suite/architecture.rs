@@ -18,6 +18,7 @@ const ORDER: &[&str] = &[
     "opt",
     "equilibrium",
     "world",
+    "export",
     "poly",
     "flatness",
     "trajopt",
@@ -26,6 +27,7 @@ const ORDER: &[&str] = &[
     "sim",
     "flight",
     "registry",
+    "loopcheck",
     "pipeline",
 ];
 

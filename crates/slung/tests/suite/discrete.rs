@@ -11,7 +11,7 @@ use slung::pipeline::{LqrCatch, PlanTrack};
 use slung::trajectory::SampledTrajectory;
 use slung::{Controller, Equilibrium, Team};
 
-use crate::flight::{dropped, flight, paper3, settings};
+use crate::flight::{dropped, final_load_error, flight, paper3, settings};
 
 /// The zero-order hold of a double integrator is `Φ = [[1, h], [0, 1]]`,
 /// `Γ = [h^2 / 2, h]`; of `x' = -a x + u`, `Φ = e^{-a h}`, `Γ = (1 - e^{-a h}) / a`.
@@ -99,12 +99,7 @@ fn discrete_lqr_solves_its_dare_and_tends_to_the_continuous_design() {
 
 fn catch_error(team: &Team, eq: &Equilibrium, c: &dyn Controller, f: &Flight) -> f64 {
     let trace = fly(team, c, &dropped(team, eq), &settings(10.0, 0.01), f, None).unwrap();
-    let x = trace.final_state();
-    team.layout()
-        .load_position()
-        .map(|j| (x[j] - eq.state[j]).powi(2))
-        .sum::<f64>()
-        .sqrt()
+    final_load_error(team, eq, &trace)
 }
 
 /// Where the continuous design stops stabilising the Fig. 4 catch, the discrete one
@@ -264,12 +259,7 @@ fn the_held_continuous_gain_loses_stability_where_the_sampled_loop_says() {
             None,
         )
         .unwrap();
-        let x = t.final_state();
-        team.layout()
-            .load_position()
-            .map(|j| (x[j] - eq.state[j]).powi(2))
-            .sum::<f64>()
-            .sqrt()
+        final_load_error(&team, &eq, &t)
     };
     assert!(error(76.0) < 1e-6, "{}", error(76.0));
     assert!(error(73.0) > 1e-3, "{}", error(73.0));

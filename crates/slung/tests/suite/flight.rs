@@ -39,6 +39,16 @@ pub(crate) fn dropped(team: &Team, eq: &Equilibrium) -> Vec<f64> {
     x
 }
 
+/// The load's distance from the equilibrium at the end of a run (m).
+pub(crate) fn final_load_error(team: &Team, eq: &Equilibrium, trace: &slung::sim::Trace) -> f64 {
+    let x = trace.final_state();
+    team.layout()
+        .load_position()
+        .map(|j| (x[j] - eq.state[j]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
 /// Records every call (time and the state it was given), then acts as `inner`.
 struct Recorder<C> {
     inner: C,
@@ -633,4 +643,56 @@ fn a_rigid_load_is_measured_with_noise_on_its_attitude_and_rate() {
     let (sa, sw) = ((sa / count).sqrt(), (sw / count).sqrt());
     assert!((sa / 0.01 - 1.0).abs() < 0.2, "{sa}");
     assert!((sw / 0.02 - 1.0).abs() < 0.2, "{sw}");
+}
+
+/// `Noise::scaled` multiplies every standard deviation; a gusty run too long for its
+/// knots is refused naming `t_final` (a calm one of the same length is not refused for
+/// knots), and a latency as long as the run is refused; drag on the load alone, with
+/// none on the quadrotors, pushes it downwind.
+#[test]
+fn noise_scaling_gust_knots_and_drag_on_the_load_alone() {
+    use slung::flight::Noise;
+    let n = Noise::EXAMPLE.scaled(2.5);
+    let e = Noise::EXAMPLE;
+    assert_eq!(
+        [n.position, n.attitude, n.velocity, n.rate],
+        [2.5 * e.position, 2.5 * e.attitude, 2.5 * e.velocity, 2.5 * e.rate]
+    );
+    let (team, eq) = paper3();
+    let gusty = flight(
+        &team,
+        "[flight.wind]\nmean = [1.0, 0.0, 0.0]\ngust = 0.5\ngust_time = 2.0\nquadrotor_drag = 0.02\n",
+    );
+    let long = SimSettings {
+        t_final: 1e12,
+        ..settings(1.0, 0.01)
+    };
+    let err = gusty.check(&team, &long).unwrap_err().to_string();
+    assert!(err.contains("t_final") && err.contains("gust knots"), "{err}");
+    let calm = flight(
+        &team,
+        "[flight.wind]\nmean = [1.0, 0.0, 0.0]\nquadrotor_drag = 0.02\n",
+    );
+    if let Err(e) = calm.check(&team, &long) {
+        assert!(!e.to_string().contains("gust knots"), "{e}");
+    }
+    // A latency as long as the run: no command would arrive.
+    let late = flight(&team, "control_rate = 100.0\nlatency = 0.5\n");
+    let err = late.check(&team, &settings(0.3, 0.01)).unwrap_err().to_string();
+    assert!(err.contains("as long as the run"), "{err}");
+    assert!(late.check(&team, &settings(1.0, 0.01)).is_ok());
+    // Hover thrusts held, a 3 m/s wind, drag only on the load: it drifts downwind.
+    let load_only = flight(&team, "[flight.wind]\nmean = [3.0, 0.0, 0.0]\nload_drag = 0.05\n");
+    let t = fly(
+        &team,
+        &eq.hover(),
+        &eq.state,
+        &settings(1.0, 0.01),
+        &load_only,
+        None,
+    )
+    .unwrap();
+    let x = team.layout().load_position().start;
+    let moved = t.final_state()[x] - eq.state[x];
+    assert!(moved > 1e-3, "the load moved {moved} m");
 }

@@ -402,3 +402,52 @@ fn gains_beyond_any_vehicle_are_refused() {
     };
     assert_eq!(build(at_limit), Ok(()));
 }
+
+/// Gains files: the keys given are read, the absent ones taken from the base (the
+/// defaults, or the loop's); the loop's gains scale every frequency of the defaults by
+/// one factor, `0.5 / τ / 25` with `τ = latency + 1 / (2 rate) + T_motor`, and keep
+/// their damping ratios and tensions.
+#[test]
+fn gains_files_and_the_loops_gains() {
+    let text = "[geometric]\nload_frequency = 1.5\nyaw_frequency = 3.0\nmin_tension = 0.1\n";
+    let g = GeometricGains::parse(text).unwrap();
+    let d = GeometricGains::default();
+    assert_eq!(
+        (g.load_frequency, g.yaw_frequency, g.min_tension),
+        (1.5, 3.0, 0.1)
+    );
+    assert_eq!(
+        (g.quad_frequency, g.attitude_frequency),
+        (d.quad_frequency, d.attitude_frequency)
+    );
+    let base = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02));
+    let over = GeometricGains::parse_over(text, base).unwrap();
+    assert_eq!((over.load_frequency, over.yaw_frequency), (1.5, 3.0));
+    assert_eq!(over.attitude_frequency, base.attitude_frequency);
+    assert!(GeometricGains::parse("[geometric]\nload_freq = 1.0\n").is_err());
+    let scale = 0.5 / 0.035 / d.attitude_frequency;
+    for (got, default) in [
+        (base.load_frequency, d.load_frequency),
+        (base.quad_frequency, d.quad_frequency),
+        (base.attitude_frequency, d.attitude_frequency),
+        (base.yaw_frequency, d.yaw_frequency),
+    ] {
+        assert!(
+            (got - default * scale).abs() < 1e-12,
+            "{got} vs {}",
+            default * scale
+        );
+    }
+    assert_eq!(
+        (
+            base.load_damping,
+            base.quad_damping,
+            base.attitude_damping,
+            base.min_tension
+        ),
+        (d.load_damping, d.quad_damping, d.attitude_damping, d.min_tension)
+    );
+    // A loop fast enough keeps the defaults; no rate and no lag too.
+    assert_eq!(GeometricGains::for_loop(Some(200.0), 0.005, None), d);
+    assert_eq!(GeometricGains::for_loop(None, 0.0, None), d);
+}

@@ -15,6 +15,7 @@ mod geometric;
 mod hardening;
 mod integrators;
 mod interior_point;
+mod loopcheck;
 mod lqr;
 mod mpc;
 mod ocp_qp;

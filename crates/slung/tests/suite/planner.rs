@@ -200,3 +200,46 @@ fn two_robots_past_a_post_end_to_end() {
             < 0.0
     );
 }
+
+/// box4 through a door 2.10 m wide (`scenarios/tasks/box4_door.task.toml`): at rest the
+/// team is 2.25 m across along the box's long side, which starts and ends across the
+/// door, so the door is passed only turned. The search turns the box where it crosses
+/// the wall (by about 20 degrees: the quadrotors farthest out are then off the wall's
+/// plane); the collocation keeps every clearance at every millisecond; TVLQR flies it
+/// without contact to within the benchmark's tolerance of the goal.
+#[test]
+fn rigid_box_turns_to_pass_a_door() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/tasks/box4_door.task.toml");
+    let task = Task::open(path).unwrap();
+    let f = Formation::new(&task.team, &task.start);
+    // Unturned in the doorway, the team hits the door's posts; a quarter turn clears them.
+    let mut door = Configuration::at([0.0, 0.0, 0.0]);
+    assert!(f.clearance(&task.environment, &door).unwrap() < 0.0);
+    door.heading = std::f64::consts::FRAC_PI_2;
+    assert!(f.clearance(&task.environment, &door).unwrap() > 0.05);
+
+    let settings = PlanSettings::default();
+    let run = slung::pipeline::run_task(&task, &settings, Some(slung::ControllerKind::Tvlqr), None).unwrap();
+    let s = &run.plan.summary;
+    assert!(run.solved(), "{:?}", run.failure());
+    assert!(s.tightest.unwrap().clearance.value >= 0.0);
+    // The global path turns the box where the load crosses the wall's plane y = 0: the
+    // same configuration unturned would hit a post.
+    let global = &run.plan.path.configurations;
+    let mut crossed = false;
+    for w in global.windows(2) {
+        let (a, b) = (w[0].load[1], w[1].load[1]);
+        if a * b <= 0.0 && a != b {
+            let c = w[0].lerp(&w[1], -a / (b - a));
+            assert!(f.clearance(&task.environment, &c).unwrap() >= task.margin);
+            let unturned = Configuration { heading: 0.0, ..c };
+            assert!(f.clearance(&task.environment, &unturned).unwrap() < 0.0);
+            crossed = true;
+        }
+    }
+    assert!(crossed, "the path never crosses the wall");
+    let flight = run.flight.as_ref().unwrap();
+    assert!(flight.trace.contacts.is_empty());
+    assert!(flight.goal_error <= slung::pipeline::GOAL_TOLERANCE);
+}

@@ -1,0 +1,84 @@
+//! `slung check-loop`: whether a controller holds its equilibrium in the loop it flies
+//! in (the control rate, latency and motor lag of the flight conditions), from the
+//! linearisation, with the margins that matter.
+
+use crate::inputs::{DesignArgs, controller_kind, equilibrium};
+use crate::paths::{InFile, Spec};
+use anyhow::{Context, Result};
+use serde_json::json;
+use slung::ControllerKind;
+use slung::loopcheck::{LoopCheck, check_loop};
+
+#[derive(clap::Args)]
+pub struct CheckLoopArgs {
+    /// Built-in scenario name (see `slung scenarios`) or a scenario TOML file.
+    #[arg(long, default_value = "paper3")]
+    scenario: Spec,
+    /// The equilibrium: `solve` (the paper's program), `formation` (closed form, see
+    /// --cable-angle) or a JSON file with `state` and `input`.
+    #[arg(long, default_value = "solve")]
+    equilibrium: Spec,
+    /// Cable angle from vertical of the closed-form formation (degrees; default 30,
+    /// with `--equilibrium formation` only).
+    #[arg(long)]
+    cable_angle: Option<f64>,
+    /// The controller (any of the registry's that holds an equilibrium but the NMPC).
+    #[arg(long, default_value = "lqr", value_parser = controller_kind())]
+    controller: ControllerKind,
+    /// Flight conditions (MODEL.md "Flight conditions"); their control rate, latency and
+    /// motor time constant make the loop (noise, wind and faults do not enter it).
+    /// Default: the scenario's `[flight]`, else the ideal continuous loop.
+    #[arg(long)]
+    flight: Option<InFile>,
+    #[command(flatten)]
+    design: DesignArgs,
+    /// Print the result as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The check as JSON.
+pub fn check_json(c: &LoopCheck) -> serde_json::Value {
+    json!({
+        "controller": c.kind.name(),
+        "control_rate": c.rate,
+        "latency": c.latency,
+        "motor_time_constant": c.motor_time_constant,
+        "spectral_radius": c.spectral_radius,
+        "stable": c.stable,
+        "mode": {
+            "radius": c.mode.radius,
+            "frequency": c.mode.frequency,
+            "blocks": c.mode.blocks.iter().map(|(b, s)| json!({"block": b, "share": s})).collect::<Vec<_>>(),
+        },
+        "extra_delay": c.extra_delay,
+        "min_rate": c.min_rate,
+        "gain_margin": c.gain_margin,
+    })
+}
+
+pub fn check_loop_cmd(a: &CheckLoopArgs) -> Result<()> {
+    let team = crate::inputs::team(&a.scenario)?;
+    let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
+    let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
+    let settings = a.design.settings(a.controller, &team, flight.as_ref())?;
+    let c = {
+        let _busy = crate::progress::busy("linearising the loop and searching its margins");
+        check_loop(a.controller, &team, &eq, &settings, true)
+            .with_context(|| format!("--controller {}", a.controller))?
+    };
+    if a.json {
+        say!("{}", serde_json::to_string_pretty(&check_json(&c))?);
+    } else {
+        say!("{}: {c}", team.name());
+    }
+    if c.stable {
+        Ok(())
+    } else {
+        Err(crate::RunFailed(format!(
+            "the {} loop is unstable: spectral radius {:.6}",
+            c.kind, c.spectral_radius
+        ))
+        .into())
+    }
+}

@@ -1,0 +1,55 @@
+//! `check-loop`: the outdoor loop called unstable for the LQR held (exit 3, the mode
+//! named) and stable for the discrete LQR with its margins; `simulate` warns before
+//! flying an unstable loop and not before the geometric cascade's gains designed for it;
+//! the NMPC is refused with the reason.
+
+use crate::*;
+
+fn outdoor() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/flight/outdoor.toml")
+}
+
+#[test]
+fn the_outdoor_loop_is_checked_per_controller() {
+    let o = cmd("check-loop --controller lqr")
+        .arg("--flight", outdoor())
+        .run();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(3), "{out}{}", stderr(&o));
+    assert!(out.contains("UNSTABLE") && out.contains("body rate"), "{out}");
+    assert!(stderr(&o).contains("the lqr loop is unstable"), "{}", stderr(&o));
+
+    let o = cmd("check-loop --controller dlqr --json")
+        .arg("--flight", outdoor())
+        .ok();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["stable"], true, "{s}");
+    assert_eq!(s["control_rate"], 100.0);
+    assert!(s["spectral_radius"].as_f64().unwrap() < 1.0);
+    // It predicts across its 10 ms; a few more milliseconds break it.
+    let extra = s["extra_delay"].as_f64().unwrap();
+    assert!(extra > 0.0 && extra < 0.05, "{s}");
+    let [lo, hi] = [0, 1].map(|k| s["gain_margin"][k].as_f64().unwrap());
+    assert!(lo < 1.0 && hi > 1.0, "{s}");
+
+    let o = cmd("simulate --controller lqr --t-final 0.5")
+        .arg("--flight", outdoor())
+        .out(&tmp("unstable.csv"))
+        .ok();
+    assert!(
+        stderr(&o).contains("warning: simulate: the loop check finds lqr UNSTABLE"),
+        "{}",
+        stderr(&o)
+    );
+    // The geometric cascade's gains are designed for the loop: stable, no warning.
+    let o = cmd("simulate --controller geometric --t-final 0.5")
+        .arg("--flight", outdoor())
+        .out(&tmp("stable.csv"))
+        .ok();
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+    let o = cmd("check-loop --controller nmpc")
+        .arg("--flight", outdoor())
+        .run();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("cannot linearise nmpc"), "{}", stderr(&o));
+}

@@ -1,0 +1,623 @@
+//! The loop check: whether a controller of the registry holds its equilibrium in the
+//! loop it flies in, decided from the linearisation before anything is flown.
+//!
+//! About the equilibrium the team is `dδ/dt = A δ + B w` in the error state
+//! ([`crate::linearize`]); with a motor time constant `T` the rotor thrusts `w` are
+//! states too, `dw/dt = (v - w) / T`, driven by the commands `v`. Without a control rate
+//! the law is continuous, `v = u_n - K δ`, and the loop is stable when every eigenvalue of
+//! its matrix has a negative real part. With a rate `1/h` and a latency `τ = d h + τ'`
+//! (`0 <= τ' < h`) the command of instant `k` is computed from the state measured at
+//! `s_k = t_k - τ` and held from `t_k` over one period, as [`crate::flight::fly`] does.
+//! On the grid of measurement instants the plant's state `p` obeys
+//!
+//! `p(s_{k+1}) = Φ(h) p(s_k) + Φ(h - τ') Γ(τ') v_{k-d-1} + Γ(h - τ') v_{k-d}`
+//!
+//! (`Φ`, `Γ` the zero-order hold of the plant over the given time), so the sampled
+//! closed loop is linear in `[p(s_k), v_{k-1}, ..., v_{k-d-1}]` (and the discrete LQR's
+//! integral, when it has one) and stable when its spectral radius is below 1.
+//!
+//! A static law (`lqr`, `fhlqr` about an equilibrium, `geometric`, `decoupled`, the open
+//! loop ones) is linearised by central differences of its command in the error state
+//! (retracted onto the state as the simulator's states are); the discrete LQR is written
+//! from its design: its prediction across the latency with the model it was designed on
+//! (which knows no motor lag) and its integral. The NMPC is not a static law of the
+//! measurement (it warm-starts from its previous step): it is refused, to be checked by
+//! simulation.
+//!
+//! The margins are found on the same matrices: the largest extra delay the loop
+//! tolerates (the delay doubled from 0.5 ms until the loop breaks, then bisected), the
+//! lowest control rate (the design made again at each rate, bisected on a log scale
+//! between 1 Hz and the flight's rate), and the range of gains `g` on the command's
+//! deviation `v - u_n` that keep it stable. Each bisection assumes one crossing.
+//!
+//! ```
+//! use slung::{Team, ControllerKind, symmetric_formation};
+//! use slung::registry::DesignSettings;
+//! let team = Team::open("paper3").unwrap();
+//! let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+//! let mut flight = slung::flight::Flight::default();
+//! flight.control_rate = Some(100.0);
+//! let settings = DesignSettings { flight: Some(flight), ..DesignSettings::default() };
+//! let c = slung::loopcheck::check_loop(ControllerKind::Lqr, &team, &eq, &settings, true).unwrap();
+//! assert!(c.stable && c.spectral_radius < 1.0);
+//! ```
+
+use crate::control::discrete::zoh;
+use crate::dynamics::Layout;
+use crate::equilibrium::Equilibrium;
+use crate::linearize::linearize;
+use crate::model::Team;
+use crate::registry::{ControllerKind, Design, DesignSettings, Reference, RegistryError, design};
+use faer::Mat;
+
+/// Central-difference step of a static law's linearisation (error-state units).
+const STEP: f64 = 1e-6;
+
+/// Delays beyond this are not searched (s).
+pub const MAX_EXTRA_DELAY: f64 = 1.0;
+
+/// The lowest control rate searched (Hz).
+pub const MIN_SEARCHED_RATE: f64 = 1.0;
+
+/// Gains beyond this factor either way are not searched.
+pub const MAX_GAIN: f64 = 100.0;
+
+/// What the loop check found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopCheck {
+    /// The controller.
+    pub kind: ControllerKind,
+    /// The loop: `None` for a continuous law, else the control rate (Hz).
+    pub rate: Option<f64>,
+    /// The latency (s) and the motor time constant (s, when the rotors lag).
+    pub latency: f64,
+    /// See [`LoopCheck::latency`].
+    pub motor_time_constant: Option<f64>,
+    /// The sampled loop's spectral radius, or for a continuous law `exp` of its
+    /// spectral abscissa over 1 ms (below 1 exactly when every real part is negative).
+    pub spectral_radius: f64,
+    /// Whether the loop is stable (the radius below `1 - 1e-9`).
+    pub stable: bool,
+    /// The least stable mode: its frequency (Hz) and the error-state blocks it moves
+    /// most, largest first.
+    pub mode: Mode,
+    /// The largest delay the loop tolerates beyond its latency (s; [`MAX_EXTRA_DELAY`]
+    /// when it holds up to that); `None` when unstable, continuous or not asked.
+    pub extra_delay: Option<f64>,
+    /// The lowest control rate (Hz) at which the design made for that rate holds, at
+    /// the same latency and motors ([`MIN_SEARCHED_RATE`] when it holds there too); `None` when unstable, continuous or not asked.
+    pub min_rate: Option<f64>,
+    /// The gains on the command's deviation from the equilibrium's between which the
+    /// loop holds (1 inside when stable); `None` when unstable or not asked.
+    pub gain_margin: Option<[f64; 2]>,
+}
+
+/// A mode of the closed loop.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mode {
+    /// `|λ|` (sampled) or `exp(Re λ · 1 ms)` (continuous).
+    pub radius: f64,
+    /// Its frequency (Hz; 0 for a real mode).
+    pub frequency: f64,
+    /// The blocks of the error state and the rotor thrusts it moves most (their share of
+    /// the eigenvector's plant part), largest first, at most three.
+    pub blocks: Vec<(String, f64)>,
+}
+
+impl std::fmt::Display for LoopCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use crate::numfmt::Num;
+        let lp = match self.rate {
+            None => "continuous law".to_string(),
+            Some(r) => format!("{} Hz, latency {} ms", Num(r), Num(self.latency * 1e3)),
+        };
+        let motors = self.motor_time_constant.map_or("ideal rotors".to_string(), |t| {
+            format!("motors {} ms", Num(t * 1e3))
+        });
+        writeln!(
+            f,
+            "{} ({lp}, {motors}): spectral radius {:.6}: {}",
+            self.kind,
+            self.spectral_radius,
+            if self.stable { "stable" } else { "UNSTABLE" }
+        )?;
+        let blocks: Vec<String> = self
+            .mode
+            .blocks
+            .iter()
+            .map(|(b, s)| format!("{b} {:.0} %", 100.0 * s))
+            .collect();
+        write!(
+            f,
+            "  least stable mode: radius {:.6}, {:.2} Hz, moving {}",
+            self.mode.radius,
+            self.mode.frequency,
+            blocks.join(", ")
+        )?;
+        if let Some(d) = self.extra_delay {
+            write!(
+                f,
+                "\n  extra delay tolerated: {}{:.2} ms",
+                if d >= MAX_EXTRA_DELAY { "at least " } else { "" },
+                d * 1e3
+            )?;
+        }
+        if let Some(r) = self.min_rate {
+            if r <= MIN_SEARCHED_RATE {
+                write!(
+                    f,
+                    "\n  lowest control rate (designed for it): at most {r:.2} Hz (the lowest searched)"
+                )?;
+            } else {
+                write!(f, "\n  lowest control rate (designed for it): {r:.2} Hz")?;
+            }
+        }
+        if let Some([lo, hi]) = self.gain_margin {
+            write!(
+                f,
+                "\n  gain margin on the thrust commands: x{lo:.3} .. x{hi:.3}{}",
+                if hi >= MAX_GAIN { " (or more)" } else { "" }
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Why a loop could not be checked.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopError {
+    /// The controller could not be designed.
+    #[error(transparent)]
+    Design(#[from] RegistryError),
+    /// A kind the check cannot linearise.
+    #[error("the loop check cannot linearise {0}: {1}")]
+    Unsupported(ControllerKind, &'static str),
+    /// The equilibrium is not of the team.
+    #[error("the equilibrium is of another team: {0}")]
+    Equilibrium(String),
+}
+
+/// The controller's law, linear about the equilibrium.
+enum Law {
+    /// `v - u_n = -K δ(s_k)`.
+    Static(Mat<f64>),
+    /// The discrete LQR: its gain on the predicted error state (and on the integral),
+    /// the model it predicts with and the latency it predicts across.
+    Discrete {
+        k: Mat<f64>,
+        ki: Option<Mat<f64>>,
+        a: Mat<f64>,
+        b: Mat<f64>,
+        latency: f64,
+        rate: f64,
+        /// Where the load's position starts in the error state (the integral's input).
+        load: usize,
+    },
+}
+
+/// The plant about the equilibrium: error state, then rotor thrusts when they lag.
+struct Plant {
+    a: Mat<f64>,
+    b: Mat<f64>,
+    /// Error-state length.
+    e: usize,
+    /// Inputs.
+    m: usize,
+}
+
+impl Plant {
+    fn new(team: &Team, eq: &Equilibrium, motor: Option<f64>) -> Self {
+        let lin = linearize(team, &eq.state, &eq.input);
+        let (e, m) = (lin.a.nrows(), lin.b.ncols());
+        match motor {
+            None => Plant {
+                a: lin.a,
+                b: lin.b,
+                e,
+                m,
+            },
+            Some(tm) => {
+                let mut a = Mat::<f64>::zeros(e + m, e + m);
+                a.as_mut().submatrix_mut(0, 0, e, e).copy_from(&lin.a);
+                a.as_mut().submatrix_mut(0, e, e, m).copy_from(&lin.b);
+                let mut b = Mat::<f64>::zeros(e + m, m);
+                for j in 0..m {
+                    a[(e + j, e + j)] = -1.0 / tm;
+                    b[(e + j, j)] = 1.0 / tm;
+                }
+                Plant { a, b, e, m }
+            }
+        }
+    }
+    fn dim(&self) -> usize {
+        self.a.nrows()
+    }
+}
+
+/// Checks the loop `kind` flies about `eq` under `settings.flight` (none: the ideal
+/// continuous loop), designed with `settings` as [`design`] designs it; with `margins`,
+/// a stable loop's margins too (tens of designs and eigenvalue problems, milliseconds
+/// to a second), else only its radius and least stable mode.
+pub fn check_loop(
+    kind: ControllerKind,
+    team: &Team,
+    eq: &Equilibrium,
+    settings: &DesignSettings,
+    margins: bool,
+) -> Result<LoopCheck, LoopError> {
+    if eq.state.len() != team.layout().state_len() || eq.input.len() != team.layout().input_len() {
+        return Err(LoopError::Equilibrium(format!(
+            "{} state and {} input entries, the team has {} and {}",
+            eq.state.len(),
+            eq.input.len(),
+            team.layout().state_len(),
+            team.layout().input_len()
+        )));
+    }
+    if kind == ControllerKind::Nmpc {
+        return Err(LoopError::Unsupported(
+            kind,
+            "it is not a static law of the measurement (each step warm-starts from the last); fly it to check it",
+        ));
+    }
+    let flight = settings.flight.clone().unwrap_or_default();
+    let reference = Reference::hold(team, eq).map_err(|e| LoopError::Equilibrium(e.to_string()))?;
+    let made = design(kind, team, &reference, settings)?;
+    let law = law_of(&made, team, eq)?;
+    let plant = Plant::new(team, eq, flight.motor_time_constant);
+    let lay = team.layout();
+    let at = |law: &Law, rate: Option<f64>, delay: f64, gain: f64| -> (f64, Mode) {
+        let (m, cont) = match rate {
+            None => (closed_continuous(&plant, law, gain), true),
+            Some(r) => (closed_sampled(&plant, law, 1.0 / r, delay, gain), false),
+        };
+        dominant(&m, cont, rate, &plant, lay)
+    };
+    let rate = flight.control_rate;
+    let (radius, mode) = at(&law, rate, flight.latency, 1.0);
+    let stable = radius < 1.0 - 1e-9;
+    let holds = |r: f64| r < 1.0 - 1e-9;
+    let margins = margins && stable;
+    let extra_delay = match rate {
+        Some(_) if margins => Some(largest_true(MAX_EXTRA_DELAY, 5e-4, 1e-5, |d| {
+            holds(at(&law, rate, flight.latency + d, 1.0).0)
+        })),
+        _ => None,
+    };
+    let gain_margin = margins.then(|| {
+        let hi = 1.0
+            + largest_true(MAX_GAIN - 1.0, 0.01, 1e-4, |g| {
+                holds(at(&law, rate, flight.latency, 1.0 + g).0)
+            });
+        // Down from 1: the smallest gain that still holds.
+        let lo = 1.0
+            - largest_true(1.0, 0.01, 1e-4, |g| {
+                g < 1.0 && holds(at(&law, rate, flight.latency, 1.0 - g).0)
+            });
+        [lo, hi]
+    });
+    let min_rate = match rate {
+        Some(r) if margins => {
+            let redesigned = |rate: f64| -> Option<f64> {
+                let mut f = flight.clone();
+                f.control_rate = Some(rate);
+                let s = DesignSettings {
+                    flight: Some(f),
+                    ..settings.clone()
+                };
+                let d = design(kind, team, &reference, &s).ok()?;
+                let law = law_of(&d, team, eq).ok()?;
+                Some(at(&law, Some(rate), flight.latency, 1.0).0)
+            };
+            // Bisection of log(rate) between 1 Hz and the flight's rate.
+            let (mut lo, mut hi) = (MIN_SEARCHED_RATE.min(r).ln(), r.ln());
+            if redesigned(lo.exp()).is_some_and(holds) {
+                Some(lo.exp())
+            } else {
+                while hi - lo > 1e-4 {
+                    let mid = 0.5 * (lo + hi);
+                    if redesigned(mid.exp()).is_some_and(holds) {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                Some(hi.exp())
+            }
+        }
+        _ => None,
+    };
+    Ok(LoopCheck {
+        kind,
+        rate,
+        latency: flight.latency,
+        motor_time_constant: flight.motor_time_constant,
+        spectral_radius: radius,
+        stable,
+        mode,
+        extra_delay,
+        min_rate,
+        gain_margin,
+    })
+}
+
+/// The largest `x` in `[0, max]` with `ok(x)`, given `ok(0)`: doubled from `first`
+/// until it fails, then bisected to `tol`.
+fn largest_true(max: f64, first: f64, tol: f64, ok: impl Fn(f64) -> bool) -> f64 {
+    let (mut lo, mut hi) = (0.0, first.min(max));
+    while ok(hi) {
+        if hi >= max {
+            return max;
+        }
+        lo = hi;
+        hi = (2.0 * hi).min(max);
+    }
+    while hi - lo > tol {
+        let mid = 0.5 * (lo + hi);
+        if ok(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// The law of a design, linear about `eq`.
+fn law_of(made: &Design, team: &Team, eq: &Equilibrium) -> Result<Law, LoopError> {
+    if let Some((d, latency)) = made.discrete() {
+        let (e, m) = (d.a.nrows(), d.b.ncols());
+        let k = d.dare.k.as_ref();
+        return Ok(Law::Discrete {
+            k: k.submatrix(0, 0, m, e).to_owned(),
+            ki: d.integral.map(|_| k.submatrix(0, e, m, 3).to_owned()),
+            a: d.a.clone(),
+            b: d.b.clone(),
+            latency,
+            rate: d.rate,
+            load: team.layout().load_error().start,
+        });
+    }
+    if made.kind().needs_control_rate() {
+        return Err(LoopError::Unsupported(made.kind(), "no linear form of its law"));
+    }
+    // A static law: minus the central differences of its command in the error state.
+    let lay = team.layout();
+    let controller = made.build();
+    let (e, m) = (lay.error_len(), lay.input_len());
+    let mut k = Mat::<f64>::zeros(m, e);
+    let (mut x, mut up, mut down) = (vec![0.0; lay.state_len()], vec![0.0; m], vec![0.0; m]);
+    let mut delta = vec![0.0; e];
+    for j in 0..e {
+        delta[j] = STEP;
+        lay.retract(&eq.state, &delta, &mut x);
+        controller.control(0.0, &x, &mut up);
+        delta[j] = -STEP;
+        lay.retract(&eq.state, &delta, &mut x);
+        controller.control(0.0, &x, &mut down);
+        delta[j] = 0.0;
+        for i in 0..m {
+            k[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
+        }
+    }
+    Ok(Law::Static(k))
+}
+
+/// The continuous loop's matrix: the plant with `v - u_n = -g K δ`.
+fn closed_continuous(plant: &Plant, law: &Law, gain: f64) -> Mat<f64> {
+    let Law::Static(k) = law else {
+        unreachable!("a discrete law has a control rate")
+    };
+    let mut m = plant.a.clone();
+    let bk = &plant.b * k;
+    for i in 0..plant.dim() {
+        for j in 0..plant.e {
+            m[(i, j)] -= gain * bk[(i, j)];
+        }
+    }
+    m
+}
+
+/// The sampled loop's matrix over `[p, v_{k-1}, .., v_{k-r}, ξ]` at period `h` with
+/// the delay `delay` between measurement and command (`r` covers the delay and the
+/// discrete LQR's prediction).
+fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Mat<f64> {
+    let (np, m) = (plant.dim(), plant.m);
+    let whole = |delay: f64, h: f64| {
+        let d = (delay / h + 1e-9).floor() as usize;
+        (d, (delay - d as f64 * h).max(0.0))
+    };
+    let (d, rem) = whole(delay, h);
+    let (phi, _) = zoh(plant.a.as_ref(), plant.b.as_ref(), h);
+    let (phi_rest, gamma_rest) = zoh(plant.a.as_ref(), plant.b.as_ref(), h - rem);
+    let (_, gamma_rem) = zoh(plant.a.as_ref(), plant.b.as_ref(), rem);
+    let gamma_a = &phi_rest * &gamma_rem;
+    let (predicted, integral) = match law {
+        Law::Discrete {
+            latency, rate, ki, ..
+        } => (whole(*latency, 1.0 / rate).0 + 1, ki.is_some()),
+        Law::Static(_) => (0, false),
+    };
+    let blocks = (d + 1).max(predicted);
+    let nz = np + blocks * m + if integral { 3 } else { 0 };
+    let reg = |j: usize| np + j * m;
+    // The command's deviation v_k - u_n as rows over the loop's state.
+    let mut v = Mat::<f64>::zeros(m, nz);
+    // With an integral: the predicted error state, whose load position it sums.
+    let mut prediction = None;
+    match law {
+        Law::Static(k) => {
+            for i in 0..m {
+                for j in 0..plant.e {
+                    v[(i, j)] = -gain * k[(i, j)];
+                }
+            }
+        }
+        Law::Discrete {
+            k,
+            ki,
+            a,
+            b,
+            latency,
+            rate,
+            load,
+        } => {
+            // The prediction z = P [δ, v's] across the latency the design assumes, piece
+            // by piece, oldest command first, as the controller carries it.
+            let e = a.nrows();
+            let hd = 1.0 / rate;
+            let (dd, rd) = whole(*latency, hd);
+            let mut p = Mat::<f64>::zeros(e, nz);
+            for i in 0..e {
+                p[(i, i)] = 1.0;
+            }
+            let carry = |p: &mut Mat<f64>, s: f64, col: usize| {
+                let (ph, ga) = zoh(a.as_ref(), b.as_ref(), s);
+                let mut next = &ph * &*p;
+                for i in 0..e {
+                    for c in 0..m {
+                        next[(i, col + c)] += ga[(i, c)];
+                    }
+                }
+                *p = next;
+            };
+            if rd > 0.0 {
+                carry(&mut p, rd, reg(dd));
+            }
+            for j in (0..dd).rev() {
+                carry(&mut p, hd, reg(j));
+            }
+            let kp = k * &p;
+            for i in 0..m {
+                for j in 0..nz {
+                    v[(i, j)] = -gain * kp[(i, j)];
+                }
+            }
+            if let Some(ki) = ki {
+                let xi = nz - 3;
+                for i in 0..m {
+                    for j in 0..3 {
+                        v[(i, xi + j)] -= gain * ki[(i, j)];
+                    }
+                }
+                prediction = Some((p, *load, *rate));
+            }
+        }
+    }
+    let mut cl = Mat::<f64>::zeros(nz, nz);
+    // p_{k+1} = Φ p + Γa v_{k-d-1} + Γb v_{k-d}.
+    cl.as_mut().submatrix_mut(0, 0, np, np).copy_from(&phi);
+    for i in 0..np {
+        for c in 0..m {
+            cl[(i, reg(d) + c)] += gamma_a[(i, c)];
+        }
+    }
+    if d == 0 {
+        let gv = &gamma_rest * &v;
+        for i in 0..np {
+            for j in 0..nz {
+                cl[(i, j)] += gv[(i, j)];
+            }
+        }
+    } else {
+        for i in 0..np {
+            for c in 0..m {
+                cl[(i, reg(d - 1) + c)] += gamma_rest[(i, c)];
+            }
+        }
+    }
+    // The register shifts: v_k enters, the oldest leaves.
+    for i in 0..m {
+        for j in 0..nz {
+            cl[(reg(0) + i, j)] = v[(i, j)];
+        }
+    }
+    for b in 1..blocks {
+        for i in 0..m {
+            cl[(reg(b) + i, reg(b - 1) + i)] = 1.0;
+        }
+    }
+    // ξ_{k+1} = ξ_k + (the predicted load position error) / rate.
+    if let Some((p, load, rate)) = prediction {
+        let xi = nz - 3;
+        for j in 0..3 {
+            cl[(xi + j, xi + j)] += 1.0;
+            for c in 0..nz {
+                cl[(xi + j, c)] += p[(load + j, c)] / rate;
+            }
+        }
+    }
+    cl
+}
+
+/// The least stable mode of a loop matrix (continuous: the rightmost eigenvalue).
+fn dominant(m: &Mat<f64>, continuous: bool, rate: Option<f64>, plant: &Plant, lay: Layout) -> (f64, Mode) {
+    let Ok(eig) = m.eigen() else {
+        // No decomposition (not converged): reported as not stable.
+        let mode = Mode {
+            radius: f64::INFINITY,
+            frequency: f64::NAN,
+            blocks: Vec::new(),
+        };
+        return (f64::INFINITY, mode);
+    };
+    let values = eig.S().column_vector();
+    let vectors = eig.U();
+    let score = |z: faer::c64| {
+        if continuous { (z.re * 1e-3).exp() } else { z.norm() }
+    };
+    let (mut best, mut at) = (f64::NEG_INFINITY, 0);
+    for (j, z) in values.iter().enumerate() {
+        let s = score(*z);
+        if s > best {
+            (best, at) = (s, j);
+        }
+    }
+    let z = values[at];
+    let frequency = if continuous {
+        z.im.abs() / std::f64::consts::TAU
+    } else {
+        z.im.atan2(z.re).abs() * rate.unwrap_or(1.0) / std::f64::consts::TAU
+    };
+    // Shares of the plant's part (error state and rotors); the commands in flight and
+    // an integral follow from it.
+    let col = vectors.col(at);
+    let total: f64 = (0..plant.dim())
+        .map(|i| col[i].norm_sqr())
+        .sum::<f64>()
+        .max(1e-300);
+    let mut shares: Vec<(String, f64)> = Vec::new();
+    let mut add = |name: String, range: std::ops::Range<usize>| {
+        let s: f64 = range.map(|i| col[i].norm_sqr()).sum::<f64>() / total;
+        shares.push((name, s));
+    };
+    let parts = ["position", "attitude", "velocity", "body rate"];
+    for i in 0..lay.n() {
+        let r = lay.quad_error(i);
+        for (k, p) in parts.iter().enumerate() {
+            add(format!("quadrotor {i} {p}"), r.start + 3 * k..r.start + 3 * k + 3);
+        }
+    }
+    let load = lay.load_error();
+    let load_parts: &[&str] = if load.len() == 6 {
+        &["position", "velocity"]
+    } else {
+        &parts
+    };
+    for (k, p) in load_parts.iter().enumerate() {
+        add(format!("load {p}"), load.start + 3 * k..load.start + 3 * k + 3);
+    }
+    if plant.dim() > plant.e {
+        add("rotor thrusts".into(), plant.e..plant.dim());
+    }
+    shares.sort_by(|a, b| b.1.total_cmp(&a.1));
+    shares.truncate(3);
+    (
+        best,
+        Mode {
+            radius: best,
+            frequency,
+            blocks: shares,
+        },
+    )
+}

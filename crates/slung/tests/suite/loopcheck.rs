@@ -1,0 +1,183 @@
+//! The loop check against simulation: the paper's LQR held loses stability below
+//! 74.4 Hz and beyond about 6 ms of latency at 100 Hz, the check predicts both limits
+//! and the simulation agrees on either side; the geometric cascade in a 100 Hz loop with
+//! 10 ms latency and 20 ms motors is called unstable, and diverges; the continuous
+//! check of a static law is the closed loop `A - B K` of its own gain.
+
+use slung::control::geometric::GeometricGains;
+use slung::flight::fly;
+use slung::loopcheck::{LoopCheck, check_loop};
+use slung::registry::{DesignSettings, Reference, design};
+use slung::{ControllerKind, Equilibrium, Team};
+
+use crate::flight::{dropped, final_load_error, flight, settings};
+
+fn solved_paper3() -> (Team, Equilibrium) {
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    (team, eq)
+}
+
+fn check(kind: ControllerKind, team: &Team, eq: &Equilibrium, conditions: &str) -> LoopCheck {
+    let settings = DesignSettings {
+        flight: (!conditions.is_empty()).then(|| flight(team, conditions)),
+        ..DesignSettings::default()
+    };
+    check_loop(kind, team, eq, &settings, true).unwrap()
+}
+
+/// The load's distance from the equilibrium after a catch of the load dropped 0.3 m
+/// (every cable slack) under `conditions`, or infinity when the run diverged; `gains`
+/// for the geometric kinds (default: the loop's).
+fn catch_error(
+    kind: ControllerKind,
+    team: &Team,
+    eq: &Equilibrium,
+    conditions: &str,
+    t: f64,
+    gains: Option<GeometricGains>,
+) -> f64 {
+    let f = flight(team, conditions);
+    let s = DesignSettings {
+        flight: Some(f.clone()),
+        gains,
+        ..DesignSettings::default()
+    };
+    let d = design(kind, team, &Reference::hold(team, eq).unwrap(), &s).unwrap();
+    let run = fly(
+        team,
+        d.build().as_ref(),
+        &dropped(team, eq),
+        &settings(t, 0.01),
+        &f,
+        None,
+    );
+    run.map_or(f64::INFINITY, |trace| final_load_error(team, eq, &trace))
+}
+
+/// The held continuous LQR: its lowest rate 74.4 Hz within 1 Hz (the sampled radius and
+/// the region-of-attraction sweep of BENCHMARKS.md: 74 Hz holds, 72 Hz does not), its
+/// extra delay at 100 Hz within 6 .. 7 ms (the sweep: 6 ms holds, 7 ms does not); the
+/// check itself flips half a hertz and half a millisecond either side, and the
+/// simulation agrees a hertz and a millisecond either side.
+#[test]
+fn the_lqr_limits_are_predicted_and_simulation_agrees() {
+    let (team, eq) = solved_paper3();
+    let c = check(ControllerKind::Lqr, &team, &eq, "control_rate = 100.0");
+    eprintln!("{c}");
+    assert!(c.stable);
+    let rate = c.min_rate.unwrap();
+    assert!((rate - 74.4).abs() < 1.0, "lowest rate {rate}");
+    let delay = c.extra_delay.unwrap();
+    assert!((0.006..0.007).contains(&delay), "extra delay {delay}");
+    let [lo, hi] = c.gain_margin.unwrap();
+    assert!(lo < 1.0 && hi > 1.0, "{lo} .. {hi}");
+    // The check at the limits' two sides.
+    let at = |text: String| check(ControllerKind::Lqr, &team, &eq, &text);
+    assert!(at(format!("control_rate = {}", rate + 0.5)).stable);
+    assert!(!at(format!("control_rate = {}", rate - 0.5)).stable);
+    assert!(at(format!("control_rate = 100.0\nlatency = {}", delay - 5e-4)).stable);
+    let broken = at(format!("control_rate = 100.0\nlatency = {}", delay + 5e-4));
+    assert!(!broken.stable && broken.spectral_radius > 1.0);
+    // Simulation, 1 Hz and 1 ms either side: the catch settles on the stable sides and
+    // does not on the others (closer in, the slow growth of a radius just above 1 takes
+    // longer than the 20 s flown).
+    let sim = |text: String| catch_error(ControllerKind::Lqr, &team, &eq, &text, 20.0, None);
+    assert!(sim(format!("control_rate = {}", rate + 1.0)) < 1e-3);
+    assert!(sim(format!("control_rate = {}", rate - 1.0)) > 1e-3);
+    assert!(sim(format!("control_rate = 100.0\nlatency = {}", delay - 1e-3)) < 1e-3);
+    assert!(sim(format!("control_rate = 100.0\nlatency = {}", delay + 1e-3)) > 1e-3);
+}
+
+/// The geometric cascade with the fixed default gains (25 rad/s attitude) holds the
+/// ideal loop but not a 100 Hz loop with 10 ms of latency and 20 ms motors: the check
+/// says so, naming the quadrotors' body rates, and the catch diverges in simulation.
+/// The gains designed for that loop (`GeometricGains::for_loop`, its default there)
+/// hold it.
+#[test]
+fn the_geometric_divergence_is_predicted() {
+    let (team, eq) = solved_paper3();
+    let fixed = |conditions: &str| {
+        let settings = DesignSettings {
+            flight: (!conditions.is_empty()).then(|| flight(&team, conditions)),
+            gains: Some(GeometricGains::default()),
+            ..DesignSettings::default()
+        };
+        check_loop(ControllerKind::Geometric, &team, &eq, &settings, true).unwrap()
+    };
+    let ideal = fixed("");
+    assert!(ideal.stable && ideal.rate.is_none(), "{ideal}");
+    let outdoor = "control_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02";
+    let c = fixed(outdoor);
+    eprintln!("{c}");
+    assert!(!c.stable && c.spectral_radius > 1.0, "{c}");
+    assert!(c.mode.blocks[0].0.ends_with("body rate"), "{c}");
+    assert!(c.extra_delay.is_none() && c.gain_margin.is_none());
+    let fixed_gains = Some(GeometricGains::default());
+    let diverged = catch_error(ControllerKind::Geometric, &team, &eq, outdoor, 10.0, fixed_gains) > 1.0;
+    assert!(diverged);
+    // The loop's own gains and the discrete LQR predicting across the latency hold it.
+    assert!(check(ControllerKind::Geometric, &team, &eq, outdoor).stable);
+    assert!(check(ControllerKind::Dlqr, &team, &eq, outdoor).stable);
+}
+
+/// Without a control rate the check is the continuous loop `A - B K` of the law's own
+/// gain: the LQR's closed loop is the CARE's, whose eigenvalues all have negative real
+/// parts; its rightmost is the check's mode (radius `exp(Re λ · 1 ms)`).
+#[test]
+fn the_continuous_check_is_the_lqr_closed_loop() {
+    let (team, eq) = solved_paper3();
+    let c = check(ControllerKind::Lqr, &team, &eq, "");
+    let d = slung::control::lqr(
+        &team,
+        &eq.state,
+        &eq.input,
+        &slung::control::LqrWeights::paper(team.layout()),
+    )
+    .unwrap();
+    let closed = &d.linearization.a - &d.linearization.b * &d.care.k;
+    let rightmost = closed
+        .eigenvalues()
+        .unwrap()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(rightmost < 0.0);
+    // The finite-difference gain differs from K by its rounding (1e-6 steps): the
+    // rightmost eigenvalue agrees to far better than its size.
+    let predicted = c.spectral_radius.ln() / 1e-3;
+    assert!(
+        (predicted - rightmost).abs() < 1e-6 * (1.0 + rightmost.abs()),
+        "{predicted} vs {rightmost}"
+    );
+    assert!(c.stable && c.min_rate.is_none() && c.extra_delay.is_none());
+}
+
+/// The geometric cascade's default gains are designed for the loop: under the lab's
+/// loop (200 Hz, 5 ms, 20 ms motors), the outdoor one (100 Hz, 10 ms, 20 ms) and a
+/// 50 Hz one, the check calls each stable and the catch of the dropped load settles
+/// within 2 cm in 10 s. The fixed defaults diverge outdoors (above).
+#[test]
+fn the_geometric_gains_for_the_loop_settle_in_three_loops() {
+    let (team, eq) = solved_paper3();
+    for conditions in [
+        "control_rate = 200.0\nlatency = 0.005\nmotor_time_constant = 0.02",
+        "control_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02",
+        "control_rate = 50.0",
+    ] {
+        let c = check(ControllerKind::Geometric, &team, &eq, conditions);
+        assert!(c.stable, "{c}");
+        let e = catch_error(ControllerKind::Geometric, &team, &eq, conditions, 10.0, None);
+        assert!(e < 0.02, "{conditions}: {e} m off");
+    }
+    // The rule: the attitude loop at most 0.5 rad of the delay's phase, the others with it.
+    let g = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02));
+    assert!((g.attitude_frequency - 0.5 / 0.035).abs() < 1e-12);
+    assert!((g.load_frequency / g.attitude_frequency - 2.0 / 25.0).abs() < 1e-12);
+    assert_eq!(
+        GeometricGains::for_loop(Some(50.0), 0.0, None),
+        GeometricGains::default()
+    );
+}
