@@ -42,6 +42,11 @@ pub struct CompareArgs {
     /// Runs per case of the NMPC (each costs seconds of one core).
     #[arg(long, default_value_t = 20)]
     nmpc_runs: usize,
+    /// Adds the case `flight`: the Fig. 4 catch (load raised 0.3 m) under this flight
+    /// file's conditions (e.g. `scenarios/flight/outdoor.toml`), judged on the load
+    /// within 2 cm for the last 2 s of 10 s, as the demo's outdoor catch.
+    #[arg(long)]
+    flight: Option<crate::paths::InFile>,
     /// Directory for compare.csv and compare.png/svg.
     #[arg(long)]
     out: OutDir,
@@ -61,6 +66,11 @@ struct Case {
     mass_factor: Option<f64>,
     /// Judge coming to rest where the run ends (a steady push moves the rest point).
     settle_at_end: bool,
+    /// How long the run must stay within the tolerance (s).
+    hold: f64,
+    /// Judge the load alone (a breeze moves the quadrotors of a controller whose
+    /// integral acts on the load).
+    load_only: bool,
 }
 
 impl Default for Case {
@@ -75,6 +85,8 @@ impl Default for Case {
             plan: false,
             mass_factor: None,
             settle_at_end: false,
+            hold: SweepSettings::default().hold,
+            load_only: false,
         }
     }
 }
@@ -270,7 +282,23 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(", "),
         a.runs
     );
-    let all = cases();
+    let mut all = cases();
+    if let Some(f) = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)? {
+        all.push(Case {
+            name: "flight",
+            criterion: "the --flight file's conditions; load raised 0.3 m; the load within 2 cm for the last 2 s",
+            perturbation: Perturbation {
+                slack_rise: 0.3,
+                ..Perturbation::default()
+            },
+            sizes: Sizes::Exact,
+            tolerance: 0.02,
+            hold: 2.0,
+            load_only: true,
+            flight: Some(f),
+            ..Case::default()
+        });
+    }
     if let Some(names) = &a.cases
         && let Some(bad) = names.iter().find(|n| !all.iter().any(|c| c.name == n.as_str()))
     {
@@ -292,6 +320,8 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
             tolerance: case.tolerance,
             flight: case.flight.clone(),
             settle_at_end: case.settle_at_end,
+            hold: case.hold,
+            load_only: case.load_only,
             ..SweepSettings::default()
         };
         let truth = match case.mass_factor {
@@ -325,7 +355,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 ..settings.clone()
             };
             let reference = if case.plan { &plan } else { &hold };
-            let design_settings = a.design.settings(kind, &team, settings.flight.as_ref())?;
+            let design_settings = a.design.settings_of(kind, &team, settings.flight.as_ref())?;
             let design = crate::inputs::design(kind, &team, reference, &design_settings)?;
             if settings.flight.is_some() {
                 crate::inputs::warn_if_unstable(
@@ -380,7 +410,7 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 team.name(),
                 kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" against ")
             ),
-            x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass"
+            x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass, 10 --flight"
                 .into(),
             y: "success rate (%)".into(),
             scale: slung_report::Scale::Linear,

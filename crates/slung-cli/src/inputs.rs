@@ -236,7 +236,8 @@ pub struct DesignArgs {
     pub integral: Option<f64>,
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
-    /// attitude_damping, yaw_frequency, min_tension, max_tension); absent keys are the
+    /// attitude_damping, yaw_frequency, min_tension, max_tension, load_integral,
+    /// integral_zone); absent keys are the
     /// gains designed for the flight conditions' loop (the defaults without them).
     #[arg(long)]
     pub gains: Option<InFile>,
@@ -264,6 +265,16 @@ pub struct DesignArgs {
     /// every predicted node.
     #[arg(long, value_name = "D")]
     nmpc_separation: Option<f64>,
+    /// With --controller nmpc: integral action on the load's position at this rate (1/s;
+    /// the reference shifted by -RATE times the integral of the load's error; 1 takes up
+    /// a steady wind in a few seconds).
+    #[arg(long, value_name = "RATE")]
+    nmpc_integral: Option<f64>,
+    /// With --controller nmpc: a disturbance observer of time constant T (s): the
+    /// accelerations its model misses (wind, drag), estimated from the measurements and
+    /// added to its predictions.
+    #[arg(long, value_name = "T")]
+    nmpc_observer: Option<f64>,
 }
 
 impl DesignArgs {
@@ -276,7 +287,9 @@ impl DesignArgs {
             || self.nmpc_tension_band.is_some()
             || self.nmpc_weights.is_some()
             || self.nmpc_no_tension_band
-            || self.nmpc_separation.is_some();
+            || self.nmpc_separation.is_some()
+            || self.nmpc_integral.is_some()
+            || self.nmpc_observer.is_some();
         for (given, flag, owner) in [
             (self.integral.is_some(), "--integral", K::Dlqr),
             (self.gains.is_some(), "--gains", K::Geometric),
@@ -289,15 +302,27 @@ impl DesignArgs {
         Ok(())
     }
 
-    /// The design settings of `kind` under `flight` (only what `kind` reads).
+    /// The design settings of `kind` under `flight` (only what `kind` reads), refusing a
+    /// flag it does not read.
     pub fn settings(
         &self,
         kind: slung::ControllerKind,
         team: &Team,
         flight: Option<&slung::flight::Flight>,
     ) -> Result<slung::DesignSettings> {
-        use slung::ControllerKind as K;
         self.check(&[kind])?;
+        self.settings_of(kind, team, flight)
+    }
+
+    /// As [`DesignArgs::settings`], the flags of other kinds ignored (a comparison of
+    /// several, checked once with [`DesignArgs::check`]).
+    pub fn settings_of(
+        &self,
+        kind: slung::ControllerKind,
+        team: &Team,
+        flight: Option<&slung::flight::Flight>,
+    ) -> Result<slung::DesignSettings> {
+        use slung::ControllerKind as K;
         if let Some(wi) = self.integral
             && !(wi.is_finite() && wi > 0.0)
         {
@@ -324,6 +349,8 @@ impl DesignArgs {
                 tension_band: self.nmpc_tension_band.as_ref().map(|b| [b[0], b[1]]),
                 tension_constraints: !self.nmpc_no_tension_band,
                 separation: self.nmpc_separation,
+                integral: self.nmpc_integral,
+                observer: self.nmpc_observer,
                 ..d
             })
         } else {

@@ -179,8 +179,12 @@ pub enum LoopError {
 
 /// The controller's law, linear about the equilibrium.
 enum Law {
-    /// `v - u_n = -K δ(s_k)`.
-    Static(Mat<f64>),
+    /// `v - u_n = -K δ(s_k)`, and with integral action `- Ki ξ_k`,
+    /// `ξ_{k+1} = ξ_k + h e(s_k)` (`e` the load's position error, from `load`).
+    Static {
+        k: Mat<f64>,
+        integral: Option<(Mat<f64>, usize)>,
+    },
     /// The discrete LQR: its gain on the predicted error state (and on the integral),
     /// the model it predicts with and the latency it predicts across.
     Discrete {
@@ -400,13 +404,31 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium) -> Result<Law, LoopError
             k[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
         }
     }
-    Ok(Law::Static(k))
+    // The cascade's integral: minus the central differences of its law in `ξ`.
+    let integral = made
+        .geometric()
+        .filter(|c| c.gains().load_integral > 0.0)
+        .map(|c| {
+            let mut ki = Mat::<f64>::zeros(m, 3);
+            for j in 0..3 {
+                let mut xi = [0.0; 3];
+                xi[j] = STEP;
+                c.law(0.0, &eq.state, xi, &mut up);
+                xi[j] = -STEP;
+                c.law(0.0, &eq.state, xi, &mut down);
+                for i in 0..m {
+                    ki[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
+                }
+            }
+            (ki, lay.load_error().start)
+        });
+    Ok(Law::Static { k, integral })
 }
 
 /// The continuous loop's matrix: the plant with `v - u_n = -g K δ`.
 fn closed_continuous(plant: &Plant, law: &Law, gain: f64) -> Mat<f64> {
-    let Law::Static(k) = law else {
-        unreachable!("a discrete law has a control rate")
+    let Law::Static { k, integral: None } = law else {
+        unreachable!("a discrete law and integral action have a control rate")
     };
     let mut m = plant.a.clone();
     let bk = &plant.b * k;
@@ -436,7 +458,7 @@ fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Ma
         Law::Discrete {
             latency, rate, ki, ..
         } => (whole(*latency, 1.0 / rate).0 + 1, ki.is_some()),
-        Law::Static(_) => (0, false),
+        Law::Static { integral, .. } => (0, integral.is_some()),
     };
     let blocks = (d + 1).max(predicted);
     let nz = np + blocks * m + if integral { 3 } else { 0 };
@@ -446,11 +468,22 @@ fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Ma
     // With an integral: the predicted error state, whose load position it sums.
     let mut prediction = None;
     match law {
-        Law::Static(k) => {
+        Law::Static { k, integral } => {
             for i in 0..m {
                 for j in 0..plant.e {
                     v[(i, j)] = -gain * k[(i, j)];
                 }
+            }
+            if let Some((ki, load)) = integral {
+                let xi = nz - 3;
+                for i in 0..m {
+                    for j in 0..3 {
+                        v[(i, xi + j)] -= gain * ki[(i, j)];
+                    }
+                }
+                // It sums the measured error itself.
+                let p = Mat::<f64>::from_fn(plant.e, nz, |i, j| if i == j { 1.0 } else { 0.0 });
+                prediction = Some((p, *load, 1.0 / h));
             }
         }
         Law::Discrete {

@@ -328,6 +328,18 @@ impl Design {
         }
     }
 
+    /// A fresh cascade of a `geometric` design, as its own type (for its
+    /// [`GeometricController::law`]).
+    pub fn geometric(&self) -> Option<GeometricController> {
+        match &self.inner {
+            Inner::Geometric(r, gains) => Some(
+                GeometricController::new(&self.team, r.clone(), *gains)
+                    .expect("checked when it was designed"),
+            ),
+            _ => None,
+        }
+    }
+
     /// A fresh controller of this design.
     pub fn build(&self) -> Box<dyn Controller> {
         self.build_timed(None)
@@ -536,6 +548,11 @@ pub fn design(
         }
         (K::Geometric, _) => {
             let gains = settings.gains.unwrap_or_else(|| loop_gains(settings));
+            if gains.load_integral > 0.0 && rate.is_none() {
+                return Err(refuse(
+                    "load_integral needs the flight's control_rate: the integral is summed at each control instant; give one, or load_integral = 0".into(),
+                ));
+            }
             GeometricController::new(team, reference.trajectory.clone(), gains)
                 .map_err(|e| refuse(e.to_string()))?;
             note = Some(
@@ -545,12 +562,23 @@ pub fn design(
             Inner::Geometric(reference.trajectory.clone(), gains)
         }
         (K::Nmpc, _) => {
-            let s = settings.nmpc.clone().unwrap_or_default();
+            // It predicts across the loop it flies in.
+            let mut s = settings.nmpc.clone().unwrap_or_default();
+            if let Some(f) = &settings.flight
+                && std::env::var("NOPRED").is_err()
+            {
+                s.latency = f.latency;
+                s.motor_time_constant = f.motor_time_constant;
+            }
             Nmpc::new(team, reference.trajectory.clone(), s.clone()).map_err(|e| refuse(e.to_string()))?;
             Inner::Nmpc(reference.trajectory.clone(), Box::new(s))
         }
         (K::Decoupled, _) => {
-            let gains = loop_gains(settings);
+            // Nothing is fed back from the load, so no integral on it.
+            let gains = GeometricGains {
+                load_integral: 0.0,
+                ..loop_gains(settings)
+            };
             DecoupledController::new(team, reference.trajectory.clone(), gains)
                 .map_err(|e| refuse(e.to_string()))?;
             note = Some(format!(

@@ -30,6 +30,7 @@
 //! ```
 
 use super::Controller;
+use super::loopmodel::LoadIntegral;
 use crate::dynamics::Layout;
 use crate::math::{cross, dot, norm, quat_to_matrix, rotation_from_z_yaw, scale, sub};
 use crate::model::Team;
@@ -74,6 +75,15 @@ pub struct GeometricGains {
     /// Most tension it asks of a cable (N, default: the weight the team can lift, per
     /// cable).
     pub max_tension: Option<f64>,
+    /// Integral action on the load's position (rad/s, default 0: none): the load law
+    /// acts on `e + load_integral ξ`, `ξ` the integral of the load's position error `e`,
+    /// summed at each control instant (a sampled loop: it needs the flight's
+    /// `control_rate`). Below `2 load_damping load_frequency` the continuous load loop
+    /// stays stable (Routh).
+    pub load_integral: f64,
+    /// The integral grows only while the load is within this distance of its reference
+    /// (m, default 0.5), so that a catch from slack cables does not wind it up.
+    pub integral_zone: f64,
 }
 
 impl Default for GeometricGains {
@@ -88,6 +98,8 @@ impl Default for GeometricGains {
             yaw_frequency: 4.0,
             min_tension: 0.2,
             max_tension: None,
+            load_integral: 0.0,
+            integral_zone: 0.5,
         }
     }
 }
@@ -124,6 +136,8 @@ impl GeometricGains {
             yaw_frequency: Option<f64>,
             min_tension: Option<f64>,
             max_tension: Option<f64>,
+            load_integral: Option<f64>,
+            integral_zone: Option<f64>,
         }
         let p = toml::from_str::<File>(text)
             .map(|f| f.geometric)
@@ -138,6 +152,8 @@ impl GeometricGains {
             yaw_frequency: p.yaw_frequency.unwrap_or(base.yaw_frequency),
             min_tension: p.min_tension.unwrap_or(base.min_tension),
             max_tension: p.max_tension.or(base.max_tension),
+            load_integral: p.load_integral.unwrap_or(base.load_integral),
+            integral_zone: p.integral_zone.unwrap_or(base.integral_zone),
         })
     }
 
@@ -392,6 +408,8 @@ pub struct GeometricController {
     /// Calls whose allocation could not keep every tension within its bounds.
     fallbacks: Cell<u64>,
     calls: Cell<u64>,
+    /// The load's integral `ξ`, summed at the control instants.
+    integral: RefCell<LoadIntegral>,
 }
 
 impl std::fmt::Debug for GeometricController {
@@ -439,6 +457,28 @@ fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
         if value > most {
             return Err(GeometricError::Gain { field, value, rule });
         }
+    }
+    let li = gains.load_integral;
+    if !(li.is_finite() && li >= 0.0) {
+        return Err(GeometricError::Gain {
+            field: "load_integral",
+            value: li,
+            rule: "give a finite value >= 0 (rad/s; 0: no integral action)",
+        });
+    }
+    if li >= 2.0 * gains.load_damping * gains.load_frequency {
+        return Err(GeometricError::Gain {
+            field: "load_integral",
+            value: li,
+            rule: "must be below 2 load_damping load_frequency, where the load loop stops being stable",
+        });
+    }
+    if !(gains.integral_zone.is_finite() && gains.integral_zone > 0.0) {
+        return Err(GeometricError::Gain {
+            field: "integral_zone",
+            value: gains.integral_zone,
+            rule: "give a positive, finite distance (m)",
+        });
     }
     Ok(())
 }
@@ -553,7 +593,18 @@ impl GeometricController {
             )),
             fallbacks: Cell::new(0),
             calls: Cell::new(0),
+            integral: RefCell::new(LoadIntegral::default()),
         })
+    }
+
+    /// Its gains.
+    pub fn gains(&self) -> &GeometricGains {
+        &self.gains
+    }
+
+    /// The integral of the load's position error so far (m s).
+    pub fn load_integral(&self) -> [f64; 3] {
+        self.integral.borrow().value()
     }
 
     /// `(calls, calls whose allocation had to give up a tension bound)`.
@@ -562,8 +613,10 @@ impl GeometricController {
     }
 }
 
-impl Controller for GeometricController {
-    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+impl GeometricController {
+    /// The law with the load's integral at `xi` (m s), the controller's state left as
+    /// it is: what [`Controller::control`] does after summing the integral.
+    pub fn law(&self, t: f64, x: &[f64], xi: [f64; 3], u: &mut [f64]) {
         let lay = self.layout;
         let team = &self.team;
         let g = team.gravity();
@@ -597,7 +650,7 @@ impl Controller for GeometricController {
         let sum_ref = mu_ref
             .iter()
             .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
-        let el = sub(xl, xl_ref);
+        let el: [f64; 3] = std::array::from_fn(|j| xl[j] - xl_ref[j] + self.gains.load_integral * xi[j]);
         let evl = sub(vl, vl_ref);
         let force: [f64; 3] =
             std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
@@ -682,6 +735,22 @@ impl Controller for GeometricController {
             });
             u[lay.quad_input(i)].copy_from_slice(&se3_rotors(team, i, x, x_ref, f_des, &self.gains));
         }
+    }
+}
+
+impl Controller for GeometricController {
+    fn control(&self, t: f64, x: &[f64], u: &mut [f64]) {
+        let xi = if self.gains.load_integral > 0.0 {
+            let l = self.layout.load_position();
+            let mut x_ref = vec![0.0; self.layout.state_len()];
+            let mut u_ref = vec![0.0; self.layout.input_len()];
+            self.reference.state_input(t, &mut x_ref, &mut u_ref);
+            let e: [f64; 3] = std::array::from_fn(|j| x[l.start + j] - x_ref[l.start + j]);
+            self.integral.borrow_mut().update(t, e, self.gains.integral_zone)
+        } else {
+            [0.0; 3]
+        };
+        self.law(t, x, xi, u);
     }
     fn name(&self) -> String {
         "geometric".into()

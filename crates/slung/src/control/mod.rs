@@ -6,6 +6,7 @@ use crate::model::Team;
 
 pub mod discrete;
 pub mod geometric;
+pub mod loopmodel;
 pub mod lqr;
 pub mod riccati;
 

@@ -21,6 +21,7 @@ use std::cell::RefCell;
 use std::sync::Arc;
 
 mod nlp;
+mod predict;
 mod settings;
 mod shooting;
 mod step;
@@ -42,6 +43,8 @@ struct Nodes {
     relaxed: usize,
     /// QPs stopped at the iteration limit (their iterate used).
     unconverged: usize,
+    /// The loop's model (commands sent, rotors, disturbance), the load's integral.
+    memory: predict::LoopMemory,
 }
 
 /// Most RK4 steps one prediction of the horizon may take (the default takes 60).
@@ -145,6 +148,19 @@ impl Nmpc {
             s.step_tol.is_finite() && s.step_tol >= 0.0,
             format!("step_tol must be finite and non-negative, got {}", s.step_tol),
         )?;
+        if let Some(k) = s.integral {
+            rule(
+                k.is_finite() && k > 0.0 && k <= 100.0,
+                format!("integral must be above 0 and at most 100 (1/s), got {k}"),
+            )?;
+        }
+        rule(
+            s.integral_zone.is_finite() && s.integral_zone > 0.0,
+            format!(
+                "integral_zone must be a positive distance (m), got {}",
+                s.integral_zone
+            ),
+        )?;
         let weights = settings.weights.clone().unwrap_or_else(|| LqrWeights::paper(lay));
         let (mut x_end, mut u_end) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
         reference.state_input(reference.end(), &mut x_end, &mut u_end);
@@ -169,6 +185,13 @@ impl Nmpc {
         } else {
             None
         };
+        let model = crate::control::loopmodel::LoopModel::new(
+            team,
+            settings.latency,
+            settings.motor_time_constant,
+            settings.observer,
+        )
+        .map_err(|e| NmpcError::Settings(e.to_string()))?;
         let h = settings.horizon / settings.nodes as f64;
         let (mut x, mut u) = (Vec::new(), Vec::new());
         for k in 0..=settings.nodes {
@@ -196,6 +219,7 @@ impl Nmpc {
                 failures: 0,
                 relaxed: 0,
                 unconverged: 0,
+                memory: predict::LoopMemory::new(model),
             }),
         })
     }
@@ -225,6 +249,12 @@ impl Nmpc {
     /// sees it.
     pub fn predicted_tensions(&self, x: &[f64]) -> Vec<f64> {
         taut_tensions(&self.team, x)
+    }
+
+    /// The disturbance observer's estimate (m/s^2, world frame; quadrotors, then the
+    /// load; zeros without an observer), as [`crate::control::loopmodel::LoopModel::disturbance`].
+    pub fn disturbance(&self) -> Vec<f64> {
+        self.nodes.borrow().memory.model.disturbance().to_vec()
     }
 
     /// Steps solved again without the tension band so far.
@@ -492,8 +522,8 @@ mod tests {
             .enumerate()
             .map(|(i, v)| v + 0.1 * (i as f64 - 3.0))
             .collect();
-        let (a, b, defect) = nmpc.interval(&x, &u, &eq.state);
-        let phi = nmpc.rk4(&x, &u);
+        let (a, b, defect) = nmpc.interval(&[], &x, &u, &eq.state);
+        let phi = nmpc.rk4(&[], &x, &u);
         let (ne, nu) = (lay.error_len(), lay.input_len());
         // The defect from the dual passes' value is the f64 map's to the bit.
         let mut expected = vec![0.0; ne];
@@ -512,7 +542,7 @@ mod tests {
                 }
                 let mut y = vec![0.0; lay.state_len()];
                 lay.retract(&x, &d, &mut y);
-                let next = nmpc.rk4(&y, &uu);
+                let next = nmpc.rk4(&[], &y, &uu);
                 let mut out = vec![0.0; ne];
                 lay.difference(&next, &phi, &mut out);
                 out

@@ -171,7 +171,7 @@ impl HorizonNlp {
         let (mut x, mut next) = (vec![zero; self.lay.state_len()], vec![zero; self.lay.state_len()]);
         self.lay.retract(&self.base[k], dk, &mut x);
         self.lay.retract(&self.base[k + 1], dn, &mut next);
-        let phi = rk4(&self.team, self.h, self.max_step, &x, uk);
+        let phi = rk4(&self.team, self.h, self.max_step, &[], &x, uk);
         let mut out = vec![zero; self.ne()];
         self.lay.difference(&phi, &next, &mut out);
         out

@@ -46,6 +46,25 @@ pub struct NmpcSettings {
     /// default tolerance, while proving a band infeasible takes the interior point 10-30
     /// iterations of growing multipliers.
     pub band_iterations: usize,
+    /// The measurement's latency (s, default 0): each step predicts the state at its
+    /// instant from the measurement across the commands already sent. The registry
+    /// sets it (and the motor lag) from the flight conditions.
+    pub latency: f64,
+    /// The motors' time constant (s, default none) in that prediction: the thrusts lag
+    /// the commands.
+    pub motor_time_constant: Option<f64>,
+    /// Integral action on the load's position (1/s, default none): the whole reference
+    /// is shifted by `-integral ξ`, `ξ` the integral of the load's position error, so a
+    /// steady push (wind, a wrong mass) leaves no offset.
+    pub integral: Option<f64>,
+    /// The integral grows only while the load is within this distance of its reference
+    /// (m, default 0.5).
+    pub integral_zone: f64,
+    /// A disturbance observer of this time constant (s, default none): the accelerations
+    /// the model misses on every body, estimated from how the measurements depart from
+    /// the model's prediction ([`crate::control::loopmodel`]), are added to the
+    /// predictor's model.
+    pub observer: Option<f64>,
 }
 
 impl Default for NmpcSettings {
@@ -66,6 +85,11 @@ impl Default for NmpcSettings {
             band_iterations: 15,
             separation: None,
             clearance: None,
+            latency: 0.0,
+            motor_time_constant: None,
+            integral: None,
+            integral_zone: 0.5,
+            observer: None,
         }
     }
 }

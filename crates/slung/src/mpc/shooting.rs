@@ -1,6 +1,7 @@
 //! Multiple shooting: the taut-cable model's tensions, RK4 over an interval, Jacobians
 //! by `DualVec` passes, the separation rows and the cost's Gauss-Newton terms.
 
+use crate::control::loopmodel::LoopModel;
 use crate::dynamics::{CableModes, Layout};
 use crate::math::{DualVec, Scalar, quat_conj, quat_exp, quat_log, quat_mul};
 use crate::model::Team;
@@ -53,8 +54,17 @@ pub(super) fn taut_tensions<T: Scalar>(team: &Team, x: &[T]) -> Vec<T> {
 }
 
 /// RK4 steps of the taut-cable dynamics over an interval `h` from `x` with `u` held,
-/// `ceil(h / max_step)` of them, generic in the scalar.
-pub(super) fn rk4<T: Scalar>(team: &Team, h: f64, max_step: f64, x: &[T], u: &[T]) -> Vec<T> {
+/// `ceil(h / max_step)` of them, generic in the scalar; `disturbance` (empty, or the
+/// accelerations of [`crate::control::loopmodel::LoopModel::disturbance`]) is added to
+/// the velocities' derivatives.
+pub(super) fn rk4<T: Scalar>(
+    team: &Team,
+    h: f64,
+    max_step: f64,
+    disturbance: &[f64],
+    x: &[T],
+    u: &[T],
+) -> Vec<T> {
     let steps = (h / max_step - 1e-9).ceil().max(1.0) as usize;
     let h = h / steps as f64;
     let taut = vec![true; team.n()];
@@ -66,21 +76,33 @@ pub(super) fn rk4<T: Scalar>(team: &Team, h: f64, max_step: f64, x: &[T], u: &[T
     for _ in 0..steps {
         // k1 at y; then k2, k3 at y + c h k; k4 at y + h k3; acc sums the weights.
         team.f_modes(&y, u, modes, &mut k);
+        if !disturbance.is_empty() {
+            LoopModel::add_disturbance(team, disturbance, &mut k);
+        }
         for i in 0..d {
             acc[i] = k[i];
             at[i] = y[i] + k[i] * (0.5 * h);
         }
         team.f_modes(&at, u, modes, &mut k);
+        if !disturbance.is_empty() {
+            LoopModel::add_disturbance(team, disturbance, &mut k);
+        }
         for i in 0..d {
             acc[i] += k[i] * 2.0;
             at[i] = y[i] + k[i] * (0.5 * h);
         }
         team.f_modes(&at, u, modes, &mut k);
+        if !disturbance.is_empty() {
+            LoopModel::add_disturbance(team, disturbance, &mut k);
+        }
         for i in 0..d {
             acc[i] += k[i] * 2.0;
             at[i] = y[i] + k[i] * h;
         }
         team.f_modes(&at, u, modes, &mut k);
+        if !disturbance.is_empty() {
+            LoopModel::add_disturbance(team, disturbance, &mut k);
+        }
         for i in 0..d {
             y[i] += (acc[i] + k[i]) * (h / 6.0);
         }

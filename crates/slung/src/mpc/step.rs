@@ -12,14 +12,21 @@ impl Nmpc {
         self.settings.horizon / self.settings.nodes as f64
     }
 
-    /// RK4 over one interval from `x` with `u` held (see [`rk4`]).
-    pub(super) fn rk4<T: Scalar>(&self, x: &[T], u: &[T]) -> Vec<T> {
-        rk4(&self.team, self.h(), self.settings.max_step, x, u)
+    /// RK4 over one interval from `x` with `u` held, the accelerations `disturbance`
+    /// added (see [`rk4`]).
+    pub(super) fn rk4<T: Scalar>(&self, disturbance: &[f64], x: &[T], u: &[T]) -> Vec<T> {
+        rk4(&self.team, self.h(), self.settings.max_step, disturbance, x, u)
     }
 
     /// `A`, `B` and the defect of interval `k` about nodes `x`, `u` (and `x_next`): the
     /// columns of `[A B]` in passes of [`LANES`] directions at once.
-    pub(super) fn interval(&self, x: &[f64], u: &[f64], x_next: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
+    pub(super) fn interval(
+        &self,
+        disturbance: &[f64],
+        x: &[f64],
+        u: &[f64],
+        x_next: &[f64],
+    ) -> (Mat<f64>, Mat<f64>, Vec<f64>) {
         let lay = self.team.layout();
         let (ne, nu) = (lay.error_len(), lay.input_len());
         let mut y = vec![Lanes::from(0.0); lay.state_len()];
@@ -29,7 +36,7 @@ impl Nmpc {
         let w: Vec<f64> = std::iter::repeat_n(0.0, ne).chain(u.iter().copied()).collect();
         let (_, ab) = jacobian(&w, |w| {
             lay.retract(x, &w[..ne], &mut y);
-            let next = self.rk4(&y, &w[ne..]);
+            let next = self.rk4(disturbance, &y, &w[ne..]);
             let (_, phi_l) = phi.get_or_insert_with(|| {
                 let v: Vec<f64> = next.iter().map(|l| l.re).collect();
                 let l = v.iter().map(|v| Lanes::from(*v)).collect();
@@ -67,6 +74,9 @@ impl Nmpc {
         let (ne, nu, n) = (lay.error_len(), lay.input_len(), self.settings.nodes);
         let h = self.h();
         let mut nodes = self.nodes.borrow_mut();
+        let (predicted, shift) = self.predict(&mut nodes, t, x);
+        let x = &predicted[..];
+        let disturbance = nodes.memory.model.disturbance().to_vec();
         // Warm start: the previous solution at the new node times `t + k h`, states
         // interpolated along its intervals (in the error state), inputs held.
         if let Some(t0) = nodes.t0 {
@@ -107,6 +117,16 @@ impl Nmpc {
                 let mut st = OcpStage::new(ne, if last { 0 } else { nu });
                 let tk = (t0 + k as f64 * h).min(self.reference.end());
                 self.reference.state_input(tk, &mut xr, &mut ur);
+                if shift != [0.0; 3] {
+                    for p in (0..self.team.n())
+                        .map(|i| lay.quad_position(i))
+                        .chain([lay.load_position()])
+                    {
+                        for (j, v) in xr[p].iter_mut().enumerate() {
+                            *v += shift[j];
+                        }
+                    }
+                }
                 // The paper's weights are continuous-time: each interval carries `h` of
                 // them, the tail the CARE's cost-to-go.
                 let w = if last {
@@ -121,7 +141,8 @@ impl Nmpc {
                     st.rv = (0..nu)
                         .map(|i| (0..nu).map(|j| st.r[(i, j)] * du[j]).sum())
                         .collect();
-                    st.dynamics = Some(self.interval(&nodes.x[k], &nodes.u[k], &nodes.x[k + 1]));
+                    st.dynamics =
+                        Some(self.interval(&disturbance, &nodes.x[k], &nodes.u[k], &nodes.x[k + 1]));
                 }
                 // Rows: the inputs within [0, u_max], then (from node 1) the separations
                 // and the tensions within the band.
@@ -261,6 +282,7 @@ impl Nmpc {
         for (u, m) in u0.iter_mut().zip(&self.u_max) {
             *u = u.clamp(0.0, *m);
         }
+        nodes.memory.model.sent(t, &u0);
         time.total = clock.elapsed().as_secs_f64();
         nodes.times.push(time);
         u0

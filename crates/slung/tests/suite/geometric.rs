@@ -451,3 +451,138 @@ fn gains_files_and_the_loops_gains() {
     assert_eq!(GeometricGains::for_loop(Some(200.0), 0.005, None), d);
     assert_eq!(GeometricGains::for_loop(None, 0.0, None), d);
 }
+
+/// The geometric cascade as the registry designs it for `flight`, flown from `x0`.
+fn fly_designed(
+    team: &Team,
+    eq: &Equilibrium,
+    flight: &slung::flight::Flight,
+    gains: Option<GeometricGains>,
+    x0: &[f64],
+    t_final: f64,
+) -> slung::sim::Trace {
+    let reference = slung::Reference::hold(team, eq).unwrap();
+    let design_settings = slung::DesignSettings {
+        flight: Some(flight.clone()),
+        gains,
+        ..slung::DesignSettings::default()
+    };
+    let design = slung::registry::design(
+        slung::ControllerKind::Geometric,
+        team,
+        &reference,
+        &design_settings,
+    )
+    .unwrap();
+    let c = design.build();
+    slung::flight::fly(team, &c, x0, &settings(t_final), flight, None).unwrap()
+}
+
+/// The largest load error over the last `hold` seconds of a trace (m).
+fn held_error(team: &Team, eq: &Equilibrium, trace: &slung::sim::Trace, hold: f64) -> f64 {
+    let end = trace.times[trace.len() - 1];
+    (0..trace.len())
+        .filter(|&k| trace.times[k] >= end - hold - 1e-9)
+        .map(|k| load_error(team, trace.state(k), &eq.state))
+        .fold(0.0, f64::max)
+}
+
+/// The cascade's gains for the loop (`GeometricGains::for_loop`, what the registry
+/// gives under flight conditions) settle the Fig. 4 catch from slack cables in three
+/// loops: the lab file (200 Hz, 5 ms, noise, 20 ms motors), the outdoor file without
+/// its wind (100 Hz, 10 ms, noise, 20 ms motors) and 50 Hz alone: the load within 2 cm
+/// of its equilibrium at every sample of the last 2 s of 10 s, in each of 4 seeds.
+#[test]
+fn the_loops_gains_settle_the_catch_in_three_loops() {
+    use slung::flight::Flight;
+    use slung::model::FlightFile;
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let lab = Flight::new(
+        &FlightFile::parse(include_str!("../../../../scenarios/flight/lab.toml")).unwrap(),
+        &team,
+    )
+    .unwrap();
+    let mut still = Flight::new(
+        &FlightFile::parse(include_str!("../../../../scenarios/flight/outdoor.toml")).unwrap(),
+        &team,
+    )
+    .unwrap();
+    still.wind = slung::flight::Wind::default();
+    let at_50 = Flight {
+        control_rate: Some(50.0),
+        ..Flight::default()
+    };
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start + 2] += 0.3;
+    for (name, f) in [("lab", lab), ("outdoor without wind", still), ("50 Hz", at_50)] {
+        let worst = (0..4)
+            .map(|seed| {
+                let f = Flight { seed, ..f.clone() };
+                held_error(&team, &eq, &fly_designed(&team, &eq, &f, None, &x0, 10.0), 2.0)
+            })
+            .fold(0.0, f64::max);
+        println!("{name}: worst load error over the last 2 s {worst:.2e} m");
+        assert!(worst < 0.02, "{name}: {worst}");
+    }
+}
+
+/// Integral action on the load (`load_integral`) in a sampled loop takes up a steady
+/// wind: 100 Hz, 10 ms, 20 ms motors, the outdoor file's mean wind and drag without
+/// gusts or noise. The loop's gains alone leave the load about 19 cm downwind after
+/// 20 s; with `load_integral = 0.3` it ends within 1 mm. The loop check calls the loop
+/// with the integral stable, and without a control rate the registry refuses it.
+#[test]
+fn integral_action_takes_up_a_steady_wind() {
+    use slung::flight::{Flight, Wind};
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let f = Flight {
+        control_rate: Some(100.0),
+        latency: 0.01,
+        motor_time_constant: Some(0.02),
+        wind: Wind {
+            mean: [3.0, 0.0, 0.0],
+            quadrotor_drag: 0.02,
+            load_drag: 0.015,
+            ..Wind::default()
+        },
+        ..Flight::default()
+    };
+    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
+    let with = GeometricGains {
+        load_integral: 0.3,
+        ..base
+    };
+    let off = |g: GeometricGains| {
+        let trace = fly_designed(&team, &eq, &f, Some(g), &eq.state, 20.0);
+        load_error(&team, trace.final_state(), &eq.state)
+    };
+    let (without, integral) = (off(base), off(with));
+    println!(
+        "steady wind: load {without:.3e} m off with the loop's gains, {integral:.2e} m with the integral"
+    );
+    assert!(without > 0.1, "{without}");
+    assert!(integral < 1e-3, "{integral}");
+    let settings = slung::DesignSettings {
+        flight: Some(Flight {
+            wind: Wind::default(),
+            ..f.clone()
+        }),
+        gains: Some(with),
+        ..slung::DesignSettings::default()
+    };
+    let check =
+        slung::loopcheck::check_loop(slung::ControllerKind::Geometric, &team, &eq, &settings, false).unwrap();
+    assert!(check.stable, "{}", check.spectral_radius);
+    let reference = slung::Reference::hold(&team, &eq).unwrap();
+    let ideal = slung::DesignSettings {
+        gains: Some(with),
+        ..slung::DesignSettings::default()
+    };
+    let refused = slung::registry::design(slung::ControllerKind::Geometric, &team, &reference, &ideal);
+    assert!(
+        refused.is_err_and(|e| e.to_string().contains("control_rate")),
+        "the integral without a control rate"
+    );
+}

@@ -351,3 +351,139 @@ fn clearance_rows_keep_the_load_off_a_post() {
 
 /// How fast the load is pushed towards the post (m/s).
 const SPEED: f64 = 1.1;
+
+/// paper3 hovering with the load 5 cm off, the NMPC at 100 Hz, 20 ms motors, no noise,
+/// for 4 s, at `latency`; the NMPC predicting across `predicted` of it (and the motor
+/// lag when it predicts at all). The load's position every 10 ms.
+fn offset_flight(latency: f64, predicted: Option<f64>) -> Vec<[f64; 3]> {
+    let (team, eq, hold) = setup();
+    let settings = NmpcSettings {
+        latency: predicted.unwrap_or(0.0),
+        motor_time_constant: predicted.map(|_| 0.02),
+        ..NmpcSettings::default()
+    };
+    let nmpc = Nmpc::new(&team, hold, settings).unwrap();
+    let text = format!("[flight]\ncontrol_rate = 100.0\nlatency = {latency}\nmotor_time_constant = 0.02\n");
+    let flight = Flight::new(&slung::model::FlightFile::parse(&text).unwrap(), &team).unwrap();
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_position().start] += 0.05;
+    let sim = crate::flight::settings(4.0, 0.01);
+    let trace = match fly(&team, &nmpc, &x0, &sim, &flight, None) {
+        Ok(t) => t,
+        Err(_) => return vec![[f64::INFINITY; 3]],
+    };
+    (0..trace.len())
+        .map(|k| {
+            let x = trace.state(k);
+            let p = &x[lay.load_position()];
+            let e = &eq.state[lay.load_position()];
+            [p[0] - e[0], p[1] - e[1], p[2] - e[2]]
+        })
+        .collect()
+}
+
+fn largest_gap(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    if a.len() != b.len() {
+        return f64::INFINITY;
+    }
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max)
+}
+
+fn final_error(a: &[[f64; 3]]) -> f64 {
+    let p = a[a.len() - 1];
+    (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()
+}
+
+/// Predicted across the latency with the loop's own model (the commands sent, the
+/// motors' lag), the NMPC decides at every instant as it would on the state of that
+/// instant: without disturbances the flight does not depend on the latency. With 10 ms
+/// and 60 ms the load's path stays within 1e-5 m of the flight without latency (the
+/// predictor's RK4 against the simulator's adaptive steps, amplified by the loop), while
+/// the NMPC that ignores the latency departs from it by millimetres at 10 ms and loses
+/// the load at 60 ms.
+#[test]
+fn predicted_across_the_latency_the_nmpc_flies_as_without_it() {
+    let none = offset_flight(0.0, Some(0.0));
+    let at_10 = offset_flight(0.01, Some(0.01));
+    let at_60 = offset_flight(0.06, Some(0.06));
+    let blind_10 = offset_flight(0.01, None);
+    let blind_60 = offset_flight(0.06, None);
+    let (g10, g60, gb10) = (
+        largest_gap(&none, &at_10),
+        largest_gap(&none, &at_60),
+        largest_gap(&none, &blind_10),
+    );
+    let eb60 = final_error(&blind_60);
+    println!(
+        "load path off the latency-free flight: {g10:.1e} m at 10 ms, {g60:.1e} m at 60 ms \
+         predicted, {gb10:.1e} m at 10 ms not predicted; final load error {eb60:.2e} m at 60 ms \
+         not predicted"
+    );
+    assert!(g10 < 1e-5 && g60 < 1e-5, "{g10} {g60}");
+    assert!(gb10 > 100.0 * g10.max(1e-7), "{gb10} vs {g10}");
+    assert!(eb60 > 0.05, "{eb60}");
+}
+
+/// A steady 3 m/s wind with drag on every body, no noise: the disturbance observer's
+/// estimate converges on the drag's acceleration of each body at rest
+/// (`c |w| w / m`). The NMPC without it is left downwind; with it, closer by the part of
+/// the offset its model missed (the cost still trades the rest against the rotors'
+/// effort away from the reference's thrusts), and with the integral too, on the
+/// equilibrium.
+#[test]
+fn the_disturbance_observer_finds_the_wind_and_takes_it_up() {
+    let (team, eq, hold) = setup();
+    let text = "[flight]\ncontrol_rate = 100.0\n[flight.wind]\nmean = [3.0, 0.0, 0.0]\nquadrotor_drag = 0.02\nload_drag = 0.015\n";
+    let flight = Flight::new(&slung::model::FlightFile::parse(text).unwrap(), &team).unwrap();
+    let lay = team.layout();
+    let sim = SimSettings {
+        t_final: 8.0,
+        ..SimSettings::default()
+    };
+    let run = |observer: Option<f64>, integral: Option<f64>| {
+        let settings = NmpcSettings {
+            observer,
+            integral,
+            weights: Some(slung::control::LqrWeights::diagonal(lay, 300.0, 1.0, 1.0)),
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        let trace = fly(&team, &nmpc, &eq.state, &sim, &flight, None).unwrap();
+        let p = &trace.final_state()[lay.load_position()];
+        let e = &eq.state[lay.load_position()];
+        let err = ((p[0] - e[0]).powi(2) + (p[1] - e[1]).powi(2) + (p[2] - e[2]).powi(2)).sqrt();
+        (err, nmpc.disturbance())
+    };
+    let (without, _) = run(None, None);
+    let (with, d) = run(Some(0.1), None);
+    let (both, _) = run(Some(0.1), Some(1.0));
+    let n = team.n();
+    let expect = |b: usize| {
+        let m = if b < n {
+            team.quads()[b].mass
+        } else {
+            team.load().mass
+        };
+        let c = if b < n { 0.02 } else { 0.015 };
+        c * 9.0 / m
+    };
+    let worst = (0..=n)
+        .map(|b| {
+            ((d[3 * b] - expect(b)) / expect(b))
+                .abs()
+                .max(d[3 * b + 1].abs())
+                .max(d[3 * b + 2].abs())
+        })
+        .fold(0.0, f64::max);
+    println!(
+        "steady wind: load {without:.2e} m off without the observer, {with:.2e} m with it, \
+         {both:.2e} m with the integral too; the estimate within {worst:.1e} (relative) of the drag"
+    );
+    assert!(worst < 1e-3, "{worst}: {d:?}");
+    assert!(without > 5.0 * with, "{with} {without}");
+    assert!(both < 0.1 * with, "{both} {with}");
+}
