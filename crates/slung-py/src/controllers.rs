@@ -369,9 +369,12 @@ impl PyNmpc {
 /// the least tension at the reference's start up) unless `tension_constraints` is false,
 /// every pair of quadrotors at least `separation` m apart if given, and with `env` (an
 /// Environment) every body's clearance to its obstacles and bounds at least `margin` m at
-/// every predicted node.
+/// every predicted node. It predicts across the latency and motor lag of the flight
+/// `simulate` gives it; `observer` (s) adds a disturbance observer of that time
+/// constant, `integral` (1/s) integral action on the load's position, `weights` the
+/// diagonal weights (position, other, input; default the paper's 10, 1, 1).
 #[pyfunction]
-#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None, env=None, margin=0.0))]
+#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None, env=None, margin=0.0, observer=None, integral=None, weights=None))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn nmpc(
     team: &PyTeam,
@@ -384,9 +387,19 @@ pub(crate) fn nmpc(
     separation: Option<f64>,
     env: Option<&crate::world::PyEnvironment>,
     margin: f64,
+    observer: Option<f64>,
+    integral: Option<f64>,
+    weights: Option<(f64, f64, f64)>,
 ) -> PyResult<PyNmpc> {
     crate::world::check_margin(env, margin)?;
     let t = &team.team;
+    if let Some((p, o, i)) = weights
+        && !(p.is_finite() && o.is_finite() && i.is_finite() && p >= 0.0 && o >= 0.0 && i > 0.0)
+    {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "weights: position and other must be finite and >= 0, input finite and > 0; got {p} {o} {i}"
+        )));
+    }
     let reference = reference_of(t, reference)?;
     let settings = slung::mpc::NmpcSettings {
         horizon,
@@ -396,6 +409,9 @@ pub(crate) fn nmpc(
         tension_constraints,
         separation,
         clearance: env.map(|e| slung::mpc::ClearanceRows::new(std::sync::Arc::new(e.env.clone()), margin)),
+        observer,
+        integral,
+        weights: weights.map(|(p, o, i)| slung::control::LqrWeights::diagonal(t.layout(), p, o, i)),
         ..Default::default()
     };
     let n = PyNmpc {

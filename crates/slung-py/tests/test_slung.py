@@ -297,6 +297,22 @@ def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
         "--start", "slack-drop", "0.1", "--t-final", "0.5", "--nmpc-separation", "0.5", "--out", str(sep), status=3)
     trace = slung.simulate(paper3, slung.nmpc(paper3, eq, separation=0.5), x0, t_final=0.5, flight=rate)
     assert trace.to_csv() == sep.read_text()
+    # In the loop of a flight file (latency, motors, wind), with the observer, the
+    # integral and weights: the CLI's run, byte for byte.
+    loop = "[flight]\ncontrol_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02\n" \
+        "[flight.wind]\nmean = [3.0, 0.0, 0.0]\nquadrotor_drag = 0.02\nload_drag = 0.015\n"
+    (tmp_path / "loop.toml").write_text(loop)
+    obs = tmp_path / "nmpc-obs.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "loop.toml"),
+        "--start", "formation", "--t-final", "0.5", "--nmpc-observer", "0.1", "--nmpc-integral", "1",
+        "--nmpc-weights", "300", "1", "1", "--out", str(obs))
+    c = slung.nmpc(paper3, eq, observer=0.1, integral=1.0, weights=(300.0, 1.0, 1.0))
+    trace = slung.simulate(paper3, c, eq.state, t_final=0.5, flight=loop)
+    assert trace.to_csv() == obs.read_text()
+    with pytest.raises(ValueError, match="observer"):
+        slung.nmpc(paper3, eq, observer=-1.0)
+    with pytest.raises(ValueError, match="weights"):
+        slung.nmpc(paper3, eq, weights=(1.0, 1.0, 0.0))
 
 
 def test_rk4_and_a_rigid_load():

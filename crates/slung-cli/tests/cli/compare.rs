@@ -68,3 +68,66 @@ fn compare_adds_the_nmpc_with_its_step_time() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("fig4-catch"), "{}", stderr(&o));
 }
+
+/// `slung compare --flight FILE` adds the case `flight`: the catch under the file's
+/// conditions, judged on the load within 2 cm for the last 2 s; each controller takes
+/// only its own design flags (`--integral` is dlqr's, and the geometric design beside
+/// it is not refused for it); a gains file's `load_integral` without a control rate is
+/// refused by name.
+#[test]
+fn compare_flies_every_controller_under_a_flight_file() {
+    let dir = tmp("compare-flight");
+    let flight = tmp("compare-flight.toml");
+    std::fs::write(
+        &flight,
+        "[flight]\ncontrol_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02\n",
+    )
+    .unwrap();
+    let f = flight.to_str().unwrap();
+    let o = cmd("compare")
+        .flag(&format!(
+            "--runs 2 --cases flight --controllers dlqr,geometric --integral 1e4 --flight {f}"
+        ))
+        .out(&dir)
+        .run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(dir.join("compare.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert_eq!(
+        (rows[0][0], rows[0][1], rows[0][4]),
+        ("flight", "dlqr", "1"),
+        "{text}"
+    );
+    assert_eq!(
+        (rows[1][0], rows[1][1], rows[1][4]),
+        ("flight", "geometric", "1"),
+        "{text}"
+    );
+    assert!(rows[0][7].contains("2 cm for the last 2 s"), "{text}");
+    let gains = tmp("compare-integral.toml");
+    std::fs::write(&gains, "[geometric]\nload_integral = 0.3\n").unwrap();
+    let o = cmd("simulate")
+        .flag(&format!(
+            "--controller geometric --t-final 0.1 --gains {}",
+            gains.to_str().unwrap()
+        ))
+        .out(&tmp("compare-integral.csv"))
+        .run();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("load_integral needs the flight's control_rate"),
+        "{}",
+        stderr(&o)
+    );
+    let o = cmd("simulate")
+        .flag("--controller lqr --t-final 0.1 --nmpc-observer 0.1")
+        .out(&tmp("compare-observer.csv"))
+        .run();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--nmpc-* flags is for --controller nmpc"),
+        "{}",
+        stderr(&o)
+    );
+}

@@ -333,3 +333,57 @@ impl LoadIntegral {
         self.sum
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each instant adds the last instant's error times the time since, nothing at the
+    /// same instant, nothing for an error outside the zone.
+    #[test]
+    fn the_integral_sums_the_last_error_while_it_is_near() {
+        let mut i = LoadIntegral::default();
+        assert_eq!(i.update(0.0, [0.1, 0.0, 0.0], 0.5), [0.0; 3]);
+        assert_eq!(i.update(0.0, [0.2, 0.0, 0.0], 0.5), [0.0; 3]);
+        let v = i.update(0.01, [0.0, 0.3, 0.0], 0.5);
+        assert!((v[0] - 0.2 * 0.01).abs() < 1e-15 && v[1] == 0.0, "{v:?}");
+        let v = i.update(0.03, [0.0, 0.0, 0.6], 0.5);
+        assert!((v[1] - 0.3 * 0.02).abs() < 1e-15, "{v:?}");
+        // 0.6 m is outside the zone: the next instant adds nothing.
+        assert_eq!(i.update(0.04, [0.0; 3], 0.5), v);
+        // An earlier time adds nothing and is not kept.
+        assert_eq!(i.update(0.02, [1.0, 0.0, 0.0], 0.5), v);
+        assert_eq!(i.value(), v);
+    }
+
+    /// Settings out of range are refused by name.
+    #[test]
+    fn bad_loop_settings_are_refused_by_name() {
+        let team = Team::open("paper3").unwrap();
+        for (latency, motor, observer, field) in [
+            (-0.01, None, None, "latency"),
+            (2.0, None, None, "latency"),
+            (f64::NAN, None, None, "latency"),
+            (0.0, Some(0.0), None, "motor_time_constant"),
+            (0.0, None, Some(-1.0), "observer"),
+        ] {
+            let e = LoopModel::new(&team, latency, motor, observer).unwrap_err();
+            assert!(e.to_string().starts_with(field), "{e}");
+        }
+    }
+
+    /// The rotors' lag in closed form: after one time constant a step has come
+    /// `1 - 1/e` of the way; without a lag, at once.
+    #[test]
+    fn the_lag_is_first_order() {
+        let mut w = vec![0.0, 2.0];
+        lag(&mut w, &[1.0, 1.0], 0.02, Some(0.02));
+        let k = 1.0 - (-1.0f64).exp();
+        assert!(
+            (w[0] - k).abs() < 1e-15 && (w[1] - (2.0 - k)).abs() < 1e-15,
+            "{w:?}"
+        );
+        lag(&mut w, &[3.0, 3.0], 0.02, None);
+        assert_eq!(w, vec![3.0, 3.0]);
+    }
+}

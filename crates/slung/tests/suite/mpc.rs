@@ -487,3 +487,38 @@ fn the_disturbance_observer_finds_the_wind_and_takes_it_up() {
     assert!(without > 5.0 * with, "{with} {without}");
     assert!(both < 0.1 * with, "{both} {with}");
 }
+
+/// A body pushed by a constant acceleration the model does not know: the observer's
+/// estimate converges on it (here the whole team, rigidly, under 0.3 m/s^2 along x;
+/// measurements of the motion `x0 + a t^2 / 2` with the hover thrusts).
+#[test]
+fn the_observer_converges_on_a_steady_push() {
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let lay = team.layout();
+    let mut m = slung::control::loopmodel::LoopModel::new(&team, 0.0, None, Some(0.05)).unwrap();
+    let a = 0.3;
+    for k in 0..200 {
+        let t = k as f64 * 0.01;
+        let mut z = eq.state.clone();
+        for p in (0..team.n())
+            .map(|i| lay.quad_position(i))
+            .chain([lay.load_position()])
+        {
+            z[p.start] += 0.5 * a * t * t;
+        }
+        for v in (0..team.n())
+            .map(|i| lay.quad_velocity(i))
+            .chain([lay.load_velocity()])
+        {
+            z[v.start] += a * t;
+        }
+        m.measured(t, &z);
+        m.sent(t, &eq.input);
+    }
+    let d = m.disturbance();
+    for b in 0..=team.n() {
+        assert!((d[3 * b] - a).abs() < 1e-6, "{d:?}");
+        assert!(d[3 * b + 1].abs() < 1e-6 && d[3 * b + 2].abs() < 1e-6, "{d:?}");
+    }
+}
