@@ -28,9 +28,9 @@ pub struct NmpcSettings {
     /// Every cable's tension at every predicted node from 1 on is kept within this band
     /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
     /// (the default): from a twentieth of the smallest tension at the reference's start
-    /// up, no upper side. A step whose QP finds no point inside the band within
-    /// `band_iterations` (cables slack at the measurement, say) is solved again without
-    /// it, and counted.
+    /// up, no upper side. A step with a cable slack at the measurement is solved without
+    /// it at once; one whose QP finds no point inside the band within `band_iterations`
+    /// is solved again without it; both are counted.
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,

@@ -226,25 +226,37 @@ impl Nmpc {
             time.linearize += lin_clock.elapsed().as_secs_f64();
             let qp_clock = std::time::Instant::now();
             let mut qp = OcpQp { x0: d0, stages };
-            // With the band the first solve gets a budget of `band_iterations`.
-            let first = match self.band {
-                Some(_) => QpSettings {
-                    max_iterations: self.settings.qp.max_iterations.min(self.settings.band_iterations),
-                    ..self.settings.qp
-                },
-                None => self.settings.qp,
-            };
-            let mut sol = solve_ocp_in_place(&mut qp, &first);
-            time.qp_iterations += sol.iterations;
-            if self.band.is_some() && sol.status != QpStatus::Solved {
-                // No point inside the band (or none found in the budget): again with the
-                // input bounds (and separations and clearances) alone.
+            let drop_band = |qp: &mut OcpQp| {
                 for (st, &nb) in qp.stages.iter_mut().zip(&keep) {
                     st.cx = st.cx.subrows(0, nb).to_owned();
                     st.cu = st.cu.subrows(0, nb).to_owned();
                     st.lower.truncate(nb);
                     st.upper.truncate(nb);
                 }
+            };
+            // A cable slack at the measurement leaves the band no point inside it at the
+            // first nodes: solved without it at once, not after a failed first solve.
+            let slack = self.band.is_some() && self.team.tensions(x).iter().any(|t| *t <= 0.0);
+            let mut sol = if slack {
+                drop_band(&mut qp);
+                nodes.relaxed += 1;
+                solve_ocp_in_place(&mut qp, &self.settings.qp)
+            } else {
+                // With the band the first solve gets a budget of `band_iterations`.
+                let first = match self.band {
+                    Some(_) => QpSettings {
+                        max_iterations: self.settings.qp.max_iterations.min(self.settings.band_iterations),
+                        ..self.settings.qp
+                    },
+                    None => self.settings.qp,
+                };
+                solve_ocp_in_place(&mut qp, &first)
+            };
+            time.qp_iterations += sol.iterations;
+            if self.band.is_some() && !slack && sol.status != QpStatus::Solved {
+                // No point inside the band (or none found in the budget): again with the
+                // input bounds (and separations and clearances) alone.
+                drop_band(&mut qp);
                 sol = solve_ocp_in_place(&mut qp, &self.settings.qp);
                 time.qp_iterations += sol.iterations;
                 nodes.relaxed += 1;
