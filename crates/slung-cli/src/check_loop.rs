@@ -32,6 +32,17 @@ pub struct CheckLoopArgs {
     flight: Option<InFile>,
     #[command(flatten)]
     design: DesignArgs,
+    /// Check the loop along a plan instead of at the equilibrium: the flatness plan
+    /// through --waypoints from the equilibrium, tracked by the controller (`lqr` means
+    /// TVLQR), its loop frozen at --knots times.
+    #[arg(long)]
+    plan: bool,
+    /// With --plan: the waypoint file (MODEL.md format; default the built-in example).
+    #[arg(long, requires = "plan")]
+    waypoints: Option<InFile>,
+    /// With --plan: the knots checked, evenly spread over the plan.
+    #[arg(long, default_value_t = 21)]
+    knots: usize,
     /// Print the result as JSON.
     #[arg(long)]
     json: bool,
@@ -62,6 +73,9 @@ pub fn check_loop_cmd(a: &CheckLoopArgs) -> Result<()> {
     let flight = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
     let eq = equilibrium(&team, "--equilibrium", &a.equilibrium, a.cable_angle)?;
     let settings = a.design.settings(a.controller, &team, flight.as_ref())?;
+    if a.plan {
+        return along_plan(a, &team, &eq, &settings);
+    }
     let c = {
         let _busy = crate::progress::busy("linearising the loop and searching its margins");
         check_loop(a.controller, &team, &eq, &settings, true)
@@ -78,6 +92,69 @@ pub fn check_loop_cmd(a: &CheckLoopArgs) -> Result<()> {
         Err(crate::RunFailed(format!(
             "the {} loop is unstable: spectral radius {:.6}",
             c.kind, c.spectral_radius
+        ))
+        .into())
+    }
+}
+
+/// `--waypoints`: the loop frozen at the plan's knots; fails when any is unstable.
+fn along_plan(
+    a: &CheckLoopArgs,
+    team: &slung::Team,
+    eq: &slung::Equilibrium,
+    settings: &slung::DesignSettings,
+) -> Result<()> {
+    if !(2..=10_000).contains(&a.knots) {
+        anyhow::bail!("--knots: give 2 to 10000 knots, got {}", a.knots);
+    }
+    let (w, _) = crate::inputs::load_waypoints(team, a.waypoints.as_ref())?;
+    let plan = slung::flatness::plan_flat(team, eq, &w, &slung::flatness::FlatSettings::default())
+        .context("--waypoints: planning")?;
+    let reference = slung::Reference::track(plan);
+    let knots = {
+        let _busy = crate::progress::busy("linearising the loop at the plan's knots");
+        slung::loopcheck::check_plan(a.controller, team, &reference, settings, a.knots)
+            .with_context(|| format!("--controller {}", a.controller))?
+    };
+    let worst = knots
+        .iter()
+        .max_by(|p, q| p.spectral_radius.total_cmp(&q.spectral_radius))
+        .expect("at least two knots");
+    let unstable = knots.iter().filter(|k| !k.stable).count();
+    if a.json {
+        let rows: Vec<_> = knots
+            .iter()
+            .map(|k| json!({"t": k.t, "spectral_radius": k.spectral_radius, "stable": k.stable, "frequency": k.mode.frequency}))
+            .collect();
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "controller": a.controller.name(),
+                "knots": rows,
+                "unstable_knots": unstable,
+                "worst": {"t": worst.t, "spectral_radius": worst.spectral_radius},
+            }))?
+        );
+    } else {
+        say!(
+            "{}: {} along the plan ({} s), frozen at {} knots: {} unstable; the worst at t = {:.3} s, spectral radius {:.6} ({})",
+            team.name(),
+            a.controller,
+            slung::numfmt::Num(reference.trajectory().end() - reference.trajectory().start()),
+            knots.len(),
+            unstable,
+            worst.t,
+            worst.spectral_radius,
+            if worst.stable { "stable" } else { "UNSTABLE" }
+        );
+    }
+    if unstable == 0 {
+        Ok(())
+    } else {
+        Err(crate::RunFailed(format!(
+            "the {} loop is unstable at {unstable} of {} knots of the plan",
+            a.controller,
+            knots.len()
         ))
         .into())
     }

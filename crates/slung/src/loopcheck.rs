@@ -267,7 +267,7 @@ pub fn check_loop(
     let flight = settings.flight.clone().unwrap_or_default();
     let reference = Reference::hold(team, eq).map_err(|e| LoopError::Equilibrium(e.to_string()))?;
     let made = design(kind, team, &reference, settings)?;
-    let law = law_of(&made, team, eq)?;
+    let law = law_of(&made, team, eq, 0.0)?;
     let plant = Plant::new(team, eq, flight.motor_time_constant);
     let lay = team.layout();
     let at = |law: &Law, rate: Option<f64>, delay: f64, gain: f64| -> (f64, Mode) {
@@ -310,7 +310,7 @@ pub fn check_loop(
                     ..settings.clone()
                 };
                 let d = design(kind, team, &reference, &s).ok()?;
-                let law = law_of(&d, team, eq).ok()?;
+                let law = law_of(&d, team, eq, 0.0).ok()?;
                 Some(at(&law, Some(rate), flight.latency, 1.0).0)
             };
             // Bisection of log(rate) between 1 Hz and the flight's rate.
@@ -345,6 +345,73 @@ pub fn check_loop(
     })
 }
 
+/// One knot of a plan, its loop checked frozen there.
+#[derive(Clone, Debug)]
+pub struct KnotCheck {
+    /// The knot's time on the plan (s).
+    pub t: f64,
+    /// The frozen loop's spectral radius (as [`LoopCheck::spectral_radius`]).
+    pub spectral_radius: f64,
+    /// Below 1.
+    pub stable: bool,
+    /// Its least stable mode.
+    pub mode: Mode,
+}
+
+/// The loop of `kind` tracking `reference` (a plan), frozen at `knots` times evenly
+/// spread over it, first and last included: at each, the plant linearised about the
+/// plan's state and input there and the law's linearisation at that time, checked as
+/// [`check_loop`] checks an equilibrium (without the margins). A frozen loop that is
+/// unstable is a warning, not a proof: the plan moves on; one that is stable at every
+/// knot is what a slowly varying plan needs.
+pub fn check_plan(
+    kind: ControllerKind,
+    team: &Team,
+    reference: &Reference,
+    settings: &DesignSettings,
+    knots: usize,
+) -> Result<Vec<KnotCheck>, LoopError> {
+    if kind == ControllerKind::Nmpc {
+        return Err(LoopError::Unsupported(
+            kind,
+            "it is not a static law of the measurement (each step warm-starts from the last); fly it to check it",
+        ));
+    }
+    if !(2..=10_000).contains(&knots) {
+        return Err(LoopError::Equilibrium(format!("{knots} knots: give 2 to 10000")));
+    }
+    let flight = settings.flight.clone().unwrap_or_default();
+    let made = design(kind, team, reference, settings)?;
+    let traj = reference.trajectory();
+    let lay = team.layout();
+    let (t0, t1) = (traj.start(), traj.end());
+    (0..knots)
+        .map(|k| {
+            let t = t0 + (t1 - t0) * k as f64 / (knots - 1) as f64;
+            let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+            traj.state_input(t, &mut x, &mut u);
+            let point = Equilibrium {
+                tensions: team.tensions(&x),
+                state: x,
+                input: u,
+            };
+            let law = law_of(&made, team, &point, t)?;
+            let plant = Plant::new(team, &point, flight.motor_time_constant);
+            let (m, cont) = match flight.control_rate {
+                None => (closed_continuous(&plant, &law, 1.0), true),
+                Some(r) => (closed_sampled(&plant, &law, 1.0 / r, flight.latency, 1.0), false),
+            };
+            let (radius, mode) = dominant(&m, cont, flight.control_rate, &plant, lay);
+            Ok(KnotCheck {
+                t,
+                spectral_radius: radius,
+                stable: radius < 1.0 - 1e-9,
+                mode,
+            })
+        })
+        .collect()
+}
+
 /// The largest `x` in `[0, max]` with `ok(x)`, given `ok(0)`: doubled from `first`
 /// until it fails, then bisected to `tol`.
 fn largest_true(max: f64, first: f64, tol: f64, ok: impl Fn(f64) -> bool) -> f64 {
@@ -368,7 +435,7 @@ fn largest_true(max: f64, first: f64, tol: f64, ok: impl Fn(f64) -> bool) -> f64
 }
 
 /// The law of a design, linear about `eq`.
-fn law_of(made: &Design, team: &Team, eq: &Equilibrium) -> Result<Law, LoopError> {
+fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, LoopError> {
     if let Some((d, latency)) = made.discrete() {
         let (e, m) = (d.a.nrows(), d.b.ncols());
         let k = d.dare.k.as_ref();
@@ -395,10 +462,10 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium) -> Result<Law, LoopError
     for j in 0..e {
         delta[j] = STEP;
         lay.retract(&eq.state, &delta, &mut x);
-        controller.control(0.0, &x, &mut up);
+        controller.control(t, &x, &mut up);
         delta[j] = -STEP;
         lay.retract(&eq.state, &delta, &mut x);
-        controller.control(0.0, &x, &mut down);
+        controller.control(t, &x, &mut down);
         delta[j] = 0.0;
         for i in 0..m {
             k[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
@@ -413,9 +480,9 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium) -> Result<Law, LoopError
             for j in 0..3 {
                 let mut xi = [0.0; 3];
                 xi[j] = STEP;
-                c.law(0.0, &eq.state, xi, &mut up);
+                c.law(t, &eq.state, xi, &mut up);
                 xi[j] = -STEP;
-                c.law(0.0, &eq.state, xi, &mut down);
+                c.law(t, &eq.state, xi, &mut down);
                 for i in 0..m {
                     ki[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
                 }

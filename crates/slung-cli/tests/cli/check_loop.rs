@@ -53,3 +53,33 @@ fn the_outdoor_loop_is_checked_per_controller() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("cannot linearise nmpc"), "{}", stderr(&o));
 }
+
+/// `check-loop --plan`: TVLQR held along the example plan, frozen at its knots, stable
+/// at 100 Hz and unstable at every knot at 40 Hz (exit 3); `--json` lists the knots;
+/// `--knots` is bounded.
+#[test]
+fn the_loop_is_checked_along_a_plan() {
+    let at = |rate: f64| {
+        let f = tmp(&format!("check-plan-{rate}.toml"));
+        std::fs::write(&f, format!("[flight]\ncontrol_rate = {rate}\n")).unwrap();
+        f
+    };
+    let o = cmd("check-loop --plan --controller lqr --knots 5 --json")
+        .arg("--flight", at(100.0))
+        .ok();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["knots"].as_array().unwrap().len(), 5, "{s}");
+    assert_eq!(s["unstable_knots"], 0, "{s}");
+    let o = cmd("check-loop --plan --controller lqr --knots 5")
+        .arg("--flight", at(40.0))
+        .run();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(3), "{out}{}", stderr(&o));
+    assert!(out.contains("5 unstable"), "{out}");
+    let o = cmd("check-loop --plan --knots 1").run();
+    assert!(
+        !o.status.success() && stderr(&o).contains("--knots"),
+        "{}",
+        stderr(&o)
+    );
+}

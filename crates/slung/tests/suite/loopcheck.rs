@@ -181,3 +181,59 @@ fn the_geometric_gains_for_the_loop_settle_in_three_loops() {
         GeometricGains::default()
     );
 }
+
+/// Along a plan (the flatness plan through the built-in waypoints, 4 s), the loop of
+/// TVLQR held at the control rate frozen at 21 knots: stable at every knot at 100 Hz,
+/// unstable at every knot at 40 Hz, where the simulation measured the held gains 39.6 cm
+/// off the plan (BENCHMARKS.md; `discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not`).
+/// At the plan's end, where TVLQR ends on the LQR of the plan's last state, the frozen
+/// check is the equilibrium check of that state to 1e-9.
+#[test]
+fn the_check_along_a_plan_agrees_with_the_equilibrium_check_at_its_end() {
+    let (team, eq) = solved_paper3();
+    let plan = slung::flatness::plan_flat(
+        &team,
+        &eq,
+        &slung::flatness::Waypoints::parse(slung::flatness::EXAMPLE_WAYPOINTS, team.n()).unwrap(),
+        &slung::flatness::FlatSettings::default(),
+    )
+    .unwrap();
+    let reference = Reference::track(plan);
+    let along = |rate: &str| {
+        let settings = DesignSettings {
+            flight: Some(flight(&team, rate)),
+            ..DesignSettings::default()
+        };
+        slung::loopcheck::check_plan(ControllerKind::Lqr, &team, &reference, &settings, 21).unwrap()
+    };
+    let fast = along("control_rate = 100.0");
+    let slow = along("control_rate = 40.0");
+    let worst = |k: &[slung::loopcheck::KnotCheck]| k.iter().map(|k| k.spectral_radius).fold(0.0, f64::max);
+    let least =
+        |k: &[slung::loopcheck::KnotCheck]| k.iter().map(|k| k.spectral_radius).fold(f64::INFINITY, f64::min);
+    println!(
+        "TVLQR held along the plan: worst radius {:.6} at 100 Hz, least {:.6} at 40 Hz",
+        worst(&fast),
+        least(&slow)
+    );
+    assert!(fast.iter().all(|k| k.stable), "{fast:?}");
+    assert!(slow.iter().all(|k| !k.stable), "{slow:?}");
+    // The end: the plan's last state held by the LQR.
+    let lay = team.layout();
+    let traj = reference.trajectory();
+    let (mut x, mut u) = (vec![0.0; lay.state_len()], vec![0.0; lay.input_len()]);
+    traj.state_input(traj.end(), &mut x, &mut u);
+    let end = Equilibrium {
+        tensions: team.tensions(&x),
+        state: x,
+        input: u,
+    };
+    let held = check(ControllerKind::Lqr, &team, &end, "control_rate = 100.0");
+    let last = fast.last().unwrap();
+    assert!(
+        (last.spectral_radius - held.spectral_radius).abs() < 1e-9,
+        "{} vs {}",
+        last.spectral_radius,
+        held.spectral_radius
+    );
+}
