@@ -127,11 +127,6 @@ impl LoopModel {
         })
     }
 
-    /// The latency modelled (s).
-    pub fn latency(&self) -> f64 {
-        self.latency
-    }
-
     /// The estimated accelerations the model misses (m/s^2, world frame): quadrotor
     /// `i`'s at `3 i..3 i + 3`, the load's last; zero without an observer.
     pub fn disturbance(&self) -> &[f64] {
