@@ -10,8 +10,9 @@
 //! `b_k = Phi(x_k, u_k) - x_{k+1}` (all in the error state, `-` being MODEL.md's
 //! difference); the cost is the paper's LQR weights on the deviation from the reference
 //! at every node and its CARE solution `S` at the last (so the tail is the LQR's). The
-//! measured state fixes node 0. It is a controller ([`Controller`]) for `flight::fly` at
-//! a control rate (one call per control instant); every step's wall time is recorded.
+//! measured state, carried to the control instant across the flight's latency and motor
+//! lag (`predict`), fixes node 0. It is a controller ([`Controller`]) for `flight::fly`
+//! at a control rate (one call per control instant); every step's wall time is recorded.
 
 use crate::control::{Controller, LqrWeights, lqr};
 use crate::model::Team;
