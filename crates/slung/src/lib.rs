@@ -22,6 +22,7 @@
 pub mod control;
 pub mod dynamics;
 pub mod equilibrium;
+pub mod estimate;
 pub mod export;
 pub mod flatness;
 pub mod flight;

@@ -235,6 +235,10 @@ pub struct Scenario {
     /// is ideal. Checked by `slung::flight::Flight::new`.
     #[serde(default)]
     pub flight: Option<FlightSpec>,
+    /// `[sensors]` (MODEL.md "Sensors and estimation"): moved into `flight` when the
+    /// scenario is parsed.
+    #[serde(default)]
+    pub sensors: Option<SensorsSpec>,
 }
 
 /// `[load]` table.
@@ -366,6 +370,76 @@ pub struct FlightSpec {
     /// `[[flight.fault]]`, in time order.
     #[serde(default)]
     pub fault: Vec<FaultSpec>,
+    /// `[sensors]`, a top-level table of the flight file or the scenario (MODEL.md
+    /// "Sensors and estimation"), carried here so the flight is checked whole.
+    #[serde(skip)]
+    pub sensors: Option<SensorsSpec>,
+}
+
+/// `[sensors]`: every key optional, absent taking MODEL.md's defaults.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSpec {
+    /// Hz, every quadrotor's IMU.
+    pub imu_rate: Option<f64>,
+    /// m/s^2, white, per sample.
+    pub accel_noise: Option<f64>,
+    /// rad/s, white, per sample.
+    pub gyro_noise: Option<f64>,
+    /// m/s^2: the initial accelerometer bias's standard deviation per axis.
+    pub accel_bias: Option<f64>,
+    /// rad/s: the initial gyroscope bias's standard deviation per axis.
+    pub gyro_bias: Option<f64>,
+    /// m/s^2 per sqrt(s).
+    pub accel_bias_walk: Option<f64>,
+    /// rad/s per sqrt(s).
+    pub gyro_bias_walk: Option<f64>,
+    /// `"mocap"` (position and attitude) or `"gnss"` (position and velocity).
+    pub fix: Option<String>,
+    /// Hz.
+    pub fix_rate: Option<f64>,
+    /// s.
+    pub fix_latency: Option<f64>,
+    /// m.
+    pub fix_position_noise: Option<f64>,
+    /// rad (mocap).
+    pub fix_attitude_noise: Option<f64>,
+    /// m/s (gnss).
+    pub fix_velocity_noise: Option<f64>,
+    /// m: the standard deviation of the estimate's starting position error (the
+    /// filters' prior).
+    pub initial_position_std: Option<f64>,
+    /// `[[sensors.dropout]]`.
+    #[serde(default)]
+    pub dropout: Vec<DropoutSpec>,
+    /// `[sensors.load]`: absent, the load carries no sensor.
+    pub load: Option<LoadSensorsSpec>,
+}
+
+/// One `[[sensors.dropout]]`: no position fixes in `[t, t + duration)`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DropoutSpec {
+    /// s.
+    pub t: f64,
+    /// s.
+    pub duration: f64,
+    /// The quadrotor; absent: every quadrotor.
+    pub quad: Option<i64>,
+}
+
+/// `[sensors.load]`.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSensorsSpec {
+    /// Hz: a position fix on the load (0: none).
+    pub fix_rate: Option<f64>,
+    /// m.
+    pub fix_position_noise: Option<f64>,
+    /// rad: each cable's direction at its attachment (absent: none).
+    pub cable_direction_noise: Option<f64>,
+    /// N: each cable's tension (absent: none).
+    pub tension_noise: Option<f64>,
 }
 
 /// `[flight.noise]`: standard deviations of white Gaussian measurement noise.
@@ -415,19 +489,27 @@ pub struct FaultSpec {
     pub efficiency: Option<f64>,
 }
 
-/// A file of flight conditions (`--flight FILE`): the `[flight]` tables alone.
+/// A file of flight conditions (`--flight FILE`): the `[flight]` tables and
+/// `[sensors]`, either of which may be absent.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FlightFile {
     /// `[flight]`.
+    #[serde(default)]
     pub flight: FlightSpec,
+    /// `[sensors]`.
+    pub sensors: Option<SensorsSpec>,
 }
 
 impl FlightFile {
-    /// Parses the TOML text of a flight-conditions file; errors as [`Scenario::parse`].
+    /// Parses the TOML text of a flight-conditions file (its `[sensors]` carried in
+    /// `FlightSpec::sensors`); errors as [`Scenario::parse`].
     pub fn parse(text: &str) -> Result<FlightSpec, ScenarioError> {
         toml::from_str::<FlightFile>(text)
-            .map(|f| f.flight)
+            .map(|f| FlightSpec {
+                sensors: f.sensors,
+                ..f.flight
+            })
             .map_err(|e| syntax(text, e))
     }
 }
@@ -572,7 +654,11 @@ impl Scenario {
     /// Parses scenario TOML. Syntax errors and unknown keys give
     /// [`ScenarioError::Syntax`] with line and column.
     pub fn parse(text: &str) -> Result<Self, ScenarioError> {
-        toml::from_str(text).map_err(|e| syntax(text, e))
+        let mut s: Self = toml::from_str(text).map_err(|e| syntax(text, e))?;
+        if let Some(sensors) = s.sensors.take() {
+            s.flight.get_or_insert_with(FlightSpec::default).sensors = Some(sensors);
+        }
+        Ok(s)
     }
 
     /// Loads a built-in scenario by name, or else reads the file at that path.

@@ -108,9 +108,108 @@ pub struct Trace {
     /// Each pair's first contact in that environment, in time order (the model has no
     /// contact forces: the physics is unchanged).
     pub contacts: Vec<Contact>,
+    /// What the estimator did, in a flight with sensors ([`crate::estimate`]).
+    pub estimation: Option<EstimateLog>,
+}
+
+/// A normalised innovation squared of one filter update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NisRecord {
+    /// When the measurement was taken (s).
+    pub t: f64,
+    /// The filter: a quadrotor's index, or `n` for the load's.
+    pub filter: usize,
+    /// `fix` (a quadrotor's or the load's position fix) or `cable` (a taut cable's
+    /// geometry).
+    pub kind: &'static str,
+    /// `r^T S^-1 r`.
+    pub nis: f64,
+    /// Its degrees of freedom.
+    pub dof: usize,
+}
+
+/// A sensor's measurement, as `--log-sensors` writes it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Measurement {
+    /// When it was taken (s).
+    pub t: f64,
+    /// `imu` (accelerometer x y z, gyroscope x y z), `mocap` (position, quaternion w x
+    /// y z), `gnss` (position, velocity), `load_fix` (position), `cable_direction`
+    /// (unit vector from the load), `tension` (N).
+    pub sensor: &'static str,
+    /// The quadrotor (or cable); `None` for the load's fix.
+    pub quad: Option<usize>,
+    /// Its values.
+    pub values: Vec<f64>,
+}
+
+/// The header of a sensor log: time, sensor, quadrotor, then up to seven values.
+pub const SENSOR_LOG_HEADER: &str = "t,sensor,quad,v0,v1,v2,v3,v4,v5,v6";
+
+/// What the estimator of a flight with sensors did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EstimateLog {
+    /// The estimate the controller could read at each sample (a state vector each).
+    pub estimates: Vec<f64>,
+    /// Three standard deviations of every error-state entry at each sample (`12 n + 6`
+    /// each, MODEL.md's error-state order).
+    pub sigma3: Vec<f64>,
+    /// Each filter's NEES at each sample (`n + 1` each: the quadrotors' with 15 degrees
+    /// of freedom, then the load's with 6).
+    pub nees: Vec<f64>,
+    /// Every update's NIS, in time order.
+    pub nis: Vec<NisRecord>,
+    /// Every measurement, when the sensors were logged.
+    pub measurements: Vec<Measurement>,
+    /// Per quadrotor at the end of the run: the true accelerometer and gyroscope
+    /// biases, then their estimates (`[b_a, b_g, b_a estimated, b_g estimated]`).
+    pub final_biases: Vec<[[f64; 3]; 4]>,
+}
+
+impl EstimateLog {
+    /// The sensor log as CSV ([`SENSOR_LOG_HEADER`]).
+    pub fn write_sensor_log(&self, w: impl Write) -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(w);
+        writeln!(w, "{SENSOR_LOG_HEADER}")?;
+        for m in &self.measurements {
+            write!(w, "{},{},", Num(m.t), m.sensor)?;
+            if let Some(q) = m.quad {
+                write!(w, "{q}")?;
+            }
+            for k in 0..7 {
+                match m.values.get(k) {
+                    Some(v) => write!(w, ",{}", Num(*v))?,
+                    None => write!(w, ",")?,
+                }
+            }
+            writeln!(w)?;
+        }
+        w.flush()
+    }
 }
 
 pub use crate::world::CLEARANCE_COLUMN;
+
+/// Names of the error-state entries as CSV columns: per quadrotor `x y z ex ey ez vx vy
+/// vz wx wy wz`, then the load's (`x y z vx vy vz`, a rigid load as a quadrotor).
+pub fn error_names(lay: Layout) -> Vec<String> {
+    const Q: [&str; 12] = [
+        "x", "y", "z", "ex", "ey", "ez", "vx", "vy", "vz", "wx", "wy", "wz",
+    ];
+    let mut names: Vec<String> = (0..lay.n())
+        .flat_map(|i| Q.iter().map(move |c| format!("quad{i}.{c}")))
+        .collect();
+    if lay.load_quaternion().is_some() {
+        names.extend(Q.iter().map(|c| format!("load.{c}")));
+    } else {
+        names.extend(
+            ["x", "y", "z", "vx", "vy", "vz"]
+                .iter()
+                .map(|c| format!("load.{c}")),
+        );
+    }
+    names
+}
 
 /// The trajectory CSV column a run with faults adds: how many faults have happened by
 /// each sample (so a reader finds their times without the summary).
@@ -383,6 +482,7 @@ pub fn simulate_until<C: Controller + ?Sized>(
         clearance: Vec::new(),
         tightest: None,
         contacts: Vec::new(),
+        estimation: None,
     };
     let mut switches: Vec<Switch> = Vec::new();
     let mut saturated = 0usize;
@@ -524,6 +624,11 @@ impl Trace {
         if !self.clearance.is_empty() {
             h.push(CLEARANCE_COLUMN.to_string());
         }
+        if self.estimation.is_some() {
+            let lay = self.layout;
+            h.extend(lay.state_names().iter().map(|c| format!("est.{c}")));
+            h.extend(error_names(lay).iter().map(|c| format!("sigma3.{c}")));
+        }
         h
     }
 
@@ -560,6 +665,15 @@ impl Trace {
             }
             if let Some(c) = self.clearance.get(k) {
                 write!(w, ",{}", Num(*c))?;
+            }
+            if let Some(e) = &self.estimation {
+                let (d, m) = (self.layout.state_len(), self.layout.error_len());
+                for v in e.estimates[k * d..(k + 1) * d]
+                    .iter()
+                    .chain(&e.sigma3[k * m..(k + 1) * m])
+                {
+                    write!(w, ",{}", Num(*v))?;
+                }
             }
             writeln!(w)?;
         }

@@ -3,6 +3,7 @@
 
 use super::{GUST_STEP, Noise, Wind};
 use crate::dynamics::Layout;
+pub use crate::math::normal;
 use crate::math::{SplitMix64, quat_exp, quat_mul};
 
 /// Independent random streams: one per measured quantity and one for the gusts, so
@@ -26,13 +27,6 @@ impl Stream {
     pub fn rng(self, seed: u64) -> SplitMix64 {
         SplitMix64(SplitMix64(seed ^ ((self as u64 + 1) << 56)).next_u64())
     }
-}
-
-/// A standard normal draw (Box-Muller, one value per two uniforms).
-pub fn normal(rng: &mut SplitMix64) -> f64 {
-    let u1 = 1.0 - rng.unit(); // in (0, 1]
-    let u2 = rng.unit();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 /// The gusts: per axis an Ornstein-Uhlenbeck process with stationary standard

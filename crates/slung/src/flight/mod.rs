@@ -24,12 +24,14 @@
 //! state with noise, queued), and the controller runs on the oldest queued measurement;
 //! its saturated command is then held until the next control instant. A measurement
 //! instant before `t = 0` is taken at `t = 0`.
+use crate::estimate::{EstimatorKind, Sensors};
 use crate::model::{FlightSpec, ScenarioError, Team, invalid};
 use crate::numfmt::Num;
 use crate::sim::{SimError, SimSettings};
 
 mod disturbances;
 mod sampled;
+mod sensing;
 pub use disturbances::{Gusts, Stream, add_noise, normal};
 pub use sampled::{fly, run};
 
@@ -158,6 +160,11 @@ pub struct Flight {
     pub wind: Wind,
     /// Faults in time order.
     pub faults: Vec<Fault>,
+    /// Sensors (MODEL.md "Sensors and estimation"): with them the controller reads the
+    /// estimator's estimate instead of the state with `noise`.
+    pub sensors: Option<Sensors>,
+    /// The estimator that turns the sensors' measurements into that estimate.
+    pub estimator: EstimatorKind,
 }
 
 fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, ScenarioError> {
@@ -363,7 +370,7 @@ impl Flight {
             };
             faults.push(Fault { t, kind });
         }
-        Ok(Self {
+        let mut flight = Self {
             control_rate,
             latency,
             motor_time_constant,
@@ -371,7 +378,42 @@ impl Flight {
             noise,
             wind,
             faults,
-        })
+            sensors: None,
+            estimator: EstimatorKind::default(),
+        };
+        if let Some(spec) = &spec.sensors {
+            if noise != Noise::default() {
+                return Err(invalid(
+                    "flight.noise",
+                    "is given beside [sensors]: with sensors the controller reads the estimator's \
+                     estimate, whose errors the sensors' noise sets; drop [flight.noise]",
+                ));
+            }
+            flight = flight.with_sensors(Sensors::new(spec, n)?, team)?;
+        }
+        Ok(flight)
+    }
+
+    /// These conditions with `sensors` (replacing `[flight.noise]`: the controller reads
+    /// the estimate). Sensors need a control rate (the instants the estimate is read)
+    /// and a point load (the load's filter has no attitude).
+    pub fn with_sensors(mut self, sensors: Sensors, team: &Team) -> Result<Self, ScenarioError> {
+        if self.control_rate.is_none() {
+            return Err(invalid(
+                "sensors",
+                "needs `flight.control_rate`: the controller reads the estimate at its control instants",
+            ));
+        }
+        if team.layout().load_quaternion().is_some() {
+            return Err(invalid(
+                "sensors",
+                "are for a point load: the load's filter estimates a position and a velocity, no attitude; \
+                 fly a rigid load with [flight.noise]",
+            ));
+        }
+        self.noise = Noise::default();
+        self.sensors = Some(sensors);
+        Ok(self)
     }
 
     /// Checks the run's size under these conditions: control instants and gust knots
@@ -398,6 +440,21 @@ impl Flight {
                 "values",
             )
             .map_err(|e| too_large("flight.latency", e))?;
+        }
+        if let Some(s) = &self.sensors {
+            let what = format!(
+                "imu_rate = {} Hz over t_final = {} s",
+                Num(s.imu_rate),
+                Num(settings.t_final)
+            );
+            check(what, settings.t_final * s.imu_rate, MAX_STEPS, "IMU samples")
+                .map_err(|e| too_large("sensors.imu_rate", e))?;
+            if s.log {
+                let what = format!("every measurement of {} quadrotors logged", team.n());
+                let per_second = (s.imu_rate * 7.0 + s.fix_rate * 7.0) * team.n() as f64;
+                check(what, settings.t_final * per_second, MAX_VALUES, "values")
+                    .map_err(|e| too_large("--log-sensors", e))?;
+            }
         }
         if self.wind.gust > 0.0 {
             let what = format!(
@@ -461,5 +518,13 @@ pub fn summary(f: &Flight) -> serde_json::Value {
         "noise": {"position": f.noise.position, "attitude": f.noise.attitude, "velocity": f.noise.velocity, "rate": f.noise.rate},
         "wind": {"mean": f.wind.mean, "gust": f.wind.gust, "gust_time": f.wind.gust_time, "quadrotor_drag": f.wind.quadrotor_drag, "load_drag": f.wind.load_drag},
         "faults": faults,
+        "sensors": f.sensors.as_ref().map(|s| serde_json::json!({
+            "imu_rate": s.imu_rate,
+            "fix": format!("{:?}", s.fix).to_lowercase(),
+            "fix_rate": s.fix_rate,
+            "fix_latency": s.fix_latency,
+            "load": s.load.is_some(),
+            "estimator": f.estimator.to_string(),
+        })),
     })
 }

@@ -3,6 +3,7 @@
 //! the one entry every run goes through.
 
 use super::disturbances::drag;
+use super::sensing::Sensing;
 use super::{FaultKind, Flight, GUST_STEP, Gusts, Stream, Wind, add_noise};
 use crate::control::{Controller, saturate};
 use crate::dynamics::CableModes;
@@ -219,7 +220,13 @@ pub fn fly<C: Controller + ?Sized>(
         clearance: Vec::new(),
         tightest: None,
         contacts: Vec::new(),
+        estimation: None,
     };
+    let mut sensing = flight
+        .sensors
+        .as_ref()
+        .map(|s| Sensing::new(team, s, flight, x0, settings.t_final));
+    let mut dy = vec![0.0; sys.dim()];
     let mut tension = vec![0.0; n];
     let start = Instant::now();
     let mut t = 0.0;
@@ -250,11 +257,17 @@ pub fn fly<C: Controller + ?Sized>(
             }
             k_knot += 1;
         }
+        if let Some(se) = sensing.as_mut() {
+            se.fixes(t, &x[..d]);
+        }
         while control_time(k_measure) <= settings.t_final + eps(settings.t_final)
             && measure_time(k_measure) <= t + eps(t)
         {
             let mut z = x[..d].to_vec();
-            add_noise(lay, &flight.noise, &mut rngs, &mut z);
+            match &sensing {
+                Some(se) => se.estimate(measure_time(k_measure), &mut z),
+                None => add_noise(lay, &flight.noise, &mut rngs, &mut z),
+            }
             queue.push_back(z);
             k_measure += 1;
         }
@@ -263,6 +276,9 @@ pub fn fly<C: Controller + ?Sized>(
                 .pop_front()
                 .expect("a control instant's measurement is taken before it");
             sys.command(control_time(k_control), &z, true);
+            if let Some(se) = sensing.as_mut() {
+                se.command(control_time(k_control), &sys.cmd);
+            }
             k_control += 1;
             changed = true;
         }
@@ -289,6 +305,19 @@ pub fn fly<C: Controller + ?Sized>(
         if changed {
             s.restart(&sys, &mut switches);
         }
+        if let Some(se) = sensing.as_mut()
+            && se.imu_due(t)
+        {
+            let y = s.y();
+            sys.rhs(t, y, None, &mut dy);
+            team.tensions_into(&y[..d], &mut tension);
+            for (tn, b) in tension.iter_mut().zip(&sys.broken) {
+                if *b {
+                    *tn = 0.0;
+                }
+            }
+            se.imu(t, team, &y[..d], &dy[..d], &tension);
+        }
         if sample_time(k_sample) <= t + eps(t) {
             let t_s = sample_time(k_sample);
             let x = s.y();
@@ -313,6 +342,9 @@ pub fn fly<C: Controller + ?Sized>(
             }
             trace.commands.extend_from_slice(&sys.cmd);
             trace.tensions.extend_from_slice(&tension);
+            if let Some(se) = sensing.as_mut() {
+                se.sample(t_s, team, &x[..d]);
+            }
             if let Some(p) = progress.as_mut() {
                 p(t_s);
             }
@@ -334,6 +366,7 @@ pub fn fly<C: Controller + ?Sized>(
             },
             knot_time(k_knot),
             flight.faults.get(k_fault).map_or(f64::INFINITY, |f| f.t),
+            sensing.as_ref().map_or(f64::INFINITY, |se| se.next_stop()),
         ]
         .into_iter()
         .fold(f64::INFINITY, f64::min)
@@ -356,5 +389,6 @@ pub fn fly<C: Controller + ?Sized>(
         wall_time: start.elapsed().as_secs_f64(),
     };
     trace.switches = cable_switches(&switches);
+    trace.estimation = sensing.map(Sensing::finish);
     Ok(trace)
 }

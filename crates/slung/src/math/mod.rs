@@ -445,6 +445,13 @@ impl SplitMix64 {
     }
 }
 
+/// A standard normal draw (Box-Muller, one value per two uniforms).
+pub fn normal(rng: &mut SplitMix64) -> f64 {
+    let u1 = 1.0 - rng.unit(); // in (0, 1]
+    let u2 = rng.unit();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -25,6 +25,7 @@ const ORDER: &[&str] = &[
     "planner",
     "mpc",
     "sim",
+    "estimate",
     "flight",
     "registry",
     "loopcheck",

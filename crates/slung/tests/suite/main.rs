@@ -8,6 +8,7 @@ mod collocation;
 mod common;
 mod discrete;
 mod equilibrium;
+mod estimation;
 mod flatness;
 mod flight;
 mod fuzz;

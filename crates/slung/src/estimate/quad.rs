@@ -1,0 +1,444 @@
+//! A quadrotor's error-state (multiplicative) Kalman filter: the nominal state
+//! (position, velocity, attitude, accelerometer and gyroscope biases) propagated by the
+//! IMU at its rate, the error state `dp, dv, dtheta, db_a, db_g` (the attitude error in
+//! the body frame, as MODEL.md's error state) carrying the covariance, and the position
+//! fixes as updates, each against the estimate at the instant the fix was taken.
+
+use super::{Fix, ImuSample};
+use crate::math::{cross, quat_conj, quat_exp, quat_log, quat_mul, quat_normalize, quat_to_matrix};
+use std::collections::VecDeque;
+
+/// Length of a quadrotor filter's error state.
+pub const QUAD_ERROR_LEN: usize = 15;
+const N: usize = QUAD_ERROR_LEN;
+
+/// The IMU's noise as the filter models it (MODEL.md's keys).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuNoise {
+    /// m/s^2 per sample.
+    pub accel: f64,
+    /// rad/s per sample.
+    pub gyro: f64,
+    /// m/s^2 per sqrt(s).
+    pub accel_walk: f64,
+    /// rad/s per sqrt(s).
+    pub gyro_walk: f64,
+}
+
+/// Cholesky factor of the `n x n` row-major `a` in place (lower triangle); `false` when
+/// it is not positive definite.
+pub(super) fn cholesky(a: &mut [f64], n: usize) -> bool {
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    true
+}
+
+/// Solves `L L^T y = b` in place for a factor from [`cholesky`].
+pub(super) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i * n + k] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = b[i];
+        for k in i + 1..n {
+            s -= l[k * n + i] * b[k];
+        }
+        b[i] = s / l[i * n + i];
+    }
+}
+
+/// A Kalman update of a covariance `p` (`dim x dim`, row-major) by a measurement of the
+/// error-state entries `rows` with residual `r` and noise covariance `noise`
+/// (`rows.len()` square): returns the correction and the NIS `r^T S^-1 r`, or `None`
+/// when `S` is not positive definite.
+pub(super) fn update(
+    p: &mut [f64],
+    dim: usize,
+    rows: &[usize],
+    r: &[f64],
+    noise: &[f64],
+) -> Option<(Vec<f64>, f64)> {
+    let m = rows.len();
+    let mut s = noise.to_vec();
+    for (a, &ra) in rows.iter().enumerate() {
+        for (b, &rb) in rows.iter().enumerate() {
+            s[a * m + b] += p[ra * dim + rb];
+        }
+    }
+    if !cholesky(&mut s, m) {
+        return None;
+    }
+    let mut y = r.to_vec();
+    cholesky_solve(&s, m, &mut y);
+    let nis: f64 = r.iter().zip(&y).map(|(a, b)| a * b).sum();
+    let dx: Vec<f64> = (0..dim)
+        .map(|i| rows.iter().zip(&y).map(|(&c, v)| p[i * dim + c] * v).sum())
+        .collect();
+    // P -= P[:, rows] S^-1 P[rows, :], column by column of P[rows, :].
+    let mut w = vec![0.0; m * dim];
+    for j in 0..dim {
+        let mut col: Vec<f64> = rows.iter().map(|&c| p[c * dim + j]).collect();
+        cholesky_solve(&s, m, &mut col);
+        for a in 0..m {
+            w[a * dim + j] = col[a];
+        }
+    }
+    let pc: Vec<f64> = (0..dim)
+        .flat_map(|i| rows.iter().map(move |&c| (i, c)))
+        .map(|(i, c)| p[i * dim + c])
+        .collect();
+    for i in 0..dim {
+        for j in 0..dim {
+            let mut acc = 0.0;
+            for a in 0..m {
+                acc += pc[i * m + a] * w[a * dim + j];
+            }
+            p[i * dim + j] -= acc;
+        }
+    }
+    symmetrize(p, dim);
+    Some((dx, nis))
+}
+
+pub(super) fn symmetrize(p: &mut [f64], dim: usize) {
+    for i in 0..dim {
+        for j in i + 1..dim {
+            let v = 0.5 * (p[i * dim + j] + p[j * dim + i]);
+            p[i * dim + j] = v;
+            p[j * dim + i] = v;
+        }
+    }
+}
+
+fn mat_vec(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|k| r[k][0] * v[0] + r[k][1] * v[1] + r[k][2] * v[2])
+}
+
+/// The nominal state at an IMU instant, kept for fixes that arrive late.
+#[derive(Clone, Copy, Debug)]
+struct Past {
+    t: f64,
+    p: [f64; 3],
+    v: [f64; 3],
+    q: [f64; 4],
+}
+
+/// One quadrotor's error-state Kalman filter.
+#[derive(Clone, Debug)]
+pub struct QuadFilter {
+    t: f64,
+    p: [f64; 3],
+    v: [f64; 3],
+    q: [f64; 4],
+    ba: [f64; 3],
+    bg: [f64; 3],
+    cov: Vec<f64>,
+    held: Option<ImuSample>,
+    noise: ImuNoise,
+    gravity: f64,
+    history: VecDeque<Past>,
+    keep: f64,
+}
+
+impl QuadFilter {
+    /// A filter at `t` with the nominal state `p, v, q`, zero biases, and a diagonal
+    /// prior of these standard deviations (`[position, velocity, attitude, accel bias,
+    /// gyro bias]`); `keep` (s): how far back late fixes may reach.
+    pub fn new(
+        t: f64,
+        (p, v, q): ([f64; 3], [f64; 3], [f64; 4]),
+        prior: [f64; 5],
+        noise: ImuNoise,
+        gravity: f64,
+        keep: f64,
+    ) -> Self {
+        let mut cov = vec![0.0; N * N];
+        for k in 0..N {
+            cov[k * N + k] = prior[k / 3] * prior[k / 3];
+        }
+        Self {
+            t,
+            p,
+            v,
+            q: quat_normalize(q),
+            ba: [0.0; 3],
+            bg: [0.0; 3],
+            cov,
+            held: None,
+            noise,
+            gravity,
+            history: VecDeque::new(),
+            keep,
+        }
+    }
+
+    /// The covariance (15 x 15, row-major, error-state order `dp, dv, dtheta, db_a,
+    /// db_g`).
+    pub fn covariance(&self) -> &[f64] {
+        &self.cov
+    }
+
+    /// The estimated biases `(b_a, b_g)`.
+    pub fn biases(&self) -> ([f64; 3], [f64; 3]) {
+        (self.ba, self.bg)
+    }
+
+    /// The time of the last IMU sample.
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The held sample's bias-corrected specific force (body) and rate.
+    pub fn corrected(&self) -> ([f64; 3], [f64; 3]) {
+        let s = self.held.unwrap_or_default();
+        (
+            [0, 1, 2].map(|k| s.accel[k] - self.ba[k]),
+            [0, 1, 2].map(|k| s.gyro[k] - self.bg[k]),
+        )
+    }
+
+    /// The attitude estimate as a rotation matrix (body to world).
+    pub fn rotation(&self) -> [[f64; 3]; 3] {
+        quat_to_matrix(self.q)
+    }
+
+    /// The IMU sample at `t`: the filter is first propagated from its last sample's
+    /// time to `t` with that sample held, then holds this one.
+    pub fn imu(&mut self, t: f64, sample: ImuSample) {
+        if let Some(s) = self.held {
+            let h = t - self.t;
+            if h > 0.0 {
+                // The mean of the interval's two samples: second order in the step.
+                let mean = ImuSample {
+                    accel: [0, 1, 2].map(|k| 0.5 * (s.accel[k] + sample.accel[k])),
+                    gyro: [0, 1, 2].map(|k| 0.5 * (s.gyro[k] + sample.gyro[k])),
+                };
+                self.propagate(h, mean);
+            }
+        }
+        self.t = t;
+        self.held = Some(sample);
+        self.history.push_back(Past {
+            t,
+            p: self.p,
+            v: self.v,
+            q: self.q,
+        });
+        while self.history.front().is_some_and(|e| e.t < t - self.keep) && self.history.len() > 1 {
+            self.history.pop_front();
+        }
+    }
+
+    fn propagate(&mut self, h: f64, s: ImuSample) {
+        let ab = [0, 1, 2].map(|k| s.accel[k] - self.ba[k]);
+        let w = [0, 1, 2].map(|k| s.gyro[k] - self.bg[k]);
+        let r = quat_to_matrix(self.q);
+        let aw = mat_vec(&r, ab);
+        let a = [aw[0], aw[1], aw[2] - self.gravity];
+        for k in 0..3 {
+            self.p[k] += self.v[k] * h + 0.5 * a[k] * h * h;
+            self.v[k] += a[k] * h;
+        }
+        self.q = quat_normalize(quat_mul(self.q, quat_exp(w.map(|c| c * h))));
+        // F (continuous): dp' = dv; dv' = -R [a_b]x dtheta - R db_a;
+        // dtheta' = -[w]x dtheta - db_g. Phi = I + F h + (F h)^2 / 2.
+        let mut f = [0.0; N * N];
+        for k in 0..3 {
+            f[k * N + 3 + k] = 1.0;
+            f[(6 + k) * N + 12 + k] = -1.0;
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                // (R [a]x)_{ij} = sum_k R_ik [a]x_kj, [a]x e_j = a x e_j.
+                let mut e = [0.0; 3];
+                e[j] = 1.0;
+                let c = cross(ab, e);
+                f[(3 + i) * N + 6 + j] = -(r[i][0] * c[0] + r[i][1] * c[1] + r[i][2] * c[2]);
+                f[(3 + i) * N + 9 + j] = -r[i][j];
+                let cw = cross(w, e);
+                f[(6 + i) * N + 6 + j] = -cw[i];
+            }
+        }
+        let mut phi = [0.0; N * N];
+        for i in 0..N {
+            for j in 0..N {
+                let mut f2 = 0.0;
+                for k in 0..N {
+                    f2 += f[i * N + k] * f[k * N + j];
+                }
+                phi[i * N + j] = f[i * N + j] * h + 0.5 * f2 * h * h + if i == j { 1.0 } else { 0.0 };
+            }
+        }
+        let mut tmp = [0.0; N * N];
+        for i in 0..N {
+            for j in 0..N {
+                let mut acc = 0.0;
+                for k in 0..N {
+                    acc += phi[i * N + k] * self.cov[k * N + j];
+                }
+                tmp[i * N + j] = acc;
+            }
+        }
+        for i in 0..N {
+            for j in 0..N {
+                let mut acc = 0.0;
+                for k in 0..N {
+                    acc += tmp[i * N + k] * phi[j * N + k];
+                }
+                self.cov[i * N + j] = acc;
+            }
+        }
+        let nz = &self.noise;
+        for k in 0..3 {
+            self.cov[(3 + k) * N + 3 + k] += (nz.accel * h).powi(2);
+            self.cov[(6 + k) * N + 6 + k] += (nz.gyro * h).powi(2);
+            self.cov[(9 + k) * N + 9 + k] += nz.accel_walk * nz.accel_walk * h;
+            self.cov[(12 + k) * N + 12 + k] += nz.gyro_walk * nz.gyro_walk * h;
+        }
+        symmetrize(&mut self.cov, N);
+    }
+
+    /// The nominal state at `t` (at most the latest sample's time: an older instant is
+    /// read from the history, a later one extrapolated with the held sample):
+    /// position, velocity, attitude and body rate.
+    pub fn state_at(&self, t: f64) -> ([f64; 3], [f64; 3], [f64; 4], [f64; 3]) {
+        let (ab, w) = self.corrected();
+        let (base, dt) = if t >= self.t {
+            (
+                Past {
+                    t: self.t,
+                    p: self.p,
+                    v: self.v,
+                    q: self.q,
+                },
+                t - self.t,
+            )
+        } else {
+            let e = self
+                .history
+                .iter()
+                .rev()
+                .find(|e| e.t <= t)
+                .or(self.history.front())
+                .copied()
+                .unwrap_or(Past {
+                    t: self.t,
+                    p: self.p,
+                    v: self.v,
+                    q: self.q,
+                });
+            (e, t - e.t)
+        };
+        let r = quat_to_matrix(base.q);
+        let aw = mat_vec(&r, ab);
+        let a = [aw[0], aw[1], aw[2] - self.gravity];
+        let p = [0, 1, 2].map(|k| base.p[k] + base.v[k] * dt + 0.5 * a[k] * dt * dt);
+        let v = [0, 1, 2].map(|k| base.v[k] + a[k] * dt);
+        let q = quat_normalize(quat_mul(base.q, quat_exp(w.map(|c| c * dt))));
+        (p, v, q, w)
+    }
+
+    /// A fix taken at `t_taken` with the given noise standard deviations (position,
+    /// attitude, velocity): its residual is against the estimate at `t_taken`, the
+    /// correction applied now. Returns the NIS and its degrees of freedom, or `None`
+    /// when the update was refused (innovation covariance not positive definite).
+    pub fn fix(&mut self, t_taken: f64, fix: &Fix, sigma: [f64; 3]) -> Option<(f64, usize)> {
+        let (p, v, q, _) = self.state_at(t_taken);
+        let (rows, r, var): (Vec<usize>, Vec<f64>, Vec<f64>) = match fix {
+            Fix::Mocap { position, attitude } => {
+                let e = quat_log(quat_mul(quat_conj(q), *attitude));
+                (
+                    (0..3).chain(6..9).collect(),
+                    (0..3).map(|k| position[k] - p[k]).chain(e).collect(),
+                    [sigma[0]; 3].into_iter().chain([sigma[1]; 3]).collect(),
+                )
+            }
+            Fix::Gnss { position, velocity } => (
+                (0..6).collect(),
+                (0..3)
+                    .map(|k| position[k] - p[k])
+                    .chain((0..3).map(|k| velocity[k] - v[k]))
+                    .collect(),
+                [sigma[0]; 3].into_iter().chain([sigma[2]; 3]).collect(),
+            ),
+        };
+        let m = rows.len();
+        let mut noise = vec![0.0; m * m];
+        for k in 0..m {
+            noise[k * m + k] = var[k] * var[k];
+        }
+        let (dx, nis) = update(&mut self.cov, N, &rows, &r, &noise)?;
+        self.inject(&dx);
+        Some((nis, m))
+    }
+
+    fn inject(&mut self, dx: &[f64]) {
+        for k in 0..3 {
+            self.p[k] += dx[k];
+            self.v[k] += dx[3 + k];
+            self.ba[k] += dx[9 + k];
+            self.bg[k] += dx[12 + k];
+        }
+        self.q = quat_normalize(quat_mul(self.q, quat_exp([dx[6], dx[7], dx[8]])));
+        // The history moves with the estimate, so a later late fix compares against
+        // the corrected path.
+        for e in self.history.iter_mut() {
+            for k in 0..3 {
+                e.p[k] += dx[k];
+                e.v[k] += dx[3 + k];
+            }
+            e.q = quat_normalize(quat_mul(e.q, quat_exp([dx[6], dx[7], dx[8]])));
+        }
+    }
+
+    /// The error state of the truth against the estimate at the last IMU instant,
+    /// `dp, dv, dtheta, db_a, db_g`.
+    pub fn error(&self, p: &[f64], v: &[f64], q: [f64; 4], ba: [f64; 3], bg: [f64; 3]) -> [f64; N] {
+        let mut e = [0.0; N];
+        let th = quat_log(quat_mul(quat_conj(self.q), q));
+        for k in 0..3 {
+            e[k] = p[k] - self.p[k];
+            e[3 + k] = v[k] - self.v[k];
+            e[6 + k] = th[k];
+            e[9 + k] = ba[k] - self.ba[k];
+            e[12 + k] = bg[k] - self.bg[k];
+        }
+        e
+    }
+
+    /// The normalised estimation error squared `e^T P^-1 e` of an error state.
+    pub fn nees(&self, e: &[f64; N]) -> f64 {
+        nees(&self.cov, N, e)
+    }
+}
+
+/// `e^T P^-1 e` (NaN when `P` is not positive definite).
+pub(super) fn nees(cov: &[f64], dim: usize, e: &[f64]) -> f64 {
+    let mut l = cov.to_vec();
+    if !cholesky(&mut l, dim) {
+        return f64::NAN;
+    }
+    let mut y = e.to_vec();
+    cholesky_solve(&l, dim, &mut y);
+    e.iter().zip(&y).map(|(a, b)| a * b).sum()
+}

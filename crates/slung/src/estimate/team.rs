@@ -1,0 +1,464 @@
+//! The team's estimator: a [`QuadFilter`] per quadrotor and a [`LoadFilter`] fed by
+//! the cable forces the quadrotors feel, with the rotors' thrust modelled from the
+//! commands sent (through the motors' lag when the flight has one).
+
+use super::quad::{ImuNoise, QuadFilter};
+use super::{Fix, FixKind, ImuSample, LoadFilter, Sensors};
+use crate::dynamics::Layout;
+use crate::math::quat_mul;
+use crate::model::Team;
+use crate::sim::NisRecord;
+use std::str::FromStr;
+
+/// The estimators `--estimator` names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EstimatorKind {
+    /// An error-state Kalman filter per quadrotor (IMU propagation, fix updates, biases
+    /// estimated) and a Kalman filter for the load from the cable forces the
+    /// quadrotors' accelerometers feel, the taut cables' geometry and any load sensor.
+    #[default]
+    Eskf,
+}
+
+impl EstimatorKind {
+    /// Every estimator, with its name and help.
+    pub const ALL: [(EstimatorKind, &'static str, &'static str); 1] = [(
+        EstimatorKind::Eskf,
+        "eskf",
+        "error-state Kalman filter per quadrotor; the load from the cables' forces and geometry",
+    )];
+}
+
+impl FromStr for EstimatorKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "default" | "eskf" => Ok(EstimatorKind::Eskf),
+            other => Err(format!(
+                "unknown estimator \"{other}\"; give \"default\" or \"eskf\""
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for EstimatorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("eskf")
+    }
+}
+
+/// The prior standard deviations the filters start from beside the position's (MODEL.md
+/// gives only `initial_position_std`): velocity (m/s) and attitude (rad).
+pub const PRIOR_VELOCITY_STD: f64 = 0.05;
+/// See [`PRIOR_VELOCITY_STD`].
+pub const PRIOR_ATTITUDE_STD: f64 = 0.01;
+/// The thrust model's relative error (standard deviation) the load's filter allows for.
+pub const THRUST_STD_REL: f64 = 0.01;
+/// Spectral density of the load's unmodelled acceleration (drag, the thrust model's
+/// slow errors), (m/s^2)^2 per Hz.
+pub const LOAD_ACCEL_DENSITY: f64 = 0.1;
+
+/// How many times a cable update counts the slowly varying part of its noise (the
+/// quadrotor's position estimate, its attitude and bias in the felt force):
+/// `sqrt(imu_rate / fix_rate)`, at least 1. The updates between two fixes share that
+/// error (`imu_rate / fix_rate` of them), and successive fix intervals share part of it;
+/// the square root is the count that brings the load's NEES to its 6 degrees of freedom
+/// over seeded hover runs and the Fig. 4 catch (tests/suite/estimation.rs), where 1 gives
+/// twice that (overconfident) and the full ratio 3.5 (too cautious).
+pub fn cable_share(sensors: &Sensors) -> f64 {
+    (sensors.imu_rate / sensors.fix_rate).sqrt().max(1.0)
+}
+
+/// The team's estimator.
+#[derive(Clone, Debug)]
+pub struct TeamEstimator {
+    layout: Layout,
+    masses: Vec<f64>,
+    lengths: Vec<f64>,
+    stiffness: Vec<f64>,
+    load_mass: f64,
+    gravity: f64,
+    sensors: Sensors,
+    quads: Vec<QuadFilter>,
+    load: LoadFilter,
+    tau: Option<f64>,
+    cmd: Vec<f64>,
+    /// The rotors' modelled thrust at `t_thrust`.
+    thrust: Vec<f64>,
+    t_thrust: f64,
+    /// The modelled thrust when the held IMU samples were taken.
+    held_thrust: Vec<f64>,
+    load_accel: [f64; 3],
+    commanded: bool,
+    t: Option<f64>,
+    taut: Vec<bool>,
+    /// Every update's NIS, in time order.
+    pub nis: Vec<NisRecord>,
+}
+
+impl TeamEstimator {
+    /// The estimator of `team` (a point load) with `sensors`, starting at `t = 0` from
+    /// the estimate `x_hat` (a state vector) and the rotors at `thrust`; `tau`: the
+    /// motors' time constant the flight has.
+    pub fn new(team: &Team, sensors: &Sensors, x_hat: &[f64], thrust: &[f64], tau: Option<f64>) -> Self {
+        let lay = team.layout();
+        let noise = ImuNoise {
+            accel: sensors.accel_noise,
+            gyro: sensors.gyro_noise,
+            accel_walk: sensors.accel_bias_walk,
+            gyro_walk: sensors.gyro_bias_walk,
+        };
+        let keep = sensors.fix_latency + 2.0 / sensors.imu_rate + 0.02;
+        let quads = (0..lay.n())
+            .map(|i| {
+                let g = |r: std::ops::Range<usize>| -> [f64; 3] { x_hat[r].try_into().expect("3") };
+                let q: [f64; 4] = x_hat[lay.quad_quaternion(i)].try_into().expect("4");
+                QuadFilter::new(
+                    0.0,
+                    (g(lay.quad_position(i)), g(lay.quad_velocity(i)), q),
+                    [
+                        sensors.initial_position_std,
+                        PRIOR_VELOCITY_STD,
+                        PRIOR_ATTITUDE_STD,
+                        sensors.accel_bias.max(1e-9),
+                        sensors.gyro_bias.max(1e-9),
+                    ],
+                    noise,
+                    team.gravity(),
+                    keep,
+                )
+            })
+            .collect();
+        let pl: [f64; 3] = x_hat[lay.load_position()].try_into().expect("3");
+        let vl: [f64; 3] = x_hat[lay.load_velocity()].try_into().expect("3");
+        Self {
+            layout: lay,
+            masses: team.quads().iter().map(|q| q.mass).collect(),
+            lengths: team.cables().iter().map(|c| c.length).collect(),
+            stiffness: team.cables().iter().map(|c| c.stiffness).collect(),
+            load_mass: team.load().mass,
+            gravity: team.gravity(),
+            sensors: sensors.clone(),
+            quads,
+            load: LoadFilter::new(
+                0.0,
+                pl,
+                vl,
+                [sensors.initial_position_std, PRIOR_VELOCITY_STD],
+                keep,
+            ),
+            tau,
+            cmd: thrust.to_vec(),
+            thrust: thrust.to_vec(),
+            t_thrust: 0.0,
+            held_thrust: thrust.to_vec(),
+            load_accel: [0.0, 0.0, -team.gravity()],
+            commanded: false,
+            t: None,
+            taut: vec![false; lay.n()],
+            nis: Vec::new(),
+        }
+    }
+
+    /// The quadrotors' filters.
+    pub fn quads(&self) -> &[QuadFilter] {
+        &self.quads
+    }
+
+    /// The load's filter.
+    pub fn load(&self) -> &LoadFilter {
+        &self.load
+    }
+
+    /// Whether each cable was judged taut at the last IMU instant.
+    pub fn taut(&self) -> &[bool] {
+        &self.taut
+    }
+
+    /// The rotor commands sent at `t` (saturated): the thrust model follows them.
+    pub fn command(&mut self, t: f64, u: &[f64]) {
+        self.advance_thrust(t);
+        self.cmd.copy_from_slice(u);
+        // Rotors start at their first command (MODEL.md).
+        if self.tau.is_none() || !self.commanded {
+            self.thrust.copy_from_slice(u);
+        }
+        self.commanded = true;
+    }
+
+    /// The thrust model moved to `t` under the command held since `t_thrust`.
+    fn advance_thrust(&mut self, t: f64) {
+        let h = t - self.t_thrust;
+        if h <= 0.0 {
+            return;
+        }
+        match self.tau {
+            Some(tau) => {
+                let k = 1.0 - (-h / tau).exp();
+                for (f, c) in self.thrust.iter_mut().zip(&self.cmd) {
+                    *f += (c - *f) * k;
+                }
+            }
+            None => self.thrust.copy_from_slice(&self.cmd),
+        }
+        self.t_thrust = t;
+    }
+
+    /// Cable `i`'s force on the load, `T_i q_i` (world), as quadrotor `i` feels it, with
+    /// the variances per axis of its white part (the accelerometer's noise) and its
+    /// slowly varying part (the attitude, the bias and the thrust model).
+    fn cable_force(&self, i: usize) -> ([f64; 3], f64, f64) {
+        let f: f64 = self.held_thrust[4 * i..4 * i + 4].iter().sum();
+        let m = self.masses[i];
+        let (ab, _) = self.quads[i].corrected();
+        let body = [-m * ab[0], -m * ab[1], f - m * ab[2]];
+        let r = self.quads[i].rotation();
+        let force = [0, 1, 2].map(|k| r[k][0] * body[0] + r[k][1] * body[1] + r[k][2] * body[2]);
+        let cov = self.quads[i].covariance();
+        let diag = |k: usize| (cov[k * 15 + k] + cov[(k + 1) * 15 + k + 1] + cov[(k + 2) * 15 + k + 2]) / 3.0;
+        let b2 = body.iter().map(|v| v * v).sum::<f64>();
+        let white = m * m * self.sensors.accel_noise * self.sensors.accel_noise;
+        let slow = m * m * diag(9) + b2 * diag(6) + (THRUST_STD_REL * f).powi(2);
+        (force, white, slow)
+    }
+
+    /// The load's acceleration from the held samples (gravity and every cable's force as
+    /// felt) and its variance per axis from the cables' forces.
+    fn load_input(&self) -> ([f64; 3], f64) {
+        let mut a = [0.0, 0.0, -self.gravity];
+        let mut var = 0.0;
+        for i in 0..self.layout.n() {
+            let (f, white, slow) = self.cable_force(i);
+            for k in 0..3 {
+                a[k] += f[k] / self.load_mass;
+            }
+            var += (white + slow) / (self.load_mass * self.load_mass);
+        }
+        (a, var)
+    }
+
+    /// The IMU samples of every quadrotor at `t`, and the load's cable sensors read at
+    /// the same instant (direction and tension per cable, where the load has them).
+    pub fn imu(&mut self, t: f64, samples: &[ImuSample], cables: &[(Option<[f64; 3]>, Option<f64>)]) {
+        if let Some(t0) = self.t {
+            let h = t - t0;
+            if h > 0.0 {
+                let (a, var) = self.load_input();
+                self.load.propagate(h, a, var + LOAD_ACCEL_DENSITY / h);
+            }
+        }
+        self.advance_thrust(t);
+        self.held_thrust.copy_from_slice(&self.thrust);
+        self.t = Some(t);
+        for (q, s) in self.quads.iter_mut().zip(samples) {
+            q.imu(t, *s);
+        }
+        self.load_accel = self.load_input().0;
+        self.cables(t, cables);
+    }
+
+    /// Where each taut cable puts the load: quadrotor `i`'s position estimate minus the
+    /// cable's stretched length `L_i + T_i / K_i` along its direction.
+    fn cables(&mut self, t: f64, sensed: &[(Option<[f64; 3]>, Option<f64>)]) {
+        let n = self.layout.n();
+        // A quadrotor's position error (and its attitude's and bias's share of the felt
+        // force) changes little between fixes and decays over a few, so successive cable
+        // updates share it: its covariance is counted `CABLE_SHARE` times.
+        let shared = cable_share(&self.sensors);
+        for i in 0..n {
+            let (force, white, slow) = self.cable_force(i);
+            let felt = force.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let (direction, dir_var_white, dir_var_slow) = match sensed.get(i).and_then(|s| s.0) {
+                Some(d) => (
+                    d,
+                    self.sensors
+                        .load
+                        .and_then(|l| l.cable_direction_noise)
+                        .unwrap_or(0.0)
+                        .powi(2),
+                    0.0,
+                ),
+                None if felt > 1e-9 => (
+                    force.map(|v| v / felt),
+                    white / (felt * felt),
+                    slow / (felt * felt),
+                ),
+                None => ([0.0, 0.0, 1.0], f64::INFINITY, 0.0),
+            };
+            let (tension, t_var_white, t_var_slow) = match sensed.get(i).and_then(|s| s.1) {
+                Some(tn) => (
+                    tn,
+                    self.sensors
+                        .load
+                        .and_then(|l| l.tension_noise)
+                        .unwrap_or(0.0)
+                        .powi(2),
+                    0.0,
+                ),
+                None => (felt, white, slow),
+            };
+            let sigma_t = (t_var_white + t_var_slow).sqrt();
+            self.taut[i] = tension > 5.0 * sigma_t && tension > 1e-3 && dir_var_white.is_finite();
+            if !self.taut[i] {
+                continue;
+            }
+            let len = self.lengths[i] + tension / self.stiffness[i];
+            let (p, _, _, _) = self.quads[i].state_at(t);
+            let z = [0, 1, 2].map(|k| p[k] - len * direction[k]);
+            let cov = self.quads[i].covariance();
+            let kk = self.stiffness[i] * self.stiffness[i];
+            let mut noise = [0.0; 9];
+            for a in 0..3 {
+                for b in 0..3 {
+                    let qq = direction[a] * direction[b];
+                    let perp = if a == b { 1.0 } else { 0.0 } - qq;
+                    noise[a * 3 + b] = shared
+                        * (cov[a * 15 + b] + len * len * dir_var_slow * perp + t_var_slow / kk * qq)
+                        + len * len * dir_var_white * perp
+                        + t_var_white / kk * qq;
+                }
+            }
+            if let Some(nis) = self.load.position(t, z, &noise) {
+                self.nis.push(NisRecord {
+                    t,
+                    filter: n,
+                    kind: "cable",
+                    nis,
+                    dof: 3,
+                });
+            }
+        }
+    }
+
+    /// Quadrotor `i`'s fix taken at `t_taken`, arriving now.
+    pub fn fix(&mut self, i: usize, t_taken: f64, fix: &Fix) {
+        let s = &self.sensors;
+        let sigma = [s.fix_position_noise, s.fix_attitude_noise, s.fix_velocity_noise];
+        if let Some((nis, dof)) = self.quads[i].fix(t_taken, fix, sigma) {
+            self.nis.push(NisRecord {
+                t: t_taken,
+                filter: i,
+                kind: "fix",
+                nis,
+                dof,
+            });
+        }
+    }
+
+    /// The load's position fix taken at `t_taken`, arriving now.
+    pub fn load_fix(&mut self, t_taken: f64, z: [f64; 3]) {
+        let s = self.sensors.load.map_or(1.0, |l| l.fix_position_noise);
+        let mut noise = [0.0; 9];
+        for k in 0..3 {
+            noise[k * 4] = s * s;
+        }
+        if let Some(nis) = self.load.position(t_taken, z, &noise) {
+            self.nis.push(NisRecord {
+                t: t_taken,
+                filter: self.layout.n(),
+                kind: "fix",
+                nis,
+                dof: 3,
+            });
+        }
+    }
+
+    /// The estimated state at `t` (at or after the last IMU instant: extrapolated with
+    /// the held samples), into `x` (a state vector).
+    pub fn estimate(&self, t: f64, x: &mut [f64]) {
+        let lay = self.layout;
+        for (i, f) in self.quads.iter().enumerate() {
+            let (p, v, q, w) = f.state_at(t);
+            x[lay.quad_position(i)].copy_from_slice(&p);
+            x[lay.quad_quaternion(i)].copy_from_slice(&q);
+            x[lay.quad_velocity(i)].copy_from_slice(&v);
+            x[lay.quad_rate(i)].copy_from_slice(&w);
+        }
+        let s = self.load.state();
+        let dt = (t - self.t.unwrap_or(t)).max(0.0);
+        let a = self.load_accel;
+        for k in 0..3 {
+            x[lay.load_position().start + k] = s[k] + s[3 + k] * dt + 0.5 * a[k] * dt * dt;
+            x[lay.load_velocity().start + k] = s[3 + k] + a[k] * dt;
+        }
+    }
+
+    /// Three standard deviations of every error-state entry (`12 n + 6`, MODEL.md's
+    /// error-state order), into `out`; a rate's includes the gyroscope's noise.
+    pub fn sigma3(&self, out: &mut [f64]) {
+        let n = self.layout.n();
+        for (i, f) in self.quads.iter().enumerate() {
+            let c = f.covariance();
+            let sd = |k: usize| 3.0 * c[k * 15 + k].max(0.0).sqrt();
+            for k in 0..3 {
+                out[12 * i + k] = sd(k);
+                out[12 * i + 3 + k] = sd(6 + k);
+                out[12 * i + 6 + k] = sd(3 + k);
+                out[12 * i + 9 + k] =
+                    3.0 * (c[(12 + k) * 15 + 12 + k].max(0.0) + self.sensors.gyro_noise.powi(2)).sqrt();
+            }
+        }
+        let c = self.load.covariance();
+        for k in 0..6 {
+            out[12 * n + k] = 3.0 * c[k * 6 + k].max(0.0).sqrt();
+        }
+    }
+
+    /// Each filter's NEES against the truth `x` and the true biases (`biases(i)`): the
+    /// quadrotors' (15 degrees of freedom) then the load's (6).
+    pub fn nees(&self, x: &[f64], biases: impl Fn(usize) -> ([f64; 3], [f64; 3])) -> Vec<f64> {
+        let lay = self.layout;
+        let mut out: Vec<f64> = self
+            .quads
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let q: [f64; 4] = x[lay.quad_quaternion(i)].try_into().expect("4");
+                let (ba, bg) = biases(i);
+                let e = f.error(&x[lay.quad_position(i)], &x[lay.quad_velocity(i)], q, ba, bg);
+                f.nees(&e)
+            })
+            .collect();
+        out.push(self.load.nees(&x[lay.load_position()], &x[lay.load_velocity()]));
+        out
+    }
+
+    /// The fix kind of the sensors.
+    pub fn fix_kind(&self) -> FixKind {
+        self.sensors.fix
+    }
+}
+
+/// A starting estimate drawn about the truth `x0` from the filters' priors: every
+/// position off by `N(0, initial_position_std^2)` per axis, velocities by
+/// [`PRIOR_VELOCITY_STD`], attitudes by [`PRIOR_ATTITUDE_STD`] (body frame).
+pub fn drawn_start(
+    layout: Layout,
+    sensors: &Sensors,
+    x0: &[f64],
+    rng: &mut crate::math::SplitMix64,
+) -> Vec<f64> {
+    use crate::math::normal;
+    let mut x = x0.to_vec();
+    let mut add = |x: &mut [f64], r: std::ops::Range<usize>, s: f64| {
+        for v in &mut x[r] {
+            *v += s * normal(rng);
+        }
+    };
+    for i in 0..layout.n() {
+        add(&mut x, layout.quad_position(i), sensors.initial_position_std);
+        add(&mut x, layout.quad_velocity(i), PRIOR_VELOCITY_STD);
+    }
+    add(&mut x, layout.load_position(), sensors.initial_position_std);
+    add(&mut x, layout.load_velocity(), PRIOR_VELOCITY_STD);
+    for i in 0..layout.n() {
+        let r = layout.quad_quaternion(i);
+        let q: [f64; 4] = x[r.clone()].try_into().expect("4");
+        let d = [0; 3].map(|_| PRIOR_ATTITUDE_STD * normal(rng));
+        x[r].copy_from_slice(&crate::math::quat_normalize(quat_mul(
+            q,
+            crate::math::quat_exp(d),
+        )));
+    }
+    x
+}

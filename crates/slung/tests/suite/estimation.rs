@@ -1,0 +1,245 @@
+//! Estimation in the loop (MODEL.md "Sensors and estimation"): the filters' consistency
+//! (NEES and NIS over seeded runs inside their chi-square bounds), biases found, a start
+//! far off and a dropout survived, and the controller flying on the estimate.
+
+use crate::flight::{paper3, settings};
+use slung::Team;
+use slung::control::{LqrController, LqrWeights, lqr};
+use slung::flight::{Flight, fly};
+use slung::model::FlightFile;
+use slung::sim::Trace;
+
+/// Seeded runs per Monte Carlo test.
+const RUNS: u64 = 50;
+
+fn sensed(team: &Team, flight: &str, sensors: &str, seed: u64) -> Flight {
+    let text = format!("[flight]\n{flight}\nseed = {seed}\n[sensors]\n{sensors}");
+    Flight::new(&FlightFile::parse(&text).unwrap(), team).unwrap()
+}
+
+fn hover_run(seed: u64, sensors: &str, t_final: f64) -> (Team, Trace) {
+    let (team, eq) = paper3();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
+    let c = LqrController::new(&design, &team);
+    let f = sensed(&team, "control_rate = 100.0", sensors, seed);
+    let trace = fly(&team, &c, &eq.state, &settings(t_final, 0.01), &f, None).unwrap();
+    (team, trace)
+}
+
+/// The two-sided 95 % bounds of a chi-square variable with `k` degrees of freedom
+/// divided by `runs` (the mean of `runs` independent NEES or NIS values of `k / runs`
+/// degrees each), by the Wilson-Hilferty approximation (relative error below 1e-3 for
+/// `k >= 50`).
+fn chi2_bounds(k: f64, runs: f64) -> (f64, f64) {
+    let q = |z: f64| k * (1.0 - 2.0 / (9.0 * k) + z * (2.0 / (9.0 * k)).sqrt()).powi(3) / runs;
+    (q(-1.959964), q(1.959964))
+}
+
+/// The run-averaged NEES per sample and filter (`n + 1` per sample) of `traces`.
+fn mean_nees(traces: &[Trace]) -> Vec<f64> {
+    let mut sum = vec![0.0; traces[0].estimation.as_ref().unwrap().nees.len()];
+    for t in traces {
+        for (s, v) in sum.iter_mut().zip(&t.estimation.as_ref().unwrap().nees) {
+            *s += v / traces.len() as f64;
+        }
+    }
+    sum
+}
+
+/// The fraction of samples from `t_from` on whose run-averaged NEES of filter `f` lies
+/// inside its 95 % bounds, and the mean of those averages.
+fn inside(traces: &[Trace], f: usize, dof: f64, t_from: f64) -> (f64, f64) {
+    let k = traces[0].layout.n() + 1;
+    let avg = mean_nees(traces);
+    let (lo, hi) = chi2_bounds(dof * traces.len() as f64, traces.len() as f64);
+    let picked: Vec<f64> = (0..traces[0].len())
+        .filter(|&s| traces[0].times[s] >= t_from)
+        .map(|s| avg[s * k + f])
+        .collect();
+    let within = picked.iter().filter(|v| **v >= lo && **v <= hi).count();
+    (
+        within as f64 / picked.len() as f64,
+        picked.iter().sum::<f64>() / picked.len() as f64,
+    )
+}
+
+/// The load's estimation error (m) at every sample of a run.
+fn load_errors(trace: &Trace) -> Vec<f64> {
+    let lay = trace.layout;
+    let d = lay.state_len();
+    let e = trace.estimation.as_ref().unwrap();
+    (0..trace.len())
+        .map(|s| {
+            let x = trace.state(s);
+            let z = &e.estimates[s * d..(s + 1) * d];
+            lay.load_position()
+                .map(|j| (x[j] - z[j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect()
+}
+
+fn rms(v: &[f64]) -> f64 {
+    (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+#[test]
+fn the_filters_are_consistent_in_hover() {
+    let traces: Vec<Trace> = (0..RUNS).map(|seed| hover_run(seed, "", 5.0).1).collect();
+    // Each quadrotor's 15-state filter: its run-averaged NEES inside the 95 % bounds at
+    // most samples (95 % expected; measured 96-100 %), its mean near 15 (14.8-14.9).
+    for i in 0..3 {
+        let (frac, mean) = inside(&traces, i, 15.0, 0.0);
+        assert!(
+            frac >= 0.9 && (mean - 15.0).abs() < 0.75,
+            "quad{i}: {frac} inside, mean {mean}"
+        );
+    }
+    // The load's filter (6 states, no sensor of its own), after its first second.
+    let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
+    // Measured: mean 6.9 in hover, 6.6 in the catch (about 10 % overconfident: the
+    // cable updates' shared errors are counted by a rule, not modelled).
+    assert!(
+        frac >= 0.6 && (mean - 6.0).abs() < 1.2,
+        "load: {frac} inside, mean {mean}"
+    );
+    // NIS of the mocap fixes (6 degrees each): each run's time average inside its bounds.
+    let mut runs_inside = 0;
+    for t in &traces {
+        let nis: Vec<f64> = t
+            .estimation
+            .as_ref()
+            .unwrap()
+            .nis
+            .iter()
+            .filter(|r| r.kind == "fix")
+            .map(|r| r.nis)
+            .collect();
+        let (lo, hi) = chi2_bounds(6.0 * nis.len() as f64, nis.len() as f64);
+        let mean = nis.iter().sum::<f64>() / nis.len() as f64;
+        runs_inside += usize::from(mean >= lo && mean <= hi);
+    }
+    assert!(
+        runs_inside >= 45,
+        "{runs_inside} of {RUNS} runs' fix NIS inside the bounds"
+    );
+    // Millimetres: the load's estimate from the cables alone.
+    let worst = traces
+        .iter()
+        .map(|t| rms(&load_errors(t)[100..]))
+        .fold(0.0, f64::max);
+    assert!(worst < 3e-3, "load estimate RMS {worst} m");
+}
+
+#[test]
+fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
+    let (team, eq) = paper3();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
+    let c = LqrController::new(&design, &team);
+    let x0 = crate::flight::dropped(&team, &eq);
+    let traces: Vec<Trace> = (0..RUNS)
+        .map(|seed| {
+            let f = sensed(&team, "control_rate = 100.0", "", seed);
+            fly(&team, &c, &x0, &settings(8.0, 0.01), &f, None).unwrap()
+        })
+        .collect();
+    // The cables are taut for good from about 3.4 s (Fig. 4).
+    for i in 0..3 {
+        let (frac, mean) = inside(&traces, i, 15.0, 4.0);
+        assert!(
+            frac >= 0.9 && (mean - 15.0).abs() < 0.75,
+            "quad{i}: {frac} inside, mean {mean}"
+        );
+    }
+    let (frac, mean) = inside(&traces, 3, 6.0, 4.0);
+    // Measured: mean 6.9 in hover, 6.6 in the catch (about 10 % overconfident: the
+    // cable updates' shared errors are counted by a rule, not modelled).
+    assert!(
+        frac >= 0.6 && (mean - 6.0).abs() < 1.2,
+        "load: {frac} inside, mean {mean}"
+    );
+    for t in &traces {
+        let after: Vec<f64> = load_errors(t)
+            .into_iter()
+            .zip(&t.times)
+            .filter(|(_, s)| **s >= 4.0)
+            .map(|(e, _)| e)
+            .collect();
+        assert!(rms(&after) < 3e-3, "load estimate RMS {} m", rms(&after));
+        assert!(crate::flight::final_load_error(&team, &eq, t) < 5e-3);
+    }
+}
+
+/// Column `name`'s values in a trace's CSV columns of the estimator (`sigma3.` ones).
+fn sigma3(trace: &Trace, column: &str) -> Vec<f64> {
+    let names = slung::sim::error_names(trace.layout);
+    let j = names.iter().position(|c| c == column).unwrap();
+    let m = trace.layout.error_len();
+    let e = trace.estimation.as_ref().unwrap();
+    (0..trace.len()).map(|s| e.sigma3[s * m + j]).collect()
+}
+
+#[test]
+fn biases_are_found() {
+    // Four times MODEL.md's default initial biases; 20 s of hover with mocap at 100 Hz.
+    let sensors = "accel_bias = 0.2\ngyro_bias = 0.02\n";
+    let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for seed in 0..5 {
+        let (_, trace) = hover_run(seed, sensors, 20.0);
+        for b in &trace.estimation.as_ref().unwrap().final_biases {
+            let ea = norm([0, 1, 2].map(|k| b[0][k] - b[2][k]));
+            let eg = norm([0, 1, 2].map(|k| b[1][k] - b[3][k]));
+            // Measured: at most 6.4e-3 m/s^2 of biases 0.09-0.65, 5.4e-4 rad/s of 0.015-0.077.
+            assert!(
+                ea < 0.01 && ea < 0.2 * norm(b[0]),
+                "accel bias off by {ea} of {}",
+                norm(b[0])
+            );
+            assert!(
+                eg < 1e-3 && eg < 0.1 * norm(b[1]),
+                "gyro bias off by {eg} of {}",
+                norm(b[1])
+            );
+        }
+    }
+}
+
+#[test]
+fn a_start_far_off_and_a_dropout_are_survived() {
+    // The estimate starts 0.2 m (per axis, drawn) from the truth; quad0 loses its fixes
+    // for a second from t = 6 s.
+    let sensors = "initial_position_std = 0.2\n[[sensors.dropout]]\nt = 6.0\nduration = 1.0\nquad = 0\n";
+    let mut farthest: f64 = 0.0;
+    for seed in 0..5 {
+        let (team, trace) = hover_run(seed, sensors, 10.0);
+        let lay = team.layout();
+        let d = lay.state_len();
+        let e = trace.estimation.as_ref().unwrap();
+        let err = |s: usize, r: std::ops::Range<usize>| {
+            let x = trace.state(s);
+            r.map(|j| (x[j] - e.estimates[s * d + j]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        let at = |t: f64| trace.times.iter().position(|s| *s >= t - 1e-9).unwrap();
+        for i in 0..team.n() {
+            farthest = farthest.max(err(0, lay.quad_position(i)));
+            assert!(err(at(1.0), lay.quad_position(i)) < 5e-3, "quad{i} after 1 s");
+        }
+        assert!(err(at(1.0), lay.load_position()) < 5e-3, "the load after 1 s");
+        // The dropout: quad0's position bound grows (measured 1.35 -> 9.1 mm), holds its
+        // error, and shrinks at the first fix after (1.4 mm at 7.5 s).
+        let sx = sigma3(&trace, "quad0.x");
+        let (before, end, after) = (sx[at(5.99)], sx[at(6.99)], sx[at(7.5)]);
+        assert!(
+            end > 5.0 * before && after < 1.5 * before,
+            "{before} {end} {after}"
+        );
+        let x = lay.quad_position(0).start;
+        let s = at(6.99);
+        assert!((trace.state(s)[x] - e.estimates[s * d + x]).abs() < end);
+        assert!(crate::flight::final_load_error(&team, &paper3().1, &trace) < 5e-3);
+    }
+    assert!(farthest > 0.3, "the starts were drawn far off: {farthest} m");
+}
