@@ -47,6 +47,8 @@ pub struct CompareArgs {
     /// within 2 cm for the last 2 s of 10 s, as the demo's outdoor catch.
     #[arg(long)]
     flight: Option<crate::paths::InFile>,
+    #[command(flatten)]
+    sensing: crate::inputs::SensorArgs,
     /// Directory for compare.csv and compare.png/svg.
     #[arg(long)]
     out: OutDir,
@@ -283,7 +285,11 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         a.runs
     );
     let mut all = cases();
-    if let Some(f) = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)? {
+    if let Some(f) = crate::inputs::sensed(
+        crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+        &a.sensing,
+        &team,
+    )? {
         all.push(Case {
             name: "flight",
             criterion: "the --flight file's conditions; load raised 0.3 m; the load within 2 cm for the last 2 s",

@@ -160,6 +160,68 @@ pub fn flight(scenario: &Spec, file: Option<&InFile>, team: &Team) -> Result<Opt
         .transpose()
 }
 
+/// The sensors and estimator of a run, shared by every subcommand that flies a
+/// controller under flight conditions.
+#[derive(clap::Args, Clone, Default)]
+pub struct SensorArgs {
+    /// Sensors and an estimator in the loop: a TOML file with a `[sensors]` table
+    /// (MODEL.md "Sensors and estimation"; an empty table takes its defaults: a 500 Hz
+    /// IMU, 100 Hz motion capture on the quadrotors, no load sensor). The controller then
+    /// reads the estimate, not the state; the sensors replace `[flight.noise]`. Needs a
+    /// control rate (--flight FILE). A flight file's own `[sensors]` table does the same.
+    #[arg(long)]
+    pub sensors: Option<InFile>,
+    /// The estimator with sensors: `default` (= `eskf`: an error-state Kalman filter per
+    /// quadrotor, the load from the cables' felt forces and geometry).
+    #[arg(long, default_value = "default")]
+    pub estimator: String,
+}
+
+/// `flight` with the sensors and estimator of `args`: `--sensors FILE` replaces the
+/// flight's `[flight.noise]` (said on stderr) and its own `[sensors]`.
+pub fn sensed(
+    flight: Option<slung::flight::Flight>,
+    args: &SensorArgs,
+    team: &Team,
+) -> Result<Option<slung::flight::Flight>> {
+    let estimator: slung::estimate::EstimatorKind = args
+        .estimator
+        .parse()
+        .map_err(|e: String| anyhow::anyhow!("--estimator: {e}"))?;
+    let mut flight = match &args.sensors {
+        None => flight,
+        Some(file) => {
+            let text = read_text("--sensors", file.path(), MAX_TEXT_BYTES)?;
+            let spec = slung::model::FlightFile::parse(&text)
+                .with_context(|| format!("--sensors {file}"))?
+                .sensors
+                .with_context(|| format!("--sensors {file}: the file has no [sensors] table; write one (an empty `[sensors]` takes MODEL.md's defaults)"))?;
+            let sensors = slung::estimate::Sensors::new(&spec, team.n())
+                .with_context(|| format!("--sensors {file}"))?;
+            let f = flight.with_context(|| {
+                "--sensors needs flight conditions with a control rate: give --flight FILE \
+                 (scenarios/flight/outdoor.toml has 100 Hz)"
+                    .to_string()
+            })?;
+            if f.noise != slung::flight::Noise::default() {
+                eprintln!(
+                    "note: --sensors {file} replaces the flight's [flight.noise]: the controller reads the estimate"
+                );
+            }
+            Some(
+                f.with_sensors(sensors, team)
+                    .with_context(|| format!("--sensors {file}"))?,
+            )
+        }
+    };
+    match flight.as_mut() {
+        Some(f) if f.sensors.is_some() => f.estimator = estimator,
+        _ if args.estimator != "default" => bail!("--estimator needs sensors: give --sensors FILE"),
+        _ => {}
+    }
+    Ok(flight)
+}
+
 /// The team a controller designed on `team` flies (`--truth NAME|FILE`): it must have
 /// the same number of quadrotors and the same kind of load, so that states and inputs
 /// mean the same.

@@ -62,6 +62,8 @@ pub struct RoaArgs {
     /// Flight conditions of every run (the base a condition kind varies).
     #[arg(long)]
     flight: Option<InFile>,
+    #[command(flatten)]
+    sensing: crate::inputs::SensorArgs,
     /// Fly the controllers designed on --scenario against this team (same n and load
     /// kind); `load-mass-error` makes its own.
     #[arg(long)]
@@ -145,7 +147,11 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
         team.n(),
         a.runs
     );
-    let base = crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?;
+    let base = crate::inputs::sensed(
+        crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+        &a.sensing,
+        &team,
+    )?;
     if !a.kind.is_condition()
         && a.controller.needs_control_rate()
         && base.as_ref().and_then(|f| f.control_rate).is_none()

@@ -76,6 +76,12 @@ pub struct SimulateArgs {
     /// overrides the scenario's own `[flight]`.
     #[arg(long)]
     flight: Option<InFile>,
+    #[command(flatten)]
+    sensing: crate::inputs::SensorArgs,
+    /// With sensors: write every measurement to this CSV (time, sensor, quadrotor,
+    /// values; README "Sensors and estimation").
+    #[arg(long)]
+    log_sensors: Option<OutFile>,
     /// Fly the controller designed on --scenario against this team instead (same
     /// number of quadrotors and load kind): a wrong model of the load, cables or
     /// quadrotors.
@@ -224,6 +230,13 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         (Some(t), None) => crate::inputs::task_flight(t, &team)?,
         _ => crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
     };
+    let mut flight = crate::inputs::sensed(flight, &a.sensing, &team)?;
+    if a.log_sensors.is_some() {
+        match flight.as_mut().and_then(|f| f.sensors.as_mut()) {
+            Some(s) => s.log = true,
+            None => bail!("--log-sensors needs sensors: give --sensors FILE or a flight file with [sensors]"),
+        }
+    }
     let truth = crate::inputs::truth(a.truth.as_ref(), &team)?;
     if a.horizon.is_some() && a.controller != ControllerKind::Fhlqr {
         bail!("--horizon is for --controller fhlqr");
@@ -302,6 +315,9 @@ pub fn simulate_cmd(a: &SimulateArgs) -> Result<()> {
         trace.check_world(flown, env);
     }
     crate::runs::write_trace(&trace, &a.out)?;
+    if let (Some(out), Some(e)) = (&a.log_sensors, &trace.estimation) {
+        out.write(|w| Ok(e.write_sensor_log(w)?))?;
+    }
     let calm = flight
         .as_ref()
         .is_none_or(|f| f.wind.quadrotor_drag == 0.0 && f.wind.load_drag == 0.0);

@@ -104,6 +104,8 @@ struct SweepRunArgs {
     /// scenario's `[flight]`. Run i draws its noise and gusts from its own seed.
     #[arg(long)]
     flight: Option<InFile>,
+    #[command(flatten)]
+    sensing: crate::inputs::SensorArgs,
     /// Environment TOML (MODEL.md "Obstacles, clearance and tasks"): a run in which any
     /// body touches an obstacle, leaves the bounds or touches another body fails.
     #[arg(long = "env")]
@@ -186,7 +188,11 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         tolerance: a.tolerance,
         hold: a.hold,
         attitude_tolerance: a.attitude_tolerance.to_radians(),
-        flight: crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+        flight: crate::inputs::sensed(
+            crate::inputs::flight(&a.scenario, a.flight.as_ref(), &team)?,
+            &a.sensing,
+            &team,
+        )?,
         settle_at_end: a.settle_at_end,
         load_only: a.load_only,
         environment: crate::inputs::WorldArgs {

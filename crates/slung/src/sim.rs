@@ -159,6 +159,8 @@ pub struct EstimateLog {
     pub nees: Vec<f64>,
     /// Every update's NIS, in time order.
     pub nis: Vec<NisRecord>,
+    /// Updates the estimator refused as outliers (their NIS beyond its gate).
+    pub refused: usize,
     /// Every measurement, when the sensors were logged.
     pub measurements: Vec<Measurement>,
     /// Per quadrotor at the end of the run: the true accelerometer and gyroscope

@@ -19,6 +19,7 @@ mod minimal;
 mod plan;
 mod report;
 mod roa;
+mod sensors;
 mod simulate;
 mod surfaces;
 mod sweep;

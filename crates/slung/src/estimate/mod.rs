@@ -17,12 +17,12 @@ mod load;
 mod quad;
 mod sensors;
 mod team;
-pub use load::LoadFilter;
+pub use load::{LOAD_STATE_LEN, LoadFilter};
 pub use quad::{ImuNoise, QUAD_ERROR_LEN, QuadFilter};
 pub use sensors::{Fix, ImuSample, SensorModel};
 pub use team::{
-    EstimatorKind, LOAD_ACCEL_DENSITY, PRIOR_ATTITUDE_STD, PRIOR_VELOCITY_STD, THRUST_STD_REL, TeamEstimator,
-    cable_share, drawn_start,
+    AirModel, EstimatorKind, LOAD_ACCEL_DENSITY, PRIOR_ATTITUDE_STD, PRIOR_VELOCITY_STD, THRUST_STD_REL,
+    TeamEstimator, cable_share, drawn_start,
 };
 
 /// The fastest sensor rate accepted (Hz).

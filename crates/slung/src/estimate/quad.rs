@@ -67,57 +67,83 @@ pub(super) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-/// A Kalman update of a covariance `p` (`dim x dim`, row-major) by a measurement of the
-/// error-state entries `rows` with residual `r` and noise covariance `noise`
-/// (`rows.len()` square): returns the correction and the NIS `r^T S^-1 r`, or `None`
-/// when `S` is not positive definite.
+/// A Kalman update of a covariance `p` (`dim x dim`, row-major) by a measurement with
+/// Jacobian `h` (`m x dim`), residual `r` and noise covariance `noise` (`m x m`):
+/// returns the correction and the NIS `r^T S^-1 r`, or `None` when `S` is not positive
+/// definite or the NIS exceeds `gate` (the measurement is then refused as an outlier
+/// and `p` is unchanged).
 pub(super) fn update(
     p: &mut [f64],
     dim: usize,
-    rows: &[usize],
+    h: &[f64],
     r: &[f64],
     noise: &[f64],
+    gate: f64,
 ) -> Option<(Vec<f64>, f64)> {
-    let m = rows.len();
-    let mut s = noise.to_vec();
-    for (a, &ra) in rows.iter().enumerate() {
-        for (b, &rb) in rows.iter().enumerate() {
-            s[a * m + b] += p[ra * dim + rb];
+    let m = r.len();
+    // PH^T (dim x m), then S = H P H^T + R.
+    let mut pht = vec![0.0; dim * m];
+    for i in 0..dim {
+        for a in 0..m {
+            let mut acc = 0.0;
+            for k in 0..dim {
+                acc += p[i * dim + k] * h[a * dim + k];
+            }
+            pht[i * m + a] = acc;
         }
     }
+    let mut s = noise.to_vec();
+    for a in 0..m {
+        for b in 0..m {
+            let mut acc = 0.0;
+            for k in 0..dim {
+                acc += h[a * dim + k] * pht[k * m + b];
+            }
+            s[a * m + b] += acc;
+        }
+    }
+    symmetrize(&mut s, m);
     if !cholesky(&mut s, m) {
         return None;
     }
     let mut y = r.to_vec();
     cholesky_solve(&s, m, &mut y);
     let nis: f64 = r.iter().zip(&y).map(|(a, b)| a * b).sum();
+    if nis > gate || !nis.is_finite() {
+        return None;
+    }
     let dx: Vec<f64> = (0..dim)
-        .map(|i| rows.iter().zip(&y).map(|(&c, v)| p[i * dim + c] * v).sum())
+        .map(|i| (0..m).map(|a| pht[i * m + a] * y[a]).sum())
         .collect();
-    // P -= P[:, rows] S^-1 P[rows, :], column by column of P[rows, :].
+    // P -= PH^T S^-1 H P, with H P = (P H^T)^T.
     let mut w = vec![0.0; m * dim];
     for j in 0..dim {
-        let mut col: Vec<f64> = rows.iter().map(|&c| p[c * dim + j]).collect();
+        let mut col: Vec<f64> = (0..m).map(|a| pht[j * m + a]).collect();
         cholesky_solve(&s, m, &mut col);
         for a in 0..m {
             w[a * dim + j] = col[a];
         }
     }
-    let pc: Vec<f64> = (0..dim)
-        .flat_map(|i| rows.iter().map(move |&c| (i, c)))
-        .map(|(i, c)| p[i * dim + c])
-        .collect();
     for i in 0..dim {
         for j in 0..dim {
             let mut acc = 0.0;
             for a in 0..m {
-                acc += pc[i * m + a] * w[a * dim + j];
+                acc += pht[i * m + a] * w[a * dim + j];
             }
             p[i * dim + j] -= acc;
         }
     }
     symmetrize(p, dim);
     Some((dx, nis))
+}
+
+/// The Jacobian (`rows.len() x dim`) that picks the entries `rows` of the error state.
+pub(super) fn selection(rows: &[usize], dim: usize) -> Vec<f64> {
+    let mut h = vec![0.0; rows.len() * dim];
+    for (a, &c) in rows.iter().enumerate() {
+        h[a * dim + c] = 1.0;
+    }
+    h
 }
 
 pub(super) fn symmetrize(p: &mut [f64], dim: usize) {
@@ -255,9 +281,9 @@ impl QuadFilter {
         let r = quat_to_matrix(self.q);
         let aw = mat_vec(&r, ab);
         let a = [aw[0], aw[1], aw[2] - self.gravity];
-        for k in 0..3 {
-            self.p[k] += self.v[k] * h + 0.5 * a[k] * h * h;
-            self.v[k] += a[k] * h;
+        for (k, ak) in a.iter().enumerate() {
+            self.p[k] += self.v[k] * h + 0.5 * ak * h * h;
+            self.v[k] += ak * h;
         }
         self.q = quat_normalize(quat_mul(self.q, quat_exp(w.map(|c| c * h))));
         // F (continuous): dp' = dv; dv' = -R [a_b]x dtheta - R db_a;
@@ -387,7 +413,7 @@ impl QuadFilter {
         for k in 0..m {
             noise[k * m + k] = var[k] * var[k];
         }
-        let (dx, nis) = update(&mut self.cov, N, &rows, &r, &noise)?;
+        let (dx, nis) = update(&mut self.cov, N, &selection(&rows, N), &r, &noise, f64::INFINITY)?;
         self.inject(&dx);
         Some((nis, m))
     }

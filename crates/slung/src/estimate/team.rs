@@ -58,6 +58,61 @@ pub const THRUST_STD_REL: f64 = 0.01;
 /// slow errors), (m/s^2)^2 per Hz.
 pub const LOAD_ACCEL_DENSITY: f64 = 0.1;
 
+/// What the estimator knows of the air: the drag coefficients of `[flight.wind]` (a
+/// model identified beforehand, as the thrust's), and how the wind wanders (its
+/// random walk), not the wind itself, which the load's filter estimates.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AirModel {
+    /// N s^2/m^2, on each quadrotor.
+    pub quadrotor_drag: f64,
+    /// N s^2/m^2, on the load.
+    pub load_drag: f64,
+    /// (m/s)^2 per s: the variance the wind gains per second.
+    pub wind_walk: f64,
+    /// m/s: the prior standard deviation of each horizontal axis of the wind.
+    pub wind_prior: f64,
+    /// m/s: the same of the vertical wind (no mean, only gusts).
+    pub vertical_wind_prior: f64,
+}
+
+/// The drag `-c |u| u` with `u = v - w`, and its Jacobian in the wind,
+/// `c (|u| I + u u^T / |u|)` (row-major).
+fn drag(c: f64, v: [f64; 3], w: [f64; 3]) -> ([f64; 3], [f64; 9]) {
+    let u = [0, 1, 2].map(|k| v[k] - w[k]);
+    let s = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt();
+    let mut j = [0.0; 9];
+    if c == 0.0 || s == 0.0 {
+        return ([0.0; 3], j);
+    }
+    for a in 0..3 {
+        for b in 0..3 {
+            j[a * 3 + b] = c * (if a == b { s } else { 0.0 } + u[a] * u[b] / s);
+        }
+    }
+    (u.map(|x| -c * s * x), j)
+}
+
+/// The gate on a cable update's NIS: the chi-square 99.9 % point of 3 degrees of
+/// freedom. A cable judged taut from its felt force that is in fact slack (drag or a
+/// gust felt as a pull) puts the load metres away; such an update is refused.
+pub const CABLE_GATE: f64 = 16.27;
+
+/// How long (s) every taut cable's update may be refused before the load's filter
+/// restarts from the cables.
+pub const RESET_AFTER: f64 = 0.05;
+/// The fraction of its length by which a cable must be clearly slack (the estimates of
+/// its two ends that much closer) to be judged slack whatever its felt pull.
+pub const SLACK_GAP: f64 = 0.1;
+/// How close (m) the refused cables must put the load to restart it there.
+pub const RESET_AGREE: f64 = 0.05;
+/// The restarted filter's prior: position (m), velocity (m/s), wind (m/s) standard
+/// deviations.
+pub const RESET_POSITION_STD: f64 = 0.05;
+/// See [`RESET_POSITION_STD`].
+pub const RESET_VELOCITY_STD: f64 = 0.5;
+/// See [`RESET_POSITION_STD`].
+pub const RESET_WIND_STD: f64 = 2.0;
+
 /// How many times a cable update counts the slowly varying part of its noise (the
 /// quadrotor's position estimate, its attitude and bias in the felt force):
 /// `sqrt(imu_rate / fix_rate)`, at least 1. The updates between two fixes share that
@@ -82,6 +137,7 @@ pub struct TeamEstimator {
     quads: Vec<QuadFilter>,
     load: LoadFilter,
     tau: Option<f64>,
+    air: AirModel,
     cmd: Vec<f64>,
     /// The rotors' modelled thrust at `t_thrust`.
     thrust: Vec<f64>,
@@ -94,13 +150,27 @@ pub struct TeamEstimator {
     taut: Vec<bool>,
     /// Every update's NIS, in time order.
     pub nis: Vec<NisRecord>,
+    /// Cable updates refused by the gate.
+    pub refused: usize,
+    refused_run: usize,
+    /// Each felt cable force's squared change since the previous sample (N^2).
+    jump: Vec<f64>,
+    /// Times the load's filter restarted from the cables.
+    pub resets: usize,
 }
 
 impl TeamEstimator {
     /// The estimator of `team` (a point load) with `sensors`, starting at `t = 0` from
     /// the estimate `x_hat` (a state vector) and the rotors at `thrust`; `tau`: the
-    /// motors' time constant the flight has.
-    pub fn new(team: &Team, sensors: &Sensors, x_hat: &[f64], thrust: &[f64], tau: Option<f64>) -> Self {
+    /// motors' time constant the flight has; `air`: what it knows of the air.
+    pub fn new(
+        team: &Team,
+        sensors: &Sensors,
+        x_hat: &[f64],
+        thrust: &[f64],
+        tau: Option<f64>,
+        air: AirModel,
+    ) -> Self {
         let lay = team.layout();
         let noise = ImuNoise {
             accel: sensors.accel_noise,
@@ -144,10 +214,16 @@ impl TeamEstimator {
                 0.0,
                 pl,
                 vl,
-                [sensors.initial_position_std, PRIOR_VELOCITY_STD],
+                [
+                    sensors.initial_position_std,
+                    PRIOR_VELOCITY_STD,
+                    air.wind_prior,
+                    air.vertical_wind_prior,
+                ],
                 keep,
             ),
             tau,
+            air,
             cmd: thrust.to_vec(),
             thrust: thrust.to_vec(),
             t_thrust: 0.0,
@@ -157,6 +233,10 @@ impl TeamEstimator {
             t: None,
             taut: vec![false; lay.n()],
             nis: Vec::new(),
+            refused: 0,
+            refused_run: 0,
+            jump: vec![0.0; lay.n()],
+            resets: 0,
         }
     }
 
@@ -204,37 +284,80 @@ impl TeamEstimator {
         self.t_thrust = t;
     }
 
-    /// Cable `i`'s force on the load, `T_i q_i` (world), as quadrotor `i` feels it, with
-    /// the variances per axis of its white part (the accelerometer's noise) and its
-    /// slowly varying part (the attitude, the bias and the thrust model).
-    fn cable_force(&self, i: usize) -> ([f64; 3], f64, f64) {
+    /// Cable `i`'s force on the load, `T_i q_i` (world), as quadrotor `i` feels it
+    /// (its thrust less its mass times the felt specific force, plus the drag of the
+    /// estimated wind on it), with the variances per axis of its white part (the
+    /// accelerometer's noise) and its slowly varying part (the attitude, the bias and the
+    /// thrust model), and its Jacobian in the wind (3 x 3).
+    fn cable_force(&self, i: usize) -> ([f64; 3], f64, f64, [f64; 9]) {
         let f: f64 = self.held_thrust[4 * i..4 * i + 4].iter().sum();
         let m = self.masses[i];
         let (ab, _) = self.quads[i].corrected();
         let body = [-m * ab[0], -m * ab[1], f - m * ab[2]];
         let r = self.quads[i].rotation();
-        let force = [0, 1, 2].map(|k| r[k][0] * body[0] + r[k][1] * body[1] + r[k][2] * body[2]);
+        let mut force = [0, 1, 2].map(|k| r[k][0] * body[0] + r[k][1] * body[1] + r[k][2] * body[2]);
+        let (_, v, _, _) = self.quads[i].state_at(self.quads[i].time());
+        let (drag, d_w) = drag(self.air.quadrotor_drag, v, self.wind());
+        for k in 0..3 {
+            force[k] += drag[k];
+        }
         let cov = self.quads[i].covariance();
         let diag = |k: usize| (cov[k * 15 + k] + cov[(k + 1) * 15 + k + 1] + cov[(k + 2) * 15 + k + 2]) / 3.0;
         let b2 = body.iter().map(|v| v * v).sum::<f64>();
-        let white = m * m * self.sensors.accel_noise * self.sensors.accel_noise;
-        let slow = m * m * diag(9) + b2 * diag(6) + (THRUST_STD_REL * f).powi(2);
-        (force, white, slow)
+        // A felt force that jumps between samples (a cable snapping taut) is poorly held
+        // over the interval: half the jump counts as white noise.
+        let white = m * m * self.sensors.accel_noise * self.sensors.accel_noise + self.jump[i] / 4.0;
+        // The drag's share: the wind's covariance through the drag's Jacobian.
+        let lc = self.load.covariance();
+        let mut drag_var = 0.0;
+        for a in 0..3 {
+            for b in 0..3 {
+                for c in 0..3 {
+                    drag_var += d_w[a * 3 + b] * lc[(6 + b) * 9 + 6 + c] * d_w[a * 3 + c];
+                }
+            }
+        }
+        let slow = m * m * diag(9) + b2 * diag(6) + (THRUST_STD_REL * f).powi(2) + drag_var / 3.0;
+        (force, white, slow, d_w)
     }
 
-    /// The load's acceleration from the held samples (gravity and every cable's force as
-    /// felt) and its variance per axis from the cables' forces.
-    fn load_input(&self) -> ([f64; 3], f64) {
+    /// The wind estimate (m/s).
+    pub fn wind(&self) -> [f64; 3] {
+        let x = self.load.state();
+        [x[6], x[7], x[8]]
+    }
+
+    /// The load's acceleration from the held samples (gravity, the force of every cable
+    /// judged taut as felt, the load's drag), its Jacobians in the load's velocity and the wind, and its
+    /// variance per axis from the cables' forces.
+    fn load_input(&self) -> ([f64; 3], [f64; 9], [f64; 9], f64) {
+        let x = self.load.state();
+        let (dl, dl_w) = drag(self.air.load_drag, [x[3], x[4], x[5]], self.wind());
         let mut a = [0.0, 0.0, -self.gravity];
-        let mut var = 0.0;
-        for i in 0..self.layout.n() {
-            let (f, white, slow) = self.cable_force(i);
-            for k in 0..3 {
-                a[k] += f[k] / self.load_mass;
-            }
-            var += (white + slow) / (self.load_mass * self.load_mass);
+        let mut a_w = [0.0; 9];
+        let mut a_v = [0.0; 9];
+        let ml = self.load_mass;
+        for k in 0..3 {
+            a[k] += dl[k] / ml;
         }
-        (a, var)
+        for (j, (w, v)) in a_w.iter_mut().zip(a_v.iter_mut()).enumerate() {
+            *w = dl_w[j] / ml;
+            *v = -dl_w[j] / ml;
+        }
+        let mut var = 0.0;
+        // A cable judged slack pulls nothing: its felt force is only the quadrotor's
+        // bias, drag and thrust-model errors.
+        for i in (0..self.layout.n()).filter(|&i| self.taut[i]) {
+            let (f, white, slow, f_w) = self.cable_force(i);
+            for k in 0..3 {
+                a[k] += f[k] / ml;
+            }
+            for (w, fw) in a_w.iter_mut().zip(&f_w) {
+                *w += fw / ml;
+            }
+            var += (white + slow) / (ml * ml);
+        }
+        (a, a_v, a_w, var)
     }
 
     /// The IMU samples of every quadrotor at `t`, and the load's cable sensors read at
@@ -243,15 +366,27 @@ impl TeamEstimator {
         if let Some(t0) = self.t {
             let h = t - t0;
             if h > 0.0 {
-                let (a, var) = self.load_input();
-                self.load.propagate(h, a, var + LOAD_ACCEL_DENSITY / h);
+                let (a, a_v, a_w, var) = self.load_input();
+                self.load.propagate(
+                    h,
+                    a,
+                    &a_v,
+                    &a_w,
+                    var + LOAD_ACCEL_DENSITY / h,
+                    self.air.wind_walk * h,
+                );
             }
         }
         self.advance_thrust(t);
         self.held_thrust.copy_from_slice(&self.thrust);
         self.t = Some(t);
+        let before: Vec<[f64; 3]> = (0..self.layout.n()).map(|i| self.cable_force(i).0).collect();
         for (q, s) in self.quads.iter_mut().zip(samples) {
             q.imu(t, *s);
+        }
+        for (i, b) in before.iter().enumerate() {
+            let f = self.cable_force(i).0;
+            self.jump[i] = (0..3).map(|k| (f[k] - b[k]).powi(2)).sum();
         }
         self.load_accel = self.load_input().0;
         self.cables(t, cables);
@@ -265,9 +400,16 @@ impl TeamEstimator {
         // force) changes little between fixes and decays over a few, so successive cable
         // updates share it: its covariance is counted `CABLE_SHARE` times.
         let shared = cable_share(&self.sensors);
+        let (mut accepted, mut refused) = (0, 0);
+        let mut placed = [0.0; 3];
+        let mut velocity = [0.0; 3];
+        let mut refused_at: Vec<[f64; 3]> = Vec::new();
         for i in 0..n {
-            let (force, white, slow) = self.cable_force(i);
+            let (force, white, slow, f_w) = self.cable_force(i);
             let felt = force.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let (dir_sensed, tension_sensed) = sensed
+                .get(i)
+                .map_or((false, false), |s| (s.0.is_some(), s.1.is_some()));
             let (direction, dir_var_white, dir_var_slow) = match sensed.get(i).and_then(|s| s.0) {
                 Some(d) => (
                     d,
@@ -298,12 +440,23 @@ impl TeamEstimator {
                 None => (felt, white, slow),
             };
             let sigma_t = (t_var_white + t_var_slow).sqrt();
-            self.taut[i] = tension > 5.0 * sigma_t && tension > 1e-3 && dir_var_white.is_finite();
+            // Taut: a pull well above the felt force's noise, and the estimates not clearly
+            // closer than the cable's length (drag or a gust felt as a pull on a cable
+            // slack by more than SLACK_GAP of its length fails the second test; a tighter
+            // test would lock a drifting estimate out of the cables that would correct it).
+            let (p, _, _, _) = self.quads[i].state_at(t);
+            let xl = self.load.state();
+            let apart = (0..3).map(|k| (p[k] - xl[k]).powi(2)).sum::<f64>().sqrt();
+            let (cq, cl) = (self.quads[i].covariance(), self.load.covariance());
+            let spread = ((0..3).map(|k| cq[k * 15 + k] + cl[k * 9 + k]).sum::<f64>() / 3.0).sqrt();
+            self.taut[i] = tension > 5.0 * sigma_t
+                && tension > 1e-3
+                && dir_var_white.is_finite()
+                && apart > self.lengths[i] * (1.0 - SLACK_GAP) - 3.0 * spread;
             if !self.taut[i] {
                 continue;
             }
             let len = self.lengths[i] + tension / self.stiffness[i];
-            let (p, _, _, _) = self.quads[i].state_at(t);
             let z = [0, 1, 2].map(|k| p[k] - len * direction[k]);
             let cov = self.quads[i].covariance();
             let kk = self.stiffness[i] * self.stiffness[i];
@@ -318,15 +471,82 @@ impl TeamEstimator {
                         + t_var_white / kk * qq;
                 }
             }
-            if let Some(nis) = self.load.position(t, z, &noise) {
-                self.nis.push(NisRecord {
-                    t,
-                    filter: n,
-                    kind: "cable",
-                    nis,
-                    dof: 3,
-                });
+            // dz/dw = -(d(len q)/dF) dF/dw, d(len q)/dF = q q^T / K + len (I - q q^T) / |F|
+            // for the parts the accelerometer gives (a sensor's part does not move with w).
+            let mut z_w = [0.0; 9];
+            for a in 0..3 {
+                for b in 0..3 {
+                    let qq = direction[a] * direction[b];
+                    let perp = if a == b { 1.0 } else { 0.0 } - qq;
+                    let dg = if tension_sensed {
+                        0.0
+                    } else {
+                        qq / self.stiffness[i]
+                    } + if dir_sensed {
+                        0.0
+                    } else {
+                        len * perp / felt.max(1e-9)
+                    };
+                    for c in 0..3 {
+                        z_w[a * 3 + c] -= dg * f_w[b * 3 + c];
+                    }
+                }
             }
+            match self.load.cable(z, &z_w, &noise, CABLE_GATE) {
+                Some(nis) => {
+                    accepted += 1;
+                    self.nis.push(NisRecord {
+                        t,
+                        filter: n,
+                        kind: "cable",
+                        nis,
+                        dof: 3,
+                    })
+                }
+                None => {
+                    refused += 1;
+                    self.refused += 1;
+                    let (_, v, _, _) = self.quads[i].state_at(t);
+                    for k in 0..3 {
+                        placed[k] += z[k];
+                        velocity[k] += v[k];
+                    }
+                    refused_at.push(z);
+                }
+            }
+        }
+        // Every taut cable refused for RESET_AFTER in a row, at least two of them agreeing
+        // within RESET_AGREE: the load's estimate is lost (its covariance too small to
+        // take the cables back). It restarts where those cables put it, moving with their
+        // quadrotors, with a wide prior. One cable alone may be a slack one misjudged.
+        let c = refused as f64;
+        let mean = placed.map(|v| v / c.max(1.0));
+        let agree = refused >= 2
+            && refused_at.iter().all(|z: &[f64; 3]| {
+                (0..3).map(|k| (z[k] - mean[k]).powi(2)).sum::<f64>().sqrt() < RESET_AGREE
+            });
+        self.refused_run = if agree && accepted == 0 {
+            self.refused_run + 1
+        } else {
+            0
+        };
+        if self.refused_run as f64 >= RESET_AFTER * self.sensors.imu_rate {
+            let wind = self.wind();
+            self.load = LoadFilter::new(
+                t,
+                mean,
+                velocity.map(|v| v / c),
+                [
+                    RESET_POSITION_STD,
+                    RESET_VELOCITY_STD,
+                    self.air.wind_prior.min(RESET_WIND_STD),
+                    self.air.vertical_wind_prior.min(RESET_WIND_STD),
+                ],
+                self.load.keep(),
+            )
+            .with_wind(wind);
+            self.refused_run = 0;
+            self.resets += 1;
         }
     }
 
@@ -352,7 +572,7 @@ impl TeamEstimator {
         for k in 0..3 {
             noise[k * 4] = s * s;
         }
-        if let Some(nis) = self.load.position(t_taken, z, &noise) {
+        if let Some(nis) = self.load.position(t_taken, z, &noise, f64::INFINITY) {
             self.nis.push(NisRecord {
                 t: t_taken,
                 filter: self.layout.n(),

@@ -2,8 +2,8 @@
 //! and delivered a latency later, dropouts, the estimate the controller reads, and the
 //! estimator's record at every sample.
 
-use super::Flight;
-use crate::estimate::{Fix, FixKind, SensorModel, Sensors, TeamEstimator, drawn_start};
+use super::{Flight, Wind};
+use crate::estimate::{AirModel, Fix, FixKind, SensorModel, Sensors, TeamEstimator, drawn_start};
 use crate::model::Team;
 use crate::sim::{EstimateLog, Measurement};
 use std::collections::VecDeque;
@@ -27,6 +27,38 @@ pub(super) struct Sensing {
     t_final: f64,
 }
 
+/// How much faster than the gusts the load's filter lets its wind estimate wander. The
+/// wind state also takes up what the drag model misses (a gust's share on each
+/// quadrotor, the quadratic law's linearisation); over 100 outdoor catches
+/// (scenarios/flight/outdoor.toml's wind, the digital LQR with integral action) the
+/// factor gave 51 % caught at 1, 71 % at 16, 88 % at 64, 92 % at 256 and 1 % at 1024;
+/// 64 keeps a factor of 16 from the cliff.
+pub const WIND_WALK_FACTOR: f64 = 64.0;
+
+/// What the estimator knows of a flight's air: its drag coefficients; the wind's random
+/// walk from its gusts (an Ornstein-Uhlenbeck gust of deviation `s` and time `T`
+/// diffuses at `2 s^2 / T`, at least 0.01 (m/s)^2/s) times [`WIND_WALK_FACTOR`]; a 5 m/s prior on each horizontal
+/// axis of the wind itself, which the load's filter estimates, and the gusts' deviation
+/// (at least 0.5 m/s) on the vertical one, where wind has no mean. No drag: no wind to
+/// know.
+pub fn air_model(wind: &Wind) -> AirModel {
+    if wind.quadrotor_drag == 0.0 && wind.load_drag == 0.0 {
+        return AirModel::default();
+    }
+    let walk = if wind.gust > 0.0 {
+        2.0 * wind.gust * wind.gust / wind.gust_time
+    } else {
+        0.0
+    };
+    AirModel {
+        quadrotor_drag: wind.quadrotor_drag,
+        load_drag: wind.load_drag,
+        wind_walk: WIND_WALK_FACTOR * walk.max(0.01),
+        wind_prior: 5.0,
+        vertical_wind_prior: wind.gust.max(0.5),
+    }
+}
+
 fn eps(t: f64) -> f64 {
     1e-12 * (1.0 + t.abs())
 }
@@ -44,6 +76,7 @@ impl Sensing {
             &start,
             &vec![0.0; lay.input_len()],
             flight.motor_time_constant,
+            air_model(&flight.wind),
         );
         Self {
             model,
@@ -217,6 +250,7 @@ impl Sensing {
             .collect();
         EstimateLog {
             nis: self.est.nis,
+            refused: self.est.refused,
             final_biases,
             ..self.log
         }

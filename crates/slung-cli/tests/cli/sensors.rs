@@ -1,0 +1,167 @@
+//! Sensors and an estimator in the loop through the CLI: `--sensors`, `--estimator`,
+//! `--log-sensors`, the estimate's columns, the same bytes twice, and the errors.
+
+use crate::*;
+use std::path::Path;
+
+fn repo(path: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(path)
+        .to_str()
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn simulate_flies_on_the_estimate_and_logs_the_sensors() {
+    let flight = tmp("sensed-flight.toml");
+    std::fs::write(
+        &flight,
+        "[flight]\ncontrol_rate = 100.0\nmotor_time_constant = 0.02\nseed = 3\n",
+    )
+    .unwrap();
+    let run = |name: &str| {
+        let out = tmp(&format!("{name}.csv"));
+        let log = tmp(&format!("{name}-log.csv"));
+        let o = cmd("simulate")
+            .flag("--controller dlqr --start slack-drop 0.3 --t-final 2 --json")
+            .arg("--flight", &flight)
+            .arg("--sensors", Path::new(&repo("scenarios/sensors/pixhawk.toml")))
+            .arg("--log-sensors", &log)
+            .out(&out)
+            .run();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(s["flight"]["sensors"]["estimator"], "eskf", "{s}");
+        (
+            std::fs::read(&out).unwrap(),
+            std::fs::read_to_string(&log).unwrap(),
+        )
+    };
+    let (csv, log) = run("sensed");
+    let text = String::from_utf8(csv.clone()).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    for c in ["est.load.x", "est.quad2.qw", "sigma3.quad0.ex", "sigma3.load.vz"] {
+        assert!(header.contains(&c), "{c} in the header");
+    }
+    // The load's estimate within a few centimetres once the cables are taut (from 2 s
+    // at 100 Hz: the last row), its 3-sigma bound positive.
+    let last: Vec<f64> = text
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let col = |c: &str| last[header.iter().position(|h| *h == c).unwrap()];
+    let err = ["x", "y", "z"]
+        .iter()
+        .map(|a| (col(&format!("load.{a}")) - col(&format!("est.load.{a}"))).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        err < 0.02 && col("sigma3.load.x") > 0.0,
+        "load estimate off by {err} m"
+    );
+    // The log: its header, 500 Hz IMU samples of three quadrotors and 100 Hz fixes.
+    let mut lines = log.lines();
+    assert_eq!(lines.next().unwrap(), slung::sim::SENSOR_LOG_HEADER);
+    let imu = log.lines().filter(|l| l.split(',').nth(1) == Some("imu")).count();
+    let mocap = log
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some("mocap"))
+        .count();
+    assert_eq!((imu, mocap), (3 * 1001, 3 * 201));
+    // Seeded: the same bytes again.
+    let (again, log_again) = run("sensed-again");
+    assert!(again == csv && log_again == log, "a second run differs");
+}
+
+#[test]
+fn sensors_are_refused_clearly_where_they_cannot_fly() {
+    let sensors = tmp("bad-sensors.toml");
+    // No control rate to read the estimate at.
+    std::fs::write(&sensors, "[sensors]\n").unwrap();
+    let o = cmd("simulate")
+        .flag("--controller lqr --t-final 0.2")
+        .arg("--sensors", &sensors)
+        .arg("--out", tmp("nosensed.csv").to_str().unwrap())
+        .run();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--flight FILE"), "{}", stderr(&o));
+    let flight = tmp("rate-flight.toml");
+    std::fs::write(&flight, "[flight]\ncontrol_rate = 100.0\n").unwrap();
+    let refused = |sensors_text: &str, extra: &str, needle: &str| {
+        std::fs::write(&sensors, sensors_text).unwrap();
+        let out = tmp("refused.csv");
+        let o = cmd("simulate")
+            .flag(&format!("--controller lqr --t-final 0.2 {extra}"))
+            .arg("--flight", &flight)
+            .arg("--sensors", &sensors)
+            .out(&out)
+            .run();
+        assert!(!o.status.success(), "{sensors_text} {extra}");
+        assert!(stderr(&o).contains(needle), "{needle}: {}", stderr(&o));
+        assert!(!out.exists(), "no partial file");
+    };
+    refused("[sensors]\nfix = \"laser\"\n", "", "sensors.fix");
+    refused(
+        "[sensors]\nfix_position_noise = 0.0\n",
+        "",
+        "sensors.fix_position_noise",
+    );
+    refused("[sensors]\nimu_rate = -5.0\n", "", "sensors.imu_rate");
+    refused(
+        "[sensors]\n[[sensors.dropout]]\nt = 1.0\nduration = 1.0\nquad = 7\n",
+        "",
+        "sensors.dropout[0].quad",
+    );
+    refused("[flight]\ncontrol_rate = 100.0\n", "", "no [sensors] table");
+    refused("[sensors]\n", "--estimator ukf", "--estimator");
+    // A rigid load has no estimator: said so.
+    std::fs::write(&sensors, "[sensors]\n").unwrap();
+    let o = cmd("simulate")
+        .flag("--scenario box4 --controller lqr --t-final 0.2")
+        .arg("--flight", &flight)
+        .arg("--sensors", &sensors)
+        .arg("--out", tmp("rigid-sensed.csv").to_str().unwrap())
+        .run();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("point load"), "{}", stderr(&o));
+    // --log-sensors without sensors.
+    let o = cmd("simulate")
+        .flag("--controller lqr --t-final 0.2")
+        .arg("--flight", &flight)
+        .arg("--log-sensors", tmp("log.csv"))
+        .arg("--out", tmp("nolog.csv").to_str().unwrap())
+        .run();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--log-sensors needs sensors"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn a_sweep_flies_on_the_estimate() {
+    let out = tmp("sensed-sweep.csv");
+    let o = cmd("sweep")
+        .flag("--runs 4 --controller dlqr --load-only --slack-rise 0.3 --t-final 6 --tolerance 0.02")
+        .arg("--flight", Path::new(&repo("scenarios/flight/lab.toml")))
+        .arg("--sensors", Path::new(&repo("scenarios/sensors/pixhawk.toml")))
+        .out(&out)
+        .run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.contains("\"estimator\":\"eskf\""),
+        "the sensors in the header"
+    );
+    assert!(
+        stderr(&o).contains("4 of 4") || String::from_utf8_lossy(&o.stdout).contains("4 of 4"),
+        "{}",
+        stderr(&o)
+    );
+}
