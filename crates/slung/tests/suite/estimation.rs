@@ -243,3 +243,131 @@ fn a_start_far_off_and_a_dropout_are_survived() {
     }
     assert!(farthest > 0.3, "the starts were drawn far off: {farthest} m");
 }
+
+/// The flatness plan (two metres in four seconds) tracked by the discrete TVLQR on the
+/// estimate at 100 Hz, with 20 ms motors: the quadrotors' and the load's filters stay
+/// consistent while the team moves, and the plan is tracked within centimetres.
+#[test]
+fn the_filters_stay_consistent_along_a_plan() {
+    use slung::flatness::{FlatSettings, Waypoints, plan_flat};
+    use slung::pipeline::PlanTrack;
+    let team = Team::open("paper3").unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let waypoints = Waypoints::new(
+        vec![0.0, 2.0, 4.0],
+        vec![[0.0; 3], [1.0, 0.5, 0.25], [2.0, 0.0, 0.0]],
+    );
+    let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).unwrap();
+    let runs: Vec<_> = (0..RUNS)
+        .map(|seed| {
+            PlanTrack {
+                flight: Some(sensed(
+                    &team,
+                    "control_rate = 100.0\nmotor_time_constant = 0.02",
+                    "",
+                    seed,
+                )),
+                discrete: true,
+                ..PlanTrack::default()
+            }
+            .run(&team, &plan, None)
+            .unwrap()
+        })
+        .collect();
+    let traces: Vec<Trace> = runs.iter().map(|r| r.trace.clone()).collect();
+    for i in 0..3 {
+        let (frac, mean) = inside(&traces, i, 15.0, 0.0);
+        // Measured: 79-99 % inside, means 15.3-15.6 (a little overconfident while the
+        // team accelerates: the IMU's samples held over each interval).
+        assert!(
+            frac >= 0.75 && (mean - 15.0).abs() < 1.0,
+            "quad{i}: {frac} inside, mean {mean}"
+        );
+    }
+    let (frac, mean) = inside(&traces, 3, 6.0, 0.5);
+    // Measured: 57 % inside, mean 7.8: the load's filter is about 30 % overconfident
+    // along a plan (6.6-6.9 at rest).
+    assert!(
+        frac >= 0.5 && mean > 4.5 && mean < 9.0,
+        "load: {frac} inside, mean {mean}"
+    );
+    let worst_est = traces.iter().map(|t| rms(&load_errors(t))).fold(0.0, f64::max);
+    let worst_track = runs.iter().map(|r| r.rms_load_error).fold(0.0, f64::max);
+    eprintln!("plan: load estimate RMS worst {worst_est:.2e} m, tracking RMS worst {worst_track:.2e} m");
+    assert!(
+        worst_est < 3e-3 && worst_track < 0.02,
+        "{worst_est} {worst_track}"
+    );
+}
+
+/// GNSS fixes (position and velocity) instead of motion capture, and a position fix on
+/// the load at 50 Hz: both filters' NEES and the new fixes' NIS stay near their degrees
+/// of freedom.
+#[test]
+fn gnss_and_a_load_fix_keep_the_filters_consistent() {
+    let sensors = "fix = \"gnss\"\nfix_rate = 10.0\nfix_position_noise = 0.02\n[sensors.load]\nfix_rate = 50.0\nfix_position_noise = 0.005\n";
+    let traces: Vec<Trace> = (0..RUNS).map(|seed| hover_run(seed, sensors, 5.0).1).collect();
+    for i in 0..3 {
+        let (frac, mean) = inside(&traces, i, 15.0, 0.0);
+        eprintln!("gnss quad{i}: {frac} inside, mean {mean}");
+        assert!(
+            frac >= 0.75 && (mean - 15.0).abs() < 1.5,
+            "quad{i}: {frac} inside, mean {mean}"
+        );
+    }
+    let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
+    eprintln!("gnss load: {frac} inside, mean {mean}");
+    let nis = |filter: usize, dof: usize| -> f64 {
+        let v: Vec<f64> = traces
+            .iter()
+            .flat_map(|t| {
+                t.estimation
+                    .as_ref()
+                    .unwrap()
+                    .nis
+                    .iter()
+                    .filter(|r| r.kind == "fix" && r.filter == filter && r.dof == dof)
+                    .map(|r| r.nis)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (quad_nis, load_nis) = (nis(0, 6), nis(3, 3));
+    eprintln!("gnss fix NIS {quad_nis} (6), load fix NIS {load_nis} (3)");
+    assert!((quad_nis - 6.0).abs() < 0.6, "{quad_nis}");
+    assert!((load_nis - 3.0).abs() < 0.5, "{load_nis}");
+    assert!(
+        frac >= 0.5 && mean > 4.0 && mean < 9.0,
+        "load: {frac} inside, mean {mean}"
+    );
+}
+
+/// One stream per sensor: putting sensors on the load leaves every quadrotor's IMU
+/// samples and fixes the same, bit for bit.
+#[test]
+fn a_load_sensor_leaves_the_quadrotors_draws_unchanged() {
+    let (team, eq) = paper3();
+    let logged = |sensors: &str| {
+        let mut f = sensed(&team, "control_rate = 100.0", sensors, 9);
+        f.sensors.as_mut().unwrap().log = true;
+        let trace = fly(&team, &eq.hover(), &eq.state, &settings(0.5, 0.01), &f, None).unwrap();
+        trace.estimation.unwrap().measurements
+    };
+    let plain = logged("");
+    let with_load =
+        logged("[sensors.load]\nfix_rate = 50.0\ncable_direction_noise = 0.02\ntension_noise = 0.05\n");
+    let quads = |m: &[slung::sim::Measurement]| -> Vec<slung::sim::Measurement> {
+        m.iter()
+            .filter(|r| r.sensor == "imu" || r.sensor == "mocap")
+            .cloned()
+            .collect()
+    };
+    assert_eq!(quads(&plain), quads(&with_load));
+    assert!(with_load.len() > plain.len());
+    assert!(
+        with_load.iter().any(|r| r.sensor == "tension") && with_load.iter().any(|r| r.sensor == "load_fix")
+    );
+}
