@@ -44,7 +44,6 @@ fn imu_step(bencher: Bencher) {
         "every cable's update is in the step"
     );
     let mut t = 0.002;
-    let mut t = 0.0;
     bencher.bench_local(|| {
         t += 0.002;
         est.imu(black_box(t), black_box(&samples), &none);
