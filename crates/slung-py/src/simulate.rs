@@ -72,6 +72,31 @@ impl PyTrace {
     fn commands<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         rows(py, &self.trace.commands, self.trace.layout.input_len())
     }
+    /// The estimate the controller read at each sample (samples x state_len), when the
+    /// run had sensors; empty otherwise.
+    #[getter]
+    fn estimate<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let e = self
+            .trace
+            .estimation
+            .as_ref()
+            .map_or(&[][..], |e| &e.estimates[..]);
+        rows(py, e, self.trace.layout.state_len())
+    }
+    /// Three standard deviations of every error-state entry at each sample (samples x
+    /// error_len, the attitude's as a rotation vector), when the run had sensors.
+    #[getter]
+    fn sigma3<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let e = self.trace.estimation.as_ref().map_or(&[][..], |e| &e.sigma3[..]);
+        rows(py, e, self.trace.layout.error_len())
+    }
+    /// Each filter's NEES at each sample (samples x (n + 1): the quadrotors' with 15
+    /// degrees of freedom, then the load's with 6), when the run had sensors.
+    #[getter]
+    fn nees<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let e = self.trace.estimation.as_ref().map_or(&[][..], |e| &e.nees[..]);
+        rows(py, e, self.trace.layout.n() + 1)
+    }
     /// The least clearance at each sample, when the run was given `env=`; empty
     /// otherwise.
     #[getter]
@@ -229,15 +254,56 @@ pub(crate) fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<Con
     ))
 }
 
+/// `flight` with the sensors of `sensors` (TOML text with a `[sensors]` table, replacing
+/// `[flight.noise]`) and the estimator named `estimator`, as `slung simulate --sensors
+/// --estimator`.
+fn sensed(
+    team: &Team,
+    flight: Option<slung::flight::Flight>,
+    sensors: Option<&str>,
+    estimator: &str,
+) -> PyResult<Option<slung::flight::Flight>> {
+    let kind: slung::estimate::EstimatorKind =
+        estimator.parse().map_err(|e: String| PyValueError::new_err(e))?;
+    let mut flight = match sensors {
+        None => flight,
+        Some(text) => {
+            let spec = slung::model::FlightFile::parse(text)
+                .map_err(value_error)?
+                .sensors
+                .ok_or_else(|| {
+                    PyValueError::new_err(
+                        "sensors has no [sensors] table; an empty `[sensors]` takes MODEL.md's defaults",
+                    )
+                })?;
+            let s = slung::estimate::Sensors::new(&spec, team.n()).map_err(value_error)?;
+            let f = flight.ok_or_else(|| {
+                PyValueError::new_err("sensors need flight conditions with a control rate: give flight=")
+            })?;
+            Some(f.with_sensors(s, team).map_err(value_error)?)
+        }
+    };
+    match flight.as_mut() {
+        Some(f) if f.sensors.is_some() => f.estimator = kind,
+        _ if estimator != "default" => {
+            return Err(PyValueError::new_err("estimator needs sensors: give sensors="));
+        }
+        _ => {}
+    }
+    Ok(flight)
+}
+
 /// Simulates the closed loop from `x0` at t = 0 for `t_final` s, sampled every
 /// `sample_dt` s. `flight` is a flight file's TOML text (control rate, latency, noise,
-/// motor lag, wind, faults: MODEL.md "Flight conditions"); `truth` is the team flown
+/// motor lag, wind, faults: MODEL.md "Flight conditions"); `sensors` a `[sensors]`
+/// table's (MODEL.md "Sensors and estimation": the controller then reads the
+/// estimator's estimate, `Trace.estimate`) and `estimator` its name; `truth` is the team flown
 /// when the controller was designed on another (same n and load kind). `integrator` is `"adaptive"` (Dormand-Prince at `rtol`, `atol`, every
 /// cable switch located) or `"rk4"` (fixed step `dt`). The GIL is released except to
 /// call a Python controller; Ctrl-C stops the run at its next sample
 /// (`KeyboardInterrupt`).
 #[pyfunction]
-#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001, flight=None, truth=None, env=None))]
+#[pyo3(signature = (team, controller, x0, t_final=10.0, sample_dt=0.01, integrator="adaptive", rtol=1e-8, atol=1e-8, dt=0.001, flight=None, truth=None, env=None, sensors=None, estimator="default"))]
 pub(crate) fn simulate(
     py: Python<'_>,
     team: &PyTeam,
@@ -252,6 +318,8 @@ pub(crate) fn simulate(
     flight: Option<&str>,
     truth: Option<&PyTeam>,
     env: Option<&crate::world::PyEnvironment>,
+    sensors: Option<&str>,
+    estimator: &str,
 ) -> PyResult<PyTrace> {
     let t = &team.team;
     let flown = match truth {
@@ -265,8 +333,8 @@ pub(crate) fn simulate(
     };
     // As `slung simulate --truth`: a wrong model flies the flight loop (ideal conditions
     // unless given), which records the commands beside the thrusts.
-    let conditions =
-        self::flight(&flown, flight)?.or_else(|| truth.map(|_| slung::flight::Flight::default()));
+    let conditions = sensed(&flown, self::flight(&flown, flight)?, sensors, estimator)?
+        .or_else(|| truth.map(|_| slung::flight::Flight::default()));
     let x0 = vector(x0, "x0", Some(t.layout().state_len()))?;
     let integrator = match integrator {
         "adaptive" => slung::ode::Integrator::adaptive(rtol, atol),

@@ -53,7 +53,7 @@ impl Plot {
     }
     fn title(self) -> &'static str {
         match self {
-            Plot::Load => "Load position (and reference)",
+            Plot::Load => "Load position (and reference, and the estimate flown on)",
             Plot::Error => "Load tracking error",
             Plot::Tensions => "Cable tensions (slack intervals shaded)",
             Plot::Thrusts => "Rotor thrusts against u_max",
@@ -533,6 +533,25 @@ fn draw<DB: DrawingBackend>(plot: Plot, run: &Run, root: &DrawingArea<DB, Shift>
                         dashed: true,
                         legend: true,
                     });
+                }
+                // The estimate the controller flew on, with its 3-sigma band's edges.
+                if let Some((e, s)) = &run.estimate {
+                    lines.push(Line {
+                        label: "estimate".into(),
+                        points: series(&|k| e[3 * k + axis]),
+                        color: RGBColor(200, 30, 30),
+                        dashed: true,
+                        legend: true,
+                    });
+                    for (sign, legend) in [(1.0, true), (-1.0, false)] {
+                        lines.push(Line {
+                            label: "estimate ± 3 sigma".into(),
+                            points: series(&|k| e[3 * k + axis] + sign * s[3 * k + axis]),
+                            color: RGBColor(240, 150, 150),
+                            dashed: true,
+                            legend,
+                        });
+                    }
                 }
                 let caption = if axis == 0 { plot.title() } else { "" };
                 time_chart(

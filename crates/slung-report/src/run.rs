@@ -34,6 +34,10 @@ pub struct Run {
     /// The environment it flew in and the run's check against it ([`Run::set_world`]):
     /// drawn in the top and side plots and the replay, with a clearance plot.
     pub world: Option<RunWorld>,
+    /// The load's estimated position at every sample (`3` per sample) and its 3-sigma
+    /// bounds (`3` per sample), when the run flew on an estimator's estimate: drawn
+    /// beside the truth in the load plot.
+    pub estimate: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// An environment and a run's check against it.
@@ -68,6 +72,18 @@ impl Run {
             summary: Vec::new(),
             faults: trace.faults.iter().map(|f| (f.t, f.what.clone())).collect(),
             world: None,
+            estimate: trace.estimation.as_ref().map(|e| {
+                let lay = trace.layout;
+                let (d, m, n) = (lay.state_len(), lay.error_len(), lay.n());
+                let p = lay.load_position().start;
+                let at = (0..trace.len())
+                    .flat_map(|k| e.estimates[k * d + p..k * d + p + 3].to_vec())
+                    .collect();
+                let bound = (0..trace.len())
+                    .flat_map(|k| e.sigma3[k * m + 12 * n..k * m + 12 * n + 3].to_vec())
+                    .collect();
+                (at, bound)
+            }),
         }
     }
 
@@ -88,6 +104,7 @@ impl Run {
             summary: Vec::new(),
             faults: Vec::new(),
             world: None,
+            estimate: None,
         };
         for t in times {
             let p = plan.point(t).map_err(|e| ReportError::Input(e.to_string()))?;
@@ -154,7 +171,32 @@ impl Run {
             summary: Vec::new(),
             faults: Vec::new(),
             world: None,
+            estimate: None,
         };
+        let estimate_cols: Option<Vec<usize>> = [
+            "est.load.x",
+            "est.load.y",
+            "est.load.z",
+            "sigma3.load.x",
+            "sigma3.load.y",
+            "sigma3.load.z",
+        ]
+        .iter()
+        .map(|c| table.index(c))
+        .collect();
+        if let Some(cols) = &estimate_cols {
+            let at = table
+                .rows
+                .iter()
+                .flat_map(|r| cols[..3].iter().map(|&c| r[c]).collect::<Vec<_>>())
+                .collect();
+            let bound = table
+                .rows
+                .iter()
+                .flat_map(|r| cols[3..].iter().map(|&c| r[c]).collect::<Vec<_>>())
+                .collect();
+            run.estimate = Some((at, bound));
+        }
         for (k, row) in table.rows.iter().enumerate() {
             let t = row[t_col];
             if !(t.abs() <= MAX_TIME) || run.times.last().is_some_and(|p| t <= *p) {

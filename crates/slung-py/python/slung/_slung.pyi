@@ -115,6 +115,9 @@ class Trace:
     commands: Array  # (K, M) with motor lag, else empty
     faults: list[tuple[float, str]]
     clearance: Array  # (K,) with env=, else empty
+    estimate: Array  # (K, S) with sensors=, else empty
+    sigma3: Array  # (K, E) with sensors=, else empty
+    nees: Array  # (K, n + 1) with sensors=, else empty
     contacts: list[tuple[float, str, str]]  # (t, body, other)
     tightest: tuple[float, str, str, float] | None  # (t, body, other, value)
     stats: dict[str, float]
@@ -169,7 +172,8 @@ def finite_horizon_lqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike]
 def tvlqr(team: Team, trajectory: Plan | DircolSolution, Q: ArrayLike | None = None, R: ArrayLike | None = None) -> TimeVaryingLqr: ...
 def simulate(team: Team, controller: Controller, x0: ArrayLike, t_final: float = 10.0, sample_dt: float = 0.01,
              integrator: Literal["adaptive", "rk4"] = "adaptive", rtol: float = 1e-8, atol: float = 1e-8, dt: float = 0.001,
-             flight: str | None = None, truth: Team | None = None, env: Environment | None = None) -> Trace: ...
+             flight: str | None = None, truth: Team | None = None, env: Environment | None = None,
+             sensors: str | None = None, estimator: str = "default") -> Trace: ...
 def dlqr(team: Team, at: Equilibrium | tuple[ArrayLike, ArrayLike], rate: float, integral: float | None = None) -> DiscreteLqr: ...
 def geometric(team: Team, reference: Equilibrium | Plan, gains: str | None = None) -> Geometric: ...
 def nmpc(team: Team, reference: Equilibrium | Plan, horizon: float = 1.0, nodes: int = 20, iterations: int = 1,
