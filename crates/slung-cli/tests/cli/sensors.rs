@@ -165,3 +165,38 @@ fn a_sweep_flies_on_the_estimate() {
         stderr(&o)
     );
 }
+
+#[test]
+fn roa_and_compare_take_the_sensors() {
+    let sensors = Path::new(&repo("scenarios/sensors/pixhawk.toml")).to_path_buf();
+    let lab = Path::new(&repo("scenarios/flight/lab.toml")).to_path_buf();
+    let o = cmd("roa")
+        .flag("--kind load-offset --offset 0.1 --runs 2 --controller dlqr")
+        .arg("--flight", &lab)
+        .arg("--sensors", &sensors)
+        .arg("--out", tmp("sensed-roa").to_str().unwrap())
+        .run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = cmd("roa")
+        .flag("--kind load-offset --offset 0.1 --runs 2 --controller dlqr --estimator ukf")
+        .arg("--flight", &lab)
+        .arg("--sensors", &sensors)
+        .arg("--out", tmp("sensed-roa-bad").to_str().unwrap())
+        .run();
+    assert!(
+        !o.status.success() && stderr(&o).contains("unknown estimator"),
+        "{}",
+        stderr(&o)
+    );
+    let o = cmd("compare")
+        .flag("--runs 2 --estimator ukf")
+        .arg("--flight", &lab)
+        .arg("--sensors", &sensors)
+        .arg("--out", tmp("sensed-compare").to_str().unwrap())
+        .run();
+    assert!(
+        !o.status.success() && stderr(&o).contains("unknown estimator"),
+        "{}",
+        stderr(&o)
+    );
+}
