@@ -154,6 +154,8 @@ pub struct EstimateLog {
     /// Three standard deviations of every error-state entry at each sample (`12 n + 6`
     /// each, MODEL.md's error-state order).
     pub sigma3: Vec<f64>,
+    /// The load's filter's wind estimate at each sample (m/s; zero without drag).
+    pub wind: Vec<[f64; 3]>,
     /// Each filter's NEES at each sample (`n + 1` each: the quadrotors' with 15 degrees
     /// of freedom, then the load's with 6).
     pub nees: Vec<f64>,

@@ -3,7 +3,7 @@
 //! commands sent (through the motors' lag when the flight has one).
 
 use super::quad::{ImuNoise, QuadFilter};
-use super::{Fix, FixKind, ImuSample, LoadFilter, Sensors};
+use super::{Fix, FixKind, ImuSample, LOAD_STATE_LEN, LoadFilter, Sensors};
 use crate::dynamics::Layout;
 use crate::math::quat_mul;
 use crate::model::Team;
@@ -620,7 +620,7 @@ impl TeamEstimator {
         }
         let c = self.load.covariance();
         for k in 0..6 {
-            out[12 * n + k] = 3.0 * c[k * 6 + k].max(0.0).sqrt();
+            out[12 * n + k] = 3.0 * c[k * LOAD_STATE_LEN + k].max(0.0).sqrt();
         }
     }
 

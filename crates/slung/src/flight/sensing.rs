@@ -226,6 +226,7 @@ impl Sensing {
         let mut s = vec![0.0; lay.error_len()];
         self.est.sigma3(&mut s);
         self.log.sigma3.extend_from_slice(&s);
+        self.log.wind.push(self.est.wind());
         let at_filter = self
             .est
             .quads()

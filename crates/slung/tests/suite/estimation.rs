@@ -13,7 +13,7 @@ use slung::sim::Trace;
 const RUNS: u64 = 50;
 
 fn sensed(team: &Team, flight: &str, sensors: &str, seed: u64) -> Flight {
-    let text = format!("[flight]\n{flight}\nseed = {seed}\n[sensors]\n{sensors}");
+    let text = format!("[flight]\nseed = {seed}\n{flight}\n[sensors]\n{sensors}");
     Flight::new(&FlightFile::parse(&text).unwrap(), team).unwrap()
 }
 
@@ -124,6 +124,31 @@ fn the_filters_are_consistent_in_hover() {
         runs_inside >= 45,
         "{runs_inside} of {RUNS} runs' fix NIS inside the bounds"
     );
+    // The 3-sigma bounds the trace gives hold the errors on every axis (99.7 % expected
+    // of a consistent filter, less for the slightly overconfident load's).
+    let lay = traces[0].layout;
+    let names = slung::sim::error_names(lay);
+    for (column, index) in [
+        ("quad1.y", lay.quad_position(1).start + 1),
+        ("quad2.vz", lay.quad_velocity(2).start + 2),
+        ("load.y", lay.load_position().start + 1),
+        ("load.vx", lay.load_velocity().start),
+    ] {
+        let j = names.iter().position(|c| c == column).unwrap();
+        let (mut within, mut count) = (0, 0);
+        for t in &traces {
+            let e = t.estimation.as_ref().unwrap();
+            let (d, m) = (lay.state_len(), lay.error_len());
+            for s in 100..t.len() {
+                within += usize::from(
+                    (t.state(s)[index] - e.estimates[s * d + index]).abs() <= e.sigma3[s * m + j],
+                );
+                count += 1;
+            }
+        }
+        let frac = within as f64 / count as f64;
+        assert!(frac > 0.95, "{column}: {frac} of the errors inside sigma3");
+    }
     // Millimetres: the load's estimate from the cables alone.
     let worst = traces
         .iter()
@@ -159,6 +184,18 @@ fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
         frac >= 0.6 && (mean - 6.0).abs() < 1.2,
         "load: {frac} inside, mean {mean}"
     );
+    // Before the cables catch it (the first 0.2 s) the load falls freely: only its
+    // modelled dynamics carry its estimate, which stays within the start's error
+    // (about 1 cm) where a load held still would be 0.2 m off.
+    for t in &traces {
+        let early = load_errors(t)
+            .into_iter()
+            .zip(&t.times)
+            .filter(|(_, s)| **s <= 0.2)
+            .map(|(e, _)| e)
+            .fold(0.0, f64::max);
+        assert!(early < 0.05, "the load's estimate in free fall off by {early} m");
+    }
     for t in &traces {
         let after: Vec<f64> = load_errors(t)
             .into_iter()
@@ -370,4 +407,44 @@ fn a_load_sensor_leaves_the_quadrotors_draws_unchanged() {
     assert!(
         with_load.iter().any(|r| r.sensor == "tension") && with_load.iter().any(|r| r.sensor == "load_fix")
     );
+}
+
+/// A steady 3 m/s wind with drag on every body: the load's filter finds the wind from
+/// the cables' geometry (its estimate within 0.3 m/s of the truth after 8 s of hover;
+/// measured 0.04-0.21, the vertical axis the worst)
+/// and the load's estimate stays within millimetres, where ignoring the drag felt by
+/// the quadrotors would put it centimetres off.
+#[test]
+fn the_wind_is_found_and_the_load_held() {
+    let (team, eq) = paper3();
+    let design = lqr(&team, &eq.state, &eq.input, &LqrWeights::paper(team.layout())).unwrap();
+    let c = LqrController::new(&design, &team);
+    let wind = "control_rate = 100.0\n[flight.wind]\nmean = [3.0, 0.0, 0.0]\nquadrotor_drag = 0.02\nload_drag = 0.015";
+    for seed in 0..5 {
+        let f = sensed(&team, wind, "", seed);
+        let trace = fly(&team, &c, &eq.state, &settings(8.0, 0.01), &f, None).unwrap();
+        let e = trace.estimation.as_ref().unwrap();
+        let w = e.wind.last().copied().unwrap();
+        let off = ((w[0] - 3.0).powi(2) + w[1].powi(2) + w[2].powi(2)).sqrt();
+        let late: Vec<f64> = load_errors(&trace)
+            .into_iter()
+            .zip(&trace.times)
+            .filter(|(_, t)| **t >= 3.0)
+            .map(|(e, _)| e)
+            .collect();
+        let k = team.n() + 1;
+        let nees: Vec<f64> = (0..trace.len())
+            .filter(|&s| trace.times[s] >= 3.0)
+            .map(|s| e.nees[s * k + 3])
+            .collect();
+        let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
+        eprintln!(
+            "seed {seed}: wind {w:?} off {off:.3}, load RMS {:.2e}, load NEES {mean_nees:.2}",
+            rms(&late)
+        );
+        assert!(off < 0.3, "wind estimate {w:?}");
+        // Measured 3.5-8.5 for 6 degrees of freedom.
+        assert!(mean_nees > 2.5 && mean_nees < 12.0, "the load's NEES {mean_nees}");
+        assert!(rms(&late) < 3e-3, "load estimate RMS {}", rms(&late));
+    }
 }
