@@ -210,6 +210,19 @@ pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Sc
     }
 }
 
+/// `v` when it is finite and in `[lo, hi]`; else an error naming `field`, the range and
+/// its unit.
+pub(crate) fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else {
+        Err(invalid(
+            field,
+            format!("is {}; give a value in [{}, {}] {unit}", Num(v), Num(lo), Num(hi)),
+        ))
+    }
+}
+
 /// The scenario file, as written (all defaults applied, not yet validated).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

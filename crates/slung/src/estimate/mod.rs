@@ -10,8 +10,7 @@
 //! let s = Sensors::new(&SensorsSpec::default(), 3).unwrap();
 //! assert_eq!((s.imu_rate, s.fix_rate), (500.0, 100.0)); // MODEL.md's defaults
 //! ```
-use crate::model::{ScenarioError, SensorsSpec, invalid};
-use crate::numfmt::Num;
+use crate::model::{ScenarioError, SensorsSpec, finite_in as in_range, invalid};
 
 mod load;
 mod quad;
@@ -98,17 +97,6 @@ pub struct Sensors {
     pub load: Option<LoadSensors>,
     /// Keep every measurement in the trace (`--log-sensors`); not a key of the file.
     pub log: bool,
-}
-
-fn in_range(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(v)
-    } else {
-        Err(invalid(
-            field,
-            format!("is {}; give a value in [{}, {}] {unit}", Num(v), Num(lo), Num(hi)),
-        ))
-    }
 }
 
 fn positive(field: &str, v: f64, hi: f64, unit: &str, why: &str) -> Result<f64, ScenarioError> {

@@ -25,7 +25,7 @@
 //! its saturated command is then held until the next control instant. A measurement
 //! instant before `t = 0` is taken at `t = 0`.
 use crate::estimate::{EstimatorKind, Sensors};
-use crate::model::{FlightSpec, ScenarioError, Team, invalid};
+use crate::model::{FlightSpec, ScenarioError, Team, finite_in, invalid};
 use crate::numfmt::Num;
 use crate::sim::{SimError, SimSettings};
 
@@ -165,17 +165,6 @@ pub struct Flight {
     pub sensors: Option<Sensors>,
     /// The estimator that turns the sensors' measurements into that estimate.
     pub estimator: EstimatorKind,
-}
-
-fn finite_in(field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<f64, ScenarioError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(v)
-    } else {
-        Err(invalid(
-            field,
-            format!("is {}; give a value in [{}, {}] {unit}", Num(v), Num(lo), Num(hi)),
-        ))
-    }
 }
 
 impl Flight {
