@@ -111,11 +111,6 @@ impl SensorModel {
         }
     }
 
-    /// The sensors.
-    pub fn sensors(&self) -> &Sensors {
-        &self.sensors
-    }
-
     /// Quadrotor `i`'s true accelerometer and gyroscope biases now.
     pub fn biases(&self, i: usize) -> ([f64; 3], [f64; 3]) {
         (self.accel_bias[i], self.gyro_bias[i])

@@ -3,7 +3,7 @@
 //! commands sent (through the motors' lag when the flight has one).
 
 use super::quad::{ImuNoise, QuadFilter};
-use super::{Fix, FixKind, ImuSample, LOAD_STATE_LEN, LoadFilter, Sensors};
+use super::{Fix, ImuSample, LOAD_STATE_LEN, LoadFilter, Sensors};
 use crate::dynamics::Layout;
 use crate::math::quat_mul;
 use crate::model::Team;
@@ -18,15 +18,6 @@ pub enum EstimatorKind {
     /// quadrotors' accelerometers feel, the taut cables' geometry and any load sensor.
     #[default]
     Eskf,
-}
-
-impl EstimatorKind {
-    /// Every estimator, with its name and help.
-    pub const ALL: [(EstimatorKind, &'static str, &'static str); 1] = [(
-        EstimatorKind::Eskf,
-        "eskf",
-        "error-state Kalman filter per quadrotor; the load from the cables' forces and geometry",
-    )];
 }
 
 impl FromStr for EstimatorKind {
@@ -641,11 +632,6 @@ impl TeamEstimator {
             .collect();
         out.push(self.load.nees(&x[lay.load_position()], &x[lay.load_velocity()]));
         out
-    }
-
-    /// The fix kind of the sensors.
-    pub fn fix_kind(&self) -> FixKind {
-        self.sensors.fix
     }
 }
 

@@ -144,11 +144,9 @@ fn discrete_tvlqr_about_an_equilibrium_is_discrete_lqr() {
     assert!(worst < 1e-9, "{worst:e}");
 }
 
-/// Tracking the flatness plan at 40 Hz: the continuous TVLQR gains held leave the load
-/// far off the plan; the discrete design on the same grid tracks it as the continuous
-/// loop does (RMS load error within 1 cm).
-#[test]
-fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
+/// paper3's flatness plan from the solved equilibrium: two metres in four seconds through
+/// a raised waypoint.
+pub(crate) fn example_plan() -> (Team, slung::flatness::FlatPlan) {
     let team = Team::open("paper3").unwrap();
     let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
         .unwrap()
@@ -158,6 +156,15 @@ fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
         vec![[0.0; 3], [1.0, 0.5, 0.25], [2.0, 0.0, 0.0]],
     );
     let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).unwrap();
+    (team, plan)
+}
+
+/// Tracking the flatness plan at 40 Hz: the continuous TVLQR gains held leave the load
+/// far off the plan; the discrete design on the same grid tracks it as the continuous
+/// loop does (RMS load error within 1 cm).
+#[test]
+fn discrete_tvlqr_tracks_a_plan_where_the_held_continuous_gains_do_not() {
+    let (team, plan) = example_plan();
     let ideal = PlanTrack::default().run(&team, &plan, None).unwrap();
     let f = flight(&team, "control_rate = 40.0");
     let held = PlanTrack {

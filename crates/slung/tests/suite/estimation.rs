@@ -286,17 +286,8 @@ fn a_start_far_off_and_a_dropout_are_survived() {
 /// consistent while the team moves, and the plan is tracked within centimetres.
 #[test]
 fn the_filters_stay_consistent_along_a_plan() {
-    use slung::flatness::{FlatSettings, Waypoints, plan_flat};
     use slung::pipeline::PlanTrack;
-    let team = Team::open("paper3").unwrap();
-    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
-        .unwrap()
-        .equilibrium;
-    let waypoints = Waypoints::new(
-        vec![0.0, 2.0, 4.0],
-        vec![[0.0; 3], [1.0, 0.5, 0.25], [2.0, 0.0, 0.0]],
-    );
-    let plan = plan_flat(&team, &eq, &waypoints, &FlatSettings::default()).unwrap();
+    let (team, plan) = crate::discrete::example_plan();
     let runs: Vec<_> = (0..RUNS)
         .map(|seed| {
             PlanTrack {
