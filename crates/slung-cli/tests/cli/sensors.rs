@@ -166,6 +166,36 @@ fn a_sweep_flies_on_the_estimate() {
     );
 }
 
+/// The outdoor catch of BENCHMARKS.md on the estimate with the default sensors (no
+/// sensor on the load): every load held. Of these 40 runs, a load's filter that left a
+/// low pull out and counted the shared errors by the square root in gusts lost two
+/// loads and settled two late.
+#[test]
+fn the_outdoor_catch_on_the_estimate_keeps_every_load() {
+    let out = tmp("sensed-outdoor.csv");
+    let o = cmd("sweep")
+        .flag("--runs 40 --controller dlqr --integral 1e4 --load-only --slack-rise 0.3")
+        .flag("--tolerance 0.02 --hold 2")
+        .arg("--flight", Path::new(&repo("scenarios/flight/outdoor.toml")))
+        .arg("--sensors", Path::new(&repo("scenarios/sensors/pixhawk.toml")))
+        .out(&out)
+        .run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut rows = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (ok, err) = (col("success"), col("final_load_error"));
+    let mut caught = 0;
+    for row in rows {
+        let v: Vec<&str> = row.split(',').collect();
+        caught += usize::from(v[ok] == "1");
+        let e: f64 = v[err].parse().unwrap();
+        assert!(e < 0.02, "a load left {e} m off: {row}");
+    }
+    assert_eq!(caught, 40, "{}", stderr(&o));
+}
+
 #[test]
 fn roa_and_compare_take_the_sensors() {
     let sensors = Path::new(&repo("scenarios/sensors/pixhawk.toml")).to_path_buf();

@@ -2,8 +2,9 @@
 //! the team feels (the sum of `T_i q_i`, each from a quadrotor's accelerometer, attitude,
 //! thrust and the drag of the estimated wind on it), the load's own drag and gravity, and
 //! corrected by where the taut cables put the load (each quadrotor's position estimate
-//! minus the cable's stretched length along its direction) and by the load's own
-//! sensors when it carries any. An extended Kalman filter: drag is quadratic in the
+//! minus the cable's stretched length along its direction), by a slack-judged cable's
+//! length when the estimate has strayed beyond it, and by the load's own sensors when it
+//! carries any. An extended Kalman filter: drag is quadratic in the
 //! airspeed.
 
 use super::quad::{nees, selection, symmetrize, update};
@@ -170,6 +171,24 @@ impl LoadFilter {
             }
         }
         let (dx, nis) = update(&mut self.cov, N, &h, &r, noise, gate)?;
+        self.correct(&dx);
+        Some(nis)
+    }
+
+    /// A cable's length as a measurement of the distance from `anchor` (the
+    /// quadrotor's position estimate) to the load: `length` with variance `var`; the
+    /// NIS, or `None` when refused.
+    pub fn range(&mut self, anchor: [f64; 3], length: f64, var: f64, gate: f64) -> Option<f64> {
+        let d = [0, 1, 2].map(|k| self.x[k] - anchor[k]);
+        let dist = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if dist < 1e-9 {
+            return None;
+        }
+        let mut h = vec![0.0; N];
+        for k in 0..3 {
+            h[k] = d[k] / dist;
+        }
+        let (dx, nis) = update(&mut self.cov, N, &h, &[length - dist], &[var], gate)?;
         self.correct(&dx);
         Some(nis)
     }

@@ -64,6 +64,8 @@ pub struct AirModel {
     pub wind_prior: f64,
     /// m/s: the same of the vertical wind (no mean, only gusts).
     pub vertical_wind_prior: f64,
+    /// Whether the wind gusts (its drag's error then lasts seconds).
+    pub gusts: bool,
 }
 
 /// The drag `-c |u| u` with `u = v - w`, and its Jacobian in the wind,
@@ -105,14 +107,19 @@ pub const RESET_VELOCITY_STD: f64 = 0.5;
 pub const RESET_WIND_STD: f64 = 2.0;
 
 /// How many times a cable update counts the slowly varying part of its noise (the
-/// quadrotor's position estimate, its attitude and bias in the felt force):
-/// `sqrt(imu_rate / fix_rate)`, at least 1. The updates between two fixes share that
-/// error (`imu_rate / fix_rate` of them), and successive fix intervals share part of it;
-/// the square root is the count that brings the load's NEES to its 6 degrees of freedom
-/// over seeded hover runs and the Fig. 4 catch (tests/suite/estimation.rs), where 1 gives
-/// twice that (overconfident) and the full ratio 3.5 (too cautious).
-pub fn cable_share(sensors: &Sensors) -> f64 {
-    (sensors.imu_rate / sensors.fix_rate).sqrt().max(1.0)
+/// quadrotor's position estimate, its attitude and bias in the felt force, the drag of
+/// the wind's error). The updates between two fixes share that error (`imu_rate /
+/// fix_rate` of them). In still or steady air successive fix intervals renew most of
+/// it, and `sqrt(imu_rate / fix_rate)` is the count that brings the load's NEES to its 6
+/// degrees of freedom over seeded hover runs, the Fig. 4 catch and a plan
+/// (tests/suite/estimation.rs; 1 gives 12 and the full ratio 3.7). In gusts the slow
+/// error is dominated by the gusts' drag, correlated over the gusts' seconds, and every
+/// update of a fix interval shares it in full: the count is the ratio (over 1000
+/// outdoor catches with the default sensors, no load lost, where the square root loses
+/// 1.4 %). At least 1.
+pub fn cable_share(sensors: &Sensors, air: &AirModel) -> f64 {
+    let ratio = sensors.imu_rate / sensors.fix_rate;
+    if air.gusts { ratio } else { ratio.sqrt() }.max(1.0)
 }
 
 /// The team's estimator.
@@ -336,9 +343,11 @@ impl TeamEstimator {
             *v = -dl_w[j] / ml;
         }
         let mut var = 0.0;
-        // A cable judged slack pulls nothing: its felt force is only the quadrotor's
-        // bias, drag and thrust-model errors.
-        for i in (0..self.layout.n()).filter(|&i| self.taut[i]) {
+        // Every cable counts as felt, taut or not: the felt force is the cable's pull
+        // plus the felt force's errors either way (a slack cable's pull is zero), where
+        // leaving out a cable misjudged slack, as a low pull often is, would drop a
+        // newton from the load's acceleration.
+        for i in 0..self.layout.n() {
             let (f, white, slow, f_w) = self.cable_force(i);
             for k in 0..3 {
                 a[k] += f[k] / ml;
@@ -390,7 +399,7 @@ impl TeamEstimator {
         // A quadrotor's position error (and its attitude's and bias's share of the felt
         // force) changes little between fixes and decays over a few, so successive cable
         // updates share it: its covariance is counted `CABLE_SHARE` times.
-        let shared = cable_share(&self.sensors);
+        let shared = cable_share(&self.sensors, &self.air);
         let (mut accepted, mut refused) = (0, 0);
         let mut placed = [0.0; 3];
         let mut velocity = [0.0; 3];
@@ -444,10 +453,25 @@ impl TeamEstimator {
                 && tension > 1e-3
                 && dir_var_white.is_finite()
                 && apart > self.lengths[i] * (1.0 - SLACK_GAP) - 3.0 * spread;
+            let len = self.lengths[i] + tension / self.stiffness[i];
             if !self.taut[i] {
+                // A cable not judged taut still bounds the load: no farther from its
+                // quadrotor than its stretched length. An estimate clearly beyond
+                // (3 sigma) is brought back to it.
+                let u = [0, 1, 2].map(|k| (xl[k] - p[k]) / apart.max(1e-9));
+                let mut var = t_var_white / (self.stiffness[i] * self.stiffness[i]);
+                let mut beyond = var;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        var += shared * u[a] * cq[a * 15 + b] * u[b];
+                        beyond += u[a] * (shared * cq[a * 15 + b] + cl[a * 9 + b]) * u[b];
+                    }
+                }
+                if apart > len + 3.0 * beyond.sqrt() {
+                    self.load.range(p, len, var, f64::INFINITY);
+                }
                 continue;
             }
-            let len = self.lengths[i] + tension / self.stiffness[i];
             let z = [0, 1, 2].map(|k| p[k] - len * direction[k]);
             let cov = self.quads[i].covariance();
             let kk = self.stiffness[i] * self.stiffness[i];

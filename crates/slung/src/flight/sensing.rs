@@ -56,6 +56,7 @@ pub fn air_model(wind: &Wind) -> AirModel {
         wind_walk: WIND_WALK_FACTOR * walk.max(0.01),
         wind_prior: 5.0,
         vertical_wind_prior: wind.gust.max(0.5),
+        gusts: wind.gust > 0.0,
     }
 }
 

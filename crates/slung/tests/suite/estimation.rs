@@ -5,6 +5,7 @@
 use crate::flight::{paper3, settings};
 use slung::Team;
 use slung::control::{LqrController, LqrWeights, lqr};
+use slung::estimate::LoadFilter;
 use slung::flight::{Flight, fly};
 use slung::model::FlightFile;
 use slung::sim::Trace;
@@ -98,8 +99,8 @@ fn the_filters_are_consistent_in_hover() {
     }
     // The load's filter (6 states, no sensor of its own), after its first second.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
-    // Measured: mean 6.9 in hover, 6.6 in the catch (about 10 % overconfident: the
-    // cable updates' shared errors are counted by a rule, not modelled).
+    // Measured: mean 6.8 in hover (75 % inside), 6.4 in the catch (84 %): about 10 %
+    // overconfident, the cable updates' shared errors counted by a rule, not modelled.
     assert!(
         frac >= 0.6 && (mean - 6.0).abs() < 1.2,
         "load: {frac} inside, mean {mean}"
@@ -178,8 +179,8 @@ fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
         );
     }
     let (frac, mean) = inside(&traces, 3, 6.0, 4.0);
-    // Measured: mean 6.9 in hover, 6.6 in the catch (about 10 % overconfident: the
-    // cable updates' shared errors are counted by a rule, not modelled).
+    // Measured: mean 6.8 in hover (75 % inside), 6.4 in the catch (84 %): about 10 %
+    // overconfident, the cable updates' shared errors counted by a rule, not modelled.
     assert!(
         frac >= 0.6 && (mean - 6.0).abs() < 1.2,
         "load: {frac} inside, mean {mean}"
@@ -316,7 +317,7 @@ fn the_filters_stay_consistent_along_a_plan() {
     }
     let (frac, mean) = inside(&traces, 3, 6.0, 0.5);
     // Measured: 57 % inside, mean 7.8: the load's filter is about 30 % overconfident
-    // along a plan (6.6-6.9 at rest).
+    // along a plan (6.4-6.8 at rest).
     assert!(
         frac >= 0.5 && mean > 4.5 && mean < 9.0,
         "load: {frac} inside, mean {mean}"
@@ -438,4 +439,25 @@ fn the_wind_is_found_and_the_load_held() {
         assert!(mean_nees > 2.5 && mean_nees < 12.0, "the load's NEES {mean_nees}");
         assert!(rms(&late) < 3e-3, "load estimate RMS {}", rms(&late));
     }
+}
+
+/// A cable's length as a measurement of the load's distance from its quadrotor: the
+/// scalar Kalman update along the line to the anchor, exactly (prior deviation `s` on
+/// each axis, the load straight below the anchor 0.1 m inside the cable's reach).
+#[test]
+fn a_cable_length_moves_the_load_along_its_line() {
+    let s = 0.05;
+    let mut f = LoadFilter::new(0.0, [0.0, 0.0, -0.9], [0.0; 3], [s, 0.1, 1.0, 1.0], 0.1);
+    let var = 1e-4;
+    let nis = f.range([0.0, 0.0, 0.0], 1.0, var, f64::INFINITY).unwrap();
+    let gain = s * s / (s * s + var);
+    assert!((nis - 0.01 / (s * s + var)).abs() < 1e-12, "NIS {nis}");
+    let x = f.state();
+    assert!((x[2] - (-0.9 - 0.1 * gain)).abs() < 1e-14 && x[0] == 0.0 && x[1] == 0.0);
+    let p = f.covariance();
+    assert!((p[2 * 9 + 2] - s * s * (1.0 - gain)).abs() < 1e-16 && p[0] == s * s);
+    // Refused beyond the gate, the estimate untouched.
+    let before = f.state();
+    assert!(f.range([0.0, 0.0, 0.0], 2.0, var, 16.0).is_none());
+    assert_eq!(f.state(), before);
 }
