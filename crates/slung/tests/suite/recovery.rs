@@ -67,7 +67,48 @@ fn a_supervisor_recovers_the_load_after_a_lost_quadrotor() {
         );
         assert!(err < bound, "{kind:?}: {err}");
         assert!(plain_off > 10.0 * err, "{kind:?}: {plain_off}");
+        // The three's equilibrium solved warm from where they were (each rotor its share
+        // of the team's and the load's weight as the guess).
+        assert!(r.warm, "{kind:?}: the warm start failed");
+        // The lost one: a stopped quadrotor gets nothing; a freed one (its cable broke)
+        // its own hover thrusts, each rotor a quarter of its weight.
+        let q = &team.quads()[0];
+        let expected = match kind {
+            FaultKind::Cable { .. } => q.mass * team.gravity() / 4.0,
+            _ => 0.0,
+        };
+        let u = trace.input(trace.len() - 1);
+        for v in &u[lay.quad_input(0)] {
+            assert!((v - expected).abs() < 1e-12, "{kind:?}: quad0's rotor at {v} N");
+        }
     }
+    let sup = lqr_supervisor(
+        &team,
+        &eq,
+        Fault {
+            t: 3.0,
+            kind: FaultKind::Cable { cable: 0 },
+        },
+    );
+    assert_eq!(
+        slung::Controller::name(&sup),
+        "LQR with a supervisor for a lost quadrotor"
+    );
+    assert!(format!("{sup:?}").contains("Cable"), "{sup:?}");
+}
+
+/// The lost-vehicle experiment names a quadrotor the team does not have.
+#[test]
+fn the_lost_vehicle_experiment_refuses_a_quadrotor_not_in_the_team() {
+    let team = Team::open("paper4").unwrap();
+    let e = slung::pipeline::LostVehicle {
+        lost: 4,
+        ..Default::default()
+    }
+    .run(&team)
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("0..4, got 4"), "{e}");
 }
 
 /// A loss the rest cannot carry: a 2 kg load on three quadrotors, quadrotor 0 stops at
