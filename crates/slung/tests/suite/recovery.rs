@@ -156,6 +156,52 @@ fn a_team_that_cannot_hold_the_load_descends_as_slowly_as_it_can() {
     assert!((a - expected).abs() < 0.1 * expected, "{a} vs {expected}");
 }
 
+/// The descent's attitude law, `M = -J (w_a^2 e_R + 2 zeta w_a w)` with `w_a = 25` rad/s
+/// and `zeta = 0.9`: a quadrotor set rolling at 1 rad/s when the descent starts rolls as
+/// the damped oscillator `theta = e^(-zeta w_a t) sin(w_d t) / w_d` from level (small
+/// angles, a principal axis, cables pulling through its centre; 2 kHz control).
+#[test]
+fn the_descent_levels_a_rolling_quadrotor_as_its_attitude_law_says() {
+    use slung::flight::{Fault, FaultKind};
+    let team = slung::Scenario::parse("name = \"heavy3\"\n[load]\nmass = 2.0\n[team]\ncount = 3\n")
+        .unwrap()
+        .team()
+        .unwrap();
+    let lay = team.layout();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    let fault = Fault {
+        t: 0.0,
+        kind: FaultKind::Quadrotor { quad: 0 },
+    };
+    let f = Flight {
+        control_rate: Some(2000.0),
+        faults: vec![fault],
+        ..Flight::default()
+    };
+    // Quadrotor 1 level (the equilibrium tilts it against its cable's pull) and rolling.
+    let mut x0 = eq.state.clone();
+    x0[lay.quad_quaternion(1)].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+    x0[lay.quad_rate(1)].copy_from_slice(&[1.0, 0.0, 0.0]);
+    let sup = lqr_supervisor(&team, &eq, fault);
+    let trace = fly(&team, &sup, &x0, &settings(0.1, 0.001), &f, None).unwrap();
+    assert!(sup.report().failure.is_some_and(|w| w.contains("descending")));
+    let (wa, zeta) = (25.0f64, 0.9f64);
+    let wd = wa * (1.0 - zeta * zeta).sqrt();
+    for k in [25, 50, 100] {
+        let t = trace.times[k];
+        let q = &trace.state(k)[lay.quad_quaternion(1)];
+        let roll = (2.0 * (q[0] * q[1] + q[2] * q[3])).atan2(1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]));
+        let expected = (-zeta * wa * t).exp() * (wd * t).sin() / wd;
+        eprintln!("t = {t}: roll {roll:.6} rad, the law's {expected:.6}");
+        assert!(
+            (roll - expected).abs() < 0.03 * expected.abs(),
+            "t = {t}: {roll} vs {expected}"
+        );
+    }
+}
+
 /// The supervisor of `team`'s LQR about `eq` against `fault`, detected at once.
 fn lqr_supervisor(
     team: &slung::Team,
