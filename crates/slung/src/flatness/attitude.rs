@@ -78,11 +78,8 @@ pub fn plan_attitude(
                 )));
             }
         }
-        let mut rel = quat_mul(quat_conj(origin), quat_from_rpy(*a));
-        if rel[0] < 0.0 {
-            rel = rel.map(|v| -v); // the shortest rotation
-        }
-        let phi = quat_log(rel);
+        // The shortest rotation: `quat_log` takes the representative with `w >= 0`.
+        let phi = quat_log(quat_mul(quat_conj(origin), quat_from_rpy(*a)));
         let turn = dot(phi, phi).sqrt();
         if turn > MAX_TURN {
             return Err(PlanError::Input(format!(
@@ -136,5 +133,38 @@ impl AttitudePlan {
     /// Last time (s).
     pub fn end(&self) -> f64 {
         self.path.end()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The right Jacobian's series below `|phi|^2 = 1e-8` against its closed form in a
+    /// form free of cancellation (`(1 - cos t) / t^2 = 2 sin^2(t / 2) / t^2`, and the
+    /// cubic coefficient's series to `t^4`): equal to rounding below the switch (the
+    /// series' own error is `t^4 / 720` of the product), and to the closed form's
+    /// cancellation (`eps / t^2` of `|phi x v|`, below 1e-12 here) just above it.
+    #[test]
+    fn the_right_jacobian_series_meets_its_closed_form() {
+        let v = [0.3, -0.7, 0.5];
+        for (scale, tol) in [(5e-5f64, 2e-16), (7.2e-5, 2e-16), (7.4e-5, 1e-12)] {
+            let phi = [scale, -0.5 * scale, 0.8 * scale];
+            let t2 = dot(phi, phi);
+            let t = t2.sqrt();
+            let a = 2.0 * (0.5 * t).sin().powi(2) / t2;
+            let b = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0;
+            let (c1, c2) = (cross(phi, v), cross(phi, cross(phi, v)));
+            let exact: [f64; 3] = std::array::from_fn(|j| v[j] - a * c1[j] + b * c2[j]);
+            let got = right_jacobian_times(phi, v);
+            for j in 0..3 {
+                assert!(
+                    (got[j] - exact[j]).abs() < tol,
+                    "|phi|^2 = {t2:e}, axis {j}: {} vs {}",
+                    got[j],
+                    exact[j]
+                );
+            }
+        }
     }
 }

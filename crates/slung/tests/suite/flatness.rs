@@ -540,6 +540,23 @@ fn attitude_paths_are_smooth_on_so3() {
     assert!(worst < 1e-7, "{worst:e}");
     let far = plan_attitude(&[0.0, 1.0], &[[0.0; 3], [0.0, 0.0, 3.1]], &Default::default());
     assert!(matches!(far, Err(slung::poly::PlanError::Input(m)) if m.contains("waypoint 1")));
+    assert_eq!((p.start(), p.end()), (0.0, 5.0));
+    // Angles within the chart on every axis whose quaternion has a negative scalar part:
+    // (2.9, -2.9, 2.9) is a 28-degree turn from level, planned as that turn (never
+    // the 332-degree one its quaternion's sign points along).
+    let short = [2.9, -2.9, 2.9];
+    let s = plan_attitude(&[0.0, 1.0], &[[0.0; 3], short], &Default::default()).unwrap();
+    let turn = angle(s.quaternion(0.0), s.quaternion(1.0));
+    let expected = 2.0 * quat_from_rpy(short)[0].abs().acos();
+    assert!(
+        (turn - expected).abs() < 1e-11 && turn < 0.5,
+        "{turn} vs {expected}"
+    );
+    let widest = (0..=20)
+        .map(|k| angle(s.quaternion(0.0), s.quaternion(0.05 * k as f64)))
+        .fold(0.0, f64::max);
+    assert!((widest - expected).abs() < 1e-11, "{widest}");
+    assert!(angle(s.quaternion(1.0), quat_from_rpy(short)) < 1e-11);
 }
 
 /// `load_attitude` in waypoint files: level with yaw 0 where a waypoint gives none,
