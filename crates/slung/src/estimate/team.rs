@@ -112,7 +112,7 @@ pub const RESET_WIND_STD: f64 = 2.0;
 /// fix_rate` of them). In still or steady air successive fix intervals renew most of
 /// it, and `sqrt(imu_rate / fix_rate)` is the count that brings the load's NEES to its 6
 /// degrees of freedom over seeded hover runs, the Fig. 4 catch and a plan
-/// (tests/suite/estimation.rs; 1 gives 12 and the full ratio 3.7). In gusts the slow
+/// (tests/suite/estimation.rs; 1 gives 11.5-14 and the full ratio 3.5-4.3). In gusts the slow
 /// error is dominated by the gusts' drag, correlated over the gusts' seconds, and every
 /// update of a fix interval shares it in full: the count is the ratio (over 1000
 /// outdoor catches with the default sensors, no load lost, where the square root loses
@@ -398,7 +398,7 @@ impl TeamEstimator {
         let n = self.layout.n();
         // A quadrotor's position error (and its attitude's and bias's share of the felt
         // force) changes little between fixes and decays over a few, so successive cable
-        // updates share it: its covariance is counted `CABLE_SHARE` times.
+        // updates share it: its covariance is counted `cable_share` times.
         let shared = cable_share(&self.sensors, &self.air);
         let (mut accepted, mut refused) = (0, 0);
         let mut placed = [0.0; 3];
