@@ -119,13 +119,7 @@ fn the_lost_vehicle_experiment_refuses_a_quadrotor_not_in_the_team() {
 #[test]
 fn a_team_that_cannot_hold_the_load_descends_as_slowly_as_it_can() {
     use slung::flight::{Fault, FaultKind};
-    let team = slung::Scenario::parse("name = \"heavy3\"\n[load]\nmass = 2.0\n[team]\ncount = 3\n")
-        .unwrap()
-        .team()
-        .unwrap();
-    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
-        .unwrap()
-        .equilibrium;
+    let (team, eq) = heavy3();
     let fault = Fault {
         t: 2.0,
         kind: FaultKind::Quadrotor { quad: 0 },
@@ -163,14 +157,8 @@ fn a_team_that_cannot_hold_the_load_descends_as_slowly_as_it_can() {
 #[test]
 fn the_descent_levels_a_rolling_quadrotor_as_its_attitude_law_says() {
     use slung::flight::{Fault, FaultKind};
-    let team = slung::Scenario::parse("name = \"heavy3\"\n[load]\nmass = 2.0\n[team]\ncount = 3\n")
-        .unwrap()
-        .team()
-        .unwrap();
+    let (team, eq) = heavy3();
     let lay = team.layout();
-    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
-        .unwrap()
-        .equilibrium;
     let fault = Fault {
         t: 0.0,
         kind: FaultKind::Quadrotor { quad: 0 },
@@ -216,4 +204,17 @@ fn lqr_supervisor(
     )
     .unwrap();
     slung::pipeline::Supervisor::new(&lqr, Default::default(), fault, 0.0)
+}
+
+/// Three quadrotors under a 2 kg load, too heavy for any two of them, at their
+/// equilibrium.
+fn heavy3() -> (slung::Team, slung::Equilibrium) {
+    let team = slung::Scenario::parse("name = \"heavy3\"\n[load]\nmass = 2.0\n[team]\ncount = 3\n")
+        .unwrap()
+        .team()
+        .unwrap();
+    let eq = slung::equilibrium::find_equilibrium(&team, &Default::default())
+        .unwrap()
+        .equilibrium;
+    (team, eq)
 }
