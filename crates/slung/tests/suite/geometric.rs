@@ -586,3 +586,234 @@ fn integral_action_takes_up_a_steady_wind() {
         "the integral without a control rate"
     );
 }
+
+/// Which bound a cable's tension sits on in an allocation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Side {
+    Free,
+    Floor,
+    Ceiling,
+}
+
+/// The allocation's program solved by enumerating its active sets: for every
+/// assignment of each cable to free, floor or ceiling, the equality-constrained
+/// least-squares problem's KKT system (`2 (mu_i - ref_i) + A_i^T y + nu_i q_i = 0`, the
+/// wrench rows, the active tensions) solved by LU; of the assignments whose free
+/// tensions are within bounds, the least cost is the optimum (the program is strictly
+/// convex). Returns the forces and the sides.
+fn enumerated_allocation(
+    reference: &[[f64; 3]],
+    q: &[[f64; 3]],
+    arms: Option<&[[f64; 3]]>,
+    target: &[f64],
+    t_min: f64,
+    t_max: f64,
+) -> (Vec<[f64; 3]>, Vec<Side>) {
+    use faer::linalg::solvers::Solve;
+    let n = reference.len();
+    let dim = target.len();
+    let mut best: Option<(f64, Vec<[f64; 3]>, Vec<Side>)> = None;
+    for code in 0..3usize.pow(n as u32) {
+        let sides: Vec<Side> = (0..n)
+            .map(|i| match (code / 3usize.pow(i as u32)) % 3 {
+                0 => Side::Free,
+                1 => Side::Floor,
+                _ => Side::Ceiling,
+            })
+            .collect();
+        let active: Vec<usize> = (0..n).filter(|&i| sides[i] != Side::Free).collect();
+        let size = 3 * n + dim + active.len();
+        let mut k = faer::Mat::<f64>::zeros(size, size);
+        let mut rhs = faer::Mat::<f64>::zeros(size, 1);
+        for i in 0..n {
+            for j in 0..3 {
+                k[(3 * i + j, 3 * i + j)] = 2.0;
+                rhs[(3 * i + j, 0)] = 2.0 * reference[i][j];
+            }
+            // The wrench rows: force (identity), torque (p_i x mu_i).
+            for j in 0..3 {
+                let mut e = [0.0; 3];
+                e[j] = 1.0;
+                let mut col = e.to_vec();
+                if let Some(p) = arms {
+                    col.extend(slung::math::cross(p[i], e));
+                }
+                for (r, v) in col.iter().enumerate() {
+                    k[(3 * n + r, 3 * i + j)] = *v;
+                    k[(3 * i + j, 3 * n + r)] = *v;
+                }
+            }
+        }
+        for r in 0..dim {
+            rhs[(3 * n + r, 0)] = target[r];
+        }
+        for (a, &i) in active.iter().enumerate() {
+            let row = 3 * n + dim + a;
+            for j in 0..3 {
+                k[(row, 3 * i + j)] = q[i][j];
+                k[(3 * i + j, row)] = q[i][j];
+            }
+            rhs[(row, 0)] = if sides[i] == Side::Floor { t_min } else { t_max };
+        }
+        let z = k.partial_piv_lu().solve(&rhs);
+        let mu: Vec<[f64; 3]> = (0..n)
+            .map(|i| std::array::from_fn(|j| z[(3 * i + j, 0)]))
+            .collect();
+        if !mu.iter().flatten().all(|v| v.is_finite()) {
+            continue;
+        }
+        let feasible = (0..n).all(|i| {
+            let t: f64 = (0..3).map(|j| mu[i][j] * q[i][j]).sum();
+            sides[i] != Side::Free || (t >= t_min - 1e-12 && t <= t_max + 1e-12)
+        });
+        let cost: f64 = (0..n)
+            .flat_map(|i| (0..3).map(move |j| (i, j)))
+            .map(|(i, j)| (mu[i][j] - reference[i][j]).powi(2))
+            .sum();
+        if feasible && best.as_ref().is_none_or(|b| cost < b.0 - 1e-12) {
+            best = Some((cost, mu, sides));
+        }
+    }
+    let (_, mu, sides) = best.expect("a feasible active set");
+    (mu, sides)
+}
+
+/// The allocations' active sets from both sides, against the enumeration above: with
+/// no bound active, one cable at its floor, one at its ceiling, a floor and a ceiling
+/// together, a force swept so that cable 0 leaves its floor and reaches its ceiling, and
+/// 400 seeded programs (three cables' forces, four cables' wrenches about lever arms,
+/// random directions in the upper half-space, tensions and bounds). Both solve small,
+/// well-conditioned linear systems, so the forces agree to 1e-12 N (7e-15 measured) and the enumeration's
+/// sides are the active set's.
+#[test]
+fn the_allocations_active_sets_match_an_enumeration() {
+    use slung::control::geometric::allocate_wrench;
+    let unit = |v: [f64; 3]| {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        v.map(|c| c / n)
+    };
+    let q = [[0.5, 0.0, 0.866], [-0.25, 0.433, 0.866], [-0.25, -0.433, 0.866]].map(unit);
+    let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| 1.9 * c)).collect();
+    let tension = |mu: &[[f64; 3]], q: &[[f64; 3]], i: usize| (0..3).map(|j| mu[i][j] * q[i][j]).sum::<f64>();
+    let worst = |a: &[[f64; 3]], b: &[[f64; 3]]| {
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+    };
+    use Side::{Ceiling, Floor, Free};
+    for (force, t_min, t_max, expect) in [
+        ([0.3, -0.2, 5.0], 0.2, 10.0, [Free, Free, Free]),
+        ([-12.0, 0.0, 4.9], 0.2, 10.0, [Floor, Free, Free]),
+        ([16.0, 0.0, 6.0], 0.2, 4.0, [Ceiling, Free, Free]),
+        ([12.0, 12.0, 4.9], 1.0, 3.0, [Ceiling, Free, Floor]),
+    ] {
+        let (_, mu, ok) = allocate_forces(&mu_ref, &q, force, t_min, t_max);
+        let (want, sides) = enumerated_allocation(&mu_ref, &q, None, &force, t_min, t_max);
+        let d = worst(&mu, &want);
+        println!("force {force:?}, tensions in [{t_min}, {t_max}] N: {sides:?}, forces within {d:.1e} N");
+        assert!(ok);
+        assert_eq!(sides, expect, "{force:?}");
+        assert!(d < 1e-12, "{force:?}: {d:e}");
+        for (i, side) in sides.iter().enumerate() {
+            let bound = match side {
+                Floor => t_min,
+                Ceiling => t_max,
+                Free => continue,
+            };
+            assert!((tension(&mu, &q, i) - bound).abs() < 1e-12, "{force:?} cable {i}");
+        }
+    }
+    // A force swept along x: cable 0's floor turns active, then inactive again.
+    let mut seen = Vec::new();
+    for s in 0..=60 {
+        let force = [-15.0 + 0.5 * s as f64, 0.0, 4.9];
+        let (_, mu, _) = allocate_forces(&mu_ref, &q, force, 0.2, 4.0);
+        let (want, sides) = enumerated_allocation(&mu_ref, &q, None, &force, 0.2, 4.0);
+        assert!(worst(&mu, &want) < 1e-12, "{force:?}");
+        if seen.last() != Some(&sides[0]) {
+            seen.push(sides[0]);
+        }
+    }
+    println!("swept along x, cable 0: {seen:?}");
+    assert_eq!(seen, [Floor, Free, Ceiling]);
+
+    // Four cables about lever arms (the 18124th of a larger seeded set), where the
+    // active set takes a bound whose multiplier later turns to the wrong sign, and drops
+    // it again.
+    let q = [
+        [0.3929644778407335, -0.1975551934348455, 0.8980817694966757],
+        [-0.18209039922801717, 0.49455204750284276, 0.8498596112416024],
+        [-0.4861510782095656, 0.2072090687279075, 0.8489531971743731],
+        [0.14964731364950273, -0.4901740014626169, 0.8586822053633195],
+    ];
+    let mu_ref = [
+        [0.5679706471460821, -0.3960815083100614, 2.54625629892077],
+        [-0.4087221044226878, 0.9586359561959874, 1.5513869279189305],
+        [-0.7883866215067584, 0.2848133155361414, 0.9126534037222674],
+        [0.3634182406839964, -0.8718150828648481, 1.634126902858272],
+    ];
+    let arms = [
+        [0.4, 0.0, 0.050194922197176986],
+        [0.0, 0.3, 0.0676735260988787],
+        [-0.4, 0.0, 0.0882684775927093],
+        [0.0, -0.3, 0.09726894496071335],
+    ];
+    let (force, torque) = (
+        [6.241312271688212, 8.851378257950028, 2.181044203513364],
+        [0.7609460408623314, 0.27638449559435085, 0.44508041252084385],
+    );
+    let (t_min, t_max) = (0.9327926589556261, 3.958116699911225);
+    let (_, mu, ok) = allocate_wrench(&mu_ref, &q, Some(&arms), force, torque, t_min, t_max);
+    let target = [force, torque].concat();
+    let (want, sides) = enumerated_allocation(&mu_ref, &q, Some(&arms), &target, t_min, t_max);
+    println!(
+        "a bound dropped again: {sides:?}, forces within {:.1e} N",
+        worst(&mu, &want)
+    );
+    assert!(ok && worst(&mu, &want) < 1e-12);
+
+    let mut rng = slung::math::SplitMix64(33);
+    let mut counts = [0usize; 3];
+    let mut largest = 0.0f64;
+    for case in 0..400 {
+        let rigid = case % 2 == 1;
+        let n = if rigid { 4 } else { 3 };
+        let mut g = || rng.symmetric();
+        let q: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * (i as f64 + 0.3 * g()) / n as f64;
+                unit([0.6 * a.cos(), 0.6 * a.sin(), 1.0 + 0.3 * g()])
+            })
+            .collect();
+        let mu_ref: Vec<[f64; 3]> = q.iter().map(|v| v.map(|c| (2.0 + g()) * c)).collect();
+        let arms: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                [0.4 * a.cos(), 0.3 * a.sin(), 0.1 + 0.05 * g()]
+            })
+            .collect();
+        let force = [4.0 * g(), 4.0 * g(), 6.0 + 3.0 * g()];
+        let torque = [0.5 * g(), 0.5 * g(), 0.2 * g()];
+        let (t_min, t_max) = (0.2 + 0.5 * (g() + 1.0), 2.5 + 1.5 * (g() + 1.0));
+        let (target, arms) = if rigid {
+            ([force, torque].concat(), Some(arms.as_slice()))
+        } else {
+            (force.to_vec(), None)
+        };
+        let (_, mu, ok) = allocate_wrench(&mu_ref, &q, arms, force, torque, t_min, t_max);
+        let (want, sides) = enumerated_allocation(&mu_ref, &q, arms, &target, t_min, t_max);
+        assert!(ok, "case {case}");
+        let d = worst(&mu, &want);
+        largest = largest.max(d);
+        assert!(d < 1e-12, "case {case}: {d:e}, {sides:?}");
+        for s in sides {
+            counts[s as usize] += 1;
+        }
+    }
+    println!(
+        "400 seeded allocations: within {largest:.1e} N of the enumeration; tensions free {}, at the floor {}, at the ceiling {}",
+        counts[0], counts[1], counts[2]
+    );
+    assert!(counts.iter().all(|&c| c > 50), "{counts:?}");
+}
