@@ -601,3 +601,241 @@ fn a_converged_status_needs_the_kkt_conditions_of_the_program() {
     // Multipliers of the wrong length cannot be judged.
     assert!(kkt_error(&p, &info.x, &slung::opt::Multipliers::default()).is_nan());
 }
+
+/// A convex QP `min x^T P x / 2 + q^T x` s.t. `cl <= G x <= cu`, `xl <= x <= xu`, with
+/// exact derivatives, for the dense method; [`BoxQp::conic`] states it for Clarabel.
+#[derive(Clone)]
+struct BoxQp {
+    p: Vec<Vec<f64>>,
+    q: Vec<f64>,
+    g: Vec<Vec<f64>>,
+    xl: Vec<f64>,
+    xu: Vec<f64>,
+    cl: Vec<f64>,
+    cu: Vec<f64>,
+}
+
+impl BoxQp {
+    fn n(&self) -> usize {
+        self.q.len()
+    }
+
+    /// The same program for Clarabel: equality rows (`cl = cu`) in the zero cone, each
+    /// finite side of a row or a bound as one row of the nonnegative cone.
+    fn conic(&self) -> slung::opt::ConicProgram {
+        use slung::opt::{Cone, ConicProgram};
+        let n = self.n();
+        let mut prog = ConicProgram {
+            n,
+            q: self.q.clone(),
+            tolerance: Some(1e-12),
+            ..ConicProgram::default()
+        };
+        for i in 0..n {
+            for j in i..n {
+                if self.p[i][j] != 0.0 {
+                    prog.p.push((i, j, self.p[i][j]));
+                }
+            }
+        }
+        let (mut eq, mut ineq): (Vec<(Vec<f64>, f64)>, Vec<(Vec<f64>, f64)>) = (Vec::new(), Vec::new());
+        for (k, row) in self.g.iter().enumerate() {
+            if self.cl[k] == self.cu[k] {
+                eq.push((row.clone(), self.cu[k]));
+                continue;
+            }
+            if self.cu[k] < U {
+                ineq.push((row.clone(), self.cu[k]));
+            }
+            if self.cl[k] > -U {
+                ineq.push((row.iter().map(|v| -v).collect(), -self.cl[k]));
+            }
+        }
+        for j in 0..n {
+            let e: Vec<f64> = (0..n).map(|i| f64::from(u8::from(i == j))).collect();
+            if self.xu[j] < U {
+                ineq.push((e.clone(), self.xu[j]));
+            }
+            if self.xl[j] > -U {
+                ineq.push((e.iter().map(|v| -v).collect(), -self.xl[j]));
+            }
+        }
+        prog.cones = vec![Cone::Zero(eq.len()), Cone::Nonnegative(ineq.len())];
+        for (r, (row, b)) in eq.into_iter().chain(ineq).enumerate() {
+            for (c, v) in row.into_iter().enumerate() {
+                if v != 0.0 {
+                    prog.a.push((r, c, v));
+                }
+            }
+            prog.b.push(b);
+        }
+        prog
+    }
+}
+
+impl Nlp for BoxQp {
+    fn num_variables(&self) -> usize {
+        self.n()
+    }
+    fn num_constraints(&self) -> usize {
+        self.g.len()
+    }
+    fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.copy_from_slice(&self.xl);
+        upper.copy_from_slice(&self.xu);
+    }
+    fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.copy_from_slice(&self.cl);
+        upper.copy_from_slice(&self.cu);
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        let px: Vec<f64> = self
+            .p
+            .iter()
+            .map(|r| r.iter().zip(x).map(|(a, b)| a * b).sum())
+            .collect();
+        (0..self.n()).map(|i| 0.5 * x[i] * px[i] + self.q[i] * x[i]).sum()
+    }
+    fn gradient(&self, x: &[f64], grad: &mut [f64]) {
+        for (i, g) in grad.iter_mut().enumerate() {
+            *g = self.q[i] + self.p[i].iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        }
+    }
+    fn constraints(&self, x: &[f64], c: &mut [f64]) {
+        for (v, row) in c.iter_mut().zip(&self.g) {
+            *v = row.iter().zip(x).map(|(a, b)| a * b).sum();
+        }
+    }
+    fn jacobian_structure(&self) -> Vec<(usize, usize)> {
+        let n = self.n();
+        (0..self.g.len())
+            .flat_map(|r| (0..n).map(move |c| (r, c)))
+            .collect()
+    }
+    fn jacobian_values(&self, _x: &[f64], values: &mut [f64]) {
+        for (v, g) in values.iter_mut().zip(self.g.iter().flatten()) {
+            *v = *g;
+        }
+    }
+    fn hessian_structure(&self) -> Vec<(usize, usize)> {
+        (0..self.n()).flat_map(|i| (0..=i).map(move |j| (i, j))).collect()
+    }
+    fn hessian_values(&self, _x: &[f64], sigma: f64, _lambda: &[f64], values: &mut [f64]) {
+        let mut k = 0;
+        for i in 0..self.n() {
+            for j in 0..=i {
+                values[k] = sigma * self.p[i][j];
+                k += 1;
+            }
+        }
+    }
+}
+
+/// The dense method's active sets from both sides, against Clarabel (to 1e-12) on one
+/// convex QP in three variables (coupled Hessian, the free minimum at `(1, -0.5, 0.8)`):
+/// nothing active, each kind of bound active alone (a variable's lower and upper
+/// bound, a row's lower and upper side), an equality row with a bound, several
+/// together, and the linear term swept so that a bound turns active and inactive
+/// again. The dense method stops at a scaled KKT error of 1e-10 with the barrier at
+/// 1e-11, so with the Hessian's least eigenvalue near 0.5 the answers agree to about
+/// 2e-10 (4e-11 measured; asserted 1e-9); a bound counts as active within 1e-7 of it.
+#[test]
+fn the_dense_methods_active_sets_match_clarabel() {
+    let p = vec![vec![2.0, 0.5, 0.0], vec![0.5, 1.0, 0.2], vec![0.0, 0.2, 1.5]];
+    let free = [1.0, -0.5, 0.8];
+    let q: Vec<f64> = p
+        .iter()
+        .map(|r| -r.iter().zip(&free).map(|(a, b)| a * b).sum::<f64>())
+        .collect();
+    let wide = BoxQp {
+        p,
+        q,
+        g: vec![vec![1.0, 1.0, 1.0]],
+        xl: vec![-5.0; 3],
+        xu: vec![5.0; 3],
+        cl: vec![-10.0],
+        cu: vec![10.0],
+    };
+    // Which bounds an answer sits on: per variable -1 (lower), 1 (upper) or 0, then
+    // the row's side (an equality row's is -1).
+    let sides = |qp: &BoxQp, x: &[f64]| -> Vec<i8> {
+        let at = |v: f64, l: f64, u: f64| {
+            if (v - l).abs() < 1e-7 {
+                -1
+            } else if (v - u).abs() < 1e-7 {
+                1
+            } else {
+                0
+            }
+        };
+        let row: f64 = qp.g[0].iter().zip(x).map(|(a, b)| a * b).sum();
+        (0..3)
+            .map(|j| at(x[j], qp.xl[j], qp.xu[j]))
+            .chain([at(row, qp.cl[0], qp.cu[0])])
+            .collect()
+    };
+    let compare = |name: &str, qp: &BoxQp| -> Vec<i8> {
+        let reference = slung::opt::solve_conic(&qp.conic());
+        assert_eq!(reference.status, SolveStatus::Solved, "{name}: Clarabel");
+        let (info, _) = solve(qp.clone(), &[0.0; 3], &dense());
+        assert_eq!(info.status, SolveStatus::Solved, "{name}");
+        let d = info
+            .x
+            .iter()
+            .zip(&reference.x)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let (mine, theirs) = (sides(qp, &info.x), sides(qp, &reference.x));
+        println!(
+            "{name}: {mine:?} in {} iterations, within {d:.1e} of Clarabel",
+            info.iterations
+        );
+        assert!(d < 1e-9, "{name}: {d:e}");
+        assert_eq!(mine, theirs, "{name}");
+        mine
+    };
+    let with = |f: &dyn Fn(&mut BoxQp)| {
+        let mut qp = wide.clone();
+        f(&mut qp);
+        qp
+    };
+    for (name, qp, expect) in [
+        ("nothing active", wide.clone(), [0, 0, 0, 0]),
+        ("a lower bound", with(&|qp| qp.xl[0] = 1.5), [-1, 0, 0, 0]),
+        ("an upper bound", with(&|qp| qp.xu[1] = -0.8), [0, 1, 0, 0]),
+        ("a row's lower side", with(&|qp| qp.cl[0] = 2.0), [0, 0, 0, -1]),
+        ("a row's upper side", with(&|qp| qp.cu[0] = 0.5), [0, 0, 0, 1]),
+        (
+            "an equality row and a bound",
+            with(&|qp| {
+                qp.cl[0] = 0.5;
+                qp.cu[0] = 0.5;
+                qp.xl[2] = 0.9;
+            }),
+            [0, 0, -1, -1],
+        ),
+        (
+            "several together",
+            with(&|qp| {
+                qp.xl[0] = 1.5;
+                qp.xu[2] = 0.3;
+                qp.cl[0] = 1.6;
+            }),
+            [-1, 0, 1, -1],
+        ),
+    ] {
+        assert_eq!(compare(name, &qp), expect, "{name}");
+    }
+    // The free minimum's first coordinate swept from 0 to 3 and back across an upper
+    // bound of 2.
+    let mut seen: Vec<i8> = Vec::new();
+    for s in (0..=12).chain((0..12).rev()) {
+        let mut qp = with(&|qp| qp.xu[0] = 2.0);
+        qp.q[0] = wide.q[0] - 2.0 * (0.25 * s as f64 - 1.0);
+        let sides = compare(&format!("swept to {}", 0.25 * s as f64), &qp);
+        if seen.last() != Some(&sides[0]) {
+            seen.push(sides[0]);
+        }
+    }
+    println!("x0's upper bound over the sweep: {seen:?}");
+    assert_eq!(seen, [0, 1, 0]);
+}

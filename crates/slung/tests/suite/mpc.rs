@@ -28,11 +28,22 @@ fn at_50_hz(team: &Team) -> Flight {
     Flight::new(&spec, team).unwrap()
 }
 
-/// At the equilibrium the first input is the equilibrium's (the QP's answer is zero).
+/// At the equilibrium the first input is the equilibrium's (the QP's answer is zero);
+/// a time sink receives each step's wall time when the controller is dropped (a sweep's
+/// step-time figures come that way).
 #[test]
 fn at_rest_the_nmpc_holds_the_equilibrium_thrusts() {
     let (team, eq, hold) = setup();
-    let nmpc = Nmpc::new(&team, hold, NmpcSettings::default()).unwrap();
+    let sink = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let nmpc = Nmpc::new(&team, hold, NmpcSettings::default())
+        .unwrap()
+        .with_time_sink(sink.clone());
+    nmpc.step(0.02, &eq.state);
+    let times = nmpc.step_times();
+    drop(nmpc);
+    assert_eq!(*sink.lock().unwrap(), times);
+    assert!(times.len() == 1 && times[0] > 0.0, "{times:?}");
+    let nmpc = Nmpc::new(&team, setup().2, NmpcSettings::default()).unwrap();
     let u = nmpc.step(0.0, &eq.state);
     let worst = u
         .iter()
