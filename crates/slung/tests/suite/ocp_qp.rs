@@ -330,3 +330,94 @@ fn non_convex_and_ill_sized_programs_are_refused() {
         other => panic!("{other:?}"),
     }
 }
+
+/// The structured solver's active sets from both sides, against Clarabel: one program
+/// (6 states, 3 inputs, 21 stages, input boxes and a bound on the first state) whose
+/// rows are first all slack, then cut 0.05 inside its free answer one kind at a time
+/// (an input's lower side, an input's upper side, the state bound), all three
+/// together, and one input's upper side moved from 0.11 outside the free answer to 0.09
+/// inside and back (not onto it: at a weakly active bound Clarabel's answer is 4e-7 off). The answer agrees with Clarabel's to 1e-8 every time, and the rows
+/// with a multiplier above 1e-6 are exactly the rows cut.
+#[test]
+fn each_kind_of_bound_binds_alone_and_together() {
+    let mut wide = random_qp(7, 6, 3, 21, 100.0, true);
+    for st in &mut wide.stages {
+        if let Some(last) = st.upper.last_mut()
+            && st.lower.last() == Some(&f64::NEG_INFINITY)
+        {
+            *last = 100.0;
+        }
+    }
+    let free = solve_ocp(&wide, &QpSettings::default());
+    assert_eq!(free.status, QpStatus::Solved);
+    // (stage, row, upper side?) of the rows with a multiplier.
+    let active = |sol: &OcpSolution| -> Vec<(usize, usize, bool)> {
+        let mut rows = Vec::new();
+        for (k, (l, u)) in sol.lambda.iter().enumerate() {
+            for (r, v) in l.iter().enumerate() {
+                if *v > 1e-6 {
+                    rows.push((k, r, false));
+                }
+            }
+            for (r, v) in u.iter().enumerate() {
+                if *v > 1e-6 {
+                    rows.push((k, r, true));
+                }
+            }
+        }
+        rows
+    };
+    let check = |name: &str, qp: &OcpQp| -> Vec<(usize, usize, bool)> {
+        let sol = solve_ocp(qp, &QpSettings::default());
+        assert_eq!(sol.status, QpStatus::Solved, "{name}");
+        let (prog, offsets) = stacked(qp);
+        let reference = solve_conic(&prog);
+        assert_eq!(reference.status, SolveStatus::Solved, "{name}");
+        let d = difference(&sol, &reference.x, &offsets);
+        let rows = active(&sol);
+        println!(
+            "{name}: rows {rows:?} active, {} iterations, within {d:.1e} of Clarabel",
+            sol.iterations
+        );
+        assert!(d < 1e-8, "{name}: {d:e}");
+        rows
+    };
+    assert!(check("all slack", &wide).is_empty());
+    let state_row = 3;
+    let lower = (5, 0, false, free.u[5][0] + 0.05);
+    let upper = (8, 1, true, free.u[8][1] - 0.05);
+    let state = (10, state_row, true, free.x[10][0] - 0.05);
+    let cut = |rows: &[(usize, usize, bool, f64)]| {
+        let mut qp = wide.clone();
+        for &(k, r, up, v) in rows {
+            if up {
+                qp.stages[k].upper[r] = v;
+            } else {
+                qp.stages[k].lower[r] = v;
+            }
+        }
+        qp
+    };
+    let key = |rows: &[(usize, usize, bool, f64)]| -> Vec<(usize, usize, bool)> {
+        rows.iter().map(|&(k, r, up, _)| (k, r, up)).collect()
+    };
+    for (name, rows) in [
+        ("an input's lower side", vec![lower]),
+        ("an input's upper side", vec![upper]),
+        ("the state bound", vec![state]),
+        ("all three", vec![lower, upper, state]),
+    ] {
+        assert_eq!(check(name, &cut(&rows)), key(&rows), "{name}");
+    }
+    let mut seen = Vec::new();
+    for s in (0..=8).chain((0..8).rev()) {
+        let delta = 0.1125 - 0.025 * s as f64;
+        let qp = cut(&[(8, 1, true, free.u[8][1] + delta)]);
+        let on = !check(&format!("upper side {delta:+.3} from the free answer"), &qp).is_empty();
+        assert_eq!(on, delta < 0.0, "{delta}");
+        if seen.last() != Some(&on) {
+            seen.push(on);
+        }
+    }
+    assert_eq!(seen, [false, true, false]);
+}
