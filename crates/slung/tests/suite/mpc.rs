@@ -164,80 +164,106 @@ fn the_nmpc_settles_a_rigid_load() {
     assert!(pos < 0.05 / 16.0 && att < 5f64.to_radians() / 10.0, "{pos} {att}");
 }
 
-/// Point 2's check: Gauss-Newton SQP run to convergence on one horizon problem (the
-/// band case above: the load falling at 0.4 m/s, the tension band binding) reaches the
-/// optimum the general interior-point solver finds for the same multiple-shooting
-/// program ([`slung::mpc::HorizonNlp`], exact first derivatives, its own KKT test). The
-/// two agree to 1e-8 in every node's state (error state) and input; the SQP's last step
-/// is below 1e-9.
+/// Point 2's check: Gauss-Newton SQP run to convergence on one horizon problem reaches
+/// the optimum the general interior-point solver finds for the same multiple-shooting
+/// program ([`slung::mpc::HorizonNlp`], exact first derivatives, its own KKT test), with
+/// the tension band's edges active from both sides: the load falling at 0.4 m/s in a
+/// band of 0.5 to 1.3 times the largest hover tension (its ceiling binds at the first
+/// nodes and lets go later), rising at 0.2 m/s in one of 0.8 to 2 (its floor alone),
+/// pushed sideways at 0.6 m/s (both edges, on different cables) and falling at 0.1 m/s
+/// (the band slack everywhere). The two agree to 1e-8 in every node's state
+/// (error state) and input; the SQP's last step is below 1e-9.
 #[test]
 fn full_sqp_reaches_the_horizon_programs_optimum() {
     use slung::opt::{SolverSettings, solve};
     let (team, eq, hold) = setup();
     let lay = team.layout();
-    let mut x0 = eq.state.clone();
-    x0[lay.load_velocity().start + 2] -= 0.4;
     let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
-    let settings = NmpcSettings {
-        iterations: 50,
-        band_iterations: 100,
-        step_tol: 1e-9,
-        tension_band: Some([0.5 * hover_max, 1.3 * hover_max]),
-        ..NmpcSettings::default()
-    };
-    let nlp = Nmpc::new(&team, hold.clone(), settings.clone())
-        .unwrap()
-        .horizon_nlp(0.0, &x0);
-    let start = nlp.start();
-    let clock = std::time::Instant::now();
-    let solver = SolverSettings {
-        max_wall_time: 120.0,
-        ..SolverSettings::default()
-    };
-    let (info, nlp) = solve(nlp, &start, &solver);
-    let nlp_time = clock.elapsed().as_secs_f64();
-    assert!(info.status.converged(), "{:?}", info.status);
-    let (states, inputs) = nlp.trajectory(&info.x);
+    let v = lay.load_velocity().start;
+    // (case, velocity change, the band's edges over the largest hover tension, floor
+    // binds, ceiling binds)
+    for (name, dv, edges, floor, ceiling) in [
+        ("falling", [0.0, 0.0, -0.4], [0.5, 1.3], false, true),
+        ("rising", [0.0, 0.0, 0.2], [0.8, 2.0], true, false),
+        ("sideways", [0.6, 0.0, 0.0], [0.5, 1.3], true, true),
+        ("slow", [0.0, 0.0, -0.1], [0.5, 1.3], false, false),
+    ] {
+        let band = edges.map(|e| e * hover_max);
+        let settings = NmpcSettings {
+            iterations: 50,
+            band_iterations: 100,
+            step_tol: 1e-9,
+            tension_band: Some(band),
+            ..NmpcSettings::default()
+        };
+        let mut x0 = eq.state.clone();
+        for j in 0..3 {
+            x0[v + j] += dv[j];
+        }
+        let nlp = Nmpc::new(&team, hold.clone(), settings.clone())
+            .unwrap()
+            .horizon_nlp(0.0, &x0);
+        let start = nlp.start();
+        let clock = std::time::Instant::now();
+        let solver = SolverSettings {
+            max_wall_time: 120.0,
+            ..SolverSettings::default()
+        };
+        let (info, nlp) = solve(nlp, &start, &solver);
+        let nlp_time = clock.elapsed().as_secs_f64();
+        assert!(info.status.converged(), "{name}: {:?}", info.status);
+        let (states, inputs) = nlp.trajectory(&info.x);
 
-    let sqp = Nmpc::new(&team, hold, settings).unwrap();
-    let clock = std::time::Instant::now();
-    sqp.step(0.0, &x0);
-    let sqp_time = clock.elapsed().as_secs_f64();
-    let b = sqp.step_breakdown()[0];
-    assert_eq!(sqp.relaxed_steps(), 0);
-    assert!(b.last_step < 1e-9 && b.sqp_iterations < 50, "{b:?}");
-    let mut dx = 0.0f64;
-    let mut e = vec![0.0; lay.error_len()];
-    for (a, b) in sqp.predicted().iter().zip(&states) {
-        lay.difference(a, b, &mut e);
-        dx = e.iter().fold(dx, |m, v| m.max(v.abs()));
+        let sqp = Nmpc::new(&team, hold.clone(), settings.clone()).unwrap();
+        let clock = std::time::Instant::now();
+        sqp.step(0.0, &x0);
+        let sqp_time = clock.elapsed().as_secs_f64();
+        let b = sqp.step_breakdown()[0];
+        assert_eq!(sqp.relaxed_steps(), 0, "{name}");
+        assert!(b.last_step < 1e-9 && b.sqp_iterations < 50, "{name}: {b:?}");
+        let mut dx = 0.0f64;
+        let mut e = vec![0.0; lay.error_len()];
+        for (a, b) in sqp.predicted().iter().zip(&states) {
+            lay.difference(a, b, &mut e);
+            dx = e.iter().fold(dx, |m, v| m.max(v.abs()));
+        }
+        let du = sqp
+            .predicted_inputs()
+            .iter()
+            .flatten()
+            .zip(inputs.iter().flatten())
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        // Per node from 1: how many tensions sit on the floor and on the ceiling.
+        let edges: Vec<(usize, usize)> = states[1..]
+            .iter()
+            .map(|x| {
+                let t = sqp.predicted_tensions(x);
+                let on = |edge: f64| t.iter().filter(|t| (*t - edge).abs() < 1e-6).count();
+                (on(band[0]), on(band[1]))
+            })
+            .collect();
+        let floors: usize = edges.iter().map(|e| e.0).sum();
+        let ceilings: usize = edges.iter().map(|e| e.1).sum();
+        println!(
+            "{name}: SQP {} iterations ({:.1} ms, last step {:.1e}); interior point ({}) {} iterations ({:.2} s, KKT error {:.1e}); states within {dx:.2e}, inputs within {du:.2e} N; tensions on the floor {floors}, on the ceiling {ceilings}, per node {edges:?}",
+            b.sqp_iterations,
+            1e3 * sqp_time,
+            b.last_step,
+            info.solver,
+            info.iterations,
+            nlp_time,
+            info.kkt_error
+        );
+        assert_eq!((floors > 0, ceilings > 0), (floor, ceiling), "{name}");
+        // Both stop at residuals near 1e-10 (the QPs' 1e-8 relative to O(1e-2)
+        // gradients, the interior point's 1e-10): 1e-8 leaves a decade.
+        assert!(dx < 1e-8 && du < 1e-8, "{name}: {dx} {du}");
+        if name == "falling" {
+            // The band binds early and lets go before the horizon's end.
+            let last = edges.iter().rposition(|e| e.1 > 0).unwrap();
+            assert!(edges[0].1 > 0 && last + 1 < edges.len(), "{edges:?}");
+        }
     }
-    let du = sqp
-        .predicted_inputs()
-        .iter()
-        .flatten()
-        .zip(inputs.iter().flatten())
-        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-    let band = [0.5 * hover_max, 1.3 * hover_max];
-    let active = states[1..]
-        .iter()
-        .flat_map(|x| sqp.predicted_tensions(x))
-        .filter(|t| (t - band[0]).abs() < 1e-6 || (t - band[1]).abs() < 1e-6)
-        .count();
-    println!(
-        "horizon program: SQP {} iterations ({:.1} ms, last step {:.1e}); interior point ({}) {} iterations ({:.2} s, KKT error {:.1e}); states within {dx:.2e}, inputs within {du:.2e} N; {active} tensions on the band's edges",
-        b.sqp_iterations,
-        1e3 * sqp_time,
-        b.last_step,
-        info.solver,
-        info.iterations,
-        nlp_time,
-        info.kkt_error
-    );
-    assert!(active > 0, "the band must bind");
-    // Both stop at residuals near 1e-10 (the QPs' 1e-8 relative to O(1e-2) gradients, the
-    // interior point's 1e-10): 1e-8 leaves a decade; the issue asks 1e-6.
-    assert!(dx < 1e-8 && du < 1e-8, "{dx} {du}");
 }
 
 /// The separation binds: quadrotors 0 and 1 flying at each other (0.3 m/s each), the
