@@ -90,6 +90,10 @@ fn generic<T: Scalar>(name: &str, x: &[T], c: &mut [T]) -> T {
         }
         // Nonconvex: a double well, from a start where the Hessian is negative.
         "well" => x[0].powi(4) * 0.25 - x[0] * x[0] * 0.5,
+        "maratos" => {
+            c[0] = x[0] * x[0] + x[1] * x[1] - 1.0;
+            (x[0] * x[0] + x[1] * x[1] - 1.0) * 2.0 - x[0]
+        }
         // The objective must rise: min x subject to x - 1 >= 0 from x = 0.
         "rise" => {
             c[0] = x[0] - 1.0;
@@ -838,4 +842,83 @@ fn the_dense_methods_active_sets_match_clarabel() {
     }
     println!("x0's upper bound over the sweep: {seen:?}");
     assert_eq!(seen, [0, 1, 0]);
+}
+
+/// Each iterate's objective and primal infeasibility, from the progress callback.
+fn iterates(p: impl Nlp + Send + 'static, x0: &[f64]) -> (slung::opt::SolveInfo, Vec<(f64, f64)>) {
+    let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let sink = log.clone();
+    let progress: slung::opt::Progress = Box::new(move |it: &slung::opt::Iteration| {
+        sink.lock().unwrap().push((it.objective, it.primal_infeasibility));
+    });
+    let (info, _) = slung::opt::solve_with_progress(p, x0, &dense(), Some(progress));
+    let it = log.lock().unwrap().clone();
+    (info, it)
+}
+
+/// The start is pushed inside its bounds by Ipopt's rule, `min(κ max(|bound|, 1), κ
+/// width)` with `κ = 0.01`: read from the first iterate's objective (`f = x`) for a
+/// start on a far lower bound (pushed by its magnitude, 1), on the lower bound of a
+/// narrow box (by its width, 0.005), beyond an upper bound alone (by 2), and a row's
+/// slack, whose start is the row's value pushed inside its side (the infeasibility of
+/// `x >= 5` from `x = 0` is 5.05).
+#[test]
+fn a_start_on_its_bounds_is_pushed_inside_by_ipopts_rule() {
+    let linear = |xl: f64, xu: f64, rows: Vec<(f64, f64)>| BoxQp {
+        p: vec![vec![0.0]],
+        q: vec![1.0],
+        g: rows.iter().map(|_| vec![1.0]).collect(),
+        xl: vec![xl],
+        xu: vec![xu],
+        cl: rows.iter().map(|r| r.0).collect(),
+        cu: rows.iter().map(|r| r.1).collect(),
+    };
+    for (name, qp, x0, first) in [
+        ("far lower bound", linear(100.0, 1000.0, vec![]), 100.0, 101.0),
+        ("narrow box", linear(0.0, 0.5, vec![]), 0.0, 0.005),
+        ("beyond an upper bound", linear(-U, -200.0, vec![]), 0.0, -202.0),
+    ] {
+        let (_, it) = iterates(qp, &[x0]);
+        println!("{name}: first iterate {}", it[0].0);
+        assert!(
+            (it[0].0 - first).abs() < 1e-12 * first.abs(),
+            "{name}: {}",
+            it[0].0
+        );
+    }
+    let (_, it) = iterates(linear(-U, U, vec![(5.0, U)]), &[0.0]);
+    println!("row x >= 5 from 0: first infeasibility {}", it[0].1);
+    assert!((it[0].1 - 5.05).abs() < 1e-12, "{}", it[0].1);
+}
+
+/// The Maratos effect: `min 2 (x^2 + y^2 - 1) - x` on the unit circle. Near the
+/// circle the full Newton step raises both the objective and the infeasibility (the
+/// constraint's curvature), so a filter cuts steps it should take; the second-order
+/// correction saves them. From four starts (angle, radius) it reaches (1, 0) in 6, 8,
+/// 10 and 5 iterations; without the correction 7, 11, 13 and 7 (measured by removing
+/// it).
+#[test]
+fn the_second_order_correction_keeps_full_steps_on_the_maratos_problem() {
+    let p = Problem::new(
+        "maratos",
+        vec![-U; 2],
+        vec![U; 2],
+        vec![0.0],
+        vec![0.0],
+        problem!("maratos"),
+    );
+    for (angle, radius, most) in [(0.2f64, 0.9, 6), (1.2, 0.9, 8), (2.0, 1.1, 10), (0.8, 1.1, 5)] {
+        let (info, _) = iterates(p.clone(), &[radius * angle.cos(), radius * angle.sin()]);
+        println!(
+            "Maratos from {angle} rad, radius {radius}: {:?} in {} iterations",
+            info.status, info.iterations
+        );
+        assert_eq!(info.status, SolveStatus::Solved);
+        assert!(
+            (info.x[0] - 1.0).abs() < 1e-9 && info.x[1].abs() < 1e-9,
+            "{:?}",
+            info.x
+        );
+        assert!(info.iterations <= most, "{angle} {radius}: {}", info.iterations);
+    }
 }
