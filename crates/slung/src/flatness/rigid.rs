@@ -678,3 +678,30 @@ fn band_gradient_jets(
     }
     grad
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shifted Cholesky factor is that of `A + shift I`: an indefinite matrix
+    /// (eigenvalues -1 and 3) has none unshifted, and shifted by 1.5 its factor
+    /// reproduces `A + 1.5 I` to rounding; the Levenberg loop's factor is positive.
+    #[test]
+    fn the_shifted_cholesky_is_that_of_a_plus_shift_i() {
+        let a = Small {
+            p: 2,
+            a: vec![1.0, 2.0, 2.0, 1.0],
+        };
+        assert!(a.cholesky(0.0).is_none());
+        let l = a.cholesky(1.5).expect("positive definite");
+        for i in 0..2 {
+            for j in 0..2 {
+                let llt: f64 = (0..2).map(|k| l[i * 2 + k] * l[j * 2 + k]).sum();
+                let want = a.a[i * 2 + j] + if i == j { 1.5 } else { 0.0 };
+                assert!((llt - want).abs() < 1e-15, "{i} {j}: {llt} {want}");
+            }
+        }
+        let l = factor(&a);
+        assert!(l[0] > 0.0 && l[3] > 0.0);
+    }
+}

@@ -421,3 +421,27 @@ fn each_kind_of_bound_binds_alone_and_together() {
     }
     assert_eq!(seen, [false, true, false]);
 }
+
+/// The solver keeps its factorisation buffers per thread between solves: a program of
+/// another shape with the same number of stages (4 states and 2 inputs, then 6 and 3,
+/// both 11 stages, boxes active) is solved as on a fresh thread, to the bit.
+#[test]
+fn buffers_follow_the_programs_shape() {
+    let small = random_qp(3, 4, 2, 11, 0.3, true);
+    let large = random_qp(4, 6, 3, 11, 0.3, true);
+    let fresh = std::thread::spawn({
+        let large = large.clone();
+        move || solve_ocp(&large, &QpSettings::default())
+    })
+    .join()
+    .unwrap();
+    let after = std::thread::spawn(move || {
+        assert_eq!(solve_ocp(&small, &QpSettings::default()).status, QpStatus::Solved);
+        solve_ocp(&large, &QpSettings::default())
+    })
+    .join()
+    .unwrap();
+    assert_eq!(fresh.status, QpStatus::Solved);
+    assert!(fresh.iterations > 1, "the boxes must be active");
+    assert_eq!((after.x, after.u), (fresh.x, fresh.u));
+}
