@@ -198,6 +198,41 @@ fn energy_and_angular_momentum_are_conserved_without_thrust() {
     }
 }
 
+/// Damped cables on a spinning box dissipate exactly their damping's power: along
+/// `f` (no thrust), the energy's rate equals `-sum (T_i - K_i s_i) ds_i/dt`, with the
+/// tensions from [`Team::tensions`] and the stretch rates by central differences along
+/// `f` (step 1e-6: truncation near 1e-12, rounding near 1e-10 of the energy; asserted
+/// to 1e-6 of the dissipated power). The cables' attachment points move with the box's
+/// spin, `v_L + R (w x r_i)`, in both.
+#[test]
+fn damped_cables_on_a_spinning_box_dissipate_their_damping_power() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenarios/box4.toml"))
+        .unwrap()
+        + "\n[cable]\ndamping = 2.0\n";
+    let team = Scenario::parse(&text).unwrap().team().unwrap();
+    let x = swinging_box(&team);
+    let lay = team.layout();
+    let u = vec![0.0; lay.input_len()];
+    let mut dx = vec![0.0; lay.state_len()];
+    team.f(&x, &u, &mut dx);
+    let h = 1e-6;
+    let along = |s: f64| -> Vec<f64> { x.iter().zip(&dx).map(|(a, b)| a + s * b).collect() };
+    let rate = (team.energy(&along(h)) - team.energy(&along(-h))) / (2.0 * h);
+    let (sp, sm) = (team.stretches(&along(h)), team.stretches(&along(-h)));
+    let tensions = team.tensions(&x);
+    let stretch = team.stretches(&x);
+    let mut power = 0.0;
+    for i in 0..team.n() {
+        if tensions[i] > 0.0 {
+            let ds = (sp[i] - sm[i]) / (2.0 * h);
+            power += (tensions[i] - team.cables()[i].stiffness * stretch[i]) * ds;
+        }
+    }
+    println!("damped box: energy rate {rate:.9} W, damping power {power:.9} W");
+    assert!(power > 0.1, "the cables must be stretching or relaxing: {power}");
+    assert!((rate + power).abs() < 1e-6 * power, "{rate} {power}");
+}
+
 #[test]
 fn attachments_at_the_centre_give_the_point_load_and_a_free_body() {
     // The same team twice: a point load, and a rigid one with every r_i = 0.
