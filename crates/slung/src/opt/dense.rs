@@ -363,16 +363,7 @@ fn run(
         let alpha_max = boundary_step(&shape.lo, &shape.hi, &pt.p, &step.dp, tau);
         // Filter line search.
         let gd: f64 = sys.barrier_grad.iter().zip(&step.dp).map(|(g, d)| g * d).sum();
-        let alpha_min = if gd < 0.0 {
-            let base = GAMMA_THETA.min(GAMMA_PHI * pt.theta / -gd);
-            if pt.theta <= theta_min {
-                GAMMA_ALPHA * base.min(DELTA * pt.theta.powf(S_THETA) / (-gd).powf(S_PHI))
-            } else {
-                GAMMA_ALPHA * base
-            }
-        } else {
-            GAMMA_ALPHA * GAMMA_THETA
-        };
+        let alpha_min = alpha_min(gd, pt.theta, theta_min);
         let tiny = step
             .dp
             .iter()
@@ -393,7 +384,7 @@ fn run(
                     Some(augment) => {
                         accepted = Some((t, alpha));
                         if augment {
-                            filter.push(((1.0 - GAMMA_THETA) * pt.theta, pt.phi - GAMMA_PHI * pt.theta));
+                            filter.push(filter_entry(&pt));
                         }
                         break;
                     }
@@ -412,7 +403,7 @@ fn run(
                             mu,
                         ) {
                             if augment {
-                                filter.push(((1.0 - GAMMA_THETA) * pt.theta, pt.phi - GAMMA_PHI * pt.theta));
+                                filter.push(filter_entry(&pt));
                             }
                             accepted = Some((t2, a2));
                             break;
@@ -441,13 +432,11 @@ fn run(
             let p = trial.p[j];
             if shape.lo[j].is_finite() {
                 let gap = p - shape.lo[j];
-                let z = duals.zl[j] + alpha_z * step.dzl[j];
-                duals.zl[j] = z.clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
+                duals.zl[j] = clamp_dual(duals.zl[j] + alpha_z * step.dzl[j], mu, gap);
             }
             if shape.hi[j].is_finite() {
                 let gap = shape.hi[j] - p;
-                let z = duals.zu[j] + alpha_z * step.dzu[j];
-                duals.zu[j] = z.clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap);
+                duals.zu[j] = clamp_dual(duals.zu[j] + alpha_z * step.dzu[j], mu, gap);
             }
         }
         pt = trial;
@@ -456,6 +445,36 @@ fn run(
 
 fn x_of(pt: &Point, n: usize) -> &[f64] {
     &pt.p[..n]
+}
+
+/// The smallest step the line search tries before it gives up (Wächter and Biegler's
+/// eq. (23)): `γ_α` times the least of `γ_θ`, `γ_φ θ / -∇φᵀd` and, near feasibility
+/// (`θ <= θ_min`), the switching condition's `δ θ^s_θ / (-∇φᵀd)^s_φ`; `γ_α γ_θ` when
+/// the step does not descend.
+fn alpha_min(gd: f64, theta: f64, theta_min: f64) -> f64 {
+    if gd < 0.0 {
+        let base = GAMMA_THETA.min(GAMMA_PHI * theta / -gd);
+        if theta <= theta_min {
+            GAMMA_ALPHA * base.min(DELTA * theta.powf(S_THETA) / (-gd).powf(S_PHI))
+        } else {
+            GAMMA_ALPHA * base
+        }
+    } else {
+        GAMMA_ALPHA * GAMMA_THETA
+    }
+}
+
+/// A bound multiplier kept within a factor `κ_Σ` of the barrier's `μ / gap` (eq. (16)),
+/// so that the primal-dual Hessian `Σ` never strays far from the primal barrier's.
+fn clamp_dual(z: f64, mu: f64, gap: f64) -> f64 {
+    z.clamp(mu / (KAPPA_SIGMA * gap), KAPPA_SIGMA * mu / gap)
+}
+
+/// The filter's entry for the current point (eq. (22)): the pair it must beat by a
+/// margin, `((1 - γ_θ) θ, φ - γ_φ θ)`, so that later points improve on it by a
+/// sufficient amount, not by rounding.
+fn filter_entry(pt: &Point) -> (f64, f64) {
+    ((1.0 - GAMMA_THETA) * pt.theta, pt.phi - GAMMA_PHI * pt.theta)
 }
 
 /// Filter acceptance of a trial point: `Some(augment)` when accepted (augment the filter
@@ -660,27 +679,15 @@ impl Newton {
         // that needed `δ_w > 0`, the smaller `δ_w / 3` is tried first rather than 0
         // (which would cost a second factorisation most times), until it is small.
         let mut delta_c = 0.0;
-        let mut delta_w = if last_delta_w > 1e-8 {
-            last_delta_w / 3.0
-        } else {
-            0.0
-        };
+        let mut delta_w = first_delta_w(last_delta_w);
         let (mut lblt, mut inertia) = self.factor(shape, delta_w, 0.0);
         if inertia.zero > 0 {
             delta_c = 1e-8 * mu.powf(0.25);
             (lblt, inertia) = self.factor(shape, delta_w, delta_c);
         }
         if inertia != want {
-            let grow = if delta_w > 0.0 {
-                delta_w *= 8.0;
-                8.0
-            } else if last_delta_w == 0.0 {
-                delta_w = 1e-4;
-                100.0
-            } else {
-                delta_w = (last_delta_w / 3.0).max(1e-20);
-                8.0
-            };
+            let grow;
+            (delta_w, grow) = corrected_delta_w(delta_w, last_delta_w);
             loop {
                 (lblt, inertia) = self.factor(shape, delta_w, delta_c);
                 if inertia == want {
@@ -748,6 +755,31 @@ impl Newton {
             }
         }
         Some(Step { dp, dy, dzl, dzu })
+    }
+}
+
+/// The first `δ_w` an iteration tries: a third of the last one that was needed while
+/// that is above 1e-8 (a problem that needed regularisation usually needs it again,
+/// and trying 0 first would cost a second factorisation most times), else none.
+fn first_delta_w(last_delta_w: f64) -> f64 {
+    if last_delta_w > 1e-8 {
+        last_delta_w / 3.0
+    } else {
+        0.0
+    }
+}
+
+/// The first corrected `δ_w` when the first try had the wrong inertia, and the factor
+/// it then grows by (Wächter and Biegler's inertia correction, steps IC-3 and IC-4):
+/// 1e-4 growing 100-fold when no iteration has needed any yet, else from a third of
+/// the last one (8 times what was just tried, when that was not 0) growing 8-fold.
+fn corrected_delta_w(tried: f64, last_delta_w: f64) -> (f64, f64) {
+    if tried > 0.0 {
+        (8.0 * tried, 8.0)
+    } else if last_delta_w == 0.0 {
+        (1e-4, 100.0)
+    } else {
+        ((last_delta_w / 3.0).max(1e-20), 8.0)
     }
 }
 
@@ -964,6 +996,155 @@ mod tests {
             singular += usize::from(want.zero > 0);
         }
         assert!(two_by_two > 100 && singular > 50, "{two_by_two} {singular}");
+    }
+
+    fn point(theta: f64, phi: f64) -> Point {
+        Point {
+            p: vec![],
+            f: phi,
+            phi,
+            d: vec![],
+            theta,
+        }
+    }
+
+    /// The filter's acceptance (Wächter and Biegler, section 2.3): near feasibility
+    /// with a step satisfying the switching condition, the Armijo test on `φ` alone
+    /// decides and the filter is not augmented; otherwise a point must cut `θ` by
+    /// the factor `1 - γ_θ` or `φ` by `γ_φ θ`, and is then added (its entry carrying
+    /// that margin); a point the filter dominates, or beyond `θ_max`, is refused.
+    #[test]
+    fn the_filter_accepts_by_the_papers_rules() {
+        let (theta_min, theta_max) = (1e-4, 1e4);
+        // Switching: gd = -1, alpha = 1, theta = 1e-6: 1 * 1^2.3 > 1e-6^1.1.
+        let cur = point(1e-6, 5.0);
+        let armijo = 5.0 - ETA_PHI;
+        assert_eq!(
+            acceptance(
+                &cur,
+                &point(1.0, armijo - 1e-9),
+                -1.0,
+                1.0,
+                theta_min,
+                theta_max,
+                &[]
+            ),
+            Some(false)
+        );
+        assert_eq!(
+            acceptance(
+                &cur,
+                &point(0.0, armijo + 1e-9),
+                -1.0,
+                1.0,
+                theta_min,
+                theta_max,
+                &[]
+            ),
+            None
+        );
+        // Not switching (the step's descent too small for theta = 1e-6 at alpha 1e-3,
+        // gd = -1e-3): the sufficient-decrease rule on either measure, augmenting.
+        let (gd, alpha): (f64, f64) = (-1e-3, 1e-3);
+        assert!(alpha * (-gd).powf(S_PHI) < DELTA * cur.theta.powf(S_THETA));
+        let cut = (1.0 - GAMMA_THETA) * cur.theta;
+        assert_eq!(
+            acceptance(
+                &cur,
+                &point(cut * (1.0 - 1e-9), 9.0),
+                gd,
+                alpha,
+                theta_min,
+                theta_max,
+                &[]
+            ),
+            Some(true)
+        );
+        assert_eq!(
+            acceptance(
+                &cur,
+                &point(cut * (1.0 + 1e-9), 9.0),
+                gd,
+                alpha,
+                theta_min,
+                theta_max,
+                &[]
+            ),
+            None
+        );
+        let drop = cur.phi - GAMMA_PHI * cur.theta;
+        assert_eq!(
+            acceptance(
+                &cur,
+                &point(2e-6, drop - 1e-9),
+                gd,
+                alpha,
+                theta_min,
+                theta_max,
+                &[]
+            ),
+            Some(true)
+        );
+        // Far from feasibility the switching condition is not enough for Armijo.
+        let far = point(1.0, 5.0);
+        assert_eq!(
+            acceptance(&far, &point(0.5, 5.0), -1.0, 1.0, theta_min, theta_max, &[]),
+            Some(true)
+        );
+        // The filter's entry and what it refuses: a point no better on both counts
+        // than the entry, which is the current point less its margins.
+        let entry = filter_entry(&far);
+        assert_eq!(entry, ((1.0 - GAMMA_THETA) * 1.0, 5.0 - GAMMA_PHI * 1.0));
+        let filter = [entry];
+        let inside = point(entry.0 * (1.0 + 1e-9), entry.1 + 1e-12);
+        assert!(acceptance(&point(2.0, 6.0), &inside, 1.0, 1.0, theta_min, theta_max, &filter).is_none());
+        let beside = point(entry.0 * (1.0 - 1e-9), 7.0);
+        assert!(acceptance(&point(2.0, 6.0), &beside, 1.0, 1.0, theta_min, theta_max, &filter).is_some());
+        assert!(acceptance(&far, &point(2e4, 0.0), -1.0, 1.0, theta_min, theta_max, &[]).is_none());
+    }
+
+    /// The line search's smallest step, eq. (23), at the three regimes.
+    #[test]
+    fn the_smallest_step_follows_the_paper() {
+        // Ascent: gamma_alpha gamma_theta.
+        assert_eq!(alpha_min(1.0, 0.5, 1e-4), GAMMA_ALPHA * GAMMA_THETA);
+        // Descent far from feasibility: the least of gamma_theta and gamma_phi theta / -gd.
+        assert_eq!(alpha_min(-1.0, 0.5, 1e-4), GAMMA_ALPHA * (GAMMA_PHI * 0.5));
+        assert_eq!(alpha_min(-1e-4, 1e4, 1e-4), GAMMA_ALPHA * GAMMA_THETA);
+        // Near feasibility the switching term joins.
+        let (gd, theta): (f64, f64) = (-1e6, 1e-6);
+        let switching = DELTA * theta.powf(S_THETA) / (-gd).powf(S_PHI);
+        assert!(switching < GAMMA_PHI * theta / -gd);
+        assert_eq!(alpha_min(gd, theta, 1e-4), GAMMA_ALPHA * switching);
+        assert_eq!(
+            alpha_min(gd, theta, 1e-7),
+            GAMMA_ALPHA * (GAMMA_PHI * theta / -gd)
+        );
+    }
+
+    /// The bound multipliers stay within `κ_Σ` of `μ / gap` on both sides, untouched
+    /// inside.
+    #[test]
+    fn the_bound_multipliers_stay_near_the_barriers() {
+        let (mu, gap) = (1e-3, 0.5);
+        assert_eq!(clamp_dual(1.0, mu, gap), 1.0);
+        assert_eq!(clamp_dual(1e-30, mu, gap), mu / (KAPPA_SIGMA * gap));
+        assert_eq!(clamp_dual(1e30, mu, gap), KAPPA_SIGMA * mu / gap);
+    }
+
+    /// The inertia correction's schedule: none first unless the last iteration needed
+    /// more than 1e-8 (then a third of it); when corrected, 1e-4 growing 100-fold for
+    /// a problem that needed none yet, else 8 times what was tried, or a third of the
+    /// last, growing 8-fold.
+    #[test]
+    fn the_inertia_correction_follows_its_schedule() {
+        assert_eq!(first_delta_w(0.0), 0.0);
+        assert_eq!(first_delta_w(1e-9), 0.0);
+        assert_eq!(first_delta_w(3e-3), 1e-3);
+        assert_eq!(corrected_delta_w(0.0, 0.0), (1e-4, 100.0));
+        assert_eq!(corrected_delta_w(1e-3, 3e-3), (8e-3, 8.0));
+        assert_eq!(corrected_delta_w(0.0, 3e-9), (1e-9, 8.0));
+        assert_eq!(corrected_delta_w(0.0, 1e-300), (1e-20, 8.0));
     }
 
     /// Bunch and Kaufman's pivot threshold.

@@ -642,7 +642,8 @@ impl BoxQp {
                 }
             }
         }
-        let (mut eq, mut ineq): (Vec<(Vec<f64>, f64)>, Vec<(Vec<f64>, f64)>) = (Vec::new(), Vec::new());
+        // Rows `a^T x <= b` (or `= b`) as `(a, b)`.
+        let (mut eq, mut ineq) = (Vec::<(Vec<f64>, f64)>::new(), Vec::<(Vec<f64>, f64)>::new());
         for (k, row) in self.g.iter().enumerate() {
             if self.cl[k] == self.cu[k] {
                 eq.push((row.clone(), self.cu[k]));
