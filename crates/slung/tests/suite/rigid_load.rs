@@ -190,6 +190,40 @@ fn energy_and_angular_momentum_are_conserved_without_thrust() {
         norm(h0)
     );
     assert!(worst < 1e-8 * norm(h0).max(1.0), "{worst:e}");
+    // Its value, not only its constancy: the box spinning alone at rest among still
+    // quadrotors has `R_L J_L w_L` about any point; quadrotor 0 moving alone at `v` adds
+    // `m (x_0 - about) x v`.
+    let mut x = swinging_box(&team);
+    for i in 0..team.n() {
+        for r in [lay.quad_velocity(i), lay.quad_rate(i)] {
+            x[r].fill(0.0);
+        }
+    }
+    x[lay.load_velocity()].fill(0.0);
+    let q: [f64; 4] = x[lay.load_quaternion().unwrap()].try_into().unwrap();
+    let w = &x[lay.load_rate().unwrap()];
+    let j = team.rigid_body().unwrap().inertia;
+    let rl = slung::math::quat_to_matrix(q);
+    let jw = [j[0] * w[0], j[1] * w[1], j[2] * w[2]];
+    let spin: [f64; 3] = std::array::from_fn(|a| (0..3).map(|b| rl[a][b] * jw[b]).sum());
+    let about = [0.3, -0.2, 0.1];
+    let h = team.angular_momentum(&x, about);
+    assert!(
+        norm([h[0] - spin[0], h[1] - spin[1], h[2] - spin[2]]) < 1e-14,
+        "{h:?} {spin:?}"
+    );
+    x[lay.load_rate().unwrap()].fill(0.0);
+    let v = [0.4, -0.1, 0.7];
+    x[lay.quad_velocity(0)].copy_from_slice(&v);
+    let p = &x[lay.quad_position(0)];
+    let r = [p[0] - about[0], p[1] - about[1], p[2] - about[2]];
+    let m = team.quads()[0].mass;
+    let want = slung::math::cross(r, v).map(|c| m * c);
+    let h = team.angular_momentum(&x, about);
+    assert!(
+        norm([h[0] - want[0], h[1] - want[1], h[2] - want[2]]) < 1e-14,
+        "{h:?} {want:?}"
+    );
     // The load's quaternion stays unit.
     for k in 0..trace.len() {
         let q = &trace.state(k)[lay.load_quaternion().unwrap()];
