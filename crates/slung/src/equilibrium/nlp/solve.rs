@@ -508,6 +508,27 @@ mod tests {
         assert!(quarters.iter().all(|&c| c >= 45), "yaws per quarter {quarters:?}");
     }
 
+    /// A rigid load's random starts keep the load's body z axis within the tilt they
+    /// draw (up to 10 degrees about each horizontal axis, so at most
+    /// `acos(cos^2 10°)`, 14.1 degrees, from vertical), over every heading.
+    #[test]
+    fn rigid_starts_are_tilted_at_most_ten_degrees_about_each_axis() {
+        let team = Team::open("box4").unwrap();
+        let nlp = EquilibriumNlp::new(&team, &EquilibriumSettings::default());
+        let mut rng = SplitMix64(21);
+        let n = team.n();
+        let limit = (10f64.to_radians().cos().powi(2)).acos();
+        let mut largest = 0.0f64;
+        for _ in 0..200 {
+            let z = random_start(&nlp, &mut Draws::Seeded(&mut rng));
+            let q: [f64; 4] = z[QV * n + 3..QV * n + 7].try_into().unwrap();
+            let tilt = crate::math::quat_z_axis(q)[2].clamp(-1.0, 1.0).acos();
+            largest = largest.max(tilt);
+        }
+        assert!(largest <= limit + 1e-12, "{} degrees", largest.to_degrees());
+        assert!(largest > 0.5 * limit, "{} degrees", largest.to_degrees());
+    }
+
     /// A rigid load's rows are its equations at rest: at random points (not
     /// equilibria) with every velocity and rate zero, the force rows are `m_L dv_L/dt`
     /// and the torque rows `J_L dω_L/dt` of [`Team::f`].
