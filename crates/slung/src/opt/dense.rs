@@ -868,11 +868,22 @@ impl Lblt {
         let mut k = 0;
         while k < size {
             if sub[k] != 0.0 && k + 1 < size {
-                // Bunch-Kaufman takes a 2x2 pivot `[a, l; l, b]` only when
-                // `|a| σ < α l²` and `|b| < α σ` (`α = (1 + √17) / 8`, `σ >= |l|`), so
-                // `ab - l² < -(1 - α²) l² < 0`: one eigenvalue of each sign, always.
-                out.positive += 1;
-                out.negative += 1;
+                // A 2x2 block's eigenvalues: of opposite signs when its determinant is
+                // negative, else both of its diagonal's sign. (Unblocked Bunch-Kaufman
+                // only takes blocks of negative determinant; faer's blocked kernel, on
+                // matrices above its block size, also leaves ones with two negative
+                // eigenvalues.)
+                let det = diag[k] * diag[k + 1] - sub[k] * sub[k];
+                if det < 0.0 {
+                    out.positive += 1;
+                    out.negative += 1;
+                } else if det > 0.0 && diag[k] > 0.0 {
+                    out.positive += 2;
+                } else if det > 0.0 {
+                    out.negative += 2;
+                } else {
+                    out.zero += 2;
+                }
                 k += 2;
             } else {
                 let v = diag[k];
@@ -924,28 +935,33 @@ fn boundary_dual(duals: &Duals, step: &Step, tau: f64) -> f64 {
 mod tests {
     use super::*;
 
-    /// The inertia read from the factorisation's blocks equals the eigenvalues' signs,
-    /// and every 2x2 block has a negative determinant (the count above relies on it),
-    /// on seeded symmetric matrices: dense random ones, KKT matrices `[H J^T; J -D]`
-    /// whose zero-heavy diagonal makes the factorisation take 2x2 pivots, and singular
-    /// ones (a repeated row), whose zero eigenvalue is found.
+    /// The inertia read from the factorisation's blocks equals the eigenvalues' signs on
+    /// seeded symmetric matrices of 2 to 69 rows (below and above the kernel's block of
+    /// 16): dense random ones, KKT matrices `[H J^T; J -D]` whose small diagonal makes
+    /// the factorisation take 2x2 pivots, and singular ones (a repeated row), whose zero
+    /// eigenvalue is found; each with its negative. Blocks of negative determinant, and
+    /// of positive determinant with either sign, all occur.
     #[test]
     fn the_inertia_is_the_eigenvalues_signs() {
         let mut rng = crate::math::SplitMix64(7);
-        let (mut two_by_two, mut singular) = (0, 0);
+        let (mut mixed, mut same, mut singular) = (0, [0, 0], 0);
         for case in 0..300 {
-            let (n, m) = (2 + case % 7, case % 4);
+            let (n, m) = if case % 2 == 0 {
+                (2 + case % 7, case % 4)
+            } else {
+                (10 + case % 37, 5 + case % 23)
+            };
             let size = n + m;
+            let kkt = case % 3 == 1;
             let mut a = Mat::<f64>::zeros(size, size);
             for i in 0..size {
                 for j in 0..=i {
                     let v = rng.symmetric();
-                    let kkt_zero = case % 3 == 1 && i >= n && j >= n && i != j;
-                    a[(i, j)] = if kkt_zero { 0.0 } else { v };
+                    a[(i, j)] = if kkt && i >= n && j >= n && i != j { 0.0 } else { v };
                     a[(j, i)] = a[(i, j)];
                 }
             }
-            if case % 3 == 1 {
+            if kkt {
                 for i in n..size {
                     a[(i, i)] = -1e-3 * (1.0 + rng.unit());
                 }
@@ -953,7 +969,8 @@ mod tests {
                     a[(j, j)] *= 0.01;
                 }
             }
-            if case % 3 == 2 && size > 2 {
+            if case % 3 == 2 {
+                // Row and column `size - 1` equal to row and column 0: singular.
                 for j in 0..size {
                     a[(size - 1, j)] = a[(0, j)];
                 }
@@ -961,41 +978,49 @@ mod tests {
                     a[(i, size - 1)] = a[(size - 1, i)];
                 }
                 a[(size - 1, size - 1)] = a[(0, 0)];
-                // Row and column `size - 1` equal to row and column 0: singular.
                 a[(0, size - 1)] = a[(0, 0)];
                 a[(size - 1, 0)] = a[(0, 0)];
             }
-            let eig = a
-                .self_adjoint_eigenvalues(faer::Side::Lower)
-                .expect("eigenvalues");
-            let scale = eig.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let tiny = 1e-12 * scale;
-            let want = Inertia {
-                positive: eig.iter().filter(|v| **v > tiny).count(),
-                negative: eig.iter().filter(|v| **v < -tiny).count(),
-                zero: eig.iter().filter(|v| v.abs() <= tiny).count(),
-            };
-            let f = Lblt::new(a.clone());
-            let (diag, sub) = (f.a.diagonal(), f.sub.as_ref());
-            let mut k = 0;
-            while k < size {
-                if sub[k] != 0.0 && k + 1 < size {
-                    let det = diag[k] * diag[k + 1] - sub[k] * sub[k];
-                    let bound = -(1.0 - ALPHA_BK * ALPHA_BK) * sub[k] * sub[k];
-                    assert!(
-                        det <= bound * (1.0 - 1e-12),
-                        "case {case}: det {det:e}, bound {bound:e}"
-                    );
-                    two_by_two += 1;
-                    k += 2;
-                } else {
-                    k += 1;
+            for a in [a.clone(), -&a] {
+                let eig = a
+                    .self_adjoint_eigenvalues(faer::Side::Lower)
+                    .expect("eigenvalues");
+                let scale = eig.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let tiny = 1e-12 * scale;
+                let want = Inertia {
+                    positive: eig.iter().filter(|v| **v > tiny).count(),
+                    negative: eig.iter().filter(|v| **v < -tiny).count(),
+                    zero: eig.iter().filter(|v| v.abs() <= tiny).count(),
+                };
+                let f = Lblt::new(a.clone());
+                let (diag, sub) = (f.a.diagonal(), f.sub.as_ref());
+                let mut k = 0;
+                while k < size {
+                    if sub[k] != 0.0 && k + 1 < size {
+                        let det = diag[k] * diag[k + 1] - sub[k] * sub[k];
+                        if det < 0.0 {
+                            mixed += 1;
+                        } else if diag[k] > 0.0 {
+                            same[0] += 1;
+                        } else {
+                            same[1] += 1;
+                        }
+                        k += 2;
+                    } else {
+                        k += 1;
+                    }
                 }
+                assert_eq!(f.inertia(), want, "case {case}: eigenvalues {eig:?}");
+                singular += usize::from(want.zero > 0);
             }
-            assert_eq!(f.inertia(), want, "case {case}: eigenvalues {eig:?}");
-            singular += usize::from(want.zero > 0);
         }
-        assert!(two_by_two > 100 && singular > 50, "{two_by_two} {singular}");
+        println!(
+            "2x2 blocks: {mixed} of mixed signs, {same:?} both positive, both negative; {singular} singular"
+        );
+        assert!(
+            mixed > 100 && same[0] > 0 && same[1] > 0 && singular > 50,
+            "{mixed} {same:?} {singular}"
+        );
     }
 
     fn point(theta: f64, phi: f64) -> Point {
@@ -1085,6 +1110,10 @@ mod tests {
             ),
             Some(true)
         );
+        // Within the rounding allowance of 10 ulps of |φ| above that decrease: accepted.
+        let accept = |phi: f64| acceptance(&cur, &point(2e-6, phi), gd, alpha, theta_min, theta_max, &[]);
+        assert_eq!(accept(drop + 5.0 * f64::EPSILON * cur.phi.abs()), Some(true));
+        assert_eq!(accept(drop + 20.0 * f64::EPSILON * cur.phi.abs()), None);
         // Far from feasibility the switching condition is not enough for Armijo.
         let far = point(1.0, 5.0);
         assert_eq!(
@@ -1146,7 +1175,4 @@ mod tests {
         assert_eq!(corrected_delta_w(0.0, 3e-9), (1e-9, 8.0));
         assert_eq!(corrected_delta_w(0.0, 1e-300), (1e-20, 8.0));
     }
-
-    /// Bunch and Kaufman's pivot threshold.
-    const ALPHA_BK: f64 = 0.640_388_203_202_208_4;
 }
