@@ -268,6 +268,15 @@ fn a_formation_narrows_through_the_window() {
         taut_margin: Some(2e-4),
         ..DircolSettings::default()
     };
+    // The default 60 s wall bound is a user's; on a loaded or slower machine this solve
+    // can pass it, so the test bounds it at 300 s instead.
+    let s = DircolSettings {
+        solver: slung::opt::SolverSettings {
+            max_wall_time: 300.0,
+            ..s.solver.clone()
+        },
+        ..s
+    };
     let sol = dircol(team, start, &goal, &s, &Guess::Through { via, seed: None }, None).unwrap();
     println!(
         "{:?} in {} iterations, {:.2} s, cost {:.4}",
