@@ -1041,95 +1041,47 @@ mod tests {
     #[test]
     fn the_filter_accepts_by_the_papers_rules() {
         let (theta_min, theta_max) = (1e-4, 1e4);
+        // A trial judged from `cur` with the step's `gd` and `alpha`.
+        let judge = |cur: &Point, trial: Point, gd: f64, alpha: f64, filter: &[(f64, f64)]| {
+            acceptance(cur, &trial, gd, alpha, theta_min, theta_max, filter)
+        };
         // Switching: gd = -1, alpha = 1, theta = 1e-6: 1 * 1^2.3 > 1e-6^1.1.
         let cur = point(1e-6, 5.0);
         let armijo = 5.0 - ETA_PHI;
         assert_eq!(
-            acceptance(
-                &cur,
-                &point(1.0, armijo - 1e-9),
-                -1.0,
-                1.0,
-                theta_min,
-                theta_max,
-                &[]
-            ),
+            judge(&cur, point(1.0, armijo - 1e-9), -1.0, 1.0, &[]),
             Some(false)
         );
-        assert_eq!(
-            acceptance(
-                &cur,
-                &point(0.0, armijo + 1e-9),
-                -1.0,
-                1.0,
-                theta_min,
-                theta_max,
-                &[]
-            ),
-            None
-        );
+        assert_eq!(judge(&cur, point(0.0, armijo + 1e-9), -1.0, 1.0, &[]), None);
         // Not switching (the step's descent too small for theta = 1e-6 at alpha 1e-3,
         // gd = -1e-3): the sufficient-decrease rule on either measure, augmenting.
         let (gd, alpha): (f64, f64) = (-1e-3, 1e-3);
         assert!(alpha * (-gd).powf(S_PHI) < DELTA * cur.theta.powf(S_THETA));
         let cut = (1.0 - GAMMA_THETA) * cur.theta;
         assert_eq!(
-            acceptance(
-                &cur,
-                &point(cut * (1.0 - 1e-9), 9.0),
-                gd,
-                alpha,
-                theta_min,
-                theta_max,
-                &[]
-            ),
+            judge(&cur, point(cut * (1.0 - 1e-9), 9.0), gd, alpha, &[]),
             Some(true)
         );
-        assert_eq!(
-            acceptance(
-                &cur,
-                &point(cut * (1.0 + 1e-9), 9.0),
-                gd,
-                alpha,
-                theta_min,
-                theta_max,
-                &[]
-            ),
-            None
-        );
+        assert_eq!(judge(&cur, point(cut * (1.0 + 1e-9), 9.0), gd, alpha, &[]), None);
         let drop = cur.phi - GAMMA_PHI * cur.theta;
-        assert_eq!(
-            acceptance(
-                &cur,
-                &point(2e-6, drop - 1e-9),
-                gd,
-                alpha,
-                theta_min,
-                theta_max,
-                &[]
-            ),
-            Some(true)
-        );
+        assert_eq!(judge(&cur, point(2e-6, drop - 1e-9), gd, alpha, &[]), Some(true));
         // Within the rounding allowance of 10 ulps of |φ| above that decrease: accepted.
-        let accept = |phi: f64| acceptance(&cur, &point(2e-6, phi), gd, alpha, theta_min, theta_max, &[]);
-        assert_eq!(accept(drop + 5.0 * f64::EPSILON * cur.phi.abs()), Some(true));
-        assert_eq!(accept(drop + 20.0 * f64::EPSILON * cur.phi.abs()), None);
+        let ulps = |k: f64| drop + k * f64::EPSILON * cur.phi.abs();
+        assert_eq!(judge(&cur, point(2e-6, ulps(5.0)), gd, alpha, &[]), Some(true));
+        assert_eq!(judge(&cur, point(2e-6, ulps(20.0)), gd, alpha, &[]), None);
         // Far from feasibility the switching condition is not enough for Armijo.
         let far = point(1.0, 5.0);
-        assert_eq!(
-            acceptance(&far, &point(0.5, 5.0), -1.0, 1.0, theta_min, theta_max, &[]),
-            Some(true)
-        );
+        assert_eq!(judge(&far, point(0.5, 5.0), -1.0, 1.0, &[]), Some(true));
         // The filter's entry and what it refuses: a point no better on both counts
         // than the entry, which is the current point less its margins.
         let entry = filter_entry(&far);
         assert_eq!(entry, ((1.0 - GAMMA_THETA) * 1.0, 5.0 - GAMMA_PHI * 1.0));
         let filter = [entry];
         let inside = point(entry.0 * (1.0 + 1e-9), entry.1 + 1e-12);
-        assert!(acceptance(&point(2.0, 6.0), &inside, 1.0, 1.0, theta_min, theta_max, &filter).is_none());
+        assert!(judge(&point(2.0, 6.0), inside, 1.0, 1.0, &filter).is_none());
         let beside = point(entry.0 * (1.0 - 1e-9), 7.0);
-        assert!(acceptance(&point(2.0, 6.0), &beside, 1.0, 1.0, theta_min, theta_max, &filter).is_some());
-        assert!(acceptance(&far, &point(2e4, 0.0), -1.0, 1.0, theta_min, theta_max, &[]).is_none());
+        assert!(judge(&point(2.0, 6.0), beside, 1.0, 1.0, &filter).is_some());
+        assert!(judge(&far, point(2e4, 0.0), -1.0, 1.0, &[]).is_none());
     }
 
     /// The line search's smallest step, eq. (23), at the three regimes.
