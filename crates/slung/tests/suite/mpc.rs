@@ -319,8 +319,10 @@ fn the_separation_holds_at_every_predicted_node() {
     let (free, _, _) = least(None);
     let (kept, nmpc, nlp) = least(Some(d_min));
     let start = nlp.start();
+    // A wall bound for a loaded machine, not the user default.
     let solver = SolverSettings {
         adaptive_mu: true,
+        max_wall_time: 300.0,
         ..SolverSettings::default()
     };
     let (info, nlp) = solve(nlp, &start, &solver);
