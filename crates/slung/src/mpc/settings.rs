@@ -44,7 +44,9 @@ pub struct NmpcSettings {
     /// The QP iterations a step with the tension band may take before it is solved
     /// again without the band. Default 15: a solvable band converges in 6-10 at the
     /// default tolerance, while proving a band infeasible takes the interior point 10-30
-    /// iterations of growing multipliers.
+    /// iterations of growing multipliers. Most infeasible bands (a cable going slack at
+    /// the first nodes whatever the rotors do) are named by the QP at once instead
+    /// ([`crate::opt::ocp::QpMethod::Unreachable`]).
     pub band_iterations: usize,
     /// The measurement's latency (s, default 0): each step predicts the state at its
     /// instant from the measurement across the commands already sent. The registry
@@ -114,8 +116,9 @@ pub struct StepTime {
     pub linearize: f64,
     /// The QP solves (s).
     pub qp: f64,
-    /// Interior-point iterations of the QPs (1: the QP's unconstrained answer met every
-    /// bound).
+    /// Iterations of the QPs: the interior point's, or Riccati passes (1: the QP's
+    /// unconstrained answer met every bound; 1 + the active set's passes where only the
+    /// rotor boxes bind).
     pub qp_iterations: usize,
     /// Gauss-Newton iterations taken (at most [`NmpcSettings::iterations`]; fewer when a
     /// step falls below [`NmpcSettings::step_tol`]).

@@ -5,7 +5,7 @@
 
 use faer::Mat;
 use slung::math::SplitMix64;
-use slung::opt::ocp::{OcpQp, OcpSolution, OcpStage, QpSettings, QpStatus, solve_ocp};
+use slung::opt::ocp::{OcpQp, OcpSolution, OcpStage, QpMethod, QpSettings, QpStatus, solve_ocp};
 use slung::opt::{Cone, ConicProgram, SolveStatus, solve_conic};
 
 /// A random stage-structured QP: `n` stages of `nx` states and `nu` inputs, convex cost
@@ -202,7 +202,8 @@ fn an_unconstrained_program_is_one_riccati_solve() {
 
 /// Boxes the unconstrained answer stays inside: that answer (one Riccati pass, every
 /// multiplier zero), equal to the box-free program's to the last bit. Boxes it crosses:
-/// the interior point runs and still matches Clarabel.
+/// the active set takes over and matches Clarabel; with a state bound as well, the
+/// interior point runs and matches it too.
 #[test]
 fn inactive_bounds_cost_one_riccati_pass() {
     let mut free = random_qp(7, 6, 3, 21, 0.0, false);
@@ -213,38 +214,117 @@ fn inactive_bounds_cost_one_riccati_pass() {
         st.upper.clear();
     }
     let unconstrained = solve_ocp(&free, &QpSettings::default());
+    assert_eq!(unconstrained.method, QpMethod::Riccati);
     let largest = unconstrained
         .u
         .iter()
         .flatten()
         .fold(0.0f64, |a, v| a.max(v.abs()));
-    for (scale, shortcut) in [(1.01, true), (0.9, false)] {
-        let boxed = random_qp(7, 6, 3, 21, scale * largest, false);
+    for (scale, state_bound) in [(1.01, false), (0.9, false), (0.9, true)] {
+        let boxed = random_qp(7, 6, 3, 21, scale * largest, state_bound);
         let sol = solve_ocp(&boxed, &QpSettings::default());
         assert_eq!(sol.status, QpStatus::Solved);
         let reference = solve_conic(&stacked(&boxed).0);
         let d = difference(&sol, &reference.x, &stacked(&boxed).1);
         println!(
-            "boxes at {scale} of the largest free input: {} iterations, difference from Clarabel {d:.2e}",
-            sol.iterations
+            "boxes at {scale} of the largest free input, state bound {state_bound}: {:?}, {} iterations, difference from Clarabel {d:.2e}",
+            sol.method, sol.iterations
         );
         assert!(d < 1e-8, "{d}");
-        if shortcut {
-            assert_eq!(sol.iterations, unconstrained.iterations);
-            assert_eq!(sol.u, unconstrained.u);
-            assert!(
-                sol.lambda
-                    .iter()
-                    .all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0))
-            );
-        } else {
-            assert!(
-                sol.iterations > unconstrained.iterations + 2,
-                "{}",
-                sol.iterations
-            );
+        match (scale > 1.0, state_bound) {
+            (true, _) => {
+                assert_eq!(sol.method, QpMethod::Riccati);
+                assert_eq!(sol.iterations, unconstrained.iterations);
+                assert_eq!(sol.u, unconstrained.u);
+                assert!(
+                    sol.lambda
+                        .iter()
+                        .all(|(l, u)| l.iter().chain(u).all(|v| *v == 0.0))
+                );
+            }
+            (false, false) => assert!(matches!(sol.method, QpMethod::ActiveSet { .. })),
+            (false, true) => assert_eq!(sol.method, QpMethod::InteriorPoint),
         }
     }
+}
+
+/// Programs whose rows are input boxes alone, from loose to tight boxes: the active set
+/// answers (no interior point) and matches Clarabel in the solution and the objective;
+/// the interior point on the same programs (a state row added that never binds) agrees
+/// in the inputs and in every multiplier.
+#[test]
+fn box_programs_are_solved_by_the_active_set() {
+    let mut worst = 0.0f64;
+    let mut worst_lambda = 0.0f64;
+    let mut passes = Vec::new();
+    let mut fixed = 0;
+    for seed in 0..60u64 {
+        let (nx, nu, n) = [(4, 2, 11), (6, 3, 21), (12, 4, 16)][seed as usize % 3];
+        let u_box = [0.05, 0.2, 0.5, 1.0][(seed / 3) as usize % 4];
+        let qp = random_qp(100 + seed, nx, nu, n, u_box, false);
+        let sol = solve_ocp(&qp, &QpSettings::default());
+        assert_eq!(sol.status, QpStatus::Solved, "seed {seed}");
+        let (prog, offsets) = stacked(&qp);
+        let reference = solve_conic(&prog);
+        assert_eq!(reference.status, SolveStatus::Solved, "seed {seed}");
+        worst = worst.max(difference(&sol, &reference.x, &offsets));
+        assert!(
+            (sol.objective - reference.objective).abs() <= 1e-8 * (1.0 + reference.objective.abs()),
+            "seed {seed}"
+        );
+        match sol.method {
+            QpMethod::ActiveSet { passes: p } => passes.push(p),
+            QpMethod::Riccati => {}
+            other => panic!("seed {seed}: {other:?}"),
+        }
+        fixed += sol
+            .u
+            .iter()
+            .flatten()
+            .filter(|v| v.abs() >= u_box - 1e-12)
+            .count();
+        let mut with_state_row = qp.clone();
+        for st in &mut with_state_row.stages {
+            let nx = st.q.nrows();
+            let mut cx = Mat::zeros(st.lower.len() + 1, nx);
+            cx.as_mut().subrows_mut(0, st.lower.len()).copy_from(&st.cx);
+            cx[(st.lower.len(), 0)] = 1.0;
+            let mut cu = Mat::zeros(st.lower.len() + 1, st.r.nrows());
+            cu.as_mut().subrows_mut(0, st.lower.len()).copy_from(&st.cu);
+            (st.cx, st.cu) = (cx, cu);
+            st.lower.push(-1e6);
+            st.upper.push(1e6);
+        }
+        let ip = solve_ocp(&with_state_row, &QpSettings::default());
+        let expected = match sol.method {
+            QpMethod::Riccati => QpMethod::Riccati,
+            _ => QpMethod::InteriorPoint,
+        };
+        assert_eq!(ip.method, expected, "seed {seed}");
+        let d: f64 =
+            ip.u.iter()
+                .flatten()
+                .zip(sol.u.iter().flatten())
+                .fold(0.0, |a, (x, y)| a.max((x - y).abs()));
+        assert!(d < 1e-8, "seed {seed}: {d}");
+        for (k, (l, u)) in sol.lambda.iter().enumerate() {
+            for i in 0..l.len() {
+                worst_lambda = worst_lambda.max((l[i] - ip.lambda[k].0[i]).abs());
+                worst_lambda = worst_lambda.max((u[i] - ip.lambda[k].1[i]).abs());
+            }
+        }
+    }
+    passes.sort();
+    println!(
+        "60 box programs: {} by the active set, passes {}..{} (median {}), {fixed} inputs at a bound; largest difference from Clarabel {worst:.2e}, from the interior point's multipliers {worst_lambda:.2e}",
+        passes.len(),
+        passes[0],
+        passes[passes.len() - 1],
+        passes[passes.len() / 2]
+    );
+    assert!(passes.len() >= 50, "{}", passes.len());
+    assert!(worst < 1e-8, "{worst}");
+    assert!(worst_lambda < 1e-7, "{worst_lambda}");
 }
 
 /// A terminal state no input within the boxes can reach: `Infeasible` (Clarabel agrees),
@@ -265,6 +345,61 @@ fn an_unreachable_bound_is_infeasible() {
     );
     assert_eq!(sol.status, QpStatus::Infeasible);
     assert_eq!(reference.status, SolveStatus::Infeasible);
+}
+
+/// A state bound at stage 1 at the edge of what the input boxes can reach: just inside
+/// it the program is solved (by the interior point, as Clarabel solves it); just outside
+/// it is `Infeasible` at once, the row named, without an interior-point iteration
+/// (Clarabel agrees). A zero row whose interval leaves out 0 is named the same way.
+#[test]
+fn a_row_the_boxes_cannot_reach_is_named_at_once() {
+    let base = random_qp(5, 4, 2, 8, 0.2, false);
+    // x_1[0] = (A x0 + b)[0] + B[0, :] u_0, u_0 within +-0.2: its largest value.
+    let (a, b, c) = base.stages[0].dynamics.as_ref().unwrap();
+    let reach = c[0]
+        + (0..4).map(|j| a[(0, j)] * base.x0[j]).sum::<f64>()
+        + (0..2).map(|j| 0.2 * b[(0, j)].abs()).sum::<f64>();
+    for (offset, reachable) in [(-1e-4, true), (1e-4, false)] {
+        let mut qp = base.clone();
+        let st = &mut qp.stages[1];
+        let ng = st.lower.len();
+        let mut cx = Mat::zeros(ng + 1, 4);
+        cx[(ng, 0)] = 1.0;
+        let mut cu = Mat::zeros(ng + 1, 2);
+        cu.as_mut().subrows_mut(0, ng).copy_from(&st.cu);
+        (st.cx, st.cu) = (cx, cu);
+        st.lower.push(reach + offset);
+        st.upper.push(f64::INFINITY);
+        let sol = solve_ocp(&qp, &QpSettings::default());
+        let reference = solve_conic(&stacked(&qp).0);
+        println!(
+            "bound {offset:+e} from the reach: {:?} by {:?}, {} iterations; Clarabel {:?}",
+            sol.status, sol.method, sol.iterations, reference.status
+        );
+        if reachable {
+            assert_eq!(sol.status, QpStatus::Solved);
+            assert_eq!(sol.method, QpMethod::InteriorPoint);
+            assert_eq!(reference.status, SolveStatus::Solved);
+            assert!(difference(&sol, &reference.x, &stacked(&qp).1) < 1e-6);
+        } else {
+            assert_eq!(sol.status, QpStatus::Infeasible);
+            assert_eq!(sol.method, QpMethod::Unreachable { stage: 1, row: ng });
+            assert_eq!(sol.iterations, 1);
+            assert_eq!(reference.status, SolveStatus::Infeasible);
+        }
+    }
+    let mut qp = base.clone();
+    let st = &mut qp.stages[6];
+    let ng = st.lower.len();
+    st.cx = Mat::zeros(ng + 1, 4);
+    let mut cu = Mat::zeros(ng + 1, 2);
+    cu.as_mut().subrows_mut(0, ng).copy_from(&st.cu);
+    st.cu = cu;
+    st.lower.push(0.5);
+    st.upper.push(1.0);
+    let sol = solve_ocp(&qp, &QpSettings::default());
+    assert_eq!(sol.status, QpStatus::Infeasible);
+    assert_eq!(sol.method, QpMethod::Unreachable { stage: 6, row: ng });
 }
 
 /// Degenerate programs: every input box given twice (dependent constraints), and no

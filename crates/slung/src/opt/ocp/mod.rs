@@ -20,11 +20,17 @@
 //!
 //! First, a program with rows is solved without them (one Riccati pass); when that
 //! answer meets every row it is the solution, every multiplier zero, and the interior
-//! point does not run.
+//! point does not run. When it does not, and every row bounds one input (an NMPC's
+//! rotor boxes), a primal-dual active set takes over from it ([`active`]): a few
+//! Riccati passes with the active inputs fixed, its answer accepted only when it passes
+//! the interior point's own KKT test. The interior point runs when neither applies.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
 use faer::{Accum, Mat, MatRef, Par};
+
+mod active;
+mod reach;
 
 /// One stage of the program (the last has `nu = 0` and no dynamics).
 #[derive(Clone, Debug)]
@@ -108,6 +114,31 @@ pub enum QpStatus {
     BadInput(String),
 }
 
+/// How a solve found its answer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpMethod {
+    /// One Riccati pass: the program has no rows, or its answer subject to the dynamics
+    /// alone meets them (every multiplier zero).
+    Riccati,
+    /// Primal-dual active-set passes (every row bounds one input), each one Riccati pass
+    /// with the active inputs fixed at their bounds, after the unconstrained pass.
+    ActiveSet {
+        /// The passes with inputs fixed.
+        passes: usize,
+    },
+    /// The interior point.
+    InteriorPoint,
+    /// None: a row at `stage` no inputs within their boxes can reach from `x_0`, every
+    /// other row ignored, so the program is [`QpStatus::Infeasible`] (the answer is the
+    /// unconstrained one).
+    Unreachable {
+        /// The stage.
+        stage: usize,
+        /// The row.
+        row: usize,
+    },
+}
+
 /// Settings of [`solve_ocp`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QpSettings {
@@ -142,8 +173,10 @@ pub struct OcpSolution {
     pub lambda: Vec<(Vec<f64>, Vec<f64>)>,
     /// The objective.
     pub objective: f64,
-    /// Iterations taken.
+    /// Iterations taken: the interior point's, or the Riccati passes of the others.
     pub iterations: usize,
+    /// How the answer was found.
+    pub method: QpMethod,
     /// Largest residual of stationarity, of the equalities and of the bounds, and the
     /// average complementarity, at the end.
     pub residuals: [f64; 4],
@@ -508,15 +541,12 @@ struct Residuals {
     upper: Vec<Vec<f64>>,
 }
 
-/// The program's minimiser subject to the dynamics alone (one Riccati pass), if it meets
-/// every row: it is then the program's solution, every multiplier zero (the KKT
-/// conditions hold with no side active). Near a held reference, where no bound is
-/// reached, this is most of an NMPC's QPs; otherwise it costs one extra factorisation.
-/// The rows are moved out of `qp` for the pass and back, nothing copied.
-fn unconstrained_if_feasible(qp: &mut OcpQp, settings: &QpSettings) -> Option<OcpSolution> {
-    type Rows = (Mat<f64>, Mat<f64>, Vec<f64>, Vec<f64>);
-    let rows: Vec<Rows> = qp
-        .stages
+/// A stage's rows: `Cx`, `Cu`, lower and upper sides.
+type Rows = (Mat<f64>, Mat<f64>, Vec<f64>, Vec<f64>);
+
+/// Moves every stage's rows out of `qp` (nothing copied).
+fn take_rows(qp: &mut OcpQp) -> Vec<Rows> {
+    qp.stages
         .iter_mut()
         .map(|s| {
             let (nx, nu) = (s.nx(), s.nu());
@@ -527,32 +557,66 @@ fn unconstrained_if_feasible(qp: &mut OcpQp, settings: &QpSettings) -> Option<Oc
                 std::mem::take(&mut s.upper),
             )
         })
-        .collect();
-    let mut sol = solve_interior(qp, settings);
+        .collect()
+}
+
+/// Puts the rows of [`take_rows`] back.
+fn put_rows(qp: &mut OcpQp, rows: Vec<Rows>) {
     for (s, (cx, cu, lower, upper)) in qp.stages.iter_mut().zip(rows) {
         (s.cx, s.cu, s.lower, s.upper) = (cx, cu, lower, upper);
     }
-    if sol.status != QpStatus::Solved {
-        return None;
-    }
-    for (k, s) in qp.stages.iter().enumerate() {
+}
+
+/// Whether `sol` meets every row of `qp`.
+fn meets_rows(qp: &OcpQp, sol: &OcpSolution) -> bool {
+    qp.stages.iter().enumerate().all(|(k, s)| {
         let mut g = vec![0.0; s.ng()];
         gemv(&mut g, &s.cx, &sol.x[k], false);
         gemv(&mut g, &s.cu, sol.u.get(k).map_or(&[], |u| u), true);
-        let inside = g
-            .iter()
+        g.iter()
             .zip(s.lower.iter().zip(&s.upper))
-            .all(|(g, (lo, hi))| lo <= g && g <= hi);
-        if !inside {
-            return None;
-        }
+            .all(|(g, (lo, hi))| lo <= g && g <= hi)
+    })
+}
+
+/// The answers that take no interior point, tried in turn with the rows moved out of
+/// `qp` and back (nothing copied), from the program's minimiser subject to the dynamics
+/// alone (one Riccati pass):
+/// - if it meets every row, it is the solution, every multiplier zero (the KKT
+///   conditions hold with no side active). Near a held reference, where no bound is
+///   reached, this is most of an NMPC's QPs; otherwise it costs one extra factorisation;
+/// - when every row bounds one input, the active-set passes of [`active`] from it;
+/// - otherwise, a row no inputs within their boxes can reach ([`reach`]) makes the
+///   program infeasible at once.
+fn before_interior_point(qp: &mut OcpQp, settings: &QpSettings) -> Option<OcpSolution> {
+    let pat: Vec<Pattern> = qp.stages.iter().map(Pattern::of).collect();
+    let boxes = active::Boxes::of(qp, &pat)?;
+    let rows = take_rows(qp);
+    let mut sol = solve_interior(qp, settings);
+    put_rows(qp, rows);
+    if sol.status != QpStatus::Solved {
+        return None;
     }
     sol.lambda = qp
         .stages
         .iter()
         .map(|s| (vec![0.0; s.ng()], vec![0.0; s.ng()]))
         .collect();
-    Some(sol)
+    if meets_rows(qp, &sol) {
+        return Some(sol);
+    }
+    if boxes.complete {
+        let mut rows = take_rows(qp);
+        let out = active::solve(qp, &mut rows, settings, &boxes, &sol);
+        put_rows(qp, rows);
+        return out;
+    }
+    if let Some((stage, row)) = reach::unreachable_row(qp, &pat, &boxes) {
+        sol.status = QpStatus::Infeasible;
+        sol.method = QpMethod::Unreachable { stage, row };
+        return Some(sol);
+    }
+    None
 }
 
 /// Solves the program. Never panics on bad input: sizes that do not fit give
@@ -567,11 +631,12 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
 }
 
 /// [`solve_ocp`] on a program it may take apart and put back together (its rows moved out
-/// for the unconstrained pass, then restored): no copy. `qp` is unchanged on return.
+/// for the passes without the interior point, then restored): no copy. `qp` is unchanged
+/// on return.
 pub fn solve_ocp_in_place(qp: &mut OcpQp, settings: &QpSettings) -> OcpSolution {
     if check(qp).is_ok()
         && qp.stages.iter().any(|s| s.ng() > 0)
-        && let Some(sol) = unconstrained_if_feasible(qp, settings)
+        && let Some(sol) = before_interior_point(qp, settings)
     {
         return sol;
     }
@@ -969,6 +1034,7 @@ fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         lambda: Vec::new(),
         objective: f64::NAN,
         iterations: 0,
+        method: QpMethod::InteriorPoint,
         residuals: [f64::NAN; 4],
     };
     if let Err(e) = check(qp) {
@@ -1076,6 +1142,11 @@ fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
         lambda: sides.into_iter().map(|d| (d.l_l, d.l_u)).collect(),
         objective,
         iterations,
+        method: if scales.sides == 0 {
+            QpMethod::Riccati
+        } else {
+            QpMethod::InteriorPoint
+        },
         residuals,
     }
 }
