@@ -21,7 +21,7 @@
 //! First, a program with rows is solved without them (one Riccati pass); when that
 //! answer meets every row it is the solution, every multiplier zero, and the interior
 //! point does not run. When it does not, and every row bounds one input (an NMPC's
-//! rotor boxes), a primal-dual active set takes over from it ([`active`]): a few
+//! rotor boxes), a primal-dual active set takes over from it (`ocp::active`): a few
 //! Riccati passes with the active inputs fixed, its answer accepted only when it passes
 //! the interior point's own KKT test. The interior point runs when neither applies.
 
