@@ -356,10 +356,19 @@ fn a_row_the_boxes_cannot_reach_is_named_at_once() {
     let base = random_qp(5, 4, 2, 8, 0.2, false);
     // x_1[0] = (A x0 + b)[0] + B[0, :] u_0, u_0 within +-0.2: its largest value.
     let (a, b, c) = base.stages[0].dynamics.as_ref().unwrap();
-    let reach = c[0]
-        + (0..4).map(|j| a[(0, j)] * base.x0[j]).sum::<f64>()
-        + (0..2).map(|j| 0.2 * b[(0, j)].abs()).sum::<f64>();
-    for (offset, reachable) in [(-1e-4, true), (1e-4, false)] {
+    let centre = c[0] + (0..4).map(|j| a[(0, j)] * base.x0[j]).sum::<f64>();
+    let spread = (0..2).map(|j| 0.2 * b[(0, j)].abs()).sum::<f64>();
+    // (side, offset beyond the reach's edge, reachable): a lower bound above the
+    // largest value, an upper bound below the smallest; within the rounding margin
+    // (1e-9 relative) never named.
+    let cases = [
+        ("lower", -1e-4, true),
+        ("lower", 1e-4, false),
+        ("upper", -1e-4, true),
+        ("upper", 1e-4, false),
+        ("lower", 1e-11, true),
+    ];
+    for (side, offset, reachable) in cases {
         let mut qp = base.clone();
         let st = &mut qp.stages[1];
         let ng = st.lower.len();
@@ -368,12 +377,22 @@ fn a_row_the_boxes_cannot_reach_is_named_at_once() {
         let mut cu = Mat::zeros(ng + 1, 2);
         cu.as_mut().subrows_mut(0, ng).copy_from(&st.cu);
         (st.cx, st.cu) = (cx, cu);
-        st.lower.push(reach + offset);
-        st.upper.push(f64::INFINITY);
+        if side == "lower" {
+            st.lower.push(centre + spread + offset);
+            st.upper.push(f64::INFINITY);
+        } else {
+            st.lower.push(f64::NEG_INFINITY);
+            st.upper.push(centre - spread - offset);
+        }
         let sol = solve_ocp(&qp, &QpSettings::default());
+        if offset.abs() < 1e-9 {
+            // At the edge to rounding: left to the interior point.
+            assert_ne!(sol.method, QpMethod::Unreachable { stage: 1, row: ng });
+            continue;
+        }
         let reference = solve_conic(&stacked(&qp).0);
         println!(
-            "bound {offset:+e} from the reach: {:?} by {:?}, {} iterations; Clarabel {:?}",
+            "{side} bound {offset:+e} beyond the reach: {:?} by {:?}, {} iterations; Clarabel {:?}",
             sol.status, sol.method, sol.iterations, reference.status
         );
         if reachable {
