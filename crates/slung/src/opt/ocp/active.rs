@@ -196,15 +196,41 @@ fn input_gradient(qp: &OcpQp, sol: &OcpSolution, k: usize) -> Vec<f64> {
 }
 
 /// The active-set solve from the unconstrained answer `free` (which breaks some row),
-/// with `qp`'s rows moved out into `rows` for the passes. `None` when it did not reach a
-/// set that passes the KKT test within [`MAX_PASSES`].
+/// `pat` the rows' pattern. The rows are moved out of `qp` for the passes and back.
+/// `None` when it did not reach a set that passes the KKT test within [`MAX_PASSES`].
 pub(super) fn solve(
     qp: &mut OcpQp,
-    rows: &mut Vec<super::Rows>,
+    pat: &[Pattern],
     settings: &QpSettings,
     boxes: &Boxes,
     free: &OcpSolution,
 ) -> Option<OcpSolution> {
+    let rows = super::take_rows(qp);
+    let found = passes(qp, settings, boxes, free);
+    super::put_rows(qp, rows);
+    let Settled {
+        sol,
+        set,
+        mult,
+        passes,
+    } = found?;
+    let lambda = multipliers(qp, boxes, &set, &mult);
+    let mut u = sol.u;
+    u.push(Vec::new());
+    kkt_checked(qp, pat, settings, (sol.x, u, sol.pi), lambda, passes)
+}
+
+/// Where the passes stopped: the last pass's answer, the set, its fixed inputs'
+/// multipliers and the passes taken.
+struct Settled {
+    sol: OcpSolution,
+    set: Vec<Vec<At>>,
+    mult: Vec<Vec<f64>>,
+    passes: usize,
+}
+
+/// The passes (`qp` without its rows) until the set stays.
+fn passes(qp: &mut OcpQp, settings: &QpSettings, boxes: &Boxes, free: &OcpSolution) -> Option<Settled> {
     let n = qp.stages.len();
     let tol_of = |b: f64| 1e-12 * (1.0 + b.abs());
     // The first set: the unconstrained answer's inputs beyond a bound.
@@ -259,33 +285,27 @@ pub(super) fn solve(
             mult.push(m);
         }
         if !changed {
-            super::put_rows(qp, std::mem::take(rows));
-            let out = accept(qp, settings, boxes, &set, &mult, sol, pass);
-            *rows = super::take_rows(qp);
-            return out;
+            return Some(Settled {
+                sol,
+                set,
+                mult,
+                passes: pass,
+            });
         }
     }
     None
 }
 
-/// The box path's answer with its rows' multipliers, if it passes the KKT test.
-fn accept(
-    qp: &OcpQp,
-    settings: &QpSettings,
-    boxes: &Boxes,
-    set: &[Vec<At>],
-    mult: &[Vec<f64>],
-    sol: OcpSolution,
-    passes: usize,
-) -> Option<OcpSolution> {
-    let st = &qp.stages;
-    let n = st.len();
-    let mut lambda: Vec<(Vec<f64>, Vec<f64>)> = st
+/// The rows' multipliers `(lower, upper)` of the fixed inputs' multipliers `mult`
+/// (each on the row that gives its bound, divided by the row's coefficient).
+fn multipliers(qp: &OcpQp, boxes: &Boxes, set: &[Vec<At>], mult: &[Vec<f64>]) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut lambda: Vec<(Vec<f64>, Vec<f64>)> = qp
+        .stages
         .iter()
         .map(|s| (vec![0.0; s.ng()], vec![0.0; s.ng()]))
         .collect();
-    for k in 0..n - 1 {
-        for (j, at) in set[k].iter().enumerate() {
+    for (k, set_k) in set.iter().enumerate() {
+        for (j, at) in set_k.iter().enumerate() {
             let bound = match at {
                 At::Free => continue,
                 At::Lower => boxes.lo[k][j],
@@ -300,9 +320,7 @@ fn accept(
             }
         }
     }
-    let mut u = sol.u;
-    u.push(Vec::new());
-    kkt_checked(qp, settings, (sol.x, u, sol.pi), lambda, passes)
+    lambda
 }
 
 /// States, inputs (the last stage's empty) and dynamics multipliers.
@@ -312,6 +330,7 @@ type Primal = (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>);
 /// point's KKT test on the whole program.
 fn kkt_checked(
     qp: &OcpQp,
+    pat: &[Pattern],
     settings: &QpSettings,
     (x, u, pi): Primal,
     lambda: Vec<(Vec<f64>, Vec<f64>)>,
@@ -319,7 +338,6 @@ fn kkt_checked(
 ) -> Option<OcpSolution> {
     let st = &qp.stages;
     let n = st.len();
-    let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
     let mut sides = Vec::with_capacity(n);
     for (k, (l_l, l_u)) in lambda.into_iter().enumerate() {
         let s = &st[k];
@@ -346,7 +364,7 @@ fn kkt_checked(
     let iterate = Iterate { x, u, pi, sides };
     let mut res = Residuals::zeros(st);
     let (mut g, mut w) = (Vec::new(), Vec::new());
-    iterate.residuals(st, &pat, &mut res, &mut g, &mut w);
+    iterate.residuals(st, pat, &mut res, &mut g, &mut w);
     let [stat, stat_scaled, dynr, bnd] = res.norms(st);
     let scales = Scales::of(qp);
     // Complementary by construction: an active side's slack is zero, an inactive side's

@@ -23,7 +23,9 @@
 //! point does not run. When it does not, and every row bounds one input (an NMPC's
 //! rotor boxes), a primal-dual active set takes over from it (`ocp::active`): a few
 //! Riccati passes with the active inputs fixed, its answer accepted only when it passes
-//! the interior point's own KKT test. The interior point runs when neither applies.
+//! the interior point's own KKT test. Otherwise a row no inputs within their boxes can
+//! reach from `x_0` (`ocp::reach`) makes the program infeasible at once; the interior
+//! point runs when none of these applies.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
@@ -567,12 +569,11 @@ fn put_rows(qp: &mut OcpQp, rows: Vec<Rows>) {
     }
 }
 
-/// Whether `sol` meets every row of `qp`.
-fn meets_rows(qp: &OcpQp, sol: &OcpSolution) -> bool {
+/// Whether `sol` meets every row of `qp` (`pat` the rows' pattern).
+fn meets_rows(qp: &OcpQp, pat: &[Pattern], sol: &OcpSolution) -> bool {
     qp.stages.iter().enumerate().all(|(k, s)| {
         let mut g = vec![0.0; s.ng()];
-        gemv(&mut g, &s.cx, &sol.x[k], false);
-        gemv(&mut g, &s.cu, sol.u.get(k).map_or(&[], |u| u), true);
+        rows_at(s, &pat[k], &sol.x[k], sol.u.get(k).map_or(&[], |u| u), &mut g);
         g.iter()
             .zip(s.lower.iter().zip(&s.upper))
             .all(|(g, (lo, hi))| lo <= g && g <= hi)
@@ -602,14 +603,11 @@ fn before_interior_point(qp: &mut OcpQp, settings: &QpSettings) -> Option<OcpSol
         .iter()
         .map(|s| (vec![0.0; s.ng()], vec![0.0; s.ng()]))
         .collect();
-    if meets_rows(qp, &sol) {
+    if meets_rows(qp, &pat, &sol) {
         return Some(sol);
     }
     if boxes.complete {
-        let mut rows = take_rows(qp);
-        let out = active::solve(qp, &mut rows, settings, &boxes, &sol);
-        put_rows(qp, rows);
-        return out;
+        return active::solve(qp, &pat, settings, &boxes, &sol);
     }
     if let Some((stage, row)) = reach::unreachable_row(qp, &pat, &boxes) {
         sol.status = QpStatus::Infeasible;
