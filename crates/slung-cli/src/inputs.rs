@@ -299,7 +299,7 @@ pub struct DesignArgs {
     /// With --controller geometric: its gains, a `[geometric]` TOML table (keys
     /// load_frequency, load_damping, quad_frequency, quad_damping, attitude_frequency,
     /// attitude_damping, yaw_frequency, min_tension, max_tension, load_integral,
-    /// integral_zone); absent keys are the
+    /// integral_zone, observer); absent keys are the
     /// gains designed for the flight conditions' loop (the defaults without them).
     #[arg(long)]
     pub gains: Option<InFile>,

@@ -24,6 +24,15 @@
 //! measurement (it warm-starts from its previous step): it is refused, to be checked by
 //! simulation.
 //!
+//! The geometric cascade's disturbance observer
+//! ([`crate::control::geometric::GeometricGains::observer`]) predicts each measurement
+//! with the model the check linearises, so about the equilibrium its estimate's error
+//! moves on its own, `d ← (I - α (Γ_d)_v / h) d` (`α = h / (T + h)`, `Γ_d` the zero-order
+//! hold of the plant with `d` added to the velocities): its modes are apart from the
+//! loop's, and their radius (about `T / (T + h)`) counts in the loop's. The margins are
+//! the loop's without the observer: an extra delay or a gain it does not model couples it
+//! in.
+//!
 //! The margins are found on the same matrices: the largest extra delay the loop
 //! tolerates (the delay doubled from 0.5 ms until the loop breaks, then bisected), the
 //! lowest control rate (the design made again at each rate, bisected on a log scale
@@ -90,6 +99,10 @@ pub struct LoopCheck {
     /// The gains on the command's deviation from the equilibrium's between which the
     /// loop holds (1 inside when stable); `None` when unstable or not asked.
     pub gain_margin: Option<[f64; 2]>,
+    /// The geometric cascade's disturbance observer, when it has one: the spectral radius
+    /// of its own modes (see the module documentation), counted in
+    /// [`LoopCheck::spectral_radius`].
+    pub observer_radius: Option<f64>,
 }
 
 /// A mode of the closed loop.
@@ -157,6 +170,12 @@ impl std::fmt::Display for LoopCheck {
                 f,
                 "\n  gain margin on the thrust commands: x{lo:.3} .. x{hi:.3}{}",
                 if hi >= MAX_GAIN { " (or more)" } else { "" }
+            )?;
+        }
+        if let Some(r) = self.observer_radius {
+            write!(
+                f,
+                "\n  disturbance observer: radius {r:.6} (its modes apart from the loop's; the margins are the loop's without it)"
             )?;
         }
         Ok(())
@@ -278,7 +297,22 @@ pub fn check_loop(
         dominant(&m, cont, rate, &plant, lay)
     };
     let rate = flight.control_rate;
-    let (radius, mode) = at(&law, rate, flight.latency, 1.0);
+    let (mut radius, mut mode) = at(&law, rate, flight.latency, 1.0);
+    let observer_radius = match (made.geometric().and_then(|c| c.gains().observer), rate) {
+        (Some(td), Some(r)) => {
+            let o = observer_radius(&plant, team, td, 1.0 / r);
+            if o > radius {
+                radius = o;
+                mode = Mode {
+                    radius: o,
+                    frequency: 0.0,
+                    blocks: vec![("disturbance observer".into(), 1.0)],
+                };
+            }
+            Some(o)
+        }
+        _ => None,
+    };
     let stable = radius < 1.0 - 1e-9;
     let holds = |r: f64| r < 1.0 - 1e-9;
     let margins = margins && stable;
@@ -342,6 +376,44 @@ pub fn check_loop(
         extra_delay,
         min_rate,
         gain_margin,
+        observer_radius,
+    })
+}
+
+/// The spectral radius of a disturbance observer's own modes (time constant `td`, period
+/// `h`): with the plant the model it predicts with, each measurement's velocity residual
+/// is minus what the estimate `d` itself moved the prediction, `-(Γ_d d)_v / h` (`Γ_d` the
+/// zero-order hold of the plant with `d` added to every body's velocity), so
+/// `d ← (I - h / (td + h) (Γ_d)_v / h) d`, whatever the commands.
+fn observer_radius(plant: &Plant, team: &Team, td: f64, h: f64) -> f64 {
+    let lay = team.layout();
+    let n = team.n();
+    let load_v = lay.load_error().start + lay.load_error_len() / 2;
+    let rows: Vec<usize> = (0..=n)
+        .flat_map(|b| {
+            let start = if b < n {
+                lay.quad_error(b).start + 6
+            } else {
+                load_v
+            };
+            start..start + 3
+        })
+        .collect();
+    let mut bd = Mat::<f64>::zeros(plant.dim(), rows.len());
+    for (c, &r) in rows.iter().enumerate() {
+        bd[(r, c)] = 1.0;
+    }
+    let (_, gd) = zoh(plant.a.as_ref(), bd.as_ref(), h);
+    let alpha = h / (td + h);
+    let k = rows.len();
+    let mut m = Mat::<f64>::identity(k, k);
+    for (i, &r) in rows.iter().enumerate() {
+        for j in 0..k {
+            m[(i, j)] -= alpha / h * gd[(r, j)];
+        }
+    }
+    m.eigen().map_or(f64::INFINITY, |e| {
+        e.S().column_vector().iter().map(|z| z.norm()).fold(0.0, f64::max)
     })
 }
 

@@ -281,7 +281,12 @@ enum Inner {
     TimeVarying(Box<TimeVaryingLqr>),
     Discrete(Box<DiscreteLqr>, f64),
     DiscreteTv(Box<DiscreteTvlqr>, f64),
-    Geometric(Arc<dyn Trajectory + Send + Sync>, GeometricGains),
+    /// The reference, the gains, and the loop's latency and motor lag (its observer's model).
+    Geometric(
+        Arc<dyn Trajectory + Send + Sync>,
+        GeometricGains,
+        (f64, Option<f64>),
+    ),
     Nmpc(Arc<dyn Trajectory + Send + Sync>, Box<NmpcSettings>),
     Decoupled(Arc<dyn Trajectory + Send + Sync>, GeometricGains),
 }
@@ -332,8 +337,9 @@ impl Design {
     /// [`GeometricController::law`]).
     pub fn geometric(&self) -> Option<GeometricController> {
         match &self.inner {
-            Inner::Geometric(r, gains) => Some(
+            Inner::Geometric(r, gains, (latency, motor)) => Some(
                 GeometricController::new(&self.team, r.clone(), *gains)
+                    .and_then(|c| c.in_loop(*latency, *motor))
                     .expect("checked when it was designed"),
             ),
             _ => None,
@@ -356,8 +362,10 @@ impl Design {
             Inner::TimeVarying(d) => Box::new(TvlqrController::new(d, team)),
             Inner::Discrete(d, latency) => Box::new(DiscreteLqrController::new(d, team, *latency)),
             Inner::DiscreteTv(d, latency) => Box::new(DiscreteTvlqrController::new(d, team, *latency)),
-            Inner::Geometric(r, gains) => Box::new(
-                GeometricController::new(team, r.clone(), *gains).expect("checked when it was designed"),
+            Inner::Geometric(r, gains, (latency, motor)) => Box::new(
+                GeometricController::new(team, r.clone(), *gains)
+                    .and_then(|c| c.in_loop(*latency, *motor))
+                    .expect("checked when it was designed"),
             ),
             Inner::Decoupled(r, gains) => Box::new(
                 DecoupledController::new(team, r.clone(), *gains).expect("checked when it was designed"),
@@ -553,20 +561,28 @@ pub fn design(
                     "load_integral needs the flight's control_rate: the integral is summed at each control instant; give one, or load_integral = 0".into(),
                 ));
             }
+            if gains.observer.is_some() && rate.is_none() {
+                return Err(refuse(
+                    "the geometric observer needs the flight's control_rate: it compares each measurement with the model's prediction from the last; give one, or leave observer out".into(),
+                ));
+            }
+            let in_loop = settings
+                .flight
+                .as_ref()
+                .map_or((0.0, None), |f| (f.latency, f.motor_time_constant));
             GeometricController::new(team, reference.trajectory.clone(), gains)
+                .and_then(|c| c.in_loop(in_loop.0, in_loop.1))
                 .map_err(|e| refuse(e.to_string()))?;
             note = Some(
                 "geometric cascade: load PD, cable-force allocation (least change within the tension bounds), SE(3) attitude law"
                     .into(),
             );
-            Inner::Geometric(reference.trajectory.clone(), gains)
+            Inner::Geometric(reference.trajectory.clone(), gains, in_loop)
         }
         (K::Nmpc, _) => {
             // It predicts across the loop it flies in.
             let mut s = settings.nmpc.clone().unwrap_or_default();
-            if let Some(f) = &settings.flight
-                && std::env::var("NOPRED").is_err()
-            {
+            if let Some(f) = &settings.flight {
                 s.latency = f.latency;
                 s.motor_time_constant = f.motor_time_constant;
             }

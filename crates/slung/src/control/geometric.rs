@@ -30,7 +30,7 @@
 //! ```
 
 use super::Controller;
-use super::loopmodel::LoadIntegral;
+use super::loopmodel::{LoadIntegral, LoopModel, LoopModelError};
 use crate::dynamics::Layout;
 use crate::math::{cross, dot, norm, quat_to_matrix, rotation_from_z_yaw, scale, sub};
 use crate::model::Team;
@@ -84,6 +84,11 @@ pub struct GeometricGains {
     /// The integral grows only while the load is within this distance of its reference
     /// (m, default 0.5), so that a catch from slack cables does not wind it up.
     pub integral_zone: f64,
+    /// A disturbance observer of this time constant (s, default none): the accelerations
+    /// the model misses on every body (wind, drag), estimated as the NMPC's observer
+    /// estimates them ([`super::loopmodel::LoopModel`]), are cancelled by the load's and
+    /// each quadrotor's force. A sampled loop: it needs the flight's `control_rate`.
+    pub observer: Option<f64>,
 }
 
 impl Default for GeometricGains {
@@ -100,6 +105,7 @@ impl Default for GeometricGains {
             max_tension: None,
             load_integral: 0.0,
             integral_zone: 0.5,
+            observer: None,
         }
     }
 }
@@ -138,6 +144,7 @@ impl GeometricGains {
             max_tension: Option<f64>,
             load_integral: Option<f64>,
             integral_zone: Option<f64>,
+            observer: Option<f64>,
         }
         let p = toml::from_str::<File>(text)
             .map(|f| f.geometric)
@@ -154,6 +161,7 @@ impl GeometricGains {
             max_tension: p.max_tension.or(base.max_tension),
             load_integral: p.load_integral.unwrap_or(base.load_integral),
             integral_zone: p.integral_zone.unwrap_or(base.integral_zone),
+            observer: p.observer.or(base.observer),
         })
     }
 
@@ -410,6 +418,8 @@ pub struct GeometricController {
     calls: Cell<u64>,
     /// The load's integral `ξ`, summed at the control instants.
     integral: RefCell<LoadIntegral>,
+    /// The disturbance observer, with the loop it models (see [`GeometricController::in_loop`]).
+    observer: Option<RefCell<LoopModel>>,
 }
 
 impl std::fmt::Debug for GeometricController {
@@ -471,6 +481,15 @@ fn check_loop_gains(gains: &GeometricGains) -> Result<(), GeometricError> {
             field: "load_integral",
             value: li,
             rule: "must be below 2 load_damping load_frequency, where the load loop stops being stable",
+        });
+    }
+    if let Some(td) = gains.observer
+        && !(td.is_finite() && td > 0.0 && td <= 100.0)
+    {
+        return Err(GeometricError::Gain {
+            field: "observer",
+            value: td,
+            rule: "give a time constant above 0 and at most 100 s, or leave it out for no observer",
         });
     }
     if !(gains.integral_zone.is_finite() && gains.integral_zone > 0.0) {
@@ -594,7 +613,21 @@ impl GeometricController {
             fallbacks: Cell::new(0),
             calls: Cell::new(0),
             integral: RefCell::new(LoadIntegral::default()),
+            observer: None,
         })
+    }
+
+    /// The cascade in a loop of `latency` (s) and motors of time constant `motor` (s,
+    /// none: ideal rotors): what its disturbance observer models the measurements with.
+    /// Without [`GeometricGains::observer`] it changes nothing.
+    pub fn in_loop(mut self, latency: f64, motor: Option<f64>) -> Result<Self, GeometricError> {
+        if let Some(td) = self.gains.observer {
+            let m = LoopModel::new(&self.team, latency, motor, Some(td)).map_err(
+                |LoopModelError::Setting { field, value, rule }| GeometricError::Gain { field, value, rule },
+            )?;
+            self.observer = Some(RefCell::new(m));
+        }
+        Ok(self)
     }
 
     /// Its gains.
@@ -617,6 +650,13 @@ impl GeometricController {
     /// The law with the load's integral at `xi` (m s), the controller's state left as
     /// it is: what [`Controller::control`] does after summing the integral.
     pub fn law(&self, t: f64, x: &[f64], xi: [f64; 3], u: &mut [f64]) {
+        self.law_disturbed(t, x, xi, None, u);
+    }
+
+    /// [`GeometricController::law`] cancelling the accelerations `d` (m/s^2, world
+    /// frame: every quadrotor's, then the load's, as
+    /// [`LoopModel::disturbance`]).
+    fn law_disturbed(&self, t: f64, x: &[f64], xi: [f64; 3], d: Option<&[f64]>, u: &mut [f64]) {
         let lay = self.layout;
         let team = &self.team;
         let g = team.gravity();
@@ -652,8 +692,11 @@ impl GeometricController {
             .fold([0.0; 3], |a, m| [a[0] + m[0], a[1] + m[1], a[2] + m[2]]);
         let el: [f64; 3] = std::array::from_fn(|j| xl[j] - xl_ref[j] + self.gains.load_integral * xi[j]);
         let evl = sub(vl, vl_ref);
-        let force: [f64; 3] =
-            std::array::from_fn(|j| sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j]);
+        let push = |b: usize| -> [f64; 3] { d.map_or([0.0; 3], |d| [d[3 * b], d[3 * b + 1], d[3 * b + 2]]) };
+        let dl = push(n);
+        let force: [f64; 3] = std::array::from_fn(|j| {
+            sum_ref[j] - ml * wl * wl * el[j] - 2.0 * zl * ml * wl * evl[j] - ml * dl[j]
+        });
         // A rigid load's attitude: the reference's torque, corrected by the geometric
         // law on SO(3) at the load's frequency, made by the cables' lever arms.
         let (mu, feasible) = match (team.rigid_body(), lay.load_quaternion(), lay.load_rate()) {
@@ -718,7 +761,7 @@ impl GeometricController {
             let cable_ff = mu[i];
             // The quadrotor accelerates with the load's desired acceleration (taut).
             let al_ref = v3(dx_ref, lay.load_velocity());
-            let al_des: [f64; 3] = std::array::from_fn(|j| force[j] / ml - g * e3[j]);
+            let al_des: [f64; 3] = std::array::from_fn(|j| force[j] / ml - g * e3[j] + dl[j]);
             let ad: [f64; 3] = {
                 let a = v3(dx_ref, lay.quad_velocity(i));
                 if use_ref {
@@ -730,8 +773,11 @@ impl GeometricController {
             let m = quad.mass;
             let ex = sub(xi, xd);
             let ev = sub(vi, vd);
+            let di = push(i);
             let f_des: [f64; 3] = std::array::from_fn(|j| {
-                m * (ad[j] + g * e3[j]) + cable_ff[j] - m * wq * wq * ex[j] - 2.0 * zq * m * wq * ev[j]
+                m * (ad[j] + g * e3[j] - di[j]) + cable_ff[j]
+                    - m * wq * wq * ex[j]
+                    - 2.0 * zq * m * wq * ev[j]
             });
             u[lay.quad_input(i)].copy_from_slice(&se3_rotors(team, i, x, x_ref, f_des, &self.gains));
         }
@@ -750,7 +796,15 @@ impl Controller for GeometricController {
         } else {
             [0.0; 3]
         };
-        self.law(t, x, xi, u);
+        match &self.observer {
+            Some(m) => {
+                let mut m = m.borrow_mut();
+                m.measured(t, x);
+                self.law_disturbed(t, x, xi, Some(m.disturbance()), u);
+                m.sent(t, u);
+            }
+            None => self.law(t, x, xi, u),
+        }
     }
     fn name(&self) -> String {
         "geometric".into()

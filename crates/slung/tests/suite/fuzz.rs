@@ -455,13 +455,20 @@ fn gains_files_give_a_controller_or_a_clean_error() {
         ("yaw_frequency", 4.0),
         ("min_tension", 0.2),
         ("max_tension", 5.0),
+        ("load_integral", 0.3),
+        ("integral_zone", 0.5),
+        ("observer", 0.1),
     ];
     let text = table(keys.iter().map(|&(k, v)| (k, number(v).boxed())).collect())
         .prop_map(|body| format!("[geometric]\n{body}"));
     let flown = std::cell::Cell::new(0);
     proptest!(config(6), |(text in text)| {
         let Ok(gains) = GeometricGains::parse(&text) else { return Ok(()) };
-        let Ok(c) = GeometricController::new(&team, hold.trajectory_arc(), gains) else { return Ok(()) };
+        let Ok(c) = GeometricController::new(&team, hold.trajectory_arc(), gains)
+            .and_then(|c| c.in_loop(0.01, Some(0.02)))
+        else {
+            return Ok(());
+        };
         let settings = SimSettings { t_final: 0.05, ..SimSettings::default() };
         if let Ok(trace) = simulate(&team, &c, &x0, &settings, None) {
             flown.set(flown.get() + 1);

@@ -587,6 +587,85 @@ fn integral_action_takes_up_a_steady_wind() {
     );
 }
 
+/// The disturbance observer takes up a steady wind without any integral: its estimate's
+/// fixed point is the acceleration the model misses, which the load's and each
+/// quadrotor's force then cancel, so the load ends where the reference is (to the
+/// prediction's RK4 error) where the loop's gains alone leave it 0.19 m downwind. The
+/// loop check counts the observer's own modes: about `T / (T + h)` per period (exactly
+/// that for uncoupled bodies; the cables couple them over one period by about
+/// `(26 rad/s h)^2`). Without a control rate the observer is refused.
+#[test]
+fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
+    use slung::flight::{Flight, Wind};
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let f = Flight {
+        control_rate: Some(100.0),
+        latency: 0.01,
+        motor_time_constant: Some(0.02),
+        wind: Wind {
+            mean: [3.0, 0.0, 0.0],
+            quadrotor_drag: 0.02,
+            load_drag: 0.015,
+            ..Wind::default()
+        },
+        ..Flight::default()
+    };
+    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
+    let td = 0.1;
+    let with = GeometricGains {
+        observer: Some(td),
+        ..base
+    };
+    let off = |g: GeometricGains| {
+        let trace = fly_designed(&team, &eq, &f, Some(g), &eq.state, 20.0);
+        load_error(&team, trace.final_state(), &eq.state)
+    };
+    let (without, observed) = (off(base), off(with));
+    println!(
+        "steady wind: load {without:.3e} m off with the loop's gains, {observed:.2e} m with the observer"
+    );
+    assert!(without > 0.1, "{without}");
+    assert!(observed < 1e-8, "{observed}");
+    let settings = slung::DesignSettings {
+        flight: Some(f.clone()),
+        gains: Some(with),
+        ..slung::DesignSettings::default()
+    };
+    let check =
+        slung::loopcheck::check_loop(slung::ControllerKind::Geometric, &team, &eq, &settings, false).unwrap();
+    let rho = check.observer_radius.expect("the observer's modes");
+    let h = 0.01;
+    println!("observer radius {rho:.6}, uncoupled {:.6}", td / (td + h));
+    assert!(
+        (rho - td / (td + h)).abs() < (26.0 * h) * (26.0 * h) / 10.0,
+        "{rho}"
+    );
+    assert!(
+        check.stable && check.spectral_radius >= rho,
+        "{}",
+        check.spectral_radius
+    );
+    let reference = slung::Reference::hold(&team, &eq).unwrap();
+    let ideal = slung::DesignSettings {
+        gains: Some(with),
+        ..slung::DesignSettings::default()
+    };
+    let refused = slung::registry::design(slung::ControllerKind::Geometric, &team, &reference, &ideal);
+    assert!(
+        refused.is_err_and(|e| e.to_string().contains("control_rate")),
+        "the observer without a control rate"
+    );
+    let bad = GeometricGains::parse("[geometric]\nobserver = -0.1\n").unwrap();
+    let e = GeometricController::new(
+        &team,
+        SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap(),
+        bad,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("observer"), "{e}");
+}
+
 /// Which bound a cable's tension sits on in an allocation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Side {
