@@ -302,12 +302,7 @@ pub fn check_loop(
         (Some(td), Some(r)) => {
             let o = observer_radius(&plant, team, td, 1.0 / r);
             if o > radius {
-                radius = o;
-                mode = Mode {
-                    radius: o,
-                    frequency: 0.0,
-                    blocks: vec![("disturbance observer".into(), 1.0)],
-                };
+                (radius, mode) = (o, observer_mode(o));
             }
             Some(o)
         }
@@ -380,6 +375,15 @@ pub fn check_loop(
     })
 }
 
+/// The least stable mode when it is the disturbance observer's (a real mode).
+fn observer_mode(radius: f64) -> Mode {
+    Mode {
+        radius,
+        frequency: 0.0,
+        blocks: vec![("disturbance observer".into(), 1.0)],
+    }
+}
+
 /// The spectral radius of a disturbance observer's own modes (time constant `td`, period
 /// `h`): with the plant the model it predicts with, each measurement's velocity residual
 /// is minus what the estimate `d` itself moved the prediction, `-(Γ_d d)_v / h` (`Γ_d` the
@@ -433,7 +437,8 @@ pub struct KnotCheck {
 /// The loop of `kind` tracking `reference` (a plan), frozen at `knots` times evenly
 /// spread over it, first and last included: at each, the plant linearised about the
 /// plan's state and input there and the law's linearisation at that time, checked as
-/// [`check_loop`] checks an equilibrium (without the margins). A frozen loop that is
+/// [`check_loop`] checks an equilibrium (without the margins; the cascade's observer's
+/// modes counted as there). A frozen loop that is
 /// unstable is a warning, not a proof: the plan moves on; one that is stable at every
 /// knot is what a slowly varying plan needs.
 pub fn check_plan(
@@ -454,6 +459,7 @@ pub fn check_plan(
     }
     let flight = settings.flight.clone().unwrap_or_default();
     let made = design(kind, team, reference, settings)?;
+    let observer = made.geometric().and_then(|c| c.gains().observer);
     let traj = reference.trajectory();
     let lay = team.layout();
     let (t0, t1) = (traj.start(), traj.end());
@@ -473,7 +479,13 @@ pub fn check_plan(
                 None => (closed_continuous(&plant, &law, 1.0), true),
                 Some(r) => (closed_sampled(&plant, &law, 1.0 / r, flight.latency, 1.0), false),
             };
-            let (radius, mode) = dominant(&m, cont, flight.control_rate, &plant, lay);
+            let (mut radius, mut mode) = dominant(&m, cont, flight.control_rate, &plant, lay);
+            if let (Some(td), Some(r)) = (observer, flight.control_rate) {
+                let o = observer_radius(&plant, team, td, 1.0 / r);
+                if o > radius {
+                    (radius, mode) = (o, observer_mode(o));
+                }
+            }
             Ok(KnotCheck {
                 t,
                 spectral_radius: radius,

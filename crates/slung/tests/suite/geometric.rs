@@ -592,8 +592,9 @@ fn integral_action_takes_up_a_steady_wind() {
 /// quadrotor's force then cancel, so the load ends where the reference is (to the
 /// prediction's RK4 error) where the loop's gains alone leave it 0.19 m downwind. The
 /// loop check counts the observer's own modes: about `T / (T + h)` per period (exactly
-/// that for uncoupled bodies; the cables couple them over one period by about
-/// `(26 rad/s h)^2`). Without a control rate the observer is refused.
+/// that for bodies on no cables; a cable's stretch takes back a part `(w h)^2 / 6` of a
+/// push over one period); a slow one's are the loop's least stable, along a plan too. Without
+/// a control rate the observer is refused.
 #[test]
 fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
     use slung::flight::{Flight, Wind};
@@ -637,16 +638,42 @@ fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
     let rho = check.observer_radius.expect("the observer's modes");
     let h = 0.01;
     println!("observer radius {rho:.6}, uncoupled {:.6}", td / (td + h));
-    assert!(
-        (rho - td / (td + h)).abs() < (26.0 * h) * (26.0 * h) / 10.0,
-        "{rho}"
-    );
+    // Over one period a body's velocity takes `h d (1 - w^2 h^2 / 6)` of a constant push
+    // `d`, its cable's stretch (`w`) pulling back: the radius is `1 - a (1 - w^2 h^2 / 6)`,
+    // `a = h / (td + h)`, for the fastest such `w`, that of the light load on its stiff
+    // cables, between 20 and 50 rad/s for paper3.
+    let a = h / (td + h);
+    let w = ((rho - (1.0 - a)) / a * 6.0).sqrt() / h;
+    println!("the observer's coupling: {w:.1} rad/s");
+    assert!((20.0..50.0).contains(&w), "{rho}: {w} rad/s");
     assert!(
         check.stable && check.spectral_radius >= rho,
         "{}",
         check.spectral_radius
     );
     let reference = slung::Reference::hold(&team, &eq).unwrap();
+    // A slow observer's modes are the least stable, at an equilibrium and along a plan
+    // (here the hold itself) alike.
+    let slow = slung::DesignSettings {
+        gains: Some(GeometricGains {
+            observer: Some(10.0),
+            ..base
+        }),
+        ..settings.clone()
+    };
+    let check =
+        slung::loopcheck::check_loop(slung::ControllerKind::Geometric, &team, &eq, &slow, false).unwrap();
+    assert_eq!(Some(check.spectral_radius), check.observer_radius);
+    assert!(check.spectral_radius > 0.999, "{}", check.spectral_radius);
+    let knots =
+        slung::loopcheck::check_plan(slung::ControllerKind::Geometric, &team, &reference, &slow, 2).unwrap();
+    for k in &knots {
+        assert!(
+            (k.spectral_radius - check.spectral_radius).abs() < 1e-12,
+            "{}",
+            k.spectral_radius
+        );
+    }
     let ideal = slung::DesignSettings {
         gains: Some(with),
         ..slung::DesignSettings::default()
