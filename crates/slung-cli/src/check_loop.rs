@@ -65,6 +65,7 @@ pub fn check_json(c: &LoopCheck) -> serde_json::Value {
         "extra_delay": c.extra_delay,
         "min_rate": c.min_rate,
         "gain_margin": c.gain_margin,
+        "observer_radius": c.observer_radius,
     })
 }
 

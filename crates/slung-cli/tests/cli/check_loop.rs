@@ -1,7 +1,7 @@
 //! `check-loop`: the outdoor loop called unstable for the LQR held (exit 3, the mode
 //! named) and stable for the discrete LQR with its margins; `simulate` warns before
 //! flying an unstable loop and not before the geometric cascade's gains designed for it;
-//! the NMPC is refused with the reason.
+//! the NMPC is refused with the reason; the cascade's observer's modes are reported.
 
 use crate::*;
 
@@ -31,6 +31,21 @@ fn the_outdoor_loop_is_checked_per_controller() {
     assert!(extra > 0.0 && extra < 0.05, "{s}");
     let [lo, hi] = [0, 1].map(|k| s["gain_margin"][k].as_f64().unwrap());
     assert!(lo < 1.0 && hi > 1.0, "{s}");
+    assert_eq!(s["observer_radius"], serde_json::Value::Null, "{s}");
+    // The cascade's disturbance observer: its own modes, printed and in the JSON.
+    let gains = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/gains/geometric_observer.toml");
+    let o = cmd("check-loop --controller geometric --json")
+        .arg("--flight", outdoor())
+        .arg("--gains", &gains)
+        .ok();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rho = s["observer_radius"].as_f64().unwrap();
+    assert!((rho - 0.1 / 0.11).abs() < 0.01 && s["stable"] == true, "{s}");
+    let o = cmd("check-loop --controller geometric")
+        .arg("--flight", outdoor())
+        .arg("--gains", &gains)
+        .ok();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("disturbance observer: radius 0.91"));
 
     let o = cmd("simulate --controller lqr --t-final 0.5")
         .arg("--flight", outdoor())
