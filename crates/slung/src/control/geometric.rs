@@ -640,6 +640,12 @@ impl GeometricController {
         self.integral.borrow().value()
     }
 
+    /// The disturbance observer's estimate so far (m/s^2, world frame: every quadrotor's,
+    /// then the load's), or `None` without an observer.
+    pub fn disturbance(&self) -> Option<Vec<f64>> {
+        self.observer.as_ref().map(|m| m.borrow().disturbance().to_vec())
+    }
+
     /// `(calls, calls whose allocation had to give up a tension bound)`.
     pub fn allocation_stats(&self) -> (u64, u64) {
         (self.calls.get(), self.fallbacks.get())
@@ -801,7 +807,10 @@ impl Controller for GeometricController {
                 let mut m = m.borrow_mut();
                 m.measured(t, x);
                 self.law_disturbed(t, x, xi, Some(m.disturbance()), u);
-                m.sent(t, u);
+                // The rotors make the command within their limits: that is what is flown.
+                let mut flown = u.to_vec();
+                super::saturate(&self.team, &mut flown);
+                m.sent(t, &flown);
             }
             None => self.law(t, x, xi, u),
         }

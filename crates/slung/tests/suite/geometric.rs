@@ -693,6 +693,47 @@ fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
     assert!(e.to_string().contains("observer"), "{e}");
 }
 
+/// The observer models the commands as the rotors fly them, within their limits: in calm
+/// air, a catch of a load 1 m off that holds rotors at their limits a quarter of the
+/// time leaves 3e-2 m/s^2 estimated after 1 s (the hybrid model's RK4 prediction across
+/// the cables' switches), where modelling the unsaturated commands reads the limits as a
+/// push of 1.8 m/s^2.
+#[test]
+fn the_observer_models_saturated_rotors() {
+    use slung::flight::Flight;
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let f = Flight {
+        control_rate: Some(100.0),
+        latency: 0.01,
+        motor_time_constant: Some(0.02),
+        ..Flight::default()
+    };
+    let gains = GeometricGains {
+        observer: Some(0.1),
+        ..GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
+    };
+    let c = GeometricController::new(
+        &team,
+        SampledTrajectory::hold(team.layout(), &eq.state, &eq.input).unwrap(),
+        gains,
+    )
+    .unwrap()
+    .in_loop(f.latency, f.motor_time_constant)
+    .unwrap();
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start] += 1.0;
+    let trace = slung::flight::fly(&team, &c, &x0, &settings(1.0), &f, None).unwrap();
+    assert!(trace.stats.saturated_fraction > 0.0, "no rotor reached a limit");
+    let d = c.disturbance().unwrap();
+    let worst = d.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    println!(
+        "saturated {:.3}, the estimate after 1 s: {worst:.2e} m/s^2",
+        trace.stats.saturated_fraction
+    );
+    assert!(worst < 0.1, "{d:?}");
+}
+
 /// Which bound a cable's tension sits on in an allocation.
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Side {
