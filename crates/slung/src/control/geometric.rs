@@ -599,7 +599,7 @@ impl GeometricController {
             });
         }
         let lay = team.layout();
-        Ok(Self {
+        Self {
             team: team.clone(),
             layout: lay,
             reference: Arc::new(reference),
@@ -614,11 +614,13 @@ impl GeometricController {
             calls: Cell::new(0),
             integral: RefCell::new(LoadIntegral::default()),
             observer: None,
-        })
+        }
+        .in_loop(0.0, None)
     }
 
     /// The cascade in a loop of `latency` (s) and motors of time constant `motor` (s,
-    /// none: ideal rotors): what its disturbance observer models the measurements with.
+    /// none: ideal rotors): what its disturbance observer models the measurements with
+    /// ([`GeometricController::new`] builds it for a loop without latency or motor lag).
     /// Without [`GeometricGains::observer`] it changes nothing.
     pub fn in_loop(mut self, latency: f64, motor: Option<f64>) -> Result<Self, GeometricError> {
         if let Some(td) = self.gains.observer {

@@ -527,17 +527,11 @@ fn the_loops_gains_settle_the_catch_in_three_loops() {
     }
 }
 
-/// Integral action on the load (`load_integral`) in a sampled loop takes up a steady
-/// wind: 100 Hz, 10 ms, 20 ms motors, the outdoor file's mean wind and drag without
-/// gusts or noise. The loop's gains alone leave the load about 19 cm downwind after
-/// 20 s; with `load_integral = 0.3` it ends within 1 mm. The loop check calls the loop
-/// with the integral stable, and without a control rate the registry refuses it.
-#[test]
-fn integral_action_takes_up_a_steady_wind() {
+/// The outdoor loop (100 Hz, 10 ms, 20 ms motors) in the outdoor file's mean wind and
+/// drag, without its gusts or noise.
+fn steady_wind() -> slung::flight::Flight {
     use slung::flight::{Flight, Wind};
-    let team = Team::open("paper3").unwrap();
-    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
-    let f = Flight {
+    Flight {
         control_rate: Some(100.0),
         latency: 0.01,
         motor_time_constant: Some(0.02),
@@ -548,7 +542,20 @@ fn integral_action_takes_up_a_steady_wind() {
             ..Wind::default()
         },
         ..Flight::default()
-    };
+    }
+}
+
+/// Integral action on the load (`load_integral`) in a sampled loop takes up a steady
+/// wind: 100 Hz, 10 ms, 20 ms motors, the outdoor file's mean wind and drag without
+/// gusts or noise. The loop's gains alone leave the load about 19 cm downwind after
+/// 20 s; with `load_integral = 0.3` it ends within 1 mm. The loop check calls the loop
+/// with the integral stable, and without a control rate the registry refuses it.
+#[test]
+fn integral_action_takes_up_a_steady_wind() {
+    use slung::flight::{Flight, Wind};
+    let team = Team::open("paper3").unwrap();
+    let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
+    let f = steady_wind();
     let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
     let with = GeometricGains {
         load_integral: 0.3,
@@ -597,21 +604,9 @@ fn integral_action_takes_up_a_steady_wind() {
 /// a control rate the observer is refused.
 #[test]
 fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
-    use slung::flight::{Flight, Wind};
     let team = Team::open("paper3").unwrap();
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
-    let f = Flight {
-        control_rate: Some(100.0),
-        latency: 0.01,
-        motor_time_constant: Some(0.02),
-        wind: Wind {
-            mean: [3.0, 0.0, 0.0],
-            quadrotor_drag: 0.02,
-            load_drag: 0.015,
-            ..Wind::default()
-        },
-        ..Flight::default()
-    };
+    let f = steady_wind();
     let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
     let td = 0.1;
     let with = GeometricGains {
