@@ -527,6 +527,19 @@ fn the_loops_gains_settle_the_catch_in_three_loops() {
     }
 }
 
+/// The load's distance from the equilibrium after `t_final` of holding it in `flight`
+/// with `gains` (m).
+fn final_error(
+    team: &Team,
+    eq: &Equilibrium,
+    flight: &slung::flight::Flight,
+    gains: GeometricGains,
+    t_final: f64,
+) -> f64 {
+    let trace = fly_designed(team, eq, flight, Some(gains), &eq.state, t_final);
+    load_error(team, trace.final_state(), &eq.state)
+}
+
 /// The outdoor loop (100 Hz, 10 ms, 20 ms motors) in the outdoor file's mean wind and
 /// drag, without its gusts or noise.
 fn steady_wind() -> slung::flight::Flight {
@@ -561,10 +574,7 @@ fn integral_action_takes_up_a_steady_wind() {
         load_integral: 0.3,
         ..base
     };
-    let off = |g: GeometricGains| {
-        let trace = fly_designed(&team, &eq, &f, Some(g), &eq.state, 20.0);
-        load_error(&team, trace.final_state(), &eq.state)
-    };
+    let off = |g: GeometricGains| final_error(&team, &eq, &f, g, 20.0);
     let (without, integral) = (off(base), off(with));
     println!(
         "steady wind: load {without:.3e} m off with the loop's gains, {integral:.2e} m with the integral"
@@ -613,10 +623,7 @@ fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
         observer: Some(td),
         ..base
     };
-    let off = |g: GeometricGains| {
-        let trace = fly_designed(&team, &eq, &f, Some(g), &eq.state, 20.0);
-        load_error(&team, trace.final_state(), &eq.state)
-    };
+    let off = |g: GeometricGains| final_error(&team, &eq, &f, g, 20.0);
     let (without, observed) = (off(base), off(with));
     println!(
         "steady wind: load {without:.3e} m off with the loop's gains, {observed:.2e} m with the observer"
