@@ -263,6 +263,12 @@ impl Nmpc {
         self.nodes.borrow().relaxed
     }
 
+    /// QPs stopped at their iteration limit so far, their last iterate (inside every
+    /// row) applied.
+    pub fn budget_steps(&self) -> usize {
+        self.nodes.borrow().unconverged
+    }
+
     /// Where every control step's time went.
     pub fn step_breakdown(&self) -> Vec<StepTime> {
         self.nodes.borrow().times.clone()

@@ -30,7 +30,7 @@ pub struct NmpcSettings {
     /// (the default): from a twentieth of the smallest tension at the reference's start
     /// up, no upper side. A step with a cable slack at the measurement is solved without
     /// it at once; one whose QP finds no point inside the band within `band_iterations`
-    /// is solved again without it; both are counted.
+    /// is solved again without it; both are counted ([`Nmpc::relaxed_steps`](crate::mpc::Nmpc::relaxed_steps)).
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,
@@ -41,12 +41,15 @@ pub struct NmpcSettings {
     /// Keep clear of obstacles (default none). Kept when a step is solved again without
     /// the tension band.
     pub clearance: Option<ClearanceRows>,
-    /// The QP iterations a step with the tension band may take before it is solved
-    /// again without the band. Default 15: a solvable band converges in 6-10 at the
-    /// default tolerance, while proving a band infeasible takes the interior point 10-30
-    /// iterations of growing multipliers. Most infeasible bands (a cable going slack at
-    /// the first nodes whatever the rotors do) are named by the QP at once instead
-    /// ([`crate::opt::ocp::QpMethod::Unreachable`]).
+    /// The QP iterations a step with the tension band may take: the real-time budget
+    /// of its binding steps. An iterate at the limit inside every row (the band met,
+    /// optimality not yet at the tolerance) is applied and counted
+    /// ([`Nmpc::budget_steps`](crate::mpc::Nmpc::budget_steps)); one still outside the
+    /// band is solved again without it. Default 5: a binding band converges in 8-11
+    /// iterations at the default tolerance, and the outdoor catch's iterates at 5 command
+    /// the rotors within 4.9e-4 N (median; 1.6e-2 N worst) of the converged QP's. Most
+    /// infeasible bands (a cable going slack at the first nodes whatever the rotors do)
+    /// are named by the QP at once ([`crate::opt::ocp::QpMethod::Unreachable`]).
     pub band_iterations: usize,
     /// The measurement's latency (s, default 0): each step predicts the state at its
     /// instant from the measurement across the commands already sent. The registry
@@ -84,7 +87,7 @@ impl Default for NmpcSettings {
             max_step: 0.02,
             tension_band: None,
             tension_constraints: true,
-            band_iterations: 15,
+            band_iterations: 5,
             separation: None,
             clearance: None,
             latency: 0.0,

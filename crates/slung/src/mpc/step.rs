@@ -253,7 +253,10 @@ impl Nmpc {
                 solve_ocp_in_place(&mut qp, &first)
             };
             time.qp_iterations += sol.iterations;
-            if self.band.is_some() && !slack && sol.status != QpStatus::Solved {
+            // A budget's last iterate inside every row is applied, as a real-time
+            // iteration's is; one still outside the band is not.
+            let inside = matches!(sol.status, QpStatus::Solved | QpStatus::MaxIterations);
+            if self.band.is_some() && !slack && !inside {
                 // No point inside the band (or none found in the budget): again with the
                 // input bounds (and separations and clearances) alone.
                 drop_band(&mut qp);

@@ -129,6 +129,47 @@ fn the_tension_band_holds_at_every_predicted_node() {
     assert!(lo >= band[0] - 1e-6 && hi <= band[1] + 1e-6, "{lo} .. {hi}");
 }
 
+/// A step whose band binds, stopped at the default budget of the band's QP: its last
+/// iterate is inside every row, so it is applied (not solved again without the band),
+/// and its first command is the converged QP's to a quarter of a percent of the rotors'
+/// range.
+#[test]
+fn a_band_step_stopped_at_its_budget_flies_its_iterate() {
+    let (team, eq, hold) = setup();
+    let lay = team.layout();
+    let mut x0 = eq.state.clone();
+    x0[lay.load_velocity().start + 2] -= 0.4;
+    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    let step = |band_iterations: usize| {
+        let settings = NmpcSettings {
+            tension_band: Some([0.5 * hover_max, 1.3 * hover_max]),
+            band_iterations,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        let u = nmpc.step(0.0, &x0);
+        let its = nmpc.step_breakdown()[0].qp_iterations;
+        (u, its, nmpc.budget_steps(), nmpc.relaxed_steps())
+    };
+    let (converged, full_its, full_budget, full_relaxed) = step(100);
+    let budget = NmpcSettings::default().band_iterations;
+    let (u, its, at_limit, relaxed) = step(budget);
+    let u_max = team.rotor_limits().into_iter().fold(0.0f64, f64::max);
+    let off = u
+        .iter()
+        .zip(&converged)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f64, f64::max);
+    println!(
+        "band step: converged in {full_its} iterations; stopped at {its}, its first command {off:.2e} N from the converged one (u_max {u_max} N)"
+    );
+    assert!(full_its > budget && full_budget == 0 && full_relaxed == 0);
+    assert_eq!((its, at_limit, relaxed), (budget, 1, 0));
+    // Measured: 2.0e-3 N (the outdoor catch's budget steps: 4.9e-4 N median, 1.6e-2 N
+    // worst, over five seeds).
+    assert!(off > 0.0 && off < 1e-2, "{off}");
+}
+
 /// A rigid load: box4 held by the NMPC at 50 Hz from the box 5 cm off and turned 5
 /// degrees about z; its position and attitude settle (after 4 s, to 9.8e-4 m and
 /// 2.6e-3 rad in one run: asserted below a sixteenth and a tenth of the start).
