@@ -5,7 +5,9 @@
 
 use faer::Mat;
 use slung::math::SplitMix64;
-use slung::opt::ocp::{OcpQp, OcpSolution, OcpStage, QpMethod, QpSettings, QpStatus, solve_ocp};
+use slung::opt::ocp::{
+    OcpQp, OcpSolution, OcpStage, QpMethod, QpSettings, QpStatus, solve_ocp, solve_ocp_in_place,
+};
 use slung::opt::{Cone, ConicProgram, SolveStatus, solve_conic};
 
 /// A random stage-structured QP: `n` stages of `nx` states and `nu` inputs, convex cost
@@ -482,6 +484,33 @@ fn non_convex_and_ill_sized_programs_are_refused() {
     match solve_ocp(&bad, &QpSettings::default()).status {
         QpStatus::BadInput(m) => assert!(m.contains("not an interval"), "{m}"),
         other => panic!("{other:?}"),
+    }
+    // A non-finite entry anywhere in a cost or a row, in a program with rows and in one
+    // without, by both entry points.
+    for rows in [true, false] {
+        for (stage, entry) in [(0, 0), (3, 1), (5, 5)] {
+            let mut bad = random_qp(5, 4, 2, 6, 1.0, false);
+            if !rows {
+                for st in &mut bad.stages {
+                    st.cx = Mat::zeros(0, st.cx.ncols());
+                    st.cu = Mat::zeros(0, st.cu.ncols());
+                    st.lower.clear();
+                    st.upper.clear();
+                }
+            }
+            bad.stages[stage].q[(entry % 4, entry / 4)] = f64::NAN;
+            for status in [
+                solve_ocp(&bad, &QpSettings::default()).status,
+                solve_ocp_in_place(&mut bad, &QpSettings::default()).status,
+            ] {
+                match status {
+                    QpStatus::BadInput(m) => {
+                        assert!(m.contains(&format!("stage {stage}: a cost")), "{m}")
+                    }
+                    other => panic!("rows {rows}, stage {stage}: {other:?}"),
+                }
+            }
+        }
     }
 }
 

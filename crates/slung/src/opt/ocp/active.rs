@@ -15,7 +15,7 @@
 
 use super::{
     Iterate, OcpQp, OcpSolution, Pattern, QpMethod, QpSettings, QpStatus, Residuals, Scales, Sides, gemtv,
-    gemv, rows_at, solve_interior,
+    gemv, interior, rows_at,
 };
 
 /// Passes (each one Riccati factorisation) before the interior point takes over.
@@ -165,7 +165,7 @@ fn solve_fixed(qp: &mut OcpQp, settings: &QpSettings, boxes: &Boxes, set: &[Vec<
         }
         fixed.push(v);
     }
-    let mut sol = solve_interior(qp, settings);
+    let mut sol = interior(qp, settings);
     for (k, b, s_, r, qv, rv, c) in saved {
         let s = &mut qp.stages[k];
         let dynamics = s.dynamics.as_mut().expect("checked");

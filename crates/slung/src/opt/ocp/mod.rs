@@ -422,7 +422,12 @@ fn check(qp: &OcpQp) -> Result<(), String> {
                 ));
             }
         }
-        let finite = |m: &Mat<f64>| (0..m.nrows()).all(|i| (0..m.ncols()).all(|j| m[(i, j)].is_finite()));
+        // Without short-circuits, so the columns' tests vectorise.
+        let finite = |m: &Mat<f64>| {
+            (0..m.ncols()).fold(true, |ok, j| {
+                ok & m.col_as_slice(j).iter().fold(true, |ok, v| ok & v.is_finite())
+            })
+        };
         let all_finite = finite(&st.q)
             && finite(&st.s)
             && finite(&st.r)
@@ -593,7 +598,7 @@ fn before_interior_point(qp: &mut OcpQp, settings: &QpSettings) -> Option<OcpSol
     let pat: Vec<Pattern> = qp.stages.iter().map(Pattern::of).collect();
     let boxes = active::Boxes::of(qp, &pat)?;
     let rows = take_rows(qp);
-    let mut sol = solve_interior(qp, settings);
+    let mut sol = interior(qp, settings);
     put_rows(qp, rows);
     if sol.status != QpStatus::Solved {
         return None;
@@ -632,13 +637,15 @@ pub fn solve_ocp(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
 /// for the passes without the interior point, then restored): no copy. `qp` is unchanged
 /// on return.
 pub fn solve_ocp_in_place(qp: &mut OcpQp, settings: &QpSettings) -> OcpSolution {
-    if check(qp).is_ok()
-        && qp.stages.iter().any(|s| s.ng() > 0)
+    if check(qp).is_err() {
+        return solve_interior(qp, settings);
+    }
+    if qp.stages.iter().any(|s| s.ng() > 0)
         && let Some(sol) = before_interior_point(qp, settings)
     {
         return sol;
     }
-    solve_interior(qp, settings)
+    interior(qp, settings)
 }
 
 /// The interior point's iterate: states, inputs, dynamics multipliers and each row's
@@ -1021,23 +1028,28 @@ impl Residuals {
     }
 }
 
-/// The interior point itself (see the module documentation): Mehrotra's predictor and
-/// corrector on the Riccati factorisation of the barrier's reduced system.
+/// [`interior`] on a program [`check`]ed first.
 fn solve_interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
-    let empty = |status| OcpSolution {
-        status,
-        x: Vec::new(),
-        u: Vec::new(),
-        pi: Vec::new(),
-        lambda: Vec::new(),
-        objective: f64::NAN,
-        iterations: 0,
-        method: QpMethod::InteriorPoint,
-        residuals: [f64::NAN; 4],
-    };
-    if let Err(e) = check(qp) {
-        return empty(QpStatus::BadInput(e));
+    match check(qp) {
+        Ok(()) => interior(qp, settings),
+        Err(e) => OcpSolution {
+            status: QpStatus::BadInput(e),
+            x: Vec::new(),
+            u: Vec::new(),
+            pi: Vec::new(),
+            lambda: Vec::new(),
+            objective: f64::NAN,
+            iterations: 0,
+            method: QpMethod::InteriorPoint,
+            residuals: [f64::NAN; 4],
+        },
     }
+}
+
+/// The interior point itself (see the module documentation): Mehrotra's predictor and
+/// corrector on the Riccati factorisation of the barrier's reduced system, on a program
+/// whose sizes and entries [`check`] has passed.
+pub(super) fn interior(qp: &OcpQp, settings: &QpSettings) -> OcpSolution {
     let st = &qp.stages;
     let pat: Vec<Pattern> = st.iter().map(Pattern::of).collect();
     let mut iterate = Iterate::start(qp, &pat);
