@@ -496,6 +496,8 @@ struct Factor {
     /// `P_{k+1} A_k` and `P_{k+1} B_k` (scratch).
     pa: Vec<Mat<f64>>,
     pb: Vec<Mat<f64>>,
+    /// `P_k^T` (scratch, resized to the stage's).
+    transposed: Mat<f64>,
 }
 
 thread_local! {
@@ -534,6 +536,7 @@ impl Factor {
                 .enumerate()
                 .map(|(k, s)| Mat::zeros(next(k), s.nu()))
                 .collect(),
+            transposed: Mat::zeros(0, 0),
         }
     }
 }
@@ -1216,12 +1219,15 @@ fn factorize(st: &[OcpStage], pat: &[Pattern], weights: &[Vec<f64>], f: &mut Fac
         add_weighted(pk, w, (&s.cx, &p.cx), (&s.cx, &p.cx));
         mm(pk, true, a.transpose(), pa.as_ref(), 1.0);
         mm(pk, true, y.transpose(), y.as_ref(), -1.0);
-        // Symmetric to rounding; kept exactly so.
-        for i in 0..pk.nrows() {
-            for j in 0..i {
-                let v = 0.5 * (pk[(i, j)] + pk[(j, i)]);
-                pk[(i, j)] = v;
-                pk[(j, i)] = v;
+        // Symmetric to rounding; kept exactly so (the mean of each pair, by columns).
+        let pt = &mut f.transposed;
+        if pt.nrows() != pk.nrows() {
+            *pt = Mat::zeros(pk.nrows(), pk.nrows());
+        }
+        pt.copy_from(pk.transpose());
+        for j in 0..pk.ncols() {
+            for (a, b) in pk.col_as_slice_mut(j).iter_mut().zip(pt.col_as_slice(j)) {
+                *a = 0.5 * (*a + *b);
             }
         }
         backward(ruu, y);
