@@ -337,6 +337,11 @@ pub struct DesignArgs {
     /// added to its predictions.
     #[arg(long, value_name = "T")]
     nmpc_observer: Option<f64>,
+    /// With --controller nmpc: the QP iterations a step with the tension band may take
+    /// (default 5, its real-time budget): an iterate at the limit inside the band is
+    /// flown, one still outside it solved again without the band.
+    #[arg(long, value_name = "N")]
+    nmpc_band_iterations: Option<usize>,
 }
 
 impl DesignArgs {
@@ -351,7 +356,8 @@ impl DesignArgs {
             || self.nmpc_no_tension_band
             || self.nmpc_separation.is_some()
             || self.nmpc_integral.is_some()
-            || self.nmpc_observer.is_some();
+            || self.nmpc_observer.is_some()
+            || self.nmpc_band_iterations.is_some();
         for (given, flag, owner) in [
             (self.integral.is_some(), "--integral", K::Dlqr),
             (self.gains.is_some(), "--gains", K::Geometric),
@@ -413,6 +419,7 @@ impl DesignArgs {
                 separation: self.nmpc_separation,
                 integral: self.nmpc_integral,
                 observer: self.nmpc_observer,
+                band_iterations: self.nmpc_band_iterations.unwrap_or(d.band_iterations),
                 ..d
             })
         } else {

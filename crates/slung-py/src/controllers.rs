@@ -372,9 +372,11 @@ impl PyNmpc {
 /// every predicted node. It predicts across the latency and motor lag of the flight
 /// `simulate` gives it; `observer` (s) adds a disturbance observer of that time
 /// constant, `integral` (1/s) integral action on the load's position, `weights` the
-/// diagonal weights (position, other, input; default the paper's 10, 1, 1).
+/// diagonal weights (position, other, input; default the paper's 10, 1, 1),
+/// `band_iterations` the QP iterations a step with the tension band may take (its
+/// real-time budget; an iterate at the limit inside the band is flown).
 #[pyfunction]
-#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None, env=None, margin=0.0, observer=None, integral=None, weights=None))]
+#[pyo3(signature = (team, reference, horizon=1.0, nodes=20, iterations=1, tension_band=None, tension_constraints=true, separation=None, env=None, margin=0.0, observer=None, integral=None, weights=None, band_iterations=5))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn nmpc(
     team: &PyTeam,
@@ -390,6 +392,7 @@ pub(crate) fn nmpc(
     observer: Option<f64>,
     integral: Option<f64>,
     weights: Option<(f64, f64, f64)>,
+    band_iterations: usize,
 ) -> PyResult<PyNmpc> {
     crate::world::check_margin(env, margin)?;
     let t = &team.team;
@@ -412,6 +415,7 @@ pub(crate) fn nmpc(
         observer,
         integral,
         weights: weights.map(|(p, o, i)| slung::control::LqrWeights::diagonal(t.layout(), p, o, i)),
+        band_iterations,
         ..Default::default()
     };
     let n = PyNmpc {

@@ -291,6 +291,8 @@ def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
         slung.nmpc(paper3, eq, tension_band=(3.0, 1.0))
     with pytest.raises(ValueError, match="separation"):
         slung.nmpc(paper3, eq, separation=-1.0)
+    with pytest.raises(ValueError, match="band_iterations must be at least 1"):
+        slung.nmpc(paper3, eq, band_iterations=0)
     # With a separation the CLI's run again, byte for byte.
     sep = tmp_path / "nmpc-sep.csv"
     cli("simulate", "--scenario", "paper3", "--controller", "nmpc", "--flight", str(tmp_path / "f.toml"),

@@ -126,6 +126,19 @@ fn simulate_takes_the_nmpc_at_a_control_rate() {
         .run();
     assert!(!o.status.success());
     assert!(stderr(&o).contains("separation"), "{}", stderr(&o));
+    // No iterations for the band's QP: refused, the setting named.
+    let o = cmd("simulate")
+        .flag("--controller nmpc --nmpc-band-iterations 0")
+        .arg("--flight", &flight)
+        .flag("--t-final 0.1")
+        .arg("--out", tmp("nmpc-band.csv").to_str().unwrap())
+        .run();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("band_iterations must be at least 1"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// Flight conditions through the CLI: `--flight` adds the command columns, records the
