@@ -117,28 +117,25 @@ fn simulate_takes_the_nmpc_at_a_control_rate() {
         report.contains("26 steps") && report.contains("median"),
         "{report}"
     );
-    // A separation that is no distance: refused, the setting named.
-    let o = cmd("simulate")
-        .flag("--controller nmpc --nmpc-separation 0")
-        .arg("--flight", &flight)
-        .flag("--t-final 0.1")
-        .arg("--out", tmp("nmpc-sep.csv").to_str().unwrap())
-        .run();
-    assert!(!o.status.success());
-    assert!(stderr(&o).contains("separation"), "{}", stderr(&o));
-    // No iterations for the band's QP: refused, the setting named.
-    let o = cmd("simulate")
-        .flag("--controller nmpc --nmpc-band-iterations 0")
-        .arg("--flight", &flight)
-        .flag("--t-final 0.1")
-        .arg("--out", tmp("nmpc-band.csv").to_str().unwrap())
-        .run();
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("band_iterations must be at least 1"),
-        "{}",
-        stderr(&o)
-    );
+    // A separation that is no distance, no iterations for the band's QP: refused, the
+    // setting named.
+    for (flag, named, out) in [
+        ("--nmpc-separation 0", "separation", "nmpc-sep.csv"),
+        (
+            "--nmpc-band-iterations 0",
+            "band_iterations must be at least 1",
+            "nmpc-band.csv",
+        ),
+    ] {
+        let o = cmd("simulate")
+            .flag(&format!("--controller nmpc {flag}"))
+            .arg("--flight", &flight)
+            .flag("--t-final 0.1")
+            .arg("--out", tmp(out).to_str().unwrap())
+            .run();
+        assert!(!o.status.success(), "{flag}");
+        assert!(stderr(&o).contains(named), "{}", stderr(&o));
+    }
 }
 
 /// Flight conditions through the CLI: `--flight` adds the command columns, records the

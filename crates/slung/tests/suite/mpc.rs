@@ -84,18 +84,23 @@ fn the_nmpc_settles_an_offset_load() {
     assert!(err < 1e-3, "{err}");
 }
 
+/// The load falling at 0.4 m/s onto taut cables from the held formation, and a band from
+/// half to 1.3 times the largest hover tension: `(team, hold, x0, band)`.
+fn falling_onto_the_cables() -> (Team, SampledTrajectory, Vec<f64>, [f64; 2]) {
+    let (team, eq, hold) = setup();
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_velocity().start + 2] -= 0.4;
+    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    (team, hold, x0, [0.5 * hover_max, 1.3 * hover_max])
+}
+
 /// The tension band binds: the load falling at 0.4 m/s onto taut cables, one control
 /// step of 8 Gauss-Newton iterations (the SQP converged, so the linearised rows are the
 /// law). Without the band the predicted tensions peak well above the band's top; with
 /// it every predicted node is inside to 1e-6 N.
 #[test]
 fn the_tension_band_holds_at_every_predicted_node() {
-    let (team, eq, hold) = setup();
-    let lay = team.layout();
-    let mut x0 = eq.state.clone();
-    x0[lay.load_velocity().start + 2] -= 0.4;
-    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
-    let band = [0.5 * hover_max, 1.3 * hover_max];
+    let (team, hold, x0, band) = falling_onto_the_cables();
     let peak = |constrained: bool| {
         let settings = NmpcSettings {
             iterations: 8,
@@ -135,14 +140,10 @@ fn the_tension_band_holds_at_every_predicted_node() {
 /// range.
 #[test]
 fn a_band_step_stopped_at_its_budget_flies_its_iterate() {
-    let (team, eq, hold) = setup();
-    let lay = team.layout();
-    let mut x0 = eq.state.clone();
-    x0[lay.load_velocity().start + 2] -= 0.4;
-    let hover_max = team.tensions(&eq.state).into_iter().fold(0.0f64, f64::max);
+    let (team, hold, x0, band) = falling_onto_the_cables();
     let step = |band_iterations: usize| {
         let settings = NmpcSettings {
-            tension_band: Some([0.5 * hover_max, 1.3 * hover_max]),
+            tension_band: Some(band),
             band_iterations,
             ..NmpcSettings::default()
         };
