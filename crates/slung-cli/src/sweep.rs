@@ -124,7 +124,13 @@ struct SweepRunArgs {
     /// Fly the controllers designed on --scenario against this team (same n and load kind).
     #[arg(long)]
     truth: Option<Spec>,
-    /// Where to write the CSV (one row per run).
+    /// Fly run I of this sweep alone, exactly as the sweep flies it, and write its trace
+    /// to --out (simulate's CSV; with sensors, the estimate's columns too) instead of the
+    /// table: a row of the table replayed to be looked at. Prints the run's verdict, the
+    /// same as its row's.
+    #[arg(long, value_name = "I", conflicts_with = "shard", requires = "out")]
+    replay: Option<usize>,
+    /// Where to write the CSV (one row per run; with --replay, the run's trace).
     #[arg(long)]
     out: Option<OutFile>,
     /// Print a JSON summary on stdout.
@@ -242,6 +248,9 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
             &recipe.design_settings(),
         );
     }
+    if let Some(run) = a.replay {
+        return replay_cmd(a, &truth, &reference, &design, &settings, run);
+    }
     let (runs, shard) = match &a.shard {
         Some(spec) => {
             let (k, n) = parse_shard(spec)?;
@@ -322,6 +331,59 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         if let Some(p) = &a.out {
             say!("  one row per run: {p}");
         }
+    }
+    Ok(())
+}
+
+/// `--replay I`: run I of the sweep flown alone, its trace written to `--out`.
+fn replay_cmd(
+    a: &SweepRunArgs,
+    truth: &Option<slung::Team>,
+    reference: &slung::Reference,
+    design: &slung::Design,
+    settings: &SweepSettings,
+    run: usize,
+) -> Result<()> {
+    let out = a
+        .out
+        .as_ref()
+        .context("--replay writes the run's trace to --out")?;
+    let (trace, o) = slung::pipeline::replay_design(truth.as_ref(), reference, design, settings, run)
+        .with_context(|| format!("--replay {run}"))?;
+    let Some(trace) = trace else {
+        bail!(
+            "--replay {run}: the simulation failed, so there is no trace: {}",
+            o.failure.as_deref().unwrap_or("no reason given")
+        );
+    };
+    crate::runs::write_trace(&trace, out)?;
+    let verdict = if o.success { "succeeded" } else { "failed" };
+    if a.json {
+        let summary = json!({
+            "run": o.run,
+            "seed": o.seed,
+            "success": o.success,
+            "settling_time_s": o.settling_time,
+            "final_load_error_m": o.final_load_error,
+            "max_load_error_m": o.max_load_error,
+            "switches": o.switches,
+            "failure": o.failure,
+            "out": out.to_string(),
+        });
+        say!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        say!(
+            "run {} (seed {}) {verdict}: settling time {}, final load error {:.2e} m (largest {:.2e} m), {} cable switches{}",
+            o.run,
+            o.seed,
+            o.settling_time
+                .map_or("none".to_string(), |t| format!("{t:.2} s")),
+            o.final_load_error,
+            o.max_load_error,
+            o.switches,
+            o.failure.as_deref().map_or(String::new(), |f| format!("; {f}"))
+        );
+        say!("  trace written to {out}");
     }
     Ok(())
 }

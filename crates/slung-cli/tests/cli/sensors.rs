@@ -166,6 +166,44 @@ fn a_sweep_flies_on_the_estimate() {
     );
 }
 
+/// `sweep --replay I` flies row I of the same sweep alone: the seed, verdict and final
+/// error of its row, and the whole run's trace with the estimate's columns.
+#[test]
+fn a_replayed_row_is_the_sweeps_run() {
+    let args = |c: Cmd| {
+        c.flag("--runs 3 --controller dlqr --load-only --slack-rise 0.3 --t-final 3 --tolerance 0.02")
+            .arg("--flight", Path::new(&repo("scenarios/flight/lab.toml")))
+            .arg("--sensors", Path::new(&repo("scenarios/sensors/pixhawk.toml")))
+    };
+    let table = tmp("replayed-sweep.csv");
+    let o = args(cmd("sweep")).out(&table).run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&table).unwrap();
+    let mut rows = text.lines().filter(|l| !l.starts_with('#'));
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let row: Vec<&str> = rows.nth(2).unwrap().split(',').collect();
+    let col = |name: &str| row[header.iter().position(|h| *h == name).unwrap()];
+    let trace = tmp("replayed-run.csv");
+    let o = args(cmd("sweep")).flag("--replay 2 --json").out(&trace).run();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["run"], 2);
+    assert_eq!(s["seed"].as_u64().unwrap().to_string(), col("seed"));
+    assert_eq!(s["success"].as_bool().unwrap(), col("success") == "1");
+    let err = s["final_load_error_m"].as_f64().unwrap();
+    assert_eq!(err, col("final_load_error").parse::<f64>().unwrap());
+    let rows = read_table(&trace);
+    let last = rows.last().unwrap();
+    assert_eq!(last["t"], 3.0, "the whole run");
+    assert!(last.contains_key("est.load.x"), "the estimate's columns");
+    let o = args(cmd("sweep"))
+        .flag("--replay 3")
+        .out(&tmp("replayed-none.csv"))
+        .run();
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("run 3 is outside 0..3"), "{}", stderr(&o));
+}
+
 /// The outdoor catch of BENCHMARKS.md on the estimate with the default sensors (no
 /// sensor on the load): every load held. Of these 40 runs, a load's filter that left a
 /// low pull out and counted the shared errors by the square root in gusts lost two

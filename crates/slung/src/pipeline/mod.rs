@@ -21,11 +21,11 @@ pub use catches::{
     LqrCatch, LqrCatchRun, OutdoorCatch, OutdoorCatchRun, RigidCatch, RigidCatchRun, SeededCatch, SlackDrop,
     SlackDropRun, perturb, taut_times,
 };
-pub use recipe::{SweepRecipe, run_design};
+pub use recipe::{SweepRecipe, replay_design, run_design};
 pub use recovery::{LostVehicle, LostVehicleRun, RecoveryReport, Supervisor};
 pub use sweep::{
     MAX_RUNS, Perturbation, RunOutcome, SWEEP_HEADER, Sizes, SweepSettings, SweepSummary, merge_sweep_csv,
-    perturbed_start, run_seed, settling_time, shard_runs, sweep, sweep_csv, sweep_rows,
+    perturbed_start, replay, run_seed, settling_time, shard_runs, sweep, sweep_csv, sweep_rows,
 };
 pub use tasks::{
     GOAL_TOLERANCE, TASK_TABLE_HEADER, TaskError, TaskFlight, TaskRun, run_task, task_name, task_row,

@@ -4,13 +4,14 @@
 //! bytes for the same settings.
 
 use super::PipelineError;
-use super::sweep::{RunOutcome, SweepSettings, sweep, sweep_csv};
+use super::sweep::{RunOutcome, SweepSettings, replay, sweep, sweep_csv};
 use crate::control::geometric::GeometricGains;
 use crate::equilibrium::Equilibrium;
 use crate::flatness::{FlatSettings, Waypoints, plan_flat};
 use crate::model::Team;
 use crate::mpc::NmpcSettings;
 use crate::registry::{ControllerKind, Design, DesignSettings, Reference, design};
+use crate::sim::Trace;
 use std::sync::{Arc, Mutex};
 
 /// Runs `runs` of a sweep with `design` on rayon's current pool, flying `truth` when
@@ -42,6 +43,30 @@ pub fn run_design(
     )?;
     let times = std::mem::take(&mut *sink.lock().unwrap_or_else(|e| e.into_inner()));
     Ok((out, times))
+}
+
+/// Flies run `run` of the sweep [`run_design`] runs, alone, and returns its trace (`None`
+/// when the simulation failed) beside its outcome, the same as that run's in the sweep.
+pub fn replay_design(
+    truth: Option<&Team>,
+    reference: &Reference,
+    design: &Design,
+    settings: &SweepSettings,
+    run: usize,
+) -> Result<(Option<Trace>, RunOutcome), PipelineError> {
+    if design.kind().needs_control_rate() && settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
+        return Err(PipelineError::Settings(format!(
+            "the {} controller runs once per control instant: give flight conditions with `control_rate`",
+            design.kind()
+        )));
+    }
+    replay(
+        truth.unwrap_or(design.team()),
+        reference.trajectory(),
+        || design.build(),
+        settings,
+        run,
+    )
 }
 
 /// Everything `slung sweep` is told, as values: the design team, the equilibrium and

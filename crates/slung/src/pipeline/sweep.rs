@@ -12,7 +12,7 @@ use crate::flight::Flight;
 use crate::math::SplitMix64;
 use crate::model::Team;
 use crate::numfmt::Num;
-use crate::sim::SimSettings;
+use crate::sim::{SimSettings, Trace};
 use crate::trajectory::Trajectory;
 use crate::world::Environment;
 use rayon::prelude::*;
@@ -334,22 +334,13 @@ pub fn sweep<C: Controller, F: Fn() -> C + Sync>(
             settings.runs
         )));
     }
-    let lay = team.layout();
-    let mut x_ref = vec![0.0; lay.state_len()];
-    reference.state(reference.start(), &mut x_ref);
     let outcomes: Vec<Option<RunOutcome>> = runs
         .par_iter()
         .map(|&run| {
             if crate::limits::interrupted() {
                 return None;
             }
-            let seed = run_seed(settings.seed, run);
-            let (x0, sizes) = perturbed_start(team, &x_ref, &settings.perturbation, settings.sizes, seed);
-            let controller = Shifted {
-                inner: make(),
-                offset: reference.start(),
-            };
-            let outcome = judge(team, reference, &controller, &x0, settings, run, seed, sizes);
+            let (_, outcome) = fly_and_judge(team, reference, make(), settings, run);
             if let Some(p) = progress {
                 p();
             }
@@ -363,7 +354,50 @@ pub fn sweep<C: Controller, F: Fn() -> C + Sync>(
     Ok(outcomes.into_iter().flatten().collect())
 }
 
-/// Simulates one run and judges it.
+/// Flies run `run` of a sweep alone, exactly as [`sweep`] flies it (the same start, the
+/// same flight seed, a fresh controller from `make`), and returns its trace beside its
+/// outcome, which equals the sweep's for that run: a failing row of a sweep's CSV
+/// replayed to be looked at. The trace is `None` when the simulation itself failed (the
+/// outcome's `failure` says why).
+pub fn replay<C: Controller>(
+    team: &Team,
+    reference: &(dyn Trajectory + Sync),
+    make: impl FnOnce() -> C,
+    settings: &SweepSettings,
+    run: usize,
+) -> Result<(Option<Trace>, RunOutcome), PipelineError> {
+    settings.check(team)?;
+    if run >= settings.runs {
+        return Err(PipelineError::Settings(format!(
+            "sweep run {run} is outside 0..{}: replay a run below the sweep's number of runs",
+            settings.runs
+        )));
+    }
+    Ok(fly_and_judge(team, reference, make(), settings, run))
+}
+
+/// Run `run`'s start and seeds, flown under `controller` (on the reference's clock) and
+/// judged.
+fn fly_and_judge<C: Controller>(
+    team: &Team,
+    reference: &(dyn Trajectory + Sync),
+    controller: C,
+    settings: &SweepSettings,
+    run: usize,
+) -> (Option<Trace>, RunOutcome) {
+    let mut x_ref = vec![0.0; team.layout().state_len()];
+    reference.state(reference.start(), &mut x_ref);
+    let seed = run_seed(settings.seed, run);
+    let (x0, sizes) = perturbed_start(team, &x_ref, &settings.perturbation, settings.sizes, seed);
+    let controller = Shifted {
+        inner: controller,
+        offset: reference.start(),
+    };
+    judge(team, reference, &controller, &x0, settings, run, seed, sizes)
+}
+
+/// Simulates one run and judges it; returns the trace too (`None` when the simulation
+/// failed).
 fn judge(
     team: &Team,
     reference: &(dyn Trajectory + Sync),
@@ -373,7 +407,7 @@ fn judge(
     run: usize,
     seed: u64,
     sizes: [f64; 6],
-) -> RunOutcome {
+) -> (Option<Trace>, RunOutcome) {
     let mut out = RunOutcome {
         run,
         seed,
@@ -402,7 +436,7 @@ fn judge(
         Ok(t) => t,
         Err(e) => {
             out.failure = Some(e.to_string());
-            return out;
+            return (None, out);
         }
     };
     if let Some(env) = &settings.environment {
@@ -418,7 +452,7 @@ fn judge(
         let x = trace.state(k);
         if x.iter().any(|v| !v.is_finite()) {
             out.failure = Some(format!("non-finite state at t = {}", trace.times[k]));
-            return out;
+            return (Some(trace), out);
         }
         reference.state(trace.times[k] + reference.start(), &mut x_ref);
         load = dist(x, &x_ref, lay.load_position());
@@ -461,7 +495,7 @@ fn judge(
         out.success = false;
         out.failure.get_or_insert(format!("controller: {why}"));
     }
-    out
+    (Some(trace), out)
 }
 
 /// The settling time of a run sampled at `times` whose last sample outside the

@@ -1,9 +1,12 @@
 //! A small sweep is deterministic across thread counts; merged shards
-//! equal a single run byte for byte; success is judged by the stated criterion.
+//! equal a single run byte for byte; success is judged by the stated criterion; a run
+//! replayed alone is the sweep's run.
 
 use slung::Team;
 use slung::control::{LqrController, LqrWeights, lqr};
-use slung::pipeline::{Perturbation, Sizes, SweepSettings, merge_sweep_csv, shard_runs, sweep, sweep_csv};
+use slung::pipeline::{
+    Perturbation, Sizes, SweepSettings, merge_sweep_csv, replay, shard_runs, sweep, sweep_csv,
+};
 use slung::sim::SimSettings;
 use slung::trajectory::SampledTrajectory;
 
@@ -263,4 +266,45 @@ fn rigid_load_sweeps_perturb_and_judge_the_attitude() {
         ..SweepSettings::default()
     };
     assert!(bad.check(&point).is_err());
+}
+
+/// Run 3 of a sweep under noisy, gusty flight conditions, replayed alone: the same
+/// outcome as in the sweep, field for field, and a trace that ends where the outcome
+/// says. Every run draws its own start and noise, so a replay that took the sweep's seed
+/// instead of the run's, or the flight's seed unchanged, would fly another run.
+#[test]
+fn a_replayed_run_is_the_sweeps_run() {
+    let s = setup();
+    let mut settings = settings(5);
+    settings.flight = Some(crate::flight::flight(
+        &s.team,
+        "control_rate = 200.0\nseed = 7\n[flight.noise]\nposition = 0.002\nvelocity = 0.01\n\
+         [flight.wind]\nmean = [1.0, 0.0, 0.0]\ngust = 0.5\ngust_time = 2.0\nquadrotor_drag = 0.02\nload_drag = 0.015",
+    ));
+    settings.sim.t_final = 3.0;
+    let make = || LqrController::new(&s.design, &s.team);
+    let all = sweep(&s.team, &s.reference, make, &settings, &[0, 1, 2, 3, 4], None).unwrap();
+    let (trace, alone) = replay(&s.team, &s.reference, make, &settings, 3).unwrap();
+    assert_eq!(alone, all[3]);
+    let others: Vec<f64> = [0, 1, 2, 4].map(|k| all[k].final_load_error).to_vec();
+    assert!(
+        others.iter().all(|e| *e != alone.final_load_error),
+        "run 3 is told apart from the others: {others:?} against {}",
+        alone.final_load_error
+    );
+    let trace = trace.unwrap();
+    let lay = s.team.layout();
+    let end = trace.final_state();
+    let mut x_ref = vec![0.0; lay.state_len()];
+    slung::trajectory::Trajectory::state(&s.reference, 3.0, &mut x_ref);
+    let load: f64 = lay
+        .load_position()
+        .map(|j| (end[j] - x_ref[j]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert_eq!(load, alone.final_load_error);
+    let err = replay(&s.team, &s.reference, make, &settings, 5)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("run 5 is outside 0..5"), "{err}");
 }
