@@ -270,8 +270,9 @@ fn rigid_load_sweeps_perturb_and_judge_the_attitude() {
 
 /// Run 3 of a sweep under noisy, gusty flight conditions, replayed alone: the same
 /// outcome as in the sweep, field for field, and a trace that ends where the outcome
-/// says. Every run draws its own start and noise, so a replay that took the sweep's seed
-/// instead of the run's, or the flight's seed unchanged, would fly another run.
+/// says. Every run draws its own start and noise (two runs from one start differ), so a
+/// replay that took the sweep's seed instead of the run's, or the flight's seed
+/// unchanged, would fly another run.
 #[test]
 fn a_replayed_run_is_the_sweeps_run() {
     let s = setup();
@@ -303,6 +304,16 @@ fn a_replayed_run_is_the_sweeps_run() {
         .sum::<f64>()
         .sqrt();
     assert_eq!(load, alone.final_load_error);
+    // From the same start, two runs differ by their own noise and gusts alone.
+    let still = SweepSettings {
+        perturbation: Perturbation::default(),
+        ..settings.clone()
+    };
+    let pair = sweep(&s.team, &s.reference, make, &still, &[0, 1], None).unwrap();
+    assert!(
+        pair[0].final_load_error != pair[1].final_load_error,
+        "each run draws its own flight seed: {pair:?}"
+    );
     let err = replay(&s.team, &s.reference, make, &settings, 5)
         .unwrap_err()
         .to_string();
