@@ -27,14 +27,16 @@ fn scenario(spec: &str) -> PyResult<(Team, Option<slung::model::FlightSpec>)> {
 /// as the CLI's flags; `flight` a flight file's TOML text, `truth` the scenario flown
 /// (a name, path or TOML text), `gains` a `[geometric]` table's text). Runs use `threads`
 /// worker threads (default: all cores); the result does not depend on it. A pure function
-/// of its arguments: what a Dask task runs.
+/// of its arguments: what a Dask task runs. With `replay` = I (and no `shard`) it flies run
+/// I alone, exactly as the sweep flies it, and returns that run's `Trace` instead
+/// (`slung.sweeps.replay`).
 #[pyfunction]
 #[pyo3(signature = (
     scenario="paper3", *, runs=100, seed=0, controller="lqr", equilibrium="solve",
     cable_angle=None, waypoints=None, position=0.0, velocity=0.0, attitude=0.0, rate=0.0,
     load_offset=0.0, slack_rise=0.0, load_attitude=0.0, attitude_tolerance=1.0, exact=false,
     t_final=10.0, tolerance=0.01, hold=1.0, flight=None, integral=None, load_only=false,
-    settle_at_end=false, truth=None, gains=None, shard=None, threads=None
+    settle_at_end=false, truth=None, gains=None, shard=None, threads=None, replay=None
 ))]
 pub(crate) fn sweep_shard(
     py: Python<'_>,
@@ -65,7 +67,13 @@ pub(crate) fn sweep_shard(
     gains: Option<&str>,
     shard: Option<(usize, usize)>,
     threads: Option<usize>,
-) -> PyResult<String> {
+    replay: Option<usize>,
+) -> PyResult<Py<PyAny>> {
+    if replay.is_some() && shard.is_some() {
+        return Err(PyValueError::new_err(
+            "replay flies one run of the whole sweep: drop shard",
+        ));
+    }
     let (team, own_flight) = self::scenario(scenario)?;
     let truth = truth.map(|t| self::scenario(t).map(|(t, _)| t)).transpose()?;
     if let Some(t) = &truth
@@ -133,7 +141,7 @@ pub(crate) fn sweep_shard(
         t => t,
     };
     let label = equilibrium.to_string();
-    crate::interruptible(py, move || -> Result<String, String> {
+    let out = crate::interruptible(py, move || -> Result<Shard, String> {
         if label != "formation"
             && let Some(a) = cable_angle
         {
@@ -178,13 +186,38 @@ pub(crate) fn sweep_shard(
             load_attitude_deg: load_attitude,
             attitude_tolerance_deg: attitude_tolerance,
         };
+        if let Some(run) = replay {
+            let (trace, o) = recipe.replay(run).map_err(|e| e.to_string())?;
+            let flown = recipe.truth.clone().unwrap_or(team);
+            return match trace {
+                Some(trace) => Ok(Shard::Run(Box::new((trace, flown)))),
+                None => Err(format!(
+                    "replay {run}: the simulation failed, so there is no trace: {}",
+                    o.failure.as_deref().unwrap_or("no reason given")
+                )),
+            };
+        }
         let pool = rayon_pool(threads)?;
         let (csv, _) = pool
             .install(|| recipe.run_csv(shard, None))
             .map_err(|e| e.to_string())?;
-        Ok(csv)
+        Ok(Shard::Csv(csv))
     })?
-    .map_err(value_error)
+    .map_err(value_error)?;
+    Ok(match out {
+        Shard::Csv(csv) => csv.into_pyobject(py)?.into_any().unbind(),
+        Shard::Run(run) => {
+            let (trace, team) = *run;
+            Py::new(py, crate::simulate::PyTrace { trace, team })?.into_any()
+        }
+    })
+}
+
+/// What [`sweep_shard`] returns: the shard's CSV, or the trace of the run replayed (and
+/// the team it flew).
+enum Shard {
+    Csv(String),
+    Run(Box<(slung::Trace, Team)>),
 }
 
 /// A thread pool of `threads` workers (all cores when None).

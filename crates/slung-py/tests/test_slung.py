@@ -514,6 +514,19 @@ def test_a_local_sweep_is_the_cli_sweep(tmp_path, cli_sweep):
                        truth=str(tmp_path / "heavy.toml"), load_offset=0.1, t_final=3.0) == wrong.read_text()
     frame = slung.frame(cli_sweep)
     assert len(frame) == 24 and "success" in frame.columns
+    # One row replayed alone: the CLI's --replay trace, sample for sample.
+    trace = slung.replay("paper3", run=7, **SWEEP)
+    replayed = tmp_path / "run7.csv"
+    cli("sweep", "--runs", "24", "--seed", "5", "--load-offset", "0.3", "--t-final", "4", "--replay", "7",
+        "--out", str(replayed))
+    table = np.genfromtxt(replayed, delimiter=",", skip_header=1)
+    assert np.array_equal(trace.t, table[:, 0])
+    assert np.array_equal(trace.x, table[:, 1:1 + trace.x.shape[1]])
+    assert not np.array_equal(trace.x[0], slung.replay("paper3", run=8, **SWEEP).x[0])
+    with pytest.raises(ValueError, match="drop shard"):
+        slung.sweep_shard("paper3", shard=(1, 2), replay=0, **SWEEP)
+    with pytest.raises(ValueError, match="outside 0..24"):
+        slung.replay("paper3", run=24, **SWEEP)
     with pytest.raises(ValueError, match="controller"):
         slung.sweep("paper3", controller="pid", **SWEEP)
 

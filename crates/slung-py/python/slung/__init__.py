@@ -50,7 +50,7 @@ from ._slung import (
     rest_formation,
     tvlqr,
 )
-from .sweeps import frame, merge_shards, shard_runs, sweep, sweep_shard
+from .sweeps import frame, merge_shards, replay, shard_runs, sweep, sweep_shard
 
 __all__ = [
     "DircolSolution",
@@ -90,6 +90,7 @@ __all__ = [
     "frame",
     "merge_shards",
     "shard_runs",
+    "replay",
     "sweep",
     "sweep_shard",
 ]

@@ -39,4 +39,13 @@ def sweep(scenario: str = "paper3", *, out: str | os.PathLike | None = None, thr
     return csv
 
 
-__all__ = ["frame", "merge_shards", "shard_runs", "sweep", "sweep_shard", "write_atomically"]
+def replay(scenario: str = "paper3", *, run: int, **settings: Any):
+    """Flies run ``run`` of the sweep that ``settings`` describe alone, exactly as the sweep
+    flies it (its start, its noise and gusts), and returns its ``Trace``: a row of
+    ``sweep``'s CSV replayed to be looked at (``slung.report``, ``Trace.to_pandas``), as
+    ``slung sweep --replay`` writes it. ``settings`` are ``sweep``'s, without ``shard``.
+    """
+    return sweep_shard(scenario, replay=run, **settings)
+
+
+__all__ = ["frame", "merge_shards", "replay", "shard_runs", "sweep", "sweep_shard", "write_atomically"]

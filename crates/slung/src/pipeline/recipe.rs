@@ -230,4 +230,11 @@ impl SweepRecipe {
         )?;
         Ok((sweep_csv(&self.comments(shard), &outcomes), outcomes))
     }
+
+    /// Designs and flies run `run` of the sweep alone ([`replay_design`]): its trace
+    /// (`None` when the simulation failed) and its outcome, the same as its row's.
+    pub fn replay(&self, run: usize) -> Result<(Option<Trace>, RunOutcome), PipelineError> {
+        let (reference, design) = self.design()?;
+        replay_design(self.truth.as_ref(), &reference, &design, &self.settings, run)
+    }
 }
