@@ -44,6 +44,8 @@ struct Nodes {
     relaxed: usize,
     /// QPs stopped at the iteration limit (their iterate used).
     unconverged: usize,
+    /// Whether a cable was slack at the last step's measurement.
+    was_slack: bool,
     /// The loop's model (commands sent, rotors, disturbance), the load's integral.
     memory: predict::LoopMemory,
 }
@@ -220,6 +222,7 @@ impl Nmpc {
                 failures: 0,
                 relaxed: 0,
                 unconverged: 0,
+                was_slack: false,
                 memory: predict::LoopMemory::new(model),
             }),
         })

@@ -28,9 +28,10 @@ pub struct NmpcSettings {
     /// Every cable's tension at every predicted node from 1 on is kept within this band
     /// (N) on the taut branch of the law, so the predictor's taut model stays true. `None`
     /// (the default): from a twentieth of the smallest tension at the reference's start
-    /// up, no upper side. A step with a cable slack at the measurement is solved without
-    /// it at once; one whose QP finds no point inside the band within `band_iterations`
-    /// is solved again without it; both are counted ([`Nmpc::relaxed_steps`](crate::mpc::Nmpc::relaxed_steps)).
+    /// up, no upper side. A step with a cable slack at the measurement, or at the last
+    /// step's, is solved without it at once; one whose QP finds no point inside the band
+    /// within `band_iterations` is solved again without it; both are counted
+    /// ([`Nmpc::relaxed_steps`](crate::mpc::Nmpc::relaxed_steps)).
     pub tension_band: Option<[f64; 2]>,
     /// Keep the tension band (default true).
     pub tension_constraints: bool,

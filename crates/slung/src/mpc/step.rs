@@ -107,6 +107,13 @@ impl Nmpc {
         let mut xr = vec![0.0; lay.state_len()];
         let mut ur = vec![0.0; nu];
         let mut time = StepTime::default();
+        // A cable slack at the measurement leaves the band no point inside it at the
+        // first nodes, and so does one slack at the last measurement (the cable has
+        // just snapped taut, its tension far outside the band): solved without it at
+        // once, not after a failed first solve.
+        let slack_now = self.team.tensions(x).iter().any(|t| *t <= 0.0);
+        let slack = self.band.is_some() && (slack_now || nodes.was_slack);
+        nodes.was_slack = slack_now;
         for _ in 0..self.settings.iterations {
             let lin_clock = std::time::Instant::now();
             let mut stages = Vec::with_capacity(n + 1);
@@ -234,9 +241,6 @@ impl Nmpc {
                     st.upper.truncate(nb);
                 }
             };
-            // A cable slack at the measurement leaves the band no point inside it at the
-            // first nodes: solved without it at once, not after a failed first solve.
-            let slack = self.band.is_some() && self.team.tensions(x).iter().any(|t| *t <= 0.0);
             let mut sol = if slack {
                 drop_band(&mut qp);
                 nodes.relaxed += 1;

@@ -171,6 +171,45 @@ fn a_band_step_stopped_at_its_budget_flies_its_iterate() {
     assert!(off > 0.0 && off < 1e-2, "{off}");
 }
 
+/// A cable slack at the last measurement: the step after it is solved without the band at
+/// once (its tensions have just snapped, out of the band's reach), spending no iteration
+/// on the band: the same iterations as a controller without one; a step whose last
+/// measurement was taut too takes the band again.
+#[test]
+fn the_step_after_a_slack_cable_is_solved_without_the_band() {
+    let (team, hold, x0, band) = falling_onto_the_cables();
+    let mut slack = x0.clone();
+    slack[team.layout().load_position().start + 2] += 0.3;
+    assert!(team.tensions(&slack).iter().all(|t| *t <= 0.0));
+    let flown = |band: Option<[f64; 2]>| {
+        let settings = NmpcSettings {
+            tension_band: band,
+            ..NmpcSettings::default()
+        };
+        let nmpc = Nmpc::new(&team, hold.clone(), settings).unwrap();
+        nmpc.step(0.0, &slack);
+        let after_slack = nmpc.relaxed_steps();
+        nmpc.step(0.01, &x0);
+        (nmpc, after_slack)
+    };
+    let (nmpc, after_slack) = flown(Some(band));
+    let (free, _) = flown(None);
+    let its = nmpc.step_breakdown()[1].qp_iterations;
+    assert_eq!(after_slack, 1, "slack at the measurement");
+    assert_eq!(nmpc.relaxed_steps(), 2, "slack at the last measurement");
+    assert_eq!(
+        its,
+        free.step_breakdown()[1].qp_iterations,
+        "no iteration spent on the band"
+    );
+    nmpc.step(0.02, &x0);
+    assert_eq!(
+        nmpc.relaxed_steps(),
+        2,
+        "taut at this measurement and the last: the band"
+    );
+}
+
 /// A rigid load: box4 held by the NMPC at 50 Hz from the box 5 cm off and turned 5
 /// degrees about z; its position and attitude settle (after 4 s, to 9.8e-4 m and
 /// 2.6e-3 rad in one run: asserted below a sixteenth and a tenth of the start).
