@@ -26,12 +26,7 @@ pub fn run_design(
     runs: &[usize],
     progress: Option<&(dyn Fn() + Sync)>,
 ) -> Result<(Vec<RunOutcome>, Vec<f64>), PipelineError> {
-    if design.kind().needs_control_rate() && settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
-        return Err(PipelineError::Settings(format!(
-            "the {} controller runs once per control instant: give flight conditions with `control_rate`",
-            design.kind()
-        )));
-    }
+    check_rate(design, settings)?;
     let sink = Arc::new(Mutex::new(Vec::new()));
     let out = sweep(
         truth.unwrap_or(design.team()),
@@ -45,6 +40,17 @@ pub fn run_design(
     Ok((out, times))
 }
 
+/// A controller that runs once per control instant needs flight conditions with a rate.
+fn check_rate(design: &Design, settings: &SweepSettings) -> Result<(), PipelineError> {
+    if design.kind().needs_control_rate() && settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
+        return Err(PipelineError::Settings(format!(
+            "the {} controller runs once per control instant: give flight conditions with `control_rate`",
+            design.kind()
+        )));
+    }
+    Ok(())
+}
+
 /// Flies run `run` of the sweep [`run_design`] runs, alone, and returns its trace (`None`
 /// when the simulation failed) beside its outcome, the same as that run's in the sweep.
 pub fn replay_design(
@@ -54,12 +60,7 @@ pub fn replay_design(
     settings: &SweepSettings,
     run: usize,
 ) -> Result<(Option<Trace>, RunOutcome), PipelineError> {
-    if design.kind().needs_control_rate() && settings.flight.as_ref().and_then(|f| f.control_rate).is_none() {
-        return Err(PipelineError::Settings(format!(
-            "the {} controller runs once per control instant: give flight conditions with `control_rate`",
-            design.kind()
-        )));
-    }
+    check_rate(design, settings)?;
     replay(
         truth.unwrap_or(design.team()),
         reference.trajectory(),
