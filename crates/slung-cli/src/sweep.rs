@@ -249,7 +249,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
         );
     }
     if let Some(run) = a.replay {
-        return replay_cmd(a, &truth, &reference, &design, &settings, run);
+        return replay_cmd(a, truth.as_ref(), &reference, &design, &settings, run);
     }
     let (runs, shard) = match &a.shard {
         Some(spec) => {
@@ -338,7 +338,7 @@ fn run_cmd(a: &SweepRunArgs) -> Result<()> {
 /// `--replay I`: run I of the sweep flown alone, its trace written to `--out`.
 fn replay_cmd(
     a: &SweepRunArgs,
-    truth: &Option<slung::Team>,
+    truth: Option<&slung::Team>,
     reference: &slung::Reference,
     design: &slung::Design,
     settings: &SweepSettings,
@@ -348,7 +348,7 @@ fn replay_cmd(
         .out
         .as_ref()
         .context("--replay writes the run's trace to --out")?;
-    let (trace, o) = slung::pipeline::replay_design(truth.as_ref(), reference, design, settings, run)
+    let (trace, o) = slung::pipeline::replay_design(truth, reference, design, settings, run)
         .with_context(|| format!("--replay {run}"))?;
     let Some(trace) = trace else {
         bail!(
