@@ -71,7 +71,9 @@ pub(super) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
 /// Jacobian `h` (`m x dim`), residual `r` and noise covariance `noise` (`m x m`):
 /// returns the correction and the NIS `r^T S^-1 r`, or `None` when `S` is not positive
 /// definite or the NIS exceeds `gate` (the measurement is then refused as an outlier
-/// and `p` is unchanged).
+/// and `p` is unchanged). `carried` (`k x dim`, row-major): another filter's
+/// cross-covariance with this state, which the correction moves as it moves the error,
+/// `X (I - K H)^T`.
 pub(super) fn update(
     p: &mut [f64],
     dim: usize,
@@ -79,6 +81,7 @@ pub(super) fn update(
     r: &[f64],
     noise: &[f64],
     gate: f64,
+    carried: &mut [f64],
 ) -> Option<(Vec<f64>, f64)> {
     let m = r.len();
     // PH^T (dim x m), then S = H P H^T + R.
@@ -134,6 +137,15 @@ pub(super) fn update(
         }
     }
     symmetrize(p, dim);
+    // X (I - K H)^T = X - (X H^T) S^-1 H P, with S^-1 H P = w.
+    for row in carried.chunks_mut(dim) {
+        let xh: Vec<f64> = (0..m)
+            .map(|a| (0..dim).map(|k| row[k] * h[a * dim + k]).sum())
+            .collect();
+        for (j, x) in row.iter_mut().enumerate() {
+            *x -= (0..m).map(|a| xh[a] * w[a * dim + j]).sum::<f64>();
+        }
+    }
     Some((dx, nis))
 }
 
@@ -249,8 +261,13 @@ impl QuadFilter {
     }
 
     /// The IMU sample at `t`: the filter is first propagated from its last sample's
-    /// time to `t` with that sample held, then holds this one.
-    pub fn imu(&mut self, t: f64, sample: ImuSample) {
+    /// time to `t` with that sample held, then holds this one. Returns the error state's
+    /// transition over the step (15 x 15, row-major; the identity when it did not move).
+    pub fn imu(&mut self, t: f64, sample: ImuSample) -> [f64; N * N] {
+        let mut phi = [0.0; N * N];
+        for k in 0..N {
+            phi[k * N + k] = 1.0;
+        }
         if let Some(s) = self.held {
             let h = t - self.t;
             if h > 0.0 {
@@ -259,7 +276,7 @@ impl QuadFilter {
                     accel: [0, 1, 2].map(|k| 0.5 * (s.accel[k] + sample.accel[k])),
                     gyro: [0, 1, 2].map(|k| 0.5 * (s.gyro[k] + sample.gyro[k])),
                 };
-                self.propagate(h, mean);
+                phi = self.propagate(h, mean);
             }
         }
         self.t = t;
@@ -273,9 +290,10 @@ impl QuadFilter {
         while self.history.front().is_some_and(|e| e.t < t - self.keep) && self.history.len() > 1 {
             self.history.pop_front();
         }
+        phi
     }
 
-    fn propagate(&mut self, h: f64, s: ImuSample) {
+    fn propagate(&mut self, h: f64, s: ImuSample) -> [f64; N * N] {
         let ab = [0, 1, 2].map(|k| s.accel[k] - self.ba[k]);
         let w = [0, 1, 2].map(|k| s.gyro[k] - self.bg[k]);
         let r = quat_to_matrix(self.q);
@@ -342,6 +360,7 @@ impl QuadFilter {
             self.cov[(12 + k) * N + 12 + k] += nz.gyro_walk * nz.gyro_walk * h;
         }
         symmetrize(&mut self.cov, N);
+        phi
     }
 
     /// The nominal state at `t` (at most the latest sample's time: an older instant is
@@ -386,9 +405,17 @@ impl QuadFilter {
 
     /// A fix taken at `t_taken` with the given noise standard deviations (position,
     /// attitude, velocity): its residual is against the estimate at `t_taken`, the
-    /// correction applied now. Returns the NIS and its degrees of freedom, or `None`
-    /// when the update was refused (innovation covariance not positive definite).
-    pub fn fix(&mut self, t_taken: f64, fix: &Fix, sigma: [f64; 3]) -> Option<(f64, usize)> {
+    /// correction applied now. `carried`: another filter's cross-covariance with this
+    /// one's error state (`k x 15`), moved by the correction. Returns the NIS and its
+    /// degrees of freedom, or `None` when the update was refused (innovation covariance
+    /// not positive definite).
+    pub fn fix(
+        &mut self,
+        t_taken: f64,
+        fix: &Fix,
+        sigma: [f64; 3],
+        carried: &mut [f64],
+    ) -> Option<(f64, usize)> {
         let (p, v, q, _) = self.state_at(t_taken);
         let (rows, r, var): (Vec<usize>, Vec<f64>, Vec<f64>) = match fix {
             Fix::Mocap { position, attitude } => {
@@ -413,7 +440,15 @@ impl QuadFilter {
         for k in 0..m {
             noise[k * m + k] = var[k] * var[k];
         }
-        let (dx, nis) = update(&mut self.cov, N, &selection(&rows, N), &r, &noise, f64::INFINITY)?;
+        let (dx, nis) = update(
+            &mut self.cov,
+            N,
+            &selection(&rows, N),
+            &r,
+            &noise,
+            f64::INFINITY,
+            carried,
+        )?;
         self.inject(&dx);
         Some((nis, m))
     }

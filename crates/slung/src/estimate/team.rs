@@ -2,7 +2,8 @@
 //! the cable forces the quadrotors feel, with the rotors' thrust modelled from the
 //! commands sent (through the motors' lag when the flight has one).
 
-use super::quad::{ImuNoise, QuadFilter};
+use super::load::Consider;
+use super::quad::{ImuNoise, QUAD_ERROR_LEN, QuadFilter};
 use super::{Fix, ImuSample, LOAD_STATE_LEN, LoadFilter, Sensors};
 use crate::dynamics::Layout;
 use crate::math::quat_mul;
@@ -43,11 +44,21 @@ impl std::fmt::Display for EstimatorKind {
 pub const PRIOR_VELOCITY_STD: f64 = 0.05;
 /// See [`PRIOR_VELOCITY_STD`].
 pub const PRIOR_ATTITUDE_STD: f64 = 0.01;
-/// The thrust model's relative error (standard deviation) the load's filter allows for.
+/// The thrust model's relative error (standard deviation) the load's filter allows for
+/// when it counts the shared errors ([`SharedErrors::Counted`]; the consider filter
+/// takes the thrust model as exact).
 pub const THRUST_STD_REL: f64 = 0.01;
 /// Spectral density of the load's unmodelled acceleration (drag, the thrust model's
-/// slow errors), (m/s^2)^2 per Hz.
+/// slow errors), (m/s^2)^2 per Hz, when the shared errors are counted: it covers what
+/// the count misses of the felt forces' errors.
 pub const LOAD_ACCEL_DENSITY: f64 = 0.1;
+/// The same for the consider filter ([`SharedErrors::Consider`]), whose felt forces'
+/// errors are modelled, per quadrotor fix a second ((m/s^2)^2 per Hz per Hz of
+/// `fix_rate`): what is left grows with the fixes' corrections. Measured, not derived:
+/// the load's NEES over 50 seeded hover runs is 7.1 with a hundredth of it at 100 Hz
+/// motion capture, 6.0 with it, and 4.1 with it at 10 Hz GNSS and a load fix where a
+/// density ten times smaller gives 5.3 (tests/suite/estimation.rs).
+pub const CONSIDER_ACCEL_DENSITY_PER_FIX: f64 = 1e-5;
 
 /// What the estimator knows of the air: the drag coefficients of `[flight.wind]` (a
 /// model identified beforehand, as the thrust's), and how the wind wanders (its
@@ -66,6 +77,59 @@ pub struct AirModel {
     pub vertical_wind_prior: f64,
     /// Whether the wind gusts (its drag's error then lasts seconds).
     pub gusts: bool,
+}
+
+impl AirModel {
+    /// Whether the estimator knows of no air: no drag, no wind to estimate.
+    pub fn still(&self) -> bool {
+        *self == AirModel::default()
+    }
+}
+
+/// How the load's filter accounts for the errors its cable updates and its propagation
+/// share with the quadrotors' filters (each quadrotor's position, attitude and
+/// accelerometer bias errors, which its own filter corrects only at its fix rate).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SharedErrors {
+    /// Carried as consider states (Schmidt's filter): the load's cross-covariance with
+    /// each quadrotor's 15-entry error state, propagated through that filter's steps and
+    /// fixes. Consistent where its model holds: in still air the load's NEES and the
+    /// cable updates' NIS sit at their degrees of freedom (tests/suite/estimation.rs).
+    Consider,
+    /// Counted in each update's noise this many times ([`cable_share`]), the quadrotors'
+    /// errors otherwise taken as white.
+    Counted(f64),
+}
+
+impl SharedErrors {
+    /// The treatment the estimator takes for `sensors` in `air`: the consider filter in
+    /// still air; with air it counts. In air the felt forces' largest error is the drag
+    /// of the wind's error, quadratic in the airspeed and correlated over the gusts'
+    /// seconds, which the consider filter's linear model of the quadrotors' errors does
+    /// not hold: measured on the outdoor catch (BENCHMARKS.md) it lost 12-14 loads of
+    /// 100 where the count loses none.
+    pub fn for_flight(sensors: &Sensors, air: &AirModel) -> Self {
+        if air.still() {
+            SharedErrors::Consider
+        } else {
+            SharedErrors::Counted(cable_share(sensors, air))
+        }
+    }
+}
+
+/// A cable's felt force (see [`TeamEstimator`]): the force `T_i q_i` on the load (world),
+/// the variances per axis of its white part (the accelerometer's noise, a jump between
+/// samples) and of its slowly varying part left to count (zero for the consider
+/// filter), its Jacobian in the wind (3 x 3) and, for the consider filter, in its
+/// quadrotor's error state (3 x 15: the attitude's and the accelerometer bias's errors
+/// turn and shift it).
+#[derive(Clone, Copy, Debug)]
+struct Felt {
+    force: [f64; 3],
+    white: f64,
+    slow: f64,
+    f_w: [f64; 9],
+    f_c: [f64; 3 * QUAD_ERROR_LEN],
 }
 
 /// The drag `-c |u| u` with `u = v - w`, and its Jacobian in the wind,
@@ -134,6 +198,7 @@ pub struct TeamEstimator {
     sensors: Sensors,
     quads: Vec<QuadFilter>,
     load: LoadFilter,
+    shared: SharedErrors,
     tau: Option<f64>,
     air: AirModel,
     cmd: Vec<f64>,
@@ -199,6 +264,19 @@ impl TeamEstimator {
             .collect();
         let pl: [f64; 3] = x_hat[lay.load_position()].try_into().expect("3");
         let vl: [f64; 3] = x_hat[lay.load_velocity()].try_into().expect("3");
+        let shared = SharedErrors::for_flight(sensors, &air);
+        let load = LoadFilter::new(
+            0.0,
+            pl,
+            vl,
+            [
+                sensors.initial_position_std,
+                PRIOR_VELOCITY_STD,
+                air.wind_prior,
+                air.vertical_wind_prior,
+            ],
+            keep,
+        );
         Self {
             layout: lay,
             masses: team.quads().iter().map(|q| q.mass).collect(),
@@ -208,18 +286,8 @@ impl TeamEstimator {
             gravity: team.gravity(),
             sensors: sensors.clone(),
             quads,
-            load: LoadFilter::new(
-                0.0,
-                pl,
-                vl,
-                [
-                    sensors.initial_position_std,
-                    PRIOR_VELOCITY_STD,
-                    air.wind_prior,
-                    air.vertical_wind_prior,
-                ],
-                keep,
-            ),
+            load: with_blocks(load, shared, lay.n()),
+            shared,
             tau,
             air,
             cmd: thrust.to_vec(),
@@ -246,6 +314,11 @@ impl TeamEstimator {
     /// The load's filter.
     pub fn load(&self) -> &LoadFilter {
         &self.load
+    }
+
+    /// How the load's filter accounts for the errors it shares with the quadrotors'.
+    pub fn shared_errors(&self) -> SharedErrors {
+        self.shared
     }
 
     /// Whether each cable was judged taut at the last IMU instant.
@@ -282,12 +355,10 @@ impl TeamEstimator {
         self.t_thrust = t;
     }
 
-    /// Cable `i`'s force on the load, `T_i q_i` (world), as quadrotor `i` feels it
-    /// (its thrust less its mass times the felt specific force, plus the drag of the
-    /// estimated wind on it), with the variances per axis of its white part (the
-    /// accelerometer's noise) and its slowly varying part (the attitude, the bias and the
-    /// thrust model), and its Jacobian in the wind (3 x 3).
-    fn cable_force(&self, i: usize) -> ([f64; 3], f64, f64, [f64; 9]) {
+    /// Cable `i`'s force on the load, `T_i q_i` (world), as quadrotor `i` feels it: its
+    /// thrust less its mass times the felt specific force, turned to the world by its
+    /// attitude estimate, plus the drag of the estimated wind on it.
+    fn felt(&self, i: usize) -> Felt {
         let f: f64 = self.held_thrust[4 * i..4 * i + 4].iter().sum();
         let m = self.masses[i];
         let (ab, _) = self.quads[i].corrected();
@@ -299,24 +370,59 @@ impl TeamEstimator {
         for k in 0..3 {
             force[k] += drag[k];
         }
-        let cov = self.quads[i].covariance();
-        let diag = |k: usize| (cov[k * 15 + k] + cov[(k + 1) * 15 + k + 1] + cov[(k + 2) * 15 + k + 2]) / 3.0;
-        let b2 = body.iter().map(|v| v * v).sum::<f64>();
-        // A felt force that jumps between samples (a cable snapping taut) is poorly held
-        // over the interval: half the jump counts as white noise.
-        let white = m * m * self.sensors.accel_noise * self.sensors.accel_noise + self.jump[i] / 4.0;
-        // The drag's share: the wind's covariance through the drag's Jacobian.
-        let lc = self.load.covariance();
-        let mut drag_var = 0.0;
-        for a in 0..3 {
-            for b in 0..3 {
-                for c in 0..3 {
-                    drag_var += d_w[a * 3 + b] * lc[(6 + b) * 9 + 6 + c] * d_w[a * 3 + c];
+        let noise = m * m * self.sensors.accel_noise * self.sensors.accel_noise;
+        let mut f_c = [0.0; 3 * QUAD_ERROR_LEN];
+        let (white, slow) = match self.shared {
+            SharedErrors::Counted(_) => {
+                let cov = self.quads[i].covariance();
+                let diag = |k: usize| {
+                    (cov[k * 15 + k] + cov[(k + 1) * 15 + k + 1] + cov[(k + 2) * 15 + k + 2]) / 3.0
+                };
+                let b2 = body.iter().map(|v| v * v).sum::<f64>();
+                // A felt force that jumps between samples (a cable snapping taut) is
+                // poorly held over the interval: half the jump counts as white noise.
+                let white = noise + self.jump[i] / 4.0;
+                // The drag's share: the wind's covariance through the drag's Jacobian.
+                let lc = self.load.covariance();
+                let mut drag_var = 0.0;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        for c in 0..3 {
+                            drag_var += d_w[a * 3 + b] * lc[(6 + b) * 9 + 6 + c] * d_w[a * 3 + c];
+                        }
+                    }
                 }
+                let slow = m * m * diag(9) + b2 * diag(6) + (THRUST_STD_REL * f).powi(2) + drag_var / 3.0;
+                (white, slow)
             }
+            SharedErrors::Consider => {
+                // The estimate less the truth in the quadrotor's error (truth less
+                // estimate): the attitude error turns the body force, R [body]x dtheta,
+                // and the accelerometer bias's error shifts it, -m R db_a.
+                let bx = [
+                    [0.0, -body[2], body[1]],
+                    [body[2], 0.0, -body[0]],
+                    [-body[1], body[0], 0.0],
+                ];
+                let b = QUAD_ERROR_LEN;
+                for a in 0..3 {
+                    for c in 0..3 {
+                        f_c[a * b + 6 + c] = (0..3).map(|k| r[a][k] * bx[k][c]).sum();
+                        f_c[a * b + 9 + c] = -m * r[a][c];
+                    }
+                }
+                // Half the jump beyond what the noise explains (its mean square for two
+                // independent samples, 6 m^2 sigma_a^2) counts as white noise.
+                (noise + (self.jump[i] - 6.0 * noise).max(0.0) / 4.0, 0.0)
+            }
+        };
+        Felt {
+            force,
+            white,
+            slow,
+            f_w: d_w,
+            f_c,
         }
-        let slow = m * m * diag(9) + b2 * diag(6) + (THRUST_STD_REL * f).powi(2) + drag_var / 3.0;
-        (force, white, slow, d_w)
     }
 
     /// The wind estimate (m/s).
@@ -325,10 +431,11 @@ impl TeamEstimator {
         [x[6], x[7], x[8]]
     }
 
-    /// The load's acceleration from the held samples (gravity, the force of every cable
-    /// judged taut as felt, the load's drag), its Jacobians in the load's velocity and the wind, and its
-    /// variance per axis from the cables' forces.
-    fn load_input(&self) -> ([f64; 3], [f64; 9], [f64; 9], f64) {
+    /// The load's acceleration from the held samples (gravity, every cable's force as
+    /// felt, the load's drag), its Jacobians in the load's velocity, the wind and each
+    /// quadrotor's error state (3 x 15 each, for the consider filter), and its variance
+    /// per axis from the cables' forces.
+    fn load_input(&self) -> LoadInput {
         let x = self.load.state();
         let (dl, dl_w) = drag(self.air.load_drag, [x[3], x[4], x[5]], self.wind());
         let mut a = [0.0, 0.0, -self.gravity];
@@ -347,17 +454,28 @@ impl TeamEstimator {
         // plus the felt force's errors either way (a slack cable's pull is zero), where
         // leaving out a cable misjudged slack, as a low pull often is, would drop a
         // newton from the load's acceleration.
+        let mut a_c = Vec::new();
         for i in 0..self.layout.n() {
-            let (f, white, slow, f_w) = self.cable_force(i);
-            for k in 0..3 {
-                a[k] += f[k] / ml;
+            let felt = self.felt(i);
+            for (a, f) in a.iter_mut().zip(&felt.force) {
+                *a += f / ml;
             }
-            for (w, fw) in a_w.iter_mut().zip(&f_w) {
+            for (w, fw) in a_w.iter_mut().zip(&felt.f_w) {
                 *w += fw / ml;
             }
-            var += (white + slow) / (ml * ml);
+            if self.shared == SharedErrors::Consider {
+                // The truth less the estimate: minus the felt force's error.
+                a_c.push(felt.f_c.map(|v| -v / ml));
+            }
+            var += (felt.white + felt.slow) / (ml * ml);
         }
-        (a, a_v, a_w, var)
+        LoadInput {
+            a,
+            a_v,
+            a_w,
+            a_c,
+            var,
+        }
     }
 
     /// The IMU samples of every quadrotor at `t`, and the load's cable sensors read at
@@ -366,29 +484,45 @@ impl TeamEstimator {
         if let Some(t0) = self.t {
             let h = t - t0;
             if h > 0.0 {
-                let (a, a_v, a_w, var) = self.load_input();
+                let input = self.load_input();
+                let consider: Vec<Consider> = input
+                    .a_c
+                    .iter()
+                    .enumerate()
+                    .map(|(i, jac)| Consider {
+                        block: i,
+                        cov: self.quads[i].covariance(),
+                        jac,
+                    })
+                    .collect();
+                let density = match self.shared {
+                    SharedErrors::Consider => CONSIDER_ACCEL_DENSITY_PER_FIX * self.sensors.fix_rate,
+                    SharedErrors::Counted(_) => LOAD_ACCEL_DENSITY,
+                };
                 self.load.propagate(
                     h,
-                    a,
-                    &a_v,
-                    &a_w,
-                    var + LOAD_ACCEL_DENSITY / h,
+                    input.a,
+                    &input.a_v,
+                    &input.a_w,
+                    input.var + density / h,
                     self.air.wind_walk * h,
+                    &consider,
                 );
             }
         }
         self.advance_thrust(t);
         self.held_thrust.copy_from_slice(&self.thrust);
         self.t = Some(t);
-        let before: Vec<[f64; 3]> = (0..self.layout.n()).map(|i| self.cable_force(i).0).collect();
-        for (q, s) in self.quads.iter_mut().zip(samples) {
-            q.imu(t, *s);
+        let before: Vec<[f64; 3]> = (0..self.layout.n()).map(|i| self.felt(i).force).collect();
+        for (i, (q, s)) in self.quads.iter_mut().zip(samples).enumerate() {
+            let phi = q.imu(t, *s);
+            self.load.carry(i, &phi);
         }
         for (i, b) in before.iter().enumerate() {
-            let f = self.cable_force(i).0;
+            let f = self.felt(i).force;
             self.jump[i] = (0..3).map(|k| (f[k] - b[k]).powi(2)).sum();
         }
-        self.load_accel = self.load_input().0;
+        self.load_accel = self.load_input().a;
         self.cables(t, cables);
     }
 
@@ -398,14 +532,26 @@ impl TeamEstimator {
         let n = self.layout.n();
         // A quadrotor's position error (and its attitude's and bias's share of the felt
         // force) changes little between fixes and decays over a few, so successive cable
-        // updates share it: its covariance is counted `cable_share` times.
-        let shared = cable_share(&self.sensors, &self.air);
+        // updates share it: the consider filter carries it, or its covariance is counted
+        // `cable_share` times (`position` the share of the position's covariance in the
+        // noise: the consider filter reads it from the block instead).
+        let consider = self.shared == SharedErrors::Consider;
+        let (shared, position) = match self.shared {
+            SharedErrors::Consider => (1.0, 0.0),
+            SharedErrors::Counted(c) => (c, 1.0),
+        };
         let (mut accepted, mut refused) = (0, 0);
         let mut placed = [0.0; 3];
         let mut velocity = [0.0; 3];
         let mut refused_at: Vec<[f64; 3]> = Vec::new();
         for i in 0..n {
-            let (force, white, slow, f_w) = self.cable_force(i);
+            let Felt {
+                force,
+                white,
+                slow,
+                f_w,
+                f_c,
+            } = self.felt(i);
             let felt = force.iter().map(|v| v * v).sum::<f64>().sqrt();
             let (dir_sensed, tension_sensed) = sensed
                 .get(i)
@@ -463,12 +609,13 @@ impl TeamEstimator {
                 let mut beyond = var;
                 for a in 0..3 {
                     for b in 0..3 {
-                        var += shared * u[a] * cq[a * 15 + b] * u[b];
+                        var += shared * position * u[a] * cq[a * 15 + b] * u[b];
                         beyond += u[a] * (shared * cq[a * 15 + b] + cl[a * 9 + b]) * u[b];
                     }
                 }
                 if apart > len + 3.0 * beyond.sqrt() {
-                    self.load.range(p, len, var, f64::INFINITY);
+                    let block = consider.then(|| (i, self.quads[i].covariance()));
+                    self.load.range(p, len, var, f64::INFINITY, block);
                 }
                 continue;
             }
@@ -481,14 +628,24 @@ impl TeamEstimator {
                     let qq = direction[a] * direction[b];
                     let perp = if a == b { 1.0 } else { 0.0 } - qq;
                     noise[a * 3 + b] = shared
-                        * (cov[a * 15 + b] + len * len * dir_var_slow * perp + t_var_slow / kk * qq)
+                        * (position * cov[a * 15 + b]
+                            + len * len * dir_var_slow * perp
+                            + t_var_slow / kk * qq)
                         + len * len * dir_var_white * perp
                         + t_var_white / kk * qq;
                 }
             }
             // dz/dw = -(d(len q)/dF) dF/dw, d(len q)/dF = q q^T / K + len (I - q q^T) / |F|
-            // for the parts the accelerometer gives (a sensor's part does not move with w).
+            // for the parts the accelerometer gives (a sensor's part does not move with w),
+            // and for the consider filter the same through the felt force's error in the
+            // quadrotor's error state, beside the position estimate's own: z less the
+            // truth is -dp - D dF.
             let mut z_w = [0.0; 9];
+            let b15 = QUAD_ERROR_LEN;
+            let mut z_c = [0.0; 3 * QUAD_ERROR_LEN];
+            for a in 0..3 {
+                z_c[a * b15 + a] = -1.0;
+            }
             for a in 0..3 {
                 for b in 0..3 {
                     let qq = direction[a] * direction[b];
@@ -505,9 +662,19 @@ impl TeamEstimator {
                     for c in 0..3 {
                         z_w[a * 3 + c] -= dg * f_w[b * 3 + c];
                     }
+                    if consider {
+                        for c in 0..b15 {
+                            z_c[a * b15 + c] -= dg * f_c[b * b15 + c];
+                        }
+                    }
                 }
             }
-            match self.load.cable(z, &z_w, &noise, CABLE_GATE) {
+            let block = consider.then(|| Consider {
+                block: i,
+                cov: self.quads[i].covariance(),
+                jac: &z_c,
+            });
+            match self.load.cable(z, &z_w, &noise, CABLE_GATE, block) {
                 Some(nis) => {
                     accepted += 1;
                     self.nis.push(NisRecord {
@@ -547,7 +714,7 @@ impl TeamEstimator {
         };
         if self.refused_run as f64 >= RESET_AFTER * self.sensors.imu_rate {
             let wind = self.wind();
-            self.load = LoadFilter::new(
+            let fresh = LoadFilter::new(
                 t,
                 mean,
                 velocity.map(|v| v / c),
@@ -560,6 +727,7 @@ impl TeamEstimator {
                 self.load.keep(),
             )
             .with_wind(wind);
+            self.load = with_blocks(fresh, self.shared, n);
             self.refused_run = 0;
             self.resets += 1;
         }
@@ -569,7 +737,7 @@ impl TeamEstimator {
     pub fn fix(&mut self, i: usize, t_taken: f64, fix: &Fix) {
         let s = &self.sensors;
         let sigma = [s.fix_position_noise, s.fix_attitude_noise, s.fix_velocity_noise];
-        if let Some((nis, dof)) = self.quads[i].fix(t_taken, fix, sigma) {
+        if let Some((nis, dof)) = self.quads[i].fix(t_taken, fix, sigma, self.load.cross_mut(i)) {
             self.nis.push(NisRecord {
                 t: t_taken,
                 filter: i,
@@ -656,6 +824,23 @@ impl TeamEstimator {
             .collect();
         out.push(self.load.nees(&x[lay.load_position()], &x[lay.load_velocity()]));
         out
+    }
+}
+
+/// The load's acceleration as [`TeamEstimator::load_input`] gives it.
+struct LoadInput {
+    a: [f64; 3],
+    a_v: [f64; 9],
+    a_w: [f64; 9],
+    a_c: Vec<[f64; 3 * QUAD_ERROR_LEN]>,
+    var: f64,
+}
+
+/// `load` with a consider block per quadrotor (`n`) when the shared errors are carried.
+fn with_blocks(load: LoadFilter, shared: SharedErrors, n: usize) -> LoadFilter {
+    match shared {
+        SharedErrors::Consider => load.with_consider(n),
+        SharedErrors::Counted(_) => load,
     }
 }
 

@@ -64,6 +64,18 @@ fn inside(traces: &[Trace], f: usize, dof: f64, t_from: f64) -> (f64, f64) {
     )
 }
 
+/// The mean NIS of the cable updates from `t_from` on over `traces` (3 degrees of
+/// freedom each).
+fn cable_nis(traces: &[Trace], t_from: f64) -> f64 {
+    let v: Vec<f64> = traces
+        .iter()
+        .flat_map(|t| t.estimation.as_ref().unwrap().nis.iter())
+        .filter(|r| r.kind == "cable" && r.t >= t_from)
+        .map(|r| r.nis)
+        .collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
 /// The load's estimation error (m) at every sample of a run.
 fn load_errors(trace: &Trace) -> Vec<f64> {
     let lay = trace.layout;
@@ -97,14 +109,16 @@ fn the_filters_are_consistent_in_hover() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
-    // The load's filter (6 states, no sensor of its own), after its first second.
+    // The load's filter (6 states, no sensor of its own, the quadrotors' errors carried
+    // as consider states), after its first second: measured 94 % inside, mean 5.97.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
-    // Measured: mean 6.8 in hover (75 % inside), 6.4 in the catch (84 %): about 10 %
-    // overconfident, the cable updates' shared errors counted by a rule, not modelled.
     assert!(
-        frac >= 0.6 && (mean - 6.0).abs() < 1.2,
+        frac >= 0.9 && (mean - 6.0).abs() < 0.5,
         "load: {frac} inside, mean {mean}"
     );
+    // The cable updates' NIS, 3 degrees of freedom (measured 2.98).
+    let nis = cable_nis(&traces, 1.0);
+    assert!((nis - 3.0).abs() < 0.4, "cable NIS {nis}");
     // NIS of the mocap fixes (6 degrees each): each run's time average inside its bounds.
     let mut runs_inside = 0;
     for t in &traces {
@@ -178,13 +192,14 @@ fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
+    // Measured: 97.5 % inside, mean 5.98; the cable updates' NIS 2.9.
     let (frac, mean) = inside(&traces, 3, 6.0, 4.0);
-    // Measured: mean 6.8 in hover (75 % inside), 6.4 in the catch (84 %): about 10 %
-    // overconfident, the cable updates' shared errors counted by a rule, not modelled.
     assert!(
-        frac >= 0.6 && (mean - 6.0).abs() < 1.2,
+        frac >= 0.9 && (mean - 6.0).abs() < 0.5,
         "load: {frac} inside, mean {mean}"
     );
+    let nis = cable_nis(&traces, 4.0);
+    assert!((nis - 3.0).abs() < 0.4, "cable NIS {nis}");
     // Before the cables catch it (the first 0.2 s) the load falls freely: only its
     // modelled dynamics carry its estimate, which stays within the start's error
     // (about 1 cm) where a load held still would be 0.2 m off.
@@ -315,14 +330,24 @@ fn the_filters_stay_consistent_along_a_plan() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
+    // Measured: 88 % inside, mean 6.75 (a little overconfident while the team
+    // accelerates, as the quadrotors' filters are); the cable updates' NIS 2.9.
     let (frac, mean) = inside(&traces, 3, 6.0, 0.5);
-    // Measured: 57 % inside, mean 7.8: the load's filter is about 30 % overconfident
-    // along a plan (6.4-6.8 at rest).
     assert!(
-        frac >= 0.5 && mean > 4.5 && mean < 9.0,
+        frac >= 0.8 && (mean - 6.0).abs() < 1.0,
         "load: {frac} inside, mean {mean}"
     );
-    let worst_est = traces.iter().map(|t| rms(&load_errors(t))).fold(0.0, f64::max);
+    let nis = cable_nis(&traces, 0.5);
+    assert!((nis - 3.0).abs() < 0.4, "cable NIS {nis}");
+    // From the first second on, as in hover: before it the load's filter is still
+    // finding the drawn start (up to 1.9 cm RMS over the first second).
+    let worst_est = traces
+        .iter()
+        .map(|t| {
+            let from = t.times.iter().position(|s| *s >= 1.0).unwrap();
+            rms(&load_errors(t)[from..])
+        })
+        .fold(0.0, f64::max);
     let worst_track = runs.iter().map(|r| r.rms_load_error).fold(0.0, f64::max);
     eprintln!("plan: load estimate RMS worst {worst_est:.2e} m, tracking RMS worst {worst_track:.2e} m");
     assert!(
@@ -368,8 +393,10 @@ fn gnss_and_a_load_fix_keep_the_filters_consistent() {
     eprintln!("gnss fix NIS {quad_nis} (6), load fix NIS {load_nis} (3)");
     assert!((quad_nis - 6.0).abs() < 0.6, "{quad_nis}");
     assert!((load_nis - 3.0).abs() < 0.5, "{load_nis}");
+    // Measured: 63 % inside, mean 5.26 (a little cautious: see
+    // CONSIDER_ACCEL_DENSITY_PER_FIX).
     assert!(
-        frac >= 0.5 && mean > 4.0 && mean < 9.0,
+        frac >= 0.5 && (mean - 6.0).abs() < 1.0,
         "load: {frac} inside, mean {mean}"
     );
 }
@@ -449,7 +476,7 @@ fn a_cable_length_moves_the_load_along_its_line() {
     let s = 0.05;
     let mut f = LoadFilter::new(0.0, [0.0, 0.0, -0.9], [0.0; 3], [s, 0.1, 1.0, 1.0], 0.1);
     let var = 1e-4;
-    let nis = f.range([0.0, 0.0, 0.0], 1.0, var, f64::INFINITY).unwrap();
+    let nis = f.range([0.0, 0.0, 0.0], 1.0, var, f64::INFINITY, None).unwrap();
     let gain = s * s / (s * s + var);
     assert!((nis - 0.01 / (s * s + var)).abs() < 1e-12, "NIS {nis}");
     let x = f.state();
@@ -458,6 +485,40 @@ fn a_cable_length_moves_the_load_along_its_line() {
     assert!((p[2 * 9 + 2] - s * s * (1.0 - gain)).abs() < 1e-16 && p[0] == s * s);
     // Refused beyond the gate, the estimate untouched.
     let before = f.state();
-    assert!(f.range([0.0, 0.0, 0.0], 2.0, var, 16.0).is_none());
+    assert!(f.range([0.0, 0.0, 0.0], 2.0, var, 16.0, None).is_none());
     assert_eq!(f.state(), before);
+}
+
+/// In still air the load's filter carries the quadrotors' errors as consider states;
+/// with air (a wind to estimate) it counts them, `sqrt(imu_rate / fix_rate)` times in
+/// steady air and the full ratio in gusts.
+#[test]
+fn the_shared_errors_are_carried_in_still_air_and_counted_in_wind() {
+    use slung::estimate::{AirModel, SharedErrors};
+    let (team, _) = paper3();
+    let sensors = sensed(&team, "control_rate = 100.0", "", 0).sensors.unwrap();
+    assert_eq!(
+        SharedErrors::for_flight(&sensors, &AirModel::default()),
+        SharedErrors::Consider
+    );
+    let steady = AirModel {
+        quadrotor_drag: 0.02,
+        load_drag: 0.015,
+        wind_walk: 0.64,
+        wind_prior: 5.0,
+        vertical_wind_prior: 0.5,
+        gusts: false,
+    };
+    assert_eq!(
+        SharedErrors::for_flight(&sensors, &steady),
+        SharedErrors::Counted(5f64.sqrt())
+    );
+    let gusty = AirModel {
+        gusts: true,
+        ..steady
+    };
+    assert_eq!(
+        SharedErrors::for_flight(&sensors, &gusty),
+        SharedErrors::Counted(5.0)
+    );
 }
