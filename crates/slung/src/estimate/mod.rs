@@ -20,8 +20,8 @@ pub use load::{Consider, LOAD_STATE_LEN, LoadFilter};
 pub use quad::{ImuNoise, QUAD_ERROR_LEN, QuadFilter};
 pub use sensors::{Fix, ImuSample, SensorModel};
 pub use team::{
-    AirModel, CONSIDER_ACCEL_DENSITY_PER_FIX, EstimatorKind, LOAD_ACCEL_DENSITY, PRIOR_ATTITUDE_STD,
-    PRIOR_VELOCITY_STD, SharedErrors, THRUST_STD_REL, TeamEstimator, cable_share, drawn_start,
+    AirModel, EstimatorKind, LOAD_ACCEL_DENSITY, PRIOR_ATTITUDE_STD, PRIOR_VELOCITY_STD, SharedErrors,
+    THRUST_STD_REL, TeamEstimator, cable_share, drawn_start,
 };
 
 /// The fastest sensor rate accepted (Hz).
