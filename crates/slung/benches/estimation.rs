@@ -1,7 +1,8 @@
 //! The estimator's cost: one IMU step of the team's estimator for paper3 (three
 //! quadrotor filters propagated, the load's filter propagated and corrected by three
-//! taut cables), one motion-capture fix, and a 10 s hover flown on the estimate. Run
-//! with `cargo bench -p slung --bench estimation`.
+//! taut cables) in still air (the load's filter carrying the quadrotors' errors as
+//! consider states) and in wind (counting them), and one motion-capture fix. Run with
+//! `cargo bench -p slung --bench estimation`.
 
 use divan::{Bencher, black_box};
 use slung::estimate::{AirModel, Fix, ImuSample, SensorModel, Sensors, TeamEstimator};
@@ -12,19 +13,13 @@ fn main() {
     divan::main();
 }
 
-/// The estimator at paper3's formation, its IMU samples the hover's specific force.
-fn hovering() -> (Team, TeamEstimator, Vec<ImuSample>) {
+/// The estimator at paper3's formation in `air`, its IMU samples the hover's specific
+/// force.
+fn hovering(air: AirModel) -> (Team, TeamEstimator, Vec<ImuSample>) {
     let team = Team::open("paper3").unwrap();
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
     let sensors = Sensors::new(&SensorsSpec::default(), team.n()).unwrap();
-    let mut est = TeamEstimator::new(
-        &team,
-        &sensors,
-        &eq.state,
-        &eq.input,
-        Some(0.02),
-        AirModel::default(),
-    );
+    let mut est = TeamEstimator::new(&team, &sensors, &eq.state, &eq.input, Some(0.02), air);
     est.command(0.0, &eq.input);
     let mut dx = vec![0.0; team.layout().state_len()];
     team.f(&eq.state, &eq.input, &mut dx);
@@ -32,10 +27,31 @@ fn hovering() -> (Team, TeamEstimator, Vec<ImuSample>) {
     (team, est, samples)
 }
 
-/// One 500 Hz step: every filter propagated and the cables' updates (the goal: 50 us).
+/// One 500 Hz step in still air: every filter propagated and the cables' updates (the
+/// goal: 50 us).
 #[divan::bench]
 fn imu_step(bencher: Bencher) {
-    let (team, mut est, samples) = hovering();
+    step(bencher, AirModel::default());
+}
+
+/// The same in the outdoor file's air (drag, a wind to estimate, gusts).
+#[divan::bench]
+fn imu_step_in_wind(bencher: Bencher) {
+    step(
+        bencher,
+        AirModel {
+            quadrotor_drag: 0.02,
+            load_drag: 0.015,
+            wind_walk: 64.0,
+            wind_prior: 5.0,
+            vertical_wind_prior: 1.0,
+            gusts: true,
+        },
+    );
+}
+
+fn step(bencher: Bencher, air: AirModel) {
+    let (team, mut est, samples) = hovering(air);
     let none = vec![(None, None); team.n()];
     est.imu(0.0, &samples, &none);
     est.imu(0.002, &samples, &none);
@@ -53,7 +69,7 @@ fn imu_step(bencher: Bencher) {
 /// One quadrotor's motion-capture fix.
 #[divan::bench]
 fn mocap_fix(bencher: Bencher) {
-    let (team, mut est, samples) = hovering();
+    let (team, mut est, samples) = hovering(AirModel::default());
     let none = vec![(None, None); team.n()];
     est.imu(0.0, &samples, &none);
     est.imu(0.002, &samples, &none);

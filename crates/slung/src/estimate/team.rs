@@ -611,7 +611,9 @@ impl TeamEstimator {
                 f_w,
                 f_c,
             } = self.felt(i);
-            let white = if consider && std::env::var("SCR_W").is_err() { sample } else { white };
+            // The consider filter's cable update reads the force at this instant: its white
+            // error is the sample's noise (a jump between samples is the propagation's).
+            let white = if consider { sample } else { white };
             let felt = force.iter().map(|v| v * v).sum::<f64>().sqrt();
             let (dir_sensed, tension_sensed) = sensed
                 .get(i)
@@ -694,12 +696,18 @@ impl TeamEstimator {
                 }
                 continue;
             }
-            let dv = if !consider {
-                0.0
-            } else if dir_sensed {
-                dir_var_white
-            } else {
-                sample / (felt * felt)
+            // A unit direction from a noisy force lies short of the true one along
+            // itself by half its squared angle: of mean `dv` (the sample's noise per
+            // perpendicular axis over the pull squared, or the sensor's) and variance
+            // `dv^2`. The consider filter's along-cable noise is its most precise, so
+            // that bias would sit the load low: it is taken out, and its spread counted.
+            // The counted filter's along-cable noise holds the count's slow errors and
+            // the thrust model's, far above it, and its other choices were measured
+            // without it (BENCHMARKS.md gives both), so it is left as it is.
+            let dv = match (consider, dir_sensed) {
+                (false, _) => 0.0,
+                (true, true) => dir_var_white,
+                (true, false) => sample / (felt * felt),
             };
             let z = [0, 1, 2].map(|k| p[k] - len * (1.0 - dv) * direction[k]);
             let cov = self.quads[i].covariance();

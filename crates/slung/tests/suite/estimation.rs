@@ -527,4 +527,3 @@ fn the_shared_errors_are_carried_in_still_air_and_counted_in_wind() {
         SharedErrors::Counted(5.0)
     );
 }
-
