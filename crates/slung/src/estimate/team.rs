@@ -532,9 +532,15 @@ impl TeamEstimator {
         for (i, phi) in phis.iter().enumerate() {
             self.load.carry(i, phi);
         }
+        // The felt force's jump over the step; at the first sample there was no felt
+        // force before it (the quadrotors held no sample), so nothing jumped.
         for (i, b) in before.iter().enumerate() {
             let f = self.felt(i).force;
-            self.jump[i] = (0..3).map(|k| (f[k] - b[k]).powi(2)).sum();
+            self.jump[i] = if start.is_some() {
+                (0..3).map(|k| (f[k] - b[k]).powi(2)).sum()
+            } else {
+                0.0
+            };
         }
         self.load_accel = end.a;
         self.cables(t, cables);
@@ -697,17 +703,23 @@ impl TeamEstimator {
                 continue;
             }
             // A unit direction from a noisy force lies short of the true one along
-            // itself by half its squared angle: of mean `dv` (the sample's noise per
-            // perpendicular axis over the pull squared, or the sensor's) and variance
-            // `dv^2`. The consider filter's along-cable noise is its most precise, so
-            // that bias would sit the load low: it is taken out, and its spread counted.
-            // The counted filter's along-cable noise holds the count's slow errors and
-            // the thrust model's, far above it, and its other choices were measured
-            // without it (BENCHMARKS.md gives both), so it is left as it is.
+            // itself by half its squared angle: of mean `dv` (the direction's variance
+            // per perpendicular axis: the sample's noise and the quadrotor's error
+            // state through the felt force, `F_c C F_c^T` across the pull, over the
+            // pull squared; or the sensor's) and variance `dv^2`. The consider filter's
+            // along-cable noise is its most precise, so that bias would sit the load
+            // low: it is taken out, and its spread counted. While a quadrotor's filter
+            // still finds its accelerometer's bias (0.05 m/s^2 turns a 1.8 N pull by
+            // 0.02 rad) its share is the larger. The counted filter's along-cable noise
+            // holds the count's slow errors and the thrust model's, far above it, and
+            // its other choices were measured without it (BENCHMARKS.md gives both), so
+            // it is left as it is.
             let dv = match (consider, dir_sensed) {
                 (false, _) => 0.0,
                 (true, true) => dir_var_white,
-                (true, false) => sample / (felt * felt),
+                (true, false) => {
+                    (sample + 0.5 * across(&f_c, self.quads[i].covariance(), direction)) / (felt * felt)
+                }
             };
             let z = [0, 1, 2].map(|k| p[k] - len * (1.0 - dv) * direction[k]);
             let cov = self.quads[i].covariance();
@@ -933,6 +945,24 @@ fn with_blocks(load: LoadFilter, shared: SharedErrors, n: usize) -> LoadFilter {
         SharedErrors::Consider => load.with_consider(n),
         SharedErrors::Counted(_) => load,
     }
+}
+
+/// The variance across a unit direction `q` of a force whose error is `F_c e`, `e` of
+/// covariance `c` (15 x 15): the trace of `F_c c F_c^T` less its entry along `q` (the
+/// sum over the two perpendicular axes).
+fn across(f_c: &[f64; 3 * QUAD_ERROR_LEN], c: &[f64], q: [f64; 3]) -> f64 {
+    const B: usize = QUAD_ERROR_LEN;
+    let mut m = [0.0; 9];
+    for a in 0..3 {
+        let row: [f64; B] = std::array::from_fn(|j| (0..B).map(|k| f_c[a * B + k] * c[k * B + j]).sum());
+        for b in 0..3 {
+            m[a * 3 + b] = (0..B).map(|k| row[k] * f_c[b * B + k]).sum();
+        }
+    }
+    let along: f64 = (0..3)
+        .map(|a| (0..3).map(|b| q[a] * m[a * 3 + b] * q[b]).sum::<f64>())
+        .sum();
+    m[0] + m[4] + m[8] - along
 }
 
 /// A starting estimate drawn about the truth `x0` from the filters' priors: every

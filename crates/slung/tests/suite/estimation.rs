@@ -110,17 +110,28 @@ fn the_filters_are_consistent_in_hover() {
         );
     }
     // The load's filter (6 states, no sensor of its own, the quadrotors' errors carried
-    // as consider states), after its first second: measured 83 % inside, mean 6.22.
+    // as consider states), after its first second: measured 86 % inside, mean 6.20.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
     eprintln!("hover: the load's NEES {mean:.2}, {frac:.3} inside");
     assert!(
         frac >= 0.8 && (mean - 6.0).abs() < 0.5,
         "load: {frac} inside, mean {mean}"
     );
-    // The cable updates' NIS, 3 degrees of freedom (measured 2.90).
+    // The cable updates' NIS, 3 degrees of freedom (measured 2.88).
     let nis = cable_nis(&traces, 1.0);
     eprintln!("cable NIS {nis:.2}");
     assert!((nis - 3.0).abs() < 0.4, "cable NIS {nis}");
+    // Over the first second, while the quadrotors' filters find their accelerometers'
+    // biases, the load's run-averaged NEES rises above its band (6.97 for 50 runs):
+    // measured to a peak of 10.5. Without the biases' share of the felt directions'
+    // shortening it peaked at 21.5.
+    let avg = mean_nees(&traces);
+    let peak = (0..traces[0].len())
+        .filter(|&s| traces[0].times[s] < 1.0)
+        .map(|s| avg[s * 4 + 3])
+        .fold(0.0, f64::max);
+    eprintln!("hover: the load's NEES peaks at {peak:.1} in the first second");
+    assert!(peak < 12.0, "the load's NEES peaks at {peak} in the first second");
     // NIS of the mocap fixes (6 degrees each): each run's time average inside its bounds.
     let mut runs_inside = 0;
     for t in &traces {
@@ -194,7 +205,7 @@ fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
-    // Measured: 93.5 % inside, mean 6.45; the cable updates' NIS 2.88.
+    // Measured: 94 % inside, mean 6.43; the cable updates' NIS 2.87.
     let (frac, mean) = inside(&traces, 3, 6.0, 4.0);
     eprintln!("catch: the load's NEES {mean:.2}, {frac:.3} inside");
     assert!(
@@ -334,7 +345,7 @@ fn the_filters_stay_consistent_along_a_plan() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
-    // From the first second on, as in hover. Measured: 80 % inside, mean 6.39 (a little
+    // From the first second on, as in hover. Measured: 80 % inside, mean 6.38 (a little
     // overconfident while the team accelerates, as the quadrotors' filters are); the
     // cable updates' NIS 2.9.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
@@ -399,7 +410,7 @@ fn gnss_and_a_load_fix_keep_the_filters_consistent() {
     eprintln!("gnss fix NIS {quad_nis} (6), load fix NIS {load_nis} (3)");
     assert!((quad_nis - 6.0).abs() < 0.6, "{quad_nis}");
     assert!((load_nis - 3.0).abs() < 0.5, "{load_nis}");
-    // Measured: 97 % inside, mean 5.79.
+    // Measured: 97 % inside, mean 5.82.
     assert!(
         frac >= 0.5 && (mean - 6.0).abs() < 1.0,
         "load: {frac} inside, mean {mean}"
@@ -526,4 +537,52 @@ fn the_shared_errors_are_carried_in_still_air_and_counted_in_wind() {
         SharedErrors::for_flight(&sensors, &gusty),
         SharedErrors::Counted(5.0)
     );
+}
+
+#[test]
+fn the_first_sample_is_no_jump_of_the_felt_force() {
+    use slung::estimate::{AirModel, LOAD_ACCEL_DENSITY, SensorModel, Sensors, TeamEstimator};
+    use slung::model::SensorsSpec;
+    // At the first IMU sample the quadrotors held none before it: a jump of the felt
+    // force from nothing to the whole pull (about 60 N^2 per quadrotor here), counted
+    // as white noise, added 2.8e-3 (m/s)^2 to the load's velocity variance in the next
+    // 2 ms step, more than its prior. Held at rest, that step adds the samples' noise
+    // over 2 ms only (h^2 * 3 (m sigma_a)^2 / M^2, about 3e-8), and the cables' updates
+    // take the variance down: it stays below the prior (with air, the counted filter's
+    // acceleration density over the step and the drag's share added, under 1e-5).
+    let (team, eq) = paper3();
+    let sensors = Sensors::new(&SensorsSpec::default(), team.n()).unwrap();
+    for (air, density) in [
+        (AirModel::default(), 0.0),
+        (
+            AirModel {
+                quadrotor_drag: 0.02,
+                load_drag: 0.015,
+                wind_walk: 64.0,
+                wind_prior: 5.0,
+                vertical_wind_prior: 1.0,
+                gusts: false,
+            },
+            LOAD_ACCEL_DENSITY * 0.002,
+        ),
+    ] {
+        let mut est = TeamEstimator::new(&team, &sensors, &eq.state, &eq.input, None, air);
+        est.command(0.0, &eq.input);
+        let mut dx = vec![0.0; team.layout().state_len()];
+        team.f(&eq.state, &eq.input, &mut dx);
+        let mut model = SensorModel::new(&sensors, team.layout(), 0);
+        let none = vec![(None, None); team.n()];
+        let prior = est.load().covariance()[3 * 9 + 3];
+        for t in [0.0, 0.002] {
+            let samples = model.imu(t, team.gravity(), &eq.state, &dx);
+            est.imu(t, &samples, &none);
+        }
+        for k in 3..6 {
+            let var = est.load().covariance()[k * 9 + k];
+            assert!(
+                var < prior + density + 1e-5,
+                "velocity variance {var} after the first step (prior {prior})"
+            );
+        }
+    }
 }
