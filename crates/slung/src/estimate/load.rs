@@ -17,7 +17,7 @@
 //! plain extended Kalman filter, and the caller counts the shared errors in the
 //! measurements' noise.
 
-use super::quad::{QUAD_ERROR_LEN, cholesky, cholesky_solve, nees, selection, symmetrize, update};
+use super::quad::{QUAD_ERROR_LEN, cholesky_solve, innovation, nees, selection, symmetrize, update};
 
 /// Length of the load filter's state: position, velocity, wind.
 pub const LOAD_STATE_LEN: usize = 9;
@@ -314,16 +314,7 @@ impl LoadFilter {
                 }
             }
         }
-        symmetrize(&mut s, m);
-        if !cholesky(&mut s, m) {
-            return None;
-        }
-        let mut y = r.to_vec();
-        cholesky_solve(&s, m, &mut y);
-        let nis: f64 = r.iter().zip(&y).map(|(a, b)| a * b).sum();
-        if nis > gate || !nis.is_finite() {
-            return None;
-        }
+        let (nis, _) = innovation(&mut s, m, r, gate)?;
         // K = U S^-1 (9 x m).
         let mut k = vec![0.0; N * m];
         for i in 0..N {

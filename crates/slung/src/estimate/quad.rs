@@ -67,6 +67,20 @@ pub(super) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+/// The innovation covariance `s` (`m x m`) symmetrized and factored in place (its
+/// Cholesky factor after), the NIS `r^T S^-1 r` and `S^-1 r`; `None` when `s` is not
+/// positive definite or the NIS exceeds `gate` (or is not finite).
+pub(super) fn innovation(s: &mut [f64], m: usize, r: &[f64], gate: f64) -> Option<(f64, Vec<f64>)> {
+    symmetrize(s, m);
+    if !cholesky(s, m) {
+        return None;
+    }
+    let mut y = r.to_vec();
+    cholesky_solve(s, m, &mut y);
+    let nis: f64 = r.iter().zip(&y).map(|(a, b)| a * b).sum();
+    (nis <= gate && nis.is_finite()).then_some((nis, y))
+}
+
 /// A Kalman update of a covariance `p` (`dim x dim`, row-major) by a measurement with
 /// Jacobian `h` (`m x dim`), residual `r` and noise covariance `noise` (`m x m`):
 /// returns the correction and the NIS `r^T S^-1 r`, or `None` when `S` is not positive
@@ -105,16 +119,7 @@ pub(super) fn update(
             s[a * m + b] += acc;
         }
     }
-    symmetrize(&mut s, m);
-    if !cholesky(&mut s, m) {
-        return None;
-    }
-    let mut y = r.to_vec();
-    cholesky_solve(&s, m, &mut y);
-    let nis: f64 = r.iter().zip(&y).map(|(a, b)| a * b).sum();
-    if nis > gate || !nis.is_finite() {
-        return None;
-    }
+    let (nis, y) = innovation(&mut s, m, r, gate)?;
     let dx: Vec<f64> = (0..dim)
         .map(|i| (0..m).map(|a| pht[i * m + a] * y[a]).sum())
         .collect();
