@@ -17,7 +17,7 @@
 //! plain extended Kalman filter, and the caller counts the shared errors in the
 //! measurements' noise.
 
-use super::quad::{QUAD_ERROR_LEN, cholesky_solve, innovation, nees, selection, symmetrize, update};
+use super::quad::{Pattern, QUAD_ERROR_LEN, cholesky_solve, innovation, nees, selection, symmetrize, update};
 
 /// Length of the load filter's state: position, velocity, wind.
 pub const LOAD_STATE_LEN: usize = 9;
@@ -148,15 +148,24 @@ impl LoadFilter {
                 phi[i * N + 6 + j] = 0.5 * h * h * a_w[i * 3 + j];
             }
         }
+        let pp = Pattern::of(&phi, N, N);
         let mut tmp = [0.0; N * N];
         for i in 0..N {
             for j in 0..N {
-                tmp[i * N + j] = (0..N).map(|k| phi[i * N + k] * self.cov[k * N + j]).sum();
+                tmp[i * N + j] = pp
+                    .row(i)
+                    .iter()
+                    .map(|&k| phi[i * N + k as usize] * self.cov[k as usize * N + j])
+                    .sum();
             }
         }
         for i in 0..N {
             for j in 0..N {
-                self.cov[i * N + j] = (0..N).map(|k| tmp[i * N + k] * phi[j * N + k]).sum();
+                self.cov[i * N + j] = pp
+                    .row(j)
+                    .iter()
+                    .map(|&k| tmp[i * N + k as usize] * phi[j * N + k as usize])
+                    .sum();
             }
         }
         // Every block's cross-covariance moves with Phi; a block that drives the
@@ -167,8 +176,12 @@ impl LoadFilter {
         for x in self.cross.iter_mut() {
             let mut moved = [0.0; N * B];
             for i in 0..N {
-                for j in 0..B {
-                    moved[i * B + j] = (0..N).map(|k| phi[i * N + k] * x[k * B + j]).sum();
+                let row = &mut moved[i * B..(i + 1) * B];
+                for &k in pp.row(i) {
+                    let pik = phi[i * N + k as usize];
+                    for (m, xk) in row.iter_mut().zip(&x[k as usize * B..(k as usize + 1) * B]) {
+                        *m += pik * xk;
+                    }
                 }
             }
             *x = moved;
@@ -182,17 +195,25 @@ impl LoadFilter {
                     g[(3 + r) * B + j] = gv * c.jac[r * B + j];
                 }
             }
+            // The columns of the block the acceleration reads (the rest of G is zero).
+            let read: Vec<usize> = (0..B)
+                .filter(|&k| (0..3).any(|r| c.jac[r * B + k] != 0.0))
+                .collect();
             // G C (9 x 15).
             let mut gc = [0.0; N * B];
             for i in 0..6 {
-                for j in 0..B {
-                    gc[i * B + j] = (0..B).map(|k| g[i * B + k] * c.cov[k * B + j]).sum();
+                let row = &mut gc[i * B..(i + 1) * B];
+                for &k in &read {
+                    let gik = g[i * B + k];
+                    for (v, ckj) in row.iter_mut().zip(&c.cov[k * B..(k + 1) * B]) {
+                        *v += gik * ckj;
+                    }
                 }
             }
             for i in 0..6 {
                 for j in 0..N {
                     let mut acc = 0.0;
-                    for k in 0..B {
+                    for &k in &read {
                         acc += x[j * B + k] * g[i * B + k] + 0.5 * gc[i * B + k] * g[j * B + k];
                     }
                     // A G^T + G A^T + G C G^T, symmetric by construction below.
@@ -226,13 +247,29 @@ impl LoadFilter {
         let Some(x) = self.cross.get_mut(b) else {
             return;
         };
-        let mut moved = [0.0; N * B];
+        // X Phi^T = (Phi X^T)^T over Phi's rows.
+        let pp = Pattern::of(phi, B, B);
+        let mut x_t = [0.0; N * B];
         for i in 0..N {
-            for j in 0..B {
-                moved[i * B + j] = (0..B).map(|k| x[i * B + k] * phi[j * B + k]).sum();
+            for k in 0..B {
+                x_t[k * N + i] = x[i * B + k];
             }
         }
-        *x = moved;
+        let mut moved_t = [0.0; N * B];
+        for j in 0..B {
+            let row = &mut moved_t[j * N..(j + 1) * N];
+            for &k in pp.row(j) {
+                let pjk = phi[j * B + k as usize];
+                for (m, xk) in row.iter_mut().zip(&x_t[k as usize * N..(k as usize + 1) * N]) {
+                    *m += pjk * xk;
+                }
+            }
+        }
+        for i in 0..N {
+            for j in 0..B {
+                x[i * B + j] = moved_t[j * N + i];
+            }
+        }
     }
 
     /// The position at `t_taken` (from the history when earlier than now).
@@ -282,25 +319,30 @@ impl LoadFilter {
             return Some(nis);
         }
         let m = r.len();
+        debug_assert!(m <= B, "a measurement of at most 15 entries");
+        let hp = Pattern::of(h, m, N);
+        let hk = |a: usize| hp.row(a).iter().map(|&k| k as usize);
         // U = cov(dx, r) = P H^T + X_c J^T (9 x m); V = cov(c, r)^T = H X_c + J C (m x 15).
         let mut u = vec![0.0; N * m];
         for i in 0..N {
             for a in 0..m {
-                u[i * m + a] = (0..N).map(|k| self.cov[i * N + k] * h[a * N + k]).sum();
+                u[i * m + a] = hk(a).map(|k| self.cov[i * N + k] * h[a * N + k]).sum();
             }
         }
         let mut v = vec![0.0; m * B];
-        if let Some(c) = consider {
+        let jp = consider.map(|c| Pattern::of(c.jac, m, B));
+        if let (Some(c), Some(jp)) = (consider, &jp) {
+            let jk = |a: usize| jp.row(a).iter().map(|&k| k as usize);
             let x = &self.cross[c.block];
             for i in 0..N {
                 for a in 0..m {
-                    u[i * m + a] += (0..B).map(|k| x[i * B + k] * c.jac[a * B + k]).sum::<f64>();
+                    u[i * m + a] += jk(a).map(|k| x[i * B + k] * c.jac[a * B + k]).sum::<f64>();
                 }
             }
             for a in 0..m {
                 for j in 0..B {
-                    v[a * B + j] = (0..N).map(|k| h[a * N + k] * x[k * B + j]).sum::<f64>()
-                        + (0..B).map(|k| c.jac[a * B + k] * c.cov[k * B + j]).sum::<f64>();
+                    v[a * B + j] = hk(a).map(|k| h[a * N + k] * x[k * B + j]).sum::<f64>()
+                        + jk(a).map(|k| c.jac[a * B + k] * c.cov[k * B + j]).sum::<f64>();
                 }
             }
         }
@@ -308,9 +350,13 @@ impl LoadFilter {
         let mut s = noise.to_vec();
         for a in 0..m {
             for b in 0..m {
-                s[a * m + b] += (0..N).map(|k| h[a * N + k] * u[k * m + b]).sum::<f64>();
-                if let Some(c) = consider {
-                    s[a * m + b] += (0..B).map(|k| c.jac[a * B + k] * v[b * B + k]).sum::<f64>();
+                s[a * m + b] += hk(a).map(|k| h[a * N + k] * u[k * m + b]).sum::<f64>();
+                if let (Some(c), Some(jp)) = (consider, &jp) {
+                    s[a * m + b] += jp
+                        .row(a)
+                        .iter()
+                        .map(|&k| c.jac[a * B + k as usize] * v[b * B + k as usize])
+                        .sum::<f64>();
                 }
             }
         }
@@ -339,7 +385,7 @@ impl LoadFilter {
                 v.clone()
             } else {
                 (0..m * B)
-                    .map(|e| (0..N).map(|l| h[(e / B) * N + l] * x[l * B + e % B]).sum())
+                    .map(|e| hk(e / B).map(|l| h[(e / B) * N + l] * x[l * B + e % B]).sum())
                     .collect()
             };
             for i in 0..N {

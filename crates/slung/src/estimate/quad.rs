@@ -173,6 +173,72 @@ pub(super) fn symmetrize(p: &mut [f64], dim: usize) {
     }
 }
 
+/// Where a matrix of at most 15 x 15 (row-major) is not zero: each row's nonzero
+/// columns in order. A product that runs over them adds the same terms in the same
+/// order as the dense one, less the zeros, so it gives the same numbers; a quadrotor's
+/// transition is block triangular, 87 of its 225 entries at most.
+pub(super) struct Pattern {
+    cols: [[u8; N]; N],
+    len: [u8; N],
+}
+
+impl Pattern {
+    /// The pattern of the `rows x cols` row-major `a`.
+    pub(super) fn of(a: &[f64], rows: usize, cols: usize) -> Self {
+        debug_assert!(rows <= N && cols <= N && a.len() >= rows * cols);
+        let mut p = Self {
+            cols: [[0; N]; N],
+            len: [0; N],
+        };
+        for i in 0..rows {
+            for j in 0..cols {
+                if a[i * cols + j] != 0.0 {
+                    p.cols[i][p.len[i] as usize] = j as u8;
+                    p.len[i] += 1;
+                }
+            }
+        }
+        p
+    }
+
+    /// Where a quadrotor's error-state Jacobian `F` and its transition
+    /// `Phi = I + F h + (F h)^2 / 2` can be nonzero (see [`QuadFilter`]'s propagation),
+    /// whatever the sample: a superset of either's nonzero entries, so products over
+    /// them give the dense ones' numbers.
+    fn quadrotor() -> &'static (Self, Self) {
+        static PATTERNS: std::sync::OnceLock<(Pattern, Pattern)> = std::sync::OnceLock::new();
+        PATTERNS.get_or_init(|| {
+            // Ones where F may be nonzero: dp' = dv; dv' in dtheta, db_a; dtheta' in
+            // dtheta, db_g (its own axis).
+            let mut f = [0.0; N * N];
+            for i in 0..3 {
+                f[i * N + 3 + i] = 1.0;
+                f[(6 + i) * N + 12 + i] = 1.0;
+                for j in 0..3 {
+                    f[(3 + i) * N + 6 + j] = 1.0;
+                    f[(3 + i) * N + 9 + j] = 1.0;
+                    f[(6 + i) * N + 6 + j] = 1.0;
+                }
+            }
+            // Nonnegative entries: I + F + F^2 has no cancellation, so it is nonzero
+            // wherever Phi may be.
+            let mut phi = [0.0; N * N];
+            for i in 0..N {
+                for j in 0..N {
+                    let f2: f64 = (0..N).map(|k| f[i * N + k] * f[k * N + j]).sum();
+                    phi[i * N + j] = f[i * N + j] + f2 + if i == j { 1.0 } else { 0.0 };
+                }
+            }
+            (Pattern::of(&f, N, N), Pattern::of(&phi, N, N))
+        })
+    }
+
+    /// Row `i`'s nonzero columns.
+    pub(super) fn row(&self, i: usize) -> &[u8] {
+        &self.cols[i][..self.len[i] as usize]
+    }
+}
+
 fn mat_vec(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|k| r[k][0] * v[0] + r[k][1] * v[1] + r[k][2] * v[2])
 }
@@ -328,33 +394,54 @@ impl QuadFilter {
                 f[(6 + i) * N + 6 + j] = -cw[i];
             }
         }
+        let (fp, pp) = Pattern::quadrotor();
         let mut phi = [0.0; N * N];
         for i in 0..N {
-            for j in 0..N {
-                let mut f2 = 0.0;
-                for k in 0..N {
-                    f2 += f[i * N + k] * f[k * N + j];
+            let mut f2 = [0.0; N];
+            for &k in fp.row(i) {
+                let fik = f[i * N + k as usize];
+                for (x, fkj) in f2.iter_mut().zip(&f[k as usize * N..(k as usize + 1) * N]) {
+                    *x += fik * fkj;
                 }
-                phi[i * N + j] = f[i * N + j] * h + 0.5 * f2 * h * h + if i == j { 1.0 } else { 0.0 };
+            }
+            for j in 0..N {
+                phi[i * N + j] = f[i * N + j] * h + 0.5 * f2[j] * h * h + if i == j { 1.0 } else { 0.0 };
             }
         }
+        // P = Phi P Phi^T over Phi's nonzero entries.
         let mut tmp = [0.0; N * N];
         for i in 0..N {
-            for j in 0..N {
-                let mut acc = 0.0;
-                for k in 0..N {
-                    acc += phi[i * N + k] * self.cov[k * N + j];
+            let row = &mut tmp[i * N..(i + 1) * N];
+            for &k in pp.row(i) {
+                let pik = phi[i * N + k as usize];
+                for (x, c) in row
+                    .iter_mut()
+                    .zip(&self.cov[k as usize * N..(k as usize + 1) * N])
+                {
+                    *x += pik * c;
                 }
-                tmp[i * N + j] = acc;
+            }
+        }
+        // (Phi P) Phi^T = (Phi (Phi P)^T)^T, both products over Phi's rows.
+        let mut tmp_t = [0.0; N * N];
+        for i in 0..N {
+            for j in 0..N {
+                tmp_t[j * N + i] = tmp[i * N + j];
+            }
+        }
+        let mut out_t = [0.0; N * N];
+        for j in 0..N {
+            let row = &mut out_t[j * N..(j + 1) * N];
+            for &k in pp.row(j) {
+                let pjk = phi[j * N + k as usize];
+                for (x, c) in row.iter_mut().zip(&tmp_t[k as usize * N..(k as usize + 1) * N]) {
+                    *x += pjk * c;
+                }
             }
         }
         for i in 0..N {
             for j in 0..N {
-                let mut acc = 0.0;
-                for k in 0..N {
-                    acc += tmp[i * N + k] * phi[j * N + k];
-                }
-                self.cov[i * N + j] = acc;
+                self.cov[i * N + j] = out_t[j * N + i];
             }
         }
         let nz = &self.noise;
@@ -507,4 +594,87 @@ pub(super) fn nees(cov: &[f64], dim: usize, e: &[f64]) -> f64 {
     let mut y = e.to_vec();
     cholesky_solve(&l, dim, &mut y);
     e.iter().zip(&y).map(|(a, b)| a * b).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The propagation over Phi's pattern gives the dense `Phi P Phi^T` (to rounding:
+    /// the reference sums in another order), for a tilted, spinning, accelerating quadrotor with biases and a full
+    /// covariance: the pattern holds every entry of Phi that is not zero.
+    #[test]
+    fn the_sparse_propagation_is_the_dense_one() {
+        let noise = ImuNoise {
+            accel: 0.0,
+            gyro: 0.0,
+            accel_walk: 0.0,
+            gyro_walk: 0.0,
+        };
+        let q = quat_normalize([0.9, 0.2, -0.3, 0.1]);
+        let mut f = QuadFilter::new(
+            0.0,
+            ([1.0, 2.0, 3.0], [0.3, -0.2, 0.1], q),
+            [0.1; 5],
+            noise,
+            9.81,
+            0.1,
+        );
+        f.ba = [0.02, -0.01, 0.03];
+        f.bg = [0.001, 0.002, -0.003];
+        // A full covariance: L L^T of a dense lower triangle.
+        let l: Vec<f64> = (0..N * N)
+            .map(|e| {
+                if e % N <= e / N {
+                    0.1 + 0.01 * ((e * 7919) % 13) as f64
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for i in 0..N {
+            for j in 0..N {
+                f.cov[i * N + j] = (0..N).map(|k| l[i * N + k] * l[j * N + k]).sum();
+            }
+        }
+        let before = f.cov.clone();
+        let s = ImuSample {
+            accel: [0.4, -0.7, 9.9],
+            gyro: [0.3, -0.5, 0.8],
+        };
+        let phi = f.propagate(0.002, s);
+        let (_, pattern) = Pattern::quadrotor();
+        for i in 0..N {
+            for j in 0..N {
+                if phi[i * N + j] != 0.0 {
+                    assert!(
+                        pattern.row(i).contains(&(j as u8)),
+                        "Phi[{i}][{j}] outside the pattern"
+                    );
+                }
+            }
+        }
+        let mut dense = vec![0.0; N * N];
+        for i in 0..N {
+            for j in 0..N {
+                let mut acc = 0.0;
+                for a in 0..N {
+                    for b in 0..N {
+                        acc += phi[i * N + a] * before[a * N + b] * phi[j * N + b];
+                    }
+                }
+                dense[i * N + j] = acc;
+            }
+        }
+        let worst = dense
+            .iter()
+            .zip(&f.cov)
+            .map(|(d, c)| (d - c).abs() / d.abs().max(1e-300))
+            .fold(0.0, f64::max);
+        // A different order of the same sums: a few rounding errors of 225 terms.
+        assert!(
+            worst < 1e-12,
+            "sparse and dense Phi P Phi^T differ by {worst:e} (relative)"
+        );
+    }
 }
