@@ -188,6 +188,23 @@ pub fn cable_share(sensors: &Sensors, air: &AirModel) -> f64 {
     if air.gusts { ratio } else { ratio.sqrt() }.max(1.0)
 }
 
+/// How long (s) the consider filter takes the accelerometer biases' share of a felt
+/// direction's shortening to persist: its spread counts `imu_rate` times this in a
+/// cable update ([`shortening_share`]). Counted once (as white noise) the load's NEES
+/// over 50 seeded hover runs peaked at 10.5 in the first second, while the quadrotors'
+/// filters find their biases (50 for the Crazyflie grade); with 0.2 s at 7.7 (8.9), the
+/// average from 1 s on unchanged (6.2) or nearer its 6 degrees for the grades whose
+/// attitude is poorly known (GNSS at 10 Hz 5.7, was 6.2; a mocap attitude of 0.05 rad
+/// 4.8, was 10.1). A whole second brings the peak to 6.9 but leaves those two underconfident
+/// (5.2 and 3.9): the load's filter remembers a cable's updates for less than that.
+pub const SHORTENING_SHARE_TIME: f64 = 0.2;
+
+/// How many times a cable update counts the biases' share of its felt direction's
+/// shortening: the IMU samples in [`SHORTENING_SHARE_TIME`], at least 1.
+pub fn shortening_share(sensors: &Sensors) -> f64 {
+    (sensors.imu_rate * SHORTENING_SHARE_TIME).max(1.0)
+}
+
 /// The team's estimator.
 #[derive(Clone, Debug)]
 pub struct TeamEstimator {
@@ -714,13 +731,19 @@ impl TeamEstimator {
             // holds the count's slow errors and the thrust model's, far above it, and
             // its other choices were measured without it (BENCHMARKS.md gives both), so
             // it is left as it is.
-            let dv = match (consider, dir_sensed) {
-                (false, _) => 0.0,
-                (true, true) => dir_var_white,
+            // The biases' share `db` of it persists over many updates (a quadrotor's
+            // filter finds its accelerometer's bias over a second), so its spread `db^2`
+            // counts `shortening_share` times.
+            let (dv, db) = match (consider, dir_sensed) {
+                (false, _) => (0.0, 0.0),
+                (true, true) => (dir_var_white, 0.0),
                 (true, false) => {
-                    (sample + 0.5 * across(&f_c, self.quads[i].covariance(), direction)) / (felt * felt)
+                    let c = self.quads[i].covariance();
+                    let db = 0.5 * across_bias(&f_c, c, direction) / (felt * felt);
+                    ((sample + 0.5 * across(&f_c, c, direction)) / (felt * felt), db)
                 }
             };
+            let shortening_spread = dv * dv + (shortening_share(&self.sensors) - 1.0) * db * db;
             let z = [0, 1, 2].map(|k| p[k] - len * (1.0 - dv) * direction[k]);
             let cov = self.quads[i].covariance();
             let kk = self.stiffness[i] * self.stiffness[i];
@@ -735,7 +758,7 @@ impl TeamEstimator {
                             + t_var_slow / kk * qq)
                         + len * len * dir_var_white * perp
                         + t_var_white / kk * qq
-                        + len * len * dv * dv * qq;
+                        + len * len * shortening_spread * qq;
                 }
             }
             // dz/dw = -(d(len q)/dF) dF/dw, d(len q)/dF = q q^T / K + len (I - q q^T) / |F|
@@ -963,6 +986,17 @@ fn across(f_c: &[f64; 3 * QUAD_ERROR_LEN], c: &[f64], q: [f64; 3]) -> f64 {
         .map(|a| (0..3).map(|b| q[a] * m[a * 3 + b] * q[b]).sum::<f64>())
         .sum();
     m[0] + m[4] + m[8] - along
+}
+
+/// [`across`] for the accelerometer bias's share alone (the error state's `db_a`).
+fn across_bias(f_c: &[f64; 3 * QUAD_ERROR_LEN], c: &[f64], q: [f64; 3]) -> f64 {
+    let mut bias_only = [0.0; 3 * QUAD_ERROR_LEN];
+    for a in 0..3 {
+        for k in 9..12 {
+            bias_only[a * QUAD_ERROR_LEN + k] = f_c[a * QUAD_ERROR_LEN + k];
+        }
+    }
+    across(&bias_only, c, q)
 }
 
 /// A starting estimate drawn about the truth `x0` from the filters' priors: every

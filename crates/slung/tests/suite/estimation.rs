@@ -110,7 +110,7 @@ fn the_filters_are_consistent_in_hover() {
         );
     }
     // The load's filter (6 states, no sensor of its own, the quadrotors' errors carried
-    // as consider states), after its first second: measured 86 % inside, mean 6.20.
+    // as consider states), after its first second: measured 87 % inside, mean 6.18.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
     eprintln!("hover: the load's NEES {mean:.2}, {frac:.3} inside");
     assert!(
@@ -123,15 +123,15 @@ fn the_filters_are_consistent_in_hover() {
     assert!((nis - 3.0).abs() < 0.4, "cable NIS {nis}");
     // Over the first second, while the quadrotors' filters find their accelerometers'
     // biases, the load's run-averaged NEES rises above its band (6.97 for 50 runs):
-    // measured to a peak of 10.5. Without the biases' share of the felt directions'
-    // shortening it peaked at 21.5.
+    // measured to a peak of 7.7. With the biases' share of the felt directions'
+    // shortening counted as white noise it peaked at 10.5, without that share at 21.5.
     let avg = mean_nees(&traces);
     let peak = (0..traces[0].len())
         .filter(|&s| traces[0].times[s] < 1.0)
         .map(|s| avg[s * 4 + 3])
         .fold(0.0, f64::max);
     eprintln!("hover: the load's NEES peaks at {peak:.1} in the first second");
-    assert!(peak < 12.0, "the load's NEES peaks at {peak} in the first second");
+    assert!(peak < 9.0, "the load's NEES peaks at {peak} in the first second");
     // NIS of the mocap fixes (6 degrees each): each run's time average inside its bounds.
     let mut runs_inside = 0;
     for t in &traces {
@@ -205,7 +205,7 @@ fn the_filters_stay_consistent_through_the_catch_once_the_cables_are_taut() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
-    // Measured: 94 % inside, mean 6.43; the cable updates' NIS 2.87.
+    // Measured: 94 % inside, mean 6.42; the cable updates' NIS 2.87.
     let (frac, mean) = inside(&traces, 3, 6.0, 4.0);
     eprintln!("catch: the load's NEES {mean:.2}, {frac:.3} inside");
     assert!(
@@ -345,7 +345,7 @@ fn the_filters_stay_consistent_along_a_plan() {
             "quad{i}: {frac} inside, mean {mean}"
         );
     }
-    // From the first second on, as in hover. Measured: 80 % inside, mean 6.38 (a little
+    // From the first second on, as in hover. Measured: 83 % inside, mean 6.35 (a little
     // overconfident while the team accelerates, as the quadrotors' filters are); the
     // cable updates' NIS 2.9.
     let (frac, mean) = inside(&traces, 3, 6.0, 1.0);
