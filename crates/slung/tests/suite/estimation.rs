@@ -124,14 +124,15 @@ fn the_filters_are_consistent_in_hover() {
     // Over the first second, while the quadrotors' filters find their accelerometers'
     // biases, the load's run-averaged NEES rises above its band (6.97 for 50 runs):
     // measured to a peak of 7.7. With the biases' share of the felt directions'
-    // shortening counted as white noise it peaked at 10.5, without that share at 21.5.
+    // shortening counted as white noise it peaked at 10.5, without that share at 21.5;
+    // with that share persisting a tenth as long (0.02 s), at 8.7.
     let avg = mean_nees(&traces);
     let peak = (0..traces[0].len())
         .filter(|&s| traces[0].times[s] < 1.0)
         .map(|s| avg[s * 4 + 3])
         .fold(0.0, f64::max);
     eprintln!("hover: the load's NEES peaks at {peak:.1} in the first second");
-    assert!(peak < 9.0, "the load's NEES peaks at {peak} in the first second");
+    assert!(peak < 8.2, "the load's NEES peaks at {peak} in the first second");
     // NIS of the mocap fixes (6 degrees each): each run's time average inside its bounds.
     let mut runs_inside = 0;
     for t in &traces {
