@@ -190,13 +190,14 @@ pub fn cable_share(sensors: &Sensors, air: &AirModel) -> f64 {
 
 /// How long (s) the consider filter takes the accelerometer biases' share of a felt
 /// direction's shortening to persist: its spread counts `imu_rate` times this in a
-/// cable update ([`shortening_share`]). Counted once (as white noise) the load's NEES
-/// over 50 seeded hover runs peaked at 10.5 in the first second, while the quadrotors'
-/// filters find their biases (50 for the Crazyflie grade); with 0.2 s at 7.7 (8.9), the
-/// average from 1 s on unchanged (6.2) or nearer its 6 degrees for the grades whose
-/// attitude is poorly known (GNSS at 10 Hz 5.7, was 6.2; a mocap attitude of 0.05 rad
-/// 4.8, was 10.1). A whole second brings the peak to 6.9 but leaves those two underconfident
-/// (5.2 and 3.9): the load's filter remembers a cable's updates for less than that.
+/// cable update ([`shortening_share`]). Over 50 seeded hover runs (BENCHMARKS.md) the
+/// load's NEES peaks in the first second, while the quadrotors' filters find their
+/// biases, at 7.7 with 0.2 s (8.9 for the Crazyflie grade) against 10.5 (50) with the
+/// share counted once as white noise; from 1 s on it is 6.2 either way, and nearer its 6
+/// degrees with 0.2 s where a quadrotor's attitude is poorly known (GNSS at 10 Hz 5.7
+/// against 6.2; a mocap attitude of 0.05 rad 4.8 against 10.1). A whole second brings
+/// the peak to 6.9 but leaves those two underconfident (5.2 and 3.9): the load's filter
+/// remembers a cable's updates for less than that.
 pub const SHORTENING_SHARE_TIME: f64 = 0.2;
 
 /// How many times a cable update counts the biases' share of its felt direction's
