@@ -175,15 +175,7 @@ impl LoadFilter {
         let (gp, gv) = (0.5 * h * h, h);
         for x in self.cross.iter_mut() {
             let mut moved = [0.0; N * B];
-            for i in 0..N {
-                let row = &mut moved[i * B..(i + 1) * B];
-                for &k in pp.row(i) {
-                    let pik = phi[i * N + k as usize];
-                    for (m, xk) in row.iter_mut().zip(&x[k as usize * B..(k as usize + 1) * B]) {
-                        *m += pik * xk;
-                    }
-                }
-            }
+            pp.product::<B>(&phi, N, x, &mut moved);
             *x = moved;
         }
         for c in consider {
@@ -256,15 +248,7 @@ impl LoadFilter {
             }
         }
         let mut moved_t = [0.0; N * B];
-        for j in 0..B {
-            let row = &mut moved_t[j * N..(j + 1) * N];
-            for &k in pp.row(j) {
-                let pjk = phi[j * B + k as usize];
-                for (m, xk) in row.iter_mut().zip(&x_t[k as usize * N..(k as usize + 1) * N]) {
-                    *m += pjk * xk;
-                }
-            }
-        }
+        pp.product::<N>(phi, B, &x_t, &mut moved_t);
         for i in 0..N {
             for j in 0..B {
                 x[i * B + j] = moved_t[j * N + i];

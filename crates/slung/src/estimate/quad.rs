@@ -237,6 +237,25 @@ impl Pattern {
     pub(super) fn row(&self, i: usize) -> &[u8] {
         &self.cols[i][..self.len[i] as usize]
     }
+
+    /// `out = A B` over this pattern of `A` (row-major, `out.len() / C` rows of
+    /// `a_cols`), `B` row-major with `C` columns: each row of `out` the sum, in column
+    /// order, of `B`'s rows that the row of `A` reaches.
+    pub(super) fn product<const C: usize>(&self, a: &[f64], a_cols: usize, b: &[f64], out: &mut [f64]) {
+        for (i, row) in out.chunks_exact_mut(C).enumerate() {
+            let mut acc = [0.0; C];
+            for &k in self.row(i) {
+                let aik = a[i * a_cols + k as usize];
+                let bk: &[f64; C] = b[k as usize * C..(k as usize + 1) * C]
+                    .try_into()
+                    .expect("a row of C");
+                for (x, bkj) in acc.iter_mut().zip(bk) {
+                    *x += aik * bkj;
+                }
+            }
+            row.copy_from_slice(&acc);
+        }
+    }
 }
 
 fn mat_vec(r: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
@@ -410,18 +429,7 @@ impl QuadFilter {
         }
         // P = Phi P Phi^T over Phi's nonzero entries.
         let mut tmp = [0.0; N * N];
-        for i in 0..N {
-            let row = &mut tmp[i * N..(i + 1) * N];
-            for &k in pp.row(i) {
-                let pik = phi[i * N + k as usize];
-                for (x, c) in row
-                    .iter_mut()
-                    .zip(&self.cov[k as usize * N..(k as usize + 1) * N])
-                {
-                    *x += pik * c;
-                }
-            }
-        }
+        pp.product::<N>(&phi, N, &self.cov, &mut tmp);
         // (Phi P) Phi^T = (Phi (Phi P)^T)^T, both products over Phi's rows.
         let mut tmp_t = [0.0; N * N];
         for i in 0..N {
@@ -430,15 +438,7 @@ impl QuadFilter {
             }
         }
         let mut out_t = [0.0; N * N];
-        for j in 0..N {
-            let row = &mut out_t[j * N..(j + 1) * N];
-            for &k in pp.row(j) {
-                let pjk = phi[j * N + k as usize];
-                for (x, c) in row.iter_mut().zip(&tmp_t[k as usize * N..(k as usize + 1) * N]) {
-                    *x += pjk * c;
-                }
-            }
-        }
+        pp.product::<N>(&phi, N, &tmp_t, &mut out_t);
         for i in 0..N {
             for j in 0..N {
                 self.cov[i * N + j] = out_t[j * N + i];
