@@ -6,7 +6,8 @@
 
 use divan::{Bencher, black_box};
 use slung::estimate::{AirModel, Fix, ImuSample, SensorModel, Sensors, TeamEstimator};
-use slung::model::SensorsSpec;
+use slung::flight::{Flight, air_model};
+use slung::model::{FlightFile, SensorsSpec};
 use slung::{Team, symmetric_formation};
 
 fn main() {
@@ -34,20 +35,14 @@ fn imu_step(bencher: Bencher) {
     step(bencher, AirModel::default());
 }
 
-/// The same in the outdoor file's air (drag, a wind to estimate, gusts).
+/// The same in the outdoor file's air (drag, a wind to estimate, gusts), as its flight
+/// gives it to the estimator.
 #[divan::bench]
 fn imu_step_in_wind(bencher: Bencher) {
-    step(
-        bencher,
-        AirModel {
-            quadrotor_drag: 0.02,
-            load_drag: 0.015,
-            wind_walk: 64.0,
-            wind_prior: 5.0,
-            vertical_wind_prior: 1.0,
-            gusts: true,
-        },
-    );
+    let team = Team::open("paper3").unwrap();
+    let file = FlightFile::parse(include_str!("../../../scenarios/flight/outdoor.toml")).unwrap();
+    let flight = Flight::new(&file, &team).unwrap();
+    step(bencher, air_model(&flight.wind));
 }
 
 fn step(bencher: Bencher, air: AirModel) {

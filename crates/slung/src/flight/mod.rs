@@ -34,6 +34,7 @@ mod sampled;
 mod sensing;
 pub use disturbances::{Gusts, Stream, add_noise, normal};
 pub use sampled::{fly, run};
+pub use sensing::{WIND_WALK_FACTOR, air_model};
 
 /// Spacing of the gusts' knots (s): the Ornstein-Uhlenbeck process is drawn exactly at
 /// `k * GUST_STEP` and interpolated linearly in between, so the wind is continuous and
