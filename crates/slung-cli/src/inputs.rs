@@ -256,12 +256,14 @@ pub fn geometric_gains(
     use slung::control::geometric::GeometricGains;
     let Some(f) = file else { return Ok(None) };
     let text = read_text("--gains", f.path(), MAX_TEXT_BYTES)?;
-    let base = flight.map_or_else(GeometricGains::default, |fl| {
-        GeometricGains::for_loop(fl.control_rate, fl.latency, fl.motor_time_constant)
-    });
-    GeometricGains::parse_over(&text, base)
-        .map(Some)
-        .with_context(|| format!("--gains {f}"))
+    match flight {
+        Some(fl) => {
+            GeometricGains::parse_for_loop(&text, fl.control_rate, fl.latency, fl.motor_time_constant)
+        }
+        None => GeometricGains::parse(&text),
+    }
+    .map(Some)
+    .with_context(|| format!("--gains {f}"))
 }
 
 /// The waypoints of `--waypoints FILE` (or the built-in example), and where they came from.

@@ -96,11 +96,14 @@ pub(crate) fn sweep_shard(
         .transpose()
         .map_err(value_error)?;
     // Absent keys are the gains designed for the loop, as `slung sweep --gains` takes them.
-    let base = flight.as_ref().map_or_else(GeometricGains::default, |f| {
-        GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
-    });
     let gains = gains
-        .map(|text| GeometricGains::parse_over(text, base).map_err(value_error))
+        .map(|text| {
+            match &flight {
+                Some(f) => GeometricGains::parse_for_loop(text, f.control_rate, f.latency, f.motor_time_constant),
+                None => GeometricGains::parse(text),
+            }
+            .map_err(value_error)
+        })
         .transpose()?;
     let waypoints = waypoints
         .map(|w| slung::flatness::Waypoints::parse(w, team.n()))

@@ -18,7 +18,11 @@
 //!
 //! A static law (`lqr`, `fhlqr` about an equilibrium, `geometric`, `decoupled`, the open
 //! loop ones) is linearised by central differences of its command in the error state
-//! (retracted onto the state as the simulator's states are); the discrete LQR is written
+//! (retracted onto the state as the simulator's states are), the cascade's by its own
+//! law, whose prediction across the latency
+//! ([`crate::control::geometric::GeometricGains::predict`]) is written with the plant's
+//! zero-order holds over the latency's pieces (the rotors' lag included: the loop model
+//! carries the same thrusts from the same commands); the discrete LQR is written
 //! from its design: its prediction across the latency with the model it was designed on
 //! (which knows no motor lag) and its integral. The NMPC is not a static law of the
 //! measurement (it warm-starts from its previous step): it is refused, to be checked by
@@ -199,10 +203,14 @@ pub enum LoopError {
 /// The controller's law, linear about the equilibrium.
 enum Law {
     /// `v - u_n = -K δ(s_k)`, and with integral action `- Ki ξ_k`,
-    /// `ξ_{k+1} = ξ_k + h e(s_k)` (`e` the load's position error, from `load`).
+    /// `ξ_{k+1} = ξ_k + h e(s_k)` (`e` the load's position error, from `load`). With
+    /// `predicted` latency (the cascade's prediction) `δ(s_k)` is replaced by the error
+    /// state predicted at `t_k` across it with the plant's own model (the rotors' lag
+    /// included), as the loop model predicts it.
     Static {
         k: Mat<f64>,
         integral: Option<(Mat<f64>, usize)>,
+        predicted: f64,
     },
     /// The discrete LQR: its gain on the predicted error state (and on the integral),
     /// the model it predicts with and the latency it predicts across.
@@ -537,8 +545,15 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
         return Err(LoopError::Unsupported(made.kind(), "no linear form of its law"));
     }
     // A static law: minus the central differences of its command in the error state.
+    // The cascade's own law, without the loop model that predicts its argument (modelled
+    // by the check) and estimates its disturbance (checked apart).
     let lay = team.layout();
+    let cascade = made.geometric();
     let controller = made.build();
+    let command = |x: &[f64], u: &mut [f64]| match &cascade {
+        Some(c) => c.law(t, x, [0.0; 3], u),
+        None => controller.control(t, x, u),
+    };
     let (e, m) = (lay.error_len(), lay.input_len());
     let mut k = Mat::<f64>::zeros(m, e);
     let (mut x, mut up, mut down) = (vec![0.0; lay.state_len()], vec![0.0; m], vec![0.0; m]);
@@ -546,39 +561,44 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
     for j in 0..e {
         delta[j] = STEP;
         lay.retract(&eq.state, &delta, &mut x);
-        controller.control(t, &x, &mut up);
+        command(&x, &mut up);
         delta[j] = -STEP;
         lay.retract(&eq.state, &delta, &mut x);
-        controller.control(t, &x, &mut down);
+        command(&x, &mut down);
         delta[j] = 0.0;
         for i in 0..m {
             k[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
         }
     }
     // The cascade's integral: minus the central differences of its law in `ξ`.
-    let integral = made
-        .geometric()
-        .filter(|c| c.gains().load_integral > 0.0)
-        .map(|c| {
-            let mut ki = Mat::<f64>::zeros(m, 3);
-            for j in 0..3 {
-                let mut xi = [0.0; 3];
-                xi[j] = STEP;
-                c.law(t, &eq.state, xi, &mut up);
-                xi[j] = -STEP;
-                c.law(t, &eq.state, xi, &mut down);
-                for i in 0..m {
-                    ki[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
-                }
+    let predicted = cascade.as_ref().map_or(0.0, |c| c.predicted_latency());
+    let integral = cascade.filter(|c| c.gains().load_integral > 0.0).map(|c| {
+        let mut ki = Mat::<f64>::zeros(m, 3);
+        for j in 0..3 {
+            let mut xi = [0.0; 3];
+            xi[j] = STEP;
+            c.law(t, &eq.state, xi, &mut up);
+            xi[j] = -STEP;
+            c.law(t, &eq.state, xi, &mut down);
+            for i in 0..m {
+                ki[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
             }
-            (ki, lay.load_error().start)
-        });
-    Ok(Law::Static { k, integral })
+        }
+        (ki, lay.load_error().start)
+    });
+    Ok(Law::Static {
+        k,
+        integral,
+        predicted,
+    })
 }
 
 /// The continuous loop's matrix: the plant with `v - u_n = -g K δ`.
 fn closed_continuous(plant: &Plant, law: &Law, gain: f64) -> Mat<f64> {
-    let Law::Static { k, integral: None } = law else {
+    let Law::Static {
+        k, integral: None, ..
+    } = law
+    else {
         unreachable!("a discrete law and integral action have a control rate")
     };
     let mut m = plant.a.clone();
@@ -609,7 +629,16 @@ fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Ma
         Law::Discrete {
             latency, rate, ki, ..
         } => (whole(*latency, 1.0 / rate).0 + 1, ki.is_some()),
-        Law::Static { integral, .. } => (0, integral.is_some()),
+        Law::Static {
+            integral, predicted, ..
+        } => (
+            if *predicted > 0.0 {
+                whole(*predicted, h).0 + 1
+            } else {
+                0
+            },
+            integral.is_some(),
+        ),
     };
     let blocks = (d + 1).max(predicted);
     let nz = np + blocks * m + if integral { 3 } else { 0 };
@@ -618,11 +647,51 @@ fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Ma
     let mut v = Mat::<f64>::zeros(m, nz);
     // With an integral: the predicted error state, whose load position it sums.
     let mut prediction = None;
+    // The state predicted across `latency` with the model `(a, b)` of period `hd`, as
+    // rows over the loop's state: piece by piece, oldest command first, as the
+    // controller carries it.
+    let predict = |a: &Mat<f64>, b: &Mat<f64>, latency: f64, hd: f64| {
+        let e = a.nrows();
+        let (dd, rd) = whole(latency, hd);
+        let mut p = Mat::<f64>::zeros(e, nz);
+        for i in 0..e {
+            p[(i, i)] = 1.0;
+        }
+        let carry = |p: &mut Mat<f64>, s: f64, col: usize| {
+            let (ph, ga) = zoh(a.as_ref(), b.as_ref(), s);
+            let mut next = &ph * &*p;
+            for i in 0..e {
+                for c in 0..m {
+                    next[(i, col + c)] += ga[(i, c)];
+                }
+            }
+            *p = next;
+        };
+        if rd > 0.0 {
+            carry(&mut p, rd, reg(dd));
+        }
+        for j in (0..dd).rev() {
+            carry(&mut p, hd, reg(j));
+        }
+        p
+    };
     match law {
-        Law::Static { k, integral } => {
+        Law::Static {
+            k,
+            integral,
+            predicted,
+        } => {
+            let kp = if *predicted > 0.0 {
+                let p = predict(&plant.a, &plant.b, *predicted, h);
+                k * p.as_ref().submatrix(0, 0, plant.e, nz)
+            } else {
+                let mut kp = Mat::<f64>::zeros(m, nz);
+                kp.as_mut().submatrix_mut(0, 0, m, plant.e).copy_from(k);
+                kp
+            };
             for i in 0..m {
-                for j in 0..plant.e {
-                    v[(i, j)] = -gain * k[(i, j)];
+                for j in 0..nz {
+                    v[(i, j)] = -gain * kp[(i, j)];
                 }
             }
             if let Some((ki, load)) = integral {
@@ -646,31 +715,8 @@ fn closed_sampled(plant: &Plant, law: &Law, h: f64, delay: f64, gain: f64) -> Ma
             rate,
             load,
         } => {
-            // The prediction z = P [δ, v's] across the latency the design assumes, piece
-            // by piece, oldest command first, as the controller carries it.
-            let e = a.nrows();
-            let hd = 1.0 / rate;
-            let (dd, rd) = whole(*latency, hd);
-            let mut p = Mat::<f64>::zeros(e, nz);
-            for i in 0..e {
-                p[(i, i)] = 1.0;
-            }
-            let carry = |p: &mut Mat<f64>, s: f64, col: usize| {
-                let (ph, ga) = zoh(a.as_ref(), b.as_ref(), s);
-                let mut next = &ph * &*p;
-                for i in 0..e {
-                    for c in 0..m {
-                        next[(i, col + c)] += ga[(i, c)];
-                    }
-                }
-                *p = next;
-            };
-            if rd > 0.0 {
-                carry(&mut p, rd, reg(dd));
-            }
-            for j in (0..dd).rev() {
-                carry(&mut p, hd, reg(j));
-            }
+            // The prediction z = P [δ, v's] across the latency the design assumes.
+            let p = predict(a, b, *latency, 1.0 / rate);
             let kp = k * &p;
             for i in 0..m {
                 for j in 0..nz {

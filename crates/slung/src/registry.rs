@@ -255,7 +255,9 @@ pub struct DesignSettings {
     /// `dlqr`: integral action on the load's position with this weight.
     pub integral: Option<f64>,
     /// `geometric`: its gains (default: [`GeometricGains::for_loop`] of the flight
-    /// conditions, the documented defaults without them; `decoupled` takes those too).
+    /// conditions for the law predicting across the latency, the documented defaults
+    /// without them; `decoupled`, whose law acts on the measurement, takes those for a
+    /// law that does not predict).
     pub gains: Option<GeometricGains>,
     /// `nmpc`: its settings (default: [`NmpcSettings::default`]).
     pub nmpc: Option<NmpcSettings>,
@@ -426,15 +428,17 @@ fn refuse_what_cannot_take_effect(
     Ok(())
 }
 
-/// The geometric kinds' gains for the loop of `settings.flight`
-/// ([`GeometricGains::for_loop`]; the defaults without flight conditions).
-fn loop_gains(settings: &DesignSettings) -> GeometricGains {
-    settings
-        .flight
-        .as_ref()
-        .map_or_else(GeometricGains::default, |f| {
-            GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
-        })
+/// The geometric kinds' gains for the loop of `settings.flight`, for a law that
+/// predicts across the latency or not ([`GeometricGains::for_loop`]; the defaults
+/// without flight conditions).
+fn loop_gains(settings: &DesignSettings, predict: bool) -> GeometricGains {
+    settings.flight.as_ref().map_or_else(
+        || GeometricGains {
+            predict,
+            ..GeometricGains::default()
+        },
+        |f| GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant, predict),
+    )
 }
 
 /// Designs `kind` for `team` about `reference` with `settings`.
@@ -555,7 +559,7 @@ pub fn design(
             }
         }
         (K::Geometric, _) => {
-            let gains = settings.gains.unwrap_or_else(|| loop_gains(settings));
+            let gains = settings.gains.unwrap_or_else(|| loop_gains(settings, true));
             if gains.load_integral > 0.0 && rate.is_none() {
                 return Err(refuse(
                     "load_integral needs the flight's control_rate: the integral is summed at each control instant; give one, or load_integral = 0".into(),
@@ -590,10 +594,11 @@ pub fn design(
             Inner::Nmpc(reference.trajectory.clone(), Box::new(s))
         }
         (K::Decoupled, _) => {
-            // Nothing is fed back from the load, so no integral on it.
+            // Nothing is fed back from the load, so no integral on it; its law acts on
+            // the measurement as it comes.
             let gains = GeometricGains {
                 load_integral: 0.0,
-                ..loop_gains(settings)
+                ..loop_gains(settings, false)
             };
             DecoupledController::new(team, reference.trajectory.clone(), gains)
                 .map_err(|e| refuse(e.to_string()))?;

@@ -89,6 +89,12 @@ pub struct GeometricGains {
     /// estimates them ([`super::loopmodel::LoopModel`]), are cancelled by the load's and
     /// each quadrotor's force. A sampled loop: it needs the flight's `control_rate`.
     pub observer: Option<f64>,
+    /// Whether the law acts on the state predicted at the control instant (default
+    /// true): from the measurement, `latency` old, across the commands already sent and
+    /// the motors' lag, as the NMPC predicts it ([`super::loopmodel::LoopModel`]). In a
+    /// loop without latency it changes nothing; without it the loop's delay includes
+    /// the latency, and [`GeometricGains::for_loop`] slows the loops for it.
+    pub predict: bool,
 }
 
 impl Default for GeometricGains {
@@ -106,6 +112,7 @@ impl Default for GeometricGains {
             load_integral: 0.0,
             integral_zone: 0.5,
             observer: None,
+            predict: true,
         }
     }
 }
@@ -145,6 +152,7 @@ impl GeometricGains {
             load_integral: Option<f64>,
             integral_zone: Option<f64>,
             observer: Option<f64>,
+            predict: Option<bool>,
         }
         let p = toml::from_str::<File>(text)
             .map(|f| f.geometric)
@@ -162,20 +170,53 @@ impl GeometricGains {
             load_integral: p.load_integral.unwrap_or(base.load_integral),
             integral_zone: p.integral_zone.unwrap_or(base.integral_zone),
             observer: p.observer.or(base.observer),
+            predict: p.predict.unwrap_or(base.predict),
         })
     }
 
+    /// A `[geometric]` table (TOML) whose absent keys are the gains designed for the
+    /// loop ([`GeometricGains::for_loop`]) of the law it describes: with `predict =
+    /// false`, for the loop's delay with its latency.
+    pub fn parse_for_loop(
+        text: &str,
+        rate: Option<f64>,
+        latency: f64,
+        motor_time_constant: Option<f64>,
+    ) -> Result<Self, crate::model::ScenarioError> {
+        let predicted = Self::parse_over(text, Self::for_loop(rate, latency, motor_time_constant, true))?;
+        if predicted.predict {
+            Ok(predicted)
+        } else {
+            Self::parse_over(text, Self::for_loop(rate, latency, motor_time_constant, false))
+        }
+    }
+
     /// The default gains for a loop with a control rate (Hz), a measurement latency (s)
-    /// and a motor time constant (s). The loop delays the attitude law's action by about
-    /// `τ = latency + 1 / (2 rate) + T_motor` (the zero-order hold counts for half a
-    /// period); at the attitude loop's frequency `ω` that costs `ω τ` of phase. The
-    /// attitude frequency is at most [`LOOP_PHASE_BUDGET`]` / τ`, and the other loops'
-    /// frequencies scale with it so that they stay as far below it as the defaults are
-    /// (5 and 12.5 times), yaw too; the damping ratios and tensions are the defaults'.
-    /// A loop fast enough for the default 25 rad/s (`τ` up to 20 ms) keeps the defaults.
-    pub fn for_loop(rate: Option<f64>, latency: f64, motor_time_constant: Option<f64>) -> Self {
-        let d = Self::default();
-        let tau = latency + rate.map_or(0.0, |r| 0.5 / r) + motor_time_constant.unwrap_or(0.0);
+    /// and a motor time constant (s), for a law that predicts across the latency
+    /// (`predict`, the default) or not. The loop delays the attitude law's action by
+    /// about `τ = 1 / (2 rate) + T_motor`, plus the latency when the law does not predict
+    /// across it (the zero-order hold counts for half a period; the prediction takes the
+    /// latency out but not the motors' lag, whose thrusts it can only follow); at the
+    /// attitude loop's frequency `ω` that costs `ω τ` of phase. The attitude frequency
+    /// is at most [`LOOP_PHASE_BUDGET`]` / τ`, and the other loops' frequencies scale
+    /// with it so that they stay as far below it as the defaults are (5 and 12.5 times),
+    /// yaw too: the catch from slack cables needs that separation (at 4 times, 20 and
+    /// 5 rad/s, 56 of 100 outdoor catches without wind settle, and one in ten ends
+    /// over 85 m away). The damping ratios and
+    /// tensions are the defaults'. A loop fast enough for the default 25 rad/s (`τ` up
+    /// to 20 ms) keeps the defaults.
+    pub fn for_loop(
+        rate: Option<f64>,
+        latency: f64,
+        motor_time_constant: Option<f64>,
+        predict: bool,
+    ) -> Self {
+        let d = Self {
+            predict,
+            ..Self::default()
+        };
+        let seen = if predict { 0.0 } else { latency };
+        let tau = seen + rate.map_or(0.0, |r| 0.5 / r) + motor_time_constant.unwrap_or(0.0);
         let scale = if tau > 0.0 {
             (LOOP_PHASE_BUDGET / tau / d.attitude_frequency).min(1.0)
         } else {
@@ -418,8 +459,11 @@ pub struct GeometricController {
     calls: Cell<u64>,
     /// The load's integral `ξ`, summed at the control instants.
     integral: RefCell<LoadIntegral>,
-    /// The disturbance observer, with the loop it models (see [`GeometricController::in_loop`]).
+    /// The loop's model (see [`GeometricController::in_loop`]): the disturbance observer
+    /// and the prediction across the latency, when the gains ask for either.
     observer: Option<RefCell<LoopModel>>,
+    /// The latency the law predicts across (s; 0: none).
+    predicted: f64,
 }
 
 impl std::fmt::Debug for GeometricController {
@@ -614,22 +658,32 @@ impl GeometricController {
             calls: Cell::new(0),
             integral: RefCell::new(LoadIntegral::default()),
             observer: None,
+            predicted: 0.0,
         }
         .in_loop(0.0, None)
     }
 
     /// The cascade in a loop of `latency` (s) and motors of time constant `motor` (s,
-    /// none: ideal rotors): what its disturbance observer models the measurements with
-    /// ([`GeometricController::new`] builds it for a loop without latency or motor lag).
-    /// Without [`GeometricGains::observer`] it changes nothing.
+    /// none: ideal rotors): what its disturbance observer models the measurements with,
+    /// and what the law predicts across ([`GeometricGains::predict`];
+    /// [`GeometricController::new`] builds it for a loop without latency or motor lag).
+    /// Without an observer, and without latency or prediction, it changes nothing.
     pub fn in_loop(mut self, latency: f64, motor: Option<f64>) -> Result<Self, GeometricError> {
-        if let Some(td) = self.gains.observer {
-            let m = LoopModel::new(&self.team, latency, motor, Some(td)).map_err(
+        self.predicted = if self.gains.predict { latency } else { 0.0 };
+        self.observer = None;
+        if self.gains.observer.is_some() || self.predicted > 0.0 {
+            let m = LoopModel::new(&self.team, latency, motor, self.gains.observer).map_err(
                 |LoopModelError::Setting { field, value, rule }| GeometricError::Gain { field, value, rule },
             )?;
             self.observer = Some(RefCell::new(m));
         }
         Ok(self)
+    }
+
+    /// The latency (s) the law predicts across: the loop's with
+    /// [`GeometricGains::predict`], else 0.
+    pub fn predicted_latency(&self) -> f64 {
+        self.predicted
     }
 
     /// Its gains.
@@ -645,7 +699,10 @@ impl GeometricController {
     /// The disturbance observer's estimate so far (m/s^2, world frame: every quadrotor's,
     /// then the load's), or `None` without an observer.
     pub fn disturbance(&self) -> Option<Vec<f64>> {
-        self.observer.as_ref().map(|m| m.borrow().disturbance().to_vec())
+        self.gains
+            .observer
+            .and(self.observer.as_ref())
+            .map(|m| m.borrow().disturbance().to_vec())
     }
 
     /// `(calls, calls whose allocation had to give up a tension bound)`.
@@ -807,8 +864,10 @@ impl Controller for GeometricController {
         match &self.observer {
             Some(m) => {
                 let mut m = m.borrow_mut();
-                m.measured(t, x);
-                self.law_disturbed(t, x, xi, Some(m.disturbance()), u);
+                let predicted = m.measured(t, x);
+                let at = if self.predicted > 0.0 { &predicted[..] } else { x };
+                let d = self.gains.observer.map(|_| m.disturbance());
+                self.law_disturbed(t, at, xi, d, u);
                 // The rotors make the command within their limits: that is what is flown.
                 let mut flown = u.to_vec();
                 super::saturate(&self.team, &mut flown);

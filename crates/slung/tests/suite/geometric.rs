@@ -405,8 +405,9 @@ fn gains_beyond_any_vehicle_are_refused() {
 
 /// Gains files: the keys given are read, the absent ones taken from the base (the
 /// defaults, or the loop's); the loop's gains scale every frequency of the defaults by
-/// one factor, `0.5 / τ / 25` with `τ = latency + 1 / (2 rate) + T_motor`, and keep
-/// their damping ratios and tensions.
+/// one factor, `0.5 / τ / 25` with `τ = 1 / (2 rate) + T_motor` for the law that
+/// predicts across the latency (the default) and `τ = latency + 1 / (2 rate) + T_motor`
+/// for the one that does not, and keep their damping ratios and tensions.
 #[test]
 fn gains_files_and_the_loops_gains() {
     let text = "[geometric]\nload_frequency = 1.5\nyaw_frequency = 3.0\nmin_tension = 0.1\n";
@@ -420,36 +421,56 @@ fn gains_files_and_the_loops_gains() {
         (g.quad_frequency, g.attitude_frequency),
         (d.quad_frequency, d.attitude_frequency)
     );
-    let base = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02));
+    let base = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02), true);
     let over = GeometricGains::parse_over(text, base).unwrap();
     assert_eq!((over.load_frequency, over.yaw_frequency), (1.5, 3.0));
     assert_eq!(over.attitude_frequency, base.attitude_frequency);
     assert!(GeometricGains::parse("[geometric]\nload_freq = 1.0\n").is_err());
-    let scale = 0.5 / 0.035 / d.attitude_frequency;
-    for (got, default) in [
-        (base.load_frequency, d.load_frequency),
-        (base.quad_frequency, d.quad_frequency),
-        (base.attitude_frequency, d.attitude_frequency),
-        (base.yaw_frequency, d.yaw_frequency),
-    ] {
-        assert!(
-            (got - default * scale).abs() < 1e-12,
-            "{got} vs {}",
-            default * scale
+    let unpredicted = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02), false);
+    for (gains, tau, predict) in [(base, 0.025, true), (unpredicted, 0.035, false)] {
+        let scale = 0.5 / tau / d.attitude_frequency;
+        for (got, default) in [
+            (gains.load_frequency, d.load_frequency),
+            (gains.quad_frequency, d.quad_frequency),
+            (gains.attitude_frequency, d.attitude_frequency),
+            (gains.yaw_frequency, d.yaw_frequency),
+        ] {
+            assert!(
+                (got - default * scale).abs() < 1e-12,
+                "{got} vs {}",
+                default * scale
+            );
+        }
+        assert_eq!(
+            (
+                gains.load_damping,
+                gains.quad_damping,
+                gains.attitude_damping,
+                gains.min_tension,
+                gains.predict
+            ),
+            (
+                d.load_damping,
+                d.quad_damping,
+                d.attitude_damping,
+                d.min_tension,
+                predict
+            )
         );
     }
-    assert_eq!(
-        (
-            base.load_damping,
-            base.quad_damping,
-            base.attitude_damping,
-            base.min_tension
-        ),
-        (d.load_damping, d.quad_damping, d.attitude_damping, d.min_tension)
-    );
+    // A file without prediction takes the absent keys from the loop's gains without it.
+    let file =
+        GeometricGains::parse_for_loop("[geometric]\npredict = false\n", Some(100.0), 0.01, Some(0.02));
+    assert_eq!(file.unwrap(), unpredicted);
+    let file = GeometricGains::parse_for_loop(text, Some(100.0), 0.01, Some(0.02));
+    assert_eq!(file.unwrap(), over);
     // A loop fast enough keeps the defaults; no rate and no lag too.
-    assert_eq!(GeometricGains::for_loop(Some(200.0), 0.005, None), d);
-    assert_eq!(GeometricGains::for_loop(None, 0.0, None), d);
+    assert_eq!(GeometricGains::for_loop(Some(200.0), 0.005, None, true), d);
+    assert_eq!(
+        GeometricGains::for_loop(Some(200.0), 0.005, None, false).attitude_frequency,
+        25.0
+    );
+    assert_eq!(GeometricGains::for_loop(None, 0.0, None, true), d);
 }
 
 /// The geometric cascade as the registry designs it for `flight`, flown from `x0`.
@@ -569,7 +590,7 @@ fn integral_action_takes_up_a_steady_wind() {
     let team = Team::open("paper3").unwrap();
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
     let f = steady_wind();
-    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
+    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant, true);
     let with = GeometricGains {
         load_integral: 0.3,
         ..base
@@ -617,7 +638,7 @@ fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
     let team = Team::open("paper3").unwrap();
     let eq = symmetric_formation(&team, 0.5, [0.0; 3], 0.0).unwrap();
     let f = steady_wind();
-    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant);
+    let base = GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant, true);
     let td = 0.1;
     let with = GeometricGains {
         observer: Some(td),
@@ -713,7 +734,7 @@ fn the_observer_models_saturated_rotors() {
     };
     let gains = GeometricGains {
         observer: Some(0.1),
-        ..GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant)
+        ..GeometricGains::for_loop(f.control_rate, f.latency, f.motor_time_constant, true)
     };
     let c = GeometricController::new(
         &team,

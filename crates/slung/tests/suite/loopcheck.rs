@@ -91,18 +91,27 @@ fn the_lqr_limits_are_predicted_and_simulation_agrees() {
     assert!(sim(format!("control_rate = 100.0\nlatency = {}", delay + 1e-3)) > 1e-3);
 }
 
-/// The geometric cascade with the fixed default gains (25 rad/s attitude) holds the
-/// ideal loop but not a 100 Hz loop with 10 ms of latency and 20 ms motors: the check
-/// says so, naming the quadrotors' body rates, and the catch diverges in simulation.
-/// The gains designed for that loop (`GeometricGains::for_loop`, its default there)
-/// hold it.
+/// The fixed default gains (25 rad/s attitude) without the prediction across the
+/// latency.
+fn unpredicted() -> GeometricGains {
+    GeometricGains {
+        predict: false,
+        ..GeometricGains::default()
+    }
+}
+
+/// The geometric cascade with the fixed default gains (25 rad/s attitude) acting on the
+/// measurement as it comes holds the ideal loop but not a 100 Hz loop with 10 ms of
+/// latency and 20 ms motors: the check says so, naming the quadrotors' body rates, and
+/// the catch diverges in simulation. The gains designed for that loop
+/// (`GeometricGains::for_loop`, its default there) hold it.
 #[test]
 fn the_geometric_divergence_is_predicted() {
     let (team, eq) = solved_paper3();
     let fixed = |conditions: &str| {
         let settings = DesignSettings {
             flight: (!conditions.is_empty()).then(|| flight(&team, conditions)),
-            gains: Some(GeometricGains::default()),
+            gains: Some(unpredicted()),
             ..DesignSettings::default()
         };
         check_loop(ControllerKind::Geometric, &team, &eq, &settings, true).unwrap()
@@ -115,7 +124,7 @@ fn the_geometric_divergence_is_predicted() {
     assert!(!c.stable && c.spectral_radius > 1.0, "{c}");
     assert!(c.mode.blocks[0].0.ends_with("body rate"), "{c}");
     assert!(c.extra_delay.is_none() && c.gain_margin.is_none());
-    let fixed_gains = Some(GeometricGains::default());
+    let fixed_gains = Some(unpredicted());
     let diverged = catch_error(ControllerKind::Geometric, &team, &eq, outdoor, 10.0, fixed_gains) > 1.0;
     assert!(diverged);
     // The loop's own gains and the discrete LQR predicting across the latency hold it.
@@ -172,12 +181,15 @@ fn the_geometric_gains_for_the_loop_settle_in_three_loops() {
         let e = catch_error(ControllerKind::Geometric, &team, &eq, conditions, 10.0, None);
         assert!(e < 0.02, "{conditions}: {e} m off");
     }
-    // The rule: the attitude loop at most 0.5 rad of the delay's phase, the others with it.
-    let g = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02));
+    // The rule: the attitude loop at most 0.5 rad of the delay's phase, the others with
+    // it; the delay is the latency's only when the law does not predict across it.
+    let g = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02), true);
+    assert!((g.attitude_frequency - 0.5 / 0.025).abs() < 1e-12);
+    let g = GeometricGains::for_loop(Some(100.0), 0.01, Some(0.02), false);
     assert!((g.attitude_frequency - 0.5 / 0.035).abs() < 1e-12);
     assert!((g.load_frequency / g.attitude_frequency - 2.0 / 25.0).abs() < 1e-12);
     assert_eq!(
-        GeometricGains::for_loop(Some(50.0), 0.0, None),
+        GeometricGains::for_loop(Some(50.0), 0.0, None, true),
         GeometricGains::default()
     );
 }
@@ -236,4 +248,56 @@ fn the_check_along_a_plan_agrees_with_the_equilibrium_check_at_its_end() {
         last.spectral_radius,
         held.spectral_radius
     );
+}
+
+/// The cascade predicting across the latency (its default): the check models the
+/// prediction with the plant's own model. With the fixed gains (25 rad/s attitude) in
+/// the outdoor loop (100 Hz, 10 ms, 20 ms motors) the law on the measurement is
+/// unstable (above) and the predicted one stable, with an extra delay it tolerates
+/// beyond the 10 ms it predicts across; in simulation the predicted law holds the
+/// catch with that delay less 1 ms and loses it with 1 ms more.
+#[test]
+fn the_predicted_cascade_is_checked_with_its_prediction() {
+    let (team, eq) = solved_paper3();
+    let outdoor = "control_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02";
+    let designed = DesignSettings {
+        flight: Some(flight(&team, outdoor)),
+        gains: Some(GeometricGains::default()),
+        ..DesignSettings::default()
+    };
+    let c = check_loop(ControllerKind::Geometric, &team, &eq, &designed, true).unwrap();
+    eprintln!("{c}");
+    assert!(c.stable && c.spectral_radius < 1.0, "{c}");
+    let extra = c.extra_delay.unwrap();
+    assert!((0.003..0.005).contains(&extra), "extra delay {extra}");
+    // Designed for 10 ms, flown with more: the controller predicts across 10 ms only.
+    let d = design(
+        ControllerKind::Geometric,
+        &team,
+        &Reference::hold(&team, &eq).unwrap(),
+        &designed,
+    )
+    .unwrap();
+    let flown = |delay: f64| {
+        let f = flight(
+            &team,
+            &format!(
+                "control_rate = 100.0\nlatency = {}\nmotor_time_constant = 0.02",
+                0.01 + delay
+            ),
+        );
+        let run = fly(
+            &team,
+            d.build().as_ref(),
+            &dropped(&team, &eq),
+            &settings(20.0, 0.01),
+            &f,
+            None,
+        );
+        run.map_or(f64::INFINITY, |trace| final_load_error(&team, &eq, &trace))
+    };
+    let (held, lost) = (flown(extra - 1e-3), flown(extra + 1e-3));
+    eprintln!("extra delay {extra}: {held:.2e} m / {lost:.2e} m");
+    assert!(held < 1e-3, "{held}");
+    assert!(lost > 1e-3, "{lost}");
 }
