@@ -574,13 +574,19 @@ pub fn design(
                 .flight
                 .as_ref()
                 .map_or((0.0, None), |f| (f.latency, f.motor_time_constant));
-            GeometricController::new(team, reference.trajectory.clone(), gains)
+            let made = GeometricController::new(team, reference.trajectory.clone(), gains)
                 .and_then(|c| c.in_loop(in_loop.0, in_loop.1))
                 .map_err(|e| refuse(e.to_string()))?;
-            note = Some(
-                "geometric cascade: load PD, cable-force allocation (least change within the tension bounds), SE(3) attitude law"
-                    .into(),
-            );
+            let acts_on = match made.predicted_latency() {
+                0.0 => String::new(),
+                l => format!(", on the state predicted across {} ms of latency", Num(l * 1e3)),
+            };
+            note = Some(format!(
+                "geometric cascade: load PD, cable-force allocation (least change within the tension bounds), SE(3) attitude law{acts_on}; attitude {} rad/s, quadrotors {} rad/s, load {} rad/s",
+                Num(gains.attitude_frequency),
+                Num(gains.quad_frequency),
+                Num(gains.load_frequency)
+            ));
             Inner::Geometric(reference.trajectory.clone(), gains, in_loop)
         }
         (K::Nmpc, _) => {

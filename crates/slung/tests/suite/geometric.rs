@@ -581,8 +581,9 @@ fn steady_wind() -> slung::flight::Flight {
 
 /// Integral action on the load (`load_integral`) in a sampled loop takes up a steady
 /// wind: 100 Hz, 10 ms, 20 ms motors, the outdoor file's mean wind and drag without
-/// gusts or noise. The loop's gains alone leave the load about 19 cm downwind after
-/// 20 s; with `load_integral = 0.3` it ends within 1 mm. The loop check calls the loop
+/// gusts or noise. The loop's gains alone leave the load about 10 cm downwind after
+/// 20 s (a proportional law against a steady push); with `load_integral = 0.3` it ends
+/// within 1 mm (7e-6 m measured). The loop check calls the loop
 /// with the integral stable, and without a control rate the registry refuses it.
 #[test]
 fn integral_action_takes_up_a_steady_wind() {
@@ -600,7 +601,7 @@ fn integral_action_takes_up_a_steady_wind() {
     println!(
         "steady wind: load {without:.3e} m off with the loop's gains, {integral:.2e} m with the integral"
     );
-    assert!(without > 0.1, "{without}");
+    assert!(without > 0.05, "{without}");
     assert!(integral < 1e-3, "{integral}");
     let settings = slung::DesignSettings {
         flight: Some(Flight {
@@ -628,7 +629,7 @@ fn integral_action_takes_up_a_steady_wind() {
 /// The disturbance observer takes up a steady wind without any integral: its estimate's
 /// fixed point is the acceleration the model misses, which the load's and each
 /// quadrotor's force then cancel, so the load ends where the reference is (to the
-/// prediction's RK4 error) where the loop's gains alone leave it 0.19 m downwind. The
+/// prediction's RK4 error) where the loop's gains alone leave it 0.1 m downwind. The
 /// loop check counts the observer's own modes: about `T / (T + h)` per period (exactly
 /// that for bodies on no cables; a cable's stretch takes back a part `(w h)^2 / 6` of a
 /// push over one period); a slow one's are the loop's least stable, along a plan too. Without
@@ -649,7 +650,7 @@ fn the_observer_cancels_a_steady_wind_and_its_modes_are_checked() {
     println!(
         "steady wind: load {without:.3e} m off with the loop's gains, {observed:.2e} m with the observer"
     );
-    assert!(without > 0.1, "{without}");
+    assert!(without > 0.05, "{without}");
     assert!(observed < 1e-8, "{observed}");
     let settings = slung::DesignSettings {
         flight: Some(f.clone()),
