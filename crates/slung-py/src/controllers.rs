@@ -280,7 +280,9 @@ pub(crate) fn dlqr(
 #[pyclass(name = "Geometric", module = "slung", frozen)]
 pub(crate) struct PyGeometric {
     pub(crate) reference: Reference,
-    pub(crate) gains: slung::control::geometric::GeometricGains,
+    /// The `[geometric]` table given, if any: its absent keys are the defaults, or
+    /// under flight conditions the gains designed for the loop.
+    pub(crate) gains: Option<String>,
 }
 
 /// An Equilibrium (held) or a Plan (tracked) as a controller's reference.
@@ -297,9 +299,26 @@ pub(crate) fn reference_of(t: &Team, reference: &Bound<'_, PyAny>) -> PyResult<R
 }
 
 impl PyGeometric {
-    pub(crate) fn design(&self, team: &Team) -> PyResult<slung::Design> {
+    /// Its design for `team` in `flight`, as `slung simulate --controller geometric
+    /// [--gains FILE] --flight FILE` designs it: for the loop, predicting across its
+    /// latency.
+    pub(crate) fn design(
+        &self,
+        team: &Team,
+        flight: Option<&slung::flight::Flight>,
+    ) -> PyResult<slung::Design> {
+        use slung::control::geometric::GeometricGains;
+        let gains = match (&self.gains, flight) {
+            (Some(text), Some(f)) => Some(
+                GeometricGains::parse_for_loop(text, f.control_rate, f.latency, f.motor_time_constant)
+                    .map_err(value_error)?,
+            ),
+            (Some(text), None) => Some(GeometricGains::parse(text).map_err(value_error)?),
+            (None, _) => None,
+        };
         let settings = slung::DesignSettings {
-            gains: Some(self.gains),
+            gains,
+            flight: flight.cloned(),
             ..Default::default()
         };
         slung::registry::design(ControllerKind::Geometric, team, &self.reference, &settings)
@@ -308,7 +327,9 @@ impl PyGeometric {
 }
 
 /// The geometric controller of `team` holding `reference` (an Equilibrium) or tracking
-/// it (a Plan); `gains` is a `[geometric]` TOML table (default: the documented gains).
+/// it (a Plan); `gains` is a `[geometric]` TOML table (default: the documented gains,
+/// and under `simulate`'s flight conditions those designed for the loop, the cascade
+/// predicting across its latency, as the CLI's).
 #[pyfunction]
 #[pyo3(signature = (team, reference, gains=None))]
 pub(crate) fn geometric(
@@ -317,14 +338,20 @@ pub(crate) fn geometric(
     gains: Option<&str>,
 ) -> PyResult<PyGeometric> {
     let t = &team.team;
-    let gains = match gains {
-        Some(text) => slung::control::geometric::GeometricGains::parse(text).map_err(value_error)?,
-        None => Default::default(),
-    };
     let reference = reference_of(t, reference)?;
-    let g = PyGeometric { reference, gains };
-    g.design(t)?;
-    Ok(g)
+    // The table's values are checked now; what needs flight conditions (an observer,
+    // an integral: a control rate) when `simulate` designs it for them.
+    let parsed = gains
+        .map(slung::control::geometric::GeometricGains::parse)
+        .transpose()
+        .map_err(value_error)?
+        .unwrap_or_default();
+    slung::control::geometric::GeometricController::new(t, reference.trajectory_arc(), parsed)
+        .map_err(value_error)?;
+    Ok(PyGeometric {
+        reference,
+        gains: gains.map(str::to_owned),
+    })
 }
 
 /// The nonlinear MPC (slung::mpc) holding an Equilibrium or tracking a Plan; it runs at

@@ -223,12 +223,16 @@ pub(crate) enum ControllerSpec {
     Callable(Py<PyAny>),
 }
 
-pub(crate) fn controller_spec(team: &Team, c: &Bound<'_, PyAny>) -> PyResult<ControllerSpec> {
+pub(crate) fn controller_spec(
+    team: &Team,
+    c: &Bound<'_, PyAny>,
+    flight: Option<&slung::flight::Flight>,
+) -> PyResult<ControllerSpec> {
     if let Ok(d) = c.downcast::<PyDiscreteLqr>() {
         return Ok(ControllerSpec::Dlqr(Box::new(d.get().d.clone())));
     }
     if let Ok(g) = c.downcast::<PyGeometric>() {
-        return Ok(ControllerSpec::Geometric(Box::new(g.get().design(team)?)));
+        return Ok(ControllerSpec::Geometric(Box::new(g.get().design(team, flight)?)));
     }
     if let Ok(l) = c.downcast::<PyLqr>() {
         return Ok(ControllerSpec::Lqr(l.get().lqr.clone()));
@@ -350,7 +354,7 @@ pub(crate) fn simulate(
         integrator,
         sample_dt,
     };
-    let spec = controller_spec(t, controller)?;
+    let spec = controller_spec(t, controller, conditions.as_ref())?;
     let callback_error: Mutex<Option<PyErr>> = Mutex::new(None);
     if matches!(spec, ControllerSpec::Dlqr(_) | ControllerSpec::Nmpc(_))
         && conditions.as_ref().and_then(|f| f.control_rate).is_none()

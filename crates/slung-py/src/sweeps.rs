@@ -99,7 +99,9 @@ pub(crate) fn sweep_shard(
     let gains = gains
         .map(|text| {
             match &flight {
-                Some(f) => GeometricGains::parse_for_loop(text, f.control_rate, f.latency, f.motor_time_constant),
+                Some(f) => {
+                    GeometricGains::parse_for_loop(text, f.control_rate, f.latency, f.motor_time_constant)
+                }
                 None => GeometricGains::parse(text),
             }
             .map_err(value_error)

@@ -269,6 +269,22 @@ def test_the_geometric_controller_and_a_wrong_model_match_the_cli(tmp_path, pape
         slung.geometric(paper3, eq, gains="[geometric]\nload_frequency = -1.0\n")
 
 
+def test_the_geometric_controller_under_flight_conditions_matches_the_cli(tmp_path, paper3):
+    # Designed for the loop the flight gives it (gains, prediction across the latency),
+    # a gains file's absent keys included, as `slung simulate --gains --flight` is.
+    gains = (REPO / "scenarios" / "gains" / "geometric_observer.toml")
+    out = tmp_path / "geometric_outdoor.csv"
+    cli("simulate", "--scenario", "paper3", "--controller", "geometric", "--gains", str(gains), "--flight",
+        str(REPO / "scenarios" / "flight" / "outdoor.toml"), "--start", "slack-drop", "0.3", "--t-final", "2",
+        "--out", str(out))
+    eq = formation(paper3)
+    x0 = eq.state.copy()
+    x0[paper3.layout.load_position.start + 2] += 0.3
+    c = slung.geometric(paper3, eq, gains=gains.read_text())
+    trace = slung.simulate(paper3, c, x0, t_final=2.0, flight=OUTDOOR)
+    assert trace.to_csv() == out.read_text()
+
+
 def test_the_nmpc_matches_the_cli_and_reports_its_step_times(tmp_path, paper3):
     out = tmp_path / "nmpc.csv"
     rate = "[flight]\ncontrol_rate = 50.0\n"
