@@ -66,6 +66,7 @@ pub fn check_json(c: &LoopCheck) -> serde_json::Value {
         "min_rate": c.min_rate,
         "gain_margin": c.gain_margin,
         "observer_radius": c.observer_radius,
+        "predicted_latency": c.predicted_latency,
     })
 }
 

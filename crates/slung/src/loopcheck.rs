@@ -107,6 +107,10 @@ pub struct LoopCheck {
     /// of its own modes (see the module documentation), counted in
     /// [`LoopCheck::spectral_radius`].
     pub observer_radius: Option<f64>,
+    /// The latency the law predicts across (s; 0 for a law on the measurement as it
+    /// comes): the discrete LQR's and the cascade's with `predict`. The extra delay is
+    /// beyond it.
+    pub predicted_latency: f64,
 }
 
 /// A mode of the closed loop.
@@ -176,6 +180,13 @@ impl std::fmt::Display for LoopCheck {
                 if hi >= MAX_GAIN { " (or more)" } else { "" }
             )?;
         }
+        if self.predicted_latency > 0.0 {
+            write!(
+                f,
+                "\n  the law predicts across {} ms of latency (the extra delay is beyond it)",
+                Num(self.predicted_latency * 1e3)
+            )?;
+        }
         if let Some(r) = self.observer_radius {
             write!(
                 f,
@@ -224,6 +235,16 @@ enum Law {
         /// Where the load's position starts in the error state (the integral's input).
         load: usize,
     },
+}
+
+impl Law {
+    /// The latency the law predicts across (s; 0: none).
+    fn predicted_latency(&self) -> f64 {
+        match self {
+            Law::Static { predicted, .. } => *predicted,
+            Law::Discrete { latency, .. } => *latency,
+        }
+    }
 }
 
 /// The plant about the equilibrium: error state, then rotor thrusts when they lag.
@@ -380,6 +401,7 @@ pub fn check_loop(
         min_rate,
         gain_margin,
         observer_radius,
+        predicted_latency: law.predicted_latency(),
     })
 }
 

@@ -32,6 +32,7 @@ fn the_outdoor_loop_is_checked_per_controller() {
     let [lo, hi] = [0, 1].map(|k| s["gain_margin"][k].as_f64().unwrap());
     assert!(lo < 1.0 && hi > 1.0, "{s}");
     assert_eq!(s["observer_radius"], serde_json::Value::Null, "{s}");
+    assert_eq!(s["predicted_latency"], 0.01, "{s}");
     // The cascade's disturbance observer: its own modes, printed and in the JSON.
     let gains = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/gains/geometric_observer.toml");
     let o = cmd("check-loop --controller geometric --json")
@@ -46,6 +47,19 @@ fn the_outdoor_loop_is_checked_per_controller() {
         .arg("--gains", &gains)
         .ok();
     assert!(String::from_utf8_lossy(&o.stdout).contains("disturbance observer: radius 0.91"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("the law predicts across 10 ms of latency"));
+    // The fixed gains on the measurement predict nothing.
+    let fixed = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/gains/geometric_fixed.toml");
+    let o = cmd("check-loop --controller geometric --json")
+        .arg("--flight", outdoor())
+        .arg("--gains", &fixed)
+        .run();
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (s["stable"].clone(), s["predicted_latency"].clone()),
+        (false.into(), 0.0.into()),
+        "{s}"
+    );
 
     let o = cmd("simulate --controller lqr --t-final 0.5")
         .arg("--flight", outdoor())
