@@ -22,7 +22,8 @@ pub struct CheckLoopArgs {
     /// with `--equilibrium formation` only).
     #[arg(long)]
     cable_angle: Option<f64>,
-    /// The controller (any of the registry's that holds an equilibrium but the NMPC).
+    /// The controller (any of the registry's that holds an equilibrium; the NMPC by its
+    /// first-order law, without --nmpc-integral, and not along a plan).
     #[arg(long, default_value = "lqr", value_parser = controller_kind())]
     controller: ControllerKind,
     /// Flight conditions (MODEL.md "Flight conditions"); their control rate, latency and

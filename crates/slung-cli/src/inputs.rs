@@ -453,8 +453,8 @@ pub fn design(
 
 /// Warns on stderr when the loop check ([`slung::loopcheck`]) finds the loop that
 /// `kind` is about to fly about `reference`'s equilibrium unstable (a feedback law that
-/// holds an equilibrium; the NMPC and plans tracked are not checked). `what` names the
-/// run.
+/// holds an equilibrium, the NMPC by its first-order law; plans tracked are not
+/// checked, nor what the check cannot linearise). `what` names the run.
 pub fn warn_if_unstable(
     what: &str,
     kind: slung::ControllerKind,
@@ -463,7 +463,7 @@ pub fn warn_if_unstable(
     settings: &slung::DesignSettings,
 ) {
     let Some(eq) = reference.equilibrium() else { return };
-    if !kind.is_feedback() || kind == slung::ControllerKind::Nmpc {
+    if !kind.is_feedback() {
         return;
     }
     if let Ok(c) = slung::loopcheck::check_loop(kind, team, eq, settings, false)

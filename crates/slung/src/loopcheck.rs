@@ -25,8 +25,14 @@
 //! carries the same thrusts from the same commands); the discrete LQR is written
 //! from its design: its prediction across the latency with the model it was designed on
 //! (which knows no motor lag) and its integral. The NMPC is not a static law of the
-//! measurement (it warm-starts from its previous step): it is refused, to be checked by
-//! simulation.
+//! measurement (it warm-starts from its previous step), but to first order about the
+//! equilibrium it is one: each step's Gauss-Newton QP on its horizon answers the
+//! finite-horizon LQ problem of the horizon's linearisation, whatever point near the
+//! equilibrium it was formed at (the linearisation points move the answer at second
+//! order only). So its law is the central differences of a fresh controller's first step
+//! (formed at the equilibrium held), predicting across the latency as the cascade does;
+//! its horizon does not depend on the control rate, so the lowest rate keeps that law.
+//! With its integral on the load it is refused, as it is along a plan.
 //!
 //! The geometric cascade's disturbance observer
 //! ([`crate::control::geometric::GeometricGains::observer`]) predicts each measurement
@@ -65,6 +71,10 @@ use faer::Mat;
 
 /// Central-difference step of a static law's linearisation (error-state units).
 const STEP: f64 = 1e-6;
+
+/// The NMPC's step: its QP is solved to a tolerance of 1e-8, so the differences need a
+/// larger step than a closed-form law's (error-state units).
+const NMPC_STEP: f64 = 1e-4;
 
 /// Delays beyond this are not searched (s).
 pub const MAX_EXTRA_DELAY: f64 = 1.0;
@@ -306,15 +316,15 @@ pub fn check_loop(
             team.layout().input_len()
         )));
     }
-    if kind == ControllerKind::Nmpc {
-        return Err(LoopError::Unsupported(
-            kind,
-            "it is not a static law of the measurement (each step warm-starts from the last); fly it to check it",
-        ));
-    }
     let flight = settings.flight.clone().unwrap_or_default();
     let reference = Reference::hold(team, eq).map_err(|e| LoopError::Equilibrium(e.to_string()))?;
     let made = design(kind, team, &reference, settings)?;
+    if made.nmpc_settings().is_some_and(|s| s.integral.is_some()) {
+        return Err(LoopError::Unsupported(
+            kind,
+            "its integral on the load (--nmpc-integral) is not modelled; check it without, or fly it to check it",
+        ));
+    }
     let law = law_of(&made, team, eq, 0.0)?;
     let plant = Plant::new(team, eq, flight.motor_time_constant);
     let lay = team.layout();
@@ -327,7 +337,7 @@ pub fn check_loop(
     };
     let rate = flight.control_rate;
     let (mut radius, mut mode) = at(&law, rate, flight.latency, 1.0);
-    let observer_radius = match (made.geometric().and_then(|c| c.gains().observer), rate) {
+    let observer_radius = match (observer_of(&made), rate) {
         (Some(td), Some(r)) => {
             let o = observer_radius(&plant, team, td, 1.0 / r);
             if o > radius {
@@ -367,6 +377,11 @@ pub fn check_loop(
                     flight: Some(f),
                     ..settings.clone()
                 };
+                // The NMPC's horizon and its nodes do not depend on the control rate:
+                // its law is the same at every rate.
+                if made.nmpc_settings().is_some() {
+                    return Some(at(&law, Some(rate), flight.latency, 1.0).0);
+                }
                 let d = design(kind, team, &reference, &s).ok()?;
                 let law = law_of(&d, team, eq, 0.0).ok()?;
                 Some(at(&law, Some(rate), flight.latency, 1.0).0)
@@ -403,6 +418,13 @@ pub fn check_loop(
         observer_radius,
         predicted_latency: law.predicted_latency(),
     })
+}
+
+/// The time constant of a design's disturbance observer (the cascade's or the NMPC's).
+fn observer_of(made: &Design) -> Option<f64> {
+    made.geometric()
+        .and_then(|c| c.gains().observer)
+        .or_else(|| made.nmpc_settings().and_then(|s| s.observer))
 }
 
 /// The least stable mode when it is the disturbance observer's (a real mode).
@@ -481,7 +503,7 @@ pub fn check_plan(
     if kind == ControllerKind::Nmpc {
         return Err(LoopError::Unsupported(
             kind,
-            "it is not a static law of the measurement (each step warm-starts from the last); fly it to check it",
+            "along a plan (its first-order law is taken about an equilibrium held); check it about the equilibrium, or fly it to check it",
         ));
     }
     if !(2..=10_000).contains(&knots) {
@@ -563,6 +585,9 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
             load: team.layout().load_error().start,
         });
     }
+    if let Some(s) = made.nmpc_settings() {
+        return nmpc_law(made, team, eq, t, s.latency);
+    }
     if made.kind().needs_control_rate() {
         return Err(LoopError::Unsupported(made.kind(), "no linear form of its law"));
     }
@@ -612,6 +637,38 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
         k,
         integral,
         predicted,
+    })
+}
+
+/// The NMPC's law about `eq`: the first step of a fresh controller, its real-time
+/// iteration's QP formed at the reference (the equilibrium held) from the measured
+/// state, is the finite-horizon LQ answer of the horizon's linearisation to first order
+/// in the state's deviation (a Gauss-Newton step on a quadratic model is exact, and the
+/// later steps' linearisation points move it only at second order): minus its central
+/// differences, each from a fresh controller. It predicts across `latency` with the
+/// plant's model, as the cascade does.
+fn nmpc_law(made: &Design, team: &Team, eq: &Equilibrium, t: f64, latency: f64) -> Result<Law, LoopError> {
+    let lay = team.layout();
+    let (e, m) = (lay.error_len(), lay.input_len());
+    let mut k = Mat::<f64>::zeros(m, e);
+    let (mut x, mut up, mut down) = (vec![0.0; lay.state_len()], vec![0.0; m], vec![0.0; m]);
+    let mut delta = vec![0.0; e];
+    for j in 0..e {
+        delta[j] = NMPC_STEP;
+        lay.retract(&eq.state, &delta, &mut x);
+        made.build().control(t, &x, &mut up);
+        delta[j] = -NMPC_STEP;
+        lay.retract(&eq.state, &delta, &mut x);
+        made.build().control(t, &x, &mut down);
+        delta[j] = 0.0;
+        for i in 0..m {
+            k[(i, j)] = -(up[i] - down[i]) / (2.0 * NMPC_STEP);
+        }
+    }
+    Ok(Law::Static {
+        k,
+        integral: None,
+        predicted: latency,
     })
 }
 

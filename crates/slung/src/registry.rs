@@ -335,6 +335,14 @@ impl Design {
         }
     }
 
+    /// An `nmpc` design's settings, the flight's latency and motor lag in them.
+    pub fn nmpc_settings(&self) -> Option<&NmpcSettings> {
+        match &self.inner {
+            Inner::Nmpc(_, s) => Some(s),
+            _ => None,
+        }
+    }
+
     /// A fresh cascade of a `geometric` design, as its own type (for its
     /// [`GeometricController::law`]).
     pub fn geometric(&self) -> Option<GeometricController> {

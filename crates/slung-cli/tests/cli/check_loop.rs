@@ -1,7 +1,8 @@
 //! `check-loop`: the outdoor loop called unstable for the LQR held (exit 3, the mode
 //! named) and stable for the discrete LQR with its margins; `simulate` warns before
 //! flying an unstable loop and not before the geometric cascade's gains designed for it;
-//! the NMPC is refused with the reason; the cascade's observer's modes are reported.
+//! the NMPC is checked by its first-order law, refused with the reason when it has an
+//! integral; the observers' modes are reported.
 
 use crate::*;
 
@@ -76,11 +77,19 @@ fn the_outdoor_loop_is_checked_per_controller() {
         .out(&tmp("stable.csv"))
         .ok();
     assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
-    let o = cmd("check-loop --controller nmpc")
+    // The NMPC by its first-order law; with its integral it is refused, with the reason.
+    let o = cmd("check-loop --controller nmpc --nmpc-observer 0.1")
+        .arg("--flight", outdoor())
+        .ok();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("nmpc (100 Hz") && out.contains(": stable"), "{out}");
+    assert!(out.contains("disturbance observer: radius 0.91"), "{out}");
+    let o = cmd("check-loop --controller nmpc --nmpc-integral 1")
         .arg("--flight", outdoor())
         .run();
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("cannot linearise nmpc"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("integral"), "{}", stderr(&o));
 }
 
 /// `check-loop --plan`: TVLQR held along the example plan, frozen at its knots, stable

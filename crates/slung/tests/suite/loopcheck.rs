@@ -301,3 +301,70 @@ fn the_predicted_cascade_is_checked_with_its_prediction() {
     assert!(held < 1e-3, "{held}");
     assert!(lost > 1e-3, "{lost}");
 }
+
+/// The NMPC about an equilibrium: its real-time iteration's first-order law (the
+/// finite-horizon LQ answer of its horizon, see `slung::loopcheck`), predicting across
+/// the latency. At 100 Hz without latency the check's lowest rate is about 11.4 Hz; the
+/// load held from 5 cm off settles 1 Hz above it and not 1 Hz below. In the outdoor loop
+/// (10 ms, 20 ms motors) the NMPC designed for 10 ms and flown with the check's extra
+/// delay (35.6 ms) less 3 ms holds, with 3 ms more it does not (20 s runs; at 2 ms either
+/// side the modes are too close to the unit circle to tell in 20 s: 3.8e-4 against
+/// 1.6e-3 m).
+#[test]
+fn the_nmpc_is_checked_by_its_first_order_law() {
+    let (team, eq) = solved_paper3();
+    let c = check(ControllerKind::Nmpc, &team, &eq, "control_rate = 100.0");
+    eprintln!("{c}");
+    assert!(c.stable, "{c}");
+    let rate = c.min_rate.unwrap();
+    assert!((9.0..14.0).contains(&rate), "lowest rate {rate}");
+    let mut x0 = eq.state.clone();
+    x0[team.layout().load_position().start] += 0.05;
+    let held = |conditions: &str, flown: &str| {
+        let s = DesignSettings {
+            flight: Some(flight(&team, conditions)),
+            ..DesignSettings::default()
+        };
+        let d = design(
+            ControllerKind::Nmpc,
+            &team,
+            &Reference::hold(&team, &eq).unwrap(),
+            &s,
+        )
+        .unwrap();
+        let run = fly(
+            &team,
+            d.build().as_ref(),
+            &x0,
+            &settings(20.0, 0.01),
+            &flight(&team, flown),
+            None,
+        );
+        run.map_or(f64::INFINITY, |trace| final_load_error(&team, &eq, &trace))
+    };
+    let at = |r: f64| {
+        let text = format!("control_rate = {r}");
+        held(&text, &text)
+    };
+    let (above, below) = (at(rate + 1.0), at(rate - 1.0));
+    eprintln!("lowest rate {rate:.2} Hz: {above:.2e} m at +1 Hz, {below:.2e} m at -1 Hz");
+    assert!(above < 1e-3, "{above}");
+    assert!(below > 1e-3, "{below}");
+    let outdoor = "control_rate = 100.0\nlatency = 0.01\nmotor_time_constant = 0.02";
+    let c = check(ControllerKind::Nmpc, &team, &eq, outdoor);
+    eprintln!("{c}");
+    let extra = c.extra_delay.unwrap();
+    let late = |more: f64| {
+        held(
+            outdoor,
+            &format!(
+                "control_rate = 100.0\nlatency = {}\nmotor_time_constant = 0.02",
+                0.01 + more
+            ),
+        )
+    };
+    let (inside, beyond) = (late(extra - 3e-3), late(extra + 3e-3));
+    eprintln!("extra delay {extra:.4} s: {inside:.2e} m inside, {beyond:.2e} m beyond");
+    assert!(inside < 1e-3, "{inside}");
+    assert!(beyond > 1e-3, "{beyond}");
+}
