@@ -140,6 +140,7 @@ pub fn bench_tasks_cmd(a: &BenchTasksArgs) -> Result<()> {
                 x: "quadrotors".into(),
                 y: "planning time, search and local stage (s)".into(),
                 scale: slung_report::Scale::LogY,
+                x_range: None,
             },
             &curves,
         )?;

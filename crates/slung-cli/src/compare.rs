@@ -397,7 +397,10 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
                 case.criterion.replace(',', ";"),
                 step.map_or(String::new(), f)
             ));
-            curve.points.push((k as f64, 100.0 * s.rate()));
+            // Each controller a little to the side of the case, so that equal rates
+            // stay apart.
+            let dodge = 0.08 * (c as f64 - 0.5 * (kinds.len() as f64 - 1.0));
+            curve.points.push((k as f64 + dodge, 100.0 * s.rate()));
             line.push_str(&format!("  {label} {:>5.1} %", 100.0 * s.rate()));
             if let Some(step) = step {
                 line.push_str(&format!(" ({step:.1} ms/step)"));
@@ -411,15 +414,17 @@ pub fn compare_cmd(a: &CompareArgs) -> Result<()> {
         &dir,
         "compare",
         &Axes {
-            title: format!(
-                "{}: success rate per case, {}",
-                team.name(),
-                kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join(" against ")
-            ),
+            title: format!("{}: success rate per case", team.name()),
             x: "case: 0 catch, 1 perturbed, 2 offset, 3 attitude, 4 plan, 5 lab, 6 noise, 7 latency, 8 wind, 9 mass, 10 --flight"
                 .into(),
             y: "success rate (%)".into(),
             scale: slung_report::Scale::Linear,
+            // Half a case either side of the cases run.
+            x_range: {
+                let xs = curves.iter().flat_map(|c| c.points.iter().map(|p| p.0.round()));
+                let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+                Some((lo - 0.5, hi + 0.5))
+            },
         },
         &curves,
     )?;

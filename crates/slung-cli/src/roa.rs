@@ -370,6 +370,7 @@ pub fn roa_cmd(a: &RoaArgs) -> Result<()> {
             x: x.into(),
             y: "success rate (%)".into(),
             scale: slung_report::Scale::Linear,
+            x_range: None,
         },
         &curves,
     )?;

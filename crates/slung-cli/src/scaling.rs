@@ -161,6 +161,7 @@ pub fn scaling_cmd(a: &ScalingArgs) -> Result<()> {
             x: "quadrotors n".into(),
             y: "wall time (s)".into(),
             scale: slung_report::Scale::LogLog,
+            x_range: None,
         },
         &curves,
     )?;

@@ -27,6 +27,8 @@ pub struct Axes {
     pub y: String,
     /// The axes' scales.
     pub scale: Scale,
+    /// The x axis's range, when the caller knows it (default: the points' with a margin).
+    pub x_range: Option<(f64, f64)>,
 }
 
 /// How a curve plot's axes are scaled.
@@ -71,7 +73,15 @@ fn bounds(curves: &[Curve], scale: Scale) -> ((f64, f64), (f64, f64)) {
     if !x0.is_finite() {
         return ((1.0, 2.0), (1.0, 2.0));
     }
-    let (px, py) = (((x1 - x0) * 0.05).max(1e-9), ((y1 - y0) * 0.08).max(1e-3));
+    // A single x (or y) gets a span of its own, so that the axis keeps distinct labels.
+    let span = |lo: f64, hi: f64, share: f64| {
+        if hi - lo > 1e-9 * (1.0 + lo.abs().max(hi.abs())) {
+            (hi - lo) * share
+        } else {
+            0.5_f64.max(0.1 * lo.abs())
+        }
+    };
+    let (px, py) = (span(x0, x1, 0.05), span(y0, y1, 0.08));
     match scale {
         Scale::LogLog => ((x0 / 1.2, x1 * 1.2), (y0 / 2.0, y1 * 2.0)),
         Scale::LogY => ((x0 - px, x1 + px), (y0 / 2.0, y1 * 2.0)),
@@ -126,7 +136,13 @@ fn draw<DB: DrawingBackend>(
     curves: &[Curve],
 ) -> Result<(), String> {
     root.fill(&WHITE).map_err(err)?;
-    let ((x0, x1), (y0, y1)) = bounds(curves, axes.scale);
+    let ((mut x0, mut x1), (y0, y1)) = bounds(curves, axes.scale);
+    if let Some((a, b)) = axes
+        .x_range
+        .filter(|(a, b)| a.is_finite() && b.is_finite() && b > a)
+    {
+        (x0, x1) = (a, b);
+    }
     match axes.scale {
         Scale::LogLog => draw_curves!(root, axes, curves, (x0..x1).log_scale(), (y0..y1).log_scale()),
         Scale::LogY => draw_curves!(root, axes, curves, x0..x1, (y0..y1).log_scale()),
@@ -157,4 +173,31 @@ pub fn write_curves(dir: &Path, name: &str, axes: &Axes, curves: &[Curve]) -> Re
         svg,
         png,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One case of a comparison (every point at one x, and equal rates) still gets axes
+    /// with a span, around the points; several points keep a 5 % margin.
+    #[test]
+    fn a_single_point_gets_a_span() {
+        let one = [Curve {
+            label: "a".into(),
+            points: vec![(10.0, 100.0)],
+        }];
+        let ((x0, x1), (y0, y1)) = bounds(&one, Scale::Linear);
+        assert!(x0 < 10.0 && x1 > 10.0 && x1 - x0 >= 1.0, "{x0} .. {x1}");
+        assert!(y0 < 100.0 && y1 > 100.0 && y1 - y0 >= 1.0, "{y0} .. {y1}");
+        let two = [Curve {
+            label: "b".into(),
+            points: vec![(0.0, 0.0), (10.0, 50.0)],
+        }];
+        let ((x0, x1), _) = bounds(&two, Scale::Linear);
+        assert!(
+            (x0 + 0.5).abs() < 1e-12 && (x1 - 10.5).abs() < 1e-12,
+            "{x0} .. {x1}"
+        );
+    }
 }
