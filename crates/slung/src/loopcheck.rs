@@ -601,22 +601,12 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
         Some(c) => c.law(t, x, [0.0; 3], u),
         None => controller.control(t, x, u),
     };
-    let (e, m) = (lay.error_len(), lay.input_len());
-    let mut k = Mat::<f64>::zeros(m, e);
-    let (mut x, mut up, mut down) = (vec![0.0; lay.state_len()], vec![0.0; m], vec![0.0; m]);
-    let mut delta = vec![0.0; e];
-    for j in 0..e {
-        delta[j] = STEP;
-        lay.retract(&eq.state, &delta, &mut x);
-        command(&x, &mut up);
-        delta[j] = -STEP;
-        lay.retract(&eq.state, &delta, &mut x);
-        command(&x, &mut down);
-        delta[j] = 0.0;
-        for i in 0..m {
-            k[(i, j)] = -(up[i] - down[i]) / (2.0 * STEP);
-        }
-    }
+    let k = gain_of(lay, eq, STEP, command);
+    let (m, mut up, mut down) = (
+        lay.input_len(),
+        vec![0.0; lay.input_len()],
+        vec![0.0; lay.input_len()],
+    );
     // The cascade's integral: minus the central differences of its law in `ξ`.
     let predicted = cascade.as_ref().map_or(0.0, |c| c.predicted_latency());
     let integral = cascade.filter(|c| c.gains().load_integral > 0.0).map(|c| {
@@ -648,28 +638,34 @@ fn law_of(made: &Design, team: &Team, eq: &Equilibrium, t: f64) -> Result<Law, L
 /// differences, each from a fresh controller. It predicts across `latency` with the
 /// plant's model, as the cascade does.
 fn nmpc_law(made: &Design, team: &Team, eq: &Equilibrium, t: f64, latency: f64) -> Result<Law, LoopError> {
-    let lay = team.layout();
+    let first_step = |x: &[f64], u: &mut [f64]| made.build().control(t, x, u);
+    Ok(Law::Static {
+        k: gain_of(team.layout(), eq, NMPC_STEP, first_step),
+        integral: None,
+        predicted: latency,
+    })
+}
+
+/// Minus the central differences (of step `step`) of `command` in the error state about
+/// `eq`, each direction retracted onto the state as the simulator's states are.
+fn gain_of(lay: Layout, eq: &Equilibrium, step: f64, command: impl Fn(&[f64], &mut [f64])) -> Mat<f64> {
     let (e, m) = (lay.error_len(), lay.input_len());
     let mut k = Mat::<f64>::zeros(m, e);
     let (mut x, mut up, mut down) = (vec![0.0; lay.state_len()], vec![0.0; m], vec![0.0; m]);
     let mut delta = vec![0.0; e];
     for j in 0..e {
-        delta[j] = NMPC_STEP;
+        delta[j] = step;
         lay.retract(&eq.state, &delta, &mut x);
-        made.build().control(t, &x, &mut up);
-        delta[j] = -NMPC_STEP;
+        command(&x, &mut up);
+        delta[j] = -step;
         lay.retract(&eq.state, &delta, &mut x);
-        made.build().control(t, &x, &mut down);
+        command(&x, &mut down);
         delta[j] = 0.0;
         for i in 0..m {
-            k[(i, j)] = -(up[i] - down[i]) / (2.0 * NMPC_STEP);
+            k[(i, j)] = -(up[i] - down[i]) / (2.0 * step);
         }
     }
-    Ok(Law::Static {
-        k,
-        integral: None,
-        predicted: latency,
-    })
+    k
 }
 
 /// The continuous loop's matrix: the plant with `v - u_n = -g K δ`.
