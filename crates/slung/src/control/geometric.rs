@@ -202,9 +202,8 @@ impl GeometricGains {
     /// with it so that they stay as far below it as the defaults are (5 and 12.5 times),
     /// yaw too: the catch from slack cables needs that separation (at 4 times, 20 and
     /// 5 rad/s, 56 of 100 outdoor catches without wind settle, and one in ten ends
-    /// over 85 m away). The damping ratios and
-    /// tensions are the defaults'. A loop fast enough for the default 25 rad/s (`τ` up
-    /// to 20 ms) keeps the defaults.
+    /// over 85 m away). The damping ratios and tensions are the defaults'. A loop fast
+    /// enough for the default 25 rad/s (`τ` up to 20 ms) keeps the defaults.
     pub fn for_loop(
         rate: Option<f64>,
         latency: f64,
@@ -461,7 +460,7 @@ pub struct GeometricController {
     integral: RefCell<LoadIntegral>,
     /// The loop's model (see [`GeometricController::in_loop`]): the disturbance observer
     /// and the prediction across the latency, when the gains ask for either.
-    observer: Option<RefCell<LoopModel>>,
+    loop_model: Option<RefCell<LoopModel>>,
     /// The latency the law predicts across (s; 0: none).
     predicted: f64,
 }
@@ -657,7 +656,7 @@ impl GeometricController {
             fallbacks: Cell::new(0),
             calls: Cell::new(0),
             integral: RefCell::new(LoadIntegral::default()),
-            observer: None,
+            loop_model: None,
             predicted: 0.0,
         }
         .in_loop(0.0, None)
@@ -670,12 +669,12 @@ impl GeometricController {
     /// Without an observer, and without latency or prediction, it changes nothing.
     pub fn in_loop(mut self, latency: f64, motor: Option<f64>) -> Result<Self, GeometricError> {
         self.predicted = if self.gains.predict { latency } else { 0.0 };
-        self.observer = None;
+        self.loop_model = None;
         if self.gains.observer.is_some() || self.predicted > 0.0 {
             let m = LoopModel::new(&self.team, latency, motor, self.gains.observer).map_err(
                 |LoopModelError::Setting { field, value, rule }| GeometricError::Gain { field, value, rule },
             )?;
-            self.observer = Some(RefCell::new(m));
+            self.loop_model = Some(RefCell::new(m));
         }
         Ok(self)
     }
@@ -701,7 +700,7 @@ impl GeometricController {
     pub fn disturbance(&self) -> Option<Vec<f64>> {
         self.gains
             .observer
-            .and(self.observer.as_ref())
+            .and(self.loop_model.as_ref())
             .map(|m| m.borrow().disturbance().to_vec())
     }
 
@@ -861,7 +860,7 @@ impl Controller for GeometricController {
         } else {
             [0.0; 3]
         };
-        match &self.observer {
+        match &self.loop_model {
             Some(m) => {
                 let mut m = m.borrow_mut();
                 let predicted = m.measured(t, x);
