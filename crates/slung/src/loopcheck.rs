@@ -371,17 +371,17 @@ pub fn check_loop(
     let min_rate = match rate {
         Some(r) if margins => {
             let redesigned = |rate: f64| -> Option<f64> {
+                // The NMPC's horizon and its nodes do not depend on the control rate:
+                // its law is the same at every rate.
+                if made.nmpc_settings().is_some() {
+                    return Some(at(&law, Some(rate), flight.latency, 1.0).0);
+                }
                 let mut f = flight.clone();
                 f.control_rate = Some(rate);
                 let s = DesignSettings {
                     flight: Some(f),
                     ..settings.clone()
                 };
-                // The NMPC's horizon and its nodes do not depend on the control rate:
-                // its law is the same at every rate.
-                if made.nmpc_settings().is_some() {
-                    return Some(at(&law, Some(rate), flight.latency, 1.0).0);
-                }
                 let d = design(kind, team, &reference, &s).ok()?;
                 let law = law_of(&d, team, eq, 0.0).ok()?;
                 Some(at(&law, Some(rate), flight.latency, 1.0).0)

@@ -271,30 +271,16 @@ fn the_predicted_cascade_is_checked_with_its_prediction() {
     let extra = c.extra_delay.unwrap();
     assert!((0.003..0.005).contains(&extra), "extra delay {extra}");
     // Designed for 10 ms, flown with more: the controller predicts across 10 ms only.
-    let d = design(
-        ControllerKind::Geometric,
-        &team,
-        &Reference::hold(&team, &eq).unwrap(),
-        &designed,
-    )
-    .unwrap();
     let flown = |delay: f64| {
-        let f = flight(
+        let late = outdoor_with_latency(0.01 + delay);
+        flown_error(
+            ControllerKind::Geometric,
             &team,
-            &format!(
-                "control_rate = 100.0\nlatency = {}\nmotor_time_constant = 0.02",
-                0.01 + delay
-            ),
-        );
-        let run = fly(
-            &team,
-            d.build().as_ref(),
+            &eq,
+            &designed,
             &dropped(&team, &eq),
-            &settings(20.0, 0.01),
-            &f,
-            None,
-        );
-        run.map_or(f64::INFINITY, |trace| final_load_error(&team, &eq, &trace))
+            &late,
+        )
     };
     let (held, lost) = (flown(extra - 1e-3), flown(extra + 1e-3));
     eprintln!("extra delay {extra}: {held:.2e} m / {lost:.2e} m");
@@ -325,22 +311,7 @@ fn the_nmpc_is_checked_by_its_first_order_law() {
             flight: Some(flight(&team, conditions)),
             ..DesignSettings::default()
         };
-        let d = design(
-            ControllerKind::Nmpc,
-            &team,
-            &Reference::hold(&team, &eq).unwrap(),
-            &s,
-        )
-        .unwrap();
-        let run = fly(
-            &team,
-            d.build().as_ref(),
-            &x0,
-            &settings(20.0, 0.01),
-            &flight(&team, flown),
-            None,
-        );
-        run.map_or(f64::INFINITY, |trace| final_load_error(&team, &eq, &trace))
+        flown_error(ControllerKind::Nmpc, &team, &eq, &s, &x0, flown)
     };
     let at = |r: f64| {
         let text = format!("control_rate = {r}");
@@ -354,17 +325,37 @@ fn the_nmpc_is_checked_by_its_first_order_law() {
     let c = check(ControllerKind::Nmpc, &team, &eq, outdoor);
     eprintln!("{c}");
     let extra = c.extra_delay.unwrap();
-    let late = |more: f64| {
-        held(
-            outdoor,
-            &format!(
-                "control_rate = 100.0\nlatency = {}\nmotor_time_constant = 0.02",
-                0.01 + more
-            ),
-        )
-    };
+    let late = |more: f64| held(outdoor, &outdoor_with_latency(0.01 + more));
     let (inside, beyond) = (late(extra - 3e-3), late(extra + 3e-3));
     eprintln!("extra delay {extra:.4} s: {inside:.2e} m inside, {beyond:.2e} m beyond");
     assert!(inside < 1e-3, "{inside}");
     assert!(beyond > 1e-3, "{beyond}");
+}
+
+/// The outdoor loop (100 Hz, 20 ms motors) with `latency` (s).
+fn outdoor_with_latency(latency: f64) -> String {
+    format!("control_rate = 100.0\nlatency = {latency}\nmotor_time_constant = 0.02")
+}
+
+/// The load's distance from the equilibrium after 20 s flown from `x0` under the
+/// conditions `flown` by `kind` designed with `designed` (infinity when the run
+/// diverged): a loop flown other than it was designed for.
+fn flown_error(
+    kind: ControllerKind,
+    team: &Team,
+    eq: &Equilibrium,
+    designed: &DesignSettings,
+    x0: &[f64],
+    flown: &str,
+) -> f64 {
+    let d = design(kind, team, &Reference::hold(team, eq).unwrap(), designed).unwrap();
+    let run = fly(
+        team,
+        d.build().as_ref(),
+        x0,
+        &settings(20.0, 0.01),
+        &flight(team, flown),
+        None,
+    );
+    run.map_or(f64::INFINITY, |trace| final_load_error(team, eq, &trace))
 }
